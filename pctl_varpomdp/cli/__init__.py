@@ -1,0 +1,60 @@
+"""Command-line entry point ``pctl-varpomdp``.
+
+Each subcommand lives in its own module exposing ``add_arguments(parser)``
+and ``run(args) -> int``; this module only wires them together and turns
+user errors into one message on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help); modules are imported lazily so that
+# `pctl-varpomdp parse` does not pay for scipy.
+COMMANDS = {
+    "parse": ("pctl_varpomdp.cli.parse", "parse PCTL properties and print them canonically"),
+    "info": ("pctl_varpomdp.cli.info", "validate a model file and summarise it"),
+    "check": ("pctl_varpomdp.cli.check", "check PCTL properties on a model"),
+    "learn": ("pctl_varpomdp.cli.learn", "learn a VAR-POMDP from demonstration time series"),
+    "demo": ("pctl_varpomdp.cli.demo", "run the driver-assistance pipeline end to end"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # usage errors: exit 2 with one line, as argparse does
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="pctl-varpomdp", description="PCTL model checking for VAR-POMDPs")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name, (module_name, help_text) in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        module.add_arguments(sub.add_parser(name, help=help_text, description=help_text))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from pctl_varpomdp.errors import PctlVarpomdpError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    module = importlib.import_module(COMMANDS[args.command][0])
+    try:
+        return int(module.run(args))
+    except PctlVarpomdpError as err:
+        print(f"pctl-varpomdp {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,5 @@
+import sys
+
+from pctl_varpomdp.cli import main
+
+sys.exit(main())

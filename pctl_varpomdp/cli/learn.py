@@ -1,0 +1,11 @@
+"""`pctl-varpomdp learn` (placeholder until its issue lands)."""
+
+from pctl_varpomdp.errors import PctlVarpomdpError
+
+
+def add_arguments(parser):
+    parser.add_argument("rest", nargs="*")
+
+
+def run(args) -> int:
+    raise PctlVarpomdpError("'learn' is not implemented yet")

@@ -1,0 +1,247 @@
+"""Typed AST of PCTL properties in PRISM's property syntax.
+
+All nodes are frozen dataclasses, so formulas are hashable values and
+``parse(str(f)) == f`` can be tested.  Source positions are kept out of
+equality (``compare=False``).  Numbers in bounds and thresholds stay symbolic
+(:class:`ConstRef`, :class:`Arith`) until :func:`pctl_varpomdp.logic.resolve`
+substitutes constants, so a property file prints back as it was written.
+
+Printing (``str(node)``) is the canonical printer, implemented in
+:mod:`pctl_varpomdp.logic.printer`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Union
+
+
+# ----------------------------------------------------------------- expressions
+@dataclass(frozen=True)
+class Number:
+    """A numeric literal; ``value`` is an int for integer literals."""
+
+    value: int | float
+
+
+@dataclass(frozen=True)
+class ConstRef:
+    """Reference to a ``const`` declared in the property file (or ``--const``)."""
+
+    name: str
+    line: int | None = field(default=None, compare=False)
+    column: int | None = field(default=None, compare=False)
+
+
+@dataclass(frozen=True)
+class Arith:
+    """Binary arithmetic ``left op right`` with ``op`` in ``+ - * /``."""
+
+    op: str
+    left: Expr
+    right: Expr
+
+
+@dataclass(frozen=True)
+class Negate:
+    """Unary minus."""
+
+    operand: Expr
+
+
+Expr = Union[Number, ConstRef, Arith, Negate]
+
+
+# -------------------------------------------------------------- state formulas
+@dataclass(frozen=True)
+class BoolLiteral:
+    """``true`` or ``false``."""
+
+    value: bool
+
+
+@dataclass(frozen=True)
+class Label:
+    """A quoted atomic proposition such as ``"Fail"``; ``"init"`` is built in."""
+
+    name: str
+
+
+@dataclass(frozen=True)
+class Not:
+    operand: StateFormula
+
+
+@dataclass(frozen=True)
+class And:
+    left: StateFormula
+    right: StateFormula
+
+
+@dataclass(frozen=True)
+class Or:
+    left: StateFormula
+    right: StateFormula
+
+
+@dataclass(frozen=True)
+class Implies:
+    """``left => right`` (right-associative)."""
+
+    left: StateFormula
+    right: StateFormula
+
+
+@dataclass(frozen=True)
+class Iff:
+    """``left <=> right``."""
+
+    left: StateFormula
+    right: StateFormula
+
+
+@dataclass(frozen=True)
+class ProbBound:
+    """``P<=p [ path ]`` etc.; ``comparison`` is one of ``<=``, ``<``, ``>=``, ``>``."""
+
+    comparison: str
+    threshold: Expr
+    path: PathFormula
+
+
+@dataclass(frozen=True)
+class ProbQuery:
+    """``P=? [ path ]`` (``optimum=None``), ``Pmax=?`` (``"max"``), ``Pmin=?`` (``"min"``)."""
+
+    optimum: str | None
+    path: PathFormula
+
+
+StateFormula = Union[BoolLiteral, Label, Not, And, Or, Implies, Iff, ProbBound, ProbQuery]
+
+
+# --------------------------------------------------------------- path formulas
+@dataclass(frozen=True)
+class StepBound:
+    """Step bound of a temporal operator: ``<=value`` or (``strict``) ``<value``."""
+
+    strict: bool
+    value: Expr
+
+
+@dataclass(frozen=True)
+class Next:
+    """``X phi``."""
+
+    operand: StateFormula
+
+
+@dataclass(frozen=True)
+class Until:
+    """``left U right`` or ``left U<=k right``."""
+
+    left: StateFormula
+    right: StateFormula
+    bound: StepBound | None = None
+
+
+@dataclass(frozen=True)
+class Eventually:
+    """``F phi`` (= ``true U phi``)."""
+
+    operand: StateFormula
+    bound: StepBound | None = None
+
+
+@dataclass(frozen=True)
+class Globally:
+    """``G phi`` (= ``!F !phi``)."""
+
+    operand: StateFormula
+    bound: StepBound | None = None
+
+
+@dataclass(frozen=True)
+class WeakUntil:
+    """``left W right`` (= ``(left U right) | G left``)."""
+
+    left: StateFormula
+    right: StateFormula
+    bound: StepBound | None = None
+
+
+@dataclass(frozen=True)
+class Release:
+    """``left R right`` (= ``!((!left) U (!right))``)."""
+
+    left: StateFormula
+    right: StateFormula
+    bound: StepBound | None = None
+
+
+PathFormula = Union[Next, Until, Eventually, Globally, WeakUntil, Release]
+
+
+# -------------------------------------------------------------- property files
+@dataclass(frozen=True)
+class ExpectedBool:
+    """``// RESULT: true`` / ``false``: must equal the verdict."""
+
+    value: bool
+
+
+@dataclass(frozen=True)
+class ExpectedValue:
+    """``// RESULT: 0.5`` (or a fraction ``5/7``): must lie in the certified bracket (tolerance)."""
+
+    value: float
+    text: str = field(default="", compare=False)
+
+
+@dataclass(frozen=True)
+class ExpectedInterval:
+    """``// RESULT: [lo,hi]``: the certified bracket must lie inside ``[lo, hi]``."""
+
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class ExpectedError:
+    """``// RESULT: Error:word``: checking must fail with a message containing ``word``."""
+
+    word: str
+
+
+Expected = Union[ExpectedBool, ExpectedValue, ExpectedInterval, ExpectedError]
+
+
+@dataclass(frozen=True)
+class ConstDecl:
+    """``const int H = 4;`` / ``const double p;`` (``value`` None: set by ``--const``)."""
+
+    name: str
+    type: str  # "int" | "double" | "bool"
+    value: Expr | None = None
+    line: int | None = field(default=None, compare=False)
+    column: int | None = field(default=None, compare=False)
+
+
+@dataclass(frozen=True)
+class Property:
+    """One ``;``-terminated property, with its optional name and ``// RESULT`` expectation."""
+
+    formula: StateFormula
+    name: str | None = None
+    expected: Expected | None = None
+    line: int | None = field(default=None, compare=False)
+    column: int | None = field(default=None, compare=False)
+    source: str = field(default="", compare=False)
+
+
+@dataclass(frozen=True)
+class PropertyFile:
+    """A parsed ``.pctl`` / ``.props`` file."""
+
+    constants: tuple[ConstDecl, ...]
+    properties: tuple[Property, ...]

@@ -1,0 +1,5 @@
+"""VAR-POMDP models: the value type and its file formats."""
+
+from .varpomdp import ObservationModel, VarPomdp
+
+__all__ = ["ObservationModel", "VarPomdp"]

@@ -1,0 +1,177 @@
+"""The VAR-POMDP model as an immutable value (DESIGN §2).
+
+Structure only: loading, validation and saving live in :mod:`.io`.  Arrays are
+made read-only on construction so a model can be shared between checks.
+
+Shapes (S states, A actions, n observation dims, r AR order):
+
+* ``transitions``: tuple of A ``scipy.sparse.csr_array`` of shape (S, S), rows
+  stochastic.  ``transitions_lower`` / ``transitions_upper`` (interval models)
+  are tuples of CSR arrays with **exactly the same** ``indptr``/``indices`` as
+  the point matrix of the same action (explicit zeros kept), so row-wise
+  vectorised algorithms can work on ``.data`` directly.
+* ``labels``: label name -> boolean mask (S,).
+* ``initial_belief``: (S,), sums to 1.
+* ``observations``: :class:`ObservationModel` or ``None`` (fully observable).
+* ``initial_history``: (r, n), oldest first (last row = most recent); zeros
+  when not given; shape (0, 0) for fully observable models.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Mapping
+
+import numpy as np
+import scipy.sparse as sp
+
+
+def _frozen(array: np.ndarray, dtype=float) -> np.ndarray:
+    out = np.array(array, dtype=dtype, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ObservationModel:
+    """Per-mode AR(r) Gaussian emissions ``o_t = sum_i A_i o_{t-i} + c + e``.
+
+    ``lags`` (S, r, n, n) with ``lags[s, i]`` multiplying the observation i+1
+    steps back; ``offsets`` (S, n); ``covs`` (S, n, n) symmetric positive
+    definite; ``chol`` (S, n, n) lower Cholesky factors, computed once.
+    """
+
+    lags: np.ndarray
+    offsets: np.ndarray
+    covs: np.ndarray
+    chol: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        lags = _frozen(self.lags)
+        offsets = _frozen(self.offsets)
+        covs = _frozen(self.covs)
+        object.__setattr__(self, "lags", lags)
+        object.__setattr__(self, "offsets", offsets)
+        object.__setattr__(self, "covs", covs)
+        object.__setattr__(self, "chol", _frozen(np.linalg.cholesky(covs)))
+
+    @property
+    def dim(self) -> int:
+        return self.offsets.shape[1]
+
+    @property
+    def order(self) -> int:
+        return self.lags.shape[1]
+
+    @cached_property
+    def log_det(self) -> np.ndarray:
+        """(S,) log-determinants of the covariances."""
+        return 2.0 * np.log(np.diagonal(self.chol, axis1=1, axis2=2)).sum(axis=1)
+
+    @cached_property
+    def chol_inv(self) -> np.ndarray:
+        """(S, n, n) inverses of the Cholesky factors (whitening matrices)."""
+        eye = np.broadcast_to(np.eye(self.dim), self.chol.shape)
+        out = np.linalg.solve(self.chol, eye)
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def shares_lags(self) -> bool:
+        """True when every mode has the same lag matrices (paper's history independence holds)."""
+        return bool(np.all(self.lags == self.lags[:1]))
+
+    def predictive_means(self, history: np.ndarray) -> np.ndarray:
+        """Means ``mu_s(h)`` of the next observation for every mode.
+
+        ``history`` (..., r, n) oldest first -> (..., S, n).
+        """
+        r = self.order
+        if r == 0:
+            return np.broadcast_to(self.offsets, history.shape[:-2] + self.offsets.shape).copy()
+        # lags[s, i] multiplies history[..., r-1-i, :] (i+1 steps back).
+        recent_first = history[..., ::-1, :]  # (..., r, n)
+        means = np.einsum("sijk,...ik->...sj", self.lags, recent_first)
+        return means + self.offsets
+
+    def log_likelihoods(self, obs: np.ndarray, history: np.ndarray) -> np.ndarray:
+        """``log N(obs; mu_s(h), Sigma_s)`` for every mode.
+
+        ``obs`` (..., n), ``history`` (..., r, n) -> (..., S).
+        """
+        resid = obs[..., None, :] - self.predictive_means(history)  # (..., S, n)
+        white = np.einsum("sij,...sj->...si", self.chol_inv, resid)
+        maha = np.einsum("...si,...si->...s", white, white)
+        return -0.5 * (maha + self.log_det + self.dim * np.log(2 * np.pi))
+
+
+@dataclass(frozen=True, eq=False)
+class VarPomdp:
+    """A (possibly interval, possibly fully observable) VAR-POMDP."""
+
+    states: tuple[str, ...]
+    actions: tuple[str, ...]
+    transitions: tuple[sp.csr_array, ...]
+    labels: Mapping[str, np.ndarray]
+    initial_belief: np.ndarray
+    observations: ObservationModel | None = None
+    initial_history: np.ndarray | None = None
+    transitions_lower: tuple[sp.csr_array, ...] | None = None
+    transitions_upper: tuple[sp.csr_array, ...] | None = None
+    name: str = ""
+    delta: float | None = None  # confidence parameter of a learned interval model
+    metadata: Mapping[str, object] = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "states", tuple(self.states))
+        object.__setattr__(self, "actions", tuple(self.actions))
+        object.__setattr__(self, "transitions", tuple(sp.csr_array(t) for t in self.transitions))
+        object.__setattr__(self, "labels", {k: _frozen(v, bool) for k, v in self.labels.items()})
+        object.__setattr__(self, "initial_belief", _frozen(self.initial_belief))
+        if self.observations is None:
+            hist = np.zeros((0, 0))
+        elif self.initial_history is None:
+            hist = np.zeros((self.observations.order, self.observations.dim))
+        else:
+            hist = self.initial_history
+        object.__setattr__(self, "initial_history", _frozen(hist))
+
+    # -- sizes ---------------------------------------------------------------
+    @property
+    def num_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def num_actions(self) -> int:
+        return len(self.actions)
+
+    @property
+    def is_fully_observable(self) -> bool:
+        return self.observations is None
+
+    @property
+    def is_interval(self) -> bool:
+        return self.transitions_lower is not None
+
+    @property
+    def num_transitions(self) -> int:
+        """Number of stored (state, action, successor) entries."""
+        return int(sum(t.nnz for t in self.transitions))
+
+    # -- derived views -------------------------------------------------------
+    @cached_property
+    def transition_tensor(self) -> np.ndarray:
+        """Dense (A, S, S) point transitions; only for small models (PBVI)."""
+        out = np.stack([t.toarray() for t in self.transitions])
+        out.setflags(write=False)
+        return out
+
+    def label_mask(self, name: str) -> np.ndarray:
+        """Boolean (S,) mask of a label; ``"init"`` is the support of the initial belief."""
+        if name == "init" and name not in self.labels:
+            return self.initial_belief > 0
+        return self.labels[name]
+
+    def state_index(self, name: str) -> int:
+        return self.states.index(name)
