@@ -1,0 +1,257 @@
+"""Exact (fully observable) values of until formulas by sparse value iteration.
+
+The transitions of all actions are stacked into one (A*S, S) CSR matrix (see
+:mod:`.structure`) restricted to the rows of the ``maybe`` states, so one step
+of value iteration is ONE sparse matvec, a reshape to (A, |maybe|) and a
+max/min over actions.  ``yes`` states keep value 1 and ``no`` states 0.
+
+``nature`` selects the transition model: ``"point"`` (the point estimate) or,
+for interval models, the worst (``"min"``) / best (``"max"``) model inside the
+intervals, chosen anew at every state and step (robust value iteration with
+the standard sort-based inner problem, vectorised across all rows).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from pctl_varpomdp.checking import structure
+from pctl_varpomdp.errors import CheckError
+
+NATURES = ("point", "min", "max")
+
+
+@dataclass(frozen=True, eq=False)
+class _Block:
+    """The (A*m, S) rows of the maybe states, action-major (row a*m + i is (maybe[i], a))."""
+
+    states: np.ndarray       # (m,) indices of maybe states
+    point: sp.csr_array      # (A*m, S)
+    lower: np.ndarray | None  # (nnz,) interval data aligned with point.indices
+    upper: np.ndarray | None
+
+
+def _check_nature(model, nature: str) -> None:
+    if nature not in NATURES:
+        raise CheckError(f"nature must be one of {NATURES}, got {nature!r}")
+    if nature != "point" and not model.is_interval:
+        raise CheckError(f"nature={nature!r} needs an interval model; {model.name or 'this model'} has point transitions only")
+
+
+def _block(model, states: np.ndarray, nature: str) -> _Block:
+    S, A = model.num_states, model.num_actions
+    rows = (np.arange(A)[:, None] * S + states[None, :]).ravel()
+    full = structure.stacked(model, "point")
+    indptr = np.concatenate(([0], np.cumsum(np.diff(full.indptr)[rows])))
+    take = structure.gather_rows(full.indptr, np.arange(full.nnz), rows)
+    cols = full.indices[take]
+    point = sp.csr_array((full.data[take], cols, indptr), shape=(rows.size, S))
+    if nature == "point":
+        return _Block(states, point, None, None)
+    lo = structure.stacked(model, "lower").data[take]
+    hi = structure.stacked(model, "upper").data[take]
+    return _Block(states, point, lo, hi)
+
+
+def robust_expectation(indptr: np.ndarray, cols: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                       values: np.ndarray, best: bool) -> np.ndarray:
+    """Per CSR row and value vector, min (best=False) or max (best=True) of ``p · v``
+    over ``lower <= p <= upper`` (entrywise on the row's pattern) with ``sum p = 1``.
+
+    ``values`` (n, S) -> (n, rows).  Every entry gets its lower bound; the
+    remaining mass goes to the successors in order of decreasing (max) /
+    increasing (min) value, each up to its upper bound.  All rows of all
+    vectors are sorted by one lexsort on (row, value); no Python loop.
+    """
+    values = np.atleast_2d(values)
+    n, nrows, nnz = values.shape[0], indptr.size - 1, cols.size
+    vals = values[:, cols].ravel()                            # (n*nnz,)
+    rowid = np.repeat(np.arange(nrows), np.diff(indptr))      # (nnz,)
+    grow = (np.arange(n)[:, None] * nrows + rowid[None, :]).ravel()
+    order = np.lexsort((-vals if best else vals, grow))       # grow is already sorted, so grow[order] == grow
+    lo = np.tile(lower, n)[order]
+    cap = np.tile(upper - lower, n)[order]
+    sv = vals[order]
+    total = n * nrows
+    base = np.bincount(grow, lo * sv, minlength=total)
+    remaining = np.maximum(1.0 - np.bincount(grow, lo, minlength=total), 0.0)
+    csum = np.cumsum(cap)
+    gptr = (np.arange(n)[:, None] * nnz + indptr[None, :-1]).ravel()
+    start = np.concatenate(([0.0], csum))[gptr]
+    before = csum - cap - start[grow]
+    extra = np.clip(remaining[grow] - before, 0.0, cap)
+    return (base + np.bincount(grow, extra * sv, minlength=total)).reshape(n, nrows)
+
+
+def _robust_rows(block: _Block, v: np.ndarray, best: bool) -> np.ndarray:
+    """(rows,) robust expectation of one value vector over the block's rows."""
+    P = block.point
+    return robust_expectation(P.indptr, P.indices, block.lower, block.upper, v[None, :], best)[0]
+
+
+def _pair_values(block: _Block, v: np.ndarray, nature: str) -> np.ndarray:
+    """(A*m,) expected next values of every (maybe state, action) pair."""
+    if nature == "point":
+        return block.point @ v
+    return _robust_rows(block, v, best=(nature == "max"))
+
+
+def _validate(model, part, horizon) -> None:
+    if horizon is not None and (int(horizon) != horizon or horizon < 0):
+        raise CheckError(f"horizon must be a non-negative integer, got {horizon!r}")
+    for name in ("yes", "no", "maybe"):
+        if getattr(part, name).shape != (model.num_states,):
+            raise CheckError(f"partition.{name} has shape {getattr(part, name).shape}, expected ({model.num_states},)")
+
+
+def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
+    """(S,) optimal probability of reaching ``part.yes`` through ``part.maybe`` within ``horizon`` steps."""
+    _check_nature(model, nature)
+    _validate(model, part, horizon)
+    v = part.yes.astype(np.float64)
+    states = np.flatnonzero(part.maybe)
+    if horizon == 0 or states.size == 0:
+        return v
+    block = _block(model, states, nature)
+    A, m = model.num_actions, states.size
+    reduce = np.max if maximize else np.min
+    for _ in range(int(horizon)):
+        v[states] = reduce(_pair_values(block, v, nature).reshape(A, m), axis=0)
+    return v
+
+
+def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
+    """(A, S) values of taking action a first and acting optimally for ``horizon - 1`` more steps.
+
+    Yes/no states have Q = 1/0 for every action; ``horizon = 0`` gives the yes mask.
+    """
+    _check_nature(model, nature)
+    _validate(model, part, horizon)
+    A = model.num_actions
+    q = np.broadcast_to(part.yes.astype(np.float64), (A, model.num_states)).copy()
+    states = np.flatnonzero(part.maybe)
+    if horizon == 0 or states.size == 0:
+        return q
+    v = bounded_until_values(model, part, horizon - 1, maximize=maximize, nature=nature)
+    q[:, states] = _pair_values(_block(model, states, nature), v, nature).reshape(A, states.size)
+    return q
+
+
+def next_values(model, sat_next: np.ndarray, *, maximize: bool, nature: str = "point") -> np.ndarray:
+    """(A, S) probability of ``X phi`` for each first action: ``T_a · 1_sat``."""
+    _check_nature(model, nature)
+    S, A = model.num_states, model.num_actions
+    states = np.arange(S)
+    block = _block(model, states, nature)
+    del maximize  # the one-step value per action does not depend on later choices
+    return _pair_values(block, np.asarray(sat_next, np.float64), nature).reshape(A, S)
+
+
+# ---------------------------------------------------------------- unbounded until
+@dataclass(frozen=True, eq=False)
+class UnboundedValues:
+    """Sound bracket ``lower <= value <= upper`` per state from interval iteration."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    iterations: int
+    converged: bool
+
+
+def _maximal_end_components(model, block: _Block, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """MECs inside the maybe states (point models).
+
+    Returns ``mec`` (m,) component id per maybe state (-1: in no MEC) and
+    ``internal`` (A*m,) pairs whose every successor stays in their state's MEC.
+    Classic refinement: SCCs of the graph of the surviving pairs, drop pairs
+    leaving their SCC, repeat until stable.
+    """
+    S, A = model.num_states, model.num_actions
+    P = block.point
+    local = np.full(S, -1, dtype=np.int64)
+    local[block.states] = np.arange(m)
+    rowid = np.repeat(np.arange(P.shape[0]), np.diff(P.indptr))
+    pos = P.data > 0
+    tgt = local[P.indices]
+    # a pair is a candidate while all its positive successors are maybe states
+    alive = np.ones(P.shape[0], dtype=bool)
+    alive[np.unique(rowid[pos & (tgt < 0)])] = False
+    src_state = np.arange(P.shape[0]) % m
+    while True:
+        e = pos & alive[rowid]
+        graph = sp.csr_array((np.ones(int(e.sum())), (src_state[rowid[e]], tgt[e])), shape=(m, m))
+        _, comp = csgraph.connected_components(graph, directed=True, connection="strong")
+        leaving = e & (comp[src_state[rowid]] != comp[np.maximum(tgt, 0)])
+        drop = np.unique(rowid[leaving])
+        if drop.size == 0:
+            break
+        alive[drop] = False
+    has_pair = np.bincount(src_state[alive], minlength=m) > 0
+    mec = np.where(has_pair, comp, -1)
+    return mec, alive
+
+
+def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: float = 1e-10,
+                    max_iterations: int = 1_000_000) -> UnboundedValues:
+    """Interval iteration for ``phi1 U phi2``: from 0 (below) and from 1 (above).
+
+    Both iterates are sound at every step (the Bellman operator is monotone and
+    the value is its least fixpoint).  Convergence of the upper iterate needs
+    the partition's Prob0 (PRISM's Prob0E for minimum) and, for maximum, the
+    deflation of maximal end components: every state of a MEC is capped by the
+    best value of an action leaving the MEC.  Interval models use no deflation,
+    so their upper iterate may stop at ``max_iterations`` without converging;
+    it is still an upper bound.
+    """
+    _check_nature(model, nature)
+    _validate(model, part, None)
+    lower = part.yes.astype(np.float64)
+    upper = (part.yes | part.maybe).astype(np.float64)
+    states = np.flatnonzero(part.maybe)
+    if states.size == 0:
+        return UnboundedValues(lower, upper, 0, True)
+    block = _block(model, states, nature)
+    A, m = model.num_actions, states.size
+    reduce = np.max if maximize else np.min
+    mec = internal = None
+    if maximize and nature == "point":
+        mec, internal = _maximal_end_components(model, block, m)
+        if not (mec >= 0).any():
+            mec = None
+    num_mecs = int(mec.max()) + 1 if mec is not None else 0
+    converged = False
+    it = 0
+    # check the gap every few sweeps: the check costs about as much as a sweep
+    while it < max_iterations:
+        for _ in range(8):
+            lower[states] = reduce(_pair_values(block, lower, nature).reshape(A, m), axis=0)
+            q = _pair_values(block, upper, nature)
+            new_up = reduce(q.reshape(A, m), axis=0)
+            if mec is not None:
+                exit_q = np.where(internal, -np.inf, q)
+                best_exit = np.full(num_mecs, -np.inf)
+                in_mec = mec[np.arange(A * m) % m]
+                sel = in_mec >= 0
+                np.maximum.at(best_exit, in_mec[sel], exit_q[sel])
+                capped = np.where(mec >= 0, best_exit[np.maximum(mec, 0)], np.inf)
+                new_up = np.minimum(new_up, np.maximum(capped, 0.0))
+            # keep the iterates monotone against rounding
+            upper[states] = np.minimum(upper[states], new_up)
+            it += 1
+        if float(np.max(upper[states] - lower[states])) <= tol:
+            converged = True
+            break
+    np.maximum(lower, 0.0, out=lower)
+    np.minimum(upper, 1.0, out=upper)
+    return UnboundedValues(lower, upper, it, converged)
+
+
+def unbounded_until_values(model, part, *, maximize: bool, nature: str = "point",
+                           tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower (S,), upper (S,))`` sound bracket of the unbounded until probability."""
+    res = unbounded_until(model, part, maximize=maximize, nature=nature, tol=tol)
+    return res.lower, res.upper

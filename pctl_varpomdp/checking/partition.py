@@ -1,0 +1,154 @@
+"""The yes / no / maybe partition of an until formula (DESIGN §3).
+
+``yes = Sat(phi2)``, ``no = S \\ (Sat(phi1) ∪ Sat(phi2))``, ``maybe`` the rest,
+then strengthened by graph precomputations (PRISM's Prob0/Prob1), all run as
+vectorised frontier searches over scipy.sparse structures (O(transitions)):
+
+* ``prob0_max`` (PRISM's Prob0A): states from which *no* policy reaches ``yes``
+  through ``maybe`` (within k steps).  It holds for every policy, so it is the
+  only Prob0 used on partially observable models, for ``p_max`` *and* ``p_min``:
+  a state whose minimum is 0 under some state-based policy need not have
+  probability 0 under the blind, observation-based policies of a POMDP.
+* ``prob0_min`` (Prob0E): states from which *some* policy avoids ``yes`` (within
+  k steps); used for ``p_min`` on fully observable models only.
+* ``prob1_max`` (Prob1E) / ``prob1_min`` (Prob1A): states with ``p_max = 1`` /
+  ``p_min = 1`` for unbounded until on fully observable point models.
+
+On interval models the graphs use every edge that may be positive (upper > 0);
+Prob0 on that graph holds in every model of the set, Prob1 is not used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pctl_varpomdp.checking import structure
+
+
+@dataclass(frozen=True, eq=False)
+class Partition:
+    """Boolean (S,) masks ``yes``, ``no``, ``maybe``: disjoint and covering S."""
+
+    yes: np.ndarray
+    no: np.ndarray
+    maybe: np.ndarray
+
+    def names(self, model) -> dict[str, list[str]]:
+        """State names per class, in model order."""
+        states = np.asarray(model.states, dtype=object)
+        return {key: [str(s) for s in states[getattr(self, key)]] for key in ("yes", "no", "maybe")}
+
+    @staticmethod
+    def make(yes: np.ndarray, no: np.ndarray) -> "Partition":
+        yes = np.asarray(yes, bool).copy()
+        no = np.asarray(no, bool) & ~yes
+        maybe = ~(yes | no)
+        for m in (yes, no, maybe):
+            m.setflags(write=False)
+        return Partition(yes, no, maybe)
+
+
+def _backward_reach(model, seeds: np.ndarray, allowed: np.ndarray, max_depth: int | None) -> np.ndarray:
+    """States reaching ``seeds`` in at most ``max_depth`` steps with all earlier states in ``allowed``."""
+    rev = structure.reverse_union(model)
+    reached = seeds.copy()
+    frontier = np.flatnonzero(seeds)
+    depth = 0
+    while frontier.size and (max_depth is None or depth < max_depth):
+        preds = structure.gather_rows(rev.indptr, rev.indices, frontier)
+        preds = preds[allowed[preds] & ~reached[preds]]
+        frontier = np.unique(preds)
+        reached[frontier] = True
+        depth += 1
+    return reached
+
+
+def prob0_max(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) -> np.ndarray:
+    """Prob0A: maybe-states from which no policy reaches yes (within ``horizon`` steps)."""
+    return maybe & ~_backward_reach(model, yes, maybe, horizon)
+
+
+def prob0_min(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) -> np.ndarray:
+    """Prob0E: maybe-states from which some policy avoids yes (within ``horizon`` steps).
+
+    Attractor: a maybe-state is forced towards yes once *every* action has a
+    possible successor already forced; counting good actions per state keeps
+    it a frontier search.
+    """
+    S, A = model.num_states, model.num_actions
+    rp = structure.reverse_pairs(model)
+    forced = yes.copy()
+    good = np.zeros(A * S, dtype=bool)
+    count = np.zeros(S, dtype=np.int64)
+    frontier = np.flatnonzero(yes)
+    depth = 0
+    while frontier.size and (horizon is None or depth < horizon):
+        pairs = np.unique(structure.gather_rows(rp.indptr, rp.indices, frontier))
+        pairs = pairs[~good[pairs]]
+        good[pairs] = True
+        count += np.bincount(pairs % S, minlength=S)
+        frontier = np.flatnonzero((count == A) & maybe & ~forced)
+        forced[frontier] = True
+        depth += 1
+    return maybe & ~forced
+
+
+def prob1_max(model, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+    """Prob1E (unbounded): states where some policy reaches yes with probability 1.
+
+    Greatest fixpoint over U of the least fixpoint R = yes ∪ {s : some action
+    stays in U and may move into R}; each inner fixpoint is a frontier search.
+    """
+    S, A = model.num_states, model.num_actions
+    pat = structure.possible_edges(model)
+    rp = structure.reverse_pairs(model)
+    U = yes | (maybe & ~prob0_max(model, yes, maybe, None))
+    while True:
+        stay = (pat @ (~U).astype(np.float32)) == 0  # (A*S,) pairs with all successors in U
+        R = yes.copy()
+        frontier = np.flatnonzero(yes)
+        while frontier.size:
+            pairs = np.unique(structure.gather_rows(rp.indptr, rp.indices, frontier))
+            states = np.unique(pairs[stay[pairs]] % S)
+            frontier = states[maybe[states] & U[states] & ~R[states]]
+            R[frontier] = True
+        if np.array_equal(R, U):
+            return R
+        U = R
+
+
+def prob1_min(model, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+    """Prob1A (unbounded): states where every policy reaches yes with probability 1.
+
+    ``p_min(s) < 1`` iff s can reach, through maybe, a state whose minimum is 0
+    (an end component avoiding yes is reached with positive probability).
+    """
+    no = ~(yes | maybe)
+    zero = no | prob0_min(model, yes, maybe, None)
+    return ~_backward_reach(model, zero, maybe, None)
+
+
+def until_partition(model, sat_left: np.ndarray, sat_right: np.ndarray, horizon: int | None, *,
+                    maximize: bool, prob1: bool | None = None) -> Partition:
+    """Partition for ``phi1 U<=horizon phi2`` (``horizon`` None: unbounded).
+
+    ``prob1`` (default: unbounded until on a fully observable point model)
+    additionally moves Prob1 states into ``yes``.
+    """
+    sat_right = np.asarray(sat_right, bool)
+    yes = sat_right.copy()
+    maybe = np.asarray(sat_left, bool) & ~sat_right
+    if maximize or not model.is_fully_observable:
+        zero = prob0_max(model, yes, maybe, horizon)
+    else:
+        zero = prob0_min(model, yes, maybe, horizon)
+    no = ~(yes | maybe) | zero
+    maybe = maybe & ~zero
+    if prob1 is None:
+        prob1 = horizon is None and model.is_fully_observable and not model.is_interval
+    if prob1:
+        one = prob1_max(model, yes, maybe) if maximize else prob1_min(model, yes, maybe)
+        yes = yes | one
+    return Partition.make(yes, no)
