@@ -1,0 +1,137 @@
+"""From a segmentation and fitted modes to an interval VAR-POMDP (DESIGN §6).
+
+* States: the modes in segmentation id order, named ``m0, m1, ...``.
+* Transitions: counts of ``z_t -> z_{t+1}`` credited to the action of row t,
+  with simultaneous confidence intervals (exact binomial or Hoeffding) (:mod:`.transitions`); the point,
+  lower and upper matrices are dense K x K CSR arrays sharing one pattern
+  (explicit zeros kept: an unseen transition still has upper bound eps > 0).
+* Labels: a user mapping label -> list of mode ids.
+* Initial belief: the empirical distribution of the first labelled mode
+  (row r) of each series.
+* Initial history: the mean over series of the r observations ending at that
+  row (rows 1..r, oldest first), so that step 0 of the model is row r of the
+  data and o_1 of the model is row r + 1.
+* The guarantee is conditional on the segmentation: intervals account for
+  finite data, not for segmentation errors.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from pctl_varpomdp.errors import DataError
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+
+from .transitions import count_transitions, estimate_transitions
+
+GUARANTEE = ("conditional on the segmentation: the transition intervals hold simultaneously with "
+             "probability >= 1 - delta for the modes as segmented; segmentation errors are not covered")
+
+
+def state_names(num_modes: int) -> tuple[str, ...]:
+    return tuple(f"m{k}" for k in range(num_modes))
+
+
+def _dense_csr(matrix: np.ndarray) -> sp.csr_array:
+    """CSR with every entry stored (explicit zeros kept) so all three matrices share a pattern."""
+    k = matrix.shape[0]
+    indptr = np.arange(0, k * k + 1, k)
+    indices = np.tile(np.arange(k), k)
+    return sp.csr_array((np.ascontiguousarray(matrix, dtype=float).ravel(), indices, indptr), shape=(k, k))
+
+
+def initial_belief(segmentations: Sequence[np.ndarray], num_modes: int) -> np.ndarray:
+    """(K,) empirical distribution of the first non-conditioning mode of each series."""
+    firsts = []
+    for i, z in enumerate(segmentations):
+        labelled = np.flatnonzero(np.asarray(z) >= 0)
+        if labelled.size == 0:
+            raise DataError(f"segmentation of series {i + 1} has no labelled row")
+        firsts.append(int(z[labelled[0]]))
+    return np.bincount(firsts, minlength=num_modes) / len(firsts)
+
+
+def initial_history(series: Sequence[np.ndarray], order: int) -> np.ndarray:
+    """(r, n) mean over series of rows 1..r (the r observations ending at row r)."""
+    if order == 0:
+        return np.zeros((0, series[0].shape[1]))
+    return np.mean([np.asarray(y, dtype=float)[1:order + 1] for y in series], axis=0)
+
+
+def _label_masks(labels: Mapping[str, Sequence[int]] | None, num_modes: int) -> dict[str, np.ndarray]:
+    masks = {}
+    for name, modes in (labels or {}).items():
+        ids = np.asarray(list(modes), dtype=int)
+        bad = ids[(ids < 0) | (ids >= num_modes)]
+        if bad.size:
+            raise DataError(f"label {name!r}: mode {int(bad[0])} does not exist; the model has modes "
+                            f"0..{num_modes - 1} (m0..m{num_modes - 1})")
+        mask = np.zeros(num_modes, dtype=bool)
+        mask[ids] = True
+        masks[str(name)] = mask
+    return masks
+
+
+def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
+                segmentations: Sequence[np.ndarray], series: Sequence[np.ndarray],
+                actions: Sequence[np.ndarray] | None, action_names: Sequence[str] = (),
+                labels: Mapping[str, Sequence[int]] | None = None, delta: float = 0.01,
+                bound: str = "binomial", sources: Sequence[str] = (), name: str = "learned",
+                metadata: Mapping[str, object] | None = None) -> VarPomdp:
+    """Assemble the interval VAR-POMDP.
+
+    ``lags`` (K, r, n, n), ``offsets`` (K, n), ``covs`` (K, n, n) in data units;
+    ``segmentations`` one (T_i,) int array per series (-1 = conditioning row);
+    ``series`` the (T_i, n) observations (for the initial history); ``actions``
+    (T_i,) int arrays indexing ``action_names`` or None (one action ``default``).
+    """
+    lags = np.asarray(lags, dtype=float)
+    num_modes, order = lags.shape[0], lags.shape[1]
+    if actions is None:
+        action_names = ("default",)
+    action_names = tuple(action_names)
+    if not action_names:
+        raise DataError("build_model: action_names is empty but actions were given")
+    if len(segmentations) != len(series):
+        raise DataError(f"{len(segmentations)} segmentations for {len(series)} series")
+    for i, (z, y) in enumerate(zip(segmentations, series)):
+        if len(z) != len(y):
+            raise DataError(f"series {i + 1}: segmentation has {len(z)} rows, data has {len(y)}")
+    counts = count_transitions(segmentations, actions, num_modes, len(action_names))
+    est = estimate_transitions(counts, delta, bound=bound)
+    obs = ObservationModel(lags=lags, offsets=np.asarray(offsets, float), covs=np.asarray(covs, float))
+    states = state_names(num_modes)
+    meta = {
+        "learned_from": list(map(str, sources)),
+        "guarantee": GUARANTEE,
+        "interval_bound": est.bound,
+        "interval_entries": est.num_entries,
+        "counted_transitions": est.num_samples,
+        "transition_counts": {a: est.counts[i].tolist() for i, a in enumerate(action_names)},
+        "unobserved_rows": [{"action": action_names[a], "state": states[s]} for a, s in est.unobserved],
+        "unobserved_row_treatment": "vacuous interval [0, 1]; point = the row pooled over actions "
+                                    "(self-loop if the mode has no outgoing data)",
+        "initial_belief": "empirical distribution of the first labelled mode of each series",
+        "initial_history": "mean over series of the r observations ending at the first labelled row",
+    }
+    meta.update(metadata or {})
+    return VarPomdp(
+        states=states,
+        actions=action_names,
+        transitions=tuple(_dense_csr(p) for p in est.point),
+        labels=_label_masks(labels, num_modes),
+        initial_belief=initial_belief(segmentations, num_modes),
+        observations=obs,
+        initial_history=initial_history(series, order),
+        transitions_lower=tuple(_dense_csr(p) for p in est.lower),
+        transitions_upper=tuple(_dense_csr(p) for p in est.upper),
+        name=name,
+        delta=est.delta,
+        metadata=meta,
+    )
+
+
+__all__ = ["build_model", "initial_belief", "initial_history", "state_names", "GUARANTEE"]

@@ -1,0 +1,296 @@
+"""Loading demonstration time series (CSV files or one .npz) with precise errors.
+
+CSV format: one series per file, comma-separated, one row per time step; an
+optional header row (detected: a non-numeric cell in the first row, ignoring an
+action column given by index); an optional action column (``action_column`` =
+a header name, which needs a header, or a 0-based column index) whose values are
+action names or integers; it is excluded from the observations. Blank lines are
+skipped. Row numbers in errors are the file's 1-based line numbers (the header
+is line 1).
+
+``.npz``: one 2-D array (T, n) (or 1-D (T,)) per series, named by its key; the
+actions of series ``NAME`` may be given in a parallel 1-D array ``NAME__actions``.
+
+Bad data raises :class:`DataError` naming file and row: non-numeric cells,
+NaN/inf, too few rows (< order + 2), inconsistent column counts (within a file
+or across files), a missing action column, actions given for some series only.
+A channel that is constant over all series (it would make covariances
+singular) is dropped; :attr:`Demonstrations.dropped_channels` and
+:attr:`Demonstrations.warnings` report it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from pctl_varpomdp.errors import DataError
+
+ACTIONS_SUFFIX = "__actions"
+
+
+@dataclass(frozen=True, eq=False)
+class Demonstrations:
+    """Loaded series: ``series`` tuple of (T_i, n) float arrays; ``actions`` tuple of
+    (T_i,) int arrays indexing ``action_names`` (None without an action column);
+    ``sources`` the paths as given (``keys`` the npz array names, else None);
+    ``channels`` the kept channel names; ``dropped_channels`` removed constant channels."""
+
+    series: tuple[np.ndarray, ...]
+    actions: tuple[np.ndarray, ...] | None
+    action_names: tuple[str, ...]
+    sources: tuple[str, ...]
+    keys: tuple[str | None, ...]
+    channels: tuple[str, ...]
+    dropped_channels: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def dim(self) -> int:
+        return self.series[0].shape[1]
+
+    @property
+    def num_rows(self) -> int:
+        return int(sum(s.shape[0] for s in self.series))
+
+    def describe(self, index: int) -> str:
+        """Human-readable name of series ``index`` (file, or file:key for npz)."""
+        key = self.keys[index]
+        return self.sources[index] if key is None else f"{self.sources[index]}:{key}"
+
+
+@dataclass(frozen=True, eq=False)
+class _Raw:
+    source: str
+    key: str | None
+    values: np.ndarray           # (T, n) float
+    raw_actions: np.ndarray | None  # (T,) str
+    lines: np.ndarray            # (T,) 1-based line numbers (or row numbers for npz)
+    channels: tuple[str, ...]
+    row_word: str                # "line" for CSV, "row" for npz
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _where(raw_source: str, key: str | None, word: str, number: int) -> str:
+    name = raw_source if key is None else f"{raw_source}:{key}"
+    return f"{name}, {word} {number}"
+
+
+def _read_csv(path: str, action_column) -> _Raw:
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such data file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise DataError(f"{path}: cannot read data file ({err})") from None
+    reader = csv.reader(io.StringIO(text))
+    rows, line_numbers = [], []
+    try:
+        for row in reader:  # C parser; blank lines skipped, line numbers kept
+            if any(cell.strip() for cell in row):
+                rows.append(row)
+                line_numbers.append(reader.line_num)
+    except csv.Error as err:
+        raise DataError(f"{path}, line {reader.line_num}: malformed CSV ({err})") from None
+    if not rows:
+        raise DataError(f"{path}: the file is empty")
+    numbers = np.array(line_numbers, dtype=int)
+    widths = np.fromiter((len(r) for r in rows), dtype=int, count=len(rows))
+    bad = np.flatnonzero(widths != widths[0])
+    if bad.size:
+        i = bad[0]
+        raise DataError(f"{path}, line {numbers[i]}: {widths[i]} columns, but line {numbers[0]} has "
+                        f"{widths[0]}; every row needs the same number of comma-separated cells")
+    width = int(widths[0])
+    cells = np.array(rows, dtype=str).reshape(len(rows), width)
+    cells = np.char.strip(cells)
+
+    by_name = isinstance(action_column, str) and not action_column.lstrip("-").isdigit()
+    if action_column is not None and not by_name:
+        index = int(action_column)
+        if not -width <= index < width:
+            raise DataError(f"{path}: action column index {index} is out of range "
+                            f"(the file has {width} columns, indices 0..{width - 1})")
+        action_index = index % width
+    else:
+        action_index = None
+
+    first = cells[0]
+    header_candidates = [c for j, c in enumerate(first) if j != action_index]
+    has_header = by_name or any(not _is_number(c) for c in header_candidates)
+    if has_header:
+        header = tuple(first.tolist())
+        cells, numbers = cells[1:], numbers[1:]
+    else:
+        header = tuple(f"column{j}" for j in range(width))
+    if by_name:
+        if action_column not in header:
+            raise DataError(f"{path}, line 1: no action column named {action_column!r} in the header "
+                            f"{list(header)}; pass --action-column with one of these names")
+        action_index = header.index(action_column)
+    keep = [j for j in range(width) if j != action_index]
+    if not keep:
+        raise DataError(f"{path}: no observation columns besides the action column")
+    numeric = cells[:, keep]
+    try:
+        values = numeric.astype(float)
+    except ValueError:
+        values = None
+    if values is None:  # diagnostics only on failure: find the first bad cell
+        for i, row in enumerate(numeric):
+            for j, cell in enumerate(row):
+                if not _is_number(cell):
+                    what = "an empty cell" if cell == "" else f"non-numeric cell {cell!r}"
+                    raise DataError(f"{path}, line {numbers[i]}: {what} in column "
+                                    f"{header[keep[j]]!r}; observations must be numbers")
+    raw_actions = cells[:, action_index] if action_index is not None else None
+    if raw_actions is not None:
+        empty = np.flatnonzero(raw_actions == "")
+        if empty.size:
+            raise DataError(f"{path}, line {numbers[empty[0]]}: empty action cell in column "
+                            f"{header[action_index]!r}")
+    return _Raw(path, None, values, raw_actions, numbers, tuple(header[j] for j in keep), "line")
+
+
+def _read_npz(path: str) -> list[_Raw]:
+    try:
+        archive = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such data file") from None
+    except (OSError, ValueError) as err:
+        raise DataError(f"{path}: not a readable .npz archive ({err})") from None
+    with archive:
+        arrays = {k: archive[k] for k in archive.files}
+    names = [k for k in arrays if not k.endswith(ACTIONS_SUFFIX)]
+    if not names:
+        raise DataError(f"{path}: the archive holds no series (only {list(arrays)})")
+    orphans = [k for k in arrays if k.endswith(ACTIONS_SUFFIX) and k[: -len(ACTIONS_SUFFIX)] not in arrays]
+    if orphans:
+        raise DataError(f"{path}: action array {orphans[0]!r} has no series "
+                        f"{orphans[0][: -len(ACTIONS_SUFFIX)]!r}")
+    out = []
+    for key in names:
+        arr = arrays[key]
+        if arr.ndim == 1:
+            arr = arr[:, None]
+        if arr.ndim != 2:
+            raise DataError(f"{path}:{key}: expected a (T, n) array, got shape {arr.shape}")
+        if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+            raise DataError(f"{path}:{key}: observations must be numeric, got dtype {arr.dtype}")
+        acts = arrays.get(key + ACTIONS_SUFFIX)
+        if acts is not None:
+            acts = np.asarray(acts).ravel()
+            if acts.shape[0] != arr.shape[0]:
+                raise DataError(f"{path}:{key}{ACTIONS_SUFFIX}: {acts.shape[0]} actions for "
+                                f"{arr.shape[0]} rows; give one action per row")
+            acts = acts.astype(str)
+        out.append(_Raw(path, key, arr.astype(float), acts, np.arange(1, arr.shape[0] + 1),
+                        tuple(f"column{j}" for j in range(arr.shape[1])), "row"))
+    return out
+
+
+def _action_codes(raws: list[_Raw]) -> tuple[tuple[np.ndarray, ...] | None, tuple[str, ...]]:
+    """Integer action codes per series and the sorted action names.
+
+    Integer-valued actions are named ``a<value>`` and sorted numerically; other
+    values are used as names, sorted alphabetically.
+    """
+    given = [r.raw_actions is not None for r in raws]
+    if not any(given):
+        return None, ()
+    if not all(given):
+        missing = raws[given.index(False)]
+        raise DataError(f"{_where(missing.source, missing.key, missing.row_word, 1)}: this series has no "
+                        f"actions but others do; give an action for every row of every series")
+    allvals = np.concatenate([r.raw_actions for r in raws])
+    uniq = np.unique(allvals)
+    if all(u.lstrip("-").isdigit() for u in uniq):
+        ints = uniq.astype(int)
+        order = np.argsort(ints)
+        uniq, names = uniq[order], tuple(f"a{v}" for v in ints[order])
+    else:
+        names = tuple(uniq.tolist())
+    # uniq may be in numeric, not lexicographic, order: sort it for searchsorted, then remap
+    lex = np.argsort(uniq)
+    codes = tuple(lex[np.searchsorted(uniq[lex], r.raw_actions)] for r in raws)
+    return codes, names
+
+
+def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=None) -> Demonstrations:
+    """Load series from CSV and/or .npz files (see module docstring).
+
+    ``order`` is the AR order r (each series needs at least r + 2 rows);
+    ``action_column`` is a CSV header name or 0-based column index (None: no actions;
+    .npz files carry their actions as ``NAME__actions`` arrays).
+    """
+    if not paths:
+        raise DataError("no data files given")
+    if order < 0:
+        raise DataError(f"order must be >= 0, got {order}")
+    raws: list[_Raw] = []
+    for path in paths:
+        path = str(path)
+        if path.lower().endswith(".npz"):
+            raws.extend(_read_npz(path))
+        else:
+            raws.append(_read_csv(path, action_column))
+    if action_column is not None:
+        for r in raws:
+            if r.raw_actions is None:
+                raise DataError(f"{r.source}: --action-column was given but this .npz series {r.key!r} has no "
+                                f"{r.key}{ACTIONS_SUFFIX} array")
+    first = raws[0]
+    for r in raws:
+        where = _where(r.source, r.key, r.row_word, int(r.lines[0]) if r.lines.size else 1)
+        if r.values.shape[1] != first.values.shape[1]:
+            raise DataError(f"{where}: {r.values.shape[1]} observation columns, but "
+                            f"{_where(first.source, first.key, 'series', 1).split(', ')[0]} has "
+                            f"{first.values.shape[1]}; all series need the same channels")
+        bad = np.argwhere(~np.isfinite(r.values))
+        if bad.size:
+            i, j = bad[0]
+            raise DataError(f"{_where(r.source, r.key, r.row_word, int(r.lines[i]))}: {r.values[i, j]} in "
+                            f"column {r.channels[j]!r}; remove or interpolate missing/infinite values")
+        if r.values.shape[0] < order + 2:
+            raise DataError(f"{r.source if r.key is None else r.source + ':' + r.key}: {r.values.shape[0]} data "
+                            f"rows, but order {order} needs at least {order + 2} (r conditioning rows + 2)")
+    codes, action_names = _action_codes(raws)
+
+    stacked = np.concatenate([r.values for r in raws])
+    span = np.ptp(stacked, axis=0)
+    constant = span <= 1e-12 * np.maximum(1.0, np.abs(stacked).max(axis=0))
+    channels = first.channels
+    warnings = []
+    if constant.all():
+        raise DataError(f"{first.source}: every observation channel is constant over all series; "
+                        f"nothing to learn from")
+    dropped = tuple(c for c, k in zip(channels, constant) if k)
+    if dropped:
+        warnings.append(f"dropped constant channel(s) {list(dropped)} (a constant channel makes the "
+                        f"covariances singular); the model observes the other {int((~constant).sum())}")
+    keep = ~constant
+    return Demonstrations(
+        series=tuple(np.ascontiguousarray(r.values[:, keep]) for r in raws),
+        actions=codes,
+        action_names=action_names,
+        sources=tuple(r.source for r in raws),
+        keys=tuple(r.key for r in raws),
+        channels=tuple(c for c, k in zip(channels, keep) if k),
+        dropped_channels=dropped,
+        warnings=tuple(warnings),
+    )
+
+
+__all__ = ["Demonstrations", "load_demonstrations", "ACTIONS_SUFFIX"]

@@ -1,0 +1,105 @@
+"""Segmentation files (SEG.json).
+
+Format::
+
+    {"num_modes": K,
+     "series": [{"source": "demo_01.csv", "modes": [-1, 0, 0, 2, ...]}, ...]}
+
+``source`` is the input path as given on the command line (``.npz`` series add
+``"key"``: the array name); ``modes`` has one integer per input row (header
+excluded), ``-1`` for the r conditioning rows; mode ids are ``0..K-1`` and are
+the state order ``m0, m1, ...`` of the learned model; ``num_modes`` is the
+number of modes used (= states of the model).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from pctl_varpomdp.errors import DataError
+
+
+@dataclass(frozen=True, eq=False)
+class Segmentation:
+    """``modes``: tuple of (T_i,) int arrays; ``sources``/``keys`` per series; ``num_modes`` K."""
+
+    num_modes: int
+    modes: tuple[np.ndarray, ...]
+    sources: tuple[str, ...]
+    keys: tuple[str | None, ...]
+
+    def to_dict(self) -> dict:
+        series = []
+        for z, src, key in zip(self.modes, self.sources, self.keys):
+            entry = {"source": src}
+            if key is not None:
+                entry["key"] = key
+            entry["modes"] = np.asarray(z, dtype=int).tolist()
+            series.append(entry)
+        return {"num_modes": int(self.num_modes), "series": series}
+
+
+def make_segmentation(modes: Sequence[np.ndarray], sources: Sequence[str],
+                      keys: Sequence[str | None] | None = None, num_modes: int | None = None) -> Segmentation:
+    """Validate and wrap; ``num_modes`` defaults to 1 + the largest id."""
+    modes = tuple(np.asarray(z, dtype=int) for z in modes)
+    keys = tuple(keys) if keys is not None else (None,) * len(modes)
+    if len(sources) != len(modes) or len(keys) != len(modes):
+        raise DataError(f"segmentation: {len(modes)} mode sequences for {len(sources)} sources")
+    top = max((int(z.max()) for z in modes if z.size), default=-1)
+    k = top + 1 if num_modes is None else int(num_modes)
+    seg = Segmentation(num_modes=k, modes=modes, sources=tuple(map(str, sources)), keys=keys)
+    _check(seg, "segmentation")
+    return seg
+
+
+def _check(seg: Segmentation, where: str) -> None:
+    for i, z in enumerate(seg.modes):
+        bad = np.flatnonzero((z < -1) | (z >= seg.num_modes))
+        if bad.size:
+            raise DataError(f"{where}: series[{i}].modes[{bad[0]}] = {z[bad[0]]} is not a mode id "
+                            f"(-1 or 0..{seg.num_modes - 1})")
+    used = np.unique(np.concatenate([z[z >= 0] for z in seg.modes] + [np.zeros(0, int)]))
+    if used.size and used.max() >= seg.num_modes:
+        raise DataError(f"{where}: num_modes = {seg.num_modes} but mode {used.max()} is used")
+
+
+def write_segmentation(seg: Segmentation, path) -> None:
+    Path(path).write_text(json.dumps(seg.to_dict(), separators=(",", ":")) + "\n")
+
+
+def read_segmentation(path) -> Segmentation:
+    """Read SEG.json; raises DataError naming the JSON path of any problem."""
+    path = str(path)
+    try:
+        obj = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such segmentation file") from None
+    except (OSError, ValueError) as err:
+        raise DataError(f"{path}: not a JSON segmentation file ({err})") from None
+    if not isinstance(obj, dict) or not isinstance(obj.get("series"), list):
+        raise DataError(f"{path}: expected an object with a 'series' list")
+    k = obj.get("num_modes")
+    if not isinstance(k, int) or isinstance(k, bool) or k < 1:
+        raise DataError(f"{path}: num_modes must be a positive integer, got {k!r}")
+    modes, sources, keys = [], [], []
+    for i, entry in enumerate(obj["series"]):
+        if not isinstance(entry, dict) or not isinstance(entry.get("modes"), list):
+            raise DataError(f"{path}: series[{i}] needs a 'modes' list")
+        z = entry["modes"]
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in z):
+            raise DataError(f"{path}: series[{i}].modes must hold integers")
+        modes.append(np.asarray(z, dtype=int))
+        sources.append(str(entry.get("source", f"series{i}")))
+        keys.append(entry.get("key"))
+    seg = Segmentation(num_modes=k, modes=tuple(modes), sources=tuple(sources), keys=tuple(keys))
+    _check(seg, path)
+    return seg
+
+
+__all__ = ["Segmentation", "make_segmentation", "read_segmentation", "write_segmentation"]
