@@ -1,0 +1,431 @@
+"""The JSON model format ``var-pomdp/1``: dict <-> :class:`VarPomdp`.
+
+Parsing checks each section with the path of the offending JSON value and
+collects every problem before raising one :class:`ModelError`.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Mapping
+
+import numpy as np
+
+from ..errors import ModelError
+from ..model.varpomdp import VarPomdp
+from ._arrays import to_array
+from ._checks import (Problems, check_distribution, check_finite, check_modes, check_names,
+                      check_transition_entries, json_repr, json_type)
+from ._parts import ActionParts, Parts, build, check_scalars, csr_pattern
+
+FORMAT = "var-pomdp/1"
+TOP_LEVEL_KEYS = ("format", "name", "states", "actions", "labels", "transitions", "initial",
+                  "observations", "delta", "metadata")
+REQUIRED_KEYS = ("format", "states", "actions", "transitions", "initial")
+DENSE_MAX_STATES = 16  # model_to_dict writes dense matrices up to this many states
+
+
+class _DuplicateKeys(dict):
+    """A JSON object that had repeated keys (the last value wins, as in ``json``)."""
+
+    duplicates: tuple[str, ...] = ()
+
+
+def _object_hook(pairs):
+    obj = dict(pairs)
+    if len(obj) == len(pairs):
+        return obj
+    out = _DuplicateKeys(obj)
+    seen: set[str] = set()
+    out.duplicates = tuple(k for k, _ in pairs if k in seen or seen.add(k))
+    return out
+
+
+def loads(text: str, source: str | None) -> object:
+    """Parse JSON text, turning syntax errors into a positioned ModelError."""
+    try:
+        return json.loads(text, object_pairs_hook=_object_hook)
+    except json.JSONDecodeError as err:
+        raise ModelError([("", f"not valid JSON: {err.msg} at line {err.lineno}, column {err.colno}")],
+                         source=source) from None
+    except RecursionError:
+        raise ModelError([("", "not valid JSON: nesting too deep")], source=source) from None
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _obj(value: object, path: str, problems: Problems, allowed: tuple[str, ...],
+         required: tuple[str, ...] = ()) -> dict | None:
+    """Check that ``value`` is an object with only ``allowed`` keys and all ``required`` ones."""
+    if not isinstance(value, dict):
+        problems.add(path, f"expected an object, got {json_type(value)}")
+        return None
+    for key in getattr(value, "duplicates", ()):
+        problems.add(_join(path, key), "duplicate key (each key may appear once)")
+    for key in value:
+        if key not in allowed:
+            problems.add(_join(path, key), f"unknown key; allowed keys: {', '.join(allowed)}")
+    for key in required:
+        if key not in value:
+            problems.add(_join(path, key), "required key is missing")
+    return value
+
+
+def _int(value: object, path: str, problems: Problems, minimum: int) -> int | None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        problems.add(path, f"expected an integer >= {minimum}, got {json_repr(value)}")
+        return None
+    if value < minimum:
+        problems.add(path, f"must be at least {minimum}, got {value}")
+        return None
+    return value
+
+
+# -- reading ------------------------------------------------------------------
+
+def from_dict(obj: object, *, source: str | None = None) -> VarPomdp:
+    if not isinstance(obj, dict):
+        raise ModelError([("", f"the top level must be a JSON object, got {json_type(obj)}")], source=source)
+    problems = Problems()
+    _obj(obj, "", problems, TOP_LEVEL_KEYS, REQUIRED_KEYS)
+    if "format" in obj and obj["format"] != FORMAT:
+        problems.add("format", f"unsupported format {json_repr(obj['format'])}, expected {FORMAT!r}")
+    states = check_names(obj["states"], "states", problems, "state") if "states" in obj else None
+    actions = check_names(obj["actions"], "actions", problems, "action") if "actions" in obj else None
+    index = None if states is None else {name: i for i, name in enumerate(states)}
+
+    labels = _labels(obj.get("labels", {}), index, problems)
+    transitions = None
+    if "transitions" in obj and states is not None and actions is not None:
+        transitions = _transitions(obj["transitions"], states, actions, problems)
+    obs = _observations(obj["observations"], states, problems) if "observations" in obj else None
+    belief = history = None
+    if "initial" in obj:
+        belief, history = _initial(obj["initial"], states, index, obs, "observations" in obj, problems)
+    check_scalars(obj.get("name", ""), obj.get("delta"), obj.get("metadata", {}), problems)
+    if problems:
+        raise ModelError(problems.items, source=source)
+    lags, offsets, covs = obs if obs is not None else (None, None, None)
+    return build(Parts(states=states, actions=actions, transitions=transitions, labels=labels,
+                       initial_belief=belief, lags=lags, offsets=offsets, covs=covs,
+                       initial_history=history, name=obj.get("name", ""),
+                       delta=obj.get("delta"), metadata=dict(obj.get("metadata", {}))))
+
+
+def _labels(value: object, index: dict[str, int] | None, problems: Problems) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    value = _obj(value, "labels", problems, allowed=tuple(value) if isinstance(value, dict) else ())
+    if value is None:
+        return out
+    for label, members in value.items():
+        path = f"labels.{label}"
+        if not label:
+            problems.add("labels", "label names must be non-empty strings")
+        if not isinstance(members, list):
+            problems.add(path, f"expected a list of state names, got {json_type(members)}")
+            continue
+        if index is None:
+            continue
+        idx = [index.get(m, -1) if isinstance(m, str) else -1 for m in members]
+        mask = np.zeros(len(index), dtype=bool)
+        arr = np.asarray(idx, dtype=np.int64)
+        for i in np.flatnonzero(arr < 0)[:10].tolist():
+            problems.add(f"{path}[{i}]", f"unknown state {json_repr(members[i])} (not in states)")
+        if (arr < 0).sum() > 10:
+            problems.add(path, f"... and {(arr < 0).sum() - 10} more unknown states")
+        mask[arr[arr >= 0]] = True
+        out[label] = mask
+    return out
+
+
+def _transitions(value: object, states: list[str], actions: list[str], problems: Problems):
+    value = _obj(value, "transitions", problems, allowed=tuple(actions), required=tuple(actions))
+    if value is None:
+        return None
+    out = [_action(value[a], f"transitions.{a}", states, problems) if a in value else None for a in actions]
+    if any(t is None for t in out):
+        return None
+    if any(t.lower is not None for t in out):
+        # Actions given without bounds are exact: lower = upper = point.
+        for t in out:
+            if t.lower is None:
+                t.lower, t.upper = t.probs, t.probs
+    return out
+
+
+def _action(value: object, path: str, states: list[str], problems: Problems) -> ActionParts | None:
+    S = len(states)
+    if isinstance(value, list):
+        return _dense(path, states, problems, {"probs": value}, plain=True)
+    if not isinstance(value, dict):
+        problems.add(path, f"expected a matrix (list of rows) or an object with rows/cols/probs, "
+                           f"got {json_type(value)}")
+        return None
+    sparse = "rows" in value or "cols" in value
+    allowed = ("rows", "cols", "probs", "lower", "upper") if sparse else ("probs", "lower", "upper")
+    required = ("rows", "cols", "probs") if sparse else ("probs",)
+    before = len(problems)
+    _obj(value, path, problems, allowed, required)
+    if ("lower" in value) != ("upper" in value):
+        problems.add(path, "give both 'lower' and 'upper' interval bounds, or neither")
+    if len(problems) > before:
+        return None
+    if not sparse:
+        return _dense(path, states, problems, value, plain=False)
+
+    rows = to_array(value["rows"], f"{path}.rows", problems, (None,), integer=True, what="state index")
+    cols = to_array(value["cols"], f"{path}.cols", problems, (None,), integer=True, what="state index")
+    m = None if rows is None else rows.shape[0]
+    if rows is not None and cols is not None and cols.shape[0] != m:
+        problems.add(f"{path}.cols", f"expected {m} entries (as many as rows), got {cols.shape[0]}")
+        return None
+    data = {k: to_array(value[k], f"{path}.{k}", problems, (m,)) for k in ("probs", "lower", "upper")
+            if k in value}
+    if rows is None or cols is None or any(v is None for v in data.values()):
+        return None
+    for key, arr in (("rows", rows), ("cols", cols)):
+        bad = np.flatnonzero((arr < 0) | (arr >= S))
+        problems.add_capped(bad, lambda k, key=key: f"{path}.{key}[{k}]",
+                            lambda k, arr=arr: f"state index {arr[k]} out of range 0..{S - 1}",
+                            summary_path=path, what=f"out-of-range indices in {key}")
+    if len(problems) > before:
+        return None
+    pattern = csr_pattern(rows, cols, S, problems, path, lambda k: f"{path}.rows[{k}]")
+    if pattern is None:
+        return None
+    order, indptr, indices = pattern
+    t = ActionParts(indptr, indices, data["probs"][order],
+                    data["lower"][order] if "lower" in data else None,
+                    data["upper"][order] if "upper" in data else None)
+    check_transition_entries(problems, path, states, probs=t.probs, lower=t.lower, upper=t.upper,
+                             entry_rows=rows[order], entry_path=lambda kind, j: f"{path}.{kind}[{order[j]}]")
+    return t
+
+
+def _dense(path: str, states: list[str], problems: Problems, value: dict, *, plain: bool) -> ActionParts | None:
+    """Dense matrices: entries that are zero in all of probs/lower/upper are not stored."""
+    S = len(states)
+    mats = {}
+    for key in ("probs", "lower", "upper"):
+        if key in value:
+            mats[key] = to_array(value[key], path if plain else f"{path}.{key}", problems, (S, S))
+    if any(m is None for m in mats.values()):
+        return None
+    stored = np.zeros((S, S), dtype=bool)
+    for m in mats.values():
+        stored |= m != 0  # NaN != 0, so non-finite entries are kept and reported
+    rows, cols = np.nonzero(stored)
+    index_dtype = np.int32 if S < 2**31 - 1 else np.int64
+    indptr = np.zeros(S + 1, dtype=index_dtype)
+    np.cumsum(stored.sum(axis=1), out=indptr[1:])
+    t = ActionParts(indptr, cols.astype(index_dtype), mats["probs"][rows, cols],
+                    mats["lower"][rows, cols] if "lower" in mats else None,
+                    mats["upper"][rows, cols] if "upper" in mats else None)
+
+    def entry_path(kind: str, j: int) -> str:
+        return f"{path}{'' if plain else '.' + kind}[{rows[j]}][{cols[j]}]"
+
+    check_transition_entries(problems, path, states, probs=t.probs, lower=t.lower, upper=t.upper,
+                             entry_rows=rows, entry_path=entry_path)
+    return t
+
+
+def _observations(value: object, states: list[str] | None, problems: Problems):
+    """-> (lags (S,r,n,n), offsets (S,n), covs (S,n,n)) or None."""
+    value = _obj(value, "observations", problems, ("dim", "order", "modes"), ("dim", "order", "modes"))
+    if value is None:
+        return None
+    n = _int(value["dim"], "observations.dim", problems, 1) if "dim" in value else None
+    r = _int(value["order"], "observations.order", problems, 0) if "order" in value else None
+    modes = value.get("modes")
+    if "modes" not in value or _obj(modes, "observations.modes", problems,
+                                    tuple(modes) if isinstance(modes, dict) else ()) is None:
+        return None
+    if states is None:
+        return None
+    known = set(states)
+    for key in modes:
+        if key not in known:
+            problems.add(f"observations.modes.{key}", "unknown state (not in states)")
+    missing = [s for s in states if s not in modes]
+    if missing:
+        shown = ", ".join(missing[:10]) + (f" and {len(missing) - 10} more" if len(missing) > 10 else "")
+        problems.add("observations.modes", f"no observation mode for state(s) {shown}; every state needs one")
+    ok = n is not None and r is not None and not missing
+    fields = {"lags": [], "offset": [], "cov": []}
+    for s in states:
+        mode = _obj(modes.get(s), f"observations.modes.{s}", problems, ("lags", "offset", "cov"),
+                    ("lags", "offset", "cov")) if s in modes else None
+        if mode is None or any(k not in mode for k in fields):
+            ok = False
+            continue
+        for k in fields:
+            fields[k].append(mode[k])
+    if not ok:
+        return None
+    stacked = {}
+    for key, shape in (("lags", (r, n, n)), ("offset", (n,)), ("cov", (n, n))):
+        stacked[key] = _stack(fields[key], key, states, shape, problems)
+    if any(v is None for v in stacked.values()):
+        return None
+    if not check_modes(problems, lambda s: f"observations.modes.{states[s]}", lags=stacked["lags"],
+                       offsets=stacked["offset"], covs=stacked["cov"], summary_path="observations.modes"):
+        return None
+    return stacked["lags"], stacked["offset"], stacked["cov"]
+
+
+def _stack(values: list, key: str, states: list[str], shape: tuple, problems: Problems) -> np.ndarray | None:
+    """Stack per-mode values to (S, *shape): one np.asarray when well formed, else per-mode diagnostics."""
+    if all(d > 0 for d in shape):
+        try:
+            arr = np.asarray(values, dtype=float)
+            if arr.shape == (len(states),) + shape:
+                return arr
+        except (ValueError, TypeError):
+            pass
+    before = len(problems)
+    out = [to_array(v, f"observations.modes.{s}.{key}", problems, shape) for s, v in zip(states, values)]
+    if len(problems) > before:
+        return None
+    return np.stack(out) if out else np.zeros((0,) + shape)
+
+
+def _initial(value: object, states: list[str] | None, index: dict[str, int] | None, obs,
+             has_obs_section: bool, problems: Problems):
+    value = _obj(value, "initial", problems, ("belief", "history"), ("belief",))
+    if value is None or states is None:
+        return None, None
+    belief = None
+    raw = value.get("belief")
+    if isinstance(raw, dict):
+        _obj(raw, "initial.belief", problems, tuple(raw))
+        belief = np.zeros(len(states))
+        good = True
+        for name, p in raw.items():
+            if name not in index:
+                problems.add(f"initial.belief.{name}", "unknown state (not in states)")
+                good = False
+            elif isinstance(p, bool) or not isinstance(p, (int, float)):
+                problems.add(f"initial.belief.{name}", f"expected a probability, got {json_repr(p)}")
+                good = False
+            else:
+                belief[index[name]] = p
+        if good:
+            check_distribution(belief, problems, "initial.belief", lambda s: f"initial.belief.{states[s]}")
+    elif "belief" in value:
+        if isinstance(raw, list):
+            belief = to_array(raw, "initial.belief", problems, (len(states),), what="probability")
+            if belief is not None:
+                check_distribution(belief, problems, "initial.belief", lambda s: f"initial.belief[{s}]")
+        else:
+            problems.add("initial.belief", f"expected an object (state name -> probability) or a list of "
+                                           f"{len(states)} probabilities, got {json_type(raw)}")
+    history = None
+    if "history" in value:
+        if not has_obs_section:
+            if value["history"] != []:
+                problems.add("initial.history", "given, but the model has no observations section "
+                                                "(a fully observable model has no observation history)")
+        elif obs is not None:
+            r, n = obs[0].shape[1], obs[0].shape[2]
+            history = to_array(value["history"], "initial.history", problems, (r, n), what="observation")
+            if history is not None:
+                check_finite(history, "initial.history", problems, "observation")
+    return belief, history
+
+
+# -- writing ------------------------------------------------------------------
+
+def to_dict(model: VarPomdp, *, dense: bool | None = None) -> dict:
+    """The ``var-pomdp/1`` object of ``model``.
+
+    ``dense=None`` writes dense matrices for models with at most
+    DENSE_MAX_STATES states whose stored entries are all non-zero in the point
+    or a bound matrix (so the sparsity pattern survives), else the sparse form.
+    """
+    states = list(model.states)
+    if dense is None:
+        dense = model.num_states <= DENSE_MAX_STATES and not _has_stored_zeros(model)
+    transitions = {}
+    for i, a in enumerate(model.actions):
+        t = model.transitions[i]
+        mats = {"probs": t}
+        if model.is_interval:
+            mats["lower"], mats["upper"] = model.transitions_lower[i], model.transitions_upper[i]
+        if dense:
+            out = {k: m.toarray().tolist() for k, m in mats.items()}
+            transitions[a] = out["probs"] if len(out) == 1 else out
+        else:
+            rows = np.repeat(np.arange(model.num_states), np.diff(t.indptr))
+            entry = {"rows": rows.tolist(), "cols": t.indices.tolist()}
+            entry.update({k: m.data.tolist() for k, m in mats.items()})
+            transitions[a] = entry
+    belief = model.initial_belief
+    out: dict = {
+        "format": FORMAT,
+        "name": model.name,
+        "states": states,
+        "actions": list(model.actions),
+        "labels": {k: [states[i] for i in np.flatnonzero(m).tolist()] for k, m in model.labels.items()},
+        "transitions": transitions,
+        "initial": {"belief": {states[i]: float(belief[i]) for i in np.flatnonzero(belief).tolist()}},
+    }
+    obs = model.observations
+    if obs is not None:
+        out["initial"]["history"] = model.initial_history.tolist()
+        lags, offsets, covs = obs.lags.tolist(), obs.offsets.tolist(), obs.covs.tolist()
+        out["observations"] = {
+            "dim": obs.dim, "order": obs.order,
+            "modes": {s: {"lags": lags[i], "offset": offsets[i], "cov": covs[i]} for i, s in enumerate(states)},
+        }
+    if model.delta is not None:
+        out["delta"] = float(model.delta)
+    if model.metadata:
+        out["metadata"] = _plain(model.metadata)
+    return out
+
+
+def _has_stored_zeros(model: VarPomdp) -> bool:
+    for i, t in enumerate(model.transitions):
+        nonzero = t.data != 0
+        if model.is_interval:
+            nonzero |= (model.transitions_lower[i].data != 0) | (model.transitions_upper[i].data != 0)
+        if not nonzero.all():
+            return True
+    return False
+
+
+def _plain(obj: object) -> object:
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+def dumps(obj: object) -> str:
+    """Indented JSON with every array of scalars on one line (floats as repr: exact round trip)."""
+    parts: list[str] = []
+    _dump(obj, 0, parts)
+    parts.append("\n")
+    return "".join(parts)
+
+
+def _dump(obj: object, level: int, out: list[str]) -> None:
+    pad = "  " * (level + 1)
+    if isinstance(obj, dict) and obj:
+        out.append("{")
+        for i, (k, v) in enumerate(obj.items()):
+            out.append(("," if i else "") + "\n" + pad + json.dumps(k) + ": ")
+            _dump(v, level + 1, out)
+        out.append("\n" + "  " * level + "}")
+    elif isinstance(obj, list) and obj and (isinstance(obj[0], (list, dict)) or isinstance(obj[-1], (list, dict))):
+        out.append("[")
+        for i, v in enumerate(obj):
+            out.append(("," if i else "") + "\n" + pad)
+            _dump(v, level + 1, out)
+        out.append("\n" + "  " * level + "]")
+    else:
+        out.append(json.dumps(obj))
