@@ -1,0 +1,278 @@
+"""Finite-horizon point-based value iteration for VAR-POMDPs (paper §IV, DESIGN §4).
+
+Values are reachability probabilities in [0, 1] on the absorbing model (S_yes and
+S_no self-loops, terminal vector ``alpha0``).  One backup at stage t (t steps to go)
+does, for every belief point b~ and action a (the standard per-point backup):
+
+    pred_{b,a}(s')       = sum_s b~(s) T[a, s, s']
+    k*(o)                = argmax_k sum_s' pred(s') N(o; mu_s', Sigma_s') alpha^{t-1,k}(s')
+    Pr(z_k | s')         ≈ (1/L) #{l : k*(o_{s',l}) = k},   o_{s',l} ~ observation law of s'
+    alpha^{a,b}(s)       = sum_s' T[a, s, s'] sum_k alpha^{t-1,k}(s') Pr(z_k | s')
+
+and keeps the action maximising ``b~ · alpha^{a,b}`` (minimising for p_min).
+
+Modes differ only in the samples ``o_{s',l}`` and the likelihoods that define z_k:
+
+* ``paper`` — the paper's Algorithm 1: ``o_hat ~ N(0, Sigma_s')`` (the zero-mean
+  residual) and likelihoods ``N(o_hat; 0, Sigma_s')``, the same for every point and
+  history.  Exact only for models whose modes share their lag matrices (and offsets).
+* ``history`` — points carry an observation history h; ``o ~ N(mu_s'(h), Sigma_s')``,
+  the true predictive, and likelihoods at that history.
+
+The dominant work is the classification contraction (points x samples x alpha
+vectors x states), done as batched float32 matrix products in memory-bounded blocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from pctl_varpomdp.model.varpomdp import ObservationModel
+
+MODES = ("paper", "history")
+DEFAULT_BLOCK_BYTES = 128 << 20  # score block; peak memory stays a small multiple of it
+
+
+@dataclass(frozen=True, eq=False)
+class PbviPolicy:
+    """Executable policy: one alpha set per stage, each vector with its action.
+
+    ``alphas[t-1]`` (K_t, S) and ``actions[t-1]`` (K_t,) are the vectors for t steps
+    to go (t = 1..horizon).  At step d of an episode (t = horizon - d) the policy
+    picks the vector best at the current belief and plays its action.
+    """
+
+    alphas: tuple[np.ndarray, ...]
+    actions: tuple[np.ndarray, ...]
+    maximize: bool
+    mode: str
+    state_names: tuple[str, ...] = ()
+    action_names: tuple[str, ...] = ()
+
+    @property
+    def horizon(self) -> int:
+        return len(self.alphas)
+
+    def best_vectors(self, beliefs: np.ndarray, steps_to_go: int) -> np.ndarray:
+        """Index of the best alpha vector per belief row: (N, S) -> (N,)."""
+        scores = beliefs @ self.alphas[steps_to_go - 1].T
+        return scores.argmax(axis=1) if self.maximize else scores.argmin(axis=1)
+
+    def act(self, beliefs: np.ndarray, steps_to_go: int) -> np.ndarray:
+        """Actions (N,) for beliefs (N, S) with ``steps_to_go`` steps left."""
+        return self.actions[steps_to_go - 1][self.best_vectors(beliefs, steps_to_go)]
+
+    def value(self, belief: np.ndarray, steps_to_go: int | None = None) -> float:
+        """The planner's own value ``max_k b · alpha`` (min for p_min) at one belief."""
+        t = self.horizon if steps_to_go is None else steps_to_go
+        if t == 0:
+            raise ValueError("value at 0 steps to go is the terminal vector, not stored")
+        scores = self.alphas[t - 1] @ np.asarray(belief, dtype=float)
+        return float(scores.max() if self.maximize else scores.min())
+
+    def to_json(self) -> dict:
+        """JSON-ready description (the ``--policy`` output)."""
+        names = self.action_names or tuple(str(a) for a in range(1 + max(int(a.max()) for a in self.actions)))
+        return {
+            "format": "pbvi-policy/1",
+            "mode": self.mode,
+            "objective": "max" if self.maximize else "min",
+            "horizon": self.horizon,
+            "states": list(self.state_names),
+            "actions": list(names),
+            "rule": "at step d (0-based) use stage steps_to_go = horizon - d; play the action of the "
+                    "alpha vector with the largest (smallest for min) dot product with the belief",
+            "stages": [
+                {"steps_to_go": t + 1,
+                 "alpha": [[float(x) for x in row] for row in self.alphas[t]],
+                 "actions": [names[int(a)] for a in self.actions[t]]}
+                for t in range(self.horizon)
+            ],
+        }
+
+
+@dataclass(frozen=True)
+class BeliefPoints:
+    """Belief points of one stage: beliefs (M, S) and their histories (M, r, n)."""
+
+    beliefs: np.ndarray
+    histories: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    policy: PbviPolicy
+    values: tuple[np.ndarray, ...]  # planner values at the stage's points, per stage
+    max_regions: int                # largest alpha set used to define regions (K of eps_obs)
+    flops: float                    # multiply-adds x 2 of the classification products
+    backups: int                    # point backups done
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+# --------------------------------------------------------------------------- likelihoods
+
+def sample_log_likelihoods(observations: ObservationModel, means: np.ndarray | None, noise: np.ndarray,
+                           ) -> np.ndarray:
+    """Log-likelihoods of per-state samples under every state, for a batch of points.
+
+    Sample ``(s'', l)`` of point p is ``mu_{s''}(h_p) + C_{s''} e_{s'',l}`` (common
+    noise ``noise`` (S, L, n) for all points of a stage); with ``means=None`` every mean
+    is 0 (the paper's zero-mean residual).  Returns (P, S*L, S) (P = 1 when
+    ``means`` is None), rows ordered state-major, entry [p, (s'',l), s] =
+    ``log N(o; mu_s(h_p), Sigma_s)`` up to the constant ``-n/2 log 2 pi``.
+
+    Uses ``W_s (o - mu_s) = (W_s C_s'') e + W_s (mu_s'' - mu_s)`` (``W = C^{-1}``) so the
+    n x n whitening is done once per stage, not once per point.
+    """
+    s_count, l_count, n = noise.shape
+    w = observations.chol_inv            # (S, n, n)
+    c = observations.chol                # (S, n, n)
+    mix = np.einsum("sij,tjk->stik", w, c)                   # (S, S'', n, n)
+    f = np.einsum("stik,tlk->stli", mix, noise)               # (S, S'', L, n)
+    f_sq = np.einsum("stli,stli->tls", f, f)                  # (S'', L, S)
+    base = -0.5 * (f_sq + observations.log_det)               # (S'', L, S)
+    if means is None:
+        return base.reshape(1, s_count * l_count, s_count)
+    diff = means[:, None, :, :] - means[:, :, None, :]        # (P, S, S'', n): mu_s'' - mu_s
+    d = np.einsum("sij,pstj->psti", w, diff)                  # (P, S, S'', n)
+    d_sq = np.einsum("psti,psti->pts", d, d)                  # (P, S'', S)
+    # cross[p, s'', l, s] = f[s, s'', l] . d[p, s, s'']  as a batched product over (s, s'').
+    p_count = means.shape[0]
+    f_b = f.reshape(s_count * s_count, l_count, n)
+    d_b = d.transpose(1, 2, 3, 0).reshape(s_count * s_count, n, p_count)
+    cross = np.matmul(f_b, d_b).reshape(s_count, s_count, l_count, p_count)  # (S, S'', L, P)
+    out = base[None] - 0.5 * (2.0 * cross.transpose(3, 1, 2, 0) + d_sq[:, :, None, :])
+    return out.reshape(p_count, s_count * l_count, s_count)
+
+
+def _scaled_likelihoods(log_lik: np.ndarray) -> np.ndarray:
+    """exp(log_lik - row max) in float32: argmax over alpha vectors is invariant to row scaling."""
+    return np.exp(log_lik - log_lik.max(axis=-1, keepdims=True)).astype(np.float32)
+
+
+# --------------------------------------------------------------------------- backup
+
+@dataclass
+class _Counter:
+    flops: float = 0.0
+    backups: int = 0
+
+
+def backup(alphas: np.ndarray, beliefs: np.ndarray, transitions: np.ndarray,
+           likelihoods: Callable[[int, int], np.ndarray], samples: int, *, maximize: bool,
+           block_bytes: int = DEFAULT_BLOCK_BYTES, counter: _Counter | None = None,
+           lik_bytes_per_point: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One point-based backup of ``alphas`` (K, S) at ``beliefs`` (M, S).
+
+    ``likelihoods(p0, p1)`` returns the row-scaled float32 likelihood matrices of
+    points p0..p1-1, shape (p1-p0 or 1, S*L, S) (1 = shared by all points).
+    Returns ``(new_alphas (M, S), actions (M,), values (M,))``.
+    """
+    k_count, s_count = alphas.shape
+    a_count = transitions.shape[0]
+    m_count = beliefs.shape[0]
+    l_count = samples
+    pred = np.einsum("ms,ast->mat", beliefs, transitions)  # (M, A, S')
+    # States whose value is the same in every vector (S_yes, S_no, ...) need no
+    # classification: their region average is that value.
+    const = np.all(alphas == alphas[:1], axis=0)
+    g = np.broadcast_to(alphas[0], (m_count, a_count, s_count)).copy()  # (M, A, S'')
+    rows_states = np.flatnonzero(~const)
+    if k_count > 1 and rows_states.size:
+        alphas_t = alphas.T.astype(np.float32)  # (S, K)
+        per_point_state = l_count * a_count * k_count * 4
+        states_per_block = int(max(1, min(rows_states.size, block_bytes // max(1, per_point_state))))
+        points_per_block = int(max(1, min(m_count, block_bytes // max(1, per_point_state * states_per_block),
+                                          block_bytes // max(1, lik_bytes_per_point))))
+        opt = np.argmax if maximize else np.argmin
+        for p0 in range(0, m_count, points_per_block):
+            p1 = min(m_count, p0 + points_per_block)
+            lik = likelihoods(p0, p1)  # (P or 1, S*L, S) float32
+            # y[p, s, (a, k)] = pred[p, a, s] * alpha_k(s)
+            y = (pred[p0:p1].astype(np.float32).transpose(0, 2, 1)[:, :, :, None]
+                 * alphas_t[None, :, None, :]).reshape(p1 - p0, s_count, a_count * k_count)
+            for i0 in range(0, rows_states.size, states_per_block):
+                block_states = rows_states[i0:i0 + states_per_block]
+                rows = (block_states[:, None] * l_count + np.arange(l_count)).ravel()
+                if lik.shape[0] == 1:
+                    # Shared likelihoods (paper mode): one GEMM (qL, S) @ (S, P*A*K).
+                    flat = y.transpose(1, 0, 2).reshape(s_count, -1)
+                    scores = lik[0, rows, :] @ flat
+                    kstar = opt(scores.reshape(rows.size, p1 - p0, a_count, k_count), axis=3)
+                    kstar = kstar.transpose(1, 0, 2)  # (P, qL, A)
+                else:
+                    scores = np.matmul(lik[:, rows, :], y)  # (P, q*L, A*K)
+                    kstar = opt(scores.reshape(p1 - p0, rows.size, a_count, k_count), axis=3)
+                if counter is not None:
+                    counter.flops += 2.0 * (p1 - p0) * rows.size * s_count * a_count * k_count
+                vals = alphas[kstar, np.repeat(block_states, l_count)[None, :, None]]
+                avg = vals.reshape(p1 - p0, block_states.size, l_count, a_count).mean(axis=2)
+                g[p0:p1, :, block_states] = avg.transpose(0, 2, 1)
+    new = np.einsum("ast,mat->mas", transitions, g)            # (M, A, S)
+    vals = np.einsum("ms,mas->ma", beliefs, new)
+    best = vals.argmax(axis=1) if maximize else vals.argmin(axis=1)
+    if counter is not None:
+        counter.backups += m_count
+    idx = np.arange(m_count)
+    return new[idx, best], best, vals[idx, best]
+
+
+def _dedupe(alphas: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drop repeated (alpha, action) pairs, keeping first occurrences in order."""
+    key = np.column_stack([np.round(alphas, 12), actions])
+    _, first = np.unique(key, axis=0, return_index=True)
+    first.sort()
+    return alphas[first], actions[first]
+
+
+def plan(transitions: np.ndarray, observations: ObservationModel, alpha0: np.ndarray,
+         stage_points: Sequence[BeliefPoints], samples: int, *, mode: str, maximize: bool,
+         rng: np.random.Generator, progress: Callable[[str, int, int], None] | None = None,
+         block_bytes: int = DEFAULT_BLOCK_BYTES, state_names: tuple[str, ...] = (),
+         action_names: tuple[str, ...] = ()) -> PlanResult:
+    """Run PBVI for ``len(stage_points)`` stages.
+
+    ``stage_points[t-1]`` are the points backed up at t steps to go (t = 1..k);
+    ``transitions`` (A, S, S) is the absorbing model, ``alpha0`` (S,) the terminal
+    values.  Fresh noise is drawn per stage, so each stage's regions (fixed by the
+    previous stage) are independent of the samples that estimate their probabilities.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    horizon = len(stage_points)
+    s_count = transitions.shape[1]
+    n = observations.dim
+    counter = _Counter()
+    alphas = np.asarray(alpha0, dtype=float)[None, :]
+    stage_alphas, stage_actions, stage_values = [], [], []
+    max_regions = 1
+    for t in range(1, horizon + 1):
+        pts = stage_points[t - 1]
+        noise = rng.standard_normal((s_count, samples, n))
+        max_regions = max(max_regions, alphas.shape[0])
+        if mode == "paper":
+            shared = _scaled_likelihoods(sample_log_likelihoods(observations, None, noise))
+
+            def lik(p0, p1, shared=shared):
+                return shared
+        else:
+            hist = pts.histories
+
+            def lik(p0, p1, hist=hist, noise=noise):
+                means = observations.predictive_means(hist[p0:p1])  # (P, S, n)
+                return _scaled_likelihoods(sample_log_likelihoods(observations, means, noise))
+        lik_bytes = 0 if mode == "paper" else 8 * 4 * s_count * s_count * samples
+        new, acts, vals = backup(alphas, pts.beliefs, transitions, lik, samples, maximize=maximize,
+                                 block_bytes=block_bytes, counter=counter, lik_bytes_per_point=lik_bytes)
+        alphas, acts_kept = _dedupe(new, acts)
+        stage_alphas.append(alphas)
+        stage_actions.append(acts_kept)
+        stage_values.append(vals)
+        if progress is not None:
+            progress("planning", t, horizon)
+    policy = PbviPolicy(tuple(stage_alphas), tuple(stage_actions), maximize, mode,
+                        tuple(state_names), tuple(action_names))
+    return PlanResult(policy, tuple(stage_values), max_regions, counter.flops, counter.backups)
