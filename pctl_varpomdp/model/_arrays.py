@@ -76,7 +76,7 @@ def _diagnose(value: object, path: str, problems: Problems, shape: tuple, intege
             return True
         expected = shape[depth]
         if expected is not None and len(node) != expected:
-            problems.add(here, f"expected {expected} entries, got {len(node)}")
+            problems.add(here, f"expected {_entries(expected)}, got {len(node)}")
             return True
         if node and depth + 1 < len(shape) and shape[depth + 1] is None:
             lengths = {len(v) for v in node if isinstance(v, list)}
@@ -85,8 +85,12 @@ def _diagnose(value: object, path: str, problems: Problems, shape: tuple, intege
                 for i, v in enumerate(node):
                     if isinstance(v, list) and len(v) != first:
                         problems.add(index_path(path, index + (i,)),
-                                     f"expected {first} entries like the first, got {len(v)}")
+                                     f"expected {_entries(first)} like the first row, got {len(v)}")
                         return True
         for i in range(len(node) - 1, -1, -1):
             stack.append((node[i], index + (i,), depth + 1))
     return False
+
+
+def _entries(n: int) -> str:
+    return f"{n} entry" if n == 1 else f"{n} entries"
