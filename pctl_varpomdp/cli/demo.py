@@ -1,11 +1,209 @@
-"""`pctl-varpomdp demo` (placeholder until its issue lands)."""
+"""`pctl-varpomdp demo`: the driver-assistance pipeline of the paper, end to end.
+
+1. Regenerate the shipped demonstrations (specs/driving/) from the simulator
+   :mod:`pctl_varpomdp.examples.driving` with its fixed seed (an installed wheel
+   has no specs/ directory; a test asserts the two are identical).
+2. Learn the modes with the BP-AR-HMM.
+3. Map learned modes to the simulator's labels by majority overlap with the
+   ground-truth modes (possible only because the data are simulated; on real
+   data labels come from ``learn --label``).
+4. Build the interval VAR-POMDP (transitions per action with simultaneous
+   confidence 1 - delta, conditional on the segmentation).
+5. Check the property file on the model and on its one-action restrictions
+   ("always apply action a"), and print learned vs true modes, the Hamming
+   distance, and per property the verdict with its certified bracket.
+
+Exit status 0 when the pipeline ran (whatever the verdicts), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
 
 from pctl_varpomdp.errors import PctlVarpomdpError
 
+ORDER = 1
+
 
 def add_arguments(parser):
-    parser.add_argument("rest", nargs="*")
+    parser.add_argument("--iterations", type=int, default=150, metavar="N", help="MCMC iterations per chain")
+    parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed of learning and checking")
+    parser.add_argument("--out", metavar="DIR", help="write data, model.json and segmentation.json here")
+    parser.add_argument("--props", metavar="FILE.pctl", help="check these properties instead of driving.pctl")
+    parser.add_argument("--delta", type=float, default=0.01, metavar="D",
+                        help="transition intervals hold simultaneously with probability >= 1 - D")
+    parser.add_argument("--episodes", type=int, metavar="N", help="simulated episodes per PBVI policy check")
+    parser.add_argument("--max-time", type=float, metavar="SEC", help="stop the sampler after SEC seconds")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def contingency(truth: list[np.ndarray], learned: list[np.ndarray], num_learned: int, num_true: int) -> np.ndarray:
+    """(K_learned, K_true) row counts over rows labelled in both."""
+    t = np.concatenate(truth)
+    e = np.concatenate(learned)
+    ok = (t >= 0) & (e >= 0)
+    table = np.zeros((num_learned, num_true), dtype=int)
+    np.add.at(table, (e[ok], t[ok]), 1)
+    return table
+
+
+def majority_mapping(table: np.ndarray) -> np.ndarray:
+    """Learned mode -> true mode with the largest overlap (learned modes with no rows -> -1)."""
+    mapping = table.argmax(axis=1)
+    mapping[table.sum(axis=1) == 0] = -1
+    return mapping
+
+
+def map_labels(mapping: np.ndarray, true_modes: list[str], true_labels: dict[str, list[str]]) -> dict[str, list[int]]:
+    """Label -> learned modes whose mapped true mode carries the label (every label kept, maybe empty)."""
+    out = {}
+    for label, names in true_labels.items():
+        ids = {true_modes.index(n) for n in names}
+        out[label] = [k for k, j in enumerate(mapping) if j in ids]
+    return out
+
+
+def restrict(model, action: int):
+    """The model with only action ``action`` (the policy "always apply it")."""
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+
+    pick = lambda mats: None if mats is None else (mats[action],)  # noqa: E731
+    return VarPomdp(states=model.states, actions=(model.actions[action],), transitions=pick(model.transitions),
+                    labels=model.labels, initial_belief=model.initial_belief, observations=model.observations,
+                    initial_history=model.initial_history, transitions_lower=pick(model.transitions_lower),
+                    transitions_upper=pick(model.transitions_upper), name=f"{model.name}|{model.actions[action]}",
+                    delta=model.delta, metadata=model.metadata)
+
+
+def _fmt(x) -> str:
+    return "   -  " if x is None else f"{x:6.4f}"
+
+
+def _result_line(r) -> str:
+    if r.error:
+        return f"  {r.name or r.formula:<20} error: {r.error}"
+    verdict = r.verdict if r.verdict is not None else f"{r.quantity or ''}=?"
+    return (f"  {(r.name or ''):<20} {verdict:<10} [{_fmt(r.lower)}, {_fmt(r.upper)}]  est {_fmt(r.estimate)}"
+            f"  conf {r.confidence if r.confidence is not None else '-'}  {r.formula}")
 
 
 def run(args) -> int:
-    raise PctlVarpomdpError("'demo' is not implemented yet")
+    from pctl_varpomdp.checking import check_properties
+    from pctl_varpomdp.cli.learn import diagnostics_text, fit_sampler, model_from_fit
+    from pctl_varpomdp.examples import driving
+    from pctl_varpomdp.learning.data import load_demonstrations
+    from pctl_varpomdp.learning.metrics import hamming_distance
+    from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
+    from pctl_varpomdp.logic import load_properties
+    from pctl_varpomdp.model.io import save_model, validate_model
+
+    if args.iterations < 1:
+        raise PctlVarpomdpError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.chains < 1:
+        raise PctlVarpomdpError(f"--chains must be >= 1, got {args.chains}")
+    if not 0.0 < args.delta < 1.0:
+        raise PctlVarpomdpError(f"--delta must be in (0, 1), got {args.delta}")
+    if args.episodes is not None and args.episodes < 1:
+        raise PctlVarpomdpError(f"--episodes must be >= 1, got {args.episodes}")
+    say = (lambda msg: None) if (args.quiet or args.json) else (lambda msg: print(msg, file=sys.stderr))
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="pctl-varpomdp-demo-") as tmp:
+        out = Path(args.out) if args.out else Path(tmp)
+        data_dir = out / "data"
+        paths = driving.generate_dataset(data_dir)
+        props_path = args.props or str(data_dir / "driving.pctl")
+        pfile = load_properties(props_path)
+        truth = driving.load_truth(data_dir)
+        demos = load_demonstrations([str(p) for p in paths], order=ORDER, action_column="action")
+        say(f"demo: learning modes from {len(paths)} demonstrations ({demos.num_rows} rows, {demos.dim} channels)")
+        t0 = time.perf_counter()
+        fit = fit_sampler(demos.series, order=ORDER, emission="ar", iterations=args.iterations,
+                          chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet
+                          and not args.json)
+        learn_seconds = time.perf_counter() - t0
+        k = int(fit.num_modes_)
+        learned = [np.asarray(z, dtype=int) for z in fit.segmentation_]
+        true = [np.where(z >= 0, s["modes"], -1) for z, s in zip(learned, truth["series"])]
+        table = contingency(true, learned, k, len(truth["modes"]))
+        mapping = majority_mapping(table)
+        labels = map_labels(mapping, truth["modes"], truth["labels"])
+        hamming = float(hamming_distance(true, learned))
+        model = model_from_fit(fit, demos, labels=labels, delta=args.delta, interval="binomial",
+                               name="driving-learned",
+                               extra_metadata={"label_mapping": "majority overlap with the simulator's ground truth",
+                                               "iterations": args.iterations, "chains": args.chains,
+                                               "seed": args.seed})
+        validate_model(model)
+        if args.out:
+            save_model(model, out / "model.json")
+            write_segmentation(make_segmentation(learned, demos.sources, demos.keys, num_modes=k),
+                               out / "segmentation.json")
+        check_kwargs = {"seed": args.seed}
+        if args.episodes is not None:
+            check_kwargs["episodes"] = args.episodes
+        say(f"demo: learned {k} modes in {learn_seconds:.1f} s; checking {len(pfile.properties)} properties "
+            f"on the model and its {model.num_actions} one-action restrictions")
+        t1 = time.perf_counter()
+        results = check_properties(model, pfile, **check_kwargs)
+        per_action = {a: check_properties(restrict(model, i), pfile, **check_kwargs)
+                      for i, a in enumerate(model.actions)}
+        check_seconds = time.perf_counter() - t1
+    total = time.perf_counter() - started
+
+    usage_true = np.bincount(np.concatenate([t[t >= 0] for t in true]), minlength=len(truth["modes"]))
+    report = {
+        "data": {"series": len(paths), "rows": demos.num_rows, "channels": list(demos.channels),
+                 "actions": list(model.actions), "seed": truth["seed"]},
+        "learning": {"num_modes": k, "true_num_modes": int((usage_true > 0).sum()), "hamming_distance": hamming,
+                     "iterations": args.iterations, "chains": args.chains, "seed": args.seed,
+                     "seconds": round(learn_seconds, 2),
+                     "modes": [{"state": model.states[i], "true_mode": truth["modes"][j] if j >= 0 else None,
+                                "rows": int(table[i].sum()),
+                                "overlap": float(table[i, j] / max(table[i].sum(), 1)) if j >= 0 else 0.0}
+                               for i, j in enumerate(mapping)],
+                     "labels": {n: [model.states[i] for i in ids] for n, ids in labels.items()},
+                     "label_mapping": "majority overlap with the simulator's ground truth"},
+        "model": {"states": model.num_states, "actions": list(model.actions), "delta": model.delta,
+                  "interval_bound": "binomial (Clopper-Pearson), union bound over entries and sample sizes",
+                  "guarantee": model.metadata["guarantee"],
+                  "initial_belief": {s: float(p) for s, p in zip(model.states, model.initial_belief) if p > 0}},
+        "properties": [r.to_json() for r in results],
+        "policies": {a: [r.to_json() for r in rs] for a, rs in per_action.items()},
+        "seconds": {"learning": round(learn_seconds, 2), "checking": round(check_seconds, 2),
+                    "total": round(total, 2)},
+        "out": str(out) if args.out else None,
+    }
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    print("VAR-POMDP demo: driver assistance (paper Sec. III), simulated demonstrations")
+    print(f"data: {len(paths)} series, {demos.num_rows} rows, channels {', '.join(demos.channels)}; "
+          f"actions {', '.join(model.actions)}")
+    print(f"learning: BP-AR-HMM order {ORDER}, {args.iterations} iterations x {args.chains} chains, seed {args.seed}, "
+          f"{learn_seconds:.1f} s; {diagnostics_text(fit)}")
+    print(f"modes: learned {k}, true {report['learning']['true_num_modes']}; "
+          f"Hamming distance {hamming:.3f} (after optimal matching)")
+    for m in report["learning"]["modes"]:
+        print(f"  {m['state']:<4} -> {m['true_mode'] or '-':<15} ({m['rows']} rows, {100 * m['overlap']:.0f}% overlap)")
+    print("labels (majority overlap with the ground truth): "
+          + "; ".join(f"{n} = {{{', '.join(v)}}}" for n, v in report["learning"]["labels"].items()))
+    print(f"model: {model.num_states} states, {model.num_actions} actions, interval transitions at simultaneous "
+          f"confidence {1 - model.delta:g}, conditional on the segmentation")
+    print(f"properties ({props_path if args.props else 'driving.pctl'}), all policies:")
+    for r in results:
+        print(_result_line(r))
+    for a, rs in per_action.items():
+        print(f"policy: always {a!r}")
+        for r in rs:
+            print(_result_line(r))
+    print(f"time: learning {learn_seconds:.1f} s, checking {check_seconds:.1f} s, total {total:.1f} s"
+          + (f"; wrote {out}/model.json, {out}/segmentation.json" if args.out else ""))
+    return 0

@@ -1,11 +1,231 @@
-"""`pctl-varpomdp learn` (placeholder until its issue lands)."""
+"""`pctl-varpomdp learn DATA... --order R --out MODEL.json`: demonstrations -> interval VAR-POMDP.
 
-from pctl_varpomdp.errors import PctlVarpomdpError
+Loads the series (CSV or .npz, see :mod:`pctl_varpomdp.learning.data`), fits the
+BP-AR-HMM, writes the segmentation (``--segmentation``) and the model built by
+:func:`pctl_varpomdp.learning.build.build_model`, and prints a short summary.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+import time
+from pathlib import Path
+
+from pctl_varpomdp.errors import OptionalDependencyError, PctlVarpomdpError
+
+_LABEL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*)$")
 
 
 def add_arguments(parser):
-    parser.add_argument("rest", nargs="*")
+    parser.add_argument("data", nargs="+", metavar="DATA", help="CSV files (one series each) or one .npz")
+    parser.add_argument("--order", type=int, required=True, metavar="R", help="AR order r")
+    parser.add_argument("--out", required=True, metavar="MODEL.json", help="model file to write (.json or .npz)")
+    parser.add_argument("--segmentation", metavar="SEG.json", help="also write the learned segmentation here")
+    parser.add_argument("--iterations", type=int, default=300, metavar="N", help="MCMC iterations per chain")
+    parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains")
+    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument("--emission", choices=("ar", "gaussian"), default="ar",
+                        help="AR(r) emissions (default) or Gaussian (the HMM baseline)")
+    parser.add_argument("--action-column", metavar="NAME", help="CSV column holding the robot's action "
+                        "(a header name or a 0-based index); excluded from the observations")
+    parser.add_argument("--label", action="append", default=[], metavar="NAME=MODE,...",
+                        help="label learned modes (ids 0.. or m0..), repeatable, e.g. --label off_lane=2,3")
+    parser.add_argument("--delta", type=float, default=0.01, metavar="D",
+                        help="all transition intervals hold simultaneously with probability >= 1 - D")
+    parser.add_argument("--interval", choices=("binomial", "hoeffding-anytime", "hoeffding"),
+                        default="binomial", help="confidence interval formula for the transitions")
+    parser.add_argument("--plot", metavar="FILE.png", help="plot AR-HMM and Gaussian-HMM segmentations")
+    parser.add_argument("--max-time", type=float, metavar="SEC", help="stop the sampler after SEC seconds")
+    parser.add_argument("--quiet", action="store_true", help="no progress or summary output")
+
+
+def parse_labels(items) -> dict[str, list[int]]:
+    """``["off_lane=2,3", "safe=m0"]`` -> ``{"off_lane": [2, 3], "safe": [0]}`` (ranges checked later)."""
+    labels: dict[str, list[int]] = {}
+    for item in items:
+        match = _LABEL.match(item)
+        if not match:
+            raise PctlVarpomdpError(f"--label {item!r}: expected NAME=MODE,... (e.g. off_lane=2,3)")
+        name, rest = match.groups()
+        ids = []
+        for tok in filter(None, (t.strip() for t in rest.split(","))):
+            digits = tok[1:] if tok[:1] == "m" else tok
+            if not digits.isdigit():
+                raise PctlVarpomdpError(f"--label {item!r}: {tok!r} is not a mode id (0, 1, ... or m0, m1, ...)")
+            ids.append(int(digits))
+        if not ids:
+            raise PctlVarpomdpError(f"--label {item!r}: no modes listed after '='")
+        labels.setdefault(name, []).extend(ids)
+    return labels
+
+
+def check_options(args) -> None:
+    if args.order < 0:
+        raise PctlVarpomdpError(f"--order must be >= 0, got {args.order}")
+    if args.iterations < 1:
+        raise PctlVarpomdpError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.chains < 1:
+        raise PctlVarpomdpError(f"--chains must be >= 1, got {args.chains}")
+    if not 0.0 < args.delta < 1.0:
+        raise PctlVarpomdpError(f"--delta must be in (0, 1), got {args.delta}")
+    if args.max_time is not None and args.max_time <= 0:
+        raise PctlVarpomdpError(f"--max-time must be positive, got {args.max_time}")
+    if not str(args.out).lower().endswith((".json", ".npz")):
+        raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
+
+
+def require_matplotlib() -> None:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise OptionalDependencyError("--plot needs matplotlib: pip install 'pctl_varpomdp[plot]'") from None
+
+
+def fit_sampler(series, *, order, emission, iterations, chains, seed, max_time=None, progress=False):
+    """Fit E's BP-AR-HMM with the CLI's options; returns the fitted estimator."""
+    from pctl_varpomdp.learning.bparhmm import BpArHmm
+
+    kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
+                  progress=progress)
+    if max_time is not None:
+        kwargs["max_time"] = max_time
+    return BpArHmm(**kwargs).fit(list(series))
+
+
+def model_from_fit(fit, demos, *, labels, delta, interval, name, extra_metadata=None):
+    """Build the interval VAR-POMDP from a fitted sampler and the loaded demonstrations."""
+    from pctl_varpomdp.learning.build import build_model
+
+    meta = {
+        "num_modes": int(fit.num_modes_),
+        "preprocessing": _jsonable(getattr(fit, "preprocessing_", {})),
+        "channels": list(demos.channels),
+        "dropped_channels": list(demos.dropped_channels),
+    }
+    meta.update(extra_metadata or {})
+    return build_model(lags=fit.lags_, offsets=fit.offsets_, covs=fit.covs_,
+                       segmentations=fit.segmentation_, series=demos.series, actions=demos.actions,
+                       action_names=demos.action_names, labels=labels, delta=delta, bound=interval,
+                       sources=[demos.describe(i) for i in range(len(demos.series))], name=name,
+                       metadata=meta)
+
+
+def _jsonable(obj):
+    """Convert numpy values inside dicts/lists to plain JSON types."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def diagnostics_text(fit) -> str:
+    """One line with R-hat / ESS of the sampler's diagnostics (whatever keys it provides)."""
+    parts = []
+    for title, values in (("R-hat", getattr(fit, "rhat_", {})), ("ESS", getattr(fit, "ess_", {}))):
+        for key, value in (values or {}).items():
+            try:
+                parts.append(f"{title}({key}) = {float(value):.3g}")
+            except (TypeError, ValueError):
+                continue
+    return ", ".join(parts) if parts else "no diagnostics"
+
+
+def final_log_prob(fit) -> float | None:
+    import numpy as np
+
+    trace = getattr(fit, "log_prob_trace_", None)
+    if trace is None:
+        return None
+    trace = np.asarray(trace, dtype=float)
+    if trace.size == 0:
+        return None
+    best = int(getattr(fit, "best_chain_", 0) or 0)
+    row = trace[best] if trace.ndim == 2 else trace
+    row = row[np.isfinite(row)]
+    return float(row[-1]) if row.size else None
 
 
 def run(args) -> int:
-    raise PctlVarpomdpError("'learn' is not implemented yet")
+    import numpy as np
+
+    from pctl_varpomdp.learning.data import load_demonstrations
+    from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
+    from pctl_varpomdp.model.io import save_model, validate_model
+
+    check_options(args)
+    labels = parse_labels(args.label)
+    if args.plot:
+        require_matplotlib()
+    demos = load_demonstrations(args.data, order=args.order, action_column=args.action_column)
+    for warning in demos.warnings:
+        print(f"pctl-varpomdp learn: warning: {warning}", file=sys.stderr)
+    start = time.perf_counter()
+    fit = fit_sampler(demos.series, order=args.order, emission=args.emission, iterations=args.iterations,
+                      chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
+    elapsed = time.perf_counter() - start
+    k = int(fit.num_modes_)
+    for name, ids in labels.items():
+        bad = [i for i in ids if i >= k]
+        if bad:
+            raise PctlVarpomdpError(f"--label {name}=...: mode {bad[0]} does not exist; the sampler used "
+                                    f"{k} modes (0..{k - 1}); see the segmentation for which is which")
+    model = model_from_fit(fit, demos, labels=labels, delta=args.delta, interval=args.interval,
+                           name=Path(args.out).stem,
+                           extra_metadata={"emission": args.emission, "iterations": args.iterations,
+                                           "chains": args.chains, "seed": args.seed})
+    validate_model(model)
+    save_model(model, args.out)
+    seg = make_segmentation(fit.segmentation_, demos.sources, demos.keys, num_modes=k)
+    if args.segmentation:
+        write_segmentation(seg, args.segmentation)
+    if args.plot:
+        from pctl_varpomdp.plotting import plot_segmentations
+
+        base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
+                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
+        plot_segmentations(args.plot, list(demos.series),
+                           {f"AR({args.order})-HMM ({k} modes)": list(fit.segmentation_),
+                            f"Gaussian HMM ({int(base.num_modes_)} modes)": list(base.segmentation_)},
+                           title="BP-AR-HMM segmentations")
+    if not args.quiet:
+        rows = ", ".join(f"{demos.describe(i)}: {len(s)} rows" for i, s in enumerate(demos.series))
+        usage = np.bincount(np.concatenate([z[z >= 0] for z in seg.modes]), minlength=k)
+        lp = final_log_prob(fit)
+        print(f"learned {k} modes from {len(demos.series)} series ({rows}) in {elapsed:.1f} s")
+        print(f"  rows per mode: " + ", ".join(f"m{i}={c}" for i, c in enumerate(usage)))
+        print(f"  emission: {args.emission}, order {args.order}, {args.iterations} iterations x {args.chains} chains, "
+              f"seed {args.seed}" + (f", final log prob {lp:.1f}" if lp is not None else ""))
+        print(f"  diagnostics: {diagnostics_text(fit)}")
+        prep = getattr(fit, "preprocessing_", None)
+        if prep:
+            print(f"  preprocessing: {_short(prep)}")
+        if demos.dropped_channels:
+            print(f"  dropped constant channels: {', '.join(demos.dropped_channels)}")
+        print(f"  actions: {', '.join(model.actions)}; transition intervals: {args.interval}, "
+              f"simultaneous confidence {1 - args.delta:g} (conditional on the segmentation)")
+        unobserved = model.metadata.get("unobserved_rows", [])
+        if unobserved:
+            print(f"  {len(unobserved)} (mode, action) rows never observed: vacuous intervals [0, 1]")
+        if labels:
+            print("  labels: " + "; ".join(f"{n} = {', '.join(f'm{i}' for i in ids)}" for n, ids in labels.items()))
+        print(f"wrote {args.out}" + (f", {args.segmentation}" if args.segmentation else "")
+              + (f", {args.plot}" if args.plot else ""))
+    return 0
+
+
+def _short(prep) -> str:
+    """Compact description of the sampler's preprocessing dict (no long arrays)."""
+    out = []
+    for key, value in dict(prep).items():
+        if hasattr(value, "__len__") and not isinstance(value, str) and len(value) > 3:
+            continue
+        out.append(f"{key}={value}")
+    return ", ".join(out) if out else "recorded in the model metadata"

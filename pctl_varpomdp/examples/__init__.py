@@ -1,0 +1,1 @@
+"""Example scenarios: :mod:`.driving`, the driver-assistance simulator behind ``pctl-varpomdp demo``."""

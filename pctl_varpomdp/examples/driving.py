@@ -46,6 +46,39 @@ LABELS = {
 }
 
 
+# The properties `pctl-varpomdp demo` checks on the learned model (also shipped as
+# specs/driving/driving.pctl). Labels come from the ground-truth mapping of learned modes.
+DRIVING_PCTL = """\
+// Driver-assistance properties (paper Sec. III) for the model learned by `pctl-varpomdp demo`.
+// States are learned modes m0, m1, ...; the labels "on_lane", "off_lane", "normal_driving",
+// "turn_right", "turn_left" are attached to learned modes by majority overlap with the
+// simulator's ground truth. A P-bound quantifies over every assistance policy (every
+// observation-based choice among none / no_right_turn / steering_torque); the demo also
+// checks this file on one-action restrictions of the model ("always apply action a").
+const int H = 10;
+
+// Safety: whatever the assistance does, the car leaves the lane within H steps
+// with probability at most 0.05.
+"off_lane_rare": P<=0.05 [ F<=H "off_lane" ];
+
+// Safety, weaker: ... at most 0.5.
+"off_lane_unlikely": P<=0.5 [ F<=H "off_lane" ];
+
+// Safety as an invariant: under every policy the car stays on the lane for H steps
+// with probability at least 0.5.
+"stay_on_lane": P>=0.5 [ G<=H "on_lane" ];
+
+// Reachability: under every policy the driver starts a turn within H steps with
+// probability at least 0.05.
+"turn_reached": P>=0.05 [ F<=H ("turn_right" | "turn_left") ];
+
+// The questions behind a choice of assistance: the worst and the best
+// probability over policies of leaving the lane within H steps.
+"off_lane_worst": Pmax=? [ F<=H "off_lane" ];
+"off_lane_best": Pmin=? [ F<=H "off_lane" ];
+"""
+
+
 def _rot(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s], [s, c]])
@@ -173,8 +206,9 @@ def simulate(scenario: DrivingScenario, lengths=DEFAULT_LENGTHS, *,
 
 def write_demonstrations(demos: list[Demonstration], directory, scenario: DrivingScenario | None = None,
                          *, seed: int | None = None, prefix: str = "demo") -> list[Path]:
-    """Write ``<prefix>_NN.csv`` (header, 6 channels, an ``action`` column of names)
-    and ``truth.json`` (true mode names per row, label mapping) into ``directory``."""
+    """Write ``<prefix>_NN.csv`` (header, 6 channels, an ``action`` column of names),
+    ``truth.json`` (true mode index per row, mode names, label mapping) and
+    ``driving.pctl`` (the demo's properties) into ``directory``."""
     scenario = scenario or default_scenario()
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -198,12 +232,17 @@ def write_demonstrations(demos: list[Demonstration], directory, scenario: Drivin
         "labels": {k: list(v) for k, v in scenario.labels.items()},
         "series": truth_series,
     }
-    (directory / "truth.json").write_text(json.dumps(truth, indent=1) + "\n")
+    # one line per series keeps the file small and readable
+    head = {k: v for k, v in truth.items() if k != "series"}
+    body = ",\n  ".join(json.dumps(entry) for entry in truth_series)
+    text = json.dumps(head, indent=1)[:-2] + ',\n "series": [\n  ' + body + "\n ]\n}\n"
+    (directory / "truth.json").write_text(text)
+    (directory / "driving.pctl").write_text(DRIVING_PCTL)
     return paths
 
 
 def generate_dataset(directory, *, seed: int = DEFAULT_SEED, lengths=DEFAULT_LENGTHS) -> list[Path]:
-    """Deterministically regenerate the shipped data set (CSVs + truth.json) in ``directory``."""
+    """Deterministically regenerate the shipped data set (CSVs, truth.json, driving.pctl) in ``directory``."""
     scenario = default_scenario()
     demos = simulate(scenario, lengths, rng=np.random.default_rng(seed))
     return write_demonstrations(demos, directory, scenario, seed=seed)

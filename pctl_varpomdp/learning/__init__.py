@@ -1,0 +1,35 @@
+"""Learning VAR-POMDPs from demonstrations (DESIGN §6).
+
+Pipeline: :func:`load_demonstrations` (CSV/npz) -> ``BpArHmm(...).fit(series)``
+(modes and segmentation) -> :func:`build_model` (interval transitions per
+action, labels, initial belief/history) -> ``pctl_varpomdp.model.io.save_model``.
+Names are imported lazily so that ``import pctl_varpomdp.learning`` stays cheap.
+"""
+
+from __future__ import annotations
+
+_EXPORTS = {
+    "BpArHmm": "pctl_varpomdp.learning.bparhmm",
+    "hamming_distance": "pctl_varpomdp.learning.metrics",
+    "num_modes": "pctl_varpomdp.learning.metrics",
+    "Demonstrations": "pctl_varpomdp.learning.data",
+    "load_demonstrations": "pctl_varpomdp.learning.data",
+    "TransitionEstimate": "pctl_varpomdp.learning.transitions",
+    "count_transitions": "pctl_varpomdp.learning.transitions",
+    "estimate_transitions": "pctl_varpomdp.learning.transitions",
+    "build_model": "pctl_varpomdp.learning.build",
+    "Segmentation": "pctl_varpomdp.learning.segmentation",
+    "make_segmentation": "pctl_varpomdp.learning.segmentation",
+    "read_segmentation": "pctl_varpomdp.learning.segmentation",
+    "write_segmentation": "pctl_varpomdp.learning.segmentation",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        import importlib
+
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'pctl_varpomdp.learning' has no attribute {name!r}")
