@@ -23,7 +23,7 @@ import numpy as np
 
 # Work budget (grid points x belief points x states) of the grid bound; beyond it the
 # grid is deemed intractable and the trivial bound 2 is reported.
-DEFAULT_GRID_WORK = 3e8
+DEFAULT_GRID_WORK = 3e7
 
 
 def rounding_radius(num_states: int, resolution: int) -> float:

@@ -72,7 +72,7 @@ def run_policy(rng: np.random.Generator, transitions: np.ndarray, observations: 
 def evaluate_policy(rng: np.random.Generator, transitions: np.ndarray, observations: ObservationModel,
                     initial_belief: np.ndarray, initial_history: np.ndarray, policy: PbviPolicy,
                     success_states: np.ndarray, *, episodes: int, delta: float,
-                    progress: Callable[[str, int, int], None] | None = None,
+                    progress: Callable[[str], None] | None = None,
                     chunk: int = DEFAULT_CHUNK) -> Evaluation:
     """Simulate ``episodes`` episodes in chunks; Clopper–Pearson limits at confidence ``1 - delta``."""
     successes = 0
@@ -83,6 +83,6 @@ def evaluate_policy(rng: np.random.Generator, transitions: np.ndarray, observati
                                 success_states, n)
         done += n
         if progress is not None:
-            progress("episodes", done, episodes)
+            progress(f"policy evaluation: {done} of {episodes} episodes")
     return Evaluation(episodes, successes, delta, clopper_pearson_lower(successes, episodes, delta),
                       clopper_pearson_upper(successes, episodes, delta))

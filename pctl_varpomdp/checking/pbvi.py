@@ -230,7 +230,7 @@ def _dedupe(alphas: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.nda
 
 def plan(transitions: np.ndarray, observations: ObservationModel, alpha0: np.ndarray,
          stage_points: Sequence[BeliefPoints], samples: int, *, mode: str, maximize: bool,
-         rng: np.random.Generator, progress: Callable[[str, int, int], None] | None = None,
+         rng: np.random.Generator, progress: Callable[[str], None] | None = None,
          block_bytes: int = DEFAULT_BLOCK_BYTES, state_names: tuple[str, ...] = (),
          action_names: tuple[str, ...] = ()) -> PlanResult:
     """Run PBVI for ``len(stage_points)`` stages.
@@ -272,7 +272,7 @@ def plan(transitions: np.ndarray, observations: ObservationModel, alpha0: np.nda
         stage_actions.append(acts_kept)
         stage_values.append(vals)
         if progress is not None:
-            progress("planning", t, horizon)
+            progress(f"PBVI ({mode} mode): stage {t} of {horizon}")
     policy = PbviPolicy(tuple(stage_alphas), tuple(stage_actions), maximize, mode,
                         tuple(state_names), tuple(action_names))
     return PlanResult(policy, tuple(stage_values), max_regions, counter.flops, counter.backups)

@@ -1,0 +1,295 @@
+"""Certified brackets for until probabilities on partially observable models (DESIGN §5).
+
+:func:`bound_until_pomdp` returns ``[lower, upper]`` for ``p_max`` (``maximize``) or
+``p_min`` of ``phi1 U<=k phi2`` (``horizon=k``) or ``phi1 U phi2`` (``horizon=None``)
+from (b0, h0), given the yes/no/maybe partition:
+
+* exact sides, observation-free: the fully observable MDP value and QMDP (upper for
+  max, lower for min), the best blind sequence (lower for max, upper for min);
+* statistical side: the PBVI policy run on the TRUE model in N episodes, its
+  Clopper–Pearson limit at confidence 1 - delta (lower for max, upper for min).
+
+Unbounded until: for max the statistical/blind side uses the bounded horizon
+``unbounded_horizon`` (a bounded value is a lower bound); for min a policy's upper
+bound is P(yes by k) + P(still in maybe at k), planned as a minimisation with
+terminal value 1 on yes ∪ maybe.  The exact side is the MDP's unbounded value.
+
+Interval models: the exact sides use robust values (worst case for the side that
+must hold for every model); the policy is simulated on the point estimate, so by
+default its Clopper–Pearson limit certifies the point model only (a note says so);
+``interval_policy="exclude"`` keeps it out of the bracket.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from pctl_varpomdp.checking import belief as bf
+from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
+from pctl_varpomdp.checking.partition import Partition
+from pctl_varpomdp.errors import CheckError
+
+DEFAULT_MODE = "history"
+DEFAULT_BELIEF_POINTS = 64
+DEFAULT_SAMPLES = 200
+DEFAULT_EPISODES = 10_000
+DEFAULT_DELTA = 0.01
+UNBOUNDED_LADDER = (10, 20, 40, 80)
+UNBOUNDED_TOLERANCE = 0.005
+
+Progress = Callable[[str], None]
+"""``progress(message)``: "PBVI (history mode): stage t of k", "policy evaluation: i of N episodes"."""
+
+
+def _positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise CheckError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class PomdpOptions:
+    """Planner and certification settings; ``None`` fields take the module defaults.
+
+    ``belief_points`` per stage, ``samples`` L per state and stage, ``episodes`` N of
+    the Monte Carlo evaluation, ``delta`` the failure probability of the statistical
+    bound, ``unbounded_horizon`` the bounded horizon used for unbounded U (None:
+    adaptive, the first of 10, 20, 40, 80 at which the fully observable bounded value
+    is within 0.005 of the unbounded one), ``belief_sources`` (see
+    :mod:`.beliefset`), ``user_beliefs`` (M', S) extra points, ``interval_policy``
+    ("point" | "exclude"), ``progress`` callback.
+    """
+
+    mode: str | None = None
+    belief_points: int | None = None
+    samples: int | None = None
+    episodes: int | None = None
+    delta: float | None = None
+    unbounded_horizon: int | None = None
+    belief_sources: tuple[str, ...] = beliefset.DEFAULT_SOURCES
+    user_beliefs: np.ndarray | None = None
+    interval_policy: str = "point"
+    progress: Progress | None = field(default=None, compare=False)
+    block_bytes: int = pbvi.DEFAULT_BLOCK_BYTES
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        mode = DEFAULT_MODE if self.mode is None else self.mode
+        if mode not in pbvi.MODES:
+            raise CheckError(f"mode must be 'paper' or 'history', got {mode!r}")
+        set_("mode", mode)
+        set_("belief_points", _positive_int("belief_points", DEFAULT_BELIEF_POINTS if self.belief_points is None
+                                            else self.belief_points))
+        set_("samples", _positive_int("samples", DEFAULT_SAMPLES if self.samples is None else self.samples))
+        set_("episodes", _positive_int("episodes", DEFAULT_EPISODES if self.episodes is None else self.episodes))
+        delta = DEFAULT_DELTA if self.delta is None else float(self.delta)
+        if not 0.0 < delta < 1.0:
+            raise CheckError(f"delta must lie strictly between 0 and 1 (confidence = 1 - delta), got {delta!r}")
+        set_("delta", delta)
+        if self.unbounded_horizon is not None:
+            set_("unbounded_horizon", _positive_int("unbounded_horizon", self.unbounded_horizon))
+        bad = [s for s in self.belief_sources if s not in beliefset.SOURCES]
+        if bad:
+            raise CheckError(f"belief_sources: unknown source(s) {bad}; choose from {beliefset.SOURCES}")
+        if self.interval_policy not in ("point", "exclude"):
+            raise CheckError(f"interval_policy must be 'point' or 'exclude', got {self.interval_policy!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class PomdpBounds:
+    """Bracket of ``p_max`` (maximize) or ``p_min`` from (b0, h0), with its ingredients.
+
+    ``mdp_upper`` / ``qmdp_upper`` are the fully observable bounds (upper for max,
+    lower for min; ``qmdp_upper`` None for unbounded U).  ``blind_value`` is the
+    exact value of ``blind_actions`` (for unbounded min: P(not reaching no by k)).
+    ``pbvi_value`` is the planner's own value, not a bound.  ``lower_exact`` /
+    ``upper_exact`` say whether that side is exact (deterministic) rather than
+    statistical (confidence 1 - delta).
+    """
+
+    lower: float
+    upper: float
+    estimate: float
+    lower_exact: bool
+    upper_exact: bool
+    delta: float
+    eps_B: float | None
+    eps_B_sampled: float | None
+    eps_obs: float | None
+    error_bound: float | None
+    error_bound_model: str | None
+    error_bound_vacuous: bool | None
+    pbvi_value: float | None
+    episodes: int
+    successes: int
+    blind_value: float | None
+    blind_actions: tuple[int, ...]
+    mdp_upper: float
+    qmdp_upper: float | None
+    policy: pbvi.PbviPolicy | None
+    notes: tuple[str, ...] = ()
+    mode: str = DEFAULT_MODE
+    horizon_used: int | None = None
+    belief_points: int = 0
+    samples: int = 0
+    eps_B_method: str = ""
+    policy_rate: float | None = None
+    policy_bound: float | None = None
+
+
+def _nature(model, want: str) -> str:
+    return want if model.is_interval else "point"
+
+
+def _error_model_text(model, mode: str) -> str:
+    obs = model.observations
+    same_mean = obs.shares_lags and bool(np.all(obs.offsets == obs.offsets[:1]))
+    history_free = not np.any(obs.lags)
+    if mode == "paper":
+        if same_mean:
+            return ("true model: all modes share lags and offsets, so the paper's history-free "
+                    "surrogate has the true region probabilities")
+        return ("surrogate (history-free) model of the paper: regions from zero-mean residuals "
+                "N(0, Sigma_s); says nothing about the true model, whose modes differ in lags or offsets")
+    if same_mean or history_free:
+        return "true model: region probabilities do not depend on the history here"
+    return ("history-sharing approximation: region probabilities come from the true predictive at each "
+            "point's own history, but alpha vectors are shared across histories, an error eps_B does not "
+            "cover; not a bound with respect to the true model")
+
+
+def _adaptive_horizon(model, part, maximize: bool, nature: str, target: float) -> int:
+    b0 = model.initial_belief
+    for k in UNBOUNDED_LADDER:
+        v = float(b0 @ mdp.bounded_until_values(model, part, k, maximize=maximize, nature=nature))
+        if abs(target - v) <= UNBOUNDED_TOLERANCE:
+            return k
+    return UNBOUNDED_LADDER[-1]
+
+
+def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: bool,
+                      options: PomdpOptions | None = None, rng: np.random.Generator | None = None,
+                      ) -> PomdpBounds:
+    """Certified ``[lower, upper]`` of the until probability from (b0, h0); see the module doc."""
+    opts = options or PomdpOptions()
+    if model.observations is None:
+        raise CheckError("bound_until_pomdp needs a partially observable model (this one has no observations)")
+    if horizon is not None and (int(horizon) != horizon or horizon < 0):
+        raise CheckError(f"horizon must be a non-negative integer or None, got {horizon!r}")
+    rng = rng if rng is not None else np.random.default_rng(0)
+    plan_rng, eval_rng, probe_rng = rng.spawn(3)
+    b0 = np.asarray(model.initial_belief, dtype=float)
+    notes: list[str] = []
+    unbounded = horizon is None
+    # exact fully observable side: upper for max (nature "max"), lower for min (nature "min")
+    fo_nature = _nature(model, "max" if maximize else "min")
+    # exact blind side: lower for max (nature "min"), upper for min (nature "max")
+    bl_nature = _nature(model, "min" if maximize else "max")
+
+    if unbounded:
+        lo_vec, up_vec = mdp.unbounded_until_values(model, part, maximize=maximize, nature=fo_nature)
+        mdp_bound = float(b0 @ (up_vec if maximize else lo_vec))
+        qmdp_bound = None
+        fo_exact = mdp_bound
+        k = opts.unbounded_horizon or _adaptive_horizon(model, part, maximize, fo_nature,
+                                                        float(b0 @ (lo_vec if maximize else up_vec)))
+        notes.append(f"unbounded U: the policy/blind side uses horizon {k}"
+                     + ("" if maximize else " (value P(yes by k) + P(still undecided at k))")
+                     + "; the fully observable side is the unbounded MDP value")
+    else:
+        k = int(horizon)
+        mdp_bound = float(b0 @ mdp.bounded_until_values(model, part, k, maximize=maximize, nature=fo_nature))
+        q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=fo_nature) @ b0
+        qmdp_bound = float(q.max() if maximize else q.min())
+        fo_exact = min(mdp_bound, qmdp_bound) if maximize else max(mdp_bound, qmdp_bound)
+
+    # blind sequence (exact value of a real policy)
+    if unbounded and not maximize:
+        # upper bound on p_min: 1 - P(reach no within k), best sequence maximises P(no by k)
+        swapped = Partition(yes=part.no, no=part.yes, maybe=part.maybe)
+        res = blind.best_blind_sequence(model, swapped, k, maximize=True, nature=_nature(model, "min"))
+        blind_value, blind_actions = 1.0 - res.value, res.actions
+    else:
+        res = blind.best_blind_sequence(model, part, k, maximize=maximize, nature=bl_nature)
+        blind_value, blind_actions = res.value, res.actions
+    if not res.exhaustive:
+        notes.append("blind bound from a beam search (not exhaustive): still the exact value of a real sequence")
+
+    policy = None
+    pbvi_value = eps_b = eps_b_sampled = eps_o = err = None
+    err_model = None
+    vacuous = None
+    eps_method = ""
+    episodes = successes = 0
+    rate = stat_bound = None
+    exact_gap = (fo_exact - blind_value) if maximize else (blind_value - fo_exact)
+    if k == 0 or exact_gap <= 1e-12:
+        notes.append("exact bounds coincide; PBVI not run")
+    else:
+        absorbing = part.yes | part.no
+        trans = bf.absorbing_transitions(model.transition_tensor, absorbing)
+        terminal = part.yes | part.maybe if (unbounded and not maximize) else part.yes
+        obs = model.observations
+        stage_points = beliefset.build_stage_points(
+            plan_rng, trans, obs, b0, model.initial_history, k, opts.belief_points, mode=opts.mode,
+            sources=opts.belief_sources, user_beliefs=opts.user_beliefs)
+        result = pbvi.plan(trans, obs, terminal.astype(float), stage_points, opts.samples, mode=opts.mode,
+                           maximize=maximize, rng=plan_rng, progress=opts.progress,
+                           block_bytes=opts.block_bytes, state_names=model.states,
+                           action_names=model.actions)
+        policy = result.policy
+        pbvi_value = policy.value(b0)
+        ev = evaluation.evaluate_policy(eval_rng, trans, obs, b0, model.initial_history, policy, terminal,
+                                        episodes=opts.episodes, delta=opts.delta, progress=opts.progress)
+        episodes, successes = ev.episodes, ev.successes
+        rate = ev.rate
+        stat_bound = ev.lower if maximize else ev.upper
+        # error terms of the planner
+        distinct = {id(p): p for p in stage_points}.values()
+        work = errorbounds.DEFAULT_GRID_WORK / max(1, len(distinct))
+        uppers = [errorbounds.eps_b_upper(p.beliefs, max_work=work) for p in distinct]
+        eps_b, eps_method = max(uppers, key=lambda x: x[0])
+        eps_b_sampled = max(errorbounds.eps_b_sampled(p.beliefs, probe_rng, samples=2048) for p in distinct)
+        point_count = max(p.beliefs.shape[0] for p in stage_points)
+        union = k * point_count * model.num_actions * model.num_states
+        eps_o = errorbounds.eps_obs(result.max_regions, opts.samples, opts.delta / union)
+        err = k * (eps_b + eps_o / 2.0)
+        err_model = _error_model_text(model, opts.mode)
+        vacuous = err >= 1.0
+        if model.is_interval:
+            notes.append("interval model: the policy was simulated on the point estimate of the transitions"
+                         + ("; its Clopper-Pearson limit holds for that model only" if opts.interval_policy == "point"
+                            else "; it is excluded from the bracket"))
+            if opts.interval_policy == "exclude":
+                stat_bound = None
+
+    if maximize:
+        lower_candidates = [(blind_value, True)] + ([(stat_bound, False)] if stat_bound is not None else [])
+        lower, lower_exact = max(lower_candidates, key=lambda x: (x[0], x[1]))
+        upper, upper_exact = fo_exact, True
+        best = max(v for v in (blind_value, rate) if v is not None)
+    else:
+        upper_candidates = [(blind_value, True)] + ([(stat_bound, False)] if stat_bound is not None else [])
+        upper, upper_exact = min(upper_candidates, key=lambda x: (x[0], not x[1]))
+        lower, lower_exact = fo_exact, True
+        best = min(v for v in (blind_value, rate) if v is not None)
+    if lower > upper:
+        # Only the statistical side can cross an exact one (probability <= delta, or a
+        # point-model policy bound on an interval model); never report an empty bracket.
+        notes.append(f"statistical bound {stat_bound:.6g} crossed the exact bound; replaced by the exact one")
+        if maximize:
+            lower, lower_exact = blind_value, True
+        else:
+            upper, upper_exact = blind_value, True
+    estimate = float(min(max(best, lower), upper))
+    return PomdpBounds(
+        lower=float(lower), upper=float(upper), estimate=estimate, lower_exact=bool(lower_exact),
+        upper_exact=bool(upper_exact), delta=opts.delta, eps_B=eps_b, eps_B_sampled=eps_b_sampled,
+        eps_obs=eps_o, error_bound=err, error_bound_model=err_model, error_bound_vacuous=vacuous,
+        pbvi_value=pbvi_value, episodes=episodes, successes=successes, blind_value=float(blind_value),
+        blind_actions=tuple(int(a) for a in blind_actions), mdp_upper=mdp_bound, qmdp_upper=qmdp_bound,
+        policy=policy, notes=tuple(notes), mode=opts.mode, horizon_used=k, belief_points=opts.belief_points,
+        samples=opts.samples, eps_B_method=eps_method, policy_rate=rate, policy_bound=stat_bound)
