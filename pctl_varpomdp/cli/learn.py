@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 import sys
+from dataclasses import dataclass
 import time
 from pathlib import Path
 
@@ -22,6 +23,8 @@ def add_arguments(parser):
     parser.add_argument("--order", type=int, required=True, metavar="R", help="AR order r")
     parser.add_argument("--out", required=True, metavar="MODEL.json", help="model file to write (.json or .npz)")
     parser.add_argument("--segmentation", metavar="SEG.json", help="also write the learned segmentation here")
+    parser.add_argument("--given-segmentation", metavar="SEG.json", help="skip the sampler: use this "
+                        "segmentation and fit each mode's AR parameters by least squares")
     parser.add_argument("--iterations", type=int, default=300, metavar="N", help="MCMC iterations per chain")
     parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains")
     parser.add_argument("--seed", type=int, default=0, metavar="S")
@@ -91,6 +94,40 @@ def fit_sampler(series, *, order, emission, iterations, chains, seed, max_time=N
     if max_time is not None:
         kwargs["max_time"] = max_time
     return BpArHmm(**kwargs).fit(list(series))
+
+
+@dataclass(frozen=True, eq=False)
+class GivenFit:
+    """Fitted-sampler look-alike for a user-supplied segmentation (least-squares modes)."""
+
+    segmentation_: list
+    num_modes_: int
+    lags_: object
+    offsets_: object
+    covs_: object
+    preprocessing_: dict
+
+
+def fit_given(path, demos, order, emission) -> GivenFit:
+    """Read SEG.json, check it matches the data, fit each mode by least squares."""
+    import numpy as np
+
+    from pctl_varpomdp.learning.build import fit_modes
+    from pctl_varpomdp.learning.segmentation import read_segmentation
+
+    seg = read_segmentation(path)
+    if len(seg.modes) != len(demos.series):
+        raise PctlVarpomdpError(f"{path}: {len(seg.modes)} series, but {len(demos.series)} data series were given")
+    for i, (z, y) in enumerate(zip(seg.modes, demos.series)):
+        if len(z) != len(y):
+            raise PctlVarpomdpError(f"{path}: series[{i}] has {len(z)} modes, but {demos.describe(i)} has "
+                                    f"{len(y)} rows")
+    r = 0 if emission == "gaussian" else order
+    lags, offsets, covs = fit_modes(demos.series, seg.modes, r, seg.num_modes)
+    if r == 0:
+        lags = np.zeros((seg.num_modes, 0, demos.dim, demos.dim))
+    return GivenFit(segmentation_=list(seg.modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
+                    covs_=covs, preprocessing_={"segmentation": str(path), "fit": "least squares per mode"})
 
 
 def model_from_fit(fit, demos, *, labels, delta, interval, name, extra_metadata=None):
@@ -168,8 +205,11 @@ def run(args) -> int:
     for warning in demos.warnings:
         print(f"pctl-varpomdp learn: warning: {warning}", file=sys.stderr)
     start = time.perf_counter()
-    fit = fit_sampler(demos.series, order=args.order, emission=args.emission, iterations=args.iterations,
-                      chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
+    if args.given_segmentation:
+        fit = fit_given(args.given_segmentation, demos, args.order, args.emission)
+    else:
+        fit = fit_sampler(demos.series, order=args.order, emission=args.emission, iterations=args.iterations,
+                          chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
     elapsed = time.perf_counter() - start
     k = int(fit.num_modes_)
     for name, ids in labels.items():
@@ -196,14 +236,20 @@ def run(args) -> int:
                             f"Gaussian HMM ({int(base.num_modes_)} modes)": list(base.segmentation_)},
                            title="BP-AR-HMM segmentations")
     if not args.quiet:
-        rows = ", ".join(f"{demos.describe(i)}: {len(s)} rows" for i, s in enumerate(demos.series))
         usage = np.bincount(np.concatenate([z[z >= 0] for z in seg.modes]), minlength=k)
-        lp = final_log_prob(fit)
-        print(f"learned {k} modes from {len(demos.series)} series ({rows}) in {elapsed:.1f} s")
-        print(f"  rows per mode: " + ", ".join(f"m{i}={c}" for i, c in enumerate(usage)))
-        print(f"  emission: {args.emission}, order {args.order}, {args.iterations} iterations x {args.chains} chains, "
-              f"seed {args.seed}" + (f", final log prob {lp:.1f}" if lp is not None else ""))
-        print(f"  diagnostics: {diagnostics_text(fit)}")
+        lengths = sorted({len(y) for y in demos.series})
+        span = f"{lengths[0]}" if len(lengths) == 1 else f"{lengths[0]}-{lengths[-1]}"
+        print(f"learned {k} modes from {len(demos.series)} series ({demos.num_rows} rows, {span} per series, "
+              f"{demos.dim} channels) in {elapsed:.1f} s")
+        print("  rows per mode: " + ", ".join(f"m{i}={c}" for i, c in enumerate(usage)))
+        if args.given_segmentation:
+            print(f"  segmentation given ({args.given_segmentation}); modes fitted by least squares, "
+                  f"emission {args.emission}")
+        else:
+            lp = final_log_prob(fit)
+            print(f"  emission: {args.emission}, order {args.order}, {args.iterations} iterations x {args.chains} "
+                  f"chains, seed {args.seed}" + (f", final log prob {lp:.1f}" if lp is not None else ""))
+            print(f"  diagnostics: {diagnostics_text(fit)}")
         prep = getattr(fit, "preprocessing_", None)
         if prep:
             print(f"  preprocessing: {_short(prep)}")
@@ -213,7 +259,9 @@ def run(args) -> int:
               f"simultaneous confidence {1 - args.delta:g} (conditional on the segmentation)")
         unobserved = model.metadata.get("unobserved_rows", [])
         if unobserved:
-            print(f"  {len(unobserved)} (mode, action) rows never observed: vacuous intervals [0, 1]")
+            pairs = ", ".join(f"{u['state']} under {u['action']}" for u in unobserved[:5])
+            more = f" and {len(unobserved) - 5} more" if len(unobserved) > 5 else ""
+            print(f"  never observed (vacuous intervals [0, 1]): {pairs}{more}")
         if labels:
             print("  labels: " + "; ".join(f"{n} = {', '.join(f'm{i}' for i in ids)}" for n, ids in labels.items()))
         print(f"wrote {args.out}" + (f", {args.segmentation}" if args.segmentation else "")

@@ -123,7 +123,7 @@ class DrivingScenario:
     covs: np.ndarray
     transitions: np.ndarray
     start: np.ndarray
-    action_block: tuple[int, int] = (30, 80)
+    action_block: tuple[int, int] = (10, 40)
     modes: tuple[str, ...] = MODES
     actions: tuple[str, ...] = ACTIONS
     channels: tuple[str, ...] = CHANNELS

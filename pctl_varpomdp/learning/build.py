@@ -75,6 +75,49 @@ def _label_masks(labels: Mapping[str, Sequence[int]] | None, num_modes: int) -> 
     return masks
 
 
+def fit_modes(series: Sequence[np.ndarray], segmentations: Sequence[np.ndarray], order: int,
+              num_modes: int | None = None, *, ridge: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares AR(r) parameters of every mode of a *given* segmentation.
+
+    Regresses each labelled row ``y_t`` on ``[y_{t-1}, ..., y_{t-r}, 1]`` per mode
+    (ridge ``ridge * trace / d`` keeps it solvable); the covariance is the residual
+    covariance plus a 1e-9-relative jitter. Returns ``lags`` (K, r, n, n),
+    ``offsets`` (K, n), ``covs`` (K, n, n). Modes with fewer rows than regressors
+    raise DataError (their parameters would not be identified).
+    """
+    n = np.asarray(series[0]).shape[1]
+    ys, xs, zs = [], [], []
+    for y, z in zip(series, segmentations):
+        y = np.asarray(y, dtype=float)
+        z = np.asarray(z, dtype=int)
+        rows = np.arange(order, y.shape[0])
+        rows = rows[z[rows] >= 0]
+        lagged = [y[rows - i] for i in range(1, order + 1)]
+        xs.append(np.concatenate(lagged + [np.ones((rows.size, 1))], axis=1))
+        ys.append(y[rows])
+        zs.append(z[rows])
+    y, x, z = np.concatenate(ys), np.concatenate(xs), np.concatenate(zs)
+    k = int(z.max()) + 1 if num_modes is None else int(num_modes)
+    d = x.shape[1]
+    onehot = np.eye(k)[z]                                           # (N, K)
+    counts = onehot.sum(axis=0)
+    thin = np.flatnonzero(counts < d + 1)
+    if thin.size:
+        raise DataError(f"mode {thin[0]} has {int(counts[thin[0]])} labelled rows; at least {d + 1} are "
+                        f"needed to fit an order-{order} model in {n} dimensions")
+    xtx = np.einsum("tk,ti,tj->kij", onehot, x, x)
+    xty = np.einsum("tk,ti,tj->kij", onehot, x, y)
+    scale = np.trace(xtx, axis1=1, axis2=2) / d
+    coef = np.linalg.solve(xtx + ridge * scale[:, None, None] * np.eye(d), xty)    # (K, d, n)
+    resid = y - np.einsum("ti,tin->tn", x, coef[z])
+    covs = np.einsum("tk,ti,tj->kij", onehot, resid, resid) / counts[:, None, None]
+    covs = covs + 1e-9 * np.trace(covs, axis1=1, axis2=2)[:, None, None] / n * np.eye(n)
+    # coef rows: lag i block (rows i*n..(i+1)*n) maps y_{t-1-i}; transpose to (out, in)
+    lags = coef[:, : order * n].reshape(k, order, n, n).transpose(0, 1, 3, 2)
+    offsets = coef[:, order * n]
+    return lags, offsets, covs
+
+
 def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
                 segmentations: Sequence[np.ndarray], series: Sequence[np.ndarray],
                 actions: Sequence[np.ndarray] | None, action_names: Sequence[str] = (),
@@ -134,4 +177,4 @@ def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
     )
 
 
-__all__ = ["build_model", "initial_belief", "initial_history", "state_names", "GUARANTEE"]
+__all__ = ["build_model", "fit_modes", "initial_belief", "initial_history", "state_names", "GUARANTEE"]

@@ -1,0 +1,34 @@
+"""`pctl-varpomdp demo` (reduced: few iterations) through a subprocess: report shape and files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from pctl_varpomdp.examples import driving
+from pctl_varpomdp.logic import parse_properties
+from pctl_varpomdp.model.io import load_model
+
+
+def test_demo_json_report(tmp_path):
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "10", "--chains", "1",
+           "--seed", "3", "--episodes", "200", "--json", "--out", str(tmp_path)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    names = [p.name for p in parse_properties(driving.DRIVING_PCTL).properties]
+    assert [r["name"] for r in report["properties"]] == names
+    assert set(report["policies"]) == set(driving.ACTIONS)
+    learning = report["learning"]
+    assert learning["true_num_modes"] == 4 and learning["num_modes"] >= 1
+    assert 0.0 <= learning["hamming_distance"] <= 1.0
+    for results in [report["properties"], *report["policies"].values()]:
+        for r in results:
+            assert r["error"] is None, r
+            assert r["lower"] <= r["estimate"] <= r["upper"]
+            assert (r["verdict"] is None) == ("=?" in r["formula"])
+            assert r["verdict"] in (None, "satisfied", "violated", "unknown")
+    model = load_model(tmp_path / "model.json")
+    assert model.num_states == learning["num_modes"]
+    assert (tmp_path / "segmentation.json").exists() and (tmp_path / "data" / "truth.json").exists()

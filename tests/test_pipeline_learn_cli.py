@@ -1,0 +1,44 @@
+"""`pctl-varpomdp learn` end to end on a tiny simulated data set (subprocess)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from pctl_varpomdp.examples import driving
+from pctl_varpomdp.model.io import load_model, validate_model
+
+
+def test_learn_writes_a_valid_interval_model_and_segmentation(tmp_path):
+    sc = driving.default_scenario()
+    demos = driving.simulate(sc, (150, 150), rng=np.random.default_rng(3))
+    paths = [str(p) for p in driving.write_demonstrations(demos, tmp_path, sc)]
+    out, seg = tmp_path / "m.json", tmp_path / "seg.json"
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1", "--out", str(out),
+           "--segmentation", str(seg), "--iterations", "15", "--chains", "1", "--seed", "1",
+           "--action-column", "action", "--label", "first=m0", "--delta", "0.05"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "learned" in proc.stdout and "modes" in proc.stdout and "wrote" in proc.stdout
+    model = load_model(out)
+    validate_model(model)
+    k = model.num_states
+    assert model.states == tuple(f"m{i}" for i in range(k))
+    assert model.actions == ("no_right_turn", "none", "steering_torque")
+    assert model.is_interval and model.delta == 0.05
+    assert model.labels["first"].tolist() == [True] + [False] * (k - 1)
+    assert model.metadata["learned_from"] == paths
+    obj = json.loads(seg.read_text())
+    assert obj["num_modes"] == k
+    assert [s["source"] for s in obj["series"]] == paths
+    for entry in obj["series"]:
+        modes = np.asarray(entry["modes"])
+        assert modes.shape == (150,) and modes[0] == -1 and np.all(modes[1:] >= 0) and modes.max() < k
+    # the transition counts recorded in the model are the segmentation's
+    z = [np.asarray(s["modes"]) for s in obj["series"]]
+    total = sum(np.sum((a[:-1] >= 0) & (a[1:] >= 0)) for a in z)
+    counted = sum(np.sum(c) for c in model.metadata["transition_counts"].values())
+    assert counted == total == 2 * 148
