@@ -1,0 +1,289 @@
+"""The BP-AR-HMM estimator (scikit-learn conventions): ``BpArHmm(...).fit(series)``.
+
+Series are standardised per channel (pooled mean and standard deviation over all series;
+recorded in ``preprocessing_``), the sampler runs in those units, and the fitted modes are
+mapped back to the original units: with ``x = (y - m) / s`` and ``S = diag(s)``,
+``y_t = sum_i S A_i S^{-1} y_{t-i} + (m + S c - sum_i S A_i S^{-1} m) + S e``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from typing import Sequence
+
+import numpy as np
+
+from pctl_varpomdp.errors import DataError
+
+from . import diagnostics, hmm, mniw
+from ._blas import blas_threads
+from .chain import ChainConfig, ChainData, run_chain
+from .emission import log_evidence, regressors
+
+
+def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=False):
+    if value is None and allow_none:
+        return
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool) if integer else \
+        isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if ok:
+        ok = np.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        kind = "an integer" if integer else "a number"
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name}={value!r} is invalid: expected {kind} {bound}"
+                         + (" or None" if allow_none else ""))
+
+
+def _run(args):
+    data, cfg, seed = args
+    with blas_threads(1):
+        return run_chain(data, cfg, seed)
+
+
+class BpArHmm:
+    """Beta-process autoregressive HMM fitted by MCMC (Fox, Sudderth, Jordan & Willsky 2009/2014).
+
+    Parameters: ``order`` r of the VAR modes (``emission="gaussian"`` forces r = 0: the HMM
+    baseline); ``n_iter`` sweeps per chain, the first ``burn_in`` (default ``n_iter // 2``) not
+    used for the returned sample; ``n_chains`` independent chains run in ``n_jobs`` processes
+    (None: as many as chains and CPUs allow); beta-process mass ``gamma`` and concentration ``c``,
+    transition weights ``alpha`` and stickiness ``kappa`` (initial values when ``sample_hyper``);
+    ``split_merge`` split-merge trials per sweep; ``init_features`` unique features per series at
+    start; MNIW prior ``K0 = k0 I``, ``S0 = s0_scale * cov(first differences)``, ``nu0`` (None:
+    n + 2); ``max_time`` seconds per chain (stops early with a note); ``progress`` to stderr.
+
+    Fitted attributes: ``segmentation_`` (list of (T_i,) int, -1 on the first r rows, modes
+    0..K-1 in order of first use), ``num_modes_`` K, ``lags_`` (K, r, n, n), ``offsets_`` (K, n),
+    ``covs_`` (K, n, n) (MNIW posterior means given the chosen segmentation, original units),
+    ``features_`` (N, K) bool, ``log_prob_trace_`` (chains, n_iter) collapsed joint log probability
+    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes"}),
+    ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``.
+    """
+
+    def __init__(self, order: int = 1, emission: str = "ar", n_iter: int = 400, burn_in: int | None = None,
+                 n_chains: int = 2, n_jobs: int | None = None, standardize: bool = True, seed: int = 0,
+                 gamma: float = 5.0, c: float = 1.0, alpha: float = 1.0, kappa: float = 25.0,
+                 sample_hyper: bool = True, split_merge: int = 3, init_features: int = 5,
+                 k0: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
+                 progress: bool = False, max_time: float | None = None):
+        self.order = order
+        self.emission = emission
+        self.n_iter = n_iter
+        self.burn_in = burn_in
+        self.n_chains = n_chains
+        self.n_jobs = n_jobs
+        self.standardize = standardize
+        self.seed = seed
+        self.gamma = gamma
+        self.c = c
+        self.alpha = alpha
+        self.kappa = kappa
+        self.sample_hyper = sample_hyper
+        self.split_merge = split_merge
+        self.init_features = init_features
+        self.k0 = k0
+        self.s0_scale = s0_scale
+        self.nu0 = nu0
+        self.progress = progress
+        self.max_time = max_time
+
+    # ------------------------------------------------------------------------------------------
+    def _validate_params(self):
+        if self.emission not in ("ar", "gaussian"):
+            raise ValueError(f"emission={self.emission!r} is invalid: use 'ar' or 'gaussian'")
+        _check_positive("order", self.order, integer=True, allow_zero=self.emission == "gaussian")
+        _check_positive("n_iter", self.n_iter, integer=True)
+        _check_positive("burn_in", self.burn_in, integer=True, allow_zero=True, allow_none=True)
+        if self.burn_in is not None and self.burn_in >= self.n_iter:
+            raise ValueError(f"burn_in={self.burn_in} is invalid: it must be smaller than n_iter={self.n_iter}")
+        _check_positive("n_chains", self.n_chains, integer=True)
+        _check_positive("n_jobs", self.n_jobs, integer=True, allow_none=True)
+        _check_positive("split_merge", self.split_merge, integer=True, allow_zero=True)
+        _check_positive("init_features", self.init_features, integer=True)
+        for name in ("gamma", "c", "alpha", "kappa", "k0", "s0_scale"):
+            _check_positive(name, getattr(self, name))
+        _check_positive("max_time", self.max_time, allow_none=True)
+        _check_positive("seed", self.seed, integer=True, allow_zero=True)
+        r = self.order if self.emission == "ar" else 0
+        if self.nu0 is not None:
+            _check_positive("nu0", self.nu0)
+        return r
+
+    @staticmethod
+    def _validate_series(series, min_rows: int, n: int | None = None, what: str = "series"):
+        if isinstance(series, np.ndarray) and series.ndim == 2:
+            raise DataError(f"{what}: expected a list of (T, n) arrays, got one array of shape {series.shape}; "
+                            "wrap a single series in a list")
+        try:
+            items = list(series)
+        except TypeError:
+            raise DataError(f"{what}: expected a list of (T, n) arrays, got {type(series).__name__}") from None
+        if not items:
+            raise DataError(f"{what}: no series given; pass at least one (T, n) array")
+        out = []
+        for i, s in enumerate(items):
+            try:
+                a = np.asarray(s, dtype=float)
+            except (TypeError, ValueError):
+                raise DataError(f"{what}[{i}]: not numeric") from None
+            if a.ndim == 1:
+                a = a[:, None]
+            if a.ndim != 2:
+                raise DataError(f"{what}[{i}]: expected a (T, n) array, got shape {a.shape}")
+            if n is None:
+                n = a.shape[1]
+            if a.shape[1] != n or n == 0:
+                raise DataError(f"{what}[{i}]: has {a.shape[1]} columns, expected {n} like the first series")
+            if a.shape[0] < min_rows:
+                raise DataError(f"{what}[{i}]: has {a.shape[0]} rows; at least {min_rows} are needed "
+                                f"(order + 2)")
+            bad = np.argwhere(~np.isfinite(a))
+            if bad.size:
+                raise DataError(f"{what}[{i}]: row {bad[0, 0]}, column {bad[0, 1]} is {a[tuple(bad[0])]} "
+                                "(NaN/inf); clean or drop it")
+            out.append(a)
+        return out
+
+    # ------------------------------------------------------------------------------------------
+    def fit(self, series: Sequence[np.ndarray]) -> "BpArHmm":
+        """Fit to ``series`` (list of (T_i, n) float arrays; the first r rows of each are conditioning only)."""
+        r = self._validate_params()
+        ys = self._validate_series(series, r + 2)
+        n = ys[0].shape[1]
+        pooled = np.concatenate(ys, axis=0)
+        if self.standardize:
+            mean, scale = pooled.mean(0), pooled.std(0)
+            const = np.flatnonzero(scale <= 1e-12 * np.maximum(1.0, np.abs(mean)))
+            if const.size:
+                raise DataError(f"column {int(const[0])} is constant over all series; its covariance would be "
+                                "singular: drop that channel")
+        else:
+            mean, scale = np.zeros(n), np.ones(n)
+            if np.any(pooled.std(0) <= 0):
+                raise DataError(f"column {int(np.flatnonzero(pooled.std(0) <= 0)[0])} is constant over all "
+                                "series; drop that channel")
+        xs = [(y - mean) / scale for y in ys]
+        X = np.concatenate([regressors(x, r) for x in xs], axis=0)
+        lengths = np.array([x.shape[0] - r for x in xs])
+        prior = mniw.default_prior(xs, r, k0=self.k0, s0_scale=self.s0_scale, nu0=self.nu0)
+        data = ChainData(X=X, n=n, starts=np.concatenate([[0], np.cumsum(lengths)]), prior=prior)
+        burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
+        sh = bool(self.sample_hyper)
+        cfgs = [ChainConfig(n_iter=self.n_iter, burn_in=burn, gamma=float(self.gamma), c=float(self.c),
+                            alpha=float(self.alpha), kappa=float(self.kappa), sample_gamma=sh, sample_c=sh,
+                            sample_alpha=sh, sample_kappa=sh, split_merge=self.split_merge,
+                            init_features=self.init_features, max_time=self.max_time, progress=self.progress,
+                            chain_id=j) for j in range(self.n_chains)]
+        seeds = np.random.SeedSequence(self.seed).spawn(self.n_chains)
+        jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
+        t0 = time.perf_counter()
+        tasks = list(zip([data] * self.n_chains, cfgs, seeds))
+        if jobs > 1 and "fork" in multiprocessing.get_all_start_methods():
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as ex:
+                results = list(ex.map(_run, tasks))
+        else:
+            results = [_run(t) for t in tasks]
+        elapsed = time.perf_counter() - t0
+        self._set_fitted(results, data, xs, ys, r, mean, scale, elapsed)
+        return self
+
+    def _set_fitted(self, results, data, xs, ys, r, mean, scale, elapsed):
+        n = data.n
+        self.log_prob_trace_ = np.stack([res.log_prob for res in results])
+        self.num_modes_trace_ = np.stack([res.num_modes for res in results])
+        best = int(np.argmax([res.best_log_prob for res in results]))
+        self.best_chain_ = best
+        res = results[best]
+        done = min(res_.iterations for res_ in results)
+        burn = min(self.n_iter // 2 if self.burn_in is None else self.burn_in, done // 2)
+        lp = self.log_prob_trace_[:, burn:done]
+        nm = self.num_modes_trace_[:, burn:done]
+        self.rhat_ = {"log_prob": diagnostics.split_rhat(lp), "num_modes": diagnostics.split_rhat(nm)}
+        self.ess_ = {"log_prob": diagnostics.ess(lp), "num_modes": diagnostics.ess(nm)}
+        notes = []
+        if any(res_.stopped_early for res_ in results):
+            its = [res_.iterations for res_ in results]
+            notes.append(f"max_time={self.max_time} s reached: chains ran {its} of {self.n_iter} iterations")
+            warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
+        self.notes_ = tuple(notes)
+        # Relabel used modes 0..K-1 in order of first use.
+        z = res.best_z
+        _, first = np.unique(z[z >= 0], return_index=True)
+        used = z[z >= 0][np.sort(first)]
+        K = used.size
+        remap = np.full(res.best_F.shape[1], -1, dtype=np.intp)
+        remap[used] = np.arange(K)
+        zz = np.where(z >= 0, remap[np.maximum(z, 0)], -1)
+        self.features_ = res.best_F[:, used].copy()
+        seg = []
+        for i in range(data.N):
+            s = np.full(ys[i].shape[0], -1, dtype=np.intp)
+            s[r:] = zz[data.starts[i]:data.starts[i + 1]]
+            seg.append(s)
+        self.segmentation_ = seg
+        self.num_modes_ = int(K)
+        # Fitted modes: MNIW posterior means given the chosen segmentation (standardised units) ...
+        prior = data.prior
+        count, YY, YP, PP = mniw.stats_from_assignment(data.X, zz, K, n)
+        post = mniw.posterior(prior, count, YY, YP, PP)
+        R = mniw.residual_scatter(data.X, zz, post.M, n)
+        post = mniw.posterior(prior, count, YY, YP, PP, resid_scatter=R)
+        A, Sigma = mniw.posterior_mean(post, n)
+        # ... mapped back to the original units.
+        lag_std = A[:, :, :n * r].reshape(K, n, r, n).transpose(0, 2, 1, 3)      # (K, r, n, n)
+        lags = lag_std * scale[None, None, :, None] / scale[None, None, None, :]
+        offsets = mean[None, :] + scale[None, :] * A[:, :, -1] - np.einsum("krij,j->ki", lags, mean)
+        covs = Sigma * scale[None, :, None] * scale[None, None, :]
+        self.lags_, self.offsets_, self.covs_ = lags, offsets, 0.5 * (covs + np.swapaxes(covs, 1, 2))
+        hyp = res.best_hyper
+        self.hyperparameters_ = dict(hyp)
+        counts = np.zeros((K, K))
+        for s in seg:   # per series, vectorised inside
+            v = s[s >= 0]
+            np.add.at(counts, (v[:-1], v[1:]), 1.0)
+        T = counts + hyp["alpha"] + hyp["kappa"] * np.eye(K)
+        self._log_transmat = np.log(T / T.sum(1, keepdims=True))
+        self.preprocessing_ = {"standardize": bool(self.standardize), "mean": mean.tolist(),
+                               "scale": scale.tolist(), "order": r, "emission": self.emission,
+                               "conditioning_rows": r,
+                               "description": "x = (y - mean) / scale per channel before sampling; fitted modes "
+                                              "are reported in the original units"}
+        timing = {}
+        for res_ in results:
+            for k_, v in res_.timings.items():
+                timing[k_] = timing.get(k_, 0.0) + v
+        total_it = sum(res_.iterations for res_ in results)
+        self.timings_ = {"wall_seconds": elapsed, "iterations": total_it,
+                         **{f"{k_}_per_iteration": v / max(total_it, 1) for k_, v in timing.items()}}
+
+    # ------------------------------------------------------------------------------------------
+    def _check_fitted(self):
+        if not hasattr(self, "segmentation_"):
+            raise ValueError("this BpArHmm is not fitted yet: call fit(series) first")
+
+    def mode_log_likelihoods(self, series: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """``log p(y_t | mode k, history)`` (T_i - r, K) per series under the fitted modes (original units)."""
+        self._check_fitted()
+        r, n, K = self.preprocessing_["order"], self.lags_.shape[2], self.num_modes_
+        ys = self._validate_series(series, r + 2, n)
+        A = np.concatenate([self.lags_.transpose(0, 2, 1, 3).reshape(K, n, r * n), self.offsets_[:, :, None]],
+                           axis=2)
+        L = np.linalg.cholesky(self.covs_)
+        return [log_evidence(regressors(y, r), A, L) for y in ys]
+
+    def predict(self, series: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """Viterbi mode sequences of ``series`` under the fitted modes and pooled sticky transitions
+        (uniform initial mode); -1 on the first r rows of each series."""
+        r = self.preprocessing_["order"] if hasattr(self, "preprocessing_") else 0
+        out = []
+        K = self.num_modes_ if hasattr(self, "num_modes_") else 0
+        for le in self.mode_log_likelihoods(series):
+            z = hmm.viterbi(le, self._log_transmat, np.full(K, -np.log(K)))
+            out.append(np.concatenate([np.full(r, -1, dtype=np.intp), z]))
+        return out
