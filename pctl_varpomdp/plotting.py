@@ -22,6 +22,13 @@ from pctl_varpomdp.errors import CheckError, DataError, OptionalDependencyError,
 
 __all__ = ["plot_segmentations", "plot_horizon_sweep", "with_step_bound"]
 
+_INSTALL = "install the extra with: pip install 'pctl_varpomdp[plot]'"
+
+try:  # fail at import, so a CLI can refuse --plot before a long check
+    import matplotlib  # noqa: F401
+except ImportError as _err:
+    raise OptionalDependencyError(f"plotting needs matplotlib, which is not installed; {_INSTALL}") from _err
+
 _VERDICT_COLOURS = {"satisfied": "#009E73", "violated": "#D55E00", "unknown": "#7f7f7f"}
 
 
@@ -30,10 +37,7 @@ def _figure(width: float, height: float):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as err:
-        raise OptionalDependencyError(
-            "plotting needs matplotlib, which is not installed; install the extra with: "
-            "pip install 'pctl_varpomdp[plot]'"
-        ) from err
+        raise OptionalDependencyError(f"plotting needs matplotlib, which is not installed; {_INSTALL}") from err
     fig = Figure(figsize=(width, height), dpi=110)
     FigureCanvasAgg(fig)
     return fig
@@ -90,8 +94,7 @@ def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mappin
     for row, method in enumerate(methods):
         segs = labels[method]
         k = int(max((z.max() for z in segs), default=-1)) + 1
-        cmap = ListedColormap(_mode_colours(k))
-        cmap.set_bad((1, 1, 1, 0))
+        cmap = ListedColormap(_mode_colours(k)).with_extremes(bad=(1, 1, 1, 0))
         for col in range(shown):
             ax, data, z = axes[row, col], arrays[col], segs[col]
             t = np.arange(data.shape[0])

@@ -1,0 +1,139 @@
+"""pctl_varpomdp.plotting: the PNGs show what they claim (checked on pixels), errors are clear."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+from matplotlib import colormaps  # noqa: E402
+from matplotlib.image import imread  # noqa: E402
+
+from pctl_varpomdp.errors import CheckError, DataError  # noqa: E402
+from pctl_varpomdp.logic import ast  # noqa: E402
+from pctl_varpomdp.model.io import load_model  # noqa: E402
+from pctl_varpomdp.plotting import plot_horizon_sweep, plot_segmentations, with_step_bound  # noqa: E402
+
+SPECS = Path(__file__).resolve().parent.parent / "specs"
+
+
+def colour_fraction(img: np.ndarray, rgb, tol: float = 0.03) -> float:
+    return float((np.abs(img[..., :3] - np.asarray(rgb)[None, None, :]) < tol).all(axis=-1).mean())
+
+
+def band_colour(mode: int):
+    # pastel palette at alpha 0.85 over a white axes background
+    return 0.85 * np.asarray(colormaps["Set3"].colors[mode]) + 0.15
+
+
+def test_segmentation_bands_per_method(tmp_path):
+    rng = np.random.default_rng(3)
+    truth = [np.repeat([0, 1, 2, 3], 50), np.repeat([2, 0, 3, 1], 40)]
+    series = [np.cumsum(rng.normal(size=(len(z), 3)), axis=0) for z in truth]
+    coarse = [np.minimum(z, 1) for z in truth]  # a 2-mode "HMM" segmentation
+    fine = [z.copy() for z in truth]
+    fine[0][0] = -1  # no mode on the first row (AR order 1)
+    out = tmp_path / "seg.png"
+    plot_segmentations(out, series, {"HMM": coarse, "AR-HMM": fine}, title="driving")
+    img = imread(out)
+    assert img.shape[0] > 200 and img.shape[1] > img.shape[0]  # two series side by side, wide panels
+    top, bottom = img[: img.shape[0] // 2], img[img.shape[0] // 2:]
+    # first row of panels (HMM): bands of modes 0 and 1 only; second row (AR-HMM): all four
+    for mode in (0, 1):
+        assert colour_fraction(top, band_colour(mode)) > 0.02
+        assert colour_fraction(bottom, band_colour(mode)) > 0.01
+    for mode in (2, 3):
+        assert colour_fraction(top, band_colour(mode)) < 0.001
+        assert colour_fraction(bottom, band_colour(mode)) > 0.01
+
+
+def test_segmentation_input_errors(tmp_path):
+    series = [np.zeros((10, 2)), np.zeros((5, 2))]
+    with pytest.raises(DataError, match=r"segmentations\['AR'\]\[1\]: shape \(4,\), expected \(5,\)"):
+        plot_segmentations(tmp_path / "x.png", series, {"AR": [np.zeros(10, int), np.zeros(4, int)]})
+    with pytest.raises(DataError, match="1 label arrays for 2 series"):
+        plot_segmentations(tmp_path / "x.png", series, {"AR": [np.zeros(10, int)]})
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_many_series_are_truncated(tmp_path):
+    series = [np.sin(np.arange(30.0))[:, None] * i for i in range(1, 7)]
+    segs = [np.arange(30) // 10 for _ in series]
+    plot_segmentations(tmp_path / "s.png", series, {"AR-HMM": segs}, max_series=2)
+    wide = imread(tmp_path / "s.png").shape[1]
+    plot_segmentations(tmp_path / "t.png", series, {"AR-HMM": segs}, max_series=3)
+    assert imread(tmp_path / "t.png").shape[1] > wide
+
+
+def crash_within(k: int) -> ast.ProbBound:
+    bound = ast.StepBound(False, ast.Number(k))
+    return ast.ProbBound("<=", ast.Number(0.3), ast.Eventually(ast.Label("crash"), bound))
+
+
+def test_horizon_sweep_on_an_mdp(tmp_path):
+    model = load_model(SPECS / "operators" / "mdp.json")
+    out = tmp_path / "sweep.png"
+    results = plot_horizon_sweep(out, model, crash_within(3), range(0, 7))
+    assert [r.horizon for r in results] == list(range(7))
+    values = np.array([r.estimate for r in results])
+    # fully observable point model: exact values, nondecreasing in k, from 0 to the unbounded 0.4
+    np.testing.assert_allclose([r.lower for r in results], values, atol=1e-12)
+    np.testing.assert_allclose([r.upper for r in results], values, atol=1e-12)
+    assert values[0] == 0 and (np.diff(values) >= -1e-12).all() and values[-1] <= 0.4 + 1e-12
+    assert values[1] == pytest.approx(0.1)  # one step: "fast" crashes with 0.1
+    verdicts = [r.verdict for r in results]
+    assert verdicts[0] == "satisfied" and verdicts[-1] == "violated"
+    img = imread(out)
+    assert colour_fraction(img, (0xD5 / 255, 0x5E / 255, 0x00 / 255), tol=0.05) > 0.001  # threshold line / markers
+
+
+def test_horizon_sweep_values_match_the_oracle(tmp_path):
+    from test_specs_oracle import bracket, load_raw
+
+    raw = load_raw(SPECS / "operators" / "mdp.json")
+    model = load_model(SPECS / "operators" / "mdp.json")
+    results = plot_horizon_sweep(tmp_path / "s.png", model, crash_within(1), [1, 2, 4])
+    for k, r in zip([1, 2, 4], results):
+        lo, hi = bracket(raw, ("F", "crash", k), "max")
+        assert r.lower == pytest.approx(lo, abs=1e-9) and r.upper == pytest.approx(hi, abs=1e-9)
+
+
+def test_horizon_sweep_on_a_pomdp_shows_a_bracket(tmp_path):
+    model = load_model(SPECS / "operators" / "pomdp.json")
+    query = ast.ProbQuery("max", ast.Eventually(ast.Label("goal"), ast.StepBound(False, ast.Number(1))))
+    out = tmp_path / "pomdp.png"
+    results = plot_horizon_sweep(out, model, query, [1, 2, 3], check_kwargs={"episodes": 2000, "seed": 1})
+    assert all(r.lower <= r.estimate <= r.upper for r in results)
+    assert results[-1].upper - results[-1].lower > 0.05  # blind vs MDP: a real bracket to shade
+    shade = 0.35 * np.array([0x56, 0xB4, 0xE9]) / 255 + 0.65
+    assert colour_fraction(imread(out), shade, tol=0.04) > 0.005
+
+
+def test_step_bound_rewrite():
+    f = ast.ProbQuery("min", ast.Until(ast.Label("a"), ast.Label("b"), None))
+    assert with_step_bound(f, 5).path == ast.Until(ast.Label("a"), ast.Label("b"), ast.StepBound(False, ast.Number(5)))
+    with pytest.raises(CheckError, match="X, which has no step bound"):
+        with_step_bound(ast.ProbQuery("max", ast.Next(ast.Label("a"))), 2)
+
+
+def test_missing_matplotlib_says_how_to_install(tmp_path):
+    code = textwrap.dedent(
+        f"""
+        import sys
+        sys.modules["matplotlib"] = None  # simulate the extra not being installed
+        import numpy as np
+        from pctl_varpomdp.errors import OptionalDependencyError
+        try:
+            from pctl_varpomdp.plotting import plot_segmentations
+        except OptionalDependencyError as err:
+            print(err)
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "pip install 'pctl_varpomdp[plot]'" in proc.stdout

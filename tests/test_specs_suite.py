@@ -1,0 +1,68 @@
+"""Every shipped spec pair (X.json + X.pctl under specs/) passes `check --expect`; a wrong expectation fails.
+
+The expectations of specs/operators/ are recomputed independently by
+tests/test_specs_oracle.py; this file runs them through the CLI.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SPECS = Path(__file__).resolve().parent.parent / "specs"
+PAIRS = sorted(p.with_suffix("") for p in SPECS.rglob("*.pctl") if p.with_suffix(".json").exists())
+
+
+def run_check(model: Path, props: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "pctl_varpomdp.cli", "check", str(model), str(props), "--expect", "--quiet", *extra],
+        capture_output=True, text=True, timeout=300,
+    )
+
+
+def test_the_operator_specs_are_shipped():
+    names = {p.relative_to(SPECS).as_posix() for p in PAIRS}
+    assert {"operators/dtmc", "operators/mdp", "operators/imdp", "operators/pomdp"} <= names
+
+
+@pytest.mark.parametrize("stem", PAIRS, ids=lambda p: p.relative_to(SPECS).as_posix())
+def test_spec_pair_passes_check_expect(stem):
+    proc = run_check(stem.with_suffix(".json"), stem.with_suffix(".pctl"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "EXPECTATION FAILED" not in proc.stdout + proc.stderr
+    n = len(re.findall(r"^\s*//\s*RESULT:", stem.with_suffix(".pctl").read_text(), re.M))
+    assert f"all {n} expectations hold" in proc.stdout + proc.stderr
+
+
+def _copy_with(tmp_path: Path, stem: Path, old: str, new: str) -> Path:
+    shutil.copy(stem.with_suffix(".json"), tmp_path / "m.json")
+    text = stem.with_suffix(".pctl").read_text()
+    assert text.count(old) == 1, old
+    (tmp_path / "p.pctl").write_text(text.replace(old, new))
+    return tmp_path / "p.pctl"
+
+
+@pytest.mark.parametrize(
+    "stem, old, new, name",
+    [
+        # a value off by 0.01: outside the exact bracket
+        ("operators/dtmc", '// RESULT: 0.5005\n"until_le"', '// RESULT: 0.5105\n"until_le"', "until_le"),
+        # a verdict flipped
+        ("operators/mdp", '// RESULT: true\n"bound_lt"', '// RESULT: false\n"bound_lt"', "bound_lt"),
+        # an interval that no longer contains the robust bracket
+        ("operators/imdp", "// RESULT: [0.6,0.8]", "// RESULT: [0.6,0.75]", "weak_max"),
+    ],
+)
+def test_a_wrong_expectation_fails_with_a_clear_message(tmp_path, stem, old, new, name):
+    props = _copy_with(tmp_path, SPECS / stem, old, new)
+    proc = run_check(tmp_path / "m.json", props)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 1, out
+    failures = [line for line in out.splitlines() if "EXPECTATION FAILED" in line]
+    assert len(failures) == 1 and name in failures[0], out
+    assert "Traceback" not in out
