@@ -2,7 +2,7 @@
 
 The transitions of all actions are stacked into one (A*S, S) CSR matrix (see
 :mod:`.structure`) restricted to the rows of the ``maybe`` states, so one step
-of value iteration is ONE sparse matvec, a reshape to (A, |maybe|) and a
+of value iteration is ONE sparse matvec, a reshape to (|maybe|, A) and a
 max/min over actions.  ``yes`` states keep value 1 and ``no`` states 0.
 
 ``nature`` selects the transition model: ``"point"`` (the point estimate) or,
@@ -13,6 +13,8 @@ the standard sort-based inner problem, vectorised across all rows).
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,11 +25,17 @@ from pctl_varpomdp.checking import structure
 from pctl_varpomdp.errors import CheckError
 
 NATURES = ("point", "min", "max")
+MAX_THREADS = 4
+
+try:  # the C kernel behind CSR @ vector, writing into a preallocated output
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+except ImportError:  # pragma: no cover - private scipy API moved
+    _csr_matvec = None
 
 
 @dataclass(frozen=True, eq=False)
 class _Block:
-    """The (A*m, S) rows of the maybe states, action-major (row a*m + i is (maybe[i], a))."""
+    """The (m*A, S) rows of the maybe states, state-major (row i*A + a is (maybe[i], a))."""
 
     states: np.ndarray       # (m,) indices of maybe states
     point: sp.csr_array      # (A*m, S)
@@ -44,7 +52,7 @@ def _check_nature(model, nature: str) -> None:
 
 def _block(model, states: np.ndarray, nature: str) -> _Block:
     S, A = model.num_states, model.num_actions
-    rows = (np.arange(A)[:, None] * S + states[None, :]).ravel()
+    rows = (np.arange(A)[None, :] * S + states[:, None]).ravel()
     full = structure.stacked(model, "point")
     indptr = np.concatenate(([0], np.cumsum(np.diff(full.indptr)[rows])))
     take = structure.gather_rows(full.indptr, np.arange(full.nnz), rows)
@@ -108,6 +116,63 @@ def _validate(model, part, horizon) -> None:
             raise CheckError(f"partition.{name} has shape {getattr(part, name).shape}, expected ({model.num_states},)")
 
 
+def _threads() -> int:
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(MAX_THREADS, cores))
+
+
+class _PointStepper:
+    """Bellman steps ``v' = reduce_a (P v)`` on the maybe rows, split over threads.
+
+    scipy's CSR matvec releases the GIL, so row chunks (whole states, all their
+    actions) run in parallel; each chunk writes its states of the *next*
+    vector, so the step stays a Jacobi step (the horizon count must be exact).
+    """
+
+    def __init__(self, block: _Block, num_actions: int, maximize: bool, threads: int | None = None):
+        self.A = num_actions
+        self.maximize = maximize
+        m = block.states.size
+        P = block.point
+        n = threads or _threads()
+        if P.nnz < 200_000:
+            n = 1
+        # split by stored entries so every chunk does about the same work
+        cuts = np.searchsorted(P.indptr[:: self.A], np.linspace(0, P.nnz, n + 1)[1:-1])
+        bounds = np.unique(np.concatenate(([0], cuts, [m])))
+        self.chunks = []
+        for i0, i1 in zip(bounds[:-1], bounds[1:]):
+            r0, r1 = i0 * self.A, i1 * self.A
+            sub = sp.csr_array((P.data[P.indptr[r0]:P.indptr[r1]], P.indices[P.indptr[r0]:P.indptr[r1]],
+                                P.indptr[r0:r1 + 1] - P.indptr[r0]), shape=(r1 - r0, P.shape[1]))
+            self.chunks.append((sub, block.states[i0:i1], np.empty(r1 - r0)))
+        self.pool = ThreadPoolExecutor(len(self.chunks)) if len(self.chunks) > 1 else None
+
+    def _run(self, chunk, v, out) -> None:
+        sub, states, y = chunk
+        if _csr_matvec is not None:
+            y.fill(0.0)
+            _csr_matvec(sub.shape[0], sub.shape[1], sub.indptr, sub.indices, sub.data, v, y)
+        else:
+            y[:] = sub @ v
+        q = y.reshape(-1, self.A)
+        out[states] = q.max(axis=1) if self.maximize else q.min(axis=1)
+
+    def step(self, v: np.ndarray, out: np.ndarray) -> None:
+        if self.pool is None:
+            self._run(self.chunks[0], v, out)
+            return
+        for f in [self.pool.submit(self._run, c, v, out) for c in self.chunks]:
+            f.result()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
+
+
 def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
     """(S,) optimal probability of reaching ``part.yes`` through ``part.maybe`` within ``horizon`` steps."""
     _check_nature(model, nature)
@@ -118,9 +183,19 @@ def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: s
         return v
     block = _block(model, states, nature)
     A, m = model.num_actions, states.size
+    if nature == "point":
+        stepper = _PointStepper(block, A, maximize)
+        nxt = v.copy()  # yes/no entries stay fixed in both buffers
+        try:
+            for _ in range(int(horizon)):
+                stepper.step(v, nxt)
+                v, nxt = nxt, v
+        finally:
+            stepper.close()
+        return v
     reduce = np.max if maximize else np.min
     for _ in range(int(horizon)):
-        v[states] = reduce(_pair_values(block, v, nature).reshape(A, m), axis=0)
+        v[states] = reduce(_pair_values(block, v, nature).reshape(m, A), axis=1)
     return v
 
 
@@ -137,7 +212,7 @@ def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = 
     if horizon == 0 or states.size == 0:
         return q
     v = bounded_until_values(model, part, horizon - 1, maximize=maximize, nature=nature)
-    q[:, states] = _pair_values(_block(model, states, nature), v, nature).reshape(A, states.size)
+    q[:, states] = _pair_values(_block(model, states, nature), v, nature).reshape(states.size, A).T
     return q
 
 
@@ -148,7 +223,7 @@ def next_values(model, sat_next: np.ndarray, *, maximize: bool, nature: str = "p
     states = np.arange(S)
     block = _block(model, states, nature)
     del maximize  # the one-step value per action does not depend on later choices
-    return _pair_values(block, np.asarray(sat_next, np.float64), nature).reshape(A, S)
+    return _pair_values(block, np.asarray(sat_next, np.float64), nature).reshape(S, A).T
 
 
 # ---------------------------------------------------------------- unbounded until
@@ -180,7 +255,7 @@ def _maximal_end_components(model, block: _Block, m: int) -> tuple[np.ndarray, n
     # a pair is a candidate while all its positive successors are maybe states
     alive = np.ones(P.shape[0], dtype=bool)
     alive[np.unique(rowid[pos & (tgt < 0)])] = False
-    src_state = np.arange(P.shape[0]) % m
+    src_state = np.arange(P.shape[0]) // A
     while True:
         e = pos & alive[rowid]
         graph = sp.csr_array((np.ones(int(e.sum())), (src_state[rowid[e]], tgt[e])), shape=(m, m))
@@ -228,13 +303,13 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     # check the gap every few sweeps: the check costs about as much as a sweep
     while it < max_iterations:
         for _ in range(8):
-            lower[states] = reduce(_pair_values(block, lower, nature).reshape(A, m), axis=0)
+            lower[states] = reduce(_pair_values(block, lower, nature).reshape(m, A), axis=1)
             q = _pair_values(block, upper, nature)
-            new_up = reduce(q.reshape(A, m), axis=0)
+            new_up = reduce(q.reshape(m, A), axis=1)
             if mec is not None:
                 exit_q = np.where(internal, -np.inf, q)
                 best_exit = np.full(num_mecs, -np.inf)
-                in_mec = mec[np.arange(A * m) % m]
+                in_mec = mec[np.arange(A * m) // A]
                 sel = in_mec >= 0
                 np.maximum.at(best_exit, in_mec[sel], exit_q[sel])
                 capped = np.where(mec >= 0, best_exit[np.maximum(mec, 0)], np.inf)

@@ -1,0 +1,93 @@
+"""Small models shared by the tests/test_checking_*.py files (built in code)."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+
+PAPER_T1 = np.array([[0.2, 0.7, 0.1], [0.2, 0.5, 0.3], [0.0, 0.0, 1.0]])
+PAPER_T2 = np.array([[0.3, 0.5, 0.2], [0.25, 0.65, 0.1], [0.0, 0.0, 1.0]])
+
+
+def paper_model(observable: bool = True) -> VarPomdp:
+    """The paper's three-state example (DESIGN §5); optionally with a 1-D AR(1) observation model."""
+    obs = None
+    if not observable:
+        obs = ObservationModel(lags=np.array([[[[0.5]]], [[[-0.5]]], [[[0.0]]]]),
+                               offsets=np.array([[0.0], [1.0], [3.0]]), covs=np.ones((3, 1, 1)))
+    return VarPomdp(states=("s0", "s1", "s2"), actions=("a1", "a2"),
+                    transitions=(sp.csr_array(PAPER_T1), sp.csr_array(PAPER_T2)),
+                    labels={"Fail": np.array([False, False, True]), "on_lane": np.array([True, True, False])},
+                    initial_belief=np.array([1.0, 0.0, 0.0]), observations=obs, name="paper")
+
+
+def random_mdp(rng: np.random.Generator, S: int, A: int, *, density: float = 0.5, interval: float = 0.0,
+               labels: int = 2, point_belief: bool = True, observable: bool = True) -> VarPomdp:
+    """Random (interval) MDP with sparse rows; ``interval`` > 0 widens each entry by up to that much."""
+    mats, lows, highs = [], [], []
+    for _ in range(A):
+        mask = rng.random((S, S)) < density
+        mask[np.arange(S), rng.integers(0, S, S)] = True
+        w = np.where(mask, rng.random((S, S)) + 0.05, 0.0)
+        P = w / w.sum(axis=1, keepdims=True)
+        mats.append(sp.csr_array(P))
+        if interval > 0:
+            lo = np.where(mask, np.clip(P - interval * rng.random((S, S)), 0.0, 1.0), 0.0)
+            hi = np.where(mask, np.clip(P + interval * rng.random((S, S)), 0.0, 1.0), 0.0)
+            # same pattern as the point matrix, explicit zeros kept
+            base = sp.csr_array(P)
+            rows = np.repeat(np.arange(S), np.diff(base.indptr))
+            lows.append(sp.csr_array((lo[rows, base.indices], base.indices.copy(), base.indptr.copy()), shape=(S, S)))
+            highs.append(sp.csr_array((hi[rows, base.indices], base.indices.copy(), base.indptr.copy()), shape=(S, S)))
+    lab = {f"l{i}": rng.random(S) < 0.35 for i in range(labels)}
+    if point_belief:
+        b0 = np.zeros(S)
+        b0[0] = 1.0
+    else:
+        b0 = rng.dirichlet(np.ones(S))
+    obs = None
+    if not observable:
+        obs = ObservationModel(lags=np.zeros((S, 0, 1, 1)), offsets=rng.normal(size=(S, 1)), covs=np.ones((S, 1, 1)))
+    return VarPomdp(states=tuple(f"s{i}" for i in range(S)), actions=tuple(f"a{i}" for i in range(A)),
+                    transitions=tuple(mats), labels=lab, initial_belief=b0, observations=obs,
+                    transitions_lower=tuple(lows) if interval > 0 else None,
+                    transitions_upper=tuple(highs) if interval > 0 else None, name="random")
+
+
+def sample_inside(rng: np.random.Generator, model: VarPomdp) -> VarPomdp:
+    """A point model whose rows lie inside the intervals (rows that fail the draw keep the point estimate)."""
+    mats = []
+    for P, L, U in zip(model.transitions, model.transitions_lower, model.transitions_upper):
+        P, L, U = P.toarray(), L.toarray(), U.toarray()
+        c = L + rng.random(P.shape) * (U - L)
+        c = np.where(U > 0, c, 0.0)
+        s = c.sum(axis=1, keepdims=True)
+        c = np.divide(c, s, out=P.copy(), where=s > 0)
+        ok = np.all((c >= L - 1e-12) & (c <= U + 1e-12), axis=1) & (np.abs(c.sum(axis=1) - 1) < 1e-9)
+        mats.append(sp.csr_array(np.where(ok[:, None], c, P)))
+    return VarPomdp(states=model.states, actions=model.actions, transitions=tuple(mats), labels=model.labels,
+                    initial_belief=model.initial_belief)
+
+
+def _on_pattern(dense: np.ndarray, pattern: sp.csr_array) -> sp.csr_array:
+    rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
+    return sp.csr_array((dense[rows, pattern.indices], pattern.indices.copy(), pattern.indptr.copy()),
+                        shape=pattern.shape)
+
+
+def permuted(model: VarPomdp, perm: np.ndarray) -> VarPomdp:
+    """The same model with states reordered (new state j is old state perm[j]) and renamed."""
+    point = tuple(sp.csr_array(t.toarray()[np.ix_(perm, perm)]) for t in model.transitions)
+    lower = upper = None
+    if model.is_interval:
+        lower = tuple(_on_pattern(t.toarray()[np.ix_(perm, perm)], p) for t, p in zip(model.transitions_lower, point))
+        upper = tuple(_on_pattern(t.toarray()[np.ix_(perm, perm)], p) for t, p in zip(model.transitions_upper, point))
+    obs = model.observations
+    if obs is not None:
+        obs = ObservationModel(obs.lags[perm], obs.offsets[perm], obs.covs[perm])
+    return VarPomdp(states=tuple(f"renamed_{model.states[i]}" for i in perm), actions=model.actions,
+                    transitions=point, labels={k: v[perm] for k, v in model.labels.items()},
+                    initial_belief=model.initial_belief[perm], observations=obs,
+                    transitions_lower=lower, transitions_upper=upper)
