@@ -16,16 +16,27 @@ from dataclasses import dataclass, field
 from typing import Union
 
 
+class _Node:
+    """Mixin: ``str(node)`` is the canonical PRISM-syntax text of the node."""
+
+    __slots__ = ()
+
+    def __str__(self) -> str:
+        from pctl_varpomdp.logic.printer import to_text
+
+        return to_text(self)
+
+
 # ----------------------------------------------------------------- expressions
 @dataclass(frozen=True)
-class Number:
+class Number(_Node):
     """A numeric literal; ``value`` is an int for integer literals."""
 
     value: int | float
 
 
 @dataclass(frozen=True)
-class ConstRef:
+class ConstRef(_Node):
     """Reference to a ``const`` declared in the property file (or ``--const``)."""
 
     name: str
@@ -34,7 +45,7 @@ class ConstRef:
 
 
 @dataclass(frozen=True)
-class Arith:
+class Arith(_Node):
     """Binary arithmetic ``left op right`` with ``op`` in ``+ - * /``."""
 
     op: str
@@ -43,7 +54,7 @@ class Arith:
 
 
 @dataclass(frozen=True)
-class Negate:
+class Negate(_Node):
     """Unary minus."""
 
     operand: Expr
@@ -54,38 +65,38 @@ Expr = Union[Number, ConstRef, Arith, Negate]
 
 # -------------------------------------------------------------- state formulas
 @dataclass(frozen=True)
-class BoolLiteral:
+class BoolLiteral(_Node):
     """``true`` or ``false``."""
 
     value: bool
 
 
 @dataclass(frozen=True)
-class Label:
+class Label(_Node):
     """A quoted atomic proposition such as ``"Fail"``; ``"init"`` is built in."""
 
     name: str
 
 
 @dataclass(frozen=True)
-class Not:
+class Not(_Node):
     operand: StateFormula
 
 
 @dataclass(frozen=True)
-class And:
+class And(_Node):
     left: StateFormula
     right: StateFormula
 
 
 @dataclass(frozen=True)
-class Or:
+class Or(_Node):
     left: StateFormula
     right: StateFormula
 
 
 @dataclass(frozen=True)
-class Implies:
+class Implies(_Node):
     """``left => right`` (right-associative)."""
 
     left: StateFormula
@@ -93,7 +104,7 @@ class Implies:
 
 
 @dataclass(frozen=True)
-class Iff:
+class Iff(_Node):
     """``left <=> right``."""
 
     left: StateFormula
@@ -101,7 +112,7 @@ class Iff:
 
 
 @dataclass(frozen=True)
-class ProbBound:
+class ProbBound(_Node):
     """``P<=p [ path ]`` etc.; ``comparison`` is one of ``<=``, ``<``, ``>=``, ``>``."""
 
     comparison: str
@@ -110,7 +121,7 @@ class ProbBound:
 
 
 @dataclass(frozen=True)
-class ProbQuery:
+class ProbQuery(_Node):
     """``P=? [ path ]`` (``optimum=None``), ``Pmax=?`` (``"max"``), ``Pmin=?`` (``"min"``)."""
 
     optimum: str | None
@@ -122,7 +133,7 @@ StateFormula = Union[BoolLiteral, Label, Not, And, Or, Implies, Iff, ProbBound, 
 
 # --------------------------------------------------------------- path formulas
 @dataclass(frozen=True)
-class StepBound:
+class StepBound(_Node):
     """Step bound of a temporal operator: ``<=value`` or (``strict``) ``<value``."""
 
     strict: bool
@@ -130,14 +141,14 @@ class StepBound:
 
 
 @dataclass(frozen=True)
-class Next:
+class Next(_Node):
     """``X phi``."""
 
     operand: StateFormula
 
 
 @dataclass(frozen=True)
-class Until:
+class Until(_Node):
     """``left U right`` or ``left U<=k right``."""
 
     left: StateFormula
@@ -146,7 +157,7 @@ class Until:
 
 
 @dataclass(frozen=True)
-class Eventually:
+class Eventually(_Node):
     """``F phi`` (= ``true U phi``)."""
 
     operand: StateFormula
@@ -154,7 +165,7 @@ class Eventually:
 
 
 @dataclass(frozen=True)
-class Globally:
+class Globally(_Node):
     """``G phi`` (= ``!F !phi``)."""
 
     operand: StateFormula
@@ -162,7 +173,7 @@ class Globally:
 
 
 @dataclass(frozen=True)
-class WeakUntil:
+class WeakUntil(_Node):
     """``left W right`` (= ``(left U right) | G left``)."""
 
     left: StateFormula
@@ -171,7 +182,7 @@ class WeakUntil:
 
 
 @dataclass(frozen=True)
-class Release:
+class Release(_Node):
     """``left R right`` (= ``!((!left) U (!right))``)."""
 
     left: StateFormula
@@ -184,14 +195,14 @@ PathFormula = Union[Next, Until, Eventually, Globally, WeakUntil, Release]
 
 # -------------------------------------------------------------- property files
 @dataclass(frozen=True)
-class ExpectedBool:
+class ExpectedBool(_Node):
     """``// RESULT: true`` / ``false``: must equal the verdict."""
 
     value: bool
 
 
 @dataclass(frozen=True)
-class ExpectedValue:
+class ExpectedValue(_Node):
     """``// RESULT: 0.5`` (or a fraction ``5/7``): must lie in the certified bracket (tolerance)."""
 
     value: float
@@ -199,7 +210,7 @@ class ExpectedValue:
 
 
 @dataclass(frozen=True)
-class ExpectedInterval:
+class ExpectedInterval(_Node):
     """``// RESULT: [lo,hi]``: the certified bracket must lie inside ``[lo, hi]``."""
 
     low: float
@@ -207,7 +218,7 @@ class ExpectedInterval:
 
 
 @dataclass(frozen=True)
-class ExpectedError:
+class ExpectedError(_Node):
     """``// RESULT: Error:word``: checking must fail with a message containing ``word``."""
 
     word: str
@@ -217,7 +228,7 @@ Expected = Union[ExpectedBool, ExpectedValue, ExpectedInterval, ExpectedError]
 
 
 @dataclass(frozen=True)
-class ConstDecl:
+class ConstDecl(_Node):
     """``const int H = 4;`` / ``const double p;`` (``value`` None: set by ``--const``)."""
 
     name: str
@@ -228,7 +239,7 @@ class ConstDecl:
 
 
 @dataclass(frozen=True)
-class Property:
+class Property(_Node):
     """One ``;``-terminated property, with its optional name and ``// RESULT`` expectation."""
 
     formula: StateFormula
@@ -240,7 +251,7 @@ class Property:
 
 
 @dataclass(frozen=True)
-class PropertyFile:
+class PropertyFile(_Node):
     """A parsed ``.pctl`` / ``.props`` file."""
 
     constants: tuple[ConstDecl, ...]

@@ -1,0 +1,53 @@
+"""Loading property files (or property text) with ``--const`` overrides."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+from pctl_varpomdp.errors import SpecError
+from pctl_varpomdp.logic import ast as A
+from pctl_varpomdp.logic.parser import parse_file
+
+PROPERTY_SUFFIXES = (".pctl", ".props", ".prop", ".pctl.txt")
+
+
+def _looks_like_path(arg: str) -> bool:
+    return (arg.lower().endswith(PROPERTY_SUFFIXES) and not any(ch in arg for ch in '"[]\n')
+            and " " not in arg.strip())
+
+
+def read_property_text(path_or_text: str) -> tuple[str, str]:
+    """``(text, source)``: the file's contents if the argument is an existing file, else the argument."""
+    arg = str(path_or_text)
+    path = Path(arg)
+    try:
+        is_file = len(arg) < 4096 and "\n" not in arg and path.is_file()
+    except (OSError, ValueError):
+        is_file = False
+    if is_file:
+        try:
+            return path.read_text(encoding="utf-8"), arg
+        except UnicodeDecodeError as err:
+            raise SpecError(f"{arg}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
+        except OSError as err:
+            raise SpecError(f"{arg}: cannot read the property file ({err.strerror or err})") from None
+    if _looks_like_path(arg):
+        raise SpecError(f"property file {arg} not found (give an existing .pctl/.props file or a formula "
+                        "such as 'P<=0.1 [ F<=10 \"crash\" ]')")
+    return arg, "<formula>"
+
+
+def load_properties(path_or_text: str, *, constants: Mapping[str, str | int | float | bool] | None = None
+                    ) -> A.PropertyFile:
+    """Read a property file (if the argument is an existing path) or parse the text as a property list.
+
+    ``constants`` are ``--const NAME=VALUE`` overrides (strings are parsed:
+    ``"4"`` -> int, ``"0.5"`` -> float, ``"true"``); they set constants
+    declared without a value (``const int K;``), replace declared values, and
+    may define constants the properties use without declaring.  Raises
+    SpecError for malformed text, undefined or duplicated constants, and
+    overrides that name no constant of the file.
+    """
+    text, source = read_property_text(path_or_text)
+    return parse_file(text, source=source, overrides=constants)
