@@ -1,11 +1,41 @@
-"""`pctl-varpomdp parse` (placeholder until its issue lands)."""
+"""`pctl-varpomdp parse FILE_OR_FORMULA [--json] [--const NAME=VALUE ...]`.
 
-from pctl_varpomdp.errors import PctlVarpomdpError
+Prints each property canonically, one per line (``"name": formula`` when
+named); with ``--json`` the constants and properties with their ASTs.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from pctl_varpomdp.errors import SpecError
 
 
-def add_arguments(parser):
-    parser.add_argument("rest", nargs="*")
+def add_arguments(parser) -> None:
+    parser.add_argument("properties", metavar="FILE_OR_FORMULA",
+                        help="a .pctl/.props property file, or property text such as 'P<=0.1 [ F<=10 \"crash\" ]'")
+    parser.add_argument("--json", action="store_true", help="print the parsed properties and their ASTs as JSON")
+    parser.add_argument("--const", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a constant (repeatable, or comma-separated: --const H=4,p=0.5)")
 
 
 def run(args) -> int:
-    raise PctlVarpomdpError("'parse' is not implemented yet")
+    from pctl_varpomdp.logic import load_properties, parse_const_options, to_data, to_text
+
+    pfile = load_properties(args.properties, constants=parse_const_options(args.const))
+    if not pfile.properties and not pfile.constants:
+        raise SpecError(f"no properties in {args.properties!r}")
+    out = sys.stdout
+    if args.json:
+        data = {
+            "constants": [to_data(c) for c in pfile.constants],
+            "properties": [to_data(p) for p in pfile.properties],
+        }
+        json.dump(data, out, indent=2, allow_nan=False)
+        out.write("\n")
+    else:
+        for prop in pfile.properties:
+            out.write(to_text(prop) + "\n")
+    out.flush()
+    return 0

@@ -53,7 +53,7 @@ WORDS = {
     "SLASH": "'/'",
     "SEMI": "';'",
     "COLON": "':'",
-    "$END": "the end of the input",
+    "$END": "end of input",
 }
 
 STATE_START = {"STRING", "TRUE", "FALSE", "P", "PMAX", "PMIN", "LPAR", "NOT"}
@@ -99,7 +99,7 @@ def error_at(cls, message: str, text: str, line: int | None, column: int | None,
 # ------------------------------------------------------------ token words
 def describe_char(ch: str) -> str:
     if ch.isprintable() and not ch.isspace():
-        return f"character '{ch}'"
+        return f"character {ch!r}"
     name = unicodedata.name(ch, "")
     return f"character U+{ord(ch):04X}" + (f" ({name})" if name else "")
 
@@ -107,7 +107,7 @@ def describe_char(ch: str) -> str:
 def describe_token(tok) -> str:
     kind = tok.type
     if kind == "$END":
-        return "the end of the input"
+        return "end of input"
     value = str(tok)
     if len(value) > 40:
         value = value[:37] + "..."
@@ -155,6 +155,12 @@ def _what_is_expected(expected: set[str], prev) -> str:
         if prev_type in COMPARISONS and "RSQB" not in expected:
             return f"a number or constant after {prev_text}"
         return "a number, a constant name, '-' or '('" + (f" after {prev_text}" if prev_text else "")
+    if expected & {"$END", "SEMI"} and "STRING" not in expected:
+        text = "';' or end of input" if {"$END", "SEMI"} <= expected else (
+            "end of input" if "$END" in expected else "';'")
+        if expected & LOGICAL_BINARY:
+            text += ", or a logical operator (&, |, =>, <=>)"
+        return text
     if expected >= {"RSQB"} and expected & TEMPORAL_BINARY:
         return "']' to close the P operator, or a binary temporal operator (U, W, R)"
     if expected == {"RSQB"} or (expected >= {"RSQB"} and expected & ARITH_OPS):
@@ -209,11 +215,13 @@ def _unsupported_char(ch: str, text: str, pos: int) -> str | None:
 
 
 # --------------------------------------------------------------- translate
-def translate(err, text: str, previous_token) -> SpecError:
+def translate(err, text: str, previous_token, expected_at) -> SpecError:
     """Turn a lark ``UnexpectedInput`` into a positioned SpecSyntaxError.
 
     ``previous_token(pos)`` returns the last token ending at or before
-    ``pos`` (or None); it is only called on this error path.
+    ``pos`` (or None); ``expected_at(pos)`` the terminals the parser accepts
+    at ``pos`` (None: the text before ``pos`` is complete).  Both are only
+    called on this error path.
     """
     from lark.exceptions import UnexpectedCharacters, UnexpectedToken
 
@@ -231,7 +239,7 @@ def translate(err, text: str, previous_token) -> SpecError:
         if message:
             return error_at(UnsupportedConstructError, message, text, line, column)
         prev = previous_token(pos)
-        allowed = set(err.allowed or ())
+        allowed = expected_at(pos)
         hint = ""
         if ch == "'":
             hint = ' (labels are written in double quotes, e.g. "Fail")'
@@ -240,11 +248,12 @@ def translate(err, text: str, previous_token) -> SpecError:
         if allowed:
             return error_at(SpecSyntaxError, f"unexpected {describe_char(ch)}{hint}; expected "
                             f"{_what_is_expected(allowed, prev)}", text, line, column, expected_words(allowed))
-        return error_at(SpecSyntaxError, f"unexpected {describe_char(ch)}{hint}", text, line, column)
+        after = " after a complete formula" if allowed is None and text[:pos].strip() else ""
+        return error_at(SpecSyntaxError, f"unexpected {describe_char(ch)}{after}{hint}", text, line, column)
 
     if isinstance(err, UnexpectedToken):
         tok = err.token
-        expected = set(err.expected or ())
+        expected = accepted(err)
         if tok.type == "$END":
             line = getattr(tok, "end_line", None) or tok.line or 1
             column = getattr(tok, "end_column", None) or tok.column or 1
@@ -253,6 +262,9 @@ def translate(err, text: str, previous_token) -> SpecError:
             pos = len(text)
         else:
             line, column, pos = tok.line, tok.column, tok.start_pos
+        if tok.type == "SLASH" and text.startswith("/*", pos):
+            return error_at(SpecSyntaxError, "unterminated comment: '/*' without a closing '*/'",
+                            text, line, column)
         prev = previous_token(pos)
         message = _unsupported_token(tok, expected, text, prev)
         if message:
@@ -278,6 +290,18 @@ def translate(err, text: str, previous_token) -> SpecError:
     if not isinstance(line, int) or line < 1:
         line, column = None, None
     return error_at(SpecSyntaxError, f"syntax error: {type(err).__name__}", text, line, column)
+
+
+def accepted(err) -> set[str]:
+    """Terminals the parser would accept where ``err`` (UnexpectedToken) happened.
+
+    lark's ``expected`` comes from a possibly merged LALR state; the
+    interactive parser's ``accepts()`` tries each terminal (callbacks off).
+    """
+    try:
+        return set(err.interactive_parser.accepts())
+    except Exception:  # noqa: BLE001 - fall back to lark's (coarser) set
+        return set(err.expected or ())
 
 
 _COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.DOTALL)

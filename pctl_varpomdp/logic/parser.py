@@ -24,7 +24,7 @@ from pathlib import Path
 from pctl_varpomdp.errors import SpecError, SpecSyntaxError, UnsupportedConstructError
 from pctl_varpomdp.logic import ast as A
 from pctl_varpomdp.logic import constants as C
-from pctl_varpomdp.logic.diagnostics import error_at, translate
+from pctl_varpomdp.logic.diagnostics import accepted, error_at, translate
 from pctl_varpomdp.logic.results import matches, scan_result_comment
 
 GRAMMAR_NAME = "pctl.lark"
@@ -138,7 +138,7 @@ class _Ctx:
         if isinstance(node, A.ProbQuery):
             raise self.error(
                 SpecError,
-                f"'{self.start(node)}...=?' is a query (it asks for a number), so it can only be a whole "
+                f"'{self.start(node)}=? [ ... ]' is a query (it asks for a number), so it can only be a whole "
                 f"property, not an operand of '{where}'; use a bound such as P>=0.5 [ ... ] instead",
                 self.start(node))
 
@@ -401,7 +401,8 @@ def _run(text: str, start: str):
     except SpecError:
         raise
     except UnexpectedInput as err:
-        raise translate(err, text, functools.partial(_previous_token, text)) from None
+        raise translate(err, text, functools.partial(_previous_token, text),
+                        functools.partial(_expected_at, text, start)) from None
     except RecursionError:
         raise SpecSyntaxError(f"formula is nested too deeply (more than {MAX_DEPTH} levels)") from None
     except (LarkError, ValueError, TypeError, IndexError, KeyError, AttributeError, OverflowError) as err:
@@ -426,6 +427,24 @@ def _previous_token(text: str, pos: int):
     except LarkError:
         pass
     return last
+
+
+def _expected_at(text: str, start: str, pos: int):
+    """Terminals accepted right after ``text[:pos]``; None if that prefix is complete (error path only)."""
+    from lark.exceptions import UnexpectedToken
+
+    ctx = _Ctx(text[:pos])
+    previous = getattr(_local, "ctx", None)
+    _local.ctx = ctx
+    try:
+        _parser().parse(text[:pos], start=start)
+    except UnexpectedToken as err:
+        return accepted(err) if err.token.type == "$END" else set()
+    except Exception:  # noqa: BLE001 - best-effort hint; the caller reports the real error
+        return set()
+    finally:
+        _local.ctx = previous
+    return None
 
 
 def _check_values(ctx: _Ctx, values: Mapping[str, C.Value]) -> None:

@@ -225,7 +225,7 @@ _PRINTERS = {
 
 # --------------------------------------------------------------------- JSON
 def to_data(node):
-    """JSON-able view of an AST node: ``{"type": ClassName, field: value, ...}``.
+    """JSON-able view of an AST node: ``{"node": ClassName, field: value, ...}``.
 
     Source positions and other ``compare=False`` fields are left out, except
     for :class:`Property`, whose ``line``/``column`` and canonical ``text``
@@ -237,7 +237,7 @@ def to_data(node):
         if isinstance(node, float) and not math.isfinite(node):
             return str(node)
         return node
-    data = {"type": type(node).__name__}
+    data = {"node": type(node).__name__}
     for f in fields(node):
         if f.compare:
             data[f.name] = to_data(getattr(node, f.name))
