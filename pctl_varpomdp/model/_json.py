@@ -56,17 +56,20 @@ def _join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
 
 
-def _obj(value: object, path: str, problems: Problems, allowed: tuple[str, ...],
+def _obj(value: object, path: str, problems: Problems, allowed: tuple[str, ...] | None,
          required: tuple[str, ...] = ()) -> dict | None:
-    """Check that ``value`` is an object with only ``allowed`` keys and all ``required`` ones."""
+    """Check that ``value`` is an object with only ``allowed`` keys (None: any) and all ``required`` ones."""
     if not isinstance(value, dict):
         problems.add(path, f"expected an object, got {json_type(value)}")
         return None
     for key in getattr(value, "duplicates", ()):
         problems.add(_join(path, key), "duplicate key (each key may appear once)")
-    for key in value:
-        if key not in allowed:
-            problems.add(_join(path, key), f"unknown key; allowed keys: {', '.join(allowed)}")
+    if allowed is not None:
+        allowed_set = set(allowed)
+        shown = ", ".join(allowed[:20]) + (", ..." if len(allowed) > 20 else "")
+        for key in value:
+            if key not in allowed_set:
+                problems.add(_join(path, key), f"unknown key; allowed keys: {shown}")
     for key in required:
         if key not in value:
             problems.add(_join(path, key), "required key is missing")
@@ -116,7 +119,7 @@ def from_dict(obj: object, *, source: str | None = None) -> VarPomdp:
 
 def _labels(value: object, index: dict[str, int] | None, problems: Problems) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
-    value = _obj(value, "labels", problems, allowed=tuple(value) if isinstance(value, dict) else ())
+    value = _obj(value, "labels", problems, allowed=None)
     if value is None:
         return out
     for label, members in value.items():
@@ -240,8 +243,7 @@ def _observations(value: object, states: list[str] | None, problems: Problems):
     n = _int(value["dim"], "observations.dim", problems, 1) if "dim" in value else None
     r = _int(value["order"], "observations.order", problems, 0) if "order" in value else None
     modes = value.get("modes")
-    if "modes" not in value or _obj(modes, "observations.modes", problems,
-                                    tuple(modes) if isinstance(modes, dict) else ()) is None:
+    if "modes" not in value or _obj(modes, "observations.modes", problems, None) is None:
         return None
     if states is None:
         return None
@@ -300,7 +302,7 @@ def _initial(value: object, states: list[str] | None, index: dict[str, int] | No
     belief = None
     raw = value.get("belief")
     if isinstance(raw, dict):
-        _obj(raw, "initial.belief", problems, tuple(raw))
+        _obj(raw, "initial.belief", problems, None)
         belief = np.zeros(len(states))
         good = True
         for name, p in raw.items():
