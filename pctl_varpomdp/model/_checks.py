@@ -179,19 +179,19 @@ def check_modes(problems: Problems, mode_path: Callable[[int], str], *, lags: np
                 offsets: np.ndarray, covs: np.ndarray, summary_path: str) -> bool:
     """Numeric checks of stacked modes: lags (S,r,n,n), offsets (S,n), covs (S,n,n).
 
-    Returns True when the covariances admit a Cholesky factorisation.
+    Returns True when no problem was found (so the covariances have Cholesky factors).
     """
-    ok = True
+    before = len(problems)
     for name, arr in (("lags", lags), ("offset", offsets), ("cov", covs)):
         finite = np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
         if not finite.all():
-            ok = ok and name != "cov"
             problems.add_capped(np.flatnonzero(~finite), lambda s, n=name: f"{mode_path(s)}.{n}",
                                 lambda s: "contains NaN or infinite numbers",
                                 summary_path=summary_path, what=f"modes with non-finite {name}")
     finite_cov = np.isfinite(covs.reshape(covs.shape[0], -1)).all(axis=1)
     scale = np.maximum(1.0, np.abs(np.where(finite_cov[:, None, None], covs, 0.0)).max(axis=(1, 2)))
-    asym = np.abs(covs - np.swapaxes(covs, 1, 2)).max(axis=(1, 2)) if covs.size else np.zeros(len(covs))
+    with np.errstate(invalid="ignore"):  # inf - inf in covariances already reported as non-finite
+        asym = np.abs(covs - np.swapaxes(covs, 1, 2)).max(axis=(1, 2)) if covs.size else np.zeros(len(covs))
     bad_sym = finite_cov & (asym > TOL * scale)
     problems.add_capped(np.flatnonzero(bad_sym), lambda s: f"{mode_path(s)}.cov",
                         lambda s: f"not symmetric (|cov - cov^T| up to {fmt(asym[s])})",
@@ -201,7 +201,7 @@ def check_modes(problems: Problems, mode_path: Callable[[int], str], *, lags: np
     problems.add_capped(candidates[not_pd], lambda s: f"{mode_path(s)}.cov",
                         lambda s: "not positive definite (a covariance needs all eigenvalues > 0)",
                         summary_path=summary_path, what="modes with covariances that are not positive definite")
-    return ok and not bad_sym.any() and not not_pd.any()
+    return len(problems) == before
 
 
 def _not_positive_definite(covs: np.ndarray) -> np.ndarray:
