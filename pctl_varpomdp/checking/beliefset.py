@@ -154,7 +154,7 @@ def build_stage_points(rng: np.random.Generator, transitions: np.ndarray, observ
         if "expansion" in sources and prev is not None:
             succ_b, succ_h = _successors(rng, transitions, observations, prev.beliefs, prev.histories)
             pool_b = np.vstack([pool_b, succ_b.reshape(-1, s)])
-            pool_h = np.concatenate([pool_h, succ_h.reshape((-1,) + h0.shape)])
+            pool_h = np.concatenate([pool_h, succ_h.reshape((succ_b.shape[0] * succ_b.shape[1],) + h0.shape)])
         if d == 0:
             base_b = fixed_b
             base_h = np.broadcast_to(h0, (fixed_b.shape[0],) + h0.shape).copy()

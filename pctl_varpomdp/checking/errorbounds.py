@@ -20,10 +20,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-# Work budget (grid points x belief points x states) of the grid bound; beyond it the
-# grid is deemed intractable and the trivial bound 2 is reported.
-DEFAULT_GRID_WORK = 3e7
+# Largest simplex grid of the sound eps_B bound (k-d tree queries, ~0.2 s at 3e5 points);
+# when even the coarsest useful grid is larger, the trivial bound 2 is reported.
+DEFAULT_GRID_POINTS = 300_000
 
 
 def rounding_radius(num_states: int, resolution: int) -> float:
@@ -55,22 +56,20 @@ def simplex_grid(num_states: int, resolution: int) -> np.ndarray:
     return parts / m
 
 
-def min_l1_distances(points: np.ndarray, beliefs: np.ndarray, *, block_bytes: int = 64 << 20) -> np.ndarray:
-    """``min_{b in beliefs} ||p - b||_1`` for every row of ``points`` (P, S), chunked."""
-    p, s = points.shape
-    m = beliefs.shape[0]
-    rows = max(1, block_bytes // max(1, 8 * m * s))
-    out = np.empty(p)
-    for i in range(0, p, rows):
-        d = np.abs(points[i:i + rows, None, :] - beliefs[None, :, :]).sum(axis=2)
-        out[i:i + rows] = d.min(axis=1)
-    return out
+def min_l1_distances(points: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+    """``min_{b in beliefs} ||p - b||_1`` for every row of ``points`` (P, S).
+
+    Exact nearest-neighbour query of a k-d tree in the L1 metric (no (P, M, S) temporaries).
+    """
+    tree = cKDTree(np.asarray(beliefs, dtype=float))
+    dist, _ = tree.query(np.asarray(points, dtype=float), k=1, p=1)
+    return np.asarray(dist, dtype=float)
 
 
-def eps_b_upper(beliefs: np.ndarray, *, max_work: float = DEFAULT_GRID_WORK) -> tuple[float, str]:
+def eps_b_upper(beliefs: np.ndarray, *, max_grid_points: int = DEFAULT_GRID_POINTS) -> tuple[float, str]:
     """Sound upper bound on eps_B of ``beliefs`` (M, S) and a description of how it was obtained.
 
-    Uses the finest grid within ``max_work``; returns ``(2.0, "trivial ...")`` when no
+    Uses the finest grid of at most ``max_grid_points`` points; returns ``(2.0, "trivial ...")`` when no
     grid gives anything below the trivial bound 2.
     """
     m_pts, s = beliefs.shape
@@ -78,7 +77,7 @@ def eps_b_upper(beliefs: np.ndarray, *, max_work: float = DEFAULT_GRID_WORK) -> 
         return 0.0, "single state"
     best_m = 0
     m = 1
-    while grid_size(s, m) * m_pts * s <= max_work:
+    while grid_size(s, m) <= max_grid_points:
         best_m = m
         m += 1 if m < 8 else max(1, m // 4)
     if best_m == 0:

@@ -249,8 +249,8 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
         stat_bound = ev.lower if maximize else ev.upper
         # error terms of the planner
         distinct = {id(p): p for p in stage_points}.values()
-        work = errorbounds.DEFAULT_GRID_WORK / max(1, len(distinct))
-        uppers = [errorbounds.eps_b_upper(p.beliefs, max_work=work) for p in distinct]
+        budget = int(errorbounds.DEFAULT_GRID_POINTS / max(1, len(distinct)))
+        uppers = [errorbounds.eps_b_upper(p.beliefs, max_grid_points=budget) for p in distinct]
         eps_b, eps_method = max(uppers, key=lambda x: x[0])
         eps_b_sampled = max(errorbounds.eps_b_sampled(p.beliefs, probe_rng, samples=2048) for p in distinct)
         point_count = max(p.beliefs.shape[0] for p in stage_points)
@@ -276,7 +276,7 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
         upper, upper_exact = min(upper_candidates, key=lambda x: (x[0], not x[1]))
         lower, lower_exact = fo_exact, True
         best = min(v for v in (blind_value, rate) if v is not None)
-    if lower > upper:
+    if lower > upper and not (lower_exact and upper_exact):
         # Only the statistical side can cross an exact one (probability <= delta, or a
         # point-model policy bound on an interval model); never report an empty bracket.
         notes.append(f"statistical bound {stat_bound:.6g} crossed the exact bound; replaced by the exact one")
@@ -284,6 +284,11 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
             lower, lower_exact = blind_value, True
         else:
             upper, upper_exact = blind_value, True
+    if lower > upper:  # two exact values equal up to rounding
+        if maximize:
+            lower = upper
+        else:
+            upper = lower
     estimate = float(min(max(best, lower), upper))
     return PomdpBounds(
         lower=float(lower), upper=float(upper), estimate=estimate, lower_exact=bool(lower_exact),
