@@ -48,7 +48,8 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
     lines.append(fmt.format(*headers))
     lines.append(fmt.format(*("-" * w for w in widths[:-1]), "-" * len(headers[-1])))
     lines.extend(fmt.format(*row) for row in rows)
-    extra = []
+    extra: list[str] = []
+    notes: dict[str, list[str]] = {}
     for i, r in enumerate(results, 1):
         label = r.name or f"#{i}"
         if r.error is not None:
@@ -60,7 +61,10 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
                 extra.append(f"{label}: planner value pbvi_value={_num(r.pbvi_value)} (not a bound)")
             if r.details.get("error_bound_vacuous"):
                 extra.append(f"{label}: error_bound >= 1 is vacuous (no guarantee)")
-            extra.extend(f"{label}: {n}" for n in r.notes)
+            for n in r.notes:
+                notes.setdefault(n, []).append(label)
+    # a note shared by several properties is printed once
+    extra.extend(f"{', '.join(labels)}: {n}" for n, labels in notes.items())
     if extra:
         lines.append("")
         lines.extend(extra)

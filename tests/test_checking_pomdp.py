@@ -1,0 +1,70 @@
+"""check() on partially observable models: exact sides, the planner's bracket, dualities, determinism."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp.checking import blind, check, mdp, partition
+from pctl_varpomdp.model.io import load_model
+from pctl_varpomdp.report import render_json
+from _checking_models import paper_model
+
+SPECS = Path(__file__).resolve().parents[1] / "specs"
+FAST = dict(episodes=2000, belief_points=24, samples=100)
+
+
+@pytest.fixture(scope="module")
+def pomdp():
+    return load_model(SPECS / "paper-example.json")
+
+
+def test_exact_bounds_on_the_pomdp_whatever_the_observations(pomdp):
+    part = partition.until_partition(pomdp, np.ones(3, bool), pomdp.labels["Fail"], 4, maximize=True)
+    assert part.no.sum() == 0  # POMDPs only use the Prob0 that holds for every policy
+    q = mdp.bounded_until_q(pomdp, part, 4, maximize=True)
+    assert (pomdp.initial_belief @ q.T).max() == pytest.approx(0.6839)
+    assert blind.best_blind_sequence(pomdp, part, 4, maximize=True).value == pytest.approx(0.649)
+
+
+def test_paper_example_is_violated_with_certified_bracket(pomdp):
+    r = check(pomdp, 'P<=0.5 [ true U<=4 "Fail" ]', **FAST)
+    assert r.verdict == "violated" and r.quantity == "max" and r.horizon == 4
+    assert 0.649 - 1e-12 <= r.lower <= r.estimate <= r.upper <= 0.6839 + 1e-12
+    assert r.confidence == 1.0  # decided by the exact blind lower bound
+    assert r.details["blind_actions"] == ["a2", "a1", "a1", "a1"]
+    m = check(pomdp, 'Pmin=? [ F<=4 "Fail" ]', **FAST)
+    assert 0.3439 - 1e-12 <= m.lower <= m.upper <= 0.402175 + 1e-12 and m.quantity == "min"
+
+
+def test_globally_bracket_is_the_flipped_eventually_bracket(pomdp):
+    g = check(pomdp, 'Pmax=? [ G<=4 !"Fail" ]', **FAST)
+    f = check(pomdp, 'Pmin=? [ F<=4 "Fail" ]', **FAST)
+    assert g.quantity == "max"
+    assert g.lower == pytest.approx(1 - f.upper) and g.upper == pytest.approx(1 - f.lower)
+    assert g.details["computed_as"].startswith("1 - Pmin=?")
+
+
+def test_same_seed_gives_identical_json_and_mixed_file(pomdp):
+    from pctl_varpomdp.checking import check_properties
+    from pctl_varpomdp.logic import parse_properties
+    pf = parse_properties('"x": Pmax=? [ F<=3 "Fail" ]; "y": P<=0.5 [ F<=3 "Fail" ] | "Fail"; '
+                          '"z": Pmax=? [ X P<=0.2 [ X "Fail" ] ]; "w": Pmax=? [ X "Fail" ];')
+    a = render_json("m", check_properties(pomdp, pf, seed=7, **FAST))
+    b = render_json("m", check_properties(pomdp, pf, seed=7, **FAST))
+    assert a == b
+    res = check_properties(pomdp, pf, seed=7, **FAST)
+    assert res[2].error and "nested" in res[2].error  # nested P rejected on a POMDP, others still checked
+    assert res[0].error is None and res[1].verdict in ("satisfied", "violated", "unknown")
+    assert res[3].estimate == pytest.approx(0.2)
+
+
+def test_mdp_and_pomdp_agree_on_exact_structure():
+    """The same transitions without observations: the POMDP bracket contains the blind value, MDP is its top."""
+    obs = paper_model(observable=False)
+    mdp_r = check(paper_model(), 'Pmax=? [ F<=3 "Fail" ]')
+    pomdp_r = check(obs, 'Pmax=? [ F<=3 "Fail" ]', **FAST)
+    assert pomdp_r.upper <= mdp_r.upper + 1e-12
+    assert pomdp_r.lower >= pomdp_r.details["blind_value"] - 1e-12
