@@ -47,22 +47,34 @@ def _copy_with(tmp_path: Path, stem: Path, old: str, new: str) -> Path:
     return tmp_path / "p.pctl"
 
 
+def test_a_wrong_value_fails_through_the_cli(tmp_path):
+    # a value off by 0.01: outside the exact bracket
+    props = _copy_with(tmp_path, SPECS / "operators/dtmc", '// RESULT: 0.5005\n"until_le"',
+                       '// RESULT: 0.5105\n"until_le"')
+    proc = run_check(tmp_path / "m.json", props)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 1, out
+    failures = [line for line in out.splitlines() if "EXPECTATION FAILED" in line]
+    assert len(failures) == 1 and "until_le" in failures[0] and "0.5105" in failures[0], out
+    assert "0.5005" in failures[0]  # what was found
+    assert "Traceback" not in out
+
+
 @pytest.mark.parametrize(
     "stem, old, new, name",
     [
-        # a value off by 0.01: outside the exact bracket
-        ("operators/dtmc", '// RESULT: 0.5005\n"until_le"', '// RESULT: 0.5105\n"until_le"', "until_le"),
         # a verdict flipped
         ("operators/mdp", '// RESULT: true\n"bound_lt"', '// RESULT: false\n"bound_lt"', "bound_lt"),
         # an interval that no longer contains the robust bracket
         ("operators/imdp", "// RESULT: [0.6,0.8]", "// RESULT: [0.6,0.75]", "weak_max"),
     ],
 )
-def test_a_wrong_expectation_fails_with_a_clear_message(tmp_path, stem, old, new, name):
+def test_a_wrong_expectation_fails_in_process(tmp_path, capsys, stem, old, new, name):
+    from pctl_varpomdp.cli import main
+
     props = _copy_with(tmp_path, SPECS / stem, old, new)
-    proc = run_check(tmp_path / "m.json", props)
-    out = proc.stdout + proc.stderr
-    assert proc.returncode == 1, out
-    failures = [line for line in out.splitlines() if "EXPECTATION FAILED" in line]
+    status = main(["check", str(tmp_path / "m.json"), str(props), "--expect", "--quiet"])
+    out = capsys.readouterr()
+    assert status == 1, out
+    failures = [line for line in (out.out + out.err).splitlines() if "EXPECTATION FAILED" in line]
     assert len(failures) == 1 and name in failures[0], out
-    assert "Traceback" not in out

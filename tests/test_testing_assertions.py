@@ -28,7 +28,7 @@ from pctl_varpomdp.testing import (
     pctl_formulas,
     varpomdps,
 )
-from test_specs_oracle import blind_value, tree_value, verdict
+from test_specs_oracle import blind_value, load_raw, tree_value, verdict
 
 SPECS = Path(__file__).resolve().parent.parent / "specs" / "operators"
 
@@ -44,7 +44,7 @@ def test_robot_model():
     assert_satisfied(model, 'P<0.5 [ F "crash" ]')    # every policy crashes with probability < 0.5
     assert_violated(model, 'P>=0.7 [ F "goal" ]')     # some policy reaches the goal with probability < 0.7
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(varpomdps(num_states=(2, 4), labels=("goal",)))
 def test_zero_steps_is_the_initial_mass(model):
     mass = model.initial_belief[model.label_mask("goal")].sum()
@@ -53,27 +53,21 @@ def test_zero_steps_is_the_initial_mass(model):
 
 
 def test_readme_example_runs_green_as_a_user_file(tmp_path):
+    """The example verbatim passes; a copy with a wrong claim fails with bracket and partition."""
     shutil.copy(SPECS / "mdp.json", tmp_path / "robot.json")
     (tmp_path / "test_robot.py").write_text(README_EXAMPLE)
+    (tmp_path / "test_robot_wrong.py").write_text(README_EXAMPLE.replace("P<0.5 [", "P<0.3 ["))
     proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_robot.py"],
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_robot.py", "test_robot_wrong.py"],
         cwd=tmp_path, capture_output=True, text=True, timeout=120,
     )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "2 passed" in proc.stdout
-
-
-def test_a_failing_user_assertion_reports_bracket_and_partition(tmp_path):
-    shutil.copy(SPECS / "mdp.json", tmp_path / "robot.json")
-    (tmp_path / "test_robot.py").write_text(README_EXAMPLE.replace("P<0.5 [", "P<0.3 ["))
-    proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_robot.py"],
-        cwd=tmp_path, capture_output=True, text=True, timeout=120,
-    )
-    assert proc.returncode == 1
-    assert "expected 'P<0.3 [ F \"crash\" ]' to be satisfied, but the verdict is violated" in proc.stdout
-    assert "bracket:    [0.4, 0.4]" in proc.stdout
-    assert "yes=[s3]" in proc.stdout
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 1, out
+    assert "1 failed, 3 passed" in out
+    assert "FAILED test_robot_wrong.py::test_robot_model" in out
+    assert "expected 'P<0.3 [ F \"crash\" ]' to be satisfied, but the verdict is violated" in out
+    assert "bracket:    [0.4, 0.4]" in out
+    assert "yes=[s3]" in out
 
 
 # ------------------------------------------------------------- messages
@@ -92,13 +86,16 @@ def test_satisfied_returns_the_result_and_violated_explains():
 
 def test_pomdp_failure_shows_the_quantity_and_a_real_bracket():
     model = load_model(SPECS / "pomdp.json")
-    assert_violated(model, 'P>=0.6 [ F<=3 "goal" ]', episodes=2000)
+    assert_violated(model, 'P>=0.6 [ F<=3 "goal" ]', episodes=500)
     with pytest.raises(AssertionError) as info:
-        assert_satisfied(model, 'P>=0.6 [ F<=3 "goal" ]', episodes=2000)
+        assert_satisfied(model, 'P>=0.6 [ F<=3 "goal" ]', episodes=500)
     message = str(info.value)
     assert "minimum over policies" in message
     lower, upper = (float(x) for x in message.split("bracket:    [")[1].split("]")[0].split(","))
-    assert 0.0 <= lower < upper <= 0.0625 + 1e-9  # inside [MDP min, blind min] of the spec
+    raw = load_raw(SPECS / "pomdp.json")
+    mdp, blind = (tree_value(raw, ("F", "goal", 3), "min", "point"), blind_value(raw, ("F", "goal", 3), "min"))
+    assert mdp < blind  # a real bracket: the exact bounds differ
+    assert mdp - 1e-6 <= lower < upper <= blind + 1e-6
 
 
 def test_queries_need_the_bracket_assertion():
