@@ -292,9 +292,8 @@ def _model_file(tmp_path, base, mutation=None, name="m.json"):
 
 
 CLI_CASES = [c for c in CASES if c[0] in {
-    "row-sum-dense", "cov-not-pd", "label-unknown-state", "dense-row-short", "nan-probability",
-    "negative-probability", "lower-above-upper", "belief-sum", "duplicate-state", "missing-transitions",
-    "wrong-format", "unknown-top-level-key", "duplicate-sparse-entry"}]
+    "row-sum-dense", "cov-not-pd", "label-unknown-state", "nan-probability", "lower-above-upper",
+    "missing-transitions", "duplicate-sparse-entry"}]
 
 
 @pytest.mark.parametrize("base, mutate, path, text", [c[1:] for c in CLI_CASES], ids=[c[0] for c in CLI_CASES])

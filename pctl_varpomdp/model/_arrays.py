@@ -47,10 +47,18 @@ def to_array(value: object, path: str, problems: Problems, shape: tuple, *,
 def _describe(shape: tuple, what: str) -> str:
     if len(shape) == 1:
         n = "" if shape[0] is None else f"{shape[0]} "
-        return f"{n}{what}s"
+        return f"{n}{_plural(what)}"
     if len(shape) == 2:
-        return f"a {shape_text(shape)} matrix of {what}s"
-    return f"a {shape_text(shape)} array of {what}s"
+        return f"a {shape_text(shape)} matrix of {_plural(what)}"
+    return f"a {shape_text(shape)} array of {_plural(what)}"
+
+
+def _plural(word: str) -> str:
+    if word.endswith("index"):
+        return word[:-5] + "indices"
+    if word.endswith("y"):
+        return word[:-1] + "ies"
+    return word + "s"
 
 
 def _is_empty_nest(value: object) -> bool:
@@ -69,6 +77,9 @@ def _diagnose(value: object, path: str, problems: Problems, shape: tuple, intege
                 return True
             if integer and isinstance(node, float):
                 problems.add(here, f"expected an integer {what}, got {json_repr(node)}")
+                return True
+            if isinstance(node, int) and abs(node) >= 2**63:
+                problems.add(here, f"{what} {node:.3g} is out of range")
                 return True
             continue
         if not isinstance(node, list):

@@ -1,5 +1,21 @@
 """The JSON model format ``var-pomdp/1``: dict <-> :class:`VarPomdp`.
 
+Top-level keys (others are errors): ``format`` = "var-pomdp/1", ``states``,
+``actions``, ``transitions``, ``initial`` (required); ``name``, ``labels``
+(label -> state names), ``observations``, ``delta``, ``metadata`` (optional).
+
+``transitions.<action>`` is a dense matrix (list of S rows), a dense object
+``{"probs": M, "lower": M, "upper": M}``, or the sparse form
+``{"rows", "cols", "probs"[, "lower", "upper"]}`` with 0-based state indices
+(any order; duplicates are errors; explicit zeros are stored entries).  Dense
+forms store the entries non-zero in probs, lower or upper.  When any action
+has bounds, actions without bounds are exact (lower = upper = probs).
+
+``initial.belief`` is state -> probability (missing = 0) or a list of S
+numbers; ``initial.history`` r vectors, oldest first (default zeros).
+``observations`` = ``{dim, order, modes: {state: {lags, offset, cov}}}``;
+no observations section means fully observable.
+
 Parsing checks each section with the path of the offending JSON value and
 collects every problem before raising one :class:`ModelError`.
 """
