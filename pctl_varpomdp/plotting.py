@@ -163,7 +163,7 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, check_k
     verdict of each k (marker colour) and, for a bound, the threshold line.
     """
     from pctl_varpomdp.checking import check
-    from pctl_varpomdp.logic import parse
+    from pctl_varpomdp.logic import ast, parse
 
     ks = [int(k) for k in horizons]
     if not ks or any(k < 0 for k in ks) or any(k != h for k, h in zip(ks, horizons)):
@@ -182,13 +182,15 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, check_k
 
     fig = _figure(7.0, 4.2)
     ax = fig.subplots()
-    ax.fill_between(ks, lower, upper, color="#56B4E9", alpha=0.35, step=None, label="certified bracket [lower, upper]")
+    exact = bool(np.all(lower == upper))
+    bracket_label = "certified bracket [lower, upper]" + (" (exact: lower = upper)" if exact else "")
+    ax.fill_between(ks, lower, upper, color="#56B4E9", alpha=0.35, label=bracket_label)
     ax.plot(ks, lower, color="#0072B2", lw=0.8)
     ax.plot(ks, upper, color="#0072B2", lw=0.8)
     ax.plot(ks, estimate, color="black", lw=1.2, label="estimate (best policy found)")
     threshold = _threshold(base, kwargs.get("constants"))
     if threshold is not None:
-        ax.axhline(threshold, color="#D55E00", ls="--", lw=1.2, label=f"threshold {base.comparison} {threshold:g}")
+        ax.axhline(threshold, color="#444444", ls="--", lw=1.2, label=f"threshold: P{base.comparison}{threshold:g}")
         for verdict, colour in _VERDICT_COLOURS.items():
             sel = [i for i, r in enumerate(results) if r.verdict == verdict]
             if sel:
@@ -199,7 +201,8 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, check_k
     ax.set_xlabel("step bound k")
     ax.set_ylabel(f"probability ({name})")
     ax.set_ylim(-0.02, 1.02)
-    ax.set_title(f"{base}  with step bound k", fontsize=9)
+    symbolic = dataclasses.replace(base, path=dataclasses.replace(base.path, bound=ast.StepBound(False, ast.ConstRef("k"))))
+    ax.set_title(f"{symbolic}   (k = {ks[0]}..{ks[-1]})", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()

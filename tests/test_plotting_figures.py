@@ -137,3 +137,34 @@ def test_missing_matplotlib_says_how_to_install(tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert "pip install 'pctl_varpomdp[plot]'" in proc.stdout
+
+
+def test_check_plot_writes_the_sweep(tmp_path):
+    out = tmp_path / "sweep.png"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pctl_varpomdp.cli", "check", str(SPECS / "operators" / "mdp.json"),
+         'P<=0.3 [ F<=4 "crash" ]', "--plot", str(out), "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 1, proc.stderr  # violated at k = 4
+    img = imread(out)
+    assert img.shape[0] > 300
+    violated = (0xD5 / 255, 0x5E / 255, 0x00 / 255)
+    satisfied = (0x00, 0x9E / 255, 0x73 / 255)
+    assert colour_fraction(img, violated, tol=0.05) > 0.0005 and colour_fraction(img, satisfied, tol=0.05) > 0.0005
+
+
+def test_check_plot_without_matplotlib_exits_2(tmp_path):
+    code = textwrap.dedent(
+        f"""
+        import sys
+        sys.modules["matplotlib"] = None  # simulate the extra not being installed
+        from pctl_varpomdp.cli import main
+        sys.exit(main(["check", {str(SPECS / 'operators' / 'dtmc.json')!r}, 'P=? [ F<=2 "goal" ]',
+                       "--plot", {str(tmp_path / 'x.png')!r}]))
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "pip install 'pctl_varpomdp[plot]'" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "x.png").exists()
