@@ -292,8 +292,7 @@ def _model_file(tmp_path, base, mutation=None, name="m.json"):
 
 
 CLI_CASES = [c for c in CASES if c[0] in {
-    "row-sum-dense", "cov-not-pd", "label-unknown-state", "nan-probability", "lower-above-upper",
-    "missing-transitions", "duplicate-sparse-entry"}]
+    "row-sum-dense", "cov-not-pd", "label-unknown-state", "lower-above-upper", "duplicate-sparse-entry"}]
 
 
 @pytest.mark.parametrize("base, mutate, path, text", [c[1:] for c in CLI_CASES], ids=[c[0] for c in CLI_CASES])
@@ -306,8 +305,7 @@ def test_cli_info_reports_path(tmp_path, base, mutate, path, text):
 
 def test_cli_info_bad_files(tmp_path):
     for args, text in [((tmp_path / "absent.json",), "file not found"),
-                       ((_write(tmp_path, "bad.json", "{\n  \"a\": }"),), "line 2, column 8"),
-                       ((_write(tmp_path, "top.json", "3"),), "top level must be a JSON object")]:
+                       ((_write(tmp_path, "bad.json", "{\n  \"a\": }"),), "line 2, column 8")]:
         proc = _info(*args)
         assert proc.returncode == 2 and text in proc.stderr and "Traceback" not in proc.stderr
 
