@@ -322,7 +322,7 @@ def describe_result(result) -> str:
 def _run_check(model, formula, check_kwargs):
     from pctl_varpomdp.checking import check
 
-    return check(model, formula if isinstance(formula, str) else formula, **check_kwargs)
+    return check(model, formula, **check_kwargs)
 
 
 def _text(formula) -> str:

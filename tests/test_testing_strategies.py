@@ -104,3 +104,29 @@ def test_bad_arguments_are_clear():
         pctl_formulas(("goal",), operators=("Z",))
     with pytest.raises(PctlVarpomdpError, match="labels"):
         pctl_formulas(())
+
+
+def test_assertions_work_without_hypothesis_and_strategies_say_how_to_install():
+    import subprocess
+    import sys
+    import textwrap
+    from pathlib import Path
+
+    dtmc = Path(__file__).resolve().parent.parent / "specs" / "operators" / "dtmc.json"
+    code = textwrap.dedent(
+        f"""
+        import sys
+        sys.modules["hypothesis"] = None  # simulate hypothesis not being installed
+        from pctl_varpomdp.errors import OptionalDependencyError
+        from pctl_varpomdp.model.io import load_model
+        from pctl_varpomdp.testing import assert_satisfied, varpomdps
+        assert_satisfied(load_model({str(dtmc)!r}), 'P<0.4 [ F "sink" ]')
+        try:
+            varpomdps()
+        except OptionalDependencyError as err:
+            print(err)
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "pip install 'pctl_varpomdp[test]'" in proc.stdout
