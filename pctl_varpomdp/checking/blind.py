@@ -51,13 +51,8 @@ class BlindResult:
 
 def _rows(model, a: int, states: np.ndarray):
     """CSR pieces (indptr, cols, point, lower, upper) of T_a restricted to ``states`` rows."""
-    S = model.num_states
-    full = structure.stacked(model, "point")
-    rows = a * S + states
-    indptr = np.concatenate(([0], np.cumsum(np.diff(full.indptr)[rows])))
-    take = structure.gather_rows(full.indptr, np.arange(full.nnz), rows)
-    cols = full.indices[take]
-    point = full.data[take]
+    indptr, take, cols = structure.select_rows(model, a * model.num_states + states)
+    point = structure.stacked(model, "point").data[take]
     if model.is_interval:
         return indptr, cols, point, structure.stacked(model, "lower").data[take], structure.stacked(model, "upper").data[take]
     return indptr, cols, point, None, None

@@ -53,11 +53,8 @@ def _check_nature(model, nature: str) -> None:
 def _block(model, states: np.ndarray, nature: str) -> _Block:
     S, A = model.num_states, model.num_actions
     rows = (np.arange(A)[None, :] * S + states[:, None]).ravel()
-    full = structure.stacked(model, "point")
-    indptr = np.concatenate(([0], np.cumsum(np.diff(full.indptr)[rows])))
-    take = structure.gather_rows(full.indptr, np.arange(full.nnz), rows)
-    cols = full.indices[take]
-    point = sp.csr_array((full.data[take], cols, indptr), shape=(rows.size, S))
+    indptr, take, cols = structure.select_rows(model, rows)
+    point = sp.csr_array((structure.stacked(model, "point").data[take], cols, indptr), shape=(rows.size, S))
     if nature == "point":
         return _Block(states, point, None, None)
     lo = structure.stacked(model, "lower").data[take]

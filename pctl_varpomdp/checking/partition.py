@@ -50,16 +50,32 @@ class Partition:
         return Partition(yes, no, maybe)
 
 
+def _pairs_into(model, frontier: np.ndarray) -> np.ndarray:
+    """(A*S,) mask of the state-action pairs that may move into the ``frontier`` states.
+
+    Small frontiers gather their predecessor lists; large ones use one sparse
+    matvec of the forward pattern, which beats gathering most of the matrix.
+    """
+    S = model.num_states
+    if frontier.size * 16 > S:
+        mask = np.zeros(S, np.float32)
+        mask[frontier] = 1.0
+        return (structure.possible_edges(model) @ mask) > 0
+    rp = structure.reverse_pairs(model)
+    hit = np.zeros(model.num_actions * S, dtype=bool)
+    hit[structure.gather_rows(rp.indptr, rp.indices, frontier)] = True
+    return hit
+
+
 def _backward_reach(model, seeds: np.ndarray, allowed: np.ndarray, max_depth: int | None) -> np.ndarray:
     """States reaching ``seeds`` in at most ``max_depth`` steps with all earlier states in ``allowed``."""
-    rev = structure.reverse_union(model)
+    S, A = model.num_states, model.num_actions
     reached = seeds.copy()
     frontier = np.flatnonzero(seeds)
     depth = 0
     while frontier.size and (max_depth is None or depth < max_depth):
-        preds = structure.gather_rows(rev.indptr, rev.indices, frontier)
-        preds = preds[allowed[preds] & ~reached[preds]]
-        frontier = np.unique(preds)
+        hit = _pairs_into(model, frontier).reshape(A, S).any(axis=0)
+        frontier = np.flatnonzero(hit & allowed & ~reached)
         reached[frontier] = True
         depth += 1
     return reached
@@ -78,15 +94,13 @@ def prob0_min(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) ->
     it a frontier search.
     """
     S, A = model.num_states, model.num_actions
-    rp = structure.reverse_pairs(model)
     forced = yes.copy()
     good = np.zeros(A * S, dtype=bool)
     count = np.zeros(S, dtype=np.int64)
     frontier = np.flatnonzero(yes)
     depth = 0
     while frontier.size and (horizon is None or depth < horizon):
-        pairs = np.unique(structure.gather_rows(rp.indptr, rp.indices, frontier))
-        pairs = pairs[~good[pairs]]
+        pairs = np.flatnonzero(_pairs_into(model, frontier) & ~good)
         good[pairs] = True
         count += np.bincount(pairs % S, minlength=S)
         frontier = np.flatnonzero((count == A) & maybe & ~forced)
@@ -103,16 +117,14 @@ def prob1_max(model, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
     """
     S, A = model.num_states, model.num_actions
     pat = structure.possible_edges(model)
-    rp = structure.reverse_pairs(model)
     U = yes | (maybe & ~prob0_max(model, yes, maybe, None))
     while True:
         stay = (pat @ (~U).astype(np.float32)) == 0  # (A*S,) pairs with all successors in U
         R = yes.copy()
         frontier = np.flatnonzero(yes)
         while frontier.size:
-            pairs = np.unique(structure.gather_rows(rp.indptr, rp.indices, frontier))
-            states = np.unique(pairs[stay[pairs]] % S)
-            frontier = states[maybe[states] & U[states] & ~R[states]]
+            moved = (_pairs_into(model, frontier) & stay).reshape(A, S).any(axis=0)
+            frontier = np.flatnonzero(moved & maybe & U & ~R)
             R[frontier] = True
         if np.array_equal(R, U):
             return R

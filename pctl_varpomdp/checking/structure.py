@@ -8,8 +8,8 @@ weak-keyed cache, so repeated checks on one model do not rebuild them.
 * ``possible_edges(model)``: (A*S, S) CSR pattern (float32 ones) of the edges
   that may have positive probability in some model of the set (upper > 0 for
   interval models); graph precomputations on it hold for every model.
-* ``reverse_union(model)``: (S, S) CSR whose row ``t`` lists the predecessors
-  of ``t`` over all actions (possible edges).
+* ``reverse_pairs(model)``: (S, A*S) CSR whose row ``t`` lists the
+  state-action pairs that may move to ``t`` (possible edges).
 """
 
 from __future__ import annotations
@@ -45,9 +45,13 @@ def stacked(model, which: str = "point") -> sp.csr_array:
         if mats is None:
             raise ValueError(f"model has no {which} transitions")
         S = model.num_states
-        out = sp.csr_array(sp.vstack([sp.csr_array(m) for m in mats], format="csr"))
-        out.sort_indices()  # keeps explicit zeros, so lower/upper share the point pattern
-        assert out.shape == (model.num_actions * S, S)
+        parts = [_csr(m) for m in mats]
+        # concatenate the CSR arrays directly (keeps explicit zeros, so lower/upper share the point pattern)
+        nnz = np.cumsum([0] + [p.nnz for p in parts])
+        indptr = np.concatenate([parts[0].indptr[:1].astype(np.int64)]
+                                + [p.indptr[1:].astype(np.int64) + off for p, off in zip(parts, nnz[:-1])])
+        out = sp.csr_array((np.concatenate([p.data for p in parts]), np.concatenate([p.indices for p in parts]),
+                            indptr), shape=(len(parts) * S, S))
         slot[key] = out
     return slot[key]
 
@@ -58,25 +62,15 @@ def possible_edges(model) -> sp.csr_array:
     if "possible" not in slot:
         src = stacked(model, "upper" if model.is_interval else "point")
         keep = src.data > 0
-        rows = np.repeat(np.arange(src.shape[0]), np.diff(src.indptr))[keep]
-        pat = sp.csr_array((np.ones(int(keep.sum()), np.float32), (rows, src.indices[keep])),
-                           shape=src.shape)
-        pat.sum_duplicates()
-        slot["possible"] = pat
+        if keep.all():
+            indptr, indices = src.indptr, src.indices
+        else:
+            rows = np.repeat(np.arange(src.shape[0]), np.diff(src.indptr))
+            counts = np.bincount(rows[keep], minlength=src.shape[0])
+            indptr = np.concatenate(([0], np.cumsum(counts)))
+            indices = src.indices[keep]
+        slot["possible"] = sp.csr_array((np.ones(indices.size, np.float32), indices, indptr), shape=src.shape)
     return slot["possible"]
-
-
-def reverse_union(model) -> sp.csr_array:
-    """(S, S) CSR: row t holds the predecessors of t over all actions."""
-    slot = _slot(model)
-    if "reverse" not in slot:
-        S = model.num_states
-        pat = possible_edges(model).tocoo()
-        src = (pat.row % S).astype(np.int64)
-        rev = sp.csr_array((np.ones(src.size, np.float32), (pat.col.astype(np.int64), src)), shape=(S, S))
-        rev.sum_duplicates()
-        slot["reverse"] = rev
-    return slot["reverse"]
 
 
 def reverse_pairs(model) -> sp.csr_array:
@@ -96,3 +90,15 @@ def gather_rows(indptr: np.ndarray, indices: np.ndarray, rows: np.ndarray) -> np
         return np.empty(0, dtype=indices.dtype)
     offsets = np.repeat(starts - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
     return indices[offsets + np.arange(total)]
+
+
+def select_rows(model, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows of the stacked (A*S, S) matrices: ``(indptr, take, cols)`` of the sub-matrix.
+
+    ``take`` indexes the stacked ``.data`` arrays (point, lower and upper share
+    one pattern), so ``stacked(model, which).data[take]`` is the sub-matrix data.
+    """
+    full = stacked(model, "point")
+    indptr = np.concatenate(([0], np.cumsum(np.diff(full.indptr)[rows])))
+    take = gather_rows(full.indptr, np.arange(full.nnz), rows)
+    return indptr, take, full.indices[take]
