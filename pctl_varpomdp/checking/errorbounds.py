@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 # Largest simplex grid of the sound eps_B bound (k-d tree queries, ~0.2 s at 3e5 points);
 # when even the coarsest useful grid is larger, the trivial bound 2 is reported.
 DEFAULT_GRID_POINTS = 300_000
+KD_TREE_MAX_DIM = 8
 
 
 def rounding_radius(num_states: int, resolution: int) -> float:
@@ -56,14 +57,23 @@ def simplex_grid(num_states: int, resolution: int) -> np.ndarray:
     return parts / m
 
 
-def min_l1_distances(points: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
+def min_l1_distances(points: np.ndarray, beliefs: np.ndarray, *, block_bytes: int = 32 << 20) -> np.ndarray:
     """``min_{b in beliefs} ||p - b||_1`` for every row of ``points`` (P, S).
 
-    Exact nearest-neighbour query of a k-d tree in the L1 metric (no (P, M, S) temporaries).
+    Low dimension: exact nearest-neighbour queries of a k-d tree in the L1 metric;
+    higher dimension (k-d trees degrade): chunked broadcasting.
     """
-    tree = cKDTree(np.asarray(beliefs, dtype=float))
-    dist, _ = tree.query(np.asarray(points, dtype=float), k=1, p=1)
-    return np.asarray(dist, dtype=float)
+    points = np.asarray(points, dtype=float)
+    beliefs = np.asarray(beliefs, dtype=float)
+    p, s = points.shape
+    if s <= KD_TREE_MAX_DIM:
+        dist, _ = cKDTree(beliefs).query(points, k=1, p=1)
+        return np.asarray(dist, dtype=float)
+    rows = max(1, block_bytes // max(1, 8 * beliefs.shape[0] * s))
+    out = np.empty(p)
+    for i in range(0, p, rows):
+        out[i:i + rows] = np.abs(points[i:i + rows, None, :] - beliefs[None]).sum(axis=2).min(axis=1)
+    return out
 
 
 def eps_b_upper(beliefs: np.ndarray, *, max_grid_points: int = DEFAULT_GRID_POINTS) -> tuple[float, str]:
@@ -80,8 +90,9 @@ def eps_b_upper(beliefs: np.ndarray, *, max_grid_points: int = DEFAULT_GRID_POIN
     while grid_size(s, m) <= max_grid_points:
         best_m = m
         m += 1 if m < 8 else max(1, m // 4)
-    if best_m == 0:
-        return 2.0, "trivial bound 2 (simplex grid intractable)"
+    if best_m == 0 or rounding_radius(s, best_m) >= 2.0:
+        return 2.0, (f"trivial bound 2 (a simplex grid fine enough for {s} states is intractable; "
+                     "see eps_B_sampled for a lower estimate)")
     # The largest tractable m is not always the best (rounding can land on a
     # coarser grid's points), but it is a sound choice and the usual winner.
     grid = simplex_grid(s, best_m)

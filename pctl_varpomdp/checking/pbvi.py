@@ -33,7 +33,8 @@ import numpy as np
 from pctl_varpomdp.model.varpomdp import ObservationModel
 
 MODES = ("paper", "history")
-DEFAULT_BLOCK_BYTES = 128 << 20  # score block; peak memory stays a small multiple of it
+DEFAULT_BLOCK_BYTES = 4 << 20    # score block: cache-sized, so the argmax reads it from cache
+DEFAULT_LIK_BUDGET = 256 << 20   # likelihood matrices held at once (history mode)
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,17 +165,22 @@ class _Counter:
 def backup(alphas: np.ndarray, beliefs: np.ndarray, transitions: np.ndarray,
            likelihoods: Callable[[int, int], np.ndarray], samples: int, *, maximize: bool,
            block_bytes: int = DEFAULT_BLOCK_BYTES, counter: _Counter | None = None,
-           lik_bytes_per_point: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           lik_bytes_per_point: int = 0, lik_budget: int = DEFAULT_LIK_BUDGET,
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One point-based backup of ``alphas`` (K, S) at ``beliefs`` (M, S).
 
     ``likelihoods(p0, p1)`` returns the row-scaled float32 likelihood matrices of
-    points p0..p1-1, shape (p1-p0 or 1, S*L, S) (1 = shared by all points).
-    Returns ``(new_alphas (M, S), actions (M,), values (M,))``.
+    points p0..p1-1, shape (p1-p0 or 1, S*L, S) (1 = shared by all points);
+    ``lik_bytes_per_point`` is the memory one point's likelihoods need (0 when
+    shared), so that a chunk of points stays within ``lik_budget``.  Scores are
+    produced in blocks of about ``block_bytes`` (cache-sized: the argmax then reads
+    them from cache).  Returns ``(new_alphas (M, S), actions (M,), values (M,))``.
     """
     k_count, s_count = alphas.shape
     a_count = transitions.shape[0]
     m_count = beliefs.shape[0]
     l_count = samples
+    ak = a_count * k_count
     pred = np.einsum("ms,ast->mat", beliefs, transitions)  # (M, A, S')
     # States whose value is the same in every vector (S_yes, S_no, ...) need no
     # classification: their region average is that value.
@@ -183,34 +189,43 @@ def backup(alphas: np.ndarray, beliefs: np.ndarray, transitions: np.ndarray,
     rows_states = np.flatnonzero(~const)
     if k_count > 1 and rows_states.size:
         alphas_t = alphas.T.astype(np.float32)  # (S, K)
-        per_point_state = l_count * a_count * k_count * 4
-        states_per_block = int(max(1, min(rows_states.size, block_bytes // max(1, per_point_state))))
-        points_per_block = int(max(1, min(m_count, block_bytes // max(1, per_point_state * states_per_block),
-                                          block_bytes // max(1, lik_bytes_per_point))))
+        rows_all = (rows_states[:, None] * l_count + np.arange(l_count)).ravel()  # state-major
+        row_state = np.repeat(rows_states, l_count)
+        q = rows_all.size
+        rows_per_block = int(max(1, min(q, block_bytes // (4 * ak))))
+        points_per_gemm = int(max(1, block_bytes // (4 * ak * q))) if rows_per_block == q else 1
+        chunk = m_count if lik_bytes_per_point == 0 else int(max(1, lik_budget // lik_bytes_per_point))
         opt = np.argmax if maximize else np.argmin
-        for p0 in range(0, m_count, points_per_block):
-            p1 = min(m_count, p0 + points_per_block)
-            lik = likelihoods(p0, p1)  # (P or 1, S*L, S) float32
-            # y[p, s, (a, k)] = pred[p, a, s] * alpha_k(s)
-            y = (pred[p0:p1].astype(np.float32).transpose(0, 2, 1)[:, :, :, None]
-                 * alphas_t[None, :, None, :]).reshape(p1 - p0, s_count, a_count * k_count)
-            for i0 in range(0, rows_states.size, states_per_block):
-                block_states = rows_states[i0:i0 + states_per_block]
-                rows = (block_states[:, None] * l_count + np.arange(l_count)).ravel()
-                if lik.shape[0] == 1:
-                    # Shared likelihoods (paper mode): one GEMM (qL, S) @ (S, P*A*K).
-                    flat = y.transpose(1, 0, 2).reshape(s_count, -1)
-                    scores = lik[0, rows, :] @ flat
-                    kstar = opt(scores.reshape(rows.size, p1 - p0, a_count, k_count), axis=3)
-                    kstar = kstar.transpose(1, 0, 2)  # (P, qL, A)
-                else:
-                    scores = np.matmul(lik[:, rows, :], y)  # (P, q*L, A*K)
-                    kstar = opt(scores.reshape(p1 - p0, rows.size, a_count, k_count), axis=3)
-                if counter is not None:
-                    counter.flops += 2.0 * (p1 - p0) * rows.size * s_count * a_count * k_count
-                vals = alphas[kstar, np.repeat(block_states, l_count)[None, :, None]]
-                avg = vals.reshape(p1 - p0, block_states.size, l_count, a_count).mean(axis=2)
-                g[p0:p1, :, block_states] = avg.transpose(0, 2, 1)
+        gsum = np.zeros((m_count, s_count, a_count))
+        for c0 in range(0, m_count, chunk):
+            c1 = min(m_count, c0 + chunk)
+            lik = likelihoods(c0, c1)  # (P or 1, S*L, S) float32
+            shared = lik.shape[0] == 1
+            for p0 in range(c0, c1, points_per_gemm):
+                p1 = min(c1, p0 + points_per_gemm)
+                n_p = p1 - p0
+                # y[s, (p, a, k)] = pred[p, a, s] * alpha_k(s)
+                y = (pred[p0:p1].astype(np.float32).transpose(2, 0, 1)[:, :, :, None]
+                     * alphas_t[:, None, None, :]).reshape(s_count, n_p * ak)
+                for r0 in range(0, q, rows_per_block):
+                    r1 = min(q, r0 + rows_per_block)
+                    if shared:
+                        lk = lik[0, rows_all[r0:r1]]
+                        scores = lk @ y  # (R, P*A*K): one GEMM for all points of the batch
+                        kstar = opt(scores.reshape(r1 - r0, n_p, a_count, k_count), axis=3)
+                    else:
+                        lk = lik[p0 - c0:p1 - c0][:, rows_all[r0:r1]]  # (P, R, S)
+                        scores = np.matmul(lk, y.reshape(s_count, n_p, ak).transpose(1, 0, 2))
+                        kstar = opt(scores.reshape(n_p, r1 - r0, a_count, k_count), axis=3)
+                        kstar = kstar.transpose(1, 0, 2)  # (R, P, A)
+                    st = row_state[r0:r1]
+                    vals = alphas[kstar, st[:, None, None]]  # (R, P, A): value of the chosen vector
+                    cut = np.flatnonzero(np.diff(st)) + 1
+                    starts = np.concatenate(([0], cut))
+                    gsum[p0:p1, st[starts], :] += np.add.reduceat(vals, starts, axis=0).transpose(1, 0, 2)
+                    if counter is not None:
+                        counter.flops += 2.0 * (r1 - r0) * s_count * n_p * ak
+        g[:, :, rows_states] = (gsum[:, rows_states, :] / l_count).transpose(0, 2, 1)
     new = np.einsum("ast,mat->mas", transitions, g)            # (M, A, S)
     vals = np.einsum("ms,mas->ma", beliefs, new)
     best = vals.argmax(axis=1) if maximize else vals.argmin(axis=1)
@@ -264,6 +279,7 @@ def plan(transitions: np.ndarray, observations: ObservationModel, alpha0: np.nda
             def lik(p0, p1, hist=hist, noise=noise):
                 means = observations.predictive_means(hist[p0:p1])  # (P, S, n)
                 return _scaled_likelihoods(sample_log_likelihoods(observations, means, noise))
+        # history mode: float64 temporaries of sample_log_likelihoods, ~4 arrays of S*S*L per point
         lik_bytes = 0 if mode == "paper" else 8 * 4 * s_count * s_count * samples
         new, acts, vals = backup(alphas, pts.beliefs, transitions, lik, samples, maximize=maximize,
                                  block_bytes=block_bytes, counter=counter, lik_bytes_per_point=lik_bytes)
