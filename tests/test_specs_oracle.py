@@ -210,8 +210,12 @@ def is_bounded(spec: tuple) -> bool:
 
 def bracket(m: dict, spec: tuple, optimum: str) -> tuple[float, float]:
     """(lower, upper) the checker must certify, per the oracle's semantics."""
+    if not m["observable"] and not is_bounded(spec):
+        # unbounded U on a POMDP: the lower side comes from some bounded horizon k >= 1, so it is at
+        # least the best one-step blind value; the upper side is the unbounded MDP value
+        assert optimum == "max" and spec[0] in ("F", "U"), spec
+        return blind_value(m, spec[:-1] + (1,), optimum), unbounded_value(m, spec, optimum)
     if not m["observable"]:
-        assert is_bounded(spec)
         mdp = tree_value(m, spec, optimum, "point")
         blind = blind_value(m, spec, optimum)
         return (blind, mdp) if optimum == "max" else (mdp, blind)
@@ -249,6 +253,8 @@ ORACLE = {
         "eventually": (("F", "goal", None), "max", None, None),
         "eventually_le": (("F", "goal", K + 1), "max", None, None),
         "eventually_or": (("F", "goal | sink", None), "max", None, None),
+        "eventually_lt": (("F", "goal", K - 1), "max", None, None),
+        "globally_lt": (("G", "~bad", K - 1), "max", None, None),
         "globally": (("G", "~bad", None), "max", None, None),
         "globally_le": (("G", "safe", K), "max", None, None),
         "weak": (("W", "safe", "bad", None), "max", None, None),
@@ -282,6 +288,10 @@ ORACLE = {
         "bound_lt": (("F", "crash", None), "max", "<", 0.5),
         "bound_ge": (("F", "goal", None), "min", ">=", 0.7),
         "bound_gt": (("G", "~crash", K), "min", ">", 0.99),
+        # nested P (allowed on fully observable models): "likely" = states where every policy
+        # reaches the goal with probability > 0.5
+        "nested": (("X", "likely"), "min", None, None, {"likely": (("F", "goal", None), "min", ">", 0.5)}),
+        "plain_query": ("Error", "ambiguous"),
     },
     "imdp": {
         "next_max": (("X", "left"), "max", None, None),
@@ -308,6 +318,8 @@ ORACLE = {
         "avoid_max": (("G", "~goal", K), "max", None, None),
         "bound_le": (("F", "goal", K), "max", "<=", 0.95),
         "bound_ge": (("F", "goal", K), "min", ">=", 0.6),
+        "unbounded_max": (("F", "goal", None), "max", None, None),
+        "nested": ("Error", "nested"),
     },
 }
 
@@ -321,8 +333,27 @@ def written_results(pctl: Path) -> dict[str, str]:
     return {m["name"]: m["result"].strip() for m in _PROP.finditer(text)}
 
 
-def oracle_result(m: dict, entry) -> tuple[float, float] | bool:
-    spec, optimum, comparison, threshold = entry
+def with_nested_labels(m: dict, nested: dict) -> dict:
+    """Add labels for nested P operators, decided per state (fully observable models only)."""
+    assert m["observable"]
+    labels = dict(m["labels"])
+    for name, (spec, optimum, comparison, threshold) in nested.items():
+        mask = np.zeros(m["S"], bool)
+        for s in range(m["S"]):
+            point = dict(m, b0=np.eye(m["S"])[s])
+            v = verdict(*bracket(point, spec, optimum), comparison, threshold)
+            assert v is not None
+            mask[s] = v
+        labels[name] = mask
+    return dict(m, labels=labels)
+
+
+def oracle_result(m: dict, entry) -> tuple[float, float] | bool | str:
+    if entry[0] == "Error":
+        return f"Error:{entry[1]}"
+    spec, optimum, comparison, threshold = entry[:4]
+    if len(entry) > 4:
+        m = with_nested_labels(m, entry[4])
     lo, hi = bracket(m, spec, optimum)
     if comparison is None:
         return lo, hi
@@ -332,6 +363,8 @@ def oracle_result(m: dict, entry) -> tuple[float, float] | bool:
 
 
 def format_result(res) -> str:
+    if isinstance(res, str):
+        return res
     if isinstance(res, bool):
         return "true" if res else "false"
     lo, hi = res
@@ -348,7 +381,7 @@ def test_written_results_match_the_oracle(model):
     for name, entry in ORACLE[model].items():
         expected = oracle_result(m, entry)
         text = written[name]
-        if isinstance(expected, bool):
+        if isinstance(expected, (bool, str)):
             assert text == format_result(expected), name
         elif text.startswith("["):
             lo, hi = (float(x) for x in text.strip("[]").split(","))
