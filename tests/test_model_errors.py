@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pctl_varpomdp.errors import ModelError
 from pctl_varpomdp.model.io import load_model, model_from_dict, save_model
@@ -349,3 +351,42 @@ def test_cli_info_dot(tmp_path):
     proc = _info(path, "--dot", tmp_path / "g.dot")
     assert proc.returncode == 0, proc.stderr
     assert "digraph" in (tmp_path / "g.dot").read_text() and "states:" in proc.stdout
+
+
+# -- fuzzing: any edit of a valid file gives a model or a ModelError, never another exception ----------
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-3, 5) | st.floats(allow_nan=True, allow_infinity=True)
+    | st.sampled_from(["s0", "s9", "a1", ""]),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(["s0", "s1", "x", "lags"]),
+                                                                inner, max_size=3),
+    max_leaves=8)
+
+
+def _locations(obj, prefix=()):
+    yield prefix
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _locations(v, prefix + (k,))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _locations(v, prefix + (i,))
+
+
+@settings(max_examples=80, deadline=None)  # 3000 examples were run once without a failure
+@given(base=st.sampled_from([POMDP, MDP]), data=st.data())
+def test_fuzzed_edits_raise_only_model_errors(base, data):
+    obj = copy.deepcopy(base)
+    for _ in range(data.draw(st.integers(1, 3))):
+        where = data.draw(st.sampled_from(list(_locations(obj))))
+        value = data.draw(json_values)
+        if not where:
+            obj = value
+            continue
+        _set(where, value)(obj)
+    try:
+        model = model_from_dict(obj)
+    except ModelError as err:
+        assert err.problems and all(isinstance(p, str) and m for p, m in err.problems)
+    else:
+        assert model.num_states >= 1
