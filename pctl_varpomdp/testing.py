@@ -104,6 +104,7 @@ def varpomdps(
     labels: Sequence[str] = ("goal",),
     identical_modes: bool = False,
     point_belief: bool | None = None,
+    units: int = 8,
 ):
     """Strategy of small valid VAR-POMDPs.
 
@@ -116,11 +117,14 @@ def varpomdps(
     random state set, possibly empty).  ``identical_modes`` gives every state
     the same observation model, so observations carry no information and the
     best open-loop sequence is optimal.  ``point_belief``: True = the initial
-    belief is a point mass, False = spread, None = either.
+    belief is a point mass, False = any multiples of 1/units, None = either.
 
-    Probabilities are ratios of small integers, so rows sum to 1 within
-    rounding; lag matrices are scaled so the AR dynamics are stable;
-    covariances are ``L L^T + 0.05 I`` (symmetric positive definite).
+    Probabilities (transitions, interval bounds, initial belief) are multiples
+    of ``1/units`` (a power of two, default 8), so rows and beliefs sum to 1
+    exactly in floating point and short-horizon values are computed without
+    rounding: a tautology gets probability exactly 1.  Lag matrices are scaled
+    so the AR dynamics are stable; covariances are ``L L^T + 0.05 I``
+    (symmetric positive definite).
     """
     st, hnp = _hypothesis()
     n_states = _size(st, num_states, "num_states", 1)
@@ -130,6 +134,8 @@ def varpomdps(
     observable_s = _flag(st, observable, "observable")
     interval_s = _flag(st, interval, "interval")
     point_s = _flag(st, point_belief, "point_belief")
+    if not (isinstance(units, int) and units >= 1 and units & (units - 1) == 0):
+        raise PctlVarpomdpError(f"units={units!r}: expected a power of two (e.g. 8 or 16)")
     labels = tuple(labels)
     if len(set(labels)) != len(labels) or not all(isinstance(l, str) and l for l in labels):
         raise PctlVarpomdpError(f"labels={labels!r}: expected distinct non-empty strings")
@@ -140,18 +146,15 @@ def varpomdps(
         from pctl_varpomdp.model import ObservationModel, VarPomdp
 
         S, A = draw(n_states), draw(n_actions)
-        weights = draw(hnp.arrays(np.int64, (A, S, S), elements=ints(0, 3))).astype(float)
-        # one guaranteed successor per row keeps every row stochastic
-        forced = draw(hnp.arrays(np.int64, (A, S), elements=ints(0, S - 1)))
-        a_idx, s_idx = np.meshgrid(np.arange(A), np.arange(S), indexing="ij")
-        weights[a_idx, s_idx, forced] = np.maximum(weights[a_idx, s_idx, forced], 1.0)
-        point = weights / weights.sum(axis=2, keepdims=True)
+        # each row: `units` equal shares of probability dealt to successors (multiples of 1/units)
+        dealt = draw(hnp.arrays(np.int64, (A, S, units), elements=ints(0, S - 1)))
+        point = np.eye(S)[dealt].sum(axis=2) / units  # (A, S, S)
 
         is_interval = draw(interval_s)
         if is_interval:
             # explicit zeros: stored entries whose point value is 0 but whose upper bound is not
             stored = (point > 0) | draw(hnp.arrays(bool, (A, S, S)))
-            radii = hnp.arrays(float, (A, S, S), elements=st.sampled_from((0.0, 0.05, 0.1, 0.2)))
+            radii = hnp.arrays(float, (A, S, S), elements=st.sampled_from((0.0, 1 / 16, 1 / 8, 1 / 4)))
             lower = np.where(stored, np.clip(point - draw(radii), 0.0, 1.0), 0.0)
             upper = np.where(stored, np.clip(point + draw(radii), 0.0, 1.0), 0.0)
             lower, upper = np.minimum(lower, point), np.maximum(upper, point)
@@ -167,9 +170,7 @@ def varpomdps(
             belief = np.zeros(S)
             belief[draw(ints(0, S - 1))] = 1.0
         else:
-            bw = draw(hnp.arrays(np.int64, S, elements=ints(0, 3))).astype(float)
-            bw[draw(ints(0, S - 1))] += 1.0
-            belief = bw / bw.sum()
+            belief = np.bincount(draw(hnp.arrays(np.int64, units, elements=ints(0, S - 1))), minlength=S) / units
 
         observations = history = None
         if not draw(observable_s):
@@ -204,7 +205,7 @@ def varpomdps(
 
 
 def pctl_formulas(
-    labels: Iterable[str],
+    labels,
     *,
     max_depth: int = 1,
     bounded_only: bool = False,
@@ -215,7 +216,7 @@ def pctl_formulas(
     max_bound: int = 4,
     include_init: bool = False,
 ):
-    """Strategy of top-level ``P`` properties over ``labels``.
+    """Strategy of top-level ``P`` properties over ``labels`` (names, or a VarPomdp: its label names).
 
     The result is a :class:`~pctl_varpomdp.logic.ast.ProbBound` (threshold a
     multiple of 0.05 in (0, 1)) or, when ``queries``, a ``Pmax=?``/``Pmin=?``
@@ -227,6 +228,8 @@ def pctl_formulas(
     ``bounded_only`` gives every operator but ``X`` a bound.
     """
     st, _ = _hypothesis()
+    if hasattr(labels, "labels") and hasattr(labels, "states"):  # a model
+        labels = sorted(labels.labels)
     names = list(dict.fromkeys(labels))
     if include_init and "init" not in names:
         names.append("init")

@@ -18,9 +18,10 @@ from pctl_varpomdp.testing import PATH_OPERATORS, pctl_formulas, varpomdps
 def test_models_are_valid(model):
     validate_model(model)
     assert {"goal", "bad"} <= set(model.labels)
-    assert model.initial_belief.sum() == pytest.approx(1.0, abs=1e-12)
+    # dyadic probabilities: sums are exact in floating point
+    assert model.initial_belief.sum() == 1.0
     tensor = model.transition_tensor
-    np.testing.assert_allclose(tensor.sum(axis=2), 1.0, atol=1e-12)
+    assert (tensor.sum(axis=2) == 1.0).all()
     if model.is_interval:
         for point, lo, hi in zip(model.transitions, model.transitions_lower, model.transitions_upper):
             # the contract: same sparsity structure, explicit zeros kept
@@ -37,6 +38,15 @@ def test_models_are_valid(model):
     # the generated model survives the file format
     again = model_from_dict(model_to_dict(model))
     np.testing.assert_array_equal(again.transition_tensor, tensor)
+
+
+@settings(max_examples=25, deadline=None)
+@given(varpomdps(num_states=(1, 4), num_actions=(1, 2), labels=("goal",)))
+def test_tautologies_are_exact_on_generated_models(model):
+    from pctl_varpomdp.testing import assert_satisfied, assert_violated
+
+    assert_satisfied(model, 'P>=1 [ F<=3 ("goal" | !"goal") ]', episodes=200)
+    assert_violated(model, 'P>0 [ G<=2 false ]', episodes=200)
 
 
 @settings(max_examples=25, deadline=None)
