@@ -291,3 +291,19 @@ def test_unbounded_max_with_end_component_converges():
     assert res.converged and res.upper[0] == pytest.approx(0.5, abs=1e-10) and res.lower[1] == pytest.approx(0.5, abs=1e-10)
     pmin = partition.until_partition(m, np.ones(4, bool), m.labels["goal"], None, maximize=False)
     assert pmin.no[0] and pmin.no[1]  # Prob0E: looping forever avoids the goal
+
+
+def test_interval_end_component_terminates_with_sound_bracket():
+    """Nature may keep s0 in a self-loop (lower 0) or let it go to the goal: sound bracket, no hang."""
+    import scipy.sparse as sp
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+    P = sp.csr_array(np.array([[0.5, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))
+    L = sp.csr_array((np.array([0.0, 0.0, 1.0, 1.0]), P.indices.copy(), P.indptr.copy()), shape=(3, 3))
+    U = sp.csr_array((np.array([1.0, 1.0, 1.0, 1.0]), P.indices.copy(), P.indptr.copy()), shape=(3, 3))
+    m = VarPomdp(states=("s0", "goal", "x"), actions=("a",), transitions=(P,), labels={"goal": np.array([0, 1, 0], bool)},
+                 initial_belief=np.array([1.0, 0, 0]), transitions_lower=(L,), transitions_upper=(U,))
+    part = partition.until_partition(m, np.ones(3, bool), m.labels["goal"], None, maximize=True)
+    lo = mdp.unbounded_until(m, part, maximize=True, nature="min")
+    hi = mdp.unbounded_until(m, part, maximize=True, nature="max")
+    assert lo.lower[0] == 0.0 and hi.upper[0] == 1.0  # the true range over the models is [0, 1]
+    assert lo.upper[0] == 1.0 and not lo.converged  # nature's trap keeps the upper iterate at 1: flagged

@@ -268,7 +268,7 @@ def _maximal_end_components(model, block: _Block, m: int) -> tuple[np.ndarray, n
 
 
 def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: float = 1e-10,
-                    max_iterations: int = 1_000_000) -> UnboundedValues:
+                    max_iterations: int = 100_000) -> UnboundedValues:
     """Interval iteration for ``phi1 U phi2``: from 0 (below) and from 1 (above).
 
     Both iterates are sound at every step (the Bellman operator is monotone and
@@ -276,8 +276,8 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     the partition's Prob0 (PRISM's Prob0E for minimum) and, for maximum, the
     deflation of maximal end components: every state of a MEC is capped by the
     best value of an action leaving the MEC.  Interval models use no deflation,
-    so their upper iterate may stop at ``max_iterations`` without converging;
-    it is still an upper bound.
+    so their upper iterate may stop (at a floating-point fixpoint or after
+    ``max_iterations`` sweeps) without converging; it is still an upper bound.
     """
     _check_nature(model, nature)
     _validate(model, part, None)
@@ -299,6 +299,7 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     it = 0
     # check the gap every few sweeps: the check costs about as much as a sweep
     while it < max_iterations:
+        before_lo, before_up = lower[states].copy(), upper[states].copy()
         for _ in range(8):
             lower[states] = reduce(_pair_values(block, lower, nature).reshape(m, A), axis=1)
             q = _pair_values(block, upper, nature)
@@ -317,6 +318,8 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
         if float(np.max(upper[states] - lower[states])) <= tol:
             converged = True
             break
+        if np.array_equal(before_lo, lower[states]) and np.array_equal(before_up, upper[states]):
+            break  # both iterates are floating-point fixpoints: more sweeps cannot close the gap
     np.maximum(lower, 0.0, out=lower)
     np.minimum(upper, 1.0, out=upper)
     return UnboundedValues(lower, upper, it, converged)
