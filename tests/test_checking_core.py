@@ -129,6 +129,8 @@ def test_monotone_in_horizon_and_min_below_max(seed, S, A, k):
     vmax = [mdp.bounded_until_values(m, _part(m, left, right, j, True), j, maximize=True) for j in (k, k + 1)]
     vmin = [mdp.bounded_until_values(m, _part(m, left, right, j, False), j, maximize=False) for j in (k, k + 1)]
     assert np.all(vmax[0] <= vmax[1] + 1e-12) and np.all(vmin[0] <= vmin[1] + 1e-12)
+    seq = mdp.bounded_until_sequence(m, _part(m, left, right, k + 1, True), k + 1, maximize=True)
+    np.testing.assert_allclose(seq[k:], np.stack(vmax), atol=1e-12)
     assert np.all(vmin[0] <= vmax[0] + 1e-12)
     assert np.all((vmax[0] >= 0) & (vmax[0] <= 1 + 1e-12))
 

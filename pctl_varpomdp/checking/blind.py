@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from pctl_varpomdp.checking import structure
-from pctl_varpomdp.checking.mdp import _check_nature, _validate, bounded_until_values, robust_expectation
+from pctl_varpomdp.checking.mdp import _check_nature, _validate, bounded_until_sequence, robust_expectation
 from pctl_varpomdp.errors import CheckError
 
 EXHAUSTIVE_SEQUENCES = 200_000
@@ -143,9 +143,7 @@ def _beam(model, part, k, b, maximize, nature, width) -> BlindResult:
     # optimistic completion values: fully observable optimum with j steps left (point model, or
     # nature's best-for-the-searcher case on interval models so the score stays optimistic)
     score_nature = "point" if nature == "point" else ("max" if maximize else "min")
-    completion = [part.yes.astype(np.float64)]
-    for j in range(1, k + 1):
-        completion.append(bounded_until_values(model, part, j, maximize=maximize, nature=score_nature))
+    completion = bounded_until_sequence(model, part, k - 1, maximize=maximize, nature=score_nature)
     absorbing = part.yes | part.no
     steps = []
     for a in range(A):

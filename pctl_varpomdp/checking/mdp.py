@@ -170,14 +170,13 @@ class _PointStepper:
             self.pool.shutdown()
 
 
-def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
-    """(S,) optimal probability of reaching ``part.yes`` through ``part.maybe`` within ``horizon`` steps."""
-    _check_nature(model, nature)
-    _validate(model, part, horizon)
+def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool):
+    """Value iteration for ``horizon`` steps: the last iterate, or (keep) all of them stacked."""
     v = part.yes.astype(np.float64)
     states = np.flatnonzero(part.maybe)
+    history = [v.copy()] if keep else None
     if horizon == 0 or states.size == 0:
-        return v
+        return np.stack(history * (int(horizon) + 1)) if keep else v
     block = _block(model, states, nature)
     A, m = model.num_actions, states.size
     if nature == "point":
@@ -187,13 +186,31 @@ def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: s
             for _ in range(int(horizon)):
                 stepper.step(v, nxt)
                 v, nxt = nxt, v
+                if keep:
+                    history.append(v.copy())
         finally:
             stepper.close()
-        return v
-    reduce = np.max if maximize else np.min
-    for _ in range(int(horizon)):
-        v[states] = reduce(_pair_values(block, v, nature).reshape(m, A), axis=1)
-    return v
+    else:
+        reduce = np.max if maximize else np.min
+        for _ in range(int(horizon)):
+            v[states] = reduce(_pair_values(block, v, nature).reshape(m, A), axis=1)
+            if keep:
+                history.append(v.copy())
+    return np.stack(history) if keep else v
+
+
+def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
+    """(S,) optimal probability of reaching ``part.yes`` through ``part.maybe`` within ``horizon`` steps."""
+    _check_nature(model, nature)
+    _validate(model, part, horizon)
+    return _iterate(model, part, int(horizon), maximize, nature, keep=False)
+
+
+def bounded_until_sequence(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
+    """(horizon+1, S): row j is the optimal value with j steps to go (one pass of value iteration)."""
+    _check_nature(model, nature)
+    _validate(model, part, horizon)
+    return _iterate(model, part, int(horizon), maximize, nature, keep=True)
 
 
 def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
