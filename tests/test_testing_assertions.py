@@ -8,6 +8,7 @@ the assertions and the checker together.
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -28,7 +29,7 @@ from pctl_varpomdp.testing import (
     pctl_formulas,
     varpomdps,
 )
-from test_specs_oracle import blind_value, load_raw, tree_value, verdict
+from test_specs_oracle import blind_value, load_raw, tree_value, unbounded_value, verdict
 
 SPECS = Path(__file__).resolve().parent.parent / "specs" / "operators"
 
@@ -188,3 +189,20 @@ def test_uninformative_pomdp_brackets_hold_the_blind_optimum(model, optimum, k):
         assert result.lower >= truth - 1e-9 and result.upper <= mdp + 1e-9
     else:
         assert result.upper <= truth + 1e-9 and result.lower >= mdp - 1e-9
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(varpomdps(num_states=(1, 3), num_actions=(1, 2), observable=True, interval=False, labels=("goal", "bad")),
+       pctl_formulas(("goal", "bad"), max_depth=1, max_bound=3, include_init=True))
+def test_unbounded_operators_match_policy_enumeration(model, formula):
+    raw = _raw(model)
+    opt = _optimum(formula)
+    path = formula.path
+    if isinstance(path, ast.Next) or path.bound is not None:
+        expected = tree_value(raw, _spec(path), opt, "point")
+    else:
+        spec = _spec(dataclasses.replace(path, bound=ast.StepBound(False, ast.Number(0))))[:-1] + (None,)
+        expected = unbounded_value(raw, spec, opt)
+    result = check(model, formula)
+    assert result.lower - 1e-6 <= expected <= result.upper + 1e-6, formula
+    assert result.upper - result.lower <= 1e-6, formula
