@@ -120,7 +120,9 @@ def best_blind_sequence(model, part, horizon: int, *, maximize: bool, nature: st
     if k == 0:
         return BlindResult(float(b @ part.yes), (), True, 1)
     count = A ** k
-    if count <= EXHAUSTIVE_SEQUENCES and count * S <= BATCH_ENTRIES:
+    # robust evaluation sorts every stored entry of every suffix: bound that work as well
+    width = S if nature == "point" else max(S, structure.stacked(model).nnz // A)
+    if count <= EXHAUSTIVE_SEQUENCES and count * width <= BATCH_ENTRIES:
         return _exhaustive(model, part, k, b, maximize, nature)
     return _beam(model, part, k, b, maximize, nature, beam_width or DEFAULT_BEAM_WIDTH)
 
