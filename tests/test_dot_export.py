@@ -104,3 +104,12 @@ def test_cli_info_dot(tmp_path):
     text = out.read_text()
     assert text == to_dot(load_model(SPECS / "operators" / "imdp.json"))
     assert '"s0" -> "fail" [label="b: 0 [0, 0.1]"' in text  # explicit zero with a positive upper bound
+
+
+def test_huge_models_are_refused_with_a_clear_message():
+    from pctl_varpomdp.errors import PctlVarpomdpError
+
+    model = load_model(SPECS / "operators" / "mdp.json")
+    with pytest.raises(PctlVarpomdpError, match=r"has 20 transitions, more than max_edges=10"):
+        to_dot(model, max_edges=10)
+    assert to_dot(model, max_edges=None) == to_dot(model)

@@ -11,7 +11,11 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 
+from ..errors import PctlVarpomdpError
 from .varpomdp import VarPomdp
+
+#: Default limit of :func:`to_dot`: beyond it a drawing is unreadable and the export slow (~25 us/edge).
+MAX_EDGES = 200_000
 
 __all__ = ["to_graph", "to_dot"]
 
@@ -67,7 +71,8 @@ def _edge_text(data: dict, precision: int) -> str:
     return p
 
 
-def to_dot(model: VarPomdp, *, merge_actions: bool = False, precision: int = 4, rankdir: str = "LR") -> str:
+def to_dot(model: VarPomdp, *, merge_actions: bool = False, precision: int = 4, rankdir: str = "LR",
+           max_edges: int | None = MAX_EDGES) -> str:
     """DOT text of the transition structure.
 
     Nodes show the state name and its labels; an arrow from a point node marks
@@ -75,7 +80,13 @@ def to_dot(model: VarPomdp, *, merge_actions: bool = False, precision: int = 4, 
     Edges are ``action: p`` (or ``action: p [lo, hi]`` for interval models),
     one per action, coloured by action; ``merge_actions=True`` draws one edge
     per state pair listing every action, as in the paper's Figure 6.
+    Models with more than ``max_edges`` stored transitions are refused
+    (PctlVarpomdpError); pass ``max_edges=None`` to export anyway.
     """
+    if max_edges is not None and model.num_transitions > max_edges:
+        raise PctlVarpomdpError(
+            f"DOT export: the model has {model.num_transitions} transitions, more than max_edges={max_edges}; "
+            "a drawing that large is unreadable (call to_dot(model, max_edges=None) to export it anyway)")
     graph = to_graph(model)
     colours = {name: _PALETTE[i % len(_PALETTE)] for i, name in enumerate(model.actions)}
     kind = "fully observable" if model.is_fully_observable else (
