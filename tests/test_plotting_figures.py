@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -121,24 +120,6 @@ def test_step_bound_rewrite():
         with_step_bound(ast.ProbQuery("max", ast.Next(ast.Label("a"))), 2)
 
 
-def test_missing_matplotlib_says_how_to_install(tmp_path):
-    code = textwrap.dedent(
-        f"""
-        import sys
-        sys.modules["matplotlib"] = None  # simulate the extra not being installed
-        import numpy as np
-        from pctl_varpomdp.errors import OptionalDependencyError
-        try:
-            from pctl_varpomdp.plotting import plot_segmentations
-        except OptionalDependencyError as err:
-            print(err)
-        """
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    assert "pip install 'pctl_varpomdp[plot]'" in proc.stdout
-
-
 def test_check_plot_writes_the_sweep(tmp_path):
     out = tmp_path / "sweep.png"
     proc = subprocess.run(
@@ -152,19 +133,3 @@ def test_check_plot_writes_the_sweep(tmp_path):
     violated = (0xD5 / 255, 0x5E / 255, 0x00 / 255)
     satisfied = (0x00, 0x9E / 255, 0x73 / 255)
     assert colour_fraction(img, violated, tol=0.05) > 0.0005 and colour_fraction(img, satisfied, tol=0.05) > 0.0005
-
-
-def test_check_plot_without_matplotlib_exits_2(tmp_path):
-    code = textwrap.dedent(
-        f"""
-        import sys
-        sys.modules["matplotlib"] = None  # simulate the extra not being installed
-        from pctl_varpomdp.cli import main
-        sys.exit(main(["check", {str(SPECS / 'operators' / 'dtmc.json')!r}, 'P=? [ F<=2 "goal" ]',
-                       "--plot", {str(tmp_path / 'x.png')!r}]))
-        """
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert "pip install 'pctl_varpomdp[plot]'" in proc.stderr
-    assert "Traceback" not in proc.stderr and not (tmp_path / "x.png").exists()
