@@ -210,3 +210,20 @@ def test_json_is_nan_free_and_results_are_values():
     d = r.to_json()
     assert d["estimate"] is None and d["lower"] is None
     json.dumps(d, allow_nan=False)
+
+
+def test_expectation_semantics_and_tolerance():
+    from pctl_varpomdp.checking.expect import holds
+    from pctl_varpomdp.logic import ExpectedBool, ExpectedError, ExpectedInterval, ExpectedValue
+    r = CheckResult(name=None, formula="f", verdict="violated", estimate=0.66, lower=0.649, upper=0.6839)
+    assert holds(ExpectedBool(False), r) and not holds(ExpectedBool(True), r)
+    assert not holds(ExpectedBool(False), CheckResult(name=None, formula="f", verdict="unknown", lower=0, upper=1))
+    assert holds(ExpectedValue(0.6839 + 5e-7), r) and not holds(ExpectedValue(0.6839 + 2e-6), r)
+    assert holds(ExpectedValue(0.649 - 5e-7), r) and not holds(ExpectedValue(0.6489), r)
+    assert holds(ExpectedInterval(0.649, 0.6839), r) and holds(ExpectedInterval(0.6490005, 0.6839), r)
+    assert not holds(ExpectedInterval(0.65, 0.7), r) and not holds(ExpectedInterval(0.6, 0.68), r)
+    err = CheckResult(name=None, formula="f", error="P=? is Ambiguous on a model")
+    assert holds(ExpectedError("ambiguous"), err) and not holds(ExpectedError("nested"), err)
+    assert not holds(ExpectedError("ambiguous"), r) and not holds(ExpectedValue(0.66), err)
+    big = CheckResult(name=None, formula="f", lower=1000.0, upper=1000.0)
+    assert holds(ExpectedValue(1000.0005), big) and not holds(ExpectedValue(1000.002), big)  # relative tolerance
