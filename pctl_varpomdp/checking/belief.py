@@ -80,6 +80,36 @@ def normalise_log(log_unnorm: np.ndarray) -> np.ndarray:
     return out
 
 
+def predictive_means(observations: ObservationModel, history: np.ndarray) -> np.ndarray:
+    """``mu_s(h)`` for every mode as ONE matrix product: (..., r, n) -> (..., S, n).
+
+    Same values as ``ObservationModel.predictive_means`` (history oldest first,
+    ``lags[s, i]`` multiplies the observation i+1 steps back), but a GEMM
+    ``(N, r*n) @ (r*n, S*n)`` instead of an einsum.
+    """
+    s_count, r, n = observations.lags.shape[0], observations.order, observations.dim
+    lead = history.shape[:-2]
+    if r == 0:
+        return np.broadcast_to(observations.offsets, lead + (s_count, n)).copy()
+    # stacked[(i, k), (s, j)] = lags[s, i, j, k] for the history row r-1-i
+    stacked = observations.lags.transpose(1, 3, 0, 2).reshape(r * n, s_count * n)
+    recent_first = history[..., ::-1, :].reshape(-1, r * n)
+    means = (recent_first @ stacked).reshape(lead + (s_count, n))
+    return means + observations.offsets
+
+
+def log_likelihoods(observations: ObservationModel, obs: np.ndarray, history: np.ndarray) -> np.ndarray:
+    """``log N(obs; mu_s(h), Sigma_s)`` for every mode: (N, n), (N, r, n) -> (N, S).
+
+    Same values as ``ObservationModel.log_likelihoods``; the whitening is one batched
+    matrix product over modes.
+    """
+    resid = obs[:, None, :] - predictive_means(observations, history)       # (N, S, n)
+    white = np.matmul(resid.transpose(1, 0, 2), observations.chol_inv.transpose(0, 2, 1))  # (S, N, n)
+    maha = np.einsum("sni,sni->ns", white, white)
+    return -0.5 * (maha + observations.log_det + observations.dim * np.log(2 * np.pi))
+
+
 def update_log(log_belief: np.ndarray, transitions: np.ndarray, actions: np.ndarray,
                obs: np.ndarray, history: np.ndarray, observations: ObservationModel) -> np.ndarray:
     """Bayes filter ``b'(s') ∝ N(o'; mu_s'(h), Sigma_s') sum_s b(s) T[a,s,s']`` in log space.
@@ -88,7 +118,7 @@ def update_log(log_belief: np.ndarray, transitions: np.ndarray, actions: np.ndar
     emitted from (before the shift).  Returns normalised (N, S) log beliefs.
     """
     log_pred = predict_log(log_belief, transitions, actions)
-    log_lik = observations.log_likelihoods(obs, history)
+    log_lik = log_likelihoods(observations, obs, history)
     return normalise_log(log_pred + log_lik)
 
 
@@ -116,19 +146,9 @@ def sample_observations(rng: np.random.Generator, observations: ObservationModel
                         states: np.ndarray, history: np.ndarray) -> np.ndarray:
     """``o = mu_s(h) + chol_s e`` with ``e ~ N(0, I)``: states (N,), history (N, r, n) -> (N, n)."""
     n = observations.dim
-    means = _mean_of_state(observations, states, history)
+    means = predictive_means(observations, history)[np.arange(states.size), states]
     noise = rng.standard_normal((states.size, n))
     return means + np.einsum("nij,nj->ni", observations.chol[states], noise)
-
-
-def _mean_of_state(observations: ObservationModel, states: np.ndarray, history: np.ndarray) -> np.ndarray:
-    """``mu_s(h)`` for one state per episode: (N,), (N, r, n) -> (N, n)."""
-    r = observations.order
-    means = observations.offsets[states].copy()
-    if r:
-        recent_first = history[:, ::-1, :]
-        means += np.einsum("nijk,nik->nj", observations.lags[states], recent_first)
-    return means
 
 
 Policy = Callable[[int, np.ndarray, np.ndarray], np.ndarray]

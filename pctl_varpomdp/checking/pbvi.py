@@ -30,6 +30,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.model.varpomdp import ObservationModel
 
 MODES = ("paper", "history")
@@ -115,43 +116,57 @@ class PlanResult:
 
 # --------------------------------------------------------------------------- likelihoods
 
-def sample_log_likelihoods(observations: ObservationModel, means: np.ndarray | None, noise: np.ndarray,
-                           ) -> np.ndarray:
-    """Log-likelihoods of per-state samples under every state, for a batch of points.
+class SampleLikelihoods:
+    """Log-likelihoods of one stage's per-state samples under every state.
 
-    Sample ``(s'', l)`` of point p is ``mu_{s''}(h_p) + C_{s''} e_{s'',l}`` (common
-    noise ``noise`` (S, L, n) for all points of a stage); with ``means=None`` every mean
-    is 0 (the paper's zero-mean residual).  Returns (P, S*L, S) (P = 1 when
-    ``means`` is None), rows ordered state-major, entry [p, (s'',l), s] =
-    ``log N(o; mu_s(h_p), Sigma_s)`` up to the constant ``-n/2 log 2 pi``.
-
-    Uses ``W_s (o - mu_s) = (W_s C_s'') e + W_s (mu_s'' - mu_s)`` (``W = C^{-1}``) so the
-    n x n whitening is done once per stage, not once per point.
+    Sample ``(s'', l)`` of point p is ``o = mu_{s''}(h_p) + C_{s''} e_{s'',l}`` with the
+    stage's common noise ``noise`` (S, L, n); in ``paper`` mode every mean is 0 (the
+    zero-mean residual of the paper).  With ``W = C^{-1}``,
+    ``W_s (o - mu_s) = F + D``, ``F = (W_s C_s'') e`` (point independent, computed
+    once per stage) and ``D = W_s (mu_s'' - mu_s)`` (per point, no sample axis), so
+    ``log N = base - F.D - |D|^2 / 2`` with ``base = -(|F|^2 + log det Sigma_s) / 2``
+    (the constant ``-n/2 log 2 pi`` is dropped: it cancels in the row scaling).
     """
-    s_count, l_count, n = noise.shape
-    w = observations.chol_inv            # (S, n, n)
-    c = observations.chol                # (S, n, n)
-    mix = np.einsum("sij,tjk->stik", w, c)                   # (S, S'', n, n)
-    f = np.einsum("stik,tlk->stli", mix, noise)               # (S, S'', L, n)
-    f_sq = np.einsum("stli,stli->tls", f, f)                  # (S'', L, S)
-    base = -0.5 * (f_sq + observations.log_det)               # (S'', L, S)
-    if means is None:
-        return base.reshape(1, s_count * l_count, s_count)
-    diff = means[:, None, :, :] - means[:, :, None, :]        # (P, S, S'', n): mu_s'' - mu_s
-    d = np.einsum("sij,pstj->psti", w, diff)                  # (P, S, S'', n)
-    d_sq = np.einsum("psti,psti->pts", d, d)                  # (P, S'', S)
-    # cross[p, s'', l, s] = f[s, s'', l] . d[p, s, s'']  as a batched product over (s, s'').
-    p_count = means.shape[0]
-    f_b = f.reshape(s_count * s_count, l_count, n)
-    d_b = d.transpose(1, 2, 3, 0).reshape(s_count * s_count, n, p_count)
-    cross = np.matmul(f_b, d_b).reshape(s_count, s_count, l_count, p_count)  # (S, S'', L, P)
-    out = base[None] - 0.5 * (2.0 * cross.transpose(3, 1, 2, 0) + d_sq[:, :, None, :])
-    return out.reshape(p_count, s_count * l_count, s_count)
+
+    def __init__(self, observations: ObservationModel, noise: np.ndarray):
+        self.observations = observations
+        w, c = observations.chol_inv, observations.chol
+        mix = np.einsum("sij,tjk->tsik", w, c)                        # (S'', S, n, n): W_s C_s''
+        self.f = np.matmul(noise[:, None], mix.transpose(0, 1, 3, 2))  # (S'', S, L, n)
+        self.base = -0.5 * (np.einsum("tsln,tsln->tsl", self.f, self.f)
+                            + observations.log_det[None, :, None])     # (S'', S, L)
+
+    def shared(self) -> np.ndarray:
+        """Zero means (paper mode): scaled float32 likelihoods (1, S'', L, S)."""
+        return _scaled(self.base[..., None]).transpose(3, 0, 2, 1)
+
+    def at_means(self, means: np.ndarray) -> np.ndarray:
+        """Per point, for the predictive means (P, S, n): scaled float32 likelihoods (P, S'', L, S).
+
+        The result is a transposed view; the backup's row gather makes the contiguous
+        blocks its products need, so no separate transposition pass is spent.
+        """
+        t, s, _ = self.base.shape
+        p = means.shape[0]
+        w = self.observations.chol_inv
+        # wm[s, p, s''] = W_s mu_s''(h_p)
+        wm = np.matmul(means.reshape(1, p * t, -1), w.transpose(0, 2, 1)).reshape(s, p, t, -1)
+        own = wm[np.arange(s), :, np.arange(s)]                     # (S, P, n): W_s mu_s
+        d = (wm - own[:, :, None, :]).transpose(2, 0, 3, 1)         # (S'', S, n, P)
+        out = np.matmul(self.f, d)                                  # (S'', S, L, P): F.D
+        d_sq = np.einsum("tsnp,tsnp->tsp", d, d)
+        np.subtract(self.base[..., None], out, out=out)
+        out -= 0.5 * d_sq[:, :, None, :]
+        return _scaled(out).transpose(3, 0, 2, 1)
 
 
-def _scaled_likelihoods(log_lik: np.ndarray) -> np.ndarray:
-    """exp(log_lik - row max) in float32: argmax over alpha vectors is invariant to row scaling."""
-    return np.exp(log_lik - log_lik.max(axis=-1, keepdims=True)).astype(np.float32)
+def _scaled(log_lik: np.ndarray) -> np.ndarray:
+    """exp(log_lik - max over axis 1 (the mode)) in float32, for (S'', S, L, P) log-likelihoods.
+
+    The argmax over alpha vectors is invariant to scaling a sample's likelihood row.
+    """
+    shifted = (log_lik - log_lik.max(axis=1, keepdims=True)).astype(np.float32)
+    return np.exp(shifted, out=shifted)
 
 
 # --------------------------------------------------------------------------- backup
@@ -169,8 +184,9 @@ def backup(alphas: np.ndarray, beliefs: np.ndarray, transitions: np.ndarray,
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One point-based backup of ``alphas`` (K, S) at ``beliefs`` (M, S).
 
-    ``likelihoods(p0, p1)`` returns the row-scaled float32 likelihood matrices of
-    points p0..p1-1, shape (p1-p0 or 1, S*L, S) (1 = shared by all points);
+    ``likelihoods(p0, p1)`` returns the row-scaled float32 likelihoods of points
+    p0..p1-1, shape (p1-p0 or 1, S'', L, S) (1 = shared by all points), entry
+    [p, s'', l, s] for sample l of state s'' under state s;
     ``lik_bytes_per_point`` is the memory one point's likelihoods need (0 when
     shared), so that a chunk of points stays within ``lik_budget``.  Scores are
     produced in blocks of about ``block_bytes`` (cache-sized: the argmax then reads
@@ -189,9 +205,9 @@ def backup(alphas: np.ndarray, beliefs: np.ndarray, transitions: np.ndarray,
     rows_states = np.flatnonzero(~const)
     if k_count > 1 and rows_states.size:
         alphas_t = alphas.T.astype(np.float32)  # (S, K)
-        rows_all = (rows_states[:, None] * l_count + np.arange(l_count)).ravel()  # state-major
-        row_state = np.repeat(rows_states, l_count)
-        q = rows_all.size
+        row_state = np.repeat(rows_states, l_count)  # rows: (state, sample), state-major
+        row_l = np.tile(np.arange(l_count), rows_states.size)
+        q = row_state.size
         rows_per_block = int(max(1, min(q, block_bytes // (4 * ak))))
         points_per_gemm = int(max(1, block_bytes // (4 * ak * q))) if rows_per_block == q else 1
         chunk = m_count if lik_bytes_per_point == 0 else int(max(1, lik_budget // lik_bytes_per_point))
@@ -199,7 +215,7 @@ def backup(alphas: np.ndarray, beliefs: np.ndarray, transitions: np.ndarray,
         gsum = np.zeros((m_count, s_count, a_count))
         for c0 in range(0, m_count, chunk):
             c1 = min(m_count, c0 + chunk)
-            lik = likelihoods(c0, c1)  # (P or 1, S*L, S) float32
+            lik = likelihoods(c0, c1)  # (P or 1, S'', L, S) float32
             shared = lik.shape[0] == 1
             for p0 in range(c0, c1, points_per_gemm):
                 p1 = min(c1, p0 + points_per_gemm)
@@ -210,11 +226,11 @@ def backup(alphas: np.ndarray, beliefs: np.ndarray, transitions: np.ndarray,
                 for r0 in range(0, q, rows_per_block):
                     r1 = min(q, r0 + rows_per_block)
                     if shared:
-                        lk = lik[0, rows_all[r0:r1]]
+                        lk = lik[0, row_state[r0:r1], row_l[r0:r1]]  # (R, S)
                         scores = lk @ y  # (R, P*A*K): one GEMM for all points of the batch
                         kstar = opt(scores.reshape(r1 - r0, n_p, a_count, k_count), axis=3)
                     else:
-                        lk = lik[p0 - c0:p1 - c0][:, rows_all[r0:r1]]  # (P, R, S)
+                        lk = lik[p0 - c0:p1 - c0][:, row_state[r0:r1], row_l[r0:r1]]  # (P, R, S)
                         scores = np.matmul(lk, y.reshape(s_count, n_p, ak).transpose(1, 0, 2))
                         kstar = opt(scores.reshape(n_p, r1 - r0, a_count, k_count), axis=3)
                         kstar = kstar.transpose(1, 0, 2)  # (R, P, A)
@@ -233,6 +249,23 @@ def backup(alphas: np.ndarray, beliefs: np.ndarray, transitions: np.ndarray,
         counter.backups += m_count
     idx = np.arange(m_count)
     return new[idx, best], best, vals[idx, best]
+
+
+def likelihood_source(observations: ObservationModel, mode: str, histories: np.ndarray,
+                      noise: np.ndarray) -> Callable[[int, int], np.ndarray]:
+    """The ``likelihoods(p0, p1)`` callback of :func:`backup` for one stage.
+
+    ``paper``: one shared matrix from the zero-mean residual samples; ``history``:
+    per point, samples of the true predictive at the point's history ``histories`` (M, r, n).
+    """
+    samples = SampleLikelihoods(observations, noise)
+    if mode == "paper":
+        shared = samples.shared()
+        return lambda p0, p1: shared
+
+    def per_point(p0: int, p1: int) -> np.ndarray:
+        return samples.at_means(bf.predictive_means(observations, histories[p0:p1]))
+    return per_point
 
 
 def _dedupe(alphas: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -268,17 +301,7 @@ def plan(transitions: np.ndarray, observations: ObservationModel, alpha0: np.nda
         pts = stage_points[t - 1]
         noise = rng.standard_normal((s_count, samples, n))
         max_regions = max(max_regions, alphas.shape[0])
-        if mode == "paper":
-            shared = _scaled_likelihoods(sample_log_likelihoods(observations, None, noise))
-
-            def lik(p0, p1, shared=shared):
-                return shared
-        else:
-            hist = pts.histories
-
-            def lik(p0, p1, hist=hist, noise=noise):
-                means = observations.predictive_means(hist[p0:p1])  # (P, S, n)
-                return _scaled_likelihoods(sample_log_likelihoods(observations, means, noise))
+        lik = likelihood_source(observations, mode, pts.histories, noise)
         # history mode: float64 temporaries of sample_log_likelihoods, ~4 arrays of S*S*L per point
         lik_bytes = 0 if mode == "paper" else 8 * 4 * s_count * s_count * samples
         new, acts, vals = backup(alphas, pts.beliefs, transitions, lik, samples, maximize=maximize,

@@ -1,0 +1,174 @@
+"""PBVI performance: backup contraction GFLOP/s vs numpy's GEMM, linearity in L and |A|, episodes/s.
+
+Run:  python benchmarks/bench_pbvi.py [--threads 1] [--quick]
+
+BLAS threads are pinned (OMP/OPENBLAS/MKL_NUM_THREADS, default 1) before numpy is
+imported, so the GEMM reference and the backup use the same number of threads.
+Figures are medians over repeats.  "Contraction GFLOP/s" counts the floating
+point operations of the classification products actually done (2 * rows * S *
+points * |A| * K per block) and divides by the wall time of the whole backup
+(likelihoods, products, argmax, region averages, alpha assembly included).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+def _pin_threads(argv) -> int:
+    threads = 1
+    if "--threads" in argv:
+        threads = int(argv[argv.index("--threads") + 1])
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(threads)
+    return threads
+
+
+THREADS = _pin_threads(sys.argv)
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from pctl_varpomdp.checking import belief as bf  # noqa: E402
+from pctl_varpomdp.checking import evaluation, pbvi  # noqa: E402
+from pctl_varpomdp.checking.pbvi import BeliefPoints  # noqa: E402
+from pctl_varpomdp.model.varpomdp import ObservationModel  # noqa: E402
+
+
+CLOCK = time.perf_counter
+
+
+def median_time(fn, repeats):
+    """Median seconds of ``fn()`` on CLOCK (wall time, or process CPU time with --cpu-time)."""
+    times = []
+    for _ in range(repeats):
+        t0 = CLOCK()
+        fn()
+        times.append(CLOCK() - t0)
+    return float(np.median(times))
+
+
+def gemm_rate(repeats=5) -> float:
+    rng = np.random.default_rng(0)
+    a, b = rng.random((2000, 2000)), rng.random((2000, 2000))
+    a @ b
+    return 2 * 2000 ** 3 / median_time(lambda: a @ b, repeats) / 1e9
+
+
+def random_model(rng, s, a, n, r, goal_states=2):
+    t = rng.random((a, s, s)) ** 4
+    t[:, :, -goal_states:] += 0.02
+    t /= t.sum(axis=2, keepdims=True)
+    g = rng.standard_normal((s, n, n)) / np.sqrt(n)
+    obs = ObservationModel(0.6 * rng.standard_normal((s, r, n, n)) / (n * max(1, r)) ** 0.5,
+                           rng.standard_normal((s, n)), g @ g.transpose(0, 2, 1) + 0.5 * np.eye(n))
+    yes = np.zeros(s, bool)
+    yes[-1] = True
+    no = np.zeros(s, bool)
+    no[-2] = True
+    return bf.absorbing_transitions(t, yes | no), obs, yes
+
+
+def random_alphas(rng, k, yes, no):
+    alphas = rng.random((k, yes.size))
+    alphas[:, yes], alphas[:, no] = 1.0, 0.0
+    return alphas
+
+
+def backup_rate(rng, s, a, l, m, k, mode, n=4, r=1, repeats=3, warmup=True):
+    """(seconds, GFLOP/s) of one backup with K random alpha vectors at M random points."""
+    trans, obs, yes = random_model(rng, s, a, n, r)
+    no = np.zeros(s, bool)
+    no[-2] = True
+    alphas = random_alphas(rng, k, yes, no)
+    beliefs = rng.dirichlet(np.ones(s) * 0.3, size=m)
+    hist = rng.standard_normal((m, r, n))
+    noise = rng.standard_normal((s, l, n))
+    lik_bytes = 0 if mode == "paper" else 8 * 4 * s * s * l
+    counter = pbvi._Counter()
+
+    def run():
+        lik = pbvi.likelihood_source(obs, mode, hist, noise)
+        pbvi.backup(alphas, beliefs, trans, lik, l, maximize=True, counter=counter, lik_bytes_per_point=lik_bytes)
+    if warmup:
+        run()
+        counter.flops = 0.0
+    sec = median_time(run, repeats)
+    flops = counter.flops / repeats
+    return sec, flops / sec / 1e9
+
+
+def full_plan(rng, s, a, l, m, horizon, mode, n=4, r=1):
+    trans, obs, yes = random_model(rng, s, a, n, r)
+    points = [BeliefPoints(np.vstack([np.eye(s), rng.dirichlet(np.ones(s) * 0.3, size=m - s)]),
+                           rng.standard_normal((m, r, n))) for _ in range(horizon)]
+    t0 = CLOCK()
+    res = pbvi.plan(trans, obs, yes.astype(float), points, l, mode=mode, maximize=True, rng=rng)
+    sec = CLOCK() - t0
+    return sec, res.flops / sec / 1e9, [al.shape[0] for al in res.policy.alphas]
+
+
+def episodes_rate(rng, s=50, a=3, n=12, r=2, horizon=10, episodes=10_000, repeats=3):
+    trans, obs, yes = random_model(rng, s, a, n, r)
+    points = [BeliefPoints(np.vstack([np.eye(s), rng.dirichlet(np.ones(s) * 0.3, size=50)]),
+                           rng.standard_normal((s + 50, r, n))) for _ in range(horizon)]
+    policy = pbvi.plan(trans, obs, yes.astype(float), points, 32, mode="history", maximize=True, rng=rng).policy
+    b0 = np.zeros(s)
+    b0[:5] = 0.2
+    h0 = np.zeros((r, n))
+
+    def run():
+        evaluation.evaluate_policy(np.random.default_rng(1), trans, obs, b0, h0, policy, yes, episodes=episodes,
+                                   delta=0.01)
+    run()
+    sec = median_time(run, repeats)
+    return episodes / sec, sec
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--threads", type=int, default=1, help="BLAS threads (pinned before numpy is imported)")
+    ap.add_argument("--quick", action="store_true", help="smaller sizes for a smoke run")
+    ap.add_argument("--full-plan", action="store_true", help="also time the complete k=10 plan (minutes)")
+    ap.add_argument("--cpu-time", action="store_true",
+                    help="time with process CPU time (fair on a shared machine when threads = 1)")
+    args = ap.parse_args()
+    global CLOCK
+    if args.cpu_time:
+        CLOCK = time.process_time
+    rng = np.random.default_rng(0)
+    m, l, s, a, k = (100, 100, 20, 3, 100) if args.quick else (500, 500, 50, 3, 500)
+    print(f"BLAS threads pinned to {THREADS}; numpy {np.__version__}; clock: "
+          f"{'process CPU time' if args.cpu_time else 'wall time'}")
+    g64 = gemm_rate()
+    print(f"numpy float64 2000x2000 matmul: {g64:.1f} GFLOP/s")
+    for mode in ("paper", "history"):
+        sec, rate = backup_rate(rng, s, a, l, m, k, mode, repeats=1 if not args.quick else 3,
+                                warmup=args.quick)
+        print(f"backup [{mode:7s}] M={m} L={l} |S|={s} |A|={a} K={k}: {sec:.2f} s/stage, "
+              f"{rate:.1f} GFLOP/s = {rate / g64:.2f} x float64 matmul")
+    print("linearity (history mode, K=%d):" % (k // 2))
+    base = None
+    for ll in (l // 4, l // 2, l):
+        sec, _ = backup_rate(rng, s, a, ll, m // 2, k // 2, "history", repeats=2)
+        base = base or sec / ll
+        print(f"  L={ll:4d}: {sec:.2f} s  (time/L relative to L={l // 4}: {sec / ll / base:.2f})")
+    base = None
+    for aa in (1, 2, 3):
+        sec, _ = backup_rate(rng, s, aa, l // 2, m // 2, k // 2, "history", repeats=2)
+        base = base or sec / aa
+        print(f"  |A|={aa}: {sec:.2f} s  (time/|A| relative to |A|=1: {sec / aa / base:.2f})")
+    if args.full_plan:
+        for mode in ("paper", "history"):
+            sec, rate, sizes = full_plan(rng, s, a, l, m, 10, mode)
+            print(f"full plan [{mode}] k=10: {sec:.1f} s, {rate:.1f} GFLOP/s = {rate / g64:.2f} x matmul, "
+                  f"alpha set sizes {sizes}")
+    eps, sec = episodes_rate(rng, horizon=10, episodes=2000 if args.quick else 10_000)
+    print(f"Monte Carlo evaluation (|S|=50, n=12, order 2, |A|=3, k=10): {eps:,.0f} episodes/s ({sec:.2f} s)")
+
+
+if __name__ == "__main__":
+    main()
