@@ -356,8 +356,11 @@ def _initial(value: object, states: list[str] | None, index: dict[str, int] | No
 
 # -- writing ------------------------------------------------------------------
 
-def to_dict(model: VarPomdp, *, dense: bool | None = None) -> dict:
+def to_dict(model: VarPomdp, *, dense: bool | None = None, plain: bool = True) -> dict:
     """The ``var-pomdp/1`` object of ``model``.
+
+    ``plain=False`` leaves the sparse arrays as 1-D numpy arrays, which
+    :func:`write` turns into JSON one at a time (bounded peak memory).
 
     ``dense=None`` writes dense matrices for models with at most
     DENSE_MAX_STATES states whose stored entries are all non-zero in the point
@@ -377,8 +380,10 @@ def to_dict(model: VarPomdp, *, dense: bool | None = None) -> dict:
             transitions[a] = out["probs"] if len(out) == 1 else out
         else:
             rows = np.repeat(np.arange(model.num_states), np.diff(t.indptr))
-            entry = {"rows": rows.tolist(), "cols": t.indices.tolist()}
-            entry.update({k: m.data.tolist() for k, m in mats.items()})
+            entry = {"rows": rows, "cols": t.indices}
+            entry.update({k: m.data for k, m in mats.items()})
+            if plain:
+                entry = {k: v.tolist() for k, v in entry.items()}
             transitions[a] = entry
     belief = model.initial_belief
     out: dict = {
@@ -426,24 +431,37 @@ def _plain(obj: object) -> object:
 def dumps(obj: object) -> str:
     """Indented JSON with every array of scalars on one line (floats as repr: exact round trip)."""
     parts: list[str] = []
-    _dump(obj, 0, parts)
-    parts.append("\n")
+    write(obj, parts.append)
     return "".join(parts)
 
 
-def _dump(obj: object, level: int, out: list[str]) -> None:
+def write(obj: object, emit) -> None:
+    """Stream :func:`dumps` output to ``emit(str)``; 1-D numpy arrays are written as number lists."""
+    _dump(obj, 0, emit)
+    emit("\n")
+
+
+def _dump(obj: object, level: int, emit) -> None:
     pad = "  " * (level + 1)
     if isinstance(obj, dict) and obj:
-        out.append("{")
+        emit("{")
         for i, (k, v) in enumerate(obj.items()):
-            out.append(("," if i else "") + "\n" + pad + json.dumps(k) + ": ")
-            _dump(v, level + 1, out)
-        out.append("\n" + "  " * level + "}")
+            emit(("," if i else "") + "\n" + pad + json.dumps(k) + ": ")
+            _dump(v, level + 1, emit)
+        emit("\n" + "  " * level + "}")
     elif isinstance(obj, list) and obj and (isinstance(obj[0], (list, dict)) or isinstance(obj[-1], (list, dict))):
-        out.append("[")
+        emit("[")
         for i, v in enumerate(obj):
-            out.append(("," if i else "") + "\n" + pad)
-            _dump(v, level + 1, out)
-        out.append("\n" + "  " * level + "]")
+            emit(("," if i else "") + "\n" + pad)
+            _dump(v, level + 1, emit)
+        emit("\n" + "  " * level + "]")
+    elif isinstance(obj, np.ndarray):
+        # Chunks keep the temporary Python list small for multi-million-entry arrays.
+        chunk = 1 << 16
+        emit("[")
+        for start in range(0, obj.size, chunk):
+            text = json.dumps(obj[start:start + chunk].tolist())[1:-1]
+            emit(("" if start == 0 else ", ") + text)
+        emit("]")
     else:
-        out.append(json.dumps(obj))
+        emit(json.dumps(obj))

@@ -20,7 +20,7 @@ from pathlib import Path
 from ..errors import ModelError
 from .varpomdp import VarPomdp
 from ._checks import Problems
-from ._json import FORMAT, dumps, from_dict, loads, to_dict
+from ._json import FORMAT, from_dict, loads, to_dict, write
 from ._npz import load_npz, save_npz
 from ._parts import check_parts, parts_of
 
@@ -68,7 +68,8 @@ def save_model(model: VarPomdp, path: str | os.PathLike, *, dense: bool | None =
         if suffix == ".npz":
             save_npz(model, path, compress=compress)
         else:
-            path.write_text(dumps(model_to_dict(model, dense=dense)), encoding="utf-8")
+            with open(path, "w", encoding="utf-8") as fh:
+                write(to_dict(model, dense=dense, plain=False), fh.write)
     except OSError as err:
         raise ModelError([("", f"cannot write file: {err.strerror or err}")], source=source) from None
 
