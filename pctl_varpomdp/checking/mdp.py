@@ -105,6 +105,23 @@ def _pair_values(block: _Block, v: np.ndarray, nature: str) -> np.ndarray:
     return _robust_rows(block, v, best=(nature == "max"))
 
 
+def reduce_actions(q: np.ndarray, num_actions: int, maximize: bool, out: np.ndarray | None = None) -> np.ndarray:
+    """Max/min over actions of state-major pair values ``q`` (m*A,) -> (m,).
+
+    An elementwise maximum over the A strided columns: numpy's reduction along
+    a short trailing axis (``q.reshape(m, A).max(axis=1)``) is ~15x slower.
+    """
+    cols = q.reshape(-1, num_actions)
+    op = np.maximum if maximize else np.minimum
+    if out is None:
+        out = cols[:, 0].copy()
+    else:
+        np.copyto(out, cols[:, 0])
+    for a in range(1, num_actions):
+        op(out, cols[:, a], out=out)
+    return out
+
+
 def _validate(model, part, horizon) -> None:
     if horizon is not None and (int(horizon) != horizon or horizon < 0):
         raise CheckError(f"horizon must be a non-negative integer, got {horizon!r}")
@@ -145,18 +162,17 @@ class _PointStepper:
             r0, r1 = i0 * self.A, i1 * self.A
             sub = sp.csr_array((P.data[P.indptr[r0]:P.indptr[r1]], P.indices[P.indptr[r0]:P.indptr[r1]],
                                 P.indptr[r0:r1 + 1] - P.indptr[r0]), shape=(r1 - r0, P.shape[1]))
-            self.chunks.append((sub, block.states[i0:i1], np.empty(r1 - r0)))
+            self.chunks.append((sub, block.states[i0:i1], np.empty(r1 - r0), np.empty(i1 - i0)))
         self.pool = ThreadPoolExecutor(len(self.chunks)) if len(self.chunks) > 1 else None
 
     def _run(self, chunk, v, out) -> None:
-        sub, states, y = chunk
+        sub, states, y, best = chunk
         if _csr_matvec is not None:
             y.fill(0.0)
             _csr_matvec(sub.shape[0], sub.shape[1], sub.indptr, sub.indices, sub.data, v, y)
         else:
             y[:] = sub @ v
-        q = y.reshape(-1, self.A)
-        out[states] = q.max(axis=1) if self.maximize else q.min(axis=1)
+        out[states] = reduce_actions(y, self.A, self.maximize, out=best)
 
     def step(self, v: np.ndarray, out: np.ndarray) -> None:
         if self.pool is None:
@@ -191,9 +207,8 @@ def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool)
         finally:
             stepper.close()
     else:
-        reduce = np.max if maximize else np.min
         for _ in range(int(horizon)):
-            v[states] = reduce(_pair_values(block, v, nature).reshape(m, A), axis=1)
+            v[states] = reduce_actions(_pair_values(block, v, nature), A, maximize)
             if keep:
                 history.append(v.copy())
     return np.stack(history) if keep else v
@@ -305,7 +320,6 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
         return UnboundedValues(lower, upper, 0, True)
     block = _block(model, states, nature)
     A, m = model.num_actions, states.size
-    reduce = np.max if maximize else np.min
     mec = internal = None
     if maximize and nature == "point":
         mec, internal = _maximal_end_components(model, block, m)
@@ -318,9 +332,9 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     while it < max_iterations:
         before_lo, before_up = lower[states].copy(), upper[states].copy()
         for _ in range(8):
-            lower[states] = reduce(_pair_values(block, lower, nature).reshape(m, A), axis=1)
+            lower[states] = reduce_actions(_pair_values(block, lower, nature), A, maximize)
             q = _pair_values(block, upper, nature)
-            new_up = reduce(q.reshape(m, A), axis=1)
+            new_up = reduce_actions(q, A, maximize)
             if mec is not None:
                 exit_q = np.where(internal, -np.inf, q)
                 best_exit = np.full(num_mecs, -np.inf)
