@@ -118,7 +118,7 @@ def main() -> None:
     part = partition.until_partition(model, left, right, args.horizon, maximize=True)
     pre_s = time.perf_counter() - t
     t = time.perf_counter()
-    block = mdp._block(model, np.flatnonzero(part.maybe), "point")
+    block = mdp.row_block(model, np.flatnonzero(part.maybe), "point")
     block_s = time.perf_counter() - t
     print(f"precomputation (Sat, Prob0 within {args.horizon} steps): {pre_s:.3f} s; "
           f"maybe={int(part.maybe.sum())} no={int(part.no.sum())} yes={int(part.yes.sum())}")

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from pctl_varpomdp.checking import structure
-from pctl_varpomdp.checking.mdp import _check_nature, _validate, bounded_until_sequence, robust_expectation
+from pctl_varpomdp.checking.mdp import check_nature, validate_inputs, bounded_until_sequence, robust_expectation
 from pctl_varpomdp.errors import CheckError
 
 EXHAUSTIVE_SEQUENCES = 200_000
@@ -94,7 +94,7 @@ def evaluate_sequence(model, part, actions, *, nature: str = "point", belief=Non
 
 def evaluate_sequences(model, part, sequences: np.ndarray, *, nature: str = "point", belief=None) -> np.ndarray:
     """(n,) exact values of n sequences (n, k) of action indices, evaluated as one batch."""
-    _check_nature(model, nature)
+    check_nature(model, nature)
     b = _initial_belief(model, belief)
     seqs = np.asarray(sequences, dtype=np.int64)
     n, k = seqs.shape
@@ -111,10 +111,10 @@ def evaluate_sequences(model, part, sequences: np.ndarray, *, nature: str = "poi
 def best_blind_sequence(model, part, horizon: int, *, maximize: bool, nature: str = "point", belief=None,
                         beam_width: int | None = None) -> BlindResult:
     """Best open-loop sequence of length ``horizon`` for reaching yes through maybe."""
-    _check_nature(model, nature)
+    check_nature(model, nature)
     if horizon is None:
         raise CheckError("the blind bound needs a bounded horizon")
-    _validate(model, part, horizon)
+    validate_inputs(model, part, horizon)
     b = _initial_belief(model, belief)
     A, S, k = model.num_actions, model.num_states, int(horizon)
     if k == 0:

@@ -34,7 +34,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from pctl_varpomdp.checking import mdp, propositional
-from pctl_varpomdp.checking.partition import Partition, until_partition
+from pctl_varpomdp.checking.partition import until_partition
 from pctl_varpomdp.checking.result import CheckResult
 from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
 from pctl_varpomdp.logic import ast

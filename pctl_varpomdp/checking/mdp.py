@@ -43,14 +43,14 @@ class _Block:
     upper: np.ndarray | None
 
 
-def _check_nature(model, nature: str) -> None:
+def check_nature(model, nature: str) -> None:
     if nature not in NATURES:
         raise CheckError(f"nature must be one of {NATURES}, got {nature!r}")
     if nature != "point" and not model.is_interval:
         raise CheckError(f"nature={nature!r} needs an interval model; {model.name or 'this model'} has point transitions only")
 
 
-def _block(model, states: np.ndarray, nature: str) -> _Block:
+def row_block(model, states: np.ndarray, nature: str) -> _Block:
     S, A = model.num_states, model.num_actions
     rows = (np.arange(A)[None, :] * S + states[:, None]).ravel()
     indptr, take, cols = structure.select_rows(model, rows)
@@ -122,7 +122,7 @@ def reduce_actions(q: np.ndarray, num_actions: int, maximize: bool, out: np.ndar
     return out
 
 
-def _validate(model, part, horizon) -> None:
+def validate_inputs(model, part, horizon) -> None:
     if horizon is not None and (int(horizon) != horizon or horizon < 0):
         raise CheckError(f"horizon must be a non-negative integer, got {horizon!r}")
     for name in ("yes", "no", "maybe"):
@@ -193,8 +193,8 @@ def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool)
     history = [v.copy()] if keep else None
     if horizon == 0 or states.size == 0:
         return np.stack(history * (int(horizon) + 1)) if keep else v
-    block = _block(model, states, nature)
-    A, m = model.num_actions, states.size
+    block = row_block(model, states, nature)
+    A = model.num_actions
     if nature == "point":
         stepper = _PointStepper(block, A, maximize)
         nxt = v.copy()  # yes/no entries stay fixed in both buffers
@@ -216,15 +216,15 @@ def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool)
 
 def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
     """(S,) optimal probability of reaching ``part.yes`` through ``part.maybe`` within ``horizon`` steps."""
-    _check_nature(model, nature)
-    _validate(model, part, horizon)
+    check_nature(model, nature)
+    validate_inputs(model, part, horizon)
     return _iterate(model, part, int(horizon), maximize, nature, keep=False)
 
 
 def bounded_until_sequence(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
     """(horizon+1, S): row j is the optimal value with j steps to go (one pass of value iteration)."""
-    _check_nature(model, nature)
-    _validate(model, part, horizon)
+    check_nature(model, nature)
+    validate_inputs(model, part, horizon)
     return _iterate(model, part, int(horizon), maximize, nature, keep=True)
 
 
@@ -233,24 +233,24 @@ def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = 
 
     Yes/no states have Q = 1/0 for every action; ``horizon = 0`` gives the yes mask.
     """
-    _check_nature(model, nature)
-    _validate(model, part, horizon)
+    check_nature(model, nature)
+    validate_inputs(model, part, horizon)
     A = model.num_actions
     q = np.broadcast_to(part.yes.astype(np.float64), (A, model.num_states)).copy()
     states = np.flatnonzero(part.maybe)
     if horizon == 0 or states.size == 0:
         return q
     v = bounded_until_values(model, part, horizon - 1, maximize=maximize, nature=nature)
-    q[:, states] = _pair_values(_block(model, states, nature), v, nature).reshape(states.size, A).T
+    q[:, states] = _pair_values(row_block(model, states, nature), v, nature).reshape(states.size, A).T
     return q
 
 
 def next_values(model, sat_next: np.ndarray, *, maximize: bool, nature: str = "point") -> np.ndarray:
     """(A, S) probability of ``X phi`` for each first action: ``T_a · 1_sat``."""
-    _check_nature(model, nature)
+    check_nature(model, nature)
     S, A = model.num_states, model.num_actions
     states = np.arange(S)
-    block = _block(model, states, nature)
+    block = row_block(model, states, nature)
     del maximize  # the one-step value per action does not depend on later choices
     return _pair_values(block, np.asarray(sat_next, np.float64), nature).reshape(S, A).T
 
@@ -311,14 +311,14 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     so their upper iterate may stop (at a floating-point fixpoint or after
     ``max_iterations`` sweeps) without converging; it is still an upper bound.
     """
-    _check_nature(model, nature)
-    _validate(model, part, None)
+    check_nature(model, nature)
+    validate_inputs(model, part, None)
     lower = part.yes.astype(np.float64)
     upper = (part.yes | part.maybe).astype(np.float64)
     states = np.flatnonzero(part.maybe)
     if states.size == 0:
         return UnboundedValues(lower, upper, 0, True)
-    block = _block(model, states, nature)
+    block = row_block(model, states, nature)
     A, m = model.num_actions, states.size
     mec = internal = None
     if maximize and nature == "point":
