@@ -20,7 +20,7 @@ import numpy as np
 
 from pctl_varpomdp.errors import DataError
 
-from . import diagnostics, hmm, mniw
+from . import diagnostics, hmm, mniw, refine
 from ._blas import blas_threads
 from .chain import ChainConfig, ChainData, run_chain
 from .emission import log_evidence, regressors
@@ -63,7 +63,8 @@ class BpArHmm:
     ``covs_`` (K, n, n) (MNIW posterior means given the chosen segmentation, original units),
     ``features_`` (N, K) bool, ``log_prob_trace_`` (chains, n_iter) collapsed joint log probability
     (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes"}),
-    ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``.
+    ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``, ``refinement_``
+    (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`).
     """
 
     def __init__(self, order: int = 1, emission: str = "ar", n_iter: int = 400, burn_in: int | None = None,
@@ -71,7 +72,7 @@ class BpArHmm:
                  gamma: float = 5.0, c: float = 1.0, alpha: float = 1.0, kappa: float = 25.0,
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int = 5,
                  k0: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
-                 progress: bool = False, max_time: float | None = None):
+                 merge_refine: bool = True, progress: bool = False, max_time: float | None = None):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -90,6 +91,7 @@ class BpArHmm:
         self.k0 = k0
         self.s0_scale = s0_scale
         self.nu0 = nu0
+        self.merge_refine = merge_refine
         self.progress = progress
         self.max_time = max_time
 
@@ -212,15 +214,25 @@ class BpArHmm:
             notes.append(f"max_time={self.max_time} s reached: chains ran {its} of {self.n_iter} iterations")
             warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
         self.notes_ = tuple(notes)
+        z, Fb = res.best_z, res.best_F
+        series_of = np.repeat(np.arange(data.N), data.lengths)
+        nxt = np.ones(len(z), dtype=bool)
+        nxt[data.starts[1:] - 1] = False
+        pair_from = np.flatnonzero(nxt)
+        before = refine.collapsed_log_joint(data, z, Fb, res.best_hyper, series_of, pair_from)
+        counts = {"merges": 0, "dissolved": 0}
+        if self.merge_refine:
+            z, Fb, counts = refine.refine(data, z, Fb, res.best_hyper, series_of, pair_from)
+        after = refine.collapsed_log_joint(data, z, Fb, res.best_hyper, series_of, pair_from)
+        self.refinement_ = {**counts, "log_prob_before": before, "log_prob_after": after}
         # Relabel used modes 0..K-1 in order of first use.
-        z = res.best_z
         _, first = np.unique(z[z >= 0], return_index=True)
         used = z[z >= 0][np.sort(first)]
         K = used.size
-        remap = np.full(res.best_F.shape[1], -1, dtype=np.intp)
+        remap = np.full(Fb.shape[1], -1, dtype=np.intp)
         remap[used] = np.arange(K)
         zz = np.where(z >= 0, remap[np.maximum(z, 0)], -1)
-        self.features_ = res.best_F[:, used].copy()
+        self.features_ = Fb[:, used].copy()
         seg = []
         for i in range(data.N):
             s = np.full(ys[i].shape[0], -1, dtype=np.intp)

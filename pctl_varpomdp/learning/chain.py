@@ -89,6 +89,10 @@ class ChainState:
         off = np.arange(Tmax)[None, :]
         self.pad_rows = data.starts[:-1, None] + np.minimum(off, data.lengths[:, None] - 1)
         self.pad_valid = off < data.lengths[:, None]
+        m = data.X.shape[1]
+        # Row outer products make the per-sweep statistics one sparse product; kept below ~80 MB.
+        self.outer = mniw.row_outer(data.X) if Ttot * m * (m + 1) // 2 <= 10_000_000 else None
+        self._stats = None
         # Initialisation: a few unique features per series, z in contiguous equal blocks.
         per = np.minimum(cfg.init_features, data.lengths)
         K = int(per.sum())
@@ -110,7 +114,13 @@ class ChainState:
         return self.F.shape[1]
 
     def stats(self):
-        return mniw.stats_from_assignment(self.data.X, self.z, self.K, self.data.n)
+        """Per-feature sufficient statistics of the current z (cached until z or K changes)."""
+        if self._stats is None:
+            self._stats = mniw.stats_from_assignment(self.data.X, self.z, self.K, self.data.n, self.outer)
+        return self._stats
+
+    def invalidate(self):
+        self._stats = None
 
     def counts(self):
         return hyper.transition_counts(self.z, self.series_of, self.pair_from, self.data.N, self.K)
@@ -131,6 +141,7 @@ class ChainState:
         new_index[keep] = np.arange(int(keep.sum()))
         self.z = np.where(self.z >= 0, new_index[np.maximum(self.z, 0)], -1)
         self.F = self.F[:, keep]
+        self.invalidate()
         self.A, self.L = self.A[keep], self.L[keep]
         self.eta = self.eta[:, keep][:, :, keep]
         self.logE = self.logE[:, keep]
@@ -154,6 +165,7 @@ class ChainState:
         logE = self.logE[self.pad_rows]
         z, ll = hmm.ffbs(self.rng, logE, self.F, self.eta, self.data.lengths)
         self.z[self.pad_rows[self.pad_valid]] = z[self.pad_valid]
+        self.invalidate()
         self.ll_series = ll
 
     # --- feature moves --------------------------------------------------------------------
@@ -165,7 +177,6 @@ class ChainState:
             m_minus = self.F.sum(0) - self.F[i]
             cand = rng.permutation(np.flatnonzero(m_minus > 0))
             logE_i = self.series_evidence(i)
-            T_i = logE_i.shape[0]
             ll_cur = None
             denom = N - 1 + self.c
             while True:
@@ -182,8 +193,7 @@ class ChainState:
                     etas[rows, cand, :] = np.where(on[:, None], row, etas[rows, cand, :])
                 valid = masks.any(1)
                 masks[~valid] = self.F[i]   # an empty feature set is never proposed
-                logE_b = np.broadcast_to(logE_i, (Bc + 1, T_i, K))
-                ll = hmm.forward(logE_b, masks, etas, np.full(Bc + 1, T_i))
+                ll = hmm.forward(logE_i, masks, etas, shared=True)
                 ll_cur = ll[0]
                 hit = None
                 for j in range(Bc):
@@ -295,6 +305,7 @@ class ChainState:
                 eta[i, K + j, K + j] = etas[b, K, K]
             src = np.array([i for i, _ in new_cols])
             self.F, self.eta = F, eta
+            self.invalidate()
             self.A = np.concatenate([self.A, A_new[src]])
             self.L = np.concatenate([self.L, L_new[src]])
             self.refresh_evidence()

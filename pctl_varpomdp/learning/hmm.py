@@ -15,11 +15,15 @@ import numpy as np
 # Transition probabilities are floored so a filter can never lose all its mass
 # (Gamma draws with tiny shapes underflow to exactly 0).
 _P_FLOOR = 1e-10
+# Shared evidence (one series, many candidate feature sets) is scaled by the maximum over all
+# features at each step and floored at exp(-600) relative to it, so no candidate's evidence
+# underflows to 0; this only raises the likelihood of feature sets that explain a step more than
+# 600 nats worse than the best available feature.
+_SHARED_FLOOR = -600.0
 
 
-def _prepare(logE, mask, P, lengths):
+def _evidence_exact(logE, mask, lengths):
     B, T, K = logE.shape
-    mask = np.asarray(mask, dtype=bool)
     lengths = np.full(B, T) if lengths is None else np.asarray(lengths)
     tvalid = np.arange(T)[None, :] < lengths[:, None]
     L = np.where(mask[:, None, :], logE, -np.inf)
@@ -27,43 +31,62 @@ def _prepare(logE, mask, P, lengths):
     m = np.where(tvalid & np.isfinite(m), m, 0.0)
     E = np.exp(L - m[..., None])
     E = np.where(tvalid[..., None], E, mask[:, None, :].astype(float))
-    E = np.ascontiguousarray(np.transpose(E, (1, 0, 2)))
+    return np.ascontiguousarray(np.transpose(E, (1, 0, 2))), m.sum(1)
+
+
+def _evidence_shared(logE):
+    m = logE.max(-1)
+    E = np.exp(np.maximum(logE - m[:, None], _SHARED_FLOOR))
+    return E, float(m.sum())
+
+
+def _normalise_P(mask, P):
     own2 = mask[:, :, None] & mask[:, None, :]
     P = np.where(own2, np.maximum(P, _P_FLOOR), 0.0)
     rows = P.sum(-1, keepdims=True)
-    P = np.divide(P, rows, out=np.zeros_like(P), where=rows > 0)
-    init = mask / mask.sum(1, keepdims=True)
-    return E, m, P, init
+    return np.divide(P, rows, out=np.zeros_like(P), where=rows > 0)
 
 
-def forward(logE, mask, P, lengths=None, *, store: bool = False):
+def forward(logE, mask, P, lengths=None, *, store: bool = False, shared: bool = False):
     """Log-likelihood ``log p(y_b)`` (B,) of each filter, z marginalised.
 
-    ``logE`` (B, T, K) log soft evidence (ignored outside ``mask``), ``mask`` (B, K) bool,
-    ``P`` (B, K, K) transition weights (row-normalised over own features here), ``lengths`` (B,).
+    ``logE`` (B, T, K) log soft evidence (ignored outside ``mask``), or with ``shared`` one (T, K)
+    array used by every filter (then ``lengths`` is ignored); ``mask`` (B, K) bool, ``P`` (B, K, K)
+    transition weights (row-normalised over own features here), ``lengths`` (B,).
     With ``store`` also returns the filtered distributions (T, B, K) and the normalised ``P``.
     """
-    E, m, P, init = _prepare(logE, mask, P, lengths)
-    T, B, K = E.shape
+    mask = np.asarray(mask, dtype=bool)
+    if shared:
+        E, shift = _evidence_shared(logE)
+    else:
+        E, shift = _evidence_exact(logE, mask, lengths)
+    P = _normalise_P(mask, P)
+    T = E.shape[0]
+    B, K = mask.shape
+    init = mask / mask.sum(1, keepdims=True)
     alphas = np.empty((T, B, K)) if store else None
     cs = np.empty((T, B))
     a = init * E[0]
-    c = a.sum(1)
+    c = np.add.reduce(a, 1)
     a /= c[:, None]
     cs[0] = c
     if store:
         alphas[0] = a
     single = B == 1
     P0 = P[0]
+    buf = np.empty((B, 1, K))
+    bv = buf[:, 0, :]
     for t in range(1, T):
-        a = (a @ P0) if single else np.matmul(a[:, None, :], P)[:, 0, :]
-        a *= E[t]
-        c = a.sum(1)
-        a /= c[:, None]
+        if single:
+            np.matmul(a, P0, out=bv)
+        else:
+            np.matmul(a[:, None, :], P, out=buf)
+        np.multiply(bv, E[t], out=bv)
+        c = np.add.reduce(bv, 1)
         cs[t] = c
-        if store:
-            alphas[t] = a
-    loglik = np.log(cs).sum(0) + m.sum(1)
+        a = alphas[t] if store else a
+        np.divide(bv, c[:, None], out=a)
+    loglik = np.log(cs).sum(0) + shift
     if store:
         return loglik, alphas, P
     return loglik

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.special import gammaln
 
 _LOG_PI = np.log(np.pi)
@@ -71,19 +72,38 @@ def default_prior(x: list[np.ndarray], order: int, *, k0: float = 0.5, s0_scale:
                      nu0=float(n + 2 if nu0 is None else nu0))
 
 
-def stats_from_assignment(X: np.ndarray, z: np.ndarray, K: int, n: int):
-    """Sufficient statistics of rows ``X = [Y, Psi]`` (T, n+d) grouped by ``z`` (T,) in 0..K-1.
+def row_outer(X: np.ndarray) -> np.ndarray:
+    """Upper-triangle outer products of each row of ``X`` (T, m) -> (T, m (m+1) / 2)."""
+    iu, ju = np.triu_indices(X.shape[1])
+    return X[:, iu] * X[:, ju]
 
-    Returns ``count`` (K,), ``YY`` (K, n, n), ``YP`` (K, n, d), ``PP`` (K, d, d),
-    from one matrix product (one-hot weighted outer products).
+
+def _onehot(z: np.ndarray, K: int):
+    valid = np.flatnonzero(z >= 0)
+    return sp.csr_array((np.ones(valid.size), (z[valid], valid)), shape=(K, z.size))
+
+
+def _unpack(U: np.ndarray, m: int) -> np.ndarray:
+    K = U.shape[0]
+    iu, ju = np.triu_indices(m)
+    S = np.empty((K, m, m))
+    S[:, iu, ju] = U
+    S[:, ju, iu] = U
+    return S
+
+
+def stats_from_assignment(X: np.ndarray, z: np.ndarray, K: int, n: int, outer: np.ndarray | None = None):
+    """Sufficient statistics of rows ``X = [Y, Psi]`` (T, n+d) grouped by ``z`` (T,) in 0..K-1 (-1: none).
+
+    Returns ``count`` (K,), ``YY`` (K, n, n), ``YP`` (K, n, d), ``PP`` (K, d, d): a sparse one-hot
+    product with the rows' outer products (``outer`` = :func:`row_outer` of X, if precomputed).
     """
     T, m = X.shape
-    onehot = np.zeros((T, K))
-    valid = z >= 0
-    onehot[np.flatnonzero(valid), z[valid]] = 1.0
-    S = (onehot[:, :, None] * X[:, None, :]).reshape(T, K * m).T @ X
-    S = S.reshape(K, m, m)
-    count = onehot.sum(0)
+    H = _onehot(z, K)
+    if outer is None:
+        outer = row_outer(X)
+    S = _unpack(H @ outer, m)
+    count = np.bincount(z[z >= 0], minlength=K).astype(float)
     return count, S[:, :n, :n], S[:, :n, n:], S[:, n:, n:]
 
 
@@ -116,12 +136,9 @@ def posterior(prior: MniwPrior, count, YY, YP, PP, resid_scatter=None) -> MniwPo
 def residual_scatter(X: np.ndarray, z: np.ndarray, M: np.ndarray, n: int) -> np.ndarray:
     """``sum_t (y_t - M_{z_t} psi_t)(...)^T`` per mode, (K, n, n), from the rows ``X = [Y, Psi]``."""
     K = M.shape[0]
-    valid = z >= 0
-    Xv, zv = X[valid], z[valid]
-    E = Xv[:, :n] - np.einsum("tnd,td->tn", M[zv], Xv[:, n:])
-    onehot = np.zeros((len(zv), K))
-    onehot[np.arange(len(zv)), zv] = 1.0
-    return ((onehot[:, :, None] * E[:, None, :]).reshape(len(zv), K * n).T @ E).reshape(K, n, n)
+    zc = np.maximum(z, 0)
+    E = X[:, :n] - np.einsum("tnd,td->tn", M[zc], X[:, n:])
+    return _unpack(_onehot(z, K) @ row_outer(E), n)
 
 
 def _safe_logdet(S: np.ndarray) -> np.ndarray:

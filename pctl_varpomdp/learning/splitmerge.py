@@ -21,10 +21,10 @@ import math
 import numpy as np
 
 from . import hyper, mniw
-from .emission import log_evidence
 
 _RHO = 0.9          # proposal stickiness between consecutive rows
-_SEED_HALF = 10     # anchor neighbourhood (rows either side) that seeds the proposal's emissions
+_SEED_HALF = 5      # anchor neighbourhood (rows either side) that seeds a's emissions
+_B_SEED_WEIGHT = 0.2   # weight of the other rows' statistics seeding b's emissions
 
 
 def _feature_log_marginal(state, rows: np.ndarray) -> float:
@@ -40,11 +40,19 @@ def _structure_log_prob(state, z: np.ndarray, F: np.ndarray) -> float:
             + float(hyper.log_p_z(counts, F, state.alpha, state.kappa).sum()))
 
 
-def _mean_params(state, stats):
+def _predictive_log_lik(state, stats, X: np.ndarray) -> np.ndarray:
+    """Gaussian approximation of the MNIW posterior predictive of rows ``X = [Y, Psi]`` (T, n+d) given
+    statistics ``stats``: mean ``M_N psi``, covariance ``S_N / (nu_N - n + 1) * (1 + psi^T K_N^{-1} psi)``
+    (the Student-t's scale), so modes estimated from few rows do not claim rows overconfidently."""
     prior, n = state.data.prior, state.data.n
     post = mniw.posterior(prior, *stats)
-    A, Sigma = mniw.posterior_mean(post, n)
-    return A, np.linalg.cholesky(Sigma)
+    M, Kp, S, nu = post.M[0], post.Kp[0], post.S[0], float(post.nu[0])
+    Y, Psi = X[:, :n], X[:, n:]
+    h = 1.0 + np.einsum("td,td->t", Psi @ np.linalg.inv(Kp), Psi)
+    L = np.linalg.cholesky(S / (nu - n + 1.0))
+    R = np.linalg.solve(L, (Y - Psi @ M.T).T)
+    return (-0.5 * np.einsum("nt,nt->t", R, R) / h - 0.5 * n * np.log(h)
+            - np.log(np.diag(L)).sum() - 0.5 * n * np.log(2.0 * np.pi))
 
 
 def _add(stats, X, n):
@@ -101,11 +109,13 @@ def _allocate(state, rng, rows_k: np.ndarray, owners: np.ndarray, t1: int, t2: i
     s1, s2 = int(state.series_of[t1]), int(state.series_of[t2])
     rest = [int(s) for s in owners if s != s1 and s != s2]
     order = [s1] + ([s2] if s2 != s1 else []) + [rest[j] for j in rng.permutation(len(rest))]
-    near1 = rows_k[(series == s1) & (np.abs(rows_k - t1) <= _SEED_HALF)]
-    near2 = rows_k[(series == s2) & (np.abs(rows_k - t2) <= _SEED_HALF)]
+    near1 = (series == s1) & (np.abs(rows_k - t1) <= _SEED_HALF)
     empty = (np.zeros(1), np.zeros((1, n, n)), np.zeros((1, n, d.X.shape[1] - n)),
              np.zeros((1, d.X.shape[1] - n, d.X.shape[1] - n)))
-    run = [_add(empty, d.X[near1], n), _add(empty, d.X[near2], n)]
+    # a starts from t1's neighbourhood; b from a down-weighted fit of all the other rows, so that a
+    # small distinct group around t1 is split off a large feature with high probability.
+    rest_stats = _add(empty, d.X[rows_k[~near1]], n)
+    run = [_add(empty, d.X[rows_k[near1]], n), tuple(_B_SEED_WEIGHT * v for v in rest_stats)]
     lab_all = np.zeros(rows_k.size, dtype=np.intp)
     own_pos = {int(s): j for j, s in enumerate(owners)}
     fab = np.zeros((owners.size, 2), dtype=bool)
@@ -116,9 +126,8 @@ def _allocate(state, rng, rows_k: np.ndarray, owners: np.ndarray, t1: int, t2: i
         rows = rows_k[a:b]
         used = [False, False]
         if rows.size:
-            Aa, La = _mean_params(state, run[0])
-            Ab, Lb = _mean_params(state, run[1])
-            ll = log_evidence(d.X[rows], np.concatenate([Aa, Ab]), np.concatenate([La, Lb]))
+            Xr = d.X[rows]
+            ll = np.stack([_predictive_log_lik(state, run[0], Xr), _predictive_log_lik(state, run[1], Xr)], axis=1)
             ll[rows == t1, 1] = -1e30
             ll[rows == t2, 0] = -1e30
             linked = np.concatenate([[False], np.diff(rows) == 1])
@@ -146,19 +155,39 @@ def _allocate(state, rng, rows_k: np.ndarray, owners: np.ndarray, t1: int, t2: i
     return lab_all, fab, logq
 
 
+def _anchor_log_prob(z_counts: np.ndarray, k: int, T: int) -> float:
+    """log q(t1) for a row t1 of feature k: half uniform over rows, half a uniform used feature then a
+    uniform row of it (so small features are anchored often enough to be merged away)."""
+    used = int((z_counts > 0).sum())
+    return float(np.log(0.5 / T + 0.5 / (used * z_counts[k])))
+
+
 def split_merge(state) -> bool:
-    """One split-or-merge trial; returns whether it was accepted."""
-    rng, z, F = state.rng, state.z, state.F
-    t1, t2 = (int(v) for v in rng.integers(z.size, size=2))
+    """One split-or-merge trial; returns whether it was accepted.
+
+    Anchors: t1 from the mixture of :func:`_anchor_log_prob`, t2 uniform over rows; the
+    anchor probability of t1 differs between the two states and enters the acceptance ratio.
+    """
+    rng, z = state.rng, state.z
+    T = z.size
+    counts = np.bincount(z[z >= 0], minlength=state.K)
+    if rng.random() < 0.5:
+        t1 = int(rng.integers(T))
+    else:
+        used = np.flatnonzero(counts > 0)
+        k = used[rng.integers(used.size)]
+        rows = np.flatnonzero(z == k)
+        t1 = int(rows[rng.integers(rows.size)])
+    t2 = int(rng.integers(T))
     if t1 == t2 or z[t1] < 0 or z[t2] < 0:
         return False
     k1, k2 = int(z[t1]), int(z[t2])
     if k1 == k2:
-        return _split(state, rng, k1, t1, t2)
-    return _merge(state, rng, k1, k2, t1, t2)
+        return _split(state, rng, k1, t1, t2, counts)
+    return _merge(state, rng, k1, k2, t1, t2, counts)
 
 
-def _split(state, rng, k, t1, t2) -> bool:
+def _split(state, rng, k, t1, t2, counts) -> bool:
     z, F, K = state.z, state.F, state.K
     rows_k = np.flatnonzero(z == k)
     owners = np.flatnonzero(F[:, k])
@@ -173,9 +202,14 @@ def _split(state, rng, k, t1, t2) -> bool:
     new = (_structure_log_prob(state, zs, Fs) + _feature_log_marginal(state, rows_k[lab == 0])
            + _feature_log_marginal(state, rows_k[lab == 1]))
     old = _structure_log_prob(state, z, F) + _feature_log_marginal(state, rows_k)
-    if np.log(rng.random()) >= new - old - logq:
+    c_new = np.append(counts, 0)
+    c_new[k] = int((lab == 0).sum())
+    c_new[K] = int((lab == 1).sum())
+    anchors = _anchor_log_prob(c_new, k, z.size) - _anchor_log_prob(counts, k, z.size)
+    if np.log(rng.random()) >= new - old - logq + anchors:
         return False
     state.F, state.z = Fs, zs
+    state.invalidate()
     state.A = np.concatenate([state.A, state.A[k:k + 1]])
     state.L = np.concatenate([state.L, state.L[k:k + 1]])
     state.logE = np.concatenate([state.logE, state.logE[:, k:k + 1]], axis=1)
@@ -185,7 +219,7 @@ def _split(state, rng, k, t1, t2) -> bool:
     return True
 
 
-def _merge(state, rng, ka, kb, t1, t2) -> bool:
+def _merge(state, rng, ka, kb, t1, t2, counts) -> bool:
     z, F = state.z, state.F
     rows_k = np.flatnonzero((z == ka) | (z == kb))
     owners = np.flatnonzero(F[:, ka] | F[:, kb])
@@ -201,9 +235,14 @@ def _merge(state, rng, ka, kb, t1, t2) -> bool:
     new = _structure_log_prob(state, zm, Fm) + _feature_log_marginal(state, rows_k)
     old = (_structure_log_prob(state, z, F) + _feature_log_marginal(state, rows_k[forced_lab == 0])
            + _feature_log_marginal(state, rows_k[forced_lab == 1]))
-    if np.log(rng.random()) >= new - old + logq:
+    c_new = counts.copy()
+    c_new[ka] += c_new[kb]
+    c_new = np.delete(c_new, kb)
+    anchors = _anchor_log_prob(c_new, ka if ka < kb else ka - 1, z.size) - _anchor_log_prob(counts, ka, z.size)
+    if np.log(rng.random()) >= new - old + logq + anchors:
         return False
     state.F, state.z = Fm, zm
+    state.invalidate()
     state.A = np.delete(state.A, kb, axis=0)
     state.L = np.delete(state.L, kb, axis=0)
     state.logE = np.delete(state.logE, kb, axis=1)
