@@ -32,14 +32,17 @@ ORDER = 1
 
 
 def add_arguments(parser):
-    parser.add_argument("--iterations", type=int, default=150, metavar="N", help="MCMC iterations per chain")
+    parser.add_argument("--iterations", type=int, default=200, metavar="N", help="MCMC iterations per chain")
     parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed of learning and checking")
     parser.add_argument("--out", metavar="DIR", help="write data, model.json and segmentation.json here")
     parser.add_argument("--props", metavar="FILE.pctl", help="check these properties instead of driving.pctl")
     parser.add_argument("--delta", type=float, default=0.01, metavar="D",
                         help="transition intervals hold simultaneously with probability >= 1 - D")
-    parser.add_argument("--episodes", type=int, metavar="N", help="simulated episodes per PBVI policy check")
+    parser.add_argument("--min-mode-rows", type=int, default=20, metavar="M",
+                        help="merge learned modes used on fewer than M rows (0: keep all)")
+    parser.add_argument("--episodes", type=int, default=2000, metavar="N",
+                        help="simulated episodes per PBVI policy evaluation")
     parser.add_argument("--max-time", type=float, metavar="SEC", help="stop the sampler after SEC seconds")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -83,6 +86,15 @@ def restrict(model, action: int):
                     delta=model.delta, metadata=model.metadata)
 
 
+def point_model(model):
+    """The model with its transition intervals removed (as if the point estimates were exact)."""
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+
+    return VarPomdp(states=model.states, actions=model.actions, transitions=model.transitions,
+                    labels=model.labels, initial_belief=model.initial_belief, observations=model.observations,
+                    initial_history=model.initial_history, name=f"{model.name}|point", metadata=model.metadata)
+
+
 def _fmt(x) -> str:
     return "   -  " if x is None else f"{x:6.4f}"
 
@@ -97,7 +109,7 @@ def _result_line(r) -> str:
 
 def run(args) -> int:
     from pctl_varpomdp.checking import check_properties
-    from pctl_varpomdp.cli.learn import diagnostics_text, fit_sampler, model_from_fit
+    from pctl_varpomdp.cli.learn import diagnostics_text, fit_sampler, learned_modes, model_from_fit
     from pctl_varpomdp.examples import driving
     from pctl_varpomdp.learning.data import load_demonstrations
     from pctl_varpomdp.learning.metrics import hamming_distance
@@ -111,8 +123,10 @@ def run(args) -> int:
         raise PctlVarpomdpError(f"--chains must be >= 1, got {args.chains}")
     if not 0.0 < args.delta < 1.0:
         raise PctlVarpomdpError(f"--delta must be in (0, 1), got {args.delta}")
-    if args.episodes is not None and args.episodes < 1:
+    if args.episodes < 1:
         raise PctlVarpomdpError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.min_mode_rows < 0:
+        raise PctlVarpomdpError(f"--min-mode-rows must be >= 0, got {args.min_mode_rows}")
     say = (lambda msg: None) if (args.quiet or args.json) else (lambda msg: print(msg, file=sys.stderr))
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="pctl-varpomdp-demo-") as tmp:
@@ -129,15 +143,18 @@ def run(args) -> int:
                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet
                           and not args.json)
         learn_seconds = time.perf_counter() - t0
-        k = int(fit.num_modes_)
-        learned = [np.asarray(z, dtype=int) for z in fit.segmentation_]
+        raw = [np.asarray(z, dtype=int) for z in fit.segmentation_]
+        modes = learned_modes(fit, demos, args.min_mode_rows)
+        k = modes.num_modes
+        learned = modes.segmentations
         true = [np.where(z >= 0, s["modes"], -1) for z, s in zip(learned, truth["series"])]
         table = contingency(true, learned, k, len(truth["modes"]))
         mapping = majority_mapping(table)
         labels = map_labels(mapping, truth["modes"], truth["labels"])
         hamming = float(hamming_distance(true, learned))
-        model = model_from_fit(fit, demos, labels=labels, delta=args.delta, interval="binomial",
-                               name="driving-learned",
+        hamming_raw = float(hamming_distance(true, raw))
+        model = model_from_fit(fit, modes, demos, labels=labels, delta=args.delta, interval="binomial",
+                               name="driving-learned", min_mode_rows=args.min_mode_rows,
                                extra_metadata={"label_mapping": "majority overlap with the simulator's ground truth",
                                                "iterations": args.iterations, "chains": args.chains,
                                                "seed": args.seed})
@@ -146,13 +163,12 @@ def run(args) -> int:
             save_model(model, out / "model.json")
             write_segmentation(make_segmentation(learned, demos.sources, demos.keys, num_modes=k),
                                out / "segmentation.json")
-        check_kwargs = {"seed": args.seed}
-        if args.episodes is not None:
-            check_kwargs["episodes"] = args.episodes
+        check_kwargs = {"seed": args.seed, "episodes": args.episodes}
         say(f"demo: learned {k} modes in {learn_seconds:.1f} s; checking {len(pfile.properties)} properties "
-            f"on the model and its {model.num_actions} one-action restrictions")
+            f"on the model, its point estimate and its {model.num_actions} one-action restrictions")
         t1 = time.perf_counter()
         results = check_properties(model, pfile, **check_kwargs)
+        point_results = check_properties(point_model(model), pfile, **check_kwargs)
         per_action = {a: check_properties(restrict(model, i), pfile, **check_kwargs)
                       for i, a in enumerate(model.actions)}
         check_seconds = time.perf_counter() - t1
@@ -163,6 +179,9 @@ def run(args) -> int:
         "data": {"series": len(paths), "rows": demos.num_rows, "channels": list(demos.channels),
                  "actions": list(model.actions), "seed": truth["seed"]},
         "learning": {"num_modes": k, "true_num_modes": int((usage_true > 0).sum()), "hamming_distance": hamming,
+                     "sampler_num_modes": modes.raw_num_modes, "sampler_hamming_distance": hamming_raw,
+                     "min_mode_rows": args.min_mode_rows, "merged_modes": len(modes.merged),
+                     "rows_reassigned": modes.moved_rows,
                      "iterations": args.iterations, "chains": args.chains, "seed": args.seed,
                      "seconds": round(learn_seconds, 2),
                      "modes": [{"state": model.states[i], "true_mode": truth["modes"][j] if j >= 0 else None,
@@ -176,6 +195,7 @@ def run(args) -> int:
                   "guarantee": model.metadata["guarantee"],
                   "initial_belief": {s: float(p) for s, p in zip(model.states, model.initial_belief) if p > 0}},
         "properties": [r.to_json() for r in results],
+        "point_model": [r.to_json() for r in point_results],
         "policies": {a: [r.to_json() for r in rs] for a, rs in per_action.items()},
         "seconds": {"learning": round(learn_seconds, 2), "checking": round(check_seconds, 2),
                     "total": round(total, 2)},
@@ -189,19 +209,27 @@ def run(args) -> int:
           f"actions {', '.join(model.actions)}")
     print(f"learning: BP-AR-HMM order {ORDER}, {args.iterations} iterations x {args.chains} chains, seed {args.seed}, "
           f"{learn_seconds:.1f} s; {diagnostics_text(fit)}")
-    print(f"modes: learned {k}, true {report['learning']['true_num_modes']}; "
-          f"Hamming distance {hamming:.3f} (after optimal matching)")
+    print(f"modes: sampler {modes.raw_num_modes} (Hamming distance {hamming_raw:.3f}), true "
+          f"{report['learning']['true_num_modes']}")
+    if modes.merged:
+        print(f"       {k} after merging the {len(modes.merged)} modes used on fewer than {args.min_mode_rows} rows "
+              f"({modes.moved_rows} rows reassigned): Hamming distance {hamming:.3f}")
+    print("       (normalised Hamming distance to the true modes after optimal one-to-one matching)")
     for m in report["learning"]["modes"]:
         print(f"  {m['state']:<4} -> {m['true_mode'] or '-':<15} ({m['rows']} rows, {100 * m['overlap']:.0f}% overlap)")
     print("labels (majority overlap with the ground truth): "
           + "; ".join(f"{n} = {{{', '.join(v)}}}" for n, v in report["learning"]["labels"].items()))
     print(f"model: {model.num_states} states, {model.num_actions} actions, interval transitions at simultaneous "
           f"confidence {1 - model.delta:g}, conditional on the segmentation")
-    print(f"properties ({props_path if args.props else 'driving.pctl'}), all policies:")
+    print(f"properties ({props_path if args.props else 'driving.pctl'}) over all policies; brackets hold for "
+          f"every model consistent with the data:")
     for r in results:
         print(_result_line(r))
+    print("the same on the point estimate alone (intervals dropped; what more data would approach):")
+    for r in point_results:
+        print(_result_line(r))
     for a, rs in per_action.items():
-        print(f"policy: always {a!r}")
+        print(f"policy: always {a!r} (model restricted to this action)")
         for r in rs:
             print(_result_line(r))
     print(f"time: learning {learn_seconds:.1f} s, checking {check_seconds:.1f} s, total {total:.1f} s"

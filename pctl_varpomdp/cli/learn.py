@@ -38,6 +38,9 @@ def add_arguments(parser):
                         help="all transition intervals hold simultaneously with probability >= 1 - D")
     parser.add_argument("--interval", choices=("binomial", "hoeffding-anytime", "hoeffding"),
                         default="binomial", help="confidence interval formula for the transitions")
+    parser.add_argument("--min-mode-rows", type=int, default=0, metavar="M",
+                        help="merge modes used on fewer than M rows into their best-fitting kept mode "
+                        "(fewer, better-estimated states; default 0: keep all)")
     parser.add_argument("--plot", metavar="FILE.png", help="plot AR-HMM and Gaussian-HMM segmentations")
     parser.add_argument("--max-time", type=float, metavar="SEC", help="stop the sampler after SEC seconds")
     parser.add_argument("--quiet", action="store_true", help="no progress or summary output")
@@ -72,6 +75,8 @@ def check_options(args) -> None:
         raise PctlVarpomdpError(f"--chains must be >= 1, got {args.chains}")
     if not 0.0 < args.delta < 1.0:
         raise PctlVarpomdpError(f"--delta must be in (0, 1), got {args.delta}")
+    if args.min_mode_rows < 0:
+        raise PctlVarpomdpError(f"--min-mode-rows must be >= 0, got {args.min_mode_rows}")
     if args.max_time is not None and args.max_time <= 0:
         raise PctlVarpomdpError(f"--max-time must be positive, got {args.max_time}")
     if not str(args.out).lower().endswith((".json", ".npz")):
@@ -130,19 +135,59 @@ def fit_given(path, demos, order, emission) -> GivenFit:
                     covs_=covs, preprocessing_={"segmentation": str(path), "fit": "least squares per mode"})
 
 
-def model_from_fit(fit, demos, *, labels, delta, interval, name, extra_metadata=None):
-    """Build the interval VAR-POMDP from a fitted sampler and the loaded demonstrations."""
+@dataclass(frozen=True, eq=False)
+class LearnedModes:
+    """Segmentation and mode parameters after optional merging of small modes."""
+
+    segmentations: list
+    lags: object
+    offsets: object
+    covs: object
+    raw_num_modes: int
+    merged: tuple = ()
+    moved_rows: int = 0
+
+    @property
+    def num_modes(self) -> int:
+        return int(self.lags.shape[0])
+
+
+def learned_modes(fit, demos, min_mode_rows: int = 0) -> LearnedModes:
+    """The sampler's modes, with modes of fewer than ``min_mode_rows`` rows merged away."""
+    import numpy as np
+
+    from pctl_varpomdp.learning.build import merge_small_modes
+
+    segs = [np.asarray(z, dtype=int) for z in fit.segmentation_]
+    raw = int(fit.num_modes_)
+    if min_mode_rows <= 1:
+        return LearnedModes(segs, np.asarray(fit.lags_), np.asarray(fit.offsets_), np.asarray(fit.covs_), raw)
+    res = merge_small_modes(demos.series, segs, fit.lags_, fit.offsets_, fit.covs_, min_mode_rows)
+    return LearnedModes(res.segmentations, res.lags, res.offsets, res.covs, raw,
+                        tuple(int(i) for i in res.merged), res.moved_rows)
+
+
+def model_from_fit(fit, modes: LearnedModes, demos, *, labels, delta, interval, name, min_mode_rows=0,
+                   extra_metadata=None):
+    """Build the interval VAR-POMDP from the (merged) learned modes and the demonstrations."""
     from pctl_varpomdp.learning.build import build_model
 
     meta = {
-        "num_modes": int(fit.num_modes_),
+        "num_modes": modes.num_modes,
+        "sampler_num_modes": modes.raw_num_modes,
         "preprocessing": _jsonable(getattr(fit, "preprocessing_", {})),
         "channels": list(demos.channels),
         "dropped_channels": list(demos.dropped_channels),
     }
+    if modes.merged:
+        meta["merged_small_modes"] = {
+            "min_rows": int(min_mode_rows), "sampler_modes_merged": list(modes.merged),
+            "rows_reassigned": int(modes.moved_rows),
+            "rule": "each run of rows of a dropped mode goes to the kept mode with the largest AR "
+                    "log-likelihood over the run; kept modes keep their parameters and order"}
     meta.update(extra_metadata or {})
-    return build_model(lags=fit.lags_, offsets=fit.offsets_, covs=fit.covs_,
-                       segmentations=fit.segmentation_, series=demos.series, actions=demos.actions,
+    return build_model(lags=modes.lags, offsets=modes.offsets, covs=modes.covs,
+                       segmentations=modes.segmentations, series=demos.series, actions=demos.actions,
                        action_names=demos.action_names, labels=labels, delta=delta, bound=interval,
                        sources=[demos.describe(i) for i in range(len(demos.series))], name=name,
                        metadata=meta)
@@ -211,19 +256,20 @@ def run(args) -> int:
         fit = fit_sampler(demos.series, order=args.order, emission=args.emission, iterations=args.iterations,
                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
     elapsed = time.perf_counter() - start
-    k = int(fit.num_modes_)
+    modes = learned_modes(fit, demos, args.min_mode_rows)
+    k = modes.num_modes
     for name, ids in labels.items():
         bad = [i for i in ids if i >= k]
         if bad:
             raise PctlVarpomdpError(f"--label {name}=...: mode {bad[0]} does not exist; the sampler used "
                                     f"{k} modes (0..{k - 1}); see the segmentation for which is which")
-    model = model_from_fit(fit, demos, labels=labels, delta=args.delta, interval=args.interval,
-                           name=Path(args.out).stem,
+    model = model_from_fit(fit, modes, demos, labels=labels, delta=args.delta, interval=args.interval,
+                           name=Path(args.out).stem, min_mode_rows=args.min_mode_rows,
                            extra_metadata={"emission": args.emission, "iterations": args.iterations,
                                            "chains": args.chains, "seed": args.seed})
     validate_model(model)
     save_model(model, args.out)
-    seg = make_segmentation(fit.segmentation_, demos.sources, demos.keys, num_modes=k)
+    seg = make_segmentation(modes.segmentations, demos.sources, demos.keys, num_modes=k)
     if args.segmentation:
         write_segmentation(seg, args.segmentation)
     if args.plot:
@@ -232,7 +278,7 @@ def run(args) -> int:
         base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
                            chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
         plot_segmentations(args.plot, list(demos.series),
-                           {f"AR({args.order})-HMM ({k} modes)": list(fit.segmentation_),
+                           {f"AR({args.order})-HMM ({k} modes)": list(modes.segmentations),
                             f"Gaussian HMM ({int(base.num_modes_)} modes)": list(base.segmentation_)},
                            title="BP-AR-HMM segmentations")
     if not args.quiet:
@@ -242,6 +288,9 @@ def run(args) -> int:
         print(f"learned {k} modes from {len(demos.series)} series ({demos.num_rows} rows, {span} per series, "
               f"{demos.dim} channels) in {elapsed:.1f} s")
         print("  rows per mode: " + ", ".join(f"m{i}={c}" for i, c in enumerate(usage)))
+        if modes.merged:
+            print(f"  merged {len(modes.merged)} of the sampler's {modes.raw_num_modes} modes (fewer than "
+                  f"{args.min_mode_rows} rows; {modes.moved_rows} rows reassigned to their best-fitting mode)")
         if args.given_segmentation:
             print(f"  segmentation given ({args.given_segmentation}); modes fitted by least squares, "
                   f"emission {args.emission}")

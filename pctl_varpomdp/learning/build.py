@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -118,6 +119,60 @@ def fit_modes(series: Sequence[np.ndarray], segmentations: Sequence[np.ndarray],
     return lags, offsets, covs
 
 
+@dataclass(frozen=True, eq=False)
+class MergedModes:
+    """Result of :func:`merge_small_modes`: new segmentation and parameters, ``kept`` (K',) old
+    ids of the surviving modes (new id = position), ``merged`` old ids of the dropped ones,
+    ``moved_rows`` number of reassigned rows."""
+
+    segmentations: list
+    lags: np.ndarray
+    offsets: np.ndarray
+    covs: np.ndarray
+    kept: np.ndarray
+    merged: np.ndarray
+    moved_rows: int
+
+
+def merge_small_modes(series: Sequence[np.ndarray], segmentations: Sequence[np.ndarray], lags: np.ndarray,
+                      offsets: np.ndarray, covs: np.ndarray, min_rows: int) -> MergedModes:
+    """Drop modes with fewer than ``min_rows`` labelled rows; each maximal run of rows of
+    dropped modes goes, as a whole, to the surviving mode with the largest AR log-likelihood
+    summed over the run (no flicker, so no spurious transitions). Surviving modes keep their
+    parameters and their order (renumbered 0..K'-1)."""
+    lags = np.asarray(lags, dtype=float)
+    k, order = lags.shape[0], lags.shape[1]
+    zs = [np.asarray(z, dtype=int) for z in segmentations]
+    usage = np.bincount(np.concatenate([z[z >= 0] for z in zs]), minlength=k)
+    kept = np.flatnonzero(usage >= min_rows)
+    if kept.size == 0:
+        kept = np.array([int(usage.argmax())])
+    merged = np.setdiff1d(np.arange(k), kept)
+    obs = ObservationModel(lags=lags[kept], offsets=np.asarray(offsets)[kept], covs=np.asarray(covs)[kept])
+    new_id = np.full(k, -1)
+    new_id[kept] = np.arange(kept.size)
+    out, moved = [], 0
+    for y, z in zip(series, zs):
+        y = np.asarray(y, dtype=float)
+        znew = np.where(z >= 0, new_id[np.maximum(z, 0)], -1)
+        lost = (z >= 0) & (znew < 0)
+        if lost.any():
+            rows = np.flatnonzero(lost)
+            if order:
+                hist = np.stack([y[rows - order + i] for i in range(order)], axis=1)    # (R, r, n) oldest first
+            else:
+                hist = np.zeros((rows.size, 0, y.shape[1]))
+            loglik = obs.log_likelihoods(y[rows], hist)                                # (R, K')
+            run_id = np.cumsum(np.r_[True, np.diff(rows) > 1]) - 1
+            totals = np.zeros((run_id[-1] + 1, kept.size))
+            np.add.at(totals, run_id, loglik)
+            znew[rows] = totals.argmax(axis=1)[run_id]
+            moved += rows.size
+        out.append(znew)
+    return MergedModes(segmentations=out, lags=lags[kept], offsets=np.asarray(offsets)[kept],
+                       covs=np.asarray(covs)[kept], kept=kept, merged=merged, moved_rows=moved)
+
+
 def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
                 segmentations: Sequence[np.ndarray], series: Sequence[np.ndarray],
                 actions: Sequence[np.ndarray] | None, action_names: Sequence[str] = (),
@@ -177,4 +232,4 @@ def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
     )
 
 
-__all__ = ["build_model", "fit_modes", "initial_belief", "initial_history", "state_names", "GUARANTEE"]
+__all__ = ["build_model", "fit_modes", "merge_small_modes", "MergedModes", "initial_belief", "initial_history", "state_names", "GUARANTEE"]
