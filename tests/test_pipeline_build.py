@@ -102,3 +102,71 @@ def test_build_model_without_actions_has_one_action():
     model = build_model(**toy)
     validate_model(model)
     assert model.actions == ("default",)
+
+
+def test_fit_modes_recovers_known_ar_parameters():
+    from pctl_varpomdp.examples import driving
+    from pctl_varpomdp.learning.build import fit_modes
+
+    sc = driving.default_scenario()
+    demos = driving.simulate(sc, (6000,), rng=np.random.default_rng(2))
+    z = np.r_[-1, demos[0].modes[1:]]
+    lags, offsets, covs = fit_modes([demos[0].observations], [z], order=1)
+    assert lags.shape == (4, 1, 6, 6)
+    np.testing.assert_allclose(lags[:2, 0], sc.lags[:2], atol=0.08)   # the well-visited modes
+    np.testing.assert_allclose(sc.means[:2], np.linalg.solve(np.eye(6) - lags[:2, 0], offsets[:2, :, None])[..., 0],
+                               atol=0.03)
+    np.testing.assert_allclose(np.sqrt(np.diagonal(covs, axis1=1, axis2=2)),
+                               np.sqrt(np.diagonal(sc.covs, axis1=1, axis2=2)), rtol=0.15)
+
+
+def test_merge_small_modes_reassigns_whole_runs_to_the_best_mode():
+    from pctl_varpomdp.learning.build import merge_small_modes
+
+    rng = np.random.default_rng(4)
+    lags = np.zeros((3, 1, 1, 1))
+    offsets = np.array([[0.0], [5.0], [0.2]])
+    covs = np.full((3, 1, 1), 0.04)
+    truth = np.r_[np.zeros(30, int), np.ones(30, int), np.zeros(20, int)]
+    y = (offsets[truth, 0] + 0.2 * rng.standard_normal(truth.size))[:, None]
+    z = truth.copy()
+    z[0] = -1
+    z[40:44] = 2      # a spurious tiny mode inside the run of mode 1 ...
+    z[70:73] = 2      # ... and one inside mode 0
+    res = merge_small_modes([y], [z], lags, offsets, covs, min_rows=10)
+    assert res.kept.tolist() == [0, 1] and res.merged.tolist() == [2] and res.moved_rows == 7
+    out = res.segmentations[0]
+    assert out[0] == -1
+    np.testing.assert_array_equal(out[70:73], 0)          # near offset 0: mode 0
+    np.testing.assert_array_equal(out[40:44], 1)          # whole run goes to the best mode: no flicker
+    np.testing.assert_array_equal(out[1:], truth[1:])
+    np.testing.assert_allclose(res.offsets, offsets[:2])
+
+
+def test_learn_with_given_segmentation(tmp_path):
+    import subprocess
+    import sys
+
+    from pctl_varpomdp.examples import driving
+
+    sc = driving.default_scenario()
+    demos = driving.simulate(sc, (300, 300), rng=np.random.default_rng(12))
+    paths = [str(p) for p in driving.write_demonstrations(demos, tmp_path, sc)]
+    seg = make_segmentation([np.r_[-1, d.modes[1:]] for d in demos], paths, num_modes=4)
+    write_segmentation(seg, tmp_path / "given.json")
+    out = tmp_path / "m.json"
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1", "--out", str(out),
+           "--given-segmentation", str(tmp_path / "given.json"), "--action-column", "action",
+           "--label", "off_lane=3"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    model = load_model(out)
+    assert model.num_states == 4 and model.labels["off_lane"].tolist() == [False, False, False, True]
+    counts = sum(np.array(c) for c in model.metadata["transition_counts"].values())
+    assert counts.sum() == 2 * 298
+    # mismatched lengths are a clear error
+    bad = make_segmentation([np.r_[-1, d.modes[1:-1]] for d in demos], paths, num_modes=4)
+    write_segmentation(bad, tmp_path / "bad.json")
+    cmd[cmd.index(str(tmp_path / "given.json"))] = str(tmp_path / "bad.json")
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "has 299 modes" in proc.stderr and "Traceback" not in proc.stderr
