@@ -232,7 +232,10 @@ def evaluate_constants(decls, overrides: Mapping[str, Value]) -> dict[str, Value
             raise SpecError(f"const {decl.name}: {err.message}", line=decl.line, column=decl.column) from None
         finally:
             in_progress.pop()
-        values[name] = coerce(name, decl.type, raw, origin=f"const {decl.type} {name} = {decl.value}")
+        try:
+            values[name] = coerce(name, decl.type, raw, origin=f"const {decl.type} {name} = {decl.value}")
+        except SpecError as err:
+            raise SpecError(err.message, line=decl.line, column=decl.column) from None
         return values[name]
 
     for decl in decls:
