@@ -128,17 +128,85 @@ def episodes_rate(rng, s=50, a=3, n=12, r=2, horizon=10, episodes=10_000, repeat
     return episodes / sec, sec
 
 
+def ar1_model(h0):
+    """DESIGN §4's history-dependence example (same as tests/test_pbvi_bounds.py)."""
+    import scipy.sparse as sp
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+    t = np.zeros((3, 4, 4))
+    t[0] = np.eye(4)
+    t[1, 0, 2], t[1, 0, 0], t[1, 1, 3] = 0.9, 0.1, 1.0
+    t[2, 1, 2], t[2, 1, 1], t[2, 0, 3] = 0.9, 0.1, 1.0
+    t[1:, 2, 2] = t[1:, 3, 3] = 1.0
+    obs = ObservationModel(np.array([0.9, -0.9, 0.0, 0.0]).reshape(4, 1, 1, 1), np.zeros((4, 1)), np.ones((4, 1, 1)))
+    return VarPomdp(("plus", "minus", "goal", "fail"), ("wait", "go_plus", "go_minus"),
+                    tuple(sp.csr_array(x) for x in t), {"goal": np.array([0, 0, 1, 0], bool)},
+                    np.array([0.5, 0.5, 0, 0]), obs, np.array([[h0]]))
+
+
+def random_pomdp(seed, zero_lags=False):
+    """6 states (4 undecided, goal last), 3 specialist actions, 2-D AR(1) observations."""
+    import scipy.sparse as sp
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+    rng = np.random.default_rng(seed)
+    s, a, n = 6, 3, 2
+    t = rng.random((a, s, s)) ** 2
+    t[:, :, -1] += 1.5 * ((np.arange(s)[None, :] % a) == np.arange(a)[:, None])
+    t[:, -1, :] = 0
+    t[:, -1, -1] = 1
+    t /= t.sum(axis=2, keepdims=True)
+    lags = np.zeros((s, 1, n, n)) if zero_lags else 0.6 * rng.standard_normal((s, 1, n, n))
+    g = rng.standard_normal((s, n, n))
+    obs = ObservationModel(lags, rng.standard_normal((s, n)), 0.3 * g @ g.transpose(0, 2, 1) + 0.2 * np.eye(n))
+    b0 = np.r_[np.full(s - 1, 1 / (s - 1)), 0.0]
+    return VarPomdp(tuple(f"s{i}" for i in range(s)), tuple(f"a{i}" for i in range(a)),
+                    tuple(sp.csr_array(x) for x in t), {"goal": np.arange(s) == s - 1}, b0, obs,
+                    rng.standard_normal((1, n)))
+
+
+def compare_modes():
+    """Certified lower bounds of both modes (default sizes, seed 0) on models with known structure."""
+    from pathlib import Path
+    from pctl_varpomdp.checking import partition
+    from pctl_varpomdp.checking.pomdp import PomdpOptions, bound_until_pomdp
+    from pctl_varpomdp.model.io import load_model
+    specs = Path(__file__).resolve().parent.parent / "specs"
+    cases = []
+    for h0 in (0.0, 5.0):
+        cases.append((f"AR(1) example, h0={h0:g}, k=3", ar1_model(h0), "goal", 3))
+    for name in ("paper-example.json", "paper-example-3d.json"):
+        cases.append((f"{name}, k=4", load_model(specs / name), "Fail", 4))
+    for seed in range(4):
+        cases.append((f"random 6-state AR(1) #{seed}, k=5", random_pomdp(seed), "goal", 5))
+    for seed in range(2):
+        cases.append((f"random 6-state zero-lag #{seed}, k=5", random_pomdp(100 + seed, True), "goal", 5))
+    print(f"{'model':38s} {'blind':>7s} {'QMDP':>7s} {'paper lower':>12s} {'history lower':>14s}")
+    for name, model, label, k in cases:
+        part = partition.until_partition(model, np.ones(model.num_states, bool), model.labels[label], k,
+                                         maximize=True)
+        low = {}
+        for mode in ("paper", "history"):
+            r = bound_until_pomdp(model, part, k, maximize=True, options=PomdpOptions(mode=mode),
+                                  rng=np.random.default_rng(0))
+            low[mode] = r
+        print(f"{name:38s} {low['paper'].blind_value:7.4f} {low['paper'].upper:7.4f} "
+              f"{low['paper'].lower:12.4f} {low['history'].lower:14.4f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1, help="BLAS threads (pinned before numpy is imported)")
     ap.add_argument("--quick", action="store_true", help="smaller sizes for a smoke run")
     ap.add_argument("--full-plan", action="store_true", help="also time the complete k=10 plan (minutes)")
+    ap.add_argument("--modes", action="store_true", help="only compare the certified lower bounds of the two modes")
     ap.add_argument("--cpu-time", action="store_true",
                     help="time with process CPU time (fair on a shared machine when threads = 1)")
     args = ap.parse_args()
     global CLOCK
     if args.cpu_time:
         CLOCK = time.process_time
+    if args.modes:
+        compare_modes()
+        return
     rng = np.random.default_rng(0)
     m, l, s, a, k = (100, 100, 20, 3, 100) if args.quick else (500, 500, 50, 3, 500)
     print(f"BLAS threads pinned to {THREADS}; numpy {np.__version__}; clock: "

@@ -314,3 +314,16 @@ def test_policy_json_is_executable_description():
     top = doc["stages"][-1]
     best = int(np.argmax(np.asarray(top["alpha"]) @ model.initial_belief))
     assert top["actions"][best] == "wait"  # from history 5, waiting once reveals the mode
+
+
+def test_too_large_for_pbvi_falls_back_to_exact_bounds():
+    rng = np.random.default_rng(0)
+    s = 300
+    T = random_transitions(rng, 2, s, s - 1)
+    obs = ObservationModel(np.zeros((s, 1, 1, 1)), rng.standard_normal((s, 1)), np.ones((s, 1, 1)))
+    b0 = np.r_[np.full(s - 1, 1 / (s - 1)), 0.0]
+    model = make_model(T, obs, b0, np.arange(s) == s - 1)
+    r = bound_until_pomdp(model, reach_part(model, 3), 3, maximize=True,
+                          options=PomdpOptions(samples=5000), rng=np.random.default_rng(0))
+    assert r.policy is None and any("PBVI not run" in note for note in r.notes)
+    assert r.lower == r.blind_value and r.upper == pytest.approx(min(r.mdp_upper, r.qmdp_upper))

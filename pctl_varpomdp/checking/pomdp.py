@@ -37,6 +37,7 @@ DEFAULT_BELIEF_POINTS = 64
 DEFAULT_SAMPLES = 200
 DEFAULT_EPISODES = 10_000
 DEFAULT_DELTA = 0.01
+MEMORY_LIMIT = 1.5e9  # bytes PBVI may need (dense transitions, per-stage sample whitening)
 UNBOUNDED_LADDER = (10, 20, 40, 80)
 UNBOUNDED_TOLERANCE = 0.005
 
@@ -170,6 +171,13 @@ def _adaptive_horizon(model, part, maximize: bool, nature: str, target: float) -
     return UNBOUNDED_LADDER[-1]
 
 
+def _pbvi_memory(model, opts: PomdpOptions) -> float:
+    """Rough peak bytes of PBVI: dense (A, S, S) tensors and the (S, S, L, n) sample whitening."""
+    s, a = model.num_states, model.num_actions
+    n = model.observations.dim
+    return 8.0 * (3 * a * s * s + 2 * s * s * opts.samples * max(n, 4))
+
+
 def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: bool,
                       options: PomdpOptions | None = None, rng: np.random.Generator | None = None,
                       ) -> PomdpBounds:
@@ -226,8 +234,13 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
     episodes = successes = 0
     rate = stat_bound = None
     exact_gap = (fo_exact - blind_value) if maximize else (blind_value - fo_exact)
+    need = _pbvi_memory(model, opts)
     if k == 0 or exact_gap <= 1e-12:
         notes.append("exact bounds coincide; PBVI not run")
+    elif need > MEMORY_LIMIT:
+        notes.append(f"PBVI not run: it would need about {need / 1e9:.1f} GB for {model.num_states} states and "
+                     f"{opts.samples} samples per state (limit {MEMORY_LIMIT / 1e9:.1f} GB); the bracket uses the "
+                     "exact bounds only (try fewer samples)")
     else:
         absorbing = part.yes | part.no
         trans = bf.absorbing_transitions(model.transition_tensor, absorbing)
