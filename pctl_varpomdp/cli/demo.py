@@ -219,8 +219,11 @@ def run(args) -> int:
         print(f"  {m['state']:<4} -> {m['true_mode'] or '-':<15} ({m['rows']} rows, {100 * m['overlap']:.0f}% overlap)")
     print("labels (majority overlap with the ground truth): "
           + "; ".join(f"{n} = {{{', '.join(v)}}}" for n, v in report["learning"]["labels"].items()))
-    print(f"model: {model.num_states} states, {model.num_actions} actions, interval transitions at simultaneous "
-          f"confidence {1 - model.delta:g}, conditional on the segmentation")
+    print(f"model: {model.num_states} states, {model.num_actions} actions; transition intervals contain the true "
+          f"transitions with probability >= {1 - model.delta:g}")
+    print("       (exact binomial intervals, union bound over all entries; conditional on the segmentation).")
+    print("       A verdict holds for every model inside the intervals; 'conf' is the checker's own confidence")
+    print("       (1.0: decided by exact bounds; else that of its statistical bound) on top of that.")
     print(f"properties ({props_path if args.props else 'driving.pctl'}) over all policies; brackets hold for "
           f"every model consistent with the data:")
     for r in results:

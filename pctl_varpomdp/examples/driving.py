@@ -53,27 +53,28 @@ DRIVING_PCTL = """\
 // States are learned modes m0, m1, ...; the labels "on_lane", "off_lane", "normal_driving",
 // "turn_right", "turn_left" are attached to learned modes by majority overlap with the
 // simulator's ground truth. A P-bound quantifies over every assistance policy (every
-// observation-based choice among none / no_right_turn / steering_torque); the demo also
-// checks this file on one-action restrictions of the model ("always apply action a").
+// observation-based choice among none / no_right_turn / steering_torque): P<=p bounds the
+// worst policy, P>=p the best one. The demo also checks this file on the point estimate
+// and on one-action restrictions of the model ("always apply action a").
 const int H = 10;
 
-// Safety: whatever the assistance does, the car leaves the lane within H steps
-// with probability at most 0.05.
+// Safety (the paper's kind of specification): whatever the assistance does, the car
+// leaves the lane within H steps with probability at most 0.05.
 "off_lane_rare": P<=0.05 [ F<=H "off_lane" ];
 
-// Safety, weaker: ... at most 0.5.
-"off_lane_unlikely": P<=0.5 [ F<=H "off_lane" ];
+// Safety, weaker: ... at most 0.7.
+"off_lane_bounded": P<=0.7 [ F<=H "off_lane" ];
 
 // Safety as an invariant: under every policy the car stays on the lane for H steps
-// with probability at least 0.5.
-"stay_on_lane": P>=0.5 [ G<=H "on_lane" ];
+// with probability at least 0.3.
+"stay_on_lane": P>=0.3 [ G<=H "on_lane" ];
 
 // Reachability: under every policy the driver starts a turn within H steps with
-// probability at least 0.05.
-"turn_reached": P>=0.05 [ F<=H ("turn_right" | "turn_left") ];
+// probability at least 0.5.
+"turn_likely": P>=0.5 [ F<=H ("turn_right" | "turn_left") ];
 
-// The questions behind a choice of assistance: the worst and the best
-// probability over policies of leaving the lane within H steps.
+// The questions behind a choice of assistance: the worst and the best probability,
+// over policies, of leaving the lane within H steps.
 "off_lane_worst": Pmax=? [ F<=H "off_lane" ];
 "off_lane_best": Pmin=? [ F<=H "off_lane" ];
 """
