@@ -1,0 +1,84 @@
+"""`pctl-varpomdp parse` through a subprocess."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "parse", *args], capture_output=True,
+                          text=True, cwd=cwd or ROOT, timeout=60)
+
+
+def test_formula_prints_canonically():
+    out = run('P<=0.5 [ true U<=4 "Fail" ]')
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == 'P<=0.5 [ true U<=4 "Fail" ]\n'
+    assert out.stderr == ""
+
+
+def test_property_file_one_per_line_with_names(tmp_path):
+    out = run("specs/paper-example.pctl")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines() == [
+        '"bounded_fail": P<=0.5 [ true U<=H "Fail" ]',
+        '"max_fail": Pmax=? [ F<=H "Fail" ]',
+        '"min_fail": Pmin=? [ F<=H "Fail" ]',
+    ]
+    # the output is itself parseable property text
+    again = run(";\n".join(out.stdout.splitlines()).replace("<=H", "<=4"))
+    assert again.returncode == 0, again.stderr
+
+
+def test_json_ast():
+    out = run('"safe": P<0.01 [ G<=K !"crash" ]', "--json", "--const", "K=10")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["constants"] == [{"node": "ConstDecl", "name": "K", "type": "int",
+                                  "value": {"node": "Number", "value": 10}}]
+    (prop,) = data["properties"]
+    assert prop["name"] == "safe" and prop["text"] == 'P<0.01 [ G<=K !"crash" ]'
+    assert prop["formula"]["node"] == "ProbBound"
+    assert prop["formula"]["path"] == {
+        "node": "Globally", "operand": {"node": "Not", "operand": {"node": "Label", "name": "crash"}},
+        "bound": {"node": "StepBound", "strict": False, "value": {"node": "ConstRef", "name": "K"}}}
+
+
+def test_malformed_formula_exit_2_with_position_and_caret():
+    out = run('P<=0.5 [ true U<=4 "Fail" ')
+    assert out.returncode == 2
+    assert out.stdout == ""
+    assert "line 1, column 26: " in out.stderr
+    assert "Traceback" not in out.stderr
+    lines = out.stderr.splitlines()
+    assert lines[-2] == '  P<=0.5 [ true U<=4 "Fail" '
+    assert lines[-1] == "  " + " " * 25 + "^"
+
+
+def test_file_errors_report_line_and_column(tmp_path):
+    path = tmp_path / "bad.pctl"
+    path.write_text('const int H = 4;\n"ok": P>=0.5 [ F<=H "a" ];\n"bad": R{"r"}=? [ F "a" ];\n')
+    out = run(str(path))
+    assert out.returncode == 2
+    assert "line 3, column 8: " in out.stderr and "not supported" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_const_option_errors_and_usage(tmp_path):
+    out = run('P<=p [ F "a" ]')
+    assert out.returncode == 2 and "undefined constant p" in out.stderr
+    out = run('P<=p [ F "a" ]', "--const", "p=0.2")
+    assert out.returncode == 0 and out.stdout == 'P<=p [ F "a" ]\n'
+    out = run('P<=p [ F "a" ]', "--const", "p")
+    assert out.returncode == 2 and "NAME=VALUE" in out.stderr
+    out = run('P<=p [ F "a" ]', "--const", "p=3")
+    assert out.returncode == 2 and "outside [0, 1]" in out.stderr
+    out = run()
+    assert out.returncode == 2 and "usage" in out.stderr
+    out = run(str(tmp_path / "nope.pctl"))
+    assert out.returncode == 2 and "not found" in out.stderr
