@@ -420,7 +420,7 @@ def _previous_token(text: str, pos: int):
 
     last = None
     try:
-        for tok in lark_grammar().lex(text):
+        for tok in _parser().lex(text):
             if tok.end_pos is None or tok.end_pos > pos:
                 break
             last = tok

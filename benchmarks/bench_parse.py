@@ -1,0 +1,73 @@
+"""Parse throughput of the PCTL language (formulas per second).
+
+    python benchmarks/bench_parse.py [--repeat 7] [--copies 250]
+
+Corpus: typical PRISM-style properties (bounded/unbounded P operators,
+queries, constants, nested P, logical combinations).  Two figures, each the
+median of ``--repeat`` runs:
+  * per call: ``parse(text)`` once per formula;
+  * file: ``parse_properties`` on one property file holding the whole corpus.
+Target: >= 5000 formulas/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from pctl_varpomdp.logic import parse, parse_properties  # noqa: E402
+
+CORPUS = [
+    'P<=0.5 [ true U<=4 "Fail" ]',
+    'Pmax=? [ F<=H "Fail" ]',
+    'Pmin=? [ F<=10 "goal" ]',
+    'P<0.01 [ F<=100 "crash" ]',
+    'P>=0.99 [ G<=20 !"collision" ]',
+    'P>=0.9 [ "safe" U<=K "goal" ]',
+    'P=? [ X "init" ]',
+    'P>=1-p [ !"crash" W "parked" ]',
+    'P<=0.1 [ "a" R<5 "b" ]',
+    '"lane_keep": P>=0.95 [ G<=30 ("in_lane" | "changing") ]',
+    'P>0 [ F P>=0.5 [ X "goal" ] ]',
+    '!"fail" & P<=0.2 [ F<2*H+1 "brake" ] => "ok"',
+]
+
+
+def _median_rate(fn, n_formulas: int, repeat: int) -> float:
+    rates = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        rates.append(n_formulas / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--copies", type=int, default=250, help="copies of the corpus per run")
+    args = ap.parse_args()
+
+    formulas = CORPUS * args.copies
+    # per-call corpus: named properties are a file-level construct
+    single = [f.split(": ", 1)[1] if f.startswith('"') else f for f in formulas]
+    file_text = "const int H = 4;\nconst int K = 6;\nconst double p = 0.1;\n" + "".join(
+        f.replace('"lane_keep": ', "") + ";\n" for f in formulas)
+
+    parse(single[0])  # build the (cached) parser outside the timing
+    per_call = _median_rate(lambda: [parse(f) for f in single], len(single), args.repeat)
+    whole = _median_rate(lambda: parse_properties(file_text), len(formulas), args.repeat)
+    print(f"corpus: {len(CORPUS)} distinct properties x {args.copies} = {len(formulas)} per run, "
+          f"median of {args.repeat} runs")
+    print(f"parse() per formula:        {per_call:10.0f} formulas/s")
+    print(f"parse_properties() on file: {whole:10.0f} formulas/s")
+    print(f"target 5000 formulas/s: {'met' if min(per_call, whole) >= 5000 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
