@@ -327,3 +327,14 @@ def test_too_large_for_pbvi_falls_back_to_exact_bounds():
                           options=PomdpOptions(samples=5000), rng=np.random.default_rng(0))
     assert r.policy is None and any("PBVI not run" in note for note in r.notes)
     assert r.lower == r.blind_value and r.upper == pytest.approx(min(r.mdp_upper, r.qmdp_upper))
+
+
+def test_user_beliefs_are_used_and_validated():
+    model = ar1_model(5.0)
+    part = reach_part(model, 3)
+    extra = np.array([[0.9, 0.1, 0, 0], [0.1, 0.9, 0, 0]])
+    r = bound_until_pomdp(model, part, 3, maximize=True, options=PomdpOptions(user_beliefs=extra, **SMALL),
+                          rng=np.random.default_rng(0))
+    assert r.lower >= 0.95
+    with pytest.raises(CheckError, match="user_beliefs"):
+        bound_until_pomdp(model, part, 3, maximize=True, options=PomdpOptions(user_beliefs=[[0.5, 0.5]]))

@@ -105,7 +105,12 @@ def build_stage_points(rng: np.random.Generator, transitions: np.ndarray, observ
         return pool_h[rng.integers(0, pool_h.shape[0], size=count)]
 
     def select(pool_b, pool_h, base_b, base_h, budget):
-        """Fill ``budget`` points: half farthest-point, the rest random from the pool."""
+        """Fill ``budget`` points: half farthest-point, the rest random from the (deduplicated) pool."""
+        if pool_b.shape[0]:
+            key = np.column_stack([pool_b, pool_h.reshape(pool_b.shape[0], -1)])
+            _, first = np.unique(key, axis=0, return_index=True)
+            first.sort()
+            pool_b, pool_h = pool_b[first], pool_h[first]
         far = farthest_point_order(pool_b, base_b, budget // 2 + budget % 2)
         rest = np.setdiff1d(np.arange(pool_b.shape[0]), far)
         n_rand = min(budget - far.size, rest.size)
@@ -150,7 +155,10 @@ def build_stage_points(rng: np.random.Generator, transitions: np.ndarray, observ
     prev = None
     for d in range(depths):
         tb, th = trace[d]
-        pool_b, pool_h = tb, th
+        if "simulated" in sources:
+            pool_b, pool_h = tb, th
+        else:  # the single simulated episode only lends histories to borrowed points
+            pool_b, pool_h = np.zeros((0, s)), np.zeros((0,) + h0.shape)
         if "expansion" in sources and prev is not None:
             succ_b, succ_h = _successors(rng, transitions, observations, prev.beliefs, prev.histories)
             pool_b = np.vstack([pool_b, succ_b.reshape(-1, s)])
@@ -161,7 +169,7 @@ def build_stage_points(rng: np.random.Generator, transitions: np.ndarray, observ
         else:
             extra = [x for x in fixed if x is not fixed[0]] if "initial" in sources else fixed
             base_b = np.vstack(extra) if extra else np.zeros((0, s))
-            base_h = borrow(base_b.shape[0], pool_h)
+            base_h = borrow(base_b.shape[0], pool_h if pool_h.shape[0] else th)
         budget = max(0, points - base_b.shape[0])
         bset, hset = select(pool_b, pool_h, base_b, base_h, budget)
         prev = BeliefPoints(bset[:max(points, 1)], hset[:max(points, 1)])

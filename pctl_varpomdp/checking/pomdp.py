@@ -187,6 +187,12 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
         raise CheckError("bound_until_pomdp needs a partially observable model (this one has no observations)")
     if horizon is not None and (int(horizon) != horizon or horizon < 0):
         raise CheckError(f"horizon must be a non-negative integer or None, got {horizon!r}")
+    if opts.user_beliefs is not None:
+        ub = np.asarray(opts.user_beliefs, dtype=float)
+        if (ub.ndim != 2 or ub.shape[1] != model.num_states or not np.all(np.isfinite(ub)) or (ub < 0).any()
+                or not np.allclose(ub.sum(axis=1), 1.0, atol=1e-9)):
+            raise CheckError(f"user_beliefs must be an (M, {model.num_states}) array of probability rows "
+                             f"(one belief per row, summing to 1), got shape {ub.shape}")
     rng = rng if rng is not None else np.random.default_rng(0)
     plan_rng, eval_rng, probe_rng = rng.spawn(3)
     b0 = np.asarray(model.initial_belief, dtype=float)
