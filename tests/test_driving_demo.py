@@ -32,3 +32,25 @@ def test_demo_json_report(tmp_path):
     model = load_model(tmp_path / "model.json")
     assert model.num_states == learning["num_modes"]
     assert (tmp_path / "segmentation.json").exists() and (tmp_path / "data" / "truth.json").exists()
+
+
+def test_demo_text_report_sections():
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "5", "--chains", "1",
+           "--episodes", "100", "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    for fragment in ("modes: sampler", "Hamming distance", "true 4", "labels (majority overlap with the ground truth)",
+                     "over all policies", "point estimate alone", "policy: always 'steering_torque'", "time: learning"):
+        assert fragment in out, fragment
+    names = [p.name for p in parse_properties(driving.DRIVING_PCTL).properties]
+    # every property appears once per section (all policies, point model, three actions)
+    for name in names:
+        assert out.count(f"  {name} ") == 5, name
+    assert proc.stderr == ""
+
+
+def test_demo_rejects_bad_options():
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "0"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--iterations" in proc.stderr and "Traceback" not in proc.stderr

@@ -110,3 +110,20 @@ def test_missing_file_and_bad_label(tmp_path):
     a = _csv(tmp_path / "a.csv", [["x", "y"]] + _good_rows(header=False, action=False))
     proc = _cli_learn([a], "--label", "bad label", cwd=tmp_path)
     assert proc.returncode == 2 and "--label" in proc.stderr
+
+
+def test_npz_bad_data_through_the_cli(tmp_path):
+    path = tmp_path / "d.npz"
+    good = np.random.default_rng(0).normal(size=(6, 2))
+    bad = good.copy()
+    bad[3, 1] = np.nan
+    np.savez(path, walk=good, broken=bad)
+    proc = _cli_learn([str(path)], cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "d.npz:broken, row 4" in proc.stderr
+    np.savez(path, walk=good, walk__actions=np.array(["a"] * 5))
+    proc = _cli_learn([str(path)], cwd=tmp_path)
+    assert proc.returncode == 2 and "5 actions for 6 rows" in proc.stderr
+    np.savez(path, walk=good)
+    proc = _cli_learn([str(path)], "--action-column", "act", cwd=tmp_path)
+    assert proc.returncode == 2 and "walk__actions" in proc.stderr

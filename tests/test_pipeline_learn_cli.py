@@ -42,3 +42,21 @@ def test_learn_writes_a_valid_interval_model_and_segmentation(tmp_path):
     total = sum(np.sum((a[:-1] >= 0) & (a[1:] >= 0)) for a in z)
     counted = sum(np.sum(c) for c in model.metadata["transition_counts"].values())
     assert counted == total == 2 * 148
+
+
+def test_learn_plot_writes_png(tmp_path):
+    import pytest
+
+    pytest.importorskip("matplotlib")
+    sc = driving.default_scenario()
+    demos = driving.simulate(sc, (80,), rng=np.random.default_rng(4))
+    paths = [str(p) for p in driving.write_demonstrations(demos, tmp_path, sc)]
+    png = tmp_path / "seg.png"
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1", "--out",
+           str(tmp_path / "m.json"), "--iterations", "5", "--chains", "1", "--plot", str(png), "--quiet"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    # without --action-column the action names are bad observations, and the message says what to do
+    assert proc.returncode == 2 and "pass --action-column action" in proc.stderr
+    proc = subprocess.run(cmd + ["--action-column", "action"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

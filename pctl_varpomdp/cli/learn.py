@@ -296,7 +296,7 @@ def run(args) -> int:
                   f"emission {args.emission}")
         else:
             lp = final_log_prob(fit)
-            print(f"  emission: {args.emission}, order {args.order}, {args.iterations} iterations x {args.chains} "
+            print(f"  emission: {args.emission}, order {model.observations.order}, {args.iterations} iterations x {args.chains} "
                   f"chains, seed {args.seed}" + (f", final log prob {lp:.1f}" if lp is not None else ""))
             print(f"  diagnostics: {diagnostics_text(fit)}")
         prep = getattr(fit, "preprocessing_", None)

@@ -150,11 +150,14 @@ def _read_csv(path: str, action_column) -> _Raw:
         values = None
     if values is None:  # diagnostics only on failure: find the first bad cell
         for i, row in enumerate(numeric):
-            for j, cell in enumerate(row):
+            for j, cell in enumerate(row.tolist()):
                 if not _is_number(cell):
                     what = "an empty cell" if cell == "" else f"non-numeric cell {cell!r}"
-                    raise DataError(f"{path}, line {numbers[i]}: {what} in column "
-                                    f"{header[keep[j]]!r}; observations must be numbers")
+                    hint = "observations must be numbers"
+                    if not any(_is_number(c) for c in numeric[:, j].tolist()):
+                        hint += (f"; if column {header[keep[j]]!r} holds the actions, pass --action-column "
+                                 f"{header[keep[j]] if has_header else keep[j]}")
+                    raise DataError(f"{path}, line {numbers[i]}: {what} in column {header[keep[j]]!r}; {hint}")
     raw_actions = cells[:, action_index] if action_index is not None else None
     if raw_actions is not None:
         empty = np.flatnonzero(raw_actions == "")
