@@ -276,8 +276,19 @@ def translate(err, text: str, previous_token, expected_at) -> SpecError:
             return error_at(SpecSyntaxError, "no formula, only comments: expected a formula such as "
                             "P<=0.1 [ F<=10 \"crash\" ]", text, line, column, expected_words(expected))
         hint = ""
-        if tok.type == "NAME" and "STRING" in expected:
+        value = str(tok)
+        if tok.type == "NAME" and "STRING" in expected and value in ("p", "pmax", "pmin", "PMAX", "PMIN"):
+            hint = " (the probability operator is written P, Pmax=? or Pmin=?)"
+        elif tok.type == "NAME" and "STRING" in expected and value in ("f", "g", "x", "u", "w", "r"):
+            hint = f" (temporal operators are capitals: {value.upper()})"
+        elif tok.type == "NAME" and "STRING" in expected:
             hint = f' (labels are quoted: "{tok}"; state variables are not supported)'
+        elif tok.type in ("AND", "OR") and prev is not None and prev.type == tok.type:
+            hint = f" (write a single '{value}')"
+        elif tok.type == "MINUS" and text.startswith("->", pos):
+            hint = " (implication is written =>)"
+        elif tok.type == "NOT" and text.startswith("!=", pos):
+            hint = " (comparisons of state variables are not supported; use labels)"
         elif tok.type == "COLON":
             hint = " (property names are only allowed in property files, before the formula)"
         elif tok.type == "STRING" and prev is not None and prev.type == "STRING":
