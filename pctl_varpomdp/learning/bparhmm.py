@@ -56,7 +56,11 @@ class BpArHmm:
     transition weights ``alpha`` and stickiness ``kappa`` (initial values when ``sample_hyper``);
     ``split_merge`` split-merge trials per sweep; ``init_features`` unique features per series at
     start; MNIW prior ``K0 = k0 I``, ``S0 = s0_scale * cov(first differences)``, ``nu0`` (None:
-    n + 2); ``max_time`` seconds per chain (stops early with a note); ``progress`` to stderr.
+    n + 2); ``max_time`` wall-clock seconds for the whole fit (default 240; None: no limit; chains
+    stop early with a note in ``notes_`` and a RuntimeWarning; results then depend on machine
+    speed); ``progress`` to stderr.  ``burn_in_refine`` applies the greedy merge/dissolve
+    refinement to the chain state at iterations 50, 100, 200, 400, 800 of the burn-in, and
+    ``merge_refine`` to the reported sample (:mod:`.refine`).
 
     Fitted attributes: ``segmentation_`` (list of (T_i,) int, -1 on the first r rows, modes
     0..K-1 in order of first use), ``num_modes_`` K, ``lags_`` (K, r, n, n), ``offsets_`` (K, n),
@@ -72,7 +76,7 @@ class BpArHmm:
                  gamma: float = 5.0, c: float = 1.0, alpha: float = 1.0, kappa: float = 25.0,
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int = 5,
                  k0: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
-                 merge_refine: bool = True, progress: bool = False, max_time: float | None = None):
+                 merge_refine: bool = True, burn_in_refine: bool = True, progress: bool = False, max_time: float | None = 240.0):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -92,6 +96,7 @@ class BpArHmm:
         self.s0_scale = s0_scale
         self.nu0 = nu0
         self.merge_refine = merge_refine
+        self.burn_in_refine = burn_in_refine
         self.progress = progress
         self.max_time = max_time
 
@@ -177,13 +182,18 @@ class BpArHmm:
         data = ChainData(X=X, n=n, starts=np.concatenate([[0], np.cumsum(lengths)]), prior=prior)
         burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
         sh = bool(self.sample_hyper)
+        jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
+        # max_time bounds the whole fit: chains run in ceil(n_chains / jobs) waves.
+        waves = -(-self.n_chains // jobs)
+        per_chain_time = None if self.max_time is None else self.max_time / waves
         cfgs = [ChainConfig(n_iter=self.n_iter, burn_in=burn, gamma=float(self.gamma), c=float(self.c),
                             alpha=float(self.alpha), kappa=float(self.kappa), sample_gamma=sh, sample_c=sh,
                             sample_alpha=sh, sample_kappa=sh, split_merge=self.split_merge,
-                            init_features=self.init_features, max_time=self.max_time, progress=self.progress,
+                            init_features=self.init_features, max_time=per_chain_time,
+                            refine_at=(50, 100, 200, 400, 800) if self.burn_in_refine else (),
+                            progress=self.progress,
                             chain_id=j) for j in range(self.n_chains)]
         seeds = np.random.SeedSequence(self.seed).spawn(self.n_chains)
-        jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
         t0 = time.perf_counter()
         tasks = list(zip([data] * self.n_chains, cfgs, seeds))
         if jobs > 1 and "fork" in multiprocessing.get_all_start_methods():

@@ -51,6 +51,7 @@ class ChainConfig:
     split_merge: int = 3
     init_features: int = 5
     birth_window: tuple[int, int] = (15, 100)
+    refine_at: tuple[int, ...] = (50, 100, 200, 400, 800)
     max_time: float | None = None
     progress: bool = False
     chain_id: int = 0
@@ -328,6 +329,19 @@ class ChainState:
                  if s)
         return float(lml + lpz + lpf + lh)
 
+    def refine(self):
+        """Burn-in only: greedy merge/dissolve of (z, F) on the collapsed joint, then eta and theta
+        re-drawn from their conditionals (an optimisation step that moves the chain to a better start;
+        never used after burn-in, so the retained samples come from valid MCMC kernels only)."""
+        from .refine import refine
+
+        self.z, self.F, counts = refine(self.data, self.z, self.F, self.hyper_values(), self.series_of,
+                                        self.pair_from)
+        self.invalidate()
+        self.sample_eta()
+        self.sample_theta()
+        return counts
+
     def hyper_values(self) -> dict:
         return {"gamma": self.gamma, "c": self.c, "alpha": self.alpha, "kappa": self.kappa}
 
@@ -373,6 +387,7 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence) -
     modes = np.full(cfg.n_iter, np.nan)
     timings: dict = {}
     best = (-np.inf, state.z.copy(), state.F.copy(), state.hyper_values())
+    fallback = best          # best of any iteration, used when stopped before the burn-in ended
     every = max(1, cfg.n_iter // 20)
     done, stopped = 0, False
     for it in range(cfg.n_iter):
@@ -380,24 +395,25 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence) -
             stopped = True
             break
         iterate(state, timings)
+        if it + 1 < cfg.burn_in and (it + 1) in cfg.refine_at:
+            t = time.perf_counter()
+            state.refine()
+            timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
         t = time.perf_counter()
         lp = state.log_joint()
         timings["log_joint"] = timings.get("log_joint", 0.0) + time.perf_counter() - t
         trace[it] = lp
         modes[it] = np.unique(state.z[state.z >= 0]).size
         done = it + 1
-        burn = cfg.burn_in if not stopped else 0
-        if it >= min(burn, cfg.n_iter - 1) and lp > best[0]:
+        if it >= cfg.burn_in and lp > best[0]:
             best = (lp, state.z.copy(), state.F.copy(), state.hyper_values())
+        elif it < cfg.burn_in and lp > fallback[0]:
+            fallback = (lp, state.z.copy(), state.F.copy(), state.hyper_values())
         if cfg.progress and (done % every == 0 or done == cfg.n_iter):
             print(f"chain {cfg.chain_id}: iteration {done}/{cfg.n_iter}  log p {lp:.1f}  modes {int(modes[it])}  "
                   f"{time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
-    if stopped and np.isneginf(best[0]):
-        # Stopped before burn-in ended: take the best of the second half of what was run.
-        half = done // 2
-        if done:
-            best = (trace[done - 1], state.z.copy(), state.F.copy(), state.hyper_values())
-            del half
+    if np.isneginf(best[0]):
+        best = fallback if done else (state.log_joint(), state.z.copy(), state.F.copy(), state.hyper_values())
     return ChainResult(log_prob=trace, num_modes=modes, best_z=best[1], best_F=best[2],
                        best_log_prob=float(best[0]), best_hyper=best[3], iterations=done,
                        stopped_early=stopped, timings=timings)

@@ -53,23 +53,28 @@ def forward(logE, mask, P, lengths=None, *, store: bool = False, shared: bool = 
     ``logE`` (B, T, K) log soft evidence (ignored outside ``mask``), or with ``shared`` one (T, K)
     array used by every filter (then ``lengths`` is ignored); ``mask`` (B, K) bool, ``P`` (B, K, K)
     transition weights (row-normalised over own features here), ``lengths`` (B,).
-    With ``store`` also returns the filtered distributions (T, B, K) and the normalised ``P``.
+    With ``store`` also returns the filtered distributions (T, B, K) (each step up to a positive
+    factor, which backward sampling does not need) and the normalised ``P``.
     """
     mask = np.asarray(mask, dtype=bool)
     if shared:
         E, shift = _evidence_shared(logE)
+        every = 1                      # evidence may be exp(-600) relative: rescale every step
     else:
         E, shift = _evidence_exact(logE, mask, lengths)
+        # Each step keeps at least _P_FLOOR of the mass (the best own feature has evidence 1),
+        # so rescaling every 8 steps cannot underflow.
+        every = 8
     P = _normalise_P(mask, P)
     T = E.shape[0]
     B, K = mask.shape
     init = mask / mask.sum(1, keepdims=True)
     alphas = np.empty((T, B, K)) if store else None
-    cs = np.empty((T, B))
+    logc = np.zeros(B)
     a = init * E[0]
     c = np.add.reduce(a, 1)
     a /= c[:, None]
-    cs[0] = c
+    logc += np.log(c)
     if store:
         alphas[0] = a
     single = B == 1
@@ -81,12 +86,13 @@ def forward(logE, mask, P, lengths=None, *, store: bool = False, shared: bool = 
             np.matmul(a, P0, out=bv)
         else:
             np.matmul(a[:, None, :], P, out=buf)
-        np.multiply(bv, E[t], out=bv)
-        c = np.add.reduce(bv, 1)
-        cs[t] = c
         a = alphas[t] if store else a
-        np.divide(bv, c[:, None], out=a)
-    loglik = np.log(cs).sum(0) + shift
+        np.multiply(bv, E[t], out=a)
+        if t % every == 0 or t == T - 1:
+            c = np.add.reduce(a, 1)
+            a /= c[:, None]
+            logc += np.log(c)
+    loglik = logc + shift
     if store:
         return loglik, alphas, P
     return loglik
@@ -95,28 +101,37 @@ def forward(logE, mask, P, lengths=None, *, store: bool = False, shared: bool = 
 def ffbs(rng: np.random.Generator, logE, mask, P, lengths=None):
     """Sample state sequences from their posterior: returns ``z`` (B, T) and ``loglik`` (B,).
 
-    Entries of ``z`` at padded steps are meaningless (callers cut at ``lengths``).
+    Backward sampling draws ``z_t`` from ``alpha_t(k) P(k, z_{t+1})``.  With one uniform per step,
+    the draw for every possible ``z_{t+1}`` is computed at once (vectorised over time); the
+    backward loop then only looks the realised one up.  Entries of ``z`` at padded steps are
+    meaningless (callers cut at ``lengths``).
     """
     loglik, alphas, P = forward(logE, mask, P, lengths, store=True)
     T, B, K = alphas.shape
-    PT = np.ascontiguousarray(np.swapaxes(P, 1, 2))
     u = rng.random((T, B))
+    # choice[t, b, j] = draw of z_t given z_{t+1} = j (in time blocks to bound memory)
+    choice = np.empty((T, B, K), dtype=np.intp)
+    block = max(1, 2_000_000 // max(B * K * K, 1))
+    for s in range(0, T, block):
+        w = alphas[s:s + block, :, :, None] * P[None]            # (t, B, k_current, j_next)
+        cs = np.cumsum(w, axis=2)
+        thr = u[s:s + block, :, None, None] * cs[:, :, -1:, :]
+        choice[s:s + block] = np.minimum((cs <= thr).sum(2), K - 1)
+    last = alphas[T - 1]
+    cs = np.cumsum(last, axis=1)
     z = np.empty((T, B), dtype=np.intp)
-    rows = np.arange(B)
-    top = K - 1
-
-    def draw(w, ut):
-        cs = np.cumsum(w, axis=1)
-        return np.minimum((cs <= (ut * cs[:, -1])[:, None]).sum(1), top)
-
-    z[T - 1] = draw(alphas[T - 1], u[T - 1])
+    z[T - 1] = np.minimum((cs <= (u[T - 1] * cs[:, -1])[:, None]).sum(1), K - 1)
     if B == 1:
-        PT0 = PT[0]
+        ch = choice[:, 0, :].tolist()
+        zz = [0] * T
+        zz[T - 1] = int(z[T - 1, 0])
         for t in range(T - 2, -1, -1):
-            z[t] = draw(alphas[t] * PT0[z[t + 1]], u[t])
+            zz[t] = ch[t][zz[t + 1]]
+        z[:, 0] = zz
     else:
+        rows = np.arange(B)
         for t in range(T - 2, -1, -1):
-            z[t] = draw(alphas[t] * PT[rows, z[t + 1]], u[t])
+            z[t] = choice[t, rows, z[t + 1]]
     return z.T, loglik
 
 
