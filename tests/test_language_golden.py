@@ -322,3 +322,12 @@ def test_json_view():
 def test_grammar_is_found_in_the_checkout():
     assert grammar_path() == ROOT / "grammars" / "pctl.lark"
     assert grammar_path().is_file()
+
+
+def test_parsing_is_thread_safe():
+    from concurrent.futures import ThreadPoolExecutor
+
+    texts = [g[0] for g in GOLDEN] * 20
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        results = list(pool.map(parse, texts))
+    assert results == [g[1] for g in GOLDEN] * 20
