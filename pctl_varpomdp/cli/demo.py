@@ -43,7 +43,8 @@ def add_arguments(parser):
                         help="merge learned modes used on fewer than M rows (0: keep all)")
     parser.add_argument("--episodes", type=int, default=2000, metavar="N",
                         help="simulated episodes per PBVI policy evaluation")
-    parser.add_argument("--max-time", type=float, metavar="SEC", help="stop the sampler after SEC seconds")
+    parser.add_argument("--max-time", type=float, default=90.0, metavar="SEC",
+                        help="stop the sampler after SEC seconds even if iterations remain (default 90)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
@@ -125,6 +126,8 @@ def run(args) -> int:
         raise PctlVarpomdpError(f"--delta must be in (0, 1), got {args.delta}")
     if args.episodes < 1:
         raise PctlVarpomdpError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.max_time <= 0:
+        raise PctlVarpomdpError(f"--max-time must be positive, got {args.max_time}")
     if args.min_mode_rows < 0:
         raise PctlVarpomdpError(f"--min-mode-rows must be >= 0, got {args.min_mode_rows}")
     say = (lambda msg: None) if (args.quiet or args.json) else (lambda msg: print(msg, file=sys.stderr))
@@ -140,8 +143,8 @@ def run(args) -> int:
         say(f"demo: learning modes from {len(paths)} demonstrations ({demos.num_rows} rows, {demos.dim} channels)")
         t0 = time.perf_counter()
         fit = fit_sampler(demos.series, order=ORDER, emission="ar", iterations=args.iterations,
-                          chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet
-                          and not args.json)
+                          chains=args.chains, seed=args.seed, max_time=args.max_time,
+                          progress=not args.quiet and not args.json, command="demo")
         learn_seconds = time.perf_counter() - t0
         raw = [np.asarray(z, dtype=int) for z in fit.segmentation_]
         modes = learned_modes(fit, demos, args.min_mode_rows)
@@ -183,7 +186,7 @@ def run(args) -> int:
                      "min_mode_rows": args.min_mode_rows, "merged_modes": len(modes.merged),
                      "rows_reassigned": modes.moved_rows,
                      "iterations": args.iterations, "chains": args.chains, "seed": args.seed,
-                     "seconds": round(learn_seconds, 2),
+                     "seconds": round(learn_seconds, 2), "sampler_notes": list(getattr(fit, "notes_", ())),
                      "modes": [{"state": model.states[i], "true_mode": truth["modes"][j] if j >= 0 else None,
                                 "rows": int(table[i].sum()),
                                 "overlap": float(table[i, j] / max(table[i].sum(), 1)) if j >= 0 else 0.0}
@@ -209,6 +212,8 @@ def run(args) -> int:
           f"actions {', '.join(model.actions)}")
     print(f"learning: BP-AR-HMM order {ORDER}, {args.iterations} iterations x {args.chains} chains, seed {args.seed}, "
           f"{learn_seconds:.1f} s; {diagnostics_text(fit)}")
+    for note in getattr(fit, "notes_", ()):
+        print(f"  note: {note}")
     print(f"modes: sampler {modes.raw_num_modes} (Hamming distance {hamming_raw:.3f}), true "
           f"{report['learning']['true_num_modes']}")
     if modes.merged:

@@ -42,7 +42,8 @@ def add_arguments(parser):
                         help="merge modes used on fewer than M rows into their best-fitting kept mode "
                         "(fewer, better-estimated states; default 0: keep all)")
     parser.add_argument("--plot", metavar="FILE.png", help="plot AR-HMM and Gaussian-HMM segmentations")
-    parser.add_argument("--max-time", type=float, metavar="SEC", help="stop the sampler after SEC seconds")
+    parser.add_argument("--max-time", type=float, metavar="SEC",
+                        help="stop the sampler after SEC seconds (default: the sampler's own limit, 240 s)")
     parser.add_argument("--quiet", action="store_true", help="no progress or summary output")
 
 
@@ -90,15 +91,24 @@ def require_matplotlib() -> None:
         raise OptionalDependencyError("--plot needs matplotlib: pip install 'pctl_varpomdp[plot]'") from None
 
 
-def fit_sampler(series, *, order, emission, iterations, chains, seed, max_time=None, progress=False):
-    """Fit E's BP-AR-HMM with the CLI's options; returns the fitted estimator."""
+def fit_sampler(series, *, order, emission, iterations, chains, seed, max_time=None, progress=False,
+                command="learn"):
+    """Fit the BP-AR-HMM with the CLI's options (``max_time`` None: the sampler's default limit);
+    the sampler's warnings (e.g. the time limit was reached) become one stderr line each."""
+    import warnings
+
     from pctl_varpomdp.learning.bparhmm import BpArHmm
 
     kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
                   progress=progress)
     if max_time is not None:
         kwargs["max_time"] = max_time
-    return BpArHmm(**kwargs).fit(list(series))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit = BpArHmm(**kwargs).fit(list(series))
+    for w in caught:
+        print(f"pctl-varpomdp {command}: warning: {w.message}", file=sys.stderr)
+    return fit
 
 
 @dataclass(frozen=True, eq=False)
@@ -299,6 +309,8 @@ def run(args) -> int:
             print(f"  emission: {args.emission}, order {model.observations.order}, {args.iterations} iterations x {args.chains} "
                   f"chains, seed {args.seed}" + (f", final log prob {lp:.1f}" if lp is not None else ""))
             print(f"  diagnostics: {diagnostics_text(fit)}")
+            for note in getattr(fit, "notes_", ()):
+                print(f"  note: {note}")
         prep = getattr(fit, "preprocessing_", None)
         if prep:
             print(f"  preprocessing: {_short(prep)}")
