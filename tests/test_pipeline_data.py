@@ -127,3 +127,11 @@ def test_npz_bad_data_through_the_cli(tmp_path):
     np.savez(path, walk=good)
     proc = _cli_learn([str(path)], "--action-column", "act", cwd=tmp_path)
     assert proc.returncode == 2 and "walk__actions" in proc.stderr
+
+
+@pytest.mark.parametrize("sep", ["\t", ";", " ", "   "])
+def test_other_separators(tmp_path, sep):
+    path = tmp_path / "w.txt"
+    path.write_text("\n".join(sep.join(f"{v:.2f}" for v in row) for row in [[0.1, 0.2], [0.3, 0.5], [0.2, 0.9]]))
+    d = load_demonstrations([str(path)], order=1)
+    np.testing.assert_allclose(d.series[0], [[0.1, 0.2], [0.3, 0.5], [0.2, 0.9]])

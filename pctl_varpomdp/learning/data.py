@@ -1,6 +1,8 @@
 """Loading demonstration time series (CSV files or one .npz) with precise errors.
 
-CSV format: one series per file, comma-separated, one row per time step; an
+CSV format: one series per file, comma-separated (tab-, semicolon- or
+whitespace-separated files work too: the separator is taken from the first
+non-blank line), one row per time step; an
 optional header row (detected: a non-numeric cell in the first row, ignoring an
 action column given by index); an optional action column (``action_column`` =
 a header name, which needs a header, or a 0-based column index) whose values are
@@ -88,6 +90,15 @@ def _where(raw_source: str, key: str | None, word: str, number: int) -> str:
     return f"{name}, {word} {number}"
 
 
+def _delimiter(text: str) -> str | None:
+    """Column separator from the first non-blank line: ',', tab, ';', else whitespace (None)."""
+    first = next((line for line in text.splitlines() if line.strip()), "")
+    for sep in (",", "\t", ";"):
+        if sep in first:
+            return sep
+    return None
+
+
 def _read_csv(path: str, action_column) -> _Raw:
     try:
         text = Path(path).read_text()
@@ -95,15 +106,22 @@ def _read_csv(path: str, action_column) -> _Raw:
         raise DataError(f"{path}: no such data file") from None
     except (OSError, UnicodeDecodeError) as err:
         raise DataError(f"{path}: cannot read data file ({err})") from None
-    reader = csv.reader(io.StringIO(text))
+    delimiter = _delimiter(text)
     rows, line_numbers = [], []
-    try:
-        for row in reader:  # C parser; blank lines skipped, line numbers kept
-            if any(cell.strip() for cell in row):
-                rows.append(row)
-                line_numbers.append(reader.line_num)
-    except csv.Error as err:
-        raise DataError(f"{path}, line {reader.line_num}: malformed CSV ({err})") from None
+    if delimiter is None:  # whitespace-separated columns
+        for number, line in enumerate(text.splitlines(), start=1):
+            if line.strip():
+                rows.append(line.split())
+                line_numbers.append(number)
+    else:
+        reader = csv.reader(io.StringIO(text), delimiter=delimiter)
+        try:
+            for row in reader:  # C parser; blank lines skipped, line numbers kept
+                if any(cell.strip() for cell in row):
+                    rows.append(row)
+                    line_numbers.append(reader.line_num)
+        except csv.Error as err:
+            raise DataError(f"{path}, line {reader.line_num}: malformed CSV ({err})") from None
     if not rows:
         raise DataError(f"{path}: the file is empty")
     numbers = np.array(line_numbers, dtype=int)
@@ -112,7 +130,7 @@ def _read_csv(path: str, action_column) -> _Raw:
     if bad.size:
         i = bad[0]
         raise DataError(f"{path}, line {numbers[i]}: {widths[i]} columns, but line {numbers[0]} has "
-                        f"{widths[0]}; every row needs the same number of comma-separated cells")
+                        f"{widths[0]}; every row needs the same number of cells")
     width = int(widths[0])
     cells = np.array(rows, dtype=str).reshape(len(rows), width)
     cells = np.char.strip(cells)
