@@ -2,7 +2,7 @@
 
     python benchmarks/bench_parse.py [--repeat 7] [--copies 250]
 
-Corpus: typical PRISM-style properties (bounded/unbounded P operators,
+Corpus: 12 typical PRISM-style properties (bounded/unbounded P operators,
 queries, constants, nested P, logical combinations).  Two figures, each the
 median of ``--repeat`` runs:
   * per call: ``parse(text)`` once per formula;
@@ -38,13 +38,19 @@ CORPUS = [
 ]
 
 
-def _median_rate(fn, n_formulas: int, repeat: int) -> float:
-    rates = []
+def _median_rate(fn, n_formulas: int, repeat: int) -> tuple[float, float]:
+    """Median formulas/s over ``repeat`` runs: (wall clock, process CPU time).
+
+    The CPU-time figure is the one to compare across runs on a shared,
+    loaded machine; the wall-clock one is what a user waits.
+    """
+    wall, cpu = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         fn()
-        rates.append(n_formulas / (time.perf_counter() - start))
-    return statistics.median(rates)
+        wall.append(n_formulas / (time.perf_counter() - w0))
+        cpu.append(n_formulas / max(time.process_time() - c0, 1e-9))
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def main() -> None:
@@ -64,9 +70,12 @@ def main() -> None:
     whole = _median_rate(lambda: parse_properties(file_text), len(formulas), args.repeat)
     print(f"corpus: {len(CORPUS)} distinct properties x {args.copies} = {len(formulas)} per run, "
           f"median of {args.repeat} runs")
-    print(f"parse() per formula:        {per_call:10.0f} formulas/s")
-    print(f"parse_properties() on file: {whole:10.0f} formulas/s")
-    print(f"target 5000 formulas/s: {'met' if min(per_call, whole) >= 5000 else 'NOT met'}")
+    print("                            wall-clock      CPU time   (formulas/s)")
+    print(f"parse() per formula:        {per_call[0]:10.0f}  {per_call[1]:12.0f}")
+    print(f"parse_properties() on file: {whole[0]:10.0f}  {whole[1]:12.0f}")
+    worst = min(per_call[0], whole[0])
+    print(f"target 5000 formulas/s (wall clock): {'met' if worst >= 5000 else 'NOT met'}"
+          + ("" if worst >= 5000 or min(per_call[1], whole[1]) < 5000 else " (met in CPU time: machine loaded?)"))
 
 
 if __name__ == "__main__":

@@ -280,7 +280,7 @@ def translate(err, text: str, previous_token, expected_at) -> SpecError:
         if tok.type == "NAME" and "STRING" in expected and value in ("p", "pmax", "pmin", "PMAX", "PMIN"):
             hint = " (the probability operator is written P, Pmax=? or Pmin=?)"
         elif tok.type == "NAME" and "STRING" in expected and value in ("f", "g", "x", "u", "w", "r"):
-            hint = f" (temporal operators are capitals: {value.upper()})"
+            hint = f' (labels are quoted: "{tok}"; temporal operators are capitals: {value.upper()})'
         elif tok.type == "NAME" and "STRING" in expected:
             hint = f' (labels are quoted: "{tok}"; state variables are not supported)'
         elif tok.type in ("AND", "OR") and prev is not None and prev.type == tok.type:
