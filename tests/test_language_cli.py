@@ -66,6 +66,7 @@ def test_file_errors_report_line_and_column(tmp_path):
     out = run(str(path))
     assert out.returncode == 2
     assert "line 3, column 8: " in out.stderr and "not supported" in out.stderr
+    assert out.stderr.splitlines()[-1] == f"  (in {path})"
     assert "Traceback" not in out.stderr
 
 

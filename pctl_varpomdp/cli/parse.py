@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 from pctl_varpomdp.errors import SpecError
 
@@ -23,7 +24,15 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from pctl_varpomdp.logic import load_properties, parse_const_options, to_data, to_text
 
-    pfile = load_properties(args.properties, constants=parse_const_options(args.const))
+    try:
+        pfile = load_properties(args.properties, constants=parse_const_options(args.const))
+    except SpecError as err:
+        if err.line is None or not Path(args.properties).is_file():
+            raise
+        # name the file under the caret, keeping "line L, column C:" first
+        raise type(err)(err.message, line=err.line, column=err.column,
+                        context=(err.context + "\n" if err.context else "") + f"  (in {args.properties})",
+                        expected=err.expected) from None
     if not pfile.properties and not pfile.constants:
         raise SpecError(f"no properties in {args.properties!r}")
     out = sys.stdout

@@ -287,6 +287,8 @@ def translate(err, text: str, previous_token, expected_at) -> SpecError:
             hint = f" (write a single '{value}')"
         elif tok.type == "MINUS" and text.startswith("->", pos):
             hint = " (implication is written =>)"
+        elif expected == {"$END"} and prev is not None and prev.type == "SEMI":
+            hint = " (this reads one formula; property lists are read by parse_properties / a .pctl file)"
         elif tok.type == "NOT" and text.startswith("!=", pos):
             hint = " (comparisons of state variables are not supported; use labels)"
         elif tok.type == "COLON":
