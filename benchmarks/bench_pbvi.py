@@ -78,14 +78,20 @@ def random_alphas(rng, k, yes, no):
     return alphas
 
 
-def backup_rate(rng, s, a, l, m, k, mode, n=4, r=1, repeats=3, warmup=True):
-    """(seconds, GFLOP/s) of one backup with K random alpha vectors at M random points."""
-    trans, obs, yes = random_model(rng, s, a, n, r)
+def backup_rate(rng, s, a, l, m, k, mode, n=4, r=1, repeats=3, warmup=True, seed=7):
+    """(seconds, GFLOP/s) of one backup with K random alpha vectors at M random points.
+
+    The model, points and alphas come from ``seed`` (a 3-action model, first ``a`` actions
+    kept), so runs that differ in L or |A| differ in nothing else.
+    """
+    fixed = np.random.default_rng(seed)
+    trans, obs, yes = random_model(fixed, s, max(3, a), n, r)
+    trans = trans[:a]
     no = np.zeros(s, bool)
     no[-2] = True
-    alphas = random_alphas(rng, k, yes, no)
-    beliefs = rng.dirichlet(np.ones(s) * 0.3, size=m)
-    hist = rng.standard_normal((m, r, n))
+    alphas = random_alphas(fixed, k, yes, no)
+    beliefs = fixed.dirichlet(np.ones(s) * 0.3, size=m)
+    hist = fixed.standard_normal((m, r, n))
     noise = rng.standard_normal((s, l, n))
     lik_bytes = 0 if mode == "paper" else 8 * 4 * s * s * l
     counter = pbvi._Counter()
@@ -143,12 +149,12 @@ def ar1_model(h0):
                     np.array([0.5, 0.5, 0, 0]), obs, np.array([[h0]]))
 
 
-def random_pomdp(seed, zero_lags=False):
-    """6 states (4 undecided, goal last), 3 specialist actions, 2-D AR(1) observations."""
+def random_pomdp(seed, zero_lags=False, s=6):
+    """``s`` states (goal last), 3 specialist actions, 2-D AR(1) observations."""
     import scipy.sparse as sp
     from pctl_varpomdp.model.varpomdp import VarPomdp
     rng = np.random.default_rng(seed)
-    s, a, n = 6, 3, 2
+    a, n = 3, 2
     t = rng.random((a, s, s)) ** 2
     t[:, :, -1] += 1.5 * ((np.arange(s)[None, :] % a) == np.arange(a)[:, None])
     t[:, -1, :] = 0
@@ -192,11 +198,32 @@ def compare_modes():
               f"{low['paper'].lower:12.4f} {low['history'].lower:14.4f}")
 
 
+def sweep_defaults():
+    """Certified lower bound and CPU seconds vs belief points M and samples L (history mode)."""
+    from pctl_varpomdp.checking import partition
+    from pctl_varpomdp.checking.pomdp import PomdpOptions, bound_until_pomdp
+    cases = [("AR(1) h0=0, k=3", ar1_model(0.0), 3), ("AR(1) h0=0, k=6", ar1_model(0.0), 6),
+             ("random 6-state #3, k=5", random_pomdp(3), 5), ("random 15-state #0, k=8", random_pomdp(0, s=15), 8)]
+    for name, model, k in cases:
+        part = partition.until_partition(model, np.ones(model.num_states, bool), model.labels["goal"], k,
+                                         maximize=True)
+        print(name)
+        for m in (16, 32, 64, 128):
+            cells = []
+            for l in (50, 100, 200, 400):
+                t0 = time.process_time()
+                r = bound_until_pomdp(model, part, k, maximize=True,
+                                      options=PomdpOptions(belief_points=m, samples=l), rng=np.random.default_rng(0))
+                cells.append(f"L={l}: {r.lower:.4f} ({time.process_time() - t0:.2f}s)")
+            print(f"  M={m:3d}  " + "  ".join(cells))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1, help="BLAS threads (pinned before numpy is imported)")
     ap.add_argument("--quick", action="store_true", help="smaller sizes for a smoke run")
     ap.add_argument("--full-plan", action="store_true", help="also time the complete k=10 plan (minutes)")
+    ap.add_argument("--sweep", action="store_true", help="only sweep belief points and samples (defaults)")
     ap.add_argument("--modes", action="store_true", help="only compare the certified lower bounds of the two modes")
     ap.add_argument("--cpu-time", action="store_true",
                     help="time with process CPU time (fair on a shared machine when threads = 1)")
@@ -206,6 +233,9 @@ def main():
         CLOCK = time.process_time
     if args.modes:
         compare_modes()
+        return
+    if args.sweep:
+        sweep_defaults()
         return
     rng = np.random.default_rng(0)
     m, l, s, a, k = (100, 100, 20, 3, 100) if args.quick else (500, 500, 50, 3, 500)
@@ -218,15 +248,15 @@ def main():
                                 warmup=args.quick)
         print(f"backup [{mode:7s}] M={m} L={l} |S|={s} |A|={a} K={k}: {sec:.2f} s/stage, "
               f"{rate:.1f} GFLOP/s = {rate / g64:.2f} x float64 matmul")
-    print("linearity (history mode, K=%d):" % (k // 2))
+    print("linearity (history mode, M=%d, K=%d):" % (m // 4, k // 2))
     base = None
     for ll in (l // 4, l // 2, l):
-        sec, _ = backup_rate(rng, s, a, ll, m // 2, k // 2, "history", repeats=2)
+        sec, _ = backup_rate(rng, s, a, ll, m // 4, k // 2, "history", repeats=3)
         base = base or sec / ll
         print(f"  L={ll:4d}: {sec:.2f} s  (time/L relative to L={l // 4}: {sec / ll / base:.2f})")
     base = None
     for aa in (1, 2, 3):
-        sec, _ = backup_rate(rng, s, aa, l // 2, m // 2, k // 2, "history", repeats=2)
+        sec, _ = backup_rate(rng, s, aa, l // 2, m // 4, k // 2, "history", repeats=3)
         base = base or sec / aa
         print(f"  |A|={aa}: {sec:.2f} s  (time/|A| relative to |A|=1: {sec / aa / base:.2f})")
     if args.full_plan:
