@@ -110,7 +110,8 @@ def _result_line(r) -> str:
 
 def run(args) -> int:
     from pctl_varpomdp.checking import check_properties
-    from pctl_varpomdp.cli.learn import diagnostics_text, fit_sampler, learned_modes, model_from_fit
+    from pctl_varpomdp.cli.learn import (check_sampler_options, diagnostics_text, fit_sampler, learned_modes,
+                                        model_from_fit)
     from pctl_varpomdp.examples import driving
     from pctl_varpomdp.learning.data import load_demonstrations
     from pctl_varpomdp.learning.metrics import hamming_distance
@@ -118,18 +119,9 @@ def run(args) -> int:
     from pctl_varpomdp.logic import load_properties
     from pctl_varpomdp.model.io import save_model, validate_model
 
-    if args.iterations < 1:
-        raise PctlVarpomdpError(f"--iterations must be >= 1, got {args.iterations}")
-    if args.chains < 1:
-        raise PctlVarpomdpError(f"--chains must be >= 1, got {args.chains}")
-    if not 0.0 < args.delta < 1.0:
-        raise PctlVarpomdpError(f"--delta must be in (0, 1), got {args.delta}")
+    check_sampler_options(args)
     if args.episodes < 1:
         raise PctlVarpomdpError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.max_time <= 0:
-        raise PctlVarpomdpError(f"--max-time must be positive, got {args.max_time}")
-    if args.min_mode_rows < 0:
-        raise PctlVarpomdpError(f"--min-mode-rows must be >= 0, got {args.min_mode_rows}")
     say = (lambda msg: None) if (args.quiet or args.json) else (lambda msg: print(msg, file=sys.stderr))
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="pctl-varpomdp-demo-") as tmp:

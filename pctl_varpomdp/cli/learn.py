@@ -70,6 +70,13 @@ def parse_labels(items) -> dict[str, list[int]]:
 def check_options(args) -> None:
     if args.order < 0:
         raise PctlVarpomdpError(f"--order must be >= 0, got {args.order}")
+    check_sampler_options(args)
+    if not str(args.out).lower().endswith((".json", ".npz")):
+        raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
+
+
+def check_sampler_options(args) -> None:
+    """Options shared by ``learn`` and ``demo``."""
     if args.iterations < 1:
         raise PctlVarpomdpError(f"--iterations must be >= 1, got {args.iterations}")
     if args.chains < 1:
@@ -80,8 +87,6 @@ def check_options(args) -> None:
         raise PctlVarpomdpError(f"--min-mode-rows must be >= 0, got {args.min_mode_rows}")
     if args.max_time is not None and args.max_time <= 0:
         raise PctlVarpomdpError(f"--max-time must be positive, got {args.max_time}")
-    if not str(args.out).lower().endswith((".json", ".npz")):
-        raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
 
 
 def require_matplotlib() -> None:
@@ -180,12 +185,13 @@ def learned_modes(fit, demos, min_mode_rows: int = 0) -> LearnedModes:
 def model_from_fit(fit, modes: LearnedModes, demos, *, labels, delta, interval, name, min_mode_rows=0,
                    extra_metadata=None):
     """Build the interval VAR-POMDP from the (merged) learned modes and the demonstrations."""
+    from pctl_varpomdp.checking.result import json_safe
     from pctl_varpomdp.learning.build import build_model
 
     meta = {
         "num_modes": modes.num_modes,
         "sampler_num_modes": modes.raw_num_modes,
-        "preprocessing": _jsonable(getattr(fit, "preprocessing_", {})),
+        "preprocessing": json_safe(getattr(fit, "preprocessing_", {})),
         "channels": list(demos.channels),
         "dropped_channels": list(demos.dropped_channels),
     }
@@ -201,21 +207,6 @@ def model_from_fit(fit, modes: LearnedModes, demos, *, labels, delta, interval, 
                        action_names=demos.action_names, labels=labels, delta=delta, bound=interval,
                        sources=[demos.describe(i) for i in range(len(demos.series))], name=name,
                        metadata=meta)
-
-
-def _jsonable(obj):
-    """Convert numpy values inside dicts/lists to plain JSON types."""
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 def diagnostics_text(fit) -> str:

@@ -64,9 +64,6 @@ def _check(seg: Segmentation, where: str) -> None:
         if bad.size:
             raise DataError(f"{where}: series[{i}].modes[{bad[0]}] = {z[bad[0]]} is not a mode id "
                             f"(-1 or 0..{seg.num_modes - 1})")
-    used = np.unique(np.concatenate([z[z >= 0] for z in seg.modes] + [np.zeros(0, int)]))
-    if used.size and used.max() >= seg.num_modes:
-        raise DataError(f"{where}: num_modes = {seg.num_modes} but mode {used.max()} is used")
 
 
 def write_segmentation(seg: Segmentation, path) -> None:
