@@ -83,3 +83,9 @@ def test_const_option_errors_and_usage(tmp_path):
     assert out.returncode == 2 and "usage" in out.stderr
     out = run(str(tmp_path / "nope.pctl"))
     assert out.returncode == 2 and "not found" in out.stderr
+
+
+def test_very_long_formula_is_not_taken_for_a_path():
+    text = 'P>=0.5 [ F ' + ' | '.join(['"a"'] * 2000) + ' ]x'
+    out = run(text)
+    assert out.returncode == 2 and "line 1, column" in out.stderr and "Traceback" not in out.stderr

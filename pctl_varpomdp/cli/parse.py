@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 from pctl_varpomdp.errors import SpecError
 
@@ -23,11 +22,12 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from pctl_varpomdp.logic import load_properties, parse_const_options, to_data, to_text
+    from pctl_varpomdp.logic.loading import is_existing_file
 
     try:
         pfile = load_properties(args.properties, constants=parse_const_options(args.const))
     except SpecError as err:
-        if err.line is None or not Path(args.properties).is_file():
+        if err.line is None or not is_existing_file(args.properties):
             raise
         # name the file under the caret, keeping "line L, column C:" first
         raise type(err)(err.message, line=err.line, column=err.column,

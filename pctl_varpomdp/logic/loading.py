@@ -17,15 +17,19 @@ def _looks_like_path(arg: str) -> bool:
             and " " not in arg.strip())
 
 
+def is_existing_file(arg: str) -> bool:
+    """Is ``arg`` the path of an existing file (False for formula text, even very long text)?"""
+    try:
+        return len(arg) < 4096 and "\n" not in arg and Path(arg).is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def read_property_text(path_or_text: str) -> tuple[str, str]:
     """``(text, source)``: the file's contents if the argument is an existing file, else the argument."""
     arg = str(path_or_text)
     path = Path(arg)
-    try:
-        is_file = len(arg) < 4096 and "\n" not in arg and path.is_file()
-    except (OSError, ValueError):
-        is_file = False
-    if is_file:
+    if is_existing_file(arg):
         try:
             return path.read_text(encoding="utf-8"), arg
         except UnicodeDecodeError as err:

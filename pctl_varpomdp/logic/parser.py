@@ -110,8 +110,9 @@ class _Ctx:
                 depth = entry[3] + 1
         self.info[id(node)] = (node, start, anchor or start, depth)
         if depth > MAX_DEPTH:
-            raise self.error(SpecSyntaxError, f"formula is nested too deeply (more than {MAX_DEPTH} levels)",
-                             anchor or start)
+            raise self.error(SpecSyntaxError, f"formula is nested too deeply: more than {MAX_DEPTH} nested "
+                             "operators (each & or | of a long chain counts as one level); the limit keeps "
+                             "printing and checking clear of Python's recursion limit", anchor or start)
         return node
 
     def start(self, node):
