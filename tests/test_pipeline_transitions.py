@@ -116,3 +116,14 @@ def test_intervals_shrink_with_data():
         est = estimate_transitions(count_transitions([z], [a], 2, 1), delta=0.01)
         w.append(float((est.upper - est.lower).max()))
     assert w[1] < w[0] / 5
+
+
+def test_union_bound_covers_every_entry_and_fixed_sample_size():
+    counts = np.zeros((2, 2, 2), int)
+    counts[0] = [[30, 10], [5, 5]]   # action 1 never used: its rows still share delta
+    est = estimate_transitions(counts, delta=0.1, bound="hoeffding-anytime", max_samples=80)
+    assert est.num_entries == 8 and est.num_samples == 80
+    eps = np.sqrt(np.log(2 * 80 / (0.1 / 8)) / (2 * 40))
+    np.testing.assert_allclose(est.lower[0, 0, 0], 0.75 - eps)
+    with pytest.raises(Exception, match="max_samples"):
+        estimate_transitions(counts, delta=0.1, max_samples=10)

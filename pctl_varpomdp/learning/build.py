@@ -199,7 +199,9 @@ def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
         if len(z) != len(y):
             raise DataError(f"series {i + 1}: segmentation has {len(z)} rows, data has {len(y)}")
     counts = count_transitions(segmentations, actions, num_modes, len(action_names))
-    est = estimate_transitions(counts, delta, bound=bound)
+    # N of the union bound over sample sizes: every row pair, a number fixed by the lengths alone
+    pairs = int(sum(max(len(z) - 1, 0) for z in segmentations))
+    est = estimate_transitions(counts, delta, bound=bound, max_samples=pairs)
     obs = ObservationModel(lags=lags, offsets=np.asarray(offsets, float), covs=np.asarray(covs, float))
     states = state_names(num_modes)
     meta = {

@@ -6,13 +6,14 @@ included) is credited to the action of row t; pairs where either mode is -1
 
 Intervals: for every estimated entry ``p(s, a, s')`` a two-sided interval
 from the ``n = n(s, a)`` next states seen at (s, a), clipped to [0, 1]. The
-failure probability ``delta`` is split over the E estimated entries (union
-bound: ``delta' = delta / E``), so all intervals hold *simultaneously* with
-probability >= 1 - delta. Three formulas (``bound``):
+failure probability ``delta`` is split over all E = A K^2 entries (union
+bound: ``delta' = delta / E``; all entries rather than only the observed ones,
+because which (s, a) rows receive data is itself random), so all intervals hold
+*simultaneously* with probability >= 1 - delta. Three formulas (``bound``):
 
 * ``"binomial"`` (default): the exact Clopper–Pearson interval of the binomial
   count at level ``delta' / N``, a union bound over the sample sizes
-  ``n = 1..N`` (N = number of counted transitions, fixed by the series lengths):
+  ``n = 1..N`` (N = the number of row pairs, fixed by the series lengths):
   ``n(s, a)`` is random (it depends on the very draws being averaged, e.g.
   through self-loops), while the next states at successive visits of (s, a) are
   iid (strong Markov property), so a fixed-n interval holds for each n.
@@ -97,8 +98,14 @@ def clopper_pearson(counts: np.ndarray, n: np.ndarray, alpha: float) -> tuple[np
     return np.nan_to_num(lo, nan=0.0), np.nan_to_num(hi, nan=1.0)
 
 
-def estimate_transitions(counts: np.ndarray, delta: float = 0.01, *, bound: str = "binomial") -> TransitionEstimate:
-    """Point estimates and simultaneous intervals from (A, K, K) ``counts`` (see module docstring)."""
+def estimate_transitions(counts: np.ndarray, delta: float = 0.01, *, bound: str = "binomial",
+                         max_samples: int | None = None) -> TransitionEstimate:
+    """Point estimates and simultaneous intervals from (A, K, K) ``counts`` (see module docstring).
+
+    ``max_samples`` is the N of the union bound over sample sizes: a number fixed before
+    the data are seen that no n(s, a) can exceed, e.g. the number of row pairs of the
+    series (default: the total count, which is that number when every pair is counted).
+    """
     if not 0.0 < delta < 1.0:
         raise DataError(f"delta must be in (0, 1), got {delta}")
     if bound not in BOUNDS:
@@ -107,8 +114,11 @@ def estimate_transitions(counts: np.ndarray, delta: float = 0.01, *, bound: str 
     num_actions, k, _ = counts.shape
     n = counts.sum(axis=2)                                   # (A, K)
     observed = n > 0
-    num_entries = int(observed.sum()) * k
-    num_samples = int(n.sum())
+    # all A*K*K entries share delta, not only the observed ones: which rows get data is random
+    num_entries = num_actions * k * k
+    num_samples = int(n.sum()) if max_samples is None else int(max_samples)
+    if num_samples < int(n.sum()):
+        raise DataError(f"max_samples = {num_samples} is smaller than the {int(n.sum())} counted transitions")
     delta_entry = delta / max(num_entries, 1)
     nn = np.maximum(n, 1)
     point = np.where(observed[..., None], counts / nn[..., None], 0.0)
