@@ -124,18 +124,21 @@ def main() -> None:
           f"maybe={int(part.maybe.sum())} no={int(part.no.sum())} yes={int(part.yes.sum())}")
     print(f"row block of the maybe states (stacked (A*m, S) CSR): {block_s:.3f} s")
 
-    medians, values = {}, {}
+    medians, cpu_medians, values = {}, {}, {}
     for threads in sorted({1, mdp._threads()}):
         mdp.MAX_THREADS = threads
-        times = []
+        times, cpu = [], []
         for _ in range(args.runs):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             v = mdp.bounded_until_values(model, part, args.horizon, maximize=True)
             times.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
             values[threads] = float(model.initial_belief @ v)
         medians[threads] = statistics.median(times)
+        cpu_medians[threads] = statistics.median(cpu)
         print(f"value iteration ({args.horizon} steps, incl. row block), {threads} thread(s): median "
-              f"{medians[threads]:.3f} s over {args.runs} runs ({1e3 * medians[threads] / args.horizon:.2f} ms/step)")
+              f"{medians[threads]:.3f} s wall, {cpu_medians[threads]:.3f} s CPU (all threads) over {args.runs} runs "
+              f"({1e3 * medians[threads] / args.horizon:.2f} ms/step)")
     assert len(set(values.values())) == 1, values  # threads split rows only: identical results
     it_s = min(medians.values())
     print(f"Pmax=? [ F<={args.horizon} \"goal\" ] = {values[1]:.12g} from s0")
@@ -168,8 +171,9 @@ def main() -> None:
         print(out.stdout.strip() or out.stderr.strip()[-2000:])
         fields = dict(kv.split("=", 1) for kv in out.stdout.split()[1:] if "=" in kv)
         if "check" in fields:
-            storm_s = float(fields["check"])
-            print(f"iteration time / Storm's check time: {it_s / storm_s:.3f} (target <= 0.15); "
+            storm_s, storm_cpu = float(fields["check"]), float(fields["check_cpu"])
+            print(f"iteration time / Storm's check time: wall {it_s / storm_s:.3f}, single-thread CPU "
+                  f"{cpu_medians[1] / storm_cpu:.3f} (target <= 0.15); "
                   f"values differ by {abs(float(fields['value']) - values[1]):.2e}")
     print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(f"target 0.15 x Storm's 16.7 s = 2.5 s: {'met' if it_s <= 2.505 else 'NOT met'} ({it_s:.3f} s)")

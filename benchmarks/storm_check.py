@@ -4,7 +4,7 @@
 
 Not part of the package and not a dependency: bench_mdp.py calls it through
 ``--storm-python`` so that both tools check the same model in one run.
-Prints one line ``storm: parse=<s> check=<median s> value=<v>``.
+Prints one line ``storm: parse=<s> check=<median wall s> check_cpu=<median CPU s> value=<v> ...``.
 """
 
 import argparse
@@ -24,13 +24,15 @@ def main():
     model = stormpy.build_model_from_drn(args.drn)
     parse_s = time.perf_counter() - t
     props = stormpy.parse_properties(args.prop)
-    times, value = [], None
+    times, cpu, value = [], [], None
     for _ in range(args.runs):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result = stormpy.model_checking(model, props[0])
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
         value = result.get_value(model.initial_states[0])
-    print(f"storm: parse={parse_s:.3f} check={statistics.median(times):.3f} value={value!r} "
+    print(f"storm: parse={parse_s:.3f} check={statistics.median(times):.3f} "
+          f"check_cpu={statistics.median(cpu):.3f} value={value!r} "
           f"states={model.nr_states} transitions={model.nr_transitions}")
 
 
