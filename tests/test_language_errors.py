@@ -99,6 +99,8 @@ def _check(err: SpecError, text: str, cls, line: int, column: int, words: str) -
     assert type(err) is cls, f"{type(err).__name__}: {err}"
     assert (err.line, err.column) == (line, column), str(err)
     assert words in err.message, err.message
+    if cls is UNS:
+        assert "not supported" in err.message
     assert str(err).startswith(f"line {line}, column {column}: ")
     # the context is the source line and a caret under the column
     src, caret = err.context.split("\n")
