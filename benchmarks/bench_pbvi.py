@@ -254,11 +254,12 @@ def main():
         sec, _ = backup_rate(rng, s, a, ll, m // 4, k // 2, "history", repeats=3)
         base = base or sec / ll
         print(f"  L={ll:4d}: {sec:.2f} s  (time/L relative to L={l // 4}: {sec / ll / base:.2f})")
-    base = None
-    for aa in (1, 2, 3):
-        sec, _ = backup_rate(rng, s, aa, l // 2, m // 4, k // 2, "history", repeats=3)
-        base = base or sec / aa
-        print(f"  |A|={aa}: {sec:.2f} s  (time/|A| relative to |A|=1: {sec / aa / base:.2f})")
+    # History-mode likelihoods do not depend on |A|, so the cost is affine in |A|: report the
+    # increments, and the paper mode (shared likelihoods) where the contraction is everything.
+    for mode in ("history", "paper"):
+        times = [backup_rate(rng, s, aa, l // 2, m // 4, k // 2, mode, repeats=3)[0] for aa in (1, 2, 3)]
+        print(f"  [{mode}] |A|=1,2,3: " + ", ".join(f"{t:.2f} s" for t in times)
+              + f"; increments {times[1] - times[0]:.2f} s, {times[2] - times[1]:.2f} s per extra action")
     if args.full_plan:
         for mode in ("paper", "history"):
             sec, rate, sizes = full_plan(rng, s, a, l, m, 10, mode)

@@ -165,7 +165,8 @@ def _scaled(log_lik: np.ndarray) -> np.ndarray:
 
     The argmax over alpha vectors is invariant to scaling a sample's likelihood row.
     """
-    shifted = (log_lik - log_lik.max(axis=1, keepdims=True)).astype(np.float32)
+    shifted = np.empty(log_lik.shape, dtype=np.float32)
+    np.subtract(log_lik, log_lik.max(axis=1, keepdims=True), out=shifted, casting="same_kind")
     return np.exp(shifted, out=shifted)
 
 
