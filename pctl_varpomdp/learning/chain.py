@@ -356,6 +356,7 @@ def iterate(state: ChainState, timings: dict):
     if state.data.N > 1:
         state.shared_flips()
     state.birth_death()
+    state.compact()
     t1 = time.perf_counter()
     state.sample_z()
     t2 = time.perf_counter()
