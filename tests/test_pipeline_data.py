@@ -36,7 +36,7 @@ def test_header_and_named_action_column(tmp_path):
 
 
 def test_no_header_integer_actions_by_index(tmp_path):
-    rows = [[0.1, 0.2, 2], [0.3, 0.1, 0], [0.5, 0.9, 10], [0.0, 0.4, 2]]
+    rows = [[0.1, 0.2, 2], [0.3, 0.1, 0], [0.5, 0.9, 10], [0.0, 0.4, "02"]]
     p = _csv(tmp_path / "a.csv", rows)
     d = load_demonstrations([p], order=1, action_column=2)
     np.testing.assert_allclose(d.series[0], [[0.1, 0.2], [0.3, 0.1], [0.5, 0.9], [0.0, 0.4]])

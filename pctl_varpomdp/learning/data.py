@@ -237,15 +237,14 @@ def _action_codes(raws: list[_Raw]) -> tuple[tuple[np.ndarray, ...] | None, tupl
                         f"actions but others do; give an action for every row of every series")
     allvals = np.concatenate([r.raw_actions for r in raws])
     uniq = np.unique(allvals)
-    if all(u.lstrip("-").isdigit() for u in uniq):
-        ints = uniq.astype(int)
-        order = np.argsort(ints)
-        uniq, names = uniq[order], tuple(f"a{v}" for v in ints[order])
+    if all(u.lstrip("-").isdigit() for u in uniq.tolist()):
+        values, inverse = np.unique(allvals.astype(np.int64), return_inverse=True)  # "02" and "2" agree
+        names = tuple(f"a{v}" for v in values.tolist())
     else:
-        names = tuple(uniq.tolist())
-    # uniq may be in numeric, not lexicographic, order: sort it for searchsorted, then remap
-    lex = np.argsort(uniq)
-    codes = tuple(lex[np.searchsorted(uniq[lex], r.raw_actions)] for r in raws)
+        values, inverse = np.unique(allvals, return_inverse=True)
+        names = tuple(values.tolist())
+    ends = np.cumsum([r.raw_actions.shape[0] for r in raws])[:-1]
+    codes = tuple(np.split(inverse.astype(int).ravel(), ends))
     return codes, names
 
 
