@@ -18,6 +18,20 @@ Interval models: the exact sides use robust values (worst case for the side that
 must hold for every model); the policy is simulated on the point estimate, so by
 default its Clopper–Pearson limit certifies the point model only (a note says so);
 ``interval_policy="exclude"`` keeps it out of the bracket.
+
+Defaults (``benchmarks/bench_pbvi.py --modes`` / ``--sweep`` measure them): mode
+``history`` (its certified lower bounds were never below the paper mode's beyond
+Monte Carlo noise and far above on history-dependent models, e.g. 0.656 vs 0.4995
+on DESIGN §4's AR(1) example from history 0); 64 belief points per stage and 200
+samples per state (lower bounds flat in M = 16..128 and L = 50..400 on the test
+models); 10^4 episodes (Clopper–Pearson margin about 0.01 at delta = 0.01);
+unbounded U: the first horizon of 10, 20, 40, 80 at which the fully observable
+bounded value is within 0.005 of the unbounded one.
+
+``error_bound = k (eps_B + eps_obs / 2)`` is the planner's error relative to the model
+it plans on (``error_bound_model`` says which); eps_obs uses a union bound over
+stages x points x actions x states at the given delta.  No bound of the bracket
+rests on it: it is reported, flagged vacuous when >= 1, and never used as a guarantee.
 """
 
 from __future__ import annotations
