@@ -161,7 +161,8 @@ class _PointStepper:
         for i0, i1 in zip(bounds[:-1], bounds[1:]):
             r0, r1 = i0 * self.A, i1 * self.A
             sub = sp.csr_array((P.data[P.indptr[r0]:P.indptr[r1]], P.indices[P.indptr[r0]:P.indptr[r1]],
-                                P.indptr[r0:r1 + 1] - P.indptr[r0]), shape=(r1 - r0, P.shape[1]))
+                                (P.indptr[r0:r1 + 1] - P.indptr[r0]).astype(P.indices.dtype)),
+                               shape=(r1 - r0, P.shape[1]))
             self.chunks.append((sub, block.states[i0:i1], np.empty(r1 - r0), np.empty(i1 - i0)))
         self.pool = ThreadPoolExecutor(len(self.chunks)) if len(self.chunks) > 1 else None
 

@@ -48,10 +48,10 @@ def stacked(model, which: str = "point") -> sp.csr_array:
         parts = [_csr(m) for m in mats]
         # concatenate the CSR arrays directly (keeps explicit zeros, so lower/upper share the point pattern)
         nnz = np.cumsum([0] + [p.nnz for p in parts])
-        indptr = np.concatenate([parts[0].indptr[:1].astype(np.int64)]
-                                + [p.indptr[1:].astype(np.int64) + off for p, off in zip(parts, nnz[:-1])])
-        out = sp.csr_array((np.concatenate([p.data for p in parts]), np.concatenate([p.indices for p in parts]),
-                            indptr), shape=(len(parts) * S, S))
+        idx = index_dtype(int(nnz[-1]), S)
+        indptr = np.concatenate([np.zeros(1, idx)] + [(p.indptr[1:] + off).astype(idx) for p, off in zip(parts, nnz[:-1])])
+        indices = np.concatenate([p.indices for p in parts]).astype(idx, copy=False)
+        out = sp.csr_array((np.concatenate([p.data for p in parts]), indices, indptr), shape=(len(parts) * S, S))
         slot[key] = out
     return slot[key]
 
@@ -92,6 +92,11 @@ def gather_rows(indptr: np.ndarray, indices: np.ndarray, rows: np.ndarray) -> np
     return indices[offsets + np.arange(total)]
 
 
+def index_dtype(nnz: int, size: int):
+    """int32 CSR indices whenever they fit: a matvec then moves 12 bytes per entry, not 16."""
+    return np.int32 if max(nnz, size) < np.iinfo(np.int32).max else np.int64
+
+
 def select_rows(model, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rows of the stacked (A*S, S) matrices: ``(indptr, take, cols)`` of the sub-matrix.
 
@@ -101,4 +106,5 @@ def select_rows(model, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     full = stacked(model, "point")
     indptr = np.concatenate(([0], np.cumsum(np.diff(full.indptr)[rows])))
     take = gather_rows(full.indptr, np.arange(full.nnz), rows)
-    return indptr, take, full.indices[take]
+    idx = index_dtype(int(indptr[-1]), full.shape[1])
+    return indptr.astype(idx), take, full.indices[take].astype(idx, copy=False)
