@@ -101,13 +101,23 @@ def predictive_means(observations: ObservationModel, history: np.ndarray) -> np.
 def log_likelihoods(observations: ObservationModel, obs: np.ndarray, history: np.ndarray) -> np.ndarray:
     """``log N(obs; mu_s(h), Sigma_s)`` for every mode: (N, n), (N, r, n) -> (N, S).
 
-    Same values as ``ObservationModel.log_likelihoods``; the whitening is one batched
-    matrix product over modes.
+    Same values as ``ObservationModel.log_likelihoods``.  The whitened residual
+    ``W_s (o - sum_i A_{s,i} h_i - c_s)`` is linear in ``[o, h]``, so all modes are
+    whitened by ONE matrix product ``(N, n (r+1)) @ (n (r+1), S n)``.
     """
-    resid = obs[:, None, :] - predictive_means(observations, history)       # (N, S, n)
-    white = np.matmul(resid.transpose(1, 0, 2), observations.chol_inv.transpose(0, 2, 1))  # (S, N, n)
-    maha = np.einsum("sni,sni->ns", white, white)
-    return -0.5 * (maha + observations.log_det + observations.dim * np.log(2 * np.pi))
+    w = observations.chol_inv                                  # (S, n, n)
+    s_count, r, n = observations.lags.shape[0], observations.order, observations.dim
+    blocks = [w.transpose(2, 0, 1).reshape(n, s_count * n)]    # o rows: W[s, j, m] at (m, (s, j))
+    x = [obs]
+    if r:
+        wa = np.matmul(w[:, None], observations.lags)          # (S, r, n, n): W_s A_{s,i}
+        blocks.append(-wa.transpose(1, 3, 0, 2).reshape(r * n, s_count * n))
+        x.append(history[:, ::-1, :].reshape(obs.shape[0], r * n))
+    const = -np.einsum("sij,sj->si", w, observations.offsets).reshape(-1)
+    white = np.concatenate(x, axis=1) @ np.vstack(blocks) + const   # (N, S*n)
+    white = white.reshape(obs.shape[0], s_count, n)
+    maha = np.einsum("nsi,nsi->ns", white, white)
+    return -0.5 * (maha + observations.log_det + n * np.log(2 * np.pi))
 
 
 def update_log(log_belief: np.ndarray, transitions: np.ndarray, actions: np.ndarray,
@@ -146,7 +156,14 @@ def sample_observations(rng: np.random.Generator, observations: ObservationModel
                         states: np.ndarray, history: np.ndarray) -> np.ndarray:
     """``o = mu_s(h) + chol_s e`` with ``e ~ N(0, I)``: states (N,), history (N, r, n) -> (N, n)."""
     n = observations.dim
-    means = predictive_means(observations, history)[np.arange(states.size), states]
+    r = observations.order
+    if r:
+        # only the sampled state's mean is needed: one GEMM for the lag part, then pick
+        stacked = observations.lags.transpose(1, 3, 0, 2).reshape(r * n, -1)
+        lagged = (history[:, ::-1, :].reshape(states.size, r * n) @ stacked).reshape(states.size, -1, n)
+        means = lagged[np.arange(states.size), states] + observations.offsets[states]
+    else:
+        means = observations.offsets[states]
     noise = rng.standard_normal((states.size, n))
     return means + np.einsum("nij,nj->ni", observations.chol[states], noise)
 
