@@ -122,6 +122,8 @@ def run(args) -> int:
     check_sampler_options(args)
     if args.episodes < 1:
         raise PctlVarpomdpError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.props and not Path(args.props).is_file():
+        raise PctlVarpomdpError(f"--props {args.props!r}: no such property file")
     say = (lambda msg: None) if (args.quiet or args.json) else (lambda msg: print(msg, file=sys.stderr))
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="pctl-varpomdp-demo-") as tmp:
