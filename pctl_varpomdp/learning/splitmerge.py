@@ -1,12 +1,14 @@
 """Split-merge moves for the BP-AR-HMM (after Hughes, Fox & Sudderth 2012), on the collapsed target.
 
-Two anchor rows t1 != t2 are drawn uniformly.  Equal features -> propose splitting it into
-(a = t1's, b = t2's); different -> propose merging them.  The split proposal is a sequential
-allocation over the owner series (anchors' series first, others in random order): for each
-series, the rows of the feature are reassigned to {a, b} by forward-filtering backward-sampling
-a two-state sticky chain whose emissions use the MNIW posterior means of the data allocated so
-far (seeded by the anchors' neighbourhoods), and the series' ownership of a/b is drawn where the
-data leave it open.  The merge is deterministic; its acceptance needs the probability that the
+Two anchor rows t1 != t2 are drawn (t1 from a state-dependent mixture that favours small
+features, t2 uniformly; the anchor probabilities enter the ratio).  Equal features -> propose
+splitting it into (a = t1's, b = t2's); different -> propose merging them.  The split proposal is
+a sequential allocation over the owner series (anchors' series first, others in random order):
+for each series, the rows of the feature are reassigned to {a, b} by forward-filtering
+backward-sampling a two-state sticky chain whose emissions are the (Gaussian-approximated) MNIW
+predictives of the data allocated so far, seeded by t1's neighbourhood for a and by a
+down-weighted fit of the other rows for b; the series' ownership of a/b is drawn where the data
+leave it open.  The merge is deterministic; its acceptance needs the probability that the
 split proposal would have produced the current configuration, computed by the same routine.
 
 The target is ``log p(F) + sum_i log p(z_i | f_i) + sum_k log p(Y_k | z)`` with eta and theta
