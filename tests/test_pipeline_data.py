@@ -135,3 +135,21 @@ def test_other_separators(tmp_path, sep):
     path.write_text("\n".join(sep.join(f"{v:.2f}" for v in row) for row in [[0.1, 0.2], [0.3, 0.5], [0.2, 0.9]]))
     d = load_demonstrations([str(path)], order=1)
     np.testing.assert_allclose(d.series[0], [[0.1, 0.2], [0.3, 0.5], [0.2, 0.9]])
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(t=st.integers(3, 30), n=st.integers(1, 4), header=st.booleans(), seed=st.integers(0, 2**16),
+       actions=st.lists(st.sampled_from(["none", "brake", "steer"]), min_size=30, max_size=30))
+def test_csv_round_trip(tmp_path, t, n, header, seed, actions):
+    values = np.random.default_rng(seed).normal(size=(t, n)) * 10.0 ** np.arange(n)
+    values[:, 0] += np.arange(t)  # never constant
+    rows = ([[f"c{j}" for j in range(n)] + ["act"]] if header else []) + \
+        [[repr(float(v)) for v in row] + [a] for row, a in zip(values, actions)]
+    path = tmp_path / f"rt_{seed}_{t}_{n}_{int(header)}.csv"
+    d = load_demonstrations([_csv(path, rows)], order=1, action_column="act" if header else n)
+    np.testing.assert_array_equal(d.series[0], values)
+    assert list(np.asarray(d.action_names)[d.actions[0]]) == actions[:t]

@@ -127,3 +127,23 @@ def test_union_bound_covers_every_entry_and_fixed_sample_size():
     np.testing.assert_allclose(est.lower[0, 0, 0], 0.75 - eps)
     with pytest.raises(Exception, match="max_samples"):
         estimate_transitions(counts, delta=0.1, max_samples=10)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(counts=st.integers(1, 3).flatmap(lambda a: st.integers(1, 4).flatmap(
+           lambda k: arrays(np.int64, (a, k, k), elements=st.integers(0, 400)))),
+       delta=st.floats(1e-4, 0.5), bound=st.sampled_from(BOUNDS))
+def test_interval_invariants(counts, delta, bound):
+    est = estimate_transitions(counts, delta=delta, bound=bound)
+    assert np.all((0 <= est.lower) & (est.lower <= est.point + 1e-12) & (est.point <= est.upper + 1e-12)
+                  & (est.upper <= 1))
+    np.testing.assert_allclose(est.point.sum(axis=2), 1.0)
+    assert np.all(est.lower.sum(axis=2) <= 1 + 1e-9) and np.all(est.upper.sum(axis=2) >= 1 - 1e-9)
+    # more confidence never gives narrower intervals
+    wider = estimate_transitions(counts, delta=delta / 10, bound=bound)
+    assert np.all(wider.lower <= est.lower + 1e-12) and np.all(wider.upper >= est.upper - 1e-12)
