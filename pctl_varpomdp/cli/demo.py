@@ -32,17 +32,17 @@ ORDER = 1
 
 
 def add_arguments(parser):
-    parser.add_argument("--iterations", type=int, default=200, metavar="N", help="MCMC iterations per chain")
-    parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains")
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed of learning and checking")
+    parser.add_argument("--iterations", type=int, default=200, metavar="N", help="MCMC iterations per chain (default %(default)s)")
+    parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains, run in parallel (default %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed of learning and checking (default %(default)s)")
     parser.add_argument("--out", metavar="DIR", help="write data, model.json and segmentation.json here")
     parser.add_argument("--props", metavar="FILE.pctl", help="check these properties instead of driving.pctl")
     parser.add_argument("--delta", type=float, default=0.01, metavar="D",
-                        help="transition intervals hold simultaneously with probability >= 1 - D")
+                        help="transition intervals hold simultaneously with probability >= 1 - D (default %(default)s)")
     parser.add_argument("--min-mode-rows", type=int, default=20, metavar="M",
-                        help="merge learned modes used on fewer than M rows (0: keep all)")
+                        help="merge learned modes used on fewer than M rows (0: keep all; default %(default)s)")
     parser.add_argument("--episodes", type=int, default=2000, metavar="N",
-                        help="simulated episodes per PBVI policy evaluation")
+                        help="simulated episodes per PBVI policy evaluation (default %(default)s)")
     parser.add_argument("--max-time", type=float, default=90.0, metavar="SEC",
                         help="stop the sampler after SEC seconds even if iterations remain (default 90)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the report")

@@ -25,9 +25,9 @@ def add_arguments(parser):
     parser.add_argument("--segmentation", metavar="SEG.json", help="also write the learned segmentation here")
     parser.add_argument("--given-segmentation", metavar="SEG.json", help="skip the sampler: use this "
                         "segmentation and fit each mode's AR parameters by least squares")
-    parser.add_argument("--iterations", type=int, default=300, metavar="N", help="MCMC iterations per chain")
-    parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains")
-    parser.add_argument("--seed", type=int, default=0, metavar="S")
+    parser.add_argument("--iterations", type=int, default=300, metavar="N", help="MCMC iterations per chain (default %(default)s)")
+    parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains, run in parallel (default %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="sampler seed (default %(default)s)")
     parser.add_argument("--emission", choices=("ar", "gaussian"), default="ar",
                         help="AR(r) emissions (default) or Gaussian (the HMM baseline)")
     parser.add_argument("--action-column", metavar="NAME", help="CSV column holding the robot's action "
@@ -35,9 +35,10 @@ def add_arguments(parser):
     parser.add_argument("--label", action="append", default=[], metavar="NAME=MODE,...",
                         help="label learned modes (ids 0.. or m0..), repeatable, e.g. --label off_lane=2,3")
     parser.add_argument("--delta", type=float, default=0.01, metavar="D",
-                        help="all transition intervals hold simultaneously with probability >= 1 - D")
+                        help="all transition intervals hold simultaneously with probability >= 1 - D (default %(default)s)")
     parser.add_argument("--interval", choices=("binomial", "hoeffding-anytime", "hoeffding"),
-                        default="binomial", help="confidence interval formula for the transitions")
+                        default="binomial", help="confidence interval formula for the transitions (default %(default)s: exact "
+                        "Clopper-Pearson, union bound over entries and sample sizes)")
     parser.add_argument("--min-mode-rows", type=int, default=0, metavar="M",
                         help="merge modes used on fewer than M rows into their best-fitting kept mode "
                         "(fewer, better-estimated states; default 0: keep all)")
