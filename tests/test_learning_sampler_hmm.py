@@ -74,7 +74,6 @@ def test_ffbs_samples_follow_exact_posterior():
     B, T, K = logE.shape
     paths = _all_paths(T, K)
     draws = 6000
-    rep = np.repeat(logE, draws // B * 0 + 1, axis=0)
     z_all = []
     for _ in range(draws // 200):   # batches of 200 identical filters per series
         zb, _ = hmm.ffbs(rng, np.repeat(logE, 200, axis=0), np.repeat(masks, 200, axis=0),
@@ -82,7 +81,6 @@ def test_ffbs_samples_follow_exact_posterior():
         z_all.append(zb)
     z_all = np.concatenate(z_all)   # rows: series 0 x200, series 1 x200, ... repeated
     series = np.tile(np.repeat(np.arange(B), 200), draws // 200)
-    del rep
     for b in range(B):
         lj = np.array([_joint(logE[b], P[b], masks[b], z) for z in paths])
         post = np.exp(lj - np.logaddexp.reduce(lj))
