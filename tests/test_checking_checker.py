@@ -6,11 +6,13 @@ import json
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from hypothesis import given, settings, strategies as st
 
 from pctl_varpomdp.checking import CheckResult, check, check_properties
 from pctl_varpomdp.checking.result import JSON_KEYS
 from pctl_varpomdp.logic import parse_properties
+from pctl_varpomdp.model import VarPomdp
 from pctl_varpomdp.report import render_json, render_table
 from _checking_models import paper_model, permuted, random_mdp, sample_inside
 
@@ -227,3 +229,13 @@ def test_expectation_semantics_and_tolerance():
     assert not holds(ExpectedError("ambiguous"), r) and not holds(ExpectedValue(0.66), err)
     big = CheckResult(name=None, formula="f", lower=1000.0, upper=1000.0)
     assert holds(ExpectedValue(1000.0005), big) and not holds(ExpectedValue(1000.002), big)  # relative tolerance
+
+
+def test_rounding_in_exact_values_does_not_flip_a_verdict():
+    # 3/7 + 2/7 + 2/7 is 0.9999999999999999 in floating point: reaching "true" is still certain.
+    model = VarPomdp(("a", "b", "c"), ("go",), (sp.identity(3, format="csr"),), {"goal": np.ones(3, bool)},
+                     np.array([3 / 7, 2 / 7, 2 / 7]))
+    assert model.initial_belief.sum() != 1.0
+    assert check(model, 'P>=1 [ F<=3 "goal" ]').verdict == "satisfied"
+    assert check(model, 'P<1 [ F<=3 "goal" ]').verdict == "violated"
+    assert check(model, 'P<=1 [ F<=3 "goal" ]').verdict == "satisfied"

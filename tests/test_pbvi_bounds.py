@@ -278,15 +278,18 @@ def test_interval_model_uses_robust_exact_sides():
     model = VarPomdp(base.states, base.actions, mk(dense), base.labels, base.initial_belief, base.observations,
                      base.initial_history, mk(lo), mk(hi))
     part = partition.until_partition(model, np.ones(3, bool), model.labels["Fail"], 4, maximize=True)
+    # default: the bracket holds for every model in the intervals, so only exact robust sides enter it
     r = bound_until_pomdp(model, part, 4, maximize=True, options=PomdpOptions(**SMALL),
                           rng=np.random.default_rng(0))
     point = bound_until_pomdp(base, part, 4, maximize=True, options=PomdpOptions(**SMALL),
                               rng=np.random.default_rng(0))
     assert r.upper >= point.upper - 1e-12 and r.blind_value <= point.blind_value + 1e-12
-    assert any("point estimate" in note for note in r.notes)
-    ex = bound_until_pomdp(model, part, 4, maximize=True,
-                           options=PomdpOptions(interval_policy="exclude", **SMALL), rng=np.random.default_rng(0))
-    assert ex.lower == ex.blind_value and ex.lower_exact
+    assert r.lower == r.blind_value and r.lower_exact and r.upper_exact
+    assert r.policy_bound is not None and any("point estimate" in note for note in r.notes)
+    opt_in = bound_until_pomdp(model, part, 4, maximize=True,
+                               options=PomdpOptions(interval_policy="point", **SMALL), rng=np.random.default_rng(0))
+    assert opt_in.lower == max(opt_in.blind_value, opt_in.policy_bound)
+    assert any("point model only" in note for note in opt_in.notes)
 
 
 @pytest.mark.parametrize("kwargs", [dict(mode="exact"), dict(belief_points=0), dict(samples=-3),

@@ -279,6 +279,7 @@ class _Checker:
             "eps_B_sampled": g("eps_B_sampled"), "eps_obs": g("eps_obs"),
             "error_bound_model": g("error_bound_model"), "error_bound_vacuous": g("error_bound_vacuous"),
             "episodes": g("episodes"), "successes": g("successes"),
+            "policy_rate": g("policy_rate"), "policy_bound": g("policy_bound"),
             "mode": g("mode") if g("mode") is not None else opts.mode,
             "blind_value": g("blind_value"),
             "blind_actions": None if blind is None else [self.model.actions[int(a)] for a in blind],
@@ -401,17 +402,25 @@ def _threshold(node: ast.ProbBound) -> float:
     return p
 
 
+# Bounds within this distance of the threshold count as equal to it: exact values are
+# floating-point sums (a belief of 3/7, 2/7, 2/7 sums to 0.9999999999999999), and a model
+# file is only required to be stochastic within 1e-9, so a difference this small carries
+# no information about which side of p the true value lies.
+ROUNDING_SLACK = 1e-12
+
+
 def _decide(comparison: str, p: float, lower, upper):
     """Elementwise verdict from the bracket; returns a str array (or 0-d array)."""
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    hi, lo = p + ROUNDING_SLACK, p - ROUNDING_SLACK
     if comparison == "<=":
-        sat, vio = upper <= p, lower > p
+        sat, vio = upper <= hi, lower > hi
     elif comparison == "<":
-        sat, vio = upper < p, lower >= p
+        sat, vio = upper < lo, lower >= lo
     elif comparison == ">=":
-        sat, vio = lower >= p, upper < p
+        sat, vio = lower >= lo, upper < lo
     else:
-        sat, vio = lower > p, upper <= p
+        sat, vio = lower > hi, upper <= hi
     return np.where(sat, "satisfied", np.where(vio, "violated", "unknown"))
 
 

@@ -15,9 +15,12 @@ bound is P(yes by k) + P(still in maybe at k), planned as a minimisation with
 terminal value 1 on yes ∪ maybe.  The exact side is the MDP's unbounded value.
 
 Interval models: the exact sides use robust values (worst case for the side that
-must hold for every model); the policy is simulated on the point estimate, so by
-default its Clopper–Pearson limit certifies the point model only (a note says so);
-``interval_policy="exclude"`` keeps it out of the bracket.
+must hold for every model), so by default (``interval_policy="exclude"``) the bracket
+holds for every model inside the intervals (DESIGN §5).  The policy is still simulated
+on the point estimate: its success rate feeds ``estimate`` and its Clopper–Pearson
+limit is reported as ``policy_bound`` (a bound for the point model only).
+``interval_policy="point"`` puts that limit into the bracket, which then certifies
+the point model rather than the whole set (a note says so).
 
 Defaults (``benchmarks/bench_pbvi.py --modes`` / ``--sweep`` measure them): mode
 ``history`` (its certified lower bounds were never below the paper mode's beyond
@@ -86,7 +89,7 @@ class PomdpOptions:
     unbounded_horizon: int | None = None
     belief_sources: tuple[str, ...] = beliefset.DEFAULT_SOURCES
     user_beliefs: np.ndarray | None = None
-    interval_policy: str = "point"
+    interval_policy: str = "exclude"
     progress: Progress | None = field(default=None, compare=False)
     block_bytes: int = pbvi.DEFAULT_BLOCK_BYTES
 
@@ -252,7 +255,7 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
     vacuous = None
     eps_method = ""
     episodes = successes = 0
-    rate = stat_bound = None
+    rate = stat_bound = point_model_bound = None
     exact_gap = (fo_exact - blind_value) if maximize else (blind_value - fo_exact)
     need = _pbvi_memory(model, opts)
     if k == 0 or exact_gap <= 1e-12:
@@ -292,12 +295,17 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
         err = k * (eps_b + eps_o / 2.0)
         err_model = _error_model_text(model, opts.mode)
         vacuous = err >= 1.0
+        point_model_bound = stat_bound
         if model.is_interval:
-            notes.append("interval model: the policy was simulated on the point estimate of the transitions"
-                         + ("; its Clopper-Pearson limit holds for that model only" if opts.interval_policy == "point"
-                            else "; it is excluded from the bracket"))
             if opts.interval_policy == "exclude":
+                notes.append(f"interval model: the policy was simulated on the point estimate; its "
+                             f"Clopper-Pearson limit {stat_bound:.6g} holds for that model only and is kept out "
+                             f"of the bracket, which holds for every model inside the intervals")
                 stat_bound = None
+            else:
+                notes.append("interval model: the policy was simulated on the point estimate; its "
+                             "Clopper-Pearson limit is in the bracket, which therefore certifies the point "
+                             "model only, not every model inside the intervals")
 
     if maximize:
         lower_candidates = [(blind_value, True)] + ([(stat_bound, False)] if stat_bound is not None else [])
@@ -330,4 +338,4 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
         pbvi_value=pbvi_value, episodes=episodes, successes=successes, blind_value=float(blind_value),
         blind_actions=tuple(int(a) for a in blind_actions), mdp_upper=mdp_bound, qmdp_upper=qmdp_bound,
         policy=policy, notes=tuple(notes), mode=opts.mode, horizon_used=k, belief_points=opts.belief_points,
-        samples=opts.samples, eps_B_method=eps_method, policy_rate=rate, policy_bound=stat_bound)
+        samples=opts.samples, eps_B_method=eps_method, policy_rate=rate, policy_bound=point_model_bound)
