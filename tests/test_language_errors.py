@@ -133,7 +133,8 @@ FILES = [
     ('const int F = 1;\n', SYN, 1, 11, "constant name"),
     ('const int H = 4\nP>=0.5 [ F<=H "a" ];', SYN, 2, 1, "';'"),
     ('P>=0.5 [ F "a" ]\nP>=0.5 [ G "a" ];', SYN, 2, 1, "';'"),
-    ('P>=0.5 [ F "a" ];;', SYN, 1, 18, "unexpected ';'"),
+    ('; P>=0.5 [ F "a" ];', SYN, 1, 1, "unexpected ';'"),  # PRISM: `;` only after a statement
+    ('P min>=0.5 [ F "a" ];', SYN, 1, 6, "'=?'"),
     ('"": P>=0.5 [ F "a" ];', SYN, 1, 1, "empty property name"),
     ('// RESULT: maybe\nP=? [ F "a" ];', SEM, 1, 1, "unrecognised RESULT value"),
     ('// RESULT: [0.5,0.2]\nP=? [ F "a" ];', SEM, 1, 1, "low > high"),

@@ -22,6 +22,8 @@ WORDS = {
     "P": "'P'",
     "PMAX": "'Pmax'",
     "PMIN": "'Pmin'",
+    "MIN": "'min'",
+    "MAX": "'max'",
     "NEXT": "'X'",
     "EVENTUALLY": "'F'",
     "GLOBALLY": "'G'",
@@ -128,7 +130,7 @@ def _what_is_expected(expected: set[str], prev) -> str:
     """Words for what the parser wanted, given the previous token (or None)."""
     prev_type = prev.type if prev is not None else None
     prev_text = f"'{prev}'" if prev is not None else ""
-    if expected == {"EQ"} and prev_type in ("PMAX", "PMIN"):
+    if expected == {"EQ"} and prev_type in ("PMAX", "PMIN", "MAX", "MIN"):
         return (f"'=?' after {prev_text} (Pmax and Pmin only ask for a value, as in {prev}=? [ ... ]; "
                 "a bound P<=p already quantifies over all policies)")
     if COMPARISONS <= expected and "EQ" in expected:

@@ -42,7 +42,7 @@ RESERVED = frozenset({
 _PATH_TYPES = (A.Next, A.Until, A.Eventually, A.Globally, A.WeakUntil, A.Release)
 _BINARY_PATH = {"UNTIL": A.Until, "WEAK_UNTIL": A.WeakUntil, "RELEASE": A.Release}
 _UNARY_PATH = {"EVENTUALLY": A.Eventually, "GLOBALLY": A.Globally}
-_OPTIMUM = {"P": None, "PMAX": "max", "PMIN": "min"}
+_OPTIMUM = {"P": None, "PMAX": "max", "PMIN": "min", "MAX": "max", "MIN": "min"}
 _ESCAPE = re.compile(r"\\(.)")
 
 
@@ -303,6 +303,13 @@ def _make_builder():
             ctx.require_path(path, lsqb)
             ctx.last_end = rsqb.end_pos
             return ctx.node(A.ProbQuery(_OPTIMUM[p_tok.type], path), p_tok, None, path)
+
+        def prob_query_spaced(self, c):  # `P min=? [ ... ]`: the optimum is the second token
+            p_tok, opt_tok, lsqb, path, rsqb = c[0], c[1], c[4], c[5], c[6]
+            ctx = _ctx()
+            ctx.require_path(path, lsqb)
+            ctx.last_end = rsqb.end_pos
+            return ctx.node(A.ProbQuery(_OPTIMUM[opt_tok.type], path), p_tok, None, path)
 
         # ---- path formulas
         def bound(self, c):
