@@ -122,11 +122,21 @@ class _Bracket:
     notes: tuple[str, ...] = ()
     details: dict = field(default_factory=dict)
     policy: Any = None
+    # best deterministic bounds when the reported side is statistical (None: no other than 0 / 1)
+    exact_lower: float | None = None
+    exact_upper: float | None = None
+
+    def exact_bracket(self) -> tuple[float, float]:
+        """[lower, upper] from the exact (deterministic) bounds alone."""
+        lo = self.lower if self.lower_exact else (0.0 if self.exact_lower is None else self.exact_lower)
+        hi = self.upper if self.upper_exact else (1.0 if self.exact_upper is None else self.exact_upper)
+        return lo, hi
 
     def negate(self) -> "_Bracket":
         """Bracket of ``1 - value`` (the dual of a G/W/R formula), optimum swapped."""
         renamed = {"mdp_upper": "mdp_lower", "mdp_lower": "mdp_upper",
-                   "qmdp_upper": "qmdp_lower", "qmdp_lower": "qmdp_upper", "blind_value": "blind_value"}
+                   "qmdp_upper": "qmdp_lower", "qmdp_lower": "qmdp_upper", "blind_value": "blind_value",
+                   "policy_rate": "policy_rate", "policy_bound": "policy_bound"}
         d = {}
         for key, val in self.details.items():
             if key in renamed:
@@ -139,7 +149,9 @@ class _Bracket:
         return dataclasses.replace(
             self, lower=1.0 - self.upper, upper=1.0 - self.lower, estimate=1.0 - self.estimate,
             lower_exact=self.upper_exact, upper_exact=self.lower_exact, quantity=_FLIP[self.quantity],
-            pbvi_value=pbvi, details=d)
+            pbvi_value=pbvi, details=d,
+            exact_lower=None if self.exact_upper is None else 1.0 - self.exact_upper,
+            exact_upper=None if self.exact_lower is None else 1.0 - self.exact_lower)
 
 
 def _clip(x: float, lo: float, hi: float) -> float:
@@ -195,18 +207,16 @@ class _Checker:
             hi = lo if nat_hi == nat_lo else mdp.bounded_until_values(model, part, red.horizon, maximize=maximize, nature=nat_hi)
             info["method"] = "robust-value-iteration" if model.is_interval else "value-iteration"
             return lo, hi, info
-        r_lo = mdp.unbounded_until(model, part, maximize=maximize, nature=nat_lo)
-        r_hi = r_lo if nat_hi == nat_lo else mdp.unbounded_until(model, part, maximize=maximize, nature=nat_hi)
+        # Interval iteration to within the verdicts' rounding slack, and the bracket itself is
+        # reported: a midpoint would claim an exactness the iteration does not have (a value of
+        # exactly 0.25 came out as 0.25 + 2e-11 at tolerance 1e-10 and flipped P<=0.25).
+        r_lo = mdp.unbounded_until(model, part, maximize=maximize, nature=nat_lo, tol=UNBOUNDED_TOLERANCE)
+        r_hi = r_lo if nat_hi == nat_lo else mdp.unbounded_until(model, part, maximize=maximize, nature=nat_hi,
+                                                                 tol=UNBOUNDED_TOLERANCE)
         info["method"] = "robust-interval-iteration" if model.is_interval else "interval-iteration"
         info["iterations"] = max(r_lo.iterations, r_hi.iterations)
         info["converged"] = bool(r_lo.converged and r_hi.converged)
-        lo, hi = r_lo.lower, r_hi.upper
-        if not model.is_interval and r_lo.converged:
-            # converged to 1e-10: report the midpoint as the exact value
-            info["raw_bracket"] = (lo, hi)
-            mid = 0.5 * (r_lo.lower + r_lo.upper)
-            return mid, mid, info
-        return lo, hi, info
+        return r_lo.lower, r_hi.upper, info
 
     def _mdp_bracket(self, red: _Reduced, optimum: str) -> _Bracket:
         lo_s, hi_s, info = self._state_values(red, optimum)
@@ -219,10 +229,7 @@ class _Checker:
             notes.append("interval model: lower/upper are the minimum/maximum over all models inside the "
                          "intervals (nature chooses per state and step); estimate is the point model's value")
         else:
-            est = lo
-        if "raw_bracket" in info:
-            raw_lo, raw_hi = info["raw_bracket"]
-            details["interval_iteration"] = [float(self.b0 @ raw_lo), float(self.b0 @ raw_hi)]
+            est = 0.5 * (lo + hi)  # lo == hi except for unbounded U (interval iteration)
         if "iterations" in info:
             details["iterations"] = info["iterations"]
             if not info["converged"]:
@@ -290,11 +297,16 @@ class _Checker:
             if g(key) is not None:
                 details["bounded_horizon"] = g(key)
         lo, hi = float(bounds.lower), float(bounds.upper)
+        # the blind value is the exact side the statistical bound improves on
+        blind_v = float(bounds.blind_value)
+        exact_lo = None if bounds.lower_exact else min(blind_v, hi)
+        exact_hi = None if bounds.upper_exact else max(blind_v, lo)
         return _Bracket(lo, hi, _clip(float(bounds.estimate), lo, hi), bool(bounds.lower_exact),
                         bool(bounds.upper_exact), optimum, red.horizon, part.names(self.model), "pomdp-bounds",
                         delta=float(g("delta") if g("delta") is not None else opts.delta),
                         eps_B=g("eps_B"), error_bound=g("error_bound"), pbvi_value=g("pbvi_value"),
-                        notes=tuple(g("notes") or ()), details=details, policy=g("policy"))
+                        notes=tuple(g("notes") or ()), details=details, policy=g("policy"),
+                        exact_lower=exact_lo, exact_upper=exact_hi)
 
     # -- one P operator -------------------------------------------------------
     def bracket(self, path, optimum: str) -> _Bracket:
@@ -325,7 +337,7 @@ class _Checker:
             optimum = _optimum_of_bound(comparison)
         br = self.bracket(node.path, optimum)
         verdict = None if comparison is None else str(_decide(comparison, p, np.array(br.lower), np.array(br.upper)))
-        confidence = _confidence(comparison, verdict, br)
+        confidence = _confidence(comparison, p, verdict, br)
         horizon = br.horizon
         details = dict(br.details)
         if horizon is None and "bounded_horizon" not in details and not self.model.is_fully_observable:
@@ -407,6 +419,9 @@ def _threshold(node: ast.ProbBound) -> float:
 # file is only required to be stochastic within 1e-9, so a difference this small carries
 # no information about which side of p the true value lies.
 ROUNDING_SLACK = 1e-12
+# Gap at which interval iteration for unbounded U on fully observable models stops: below the
+# slack, so a value that equals the threshold is decided as equal.
+UNBOUNDED_TOLERANCE = 0.5 * ROUNDING_SLACK
 
 
 def _decide(comparison: str, p: float, lower, upper):
@@ -424,15 +439,16 @@ def _decide(comparison: str, p: float, lower, upper):
     return np.where(sat, "satisfied", np.where(vio, "violated", "unknown"))
 
 
-def _confidence(comparison, verdict, br: _Bracket) -> float:
+def _confidence(comparison, p, verdict, br: _Bracket) -> float:
     stat = 1.0 - br.delta
     if br.lower_exact and br.upper_exact:
         return 1.0
     if verdict in (None, "unknown"):
         return stat
-    # which bound decides: an upper-bound comparison is settled by `upper` when satisfied
-    upper_decides = (comparison in ("<=", "<")) == (verdict == "satisfied")
-    return 1.0 if (br.upper_exact if upper_decides else br.lower_exact) else stat
+    # 1.0 iff the exact bounds alone give the verdict (they bracket the bracket, so they
+    # cannot give the other one), even where a statistical bound is the tighter side
+    lo, hi = br.exact_bracket()
+    return 1.0 if str(_decide(comparison, p, np.array(lo), np.array(hi))) == verdict else stat
 
 
 def _parse(formula_or_text):

@@ -26,6 +26,7 @@ from pctl_varpomdp.errors import CheckError
 
 NATURES = ("point", "min", "max")
 MAX_THREADS = 4
+FIXPOINT_CHECK_EVERY = 16  # value-iteration steps between exact-fixpoint checks
 
 try:  # the C kernel behind CSR @ vector, writing into a preallocated output
     from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
@@ -200,18 +201,23 @@ def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool)
         stepper = _PointStepper(block, A, maximize)
         nxt = v.copy()  # yes/no entries stay fixed in both buffers
         try:
-            for _ in range(int(horizon)):
+            for t in range(int(horizon)):
                 stepper.step(v, nxt)
                 v, nxt = nxt, v
                 if keep:
                     history.append(v.copy())
+                elif t % FIXPOINT_CHECK_EVERY == 0 and np.array_equal(v, nxt):
+                    break  # a floating-point fixpoint: every later iterate is the same (long horizons)
         finally:
             stepper.close()
     else:
-        for _ in range(int(horizon)):
+        for t in range(int(horizon)):
+            old = None if keep or t % FIXPOINT_CHECK_EVERY else v[states].copy()
             v[states] = reduce_actions(_pair_values(block, v, nature), A, maximize)
             if keep:
                 history.append(v.copy())
+            elif old is not None and np.array_equal(old, v[states]):
+                break
     return np.stack(history) if keep else v
 
 

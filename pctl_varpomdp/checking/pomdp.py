@@ -57,6 +57,7 @@ DEFAULT_DELTA = 0.01
 MEMORY_LIMIT = 1.5e9  # bytes PBVI may need (dense transitions, per-stage sample whitening)
 UNBOUNDED_LADDER = (10, 20, 40, 80)
 UNBOUNDED_TOLERANCE = 0.005
+MAX_PLANNING_HORIZON = 256  # longer bounded horizons: the policy/blind side plans for a prefix
 
 Progress = Callable[[str], None]
 """``progress(message)``: "PBVI (history mode): stage t of k", "policy evaluation: i of N episodes"."""
@@ -236,9 +237,19 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
         q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=fo_nature) @ b0
         qmdp_bound = float(q.max() if maximize else q.min())
         fo_exact = min(mdp_bound, qmdp_bound) if maximize else max(mdp_bound, qmdp_bound)
+        if k > MAX_PLANNING_HORIZON:
+            # Blind search, belief sets and PBVI are linear in k (and the beam stores k value
+            # vectors): plan for a prefix instead.  A prefix's P(yes by k') is a lower bound for
+            # k (yes is absorbing) and P(not in no at k') an upper one (no is absorbing).
+            notes.append(f"horizon {k} is longer than the planner's limit {MAX_PLANNING_HORIZON}: the "
+                         f"policy/blind side plans for the first {MAX_PLANNING_HORIZON} steps"
+                         + ("" if maximize else " (value P(yes by then) + P(still undecided then))")
+                         + f"; the fully observable side is exact for {k} steps")
+            k = MAX_PLANNING_HORIZON
+    prefix = unbounded or (not unbounded and int(horizon) > MAX_PLANNING_HORIZON)
 
     # blind sequence (exact value of a real policy)
-    if unbounded and not maximize:
+    if prefix and not maximize:
         # upper bound on p_min: 1 - P(reach no within k), best sequence maximises P(no by k)
         swapped = Partition(yes=part.no, no=part.yes, maybe=part.maybe)
         res = blind.best_blind_sequence(model, swapped, k, maximize=True, nature=_nature(model, "min"))
@@ -267,7 +278,7 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
     else:
         absorbing = part.yes | part.no
         trans = bf.absorbing_transitions(model.transition_tensor, absorbing)
-        terminal = part.yes | part.maybe if (unbounded and not maximize) else part.yes
+        terminal = part.yes | part.maybe if (prefix and not maximize) else part.yes
         obs = model.observations
         stage_points = beliefset.build_stage_points(
             plan_rng, trans, obs, b0, model.initial_history, k, opts.belief_points, mode=opts.mode,

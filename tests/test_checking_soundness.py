@@ -1,0 +1,98 @@
+"""Regression tests from the soundness review of pctl_varpomdp/checking/."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from _checking_models import paper_model
+from pctl_varpomdp.checking import check, mdp
+from pctl_varpomdp.checking.checker import _Bracket, _confidence
+from pctl_varpomdp.checking.partition import until_partition
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+
+
+def _chain(observable: bool = True) -> VarPomdp:
+    """One maybe state: stay 0.98, goal 0.005, fail 0.015; P(F goal) = 0.25 exactly, reached slowly."""
+    T = np.array([[0.98, 0.005, 0.015], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    obs = None if observable else ObservationModel(np.zeros((3, 0, 1, 1)), np.array([[0.0], [1.0], [2.0]]),
+                                                   np.ones((3, 1, 1)))
+    return VarPomdp(("s", "g", "f"), ("go",), (sp.csr_array(T),), {"goal": np.array([False, True, False])},
+                    np.array([1.0, 0.0, 0.0]), observations=obs)
+
+
+def test_unbounded_value_equal_to_the_threshold_is_not_misjudged():
+    # The midpoint of a 1e-10 interval-iteration bracket came out as 0.25 + 2e-11 and was
+    # reported as exact: P<=0.25 "violated" and P>0.25 "satisfied", both with confidence 1.
+    m = _chain()
+    r = check(m, 'P=? [ F "goal" ]')
+    assert r.lower <= 0.25 <= r.upper and r.upper - r.lower <= 1e-12
+    assert check(m, 'P<=0.25 [ F "goal" ]').verdict == "satisfied"
+    assert check(m, 'P>=0.25 [ F "goal" ]').verdict == "satisfied"
+    assert check(m, 'P>0.25 [ F "goal" ]').verdict == "violated"
+    assert check(m, 'P<0.25 [ F "goal" ]').verdict == "violated"
+    assert check(m, 'P>0.2500001 [ F "goal" ]').verdict == "violated"
+
+
+def _bracket(lower, upper, lower_exact, upper_exact, **kw):
+    return _Bracket(lower, upper, lower, lower_exact, upper_exact, "max", 4, None, "test", delta=0.01, **kw)
+
+
+def test_confidence_is_one_when_the_exact_side_alone_decides():
+    # statistical lower 0.7 is the reported side, but the exact (blind) 0.6 already exceeds 0.5
+    br = _bracket(0.7, 0.8, False, True, exact_lower=0.6)
+    assert _confidence("<=", 0.5, "violated", br) == 1.0
+    assert _confidence("<=", 0.65, "violated", br) == pytest.approx(0.99)  # only the statistical side decides
+    assert _confidence("<=", 0.9, "satisfied", br) == 1.0                  # decided by the exact upper
+    assert _confidence(None, None, None, br) == pytest.approx(0.99)         # a query with a statistical side
+    assert _confidence("<=", 0.75, "unknown", br) == pytest.approx(0.99)
+    # after the G/W/R duality the exact sides swap with the bounds
+    neg = br.negate()
+    assert (neg.lower, neg.upper) == pytest.approx((0.2, 0.3)) and neg.exact_bracket() == pytest.approx((0.2, 0.4))
+    assert _confidence(">=", 0.5, "violated", neg) == 1.0
+    assert _confidence(">=", 0.35, "violated", neg) == pytest.approx(0.99)
+
+
+def test_negation_flips_every_probability_in_the_details():
+    br = _bracket(0.7, 0.8, False, True, details={"policy_rate": 0.75, "policy_bound": 0.7, "blind_value": 0.6,
+                                                  "mdp_upper": 0.8, "episodes": 100, "successes": 75})
+    d = br.negate().details
+    assert d["policy_rate"] == pytest.approx(0.25) and d["policy_bound"] == pytest.approx(0.3)
+    assert d["blind_value"] == pytest.approx(0.4) and d["mdp_lower"] == pytest.approx(0.2)
+    assert d["successes"] == 25
+
+
+def _slow_pomdp() -> VarPomdp:
+    """From a: action y reaches g with 0.0015 and f with 0.0005 per step (x is worse); p_max(F g) -> 0.75."""
+    T1 = np.array([[0.999, 0.0005, 0.0005], [0, 1, 0], [0, 0, 1]])
+    T2 = np.array([[0.998, 0.0015, 0.0005], [0, 1, 0], [0, 0, 1]])
+    obs = ObservationModel(np.zeros((3, 0, 1, 1)), np.array([[0.0], [1.0], [2.0]]), np.ones((3, 1, 1)))
+    return VarPomdp(("a", "g", "f"), ("x", "y"), (sp.csr_array(T1), sp.csr_array(T2)),
+                    {"g": np.array([False, True, False])}, np.array([1.0, 0.0, 0.0]), observations=obs)
+
+
+@pytest.mark.parametrize("formula, value", [
+    ('Pmax=? [ F<=100000 "g" ]', 0.75),        # blind y forever is optimal: 0.75 (1 - 0.998^k)
+    ('Pmin=? [ F<=100000 "g" ]', 0.5),         # blind x forever: 0.5 (1 - 0.999^k)
+    ('Pmin=? [ G<=100000 !"g" ]', 0.25),       # the dual of the first
+])
+def test_huge_horizon_on_a_pomdp_is_bounded_work_with_a_sound_bracket(formula, value):
+    t0 = time.perf_counter()
+    r = check(_slow_pomdp(), formula, episodes=200, belief_points=4, samples=10)
+    assert time.perf_counter() - t0 < 10.0
+    assert r.error is None and r.lower - 1e-12 <= value <= r.upper + 1e-12
+    assert any("plans for the first" in n for n in r.notes)
+
+
+def test_value_iteration_stops_at_a_floating_point_fixpoint():
+    m = paper_model()
+    part = until_partition(m, np.ones(3, bool), m.label_mask("Fail"), None, maximize=False, prob1=False)
+    t0 = time.perf_counter()
+    far = mdp.bounded_until_values(m, part, 10**9, maximize=False)
+    assert time.perf_counter() - t0 < 5.0
+    np.testing.assert_array_equal(far, mdp.bounded_until_values(m, part, 3000, maximize=False))
+    # a short horizon is unaffected by the check
+    np.testing.assert_allclose(m.initial_belief @ mdp.bounded_until_values(m, part, 4, maximize=False), 0.3439)
