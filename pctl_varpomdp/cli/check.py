@@ -9,6 +9,7 @@ Under ``--expect``: 0 when every ``// RESULT`` expectation holds, 1 otherwise.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -35,15 +36,16 @@ def add_arguments(parser) -> None:
     parser.add_argument("--plot", metavar="FILE.png", help="plot bracket and estimate against the horizon")
 
 
-def parse_constants(items) -> dict[str, str]:
-    out: dict[str, str] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        name, value = name.strip(), value.strip()
-        if not sep or not name or not value:
-            raise PctlVarpomdpError(f"--const expects NAME=VALUE, got {item!r} (e.g. --const H=4)")
-        out[name] = value
-    return out
+def check_writable(path: str, flag: str) -> None:
+    """Fail before the (possibly long) check when ``path`` cannot be written."""
+    target = Path(path)
+    parent = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise PctlVarpomdpError(f"{flag}: {path} is a directory; give a file name such as {target / 'out'}")
+    if not parent.is_dir():
+        raise PctlVarpomdpError(f"{flag}: cannot write {path}: the directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise PctlVarpomdpError(f"{flag}: cannot write {path}: the directory {parent} is not writable")
 
 
 def _progress(args):
@@ -105,7 +107,8 @@ def _plot(path: str, model, pfile, results, check_kwargs) -> None:
 def run(args) -> int:
     from pctl_varpomdp.checking import check_properties
     from pctl_varpomdp.checking.expect import compare
-    from pctl_varpomdp.logic import load_properties
+    from pctl_varpomdp.cli.parse import load_property_argument
+    from pctl_varpomdp.logic import parse_const_options
     from pctl_varpomdp.model.io import load_model
     from pctl_varpomdp.report import render_json, render_table
 
@@ -115,9 +118,14 @@ def run(args) -> int:
         v = getattr(args, flag)
         if v is not None and v <= 0:
             raise PctlVarpomdpError(f"--{flag.replace('_', '-')} must be a positive integer, got {v}")
-    constants = parse_constants(args.const)
+    if args.seed < 0:
+        raise PctlVarpomdpError(f"--seed must be a non-negative integer, got {args.seed}")
+    for flag in ("policy", "plot"):
+        if getattr(args, flag):
+            check_writable(getattr(args, flag), f"--{flag}")
+    constants = parse_const_options(args.const)
     model = load_model(args.model)
-    pfile = load_properties(args.props, constants=constants or None)
+    pfile = load_property_argument(args.props, args.const, require_properties=True)
     if args.plot:
         from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
     progress = _progress(args)

@@ -25,6 +25,17 @@ def is_existing_file(arg: str) -> bool:
         return False
 
 
+def _is_other_path(arg: str) -> bool:
+    """An existing path that is not a regular file (a directory, /dev/null, a FIFO)."""
+    if len(arg) >= 4096 or "\n" in arg or not arg.strip() or any(ch in arg for ch in '"[]'):
+        return False
+    try:
+        path = Path(arg)
+        return path.exists() and not path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def read_property_text(path_or_text: str) -> tuple[str, str]:
     """``(text, source)``: the file's contents if the argument is an existing file, else the argument."""
     arg = str(path_or_text)
@@ -36,6 +47,9 @@ def read_property_text(path_or_text: str) -> tuple[str, str]:
             raise SpecError(f"{arg}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
         except OSError as err:
             raise SpecError(f"{arg}: cannot read the property file ({err.strerror or err})") from None
+    if _is_other_path(arg):
+        raise SpecError(f"{arg}: is a directory or special file, expected a property file (.pctl/.props) "
+                        "or a formula such as 'P<=0.1 [ F<=10 \"crash\" ]'")
     if _looks_like_path(arg):
         raise SpecError(f"property file {arg} not found (give an existing .pctl/.props file or a formula "
                         "such as 'P<=0.1 [ F<=10 \"crash\" ]')")

@@ -79,7 +79,8 @@ def _diagnose(value: object, path: str, problems: Problems, shape: tuple, intege
                 problems.add(here, f"expected an integer {what}, got {json_repr(node)}")
                 return True
             if isinstance(node, int) and abs(node) >= 2**63:
-                problems.add(here, f"{what} {node:.3g} is out of range")
+                # `:.3g` would overflow on a 400-digit JSON integer
+                problems.add(here, f"{what} {_short_int(node)} is out of range")
                 return True
             continue
         if not isinstance(node, list):
@@ -101,6 +102,11 @@ def _diagnose(value: object, path: str, problems: Problems, shape: tuple, intege
         for i in range(len(node) - 1, -1, -1):
             stack.append((node[i], index + (i,), depth + 1))
     return False
+
+
+def _short_int(n: int) -> str:
+    digits = str(abs(n))
+    return str(n) if len(digits) <= 12 else f"{'-' if n < 0 else ''}{digits[0]}.{digits[1:3]}e+{len(digits) - 1}"
 
 
 def _entries(n: int) -> str:
