@@ -7,6 +7,7 @@ BP-AR-HMM, writes the segmentation (``--segmentation``) and the model built by
 
 from __future__ import annotations
 
+import math
 import re
 import sys
 from dataclasses import dataclass
@@ -71,9 +72,26 @@ def parse_labels(items) -> dict[str, list[int]]:
 def check_options(args) -> None:
     if args.order < 0:
         raise PctlVarpomdpError(f"--order must be >= 0, got {args.order}")
+    if args.order == 0 and args.emission == "ar" and not args.given_segmentation:
+        raise PctlVarpomdpError("--order 0 has no lags: use --order 1 (or more) for AR modes, or "
+                                "--emission gaussian for zero-lag modes")
     check_sampler_options(args)
     if not str(args.out).lower().endswith((".json", ".npz")):
         raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
+    for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
+        check_output_path(option, path)
+
+
+def check_output_path(option: str, path) -> None:
+    """Fail before sampling (not after minutes of it) when ``path`` cannot be written."""
+    if path is None:
+        return
+    target = Path(path)
+    if target.is_dir():
+        raise PctlVarpomdpError(f"{option} {str(path)!r} is a directory; give a file name")
+    parent = target.parent
+    if not parent.is_dir():
+        raise PctlVarpomdpError(f"{option} {str(path)!r}: directory {str(parent)!r} does not exist; create it first")
 
 
 def check_sampler_options(args) -> None:
@@ -86,8 +104,10 @@ def check_sampler_options(args) -> None:
         raise PctlVarpomdpError(f"--delta must be in (0, 1), got {args.delta}")
     if args.min_mode_rows < 0:
         raise PctlVarpomdpError(f"--min-mode-rows must be >= 0, got {args.min_mode_rows}")
-    if args.max_time is not None and args.max_time <= 0:
-        raise PctlVarpomdpError(f"--max-time must be positive, got {args.max_time}")
+    if args.max_time is not None and not (math.isfinite(args.max_time) and args.max_time > 0):
+        raise PctlVarpomdpError(f"--max-time must be a positive number of seconds, got {args.max_time}")
+    if args.seed < 0:
+        raise PctlVarpomdpError(f"--seed must be >= 0, got {args.seed}")
 
 
 def require_matplotlib() -> None:

@@ -14,7 +14,7 @@ is line 1).
 actions of series ``NAME`` may be given in a parallel 1-D array ``NAME__actions``.
 
 Bad data raises :class:`DataError` naming file and row: non-numeric cells,
-NaN/inf, too few rows (< order + 2), inconsistent column counts (within a file
+NaN/inf, magnitudes above ``MAX_ABS`` (1e150), too few rows (< order + 2), inconsistent column counts (within a file
 or across files), a missing action column, actions given for some series only.
 A channel that is constant over all series (it would make covariances
 singular) is dropped; :attr:`Demonstrations.dropped_channels` and
@@ -34,6 +34,7 @@ import numpy as np
 from pctl_varpomdp.errors import DataError
 
 ACTIONS_SUFFIX = "__actions"
+MAX_ABS = 1e150   # larger magnitudes overflow when squared (covariances, standardisation)
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,7 +146,7 @@ def _read_csv(path: str, action_column) -> _Raw:
     else:
         action_index = None
 
-    first = cells[0]
+    first, first_line = cells[0], int(numbers[0])
     header_candidates = [c for j, c in enumerate(first) if j != action_index]
     has_header = by_name or any(not _is_number(c) for c in header_candidates)
     if has_header:
@@ -154,10 +155,16 @@ def _read_csv(path: str, action_column) -> _Raw:
     else:
         header = tuple(f"column{j}" for j in range(width))
     if by_name:
+        if not any(not _is_number(c) for c in first):
+            raise DataError(f"{path}, line {first_line}: --action-column {action_column!r} names a header "
+                            f"column, but the file has no header row (line {first_line} is all numbers); "
+                            f"add a header or pass a 0-based column index (0..{width - 1})")
         if action_column not in header:
             raise DataError(f"{path}, line 1: no action column named {action_column!r} in the header "
                             f"{list(header)}; pass --action-column with one of these names")
         action_index = header.index(action_column)
+    if not cells.shape[0]:
+        raise DataError(f"{path}: only a header row (line {first_line}), no data rows")
     keep = [j for j in range(width) if j != action_index]
     if not keep:
         raise DataError(f"{path}: no observation columns besides the action column")
@@ -206,8 +213,8 @@ def _read_npz(path: str) -> list[_Raw]:
         arr = arrays[key]
         if arr.ndim == 1:
             arr = arr[:, None]
-        if arr.ndim != 2:
-            raise DataError(f"{path}:{key}: expected a (T, n) array, got shape {arr.shape}")
+        if arr.ndim != 2 or arr.shape[1] == 0:
+            raise DataError(f"{path}:{key}: expected a (T, n) array with n >= 1, got shape {arr.shape}")
         if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
             raise DataError(f"{path}:{key}: observations must be numeric, got dtype {arr.dtype}")
         acts = arrays.get(key + ACTIONS_SUFFIX)
@@ -283,6 +290,11 @@ def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=N
             i, j = bad[0]
             raise DataError(f"{_where(r.source, r.key, r.row_word, int(r.lines[i]))}: {r.values[i, j]} in "
                             f"column {r.channels[j]!r}; remove or interpolate missing/infinite values")
+        big = np.argwhere(np.abs(r.values) > MAX_ABS)
+        if big.size:  # squares would overflow in the covariances
+            i, j = big[0]
+            raise DataError(f"{_where(r.source, r.key, r.row_word, int(r.lines[i]))}: {r.values[i, j]:g} in "
+                            f"column {r.channels[j]!r} is too large (|value| > {MAX_ABS:g}); rescale the channel")
         if r.values.shape[0] < order + 2:
             raise DataError(f"{r.source if r.key is None else r.source + ':' + r.key}: {r.values.shape[0]} data "
                             f"rows, but order {order} needs at least {order + 2} (r conditioning rows + 2)")
@@ -294,8 +306,8 @@ def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=N
     channels = first.channels
     warnings = []
     if constant.all():
-        raise DataError(f"{first.source}: every observation channel is constant over all series; "
-                        f"nothing to learn from")
+        raise DataError(f"{first.source}: every observation channel is constant over all series (range "
+                        f"<= 1e-12 x max(1, |value|)); nothing to learn from")
     dropped = tuple(c for c, k in zip(channels, constant) if k)
     if dropped:
         warnings.append(f"dropped constant channel(s) {list(dropped)} (a constant channel makes the "

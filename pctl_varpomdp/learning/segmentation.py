@@ -67,7 +67,10 @@ def _check(seg: Segmentation, where: str) -> None:
 
 
 def write_segmentation(seg: Segmentation, path) -> None:
-    Path(path).write_text(json.dumps(seg.to_dict(), separators=(",", ":")) + "\n")
+    try:
+        Path(path).write_text(json.dumps(seg.to_dict(), separators=(",", ":")) + "\n")
+    except OSError as err:
+        raise DataError(f"{path}: cannot write the segmentation file ({err.strerror or err})") from None
 
 
 def read_segmentation(path) -> Segmentation:
