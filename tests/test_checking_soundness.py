@@ -96,3 +96,26 @@ def test_value_iteration_stops_at_a_floating_point_fixpoint():
     np.testing.assert_array_equal(far, mdp.bounded_until_values(m, part, 3000, maximize=False))
     # a short horizon is unaffected by the check
     np.testing.assert_allclose(m.initial_belief @ mdp.bounded_until_values(m, part, 4, maximize=False), 0.3439)
+
+
+def test_belief_set_memory_counts_against_the_pbvi_limit():
+    # 10^5 belief points would record ~4e5 simulated beliefs at each of 61 depths (GBs)
+    from _checking_models import random_mdp
+    m = random_mdp(np.random.default_rng(3), 50, 2, density=0.3, observable=False)
+    t0 = time.perf_counter()
+    r = check(m, 'Pmax=? [ F<=60 "l0" ]', belief_points=100_000, episodes=100, samples=10)
+    assert time.perf_counter() - t0 < 10.0
+    assert r.error is None and r.policy is None and r.lower <= r.upper
+    assert any("PBVI not run" in n and "belief points" in n for n in r.notes)
+
+
+def test_beam_width_is_capped_by_the_batch_budget(monkeypatch):
+    from pctl_varpomdp.checking import blind
+    m = paper_model()
+    part = until_partition(m, np.ones(3, bool), m.label_mask("Fail"), 10, maximize=True)
+    monkeypatch.setattr(blind, "BATCH_ENTRIES", 12)  # a width of 2 on 3 states and 2 actions
+    res = blind.best_blind_sequence(m, part, 10, maximize=True)
+    assert not res.exhaustive and res.sequences_evaluated <= 2 and len(res.actions) == 10
+    assert res.value == pytest.approx(blind.evaluate_sequence(m, part, res.actions), abs=1e-12)
+    monkeypatch.undo()
+    assert res.value <= blind.best_blind_sequence(m, part, 10, maximize=True).value + 1e-12

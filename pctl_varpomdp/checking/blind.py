@@ -142,6 +142,8 @@ def _exhaustive(model, part, k, b, maximize, nature) -> BlindResult:
 
 def _beam(model, part, k, b, maximize, nature, width) -> BlindResult:
     A, S = model.num_actions, model.num_states
+    # the candidates are dense (A * width, S) beliefs: keep them within the batch budget
+    width = int(max(1, min(width, BATCH_ENTRIES // (A * S))))
     # optimistic completion values: fully observable optimum with j steps left (point model, or
     # nature's best-for-the-searcher case on interval models so the score stays optimistic)
     score_nature = "point" if nature == "point" else ("max" if maximize else "min")

@@ -189,11 +189,13 @@ def _adaptive_horizon(model, part, maximize: bool, nature: str, target: float) -
     return UNBOUNDED_LADDER[-1]
 
 
-def _pbvi_memory(model, opts: PomdpOptions) -> float:
-    """Rough peak bytes of PBVI: dense (A, S, S) tensors and the (S, S, L, n) sample whitening."""
+def _pbvi_memory(model, opts: PomdpOptions, horizon: int) -> float:
+    """Rough peak bytes of PBVI: dense (A, S, S) tensors, the (S, S, L, n) sample whitening and
+    the belief-set simulation's record of (4 M) beliefs and histories at every depth."""
     s, a = model.num_states, model.num_actions
-    n = model.observations.dim
-    return 8.0 * (3 * a * s * s + 2 * s * s * opts.samples * max(n, 4))
+    n, r = model.observations.dim, model.observations.order
+    recorded = (horizon + 1) * max(4 * opts.belief_points, 64) * (s + r * n)
+    return 8.0 * (3 * a * s * s + 2 * s * s * opts.samples * max(n, 4) + recorded)
 
 
 def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: bool,
@@ -268,13 +270,14 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
     episodes = successes = 0
     rate = stat_bound = point_model_bound = None
     exact_gap = (fo_exact - blind_value) if maximize else (blind_value - fo_exact)
-    need = _pbvi_memory(model, opts)
+    need = _pbvi_memory(model, opts, k)
     if k == 0 or exact_gap <= 1e-12:
         notes.append("exact bounds coincide; PBVI not run")
     elif need > MEMORY_LIMIT:
         notes.append(f"PBVI not run: it would need about {need / 1e9:.1f} GB for {model.num_states} states and "
-                     f"{opts.samples} samples per state (limit {MEMORY_LIMIT / 1e9:.1f} GB); the bracket uses the "
-                     "exact bounds only (try fewer samples)")
+                     f"{opts.samples} samples per state and {opts.belief_points} belief points over {k} stages "
+                     f"(limit {MEMORY_LIMIT / 1e9:.1f} GB); the bracket uses the exact bounds only "
+                     "(try fewer samples or belief points)")
     else:
         absorbing = part.yes | part.no
         trans = bf.absorbing_transitions(model.transition_tensor, absorbing)
