@@ -48,6 +48,14 @@ def check_writable(path: str, flag: str) -> None:
         raise PctlVarpomdpError(f"{flag}: cannot write {path}: the directory {parent} is not writable")
 
 
+def write_output(path: str, text: str, flag: str) -> None:
+    """Write an output file named by option ``flag``; an OSError becomes one clear message."""
+    try:
+        Path(path).write_text(text if text.endswith("\n") else text + "\n", encoding="utf-8")
+    except OSError as err:
+        raise PctlVarpomdpError(f"{flag}: cannot write {path}: {err.strerror or err}") from None
+
+
 def _progress(args):
     if args.quiet or not sys.stderr.isatty():
         return None
@@ -81,10 +89,7 @@ def _write_policies(path: str, results) -> None:
         entries.append({"name": r.name, "formula": r.formula, "policy": to_json()})
     if not entries:
         print("check: --policy: no property ran the PBVI planner, so there is no policy to write", file=sys.stderr)
-    try:
-        Path(path).write_text(json.dumps({"policies": entries}, indent=2, allow_nan=False) + "\n")
-    except OSError as err:
-        raise PctlVarpomdpError(f"--policy: cannot write {path}: {err.strerror}") from None
+    write_output(path, json.dumps({"policies": entries}, indent=2, allow_nan=False), "--policy")
 
 
 def _plot(path: str, model, pfile, results, check_kwargs) -> None:

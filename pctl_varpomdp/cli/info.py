@@ -106,10 +106,6 @@ def _dot(model) -> str:
 
 
 def _write(path: str, text: str) -> None:
-    from pctl_varpomdp.errors import PctlVarpomdpError
+    from pctl_varpomdp.cli.check import write_output
 
-    try:
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(text if text.endswith("\n") else text + "\n")
-    except OSError as err:
-        raise PctlVarpomdpError(f"--dot: cannot write {path!r}: {err.strerror or err}") from None
+    write_output(path, text, "--dot")

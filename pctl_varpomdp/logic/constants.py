@@ -18,7 +18,8 @@ from pctl_varpomdp.logic import ast as A
 Value = int | float | bool
 
 _INT = re.compile(r"[+-]?[0-9]+\Z")
-_FLOAT = re.compile(r"[+-]?(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
+# A signed decimal number as written in --const values and // RESULT comments.
+NUMBER_TEXT = re.compile(r"[+-]?(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
@@ -141,7 +142,7 @@ def parse_value(name: str, text, declared_type: str | None = None) -> Value:
                 value = int(raw)
             except ValueError:
                 raise SpecError(f"--const {name}={raw}: the number has too many digits") from None
-        elif _FLOAT.match(raw):
+        elif NUMBER_TEXT.match(raw):
             value = float(raw)
         elif ":" in raw:
             raise SpecError(f"--const {name}={raw}: ranges (PRISM's a:b:c) are not supported; give one value")

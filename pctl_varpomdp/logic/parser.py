@@ -297,19 +297,17 @@ def _make_builder():
             ctx.last_end = rsqb.end_pos
             return ctx.node(A.ProbBound(str(cmp_tok), threshold, path), p_tok, None, threshold, path)
 
-        def prob_query(self, c):
-            p_tok, lsqb, path, rsqb = c[0], c[3], c[4], c[5]
-            ctx = _ctx()
-            ctx.require_path(path, lsqb)
-            ctx.last_end = rsqb.end_pos
-            return ctx.node(A.ProbQuery(_OPTIMUM[p_tok.type], path), p_tok, None, path)
+        def prob_query(self, c):  # P=? / Pmax=? / Pmin=? [ path ]
+            return self._query(c[0], c[0], c[3], c[4], c[5])
 
-        def prob_query_spaced(self, c):  # `P min=? [ ... ]`: the optimum is the second token
-            p_tok, opt_tok, lsqb, path, rsqb = c[0], c[1], c[4], c[5], c[6]
+        def prob_query_spaced(self, c):  # `P min=? [ path ]`: the optimum is the second token
+            return self._query(c[0], c[1], c[4], c[5], c[6])
+
+        def _query(self, p_tok, optimum_tok, lsqb, path, rsqb):
             ctx = _ctx()
             ctx.require_path(path, lsqb)
             ctx.last_end = rsqb.end_pos
-            return ctx.node(A.ProbQuery(_OPTIMUM[opt_tok.type], path), p_tok, None, path)
+            return ctx.node(A.ProbQuery(_OPTIMUM[optimum_tok.type], path), p_tok, None, path)
 
         # ---- path formulas
         def bound(self, c):

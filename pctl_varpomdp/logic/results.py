@@ -15,9 +15,9 @@ import re
 from dataclasses import dataclass
 
 from pctl_varpomdp.logic.ast import ExpectedBool, ExpectedError, ExpectedInterval, ExpectedValue
+from pctl_varpomdp.logic.constants import NUMBER_TEXT
 
 _RESULT = re.compile(r"//\s*RESULT\b\s*(?:\((?P<valuation>[^)]*)\))?\s*:(?P<value>.*)\Z", re.DOTALL)
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _INTERVAL = re.compile(r"\[(?P<low>[^,\]]*),(?P<high>[^,\]]*)\]\Z")
 _ERROR = re.compile(r"error\s*(?::\s*(?P<word>.*))?\Z", re.IGNORECASE | re.DOTALL)
 
@@ -41,14 +41,14 @@ def parse_number(text: str) -> float:
     bad = ValueError(f"'{text}' is not a finite number or fraction")
     if "/" in text:
         num, _, den = text.partition("/")
-        if not (_NUMBER.match(num.strip()) and _NUMBER.match(den.strip())):
+        if not (NUMBER_TEXT.match(num.strip()) and NUMBER_TEXT.match(den.strip())):
             raise bad
         d = float(den)
         if d == 0:
             raise bad
         value = float(num) / d
     else:
-        if not _NUMBER.match(text):
+        if not NUMBER_TEXT.match(text):
             raise bad
         value = float(text)
     if not math.isfinite(value):
