@@ -119,3 +119,22 @@ def test_beam_width_is_capped_by_the_batch_budget(monkeypatch):
     assert res.value == pytest.approx(blind.evaluate_sequence(m, part, res.actions), abs=1e-12)
     monkeypatch.undo()
     assert res.value <= blind.best_blind_sequence(m, part, 10, maximize=True).value + 1e-12
+
+
+def _guess_pomdp() -> VarPomdp:
+    """From s1 only b reaches g, from s2 only a; b0 = (1/2, 1/2), observations say nothing."""
+    Ta = np.array([[0, 0, 0, 1.0], [0, 0, 1.0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])   # s1->t, s2->g
+    Tb = np.array([[0, 0, 1.0, 0], [0, 0, 0, 1.0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])   # s1->g, s2->t
+    obs = ObservationModel(np.zeros((4, 1, 1, 1)), np.zeros((4, 1)), np.ones((4, 1, 1)))
+    return VarPomdp(("s1", "s2", "g", "t"), ("a", "b"), (sp.csr_array(Ta), sp.csr_array(Tb)),
+                    {"g": np.array([False, False, True, False])}, np.array([0.5, 0.5, 0.0, 0.0]),
+                    observations=obs)
+
+
+@pytest.mark.parametrize("formula", ['Pmin=? [ F<=2 "g" ]', 'Pmin=? [ F "g" ]', 'Pmax=? [ G !"g" ]'])
+def test_state_based_prob0_is_not_used_on_a_pomdp(formula):
+    # Every state-based policy avoids g (Prob0E puts s1, s2 in "no"), but a blind agent
+    # reaches g with probability 1/2 whatever it does: p_min(F g) = 1/2, p_max(G !g) = 1/2.
+    r = check(_guess_pomdp(), formula, episodes=200, belief_points=4, samples=10)
+    assert r.error is None and r.lower - 1e-12 <= 0.5 <= r.upper + 1e-12
+    assert "s1" in r.partition["maybe"] and "s2" in r.partition["maybe"]
