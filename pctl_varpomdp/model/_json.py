@@ -23,6 +23,7 @@ collects every problem before raising one :class:`ModelError`.
 from __future__ import annotations
 
 import json
+import re
 from typing import Mapping
 
 import numpy as np
@@ -104,11 +105,68 @@ def _int(value: object, path: str, problems: Problems, minimum: int) -> int | No
 
 # -- reading ------------------------------------------------------------------
 
-def from_dict(obj: object, *, source: str | None = None) -> VarPomdp:
+NUMERIC_SECTIONS = ("transitions", "initial", "observations")
+
+
+def may_hold_booleans(text: str) -> bool:
+    """Cheap pre-check on JSON text: could it contain ``true``/``false`` anywhere?"""
+    return "true" in text or "false" in text
+
+
+def _booleans_as_numbers(obj: dict) -> list[str]:
+    """JSON paths of booleans inside the numeric sections.
+
+    ``json`` gives ``True == 1`` and numpy silently turns ``[true, 0, 0]`` into
+    ``[1.0, 0.0, 0.0]``, so a boolean in a matrix would otherwise load as a number.
+    """
+    found: list[str] = []
+    stack = [(obj[key], key) for key in reversed(NUMERIC_SECTIONS) if key in obj]
+    while stack:
+        node, path = stack.pop()
+        if isinstance(node, bool):
+            found.append(path)
+        elif isinstance(node, dict):
+            stack.extend((v, _join(path, str(k))) for k, v in reversed(list(node.items())))
+        elif isinstance(node, list):
+            stack.extend((v, f"{path}[{i}]") for i, v in reversed(list(enumerate(node))))
+    return found
+
+
+def _at(obj, path: str):
+    """The value at a JSON path built by :func:`_booleans_as_numbers`."""
+    node = obj
+    for key, index in re.findall(r"([^.\[\]]+)|\[(\d+)\]", path):
+        node = node[int(index)] if index else node[key]
+    return node
+
+
+def _without_echoes(items: list, flagged: list[str]) -> list:
+    """Drop later messages about a flagged boolean itself or its row (e.g. "row sums to 1.8")."""
+    if not flagged:
+        return items
+    first = set(flagged)
+    echoes = first | {p.rsplit("[", 1)[0] for p in flagged if p.endswith("]")}
+    out, seen = [], set()
+    for path, message in items:
+        if path in echoes and not (path in first and message.startswith("expected a number, got")):
+            continue
+        if (path, message) not in seen:  # the array check may name the same boolean again
+            seen.add((path, message))
+            out.append((path, message))
+    return out
+
+
+def from_dict(obj: object, *, source: str | None = None, booleans: bool = True) -> VarPomdp:
+    """Validate a JSON-like model object; ``booleans=False`` skips the walk for booleans in numbers."""
     if not isinstance(obj, dict):
         raise ModelError([("", f"the top level must be a JSON object, got {json_type(obj)}")], source=source)
     problems = Problems()
     _obj(obj, "", problems, TOP_LEVEL_KEYS, REQUIRED_KEYS)
+    flagged = _booleans_as_numbers(obj) if booleans else []
+    if flagged:
+        problems.add_capped(np.arange(len(flagged)), lambda k: flagged[k],
+                            lambda k: f"expected a number, got {json_repr(_at(obj, flagged[k]))}",
+                            summary_path=flagged[0].split(".")[0].split("[")[0], what="booleans in numbers")
     if "format" in obj and obj["format"] != FORMAT:
         problems.add("format", f"unsupported format {json_repr(obj['format'])}, expected {FORMAT!r}")
     states = check_names(obj["states"], "states", problems, "state") if "states" in obj else None
@@ -125,7 +183,7 @@ def from_dict(obj: object, *, source: str | None = None) -> VarPomdp:
         belief, history = _initial(obj["initial"], states, index, obs, "observations" in obj, problems)
     check_scalars(obj.get("name", ""), obj.get("delta"), obj.get("metadata", {}), problems)
     if problems:
-        raise ModelError(problems.items, source=source)
+        raise ModelError(_without_echoes(problems.items, flagged), source=source)
     lags, offsets, covs = obs if obs is not None else (None, None, None)
     return build(Parts(states=states, actions=actions, transitions=transitions, labels=labels,
                        initial_belief=belief, lags=lags, offsets=offsets, covs=covs,

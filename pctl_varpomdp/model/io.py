@@ -20,7 +20,7 @@ from pathlib import Path
 from ..errors import ModelError
 from .varpomdp import VarPomdp
 from ._checks import Problems
-from ._json import FORMAT, from_dict, loads, to_dict, write
+from ._json import FORMAT, from_dict, loads, may_hold_booleans, to_dict, write
 from ._npz import load_npz, save_npz
 from ._parts import check_parts, parts_of
 
@@ -49,7 +49,7 @@ def load_model(path: str | os.PathLike) -> VarPomdp:
         raise ModelError([("", "not a UTF-8 text file (expected a JSON model)")], source=source) from None
     except OSError as err:
         raise ModelError([("", f"cannot read file: {err.strerror or err}")], source=source) from None
-    return from_dict(loads(text, source), source=source)
+    return from_dict(loads(text, source), source=source, booleans=may_hold_booleans(text))
 
 
 def save_model(model: VarPomdp, path: str | os.PathLike, *, dense: bool | None = None,
