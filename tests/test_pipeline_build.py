@@ -120,6 +120,31 @@ def test_fit_modes_recovers_known_ar_parameters():
                                np.sqrt(np.diagonal(sc.covs, axis1=1, axis2=2)), rtol=0.15)
 
 
+def test_fit_modes_is_least_squares_in_any_units():
+    """Channels far from 0 on unequal scales: the fit equals per-mode ordinary least squares, and a
+    change of units maps the parameters exactly (the ridge must not trade offsets against lags)."""
+    from pctl_varpomdp.learning.build import fit_modes
+    from pctl_varpomdp.learning.synthetic import random_modes, sample_series
+
+    rng = np.random.default_rng(11)
+    lags, offsets, covs = random_modes(rng, 3, 3, 1)
+    series, labels = sample_series(rng, lags, offsets, covs, np.ones((2, 3), bool), [300, 300])
+    s, m = np.array([10.0, 0.1, 3.0]), np.array([100.0, -5.0, 0.0])
+    scaled = [y * s + m for y in series]
+    L, O, C = fit_modes(scaled, labels, 1, 3)
+    y = np.concatenate([q[1:] for q in scaled])
+    x = np.concatenate([q[:-1] for q in scaled])
+    z = np.concatenate([q[1:] for q in labels])
+    for k in range(3):
+        coef = np.linalg.lstsq(np.c_[x[z == k], np.ones((z == k).sum())], y[z == k], rcond=None)[0]
+        np.testing.assert_allclose(L[k, 0], coef[:3].T, rtol=1e-5, atol=1e-6 * np.abs(coef).max())
+        np.testing.assert_allclose(O[k], coef[3], rtol=1e-5, atol=1e-6)
+    L0, O0, C0 = fit_modes(series, labels, 1, 3)
+    S = np.diag(s)
+    np.testing.assert_allclose(L[:, 0], S @ L0[:, 0] @ np.linalg.inv(S), rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(C, S @ C0 @ S, rtol=1e-5)
+
+
 def test_merge_small_modes_reassigns_whole_runs_to_the_best_mode():
     from pctl_varpomdp.learning.build import merge_small_modes
 

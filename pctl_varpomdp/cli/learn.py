@@ -164,7 +164,11 @@ def fit_given(path, demos, order, emission) -> GivenFit:
             raise PctlVarpomdpError(f"{path}: series[{i}] has {len(z)} modes, but {demos.describe(i)} has "
                                     f"{len(y)} rows")
     r = 0 if emission == "gaussian" else order
-    lags, offsets, covs = fit_modes(demos.series, seg.modes, r, seg.num_modes)
+    try:
+        lags, offsets, covs = fit_modes(demos.series, seg.modes, r, seg.num_modes)
+    except PctlVarpomdpError as err:
+        raise PctlVarpomdpError(f"{path}: {err}; relabel its rows, or learn with --min-mode-rows to merge "
+                                "small modes") from None
     if r == 0:
         lags = np.zeros((seg.num_modes, 0, demos.dim, demos.dim))
     return GivenFit(segmentation_=list(seg.modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,

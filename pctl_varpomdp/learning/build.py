@@ -81,7 +81,8 @@ def fit_modes(series: Sequence[np.ndarray], segmentations: Sequence[np.ndarray],
     """Least-squares AR(r) parameters of every mode of a *given* segmentation.
 
     Regresses each labelled row ``y_t`` on ``[y_{t-1}, ..., y_{t-r}, 1]`` per mode
-    (ridge ``ridge * trace / d`` keeps it solvable); the covariance is the residual
+    (regressors centred per mode, ridge ``ridge`` times each column's own sum of squares, so the
+    fit does not depend on the channels' units or offsets); the covariance is the residual
     covariance plus a 1e-9-relative jitter. Returns ``lags`` (K, r, n, n),
     ``offsets`` (K, n), ``covs`` (K, n, n). Modes with fewer rows than regressors
     raise DataError (their parameters would not be identified).
@@ -106,16 +107,25 @@ def fit_modes(series: Sequence[np.ndarray], segmentations: Sequence[np.ndarray],
     if thin.size:
         raise DataError(f"mode {thin[0]} has {int(counts[thin[0]])} labelled rows; at least {d + 1} are "
                         f"needed to fit an order-{order} model in {n} dimensions")
-    xtx = np.einsum("tk,ti,tj->kij", onehot, x, x)
-    xty = np.einsum("tk,ti,tj->kij", onehot, x, y)
-    scale = np.trace(xtx, axis1=1, axis2=2) / d
-    coef = np.linalg.solve(xtx + ridge * scale[:, None, None] * np.eye(d), xty)    # (K, d, n)
-    resid = y - np.einsum("ti,tin->tn", x, coef[z])
+    # Regress on per-mode centred lags (the intercept is then the mean equation, unpenalised) and
+    # scale the ridge per column: a ridge on raw columns would trade the offset against lags of
+    # channels far from 0 and bias both in the data's units.
+    lagged = x[:, :-1]
+    mx = (onehot.T @ lagged) / counts[:, None]                      # (K, r n)
+    my = (onehot.T @ y) / counts[:, None]                           # (K, n)
+    xc, yc = lagged - mx[z], y - my[z]
+    sxx = np.einsum("tk,ti,tj->kij", onehot, xc, xc)
+    sxy = np.einsum("tk,ti,tj->kij", onehot, xc, yc)
+    diag = np.diagonal(sxx, axis1=1, axis2=2)
+    floor = 1e-12 * np.max(diag, axis=1, keepdims=True, initial=1e-300)
+    coef = np.linalg.solve(sxx + ridge * np.einsum("ki,ij->kij", np.maximum(diag, floor), np.eye(d - 1)),
+                           sxy)                                     # (K, r n, n)
+    offsets = my - np.einsum("ki,kin->kn", mx, coef)
+    resid = yc - np.einsum("ti,tin->tn", xc, coef[z])
     covs = np.einsum("tk,ti,tj->kij", onehot, resid, resid) / counts[:, None, None]
     covs = covs + 1e-9 * np.trace(covs, axis1=1, axis2=2)[:, None, None] / n * np.eye(n)
     # coef rows: lag i block (rows i*n..(i+1)*n) maps y_{t-1-i}; transpose to (out, in)
-    lags = coef[:, : order * n].reshape(k, order, n, n).transpose(0, 1, 3, 2)
-    offsets = coef[:, order * n]
+    lags = coef.reshape(k, order, n, n).transpose(0, 1, 3, 2)
     return lags, offsets, covs
 
 

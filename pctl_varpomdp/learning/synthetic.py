@@ -46,3 +46,73 @@ def sample_series(rng: np.random.Generator, lags, offsets, covs, features: np.nd
         series.append(y)
         labels.append(z)
     return series, labels
+
+
+def mocap_like(rng: np.random.Generator, *, num_behaviours: int = 12, dim: int = 12,
+               lengths=(1000,) * 6, behaviours_per_series: tuple[int, int] = (5, 8),
+               dwell: tuple[int, int] = (40, 200), similarity: float = 0.5, spread: float = 1.0,
+               noise: float = 0.05, noise_df: float = 5.0, drift: float = 0.3):
+    """Stress data shaped like joint-angle motion capture of exercises (not a real data set, and
+    deliberately not an AR-HMM: the sampler's model is misspecified as it is on real data).
+
+    Each behaviour is a set of ``dim // 2`` limit-cycle oscillators (channel pairs, mixed by one
+    fixed rotation of the channels) around its own posture: per pair a phase advance ``w`` rad per frame (10% jitter)
+    and an amplitude the radius relaxes to (rate 0.1 per frame).  Frequencies and amplitudes
+    blend (weight ``similarity``) values shared by all behaviours with the behaviour's own;
+    postures are ``spread`` mean amplitudes apart on average.  Innovations are Student-t with
+    ``noise_df`` degrees of freedom (0: Gaussian), standard deviation ``noise`` times the mean
+    amplitude; every channel carries a slow sinusoidal drift of ``drift`` of its standard
+    deviation; channels get unequal units (scales 2..40, offsets).  Series i uses a random subset
+    of ``behaviours_per_series`` behaviours (every behaviour in some series, several shared), with
+    segment lengths uniform in ``dwell``, visited in shuffled rounds.  Returns ``(series, labels)`` (labels -1 on row 0).
+    """
+    K, n = num_behaviours, dim
+    pairs = n // 2
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    w = similarity * rng.uniform(0.1, 0.6, pairs) + (1 - similarity) * rng.uniform(0.1, 0.6, (K, pairs))
+    amp = similarity * rng.uniform(0.3, 1.0, pairs) + (1 - similarity) * rng.uniform(0.0, 1.0, (K, pairs))
+    postures = spread * rng.standard_normal((K, n)) / np.sqrt(n)
+    N = len(lengths)
+    lo, hi = behaviours_per_series
+    features = np.zeros((N, K), dtype=bool)
+    for i in range(N):   # construction, once per series
+        features[i, rng.choice(K, size=int(rng.integers(lo, hi + 1)), replace=False)] = True
+    for k in np.flatnonzero(~features.any(0)):
+        features[rng.integers(N), k] = True
+    units = np.exp(rng.uniform(np.log(2.0), np.log(40.0), n))
+    shift = rng.uniform(-90.0, 90.0, n)
+    period = rng.uniform(400.0, 3000.0, n)
+    phase0 = rng.uniform(0, 2 * np.pi, n)
+    t_scale = np.sqrt((noise_df - 2.0) / noise_df) if noise_df > 2 else 1.0
+    series, labels = [], []
+    for Ti in lengths:
+        own = np.flatnonzero(features[i := len(series)])
+        z = np.empty(Ti, dtype=int)
+        t, order = 0, []
+        while t < Ti:     # segments: the series' behaviours in shuffled rounds (a routine)
+            if not order:
+                order = rng.permutation(own).tolist()
+            d = int(rng.integers(dwell[0], dwell[1] + 1))
+            z[t:t + d] = order.pop()
+            t += d
+        e = rng.standard_normal((Ti, n)) * t_scale
+        if noise_df > 0:
+            e /= np.sqrt(rng.chisquare(noise_df, size=(Ti, 1)) / noise_df)
+        e *= noise * amp.mean()
+        u = np.zeros((Ti, n))       # oscillator coordinates, pairs (2j, 2j+1)
+        radius = amp[z[0]].copy()
+        jitter = rng.standard_normal((Ti, pairs))
+        angle = rng.uniform(0, 2 * np.pi, pairs)
+        for t in range(Ti):   # simulation over time
+            k = z[t]
+            radius += 0.1 * (amp[k] - radius)
+            angle += w[k] * (1.0 + 0.1 * jitter[t])
+            u[t, 0:2 * pairs:2] = radius * np.cos(angle)
+            u[t, 1:2 * pairs:2] = radius * np.sin(angle)
+        x = postures[z] + u @ Q.T + e
+        tt = np.arange(Ti)[:, None]
+        y = x + drift * np.std(x, axis=0) * np.sin(2 * np.pi * tt / period + phase0)
+        series.append(y * units + shift)
+        z[0] = -1
+        labels.append(z)
+    return series, labels
