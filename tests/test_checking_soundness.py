@@ -138,3 +138,20 @@ def test_state_based_prob0_is_not_used_on_a_pomdp(formula):
     r = check(_guess_pomdp(), formula, episodes=200, belief_points=4, samples=10)
     assert r.error is None and r.lower - 1e-12 <= 0.5 <= r.upper + 1e-12
     assert "s1" in r.partition["maybe"] and "s2" in r.partition["maybe"]
+
+
+def test_farthest_point_order_needs_no_candidate_by_point_broadcast():
+    from pctl_varpomdp.checking.beliefset import farthest_point_order
+    rng = np.random.default_rng(0)
+    cand, sel = rng.dirichlet(np.ones(4), 30), rng.dirichlet(np.ones(4), 7)
+    # brute force: greedy farthest point from the selected set, one pick at a time
+    chosen, picks = list(sel), []
+    for _ in range(5):
+        d = [min(np.abs(c - x).sum() for x in chosen) for c in cand]
+        picks.append(int(np.argmax(d)))
+        chosen.append(cand[picks[-1]])
+    assert farthest_point_order(cand, sel, 5).tolist() == picks
+    # 20000 candidates against 5000 points: the old (C, M, S) broadcast needed 4.8 GB
+    t0 = time.perf_counter()
+    big = farthest_point_order(rng.dirichlet(np.ones(6), 20_000), rng.dirichlet(np.ones(6), 5_000), 8)
+    assert big.size == 8 and time.perf_counter() - t0 < 5.0

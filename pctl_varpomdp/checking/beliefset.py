@@ -25,6 +25,7 @@ from typing import Sequence
 import numpy as np
 
 from pctl_varpomdp.checking import belief as bf
+from pctl_varpomdp.checking.errorbounds import min_l1_distances
 from pctl_varpomdp.checking.pbvi import BeliefPoints
 from pctl_varpomdp.model.varpomdp import ObservationModel
 
@@ -42,7 +43,8 @@ def farthest_point_order(candidates: np.ndarray, selected: np.ndarray, count: in
     if c == 0 or count <= 0:
         return np.zeros(0, dtype=np.intp)
     if selected.shape[0]:
-        dist = np.abs(candidates[:, None, :] - selected[None, :, :]).sum(axis=2).min(axis=1)
+        # chunked / k-d tree: a (C, M, S) broadcast needs GBs at a few thousand points
+        dist = min_l1_distances(candidates, selected)
     else:
         dist = np.full(c, np.inf)
     picks = []
@@ -129,7 +131,7 @@ def build_stage_points(rng: np.random.Generator, transitions: np.ndarray, observ
             target = base_b.shape[0] + max(0, points - base_b.shape[0]) // 2
             while cur_b.shape[0] < target:
                 succ_b, succ_h = _successors(rng, transitions, observations, cur_b, cur_h)
-                dist = np.abs(succ_b[:, :, None, :] - cur_b[None, None, :, :]).sum(axis=3).min(axis=2)
+                dist = min_l1_distances(succ_b.reshape(-1, s), cur_b).reshape(succ_b.shape[:2])
                 best = dist.argmax(axis=1)
                 keep = dist[np.arange(best.size), best] > 1e-9
                 if not keep.any():
