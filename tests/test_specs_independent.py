@@ -234,3 +234,40 @@ def test_interval_brackets_match_vertex_adversary_and_contain_static_vertex_mode
             static = [float(b0 @ bounded(Tv, left, b, k, mx)) for Tv in statics]
             assert res.lower <= min(static) + TOL and max(static) <= res.upper + TOL
             assert res.lower - TOL <= float(b0 @ bounded(T, left, b, k, mx)) <= res.upper + TOL
+
+
+def test_cli_json_values_of_model_files_match_independent_checker(tmp_path):
+    """End to end: a random MDP written as a sparse JSON file by hand, checked by the CLI."""
+    import json
+    import subprocess
+    import sys
+
+    rng = np.random.default_rng(2024)
+    S, A, k = 9, 3, 5
+    _, T, a, b, b0, _, _ = random_model(rng, S, A, density=0.3, trap=True)
+    states = [f"q{i}" for i in range(S)]
+    doc = {"format": "var-pomdp/1", "name": "rand", "states": states, "actions": ["u", "v", "w"],
+           "labels": {"a": [states[i] for i in np.flatnonzero(a)], "b": [states[i] for i in np.flatnonzero(b)]},
+           "transitions": {}, "initial": {"belief": {states[i]: float(b0[i]) for i in np.flatnonzero(b0)}}}
+    for act, name in enumerate(doc["actions"]):
+        r, c = np.nonzero(T[act])
+        doc["transitions"][name] = {"rows": r.tolist(), "cols": c.tolist(), "probs": T[act][r, c].tolist()}
+    # exact float sums: renormalise the belief as the file states it
+    total = sum(doc["initial"]["belief"].values())
+    assert abs(total - 1) < 1e-12
+    path = tmp_path / "rand.json"
+    path.write_text(json.dumps(doc))
+    cases = []
+    for text, ref in _formulas(k):
+        for opt, mx in (("max", True), ("min", False)):
+            cases.append((text.format(opt), float(b0 @ ref(T, a, b, mx))))
+    props = "".join(f'"p{i}": {text};\n' for i, (text, _) in enumerate(cases))
+    res = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(path), props, "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    got = {p["name"]: p for p in json.loads(res.stdout)["properties"]}
+    for i, (text, want) in enumerate(cases):
+        entry = got[f"p{i}"]
+        assert entry["lower"] == pytest.approx(want, abs=TOL), text
+        assert entry["upper"] == pytest.approx(want, abs=TOL), text
+        assert entry["confidence"] == 1.0 and entry["quantity"] in ("max", "min")
