@@ -159,7 +159,10 @@ BAD = [
 def test_malformed_formulas_are_rejected_with_positions(text, line, column, words):
     with pytest.raises(SpecError) as info:
         parse(text)
-    err = info.value
+    _assert_positioned(info.value, line, column, words)
+
+
+def _assert_positioned(err, line, column, words):
     assert (err.line, err.column) == (line, column), str(err)
     assert words in str(err)
     assert str(err).startswith(f"line {line}, column {column}:")
@@ -250,7 +253,4 @@ FILES_BAD = [
 def test_malformed_files_are_rejected_with_positions(text, line, column, words):
     with pytest.raises(SpecError) as info:
         parse_properties(text)
-    err = info.value
-    assert (err.line, err.column) == (line, column), str(err)
-    assert words in str(err)
-    assert "^" in (err.context or "")
+    _assert_positioned(info.value, line, column, words)
