@@ -53,6 +53,7 @@ def files(tmp_path_factory):
     (d / "notobj.json").write_text("[1, 2, 3]")
     (d / "bigint.json").write_text(MDP.read_text().replace("0.5", "1" + "0" * 400, 1))
     (d / "afile").write_text("x")
+    (d / "threshold.pctl").write_text('P>=1 [ F "goal" ];\nP>=2 [ F "goal" ];\n')
     return d
 
 
@@ -95,6 +96,9 @@ def _cases(d):
         (["check", m, f + "/garbage.pctl"], "UTF-8"),
         (["check", m, f + "/dir.pctl"], "directory"),
         (["check", m, f + "/missing.pctl"], "not found"),
+        (["check", m, f + "/threshold.pctl"], "line 2, column 4"),
+        (["check", m, f + "/threshold.pctl"], "threshold.pctl)"),  # the file is named under the caret
+        (["parse", f + "/threshold.pctl"], "threshold.pctl)"),
         (["check", m, PROPS, "--confidence", "0"], "--confidence"),
         (["check", m, PROPS, "--confidence", "1"], "--confidence"),
         (["check", m, PROPS, "--confidence", "1.5"], "--confidence"),
