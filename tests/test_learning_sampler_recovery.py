@@ -62,3 +62,23 @@ def test_features_and_predict(problem):
     pred = model.predict(series)
     assert hamming_distance(labels, pred) <= 0.1
     assert model.preprocessing_["standardize"] and len(model.preprocessing_["mean"]) == 3
+
+
+def test_lags_in_original_units_and_predict_on_new_series(problem):
+    series, labels, (lags, offs, covs), model = problem
+    S = np.diag([10.0, 0.1, 3.0])
+    est, tru = np.concatenate(model.segmentation_), np.concatenate(labels)
+    for k in range(model.num_modes_):
+        j = np.bincount(tru[est == k]).argmax()
+        # unit-free comparison: S^-1 A S is the lag matrix of the standardised channels
+        scaled = np.linalg.solve(S, model.lags_[k, 0]) @ S
+        assert np.abs(scaled - np.linalg.solve(S, lags[j, 0]) @ S).max() < 0.2
+    # new draws from the same modes (not seen by fit), generated in standardised units and mapped back
+    m, S_inv = np.array([100.0, -5.0, 0.0]), np.linalg.inv(S)
+    lags_std = np.einsum("ij,krjl,lm->krim", S_inv, lags, S)
+    offs_std = np.einsum("ij,kj->ki", S_inv, offs - m + np.einsum("krij,j->ki", lags, m))
+    covs_std = np.einsum("ij,kjl,lm->kim", S_inv, covs, S_inv)
+    new, new_labels = sample_series(np.random.default_rng(99), lags_std, offs_std, covs_std, FEATURES,
+                                    [200, 200, 200], mean_duration=40)
+    pred = model.predict([y @ S + m for y in new])
+    assert hamming_distance(new_labels, pred) <= 0.1
