@@ -155,3 +155,27 @@ def test_farthest_point_order_needs_no_candidate_by_point_broadcast():
     t0 = time.perf_counter()
     big = farthest_point_order(rng.dirichlet(np.ones(6), 20_000), rng.dirichlet(np.ones(6), 5_000), 8)
     assert big.size == 8 and time.perf_counter() - t0 < 5.0
+
+
+def _slow_chain(observable: bool) -> VarPomdp:
+    T = np.array([[1 - 2e-4, 1e-4, 1e-4], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    obs = None if observable else ObservationModel(np.zeros((3, 0, 1, 1)), np.array([[0.0], [1.0], [2.0]]),
+                                                   np.ones((3, 1, 1)))
+    return VarPomdp(("s", "g", "f"), ("go",), (sp.csr_array(T),), {"goal": np.array([False, True, False])},
+                    np.array([1.0, 0.0, 0.0]), observations=obs)
+
+
+@pytest.mark.parametrize("observable", [True, False])
+def test_horizon_beyond_the_step_budget_gives_a_sound_bracket(monkeypatch, observable):
+    monkeypatch.setattr(mdp, "MIN_STEPS", 100)
+    monkeypatch.setattr(mdp, "MAX_STEPS", 100)
+    k = 10**12  # the value is 0.5 (1 - (1 - 2e-4)^k) = 0.5 up to 1e-80; no fixpoint within 100 steps
+    r = check(_slow_chain(observable), f'P=? [ F<={k} "goal" ]', episodes=100, belief_points=4, samples=10)
+    assert r.error is None and r.lower <= 0.5 <= r.upper and r.upper - r.lower < 1.0
+    assert any("budget" in n for n in r.notes)
+    g = check(_slow_chain(observable), f'P=? [ G<={k} !"goal" ]', episodes=100, belief_points=4, samples=10)
+    assert g.lower <= 0.5 <= g.upper
+    # where a fixpoint is reached within the budget the value stays exact
+    monkeypatch.undo()
+    exact = check(paper_model(), 'Pmax=? [ F<=1000000000 "Fail" ]')
+    assert exact.lower == exact.upper == pytest.approx(1.0) and not any("budget" in n for n in exact.notes)

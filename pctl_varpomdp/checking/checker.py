@@ -203,9 +203,12 @@ class _Checker:
         part = until_partition(model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
         info: dict[str, Any] = {"partition": part}
         if red.horizon is not None:
-            lo = mdp.bounded_until_values(model, part, red.horizon, maximize=maximize, nature=nat_lo)
-            hi = lo if nat_hi == nat_lo else mdp.bounded_until_values(model, part, red.horizon, maximize=maximize, nature=nat_hi)
+            lo, hi, cut = mdp.bounded_until_bracket(model, part, red.horizon, maximize=maximize, nature=nat_lo)
+            if nat_hi != nat_lo:
+                _, hi, cut_hi = mdp.bounded_until_bracket(model, part, red.horizon, maximize=maximize, nature=nat_hi)
+                cut = cut or cut_hi
             info["method"] = "robust-value-iteration" if model.is_interval else "value-iteration"
+            info["truncated"] = cut
             return lo, hi, info
         # Interval iteration to within the verdicts' rounding slack, and the bracket itself is
         # reported: a midpoint would claim an exactness the iteration does not have (a value of
@@ -230,6 +233,10 @@ class _Checker:
                          "intervals (nature chooses per state and step); estimate is the point model's value")
         else:
             est = 0.5 * (lo + hi)  # lo == hi except for unbounded U (interval iteration)
+        if info.get("truncated"):
+            notes.append(f"horizon {red.horizon} is beyond the value-iteration budget of "
+                         f"{mdp.step_budget(self.model)} steps: lower is the value after that many steps, "
+                         "upper the probability of not having failed by then (both sound)")
         if "iterations" in info:
             details["iterations"] = info["iterations"]
             if not info["converged"]:
@@ -247,7 +254,8 @@ class _Checker:
         else:
             part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
             if red.horizon is not None:
-                v = mdp.bounded_until_values(self.model, part, red.horizon, maximize=maximize)
+                lo, hi, _ = mdp.bounded_until_bracket(self.model, part, red.horizon, maximize=maximize)
+                v = 0.5 * (lo + hi)
             else:
                 r = mdp.unbounded_until(self.model, part, maximize=maximize)
                 v = 0.5 * (r.lower + r.upper)

@@ -27,6 +27,8 @@ from pctl_varpomdp.errors import CheckError
 NATURES = ("point", "min", "max")
 MAX_THREADS = 4
 FIXPOINT_CHECK_EVERY = 16  # value-iteration steps between exact-fixpoint checks
+# bounded horizons beyond the step budget give a bracket (bounded_until_bracket)
+MIN_STEPS, MAX_STEPS, MAX_WORK = 1_000, 1_000_000, 2_000_000_000
 
 try:  # the C kernel behind CSR @ vector, writing into a preallocated output
     from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
@@ -188,9 +190,14 @@ class _PointStepper:
             self.pool.shutdown()
 
 
-def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool):
-    """Value iteration for ``horizon`` steps: the last iterate, or (keep) all of them stacked."""
-    v = part.yes.astype(np.float64)
+def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool, init: np.ndarray | None = None,
+             fixpoint: list | None = None):
+    """Value iteration for ``horizon`` steps: the last iterate, or (keep) all of them stacked.
+
+    ``init`` (S,) replaces the terminal vector ``1_yes``; ``fixpoint`` (a list) gets True
+    appended when the iteration stopped early at a floating-point fixpoint.
+    """
+    v = (part.yes if init is None else init).astype(np.float64)
     states = np.flatnonzero(part.maybe)
     history = [v.copy()] if keep else None
     if horizon == 0 or states.size == 0:
@@ -207,6 +214,8 @@ def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool)
                 if keep:
                     history.append(v.copy())
                 elif t % FIXPOINT_CHECK_EVERY == 0 and np.array_equal(v, nxt):
+                    if fixpoint is not None:
+                        fixpoint.append(True)
                     break  # a floating-point fixpoint: every later iterate is the same (long horizons)
         finally:
             stepper.close()
@@ -217,6 +226,8 @@ def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool)
             if keep:
                 history.append(v.copy())
             elif old is not None and np.array_equal(old, v[states]):
+                if fixpoint is not None:
+                    fixpoint.append(True)
                 break
     return np.stack(history) if keep else v
 
@@ -226,6 +237,36 @@ def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: s
     check_nature(model, nature)
     validate_inputs(model, part, horizon)
     return _iterate(model, part, int(horizon), maximize, nature, keep=False)
+
+
+def step_budget(model) -> int:
+    """Most value-iteration steps spent on one bounded horizon (about MAX_WORK stored-entry updates)."""
+    nnz = structure.stacked(model, "point").nnz
+    return int(max(MIN_STEPS, min(MAX_STEPS, MAX_WORK // max(1, nnz))))
+
+
+def bounded_until_bracket(model, part, horizon: int, *, maximize: bool, nature: str = "point"
+                          ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(lower (S,), upper (S,), truncated)`` of the bounded until value in bounded work.
+
+    Equal to :func:`bounded_until_values` (lower == upper, truncated False) unless ``horizon``
+    exceeds :func:`step_budget` K and no floating-point fixpoint is met within K steps.  Then
+    ``lower`` is the K-step value (yes is absorbing: more steps only add) and ``upper`` the
+    optimal K-step probability of not being in ``no`` (no is absorbing: whoever is in no at
+    step K never reaches yes), both sound for any horizon >= K and for max and min alike.
+    """
+    check_nature(model, nature)
+    validate_inputs(model, part, horizon)
+    K = step_budget(model)
+    if int(horizon) <= K:
+        v = _iterate(model, part, int(horizon), maximize, nature, keep=False)
+        return v, v, False
+    fixed: list = []
+    lo = _iterate(model, part, K, maximize, nature, keep=False, fixpoint=fixed)
+    if fixed:
+        return lo, lo, False
+    hi = _iterate(model, part, K, maximize, nature, keep=False, init=(part.yes | part.maybe))
+    return lo, hi, True
 
 
 def bounded_until_sequence(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:

@@ -235,10 +235,17 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
                      + "; the fully observable side is the unbounded MDP value")
     else:
         k = int(horizon)
-        mdp_bound = float(b0 @ mdp.bounded_until_values(model, part, k, maximize=maximize, nature=fo_nature))
-        q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=fo_nature) @ b0
-        qmdp_bound = float(q.max() if maximize else q.min())
-        fo_exact = min(mdp_bound, qmdp_bound) if maximize else max(mdp_bound, qmdp_bound)
+        lo_vec, up_vec, cut = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=fo_nature)
+        mdp_bound = float(b0 @ (up_vec if maximize else lo_vec))
+        if cut:  # QMDP would need the same k steps again
+            qmdp_bound = None
+            fo_exact = mdp_bound
+            notes.append(f"horizon {k} is beyond the value-iteration budget of {mdp.step_budget(model)} steps: "
+                         "the fully observable bound is that of the truncated iteration (sound, not tight)")
+        else:
+            q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=fo_nature) @ b0
+            qmdp_bound = float(q.max() if maximize else q.min())
+            fo_exact = min(mdp_bound, qmdp_bound) if maximize else max(mdp_bound, qmdp_bound)
         if k > MAX_PLANNING_HORIZON:
             # Blind search, belief sets and PBVI are linear in k (and the beam stores k value
             # vectors): plan for a prefix instead.  A prefix's P(yes by k') is a lower bound for
