@@ -179,3 +179,31 @@ def test_horizon_beyond_the_step_budget_gives_a_sound_bracket(monkeypatch, obser
     monkeypatch.undo()
     exact = check(paper_model(), 'Pmax=? [ F<=1000000000 "Fail" ]')
     assert exact.lower == exact.upper == pytest.approx(1.0) and not any("budget" in n for n in exact.notes)
+
+
+def test_kleene_confidence_is_one_when_exact_operands_decide(monkeypatch):
+    from pctl_varpomdp.checking import checker
+    from pctl_varpomdp.checking.result import CheckResult
+    outcomes = {"0.1": ("satisfied", 1.0), "0.2": ("unknown", 0.99), "0.3": ("violated", 0.99),
+                "0.4": ("violated", 1.0)}
+
+    def fake(self, node, name):
+        verdict, conf = outcomes[str(node.threshold)]
+        return CheckResult(name=name, formula=str(node), verdict=verdict, confidence=conf)
+
+    monkeypatch.setattr(checker._Checker, "probability", fake)
+    m = paper_model()
+
+    def run(text):
+        r = check(m, text)
+        return r.verdict, r.confidence
+
+    f = 'P<=%s [ F<=2 "Fail" ]'
+    assert run(f"{f % '0.1'} | {f % '0.2'}") == ("satisfied", 1.0)     # the exact operand decides
+    assert run(f"{f % '0.4'} & {f % '0.3'}") == ("violated", 1.0)
+    assert run(f"{f % '0.4'} => {f % '0.2'}") == ("satisfied", 1.0)
+    assert run(f"!({f % '0.1'}) & {f % '0.3'}") == ("violated", 1.0)
+    v, c = run(f"{f % '0.1'} & {f % '0.3'}")                           # needs the statistical one
+    assert v == "violated" and c == pytest.approx(0.99)
+    v, c = run(f"{f % '0.3'} | {f % '0.2'}")
+    assert v == "unknown" and c == pytest.approx(0.98)

@@ -376,34 +376,49 @@ class _Checker:
                            details={"operands": [r.to_json() for r in parts]})
 
     def _kleene(self, f):
-        """(True/False/None, confidence, [sub-results]) of a combination at b0."""
+        """(True/False/None, confidence, [sub-results]) of a combination at b0.
+
+        The confidence is 1.0 when the operands' exact bounds alone decide the combination
+        (``A | B`` with A certainly true needs nothing from B), else a union bound over the
+        statistical operands.
+        """
+        v, exact, conf, parts = self._kleene3(f)
+        return v, (1.0 if exact is not None else conf), parts
+
+    def _kleene3(self, f):
+        """(value, value from exact bounds only, union-bound confidence, [sub-results])."""
         if isinstance(f, ast.ProbQuery):
             raise CheckError(f"the query {f} cannot be combined with other formulas; check it on its own")
         if isinstance(f, ast.ProbBound):
             r = self.probability(f, None)
-            return {"satisfied": True, "violated": False, "unknown": None}[r.verdict], r.confidence, [r]
+            v = {"satisfied": True, "violated": False, "unknown": None}[r.verdict]
+            return v, (v if r.confidence == 1.0 else None), r.confidence, [r]
         if not propositional.contains_probability(f):
-            return bool(self.sat(f)[self.support].all()), 1.0, []
+            v = bool(self.sat(f)[self.support].all())
+            return v, v, 1.0, []
         if isinstance(f, ast.Not):
-            v, c, p = self._kleene(f.operand)
-            return (None if v is None else not v), c, p
-        lv, lc, lp = self._kleene(f.left)
-        rv, rc, rp = self._kleene(f.right)
+            v, ev, c, p = self._kleene3(f.operand)
+            return (None if v is None else not v), (None if ev is None else not ev), c, p
+        lv, lev, lc, lp = self._kleene3(f.left)
+        rv, rev, rc, rp = self._kleene3(f.right)
         conf = max(0.0, 1.0 - ((1.0 - lc) + (1.0 - rc)))  # union bound over statistical operands
-        if isinstance(f, ast.Implies):
-            lv = None if lv is None else not lv
-        if isinstance(f, ast.And):
-            v = False if (lv is False or rv is False) else (True if (lv and rv) else None)
-        elif isinstance(f, (ast.Or, ast.Implies)):
-            v = True if (lv is True or rv is True) else (False if (lv is False and rv is False) else None)
-        elif isinstance(f, ast.Iff):
-            v = None if (lv is None or rv is None) else (lv == rv)
-        else:
-            raise CheckError(f"not a state formula: {f!r}")
-        return v, conf, lp + rp
+        return _kleene_op(f, lv, rv), _kleene_op(f, lev, rev), conf, lp + rp
 
 
 # ----------------------------------------------------------------- helpers
+def _kleene_op(f, lv, rv):
+    """Kleene's three-valued And/Or/Implies/Iff of ``f``'s operand values (None = unknown)."""
+    if isinstance(f, ast.Implies):
+        lv = None if lv is None else not lv
+    if isinstance(f, ast.And):
+        return False if (lv is False or rv is False) else (True if (lv and rv) else None)
+    if isinstance(f, (ast.Or, ast.Implies)):
+        return True if (lv is True or rv is True) else (False if (lv is False and rv is False) else None)
+    if isinstance(f, ast.Iff):
+        return None if (lv is None or rv is None) else (lv == rv)
+    raise CheckError(f"not a state formula: {f!r}")
+
+
 def _optimum_of_bound(comparison: str) -> str:
     if comparison in ("<=", "<"):
         return "max"
