@@ -131,10 +131,12 @@ def _guess_pomdp() -> VarPomdp:
                     observations=obs)
 
 
-@pytest.mark.parametrize("formula", ['Pmin=? [ F<=2 "g" ]', 'Pmin=? [ F "g" ]', 'Pmax=? [ G !"g" ]'])
-def test_state_based_prob0_is_not_used_on_a_pomdp(formula):
-    # Every state-based policy avoids g (Prob0E puts s1, s2 in "no"), but a blind agent
-    # reaches g with probability 1/2 whatever it does: p_min(F g) = 1/2, p_max(G !g) = 1/2.
+@pytest.mark.parametrize("formula", ['Pmin=? [ F<=2 "g" ]', 'Pmin=? [ F "g" ]', 'Pmax=? [ G !"g" ]',
+                                     'Pmax=? [ F "g" ]', 'Pmax=? [ F<=2 "g" ]'])
+def test_state_based_prob0_and_prob1_are_not_used_on_a_pomdp(formula):
+    # Every state-based policy avoids g (Prob0E puts s1, s2 in "no") and another reaches it
+    # surely (Prob1E puts them in "yes"), but a blind agent reaches g with probability 1/2
+    # whatever it does: p_min(F g) = p_max(F g) = 1/2, p_max(G !g) = 1/2.
     r = check(_guess_pomdp(), formula, episodes=200, belief_points=4, samples=10)
     assert r.error is None and r.lower - 1e-12 <= 0.5 <= r.upper + 1e-12
     assert "s1" in r.partition["maybe"] and "s2" in r.partition["maybe"]
@@ -207,3 +209,12 @@ def test_kleene_confidence_is_one_when_exact_operands_decide(monkeypatch):
     assert v == "violated" and c == pytest.approx(0.99)
     v, c = run(f"{f % '0.3'} | {f % '0.2'}")
     assert v == "unknown" and c == pytest.approx(0.98)
+
+
+@pytest.mark.parametrize("formula, verdict", [('P>=1 [ F "Fail" ]', "satisfied"), ('P<1 [ F "Fail" ]', "violated"),
+                                              ('P<=0 [ G "on_lane" ]', "satisfied")])
+def test_prob1a_decides_almost_sure_reachability_on_a_pomdp(formula, verdict):
+    # Fail is reached almost surely under every policy; without Prob1A the POMDP bracket was
+    # [1 - 6e-11, 1] and these came out "unknown"
+    r = check(paper_model(observable=False), formula, episodes=200, belief_points=4, samples=10)
+    assert r.verdict == verdict and r.confidence == 1.0 and r.lower == r.upper

@@ -12,7 +12,9 @@ vectorised frontier searches over scipy.sparse structures (O(transitions)):
 * ``prob0_min`` (Prob0E): states from which *some* policy avoids ``yes`` (within
   k steps); used for ``p_min`` on fully observable models only.
 * ``prob1_max`` (Prob1E) / ``prob1_min`` (Prob1A): states with ``p_max = 1`` /
-  ``p_min = 1`` for unbounded until on fully observable point models.
+  ``p_min = 1`` for unbounded until on fully observable point models.  Prob1A
+  (every policy reaches yes almost surely) also holds for the observation-based
+  policies of a POMDP, so partially observable point models use it for both optima.
 
 On interval models the graphs use every edge that may be positive (upper > 0);
 Prob0 on that graph holds in every model of the set, Prob1 is not used.
@@ -159,8 +161,13 @@ def until_partition(model, sat_left: np.ndarray, sat_right: np.ndarray, horizon:
     no = ~(yes | maybe) | zero
     maybe = maybe & ~zero
     if prob1 is None:
-        prob1 = horizon is None and model.is_fully_observable and not model.is_interval
+        prob1 = horizon is None and not model.is_interval
     if prob1:
-        one = prob1_max(model, yes, maybe) if maximize else prob1_min(model, yes, maybe)
+        if model.is_fully_observable:
+            one = prob1_max(model, yes, maybe) if maximize else prob1_min(model, yes, maybe)
+        else:
+            # Prob1A holds for every policy of the underlying MDP, so for every observation-based
+            # one too (for p_max and p_min); Prob1E needs a policy that sees the state.
+            one = prob1_min(model, yes, maybe)
         yes = yes | one
     return Partition.make(yes, no)
