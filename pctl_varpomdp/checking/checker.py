@@ -21,8 +21,13 @@ Semantics chosen here (documented in the README):
 * ``P`` nested inside a path formula or a combination nested inside one: per
   state on fully observable models (exact values give the Sat set), a
   CheckError on partially observable ones.
-* Verdicts use ``[lower, upper]`` only.  ``confidence`` is 1.0 when the bound
-  that decides the verdict is exact (or both are), else ``1 - delta``.
+* Verdicts use ``[lower, upper]`` only.  ``confidence`` is 1.0 when the exact
+  (deterministic) bounds alone decide the verdict (or both bounds are exact), else
+  ``1 - delta``; a combination is 1.0 when its exact operands alone decide it.
+* Unbounded ``U`` on fully observable models is interval iteration to a gap below
+  the verdicts' rounding slack; the bracket itself is reported.  A bounded horizon
+  beyond the value-iteration step budget (and without a floating-point fixpoint
+  before it) gives a sound bracket with a note.
 """
 
 from __future__ import annotations

@@ -14,6 +14,10 @@ Unbounded until: for max the statistical/blind side uses the bounded horizon
 bound is P(yes by k) + P(still in maybe at k), planned as a minimisation with
 terminal value 1 on yes ∪ maybe.  The exact side is the MDP's unbounded value.
 
+Bounded horizons above ``MAX_PLANNING_HORIZON``: the policy/blind side plans for that
+prefix (a prefix's P(yes) is a lower bound, its P(not in no) an upper one); the fully
+observable side keeps the full horizon.
+
 Interval models: the exact sides use robust values (worst case for the side that
 must hold for every model), so by default (``interval_policy="exclude"``) the bracket
 holds for every model inside the intervals (DESIGN §5).  The policy is still simulated
