@@ -218,3 +218,13 @@ def test_prob1a_decides_almost_sure_reachability_on_a_pomdp(formula, verdict):
     # [1 - 6e-11, 1] and these came out "unknown"
     r = check(paper_model(observable=False), formula, episodes=200, belief_points=4, samples=10)
     assert r.verdict == verdict and r.confidence == 1.0 and r.lower == r.upper
+
+
+def test_reported_probabilities_stay_in_the_unit_interval():
+    # this belief sums to 1 + 2e-16 in floating point, so 1 - P(F true) came out as -2.2e-16
+    b0 = np.array([0.5017535083586557, 0.1583447529128556, 0.12389774916694181, 0.21600398956154693])
+    assert b0 @ np.ones(4) > 1.0
+    m = VarPomdp(tuple("abcd"), ("go",), (sp.identity(4, format="csr"),), {"x": np.array([True, False, True, False])}, b0)
+    for text in ('P=? [ G false ]', 'P=? [ F true ]', 'P=? [ "x" R false ]', 'P=? [ false W false ]'):
+        r = check(m, text)
+        assert 0.0 <= r.lower <= r.estimate <= r.upper <= 1.0, (text, r.lower, r.upper)

@@ -334,7 +334,9 @@ class _Checker:
         if red.negated:
             br = br.negate()
             br = dataclasses.replace(br, details={**br.details, "computed_as": f"1 - P{until_opt}=? [ {red.text} ]"})
-        return br
+        # b0 . V and 1 - x can leave [0, 1] by rounding (b0 summing to 1 + 2e-16): probabilities are in it
+        lo, hi = _clip(br.lower, 0.0, 1.0), _clip(br.upper, 0.0, 1.0)
+        return dataclasses.replace(br, lower=lo, upper=hi, estimate=_clip(br.estimate, lo, hi))
 
     def probability(self, node, name) -> CheckResult:
         if isinstance(node, ast.ProbQuery):
