@@ -228,3 +228,4 @@ def test_reported_probabilities_stay_in_the_unit_interval():
     for text in ('P=? [ G false ]', 'P=? [ F true ]', 'P=? [ "x" R false ]', 'P=? [ false W false ]'):
         r = check(m, text)
         assert 0.0 <= r.lower <= r.estimate <= r.upper <= 1.0, (text, r.lower, r.upper)
+    assert check(m, 'true').estimate <= 1.0

@@ -369,7 +369,7 @@ class _Checker:
             return self.probability(formula, name)
         if not propositional.contains_probability(formula):
             sat = self.sat(formula)
-            mass = float(self.b0 @ sat)
+            mass = _clip(float(self.b0 @ sat), 0.0, 1.0)
             verdict = "satisfied" if bool(sat[self.support].all()) else "violated"
             return CheckResult(name=name, formula=str(formula), verdict=verdict, estimate=mass, lower=mass,
                                upper=mass, confidence=1.0, method="propositional",
