@@ -204,7 +204,9 @@ def test_unbounded_until_on_mdp_is_exact():
     assert r.lower == r.upper == r.estimate == pytest.approx(1.0)
     m = random_mdp(np.random.default_rng(5), 6, 2, density=0.3)
     r = check(m, 'Pmin=? [ "l1" U "l0" ]')
-    assert 0.0 <= r.upper - r.lower <= 1e-12 and r.lower <= r.estimate <= r.upper
+    assert r.lower == r.upper == r.estimate  # interval iteration closed to within the rounding slack
+    lo, hi = r.details.get("interval_iteration", (r.lower, r.upper))
+    assert 0.0 <= hi - lo <= 1e-12 and lo <= r.estimate <= hi
 
 
 def test_json_is_nan_free_and_results_are_values():

@@ -29,7 +29,10 @@ def test_unbounded_value_equal_to_the_threshold_is_not_misjudged():
     # reported as exact: P<=0.25 "violated" and P>0.25 "satisfied", both with confidence 1.
     m = _chain()
     r = check(m, 'P=? [ F "goal" ]')
-    assert r.lower <= 0.25 <= r.upper and r.upper - r.lower <= 1e-12
+    # reported as one number within the rounding slack of the value; the raw bracket contains it
+    assert r.lower == r.upper and abs(r.lower - 0.25) <= 1e-12
+    lo, hi = r.details.get("interval_iteration", (r.lower, r.upper))
+    assert lo <= 0.25 <= hi
     assert check(m, 'P<=0.25 [ F "goal" ]').verdict == "satisfied"
     assert check(m, 'P>=0.25 [ F "goal" ]').verdict == "satisfied"
     assert check(m, 'P>0.25 [ F "goal" ]').verdict == "violated"

@@ -238,6 +238,12 @@ class _Checker:
                          "intervals (nature chooses per state and step); estimate is the point model's value")
         else:
             est = 0.5 * (lo + hi)  # lo == hi except for unbounded U (interval iteration)
+            if info.get("converged", True) and hi - lo <= UNBOUNDED_TOLERANCE:
+                # The midpoint is within UNBOUNDED_TOLERANCE / 2 < ROUNDING_SLACK of the value, i.e.
+                # exact for every verdict: report the point model's value as one number (issue 3).
+                if hi > lo:
+                    details["interval_iteration"] = [lo, hi]
+                lo = hi = est
         if info.get("truncated"):
             notes.append(f"horizon {red.horizon} is beyond the value-iteration budget of "
                          f"{mdp.step_budget(self.model)} steps: lower is the value after that many steps, "
