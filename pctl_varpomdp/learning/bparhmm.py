@@ -59,7 +59,11 @@ class BpArHmm:
     stop early with a note in ``notes_`` and a RuntimeWarning; results then depend on machine
     speed); ``progress`` to stderr.  ``burn_in_refine`` applies the greedy merge/dissolve
     refinement to the chain state at iterations 50, 100, 200, 400, 800 of the burn-in, and
-    ``merge_refine`` to the reported sample (:mod:`.refine`).
+    ``merge_refine`` to the reported sample (:mod:`.refine`), there only to features of fewer than
+    ``refine_small`` rows ("auto": twice the regressors per equation, n r + 1; None: every feature).
+    Merging two well-supported features is left to the sampler: on data the AR-HMM does not fit
+    exactly (heavy tails, drift, as in motion capture) the collapsed joint can prefer merging
+    distinct behaviours, and the final greedy step then made the segmentation much worse.
 
     Fitted attributes: ``segmentation_`` (list of (T_i,) int, -1 on the first r rows, modes
     0..K-1 in order of first use), ``num_modes_`` K, ``lags_`` (K, r, n, n), ``offsets_`` (K, n),
@@ -75,7 +79,8 @@ class BpArHmm:
                  gamma: float = 5.0, c: float = 1.0, alpha: float = 1.0, kappa: float = 25.0,
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int = 5,
                  k0: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
-                 merge_refine: bool = True, burn_in_refine: bool = True, progress: bool = False, max_time: float | None = 240.0):
+                 merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
+                 progress: bool = False, max_time: float | None = 240.0):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -95,6 +100,7 @@ class BpArHmm:
         self.s0_scale = s0_scale
         self.nu0 = nu0
         self.merge_refine = merge_refine
+        self.refine_small = refine_small
         self.burn_in_refine = burn_in_refine
         self.progress = progress
         self.max_time = max_time
@@ -115,6 +121,8 @@ class BpArHmm:
         for name in ("gamma", "c", "alpha", "kappa", "k0", "s0_scale"):
             _check_positive(name, getattr(self, name))
         _check_positive("max_time", self.max_time, allow_none=True)
+        if self.refine_small != "auto":
+            _check_positive("refine_small", self.refine_small, integer=True, allow_none=True)
         _check_positive("seed", self.seed, integer=True, allow_zero=True)
         r = self.order if self.emission == "ar" else 0
         if self.nu0 is not None:
@@ -231,7 +239,8 @@ class BpArHmm:
         before = refine.collapsed_log_joint(data, z, Fb, res.best_hyper, series_of, pair_from)
         counts = {"merges": 0, "dissolved": 0}
         if self.merge_refine:
-            z, Fb, counts = refine.refine(data, z, Fb, res.best_hyper, series_of, pair_from)
+            small = 2 * (n * r + 1) if self.refine_small == "auto" else self.refine_small
+            z, Fb, counts = refine.refine(data, z, Fb, res.best_hyper, series_of, pair_from, small=small)
         after = refine.collapsed_log_joint(data, z, Fb, res.best_hyper, series_of, pair_from)
         self.refinement_ = {**counts, "log_prob_before": before, "log_prob_after": after}
         # Relabel used modes 0..K-1 in order of first use.

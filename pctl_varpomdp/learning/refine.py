@@ -10,6 +10,9 @@ Features that merge badly (leftovers mixing rows of several modes) are tried for
 each of their rows moves to the series' own feature whose posterior-mean mode explains it best,
 kept only if the collapsed joint increases.  Merges and dissolutions alternate until neither
 helps.  The result never has a lower collapsed joint probability than the sample it starts from.
+With ``small`` (the estimator's final step) only features of fewer than ``small`` rows are merged
+or dissolved: the mimic features this step is for; merging two well-supported features, which the
+collapsed joint of a misspecified model can favour, is left to the sampler's split-merge moves.
 """
 
 from __future__ import annotations
@@ -33,8 +36,9 @@ def collapsed_log_joint(data, z, F, hyp, series_of, pair_from, stats=None) -> fl
             + hyper.log_p_F(F, hyp["gamma"], hyp["c"]))
 
 
-def greedy_merge(data, z, F, hyp, series_of, pair_from, *, max_rounds: int = 200):
-    """Merge feature pairs while the collapsed joint increases.  Returns ``(z, F, n_merges)``."""
+def greedy_merge(data, z, F, hyp, series_of, pair_from, *, max_rounds: int = 200, small=None):
+    """Merge feature pairs while the collapsed joint increases (with ``small``: only pairs of which
+    one feature has fewer than ``small`` rows).  Returns ``(z, F, n_merges)``."""
     z, F = z.copy(), F.copy()
     prior, n = data.prior, data.n
     merges = 0
@@ -50,6 +54,8 @@ def greedy_merge(data, z, F, hyp, series_of, pair_from, *, max_rounds: int = 200
         pc = count[a] + count[b]
         ppost = mniw.posterior(prior, pc, YY[a] + YY[b], YP[a] + YP[b], PP[a] + PP[b])
         d_lml = mniw.log_marginal(prior, ppost, pc) - lml[a] - lml[b]
+        if small is not None:
+            d_lml = np.where(np.minimum(count[a], count[b]) < small, d_lml, -np.inf)
         counts = hyper.transition_counts(z, series_of, pair_from, data.N, K)
         base = float(hyper.log_p_z(counts, F, hyp["alpha"], hyp["kappa"]).sum()) + \
             hyper.log_p_F(F, hyp["gamma"], hyp["c"])
@@ -89,9 +95,9 @@ def _merged(F, counts, ka, kb):
     return Fm, c
 
 
-def dissolve(data, z, F, hyp, series_of, pair_from):
-    """Try dissolving each feature (smallest first); keep dissolutions that raise the collapsed joint.
-    Returns ``(z, F, n_dissolved)``."""
+def dissolve(data, z, F, hyp, series_of, pair_from, *, small=None):
+    """Try dissolving each feature (smallest first; with ``small`` only those of fewer rows); keep
+    dissolutions that raise the collapsed joint.  Returns ``(z, F, n_dissolved)``."""
     z, F = z.copy(), F.copy()
     n = data.n
     done = 0
@@ -100,7 +106,8 @@ def dissolve(data, z, F, hyp, series_of, pair_from):
     while True:
         K = F.shape[1]
         count = np.bincount(z[z >= 0], minlength=K)
-        cands = [j for j in np.argsort(count, kind="stable").tolist() if j not in tried]
+        cands = [j for j in np.argsort(count, kind="stable").tolist()
+                 if j not in tried and (small is None or count[j] < small)]
         if not cands or K < 2:
             break
         k = cands[0]
@@ -131,13 +138,14 @@ def dissolve(data, z, F, hyp, series_of, pair_from):
     return z, F, done
 
 
-def refine(data, z, F, hyp, series_of, pair_from, *, max_rounds: int = 20):
-    """Alternate :func:`greedy_merge` and :func:`dissolve` until neither changes the sample.
+def refine(data, z, F, hyp, series_of, pair_from, *, max_rounds: int = 20, small=None):
+    """Alternate :func:`greedy_merge` and :func:`dissolve` until neither changes the sample
+    (``small``: touch only features of fewer rows, see the module docstring).
     Returns ``(z, F, {"merges": m, "dissolved": d})``."""
     total_m = total_d = 0
     for _ in range(max_rounds):
-        z, F, m = greedy_merge(data, z, F, hyp, series_of, pair_from)
-        z, F, d = dissolve(data, z, F, hyp, series_of, pair_from)
+        z, F, m = greedy_merge(data, z, F, hyp, series_of, pair_from, small=small)
+        z, F, d = dissolve(data, z, F, hyp, series_of, pair_from, small=small)
         total_m += m
         total_d += d
         if d == 0:
