@@ -1,0 +1,41 @@
+"""Greedy refinement of the reported sample: merges raise the collapsed joint; ``small`` limits it
+to small features."""
+
+import numpy as np
+
+from pctl_varpomdp.learning import mniw, refine
+from pctl_varpomdp.learning.chain import ChainData
+from pctl_varpomdp.learning.emission import regressors
+from pctl_varpomdp.learning.synthetic import random_modes, sample_series
+
+HYP = {"gamma": 5.0, "c": 1.0, "alpha": 1.0, "kappa": 25.0}
+
+
+def _one_mode_split_three_ways():
+    """One series of one AR mode, labelled as features 0 (rows 0..199), 1 (200..396), 2 (3 rows)."""
+    rng = np.random.default_rng(5)
+    lags, offsets, covs = random_modes(rng, 1, 2, 1)
+    (y,), _ = sample_series(rng, lags, offsets, covs, np.ones((1, 1), bool), [401])
+    x = (y - y.mean(0)) / y.std(0)
+    X = regressors(x, 1)
+    data = ChainData(X=X, n=2, starts=np.array([0, len(X)]), prior=mniw.default_prior([x], 1))
+    z = np.r_[np.zeros(200, int), np.ones(197, int), np.full(3, 2)]
+    series_of = np.zeros(len(X), int)
+    pair_from = np.arange(len(X) - 1)
+    return data, z, np.ones((1, 3), bool), series_of, pair_from
+
+
+def test_unrestricted_merge_joins_everything_and_raises_the_joint():
+    data, z, F, so, pf = _one_mode_split_three_ways()
+    before = refine.collapsed_log_joint(data, z, F, HYP, so, pf)
+    z2, F2, merges = refine.greedy_merge(data, z, F, HYP, so, pf)
+    assert merges == 2 and F2.shape == (1, 1) and np.all(z2 == 0)
+    assert refine.collapsed_log_joint(data, z2, F2, HYP, so, pf) > before
+
+
+def test_small_restricts_merges_to_small_features():
+    data, z, F, so, pf = _one_mode_split_three_ways()
+    z2, F2, counts = refine.refine(data, z, F, HYP, so, pf, small=10)
+    assert F2.shape == (1, 2) and counts["merges"] + counts["dissolved"] == 1
+    assert np.array_equal(z2[:397], z[:397])          # the two large features are untouched
+    assert set(z2[397:].tolist()) <= {0, 1}
