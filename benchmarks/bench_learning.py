@@ -9,6 +9,11 @@ compute time; it is reported next to the wall-clock time, which on a loaded mach
 time spent waiting for a core.
 
     python benchmarks/bench_learning.py [--repeats 30]
+
+``--stress DIR`` instead writes a motion-capture-like set (:func:`synthetic.mocap_like`: 6 series of
+600-1000 frames, 12 channels, 12 behaviours, Student-t noise, drift; not an AR-HMM) as CSV files in
+DIR, runs a default ``pctl-varpomdp learn DIR/seq*.csv --order 1`` and prints the wall time, the
+Hamming distance to the true behaviours and the number of modes (``--seed``, ``--similarity``).
 """
 
 import os
@@ -17,7 +22,11 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -25,7 +34,8 @@ from pctl_varpomdp.learning import hyper, mniw  # noqa: E402
 from pctl_varpomdp.learning.chain import ChainConfig, ChainData, ChainState  # noqa: E402
 from pctl_varpomdp.learning.emission import regressors  # noqa: E402
 from pctl_varpomdp.learning.splitmerge import split_merge  # noqa: E402
-from pctl_varpomdp.learning.synthetic import random_modes, sample_series  # noqa: E402
+from pctl_varpomdp.learning.metrics import hamming_distance, num_modes  # noqa: E402
+from pctl_varpomdp.learning.synthetic import mocap_like, random_modes, sample_series  # noqa: E402
 
 
 def make_state(n_series: int, total: int = 2000, K: int = 12, n: int = 12, seed: int = 0) -> ChainState:
@@ -77,10 +87,39 @@ def time_parts(state: ChainState, repeats: int, clock=time.process_time) -> dict
     return {k: float(np.median(v)) for k, v in parts.items()}
 
 
+def stress(folder: Path, seed: int, similarity: float) -> None:
+    """Default ``learn --order 1`` on a mocap-like set written to ``folder``; prints time and quality."""
+    rng = np.random.default_rng(seed)
+    lengths = tuple(int(v) for v in rng.integers(600, 1001, 6))
+    series, labels = mocap_like(rng, lengths=lengths, similarity=similarity)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i, y in enumerate(series):
+        paths.append(str(folder / f"seq{i}.csv"))
+        np.savetxt(paths[-1], y, delimiter=",", fmt="%.4f", comments="",
+                   header=",".join(f"joint{j}" for j in range(y.shape[1])))
+    seg = folder / "seg.json"
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1", "--out",
+           str(folder / "model.json"), "--segmentation", str(seg), "--quiet"]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True)
+    wall = time.perf_counter() - t0
+    est = [np.asarray(s["modes"]) for s in json.loads(seg.read_text())["series"]]
+    print(f"mocap-like stress (seed {seed}, similarity {similarity}, {sum(lengths)} frames, 12 channels, "
+          f"{num_modes(labels)} behaviours): learn wall {wall:.0f} s, Hamming {hamming_distance(labels, est):.3f}, "
+          f"{num_modes(est)} modes")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--stress", metavar="DIR", type=Path, help="run the mocap-like learn stress test in DIR")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--similarity", type=float, default=0.5)
     args = ap.parse_args()
+    if args.stress:
+        stress(args.stress, args.seed, args.similarity)
+        return
     for n_series in (1, 4):
         state = make_state(n_series)
         T = state.data.X.shape[0]
