@@ -54,3 +54,12 @@ def test_demo_rejects_bad_options():
     cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "0"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "--iterations" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_demo_out_that_cannot_be_created_is_a_usage_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--out", str(blocker / "sub"),
+                           "--iterations", "2", "--quiet"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "--out" in proc.stderr and "Traceback" not in proc.stderr

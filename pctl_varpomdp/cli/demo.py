@@ -129,6 +129,10 @@ def run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="pctl-varpomdp-demo-") as tmp:
         out = Path(args.out) if args.out else Path(tmp)
         data_dir = out / "data"
+        try:
+            data_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as err:  # an existing file on the path, no permission, ...
+            raise PctlVarpomdpError(f"--out {args.out}: cannot create {data_dir}: {err.strerror}") from None
         paths = driving.generate_dataset(data_dir)
         props_path = args.props or str(data_dir / "driving.pctl")
         pfile = load_properties(props_path)
