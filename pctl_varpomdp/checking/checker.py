@@ -293,38 +293,33 @@ class _Checker:
         maximize = optimum == "max"
         part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
         opts = self.options
-        wanted = {"mode": opts.mode, "belief_points": opts.belief_points, "samples": opts.samples,
-                  "episodes": opts.episodes, "delta": opts.delta, "progress": opts.progress}
-        names = {f.name for f in dataclasses.fields(PomdpOptions)}
-        kwargs = {k: v for k, v in wanted.items() if v is not None and k in names}
-        bounds = bound_until_pomdp(self.model, part, red.horizon, maximize=maximize,
-                                   options=PomdpOptions(**kwargs), rng=np.random.default_rng(opts.seed))
-        g = lambda key: getattr(bounds, key, None)  # noqa: E731
-        blind = g("blind_actions")
+        given = {"mode": opts.mode, "belief_points": opts.belief_points, "samples": opts.samples,
+                 "episodes": opts.episodes, "delta": opts.delta, "progress": opts.progress}
+        b = bound_until_pomdp(self.model, part, red.horizon, maximize=maximize,
+                              options=PomdpOptions(**{k: v for k, v in given.items() if v is not None}),
+                              rng=np.random.default_rng(opts.seed))
         details = {
-            "eps_B_sampled": g("eps_B_sampled"), "eps_obs": g("eps_obs"),
-            "error_bound_model": g("error_bound_model"), "error_bound_vacuous": g("error_bound_vacuous"),
-            "episodes": g("episodes"), "successes": g("successes"),
-            "policy_rate": g("policy_rate"), "policy_bound": g("policy_bound"),
-            "mode": g("mode") if g("mode") is not None else opts.mode,
-            "blind_value": g("blind_value"),
-            "blind_actions": None if blind is None else [self.model.actions[int(a)] for a in blind],
-            "mdp_upper" if maximize else "mdp_lower": g("mdp_upper"),
-            "qmdp_upper" if maximize else "qmdp_lower": g("qmdp_upper"),
+            "eps_B_sampled": b.eps_B_sampled, "eps_obs": b.eps_obs,
+            "error_bound_model": b.error_bound_model, "error_bound_vacuous": b.error_bound_vacuous,
+            "episodes": b.episodes, "successes": b.successes,
+            "policy_rate": b.policy_rate, "policy_bound": b.policy_bound,
+            "mode": b.mode,
+            "blind_value": b.blind_value,
+            "blind_actions": [self.model.actions[int(a)] for a in b.blind_actions],
+            "mdp_upper" if maximize else "mdp_lower": b.mdp_upper,
+            "qmdp_upper" if maximize else "qmdp_lower": b.qmdp_upper,
         }
-        for key in ("bounded_horizon", "unbounded_horizon", "horizon_used"):
-            if g(key) is not None:
-                details["bounded_horizon"] = g(key)
-        lo, hi = float(bounds.lower), float(bounds.upper)
+        if b.horizon_used is not None:
+            details["bounded_horizon"] = b.horizon_used
+        lo, hi = float(b.lower), float(b.upper)
         # the blind value is the exact side the statistical bound improves on
-        blind_v = float(bounds.blind_value)
-        exact_lo = None if bounds.lower_exact else min(blind_v, hi)
-        exact_hi = None if bounds.upper_exact else max(blind_v, lo)
-        return _Bracket(lo, hi, _clip(float(bounds.estimate), lo, hi), bool(bounds.lower_exact),
-                        bool(bounds.upper_exact), optimum, red.horizon, part.names(self.model), "pomdp-bounds",
-                        delta=float(g("delta") if g("delta") is not None else opts.delta),
-                        eps_B=g("eps_B"), error_bound=g("error_bound"), pbvi_value=g("pbvi_value"),
-                        notes=tuple(g("notes") or ()), details=details, policy=g("policy"),
+        blind_v = float(b.blind_value)
+        exact_lo = None if b.lower_exact else min(blind_v, hi)
+        exact_hi = None if b.upper_exact else max(blind_v, lo)
+        return _Bracket(lo, hi, _clip(float(b.estimate), lo, hi), bool(b.lower_exact),
+                        bool(b.upper_exact), optimum, red.horizon, part.names(self.model), "pomdp-bounds",
+                        delta=float(b.delta), eps_B=b.eps_B, error_bound=b.error_bound, pbvi_value=b.pbvi_value,
+                        notes=tuple(b.notes), details=details, policy=b.policy,
                         exact_lower=exact_lo, exact_upper=exact_hi)
 
     # -- one P operator -------------------------------------------------------
