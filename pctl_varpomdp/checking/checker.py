@@ -493,23 +493,10 @@ def _parse(formula_or_text):
 
 
 def _constant_dict(constants: Mapping[str, Any] | None) -> dict:
-    values = {}
-    for key, val in (constants or {}).items():
-        if isinstance(val, str):
-            text = val.strip()
-            low = text.lower()
-            if low in ("true", "false"):
-                val = low == "true"
-            else:
-                try:
-                    val = int(text)
-                except ValueError:
-                    try:
-                        val = float(text)
-                    except ValueError:
-                        raise CheckError(f"constant {key}={val!r} is not a number or boolean") from None
-        values[key] = val
-    return values
+    """``--const``-style values (``"4"``, ``0.5``, ``"true"``) of a formula without declarations."""
+    from pctl_varpomdp.logic.constants import parse_value
+
+    return {key: parse_value(key, val) for key, val in (constants or {}).items()}
 
 
 def _error_result(formula, name, err: Exception) -> CheckResult:
