@@ -155,16 +155,8 @@ def sample_successors(rng: np.random.Generator, cumulative_t: np.ndarray, states
 def sample_observations(rng: np.random.Generator, observations: ObservationModel,
                         states: np.ndarray, history: np.ndarray) -> np.ndarray:
     """``o = mu_s(h) + chol_s e`` with ``e ~ N(0, I)``: states (N,), history (N, r, n) -> (N, n)."""
-    n = observations.dim
-    r = observations.order
-    if r:
-        # only the sampled state's mean is needed: one GEMM for the lag part, then pick
-        stacked = observations.lags.transpose(1, 3, 0, 2).reshape(r * n, -1)
-        lagged = (history[:, ::-1, :].reshape(states.size, r * n) @ stacked).reshape(states.size, -1, n)
-        means = lagged[np.arange(states.size), states] + observations.offsets[states]
-    else:
-        means = observations.offsets[states]
-    noise = rng.standard_normal((states.size, n))
+    means = predictive_means(observations, history)[np.arange(states.size), states]
+    noise = rng.standard_normal((states.size, observations.dim))
     return means + np.einsum("nij,nj->ni", observations.chol[states], noise)
 
 
