@@ -373,7 +373,13 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
         mec, internal = _maximal_end_components(model, block, m)
         if not (mec >= 0).any():
             mec = None
-    num_mecs = int(mec.max()) + 1 if mec is not None else 0
+    if mec is not None:  # loop invariants of the deflation below
+        num_mecs = int(mec.max()) + 1
+        pair_mec = mec[np.arange(A * m) // A]   # (A*m,) MEC of each pair's state
+        exits = (pair_mec >= 0) & ~internal     # pairs of MEC states that may leave their MEC
+        exit_mec = pair_mec[exits]
+        state_in_mec = mec >= 0
+        safe_mec = np.maximum(mec, 0)
     converged = False
     it = 0
     # check the gap every few sweeps: the check costs about as much as a sweep
@@ -384,12 +390,9 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
             q = _pair_values(block, upper, nature)
             new_up = reduce_actions(q, A, maximize)
             if mec is not None:
-                exit_q = np.where(internal, -np.inf, q)
                 best_exit = np.full(num_mecs, -np.inf)
-                in_mec = mec[np.arange(A * m) // A]
-                sel = in_mec >= 0
-                np.maximum.at(best_exit, in_mec[sel], exit_q[sel])
-                capped = np.where(mec >= 0, best_exit[np.maximum(mec, 0)], np.inf)
+                np.maximum.at(best_exit, exit_mec, q[exits])
+                capped = np.where(state_in_mec, best_exit[safe_mec], np.inf)
                 new_up = np.minimum(new_up, np.maximum(capped, 0.0))
             # keep the iterates monotone against rounding
             upper[states] = np.minimum(upper[states], new_up)
