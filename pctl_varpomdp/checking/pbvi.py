@@ -25,7 +25,7 @@ vectors x states), done as batched float32 matrix products in memory-bounded blo
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
@@ -111,7 +111,6 @@ class PlanResult:
     max_regions: int                # largest alpha set used to define regions (K of eps_obs)
     flops: float                    # multiply-adds x 2 of the classification products
     backups: int                    # point backups done
-    notes: tuple[str, ...] = field(default_factory=tuple)
 
 
 # --------------------------------------------------------------------------- likelihoods
@@ -298,13 +297,13 @@ def plan(transitions: np.ndarray, observations: ObservationModel, alpha0: np.nda
     alphas = np.asarray(alpha0, dtype=float)[None, :]
     stage_alphas, stage_actions, stage_values = [], [], []
     max_regions = 1
+    # history mode: float64 temporaries of SampleLikelihoods.at_means, ~4 arrays of S*S*L per point
+    lik_bytes = 0 if mode == "paper" else 8 * 4 * s_count * s_count * samples
     for t in range(1, horizon + 1):
         pts = stage_points[t - 1]
         noise = rng.standard_normal((s_count, samples, n))
         max_regions = max(max_regions, alphas.shape[0])
         lik = likelihood_source(observations, mode, pts.histories, noise)
-        # history mode: float64 temporaries of sample_log_likelihoods, ~4 arrays of S*S*L per point
-        lik_bytes = 0 if mode == "paper" else 8 * 4 * s_count * s_count * samples
         new, acts, vals = backup(alphas, pts.beliefs, transitions, lik, samples, maximize=maximize,
                                  block_bytes=block_bytes, counter=counter, lik_bytes_per_point=lik_bytes)
         alphas, acts_kept = _dedupe(new, acts)
