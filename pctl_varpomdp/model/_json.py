@@ -106,6 +106,7 @@ def _int(value: object, path: str, problems: Problems, minimum: int) -> int | No
 # -- reading ------------------------------------------------------------------
 
 NUMERIC_SECTIONS = ("transitions", "initial", "observations")
+_PLAIN_SCALARS = frozenset({int, float, str, type(None)})  # JSON values that hold no boolean
 
 
 def may_hold_booleans(text: str) -> bool:
@@ -126,9 +127,14 @@ def _booleans_as_numbers(obj: dict) -> list[str]:
         if isinstance(node, bool):
             found.append(path)
         elif isinstance(node, dict):
-            stack.extend((v, _join(path, str(k))) for k, v in reversed(list(node.items())))
+            if not set(map(type, node.values())) <= _PLAIN_SCALARS:
+                stack.extend((v, _join(path, str(k))) for k, v in reversed(list(node.items()))
+                             if isinstance(v, (bool, dict, list)))
         elif isinstance(node, list):
-            stack.extend((v, f"{path}[{i}]") for i, v in reversed(list(enumerate(node))))
+            # the bulk (rows of numbers) is skipped after one C-level pass, without building paths
+            if not set(map(type, node)) <= _PLAIN_SCALARS:
+                stack.extend((v, f"{path}[{i}]") for i, v in reversed(list(enumerate(node)))
+                             if isinstance(v, (bool, dict, list)))
     return found
 
 
