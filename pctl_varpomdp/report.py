@@ -55,8 +55,6 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
         if r.error is not None:
             extra.append(f"{label}: error: {r.error}")
         elif show_notes:
-            if r.horizon is None and r.details.get("bounded_horizon") is not None:
-                extra.append(f"{label}: unbounded until; lower bound from horizon {r.details['bounded_horizon']}")
             if r.pbvi_value is not None:
                 extra.append(f"{label}: planner value pbvi_value={_num(r.pbvi_value)} (not a bound)")
             if r.details.get("error_bound_vacuous"):
