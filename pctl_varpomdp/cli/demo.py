@@ -38,7 +38,8 @@ def add_arguments(parser):
     parser.add_argument("--out", metavar="DIR", help="write data, model.json and segmentation.json here")
     parser.add_argument("--props", metavar="FILE.pctl", help="check these properties instead of driving.pctl")
     parser.add_argument("--delta", type=float, default=0.01, metavar="D",
-                        help="transition intervals hold simultaneously with probability >= 1 - D (default %(default)s)")
+                        help="transition intervals hold simultaneously with probability >= 1 - D, conditional on the "
+                        "segmentation (default %(default)s)")
     parser.add_argument("--min-mode-rows", type=int, default=20, metavar="M",
                         help="merge learned modes used on fewer than M rows (0: keep all; default %(default)s)")
     parser.add_argument("--episodes", type=int, default=2000, metavar="N",
@@ -222,9 +223,9 @@ def run(args) -> int:
         print(f"  {m['state']:<4} -> {m['true_mode'] or '-':<15} ({m['rows']} rows, {100 * m['overlap']:.0f}% overlap)")
     print("labels (majority overlap with the ground truth): "
           + "; ".join(f"{n} = {{{', '.join(v)}}}" for n, v in report["learning"]["labels"].items()))
-    print(f"model: {model.num_states} states, {model.num_actions} actions; transition intervals contain the true "
-          f"transitions with probability >= {1 - model.delta:g}")
-    print("       (exact binomial intervals, union bound over all entries; conditional on the segmentation).")
+    print(f"model: {model.num_states} states, {model.num_actions} actions; conditional on the segmentation, the "
+          f"transition intervals hold simultaneously with probability >= {1 - model.delta:g}")
+    print("       (exact binomial intervals, union bound over all entries; segmentation errors are not covered).")
     print("       A verdict holds for every model inside the intervals; 'conf' is the checker's own confidence")
     print("       (1.0: decided by exact bounds; else that of its statistical bound) on top of that.")
     print(f"properties ({props_path if args.props else 'driving.pctl'}) over all policies; brackets hold for "

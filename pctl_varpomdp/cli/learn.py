@@ -36,7 +36,8 @@ def add_arguments(parser):
     parser.add_argument("--label", action="append", default=[], metavar="NAME=MODE,...",
                         help="label learned modes (ids 0.. or m0..), repeatable, e.g. --label off_lane=2,3")
     parser.add_argument("--delta", type=float, default=0.01, metavar="D",
-                        help="all transition intervals hold simultaneously with probability >= 1 - D (default %(default)s)")
+                        help="all transition intervals hold simultaneously with probability >= 1 - D, conditional on "
+                        "the segmentation (default %(default)s)")
     parser.add_argument("--interval", choices=("binomial", "hoeffding-anytime", "hoeffding"),
                         default="binomial", help="confidence interval formula for the transitions (default %(default)s: exact "
                         "Clopper-Pearson, union bound over entries and sample sizes)")
