@@ -14,7 +14,6 @@ from typing import Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import ModelError
 from ..model.varpomdp import ObservationModel, VarPomdp
 from ._checks import (Problems, check_distribution, check_finite, check_modes, check_names,
                       check_transition_entries, fmt, json_type)
@@ -265,8 +264,3 @@ def parts_of(model: VarPomdp, problems: Problems) -> Parts | None:
         covs=None if obs is None else obs.covs,
         initial_history=model.initial_history if obs is not None else None,
         name=model.name, delta=model.delta, metadata=model.metadata)
-
-
-def raise_if(problems: Problems, source: str | None) -> None:
-    if problems:
-        raise ModelError(problems.items, source=source)
