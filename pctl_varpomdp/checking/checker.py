@@ -204,7 +204,7 @@ class _Checker:
             sat = self.sat(red.right)
             lo = reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_lo), axis=0)
             hi = lo if nat_hi == nat_lo else reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_hi), axis=0)
-            return lo, hi, {"partition": None, "method": "next-exact"}
+            return lo, hi, {"partition": None, "sat_next": sat, "method": "next-exact"}
         part = until_partition(model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
         info: dict[str, Any] = {"partition": part}
         if red.horizon is not None:
@@ -232,7 +232,7 @@ class _Checker:
         notes: list[str] = []
         details: dict[str, Any] = {}
         if self.model.is_interval:
-            point = self._point_estimate(red, optimum)
+            point = self._point_estimate(red, optimum, info)
             est = _clip(point, lo, hi)
             notes.append("interval model: lower/upper are the minimum/maximum over all models inside the "
                          "intervals (nature chooses per state and step); estimate is the point model's value")
@@ -257,22 +257,21 @@ class _Checker:
                         part.names(self.model) if part is not None else None, info["method"],
                         notes=tuple(notes), details=details)
 
-    def _point_estimate(self, red: _Reduced, optimum: str) -> float:
+    def _point_estimate(self, red: _Reduced, optimum: str, info: dict) -> float:
+        """b0 · V of the point model, reusing the Sat set / partition of :meth:`_state_values`."""
         maximize = optimum == "max"
         if red.kind == "next":
-            q = mdp.next_values(self.model, self.sat(red.right), maximize=maximize)
+            q = mdp.next_values(self.model, info["sat_next"], maximize=maximize)
             v = q.max(axis=0) if maximize else q.min(axis=0)
         else:
-            part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
+            part = info["partition"]
             if red.horizon is not None:
                 lo, hi, _ = mdp.bounded_until_bracket(self.model, part, red.horizon, maximize=maximize)
                 v = 0.5 * (lo + hi)
             else:
                 r = mdp.unbounded_until(self.model, part, maximize=maximize)
                 v = 0.5 * (r.lower + r.upper)
-        if self.model.is_fully_observable:
-            return float(self.b0 @ v)
-        raise AssertionError("point estimate is for fully observable models")
+        return float(self.b0 @ v)
 
     # -- partially observable ------------------------------------------------
     def _pomdp_next(self, red: _Reduced, optimum: str) -> _Bracket:
@@ -280,9 +279,10 @@ class _Checker:
         reduce = max if maximize else min
         sat = self.sat(red.right)
         nat_lo, nat_hi = self._natures()
-        lo = reduce(self.b0 @ mdp.next_values(self.model, sat, maximize=maximize, nature=nat_lo).T)
-        hi = reduce(self.b0 @ mdp.next_values(self.model, sat, maximize=maximize, nature=nat_hi).T)
-        est = reduce(self.b0 @ mdp.next_values(self.model, sat, maximize=maximize).T)
+        # one evaluation per distinct nature (a point model has only "point")
+        value = {n: reduce(self.b0 @ mdp.next_values(self.model, sat, maximize=maximize, nature=n).T)
+                 for n in {nat_lo, nat_hi, "point"}}
+        lo, hi, est = value[nat_lo], value[nat_hi], value["point"]
         return _Bracket(float(lo), float(hi), _clip(float(est), float(lo), float(hi)), True, True, optimum, 1,
                         None, "next-exact",
                         notes=("X on a partially observable model: the first action is chosen from b0 alone",))
