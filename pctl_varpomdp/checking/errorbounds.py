@@ -90,6 +90,9 @@ def eps_b_upper(beliefs: np.ndarray, *, max_grid_points: int = DEFAULT_GRID_POIN
     while grid_size(s, m) <= max_grid_points:
         best_m = m
         m += 1 if m < 8 else max(1, m // 4)
+    while m - best_m > 1:  # the strides may overshoot: bisect to the finest tractable m
+        mid = (best_m + m) // 2
+        best_m, m = (mid, m) if grid_size(s, mid) <= max_grid_points else (best_m, mid)
     if best_m == 0 or rounding_radius(s, best_m) >= 2.0:
         return 2.0, (f"trivial bound 2 (a simplex grid fine enough for {s} states is intractable; "
                      "see eps_B_sampled for a lower estimate)")
