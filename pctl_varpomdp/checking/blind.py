@@ -65,16 +65,18 @@ class _Backward:
         self.model, self.part, self.nature = model, part, nature
         self.states = np.flatnonzero(part.maybe)
         self.pieces = [_rows(model, a, self.states) for a in range(model.num_actions)]
+        # point matrices built once: step() runs horizon x actions times per search
+        self.mats = [sp.csr_array((point, cols, indptr), shape=(self.states.size, model.num_states))
+                     for indptr, cols, point, _, _ in self.pieces] if nature == "point" else None
 
     def step(self, V: np.ndarray, a: int) -> np.ndarray:
-        indptr, cols, point, lo, hi = self.pieces[a]
         out = V.copy()
         if self.states.size == 0:
             return out
         if self.nature == "point":
-            mat = sp.csr_array((point, cols, indptr), shape=(self.states.size, V.shape[1]))
-            out[:, self.states] = (mat @ V.T).T
+            out[:, self.states] = (self.mats[a] @ V.T).T
         else:
+            indptr, cols, _, lo, hi = self.pieces[a]
             out[:, self.states] = robust_expectation(indptr, cols, lo, hi, V, best=(self.nature == "max"))
         return out
 
