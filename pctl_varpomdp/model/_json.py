@@ -211,13 +211,11 @@ def _labels(value: object, index: dict[str, int] | None, problems: Problems) -> 
             continue
         if index is None:
             continue
-        idx = [index.get(m, -1) if isinstance(m, str) else -1 for m in members]
+        arr = np.asarray([index.get(m, -1) if isinstance(m, str) else -1 for m in members], dtype=np.int64)
+        problems.add_capped(np.flatnonzero(arr < 0), lambda i, path=path: f"{path}[{i}]",
+                            lambda i, members=members: f"unknown state {json_repr(members[i])} (not in states)",
+                            summary_path=path, what="unknown states")
         mask = np.zeros(len(index), dtype=bool)
-        arr = np.asarray(idx, dtype=np.int64)
-        for i in np.flatnonzero(arr < 0)[:10].tolist():
-            problems.add(f"{path}[{i}]", f"unknown state {json_repr(members[i])} (not in states)")
-        if (arr < 0).sum() > 10:
-            problems.add(path, f"... and {(arr < 0).sum() - 10} more unknown states")
         mask[arr[arr >= 0]] = True
         out[label] = mask
     return out
