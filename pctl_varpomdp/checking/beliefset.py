@@ -169,7 +169,7 @@ def build_stage_points(rng: np.random.Generator, transitions: np.ndarray, observ
             base_b = fixed_b
             base_h = np.broadcast_to(h0, (fixed_b.shape[0],) + h0.shape).copy()
         else:
-            extra = [x for x in fixed if x is not fixed[0]] if "initial" in sources else fixed
+            extra = fixed[1:] if "initial" in sources else fixed  # b0 stays at depth 0
             base_b = np.vstack(extra) if extra else np.zeros((0, s))
             base_h = borrow(base_b.shape[0], pool_h if pool_h.shape[0] else th)
         budget = max(0, points - base_b.shape[0])
