@@ -259,7 +259,7 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
                          + ("" if maximize else " (value P(yes by then) + P(still undecided then))")
                          + f"; the fully observable side is exact for {k} steps")
             k = MAX_PLANNING_HORIZON
-    prefix = unbounded or (not unbounded and int(horizon) > MAX_PLANNING_HORIZON)
+    prefix = unbounded or int(horizon) > MAX_PLANNING_HORIZON
 
     # blind sequence (exact value of a real policy)
     if prefix and not maximize:
