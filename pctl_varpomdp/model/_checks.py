@@ -58,6 +58,10 @@ def check_names(names: object, path: str, problems: Problems, what: str) -> list
     if not names:
         problems.add(path, f"at least one {what} is required")
         return None
+    if set(map(type, names)) == {str}:  # fast path: the per-name loop below only runs to report
+        unique = set(names)
+        if len(unique) == len(names) and "" not in unique:
+            return list(names)
     ok = True
     seen: dict[str, int] = {}
     for i, name in enumerate(names):
