@@ -266,14 +266,20 @@ def _ref_error(message: str, ref: A.ConstRef | None) -> SpecError:
     return SpecError(message)
 
 
-def _value(expr, values: Mapping[str, Value]) -> Value:
+def lookup_in(values: Mapping[str, Value]):
+    """A ``lookup`` for :func:`evaluate` that reads ``values`` (:class:`Unknown` for other names)."""
+
     def lookup(ref):
         if ref.name not in values:
             raise Unknown(ref)
         return values[ref.name]
 
+    return lookup
+
+
+def _value(expr, values: Mapping[str, Value]) -> Value:
     try:
-        return evaluate(expr, lookup)
+        return evaluate(expr, lookup_in(values))
     except Unknown as err:
         raise _ref_error(f"constant {err.ref.name} has no value: declare it (e.g. const int {err.ref.name} = 4;) "
                          f"or set it with --const {err.ref.name}=VALUE", err.ref) from None

@@ -455,12 +455,7 @@ def _expected_at(text: str, start: str, pos: int):
 
 def _check_values(ctx: _Ctx, values: Mapping[str, C.Value]) -> None:
     """Thresholds in [0, 1] and integer step bounds >= 0, where values are known."""
-
-    def lookup(ref):
-        if ref.name not in values:
-            raise C.Unknown(ref)
-        return values[ref.name]
-
+    lookup = C.lookup_in(values)
     for kind, expr, tok, strict in ctx.checks:
         try:
             value = C.evaluate(expr, lookup)
@@ -585,14 +580,10 @@ def _infer_type(value) -> str:
     if isinstance(value, A.BoolLiteral):
         return "bool"
     try:
-        v = C.evaluate(value, _no_constants)
+        v = C.evaluate(value, C.lookup_in({}))
     except (C.Unknown, C.EvalProblem):
         return "int"
     return C.type_of(v)
-
-
-def _no_constants(ref):
-    raise C.Unknown(ref)
 
 
 def _result_comments(ctx: _Ctx) -> list:
