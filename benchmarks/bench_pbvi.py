@@ -4,7 +4,9 @@ Run:  python benchmarks/bench_pbvi.py [--threads 1] [--quick]
 
 BLAS threads are pinned (OMP/OPENBLAS/MKL_NUM_THREADS, default 1) before numpy is
 imported, so the GEMM reference and the backup use the same number of threads.
-Figures are medians over repeats.  "Contraction GFLOP/s" counts the floating
+Figures are medians over repeats, except --full-plan (one run) and the full-size backup
+of each mode (one timed run without warm-up; the median of three after a warm-up with
+--quick).  "Contraction GFLOP/s" counts the floating
 point operations of the classification products actually done (2 * rows * S *
 points * |A| * K per block) and divides by the wall time of the whole backup
 (likelihoods, products, argmax, region averages, alpha assembly included).
