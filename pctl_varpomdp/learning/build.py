@@ -26,6 +26,7 @@ import scipy.sparse as sp
 from pctl_varpomdp.errors import DataError
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
+from .emission import regressors
 from .transitions import count_transitions, estimate_transitions
 
 GUARANTEE = ("conditional on the segmentation: the transition intervals hold simultaneously with "
@@ -90,14 +91,12 @@ def fit_modes(series: Sequence[np.ndarray], segmentations: Sequence[np.ndarray],
     n = np.asarray(series[0]).shape[1]
     ys, xs, zs = [], [], []
     for y, z in zip(series, segmentations):
-        y = np.asarray(y, dtype=float)
-        z = np.asarray(z, dtype=int)
-        rows = np.arange(order, y.shape[0])
-        rows = rows[z[rows] >= 0]
-        lagged = [y[rows - i] for i in range(1, order + 1)]
-        xs.append(np.concatenate(lagged + [np.ones((rows.size, 1))], axis=1))
-        ys.append(y[rows])
-        zs.append(z[rows])
+        rows = regressors(np.asarray(y, dtype=float), order)        # [y_t, y_{t-1}, ..., y_{t-r}, 1]
+        z = np.asarray(z, dtype=int)[order:]
+        keep = z >= 0
+        ys.append(rows[keep, :n])
+        xs.append(rows[keep, n:])
+        zs.append(z[keep])
     y, x, z = np.concatenate(ys), np.concatenate(xs), np.concatenate(zs)
     k = int(z.max()) + 1 if num_modes is None else int(num_modes)
     d = x.shape[1]
