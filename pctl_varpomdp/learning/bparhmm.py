@@ -310,9 +310,9 @@ class BpArHmm:
     def predict(self, series: Sequence[np.ndarray]) -> list[np.ndarray]:
         """Viterbi mode sequences of ``series`` under the fitted modes and pooled sticky transitions
         (uniform initial mode); -1 on the first r rows of each series."""
-        r = self.preprocessing_["order"] if hasattr(self, "preprocessing_") else 0
+        self._check_fitted()
+        r, K = self.preprocessing_["order"], self.num_modes_
         out = []
-        K = self.num_modes_ if hasattr(self, "num_modes_") else 0
         for le in self.mode_log_likelihoods(series):
             z = hmm.viterbi(le, self._log_transmat, np.full(K, -np.log(K)))
             out.append(np.concatenate([np.full(r, -1, dtype=np.intp), z]))
