@@ -17,12 +17,16 @@ def obs_model(rng, s, n, r):
 
 @pytest.mark.parametrize("r", [0, 1, 2])
 def test_fast_means_and_likelihoods_equal_the_model_methods(r):
+    # the model's GEMM forms against the definition, written as plain einsums
     rng = np.random.default_rng(r)
     om = obs_model(rng, 5, 3, r)
     h = rng.standard_normal((2, 7, r, 3))
-    np.testing.assert_allclose(bf.predictive_means(om, h), om.predictive_means(h), atol=1e-12)
+    reference_means = np.einsum("sijk,...ik->...sj", om.lags, h[..., ::-1, :]) + om.offsets
+    np.testing.assert_allclose(om.predictive_means(h), reference_means, atol=1e-12)
     o, h1 = rng.standard_normal((9, 3)), rng.standard_normal((9, r, 3))
-    np.testing.assert_allclose(bf.log_likelihoods(om, o, h1), om.log_likelihoods(o, h1), atol=1e-10)
+    resid = o[:, None, :] - (np.einsum("sijk,bik->bsj", om.lags, h1[:, ::-1, :]) + om.offsets)
+    reference_ll = np.stack([multivariate_normal(np.zeros(3), om.covs[s]).logpdf(resid[:, s]) for s in range(5)], 1)
+    np.testing.assert_allclose(om.log_likelihoods(o, h1), reference_ll, atol=1e-10)
 
 
 def brute_likelihoods(om, noise, history):
@@ -45,7 +49,7 @@ def test_sample_likelihoods_match_scipy():
     noise = rng.standard_normal((3, 4, 2))
     hist = rng.standard_normal((2, 1, 2))
     lik = pbvi.SampleLikelihoods(om, noise)
-    got = lik.at_means(bf.predictive_means(om, hist))
+    got = lik.at_means(om.predictive_means(hist))
     for p in range(2):
         np.testing.assert_allclose(got[p], brute_likelihoods(om, noise, hist[p]), rtol=2e-5, atol=1e-7)
     np.testing.assert_allclose(lik.shared()[0], brute_likelihoods(om, noise, None), rtol=2e-5, atol=1e-7)

@@ -80,46 +80,6 @@ def normalise_log(log_unnorm: np.ndarray) -> np.ndarray:
     return out
 
 
-def predictive_means(observations: ObservationModel, history: np.ndarray) -> np.ndarray:
-    """``mu_s(h)`` for every mode as ONE matrix product: (..., r, n) -> (..., S, n).
-
-    Same values as ``ObservationModel.predictive_means`` (history oldest first,
-    ``lags[s, i]`` multiplies the observation i+1 steps back), but a GEMM
-    ``(N, r*n) @ (r*n, S*n)`` instead of an einsum.
-    """
-    s_count, r, n = observations.lags.shape[0], observations.order, observations.dim
-    lead = history.shape[:-2]
-    if r == 0:
-        return np.broadcast_to(observations.offsets, lead + (s_count, n)).copy()
-    # stacked[(i, k), (s, j)] = lags[s, i, j, k] for the history row r-1-i
-    stacked = observations.lags.transpose(1, 3, 0, 2).reshape(r * n, s_count * n)
-    recent_first = history[..., ::-1, :].reshape(-1, r * n)
-    means = (recent_first @ stacked).reshape(lead + (s_count, n))
-    return means + observations.offsets
-
-
-def log_likelihoods(observations: ObservationModel, obs: np.ndarray, history: np.ndarray) -> np.ndarray:
-    """``log N(obs; mu_s(h), Sigma_s)`` for every mode: (N, n), (N, r, n) -> (N, S).
-
-    Same values as ``ObservationModel.log_likelihoods``.  The whitened residual
-    ``W_s (o - sum_i A_{s,i} h_i - c_s)`` is linear in ``[o, h]``, so all modes are
-    whitened by ONE matrix product ``(N, n (r+1)) @ (n (r+1), S n)``.
-    """
-    w = observations.chol_inv                                  # (S, n, n)
-    s_count, r, n = observations.lags.shape[0], observations.order, observations.dim
-    blocks = [w.transpose(2, 0, 1).reshape(n, s_count * n)]    # o rows: W[s, j, m] at (m, (s, j))
-    x = [obs]
-    if r:
-        wa = np.matmul(w[:, None], observations.lags)          # (S, r, n, n): W_s A_{s,i}
-        blocks.append(-wa.transpose(1, 3, 0, 2).reshape(r * n, s_count * n))
-        x.append(history[:, ::-1, :].reshape(obs.shape[0], r * n))
-    const = -np.einsum("sij,sj->si", w, observations.offsets).reshape(-1)
-    white = np.concatenate(x, axis=1) @ np.vstack(blocks) + const   # (N, S*n)
-    white = white.reshape(obs.shape[0], s_count, n)
-    maha = np.einsum("nsi,nsi->ns", white, white)
-    return -0.5 * (maha + observations.log_det + n * np.log(2 * np.pi))
-
-
 def update_log(log_belief: np.ndarray, transitions: np.ndarray, actions: np.ndarray,
                obs: np.ndarray, history: np.ndarray, observations: ObservationModel) -> np.ndarray:
     """Bayes filter ``b'(s') ∝ N(o'; mu_s'(h), Sigma_s') sum_s b(s) T[a,s,s']`` in log space.
@@ -128,7 +88,7 @@ def update_log(log_belief: np.ndarray, transitions: np.ndarray, actions: np.ndar
     emitted from (before the shift).  Returns normalised (N, S) log beliefs.
     """
     log_pred = predict_log(log_belief, transitions, actions)
-    log_lik = log_likelihoods(observations, obs, history)
+    log_lik = observations.log_likelihoods(obs, history)
     return normalise_log(log_pred + log_lik)
 
 
@@ -155,7 +115,7 @@ def sample_successors(rng: np.random.Generator, cumulative_t: np.ndarray, states
 def sample_observations(rng: np.random.Generator, observations: ObservationModel,
                         states: np.ndarray, history: np.ndarray) -> np.ndarray:
     """``o = mu_s(h) + chol_s e`` with ``e ~ N(0, I)``: states (N,), history (N, r, n) -> (N, n)."""
-    means = predictive_means(observations, history)[np.arange(states.size), states]
+    means = observations.predictive_means(history)[np.arange(states.size), states]
     noise = rng.standard_normal((states.size, observations.dim))
     return means + np.einsum("nij,nj->ni", observations.chol[states], noise)
 

@@ -30,7 +30,6 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.model.varpomdp import ObservationModel
 
 MODES = ("paper", "history")
@@ -264,7 +263,7 @@ def likelihood_source(observations: ObservationModel, mode: str, histories: np.n
         return lambda p0, p1: shared
 
     def per_point(p0: int, p1: int) -> np.ndarray:
-        return samples.at_means(bf.predictive_means(observations, histories[p0:p1]))
+        return samples.at_means(observations.predictive_means(histories[p0:p1]))
     return per_point
 
 

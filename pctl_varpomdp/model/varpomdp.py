@@ -82,28 +82,55 @@ class ObservationModel:
         """True when every mode has the same lag matrices (paper's history independence holds)."""
         return bool(np.all(self.lags == self.lags[:1]))
 
+    @cached_property
+    def _stacked_lags(self) -> np.ndarray:
+        """(r n, S n): ``[(i, k), (s, j)] = lags[s, i, j, k]``, so all modes' means are ONE GEMM."""
+        s_count, r, n = self.lags.shape[0], self.order, self.dim
+        return self.lags.transpose(1, 3, 0, 2).reshape(r * n, s_count * n)
+
+    @cached_property
+    def _whitening(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n (r+1), S n) matrix and (S n,) constant of the whitened residuals.
+
+        ``W_s (o - sum_i A_{s,i} h_i - c_s)`` is linear in ``[o, h (most recent first)]``,
+        so every mode's whitened residual comes out of one matrix product.
+        """
+        w = self.chol_inv
+        s_count, n = w.shape[0], self.dim
+        blocks = [w.transpose(2, 0, 1).reshape(n, s_count * n)]
+        if self.order:
+            wa = np.matmul(w[:, None], self.lags)  # (S, r, n, n): W_s A_{s,i}
+            blocks.append(-wa.transpose(1, 3, 0, 2).reshape(self.order * n, s_count * n))
+        const = -np.einsum("sij,sj->si", w, self.offsets).reshape(-1)
+        return np.vstack(blocks), const
+
     def predictive_means(self, history: np.ndarray) -> np.ndarray:
         """Means ``mu_s(h)`` of the next observation for every mode.
 
         ``history`` (..., r, n) oldest first -> (..., S, n).
         """
-        r = self.order
+        s_count, r, n = self.lags.shape[0], self.order, self.dim
+        lead = history.shape[:-2]
         if r == 0:
-            return np.broadcast_to(self.offsets, history.shape[:-2] + self.offsets.shape).copy()
+            return np.broadcast_to(self.offsets, lead + (s_count, n)).copy()
         # lags[s, i] multiplies history[..., r-1-i, :] (i+1 steps back).
-        recent_first = history[..., ::-1, :]  # (..., r, n)
-        means = np.einsum("sijk,...ik->...sj", self.lags, recent_first)
-        return means + self.offsets
+        recent_first = history[..., ::-1, :].reshape(-1, r * n)
+        return (recent_first @ self._stacked_lags).reshape(lead + (s_count, n)) + self.offsets
 
     def log_likelihoods(self, obs: np.ndarray, history: np.ndarray) -> np.ndarray:
         """``log N(obs; mu_s(h), Sigma_s)`` for every mode.
 
         ``obs`` (..., n), ``history`` (..., r, n) -> (..., S).
         """
-        resid = obs[..., None, :] - self.predictive_means(history)  # (..., S, n)
-        white = np.einsum("sij,...sj->...si", self.chol_inv, resid)
-        maha = np.einsum("...si,...si->...s", white, white)
-        return -0.5 * (maha + self.log_det + self.dim * np.log(2 * np.pi))
+        s_count, r, n = self.lags.shape[0], self.order, self.dim
+        lead = obs.shape[:-1]
+        x = obs.reshape(-1, n)
+        if r:
+            x = np.concatenate([x, history[..., ::-1, :].reshape(-1, r * n)], axis=1)
+        matrix, const = self._whitening
+        white = (x @ matrix + const).reshape(-1, s_count, n)
+        maha = np.einsum("bsi,bsi->bs", white, white).reshape(lead + (s_count,))
+        return -0.5 * (maha + self.log_det + n * np.log(2 * np.pi))
 
 
 @dataclass(frozen=True, eq=False)
