@@ -22,7 +22,6 @@ def add_arguments(parser) -> None:
 def summary(model, source: str) -> dict:
     """Machine-readable summary of a loaded model."""
     obs = model.observations
-    counts = np.bincount(model.initial_belief > 0, minlength=2)
     return {
         "source": source,
         "valid": True,
@@ -37,7 +36,7 @@ def summary(model, source: str) -> dict:
         "shared_lags": None if obs is None else bool(obs.shares_lags),
         "interval": model.is_interval,
         "delta": model.delta,
-        "initial_support": int(counts[1]),
+        "initial_support": int(np.count_nonzero(model.initial_belief > 0)),
     }
 
 
