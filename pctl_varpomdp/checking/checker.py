@@ -196,6 +196,12 @@ class _Checker:
 
     def _state_values(self, red: _Reduced, optimum: str):
         """Per-state (lower (S,), upper (S,), info) of the reduced until/next for ``optimum``."""
+        lo, hi, info = self._state_bounds(red, optimum)
+        # On interval models lower and upper come from separate floating-point computations
+        # (nature "min" / "max") and can cross by an ulp where they coincide: report their hull.
+        return np.minimum(lo, hi), np.maximum(lo, hi), info
+
+    def _state_bounds(self, red: _Reduced, optimum: str):
         model = self.model
         maximize = optimum == "max"
         reduce = np.max if maximize else np.min
@@ -282,7 +288,7 @@ class _Checker:
         # one evaluation per distinct nature (a point model has only "point")
         value = {n: reduce(self.b0 @ mdp.next_values(self.model, sat, maximize=maximize, nature=n).T)
                  for n in {nat_lo, nat_hi, "point"}}
-        lo, hi, est = value[nat_lo], value[nat_hi], value["point"]
+        lo, hi, est = min(value[nat_lo], value[nat_hi]), max(value[nat_lo], value[nat_hi]), value["point"]
         return _Bracket(float(lo), float(hi), _clip(float(est), float(lo), float(hi)), True, True, optimum, 1,
                         None, "next-exact",
                         notes=("X on a partially observable model: the first action is chosen from b0 alone",))
