@@ -23,6 +23,7 @@ _STATE_PREC = {A.Implies: _IMPLIES, A.Iff: _IFF, A.Or: _OR, A.And: _AND, A.Not: 
 _BINARY_SYMBOL = {A.Implies: "=>", A.Iff: "<=>", A.Or: "|", A.And: "&"}
 _PATH_BINARY = {A.Until: "U", A.WeakUntil: "W", A.Release: "R"}
 _PATH_UNARY = {A.Eventually: "F", A.Globally: "G"}
+_PATH_TYPES = frozenset(_PATH_BINARY) | frozenset(_PATH_UNARY) | {A.Next}
 
 
 def to_text(node) -> str:
@@ -129,7 +130,7 @@ def _state(f) -> str:
         return f"P{f.comparison}{_operand_expr(f.threshold)} [ {_path(f.path)} ]"
     if t is A.ProbQuery:
         return f"P{f.optimum or ''}=? [ {_path(f.path)} ]"
-    if t in _PATH_BINARY or t in _PATH_UNARY or t is A.Next:
+    if t in _PATH_TYPES:
         return "(" + _path(f) + ")"  # misplaced path formula (hand-built AST)
     return repr(f)
 
@@ -144,13 +145,13 @@ def _bound(b) -> str:
 def _path_operand(f) -> str:
     # Logical operators bind tighter than temporal ones, so parentheses around
     # binary logical operands are optional; they are kept for readability.
-    if type(f) in _BINARY_SYMBOL or type(f) in _PATH_BINARY or type(f) in _PATH_UNARY or type(f) is A.Next:
+    if type(f) in _BINARY_SYMBOL or type(f) in _PATH_TYPES:
         return "(" + _state_or_path(f) + ")"
     return _state(f)
 
 
 def _state_or_path(f) -> str:
-    if type(f) in _PATH_BINARY or type(f) in _PATH_UNARY or type(f) is A.Next:
+    if type(f) in _PATH_TYPES:
         return _path(f)
     return _state(f)
 
