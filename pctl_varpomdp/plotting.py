@@ -172,7 +172,7 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, check_k
     kwargs = dict(check_kwargs or {})
     base = parse(formula) if isinstance(formula, str) else formula
     results = [check(model, with_step_bound(base, k), **kwargs) for k in ks]
-    failed = [r for r in results if getattr(r, "error", None)]
+    failed = [r for r in results if r.error]
     if failed:
         raise CheckError(f"horizon sweep: {failed[0].formula}: {failed[0].error}")
     lower = np.array([r.lower for r in results], dtype=float)
