@@ -100,11 +100,12 @@ def _plot(path: str, model, pfile, results, check_kwargs) -> None:
     for prop, res in zip(pfile.properties, results):
         f = prop.formula
         if res.error is None and isinstance(f, (ast.ProbBound, ast.ProbQuery)):
-            bound = getattr(resolve(f, values).path, "bound", None)
-            k = step_limit(bound) if bound is not None else None
+            resolved = resolve(f, values)
+            k = step_limit(getattr(resolved.path, "bound", None))
             if k is not None:
-                plotting.plot_horizon_sweep(path, model, resolve(f, values), list(range(0, max(k, 1) + 1)),
-                                            check_kwargs={k2: v for k2, v in check_kwargs.items() if k2 != "constants"})
+                plotting.plot_horizon_sweep(path, model, resolved, list(range(0, max(k, 1) + 1)),
+                                            check_kwargs={key: v for key, v in check_kwargs.items()
+                                                          if key != "constants"})
                 return
     raise PctlVarpomdpError("--plot needs a P operator with a bounded path formula (e.g. F<=10) among the properties")
 
