@@ -130,7 +130,7 @@ def best_blind_sequence(model, part, horizon: int, *, maximize: bool, nature: st
 
 
 def _exhaustive(model, part, k, b, maximize, nature) -> BlindResult:
-    A, S = model.num_actions, model.num_states
+    A = model.num_actions
     back = _Backward(model, part, nature)
     V = part.yes.astype(np.float64)[None, :]
     for _ in range(k):

@@ -78,7 +78,7 @@ class ChainState:
 
     def __init__(self, data: ChainData, cfg: ChainConfig, rng: np.random.Generator):
         self.data, self.cfg, self.rng = data, cfg, rng
-        N, n = data.N, data.n
+        N = data.N
         self.gamma, self.c, self.alpha, self.kappa = cfg.gamma, cfg.c, cfg.alpha, cfg.kappa
         Ttot = data.X.shape[0]
         self.series_of = np.repeat(np.arange(N), data.lengths)
