@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.stats import beta
+from scipy.special import betaincinv  # = scipy.stats.beta.ppf, without importing scipy.stats (~1 s)
 
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking.pbvi import PbviPolicy
@@ -27,14 +27,14 @@ def clopper_pearson_lower(successes: int, trials: int, delta: float) -> float:
     """One-sided lower limit: P(p < limit) <= delta.  ``beta.ppf(delta, X, N-X+1)``, 0 when X = 0."""
     if successes <= 0:
         return 0.0
-    return float(beta.ppf(delta, successes, trials - successes + 1))
+    return float(betaincinv(successes, trials - successes + 1, delta))
 
 
 def clopper_pearson_upper(successes: int, trials: int, delta: float) -> float:
     """One-sided upper limit: P(p > limit) <= delta.  ``beta.ppf(1-delta, X+1, N-X)``, 1 when X = N."""
     if successes >= trials:
         return 1.0
-    return float(beta.ppf(1.0 - delta, successes + 1, trials - successes))
+    return float(betaincinv(successes + 1, trials - successes, 1.0 - delta))
 
 
 @dataclass(frozen=True)

@@ -2,37 +2,16 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-import numpy as np
+from pctl_varpomdp.serialise import json_safe
 
 VERDICTS = ("satisfied", "violated", "unknown")
 
 JSON_KEYS = ("name", "formula", "verdict", "estimate", "lower", "upper", "confidence", "eps_B",
              "error_bound", "horizon", "partition", "quantity", "pbvi_value", "method", "notes",
              "details", "error")
-
-
-def json_safe(value: Any) -> Any:
-    """Plain JSON value: numpy scalars/arrays converted, NaN/inf -> None, tuples -> lists."""
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        f = float(value)
-        return f if math.isfinite(f) else None
-    if isinstance(value, np.ndarray):
-        return [json_safe(v) for v in value.tolist()]
-    if isinstance(value, Mapping):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if value is None or isinstance(value, str):
-        return value
-    return str(value)
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,10 @@
 """Command-line entry point ``pctl-varpomdp``.
 
 Each subcommand lives in its own module exposing ``add_arguments(parser)``
-and ``run(args) -> int``; this module only wires them together and turns
-user errors into one message on stderr and exit status 2.
+and ``run(args) -> int``; a subcommand module imports only the library, never
+another subcommand.  This module wires them together, turns user errors into
+one message on stderr and exit status 2, and prints each library warning as
+one ``pctl-varpomdp COMMAND: warning: ...`` line.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 # name -> (module, one-line help); modules are imported lazily so that
 # `pctl-varpomdp parse` does not pay for scipy.
@@ -44,8 +47,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     module = importlib.import_module(COMMANDS[args.command][0])
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"pctl-varpomdp {args.command}: warning: {message}", file=sys.stderr)
+
     try:
-        return int(module.run(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = show
+            return int(module.run(args))
     except PctlVarpomdpError as err:
         print(f"pctl-varpomdp {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -9,7 +9,6 @@ Under ``--expect``: 0 when every ``// RESULT`` expectation holds, 1 otherwise.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -34,26 +33,6 @@ def add_arguments(parser) -> None:
                         help="compare results with the // RESULT comments; exit 0 iff all hold")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.add_argument("--plot", metavar="FILE.png", help="plot bracket and estimate against the horizon")
-
-
-def check_writable(path: str, flag: str) -> None:
-    """Fail before the (possibly long) check when ``path`` cannot be written."""
-    target = Path(path)
-    parent = target.parent if str(target.parent) else Path(".")
-    if target.is_dir():
-        raise PctlVarpomdpError(f"{flag}: {path} is a directory; give a file name such as {target / 'out'}")
-    if not parent.is_dir():
-        raise PctlVarpomdpError(f"{flag}: cannot write {path}: the directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise PctlVarpomdpError(f"{flag}: cannot write {path}: the directory {parent} is not writable")
-
-
-def write_output(path: str, text: str, flag: str) -> None:
-    """Write an output file named by option ``flag``; an OSError becomes one clear message."""
-    try:
-        Path(path).write_text(text if text.endswith("\n") else text + "\n", encoding="utf-8")
-    except OSError as err:
-        raise PctlVarpomdpError(f"{flag}: cannot write {path}: {err.strerror or err}") from None
 
 
 def _progress(args):
@@ -89,7 +68,9 @@ def _write_policies(path: str, results) -> None:
         entries.append({"name": r.name, "formula": r.formula, "policy": to_json()})
     if not entries:
         print("check: --policy: no property ran the PBVI planner, so there is no policy to write", file=sys.stderr)
-    write_output(path, json.dumps({"policies": entries}, indent=2, allow_nan=False), "--policy")
+    from pctl_varpomdp.serialise import write_text
+
+    write_text(path, json.dumps({"policies": entries}, indent=2, allow_nan=False), "--policy")
 
 
 def _plot(path: str, model, pfile, results, check_kwargs) -> None:
@@ -113,10 +94,11 @@ def _plot(path: str, model, pfile, results, check_kwargs) -> None:
 def run(args) -> int:
     from pctl_varpomdp.checking import check_properties
     from pctl_varpomdp.checking.expect import compare
-    from pctl_varpomdp.cli.parse import load_property_argument
     from pctl_varpomdp.logic import parse_const_options
+    from pctl_varpomdp.logic.loading import load_property_argument
     from pctl_varpomdp.model.io import load_model
     from pctl_varpomdp.report import render_json, render_table
+    from pctl_varpomdp.serialise import check_writable
 
     if not (0.0 < args.confidence < 1.0):
         raise PctlVarpomdpError(f"--confidence must lie strictly between 0 and 1, got {args.confidence}")

@@ -24,8 +24,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from pctl_varpomdp.errors import PctlVarpomdpError
 
 ORDER = 1
@@ -50,53 +48,6 @@ def add_arguments(parser):
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-def contingency(truth: list[np.ndarray], learned: list[np.ndarray], num_learned: int, num_true: int) -> np.ndarray:
-    """(K_learned, K_true) row counts over rows labelled in both."""
-    t = np.concatenate(truth)
-    e = np.concatenate(learned)
-    ok = (t >= 0) & (e >= 0)
-    table = np.zeros((num_learned, num_true), dtype=int)
-    np.add.at(table, (e[ok], t[ok]), 1)
-    return table
-
-
-def majority_mapping(table: np.ndarray) -> np.ndarray:
-    """Learned mode -> true mode with the largest overlap (learned modes with no rows -> -1)."""
-    mapping = table.argmax(axis=1)
-    mapping[table.sum(axis=1) == 0] = -1
-    return mapping
-
-
-def map_labels(mapping: np.ndarray, true_modes: list[str], true_labels: dict[str, list[str]]) -> dict[str, list[int]]:
-    """Label -> learned modes whose mapped true mode carries the label (every label kept, maybe empty)."""
-    out = {}
-    for label, names in true_labels.items():
-        ids = {true_modes.index(n) for n in names}
-        out[label] = [k for k, j in enumerate(mapping) if j in ids]
-    return out
-
-
-def restrict(model, action: int):
-    """The model with only action ``action`` (the policy "always apply it")."""
-    from pctl_varpomdp.model.varpomdp import VarPomdp
-
-    pick = lambda mats: None if mats is None else (mats[action],)  # noqa: E731
-    return VarPomdp(states=model.states, actions=(model.actions[action],), transitions=pick(model.transitions),
-                    labels=model.labels, initial_belief=model.initial_belief, observations=model.observations,
-                    initial_history=model.initial_history, transitions_lower=pick(model.transitions_lower),
-                    transitions_upper=pick(model.transitions_upper), name=f"{model.name}|{model.actions[action]}",
-                    delta=model.delta, metadata=model.metadata)
-
-
-def point_model(model):
-    """The model with its transition intervals removed (as if the point estimates were exact)."""
-    from pctl_varpomdp.model.varpomdp import VarPomdp
-
-    return VarPomdp(states=model.states, actions=model.actions, transitions=model.transitions,
-                    labels=model.labels, initial_belief=model.initial_belief, observations=model.observations,
-                    initial_history=model.initial_history, name=f"{model.name}|point", metadata=model.metadata)
-
-
 def _fmt(x) -> str:
     return "   -  " if x is None else f"{x:6.4f}"
 
@@ -109,18 +60,26 @@ def _result_line(r) -> str:
             f"  conf {r.confidence if r.confidence is not None else '-'}  {r.formula}")
 
 
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
 def run(args) -> int:
+    import numpy as np
+
     from pctl_varpomdp.checking import check_properties
-    from pctl_varpomdp.cli.learn import (check_sampler_options, diagnostics_text, fit_sampler, learned_modes,
-                                        model_from_fit)
     from pctl_varpomdp.examples import driving
     from pctl_varpomdp.learning.data import load_demonstrations
-    from pctl_varpomdp.learning.metrics import hamming_distance
+    from pctl_varpomdp.learning.metrics import contingency, hamming_distance, majority_mapping, map_labels
+    from pctl_varpomdp.learning.pipeline import (check_learning_options, diagnostics_text, fit_sampler,
+                                                 learned_modes, model_from_fit)
     from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
     from pctl_varpomdp.logic import load_properties
     from pctl_varpomdp.model.io import save_model, validate_model
+    from pctl_varpomdp.model.transforms import point_model, restrict
 
-    check_sampler_options(args)
+    check_learning_options(order=ORDER, iterations=args.iterations, chains=args.chains, delta=args.delta,
+                           min_mode_rows=args.min_mode_rows, max_time=args.max_time, seed=args.seed, spell=_flag)
     if args.episodes < 1:
         raise PctlVarpomdpError(f"--episodes must be >= 1, got {args.episodes}")
     if args.props and not Path(args.props).is_file():
@@ -143,7 +102,7 @@ def run(args) -> int:
         t0 = time.perf_counter()
         fit = fit_sampler(demos.series, order=ORDER, emission="ar", iterations=args.iterations,
                           chains=args.chains, seed=args.seed, max_time=args.max_time,
-                          progress=not args.quiet and not args.json, command="demo")
+                          progress=not args.quiet and not args.json)
         learn_seconds = time.perf_counter() - t0
         raw = [np.asarray(z, dtype=int) for z in fit.segmentation_]
         modes = learned_modes(fit, demos, args.min_mode_rows)

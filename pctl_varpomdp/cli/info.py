@@ -8,8 +8,6 @@ from __future__ import annotations
 import json
 import sys
 
-import numpy as np
-
 
 def add_arguments(parser) -> None:
     parser.add_argument("model", metavar="MODEL", help="model file (.json or .npz)")
@@ -21,6 +19,8 @@ def add_arguments(parser) -> None:
 
 def summary(model, source: str) -> dict:
     """Machine-readable summary of a loaded model."""
+    import numpy as np
+
     obs = model.observations
     return {
         "source": source,
@@ -41,6 +41,8 @@ def summary(model, source: str) -> dict:
 
 
 def _text(info: dict, model) -> str:
+    import numpy as np
+
     def plural(n: int, word: str) -> str:
         return f"{n} {word}" + ("" if n == 1 else "s")
 
@@ -105,6 +107,6 @@ def _dot(model) -> str:
 
 
 def _write(path: str, text: str) -> None:
-    from pctl_varpomdp.cli.check import write_output
+    from pctl_varpomdp.serialise import write_text
 
-    write_output(path, text, "--dot")
+    write_text(path, text, "--dot")

@@ -1,17 +1,14 @@
 """`pctl-varpomdp learn DATA... --order R --out MODEL.json`: demonstrations -> interval VAR-POMDP.
 
-Loads the series (CSV or .npz, see :mod:`pctl_varpomdp.learning.data`), fits the
-BP-AR-HMM, writes the segmentation (``--segmentation``) and the model built by
-:func:`pctl_varpomdp.learning.build.build_model`, and prints a short summary.
+Loads the series (CSV or .npz, see :mod:`pctl_varpomdp.learning.data`), runs
+:func:`pctl_varpomdp.learning.pipeline.learn`, writes the model and the
+segmentation (``--segmentation``), and prints a short summary.
 """
 
 from __future__ import annotations
 
-import math
 import re
 import sys
-from dataclasses import dataclass
-import time
 from pathlib import Path
 
 from pctl_varpomdp.errors import OptionalDependencyError, PctlVarpomdpError
@@ -70,233 +67,54 @@ def parse_labels(items) -> dict[str, list[int]]:
     return labels
 
 
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
 def check_options(args) -> None:
-    if args.order < 0:
-        raise PctlVarpomdpError(f"--order must be >= 0, got {args.order}")
-    if args.order == 0 and args.emission == "ar" and not args.given_segmentation:
-        raise PctlVarpomdpError("--order 0 has no lags: use --order 1 (or more) for AR modes, or "
-                                "--emission gaussian for zero-lag modes")
-    check_sampler_options(args)
+    """Reject bad options before any data is read (and long before sampling ends)."""
+    from pctl_varpomdp.learning.pipeline import check_learning_options
+    from pctl_varpomdp.serialise import check_writable
+
+    check_learning_options(order=args.order, emission=args.emission, iterations=args.iterations,
+                           chains=args.chains, delta=args.delta, min_mode_rows=args.min_mode_rows,
+                           max_time=args.max_time, seed=args.seed,
+                           given_segmentation=bool(args.given_segmentation), spell=_flag)
     if not str(args.out).lower().endswith((".json", ".npz")):
         raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
     for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
-        check_output_path(option, path)
-
-
-def check_output_path(option: str, path) -> None:
-    """Fail before sampling (not after minutes of it) when ``path`` cannot be written."""
-    if path is None:
-        return
-    target = Path(path)
-    if target.is_dir():
-        raise PctlVarpomdpError(f"{option} {str(path)!r} is a directory; give a file name")
-    parent = target.parent
-    if not parent.is_dir():
-        raise PctlVarpomdpError(f"{option} {str(path)!r}: directory {str(parent)!r} does not exist; create it first")
-
-
-def check_sampler_options(args) -> None:
-    """Options shared by ``learn`` and ``demo``."""
-    if args.iterations < 1:
-        raise PctlVarpomdpError(f"--iterations must be >= 1, got {args.iterations}")
-    if args.chains < 1:
-        raise PctlVarpomdpError(f"--chains must be >= 1, got {args.chains}")
-    if not 0.0 < args.delta < 1.0:
-        raise PctlVarpomdpError(f"--delta must be in (0, 1), got {args.delta}")
-    if args.min_mode_rows < 0:
-        raise PctlVarpomdpError(f"--min-mode-rows must be >= 0, got {args.min_mode_rows}")
-    if args.max_time is not None and not (math.isfinite(args.max_time) and args.max_time > 0):
-        raise PctlVarpomdpError(f"--max-time must be a positive number of seconds, got {args.max_time}")
-    if args.seed < 0:
-        raise PctlVarpomdpError(f"--seed must be >= 0, got {args.seed}")
-
-
-def require_matplotlib() -> None:
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        raise OptionalDependencyError("--plot needs matplotlib: pip install 'pctl_varpomdp[plot]'") from None
-
-
-def fit_sampler(series, *, order, emission, iterations, chains, seed, max_time=None, progress=False,
-                command="learn"):
-    """Fit the BP-AR-HMM with the CLI's options (``max_time`` None: the sampler's default limit);
-    the sampler's warnings (e.g. the time limit was reached) become one stderr line each."""
-    import warnings
-
-    from pctl_varpomdp.learning.bparhmm import BpArHmm
-
-    kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
-                  progress=progress)
-    if max_time is not None:
-        kwargs["max_time"] = max_time
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        fit = BpArHmm(**kwargs).fit(list(series))
-    for w in caught:
-        print(f"pctl-varpomdp {command}: warning: {w.message}", file=sys.stderr)
-    return fit
-
-
-@dataclass(frozen=True, eq=False)
-class GivenFit:
-    """Fitted-sampler look-alike for a user-supplied segmentation (least-squares modes)."""
-
-    segmentation_: list
-    num_modes_: int
-    lags_: object
-    offsets_: object
-    covs_: object
-    preprocessing_: dict
-
-
-def fit_given(path, demos, order, emission) -> GivenFit:
-    """Read SEG.json, check it matches the data, fit each mode by least squares."""
-    import numpy as np
-
-    from pctl_varpomdp.learning.build import fit_modes
-    from pctl_varpomdp.learning.segmentation import read_segmentation
-
-    seg = read_segmentation(path)
-    if len(seg.modes) != len(demos.series):
-        raise PctlVarpomdpError(f"{path}: {len(seg.modes)} series, but {len(demos.series)} data series were given")
-    for i, (z, y) in enumerate(zip(seg.modes, demos.series)):
-        if len(z) != len(y):
-            raise PctlVarpomdpError(f"{path}: series[{i}] has {len(z)} modes, but {demos.describe(i)} has "
-                                    f"{len(y)} rows")
-    r = 0 if emission == "gaussian" else order
-    try:
-        lags, offsets, covs = fit_modes(demos.series, seg.modes, r, seg.num_modes)
-    except PctlVarpomdpError as err:
-        raise PctlVarpomdpError(f"{path}: {err}; relabel its rows, or learn with --min-mode-rows to merge "
-                                "small modes") from None
-    if r == 0:
-        lags = np.zeros((seg.num_modes, 0, demos.dim, demos.dim))
-    return GivenFit(segmentation_=list(seg.modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
-                    covs_=covs, preprocessing_={"segmentation": str(path), "fit": "least squares per mode"})
-
-
-@dataclass(frozen=True, eq=False)
-class LearnedModes:
-    """Segmentation and mode parameters after optional merging of small modes."""
-
-    segmentations: list
-    lags: object
-    offsets: object
-    covs: object
-    raw_num_modes: int
-    merged: tuple = ()
-    moved_rows: int = 0
-
-    @property
-    def num_modes(self) -> int:
-        return int(self.lags.shape[0])
-
-
-def learned_modes(fit, demos, min_mode_rows: int = 0) -> LearnedModes:
-    """The sampler's modes, with modes of fewer than ``min_mode_rows`` rows merged away."""
-    import numpy as np
-
-    from pctl_varpomdp.learning.build import merge_small_modes
-
-    segs = [np.asarray(z, dtype=int) for z in fit.segmentation_]
-    raw = int(fit.num_modes_)
-    if min_mode_rows <= 1:
-        return LearnedModes(segs, np.asarray(fit.lags_), np.asarray(fit.offsets_), np.asarray(fit.covs_), raw)
-    res = merge_small_modes(demos.series, segs, fit.lags_, fit.offsets_, fit.covs_, min_mode_rows)
-    return LearnedModes(res.segmentations, res.lags, res.offsets, res.covs, raw,
-                        tuple(int(i) for i in res.merged), res.moved_rows)
-
-
-def model_from_fit(fit, modes: LearnedModes, demos, *, labels, delta, interval, name, min_mode_rows=0,
-                   extra_metadata=None):
-    """Build the interval VAR-POMDP from the (merged) learned modes and the demonstrations."""
-    from pctl_varpomdp.checking.result import json_safe
-    from pctl_varpomdp.learning.build import build_model
-
-    meta = {
-        "num_modes": modes.num_modes,
-        "sampler_num_modes": modes.raw_num_modes,
-        "preprocessing": json_safe(getattr(fit, "preprocessing_", {})),
-        "channels": list(demos.channels),
-        "dropped_channels": list(demos.dropped_channels),
-    }
-    if modes.merged:
-        meta["merged_small_modes"] = {
-            "min_rows": int(min_mode_rows), "sampler_modes_merged": list(modes.merged),
-            "rows_reassigned": int(modes.moved_rows),
-            "rule": "each run of rows of a dropped mode goes to the kept mode with the largest AR "
-                    "log-likelihood over the run; kept modes keep their parameters and order"}
-    meta.update(extra_metadata or {})
-    return build_model(lags=modes.lags, offsets=modes.offsets, covs=modes.covs,
-                       segmentations=modes.segmentations, series=demos.series, actions=demos.actions,
-                       action_names=demos.action_names, labels=labels, delta=delta, bound=interval,
-                       sources=[demos.describe(i) for i in range(len(demos.series))], name=name,
-                       metadata=meta)
-
-
-def diagnostics_text(fit) -> str:
-    """One line with R-hat / ESS of the sampler's diagnostics (whatever keys it provides)."""
-    parts = []
-    for title, values in (("R-hat", getattr(fit, "rhat_", {})), ("ESS", getattr(fit, "ess_", {}))):
-        for key, value in (values or {}).items():
-            try:
-                parts.append(f"{title}({key}) = {float(value):.3g}")
-            except (TypeError, ValueError):
-                continue
-    return ", ".join(parts) if parts else "no diagnostics"
-
-
-def final_log_prob(fit) -> float | None:
-    import numpy as np
-
-    trace = getattr(fit, "log_prob_trace_", None)
-    if trace is None:
-        return None
-    trace = np.asarray(trace, dtype=float)
-    if trace.size == 0:
-        return None
-    best = int(getattr(fit, "best_chain_", 0) or 0)
-    row = trace[best] if trace.ndim == 2 else trace
-    row = row[np.isfinite(row)]
-    return float(row[-1]) if row.size else None
+        check_writable(path, option)
+    if args.plot:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise OptionalDependencyError("--plot needs matplotlib: pip install 'pctl_varpomdp[plot]'") from None
 
 
 def run(args) -> int:
     import numpy as np
 
     from pctl_varpomdp.learning.data import load_demonstrations
-    from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
+    from pctl_varpomdp.learning.pipeline import diagnostics_text, final_log_prob, fit_sampler, learn
+    from pctl_varpomdp.learning.segmentation import write_segmentation
     from pctl_varpomdp.model.io import save_model, validate_model
 
     check_options(args)
     labels = parse_labels(args.label)
-    if args.plot:
-        require_matplotlib()
     demos = load_demonstrations(args.data, order=args.order, action_column=args.action_column)
     for warning in demos.warnings:
         print(f"pctl-varpomdp learn: warning: {warning}", file=sys.stderr)
-    start = time.perf_counter()
-    if args.given_segmentation:
-        fit = fit_given(args.given_segmentation, demos, args.order, args.emission)
-    else:
-        fit = fit_sampler(demos.series, order=args.order, emission=args.emission, iterations=args.iterations,
-                          chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
-    elapsed = time.perf_counter() - start
-    modes = learned_modes(fit, demos, args.min_mode_rows)
+    learned = learn(demos, order=args.order, emission=args.emission, labels=labels, iterations=args.iterations,
+                    chains=args.chains, seed=args.seed, max_time=args.max_time, min_mode_rows=args.min_mode_rows,
+                    delta=args.delta, interval=args.interval, given_segmentation=args.given_segmentation,
+                    name=Path(args.out).stem, progress=not args.quiet,
+                    extra_metadata={"emission": args.emission, "iterations": args.iterations,
+                                    "chains": args.chains, "seed": args.seed})
+    fit, modes, model, seg, elapsed = (learned.fit, learned.modes, learned.model, learned.segmentation,
+                                       learned.seconds)
     k = modes.num_modes
-    for name, ids in labels.items():
-        bad = [i for i in ids if i >= k]
-        if bad:
-            raise PctlVarpomdpError(f"--label {name}=...: mode {bad[0]} does not exist; the sampler used "
-                                    f"{k} modes (0..{k - 1}); see the segmentation for which is which")
-    model = model_from_fit(fit, modes, demos, labels=labels, delta=args.delta, interval=args.interval,
-                           name=Path(args.out).stem, min_mode_rows=args.min_mode_rows,
-                           extra_metadata={"emission": args.emission, "iterations": args.iterations,
-                                           "chains": args.chains, "seed": args.seed})
     validate_model(model)
     save_model(model, args.out)
-    seg = make_segmentation(modes.segmentations, demos.sources, demos.keys, num_modes=k)
     if args.segmentation:
         write_segmentation(seg, args.segmentation)
     if args.plot:

@@ -1,8 +1,9 @@
-"""Segmentation quality: Hungarian-matched Hamming distance and number of modes used."""
+"""Segmentation quality: Hungarian-matched Hamming distance, modes used, and the
+majority overlap of learned with true modes (contingency table, label transfer)."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -40,3 +41,31 @@ def num_modes(segmentation: np.ndarray | Sequence[np.ndarray]) -> int:
     """Number of distinct labels >= 0 used in a segmentation (array or list of arrays)."""
     s = _flatten(segmentation)
     return int(np.unique(s[s >= 0]).size)
+
+
+def contingency(truth: Sequence[np.ndarray], learned: Sequence[np.ndarray], num_learned: int,
+                num_true: int) -> np.ndarray:
+    """(K_learned, K_true) row counts over rows labelled (>= 0) in both segmentations."""
+    t, e = _flatten(truth), _flatten(learned)
+    ok = (t >= 0) & (e >= 0)
+    table = np.zeros((num_learned, num_true), dtype=int)
+    np.add.at(table, (e[ok], t[ok]), 1)
+    return table
+
+
+def majority_mapping(table: np.ndarray) -> np.ndarray:
+    """Learned mode -> true mode with the largest overlap in a :func:`contingency` table
+    (learned modes with no rows -> -1); unlike :func:`hamming_distance` not one-to-one."""
+    mapping = table.argmax(axis=1)
+    mapping[table.sum(axis=1) == 0] = -1
+    return mapping
+
+
+def map_labels(mapping: np.ndarray, true_modes: Sequence[str],
+               true_labels: Mapping[str, Sequence[str]]) -> dict[str, list[int]]:
+    """Label -> learned modes whose mapped true mode carries it (every label kept, maybe empty)."""
+    out = {}
+    for label, names in true_labels.items():
+        ids = {list(true_modes).index(n) for n in names}
+        out[label] = [k for k, j in enumerate(mapping) if j in ids]
+    return out

@@ -69,3 +69,28 @@ def load_properties(path_or_text: str, *, constants: Mapping[str, str | int | fl
     """
     text, source = read_property_text(path_or_text)
     return parse_file(text, source=source, overrides=constants)
+
+
+def load_property_argument(arg: str, const_items, *, require_properties: bool = False):
+    """The PropertyFile of a FILE_OR_FORMULA argument with ``--const`` items (what ``parse`` and ``check`` read).
+
+    A positioned error in a file names the file under the caret; an input
+    without properties (and, unless ``require_properties``, without
+    constants) is an error.
+    """
+    from pctl_varpomdp.logic.constants import parse_const_options
+
+    constants = parse_const_options(const_items)
+    try:
+        pfile = load_properties(arg, constants=constants or None)
+    except SpecError as err:
+        if err.line is None or not is_existing_file(arg):
+            raise
+        # name the file under the caret, keeping "line L, column C:" first
+        raise type(err)(err.message, line=err.line, column=err.column,
+                        context=(err.context + "\n" if err.context else "") + f"  (in {arg})",
+                        expected=err.expected) from None
+    if not pfile.properties and (require_properties or not pfile.constants):
+        raise SpecError(f"no properties in {arg!r} (only comments, constants or nothing): write one per "
+                        "statement, e.g. P<=0.1 [ F<=10 \"crash\" ];")
+    return pfile

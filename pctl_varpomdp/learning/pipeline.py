@@ -1,0 +1,267 @@
+"""Demonstrations -> interval VAR-POMDP and segmentation, in one call or step by step.
+
+:func:`learn_model` is the one-call form (what ``pctl-varpomdp learn`` does);
+:func:`learn` returns every intermediate a report needs (the sampler's fit, the
+modes after merging small ones, the model, the segmentation).  The steps are
+public so that a caller can stop after any of them:
+
+1. :func:`fit_sampler` (BP-AR-HMM) or :func:`fit_given` (a given segmentation,
+   modes fitted by least squares);
+2. :func:`learned_modes`: modes used on fewer than ``min_mode_rows`` rows merged
+   into their best-fitting kept mode;
+3. :func:`model_from_fit`: interval transitions per action, labels, initial
+   belief and history (:func:`pctl_varpomdp.learning.build.build_model`).
+
+The transition intervals are conditional on the segmentation: they account for
+finite data, not for segmentation errors.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Literal, Mapping, Sequence
+
+import numpy as np
+
+from pctl_varpomdp.errors import PctlVarpomdpError
+from pctl_varpomdp.learning.data import Demonstrations
+from pctl_varpomdp.learning.segmentation import Segmentation, make_segmentation
+from pctl_varpomdp.model.varpomdp import VarPomdp
+from pctl_varpomdp.serialise import json_safe
+
+Emission = Literal["ar", "gaussian"]
+IntervalBound = Literal["binomial", "hoeffding-anytime", "hoeffding"]
+
+
+def _same(name: str) -> str:
+    return name
+
+
+def check_learning_options(*, order: int, emission: str = "ar", iterations: int = 1, chains: int = 1,
+                           delta: float = 0.5, min_mode_rows: int = 0, max_time: float | None = None,
+                           seed: int = 0, given_segmentation: bool = False,
+                           spell: Callable[[str], str] = _same) -> None:
+    """Reject bad learning options with one message each, before any data is read.
+
+    ``spell`` renders a parameter name in the caller's vocabulary (the CLI passes
+    ``max_time -> --max-time``), so messages name what the user typed.
+    """
+    if order < 0:
+        raise PctlVarpomdpError(f"{spell('order')} must be >= 0, got {order}")
+    if order == 0 and emission == "ar" and not given_segmentation:
+        raise PctlVarpomdpError(f"{spell('order')} 0 has no lags: use {spell('order')} 1 (or more) for AR "
+                                f"modes, or {spell('emission')} gaussian for zero-lag modes")
+    if iterations < 1:
+        raise PctlVarpomdpError(f"{spell('iterations')} must be >= 1, got {iterations}")
+    if chains < 1:
+        raise PctlVarpomdpError(f"{spell('chains')} must be >= 1, got {chains}")
+    if not 0.0 < delta < 1.0:
+        raise PctlVarpomdpError(f"{spell('delta')} must be in (0, 1), got {delta}")
+    if min_mode_rows < 0:
+        raise PctlVarpomdpError(f"{spell('min_mode_rows')} must be >= 0, got {min_mode_rows}")
+    if max_time is not None and not (math.isfinite(max_time) and max_time > 0):
+        raise PctlVarpomdpError(f"{spell('max_time')} must be a positive number of seconds, got {max_time}")
+    if seed < 0:
+        raise PctlVarpomdpError(f"{spell('seed')} must be >= 0, got {seed}")
+
+
+def fit_sampler(series: Sequence[np.ndarray], *, order: int, emission: Emission = "ar", iterations: int = 300,
+                chains: int = 2, seed: int = 0, max_time: float | None = None, progress: bool = False):
+    """Fit the BP-AR-HMM (``max_time`` None: the sampler's own limit); its warnings (e.g. the
+    time limit was reached) are ordinary Python warnings."""
+    from pctl_varpomdp.learning.bparhmm import BpArHmm
+
+    kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
+                  progress=progress)
+    if max_time is not None:
+        kwargs["max_time"] = max_time
+    return BpArHmm(**kwargs).fit(list(series))
+
+
+@dataclass(frozen=True, eq=False)
+class GivenFit:
+    """The fitted-sampler attributes :func:`learned_modes` and :func:`model_from_fit` read,
+    for a user-supplied segmentation (least-squares modes)."""
+
+    segmentation_: list
+    num_modes_: int
+    lags_: object
+    offsets_: object
+    covs_: object
+    preprocessing_: dict
+
+
+def fit_given(path, demos: Demonstrations, order: int, emission: Emission) -> GivenFit:
+    """Read SEG.json at ``path``, check it matches the data, fit each mode by least squares."""
+    from pctl_varpomdp.learning.build import fit_modes
+    from pctl_varpomdp.learning.segmentation import read_segmentation
+
+    seg = read_segmentation(path)
+    if len(seg.modes) != len(demos.series):
+        raise PctlVarpomdpError(f"{path}: {len(seg.modes)} series, but {len(demos.series)} data series were given")
+    for i, (z, y) in enumerate(zip(seg.modes, demos.series)):
+        if len(z) != len(y):
+            raise PctlVarpomdpError(f"{path}: series[{i}] has {len(z)} modes, but {demos.describe(i)} has "
+                                    f"{len(y)} rows")
+    r = 0 if emission == "gaussian" else order
+    try:
+        lags, offsets, covs = fit_modes(demos.series, seg.modes, r, seg.num_modes)
+    except PctlVarpomdpError as err:
+        raise PctlVarpomdpError(f"{path}: {err}; relabel its rows, or learn with a minimum number of rows "
+                                "per mode (--min-mode-rows) to merge small modes") from None
+    if r == 0:
+        lags = np.zeros((seg.num_modes, 0, demos.dim, demos.dim))
+    return GivenFit(segmentation_=list(seg.modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
+                    covs_=covs, preprocessing_={"segmentation": str(path), "fit": "least squares per mode"})
+
+
+@dataclass(frozen=True, eq=False)
+class LearnedModes:
+    """Segmentation and mode parameters after optional merging of small modes."""
+
+    segmentations: list
+    lags: object
+    offsets: object
+    covs: object
+    raw_num_modes: int
+    merged: tuple = ()
+    moved_rows: int = 0
+
+    @property
+    def num_modes(self) -> int:
+        return int(self.lags.shape[0])
+
+
+def learned_modes(fit, demos: Demonstrations, min_mode_rows: int = 0) -> LearnedModes:
+    """The fit's modes, with modes of fewer than ``min_mode_rows`` rows merged away."""
+    from pctl_varpomdp.learning.build import merge_small_modes
+
+    segs = [np.asarray(z, dtype=int) for z in fit.segmentation_]
+    raw = int(fit.num_modes_)
+    if min_mode_rows <= 1:
+        return LearnedModes(segs, np.asarray(fit.lags_), np.asarray(fit.offsets_), np.asarray(fit.covs_), raw)
+    res = merge_small_modes(demos.series, segs, fit.lags_, fit.offsets_, fit.covs_, min_mode_rows)
+    return LearnedModes(res.segmentations, res.lags, res.offsets, res.covs, raw,
+                        tuple(int(i) for i in res.merged), res.moved_rows)
+
+
+def check_labels(labels: Mapping[str, Sequence[int]], num_modes: int) -> None:
+    """Every mode id a label names must be a learned mode."""
+    for name, ids in labels.items():
+        bad = [i for i in ids if not 0 <= i < num_modes]
+        if bad:
+            raise PctlVarpomdpError(f"label {name}=...: mode {bad[0]} does not exist; the sampler "
+                                    f"used {num_modes} modes (0..{num_modes - 1}); see the segmentation for "
+                                    "which is which")
+
+
+def model_from_fit(fit, modes: LearnedModes, demos: Demonstrations, *, labels, delta: float,
+                   interval: IntervalBound, name: str, min_mode_rows: int = 0, extra_metadata=None) -> VarPomdp:
+    """Build the interval VAR-POMDP from the (merged) learned modes and the demonstrations."""
+    from pctl_varpomdp.learning.build import build_model
+
+    meta = {
+        "num_modes": modes.num_modes,
+        "sampler_num_modes": modes.raw_num_modes,
+        "preprocessing": json_safe(getattr(fit, "preprocessing_", {})),
+        "channels": list(demos.channels),
+        "dropped_channels": list(demos.dropped_channels),
+    }
+    if modes.merged:
+        meta["merged_small_modes"] = {
+            "min_rows": int(min_mode_rows), "sampler_modes_merged": list(modes.merged),
+            "rows_reassigned": int(modes.moved_rows),
+            "rule": "each run of rows of a dropped mode goes to the kept mode with the largest AR "
+                    "log-likelihood over the run; kept modes keep their parameters and order"}
+    meta.update(extra_metadata or {})
+    return build_model(lags=modes.lags, offsets=modes.offsets, covs=modes.covs,
+                       segmentations=modes.segmentations, series=demos.series, actions=demos.actions,
+                       action_names=demos.action_names, labels=labels, delta=delta, bound=interval,
+                       sources=[demos.describe(i) for i in range(len(demos.series))], name=name,
+                       metadata=meta)
+
+
+def diagnostics_text(fit) -> str:
+    """One line with R-hat / ESS of the sampler's diagnostics (whatever keys it provides)."""
+    parts = []
+    for title, values in (("R-hat", getattr(fit, "rhat_", {})), ("ESS", getattr(fit, "ess_", {}))):
+        for key, value in (values or {}).items():
+            try:
+                parts.append(f"{title}({key}) = {float(value):.3g}")
+            except (TypeError, ValueError):
+                continue
+    return ", ".join(parts) if parts else "no diagnostics"
+
+
+def final_log_prob(fit) -> float | None:
+    """Last finite log joint probability of the best chain (None without a trace)."""
+    trace = getattr(fit, "log_prob_trace_", None)
+    if trace is None:
+        return None
+    trace = np.asarray(trace, dtype=float)
+    if trace.size == 0:
+        return None
+    best = int(getattr(fit, "best_chain_", 0) or 0)
+    row = trace[best] if trace.ndim == 2 else trace
+    row = row[np.isfinite(row)]
+    return float(row[-1]) if row.size else None
+
+
+@dataclass(frozen=True, eq=False)
+class Learned:
+    """Everything :func:`learn` produced: the fit (sampler or :class:`GivenFit`), the modes after
+    merging, the model, the segmentation and the fitting time in seconds."""
+
+    fit: object
+    modes: LearnedModes
+    model: VarPomdp
+    segmentation: Segmentation
+    seconds: float
+
+
+def _as_demonstrations(series) -> Demonstrations:
+    if isinstance(series, Demonstrations):
+        return series
+    arrays = tuple(np.asarray(y, dtype=float) for y in series)
+    if not arrays or any(y.ndim != 2 for y in arrays) or len({y.shape[1] for y in arrays}) != 1:
+        raise PctlVarpomdpError("series: give a Demonstrations object (learning.load_demonstrations) or a "
+                                "non-empty list of (T, n) arrays with the same n")
+    n = arrays[0].shape[1]
+    return Demonstrations(series=arrays, actions=None, action_names=("a",),
+                          sources=tuple(f"series[{i}]" for i in range(len(arrays))), keys=(None,) * len(arrays),
+                          channels=tuple(f"y{j}" for j in range(n)))
+
+
+def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str, Sequence[int]] | None = None,
+          iterations: int = 300, chains: int = 2, seed: int = 0, max_time: float | None = None,
+          min_mode_rows: int = 0, delta: float = 0.01, interval: IntervalBound = "binomial",
+          given_segmentation=None, name: str = "", extra_metadata: Mapping | None = None,
+          progress: bool = False) -> Learned:
+    """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
+    (T, n) arrays without actions); ``given_segmentation`` (a SEG.json path) skips the sampler."""
+    check_learning_options(order=order, emission=emission, iterations=iterations, chains=chains, delta=delta,
+                           min_mode_rows=min_mode_rows, max_time=max_time, seed=seed,
+                           given_segmentation=given_segmentation is not None)
+    demos = _as_demonstrations(series)
+    labels = dict(labels or {})
+    start = time.perf_counter()
+    if given_segmentation is not None:
+        fit = fit_given(given_segmentation, demos, order, emission)
+    else:
+        fit = fit_sampler(demos.series, order=order, emission=emission, iterations=iterations, chains=chains,
+                          seed=seed, max_time=max_time, progress=progress)
+    seconds = time.perf_counter() - start
+    modes = learned_modes(fit, demos, min_mode_rows)
+    check_labels(labels, modes.num_modes)
+    model = model_from_fit(fit, modes, demos, labels=labels, delta=delta, interval=interval, name=name,
+                           min_mode_rows=min_mode_rows, extra_metadata=extra_metadata)
+    segmentation = make_segmentation(modes.segmentations, demos.sources, demos.keys, num_modes=modes.num_modes)
+    return Learned(fit=fit, modes=modes, model=model, segmentation=segmentation, seconds=seconds)
+
+
+def learn_model(series, **options) -> tuple[VarPomdp, Segmentation]:
+    """``(model, segmentation)`` learned from ``series``; ``options`` as for :func:`learn`."""
+    result = learn(series, **options)
+    return result.model, result.segmentation

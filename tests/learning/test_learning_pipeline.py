@@ -1,0 +1,82 @@
+"""The library learning pipeline (what `pctl-varpomdp learn` calls) and the label-transfer metrics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp.errors import PctlVarpomdpError
+from pctl_varpomdp.learning.metrics import contingency, majority_mapping, map_labels
+from pctl_varpomdp.learning.pipeline import check_learning_options, learn, learn_model
+from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
+
+
+def _two_mode_series(rng, length=120):
+    """AR(1) series switching once from mode 0 (mean 0) to mode 1 (mean 5) halfway."""
+    modes = np.r_[np.zeros(length // 2, int), np.ones(length - length // 2, int)]
+    y = np.zeros((length, 1))
+    for t in range(1, length):
+        y[t] = 0.5 * y[t - 1] + (2.5 if modes[t] else 0.0) + 0.3 * rng.normal()
+    return y, modes
+
+
+def test_learn_model_with_a_given_segmentation_counts_its_transitions(tmp_path):
+    rng = np.random.default_rng(4)
+    pairs = [_two_mode_series(rng) for _ in range(3)]
+    series = [y for y, _ in pairs]
+    seg_path = tmp_path / "seg.json"
+    write_segmentation(make_segmentation([np.r_[-1, z[1:]] for _, z in pairs], ["a", "b", "c"], num_modes=2),
+                       seg_path)
+    model, seg = learn_model(series, order=1, given_segmentation=seg_path, labels={"high": [1]}, delta=0.05)
+    assert model.states == ("m0", "m1") and model.labels["high"].tolist() == [False, True]
+    assert model.initial_belief.tolist() == [1.0, 0.0] and model.delta == 0.05
+    # each series stays 58 steps in m0, switches once, stays 59 steps in m1
+    point = model.transitions[0].toarray()
+    assert np.allclose(point, [[58 / 59, 1 / 59], [0.0, 1.0]])
+    lo, hi = model.transitions_lower[0].toarray(), model.transitions_upper[0].toarray()
+    assert np.all(lo <= point) and np.all(point <= hi)
+    assert [z.tolist() for z in seg.modes] == [np.r_[-1, z[1:]].tolist() for _, z in pairs]
+    # the least-squares fit recovers the two offsets (mode 1 mean 5 = 2.5 / (1 - 0.5))
+    assert abs(model.observations.offsets[0, 0]) < 0.2 and abs(model.observations.offsets[1, 0] - 2.5) < 0.3
+
+
+def test_learn_runs_the_sampler_and_reports_its_steps():
+    rng = np.random.default_rng(5)
+    series = [_two_mode_series(rng, 80)[0] for _ in range(2)]
+    out = learn(series, order=1, iterations=5, chains=1, seed=2)
+    assert out.model.num_states == out.modes.num_modes == out.segmentation.num_modes
+    assert [len(z) for z in out.segmentation.modes] == [80, 80] and out.seconds > 0
+    assert out.model.metadata["sampler_num_modes"] == out.fit.num_modes_
+
+
+def test_labels_naming_missing_modes_are_rejected(tmp_path):
+    rng = np.random.default_rng(6)
+    y, z = _two_mode_series(rng)
+    write_segmentation(make_segmentation([np.r_[-1, z[1:]]], ["a"], num_modes=2), tmp_path / "s.json")
+    with pytest.raises(PctlVarpomdpError, match="mode 7 does not exist; the sampler used 2 modes"):
+        learn([y], order=1, given_segmentation=tmp_path / "s.json", labels={"x": [7]})
+
+
+@pytest.mark.parametrize("options, fragment", [
+    ({"iterations": 0}, "--iterations must be >= 1, got 0"),
+    ({"max_time": float("nan")}, "--max-time must be a positive number"),
+    ({"min_mode_rows": -1}, "--min-mode-rows must be >= 0"),
+    ({"order": 0}, "--order 0 has no lags"),
+])
+def test_option_messages_use_the_callers_spelling(options, fragment):
+    base = {"order": 1}
+    with pytest.raises(PctlVarpomdpError, match=fragment.replace("(", r"\(")):
+        check_learning_options(**{**base, **options}, spell=lambda p: "--" + p.replace("_", "-"))
+    with pytest.raises(PctlVarpomdpError, match=fragment.removeprefix("--").split(" ")[0].replace("-", "_")):
+        check_learning_options(**{**base, **options})
+
+
+def test_contingency_majority_and_label_transfer():
+    truth = [np.array([-1, 0, 0, 1, 1, 2]), np.array([-1, 2, 2])]
+    learned = [np.array([-1, 1, 1, 0, 0, 0]), np.array([-1, 0, 0])]
+    table = contingency(truth, learned, num_learned=3, num_true=3)
+    assert table.tolist() == [[0, 2, 3], [2, 0, 0], [0, 0, 0]]
+    mapping = majority_mapping(table)
+    assert mapping.tolist() == [2, 0, -1]
+    labels = map_labels(mapping, ["lane", "turn", "off"], {"off_lane": ["off"], "safe": ["lane", "turn"], "none": []})
+    assert labels == {"off_lane": [0], "safe": [1], "none": []}
