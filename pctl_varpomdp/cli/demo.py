@@ -73,6 +73,7 @@ def run(args) -> int:
     from pctl_varpomdp.learning.metrics import contingency, hamming_distance, majority_mapping, map_labels
     from pctl_varpomdp.learning.pipeline import (check_learning_options, diagnostics_text, fit_sampler,
                                                  learned_modes, model_from_fit)
+    from pctl_varpomdp.learning.transitions import DEFAULT_BOUND
     from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
     from pctl_varpomdp.logic import load_properties
     from pctl_varpomdp.model.io import save_model, validate_model
@@ -114,7 +115,7 @@ def run(args) -> int:
         labels = map_labels(mapping, truth["modes"], truth["labels"])
         hamming = float(hamming_distance(true, learned))
         hamming_raw = float(hamming_distance(true, raw))
-        model = model_from_fit(fit, modes, demos, labels=labels, delta=args.delta, interval="binomial",
+        model = model_from_fit(fit, modes, demos, labels=labels, delta=args.delta, interval=DEFAULT_BOUND,
                                name="driving-learned", min_mode_rows=args.min_mode_rows,
                                extra_metadata={"label_mapping": "majority overlap with the simulator's ground truth",
                                                "iterations": args.iterations, "chains": args.chains,
@@ -152,7 +153,8 @@ def run(args) -> int:
                      "labels": {n: [model.states[i] for i in ids] for n, ids in labels.items()},
                      "label_mapping": "majority overlap with the simulator's ground truth"},
         "model": {"states": model.num_states, "actions": list(model.actions), "delta": model.delta,
-                  "interval_bound": "binomial (Clopper-Pearson), union bound over entries and sample sizes",
+                  "interval_bound": "beta-binomial mixture confidence sequence (valid at any number of visits), "
+                                    "union bound over entries",
                   "guarantee": model.metadata["guarantee"],
                   "initial_belief": {s: float(p) for s, p in zip(model.states, model.initial_belief) if p > 0}},
         "properties": [r.to_json() for r in results],
@@ -184,7 +186,8 @@ def run(args) -> int:
           + "; ".join(f"{n} = {{{', '.join(v)}}}" for n, v in report["learning"]["labels"].items()))
     print(f"model: {model.num_states} states, {model.num_actions} actions; conditional on the segmentation, the "
           f"transition intervals hold simultaneously with probability >= {1 - model.delta:g}")
-    print("       (exact binomial intervals, union bound over all entries; segmentation errors are not covered).")
+    print("       (time-uniform beta-binomial intervals, valid at the random number of visits, union bound over all")
+    print("       entries; segmentation errors are not covered).")
     print("       A verdict holds for every model inside the intervals; 'conf' is the checker's own confidence")
     print("       (1.0: decided by exact bounds; else that of its statistical bound) on top of that.")
     print(f"properties ({props_path if args.props else 'driving.pctl'}) over all policies; brackets hold for "

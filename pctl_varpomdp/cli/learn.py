@@ -16,6 +16,10 @@ from pctl_varpomdp.errors import OptionalDependencyError, PctlVarpomdpError
 _LABEL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*)$")
 
 
+# the choices of learning.transitions.BOUNDS, spelled out so that building the parser stays numpy-free
+INTERVAL_BOUNDS = ("beta-binomial", "binomial", "hoeffding-anytime", "hoeffding")
+
+
 def add_arguments(parser):
     parser.add_argument("data", nargs="+", metavar="DATA", help="CSV files (one series each) or one .npz")
     parser.add_argument("--order", type=int, required=True, metavar="R", help="AR order r")
@@ -35,9 +39,9 @@ def add_arguments(parser):
     parser.add_argument("--delta", type=float, default=0.01, metavar="D",
                         help="all transition intervals hold simultaneously with probability >= 1 - D, conditional on "
                         "the segmentation (default %(default)s)")
-    parser.add_argument("--interval", choices=("binomial", "hoeffding-anytime", "hoeffding"),
-                        default="binomial", help="confidence interval formula for the transitions (default %(default)s: exact "
-                        "Clopper-Pearson, union bound over entries and sample sizes)")
+    parser.add_argument("--interval", choices=INTERVAL_BOUNDS, default=INTERVAL_BOUNDS[0],
+                        help="confidence interval formula for the transitions (default %(default)s: Robbins' "
+                        "beta-binomial mixture, valid at every visit count at once, union bound over entries)")
     parser.add_argument("--min-mode-rows", type=int, default=0, metavar="M",
                         help="merge modes used on fewer than M rows into their best-fitting kept mode "
                         "(fewer, better-estimated states; default 0: keep all)")

@@ -2,7 +2,7 @@
 
 * States: the modes in segmentation id order, named ``m0, m1, ...``.
 * Transitions: counts of ``z_t -> z_{t+1}`` credited to the action of row t,
-  with simultaneous confidence intervals (exact binomial or Hoeffding) (:mod:`.transitions`); the point,
+  with simultaneous confidence intervals (time-uniform beta-binomial mixture by default) (:mod:`.transitions`); the point,
   lower and upper matrices are dense K x K CSR arrays sharing one pattern
   (explicit zeros kept: an unseen transition still has upper bound eps > 0).
 * Labels: a user mapping label -> list of mode ids.
@@ -27,7 +27,7 @@ from pctl_varpomdp.errors import DataError
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
 from .emission import regressors
-from .transitions import count_transitions, estimate_transitions
+from .transitions import DEFAULT_BOUND, count_transitions, estimate_transitions
 
 GUARANTEE = ("conditional on the segmentation: the transition intervals hold simultaneously with "
              "probability >= 1 - delta for the modes as segmented; segmentation errors are not covered")
@@ -186,7 +186,7 @@ def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
                 segmentations: Sequence[np.ndarray], series: Sequence[np.ndarray],
                 actions: Sequence[np.ndarray] | None, action_names: Sequence[str] = (),
                 labels: Mapping[str, Sequence[int]] | None = None, delta: float = 0.01,
-                bound: str = "binomial", sources: Sequence[str] = (), name: str = "learned",
+                bound: str = DEFAULT_BOUND, sources: Sequence[str] = (), name: str = "learned",
                 metadata: Mapping[str, object] | None = None) -> VarPomdp:
     """Assemble the interval VAR-POMDP.
 

@@ -32,7 +32,7 @@ from pctl_varpomdp.model.varpomdp import VarPomdp
 from pctl_varpomdp.serialise import json_safe
 
 Emission = Literal["ar", "gaussian"]
-IntervalBound = Literal["binomial", "hoeffding-anytime", "hoeffding"]
+IntervalBound = Literal["beta-binomial", "binomial", "hoeffding-anytime", "hoeffding"]
 
 
 def _same(name: str) -> str:
@@ -236,7 +236,7 @@ def _as_demonstrations(series) -> Demonstrations:
 
 def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str, Sequence[int]] | None = None,
           iterations: int = 300, chains: int = 2, seed: int = 0, max_time: float | None = None,
-          min_mode_rows: int = 0, delta: float = 0.01, interval: IntervalBound = "binomial",
+          min_mode_rows: int = 0, delta: float = 0.01, interval: IntervalBound = "beta-binomial",
           given_segmentation=None, name: str = "", extra_metadata: Mapping | None = None,
           progress: bool = False) -> Learned:
     """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
