@@ -1,8 +1,15 @@
-"""Small models shared by the tests/test_checking_*.py files (built in code)."""
+"""Fixtures shared by the whole suite: small models built in code.
+
+``paper_mdp`` / ``paper_pomdp`` are the paper's three-state example without and
+with an AR(1) observation model; ``random_mdp``, ``sample_inside`` and
+``permuted`` are model factories (session-scoped, so hypothesis tests can use
+them: every model is a frozen value).
+"""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
@@ -11,8 +18,8 @@ PAPER_T1 = np.array([[0.2, 0.7, 0.1], [0.2, 0.5, 0.3], [0.0, 0.0, 1.0]])
 PAPER_T2 = np.array([[0.3, 0.5, 0.2], [0.25, 0.65, 0.1], [0.0, 0.0, 1.0]])
 
 
-def paper_model(observable: bool = True) -> VarPomdp:
-    """The paper's three-state example (DESIGN §5); optionally with a 1-D AR(1) observation model."""
+def _paper_model(observable: bool) -> VarPomdp:
+    """The paper's three-state example (docs/semantics.md); optionally with a 1-D AR(1) observation model."""
     obs = None
     if not observable:
         obs = ObservationModel(lags=np.array([[[[0.5]]], [[[-0.5]]], [[[0.0]]]]),
@@ -23,7 +30,7 @@ def paper_model(observable: bool = True) -> VarPomdp:
                     initial_belief=np.array([1.0, 0.0, 0.0]), observations=obs, name="paper")
 
 
-def random_mdp(rng: np.random.Generator, S: int, A: int, *, density: float = 0.5, interval: float = 0.0,
+def _random_mdp(rng: np.random.Generator, S: int, A: int, *, density: float = 0.5, interval: float = 0.0,
                labels: int = 2, point_belief: bool = True, observable: bool = True) -> VarPomdp:
     """Random (interval) MDP with sparse rows; ``interval`` > 0 widens each entry by up to that much."""
     mats, lows, highs = [], [], []
@@ -37,10 +44,8 @@ def random_mdp(rng: np.random.Generator, S: int, A: int, *, density: float = 0.5
             lo = np.where(mask, np.clip(P - interval * rng.random((S, S)), 0.0, 1.0), 0.0)
             hi = np.where(mask, np.clip(P + interval * rng.random((S, S)), 0.0, 1.0), 0.0)
             # same pattern as the point matrix, explicit zeros kept
-            base = sp.csr_array(P)
-            rows = np.repeat(np.arange(S), np.diff(base.indptr))
-            lows.append(sp.csr_array((lo[rows, base.indices], base.indices.copy(), base.indptr.copy()), shape=(S, S)))
-            highs.append(sp.csr_array((hi[rows, base.indices], base.indices.copy(), base.indptr.copy()), shape=(S, S)))
+            lows.append(_on_pattern(lo, mats[-1]))
+            highs.append(_on_pattern(hi, mats[-1]))
     lab = {f"l{i}": rng.random(S) < 0.35 for i in range(labels)}
     if point_belief:
         b0 = np.zeros(S)
@@ -56,7 +61,7 @@ def random_mdp(rng: np.random.Generator, S: int, A: int, *, density: float = 0.5
                     transitions_upper=tuple(highs) if interval > 0 else None, name="random")
 
 
-def sample_inside(rng: np.random.Generator, model: VarPomdp) -> VarPomdp:
+def _sample_inside(rng: np.random.Generator, model: VarPomdp) -> VarPomdp:
     """A point model whose rows lie inside the intervals (rows that fail the draw keep the point estimate)."""
     mats = []
     for P, L, U in zip(model.transitions, model.transitions_lower, model.transitions_upper):
@@ -77,7 +82,7 @@ def _on_pattern(dense: np.ndarray, pattern: sp.csr_array) -> sp.csr_array:
                         shape=pattern.shape)
 
 
-def permuted(model: VarPomdp, perm: np.ndarray) -> VarPomdp:
+def _permuted(model: VarPomdp, perm: np.ndarray) -> VarPomdp:
     """The same model with states reordered (new state j is old state perm[j]) and renamed."""
     point = tuple(sp.csr_array(t.toarray()[np.ix_(perm, perm)]) for t in model.transitions)
     lower = upper = None
@@ -91,3 +96,31 @@ def permuted(model: VarPomdp, perm: np.ndarray) -> VarPomdp:
                     transitions=point, labels={k: v[perm] for k, v in model.labels.items()},
                     initial_belief=model.initial_belief[perm], observations=obs,
                     transitions_lower=lower, transitions_upper=upper)
+
+
+@pytest.fixture(scope="session")
+def paper_mdp() -> VarPomdp:
+    return _paper_model(observable=True)
+
+
+@pytest.fixture(scope="session")
+def paper_pomdp() -> VarPomdp:
+    return _paper_model(observable=False)
+
+
+@pytest.fixture(scope="session")
+def random_mdp():
+    """``random_mdp(rng, S, A, *, density, interval, labels, point_belief, observable)``."""
+    return _random_mdp
+
+
+@pytest.fixture(scope="session")
+def sample_inside():
+    """``sample_inside(rng, interval_model)``: a point model inside the intervals."""
+    return _sample_inside
+
+
+@pytest.fixture(scope="session")
+def permuted():
+    """``permuted(model, perm)``: the same model with states reordered and renamed."""
+    return _permuted

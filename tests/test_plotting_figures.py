@@ -92,7 +92,7 @@ def test_horizon_sweep_on_an_mdp(tmp_path):
 
 
 def test_horizon_sweep_values_match_the_oracle(tmp_path):
-    from test_specs_oracle import bracket, load_raw
+    from tests.oracles.brute_force import bracket, load_raw
 
     raw = load_raw(SPECS / "operators" / "mdp.json")
     model = load_model(SPECS / "operators" / "mdp.json")

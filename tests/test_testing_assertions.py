@@ -1,7 +1,7 @@
 """pctl_varpomdp.testing assertions, the README's pytest example, and the checker against the oracle.
 
 The property tests draw models and formulas with the package's own strategies
-and compare ``check`` with the brute-force oracle of ``test_specs_oracle``
+and compare ``check`` with the brute-force oracle of ``tests.oracles.brute_force``
 (game-tree enumeration on path semantics), so they exercise the strategies,
 the assertions and the checker together.
 """
@@ -29,7 +29,7 @@ from pctl_varpomdp.testing import (
     pctl_formulas,
     varpomdps,
 )
-from test_specs_oracle import blind_value, load_raw, tree_value, unbounded_value, verdict
+from tests.oracles.brute_force import blind_value, load_raw, tree_value, unbounded_value, verdict
 
 SPECS = Path(__file__).resolve().parent.parent / "specs" / "operators"
 

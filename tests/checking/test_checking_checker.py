@@ -14,13 +14,12 @@ from pctl_varpomdp.checking.result import JSON_KEYS
 from pctl_varpomdp.logic import parse_properties
 from pctl_varpomdp.model import VarPomdp
 from pctl_varpomdp.report import render_json, render_table
-from _checking_models import paper_model, permuted, random_mdp, sample_inside
 
 F4 = '[ F<=4 "Fail" ]'
 
 
-def test_paper_mdp_queries_are_exact():
-    m = paper_model()
+def test_paper_mdp_queries_are_exact(paper_mdp):
+    m = paper_mdp
     r = check(m, "Pmax=? " + F4)
     assert r.lower == r.upper == r.estimate == pytest.approx(0.6839, abs=1e-12)
     assert (r.verdict, r.confidence, r.quantity, r.horizon, r.eps_B, r.error_bound) == (None, 1.0, "max", 4, None, None)
@@ -41,12 +40,12 @@ def test_paper_mdp_queries_are_exact():
     ('P<=0.6561 [ G<=4 !"Fail" ]', "satisfied"),     # p_max(G !Fail) = 1 - p_min(F Fail) = 0.6561
     ('P<0.65 [ G<=4 !"Fail" ]', "violated"),
 ])
-def test_bound_semantics(formula, verdict):
-    assert check(paper_model(), formula).verdict == verdict
+def test_bound_semantics(paper_mdp, formula, verdict):
+    assert check(paper_mdp, formula).verdict == verdict
 
 
-def test_globally_weak_until_release_reported_as_written():
-    m = paper_model()
+def test_globally_weak_until_release_reported_as_written(paper_mdp):
+    m = paper_mdp
     g = check(m, 'Pmax=? [ G<=4 !"Fail" ]')
     assert g.estimate == pytest.approx(1 - 0.3439) and g.quantity == "max"
     assert check(m, 'Pmin=? [ G<=4 !"Fail" ]').estimate == pytest.approx(1 - 0.6839)
@@ -55,16 +54,11 @@ def test_globally_weak_until_release_reported_as_written():
     assert check(m, 'Pmin=? [ "on_lane" W<=3 "Fail" ]').estimate == pytest.approx(1.0)
 
 
-def _dtmc(rng, S):
-    m = random_mdp(rng, S, 1, point_belief=False)
-    return m
-
-
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 6), k=st.integers(0, 5))
-def test_weak_until_and_release_identities_on_dtmcs(seed, S, k):
+def test_weak_until_and_release_identities_on_dtmcs(random_mdp, seed, S, k):
     """On a DTMC: P(a W b) = P(a U b) + P(G (a & !b)); P(a R b) = P(b W (a & b))."""
-    m = _dtmc(np.random.default_rng(seed), S)
+    m = random_mdp(np.random.default_rng(seed), S, 1, point_belief=False)
     val = lambda f: check(m, f).estimate  # noqa: E731
     w = val(f'P=? [ "l0" W<={k} "l1" ]')
     assert w == pytest.approx(val(f'P=? [ "l0" U<={k} "l1" ]') + val(f'P=? [ G<={k} ("l0" & !"l1") ]'), abs=1e-12)
@@ -75,56 +69,62 @@ def test_weak_until_and_release_identities_on_dtmcs(seed, S, k):
 
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 6), k=st.integers(0, 5))
-def test_duality_between_g_and_f(seed, S, k):
+def test_globally_matches_a_direct_recursion(random_mdp, seed, S, k):
+    """P_opt[G<=k l0] against its definition, by backward recursion over the dense matrices:
+    g_0 = [l0], g_t = [l0] * opt_a T_a g_{t-1}; the value is b0 . g_k (the policy sees the state).
+    Shares no code with the checker (which computes G as 1 - P_dual[F !l0])."""
     m = random_mdp(np.random.default_rng(seed), S, 2, point_belief=False)
-    for opt, other in (("max", "min"), ("min", "max")):
-        g = check(m, f'P{opt}=? [ G<={k} "l0" ]')
-        f = check(m, f'P{other}=? [ F<={k} !"l0" ]')
-        assert g.estimate == pytest.approx(1 - f.estimate, abs=1e-12) and g.quantity == opt
+    T, phi = m.transition_tensor, m.labels["l0"].astype(float)
+    for opt, pick in (("max", np.max), ("min", np.min)):
+        g = phi.copy()
+        for _ in range(k):
+            g = phi * pick(T @ g, axis=0)
+        r = check(m, f'P{opt}=? [ G<={k} "l0" ]')
+        assert r.estimate == pytest.approx(m.initial_belief @ g, abs=1e-12) and r.quantity == opt
+        assert r.lower == pytest.approx(r.upper, abs=1e-12)
 
 
-def test_next_is_exact_on_mdp_and_pomdp():
-    for obs in (True, False):
-        m = paper_model(observable=obs)
+def test_next_is_exact_on_mdp_and_pomdp(paper_mdp, paper_pomdp):
+    for m in (paper_mdp, paper_pomdp):
         assert check(m, 'Pmax=? [ X "Fail" ]').estimate == pytest.approx(0.2)
         assert check(m, 'Pmin=? [ X "Fail" ]').estimate == pytest.approx(0.1)
         assert check(m, 'Pmax=? [ X "Fail" ]').confidence == 1.0
 
 
-def test_next_on_pomdp_chooses_the_first_action_blind():
-    m = paper_model(observable=False)
+def test_next_on_pomdp_chooses_the_first_action_blind(paper_mdp, paper_pomdp):
+    m = paper_pomdp
     import dataclasses
     spread = dataclasses.replace(m, initial_belief=np.array([0.5, 0.5, 0.0]))
     # blind: max_a b0 T_a 1_Fail = max(0.5*0.1+0.5*0.3, 0.5*0.2+0.5*0.1) = 0.2; per state it would be 0.25
     assert check(spread, 'Pmax=? [ X "Fail" ]').estimate == pytest.approx(0.2)
-    mdp_spread = dataclasses.replace(paper_model(), initial_belief=np.array([0.5, 0.5, 0.0]))
+    mdp_spread = dataclasses.replace(paper_mdp, initial_belief=np.array([0.5, 0.5, 0.0]))
     assert check(mdp_spread, 'Pmax=? [ X "Fail" ]').estimate == pytest.approx(0.25)
 
 
-def test_nested_probability_on_mdp_and_error_on_pomdp():
-    m = paper_model()
+def test_nested_probability_on_mdp_and_error_on_pomdp(paper_mdp, paper_pomdp):
+    m = paper_mdp
     # Sat(P<=0.2 [X Fail]) = {s0}: the best next-step Fail probability is 0.2 / 0.3 / 1
     r = check(m, 'Pmax=? [ X P<=0.2 [ X "Fail" ] ]')
     assert r.estimate == pytest.approx(0.3) and r.error is None
-    r = check(paper_model(observable=False), 'Pmax=? [ F P<=0.2 [ X "Fail" ] ]')
+    r = check(paper_pomdp, 'Pmax=? [ F P<=0.2 [ X "Fail" ] ]')
     assert r.error is not None and "nested" in r.error and r.verdict is None
 
 
-def test_ambiguous_query_and_single_action_query():
-    r = check(paper_model(), "P=? " + F4)
+def test_ambiguous_query_and_single_action_query(paper_mdp, random_mdp):
+    r = check(paper_mdp, "P=? " + F4)
     assert r.error == "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
     m = random_mdp(np.random.default_rng(0), 4, 1)
     assert check(m, 'P=? [ F<=3 "l0" ]').estimate == pytest.approx(check(m, 'Pmin=? [ F<=3 "l0" ]').estimate)
 
 
-def test_unknown_label_names_label_and_lists_known():
-    r = check(paper_model(), 'Pmax=? [ F "Crash" ]')
+def test_unknown_label_names_label_and_lists_known(paper_mdp):
+    r = check(paper_mdp, 'Pmax=? [ F "Crash" ]')
     assert '"Crash"' in r.error and '"Fail"' in r.error and '"init"' in r.error and '"on_lane"' in r.error
 
 
-def test_propositional_top_level_at_initial_belief():
+def test_propositional_top_level_at_initial_belief(paper_mdp):
     import dataclasses
-    m = paper_model()
+    m = paper_mdp
     assert check(m, '"on_lane"').verdict == "satisfied"
     assert check(m, '"Fail"').verdict == "violated"
     assert check(m, '"init" & !"Fail"').verdict == "satisfied"
@@ -133,8 +133,8 @@ def test_propositional_top_level_at_initial_belief():
     assert r.verdict == "violated" and r.estimate == pytest.approx(0.5)  # not every support state satisfies it
 
 
-def test_kleene_combinations():
-    m = paper_model()
+def test_kleene_combinations(paper_mdp):
+    m = paper_mdp
     assert check(m, 'P<=0.5 ' + F4 + ' | P>=0.3 ' + F4).verdict == "satisfied"
     assert check(m, 'P<=0.5 ' + F4 + ' & P>=0.3 ' + F4).verdict == "violated"
     assert check(m, '!P<=0.5 ' + F4).verdict == "satisfied"
@@ -142,7 +142,7 @@ def test_kleene_combinations():
     # an interval model whose bracket straddles the threshold gives unknown, which propagates
     from pctl_varpomdp.model.io import load_model
     from pathlib import Path
-    im = load_model(Path(__file__).resolve().parents[1] / "specs" / "paper-example-mdp.json")
+    im = load_model(Path(__file__).resolve().parents[2] / "specs" / "paper-example-mdp.json")
     assert check(im, 'P<=0.7 ' + F4).verdict == "unknown"
     assert check(im, 'P<=0.7 ' + F4 + ' & "on_lane"').verdict == "unknown"
     assert check(im, 'P<=0.7 ' + F4 + ' | "on_lane"').verdict == "satisfied"
@@ -158,7 +158,7 @@ def test_kleene_combinations():
 
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 5), k=st.integers(1, 4))
-def test_interval_bracket_contains_sampled_models(seed, S, k):
+def test_interval_bracket_contains_sampled_models(random_mdp, sample_inside, seed, S, k):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, S, 2, interval=0.2, point_belief=False)
     for f in (f'Pmax=? [ F<={k} "l0" ]', f'Pmin=? [ G<={k} "l1" ]', 'Pmax=? [ X "l0" ]', 'Pmin=? [ "l1" U "l0" ]'):
@@ -171,7 +171,7 @@ def test_interval_bracket_contains_sampled_models(seed, S, k):
 
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 6))
-def test_results_invariant_under_renaming_and_permuting(seed, S):
+def test_results_invariant_under_renaming_and_permuting(random_mdp, permuted, seed, S):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, S, 2, point_belief=False)
     pm = permuted(m, rng.permutation(S))
@@ -181,13 +181,13 @@ def test_results_invariant_under_renaming_and_permuting(seed, S):
         assert a.estimate == pytest.approx(b.estimate, abs=1e-9)
 
 
-def test_property_file_with_constants_errors_and_json():
+def test_property_file_with_constants_errors_and_json(paper_mdp):
     text = '''const int H;
     "a": Pmax=? [ F<=H "Fail" ];
     "b": P=? [ F<=H "Fail" ];
     "c": P<=0.7 [ F<=H "Fail" ];'''
     pfile = parse_properties(text)
-    res = check_properties(paper_model(), pfile, constants={"H": "4"})
+    res = check_properties(paper_mdp, pfile, constants={"H": "4"})
     assert [r.name for r in res] == ["a", "b", "c"]
     assert res[0].estimate == pytest.approx(0.6839) and res[0].formula == 'Pmax=? [ F<=H "Fail" ]'
     assert res[1].error and res[1].verdict is None
@@ -199,8 +199,8 @@ def test_property_file_with_constants_errors_and_json():
     assert "ERROR" in render_table(res)
 
 
-def test_unbounded_until_on_mdp_is_exact():
-    r = check(paper_model(), 'Pmax=? [ F "Fail" ]')
+def test_unbounded_until_on_mdp_is_exact(paper_mdp, random_mdp):
+    r = check(paper_mdp, 'Pmax=? [ F "Fail" ]')
     assert r.lower == r.upper == r.estimate == pytest.approx(1.0)
     m = random_mdp(np.random.default_rng(5), 6, 2, density=0.3)
     r = check(m, 'Pmin=? [ "l1" U "l0" ]')

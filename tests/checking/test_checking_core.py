@@ -10,7 +10,6 @@ from hypothesis import given, settings, strategies as st
 from scipy.optimize import linprog
 
 from pctl_varpomdp.checking import blind, mdp, partition
-from _checking_models import paper_model, permuted, random_mdp, sample_inside
 
 
 def _part(model, left, right, k, maximize=True):
@@ -22,8 +21,8 @@ def _fail_part(model, k, maximize=True):
 
 
 # --------------------------------------------------------------------- paper example
-def test_paper_example_mdp_and_blind_values():
-    m = paper_model()
+def test_paper_example_mdp_and_blind_values(paper_mdp):
+    m = paper_mdp
     pmax = _fail_part(m, 4, True)
     assert mdp.bounded_until_values(m, pmax, 4, maximize=True)[0] == pytest.approx(0.6839, abs=1e-12)
     res = blind.best_blind_sequence(m, pmax, 4, maximize=True)
@@ -36,8 +35,8 @@ def test_paper_example_mdp_and_blind_values():
     assert res.actions == (0, 1, 1, 1)
 
 
-def test_paper_example_qmdp_and_beam_agree():
-    m = paper_model()
+def test_paper_example_qmdp_and_beam_agree(paper_mdp):
+    m = paper_mdp
     part = _fail_part(m, 4)
     q = mdp.bounded_until_q(m, part, 4, maximize=True)
     assert q[:, 0].max() == pytest.approx(0.6839)  # point-mass belief: QMDP = MDP
@@ -81,7 +80,7 @@ def _brute_force(model, left, right, k, maximize):
 
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10_000), k=st.integers(0, 3), maximize=st.booleans())
-def test_bounded_until_matches_policy_enumeration(seed, k, maximize):
+def test_bounded_until_matches_policy_enumeration(random_mdp, seed, k, maximize):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, 3, 2, density=0.5)
     left, right = m.labels["l0"] | (rng.random(3) < 0.5), m.labels["l1"]
@@ -91,7 +90,7 @@ def test_bounded_until_matches_policy_enumeration(seed, k, maximize):
 
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), k=st.integers(1, 4), maximize=st.booleans())
-def test_blind_exhaustive_matches_sequence_enumeration(seed, k, maximize):
+def test_blind_exhaustive_matches_sequence_enumeration(random_mdp, seed, k, maximize):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, 4, 3, point_belief=False)
     part = _part(m, np.ones(4, bool), m.labels["l0"], k, maximize)
@@ -109,7 +108,7 @@ def test_blind_exhaustive_matches_sequence_enumeration(seed, k, maximize):
     assert (beam.value <= best + 1e-12) if maximize else (beam.value >= best - 1e-12)
 
 
-def test_blind_beam_used_for_long_horizons_is_a_real_sequence():
+def test_blind_beam_used_for_long_horizons_is_a_real_sequence(random_mdp):
     rng = np.random.default_rng(3)
     m = random_mdp(rng, 6, 3)
     part = _part(m, np.ones(6, bool), m.labels["l0"], 14)
@@ -122,7 +121,7 @@ def test_blind_beam_used_for_long_horizons_is_a_real_sequence():
 # ----------------------------------------------------------------- hypothesis laws
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 7), A=st.integers(1, 3), k=st.integers(0, 6))
-def test_monotone_in_horizon_and_min_below_max(seed, S, A, k):
+def test_monotone_in_horizon_and_min_below_max(random_mdp, seed, S, A, k):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, S, A)
     left, right = m.labels["l0"] | m.labels["l1"], m.labels["l1"]
@@ -137,7 +136,7 @@ def test_monotone_in_horizon_and_min_below_max(seed, S, A, k):
 
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 7), k=st.integers(0, 5))
-def test_globally_duality(seed, S, k):
+def test_globally_duality(random_mdp, seed, S, k):
     """P_max[G<=k phi] = 1 - P_min[F<=k !phi], computed independently by backward recursion of G."""
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, S, 2)
@@ -153,7 +152,7 @@ def test_globally_duality(seed, S, k):
 
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 6), k=st.integers(1, 5), maximize=st.booleans())
-def test_robust_values_bound_every_sampled_model(seed, S, k, maximize):
+def test_robust_values_bound_every_sampled_model(random_mdp, sample_inside, seed, S, k, maximize):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, S, 2, interval=0.15)
     left, right = np.ones(S, bool), m.labels["l0"]
@@ -190,7 +189,7 @@ def test_robust_inner_problem_by_hand():
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 8), A=st.integers(1, 3), k=st.one_of(st.none(), st.integers(0, 5)),
        maximize=st.booleans())
-def test_partition_consistency(seed, S, A, k, maximize):
+def test_partition_consistency(random_mdp, seed, S, A, k, maximize):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, S, A, density=0.3)
     left, right = m.labels["l0"] | (rng.random(S) < 0.6), m.labels["l1"]
@@ -213,7 +212,7 @@ def test_partition_consistency(seed, S, A, k, maximize):
 
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 7), k=st.integers(1, 5), maximize=st.booleans())
-def test_invariance_under_permuting_states(seed, S, k, maximize):
+def test_invariance_under_permuting_states(random_mdp, permuted, seed, S, k, maximize):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, S, 2, interval=0.1, point_belief=False)
     perm = rng.permutation(S)
@@ -269,7 +268,7 @@ def _lp_oracle(model, left, right, maximize):
 
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 10_000), S=st.integers(2, 8), A=st.integers(1, 3), maximize=st.booleans())
-def test_unbounded_until_matches_linear_programming(seed, S, A, maximize):
+def test_unbounded_until_matches_linear_programming(random_mdp, seed, S, A, maximize):
     rng = np.random.default_rng(seed)
     m = random_mdp(rng, S, A, density=0.35)
     left, right = m.labels["l0"] | (rng.random(S) < 0.7), m.labels["l1"]

@@ -10,9 +10,8 @@ import pytest
 from pctl_varpomdp.checking import blind, check, mdp, partition
 from pctl_varpomdp.model.io import load_model
 from pctl_varpomdp.report import render_json
-from _checking_models import paper_model
 
-SPECS = Path(__file__).resolve().parents[1] / "specs"
+SPECS = Path(__file__).resolve().parents[2] / "specs"
 FAST = dict(episodes=2000, belief_points=24, samples=100)
 
 
@@ -57,14 +56,22 @@ def test_same_seed_gives_identical_json_and_mixed_file(pomdp):
     assert a == b
     res = check_properties(pomdp, pf, seed=7, **FAST)
     assert res[2].error and "nested" in res[2].error  # nested P rejected on a POMDP, others still checked
-    assert res[0].error is None and res[1].verdict in ("satisfied", "violated", "unknown")
+    # y's left disjunct is P<=0.5 [ F<=3 "Fail" ] at s0 ("Fail" is false there).  The open-loop sequence
+    # a2, a1, a1 already reaches Fail (absorbing) with probability > 0.5, computed here by hand from the
+    # matrices, so every sound checker must report y violated, decided by exact bounds.
+    b = np.eye(3)[0]
+    for a in (1, 0, 0):
+        b = b @ pomdp.transition_tensor[a]
+    assert b[2] == pytest.approx(0.534) and b[2] > 0.5
+    assert res[0].error is None and res[0].lower >= b[2] - 1e-12
+    assert res[1].verdict == "violated" and res[1].confidence == 1.0
     assert res[3].estimate == pytest.approx(0.2)
 
 
-def test_mdp_and_pomdp_agree_on_exact_structure():
+def test_mdp_and_pomdp_agree_on_exact_structure(paper_mdp, paper_pomdp):
     """The same transitions without observations: the POMDP bracket contains the blind value, MDP is its top."""
-    obs = paper_model(observable=False)
-    mdp_r = check(paper_model(), 'Pmax=? [ F<=3 "Fail" ]')
+    obs = paper_pomdp
+    mdp_r = check(paper_mdp, 'Pmax=? [ F<=3 "Fail" ]')
     pomdp_r = check(obs, 'Pmax=? [ F<=3 "Fail" ]', **FAST)
     assert pomdp_r.upper <= mdp_r.upper + 1e-12
     assert pomdp_r.lower >= pomdp_r.details["blind_value"] - 1e-12

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from _checking_models import paper_model
 from pctl_varpomdp.checking import check, mdp
 from pctl_varpomdp.checking.checker import _Bracket, _confidence
 from pctl_varpomdp.checking.partition import until_partition
@@ -90,8 +89,8 @@ def test_huge_horizon_on_a_pomdp_is_bounded_work_with_a_sound_bracket(formula, v
     assert any("plans for the first" in n for n in r.notes)
 
 
-def test_value_iteration_stops_at_a_floating_point_fixpoint():
-    m = paper_model()
+def test_value_iteration_stops_at_a_floating_point_fixpoint(paper_mdp):
+    m = paper_mdp
     part = until_partition(m, np.ones(3, bool), m.label_mask("Fail"), None, maximize=False, prob1=False)
     t0 = time.perf_counter()
     far = mdp.bounded_until_values(m, part, 10**9, maximize=False)
@@ -101,9 +100,8 @@ def test_value_iteration_stops_at_a_floating_point_fixpoint():
     np.testing.assert_allclose(m.initial_belief @ mdp.bounded_until_values(m, part, 4, maximize=False), 0.3439)
 
 
-def test_belief_set_memory_counts_against_the_pbvi_limit():
+def test_belief_set_memory_counts_against_the_pbvi_limit(random_mdp):
     # 10^5 belief points would record ~4e5 simulated beliefs at each of 61 depths (GBs)
-    from _checking_models import random_mdp
     m = random_mdp(np.random.default_rng(3), 50, 2, density=0.3, observable=False)
     t0 = time.perf_counter()
     r = check(m, 'Pmax=? [ F<=60 "l0" ]', belief_points=100_000, episodes=100, samples=10)
@@ -112,9 +110,9 @@ def test_belief_set_memory_counts_against_the_pbvi_limit():
     assert any("PBVI not run" in n and "belief points" in n for n in r.notes)
 
 
-def test_beam_width_is_capped_by_the_batch_budget(monkeypatch):
+def test_beam_width_is_capped_by_the_batch_budget(paper_mdp, monkeypatch):
     from pctl_varpomdp.checking import blind
-    m = paper_model()
+    m = paper_mdp
     part = until_partition(m, np.ones(3, bool), m.label_mask("Fail"), 10, maximize=True)
     monkeypatch.setattr(blind, "BATCH_ENTRIES", 12)  # a width of 2 on 3 states and 2 actions
     res = blind.best_blind_sequence(m, part, 10, maximize=True)
@@ -171,7 +169,7 @@ def _slow_chain(observable: bool) -> VarPomdp:
 
 
 @pytest.mark.parametrize("observable", [True, False])
-def test_horizon_beyond_the_step_budget_gives_a_sound_bracket(monkeypatch, observable):
+def test_horizon_beyond_the_step_budget_gives_a_sound_bracket(paper_mdp, monkeypatch, observable):
     monkeypatch.setattr(mdp, "MIN_STEPS", 100)
     monkeypatch.setattr(mdp, "MAX_STEPS", 100)
     k = 10**12  # the value is 0.5 (1 - (1 - 2e-4)^k) = 0.5 up to 1e-80; no fixpoint within 100 steps
@@ -182,11 +180,11 @@ def test_horizon_beyond_the_step_budget_gives_a_sound_bracket(monkeypatch, obser
     assert g.lower <= 0.5 <= g.upper
     # where a fixpoint is reached within the budget the value stays exact
     monkeypatch.undo()
-    exact = check(paper_model(), 'Pmax=? [ F<=1000000000 "Fail" ]')
+    exact = check(paper_mdp, 'Pmax=? [ F<=1000000000 "Fail" ]')
     assert exact.lower == exact.upper == pytest.approx(1.0) and not any("budget" in n for n in exact.notes)
 
 
-def test_kleene_confidence_is_one_when_exact_operands_decide(monkeypatch):
+def test_kleene_confidence_is_one_when_exact_operands_decide(paper_mdp, monkeypatch):
     from pctl_varpomdp.checking import checker
     from pctl_varpomdp.checking.result import CheckResult
     outcomes = {"0.1": ("satisfied", 1.0), "0.2": ("unknown", 0.99), "0.3": ("violated", 0.99),
@@ -197,7 +195,7 @@ def test_kleene_confidence_is_one_when_exact_operands_decide(monkeypatch):
         return CheckResult(name=name, formula=str(node), verdict=verdict, confidence=conf)
 
     monkeypatch.setattr(checker._Checker, "probability", fake)
-    m = paper_model()
+    m = paper_mdp
 
     def run(text):
         r = check(m, text)
@@ -216,10 +214,10 @@ def test_kleene_confidence_is_one_when_exact_operands_decide(monkeypatch):
 
 @pytest.mark.parametrize("formula, verdict", [('P>=1 [ F "Fail" ]', "satisfied"), ('P<1 [ F "Fail" ]', "violated"),
                                               ('P<=0 [ G "on_lane" ]', "satisfied")])
-def test_prob1a_decides_almost_sure_reachability_on_a_pomdp(formula, verdict):
+def test_prob1a_decides_almost_sure_reachability_on_a_pomdp(paper_pomdp, formula, verdict):
     # Fail is reached almost surely under every policy; without Prob1A the POMDP bracket was
     # [1 - 6e-11, 1] and these came out "unknown"
-    r = check(paper_model(observable=False), formula, episodes=200, belief_points=4, samples=10)
+    r = check(paper_pomdp, formula, episodes=200, belief_points=4, samples=10)
     assert r.verdict == verdict and r.confidence == 1.0 and r.lower == r.upper
 
 

@@ -15,7 +15,7 @@ from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
 from pctl_varpomdp.model.io import load_model
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
-SPECS = Path(__file__).resolve().parent.parent / "specs"
+SPECS = Path(__file__).resolve().parents[2] / "specs"
 SMALL = dict(belief_points=24, samples=64, episodes=4000)
 
 

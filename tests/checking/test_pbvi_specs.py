@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 MODEL = ROOT / "specs" / "paper-example-3d.json"
 PROPS = ROOT / "specs" / "paper-example-3d.pctl"
 

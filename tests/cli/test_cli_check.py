@@ -11,9 +11,8 @@ import pytest
 
 from pctl_varpomdp.checking.result import JSON_KEYS
 from pctl_varpomdp.model.io import save_model
-from _checking_models import paper_model
 
-SPECS = Path(__file__).resolve().parents[1] / "specs"
+SPECS = Path(__file__).resolve().parents[2] / "specs"
 
 
 def run(*args, cwd=None):
@@ -22,9 +21,9 @@ def run(*args, cwd=None):
 
 
 @pytest.fixture(scope="module")
-def mdp_file(tmp_path_factory):
+def mdp_file(paper_mdp, tmp_path_factory):
     path = tmp_path_factory.mktemp("models") / "paper-mdp.json"
-    save_model(paper_model(), path)
+    save_model(paper_mdp, path)
     return path
 
 

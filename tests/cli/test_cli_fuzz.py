@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-SPECS = Path(__file__).resolve().parents[1] / "specs"
+SPECS = Path(__file__).resolve().parents[2] / "specs"
 MDP = SPECS / "operators" / "mdp.json"
 PROPS = 'Pmax=? [ F<=3 "goal" ]'
 

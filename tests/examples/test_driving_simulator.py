@@ -10,7 +10,7 @@ import numpy as np
 from pctl_varpomdp.examples import driving
 from pctl_varpomdp.learning.data import load_demonstrations
 
-SHIPPED = Path(__file__).resolve().parents[1] / "specs" / "driving"
+SHIPPED = Path(__file__).resolve().parents[2] / "specs" / "driving"
 
 
 def test_simulation_is_deterministic_for_a_seed():

@@ -17,7 +17,7 @@ from pctl_varpomdp.logic import (
 )
 from pctl_varpomdp.logic.parser import grammar_path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 a, b, c = Label("a"), Label("b"), Label("c")
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from pctl_varpomdp.errors import ModelError
 from pctl_varpomdp.model.io import load_model, model_from_dict
-from test_model_errors import MDP, POMDP
+from tests.model.test_model_errors import MDP, POMDP
 
 
 def _with(base, path, value):

@@ -16,7 +16,7 @@ from pctl_varpomdp.model.dot import to_dot, to_graph
 from pctl_varpomdp.model.io import load_model
 from pctl_varpomdp.testing import varpomdps
 
-SPECS = Path(__file__).resolve().parent.parent / "specs"
+SPECS = Path(__file__).resolve().parents[2] / "specs"
 EDGE = re.compile(r'^  "(?P<u>(?:[^"\\]|\\.)*)" -> "(?P<v>(?:[^"\\]|\\.)*)" \[label="(?P<label>[^"]*)"', re.M)
 
 

@@ -15,7 +15,7 @@ from pctl_varpomdp.errors import ModelError
 from pctl_varpomdp.model import ObservationModel, VarPomdp
 from pctl_varpomdp.model.io import load_model, model_from_dict, model_to_dict, save_model, validate_model
 
-SPECS = Path(__file__).resolve().parent.parent / "specs"
+SPECS = Path(__file__).resolve().parents[2] / "specs"
 
 
 def random_model(rng: np.random.Generator, *, num_states: int, num_actions: int, interval: bool,

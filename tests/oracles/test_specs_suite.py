@@ -1,7 +1,7 @@
 """Every shipped spec pair (X.json + X.pctl under specs/) passes `check --expect`; a wrong expectation fails.
 
 The expectations of specs/operators/ are recomputed independently by
-tests/test_specs_oracle.py; this file runs them through the CLI.
+tests/oracles/test_oracle_operators.py; this file runs them through the CLI.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-SPECS = Path(__file__).resolve().parent.parent / "specs"
+SPECS = Path(__file__).resolve().parents[2] / "specs"
 PAIRS = sorted(p.with_suffix("") for p in SPECS.rglob("*.pctl") if p.with_suffix(".json").exists())
 
 
