@@ -44,8 +44,11 @@ def _figure(width: float, height: float):
 
 
 def _save(fig, path) -> None:
+    from pctl_varpomdp._atomic import atomic_open
+
     try:
-        fig.savefig(os.fspath(path), format="png")
+        with atomic_open(path, "wb") as fh:   # a failed or interrupted draw never truncates an old plot
+            fig.savefig(fh, format="png")
     except OSError as err:
         raise PctlVarpomdpError(f"cannot write plot {os.fspath(path)!r}: {err.strerror or err}") from None
 

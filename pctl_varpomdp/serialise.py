@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from pctl_varpomdp._atomic import atomic_write_text
 from pctl_varpomdp.errors import PctlVarpomdpError
 
 
@@ -54,8 +55,9 @@ def check_writable(path, option: str) -> None:
 
 
 def write_text(path, text: str, option: str) -> None:
-    """Write a text output file named by ``option`` (newline-terminated); an OSError becomes one message."""
+    """Write a text output file named by ``option`` (newline-terminated) atomically
+    (:mod:`pctl_varpomdp._atomic`); an OSError becomes one message."""
     try:
-        Path(path).write_text(text if text.endswith("\n") else text + "\n", encoding="utf-8")
+        atomic_write_text(path, text if text.endswith("\n") else text + "\n")
     except OSError as err:
         raise PctlVarpomdpError(f"{option}: cannot write {path}: {err.strerror or err}") from None

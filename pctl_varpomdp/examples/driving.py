@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pctl_varpomdp._atomic import atomic_open, atomic_write_text
+
 DEFAULT_SEED = 20190801
 DEFAULT_LENGTHS = (400, 400, 400, 400, 400, 400)
 CHANNELS = ("lh_x", "lh_y", "rh_x", "rh_y", "wheel_x", "wheel_y")
@@ -217,7 +219,7 @@ def write_demonstrations(demos: list[Demonstration], directory, scenario: Drivin
     truth_series = []
     for i, demo in enumerate(demos, start=1):
         path = directory / f"{prefix}_{i:02d}.csv"
-        with path.open("w", newline="") as fh:
+        with atomic_open(path, "w", newline="") as fh:
             writer = csv.writer(fh, lineterminator="\n")
             writer.writerow(list(scenario.channels) + ["action"])
             names = np.asarray(scenario.actions)[demo.actions]
@@ -237,8 +239,8 @@ def write_demonstrations(demos: list[Demonstration], directory, scenario: Drivin
     head = {k: v for k, v in truth.items() if k != "series"}
     body = ",\n  ".join(json.dumps(entry) for entry in truth_series)
     text = json.dumps(head, indent=1)[:-2] + ',\n "series": [\n  ' + body + "\n ]\n}\n"
-    (directory / "truth.json").write_text(text)
-    (directory / "driving.pctl").write_text(DRIVING_PCTL)
+    atomic_write_text(directory / "truth.json", text)
+    atomic_write_text(directory / "driving.pctl", DRIVING_PCTL)
     return paths
 
 

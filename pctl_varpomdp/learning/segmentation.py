@@ -21,6 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
+from pctl_varpomdp._atomic import atomic_write_text
 from pctl_varpomdp.errors import DataError
 
 
@@ -68,7 +69,7 @@ def _check(seg: Segmentation, where: str) -> None:
 
 def write_segmentation(seg: Segmentation, path) -> None:
     try:
-        Path(path).write_text(json.dumps(seg.to_dict(), separators=(",", ":")) + "\n")
+        atomic_write_text(path, json.dumps(seg.to_dict(), separators=(",", ":")) + "\n")
     except OSError as err:
         raise DataError(f"{path}: cannot write the segmentation file ({err.strerror or err})") from None
 

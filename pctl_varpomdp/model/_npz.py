@@ -24,7 +24,8 @@ from ._parts import ActionParts, Parts, build, check_parts
 HEADER_KEYS = ("format", "name", "states", "actions", "labels", "delta", "metadata", "interval", "observed")
 
 
-def save_npz(model: VarPomdp, path, *, compress: bool = False) -> None:
+def save_npz(model: VarPomdp, fh, *, compress: bool = False) -> None:
+    """Write the archive into the binary file object ``fh`` (the caller makes the write atomic)."""
     header = {
         "format": FORMAT, "name": model.name, "states": list(model.states), "actions": list(model.actions),
         "labels": list(model.labels), "delta": model.delta, "metadata": dict(model.metadata),
@@ -44,8 +45,7 @@ def save_npz(model: VarPomdp, path, *, compress: bool = False) -> None:
     obs = model.observations
     if obs is not None:
         arrays.update(lags=obs.lags, offsets=obs.offsets, covs=obs.covs, initial_history=model.initial_history)
-    with open(path, "wb") as fh:
-        (np.savez_compressed if compress else np.savez)(fh, **arrays)
+    (np.savez_compressed if compress else np.savez)(fh, **arrays)
 
 
 def load_npz(path, source: str) -> VarPomdp:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from .._atomic import atomic_open
 from ..errors import ModelError
 from .varpomdp import VarPomdp
 from ._checks import Problems
@@ -59,6 +60,8 @@ def save_model(model: VarPomdp, path: str | os.PathLike, *, dense: bool | None =
     ``dense`` (JSON only): force dense or sparse transition matrices; None
     chooses dense for small models.  ``compress`` (npz only): zip deflate.
     Floats are written exactly (shortest repr), so ``load_model`` round-trips.
+    The file is written atomically (:mod:`pctl_varpomdp._atomic`): a failed or
+    interrupted save leaves the previous file as it was.
     """
     source = str(path)
     path = Path(path)
@@ -66,9 +69,10 @@ def save_model(model: VarPomdp, path: str | os.PathLike, *, dense: bool | None =
     validate_model(model)
     try:
         if suffix == ".npz":
-            save_npz(model, path, compress=compress)
+            with atomic_open(path, "wb") as fh:
+                save_npz(model, fh, compress=compress)
         else:
-            with open(path, "w", encoding="utf-8") as fh:
+            with atomic_open(path, "w", encoding="utf-8") as fh:
                 write(to_dict(model, dense=dense, plain=False), fh.write)
     except OSError as err:
         raise ModelError([("", f"cannot write file: {err.strerror or err}")], source=source) from None

@@ -1,0 +1,135 @@
+"""Atomic writes: a write that fails or is interrupted halfway leaves the previous file intact and no
+temporary file behind (models as JSON and npz, segmentations, plots, text outputs)."""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp._atomic import atomic_open, atomic_write_text
+from pctl_varpomdp.errors import ModelError
+from pctl_varpomdp.model import io as model_io
+from pctl_varpomdp.model.io import load_model, save_model
+
+PAPER = os.path.join(os.path.dirname(__file__), "..", "..", "specs", "paper-example-3d.json")
+
+
+class Boom(RuntimeError):
+    pass
+
+
+def _half_then_raise(fh, text, exc=Boom):
+    fh.write(text[: len(text) // 2])
+    fh.flush()
+    raise exc("serializer failed halfway")
+
+
+def _listing(folder):
+    return sorted(os.listdir(folder))
+
+
+@pytest.mark.parametrize("exc", [Boom, KeyboardInterrupt])
+def test_failed_write_keeps_previous_file_and_leaves_no_temporary(tmp_path, exc):
+    target = tmp_path / "out.json"
+    target.write_text('{"old": true}\n')
+    with pytest.raises(exc):
+        with atomic_open(target) as fh:
+            _half_then_raise(fh, '{"new": "a much longer replacement text"}\n', exc)
+    assert target.read_text() == '{"old": true}\n'
+    assert _listing(tmp_path) == ["out.json"]
+
+
+def test_failed_first_write_creates_nothing(tmp_path):
+    with pytest.raises(Boom):
+        with atomic_open(tmp_path / "new.bin", "wb") as fh:
+            fh.write(b"partial")
+            raise Boom()
+    assert _listing(tmp_path) == []
+
+
+def test_success_replaces_content_keeps_mode_and_writes_through_symlinks(tmp_path):
+    real = tmp_path / "real.txt"
+    real.write_text("old")
+    os.chmod(real, 0o640)
+    link = tmp_path / "link.txt"
+    link.symlink_to(real)
+    atomic_write_text(link, "new")
+    assert link.is_symlink() and real.read_text() == "new"
+    assert stat.S_IMODE(real.stat().st_mode) == 0o640
+    assert _listing(tmp_path) == ["link.txt", "real.txt"]
+
+
+def test_new_file_gets_the_usual_permissions(tmp_path):
+    umask = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "f.txt", "x")
+    finally:
+        os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "f.txt").stat().st_mode) == 0o644
+
+
+@pytest.mark.parametrize("suffix", [".json", ".npz"])
+def test_interrupted_save_model_keeps_the_previous_model(tmp_path, monkeypatch, suffix):
+    model = load_model(PAPER)
+    target = tmp_path / f"model{suffix}"
+    save_model(model, target)
+    before = target.read_bytes()
+
+    if suffix == ".json":
+        real_write = model_io.write
+
+        def failing_write(obj, emit):
+            real_write(obj, lambda chunk: None)        # serialise fully, emit nothing yet
+            emit('{"format": "var-pomdp/1", "states": [')
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(model_io, "write", failing_write)
+    else:
+        def failing_npz(model, fh, compress=False):
+            fh.write(b"PK\x03\x04 truncated archive")
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(model_io, "save_npz", failing_npz)
+    with pytest.raises(KeyboardInterrupt):
+        save_model(model, target)
+    assert target.read_bytes() == before
+    assert _listing(tmp_path) == [target.name]
+    again = load_model(target)
+    assert again.states == model.states
+
+
+def test_unwritable_folder_is_one_model_error(tmp_path):
+    with pytest.raises(ModelError, match="cannot write file"):
+        save_model(load_model(PAPER), tmp_path / "missing" / "m.json")
+
+
+def test_failed_segmentation_and_plot_writes_keep_previous_files(tmp_path, monkeypatch):
+    from pctl_varpomdp.learning import segmentation as segfile
+
+    seg = segfile.make_segmentation([np.array([-1, 0, 1, 1])], ["a.csv"])
+    path = tmp_path / "seg.json"
+    segfile.write_segmentation(seg, path)
+    before = path.read_text()
+    monkeypatch.setattr(segfile.json, "dumps", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        segfile.write_segmentation(seg, path)
+    assert path.read_text() == before
+
+    pytest.importorskip("matplotlib")
+    from pctl_varpomdp import plotting
+
+    png = tmp_path / "plot.png"
+    png.write_bytes(b"old png")
+
+    class HalfFigure:
+        def savefig(self, fh, format):
+            fh.write(b"\x89PNG half")
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        plotting._save(HalfFigure(), png)
+    assert png.read_bytes() == b"old png"
+    assert _listing(tmp_path) == ["plot.png", "seg.json"]
