@@ -22,6 +22,9 @@ _EXPORTS = {
     "make_segmentation": "pctl_varpomdp.learning.segmentation",
     "read_segmentation": "pctl_varpomdp.learning.segmentation",
     "write_segmentation": "pctl_varpomdp.learning.segmentation",
+    "segment_series": "pctl_varpomdp.learning.segment",
+    "segment_demonstrations": "pctl_varpomdp.learning.segment",
+    "load_for_model": "pctl_varpomdp.learning.segment",
 }
 
 __all__ = sorted(_EXPORTS)

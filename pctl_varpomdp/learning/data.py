@@ -42,7 +42,8 @@ class Demonstrations:
     """Loaded series: ``series`` tuple of (T_i, n) float arrays; ``actions`` tuple of
     (T_i,) int arrays indexing ``action_names`` (None without an action column);
     ``sources`` the paths as given (``keys`` the npz array names, else None);
-    ``channels`` the kept channel names; ``dropped_channels`` removed constant channels."""
+    ``channels`` the kept channel names; ``dropped_channels`` removed constant channels;
+    ``lines`` (T_i,) the 1-based file line (CSV) or row (npz) of every row, for error messages."""
 
     series: tuple[np.ndarray, ...]
     actions: tuple[np.ndarray, ...] | None
@@ -52,6 +53,7 @@ class Demonstrations:
     channels: tuple[str, ...]
     dropped_channels: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    lines: tuple[np.ndarray, ...] = ()
 
     @property
     def dim(self) -> int:
@@ -65,6 +67,12 @@ class Demonstrations:
         """Human-readable name of series ``index`` (file, or file:key for npz)."""
         key = self.keys[index]
         return self.sources[index] if key is None else f"{self.sources[index]}:{key}"
+
+    def where(self, index: int, row: int) -> str:
+        """``"FILE, line L"`` (CSV) or ``"FILE:KEY, row R"`` (npz) of row ``row`` of series ``index``."""
+        word = "line" if self.keys[index] is None else "row"
+        number = int(self.lines[index][row]) if self.lines else row + 1
+        return f"{self.describe(index)}, {word} {number}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -255,12 +263,15 @@ def _action_codes(raws: list[_Raw]) -> tuple[tuple[np.ndarray, ...] | None, tupl
     return codes, names
 
 
-def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=None) -> Demonstrations:
+def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=None,
+                        drop_constant: bool = True) -> Demonstrations:
     """Load series from CSV and/or .npz files (see module docstring).
 
     ``order`` is the AR order r (each series needs at least r + 2 rows);
     ``action_column`` is a CSV header name or 0-based column index (None: no actions;
-    .npz files carry their actions as ``NAME__actions`` arrays).
+    .npz files carry their actions as ``NAME__actions`` arrays). ``drop_constant=False``
+    keeps constant channels (for data scored by an already learned model, where a channel
+    that happens to be constant in a few new series is still one of the model's channels).
     """
     if not paths:
         raise DataError("no data files given")
@@ -305,7 +316,9 @@ def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=N
     constant = span <= 1e-12 * np.maximum(1.0, np.abs(stacked).max(axis=0))
     channels = first.channels
     warnings = []
-    if constant.all():
+    if not drop_constant:
+        constant = np.zeros_like(constant)
+    elif constant.all():
         raise DataError(f"{first.source}: every observation channel is constant over all series (range "
                         f"<= 1e-12 x max(1, |value|)); nothing to learn from")
     dropped = tuple(c for c, k in zip(channels, constant) if k)
@@ -322,6 +335,7 @@ def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=N
         channels=tuple(c for c, k in zip(channels, keep) if k),
         dropped_channels=dropped,
         warnings=tuple(warnings),
+        lines=tuple(r.lines for r in raws),
     )
 
 

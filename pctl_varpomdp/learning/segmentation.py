@@ -9,7 +9,9 @@ Format::
 ``"key"``: the array name); ``modes`` has one integer per input row (header
 excluded), ``-1`` for the r conditioning rows; mode ids are ``0..K-1`` and are
 the state order ``m0, m1, ...`` of the learned model; ``num_modes`` is the
-number of modes used (= states of the model).
+number of modes used (= states of the model).  Files written by ``segment``
+add ``"log_likelihood"`` to each series (the model's log-likelihood of its rows
+after the r conditioning rows; null when it is -inf); readers ignore it.
 """
 
 from __future__ import annotations
@@ -27,19 +29,24 @@ from pctl_varpomdp.errors import DataError
 
 @dataclass(frozen=True, eq=False)
 class Segmentation:
-    """``modes``: tuple of (T_i,) int arrays; ``sources``/``keys`` per series; ``num_modes`` K."""
+    """``modes``: tuple of (T_i,) int arrays; ``sources``/``keys`` per series; ``num_modes`` K;
+    ``log_likelihoods``: per series, or None (a learned segmentation)."""
 
     num_modes: int
     modes: tuple[np.ndarray, ...]
     sources: tuple[str, ...]
     keys: tuple[str | None, ...]
+    log_likelihoods: tuple[float, ...] | None = None
 
     def to_dict(self) -> dict:
         series = []
-        for z, src, key in zip(self.modes, self.sources, self.keys):
+        scores = self.log_likelihoods or (None,) * len(self.modes)
+        for z, src, key, score in zip(self.modes, self.sources, self.keys, scores):
             entry = {"source": src}
             if key is not None:
                 entry["key"] = key
+            if score is not None:   # JSON has no -inf: null for a series the model cannot produce
+                entry["log_likelihood"] = float(score) if np.isfinite(score) else None
             entry["modes"] = np.asarray(z, dtype=int).tolist()
             series.append(entry)
         return {"num_modes": int(self.num_modes), "series": series}
@@ -69,7 +76,7 @@ def _check(seg: Segmentation, where: str) -> None:
 
 def write_segmentation(seg: Segmentation, path) -> None:
     try:
-        atomic_write_text(path, json.dumps(seg.to_dict(), separators=(",", ":")) + "\n")
+        atomic_write_text(path, json.dumps(seg.to_dict(), separators=(",", ":"), allow_nan=False) + "\n")
     except OSError as err:
         raise DataError(f"{path}: cannot write the segmentation file ({err.strerror or err})") from None
 

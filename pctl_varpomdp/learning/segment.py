@@ -1,0 +1,227 @@
+"""Segment and score new series with a learned model (the model file alone).
+
+The model is read as an AR-HMM over its states (modes): the first ``r`` rows of a
+series are conditioning rows (mode ``-1``, as in training); the mode of row ``r``
+is drawn from the model's initial belief; the mode of row ``t + 1`` from row
+``t``'s mode by the transition matrix of the action of row ``t`` (how
+``learn`` credits transitions); row ``t`` is emitted by its mode's AR(r)
+Gaussian given the ``r`` previous rows (:meth:`ObservationModel.log_likelihoods`,
+vectorised over time and modes).
+
+* **Modes:** the Viterbi path (most probable mode sequence).
+* **Log-likelihood:** ``log p(y_r, ..., y_{T-1} | y_0, ..., y_{r-1})`` by the
+  forward algorithm in log space (:func:`scipy.special.logsumexp`), the
+  conditioning rows excluded (as ``hmmlearn``'s ``score``).
+* **Transitions:** interval models use their point estimates.  Without actions
+  (no action column) the mode process depends on the unknown policy; it is
+  approximated by the behaviour seen in training: the matrices are averaged over
+  actions with, per mode, the fraction of that mode's training transitions taken
+  under each action (``metadata.transition_counts`` of a learned model),
+  uniformly over actions when the model records no counts.
+* **Floor:** transition and initial probabilities are mixed with ``floor`` (default
+  1e-6) of the uniform distribution, so a series that makes a transition the
+  training data never showed (point probability 0) still gets a finite score and
+  a segmentation instead of ``-inf``; the log-likelihood is that of the floored
+  model (a difference of at most about ``T * floor`` nats where no zero is hit).
+
+All series are processed together, padded to a common length: the Python loop
+runs over time steps only, with (series, mode, mode) arrays per step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.special import logsumexp
+
+from pctl_varpomdp.errors import DataError
+from pctl_varpomdp.model.varpomdp import VarPomdp
+
+from .data import Demonstrations, load_demonstrations
+from .segmentation import Segmentation
+
+DEFAULT_FLOOR = 1e-6
+
+__all__ = ["SegmentResult", "mode_log_likelihoods", "segment_series", "load_for_model",
+           "segment_demonstrations", "action_weights", "DEFAULT_FLOOR"]
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentResult:
+    """``modes``: one (T_i,) int array per series (-1 on the first r rows); ``log_likelihoods`` (N,);
+    ``viterbi_log_probs`` (N,) joint log probability of the Viterbi path and the data;
+    ``transitions``: ``"actions"`` or ``"marginalised"``; ``floor`` as used."""
+
+    modes: tuple[np.ndarray, ...]
+    log_likelihoods: np.ndarray
+    viterbi_log_probs: np.ndarray
+    transitions: str
+    floor: float
+
+
+def _observations(model: VarPomdp):
+    if model.observations is None:
+        raise DataError(f"model {model.name or ''}: fully observable (no observation model), so there is "
+                        "nothing to segment a time series with; use a learned VAR-POMDP")
+    return model.observations
+
+
+def mode_log_likelihoods(model: VarPomdp, y: np.ndarray) -> np.ndarray:
+    """``log p(y_t | mode s, y_{t-r..t-1})`` for t = r..T-1 and every state -> (T - r, S)."""
+    obs = _observations(model)
+    r, n = obs.order, obs.dim
+    y = np.asarray(y, dtype=float)
+    if y.ndim != 2 or y.shape[1] != n:
+        raise DataError(f"series of shape {y.shape}: the model observes {n} channels")
+    if y.shape[0] <= r:
+        raise DataError(f"series of {y.shape[0]} rows: order {r} needs at least {r + 1}")
+    if r:
+        # windows[t] = rows t..t+r-1 (oldest first), the history of row t + r
+        history = np.moveaxis(sliding_window_view(y[:-1], r, axis=0), -1, 1)
+    else:
+        history = np.zeros((y.shape[0], 0, n))
+    return obs.log_likelihoods(y[r:], history)
+
+
+def action_weights(model: VarPomdp) -> np.ndarray:
+    """(S, A) weight of each action in each state for marginalising over unknown actions: the
+    training transition counts per (state, action) normalised per state (``metadata.transition_counts``),
+    uniform where a state has no counts or the model records none."""
+    S, A = model.num_states, model.num_actions
+    w = np.zeros((S, A))
+    counts = model.metadata.get("transition_counts")
+    if isinstance(counts, dict) and all(a in counts for a in model.actions):
+        try:
+            c = np.array([np.asarray(counts[a], dtype=float) for a in model.actions])   # (A, S, S)
+        except (TypeError, ValueError):
+            c = None
+        if c is not None and c.shape == (A, S, S) and np.all(np.isfinite(c)) and np.all(c >= 0):
+            w = c.sum(axis=2).T
+    totals = w.sum(axis=1, keepdims=True)
+    return np.where(totals > 0, w / np.where(totals > 0, totals, 1.0), 1.0 / A)
+
+
+def _log_transitions(model: VarPomdp, marginalise: bool, floor: float) -> np.ndarray:
+    """(M + 1, S, S) log transition matrices: one per action (or one marginal one), then the identity
+    used on padded steps."""
+    T = np.asarray(model.transition_tensor, dtype=float)          # (A, S, S) point estimates
+    S = model.num_states
+    if marginalise:
+        T = np.einsum("sa,ast->st", action_weights(model), T)[None]
+    T = (1.0 - floor) * T + floor / S
+    with np.errstate(divide="ignore"):
+        logs = np.log(np.concatenate([T, np.eye(S)[None]]))
+    return logs
+
+
+def segment_series(model: VarPomdp, series: Sequence[np.ndarray], actions: Sequence[np.ndarray] | None = None,
+                   *, floor: float = DEFAULT_FLOOR) -> SegmentResult:
+    """Viterbi modes and log-likelihoods of ``series`` (list of (T_i, n) arrays) under ``model``.
+
+    ``actions``: one (T_i,) int array per series indexing ``model.actions`` (the action of row t
+    drives the mode change t -> t+1), or None to marginalise over actions (see the module docstring).
+    """
+    if not 0.0 <= floor < 1.0:
+        raise ValueError(f"floor={floor!r}: expected 0 <= floor < 1")
+    obs = _observations(model)
+    r, S = obs.order, model.num_states
+    series = [np.asarray(y, dtype=float) for y in series]
+    if not series:
+        raise DataError("no series to segment")
+    logE = [mode_log_likelihoods(model, y) for y in series]              # (T_i - r, S) each
+    lengths = np.array([e.shape[0] for e in logE])
+    B, Tm = len(series), int(lengths.max())
+    marginalise = actions is None or model.num_actions == 1
+    logP = _log_transitions(model, marginalise, floor)
+    pad = logP.shape[0] - 1
+    E = np.zeros((B, Tm, S))
+    # step[b, t]: which matrix takes series b from labelled step t-1 to t (action of row r + t - 1)
+    step = np.full((B, Tm), pad, dtype=np.intp)
+    for b in range(B):   # per series: copy into the padded batch
+        E[b, :lengths[b]] = logE[b]
+        if marginalise:
+            step[b, 1:lengths[b]] = 0
+        else:
+            a = np.asarray(actions[b], dtype=np.intp)
+            if a.shape != (series[b].shape[0],):
+                raise DataError(f"series {b}: {a.shape} actions for {series[b].shape[0]} rows")
+            if a.size and (a.min() < 0 or a.max() >= model.num_actions):
+                raise DataError(f"series {b}: action index out of range 0..{model.num_actions - 1}")
+            step[b, 1:lengths[b]] = a[r:r + lengths[b] - 1]
+    with np.errstate(divide="ignore"):
+        log_init = np.log((1.0 - floor) * model.initial_belief + floor / S)
+    rows = np.arange(B)[:, None]
+    # forward (log-likelihood) and Viterbi (modes) in one pass over time
+    alpha = log_init + E[:, 0]
+    delta = alpha.copy()
+    back = np.empty((B, Tm, S), dtype=np.intp)
+    for t in range(1, Tm):
+        P = logP[step[:, t]]                                           # (B, S, S)
+        alpha = logsumexp(alpha[:, :, None] + P, axis=1) + E[:, t]
+        scores = delta[:, :, None] + P
+        back[:, t] = np.argmax(scores, axis=1)
+        delta = np.take_along_axis(scores, back[:, t][:, None, :], axis=1)[:, 0] + E[:, t]
+    loglik = logsumexp(alpha, axis=1)
+    z = np.empty((B, Tm), dtype=np.intp)
+    z[:, Tm - 1] = np.argmax(delta, axis=1)
+    best = delta[rows[:, 0], z[:, Tm - 1]]
+    for t in range(Tm - 1, 0, -1):     # padded steps point back to the same mode (identity matrix)
+        z[:, t - 1] = back[rows[:, 0], t, z[:, t]]
+    modes = tuple(np.concatenate([np.full(r, -1, dtype=np.intp), z[b, :lengths[b]]]) for b in range(B))
+    return SegmentResult(modes=modes, log_likelihoods=loglik, viterbi_log_probs=best,
+                         transitions="marginalised" if marginalise else "actions", floor=float(floor))
+
+
+def load_for_model(model: VarPomdp, paths: Sequence[str], *, action_column=None) -> Demonstrations:
+    """Load data files to be scored by ``model``: its channels picked by name when the model records
+    them (``metadata.channels``, as ``learn`` writes) and the file has a header, else by position;
+    actions mapped onto the model's action names.  Every mismatch is a DataError naming file and line."""
+    obs = _observations(model)
+    demos = load_demonstrations(paths, order=obs.order, action_column=action_column, drop_constant=False)
+    channels = model.metadata.get("channels")
+    named = isinstance(channels, list) and len(channels) == obs.dim and all(isinstance(c, str) for c in channels)
+    have = list(demos.channels)
+    if named and not all(c.startswith("column") for c in have):
+        missing = [c for c in channels if c not in have]
+        if missing:
+            raise DataError(f"{demos.describe(0)}, line 1: no channel {missing[0]!r}; the model observes "
+                            f"{channels} and the file has {have}")
+        pick = [have.index(c) for c in channels]
+    elif len(have) == obs.dim:
+        pick = list(range(obs.dim))
+    else:
+        wanted = f" ({', '.join(channels)})" if named else ""
+        raise DataError(f"{demos.describe(0)}: {len(have)} observation columns, but the model observes "
+                        f"{obs.dim}{wanted}" + ("" if action_column is not None or model.num_actions == 1 else
+                                                "; if one column holds the actions, pass --action-column"))
+    series = tuple(np.ascontiguousarray(y[:, pick]) for y in demos.series)
+    actions = None
+    if demos.actions is not None:
+        known = {a: i for i, a in enumerate(model.actions)}
+        unknown = [a for a in demos.action_names if a not in known]
+        if unknown:
+            bad = demos.action_names.index(unknown[0])
+            i = next(i for i, a in enumerate(demos.actions) if np.any(a == bad))
+            row = int(np.flatnonzero(demos.actions[i] == bad)[0])
+            hint = ("; the model was learned without actions: leave out --action-column" if model.num_actions == 1
+                    else "")
+            raise DataError(f"{demos.where(i, row)}: action {unknown[0]!r} is not an action of the model "
+                            f"({', '.join(model.actions)}){hint}")
+        code = np.array([known[a] for a in demos.action_names], dtype=np.intp)
+        actions = tuple(code[a] for a in demos.actions)
+    return Demonstrations(series=series, actions=actions, action_names=tuple(model.actions) if actions else (),
+                          sources=demos.sources, keys=demos.keys, channels=tuple(have[j] for j in pick),
+                          lines=demos.lines)
+
+
+def segment_demonstrations(model: VarPomdp, demos: Demonstrations, *, floor: float = DEFAULT_FLOOR
+                           ) -> tuple[Segmentation, SegmentResult]:
+    """Segment loaded data (from :func:`load_for_model`): the Segmentation (file format of
+    ``learn --segmentation``, per-series log-likelihoods included) and the raw result."""
+    res = segment_series(model, demos.series, demos.actions, floor=floor)
+    seg = Segmentation(num_modes=model.num_states, modes=res.modes, sources=demos.sources, keys=demos.keys,
+                       log_likelihoods=tuple(float(v) for v in res.log_likelihoods))
+    return seg, res
