@@ -8,11 +8,9 @@ mapped back to the original units: with ``x = (y - m) / s`` and ``S = diag(s)``,
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
 from typing import Sequence
 
 import numpy as np
@@ -23,6 +21,7 @@ from . import diagnostics, hmm, mniw, refine
 from ._blas import blas_threads
 from .chain import ChainConfig, ChainData, run_chain
 from .emission import log_evidence, regressors
+from .workers import run_chains, stop_on_signals
 
 
 def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=False):
@@ -39,10 +38,10 @@ def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=
                          + (" or None" if allow_none else ""))
 
 
-def _run(args):
+def _run(args, should_stop):
     data, cfg, seed = args
     with blas_threads(1):
-        return run_chain(data, cfg, seed)
+        return run_chain(data, cfg, seed, should_stop)
 
 
 class BpArHmm:
@@ -203,11 +202,10 @@ class BpArHmm:
         seeds = np.random.SeedSequence(self.seed).spawn(self.n_chains)
         t0 = time.perf_counter()
         tasks = list(zip([data] * self.n_chains, cfgs, seeds))
-        if jobs > 1 and "fork" in multiprocessing.get_all_start_methods():
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as ex:
-                results = list(ex.map(_run, tasks))
-        else:
-            results = [_run(t) for t in tasks]
+        # SIGINT/SIGTERM stop the chains with their best samples so far (workers never outlive the fit)
+        with stop_on_signals() as stop:
+            results = run_chains(_run, tasks, jobs)
+        self.stopped_by_ = stop.signal_name
         elapsed = time.perf_counter() - t0
         self._set_fitted(results, data, xs, ys, r, mean, scale, elapsed)
         return self
@@ -226,8 +224,12 @@ class BpArHmm:
         self.rhat_ = {"log_prob": diagnostics.split_rhat(lp), "num_modes": diagnostics.split_rhat(nm)}
         self.ess_ = {"log_prob": diagnostics.ess(lp), "num_modes": diagnostics.ess(nm)}
         notes = []
-        if any(res_.stopped_early for res_ in results):
-            its = [res_.iterations for res_ in results]
+        its = [res_.iterations for res_ in results]
+        if self.stopped_by_ is not None:
+            notes.append(f"stopped by {self.stopped_by_}: chains ran {its} of {self.n_iter} iterations; the best "
+                         "sample so far is reported")
+            warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
+        elif any(res_.stopped_early for res_ in results):
             notes.append(f"max_time={self.max_time} s reached: chains ran {its} of {self.n_iter} iterations")
             warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
         self.notes_ = tuple(notes)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -70,6 +71,7 @@ class ChainResult:
     iterations: int
     stopped_early: bool
     timings: dict = field(default_factory=dict)
+    stop_reason: str = ""        # "max_time" or "stop request" when stopped_early
 
 
 class ChainState:
@@ -378,8 +380,10 @@ def iterate(state: ChainState, timings: dict):
         timings[key] = timings.get(key, 0.0) + dt
 
 
-def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence) -> ChainResult:
-    """Run one chain for ``cfg.n_iter`` sweeps (or until ``cfg.max_time`` seconds) and keep the best
+def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence,
+              should_stop: Callable[[], bool] | None = None) -> ChainResult:
+    """Run one chain for ``cfg.n_iter`` sweeps (or until ``cfg.max_time`` seconds, or until
+    ``should_stop()`` says so before a sweep: an interrupt, see :mod:`.workers`) and keep the best
     post-burn-in sample by collapsed joint log probability."""
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
@@ -390,10 +394,13 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence) -
     best = (-np.inf, state.z.copy(), state.F.copy(), state.hyper_values())
     fallback = best          # best of any iteration, used when stopped before the burn-in ended
     every = max(1, cfg.n_iter // 20)
-    done, stopped = 0, False
+    done, stopped, reason = 0, False, ""
     for it in range(cfg.n_iter):
         if cfg.max_time is not None and time.perf_counter() - start > cfg.max_time:
-            stopped = True
+            stopped, reason = True, "max_time"
+            break
+        if should_stop is not None and should_stop():
+            stopped, reason = True, "stop request"
             break
         iterate(state, timings)
         if it + 1 < cfg.burn_in and (it + 1) in cfg.refine_at:
@@ -417,4 +424,4 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence) -
         best = fallback if done else (state.log_joint(), state.z.copy(), state.F.copy(), state.hyper_values())
     return ChainResult(log_prob=trace, num_modes=modes, best_z=best[1], best_F=best[2],
                        best_log_prob=float(best[0]), best_hyper=best[3], iterations=done,
-                       stopped_early=stopped, timings=timings)
+                       stopped_early=stopped, timings=timings, stop_reason=reason)

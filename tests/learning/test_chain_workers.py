@@ -1,0 +1,110 @@
+"""Chain workers never outlive the fit: SIGTERM to the fitting process alone, SIGINT to its process
+group, or a hard kill of the parent leave no worker running; a stop request returns the best
+sample so far (with a note) instead of losing the run."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists() or os.name != "posix",
+                                reason="needs POSIX signals and /proc")
+
+ROOT = Path(__file__).resolve().parents[2]
+
+FIT = r"""
+import json, sys, warnings
+from pctl_varpomdp.learning.bparhmm import BpArHmm
+from pctl_varpomdp.learning.data import load_demonstrations
+demos = load_demonstrations(sys.argv[1:3], order=1, action_column="action")
+warnings.simplefilter("ignore")
+fit = BpArHmm(order=1, n_iter=10**6, n_chains=2, n_jobs=2, max_time=None, seed=1).fit(list(demos.series))
+print(json.dumps({"stopped_by": fit.stopped_by_, "notes": list(fit.notes_), "modes": fit.num_modes_,
+                  "iterations": fit.timings_["iterations"]}))
+"""
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append(int(entry.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat[stat.rindex(")") + 2:].split()[0] != "Z"
+
+
+def _start(tmp_path, **popen):
+    data = sorted(str(p) for p in (ROOT / "specs" / "driving").glob("demo_*.csv"))[:2]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-c", FIT, *data], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env, cwd=tmp_path, **popen)
+    deadline = time.monotonic() + 60
+    while len(_children(proc.pid)) < 2:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the chain workers never started"
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    time.sleep(1.5)                 # let the chains sample a little
+    return proc, workers
+
+
+def _wait_gone(pids, seconds=15.0):
+    deadline = time.monotonic() + seconds
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return [p for p in pids if _alive(p)]
+
+
+@pytest.mark.parametrize("how", ["SIGTERM to the process", "SIGINT to the group"])
+def test_signal_stops_workers_and_keeps_the_best_sample(tmp_path, how):
+    proc, workers = _start(tmp_path, start_new_session=True)
+    if how.startswith("SIGTERM"):
+        os.kill(proc.pid, signal.SIGTERM)
+    else:
+        os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert _wait_gone(workers) == []
+    result = json.loads(out)
+    name = "SIGTERM" if how.startswith("SIGTERM") else "SIGINT"
+    assert result["stopped_by"] == name
+    assert result["notes"] and name in result["notes"][0] and "best sample so far" in result["notes"][0]
+    assert result["modes"] >= 1 and 0 < result["iterations"] < 2 * 10**6
+
+
+def test_workers_exit_when_the_parent_is_killed_hard(tmp_path):
+    proc, workers = _start(tmp_path)
+    proc.kill()                      # SIGKILL: no handler runs in the parent
+    proc.communicate(timeout=30)
+    assert _wait_gone(workers) == []
+
+
+def test_second_signal_aborts_and_kills_the_workers(tmp_path):
+    proc, workers = _start(tmp_path)
+    os.kill(proc.pid, signal.SIGINT)
+    time.sleep(0.2)                  # two signals at once would be delivered as one
+    os.kill(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0 and "KeyboardInterrupt" in err
+    assert _wait_gone(workers) == []
