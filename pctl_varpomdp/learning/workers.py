@@ -85,8 +85,11 @@ def stop_on_signals() -> Iterator[StopRequest]:
         yield stop
         return
 
+    received = []   # this process's own signals: workers that got the same Ctrl-C set the shared flag too
+
     def handler(signum, frame):
-        if stop.requested:
+        received.append(signum)
+        if len(received) > 1:
             raise KeyboardInterrupt(f"second {signal.Signals(signum).name}: aborted")
         stop.request(signum)
 
@@ -142,6 +145,7 @@ def _run_forked(run, tasks, jobs, stop):
     parent = os.getpid()
     results: list = [None] * len(tasks)
     running: dict = {}        # receiving connection -> (task index, process)
+    started: list = []        # every process, listed before it starts: the finally block kills them all
     pending = list(range(len(tasks)))
     try:
         while pending or running:
@@ -150,26 +154,29 @@ def _run_forked(run, tasks, jobs, stop):
                 recv, send = ctx.Pipe(duplex=False)
                 proc = ctx.Process(target=_worker, args=(send, run, tasks[i], parent, stop), daemon=True,
                                    name=f"chain-{i}")
+                started.append((proc, recv))
                 proc.start()
                 send.close()
                 running[recv] = (i, proc)
             for conn in wait(list(running), timeout=1.0):
-                i, proc = running.pop(conn)
+                i, proc = running[conn]
                 try:
                     status, payload = conn.recv()
                 except EOFError:
                     proc.join()
                     raise RuntimeError(f"chain {i}: worker process died (exit code {proc.exitcode})") from None
-                finally:
-                    conn.close()
+                del running[conn]
                 proc.join()
                 if status == "error":
                     raise RuntimeError(f"chain {i} failed in its worker process:\n{payload}")
                 results[i] = payload
     finally:
-        for conn, (_, proc) in running.items():
+        # Also on an interrupt inside recv/join/start: a worker blocked writing its result would
+        # otherwise wait for a reader forever.
+        for proc, conn in started:
             if proc.is_alive():
                 proc.kill()
-            proc.join()
+            if proc.pid is not None:
+                proc.join()
             conn.close()
     return results

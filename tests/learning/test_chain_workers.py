@@ -108,3 +108,39 @@ def test_second_signal_aborts_and_kills_the_workers(tmp_path):
     out, err = proc.communicate(timeout=60)
     assert proc.returncode != 0 and "KeyboardInterrupt" in err
     assert _wait_gone(workers) == []
+
+
+def _count_until_stopped(task, should_stop):
+    """A stand-in chain: 'sweeps' until asked to stop; task = (sweeps after which to signal, limit)."""
+    signal_at, limit = task
+    for sweep in range(limit):
+        if should_stop():
+            return ("stopped", sweep)
+        if sweep == signal_at:
+            os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.001)
+    return ("finished", limit)
+
+
+def _fail(task, should_stop):
+    raise ValueError(f"bad task {task}")
+
+
+def test_sequential_chains_stop_on_sigint_and_restore_the_handler():
+    from pctl_varpomdp.learning.workers import run_chains, stop_on_signals
+
+    before = signal.getsignal(signal.SIGINT)
+    with stop_on_signals() as stop:
+        out = run_chains(_count_until_stopped, [(5, 10**6), (-1, 10**6)], jobs=1)
+    assert stop.signal_name == "SIGINT"
+    assert out == [("stopped", 6), ("stopped", 0)]     # the second chain sees the request at once
+    assert signal.getsignal(signal.SIGINT) is before
+    assert run_chains(_count_until_stopped, [(-1, 3)], jobs=1) == [("finished", 3)]
+
+
+def test_a_failing_worker_is_reported_with_its_traceback():
+    from pctl_varpomdp.learning.workers import run_chains
+
+    with pytest.raises(RuntimeError, match=r"chain [01] failed in its worker process:(.|\n)*ValueError: bad task [ab]"):
+        run_chains(_fail, ["a", "b"], jobs=2)
+    assert _children(os.getpid()) == []
