@@ -16,6 +16,13 @@ Search:
   The final beam's sequences are then evaluated exactly and the best is
   returned, so the result is still the exact value of a real sequence.
 
+Disabled actions: a sequence ``a_1 .. a_k`` is played as "a_t where it is enabled,
+else the current state's first enabled action" (:func:`structure.fallback_rows`).
+States an agent cannot tell apart enable the same actions (a validated model
+property), so this rule is observation-based: every sequence is a real policy and
+its exact value is evaluated with the substituted rows.  No sequence is excluded,
+and on models enabling every action nothing changes.
+
 Interval models: the value of a fixed sequence is evaluated backwards robustly,
 ``V_k = 1_yes``, ``V_t = robust_{T_{a_t}} V_{t+1}`` with nature choosing inside
 the intervals per state and step (``nature="min"``: the worst case, a value that
@@ -51,7 +58,7 @@ class BlindResult:
 
 def _rows(model, a: int, states: np.ndarray):
     """CSR pieces (indptr, cols, point, lower, upper) of T_a restricted to ``states`` rows."""
-    indptr, take, cols = structure.select_rows(model, a * model.num_states + states)
+    indptr, take, cols = structure.select_rows(model, structure.fallback_rows(model)[a * model.num_states + states])
     point = structure.stacked(model, "point").data[take]
     if model.is_interval:
         return indptr, cols, point, structure.stacked(model, "lower").data[take], structure.stacked(model, "upper").data[take]
@@ -152,9 +159,12 @@ def _beam(model, part, k, b, maximize, nature, width) -> BlindResult:
     completion = bounded_until_sequence(model, part, k - 1, maximize=maximize, nature=score_nature)
     absorbing = part.yes | part.no
     steps = []
+    fallback = structure.fallback_rows(model)
     for a in range(A):
         keep = sp.diags_array((~absorbing).astype(np.float64))
-        T = keep @ sp.csr_array(model.transitions[a]) + sp.diags_array(absorbing.astype(np.float64))
+        indptr, take, cols = structure.select_rows(model, fallback[a * S:(a + 1) * S])
+        Ta = sp.csr_array((structure.stacked(model, "point").data[take], cols, indptr), shape=(S, S))
+        T = keep @ Ta + sp.diags_array(absorbing.astype(np.float64))
         steps.append(sp.csr_array(T).T.tocsr())  # beliefs' = (T^T @ B^T)^T
     beliefs = b[None, :]
     seqs = np.zeros((1, 0), dtype=np.int64)

@@ -334,6 +334,11 @@ class _Checker:
         until_opt = _FLIP[optimum] if red.negated else optimum
         if self.model.is_fully_observable:
             br = self._mdp_bracket(red, until_opt)
+        # -- discrete-observation POMDPs (issue 12): the engine dispatch goes here ------------
+        elif self.model.is_discrete_pomdp:
+            raise CheckError("P operators on models with discrete observations are not checked yet "
+                             "(the discrete-POMDP engine is not wired in); 'info' and conversion work")
+        # -- end discrete-observation POMDPs ------------------------------------------------
         elif red.kind == "next":
             br = self._pomdp_next(red, until_opt)
         else:

@@ -5,6 +5,11 @@ The transitions of all actions are stacked into one (A*S, S) CSR matrix (see
 of value iteration is ONE sparse matvec, a reshape to (|maybe|, A) and a
 max/min over actions.  ``yes`` states keep value 1 and ``no`` states 0.
 
+Disabled actions (``model.enabled``) have empty rows, so their pair value is 0:
+neutral for a maximum over values in [0, 1].  For a minimum the block adds 1 to
+those pairs (``_Block.pad``), so max and min range over enabled actions only;
+no fake self-loops are added.
+
 ``nature`` selects the transition model: ``"point"`` (the point estimate) or,
 for interval models, the worst (``"min"``) / best (``"max"``) model inside the
 intervals, chosen anew at every state and step (robust value iteration with
@@ -44,6 +49,13 @@ class _Block:
     point: sp.csr_array      # (A*m, S)
     lower: np.ndarray | None  # (nnz,) interval data aligned with point.indices
     upper: np.ndarray | None
+    pad: np.ndarray | None = None  # (A*m,) 1.0 at disabled pairs (None: all enabled)
+
+    def neutral(self, q: np.ndarray, maximize: bool, lo: int = 0) -> np.ndarray:
+        """Pair values ``q`` (rows lo.. of the block) with disabled pairs made neutral for the reduction."""
+        if self.pad is not None and not maximize:
+            q += self.pad[lo:lo + q.size]
+        return q
 
 
 def check_nature(model, nature: str) -> None:
@@ -58,11 +70,12 @@ def row_block(model, states: np.ndarray, nature: str) -> _Block:
     rows = (np.arange(A)[None, :] * S + states[:, None]).ravel()
     indptr, take, cols = structure.select_rows(model, rows)
     point = sp.csr_array((structure.stacked(model, "point").data[take], cols, indptr), shape=(rows.size, S))
+    pad = None if model.all_enabled else (~model.enabled[states]).ravel().astype(np.float64)
     if nature == "point":
-        return _Block(states, point, None, None)
+        return _Block(states, point, None, None, pad)
     lo = structure.stacked(model, "lower").data[take]
     hi = structure.stacked(model, "upper").data[take]
-    return _Block(states, point, lo, hi)
+    return _Block(states, point, lo, hi, pad)
 
 
 def robust_expectation(indptr: np.ndarray, cols: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -101,11 +114,13 @@ def _robust_rows(block: _Block, v: np.ndarray, best: bool) -> np.ndarray:
     return robust_expectation(P.indptr, P.indices, block.lower, block.upper, v[None, :], best)[0]
 
 
-def _pair_values(block: _Block, v: np.ndarray, nature: str) -> np.ndarray:
-    """(A*m,) expected next values of every (maybe state, action) pair."""
+def _pair_values(block: _Block, v: np.ndarray, nature: str, maximize: bool) -> np.ndarray:
+    """(A*m,) expected next values of every (maybe state, action) pair; disabled pairs neutral."""
     if nature == "point":
-        return block.point @ v
-    return _robust_rows(block, v, best=(nature == "max"))
+        q = block.point @ v
+    else:
+        q = _robust_rows(block, v, best=(nature == "max"))
+    return block.neutral(q, maximize)
 
 
 def reduce_actions(q: np.ndarray, num_actions: int, maximize: bool, out: np.ndarray | None = None) -> np.ndarray:
@@ -152,6 +167,7 @@ class _PointStepper:
     def __init__(self, block: _Block, num_actions: int, maximize: bool, threads: int | None = None):
         self.A = num_actions
         self.maximize = maximize
+        self.block = block
         m = block.states.size
         P = block.point
         n = threads or _threads()
@@ -166,16 +182,17 @@ class _PointStepper:
             sub = sp.csr_array((P.data[P.indptr[r0]:P.indptr[r1]], P.indices[P.indptr[r0]:P.indptr[r1]],
                                 (P.indptr[r0:r1 + 1] - P.indptr[r0]).astype(P.indices.dtype)),
                                shape=(r1 - r0, P.shape[1]))
-            self.chunks.append((sub, block.states[i0:i1], np.empty(r1 - r0), np.empty(i1 - i0)))
+            self.chunks.append((sub, block.states[i0:i1], np.empty(r1 - r0), np.empty(i1 - i0), r0))
         self.pool = ThreadPoolExecutor(len(self.chunks)) if len(self.chunks) > 1 else None
 
     def _run(self, chunk, v, out) -> None:
-        sub, states, y, best = chunk
+        sub, states, y, best, r0 = chunk
         if _csr_matvec is not None:
             y.fill(0.0)
             _csr_matvec(sub.shape[0], sub.shape[1], sub.indptr, sub.indices, sub.data, v, y)
         else:
             y[:] = sub @ v
+        self.block.neutral(y, self.maximize, r0)
         out[states] = reduce_actions(y, self.A, self.maximize, out=best)
 
     def step(self, v: np.ndarray, out: np.ndarray) -> None:
@@ -222,7 +239,7 @@ def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool,
     else:
         for t in range(int(horizon)):
             old = None if keep or t % FIXPOINT_CHECK_EVERY else v[states].copy()
-            v[states] = reduce_actions(_pair_values(block, v, nature), A, maximize)
+            v[states] = reduce_actions(_pair_values(block, v, nature, maximize), A, maximize)
             if keep:
                 history.append(v.copy())
             elif old is not None and np.array_equal(old, v[states]):
@@ -279,7 +296,9 @@ def bounded_until_sequence(model, part, horizon: int, *, maximize: bool, nature:
 def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
     """(A, S) values of taking action a first and acting optimally for ``horizon - 1`` more steps.
 
-    Yes/no states have Q = 1/0 for every action; ``horizon = 0`` gives the yes mask.
+    Yes/no states have Q = 1/0 for every action; ``horizon = 0`` gives the yes mask.  Maybe
+    states' disabled actions get the neutral value (0 when maximising, 1 when minimising), so a
+    max / min over axis 0 ranges over enabled actions.
     """
     check_nature(model, nature)
     validate_inputs(model, part, horizon)
@@ -289,18 +308,21 @@ def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = 
     if horizon == 0 or states.size == 0:
         return q
     v = bounded_until_values(model, part, horizon - 1, maximize=maximize, nature=nature)
-    q[:, states] = _pair_values(row_block(model, states, nature), v, nature).reshape(states.size, A).T
+    q[:, states] = _pair_values(row_block(model, states, nature), v, nature, maximize).reshape(states.size, A).T
     return q
 
 
 def next_values(model, sat_next: np.ndarray, *, maximize: bool, nature: str = "point") -> np.ndarray:
-    """(A, S) probability of ``X phi`` for each first action: ``T_a · 1_sat``."""
+    """(A, S) probability of ``X phi`` for each first action: ``T_a · 1_sat``.
+
+    Disabled pairs get the neutral value of the reduction that follows (0 when
+    maximising, 1 when minimising); later choices do not matter for one step.
+    """
     check_nature(model, nature)
     S, A = model.num_states, model.num_actions
     states = np.arange(S)
     block = row_block(model, states, nature)
-    del maximize  # the one-step value per action does not depend on later choices
-    return _pair_values(block, np.asarray(sat_next, np.float64), nature).reshape(S, A).T
+    return _pair_values(block, np.asarray(sat_next, np.float64), nature, maximize).reshape(S, A).T
 
 
 # ---------------------------------------------------------------- unbounded until
@@ -330,7 +352,7 @@ def _maximal_end_components(model, block: _Block, m: int) -> tuple[np.ndarray, n
     pos = P.data > 0
     tgt = local[P.indices]
     # a pair is a candidate while all its positive successors are maybe states
-    alive = np.ones(P.shape[0], dtype=bool)
+    alive = np.ones(P.shape[0], dtype=bool) if block.pad is None else block.pad == 0  # disabled pairs never stay
     alive[np.unique(rowid[pos & (tgt < 0)])] = False
     src_state = np.arange(P.shape[0]) // A
     while True:
@@ -377,6 +399,8 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
         num_mecs = int(mec.max()) + 1
         pair_mec = mec[np.arange(A * m) // A]   # (A*m,) MEC of each pair's state
         exits = (pair_mec >= 0) & ~internal     # pairs of MEC states that may leave their MEC
+        if block.pad is not None:
+            exits &= block.pad == 0             # a disabled pair is no way out
         exit_mec = pair_mec[exits]
         state_in_mec = mec >= 0
         safe_mec = np.maximum(mec, 0)
@@ -386,8 +410,8 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     while it < max_iterations:
         before_lo, before_up = lower[states].copy(), upper[states].copy()
         for _ in range(8):
-            lower[states] = reduce_actions(_pair_values(block, lower, nature), A, maximize)
-            q = _pair_values(block, upper, nature)
+            lower[states] = reduce_actions(_pair_values(block, lower, nature, maximize), A, maximize)
+            q = _pair_values(block, upper, nature, maximize)
             new_up = reduce_actions(q, A, maximize)
             if mec is not None:
                 best_exit = np.full(num_mecs, -np.inf)

@@ -18,6 +18,10 @@ vectorised frontier searches over scipy.sparse structures (O(transitions)):
 
 On interval models the graphs use every edge that may be positive (upper > 0);
 Prob0 on that graph holds in every model of the set, Prob1 is not used.
+
+Disabled actions (``model.enabled``) have no edges: the existential searches
+(Prob0A, Prob1E) never use them, and the universal ones (Prob0E's attractor,
+hence Prob1A) quantify over the enabled actions of each state only.
 """
 
 from __future__ import annotations
@@ -91,11 +95,13 @@ def prob0_max(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) ->
 def prob0_min(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) -> np.ndarray:
     """Prob0E: maybe-states from which some policy avoids yes (within ``horizon`` steps).
 
-    Attractor: a maybe-state is forced towards yes once *every* action has a
-    possible successor already forced; counting good actions per state keeps
-    it a frontier search.
+    Attractor: a maybe-state is forced towards yes once *every enabled* action
+    has a possible successor already forced; counting good actions per state
+    keeps it a frontier search (a disabled pair has no edges, so it is never
+    counted, and the target count is the number of enabled actions).
     """
     S, A = model.num_states, model.num_actions
+    need = model.enabled.sum(axis=1) if not model.all_enabled else A
     forced = yes.copy()
     good = np.zeros(A * S, dtype=bool)
     count = np.zeros(S, dtype=np.int64)
@@ -105,7 +111,7 @@ def prob0_min(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) ->
         pairs = np.flatnonzero(_pairs_into(model, frontier) & ~good)
         good[pairs] = True
         count += np.bincount(pairs % S, minlength=S)
-        frontier = np.flatnonzero((count == A) & maybe & ~forced)
+        frontier = np.flatnonzero((count == need) & maybe & ~forced)
         forced[frontier] = True
         depth += 1
     return maybe & ~forced

@@ -10,6 +10,8 @@ weak-keyed cache, so repeated checks on one model do not rebuild them.
   interval models); graph precomputations on it hold for every model.
 * ``reverse_pairs(model)``: (S, A*S) CSR whose row ``t`` lists the
   state-action pairs that may move to ``t`` (possible edges).
+* ``fallback_rows(model)``: (A*S,) stacked row played for each pair when
+  "action a" means "a where enabled, else the state's first enabled action".
 """
 
 from __future__ import annotations
@@ -108,3 +110,23 @@ def select_rows(model, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     take = gather_rows(full.indptr, np.arange(full.nnz), rows)
     idx = index_dtype(int(indptr[-1]), full.shape[1])
     return indptr.astype(idx), take, full.indices[take].astype(idx, copy=False)
+
+
+def fallback_rows(model) -> np.ndarray:
+    """(A*S,) row of the stacked matrices that pair ``a*S + s`` plays under the fallback rule.
+
+    The rule "play a if it is enabled in the current state, else the state's first
+    enabled action" is observation-based whenever states sharing an observation
+    share their actions (validated), so open-loop sequences under it are policies.
+    """
+    slot = _slot(model)
+    if "fallback" not in slot:
+        S, A = model.num_states, model.num_actions
+        rows = np.arange(A * S, dtype=np.int64)
+        if not model.all_enabled:
+            first = np.argmax(model.enabled, axis=1)  # (S,) first enabled action
+            disabled = ~model.enabled.T.ravel()       # (A*S,) action-major like the stacked rows
+            rows[disabled] = first[rows[disabled] % S] * S + rows[disabled] % S
+        rows.setflags(write=False)
+        slot["fallback"] = rows
+    return slot["fallback"]

@@ -10,7 +10,7 @@ import sys
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("model", metavar="MODEL", help="model file (.json or .npz)")
+    parser.add_argument("model", metavar="MODEL", help="model file (.json, .npz or Storm's .drn)")
     parser.add_argument("--json", action="store_true",
                         help="print the summary (or the problems) as one JSON object")
     parser.add_argument("--dot", nargs="?", const="-", metavar="FILE",
@@ -21,7 +21,8 @@ def summary(model, source: str) -> dict:
     """Machine-readable summary of a loaded model."""
     import numpy as np
 
-    obs = model.observations
+    obs = model.observations if model.has_var_observations else None
+    discrete = model.observations if model.is_discrete_pomdp else None
     return {
         "source": source,
         "valid": True,
@@ -34,6 +35,9 @@ def summary(model, source: str) -> dict:
         "observation_dim": None if obs is None else obs.dim,
         "observation_order": None if obs is None else obs.order,
         "shared_lags": None if obs is None else bool(obs.shares_lags),
+        "discrete_observations": None if discrete is None else discrete.num_observations,
+        "deterministic_observations": None if discrete is None else discrete.deterministic,
+        "disabled_pairs": int(np.count_nonzero(~model.enabled)),
         "interval": model.is_interval,
         "delta": model.delta,
         "initial_support": int(np.count_nonzero(model.initial_belief > 0)),
@@ -49,6 +53,9 @@ def _text(info: dict, model) -> str:
     labels = ", ".join(f"{k} ({plural(n, 'state')})" for k, n in info["labels"].items()) or "(none)"
     if info["fully_observable"]:
         kind = "fully observable (" + ("DTMC" if len(info["actions"]) == 1 else "MDP") + ")"
+    elif info["discrete_observations"] is not None:
+        kind = (f"partially observable: {plural(info['discrete_observations'], 'discrete observation')}"
+                + (" (deterministic, one per state)" if info["deterministic_observations"] else ""))
     else:
         kind = (f"partially observable: VAR({info['observation_order']}) observations of dimension "
                 f"{info['observation_dim']}" + (", lags shared by all modes" if info["shared_lags"] else ""))
@@ -63,7 +70,8 @@ def _text(info: dict, model) -> str:
     rows = [
         ("model", f"{info['name'] or '(unnamed)'} ({info['source']})"),
         ("states", str(info["states"])),
-        ("actions", f"{len(info['actions'])}: {actions}"),
+        ("actions", f"{len(info['actions'])}: {actions}" + (
+            f" ({info['disabled_pairs']} state-action pairs disabled)" if info["disabled_pairs"] else "")),
         ("transitions", f"{info['transitions']} stored entries, {trans}"),
         ("labels", labels),
         ("observability", kind),

@@ -1,6 +1,6 @@
 """VAR-POMDP models: the value type, derived models and the file formats."""
 
 from .transforms import point_model, restrict
-from .varpomdp import ObservationModel, VarPomdp
+from .varpomdp import DiscreteObservations, ObservationModel, VarPomdp
 
-__all__ = ["ObservationModel", "VarPomdp", "point_model", "restrict"]
+__all__ = ["DiscreteObservations", "ObservationModel", "VarPomdp", "point_model", "restrict"]

@@ -92,12 +92,14 @@ def check_finite(arr: np.ndarray, base: str, problems: Problems, what: str = "va
 
 def check_transition_entries(problems: Problems, action_path: str, state_names: Sequence[str], *,
                              probs: np.ndarray, lower: np.ndarray | None, upper: np.ndarray | None,
-                             entry_rows: np.ndarray, entry_path: Callable[[str, int], str]) -> None:
+                             entry_rows: np.ndarray, entry_path: Callable[[str, int], str],
+                             enabled: np.ndarray | None = None) -> None:
     """Entry and row checks of one action's sparse transitions (CSR order).
 
     ``entry_rows`` (nnz,) is the source state of every stored entry;
     ``entry_path(kind, j)`` renders the file location of entry j for kind in
-    {"probs", "lower", "upper"}.
+    {"probs", "lower", "upper"}.  ``enabled`` (S,) bool: the states where the
+    action is available (None: all); rows of the others must be empty.
     """
     num_states = len(state_names)
     arrays = {"probs": probs}
@@ -139,11 +141,20 @@ def check_transition_entries(problems: Problems, action_path: str, state_names: 
 
     sums = np.bincount(entry_rows, weights=probs, minlength=num_states)
     counts = np.bincount(entry_rows, minlength=num_states)
+    if enabled is not None:
+        # a disabled pair has no successors; its row is not a distribution
+        stray = np.flatnonzero(~enabled & (counts > 0))
+        problems.add_capped(stray, lambda s: f"{action_path}[{s}]",
+                            lambda s: f"has {counts[s]} successor entries, but the action is not enabled in "
+                                      f"state {state_names[s]} (see 'enabled'); remove the row or enable the action",
+                            summary_path=action_path, what="rows of disabled actions with entries")
+        bad_row |= ~enabled
     bad = np.flatnonzero((np.abs(sums - 1.0) > TOL) & ~bad_row)
 
     def row_message(s: int) -> str:
         if counts[s] == 0:
-            return f"row sums to 0, expected 1 within {TOL:g} (state {state_names[s]} has no successors)"
+            return (f"row sums to 0, expected 1 within {TOL:g} (state {state_names[s]} has no successors; "
+                    f"if the action is not available there, leave it out of the state's 'enabled' actions)")
         return f"row sums to {fmt(sums[s])}, expected 1 within {TOL:g} (state {state_names[s]})"
 
     problems.add_capped(bad, row_path, row_message, summary_path=action_path,
@@ -256,3 +267,97 @@ def json_repr(value: object, limit: int = 40) -> str:
     else:
         text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_enabled(enabled: np.ndarray, state_names: Sequence[str], action_names: Sequence[str],
+                  problems: Problems, *, var_observations: bool = False,
+                  observations=None, observation_names: Sequence[str] = ()) -> bool:
+    """Checks of an (S, A) enabled-actions mask; True when it is usable.
+
+    Every state enables an action and every action is enabled somewhere; a VAR
+    model enables everything (a Gaussian observation can come from any state,
+    so no observation could tell the agent which actions it has); a discrete
+    ``observations`` (S, Z) CSR requires equal rows for states that can emit a
+    common observation (an observation-based policy must know its actions).
+    """
+    S, A = len(state_names), len(action_names)
+    enabled = np.asarray(enabled)
+    if enabled.shape != (S, A) or enabled.dtype != bool:
+        problems.add("enabled", f"expected a boolean (states × actions) mask of shape ({S}, {A}), got "
+                                f"{enabled.dtype} of shape {enabled.shape}")
+        return False
+    before = len(problems)
+    none = np.flatnonzero(~enabled.any(axis=1))
+    problems.add_capped(none, lambda s: f"enabled.{state_names[s]}",
+                        lambda s: "no action is enabled; every state needs at least one (give a deadlock "
+                                  "state a self-loop, as Storm and PRISM do)",
+                        summary_path="enabled", what="states without actions")
+    for a in np.flatnonzero(~enabled.any(axis=0)).tolist():
+        problems.add("enabled", f"action {action_names[a]!r} is enabled in no state; remove it from 'actions'")
+    if len(problems) > before:
+        return False
+    if var_observations and not enabled.all():
+        problems.add("enabled", "a model with VAR observations must enable every action in every state "
+                                "(any state can emit any observation, so a policy could not know its actions)")
+        return False
+    if observations is not None and not enabled.all():
+        m = observations
+        rowid = np.repeat(np.arange(S), np.diff(m.indptr))
+        pos = m.data > 0
+        rows, zs = rowid[pos], m.indices[pos]
+        # one integer key per distinct enabled set, compared within each observation
+        _, key = np.unique(np.packbits(enabled, axis=1), axis=0, return_inverse=True)
+        key = key.ravel()[rows]
+        order = np.lexsort((key, zs))
+        zs_s, key_s, rows_s = zs[order], key[order], rows[order]
+        first = np.r_[True, zs_s[1:] != zs_s[:-1]]
+        start = np.maximum.accumulate(np.where(first, np.arange(zs_s.size), 0))
+        clash = np.flatnonzero(key_s != key_s[start])
+        # report one clash per observation
+        clash = clash[np.r_[True, zs_s[clash][1:] != zs_s[clash][:-1]]] if clash.size else clash
+
+        def names_of(s: int) -> str:
+            return "[" + ", ".join(action_names[a] for a in np.flatnonzero(enabled[s]).tolist()) + "]"
+
+        def message(j: int) -> str:
+            s1, s2, z = rows_s[start[j]], rows_s[j], zs_s[j]
+            zname = observation_names[z] if len(observation_names) > z else str(z)
+            return (f"state {state_names[s2]} enables {names_of(s2)} but state {state_names[s1]}, which can "
+                    f"emit the same observation {zname!r}, enables {names_of(s1)}: states an agent cannot "
+                    f"tell apart must offer the same actions")
+
+        problems.add_capped(clash, lambda j: f"enabled.{state_names[rows_s[j]]}", message,
+                            summary_path="enabled", what="observations whose states enable different actions")
+        return not clash.size
+    return True
+
+
+def check_observation_probs(probs, state_names: Sequence[str], observation_names: Sequence[str],
+                            problems: Problems, path: str = "observations.probs") -> bool:
+    """An (S, Z) CSR observation function: finite entries in [0, 1], rows summing to 1."""
+    S, Z = len(state_names), len(observation_names)
+    if probs.shape != (S, Z):
+        problems.add(path, f"expected shape ({S}, {Z}) (states × observations), got {probs.shape}")
+        return False
+    before = len(problems)
+    data, cols = probs.data, probs.indices
+    rows = np.repeat(np.arange(S), np.diff(probs.indptr))
+
+    def entry(j: int) -> str:
+        return f"{path}.{state_names[rows[j]]}.{observation_names[cols[j]]}"
+
+    finite = np.isfinite(data)
+    problems.add_capped(np.flatnonzero(~finite), entry,
+                        lambda j: f"probability must be a finite number, got {fmt(data[j])}",
+                        summary_path=path, what="non-finite observation probabilities")
+    problems.add_capped(np.flatnonzero(finite & ((data < 0) | (data > 1 + TOL))), entry,
+                        lambda j: f"observation probability {fmt(data[j])} is outside [0, 1]",
+                        summary_path=path, what="observation probabilities outside [0, 1]")
+    if len(problems) > before:
+        return False
+    sums = np.bincount(rows, weights=data, minlength=S)
+    bad = np.flatnonzero(np.abs(sums - 1.0) > TOL)
+    problems.add_capped(bad, lambda s: f"{path}.{state_names[s]}",
+                        lambda s: f"observation probabilities sum to {fmt(sums[s])}, expected 1 within {TOL:g}",
+                        summary_path=path, what="states whose observation probabilities do not sum to 1")
+    return len(problems) == before

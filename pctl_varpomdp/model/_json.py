@@ -13,8 +13,13 @@ has bounds, actions without bounds are exact (lower = upper = probs).
 
 ``initial.belief`` is state -> probability (missing = 0) or a list of S
 numbers; ``initial.history`` r vectors, oldest first (default zeros).
-``observations`` = ``{dim, order, modes: {state: {lags, offset, cov}}}``;
-no observations section means fully observable.
+``observations`` = ``{dim, order, modes: {state: {lags, offset, cov}}}`` (VAR
+emissions) or ``{discrete: [names], probs: {state: name | {name: p} | [Z numbers]}}``
+(a classic POMDP: the probability of each observation on entering the state, a
+name meaning probability 1); no observations section means fully observable.
+``enabled`` (optional) = ``{state: [action names]}``: the actions available in
+the listed states (states not listed enable every action); a disabled pair has
+no transition entries (an all-zero dense row, no sparse entries).
 
 Parsing checks each section with the path of the offending JSON value and
 collects every problem before raising one :class:`ModelError`.
@@ -27,16 +32,17 @@ import re
 from typing import Mapping
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..errors import ModelError
 from ..model.varpomdp import VarPomdp
 from ._arrays import to_array
-from ._checks import (Problems, check_distribution, check_finite, check_modes, check_names,
-                      check_transition_entries, json_repr, json_type)
+from ._checks import (Problems, check_distribution, check_enabled, check_finite, check_modes, check_names,
+                      check_observation_probs, check_transition_entries, json_repr, json_type)
 from ._parts import ActionParts, Parts, build, check_scalars, csr_pattern
 
 FORMAT = "var-pomdp/1"
-TOP_LEVEL_KEYS = ("format", "name", "states", "actions", "labels", "transitions", "initial",
+TOP_LEVEL_KEYS = ("format", "name", "states", "actions", "labels", "enabled", "transitions", "initial",
                   "observations", "delta", "metadata")
 REQUIRED_KEYS = ("format", "states", "actions", "transitions", "initial")
 DENSE_MAX_STATES = 16  # model_to_dict writes dense matrices up to this many states
@@ -180,13 +186,27 @@ def from_dict(obj: object, *, source: str | None = None, booleans: bool = True) 
     index = None if states is None else {name: i for i, name in enumerate(states)}
 
     labels = _labels(obj.get("labels", {}), index, problems)
+    enabled = None
+    if "enabled" in obj and states is not None and actions is not None:
+        enabled = _enabled(obj["enabled"], states, actions, index, problems)
     transitions = None
     if "transitions" in obj and states is not None and actions is not None:
-        transitions = _transitions(obj["transitions"], states, actions, problems)
-    obs = _observations(obj["observations"], states, problems) if "observations" in obj else None
+        transitions = _transitions(obj["transitions"], states, actions, problems, enabled)
+    raw_obs = obj.get("observations")
+    discrete = isinstance(raw_obs, dict) and "discrete" in raw_obs
+    obs = disc = None
+    if discrete:
+        disc = _discrete_observations(raw_obs, states, problems)
+    elif "observations" in obj:
+        obs = _observations(raw_obs, states, problems)
+    if enabled is not None and actions is not None and (disc is not None or not discrete):
+        check_enabled(enabled, states, actions, problems, var_observations="observations" in obj and not discrete,
+                      observations=None if disc is None else disc[1],
+                      observation_names=() if disc is None else disc[0])
     belief = history = None
     if "initial" in obj:
-        belief, history = _initial(obj["initial"], states, index, obs, "observations" in obj, problems)
+        belief, history = _initial(obj["initial"], states, index, obs, "observations" in obj and not discrete,
+                                   problems, "discrete" if discrete else None)
     check_scalars(obj.get("name", ""), obj.get("delta"), obj.get("metadata", {}), problems)
     if problems:
         raise ModelError(_without_echoes(problems.items, flagged), source=source)
@@ -194,7 +214,95 @@ def from_dict(obj: object, *, source: str | None = None, booleans: bool = True) 
     return build(Parts(states=states, actions=actions, transitions=transitions, labels=labels,
                        initial_belief=belief, lags=lags, offsets=offsets, covs=covs,
                        initial_history=history, name=obj.get("name", ""),
-                       delta=obj.get("delta"), metadata=dict(obj.get("metadata", {}))))
+                       delta=obj.get("delta"), metadata=dict(obj.get("metadata", {})), enabled=enabled,
+                       observation_names=None if disc is None else disc[0],
+                       observation_probs=None if disc is None else disc[1]))
+
+
+def _enabled(value: object, states: list[str], actions: list[str], index: dict[str, int],
+             problems: Problems) -> np.ndarray | None:
+    """``{state: [action names]}`` -> (S, A) mask; states not listed enable every action."""
+    value = _obj(value, "enabled", problems, allowed=None)
+    if value is None:
+        return None
+    before = len(problems)
+    act_index = {a: i for i, a in enumerate(actions)}
+    out = np.ones((len(states), len(actions)), dtype=bool)
+    for name, listed in value.items():
+        path = f"enabled.{name}"
+        if name not in index:
+            problems.add(path, "unknown state (not in states)")
+            continue
+        if not isinstance(listed, list):
+            problems.add(path, f"expected a list of action names, got {json_type(listed)}")
+            continue
+        row = np.zeros(len(actions), dtype=bool)
+        for i, a in enumerate(listed):
+            if not isinstance(a, str) or a not in act_index:
+                problems.add(f"{path}[{i}]", f"unknown action {json_repr(a)} (not in actions)")
+            elif row[act_index[a]]:
+                problems.add(f"{path}[{i}]", f"action {a!r} listed twice")
+            else:
+                row[act_index[a]] = True
+        out[index[name]] = row
+    return out if len(problems) == before else None
+
+
+def _discrete_observations(value: dict, states: list[str] | None, problems: Problems):
+    """``{discrete: [names], probs: {state: name | {name: p} | [Z numbers]}}`` -> (names, (S, Z) CSR)."""
+    value = _obj(value, "observations", problems, ("discrete", "probs"), ("discrete", "probs"))
+    if value is None or "discrete" not in value or "probs" not in value:
+        return None
+    names = check_names(value["discrete"], "observations.discrete", problems, "observation")
+    probs = _obj(value["probs"], "observations.probs", problems, None)
+    if names is None or probs is None or states is None:
+        return None
+    before = len(problems)
+    known = set(states)
+    for key in probs:
+        if key not in known:
+            problems.add(f"observations.probs.{key}", "unknown state (not in states)")
+    missing = [s for s in states if s not in probs]
+    if missing:
+        shown = ", ".join(missing[:10]) + (f" and {len(missing) - 10} more" if len(missing) > 10 else "")
+        problems.add("observations.probs", f"no observation probabilities for state(s) {shown}; every state needs "
+                                           f"an entry (an observation name means probability 1)")
+    if len(problems) > before:
+        return None
+    z_index = {z: i for i, z in enumerate(names)}
+    Z = len(names)
+    rows, cols, data = [], [], []
+    for s, st in enumerate(states):
+        entry, path = probs[st], f"observations.probs.{st}"
+        if isinstance(entry, str):
+            if entry not in z_index:
+                problems.add(path, f"unknown observation {json_repr(entry)} (not in observations.discrete)")
+                continue
+            rows.append(s), cols.append(z_index[entry]), data.append(1.0)
+        elif isinstance(entry, dict):
+            _obj(entry, path, problems, None)
+            for z, p in entry.items():
+                if z not in z_index:
+                    problems.add(f"{path}.{z}", "unknown observation (not in observations.discrete)")
+                elif isinstance(p, bool) or not isinstance(p, (int, float)):
+                    problems.add(f"{path}.{z}", f"expected a probability, got {json_repr(p)}")
+                else:
+                    rows.append(s), cols.append(z_index[z]), data.append(float(p))
+        elif isinstance(entry, list):
+            arr = to_array(entry, path, problems, (Z,), what="probability")
+            if arr is not None:
+                nz = np.flatnonzero(arr != 0)
+                rows.extend([s] * nz.size), cols.extend(nz.tolist()), data.extend(arr[nz].tolist())
+        else:
+            problems.add(path, f"expected an observation name, an object (name -> probability) or a list of "
+                               f"{Z} probabilities, got {json_type(entry)}")
+    if len(problems) > before:
+        return None
+    m = sp.csr_array((np.asarray(data, float), (np.asarray(rows, np.int64), np.asarray(cols, np.int64))),
+                     shape=(len(states), Z))
+    if not check_observation_probs(m, states, names, problems):
+        return None
+    return names, m
 
 
 def _labels(value: object, index: dict[str, int] | None, problems: Problems) -> dict[str, np.ndarray]:
@@ -221,11 +329,13 @@ def _labels(value: object, index: dict[str, int] | None, problems: Problems) -> 
     return out
 
 
-def _transitions(value: object, states: list[str], actions: list[str], problems: Problems):
+def _transitions(value: object, states: list[str], actions: list[str], problems: Problems,
+                 enabled: np.ndarray | None = None):
     value = _obj(value, "transitions", problems, allowed=tuple(actions), required=tuple(actions))
     if value is None:
         return None
-    out = [_action(value[a], f"transitions.{a}", states, problems) if a in value else None for a in actions]
+    out = [_action(value[a], f"transitions.{a}", states, problems, None if enabled is None else enabled[:, i])
+           if a in value else None for i, a in enumerate(actions)]
     if any(t is None for t in out):
         return None
     if any(t.lower is not None for t in out):
@@ -236,10 +346,11 @@ def _transitions(value: object, states: list[str], actions: list[str], problems:
     return out
 
 
-def _action(value: object, path: str, states: list[str], problems: Problems) -> ActionParts | None:
+def _action(value: object, path: str, states: list[str], problems: Problems,
+            enabled: np.ndarray | None = None) -> ActionParts | None:
     S = len(states)
     if isinstance(value, list):
-        return _dense(path, states, problems, {"probs": value}, plain=True)
+        return _dense(path, states, problems, {"probs": value}, plain=True, enabled=enabled)
     if not isinstance(value, dict):
         problems.add(path, f"expected a matrix (list of rows) or an object with rows/cols/probs, "
                            f"got {json_type(value)}")
@@ -254,7 +365,7 @@ def _action(value: object, path: str, states: list[str], problems: Problems) -> 
     if len(problems) > before:
         return None
     if not sparse:
-        return _dense(path, states, problems, value, plain=False)
+        return _dense(path, states, problems, value, plain=False, enabled=enabled)
 
     rows = to_array(value["rows"], f"{path}.rows", problems, (None,), integer=True, what="state index")
     cols = to_array(value["cols"], f"{path}.cols", problems, (None,), integer=True, what="state index")
@@ -281,11 +392,13 @@ def _action(value: object, path: str, states: list[str], problems: Problems) -> 
                     data["lower"][order] if "lower" in data else None,
                     data["upper"][order] if "upper" in data else None)
     check_transition_entries(problems, path, states, probs=t.probs, lower=t.lower, upper=t.upper,
-                             entry_rows=rows[order], entry_path=lambda kind, j: f"{path}.{kind}[{order[j]}]")
+                             entry_rows=rows[order], entry_path=lambda kind, j: f"{path}.{kind}[{order[j]}]",
+                             enabled=enabled)
     return t
 
 
-def _dense(path: str, states: list[str], problems: Problems, value: dict, *, plain: bool) -> ActionParts | None:
+def _dense(path: str, states: list[str], problems: Problems, value: dict, *, plain: bool,
+           enabled: np.ndarray | None = None) -> ActionParts | None:
     """Dense matrices: entries that are zero in all of probs/lower/upper are not stored."""
     S = len(states)
     mats = {}
@@ -309,7 +422,7 @@ def _dense(path: str, states: list[str], problems: Problems, value: dict, *, pla
         return f"{path}{'' if plain else '.' + kind}[{rows[j]}][{cols[j]}]"
 
     check_transition_entries(problems, path, states, probs=t.probs, lower=t.lower, upper=t.upper,
-                             entry_rows=rows, entry_path=entry_path)
+                             entry_rows=rows, entry_path=entry_path, enabled=enabled)
     return t
 
 
@@ -373,7 +486,7 @@ def _stack(values: list, key: str, states: list[str], shape: tuple, problems: Pr
 
 
 def _initial(value: object, states: list[str] | None, index: dict[str, int] | None, obs,
-             has_obs_section: bool, problems: Problems):
+             has_obs_section: bool, problems: Problems, obs_kind: str | None = None):
     value = _obj(value, "initial", problems, ("belief", "history"), ("belief",))
     if value is None or states is None:
         return None, None
@@ -407,7 +520,9 @@ def _initial(value: object, states: list[str] | None, index: dict[str, int] | No
         if not has_obs_section:
             if value["history"] != []:
                 problems.add("initial.history", "given, but the model has no observations section "
-                                                "(a fully observable model has no observation history)")
+                                                "(a fully observable model has no observation history)"
+                             if obs_kind is None else "given, but discrete observations have no history "
+                                                      "(only VAR observations do)")
         elif obs is not None:
             r, n = obs[0].shape[1], obs[0].shape[2]
             history = to_array(value["history"], "initial.history", problems, (r, n), what="observation")
@@ -454,11 +569,19 @@ def to_dict(model: VarPomdp, *, dense: bool | None = None, plain: bool = True) -
         "states": states,
         "actions": list(model.actions),
         "labels": {k: [states[i] for i in np.flatnonzero(m).tolist()] for k, m in model.labels.items()},
+    }
+    if not model.all_enabled:
+        actions = np.asarray(model.actions, dtype=object)
+        out["enabled"] = {states[s]: actions[model.enabled[s]].tolist()
+                          for s in np.flatnonzero(~model.enabled.all(axis=1)).tolist()}
+    out.update({
         "transitions": transitions,
         "initial": {"belief": {states[i]: float(belief[i]) for i in np.flatnonzero(belief).tolist()}},
-    }
+    })
     obs = model.observations
-    if obs is not None:
+    if model.is_discrete_pomdp:
+        out["observations"] = {"discrete": list(obs.names), "probs": _discrete_probs(model)}
+    elif obs is not None:
         out["initial"]["history"] = model.initial_history.tolist()
         lags, offsets, covs = obs.lags.tolist(), obs.offsets.tolist(), obs.covs.tolist()
         out["observations"] = {
@@ -469,6 +592,20 @@ def to_dict(model: VarPomdp, *, dense: bool | None = None, plain: bool = True) -
         out["delta"] = float(model.delta)
     if model.metadata:
         out["metadata"] = _plain(model.metadata)
+    return out
+
+
+def _discrete_probs(model: VarPomdp) -> dict:
+    """state -> observation name (one-hot rows) or {name: probability} (stored entries)."""
+    obs = model.observations
+    m, names = obs.probs, obs.names
+    out = {}
+    for s, st in enumerate(model.states):
+        lo, hi = m.indptr[s], m.indptr[s + 1]
+        if hi - lo == 1 and m.data[lo] == 1.0:
+            out[st] = names[m.indices[lo]]
+        else:
+            out[st] = {names[z]: float(p) for z, p in zip(m.indices[lo:hi].tolist(), m.data[lo:hi].tolist())}
     return out
 
 

@@ -14,9 +14,9 @@ from typing import Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from ..model.varpomdp import ObservationModel, VarPomdp
-from ._checks import (Problems, check_distribution, check_finite, check_modes, check_names,
-                      check_transition_entries, fmt, json_type)
+from ..model.varpomdp import DiscreteObservations, ObservationModel, VarPomdp
+from ._checks import (Problems, check_distribution, check_enabled, check_finite, check_modes, check_names,
+                      check_observation_probs, check_transition_entries, fmt, json_type)
 
 
 @dataclass
@@ -48,6 +48,9 @@ class Parts:
     name: str = ""
     delta: float | None = None
     metadata: dict = field(default_factory=dict)
+    enabled: np.ndarray | None = None  # (S, A) bool; None = every action everywhere
+    observation_names: list[str] | None = None  # discrete observations (Z,)
+    observation_probs: sp.csr_array | None = None  # (S, Z)
 
 
 def csr_pattern(rows: np.ndarray, cols: np.ndarray, num_states: int, problems: Problems, path: str,
@@ -84,6 +87,7 @@ def check_parts(parts: Parts, problems: Problems) -> None:
     if states is None:
         return
     S = len(states)
+    enabled = check_model_enabled(parts, states, problems)
     if len(parts.transitions) != len(parts.actions):
         problems.add("transitions", f"expected {len(parts.actions)} transition matrices (one per action), "
                                     f"got {len(parts.transitions)}")
@@ -91,8 +95,9 @@ def check_parts(parts: Parts, problems: Problems) -> None:
     if len(has_lower) > 1:
         problems.add("transitions", "interval bounds given for some actions only; give lower/upper for all "
                                     "(use lower = upper = probs for exact rows)")
-    for a_name, t in zip(parts.actions, parts.transitions):
-        check_action_parts(t, f"transitions.{a_name}", states, problems)
+    for i, (a_name, t) in enumerate(zip(parts.actions, parts.transitions)):
+        check_action_parts(t, f"transitions.{a_name}", states, problems,
+                           None if enabled is None else enabled[:, i])
     for label, mask in parts.labels.items():
         if not isinstance(label, str) or not label:
             problems.add("labels", f"label name must be a non-empty string, got {label!r}")
@@ -107,11 +112,38 @@ def check_parts(parts: Parts, problems: Problems) -> None:
     if parts.lags is not None:
         check_observation_parts(parts, states, problems)
     elif parts.initial_history is not None and np.size(parts.initial_history):
-        problems.add("initial.history", "given, but the model has no observations section")
+        problems.add("initial.history", "given, but the model has no observations section (only VAR "
+                                        "observations have a history)")
     check_scalars(parts.name, parts.delta, parts.metadata, problems)
 
 
-def check_action_parts(t: ActionParts, path: str, states: list[str], problems: Problems) -> None:
+def check_model_enabled(parts: Parts, states: list[str], problems: Problems) -> np.ndarray | None:
+    """Check the discrete observations and the enabled mask; the mask when any action is disabled."""
+    if parts.lags is not None and parts.observation_probs is not None:
+        problems.add("observations", "a model has VAR or discrete observations, not both")
+        return None
+    obs = None
+    if parts.observation_probs is not None:
+        names = check_names(parts.observation_names, "observations.discrete", problems, "observation")
+        if names is None:
+            return None
+        probs = sp.csr_array(parts.observation_probs)
+        if not check_observation_probs(probs, states, names, problems):
+            return None
+        obs = probs
+    if parts.enabled is None:
+        return None
+    actions = list(parts.actions)
+    if len(set(actions)) != len(actions):
+        return None  # reported by check_names
+    if not check_enabled(parts.enabled, states, actions, problems, var_observations=parts.lags is not None,
+                         observations=obs, observation_names=parts.observation_names or ()):
+        return None if np.shape(parts.enabled) != (len(states), len(actions)) else np.asarray(parts.enabled)
+    return np.asarray(parts.enabled)
+
+
+def check_action_parts(t: ActionParts, path: str, states: list[str], problems: Problems,
+                       enabled: np.ndarray | None = None) -> None:
     S = len(states)
     before = len(problems)
     indptr, indices = np.asarray(t.indptr), np.asarray(t.indices)
@@ -154,7 +186,7 @@ def check_action_parts(t: ActionParts, path: str, states: list[str], problems: P
     check_transition_entries(problems, path, states, probs=np.asarray(t.probs, float),
                              lower=None if t.lower is None else np.asarray(t.lower, float),
                              upper=None if t.upper is None else np.asarray(t.upper, float),
-                             entry_rows=rows, entry_path=entry_path)
+                             entry_rows=rows, entry_path=entry_path, enabled=enabled)
 
 
 def check_observation_parts(parts: Parts, states: list[str], problems: Problems) -> None:
@@ -217,6 +249,8 @@ def build(parts: Parts) -> VarPomdp:
     obs = None
     if parts.lags is not None:
         obs = ObservationModel(lags=parts.lags, offsets=parts.offsets, covs=parts.covs)
+    elif parts.observation_probs is not None:
+        obs = DiscreteObservations(parts.observation_names, parts.observation_probs)
     return VarPomdp(
         states=tuple(parts.states), actions=tuple(parts.actions), transitions=tuple(point),
         labels=dict(parts.labels), initial_belief=parts.initial_belief, observations=obs,
@@ -224,7 +258,7 @@ def build(parts: Parts) -> VarPomdp:
         transitions_lower=tuple(lower) if interval else None,
         transitions_upper=tuple(upper) if interval else None,
         name=parts.name, delta=None if parts.delta is None else float(parts.delta),
-        metadata=dict(parts.metadata))
+        metadata=dict(parts.metadata), enabled=parts.enabled)
 
 
 def parts_of(model: VarPomdp, problems: Problems) -> Parts | None:
@@ -256,11 +290,15 @@ def parts_of(model: VarPomdp, problems: Problems) -> Parts | None:
         if bounds[0] is not None:
             low, upp = sp.csr_array(bounds[0][i]).data, sp.csr_array(bounds[1][i]).data
         transitions.append(ActionParts(t.indptr, t.indices, t.data, low, upp))
-    obs = model.observations
+    obs = model.observations if model.has_var_observations else None
+    discrete = model.observations if model.is_discrete_pomdp else None
     return Parts(
         states=list(model.states), actions=list(model.actions), transitions=transitions,
         labels=dict(model.labels), initial_belief=model.initial_belief,
         lags=None if obs is None else obs.lags, offsets=None if obs is None else obs.offsets,
         covs=None if obs is None else obs.covs,
         initial_history=model.initial_history if obs is not None else None,
-        name=model.name, delta=model.delta, metadata=model.metadata)
+        name=model.name, delta=model.delta, metadata=model.metadata,
+        enabled=model.enabled,
+        observation_names=None if discrete is None else list(discrete.names),
+        observation_probs=None if discrete is None else discrete.probs)

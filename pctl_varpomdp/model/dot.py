@@ -89,8 +89,12 @@ def to_dot(model: VarPomdp, *, merge_actions: bool = False, precision: int = 4, 
             "a drawing that large is unreadable (call to_dot(model, max_edges=None) to export it anyway)")
     graph = to_graph(model)
     colours = {name: _PALETTE[i % len(_PALETTE)] for i, name in enumerate(model.actions)}
-    kind = "fully observable" if model.is_fully_observable else (
-        f"partially observable, AR order {model.observations.order}, dim {model.observations.dim}")
+    if model.is_fully_observable:
+        kind = "fully observable"
+    elif model.is_discrete_pomdp:
+        kind = f"partially observable, {model.observations.num_observations} discrete observations"
+    else:
+        kind = f"partially observable, AR order {model.observations.order}, dim {model.observations.dim}"
     title = f"{model.name or 'model'} ({kind}{', interval' if model.is_interval else ''})"
 
     lines = [

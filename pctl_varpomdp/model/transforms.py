@@ -22,10 +22,16 @@ def restrict(model: VarPomdp, action: int | str) -> VarPomdp:
     if not 0 <= action < model.num_actions:
         raise PctlVarpomdpError(f"restrict: action index {action} out of range 0..{model.num_actions - 1}")
 
+    off = [model.states[s] for s in (~model.enabled[:, action]).nonzero()[0][:5].tolist()]
+    if off:
+        raise PctlVarpomdpError(f"restrict: action {model.actions[action]!r} is not enabled in state(s) "
+                                f"{', '.join(off)}, so always applying it is not a policy")
+
     def pick(mats):
         return None if mats is None else (mats[action],)
 
     return replace(model, actions=(model.actions[action],), transitions=pick(model.transitions),
+                   enabled=None,
                    transitions_lower=pick(model.transitions_lower),
                    transitions_upper=pick(model.transitions_upper),
                    name=f"{model.name}|{model.actions[action]}")

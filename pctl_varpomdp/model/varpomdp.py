@@ -1,4 +1,4 @@
-"""The VAR-POMDP model as an immutable value (DESIGN §2).
+"""The VAR-POMDP model as an immutable value.
 
 Structure only: loading, validation and saving live in :mod:`.io`.  Arrays are
 made read-only on construction so a model can be shared between checks.
@@ -12,9 +12,16 @@ Shapes (S states, A actions, n observation dims, r AR order):
   vectorised algorithms can work on ``.data`` directly.
 * ``labels``: label name -> boolean mask (S,).
 * ``initial_belief``: (S,), sums to 1.
-* ``observations``: :class:`ObservationModel` or ``None`` (fully observable).
+* ``observations``: :class:`ObservationModel` (VAR emissions),
+  :class:`DiscreteObservations` (a classic POMDP's observation function) or
+  ``None`` (fully observable).
 * ``initial_history``: (r, n), oldest first (last row = most recent); zeros
-  when not given; shape (0, 0) for fully observable models.
+  when not given; shape (0, 0) for fully observable and discrete models.
+* ``enabled``: (S, A) bool, the actions available in each state (all True
+  unless the model restricts them).  The row of a disabled pair is empty in
+  ``transitions``; partially observable models enable the same actions in
+  states that can emit the same observation (checked by ``validate_model``),
+  so an observation-based policy always knows which actions it may pick.
 """
 
 from __future__ import annotations
@@ -134,6 +141,70 @@ class ObservationModel:
 
 
 @dataclass(frozen=True, eq=False)
+class DiscreteObservations:
+    """A classic POMDP's observation function over Z named observations.
+
+    ``probs[s', z]`` is the probability of seeing z on entering s' (and of
+    seeing z at step 0 when the initial state is s'); rows sum to 1.  Stored
+    as an (S, Z) CSR array, so Storm's deterministic observations (one-hot
+    rows) cost one entry per state; ``matrix`` is the dense view.
+    """
+
+    names: tuple[str, ...]
+    probs: sp.csr_array
+
+    def __post_init__(self):
+        object.__setattr__(self, "names", tuple(self.names))
+        m = sp.csr_array(self.probs, dtype=float)
+        m.sum_duplicates()
+        m.sort_indices()
+        for arr in (m.data, m.indices, m.indptr):
+            arr.setflags(write=False)
+        object.__setattr__(self, "probs", m)
+
+    @staticmethod
+    def deterministic_of(names, observation_of: np.ndarray) -> "DiscreteObservations":
+        """Each state s sees ``names[observation_of[s]]`` with probability 1 (Storm's POMDPs)."""
+        z = np.asarray(observation_of, dtype=np.int64)
+        S = z.size
+        return DiscreteObservations(names, sp.csr_array((np.ones(S), z, np.arange(S + 1)),
+                                                        shape=(S, len(names))))
+
+    @property
+    def num_observations(self) -> int:
+        return len(self.names)
+
+    @cached_property
+    def matrix(self) -> np.ndarray:
+        """Dense (S, Z) observation probabilities."""
+        out = self.probs.toarray()
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def deterministic(self) -> bool:
+        """True when every state emits one observation with probability 1."""
+        m = self.probs
+        return bool(np.all(np.diff(m.indptr) == 1) and np.all(m.data == 1.0))
+
+    @cached_property
+    def observation_of(self) -> np.ndarray:
+        """(S,) the most likely observation of each state (its observation when deterministic)."""
+        m = self.probs
+        out = np.zeros(m.shape[0], dtype=np.int64)
+        rows = np.flatnonzero(np.diff(m.indptr))
+        if rows.size:
+            # reduceat gives each row's maximum; the first entry reaching it is the argmax
+            best = np.maximum.reduceat(m.data, m.indptr[rows])
+            rowid = np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
+            hit = np.flatnonzero(m.data == best[np.searchsorted(rows, rowid)])
+            first = hit[np.unique(rowid[hit], return_index=True)[1]]
+            out[rowid[first]] = m.indices[first]
+        out.setflags(write=False)
+        return out
+
+
+@dataclass(frozen=True, eq=False)
 class VarPomdp:
     """A (possibly interval, possibly fully observable) VAR-POMDP."""
 
@@ -142,13 +213,14 @@ class VarPomdp:
     transitions: tuple[sp.csr_array, ...]
     labels: Mapping[str, np.ndarray]
     initial_belief: np.ndarray
-    observations: ObservationModel | None = None
+    observations: ObservationModel | DiscreteObservations | None = None
     initial_history: np.ndarray | None = None
     transitions_lower: tuple[sp.csr_array, ...] | None = None
     transitions_upper: tuple[sp.csr_array, ...] | None = None
     name: str = ""
     delta: float | None = None  # confidence parameter of a learned interval model
     metadata: Mapping[str, object] = field(default_factory=dict)
+    enabled: np.ndarray | None = None  # (S, A) bool; None = every action everywhere
 
     def __post_init__(self):
         object.__setattr__(self, "states", tuple(self.states))
@@ -156,7 +228,12 @@ class VarPomdp:
         object.__setattr__(self, "transitions", tuple(sp.csr_array(t) for t in self.transitions))
         object.__setattr__(self, "labels", {k: _frozen(v, bool) for k, v in self.labels.items()})
         object.__setattr__(self, "initial_belief", _frozen(self.initial_belief))
-        if self.observations is None:
+        if self.enabled is None:
+            enabled = np.ones((len(self.states), len(self.actions)), dtype=bool)
+        else:
+            enabled = self.enabled
+        object.__setattr__(self, "enabled", _frozen(enabled, bool))
+        if not isinstance(self.observations, ObservationModel):
             hist = np.zeros((0, 0))
         elif self.initial_history is None:
             hist = np.zeros((self.observations.order, self.observations.dim))
@@ -176,6 +253,37 @@ class VarPomdp:
     @property
     def is_fully_observable(self) -> bool:
         return self.observations is None
+
+    @property
+    def is_discrete_pomdp(self) -> bool:
+        """Partially observable with a discrete observation function (a classic POMDP)."""
+        return isinstance(self.observations, DiscreteObservations)
+
+    @property
+    def has_var_observations(self) -> bool:
+        return isinstance(self.observations, ObservationModel)
+
+    @cached_property
+    def all_enabled(self) -> bool:
+        """True when every action is available in every state."""
+        return bool(self.enabled.all())
+
+    @cached_property
+    def observation_enabled(self) -> np.ndarray:
+        """(Z, A) actions available under each discrete observation (all True for unseen ones).
+
+        Meaningful on validated models, where states sharing an observation share their actions.
+        """
+        obs = self.observations
+        if not isinstance(obs, DiscreteObservations):
+            raise ValueError("observation_enabled needs discrete observations")
+        m = obs.probs
+        out = np.ones((obs.num_observations, self.num_actions), dtype=bool)
+        rowid = np.repeat(np.arange(self.num_states), np.diff(m.indptr))
+        pos = m.data > 0
+        out[m.indices[pos]] = self.enabled[rowid[pos]]
+        out.setflags(write=False)
+        return out
 
     @property
     def is_interval(self) -> bool:
