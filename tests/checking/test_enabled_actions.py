@@ -163,3 +163,12 @@ def test_enabled_mask_errors():
                                          r"not enabled in state s0"):
         validate_model(VarPomdp(("s0", "s1"), ("a", "b"), [eye, sp.csr_array(np.array([[1.0, 0], [0, 1]]))],
                                 {}, np.array([1.0, 0.0]), enabled=np.array([[True, False], [True, True]])))
+
+
+def test_restrict_refuses_an_action_disabled_somewhere():
+    from pctl_varpomdp.errors import PctlVarpomdpError
+    from pctl_varpomdp.model import restrict
+
+    model = restricted_mdp(np.random.default_rng(7), S=4, A=2)
+    with pytest.raises(PctlVarpomdpError, match="'a0' is not enabled in state\\(s\\) s1"):
+        restrict(model, "a0")

@@ -25,7 +25,7 @@ def _interval_model() -> VarPomdp:
                     name="m", delta=0.05, metadata={"source": "test"})
 
 
-CHANGED_BY_RESTRICT = {"actions", "transitions", "transitions_lower", "transitions_upper", "name"}
+CHANGED_BY_RESTRICT = {"actions", "transitions", "transitions_lower", "transitions_upper", "name", "enabled"}
 CHANGED_BY_POINT = {"transitions_lower", "transitions_upper", "delta", "name"}
 
 
