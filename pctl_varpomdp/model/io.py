@@ -1,10 +1,13 @@
-"""Reading, writing and validating VAR-POMDP model files (DESIGN §7).
+"""Reading, writing and validating VAR-POMDP model files.
 
-Two formats with the same content, chosen by file suffix:
+Formats, chosen by file suffix through the READERS / WRITERS registries (a new
+format, e.g. PRISM's ``.tra``/``.lab`` or Cassandra's ``.POMDP``, is one entry):
 
 * ``.json`` — ``"format": "var-pomdp/1"``, human-readable (see the README's
   model-format section and :mod:`._json`);
-* ``.npz`` — arrays plus a JSON header, for large models (see :mod:`._npz`).
+* ``.npz`` — arrays plus a JSON header, for large models (see :mod:`._npz`);
+* ``.drn`` — Storm's explicit format (DTMC, MDP, POMDP; see :mod:`.drn`), whose
+  problems are located by line number (``("line 12", "...")``).
 
 Every problem found in a model is collected and raised together as one
 :class:`~pctl_varpomdp.errors.ModelError` whose ``problems`` are
@@ -27,11 +30,48 @@ from ._parts import check_parts, parts_of
 
 __all__ = ["FORMAT", "load_model", "save_model", "model_from_dict", "model_to_dict", "validate_model"]
 
-SUFFIXES = (".json", ".npz")
+def _read_json(path: Path, source: str) -> VarPomdp:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ModelError([("", "not a UTF-8 text file (expected a JSON model)")], source=source) from None
+    return from_dict(loads(text, source), source=source, booleans=may_hold_booleans(text))
+
+
+def _read_drn(path: Path, source: str) -> VarPomdp:
+    from .drn import read_drn  # only DRN users pay for the module
+
+    return read_drn(path.read_bytes(), source)
+
+
+def _write_json(model: VarPomdp, path: Path, options: dict) -> None:
+    with atomic_open(path, "w", encoding="utf-8") as fh:
+        write(to_dict(model, dense=options.get("dense"), plain=False), fh.write)
+
+
+def _write_npz(model: VarPomdp, path: Path, options: dict) -> None:
+    with atomic_open(path, "wb") as fh:
+        save_npz(model, fh, compress=options.get("compress", False))
+
+
+def _write_drn(model: VarPomdp, path: Path, options: dict) -> None:
+    from .drn import drn_text_chunks
+
+    chunks = drn_text_chunks(model, initial_support=options.get("initial_support", False))
+    first = next(chunks)  # model-level problems (e.g. a non-uniform initial belief) before the file opens
+    with atomic_open(path, "w", encoding="utf-8") as fh:
+        fh.write(first)
+        for chunk in chunks:
+            fh.write(chunk)
+
+
+READERS = {".json": _read_json, ".npz": load_npz, ".drn": _read_drn}
+WRITERS = {".json": _write_json, ".npz": _write_npz, ".drn": _write_drn}
+SUFFIXES = tuple(READERS)
 
 
 def load_model(path: str | os.PathLike) -> VarPomdp:
-    """Read and validate a model file (``.json`` or ``.npz``).
+    """Read and validate a model file (``.json``, ``.npz`` or Storm's ``.drn``).
 
     Raises ModelError naming the file and every problem found in it.
     """
@@ -42,24 +82,23 @@ def load_model(path: str | os.PathLike) -> VarPomdp:
         raise ModelError([("", "file not found")], source=source)
     if path.is_dir():
         raise ModelError([("", "is a directory, expected a model file")], source=source)
-    if suffix == ".npz":
-        return load_npz(path, source)
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise ModelError([("", "not a UTF-8 text file (expected a JSON model)")], source=source) from None
+        return READERS[suffix](path, source)
     except OSError as err:
         raise ModelError([("", f"cannot read file: {err.strerror or err}")], source=source) from None
-    return from_dict(loads(text, source), source=source, booleans=may_hold_booleans(text))
 
 
 def save_model(model: VarPomdp, path: str | os.PathLike, *, dense: bool | None = None,
-               compress: bool = False) -> None:
-    """Validate ``model`` and write it as ``.json`` or ``.npz`` (by suffix).
+               compress: bool = False, initial_support: bool = False) -> None:
+    """Validate ``model`` and write it as ``.json``, ``.npz`` or ``.drn`` (by suffix).
 
     ``dense`` (JSON only): force dense or sparse transition matrices; None
     chooses dense for small models.  ``compress`` (npz only): zip deflate.
     Floats are written exactly (shortest repr), so ``load_model`` round-trips.
+    DRN: fully observable models as DTMC/MDP, deterministic discrete
+    observations as POMDP, VAR models as their fully observable part;
+    ``initial_support`` allows a non-uniform initial belief, written as its
+    support (DRN's 'init' label cannot carry probabilities).
     The file is written atomically (:mod:`pctl_varpomdp._atomic`): a failed or
     interrupted save leaves the previous file as it was.
     """
@@ -68,12 +107,7 @@ def save_model(model: VarPomdp, path: str | os.PathLike, *, dense: bool | None =
     suffix = _suffix(path, source)
     validate_model(model)
     try:
-        if suffix == ".npz":
-            with atomic_open(path, "wb") as fh:
-                save_npz(model, fh, compress=compress)
-        else:
-            with atomic_open(path, "w", encoding="utf-8") as fh:
-                write(to_dict(model, dense=dense, plain=False), fh.write)
+        WRITERS[suffix](model, path, {"dense": dense, "compress": compress, "initial_support": initial_support})
     except OSError as err:
         raise ModelError([("", f"cannot write file: {err.strerror or err}")], source=source) from None
 
@@ -108,5 +142,5 @@ def _suffix(path: Path, source: str) -> str:
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
         raise ModelError([("", f"unsupported model file type {path.suffix or '(no suffix)'!r}; "
-                               f"use .json or .npz")], source=source)
+                               f"use {', '.join(SUFFIXES[:-1])} or {SUFFIXES[-1]}")], source=source)
     return suffix

@@ -277,5 +277,5 @@ def test_save_model_refuses_invalid_model_and_bad_suffix(tmp_path):
     with pytest.raises(ModelError, match=r"transitions\.a\[0\]"):
         save_model(_mdp(transitions=(sp.csr_array(np.array([[0.5, 0.4], [0.0, 1.0]])),)), tmp_path / "m.json")
     assert not (tmp_path / "m.json").exists()
-    with pytest.raises(ModelError, match="use .json or .npz"):
+    with pytest.raises(ModelError, match="use .json, .npz or .drn"):
         save_model(_mdp(), tmp_path / "m.yaml")

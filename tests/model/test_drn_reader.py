@@ -1,0 +1,149 @@
+"""Storm's DRN format: reader (line-numbered errors), writer and round trips."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp.errors import ModelError
+from pctl_varpomdp.model.drn import read_drn
+from pctl_varpomdp.model.io import load_model, save_model
+
+# Storm's own layout (exporter output) with the grammar's corners: comments inside @model,
+# repeated __NOLABEL__ choices, rewards, a quoted label, indentation-free lines.
+MDP = """// Exported by storm
+// Original model type: MDP
+@type: MDP
+@value_type: double
+@parameters
+
+@reward_models
+steps
+@nr_states
+4
+@nr_choices
+6
+@model
+state 0 [0] init
+//[x=0]
+\taction __NOLABEL__ [1]
+\t\t1 : 0.5
+\t\t2 : 0.5
+\taction __NOLABEL__ [1]
+\t\t3 : 1
+state 1 [0] goal "far away"
+\taction a [0]
+\t\t1 : 1
+state 2 [0]
+\taction a [0]
+\t\t0 : 0.25
+\t\t3 : 0.75
+\taction b [0]
+2 : 1
+state 3 [0] deadlock
+\taction __NOLABEL__ [0]
+\t\t3 : 1
+"""
+
+
+def test_reads_storm_layout():
+    m = read_drn(MDP.encode())
+    assert m.states == ("0", "1", "2", "3")
+    assert m.actions == ("__NOLABEL__", "__NOLABEL__#2", "a", "b")
+    assert m.enabled.tolist() == [[True, True, False, False], [False, False, True, False],
+                                  [False, False, True, True], [True, False, False, False]]
+    assert set(m.labels) == {"init", "goal", "far away", "deadlock"}
+    assert m.labels["far away"].tolist() == [False, True, False, False]
+    assert m.initial_belief.tolist() == [1.0, 0.0, 0.0, 0.0]
+    assert m.transitions[1].toarray()[0].tolist() == [0, 0, 0, 1.0]
+    assert m.transitions[2].toarray()[2].tolist() == [0.25, 0, 0, 0.75]
+    assert "reward models ignored" in " ".join(m.metadata["notes"])
+
+
+def test_round_trip_through_save_model(tmp_path):
+    m = read_drn(MDP.encode())
+    save_model(m, tmp_path / "m.drn")
+    back = load_model(tmp_path / "m.drn")
+    assert back.actions == m.actions and np.array_equal(back.enabled, m.enabled)
+    for t, u in zip(m.transitions, back.transitions):
+        assert (t != u).nnz == 0
+    assert {k: v.tolist() for k, v in back.labels.items()} == {k: v.tolist() for k, v in m.labels.items()}
+    # the written file uses Storm's labels again: two __NOLABEL__ choices in state 0
+    text = (tmp_path / "m.drn").read_text()
+    assert text.split("state 1")[0].count("action __NOLABEL__\n") == 2
+
+
+POMDP = """@type: POMDP
+@nr_states
+3
+@nr_choices
+5
+@model
+state 0 {1} init
+\taction go
+\t\t1 : 1/3
+\t\t2 : 2/3
+state 1 {0} goal
+\taction stay
+\t\t1 : 1
+\taction go
+\t\t2 : 1
+state 2 {0}
+\taction stay
+\t\t2 : 1
+\taction go
+\t\t2 : 1
+"""
+
+
+def test_reads_pomdp_with_fractions():
+    m = read_drn(POMDP.encode())
+    assert m.is_discrete_pomdp and m.observations.deterministic
+    assert m.observations.names == ("0", "1")
+    assert m.observations.observation_of.tolist() == [1, 0, 0]
+    assert m.transitions[m.actions.index("go")].toarray()[0].tolist() == [0, 1 / 3, 2 / 3]
+
+
+def _error(text: str) -> list:
+    with pytest.raises(ModelError) as err:
+        read_drn(text.encode())
+    return list(err.value.problems)
+
+
+@pytest.mark.parametrize("old,new,where,what", [
+    ("\t\t2 : 0.5\n", "\t\t2 : 0.4\n", "line 16", "sum to 0.9"),  # the action line of the choice
+    ("\t\t3 : 0.75\n", "\t\t7 : 0.75\n", "line 27", "target state 7 out of range"),
+    ("\t\t3 : 0.75\n", "\t\t3 0.75\n", "line 27", "expected '<target> : <probability>'"),
+    ("\t\t3 : 0.75\n", "\t\t3 : 0.7x5\n", "line 27", "probability must be a number"),
+    ("state 2 [0]\n", "state 5 [0]\n", "line 24", "expected state id 2"),
+    ("@type: MDP", "@type: CTMC", "line 3", "not supported"),
+    ("\t\t1 : 1\n", "\t\t1 : 1\n\t\t1 : 0\n", "line 24", "second transition to state 1"),
+    ("state 3 [0] deadlock\n", "stat 3\n", "line 30", "cannot parse"),
+    ("@nr_states\n4", "@nr_states\n5", "line 30", "4 states in the file, but @nr_states declares 5"),
+    ("\t\t1 : 1\n", "", "line 22", "has no transitions"),
+])
+def test_malformed_files_name_the_line(old, new, where, what):
+    assert old in MDP
+    problems = _error(MDP.replace(old, new, 1))
+    assert any(p == where and what in m for p, m in problems), problems
+
+
+def test_pomdp_states_sharing_an_observation_offer_the_same_labels():
+    bad = POMDP.replace("state 2 {0}\n\taction stay\n\t\t2 : 1\n\taction go", "state 2 {0}\n\taction stay\n\t\t2 : 1\n\taction jump")
+    problems = _error(bad)
+    assert any(p in ("line 11", "line 15") and "same observation '0'" in m for p, m in problems), problems
+
+
+def test_cli_reads_drn_and_exits_2_on_errors(tmp_path):
+    good, bad = tmp_path / "m.drn", tmp_path / "bad.drn"
+    good.write_text(MDP)
+    bad.write_text(MDP.replace("\t\t2 : 0.5\n", "\t\t2 : 0.4\n"))
+    run = lambda p: subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "info", str(p)],  # noqa: E731
+                                   capture_output=True, text=True)
+    ok = run(good)
+    assert ok.returncode == 0 and "4 states" not in ok.stderr and "MDP" in ok.stdout
+    err = run(bad)
+    assert err.returncode == 2 and "line 16" in err.stderr and "Traceback" not in err.stderr
