@@ -39,7 +39,9 @@ only state and action lines are touched one by one.  Every problem names its lin
 
 from __future__ import annotations
 
+import io
 import re
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -325,14 +327,30 @@ class _Body:
     def _choice_labels(self, label_line, is_action, fs, ends) -> list[str]:
         """Label of each choice: the name after 'action' (implicit first choices: __NOLABEL__)."""
         base, data = self.start, self.data
-        out = []
         has = is_action[label_line]
-        for ok, a, b in zip(has.tolist(), (fs[label_line] + base).tolist(), (ends[label_line] + base).tolist()):
-            if not ok:
-                out.append(NOLABEL)
-                continue
-            rest = data[a + 7:b].split(None, 1)
-            out.append(rest[0].decode("utf-8", "replace") if rest else "")
+        lines = label_line[has]
+        # the name runs from after "action " to the next blank (a handful of vectorised passes)
+        arr = np.frombuffer(data, dtype=np.uint8)
+        start = fs[lines] + base + 7
+        while True:  # extra blanks after "action"
+            live = np.flatnonzero(start < ends[lines] + base)
+            blank = live[(arr[start[live]] == _SPACE) | (arr[start[live]] == _TAB)]
+            if blank.size == 0:
+                break
+            start[blank] += 1
+        stop = start.copy()
+        limit = ends[lines] + base
+        live = np.arange(lines.size)
+        while live.size:
+            live = live[stop[live] < limit[live]]
+            c = arr[stop[live]]
+            live = live[(c != _SPACE) & (c != _TAB)]
+            stop[live] += 1
+        raw = [data[x:y] for x, y in zip(start.tolist(), stop.tolist())]
+        decoded = {name: name.decode("utf-8", "replace") for name in set(raw)}
+        out = [NOLABEL] * label_line.size
+        for k, name in zip(np.flatnonzero(has).tolist(), raw):
+            out[k] = decoded[name]
         bad = [k for k, lab in enumerate(out) if not lab or lab.startswith("[")]
         self.problems.capped_lines(np.asarray(bad, dtype=np.int64), lambda k: self.lineno(label_line[k]),
                                    lambda k: "'action' without a name (Storm writes __NOLABEL__ for unnamed "
@@ -341,86 +359,70 @@ class _Body:
 
     # transitions -------------------------------------------------------------
     def _transitions(self, arr, fs, ends, trans_lines):
-        """(targets int64, probabilities float64) of every transition line, in file order."""
+        """(targets int64, probabilities float64) of every transition line, in file order.
+
+        The runs of consecutive transition lines are joined into one text that numpy's C
+        ``loadtxt`` parses as two ':'-separated columns (targets are exact as floats below
+        2**53); only on failure (or fractions) are lines looked at one by one.
+        """
         m = trans_lines.size
-        targets = np.empty(m, dtype=np.int64)
-        probs = np.empty(m, dtype=np.float64)
-        # exactly one ':' per transition line
-        colons = np.flatnonzero(arr == _COLON)
-        line_of_colon = np.searchsorted(fs, colons, side="right") - 1
-        per_line = np.bincount(line_of_colon, minlength=fs.size)[trans_lines]
-        bad = np.flatnonzero(per_line != 1)
-        self.problems.capped_lines(bad, lambda k: self.lineno(trans_lines[k]),
-                                   lambda k: f"expected '<target> : <probability>', got "
-                                             f"{self._text(fs[trans_lines[k]], ends[trans_lines[k]])[:60]!r}",
-                                   "malformed transition lines")
-        if bad.size:
-            return targets, probs
-        for c0 in range(0, m, CHUNK_LINES):
-            rows = trans_lines[c0:c0 + CHUNK_LINES]
-            lo, hi = int(fs[rows[0]]), int(ends[rows[-1]])
-            piece = arr[lo:hi].copy()
-            # blank everything between the chunk's transition lines (state/action/comment lines)
-            keep = np.zeros(hi - lo + 1, dtype=np.int8)
-            keep[fs[rows] - lo] = 1      # positions are distinct: a line ends before the next starts
-            keep[ends[rows] - lo] = -1
-            inside = np.cumsum(keep[:-1], dtype=np.int8) > 0
-            piece[~inside] = _SPACE
-            piece[piece == _COLON] = _SPACE
-            tokens = piece.tobytes().split()
-            if len(tokens) != 2 * rows.size:
-                self._token_problem(fs, ends, rows)
-                return targets, probs
+        if m == 0:
+            return np.zeros(0, np.int64), np.zeros(0)
+        # runs of consecutive line numbers
+        cut = np.flatnonzero(np.diff(trans_lines) != 1)
+        first = np.concatenate(([trans_lines[0]], trans_lines[cut + 1]))
+        last = np.concatenate((trans_lines[cut], [trans_lines[-1]]))
+        base, data = self.start, self.data
+        text = b"\n".join([data[x:y] for x, y in zip((fs[first] + base).tolist(), (ends[last] + base).tolist())])
+        fractions = b"/" in text
+        if not fractions:
             try:
-                targets[c0:c0 + rows.size] = np.fromiter(map(int, tokens[0::2]), np.int64, count=rows.size)
-            except ValueError:
-                self._bad_numbers(tokens[0::2], rows, fs, ends, integer=True)
-                return targets, probs
-            vals = tokens[1::2]
-            try:
-                probs[c0:c0 + rows.size] = np.fromiter(map(float, vals), np.float64, count=rows.size)
-            except ValueError:
-                parsed = self._slow_numbers(vals, rows, fs, ends)
-                if parsed is None:
-                    return targets, probs
-                probs[c0:c0 + rows.size] = parsed
-        return targets, probs
+                with warnings.catch_warnings():
+                    warnings.simplefilter("error")  # e.g. "input contained no data"
+                    table = np.loadtxt(io.StringIO(text.decode("ascii")), delimiter=":", dtype=np.float64,
+                                       ndmin=2, comments=None)
+                if table.shape == (m, 2):
+                    targets = table[:, 0]
+                    whole = (targets >= 0) & (targets == np.floor(targets)) & (targets < 2**53)
+                    if whole.all():
+                        return targets.astype(np.int64), np.ascontiguousarray(table[:, 1])
+            except (ValueError, UnicodeDecodeError, Warning):
+                pass
+        return self._transitions_slowly(fs, ends, trans_lines)
 
-    def _token_problem(self, fs, ends, rows):
-        bad = [k for k, r in enumerate(rows.tolist())
-               if len(self.data[self.start + fs[r]:self.start + ends[r]].replace(b":", b" ").split()) != 2]
-        self.problems.capped_lines(np.asarray(bad, dtype=np.int64), lambda k: self.lineno(rows[k]),
-                                   lambda k: f"expected '<target> : <probability>', got "
-                                             f"{self._text(fs[rows[k]], ends[rows[k]])[:60]!r}",
-                                   "malformed transition lines")
-
-    def _bad_numbers(self, tokens, rows, fs, ends, integer: bool):
-        bad = []
-        for k, t in enumerate(tokens):
-            if not t.isdigit():
-                bad.append(k)
-        self.problems.capped_lines(np.asarray(bad, dtype=np.int64), lambda k: self.lineno(rows[k]),
-                                   lambda k: f"target state must be a non-negative integer, got "
-                                             f"{tokens[k].decode('utf-8', 'replace')!r}", "bad target states")
-
-    def _slow_numbers(self, tokens, rows, fs, ends):
-        """Probabilities with fractions (``@value_type: rational``) or errors to report."""
-        out = np.empty(len(tokens))
-        bad = []
-        for k, t in enumerate(tokens):
-            try:
-                out[k] = float(t)
-            except ValueError:
+    def _transitions_slowly(self, fs, ends, trans_lines):
+        """Line by line: fractions ``p/q``, and the exact line of every malformed entry."""
+        base, data = self.start, self.data
+        m = trans_lines.size
+        targets = np.zeros(m, np.int64)
+        probs = np.zeros(m)
+        bad: list[tuple[int, str]] = []
+        for k, (x, y) in enumerate(zip((fs[trans_lines] + base).tolist(), (ends[trans_lines] + base).tolist())):
+            line = data[x:y]
+            left, colon, right = line.partition(b":")
+            left, right = left.strip(), right.strip()
+            if not colon or not left or not right or b":" in right or len(right.split()) != 1:
+                bad.append((k, f"expected '<target> : <probability>', got {line.decode('utf-8', 'replace')[:60]!r}"))
+            elif not left.isdigit():
+                bad.append((k, f"target state must be a non-negative integer, got "
+                               f"{left.decode('utf-8', 'replace')!r}"))
+            else:
+                targets[k] = int(left)
                 try:
-                    out[k] = float(Fraction(t.decode("ascii")))
-                except (ValueError, ZeroDivisionError, UnicodeDecodeError, OverflowError):
-                    bad.append(k)
-        if bad:
-            self.problems.capped_lines(np.asarray(bad, dtype=np.int64), lambda k: self.lineno(rows[k]),
-                                       lambda k: f"probability must be a number or a fraction p/q, got "
-                                                 f"{tokens[k].decode('utf-8', 'replace')!r}", "bad probabilities")
-            return None
-        return out
+                    probs[k] = float(right)
+                except ValueError:
+                    try:
+                        probs[k] = float(Fraction(right.decode("ascii")))
+                    except (ValueError, ZeroDivisionError, UnicodeDecodeError, OverflowError):
+                        bad.append((k, f"probability must be a number or a fraction p/q, got "
+                                       f"{right.decode('utf-8', 'replace')[:40]!r}"))
+            if len(bad) > MAX_LISTED:
+                break
+        for k, message in bad[:MAX_LISTED]:
+            self.problems.at(self.lineno(trans_lines[k]), message)
+        if len(bad) > MAX_LISTED:
+            self.problems.add("", "... and more malformed transition lines")
+        return targets, probs
 
     # assembly ----------------------------------------------------------------
     def _assemble(self, S, C, choice_state, choice_line, names, entry_choice, trans_lines, targets, probs):
