@@ -1,12 +1,14 @@
-"""Benchmark: save/load of a large sparse model as JSON and npz.
+"""Benchmark: save/load of a large sparse model as JSON, npz and Storm's DRN.
 
     python benchmarks/bench_model_io.py [--states 200000] [--actions 3] [--successors 10]
-                                        [--repeats 3] [--interval]
+                                        [--repeats 3] [--interval] [--formats .json,.npz,.drn]
 
 Generates a random fully observable model (about ``successors`` distinct
-successors per state-action), then reports median wall times of
+successors per state-action), then reports median wall and CPU times of
 ``save_model`` / ``load_model`` for each format, the file sizes, and how the
 JSON load splits into ``json.loads`` and building + validating the model.
+The DRN file is generated here only (about 190 MB for the default model), and
+its load must stay under 8 s (twice the JSON load of the same model).
 """
 
 from __future__ import annotations
@@ -60,12 +62,16 @@ def generate(rng: np.random.Generator, num_states: int, num_actions: int, succes
                     name="bench", delta=0.05 if interval else None)
 
 
-def median_time(fn, repeats: int) -> float:
-    times = []
+def median_time(fn, repeats: int, cpu: list | None = None) -> float:
+    """Median wall time of ``repeats`` calls; the median CPU time is appended to ``cpu``."""
+    times, cpus = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         times.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    if cpu is not None:
+        cpu.append(statistics.median(cpus))
     return statistics.median(times)
 
 
@@ -77,6 +83,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--interval", action="store_true", help="also store lower/upper bounds")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--formats", default=".json,.npz,.drn", help="comma-separated suffixes")
     args = parser.parse_args()
 
     model = generate(np.random.default_rng(args.seed), args.states, args.actions, args.successors, args.interval)
@@ -84,15 +91,20 @@ def main() -> None:
           f"{', interval' if args.interval else ''}; median of {args.repeats} runs")
     print(f"validate_model (in memory): {median_time(lambda: validate_model(model), args.repeats):8.3f} s")
     with tempfile.TemporaryDirectory() as tmp:
-        for suffix in (".json", ".npz"):
+        for suffix in args.formats.split(","):
+            if suffix == ".drn" and args.interval:
+                print(".drn   skipped: DRN holds point transitions only")
+                continue
             path = Path(tmp) / f"model{suffix}"
-            t_save = median_time(lambda: save_model(model, path), args.repeats)
-            t_load = median_time(lambda: load_model(path), args.repeats)
+            cpu: list = []
+            t_save = median_time(lambda: save_model(model, path), args.repeats, cpu)
+            t_load = median_time(lambda: load_model(path), args.repeats, cpu)
             loaded = load_model(path)
             assert all(np.array_equal(a.data, b.data) and np.array_equal(a.indices, b.indices)
                        for a, b in zip(model.transitions, loaded.transitions)), "round trip changed the model"
             size = path.stat().st_size / 2**20
-            print(f"{suffix:5}  save {t_save:8.3f} s   load {t_load:8.3f} s   size {size:8.1f} MiB")
+            print(f"{suffix:5}  save {t_save:8.3f} s (CPU {cpu[0]:.3f})   load {t_load:8.3f} s (CPU {cpu[1]:.3f})"
+                  f"   size {size:8.1f} MiB")
             if suffix == ".json":
                 text = path.read_text()
                 t_parse = median_time(lambda: json.loads(text), args.repeats)

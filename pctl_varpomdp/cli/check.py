@@ -16,7 +16,7 @@ from pctl_varpomdp.errors import PctlVarpomdpError
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("model", metavar="MODEL", help="model file (.json or .npz)")
+    parser.add_argument("model", metavar="MODEL", help="model file (.json, .npz or Storm's .drn)")
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
     parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")

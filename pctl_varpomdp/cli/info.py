@@ -41,6 +41,7 @@ def summary(model, source: str) -> dict:
         "interval": model.is_interval,
         "delta": model.delta,
         "initial_support": int(np.count_nonzero(model.initial_belief > 0)),
+        "notes": list(model.metadata.get("notes", [])) if isinstance(model.metadata.get("notes"), list) else [],
     }
 
 
@@ -76,7 +77,7 @@ def _text(info: dict, model) -> str:
         ("labels", labels),
         ("observability", kind),
         ("initial belief", shown),
-    ]
+    ] + [("note", note) for note in info["notes"]]
     return "\n".join(f"{k + ':':<16}{v}" for k, v in rows)
 
 

@@ -27,10 +27,10 @@ Mapping onto :class:`VarPomdp`:
   one value per initial state instead; with one initial state the two agree);
 * POMDP observations ``{z}`` are deterministic observations named ``str(z)``;
 * reward models are ignored (PCTL here has no rewards): the model's metadata says so;
-* a choice whose probabilities sum to 1 within :data:`ROUNDING_TOL` (but not within
-  the 1e-9 of the JSON format) is renormalised and counted in the metadata: Storm
-  writes doubles with 6 significant digits unless told otherwise, so 1/3 arrives as
-  0.333333.
+* a choice whose probabilities sum to 1 within :data:`ROUNDING_TOL` per successor (but
+  not within the 1e-9 of the JSON format) is renormalised and counted in the
+  metadata: Storm writes doubles with 6 significant digits unless told otherwise, so
+  1/3 arrives as 0.333333.
 
 The reader is vectorised: line classes, targets and probabilities come from numpy
 passes over the whole text and ``bytes.split``/``float`` over the transition block;
@@ -53,7 +53,7 @@ from .varpomdp import DiscreteObservations, VarPomdp
 
 TYPES = ("DTMC", "MDP", "POMDP")
 VALUE_TYPES = ("double", "rational")
-ROUNDING_TOL = 1e-6
+ROUNDING_TOL = 1e-6  # per successor of a choice: 6 significant digits are within 5e-7 of the value
 NOLABEL = "__NOLABEL__"
 CHUNK_LINES = 1 << 20  # transition lines tokenised at once (bounds the temporary token lists)
 _LABEL = re.compile(r'"([^"]+?)"(?=\s|$|")|([^\s"]+)')
@@ -459,7 +459,8 @@ class _Body:
             entry_choice, targets, probs, trans_lines = (x[order] for x in (entry_choice, targets, probs, trans_lines))
         sums = np.bincount(entry_choice, weights=probs, minlength=C)
         dev = np.abs(sums - 1.0)
-        problems.capped_lines(np.flatnonzero(dev > ROUNDING_TOL), lambda c: self.lineno(choice_line[c]),
+        # rounded decimals: each successor's probability may be off by half a unit in its last digit
+        problems.capped_lines(np.flatnonzero(dev > ROUNDING_TOL * counts), lambda c: self.lineno(choice_line[c]),
                               lambda c: f"probabilities of choice {names[c]!r} of state {choice_state[c]} sum to "
                                         f"{fmt(sums[c])}, expected 1", "choices not summing to 1")
         self.fail_if_problems()

@@ -147,3 +147,49 @@ def test_cli_reads_drn_and_exits_2_on_errors(tmp_path):
     assert ok.returncode == 0 and "4 states" not in ok.stderr and "MDP" in ok.stdout
     err = run(bad)
     assert err.returncode == 2 and "line 16" in err.stderr and "Traceback" not in err.stderr
+
+
+def test_writer_refuses_what_drn_cannot_say(tmp_path):
+    from pctl_varpomdp.model.io import model_from_dict
+
+    doc = {"format": "var-pomdp/1", "states": ["s0", "s1"], "actions": ["go on"],
+           "transitions": {"go on": [[0.0, 1.0], [0.0, 1.0]]}, "initial": {"belief": {"s0": 0.3, "s1": 0.7}}}
+    with pytest.raises(ModelError, match="only a uniform initial belief"):
+        save_model(model_from_dict(doc), tmp_path / "m.drn")
+    with pytest.raises(ModelError, match="cannot contain blanks"):
+        save_model(model_from_dict(doc), tmp_path / "m.drn", initial_support=True)
+    doc["actions"], doc["transitions"] = ["go"], {"go": doc["transitions"]["go on"]}
+    save_model(model_from_dict(doc), tmp_path / "m.drn", initial_support=True)
+    back = load_model(tmp_path / "m.drn")
+    assert back.initial_belief.tolist() == [0.5, 0.5]  # the support, uniform: as Storm reads 'init'
+    assert "non-uniform" in (tmp_path / "m.drn").read_text()
+    doc["observations"] = {"discrete": ["x", "y"], "probs": {"s0": {"x": 0.5, "y": 0.5}, "s1": "y"}}
+    with pytest.raises(ModelError, match="one observation per state"):
+        save_model(model_from_dict(doc), tmp_path / "p.drn", initial_support=True)
+
+
+def test_a_var_model_exports_its_fully_observable_part(tmp_path):
+    from pctl_varpomdp import check
+    from pctl_varpomdp.model.io import model_from_dict
+
+    doc = {"format": "var-pomdp/1", "states": ["s0", "s1", "s2"], "actions": ["a", "b"],
+           "labels": {"goal": ["s2"]},
+           "transitions": {"a": [[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]],
+                           "b": [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]},
+           "initial": {"belief": {"s0": 1.0}},
+           "observations": {"dim": 1, "order": 0, "modes": {s: {"lags": [], "offset": [float(i)], "cov": [[1.0]]}
+                                                          for i, s in enumerate(["s0", "s1", "s2"])}}}
+    model = model_from_dict(doc)
+    save_model(model, tmp_path / "m.drn")
+    back = load_model(tmp_path / "m.drn")
+    assert back.is_fully_observable and "observations dropped" in (tmp_path / "m.drn").read_text()
+    mdp = model_from_dict({k: v for k, v in doc.items() if k != "observations"})
+    for f in ('Pmax=? [ F<=2 "goal" ]', 'Pmin=? [ F<=3 "goal" ]'):
+        assert check(back, f).estimate == check(mdp, f).estimate
+
+
+def test_storm_files_with_six_digit_probabilities_are_renormalised_with_a_note():
+    text = MDP.replace("\t\t1 : 0.5\n\t\t2 : 0.5\n", "\t\t1 : 0.333333\n\t\t2 : 0.666666\n")
+    m = read_drn(text.encode())
+    assert m.transitions[0].toarray()[0].sum() == pytest.approx(1.0, abs=1e-15)
+    assert any("renormalised" in n for n in m.metadata["notes"])
