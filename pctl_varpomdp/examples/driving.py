@@ -67,6 +67,10 @@ const int H = 10;
 // Safety, weaker: ... at most 0.7.
 "off_lane_bounded": P<=0.7 [ F<=H "off_lane" ];
 
+// Safety in between: ... at most 0.2. Six demonstrations leave it undecided; the demo
+// projects how much more data would decide it, collects that much and checks again.
+"off_lane_moderate": P<=0.2 [ F<=H "off_lane" ];
+
 // Safety as an invariant: under every policy the car stays on the lane for H steps
 // with probability at least 0.3.
 "stay_on_lane": P>=0.3 [ G<=H "on_lane" ];
@@ -249,6 +253,16 @@ def generate_dataset(directory, *, seed: int = DEFAULT_SEED, lengths=DEFAULT_LEN
     scenario = default_scenario()
     demos = simulate(scenario, lengths, rng=np.random.default_rng(seed))
     return write_demonstrations(demos, directory, scenario, seed=seed)
+
+
+def extra_demonstrations(count: int, *, seed: int = DEFAULT_SEED, length: int = DEFAULT_LENGTHS[0]
+                         ) -> list[Demonstration]:
+    """``count`` further demonstrations of the shipped scenario (``length`` rows each), drawn from a
+    stream independent of the shipped data set's (the first ``SeedSequence(seed)`` child)."""
+    if isinstance(count, bool) or int(count) != count or count < 0:
+        raise ValueError(f"count must be a non-negative integer, got {count!r}")
+    stream = np.random.SeedSequence(seed).spawn(1)[0]
+    return simulate(default_scenario(), [int(length)] * int(count), rng=np.random.default_rng(stream))
 
 
 def load_truth(directory) -> dict:
