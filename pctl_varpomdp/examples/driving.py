@@ -255,13 +255,16 @@ def generate_dataset(directory, *, seed: int = DEFAULT_SEED, lengths=DEFAULT_LEN
     return write_demonstrations(demos, directory, scenario, seed=seed)
 
 
-def extra_demonstrations(count: int, *, seed: int = DEFAULT_SEED, length: int = DEFAULT_LENGTHS[0]
-                         ) -> list[Demonstration]:
-    """``count`` further demonstrations of the shipped scenario (``length`` rows each), drawn from a
-    stream independent of the shipped data set's (the first ``SeedSequence(seed)`` child)."""
+def extra_demonstrations(count: int, *, seed: int = DEFAULT_SEED, batch: int = 0,
+                         length: int = DEFAULT_LENGTHS[0]) -> list[Demonstration]:
+    """``count`` further demonstrations of the shipped scenario (``length`` rows each). Batch ``b`` is
+    drawn from child ``b`` of ``SeedSequence(seed)``: independent of the shipped data set (the root
+    stream) and of the other batches."""
     if isinstance(count, bool) or int(count) != count or count < 0:
         raise ValueError(f"count must be a non-negative integer, got {count!r}")
-    stream = np.random.SeedSequence(seed).spawn(1)[0]
+    if isinstance(batch, bool) or int(batch) != batch or batch < 0:
+        raise ValueError(f"batch must be a non-negative integer, got {batch!r}")
+    stream = np.random.SeedSequence(seed).spawn(int(batch) + 1)[int(batch)]
     return simulate(default_scenario(), [int(length)] * int(count), rng=np.random.default_rng(stream))
 
 
