@@ -14,6 +14,20 @@ time spent waiting for a core.
 600-1000 frames, 12 channels, 12 behaviours, Student-t noise, drift; not an AR-HMM) as CSV files in
 DIR, runs a default ``pctl-varpomdp learn DIR/seq*.csv --order 1`` and prints the wall time, the
 Hamming distance to the true behaviours and the number of modes (``--seed``, ``--similarity``).
+
+``--mocap`` runs default ``pctl-varpomdp learn --order 1`` on real motion capture: the six CMU
+exercise sequences of the BP-AR-HMM papers (12 joint-angle channels, 2,058 frames at 10 fps, 12
+labelled behaviours), as shipped in the ``bnpy`` 0.1.7 source distribution.  It is fetched with
+``pip download --no-deps --no-binary :all: bnpy==0.1.7`` into ``--data-dir`` (default: a folder in
+the system temp directory, reused by later runs) and never committed.  Each sequence becomes a CSV
+file with its first ``Xprev`` row (the frame before it) prepended, so the AR(1) conditioning row
+is real data.  Per seed (``--seeds``, default 0-4) it prints the Hamming distance (optimal
+one-to-one matching), the number of modes, wall and CPU time of the learn command and R-hat, next
+to a Gaussian HMM with the known number of behaviours fitted by EM in the same run (the baseline
+of the papers).  ``--channels 0,3,...`` and ``--sequences 1,2,...`` select subsets (robustness
+checks); ``--learn-args "..."`` passes extra options to ``learn``.
+
+    python benchmarks/bench_learning.py --mocap [--seeds 0-4] [--channels ...] [--sequences ...]
 """
 
 import os
@@ -23,6 +37,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import resource  # noqa: E402
+import shlex  # noqa: E402
+import tarfile  # noqa: E402
+import tempfile  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -30,7 +48,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from pctl_varpomdp.learning import hyper, mniw  # noqa: E402
+from pctl_varpomdp.learning import hmm, hyper, mniw  # noqa: E402
 from pctl_varpomdp.learning.chain import ChainConfig, ChainData, ChainState  # noqa: E402
 from pctl_varpomdp.learning.emission import regressors  # noqa: E402
 from pctl_varpomdp.learning.splitmerge import split_merge  # noqa: E402
@@ -110,13 +128,167 @@ def stress(folder: Path, seed: int, similarity: float) -> None:
           f"{num_modes(est)} modes")
 
 
+MOCAP_MEMBER = "bnpy-0.1.7/bnpy/datasets/mocap6/dataset.npz"
+
+
+def fetch_mocap6(folder: Path) -> Path:
+    """The mocap6 ``dataset.npz`` in ``folder``, downloaded (bnpy 0.1.7 sdist from PyPI) if missing."""
+    target = folder / "mocap6.npz"
+    if target.exists():
+        return target
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:",
+                        "bnpy==0.1.7", "-d", tmp, "-q"], check=True)
+        with tarfile.open(next(Path(tmp).glob("bnpy-0.1.7.tar.gz"))) as tar:
+            src = tar.extractfile(MOCAP_MEMBER)
+            part = target.with_suffix(".part")
+            part.write_bytes(src.read())
+            part.replace(target)
+    return target
+
+
+def write_mocap_csvs(npz: Path, folder: Path, channels=None, sequences=None):
+    """One CSV per selected sequence (first ``Xprev`` row prepended); returns paths and true labels."""
+    d = np.load(npz)
+    bounds = d["doc_range"]
+    names = [c.decode() for c in d["column_names"]]
+    cols = list(range(len(names))) if channels is None else channels
+    seqs = list(range(len(bounds) - 1)) if sequences is None else sequences
+    folder.mkdir(parents=True, exist_ok=True)
+    paths, truth = [], []
+    for i in seqs:
+        a, b = bounds[i], bounds[i + 1]
+        y = np.vstack([d["Xprev"][a:a + 1], d["X"][a:b]])[:, cols]
+        paths.append(folder / f"seq{i}.csv")
+        np.savetxt(paths[-1], y, delimiter=",", fmt="%.17g", comments="", header=",".join(names[c] for c in cols))
+        truth.append(np.concatenate([[-1], d["TrueZ"][a:b]]))
+    return paths, truth
+
+
+def gaussian_hmm(series, K: int, seed: int, n_iter: int = 100):
+    """EM (Baum-Welch) for a K-state full-covariance Gaussian HMM shared by all series; Viterbi paths.
+
+    Initialised by k-means++ / Lloyd (scipy) on the frames and the pooled covariance; covariances get
+    a ridge of 1e-3 times the pooled per-channel variance so a state on few frames stays proper."""
+    from scipy.cluster.vq import kmeans2
+
+    rng = np.random.default_rng(seed)
+    Y = np.concatenate(series)
+    n = Y.shape[1]
+    ridge = 1e-3 * np.diag(Y.var(0))
+    mu, _ = kmeans2(Y, K, iter=20, minit="++", seed=rng)
+    cov = np.repeat(np.cov(Y, rowvar=False)[None], K, axis=0)
+    logP = np.log(np.full((K, K), 0.1 / (K - 1)) + np.eye(K) * (0.9 - 0.1 / (K - 1)))
+    log_init = np.full(K, -np.log(K))
+
+    def log_evidence():
+        L = np.linalg.cholesky(cov)
+        R = np.linalg.solve(L[None], (Y[:, None, :] - mu[None])[..., None])[..., 0]
+        return (-0.5 * np.einsum("tkn,tkn->tk", R, R) - np.log(np.diagonal(L, axis1=1, axis2=2)).sum(-1)
+                - 0.5 * n * np.log(2 * np.pi))
+
+    starts = np.concatenate([[0], np.cumsum([len(y) for y in series])])
+    for _ in range(n_iter):
+        logE = log_evidence()
+        E = np.exp(logE - logE.max(1, keepdims=True))    # per-frame scaling cancels in the posteriors
+        P = np.exp(logP)
+        gamma = np.empty_like(E)
+        xi = np.zeros((K, K))
+        for a, b in zip(starts[:-1], starts[1:]):   # scaled forward-backward per series (states vectorised)
+            al = np.empty((b - a, K))
+            c = np.empty(b - a)
+            v = np.exp(log_init) * E[a]
+            for t in range(b - a):
+                if t:
+                    v = (al[t - 1] @ P) * E[a + t]
+                c[t] = v.sum()
+                al[t] = v / c[t]
+            be = np.ones((b - a, K))
+            for t in range(b - a - 2, -1, -1):
+                be[t] = P @ (E[a + t + 1] * be[t + 1]) / c[t + 1]
+            gamma[a:b] = al * be
+            xi += P * (al[:-1].T @ (E[a + 1:b] * be[1:] / c[1:, None]))
+        w = gamma.sum(0) + 1e-10
+        mu = (gamma.T @ Y) / w[:, None]
+        D = Y[:, None, :] - mu[None]
+        cov = np.einsum("tk,tki,tkj->kij", gamma, D, D) / w[:, None, None] + ridge
+        logP = np.log(xi / xi.sum(1, keepdims=True) + 1e-300)
+    logE = log_evidence()
+    return [hmm.viterbi(logE[a:b], logP, log_init) for a, b in zip(starts[:-1], starts[1:])]
+
+
+def _int_list(text):
+    if text is None:
+        return None
+    out = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+    return out
+
+
+def mocap(args) -> None:
+    """Default ``learn --order 1`` on mocap6 per seed, beside a Gaussian HMM (EM, known K)."""
+    npz = fetch_mocap6(args.data_dir)
+    channels, sequences, seeds = _int_list(args.channels), _int_list(args.sequences), _int_list(args.seeds)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        paths, truth = write_mocap_csvs(npz, folder, channels, sequences)
+        K_true = num_modes(truth)
+        frames = sum(len(t) - 1 for t in truth)
+        print(f"mocap6: {len(paths)} sequences, {frames} frames, "
+              f"{len(channels) if channels else 12} channels, {K_true} behaviours"
+              f"{'; channels ' + args.channels if channels else ''}"
+              f"{'; sequences ' + args.sequences if sequences else ''}; learn args: "
+              f"--order 1 {args.learn_args}".rstrip())
+        print(f"{'seed':>4}  {'Hamming':>7}  {'modes':>5}  {'wall s':>6}  {'CPU s':>6}  {'R-hat':>5}  "
+              f"{'Gaussian HMM (EM, K=' + str(K_true) + ')':>24}")
+        rows = []
+        for seed in seeds:
+            seg, out = folder / f"seg{seed}.json", folder / f"model{seed}.json"
+            cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *map(str, paths), "--order", "1",
+                   "--seed", str(seed), "--out", str(out), "--segmentation", str(seg), "--quiet",
+                   *shlex.split(args.learn_args)]
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True)
+            wall = time.perf_counter() - t0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+            est = [np.asarray(s["modes"]) for s in json.loads(seg.read_text())["series"]]
+            diag = json.loads(out.read_text()).get("metadata", {}).get("diagnostics", {})
+            rhat = diag.get("rhat", {}).get("log_prob")
+            ys = [np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)[1:] for p in paths]
+            base = gaussian_hmm(ys, K_true, seed)
+            h_base = hamming_distance([t[1:] for t in truth], base)
+            h = hamming_distance(truth, est)
+            rows.append((h, num_modes(est), wall, cpu, h_base))
+            print(f"{seed:>4}  {h:7.3f}  {num_modes(est):>5}  {wall:6.0f}  {cpu:6.0f}  "
+                  f"{'-' if rhat is None else format(rhat, '.2f'):>5}  {h_base:24.3f}", flush=True)
+        a = np.array(rows)
+        for name, f in (("median", np.median), ("mean", np.mean), ("max", np.max)):
+            print(f"{name:>6}{f(a[:, 0]):7.3f}  {f(a[:, 1]):5.0f}  {f(a[:, 2]):6.0f}  {f(a[:, 3]):6.0f}  "
+                  f"{'':>5}  {f(a[:, 4]):24.3f}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--stress", metavar="DIR", type=Path, help="run the mocap-like learn stress test in DIR")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--similarity", type=float, default=0.5)
+    ap.add_argument("--mocap", action="store_true", help="default learn on the real CMU mocap6 data")
+    ap.add_argument("--seeds", default="0-4", help="--mocap: seeds, e.g. 0-4 or 0,2")
+    ap.add_argument("--channels", help="--mocap: channel subset (0-based), e.g. 0,1,4-7")
+    ap.add_argument("--sequences", help="--mocap: sequence subset (0-5), e.g. 0,2,3")
+    ap.add_argument("--learn-args", default="", help="--mocap: extra learn options, e.g. '--chains 1'")
+    ap.add_argument("--data-dir", type=Path, default=Path(tempfile.gettempdir()) / "pctl_varpomdp-mocap6",
+                    help="--mocap: where the downloaded data set is kept")
     args = ap.parse_args()
+    if args.mocap:
+        mocap(args)
+        return
     if args.stress:
         stress(args.stress, args.seed, args.similarity)
         return

@@ -148,6 +148,8 @@ def run(args) -> int:
             print(f"  emission: {args.emission}, order {model.observations.order}, {args.iterations} iterations x {args.chains} "
                   f"chains, seed {args.seed}" + (f", final log prob {lp:.1f}" if lp is not None else ""))
             print(f"  diagnostics: {diagnostics_text(fit)}")
+            for warning in getattr(fit, "diagnostics_", {}).get("warnings", ()):
+                print(f"  warning: {warning}")
             for note in getattr(fit, "notes_", ()):
                 print(f"  note: {note}")
         prep = getattr(fit, "preprocessing_", None)

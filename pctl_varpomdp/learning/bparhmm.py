@@ -4,6 +4,9 @@ Series are standardised per channel (pooled mean and standard deviation over all
 recorded in ``preprocessing_``), the sampler runs in those units, and the fitted modes are
 mapped back to the original units: with ``x = (y - m) / s`` and ``S = diag(s)``,
 ``y_t = sum_i S A_i S^{-1} y_{t-i} + (m + S c - sum_i S A_i S^{-1} m) + S e``.
+The prior is set from the data's own scales (:func:`.mniw.default_prior`), so standardising does
+not change the model; it keeps the numerics well conditioned and makes the fit exactly invariant
+to per-channel rescaling by powers of two (the standardised data are then bit-identical).
 """
 
 from __future__ import annotations
@@ -53,8 +56,11 @@ class BpArHmm:
     (None: as many as chains and CPUs allow); beta-process mass ``gamma`` and concentration ``c``,
     transition weights ``alpha`` and stickiness ``kappa`` (initial values when ``sample_hyper``);
     ``split_merge`` split-merge trials per sweep; ``init_features`` unique features per series at
-    start; MNIW prior ``K0 = k0 I``, ``S0 = s0_scale * cov(first differences)``, ``nu0`` (None:
-    n + 2); ``max_time`` wall-clock seconds for the whole fit (default 240; None: no limit; chains
+    start; MNIW prior in the data's own units (:func:`.mniw.default_prior`): with ``C`` the
+    covariance of the first differences, lag precision ``k0 C_jj`` per regressor channel j, offset
+    precision ``k0_offset``, ``S0 = s0_scale C``, ``nu0`` (None: n + 2), so the prior, and with it
+    the fit, does not depend on the units of the channels (standardising or not changes rounding
+    only); ``max_time`` wall-clock seconds for the whole fit (default 240; None: no limit; chains
     stop early with a note in ``notes_`` and a RuntimeWarning; results then depend on machine
     speed); ``progress`` to stderr.  ``burn_in_refine`` applies the greedy merge/dissolve
     refinement to the chain state at iterations 50, 100, 200, 400, 800 of the burn-in, and
@@ -68,7 +74,11 @@ class BpArHmm:
     0..K-1 in order of first use), ``num_modes_`` K, ``lags_`` (K, r, n, n), ``offsets_`` (K, n),
     ``covs_`` (K, n, n) (MNIW posterior means given the chosen segmentation, original units),
     ``features_`` (N, K) bool, ``log_prob_trace_`` (chains, n_iter) collapsed joint log probability
-    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes"}),
+    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes"};
+    None when undefined: fewer than 8 post-burn-in draws), ``diagnostics_`` (JSON-safe: those values,
+    why any is undefined, a one-line ``summary`` and the convergence ``warnings``: R-hat of the log
+    probability above 1.1 or its ESS below 50; the learn summary prints them and the model's
+    ``metadata.diagnostics`` keeps them),
     ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``, ``refinement_``
     (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`).
     """
@@ -77,7 +87,7 @@ class BpArHmm:
                  n_chains: int = 2, n_jobs: int | None = None, standardize: bool = True, seed: int = 0,
                  gamma: float = 5.0, c: float = 1.0, alpha: float = 1.0, kappa: float = 25.0,
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int = 5,
-                 k0: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
+                 k0: float = 0.05, k0_offset: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
                  merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
                  progress: bool = False, max_time: float | None = 240.0):
         self.order = order
@@ -96,6 +106,7 @@ class BpArHmm:
         self.split_merge = split_merge
         self.init_features = init_features
         self.k0 = k0
+        self.k0_offset = k0_offset
         self.s0_scale = s0_scale
         self.nu0 = nu0
         self.merge_refine = merge_refine
@@ -117,7 +128,7 @@ class BpArHmm:
         _check_positive("n_jobs", self.n_jobs, integer=True, allow_none=True)
         _check_positive("split_merge", self.split_merge, integer=True, allow_zero=True)
         _check_positive("init_features", self.init_features, integer=True)
-        for name in ("gamma", "c", "alpha", "kappa", "k0", "s0_scale"):
+        for name in ("gamma", "c", "alpha", "kappa", "k0", "k0_offset", "s0_scale"):
             _check_positive(name, getattr(self, name))
         _check_positive("max_time", self.max_time, allow_none=True)
         if self.refine_small != "auto":
@@ -184,7 +195,7 @@ class BpArHmm:
         xs = [(y - mean) / scale for y in ys]
         X = np.concatenate([regressors(x, r) for x in xs], axis=0)
         lengths = np.array([x.shape[0] - r for x in xs])
-        prior = mniw.default_prior(xs, r, k0=self.k0, s0_scale=self.s0_scale, nu0=self.nu0)
+        prior = mniw.default_prior(xs, r, k0=self.k0, k0_offset=self.k0_offset, s0_scale=self.s0_scale, nu0=self.nu0)
         data = ChainData(X=X, n=n, starts=np.concatenate([[0], np.cumsum(lengths)]), prior=prior)
         burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
         sh = bool(self.sample_hyper)
@@ -221,8 +232,18 @@ class BpArHmm:
         burn = min(self.n_iter // 2 if self.burn_in is None else self.burn_in, done // 2)
         lp = self.log_prob_trace_[:, burn:done]
         nm = self.num_modes_trace_[:, burn:done]
-        self.rhat_ = {"log_prob": diagnostics.split_rhat(lp), "num_modes": diagnostics.split_rhat(nm)}
-        self.ess_ = {"log_prob": diagnostics.ess(lp), "num_modes": diagnostics.ess(nm)}
+        conv = [diagnostics.check_convergence(lp, "log_prob"), diagnostics.check_convergence(nm, "num_modes")]
+        self.rhat_ = {c.name: c.rhat for c in conv}
+        self.ess_ = {c.name: c.ess for c in conv}
+        # Only the log probability is judged: the mode count of a well-mixed chain can sit still.
+        conv_warnings = list(conv[0].warnings)
+        self.diagnostics_ = {
+            "rhat": dict(self.rhat_), "ess": dict(self.ess_),
+            "undefined": {c.name: c.undefined for c in conv if c.undefined},
+            "post_burn_in_draws": conv[0].draws, "chains": conv[0].chains,
+            "thresholds": {"rhat_max": diagnostics.RHAT_MAX, "ess_min": diagnostics.ESS_MIN},
+            "summary": "; ".join(c.text() for c in conv),
+            "warnings": conv_warnings}
         notes = []
         its = [res_.iterations for res_ in results]
         if self.stopped_by_ is not None:

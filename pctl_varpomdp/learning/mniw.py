@@ -56,19 +56,33 @@ class MniwPosterior:
     nu: np.ndarray
 
 
-def default_prior(x: list[np.ndarray], order: int, *, k0: float = 0.5, s0_scale: float = 0.5,
-                  nu0: float | None = None) -> MniwPrior:
-    """The published defaults on (already standardised) series ``x`` (list of (T, n)).
+def default_prior(x: list[np.ndarray], order: int, *, k0: float = 0.05, k0_offset: float = 0.5,
+                  s0_scale: float = 0.5, nu0: float | None = None) -> MniwPrior:
+    """The MNIW prior of the modes of series ``x`` (list of (T, n)), in the data's own units.
 
-    ``M0 = 0``, ``K0 = k0 I``, ``nu0 = n + 2``, ``S0 = s0_scale * cov(first differences)``.
+    With ``C = cov(first differences)`` (pooled within series) and ``c_j = C_jj``:
+    ``M0 = 0``; ``K0 = diag(k0 c_1, ..., k0 c_n (each lag), k0_offset)``; ``S0 = s0_scale C``;
+    ``nu0 = n + 2`` (None).  Under a per-channel rescaling ``y -> D y`` the modes map as
+    ``A_lag -> D A_lag D^{-1}``, ``c -> D c``, ``Sigma -> D Sigma D`` and this prior maps with them
+    (``K0 -> E K0 E``, ``E = diag(D, ..., D, 1)``; ``S0 -> D S0 D``), so it says the same thing in
+    any units: given ``Sigma``, a lag coefficient ``A_ij`` has prior standard deviation
+    ``sqrt(Sigma_ii / (k0 c_j))``, i.e. ``1 / sqrt(k0)`` when channel i's noise is of the size of
+    its step-to-step changes, and the offset ``c_i`` has ``sqrt(Sigma_ii / k0_offset)``.
     """
     n = x[0].shape[1]
-    d = n * order + 1
     diffs = np.concatenate([np.diff(xi, axis=0) for xi in x], axis=0)
     cov = np.atleast_2d(np.cov(diffs, rowvar=False))
-    # A channel that never changes would make S0 singular; a small ridge keeps the prior proper.
-    cov = cov + 1e-6 * max(np.trace(cov) / n, 1e-12) * np.eye(n)
-    return MniwPrior(M0=np.zeros((n, d)), K0=k0 * np.eye(d), S0=s0_scale * cov,
+    # A channel whose steps are collinear with others would make S0 singular: a relative ridge
+    # (per channel, so it rescales with the channel) keeps the prior proper.  A channel constant
+    # within every series (only its level differs between series) falls back to its spread.
+    step = np.diag(cov).copy()
+    flat = step <= 0
+    if np.any(flat):
+        step[flat] = np.concatenate(x, axis=0).var(0)[flat]
+    cov = cov + np.diag(1e-6 * step)
+    lag_prec = k0 * step
+    K0 = np.diag(np.concatenate([np.tile(lag_prec, order), [k0_offset]]))
+    return MniwPrior(M0=np.zeros((n, n * order + 1)), K0=K0, S0=s0_scale * cov,
                      nu0=float(n + 2 if nu0 is None else nu0))
 
 

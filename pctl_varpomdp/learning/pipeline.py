@@ -169,6 +169,8 @@ def model_from_fit(fit, modes: LearnedModes, demos: Demonstrations, *, labels, d
         "channels": list(demos.channels),
         "dropped_channels": list(demos.dropped_channels),
     }
+    if getattr(fit, "diagnostics_", None):
+        meta["diagnostics"] = json_safe(fit.diagnostics_)
     if modes.merged:
         meta["merged_small_modes"] = {
             "min_rows": int(min_mode_rows), "sampler_modes_merged": list(modes.merged),
@@ -185,6 +187,9 @@ def model_from_fit(fit, modes: LearnedModes, demos: Demonstrations, *, labels, d
 
 def diagnostics_text(fit) -> str:
     """One line with R-hat / ESS of the sampler's diagnostics (whatever keys it provides)."""
+    diag = getattr(fit, "diagnostics_", None)
+    if diag:
+        return diag["summary"]
     parts = []
     for title, values in (("R-hat", getattr(fit, "rhat_", {})), ("ESS", getattr(fit, "ess_", {}))):
         for key, value in (values or {}).items():
