@@ -57,7 +57,8 @@ ROUNDING_TOL = 1e-6  # per successor of a choice: 6 significant digits are withi
 NOLABEL = "__NOLABEL__"
 CHUNK_LINES = 1 << 20  # transition lines tokenised at once (bounds the temporary token lists)
 _LABEL = re.compile(r'"([^"]+?)"(?=\s|$|")|([^\s"]+)')
-_SPACE, _TAB, _CR, _NL, _COLON, _SLASH = 32, 9, 13, 10, 58, 47
+_SPACE, _TAB, _CR, _NL, _COLON, _SLASH, _HASH = 32, 9, 13, 10, 58, 47, 35
+_WINDOW = 8  # leading bytes looked at at once for a line's first non-blank
 
 
 class _Problems(Problems):
@@ -170,6 +171,7 @@ class _Body:
 
     # line structure ----------------------------------------------------------
     def _lines(self):
+        """(bytes, line starts, line ends without CR, first non-blank position) of the body."""
         arr = np.frombuffer(self.data, dtype=np.uint8)[self.start:]
         nl = np.flatnonzero(arr == _NL)
         starts = np.concatenate(([0], nl + 1))
@@ -178,14 +180,29 @@ class _Body:
             starts, ends = starts[:-1], ends[:-1]
         cr = (ends > starts) & (arr[np.maximum(ends - 1, 0)] == _CR)
         ends = ends - cr
+        # first non-blank within the first WINDOW bytes of every line, in one strided gather
+        # (the last lines of a short tail are clipped into the buffer and walked below)
         fs = starts.copy()
-        while True:  # skip indentation (a handful of passes: one per leading blank)
-            live = np.flatnonzero(fs < ends)
-            c = arr[fs[live]]
-            blank = live[(c == _SPACE) | (c == _TAB)]
-            if blank.size == 0:
-                break
-            fs[blank] += 1
+        deep = np.zeros(0, np.int64)
+        if arr.size >= _WINDOW:
+            head = np.lib.stride_tricks.sliding_window_view(arr, _WINDOW)[np.minimum(starts, arr.size - _WINDOW)]
+            nonblank = (head != _SPACE) & (head != _TAB)
+            fs += np.argmax(nonblank, axis=1)
+            near_end = np.flatnonzero(starts > arr.size - _WINDOW)
+            fs[near_end] = starts[near_end]
+            deep = np.union1d(np.flatnonzero(~nonblank.any(axis=1)), near_end)
+        else:
+            deep = np.arange(starts.size)
+        blank_first = (arr[np.minimum(fs[deep], arr.size - 1)] == _SPACE) | (arr[np.minimum(fs[deep], arr.size - 1)]
+                                                                            == _TAB)
+        deep = deep[(fs[deep] < ends[deep]) & blank_first]
+        # more indentation than the window (or the tail): walk on
+        while deep.size:
+            fs[deep] += 1
+            deep = deep[fs[deep] < ends[deep]]
+            c = arr[fs[deep]]
+            deep = deep[(c == _SPACE) | (c == _TAB)]
+        np.minimum(fs, ends, out=fs)
         return arr, starts, ends, fs
 
     def model(self) -> VarPomdp:
@@ -198,9 +215,10 @@ class _Body:
         two = fs + 1 < ends
         c1[two] = arr[fs[two] + 1]
         comment = (c0 == _SLASH) & (c1 == _SLASH)
-        is_state = self._prefixed(arr, fs, ends, c0, b"state")
-        is_action = self._prefixed(arr, fs, ends, c0, b"action")
         is_trans = (c0 >= 48) & (c0 <= 57)
+        letters = np.flatnonzero(~is_trans & nonempty)
+        is_state = self._prefixed(arr, fs, ends, c0, b"state", letters)
+        is_action = self._prefixed(arr, fs, ends, c0, b"action", letters)
         other = nonempty & ~(comment | is_state | is_action | is_trans)
         self.problems.capped_lines(np.flatnonzero(other), lambda k: self.lineno(k),
                                    lambda k: f"cannot parse {self._text(fs[k], ends[k])[:60]!r}; expected "
@@ -232,20 +250,22 @@ class _Body:
         choice_state = owner[choice_line]
         label_line = choice_line.copy()              # the action line naming each choice, if any
         label_line[choice_of_line[action_lines[first_action]]] = action_lines[first_action]
-        names = self._choice_labels(label_line, is_action, fs, ends)
+        label_ids, label_names = self._choice_labels(label_line, is_action, fs, ends)
         trans_lines = np.flatnonzero(is_trans)
-        targets, probs = self._transitions(arr, fs, ends, trans_lines)
+        targets, probs = self._transitions(arr, starts, ends, fs, trans_lines, is_trans)
         self.fail_if_problems()
         entry_choice = choice_of_line[trans_lines]
-        model = self._assemble(S, C, choice_state, label_line, names, entry_choice, trans_lines, targets, probs)
+        model = self._assemble(S, C, choice_state, label_line, (label_ids, label_names), entry_choice, trans_lines,
+                               targets, probs)
         return model
 
     @staticmethod
-    def _prefixed(arr, fs, ends, c0, word: bytes) -> np.ndarray:
+    def _prefixed(arr, fs, ends, c0, word: bytes, letters: np.ndarray) -> np.ndarray:
         """Lines whose text starts with ``word`` followed by a blank (or the end, reported later)."""
-        out = c0 == word[0]
+        out = np.zeros(c0.size, bool)
+        out[letters[c0[letters] == word[0]]] = True
         for k, ch in enumerate(word[1:] + b" ", start=1):
-            cand = np.flatnonzero(out)
+            cand = np.flatnonzero(out) if k > 1 else letters[out[letters]]
             inside = fs[cand] + k < ends[cand]
             got = np.zeros(cand.size, bool)
             pos = fs[cand[inside]] + k
@@ -324,63 +344,75 @@ class _Body:
         self.labels, self.observation, self.state_lines = labels, obs, state_lines
         return count
 
-    def _choice_labels(self, label_line, is_action, fs, ends) -> list[str]:
-        """Label of each choice: the name after 'action' (implicit first choices: __NOLABEL__)."""
+    def _choice_labels(self, label_line, is_action, fs, ends) -> tuple[np.ndarray, list[str]]:
+        """(label id of each choice, label names): the name after 'action'; implicit first
+        choices (transitions right after the state line) are __NOLABEL__."""
         base, data = self.start, self.data
         has = is_action[label_line]
         lines = label_line[has]
-        # the name runs from after "action " to the next blank (a handful of vectorised passes)
         arr = np.frombuffer(data, dtype=np.uint8)
         start = fs[lines] + base + 7
+        limit = ends[lines] + base
         while True:  # extra blanks after "action"
-            live = np.flatnonzero(start < ends[lines] + base)
+            live = np.flatnonzero(start < limit)
             blank = live[(arr[start[live]] == _SPACE) | (arr[start[live]] == _TAB)]
             if blank.size == 0:
                 break
             start[blank] += 1
         stop = start.copy()
-        limit = ends[lines] + base
         live = np.arange(lines.size)
-        while live.size:
+        while live.size:  # the name runs to the next blank: one pass per character of the longest name
             live = live[stop[live] < limit[live]]
             c = arr[stop[live]]
             live = live[(c != _SPACE) & (c != _TAB)]
             stop[live] += 1
-        raw = [data[x:y] for x, y in zip(start.tolist(), stop.tolist())]
-        decoded = {name: name.decode("utf-8", "replace") for name in set(raw)}
-        out = [NOLABEL] * label_line.size
-        for k, name in zip(np.flatnonzero(has).tolist(), raw):
-            out[k] = decoded[name]
-        bad = [k for k, lab in enumerate(out) if not lab or lab.startswith("[")]
-        self.problems.capped_lines(np.asarray(bad, dtype=np.int64), lambda k: self.lineno(label_line[k]),
+        width = int((stop - start).max(initial=1))
+        cols = np.arange(max(width, 1))
+        grid = arr[np.minimum(start[:, None] + cols, arr.size - 1)]
+        grid[cols >= (stop - start)[:, None]] = 0
+        raw = np.ascontiguousarray(grid).view(f"S{max(width, 1)}").ravel()
+        uniq, inverse = np.unique(raw, return_inverse=True)
+        names = [u.decode("utf-8", "replace") for u in uniq.tolist()]
+        ids = np.full(label_line.size, -1, dtype=np.int64)
+        ids[has] = inverse.ravel()
+        if not has.all():
+            if NOLABEL not in names:
+                names.append(NOLABEL)
+            ids[~has] = names.index(NOLABEL)
+        bad = [i for i, lab in enumerate(names) if not lab or lab.startswith("[")]
+        where = np.flatnonzero(np.isin(ids, bad))
+        self.problems.capped_lines(where, lambda k: self.lineno(label_line[k]),
                                    lambda k: "'action' without a name (Storm writes __NOLABEL__ for unnamed "
                                              "choices)", "actions without names")
-        return out
+        return ids, names
 
     # transitions -------------------------------------------------------------
-    def _transitions(self, arr, fs, ends, trans_lines):
+    def _transitions(self, arr, starts, ends, fs, trans_lines, is_trans):
         """(targets int64, probabilities float64) of every transition line, in file order.
 
-        The runs of consecutive transition lines are joined into one text that numpy's C
-        ``loadtxt`` parses as two ':'-separated columns (targets are exact as floats below
-        2**53); only on failure (or fractions) are lines looked at one by one.
+        The other lines are turned into '#' comments in a copy of the body, which numpy's C
+        ``loadtxt`` then parses as two ':'-separated columns in one call (targets are exact as
+        floats below 2**53); only on failure (or fractions) are lines looked at one by one.
         """
         m = trans_lines.size
         if m == 0:
             return np.zeros(0, np.int64), np.zeros(0)
-        # runs of consecutive line numbers
-        cut = np.flatnonzero(np.diff(trans_lines) != 1)
-        first = np.concatenate(([trans_lines[0]], trans_lines[cut + 1]))
-        last = np.concatenate((trans_lines[cut], [trans_lines[-1]]))
-        base, data = self.start, self.data
-        text = b"\n".join([data[x:y] for x, y in zip((fs[first] + base).tolist(), (ends[last] + base).tolist())])
-        fractions = b"/" in text
-        if not fractions:
+        def in_transitions(byte: int) -> bool:
+            if self.data.find(bytes([byte]), self.start) < 0:  # memchr: no numpy pass in the usual case
+                return False
+            at = np.flatnonzero(arr == byte)
+            return bool(at.size) and bool(is_trans[np.searchsorted(starts, at, side="right") - 1].any())
+
+        # '#' would start a comment inside a transition line; '/' is a fraction (line by line)
+        if not in_transitions(_HASH) and not in_transitions(_SLASH):
+            text = arr.copy()
+            other = np.flatnonzero(~is_trans & (fs < ends))
+            text[starts[other]] = _HASH
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("error")  # e.g. "input contained no data"
-                    table = np.loadtxt(io.StringIO(text.decode("ascii")), delimiter=":", dtype=np.float64,
-                                       ndmin=2, comments=None)
+                    table = np.loadtxt(io.BytesIO(text.tobytes()), delimiter=":", dtype=np.float64,
+                                       ndmin=2, comments="#")
                 if table.shape == (m, 2):
                     targets = table[:, 0]
                     whole = (targets >= 0) & (targets == np.floor(targets)) & (targets < 2**53)
@@ -425,7 +457,8 @@ class _Body:
         return targets, probs
 
     # assembly ----------------------------------------------------------------
-    def _assemble(self, S, C, choice_state, choice_line, names, entry_choice, trans_lines, targets, probs):
+    def _assemble(self, S, C, choice_state, choice_line, labels, entry_choice, trans_lines, targets, probs):
+        names = _LabelView(*labels)
         problems = self.problems
         line = lambda k: self.lineno(trans_lines[k])  # noqa: E731
         declared = self.head["nr_choices"]
@@ -470,7 +503,7 @@ class _Body:
                                                                               probs / sums[entry_choice], probs)
             self.notes.append(f"{int(rounded.sum())} choices renormalised: their probabilities summed to 1 only "
                               f"within {float(dev.max()):.1g} (rounded decimals, e.g. Storm's default 6 digits)")
-        action_of, actions = self._actions(choice_state, names, choice_line)
+        action_of, actions = self._actions(choice_state, labels, choice_line)
         self.fail_if_problems()
         A = len(actions)
         enabled = np.zeros((S, A), dtype=bool)
@@ -517,21 +550,21 @@ class _Body:
         return VarPomdp(states, actions, mats, label_masks, belief, observations=observations,
                         name=self.name, metadata=meta, enabled=None if enabled.all() else enabled)
 
-    def _actions(self, choice_state, names, choice_line):
+    def _actions(self, choice_state, labels, choice_line):
         """Global action of each choice: (label, occurrence within its state); DTMCs get one action."""
-        C = len(names)
+        lab, label_names = labels
+        C = lab.size
+        names = _LabelView(lab, label_names)
         if self.head["type"] == "DTMC":
             multi = np.flatnonzero(np.bincount(choice_state) > 1)
             self.problems.capped_lines(multi, lambda s: self.lineno(self.state_lines[s]),
                                        lambda s: f"state {s} of a DTMC has {np.bincount(choice_state)[s]} choices; "
                                                  f"declare '@type: MDP' for nondeterministic models",
                                        "DTMC states with several choices")
-            distinct = set(names)
-            return np.zeros(C, dtype=np.int64), (names[0] if len(distinct) == 1 else "0",)
-        uniq, lab = np.unique(np.asarray(names, dtype=object), return_inverse=True)
-        lab = lab.ravel()
+            used = np.unique(lab)
+            return np.zeros(C, dtype=np.int64), (label_names[used[0]] if used.size == 1 else "0",)
         # occurrence of each choice's label among the choices of its state (choices are state-ordered)
-        key = choice_state.astype(np.int64) * len(uniq) + lab
+        key = choice_state.astype(np.int64) * len(label_names) + lab
         order = np.argsort(key, kind="stable")
         sk = key[order]
         group_start = np.concatenate(([True], sk[1:] != sk[:-1]))
@@ -570,6 +603,16 @@ class _Body:
             else:
                 self.problems.add(path, message)
         self.fail_if_problems()
+
+
+class _LabelView:
+    """``names[c]``: the label of choice c, from label ids and the distinct names."""
+
+    def __init__(self, ids: np.ndarray, names: list[str]):
+        self.ids, self.names = ids, names
+
+    def __getitem__(self, c) -> str:
+        return self.names[int(self.ids[c])]
 
 
 def _gather(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
