@@ -100,7 +100,7 @@ def _header(data: bytes, source):
             raise ModelError([(f"line {line_no}", "not UTF-8 text")], source=source) from None
 
     def fail(message: str):
-        raise ModelError([(f"line {line_no}", message)], source=source)
+        raise ModelError([(f"line {max(line_no, 1)}", message)], source=source)
 
     while True:
         line = next_line()
@@ -438,6 +438,8 @@ class _Body:
             elif not left.isdigit():
                 bad.append((k, f"target state must be a non-negative integer, got "
                                f"{left.decode('utf-8', 'replace')!r}"))
+            elif len(left) > 18:
+                bad.append((k, f"target state {left[:30].decode('ascii')}... out of range 0..{self.head['nr_states'] - 1}"))
             else:
                 targets[k] = int(left)
                 try:

@@ -124,6 +124,9 @@ def _error(text: str) -> list:
     ("state 3 [0] deadlock\n", "stat 3\n", "line 30", "cannot parse"),
     ("@nr_states\n4", "@nr_states\n5", "line 30", "4 states in the file, but @nr_states declares 5"),
     ("\t\t1 : 1\n", "", "line 22", "has no transitions"),
+    ("\t\t3 : 0.75\n", "\t\t99999999999999999999999 : 0.75\n", "line 27", "out of range"),
+    ("\t\t3 : 0.75\n", "\t\t3 : 1/0\n", "line 27", "a fraction p/q, got '1/0'"),
+    ("\t\t3 : 0.75\n", "\t\t3 : nan\n", "line 27", "probability nan is not in [0, 1]"),
 ])
 def test_malformed_files_name_the_line(old, new, where, what):
     assert old in MDP
@@ -193,3 +196,23 @@ def test_storm_files_with_six_digit_probabilities_are_renormalised_with_a_note()
     m = read_drn(text.encode())
     assert m.transitions[0].toarray()[0].sum() == pytest.approx(1.0, abs=1e-15)
     assert any("renormalised" in n for n in m.metadata["notes"])
+
+
+def test_mutated_files_load_or_fail_with_a_model_error():
+    """Random byte edits of the two fixtures never escape as another exception."""
+    rng = np.random.default_rng(12)
+    alphabet = b" \t\n:/#{}[]\"0123456789.e-+stateaction__NOLABEL__"
+    for trial in range(300):
+        b = bytearray((MDP if trial % 2 else POMDP).encode())
+        for _ in range(int(rng.integers(1, 4))):
+            op, pos = int(rng.integers(3)), int(rng.integers(0, len(b)))
+            if op == 0:
+                del b[pos]
+            elif op == 1:
+                b.insert(pos, alphabet[int(rng.integers(len(alphabet)))])
+            else:
+                b[pos] = alphabet[int(rng.integers(len(alphabet)))]
+        try:
+            read_drn(bytes(b))
+        except ModelError:
+            pass
