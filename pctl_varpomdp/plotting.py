@@ -158,14 +158,18 @@ def _threshold(formula, constants) -> float | None:
     return float(resolve(formula, dict(constants or {})).threshold.value)
 
 
-def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, check_kwargs: Mapping | None = None):
+def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, options=None,
+                       check_kwargs: Mapping | None = None):
     """Re-check ``formula`` with step bound k for every k in ``horizons``; write a PNG; return the results.
 
-    ``formula``: text or AST of a top-level ``P`` bound or query.  The plot
+    ``formula``: text or AST of a top-level ``P`` bound or query.  ``options`` a
+    ``CheckOptions``, ``check_kwargs`` flat settings over it (and ``constants``);
+    every horizon draws its own ``SeedSequence(seed).spawn`` child.  The plot
     shows the certified bracket [lower, upper] (shaded), the estimate, the
     verdict of each k (marker colour) and, for a bound, the threshold line.
     """
     from pctl_varpomdp.checking import check
+    from pctl_varpomdp.checking.checker import property_streams, resolve_options
     from pctl_varpomdp.logic import ast, parse
 
     ks = [int(k) for k in horizons]
@@ -173,8 +177,11 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, check_k
         raise CheckError(f"horizons={list(horizons)!r}: expected a non-empty list of integers >= 0")
     ks = sorted(set(ks))
     kwargs = dict(check_kwargs or {})
+    constants = kwargs.pop("constants", None)
+    opts = resolve_options(options, kwargs)
     base = parse(formula) if isinstance(formula, str) else formula
-    results = [check(model, with_step_bound(base, k), **kwargs) for k in ks]
+    results = [check(model, with_step_bound(base, k), options=opts, constants=constants, stream=s)
+               for k, s in zip(ks, property_streams(opts.seed, len(ks)))]
     failed = [r for r in results if r.error]
     if failed:
         raise CheckError(f"horizon sweep: {failed[0].formula}: {failed[0].error}")
@@ -191,7 +198,7 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, check_k
     ax.plot(ks, lower, color="#0072B2", lw=0.8)
     ax.plot(ks, upper, color="#0072B2", lw=0.8)
     ax.plot(ks, estimate, color="black", lw=1.2, label="estimate (best policy found)")
-    threshold = _threshold(base, kwargs.get("constants"))
+    threshold = _threshold(base, constants)
     if threshold is not None:
         ax.axhline(threshold, color="#444444", ls="--", lw=1.2, label=f"threshold: P{base.comparison}{threshold:g}")
         for verdict, colour in _VERDICT_COLOURS.items():

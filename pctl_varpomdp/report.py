@@ -1,11 +1,11 @@
-"""Rendering check results: a readable table and the JSON document of DESIGN §7."""
+"""Rendering check results: a readable table and the JSON document (README "JSON output")."""
 
 from __future__ import annotations
 
 import json
 from typing import Iterable, Sequence
 
-from pctl_varpomdp.checking.result import CheckResult, json_safe
+from pctl_varpomdp.checking.result import CheckResult, joint_confidence, json_safe
 
 
 def _num(x, digits: int = 6) -> str:
@@ -31,23 +31,51 @@ def model_summary(model) -> str:
     return f"{model.num_states} states, {model.num_actions} actions, {kind}"
 
 
+def model_lines(model, results: Sequence[CheckResult]) -> list[str]:
+    """What every result of the file is conditional on, said once (not per row)."""
+    lines = []
+    model_delta = max((r.model_delta for r in results if r.error is None), default=0.0)
+    if model_delta > 0:
+        lines.append(f"learned model: its transition intervals hold together with probability >= "
+                     f"{1 - model_delta:g} (model delta {model_delta:g}); every confidence below includes it")
+    meta = getattr(model, "metadata", {}) or {}
+    if "initial_belief" in meta or "guarantee" in meta:
+        lines.append("learned model: brackets are conditional on its segmentation and on its initial belief b0, "
+                     f"an estimate ({meta.get('initial_belief', 'from the training data')}), not a bound")
+    return lines
+
+
+def _joint_line(results: Sequence[CheckResult]) -> str | None:
+    joint = joint_confidence(results)
+    checked = [r for r in results if r.error is None]
+    if joint is None or len(checked) < 2:
+        return None
+    what = "verdicts" if all(r.verdict is not None for r in checked) else "verdicts and brackets"
+    return f"all {len(checked)} {what} hold together with probability >= {joint:g}"
+
+
 def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool = True) -> str:
     """Plain-text table, one row per property, errors and notes below."""
     headers = ("name", "verdict", "estimate", "[lower, upper]", "confidence", "quantity", "eps_B", "error_bound",
-               "formula")
+               "seconds", "formula")
     rows = []
     for i, r in enumerate(results, 1):
         rows.append((r.name or f"#{i}", _verdict(r), _num(r.estimate), _bracket(r),
                      "-" if r.confidence is None else f"{r.confidence:g}", r.quantity or "-",
-                     _num(r.eps_B), _num(r.error_bound), r.formula))
+                     _num(r.eps_B), _num(r.error_bound), "-" if r.seconds is None else f"{r.seconds:.2f}",
+                     r.formula))
     widths = [max(len(h), *(len(row[j]) for row in rows)) if rows else len(h) for j, h in enumerate(headers)]
     lines = []
     if model is not None:
         lines.append(f"model: {model.name or '(unnamed)'} ({model_summary(model)})")
+        lines.extend(model_lines(model, results))
     fmt = "  ".join(f"{{:<{w}}}" for w in widths[:-1]) + "  {}"
     lines.append(fmt.format(*headers))
     lines.append(fmt.format(*("-" * w for w in widths[:-1]), "-" * len(headers[-1])))
     lines.extend(fmt.format(*row) for row in rows)
+    joint = _joint_line(results)
+    if joint is not None:
+        lines.append(joint)
     extra: list[str] = []
     notes: dict[str, list[str]] = {}
     for i, r in enumerate(results, 1):
@@ -57,6 +85,9 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
         elif show_notes:
             if r.pbvi_value is not None:
                 extra.append(f"{label}: planner value pbvi_value={_num(r.pbvi_value)} (not a bound)")
+            if r.error_bound is not None and r.details.get("error_bound_model"):
+                notes.setdefault(f"error_bound is relative to the {r.details['error_bound_model']}",
+                                 []).append(label)
             if r.details.get("error_bound_vacuous"):
                 extra.append(f"{label}: error_bound >= 1 is vacuous (no guarantee)")
             for n in r.notes:
@@ -70,10 +101,26 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
 
 
 def results_document(model_name: str, results: Iterable[CheckResult]) -> dict:
-    """``{"model": name, "properties": [result.to_json(), ...]}``."""
-    return {"model": model_name, "properties": [r.to_json() for r in results]}
+    """``{"model": name, "model_delta": .., "joint_confidence": .., "properties": [result.to_json(), ...]}``.
+
+    ``joint_confidence = max(0, 1 - model_delta - sum_i check_delta_i)`` over the checked properties.
+    """
+    results = list(results)
+    checked = [r for r in results if r.error is None]
+    return {"model": model_name, "model_delta": max((r.model_delta for r in checked), default=0.0),
+            "joint_confidence": joint_confidence(results), "properties": [r.to_json() for r in results]}
 
 
-def render_json(model_name: str, results: Iterable[CheckResult]) -> str:
-    """Deterministic JSON text (no NaN: non-finite floats become null)."""
-    return json.dumps(json_safe(results_document(model_name, results)), indent=2, allow_nan=False)
+def render_json(model_name: str, results: Iterable[CheckResult], *, expectations: Sequence | None = None) -> str:
+    """Deterministic JSON text (no NaN: non-finite floats become null).
+
+    ``expectations`` (``check --expect``): one ``ExpectationOutcome`` or None per result; each
+    property then carries ``"expectation": {"expected", "passed", "got"}`` (null without one) and
+    the document ``"expectations_hold"``.
+    """
+    doc = results_document(model_name, results)
+    if expectations is not None:
+        for entry, outcome in zip(doc["properties"], expectations):
+            entry["expectation"] = None if outcome is None else outcome.to_json()
+        doc["expectations_hold"] = all(o.passed for o in expectations if o is not None)
+    return json.dumps(json_safe(doc), indent=2, allow_nan=False)

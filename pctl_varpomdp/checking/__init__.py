@@ -1,8 +1,29 @@
 """Checking PCTL properties: exact analysis (Sat sets, partitions, MDP values,
 blind sequences), POMDP bounds, verdicts.  ``check`` / ``check_properties`` are
-the entry points."""
+the entry points, ``CheckOptions`` their settings, ``Bracket`` the bound type.
 
-from pctl_varpomdp.checking.checker import check, check_properties
-from pctl_varpomdp.checking.result import CheckResult
+Names are loaded lazily, so that ``checking.options`` (read by the CLI for its
+``--help``) does not import numpy."""
 
-__all__ = ["check", "check_properties", "CheckResult"]
+_EXPORTS = {
+    "check": "pctl_varpomdp.checking.checker",
+    "check_properties": "pctl_varpomdp.checking.checker",
+    "CheckResult": "pctl_varpomdp.checking.result",
+    "CheckOptions": "pctl_varpomdp.checking.options",
+    "PbviSettings": "pctl_varpomdp.checking.options",
+    "Bracket": "pctl_varpomdp.checking.bracket",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        import importlib
+
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'pctl_varpomdp.checking' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

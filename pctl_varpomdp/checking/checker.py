@@ -1,44 +1,48 @@
-"""Checking PCTL properties on a VAR-POMDP (DESIGN §3, §5).
-
-Semantics chosen here (documented in the README):
+"""Checking PCTL properties on a VAR-POMDP (semantics: README "Verdicts and what is guaranteed").
 
 * A top-level ``P`` operator is evaluated at the initial belief ``b0`` (and
-  history ``h0``).  ``P<=p`` / ``P<p`` refer to the maximum over policies,
-  ``P>=p`` / ``P>p`` to the minimum; ``Pmax=?`` / ``Pmin=?`` ask for the value;
-  a bare ``P=?`` is an error on models with several actions.
-* On fully observable models (MDPs, DTMCs) policies see the state, so the
-  value at ``b0`` is ``b0 · V`` with ``V`` the per-state optimum.  On
-  partially observable ones the first action is chosen blind.
+  history ``h0``), on every model.  ``P<=p`` / ``P<p`` refer to the maximum over
+  policies, ``P>=p`` / ``P>p`` to the minimum; ``Pmax=?`` / ``Pmin=?`` ask for the
+  value; a bare ``P=?`` is an error on models with several actions.  On fully
+  observable models policies see the state, so the value at ``b0`` is ``b0 · V``
+  with ``V`` the per-state optimum; on partially observable ones the first action
+  is chosen blind.
 * Path formulas reduce to until: ``F = true U``; ``G phi = !(true U !phi)``;
   ``a W b = !((!b) U (!a & !b))``; ``a R b = !((!a) U (!b))`` (PRISM's identities,
-  step bounds kept).  A negated until swaps max and min: ``p_max(G phi) =
-  1 - p_min(F !phi)``.  Brackets are reported for the formula as written.
-* A purely propositional top-level formula holds at ``b0`` iff every state in
-  the support of ``b0`` satisfies it; ``estimate`` is the belief mass of Sat.
-* Boolean combinations of top-level ``P`` operators are combined in Kleene's
-  three-valued logic (``unknown`` where the brackets do not decide); a P-free
-  operand counts as above.  Queries (``=?``) may not be combined.
-* ``P`` nested inside a path formula or a combination nested inside one: per
-  state on fully observable models (exact values give the Sat set), a
-  CheckError on partially observable ones.
-* Verdicts use ``[lower, upper]`` only.  ``confidence`` is 1.0 when the exact
-  (deterministic) bounds alone decide the verdict (or both bounds are exact), else
-  ``1 - delta``; a combination is 1.0 when its exact operands alone decide it.
-* Unbounded ``U`` on fully observable models is interval iteration to a gap below
-  the verdicts' rounding slack; the bracket itself is reported.  A bounded horizon
-  beyond the value-iteration step budget (and without a floating-point fixpoint
-  before it) gives a sound bracket with a note.
+  step bounds kept).  A negated until swaps max and min and complements the bracket.
+* Boolean combinations at the top level: every top-level ``P`` operator becomes a
+  three-valued constant (satisfied / violated / unknown from its bracket); the
+  formula is then evaluated *per state of the support of b0* in Kleene's logic
+  (labels are two-valued per state), and holds (is violated) iff it is true (false)
+  in every support state, else ``unknown``.  This is closed under negation and
+  respects every classical equivalence: a definite answer is the classical one for
+  every resolution of the unknown operands.  Queries (``=?``) may not be combined.
+* ``P`` nested inside a path formula: per state on fully observable models (exact
+  values give the Sat set), a CheckError on partially observable ones.
+* Verdicts compare the bracket with the threshold with no slack; the bracket is
+  rounded outward by a bound on its floating-point error (``bracket.py``).
+  ``confidence = 1 - model_delta - check_delta``: ``model_delta`` is the learned
+  model's own delta (its intervals), ``check_delta`` that of the statistical side
+  when the verdict needs it (0 when the exact bounds alone decide).
+* Every property of a file, every ``P`` operator inside one, and every horizon of
+  a sweep draws its own stream: a ``SeedSequence(seed).spawn`` child.
+
+Dispatch by model kind is in one place, :meth:`_Checker.bracket`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
 
 from pctl_varpomdp.checking import mdp, propositional
+from pctl_varpomdp.checking.bracket import (Bracket, at_belief, decide, gamma, outward, rounding_error, sum_error,
+                                            verdict_and_delta)
+from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
 from pctl_varpomdp.checking.result import CheckResult
 from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
@@ -46,24 +50,7 @@ from pctl_varpomdp.logic import ast
 
 AMBIGUOUS = "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
 _FLIP = {"max": "min", "min": "max"}
-
-
-# ------------------------------------------------------------------ options
-@dataclass(frozen=True)
-class CheckOptions:
-    """Knobs of one check; None leaves the planner's default."""
-
-    seed: int = 0
-    belief_points: int | None = None
-    samples: int | None = None
-    episodes: int | None = None
-    confidence: float = 0.99
-    mode: str | None = None
-    progress: Callable[[str], None] | None = None
-
-    @property
-    def delta(self) -> float:
-        return 1.0 - self.confidence
+_VERDICT = {True: "satisfied", False: "violated", None: "unknown"}
 
 
 # ----------------------------------------------------------- path reduction
@@ -106,69 +93,88 @@ def _reduce(path) -> _Reduced:
     return _Reduced("until", left, right, k, neg, str(until))
 
 
-# ---------------------------------------------------------------- brackets
 @dataclass(frozen=True)
-class _Bracket:
-    """Bracket of one path formula for one optimum, at b0."""
+class _Outcome:
+    """One P operator's bracket at b0 with what the result reports besides it."""
 
-    lower: float
-    upper: float
-    estimate: float
-    lower_exact: bool
-    upper_exact: bool
+    bracket: Bracket
     quantity: str
     horizon: int | None
     partition: dict | None
     method: str
-    delta: float = 0.0
+    notes: tuple[str, ...] = ()
+    details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     eps_B: float | None = None
     error_bound: float | None = None
     pbvi_value: float | None = None
-    notes: tuple[str, ...] = ()
-    details: dict = field(default_factory=dict)
     policy: Any = None
-    # best deterministic bounds when the reported side is statistical (None: no other than 0 / 1)
-    exact_lower: float | None = None
-    exact_upper: float | None = None
 
-    def exact_bracket(self) -> tuple[float, float]:
-        """[lower, upper] from the exact (deterministic) bounds alone."""
-        lo = self.lower if self.lower_exact else (0.0 if self.exact_lower is None else self.exact_lower)
-        hi = self.upper if self.upper_exact else (1.0 if self.exact_upper is None else self.exact_upper)
-        return lo, hi
+    def complement(self, computed_as: str) -> "_Outcome":
+        from pctl_varpomdp.checking.pomdp import complement_details
 
-    def negate(self) -> "_Bracket":
-        """Bracket of ``1 - value`` (the dual of a G/W/R formula), optimum swapped."""
-        renamed = {"mdp_upper": "mdp_lower", "mdp_lower": "mdp_upper",
-                   "qmdp_upper": "qmdp_lower", "qmdp_lower": "qmdp_upper", "blind_value": "blind_value",
-                   "policy_rate": "policy_rate", "policy_bound": "policy_bound"}
-        d = {}
-        for key, val in self.details.items():
-            if key in renamed:
-                d[renamed[key]] = None if val is None else 1.0 - float(val)
-            else:
-                d[key] = val
-        if d.get("episodes") is not None and d.get("successes") is not None:
-            d["successes"] = int(d["episodes"]) - int(d["successes"])
         pbvi = None if self.pbvi_value is None else 1.0 - self.pbvi_value
-        return dataclasses.replace(
-            self, lower=1.0 - self.upper, upper=1.0 - self.lower, estimate=1.0 - self.estimate,
-            lower_exact=self.upper_exact, upper_exact=self.lower_exact, quantity=_FLIP[self.quantity],
-            pbvi_value=pbvi, details=d,
-            exact_lower=None if self.exact_upper is None else 1.0 - self.exact_upper,
-            exact_upper=None if self.exact_lower is None else 1.0 - self.exact_lower)
+        return dataclasses.replace(self, bracket=self.bracket.complement(), quantity=_FLIP[self.quantity],
+                                   pbvi_value=pbvi,
+                                   details={**complement_details(dict(self.details)), "computed_as": computed_as})
 
 
-def _clip(x: float, lo: float, hi: float) -> float:
-    return float(min(max(x, lo), hi))
+# ----------------------------------------------------------- three-valued state sets
+@dataclass(frozen=True)
+class _Three:
+    """Per-state Kleene value: ``true`` / ``false`` masks (neither: unknown), from all bounds and
+    from the exact bounds alone, and the statistical failure probability of the operands."""
+
+    true: np.ndarray
+    false: np.ndarray
+    exact_true: np.ndarray
+    exact_false: np.ndarray
+    check_delta: float = 0.0
+
+    @staticmethod
+    def of_mask(mask: np.ndarray) -> "_Three":
+        return _Three(mask, ~mask, mask, ~mask)
+
+    def negate(self) -> "_Three":
+        return _Three(self.false, self.true, self.exact_false, self.exact_true, self.check_delta)
+
+    def join(self, other: "_Three", op) -> "_Three":
+        t, f = _kleene(op, self.true, self.false, other.true, other.false)
+        et, ef = _kleene(op, self.exact_true, self.exact_false, other.exact_true, other.exact_false)
+        return _Three(t, f, et, ef, self.check_delta + other.check_delta)
 
 
+def _kleene(op, lt, lf, rt, rf):
+    """Kleene And/Or/Implies/Iff on (true, false) mask pairs."""
+    if isinstance(op, ast.Implies):
+        lt, lf = lf, lt
+    if isinstance(op, ast.And):
+        return lt & rt, lf | rf
+    if isinstance(op, (ast.Or, ast.Implies)):
+        return lt | rt, lf & rf
+    if isinstance(op, ast.Iff):
+        return (lt & rt) | (lf & rf), (lt & rf) | (lf & rt)
+    raise CheckError(f"not a state formula: {op!r}")
+
+
+def _on_support(three_true, three_false, support) -> bool | None:
+    if bool(three_true[support].all()):
+        return True
+    if bool(three_false[support].all()):
+        return False
+    return None
+
+
+# ----------------------------------------------------------- the checker
 class _Checker:
-    def __init__(self, model, options: CheckOptions):
+    """Checks one property on one model with one random stream."""
+
+    def __init__(self, model, options: CheckOptions, stream: np.random.SeedSequence):
         self.model = model
         self.options = options
+        self.stream = stream
         self.b0 = np.asarray(model.initial_belief, dtype=np.float64)
         self.support = self.b0 > 0
+        self.model_delta = model_delta(model)
 
     # -- Sat sets ------------------------------------------------------------
     def sat(self, formula) -> np.ndarray:
@@ -178,78 +184,110 @@ class _Checker:
     def _nested_sat(self, node: ast.ProbBound) -> np.ndarray:
         """Per-state Sat set of a nested ``P`` bound (fully observable models)."""
         p = _threshold(node)
-        optimum = _optimum_of_bound(node.comparison)
         red = _reduce(node.path)
-        lo, up, _ = self._state_values(red, optimum if not red.negated else _FLIP[optimum])
+        optimum = _optimum_of_bound(node.comparison)
+        lo, up, info = self._state_values(red, _FLIP[optimum] if red.negated else optimum)
+        yes, no = info["yes"], info["no"]  # values exactly 1 / 0 by graph analysis
+        lo = np.where(yes, 1.0, np.where(no, 0.0, np.maximum(lo - info["error"], 0.0)))
+        up = np.where(yes, 1.0, np.where(no, 0.0, np.minimum(up + info["error"], 1.0)))
         if red.negated:
             lo, up = 1.0 - up, 1.0 - lo
-        sat_lo = _decide(node.comparison, p, lo, up)
-        if (sat_lo == "unknown").any():
-            bad = [self.model.states[i] for i in np.flatnonzero(sat_lo == "unknown")[:5]]
-            raise CheckError(f"nested {node} is undetermined in states {bad}: the interval model's "
-                             "bounds straddle the threshold there, so its Sat set is not defined")
-        return sat_lo == "satisfied"
+        verdicts = decide(node.comparison, p, lo, up)
+        if (verdicts == "unknown").any():
+            bad = [self.model.states[i] for i in np.flatnonzero(verdicts == "unknown")[:5]]
+            raise CheckError(f"nested {node} is undetermined in states {bad}: the bounds there straddle the "
+                             "threshold (interval model, or a value within rounding error of it), so its Sat "
+                             "set is not defined")
+        return verdicts == "satisfied"
 
     # -- fully observable per-state values ----------------------------------
     def _natures(self) -> tuple[str, str]:
         return ("min", "max") if self.model.is_interval else ("point", "point")
 
-    def _state_values(self, red: _Reduced, optimum: str):
-        """Per-state (lower (S,), upper (S,), info) of the reduced until/next for ``optimum``."""
-        lo, hi, info = self._state_bounds(red, optimum)
-        # On interval models lower and upper come from separate floating-point computations
-        # (nature "min" / "max") and can cross by an ulp where they coincide: report their hull.
-        return np.minimum(lo, hi), np.maximum(lo, hi), info
+    def _state_error(self, steps: int) -> float:
+        from pctl_varpomdp.checking.pomdp import _row_length
 
-    def _state_bounds(self, red: _Reduced, optimum: str):
+        return rounding_error(steps, _row_length(self.model), robust=self.model.is_interval)
+
+    def _state_values(self, red: _Reduced, optimum: str):
+        """Per-state (lower (S,), upper (S,), info) of the reduced until/next for ``optimum``.
+
+        ``info["error"]`` bounds the rounding error of each entry.
+        """
         model = self.model
         maximize = optimum == "max"
-        reduce = np.max if maximize else np.min
         nat_lo, nat_hi = self._natures()
+        info: dict[str, Any] = {"partition": None}
         if red.kind == "next":
             sat = self.sat(red.right)
+            reduce = np.max if maximize else np.min
             lo = reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_lo), axis=0)
-            hi = lo if nat_hi == nat_lo else reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_hi), axis=0)
-            return lo, hi, {"partition": None, "sat_next": sat, "method": "next-exact"}
-        part = until_partition(model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
-        info: dict[str, Any] = {"partition": part}
-        if red.horizon is not None:
-            lo, hi, cut = mdp.bounded_until_bracket(model, part, red.horizon, maximize=maximize, nature=nat_lo)
-            if nat_hi != nat_lo:
-                _, hi, cut_hi = mdp.bounded_until_bracket(model, part, red.horizon, maximize=maximize, nature=nat_hi)
-                cut = cut or cut_hi
-            info["method"] = "robust-value-iteration" if model.is_interval else "value-iteration"
-            info["truncated"] = cut
-            return lo, hi, info
-        # Interval iteration to within the verdicts' rounding slack, and the bracket itself is
-        # reported: a midpoint would claim an exactness the iteration does not have (a value of
-        # exactly 0.25 came out as 0.25 + 2e-11 at tolerance 1e-10 and flipped P<=0.25).
-        r_lo = mdp.unbounded_until(model, part, maximize=maximize, nature=nat_lo, tol=UNBOUNDED_TOLERANCE)
-        r_hi = r_lo if nat_hi == nat_lo else mdp.unbounded_until(model, part, maximize=maximize, nature=nat_hi,
-                                                                 tol=UNBOUNDED_TOLERANCE)
-        info["method"] = "robust-interval-iteration" if model.is_interval else "interval-iteration"
-        info["iterations"] = max(r_lo.iterations, r_hi.iterations)
-        info["converged"] = bool(r_lo.converged and r_hi.converged)
-        return r_lo.lower, r_hi.upper, info
+            hi = lo if nat_hi == nat_lo else reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_hi),
+                                                    axis=0)
+            info.update(sat_next=sat, method="next-exact", error=self._next_error(sat),
+                        **self._next_structure(sat, maximize))
+        else:
+            part = until_partition(model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
+            info.update(partition=part, yes=part.yes, no=part.no)
+            if red.horizon is not None:
+                lo, hi, cut = mdp.bounded_until_bracket(model, part, red.horizon, maximize=maximize, nature=nat_lo)
+                if nat_hi != nat_lo:
+                    _, hi, cut_hi = mdp.bounded_until_bracket(model, part, red.horizon, maximize=maximize,
+                                                              nature=nat_hi)
+                    cut = cut or cut_hi
+                info.update(method="robust-value-iteration" if model.is_interval else "value-iteration",
+                            truncated=cut, error=self._state_error(min(red.horizon, mdp.step_budget(model))))
+            else:
+                # interval iteration; the bracket itself is reported (a midpoint may exclude the value)
+                r_lo = mdp.unbounded_until(model, part, maximize=maximize, nature=nat_lo, tol=UNBOUNDED_GAP)
+                r_hi = r_lo if nat_hi == nat_lo else mdp.unbounded_until(model, part, maximize=maximize,
+                                                                         nature=nat_hi, tol=UNBOUNDED_GAP)
+                lo, hi = r_lo.lower, r_hi.upper
+                iterations = max(r_lo.iterations, r_hi.iterations)
+                info.update(method="robust-interval-iteration" if model.is_interval else "interval-iteration",
+                            iterations=iterations, converged=bool(r_lo.converged and r_hi.converged),
+                            error=self._state_error(iterations))
+        # interval models: lower and upper come from separate computations and can cross by an ulp
+        return np.minimum(lo, hi), np.maximum(lo, hi), info
 
-    def _mdp_bracket(self, red: _Reduced, optimum: str) -> _Bracket:
+    def _next_error(self, sat: np.ndarray) -> float:
+        """Rounding bound of one X step: a sum of the row entries into Sat (exact when there is one)."""
+        if self.model.is_interval:
+            return self._state_error(1)
+        from pctl_varpomdp.checking import structure
+
+        pattern = structure.stacked(self.model, "point")
+        csum = np.concatenate(([0], np.cumsum(sat[pattern.indices], dtype=np.int64)))
+        into = csum[pattern.indptr[1:]] - csum[pattern.indptr[:-1]]  # entries into Sat per (action, state) row
+        return sum_error(int(into.max(initial=0)))
+
+    def _next_structure(self, sat: np.ndarray, maximize: bool) -> dict:
+        """States whose X value is exactly 1 / 0 by the transition graph alone (point models).
+
+        Value 1: the optimal action(s) move into Sat surely (no mass outside it); 0: no mass into it.
+        Interval models: none (their robust values are not read off the graph here).
+        """
+        S = self.model.num_states
+        if self.model.is_interval:
+            return {"yes": np.zeros(S, bool), "no": np.zeros(S, bool)}
+        inside = mdp.next_values(self.model, sat, maximize=maximize) > 0.0     # (A, S)
+        outside = mdp.next_values(self.model, ~sat, maximize=maximize) > 0.0
+        # max: 1 if some action stays inside Sat, 0 if every action misses it; min: the other way round
+        over_yes, over_no = (np.any, np.all) if maximize else (np.all, np.any)
+        return {"yes": over_yes(~outside, axis=0), "no": over_no(~inside, axis=0)}
+
+    def _fully_observable(self, red: _Reduced, optimum: str) -> _Outcome:
         lo_s, hi_s, info = self._state_values(red, optimum)
-        lo, hi = float(self.b0 @ lo_s), float(self.b0 @ hi_s)
+        part = info["partition"]
+        lo, hi = at_belief(self.b0, lo_s, hi_s, info["yes"], info["no"], info["error"])
         notes: list[str] = []
         details: dict[str, Any] = {}
         if self.model.is_interval:
-            point = self._point_estimate(red, optimum, info)
-            est = _clip(point, lo, hi)
+            est = self._point_estimate(red, optimum, info)
             notes.append("interval model: lower/upper are the minimum/maximum over all models inside the "
                          "intervals (nature chooses per state and step); estimate is the point model's value")
         else:
-            est = 0.5 * (lo + hi)  # lo == hi except for unbounded U (interval iteration)
-            if info.get("converged", True) and hi - lo <= UNBOUNDED_TOLERANCE:
-                # The midpoint is within UNBOUNDED_TOLERANCE / 2 < ROUNDING_SLACK of the value, i.e.
-                # exact for every verdict: report the point model's value as one number (issue 3).
-                if hi > lo:
-                    details["interval_iteration"] = [lo, hi]
-                lo = hi = est
+            est = 0.5 * (float(self.b0 @ lo_s) + float(self.b0 @ hi_s))
         if info.get("truncated"):
             notes.append(f"horizon {red.horizon} is beyond the value-iteration budget of "
                          f"{mdp.step_budget(self.model)} steps: lower is the value after that many steps, "
@@ -258,8 +296,7 @@ class _Checker:
             details["iterations"] = info["iterations"]
             if not info["converged"]:
                 notes.append("interval iteration stopped before the bounds met; the bracket is sound but not tight")
-        part = info["partition"]
-        return _Bracket(lo, hi, est, True, True, optimum, red.horizon,
+        return _Outcome(Bracket(lo, hi, est), optimum, red.horizon,
                         part.names(self.model) if part is not None else None, info["method"],
                         notes=tuple(notes), details=details)
 
@@ -269,173 +306,136 @@ class _Checker:
         if red.kind == "next":
             q = mdp.next_values(self.model, info["sat_next"], maximize=maximize)
             v = q.max(axis=0) if maximize else q.min(axis=0)
+        elif red.horizon is not None:
+            lo, hi, _ = mdp.bounded_until_bracket(self.model, info["partition"], red.horizon, maximize=maximize)
+            v = 0.5 * (lo + hi)
         else:
-            part = info["partition"]
-            if red.horizon is not None:
-                lo, hi, _ = mdp.bounded_until_bracket(self.model, part, red.horizon, maximize=maximize)
-                v = 0.5 * (lo + hi)
-            else:
-                r = mdp.unbounded_until(self.model, part, maximize=maximize)
-                v = 0.5 * (r.lower + r.upper)
+            r = mdp.unbounded_until(self.model, info["partition"], maximize=maximize)
+            v = 0.5 * (r.lower + r.upper)
         return float(self.b0 @ v)
 
     # -- partially observable ------------------------------------------------
-    def _pomdp_next(self, red: _Reduced, optimum: str) -> _Bracket:
+    def _pomdp_next(self, red: _Reduced, optimum: str) -> _Outcome:
         maximize = optimum == "max"
-        reduce = max if maximize else min
         sat = self.sat(red.right)
         nat_lo, nat_hi = self._natures()
-        # one evaluation per distinct nature (a point model has only "point")
-        value = {n: reduce(self.b0 @ mdp.next_values(self.model, sat, maximize=maximize, nature=n).T)
-                 for n in {nat_lo, nat_hi, "point"}}
-        lo, hi, est = min(value[nat_lo], value[nat_hi]), max(value[nat_lo], value[nat_hi]), value["point"]
-        return _Bracket(float(lo), float(hi), _clip(float(est), float(lo), float(hi)), True, True, optimum, 1,
-                        None, "next-exact",
+        # one evaluation per distinct nature (a point model has only "point"); the first action is blind
+        value = {}
+        for n in {nat_lo, nat_hi, "point"}:
+            q = self.b0 @ mdp.next_values(self.model, sat, maximize=maximize, nature=n).T
+            value[n] = float(q.max() if maximize else q.min())
+        point = int(self.support.sum()) == 1 and float(self.b0[self.support][0]) == 1.0
+        lo, hi = outward(min(value[nat_lo], value[nat_hi]), max(value[nat_lo], value[nat_hi]),
+                         self._next_error(sat) + (0.0 if point else gamma(int(self.support.sum()) + 1)))
+        return _Outcome(Bracket(lo, hi, value["point"]), optimum, 1, None, "next-exact",
                         notes=("X on a partially observable model: the first action is chosen from b0 alone",))
 
-    def _pomdp_until(self, red: _Reduced, optimum: str) -> _Bracket:
-        from pctl_varpomdp.checking.pomdp import PomdpOptions, bound_until_pomdp
+    def _pomdp_until(self, red: _Reduced, optimum: str) -> _Outcome:
+        from pctl_varpomdp.checking import pomdp
 
         maximize = optimum == "max"
         part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
-        opts = self.options
-        given = {"mode": opts.mode, "belief_points": opts.belief_points, "samples": opts.samples,
-                 "episodes": opts.episodes, "delta": opts.delta, "progress": opts.progress}
-        b = bound_until_pomdp(self.model, part, red.horizon, maximize=maximize,
-                              options=PomdpOptions(**{k: v for k, v in given.items() if v is not None}),
-                              rng=np.random.default_rng(opts.seed))
-        details = {
-            "eps_B_sampled": b.eps_B_sampled, "eps_obs": b.eps_obs,
-            "error_bound_model": b.error_bound_model, "error_bound_vacuous": b.error_bound_vacuous,
-            "episodes": b.episodes, "successes": b.successes,
-            "policy_rate": b.policy_rate, "policy_bound": b.policy_bound,
-            "mode": b.mode,
-            "blind_value": b.blind_value,
-            "blind_actions": [self.model.actions[int(a)] for a in b.blind_actions],
-            "mdp_upper" if maximize else "mdp_lower": b.mdp_upper,
-            "qmdp_upper" if maximize else "qmdp_lower": b.qmdp_upper,
-        }
-        if b.horizon_used is not None:
-            details["bounded_horizon"] = b.horizon_used
-        lo, hi = float(b.lower), float(b.upper)
-        # the blind value is the exact side the statistical bound improves on
-        blind_v = float(b.blind_value)
-        exact_lo = None if b.lower_exact else min(blind_v, hi)
-        exact_hi = None if b.upper_exact else max(blind_v, lo)
-        return _Bracket(lo, hi, _clip(float(b.estimate), lo, hi), bool(b.lower_exact),
-                        bool(b.upper_exact), optimum, red.horizon, part.names(self.model), "pomdp-bounds",
-                        delta=float(b.delta), eps_B=b.eps_B, error_bound=b.error_bound, pbvi_value=b.pbvi_value,
-                        notes=tuple(b.notes), details=details, policy=b.policy,
-                        exact_lower=exact_lo, exact_upper=exact_hi)
+        # every P operator of a property draws its own child of the property's stream
+        rng = np.random.default_rng(self.stream.spawn(1)[0])
+        b = pomdp.bound_until_pomdp(self.model, part, red.horizon, maximize=maximize, options=self.options, rng=rng)
+        stat = b.statistical
+        details = {**pomdp.details(b, self.model), "bounded_horizon": b.horizon_used}
+        return _Outcome(b.bracket, optimum, red.horizon, part.names(self.model), "pomdp-bounds", notes=b.notes,
+                        details=details, eps_B=None if stat is None else stat.eps_B,
+                        error_bound=None if stat is None else stat.error_bound,
+                        pbvi_value=None if stat is None else stat.pbvi_value,
+                        policy=None if stat is None else stat.policy)
 
     # -- one P operator -------------------------------------------------------
-    def bracket(self, path, optimum: str) -> _Bracket:
+    def bracket(self, path, optimum: str) -> _Outcome:
+        """The bracket of one path formula at b0: the one place that dispatches on the model kind."""
         red = _reduce(path)
         until_opt = _FLIP[optimum] if red.negated else optimum
         if self.model.is_fully_observable:
-            br = self._mdp_bracket(red, until_opt)
+            out = self._fully_observable(red, until_opt)
         # -- discrete-observation POMDPs (issue 12): the engine dispatch goes here ------------
         elif self.model.is_discrete_pomdp:
             raise CheckError("P operators on models with discrete observations are not checked yet "
                              "(the discrete-POMDP engine is not wired in); 'info' and conversion work")
         # -- end discrete-observation POMDPs ------------------------------------------------
         elif red.kind == "next":
-            br = self._pomdp_next(red, until_opt)
+            out = self._pomdp_next(red, until_opt)
         else:
-            br = self._pomdp_until(red, until_opt)
-        if red.negated:
-            br = br.negate()
-            br = dataclasses.replace(br, details={**br.details, "computed_as": f"1 - P{until_opt}=? [ {red.text} ]"})
-        # b0 . V and 1 - x can leave [0, 1] by rounding (b0 summing to 1 + 2e-16): probabilities are in it
-        lo, hi = _clip(br.lower, 0.0, 1.0), _clip(br.upper, 0.0, 1.0)
-        return dataclasses.replace(br, lower=lo, upper=hi, estimate=_clip(br.estimate, lo, hi))
+            out = self._pomdp_until(red, until_opt)
+        return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
 
     def probability(self, node, name) -> CheckResult:
         if isinstance(node, ast.ProbQuery):
-            if node.optimum is None:
-                if self.model.num_actions > 1:
-                    raise CheckError(AMBIGUOUS)
-                optimum = "max"
-            else:
-                optimum = node.optimum
-            comparison = p = None
+            if node.optimum is None and self.model.num_actions > 1:
+                raise CheckError(AMBIGUOUS)
+            optimum, comparison, p = node.optimum or "max", None, None
         else:
             comparison, p = node.comparison, _threshold(node)
             optimum = _optimum_of_bound(comparison)
-        br = self.bracket(node.path, optimum)
-        verdict = None if comparison is None else str(_decide(comparison, p, np.array(br.lower), np.array(br.upper)))
-        confidence = _confidence(comparison, p, verdict, br)
-        horizon = br.horizon
-        details = dict(br.details)
-        if horizon is None and "bounded_horizon" not in details and not self.model.is_fully_observable:
-            details["bounded_horizon"] = None
+        out = self.bracket(node.path, optimum)
+        br = out.bracket
+        verdict, check_delta = verdict_and_delta(comparison, p, br)
         return CheckResult(
             name=name, formula=str(node), verdict=verdict, estimate=br.estimate, lower=br.lower, upper=br.upper,
-            confidence=confidence, eps_B=br.eps_B, error_bound=br.error_bound, horizon=horizon,
-            partition=br.partition, quantity=br.quantity, pbvi_value=br.pbvi_value, method=br.method,
-            notes=br.notes, details=details, policy=br.policy)
+            confidence=self._confidence(check_delta), eps_B=out.eps_B, error_bound=out.error_bound,
+            horizon=out.horizon, partition=out.partition, quantity=out.quantity, pbvi_value=out.pbvi_value,
+            method=out.method, notes=out.notes, details=self._deltas(out.details, check_delta), policy=out.policy)
+
+    def _confidence(self, check_delta: float) -> float:
+        return max(0.0, 1.0 - self.model_delta - check_delta)
+
+    def _deltas(self, details, check_delta: float) -> dict:
+        return {**details, "model_delta": self.model_delta, "check_delta": check_delta}
 
     # -- top level ------------------------------------------------------------
     def top(self, formula, name) -> CheckResult:
         if isinstance(formula, (ast.ProbBound, ast.ProbQuery)):
             return self.probability(formula, name)
-        if not propositional.contains_probability(formula):
-            sat = self.sat(formula)
-            mass = _clip(float(self.b0 @ sat), 0.0, 1.0)
-            verdict = "satisfied" if bool(sat[self.support].all()) else "violated"
-            return CheckResult(name=name, formula=str(formula), verdict=verdict, estimate=mass, lower=mass,
-                               upper=mass, confidence=1.0, method="propositional",
-                               notes=("a propositional formula holds at the initial belief iff it holds in "
-                                      "every state of its support; estimate is the belief mass of its Sat set",))
-        value, conf, parts = self._kleene(formula)
-        verdict = {True: "satisfied", False: "violated", None: "unknown"}[value]
-        return CheckResult(name=name, formula=str(formula), verdict=verdict, confidence=conf,
-                           method="kleene-combination",
-                           notes=("boolean combination of top-level P operators in three-valued (Kleene) logic",),
-                           details={"operands": [r.to_json() for r in parts]})
+        parts: list[CheckResult] = []
+        three = self._three(formula, parts)
+        value = _on_support(three.true, three.false, self.support)
+        exact = _on_support(three.exact_true, three.exact_false, self.support)
+        check_delta = 0.0 if value is not None and exact == value else three.check_delta
+        common = dict(name=name, formula=str(formula), verdict=_VERDICT[value],
+                      confidence=self._confidence(check_delta))
+        if not parts:  # P-free: a property of the states in the support of b0
+            sat = three.true
+            lo, hi = at_belief(self.b0, sat.astype(float), sat.astype(float), sat, ~sat, 0.0)
+            return CheckResult(**common, estimate=float(np.clip(self.b0 @ sat, lo, hi)), lower=lo, upper=hi,
+                               method="propositional", details=self._deltas({}, check_delta),
+                               notes=("a P-free formula holds at the initial belief iff it holds in every state "
+                                      "of its support, is violated iff it holds in none, else unknown; estimate "
+                                      "is the belief mass of its Sat set",))
+        return CheckResult(**common, method="three-valued-combination",
+                           notes=("top-level P operators are three-valued constants at b0; the combination is "
+                                  "evaluated per state of the support of b0 in Kleene's logic and holds iff it "
+                                  "holds in every one",),
+                           details=self._deltas({"operands": [r.to_json() for r in parts]}, check_delta))
 
-    def _kleene(self, f):
-        """(True/False/None, confidence, [sub-results]) of a combination at b0.
-
-        The confidence is 1.0 when the operands' exact bounds alone decide the combination
-        (``A | B`` with A certainly true needs nothing from B), else a union bound over the
-        statistical operands.
-        """
-        v, exact, conf, parts = self._kleene3(f)
-        return v, (1.0 if exact is not None else conf), parts
-
-    def _kleene3(self, f):
-        """(value, value from exact bounds only, union-bound confidence, [sub-results])."""
+    def _three(self, f, parts: list) -> _Three:
         if isinstance(f, ast.ProbQuery):
             raise CheckError(f"the query {f} cannot be combined with other formulas; check it on its own")
         if isinstance(f, ast.ProbBound):
             r = self.probability(f, None)
-            v = {"satisfied": True, "violated": False, "unknown": None}[r.verdict]
-            return v, (v if r.confidence == 1.0 else None), r.confidence, [r]
+            parts.append(r)
+            S = self.model.num_states
+            exact = r.verdict if r.details["check_delta"] == 0.0 else "unknown"
+            return _Three(np.full(S, r.verdict == "satisfied"), np.full(S, r.verdict == "violated"),
+                          np.full(S, exact == "satisfied"), np.full(S, exact == "violated"),
+                          float(r.details["check_delta"]))
         if not propositional.contains_probability(f):
-            v = bool(self.sat(f)[self.support].all())
-            return v, v, 1.0, []
+            return _Three.of_mask(self.sat(f))
         if isinstance(f, ast.Not):
-            v, ev, c, p = self._kleene3(f.operand)
-            return (None if v is None else not v), (None if ev is None else not ev), c, p
-        lv, lev, lc, lp = self._kleene3(f.left)
-        rv, rev, rc, rp = self._kleene3(f.right)
-        conf = max(0.0, 1.0 - ((1.0 - lc) + (1.0 - rc)))  # union bound over statistical operands
-        return _kleene_op(f, lv, rv), _kleene_op(f, lev, rev), conf, lp + rp
+            return self._three(f.operand, parts).negate()
+        if isinstance(f, (ast.And, ast.Or, ast.Implies, ast.Iff)):
+            return self._three(f.left, parts).join(self._three(f.right, parts), f)
+        raise CheckError(f"not a state formula: {f!r}")
 
 
 # ----------------------------------------------------------------- helpers
-def _kleene_op(f, lv, rv):
-    """Kleene's three-valued And/Or/Implies/Iff of ``f``'s operand values (None = unknown)."""
-    if isinstance(f, ast.Implies):
-        lv = None if lv is None else not lv
-    if isinstance(f, ast.And):
-        return False if (lv is False or rv is False) else (True if (lv and rv) else None)
-    if isinstance(f, (ast.Or, ast.Implies)):
-        return True if (lv is True or rv is True) else (False if (lv is False and rv is False) else None)
-    if isinstance(f, ast.Iff):
-        return None if (lv is None or rv is None) else (lv == rv)
-    raise CheckError(f"not a state formula: {f!r}")
+def model_delta(model) -> float:
+    """The learned model's own failure probability (its intervals), 0 for a point model."""
+    return float(model.delta) if model.is_interval and model.delta is not None else 0.0
 
 
 def _optimum_of_bound(comparison: str) -> str:
@@ -456,41 +456,10 @@ def _threshold(node: ast.ProbBound) -> float:
     return p
 
 
-# Bounds within this distance of the threshold count as equal to it: exact values are
-# floating-point sums (a belief of 3/7, 2/7, 2/7 sums to 0.9999999999999999), and a model
-# file is only required to be stochastic within 1e-9, so a difference this small carries
-# no information about which side of p the true value lies.
-ROUNDING_SLACK = 1e-12
-# Gap at which interval iteration for unbounded U on fully observable models stops: below the
-# slack, so a value that equals the threshold is decided as equal.
-UNBOUNDED_TOLERANCE = 0.5 * ROUNDING_SLACK
-
-
-def _decide(comparison: str, p: float, lower, upper):
-    """Elementwise verdict from the bracket; returns a str array (or 0-d array)."""
-    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
-    hi, lo = p + ROUNDING_SLACK, p - ROUNDING_SLACK
-    if comparison == "<=":
-        sat, vio = upper <= hi, lower > hi
-    elif comparison == "<":
-        sat, vio = upper < lo, lower >= lo
-    elif comparison == ">=":
-        sat, vio = lower >= lo, upper < lo
-    else:
-        sat, vio = lower > hi, upper <= hi
-    return np.where(sat, "satisfied", np.where(vio, "violated", "unknown"))
-
-
-def _confidence(comparison, p, verdict, br: _Bracket) -> float:
-    stat = 1.0 - br.delta
-    if br.lower_exact and br.upper_exact:
-        return 1.0
-    if verdict in (None, "unknown"):
-        return stat
-    # 1.0 iff the exact bounds alone give the verdict (they bracket the bracket, so they
-    # cannot give the other one), even where a statistical bound is the tighter side
-    lo, hi = br.exact_bracket()
-    return 1.0 if str(_decide(comparison, p, np.array(lo), np.array(hi))) == verdict else stat
+# Gap at which interval iteration for unbounded U on fully observable models stops.  The
+# bracket itself is reported, so this only decides how close a value may lie to a threshold
+# and still be decided.
+UNBOUNDED_GAP = 1e-13
 
 
 def _parse(formula_or_text):
@@ -510,51 +479,58 @@ def _constant_dict(constants: Mapping[str, Any] | None) -> dict:
     return {key: parse_value(key, val) for key, val in (constants or {}).items()}
 
 
-def _error_result(formula, name, err: Exception) -> CheckResult:
-    return CheckResult(name=name, formula=str(formula), error=str(err), method="error")
-
-
-def _options(seed, belief_points, samples, episodes, confidence, mode, progress) -> CheckOptions:
-    if not (0.0 < float(confidence) < 1.0):
-        raise CheckError(f"confidence must lie strictly between 0 and 1, got {confidence}")
-    if mode is not None and mode not in ("paper", "history"):
-        raise CheckError(f"mode must be 'paper' or 'history', got {mode!r}")
-    for label, v in (("belief_points", belief_points), ("samples", samples), ("episodes", episodes)):
-        if v is not None and (int(v) != v or v <= 0):
-            raise CheckError(f"{label} must be a positive integer, got {v!r}")
-    return CheckOptions(int(seed), belief_points, samples, episodes, float(confidence), mode, progress)
-
-
-def _check_one(model, formula, name, values, options) -> CheckResult:
+def _check_one(model, formula, name, values, options, stream) -> CheckResult:
     from pctl_varpomdp.logic import resolve
 
+    start = time.perf_counter()
     try:
         resolved = resolve(formula, values)
-        res = _Checker(model, options).top(resolved, name)
-        return dataclasses.replace(res, formula=str(formula))
+        res = dataclasses.replace(_Checker(model, options, stream).top(resolved, name), formula=str(formula))
     except PctlVarpomdpError as err:
-        return _error_result(formula, name, err)
+        res = CheckResult(name=name, formula=str(formula), error=str(err), method="error")
+    return dataclasses.replace(res, seconds=time.perf_counter() - start)
 
 
-def check(model, formula_or_text, *, seed: int = 0, belief_points: int | None = None, samples: int | None = None,
-          episodes: int | None = None, confidence: float = 0.99, mode: str | None = None,
-          constants: Mapping[str, Any] | None = None, progress=None) -> CheckResult:
+def resolve_options(options: CheckOptions | None, settings: Mapping[str, Any]) -> CheckOptions:
+    """``options`` (default ``CheckOptions()``) with the flat ``settings`` applied."""
+    if options is not None and not isinstance(options, CheckOptions):
+        raise CheckError(f"options must be a CheckOptions, got {type(options).__name__}")
+    return (options or CheckOptions()).with_(**settings)
+
+
+def property_streams(seed: int, count: int) -> list[np.random.SeedSequence]:
+    """One independent stream per property (or per horizon of a sweep): ``SeedSequence(seed).spawn``."""
+    return np.random.SeedSequence(seed).spawn(count)
+
+
+def check(model, formula_or_text, *, options: CheckOptions | None = None,
+          constants: Mapping[str, Any] | None = None, stream: np.random.SeedSequence | None = None,
+          **settings) -> CheckResult:
     """Check one formula (text, AST or Property) at the model's initial belief.
 
-    Parse errors raise; a formula that cannot be checked on this model gives a
-    result whose ``error`` holds the message.
+    ``options`` a :class:`CheckOptions`; ``settings`` flat overrides of it by name
+    (``seed``, ``confidence``, ``episodes``, ``belief_points``, ``mode``, ...; see
+    :meth:`CheckOptions.setting_names`).  ``stream``: the random stream (default:
+    the first child of ``SeedSequence(seed)``, the stream of the first property of a
+    file).  Parse errors raise; a formula that cannot be checked on this model gives
+    a result whose ``error`` holds the message.
     """
-    options = _options(seed, belief_points, samples, episodes, confidence, mode, progress)
+    opts = resolve_options(options, settings)
     formula, name = _parse(formula_or_text)
-    return _check_one(model, formula, name, _constant_dict(constants), options)
+    stream = stream if stream is not None else property_streams(opts.seed, 1)[0]
+    return _check_one(model, formula, name, _constant_dict(constants), opts, stream)
 
 
-def check_properties(model, pfile, *, seed: int = 0, belief_points: int | None = None, samples: int | None = None,
-                     episodes: int | None = None, confidence: float = 0.99, mode: str | None = None,
-                     constants: Mapping[str, Any] | None = None, progress=None) -> list[CheckResult]:
-    """Check every property of a PropertyFile; one result (possibly an error entry) per property."""
+def check_properties(model, pfile, *, options: CheckOptions | None = None,
+                     constants: Mapping[str, Any] | None = None, **settings) -> list[CheckResult]:
+    """Check every property of a PropertyFile; one result (possibly an error entry) per property.
+
+    Property i draws from child i of ``SeedSequence(seed)``, independent of the others.
+    """
     from pctl_varpomdp.logic import constant_values
 
-    options = _options(seed, belief_points, samples, episodes, confidence, mode, progress)
+    opts = resolve_options(options, settings)
     values = dict(constant_values(pfile, constants))
-    return [_check_one(model, prop.formula, prop.name, values, options) for prop in pfile.properties]
+    streams = property_streams(opts.seed, len(pfile.properties))
+    return [_check_one(model, prop.formula, prop.name, values, opts, s)
+            for prop, s in zip(pfile.properties, streams)]

@@ -1,4 +1,4 @@
-"""``// RESULT:`` expectations against check results (DESIGN §7, ``check --expect``).
+"""``// RESULT:`` expectations against check results (``check --expect``; README "Property files").
 
 * ``true`` / ``false``: the verdict must be ``satisfied`` / ``violated``
   (``unknown``, a query or an error fails);
@@ -8,7 +8,8 @@
 * ``Error:word``: checking must have failed with ``word`` in the message
   (case-insensitive).
 
-``tol = 1e-6 * max(1, |a|, |b|)`` for the two numbers ``a``, ``b`` compared.
+``tol = 1e-6 * max(|a|, |b|)`` for the two numbers ``a``, ``b`` compared: relative to the
+larger magnitude, so ``RESULT: 0`` needs a bracket reaching 0 (1e-7 does not pass).
 """
 
 from __future__ import annotations
@@ -31,10 +32,13 @@ class ExpectationOutcome:
     expected: str
     got: str
 
+    def to_json(self) -> dict:
+        return {"expected": self.expected, "passed": self.passed, "got": self.got}
+
 
 def _leq(a: float, b: float) -> bool:
     """a <= b up to the relative tolerance."""
-    return a <= b + REL_TOL * max(1.0, abs(a), abs(b))
+    return a <= b + REL_TOL * max(abs(a), abs(b))
 
 
 def _describe(result: CheckResult) -> str:
@@ -63,7 +67,7 @@ def expected_text(expected) -> str:
 
 
 def holds(expected, result: CheckResult) -> bool:
-    """True iff ``result`` meets ``expected`` in the sense of DESIGN §7."""
+    """True iff ``result`` meets ``expected`` (see the module doc)."""
     if isinstance(expected, ast.ExpectedError):
         return result.error is not None and expected.word.lower() in result.error.lower()
     if result.error is not None:
@@ -80,12 +84,9 @@ def holds(expected, result: CheckResult) -> bool:
     raise TypeError(f"unknown expectation {expected!r}")
 
 
-def compare(properties, results) -> list[ExpectationOutcome]:
-    """Outcomes for every property that carries an expectation (others are skipped)."""
-    out = []
-    for prop, res in zip(properties, results):
-        if prop.expected is None:
-            continue
-        out.append(ExpectationOutcome(prop.name, res.formula, holds(prop.expected, res),
-                                      expected_text(prop.expected), _describe(res)))
-    return out
+def compare(properties, results) -> list[ExpectationOutcome | None]:
+    """One outcome per property, aligned with ``results``; None where a property has no expectation."""
+    return [None if prop.expected is None else
+            ExpectationOutcome(prop.name, res.formula, holds(prop.expected, res), expected_text(prop.expected),
+                               _describe(res))
+            for prop, res in zip(properties, results)]

@@ -1,18 +1,24 @@
-"""Certified brackets for until probabilities on partially observable models (DESIGN §5).
+"""Certified brackets for until probabilities on partially observable models.
 
-:func:`bound_until_pomdp` returns ``[lower, upper]`` for ``p_max`` (``maximize``) or
-``p_min`` of ``phi1 U<=k phi2`` (``horizon=k``) or ``phi1 U phi2`` (``horizon=None``)
-from (b0, h0), given the yes/no/maybe partition:
+:func:`bound_until_pomdp` returns a :class:`~.bracket.Bracket` for ``p_max``
+(``maximize``) or ``p_min`` of ``phi1 U<=k phi2`` (``horizon=k``) or
+``phi1 U phi2`` (``horizon=None``) from (b0, h0), given the yes/no/maybe
+partition, assembled from three sides, each its own function:
 
-* exact sides, observation-free: the fully observable MDP value and QMDP (upper for
-  max, lower for min), the best blind sequence (lower for max, upper for min);
-* statistical side: the PBVI policy run on the TRUE model in N episodes, its
-  Clopper–Pearson limit at confidence 1 - delta (lower for max, upper for min).
+* :func:`relaxation_side` (exact, observation-free): the fully observable MDP
+  value and QMDP: an upper bound for max, a lower one for min (knowing the
+  state can only help);
+* :func:`blind_side` (exact): the best blind action sequence, the value of a
+  real policy: a lower bound for max, an upper one for min;
+* :func:`statistical_side`: the PBVI policy run on the TRUE model in N episodes,
+  its Clopper–Pearson limit at confidence 1 - delta (lower for max, upper for min);
+
+and :func:`combine` puts them together.
 
 Unbounded until: for max the statistical/blind side uses the bounded horizon
 ``unbounded_horizon`` (a bounded value is a lower bound); for min a policy's upper
 bound is P(yes by k) + P(still in maybe at k), planned as a minimisation with
-terminal value 1 on yes ∪ maybe.  The exact side is the MDP's unbounded value.
+terminal value 1 on yes ∪ maybe.  The exact relaxation is the MDP's unbounded value.
 
 Bounded horizons above ``MAX_PLANNING_HORIZON``: the policy/blind side plans for that
 prefix (a prefix's P(yes) is a lower bound, its P(not in no) an upper one); the fully
@@ -20,151 +26,116 @@ observable side keeps the full horizon.
 
 Interval models: the exact sides use robust values (worst case for the side that
 must hold for every model), so by default (``interval_policy="exclude"``) the bracket
-holds for every model inside the intervals (DESIGN §5).  The policy is still simulated
-on the point estimate: its success rate feeds ``estimate`` and its Clopper–Pearson
-limit is reported as ``policy_bound`` (a bound for the point model only).
+holds for every model inside the intervals.  The policy is still simulated on the
+point estimate: its success rate feeds ``estimate`` and its Clopper–Pearson limit is
+reported as ``policy_bound`` (a bound for the point model only).
 ``interval_policy="point"`` puts that limit into the bracket, which then certifies
 the point model rather than the whole set (a note says so).
 
-Defaults (``benchmarks/bench_pbvi.py --modes`` / ``--sweep`` measure them): mode
-``history`` (its certified lower bounds were never below the paper mode's beyond
-Monte Carlo noise and far above on history-dependent models, e.g. 0.656 vs 0.4995
-on DESIGN §4's AR(1) example from history 0); 64 belief points per stage and 200
-samples per state (lower bounds flat in M = 16..128 and L = 50..400 on the test
-models); 10^4 episodes (Clopper–Pearson margin about 0.01 at delta = 0.01);
-unbounded U: the first horizon of 10, 20, 40, 80 at which the fully observable
-bounded value is within 0.005 of the unbounded one.
+Defaults (``benchmarks/bench_pbvi.py --modes`` / ``--sweep`` measure them): see
+:class:`~.options.CheckOptions`; unbounded U: the first horizon of 10, 20, 40, 80 at
+which the fully observable bounded value is within ``LADDER_TOLERANCE`` of the
+unbounded one.
 
 ``error_bound = k (eps_B + eps_obs / 2)`` is the planner's error relative to the model
 it plans on (``error_bound_model`` says which); eps_obs uses a union bound over
 stages x points x actions x states at the given delta.  No bound of the bracket
 rests on it: it is reported, flagged vacuous when >= 1, and never used as a guarantee.
+
+Every exact side is widened by the a-priori rounding error of its computation
+(:func:`~.bracket.rounding_error`), so the bracket contains the exact value.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from pctl_varpomdp.checking import belief as bf
-from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
+from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi, structure
+from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward, rounding_error
+from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.errors import CheckError
 
-DEFAULT_MODE = "history"
-DEFAULT_BELIEF_POINTS = 64
-DEFAULT_SAMPLES = 200
-DEFAULT_EPISODES = 10_000
-DEFAULT_DELTA = 0.01
 MEMORY_LIMIT = 1.5e9  # bytes PBVI may need (dense transitions, per-stage sample whitening)
 UNBOUNDED_LADDER = (10, 20, 40, 80)
-UNBOUNDED_TOLERANCE = 0.005
+LADDER_TOLERANCE = 0.005  # bounded value this close to the unbounded one: the ladder stops
 MAX_PLANNING_HORIZON = 256  # longer bounded horizons: the policy/blind side plans for a prefix
 
-Progress = Callable[[str], None]
-"""``progress(message)``: "PBVI (history mode): stage t of k", "policy evaluation: i of N episodes"."""
 
+# ------------------------------------------------------------------ records
+@dataclass(frozen=True)
+class Relaxation:
+    """Fully observable bound at b0 (upper for max, lower for min): ``value`` the tighter of MDP and QMDP."""
 
-def _positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise CheckError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
+    mdp: float
+    qmdp: float | None
+    value: float
+    notes: tuple[str, ...] = ()
+    other_side: float | None = None  # unbounded U: the interval iteration's other iterate at b0
 
 
 @dataclass(frozen=True)
-class PomdpOptions:
-    """Planner and certification settings; ``None`` fields take the module defaults.
+class BlindSide:
+    """Exact value at b0 of the best blind sequence found (for an unbounded min: 1 - P(no by k))."""
 
-    ``belief_points`` per stage, ``samples`` L per state and stage, ``episodes`` N of
-    the Monte Carlo evaluation, ``delta`` the failure probability of the statistical
-    bound, ``unbounded_horizon`` the bounded horizon used for unbounded U (None:
-    adaptive, the first of 10, 20, 40, 80 at which the fully observable bounded value
-    is within 0.005 of the unbounded one), ``belief_sources`` (see
-    :mod:`.beliefset`), ``user_beliefs`` (M', S) extra points, ``interval_policy``
-    ("point" | "exclude"), ``progress`` callback.
-    """
+    value: float
+    actions: tuple[int, ...]
+    exhaustive: bool
 
-    mode: str | None = None
-    belief_points: int | None = None
-    samples: int | None = None
-    episodes: int | None = None
-    delta: float | None = None
-    unbounded_horizon: int | None = None
-    belief_sources: tuple[str, ...] = beliefset.DEFAULT_SOURCES
-    user_beliefs: np.ndarray | None = None
-    interval_policy: str = "exclude"
-    progress: Progress | None = field(default=None, compare=False)
-    block_bytes: int = pbvi.DEFAULT_BLOCK_BYTES
 
-    def __post_init__(self):
-        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        mode = DEFAULT_MODE if self.mode is None else self.mode
-        if mode not in pbvi.MODES:
-            raise CheckError(f"mode must be 'paper' or 'history', got {mode!r}")
-        set_("mode", mode)
-        set_("belief_points", _positive_int("belief_points", DEFAULT_BELIEF_POINTS if self.belief_points is None
-                                            else self.belief_points))
-        set_("samples", _positive_int("samples", DEFAULT_SAMPLES if self.samples is None else self.samples))
-        set_("episodes", _positive_int("episodes", DEFAULT_EPISODES if self.episodes is None else self.episodes))
-        delta = DEFAULT_DELTA if self.delta is None else float(self.delta)
-        if not 0.0 < delta < 1.0:
-            raise CheckError(f"delta must lie strictly between 0 and 1 (confidence = 1 - delta), got {delta!r}")
-        set_("delta", delta)
-        if self.unbounded_horizon is not None:
-            set_("unbounded_horizon", _positive_int("unbounded_horizon", self.unbounded_horizon))
-        bad = [s for s in self.belief_sources if s not in beliefset.SOURCES]
-        if bad:
-            raise CheckError(f"belief_sources: unknown source(s) {bad}; choose from {beliefset.SOURCES}")
-        if self.interval_policy not in ("point", "exclude"):
-            raise CheckError(f"interval_policy must be 'point' or 'exclude', got {self.interval_policy!r}")
+@dataclass(frozen=True, eq=False)
+class StatisticalSide:
+    """The executed PBVI policy: Monte Carlo count, Clopper–Pearson limit, planner error terms."""
+
+    episodes: int
+    successes: int
+    bound: float            # Clopper–Pearson limit (lower for max, upper for min) at 1 - delta
+    in_bracket: bool        # False: a point-model bound kept out of an interval model's bracket
+    pbvi_value: float
+    eps_B: float
+    eps_B_method: str
+    eps_B_sampled: float
+    eps_obs: float
+    error_bound: float
+    error_bound_model: str
+    policy: pbvi.PbviPolicy | None = None
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.episodes if self.episodes else 0.0
 
 
 @dataclass(frozen=True, eq=False)
 class PomdpBounds:
-    """Bracket of ``p_max`` (maximize) or ``p_min`` from (b0, h0), with its ingredients.
+    """Bracket of ``p_max`` (maximize) or ``p_min`` from (b0, h0), with the sides it came from.
 
-    ``mdp_upper`` / ``qmdp_upper`` are the fully observable bounds (upper for max,
-    lower for min; ``qmdp_upper`` None for unbounded U).  ``blind_value`` is the
-    exact value of ``blind_actions`` (for unbounded min: P(not reaching no by k)).
-    ``pbvi_value`` is the planner's own value, not a bound.  ``lower_exact`` /
-    ``upper_exact`` say whether that side is exact (deterministic) rather than
-    statistical (confidence 1 - delta).
+    ``horizon_used`` is the horizon the blind and statistical sides planned for.
     """
 
-    lower: float
-    upper: float
-    estimate: float
-    lower_exact: bool
-    upper_exact: bool
-    delta: float
-    eps_B: float | None
-    eps_B_sampled: float | None
-    eps_obs: float | None
-    error_bound: float | None
-    error_bound_model: str | None
-    error_bound_vacuous: bool | None
-    pbvi_value: float | None
-    episodes: int
-    successes: int
-    blind_value: float | None
-    blind_actions: tuple[int, ...]
-    mdp_upper: float
-    qmdp_upper: float | None
-    policy: pbvi.PbviPolicy | None
+    bracket: Bracket
+    maximize: bool
+    relaxation: Relaxation
+    blind: BlindSide
+    statistical: StatisticalSide | None
+    horizon_used: int
+    mode: str
     notes: tuple[str, ...] = ()
-    mode: str = DEFAULT_MODE
-    horizon_used: int | None = None
-    belief_points: int = 0
-    samples: int = 0
-    eps_B_method: str = ""
-    policy_rate: float | None = None
-    policy_bound: float | None = None
 
 
+# ------------------------------------------------------------------ helpers
 def _nature(model, want: str) -> str:
     return want if model.is_interval else "point"
+
+
+def _row_length(model) -> int:
+    return int(np.diff(structure.stacked(model, "point").indptr).max(initial=1))
+
+
+def _state_error(model, steps: int) -> float:
+    return rounding_error(steps, _row_length(model), robust=model.is_interval)
 
 
 def _error_model_text(model, mode: str) -> str:
@@ -188,68 +159,162 @@ def _adaptive_horizon(model, part, maximize: bool, nature: str, target: float) -
     b0 = model.initial_belief
     for k in UNBOUNDED_LADDER:
         v = float(b0 @ mdp.bounded_until_values(model, part, k, maximize=maximize, nature=nature))
-        if abs(target - v) <= UNBOUNDED_TOLERANCE:
+        if abs(target - v) <= LADDER_TOLERANCE:
             return k
     return UNBOUNDED_LADDER[-1]
 
 
-def _pbvi_memory(model, opts: PomdpOptions, horizon: int) -> float:
+def _pbvi_memory(model, options: CheckOptions, horizon: int) -> float:
     """Rough peak bytes of PBVI: dense (A, S, S) tensors, the (S, S, L, n) sample whitening and
     the belief-set simulation's record of (4 M) beliefs and histories at every depth."""
     s, a = model.num_states, model.num_actions
     n, r = model.observations.dim, model.observations.order
-    recorded = (horizon + 1) * max(4 * opts.belief_points, 64) * (s + r * n)
-    return 8.0 * (3 * a * s * s + 2 * s * s * opts.samples * max(n, 4) + recorded)
+    settings = options.pbvi
+    recorded = (horizon + 1) * max(4 * settings.belief_points, 64) * (s + r * n)
+    return 8.0 * (3 * a * s * s + 2 * s * s * settings.samples * max(n, 4) + recorded)
 
 
+def _sound(value: float, error: float, upward: bool) -> float:
+    lo, hi = outward(value, value, error)
+    return hi if upward else lo
+
+
+# ------------------------------------------------------------------ the three sides
+def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bool) -> Relaxation:
+    """Fully observable (exact) bound at b0: upper for max, lower for min, rounded outward."""
+    b0 = np.asarray(model.initial_belief, dtype=float)
+    nature = _nature(model, "max" if maximize else "min")
+    if horizon is None:
+        r = mdp.unbounded_until(model, part, maximize=maximize, nature=nature)
+        err = _state_error(model, r.iterations)
+        lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, err)
+        bound = hi if maximize else lo
+        return Relaxation(bound, None, bound, other_side=float(b0 @ (r.lower if maximize else r.upper)))
+    k = int(horizon)
+    lo_vec, up_vec, cut = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=nature)
+    lo, hi = at_belief(b0, lo_vec, up_vec, part.yes, part.no, _state_error(model, min(k, mdp.step_budget(model))))
+    mdp_bound = hi if maximize else lo
+    if cut:  # QMDP would need the same k steps again
+        return Relaxation(mdp_bound, None, mdp_bound, (
+            f"horizon {k} is beyond the value-iteration budget of {mdp.step_budget(model)} steps: "
+            "the fully observable bound is that of the truncated iteration (sound, not tight)",))
+    q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=nature) @ b0
+    err = _state_error(model, min(k, mdp.step_budget(model))) + gamma(model.num_states + 1)
+    qmdp = _sound(float(q.max() if maximize else q.min()), err, upward=maximize)
+    return Relaxation(mdp_bound, qmdp, min(mdp_bound, qmdp) if maximize else max(mdp_bound, qmdp))
+
+
+def blind_side(model, part: Partition, k: int, *, maximize: bool, prefix: bool) -> BlindSide:
+    """Best blind sequence for ``k`` steps (exact): lower bound for max, upper for min, rounded outward."""
+    if prefix and not maximize:
+        # upper bound on p_min: 1 - P(reach no within k), best sequence maximises P(no by k)
+        swapped = Partition(yes=part.no, no=part.yes, maybe=part.maybe)
+        res = blind.best_blind_sequence(model, swapped, k, maximize=True, nature=_nature(model, "min"))
+        value = 1.0 - res.value
+    else:
+        res = blind.best_blind_sequence(model, part, k, maximize=maximize,
+                                        nature=_nature(model, "min" if maximize else "max"))
+        value = res.value
+    support = np.asarray(model.initial_belief) > 0
+    if part.yes[support].all() or part.no[support].all():
+        value = float(part.yes[support].all())  # decided by the graph: exactly 1 / 0, no rounding
+    else:
+        err = _state_error(model, min(k, mdp.step_budget(model))) + gamma(model.num_states + 1)
+        value = _sound(float(value), err, upward=not maximize)
+    return BlindSide(value, tuple(int(a) for a in res.actions), bool(res.exhaustive))
+
+
+def statistical_side(model, part: Partition, k: int, *, maximize: bool, prefix: bool, options: CheckOptions,
+                     rng: np.random.Generator) -> StatisticalSide:
+    """Plan with PBVI for ``k`` stages and run the policy on the true (point) model.
+
+    ``rng`` is split into independent planning, evaluation and eps_B-probe streams.
+    """
+    plan_rng, eval_rng, probe_rng = rng.spawn(3)
+    settings = options.pbvi
+    b0 = np.asarray(model.initial_belief, dtype=float)
+    trans = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
+    terminal = part.yes | part.maybe if (prefix and not maximize) else part.yes
+    obs = model.observations
+    user = None if settings.user_beliefs is None else np.asarray(settings.user_beliefs, dtype=float)
+    if user is not None and user.shape[1] != model.num_states:
+        raise CheckError(f"user_beliefs must be an (M, {model.num_states}) array of probability rows "
+                         f"(one belief per row, summing to 1), got shape {user.shape}")
+    stage_points = beliefset.build_stage_points(
+        plan_rng, trans, obs, b0, model.initial_history, k, settings.belief_points, mode=settings.mode,
+        sources=settings.belief_sources, user_beliefs=user)
+    result = pbvi.plan(trans, obs, terminal.astype(float), stage_points, settings.samples, mode=settings.mode,
+                       maximize=maximize, rng=plan_rng, progress=options.progress,
+                       block_bytes=settings.block_bytes, state_names=model.states, action_names=model.actions)
+    policy = result.policy
+    ev = evaluation.evaluate_policy(eval_rng, trans, obs, b0, model.initial_history, policy, terminal,
+                                    episodes=options.episodes, delta=options.delta, progress=options.progress)
+    distinct = {id(p): p for p in stage_points}.values()
+    budget = int(errorbounds.DEFAULT_GRID_POINTS / max(1, len(distinct)))
+    eps_b, eps_method = max((errorbounds.eps_b_upper(p.beliefs, max_grid_points=budget) for p in distinct),
+                            key=lambda x: x[0])
+    eps_b_sampled = max(errorbounds.eps_b_sampled(p.beliefs, probe_rng, samples=2048) for p in distinct)
+    point_count = max(p.beliefs.shape[0] for p in stage_points)
+    union = k * point_count * model.num_actions * model.num_states
+    eps_o = errorbounds.eps_obs(result.max_regions, settings.samples, options.delta / union)
+    # the Clopper-Pearson quantile is computed to about 1e-15; round it outward by a few ulps
+    bound = _sound(ev.lower if maximize else ev.upper, 8 * 2.0 ** -53, upward=not maximize)
+    in_bracket = not model.is_interval or options.interval_policy == "point"
+    return StatisticalSide(ev.episodes, ev.successes, bound, in_bracket, float(policy.value(b0)), float(eps_b),
+                           eps_method, float(eps_b_sampled), float(eps_o), float(k * (eps_b + eps_o / 2.0)),
+                           _error_model_text(model, settings.mode), policy)
+
+
+def combine(relax: Relaxation, blind_: BlindSide, stat: StatisticalSide | None, *, maximize: bool,
+            delta: float) -> tuple[Bracket, tuple[str, ...]]:
+    """The bracket from the three sides (for ``p_max``; mirrored for ``p_min``) and its notes."""
+    notes: list[str] = []
+    exact_inner, outer = blind_.value, relax.value  # inner: a real policy's value; outer: the relaxation
+    if maximize and exact_inner > outer or not maximize and exact_inner < outer:
+        exact_inner = outer  # two exact bounds of one value, crossed only by rounding
+    inner, inner_exact = exact_inner, True
+    if stat is not None and stat.in_bracket:
+        tighter = stat.bound > inner if maximize else stat.bound < inner
+        crosses = stat.bound > outer if maximize else stat.bound < outer
+        if crosses:
+            # only the statistical side can cross an exact one (probability <= delta); never an empty bracket
+            notes.append(f"statistical bound {stat.bound:.6g} crossed the exact bound; replaced by the exact one")
+        elif tighter:
+            inner, inner_exact = stat.bound, False
+    candidates = [v for v in (blind_.value, None if stat is None else stat.rate) if v is not None]
+    best = max(candidates) if maximize else min(candidates)
+    if maximize:
+        br = Bracket(inner, outer, best, lower_exact=inner_exact, upper_exact=True, exact_lower=exact_inner,
+                     check_delta=0.0 if inner_exact else delta)
+    else:
+        br = Bracket(outer, inner, best, lower_exact=True, upper_exact=inner_exact, exact_upper=exact_inner,
+                     check_delta=0.0 if inner_exact else delta)
+    return br, tuple(notes)
+
+
+# ------------------------------------------------------------------ entry point
 def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: bool,
-                      options: PomdpOptions | None = None, rng: np.random.Generator | None = None,
+                      options: CheckOptions | None = None, rng: np.random.Generator | None = None,
                       ) -> PomdpBounds:
-    """Certified ``[lower, upper]`` of the until probability from (b0, h0); see the module doc."""
-    opts = options or PomdpOptions()
+    """Certified bracket of the until probability from (b0, h0); see the module doc."""
+    opts = options or CheckOptions()
     if model.observations is None:
         raise CheckError("bound_until_pomdp needs a partially observable model (this one has no observations)")
     if horizon is not None and (int(horizon) != horizon or horizon < 0):
         raise CheckError(f"horizon must be a non-negative integer or None, got {horizon!r}")
-    if opts.user_beliefs is not None:
-        ub = np.asarray(opts.user_beliefs, dtype=float)
-        if (ub.ndim != 2 or ub.shape[1] != model.num_states or not np.all(np.isfinite(ub)) or (ub < 0).any()
-                or not np.allclose(ub.sum(axis=1), 1.0, atol=1e-9)):
-            raise CheckError(f"user_beliefs must be an (M, {model.num_states}) array of probability rows "
-                             f"(one belief per row, summing to 1), got shape {ub.shape}")
-    rng = rng if rng is not None else np.random.default_rng(0)
-    plan_rng, eval_rng, probe_rng = rng.spawn(3)
-    b0 = np.asarray(model.initial_belief, dtype=float)
+    rng = rng if rng is not None else np.random.default_rng(opts.seed)
     notes: list[str] = []
-    unbounded = horizon is None
-    # exact fully observable side: upper for max (nature "max"), lower for min (nature "min")
-    fo_nature = _nature(model, "max" if maximize else "min")
-    # exact blind side: lower for max (nature "min"), upper for min (nature "max")
-    bl_nature = _nature(model, "min" if maximize else "max")
-
-    if unbounded:
-        lo_vec, up_vec = mdp.unbounded_until_values(model, part, maximize=maximize, nature=fo_nature)
-        mdp_bound = float(b0 @ (up_vec if maximize else lo_vec))
-        qmdp_bound = None
-        fo_exact = mdp_bound
-        k = opts.unbounded_horizon or _adaptive_horizon(model, part, maximize, fo_nature,
-                                                        float(b0 @ (lo_vec if maximize else up_vec)))
+    relax = relaxation_side(model, part, horizon, maximize=maximize)
+    notes.extend(relax.notes)
+    if horizon is None:
+        k = opts.unbounded_horizon or _adaptive_horizon(model, part, maximize,
+                                                        _nature(model, "max" if maximize else "min"),
+                                                        relax.other_side)
         notes.append(f"unbounded U: the policy/blind side uses horizon {k}"
                      + ("" if maximize else " (value P(yes by k) + P(still undecided at k))")
                      + "; the fully observable side is the unbounded MDP value")
     else:
         k = int(horizon)
-        lo_vec, up_vec, cut = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=fo_nature)
-        mdp_bound = float(b0 @ (up_vec if maximize else lo_vec))
-        if cut:  # QMDP would need the same k steps again
-            qmdp_bound = None
-            fo_exact = mdp_bound
-            notes.append(f"horizon {k} is beyond the value-iteration budget of {mdp.step_budget(model)} steps: "
-                         "the fully observable bound is that of the truncated iteration (sound, not tight)")
-        else:
-            q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=fo_nature) @ b0
-            qmdp_bound = float(q.max() if maximize else q.min())
-            fo_exact = min(mdp_bound, qmdp_bound) if maximize else max(mdp_bound, qmdp_bound)
         if k > MAX_PLANNING_HORIZON:
             # Blind search, belief sets and PBVI are linear in k (and the beam stores k value
             # vectors): plan for a prefix instead.  A prefix's P(yes by k') is a lower bound for
@@ -259,108 +324,62 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
                          + ("" if maximize else " (value P(yes by then) + P(still undecided then))")
                          + f"; the fully observable side is exact for {k} steps")
             k = MAX_PLANNING_HORIZON
-    prefix = unbounded or int(horizon) > MAX_PLANNING_HORIZON
-
-    # blind sequence (exact value of a real policy)
-    if prefix and not maximize:
-        # upper bound on p_min: 1 - P(reach no within k), best sequence maximises P(no by k)
-        swapped = Partition(yes=part.no, no=part.yes, maybe=part.maybe)
-        res = blind.best_blind_sequence(model, swapped, k, maximize=True, nature=_nature(model, "min"))
-        blind_value, blind_actions = 1.0 - res.value, res.actions
-    else:
-        res = blind.best_blind_sequence(model, part, k, maximize=maximize, nature=bl_nature)
-        blind_value, blind_actions = res.value, res.actions
-    if not res.exhaustive:
+    prefix = horizon is None or int(horizon) > MAX_PLANNING_HORIZON
+    blind_ = blind_side(model, part, k, maximize=maximize, prefix=prefix)
+    if not blind_.exhaustive:
         notes.append("blind bound from a beam search (not exhaustive): still the exact value of a real sequence")
 
-    policy = None
-    pbvi_value = eps_b = eps_b_sampled = eps_o = err = None
-    err_model = None
-    vacuous = None
-    eps_method = ""
-    episodes = successes = 0
-    rate = stat_bound = point_model_bound = None
-    exact_gap = (fo_exact - blind_value) if maximize else (blind_value - fo_exact)
+    stat = None
+    gap = (relax.value - blind_.value) if maximize else (blind_.value - relax.value)
     need = _pbvi_memory(model, opts, k)
-    if k == 0 or exact_gap <= 1e-12:
+    if k == 0 or gap <= 1e-12:
         notes.append("exact bounds coincide; PBVI not run")
     elif need > MEMORY_LIMIT:
         notes.append(f"PBVI not run: it would need about {need / 1e9:.1f} GB for {model.num_states} states and "
-                     f"{opts.samples} samples per state and {opts.belief_points} belief points over {k} stages "
-                     f"(limit {MEMORY_LIMIT / 1e9:.1f} GB); the bracket uses the exact bounds only "
+                     f"{opts.pbvi.samples} samples per state and {opts.pbvi.belief_points} belief points over "
+                     f"{k} stages (limit {MEMORY_LIMIT / 1e9:.1f} GB); the bracket uses the exact bounds only "
                      "(try fewer samples or belief points)")
     else:
-        absorbing = part.yes | part.no
-        trans = bf.absorbing_transitions(model.transition_tensor, absorbing)
-        terminal = part.yes | part.maybe if (prefix and not maximize) else part.yes
-        obs = model.observations
-        stage_points = beliefset.build_stage_points(
-            plan_rng, trans, obs, b0, model.initial_history, k, opts.belief_points, mode=opts.mode,
-            sources=opts.belief_sources, user_beliefs=opts.user_beliefs)
-        result = pbvi.plan(trans, obs, terminal.astype(float), stage_points, opts.samples, mode=opts.mode,
-                           maximize=maximize, rng=plan_rng, progress=opts.progress,
-                           block_bytes=opts.block_bytes, state_names=model.states,
-                           action_names=model.actions)
-        policy = result.policy
-        pbvi_value = policy.value(b0)
-        ev = evaluation.evaluate_policy(eval_rng, trans, obs, b0, model.initial_history, policy, terminal,
-                                        episodes=opts.episodes, delta=opts.delta, progress=opts.progress)
-        episodes, successes = ev.episodes, ev.successes
-        rate = ev.rate
-        stat_bound = ev.lower if maximize else ev.upper
-        # error terms of the planner
-        distinct = {id(p): p for p in stage_points}.values()
-        budget = int(errorbounds.DEFAULT_GRID_POINTS / max(1, len(distinct)))
-        uppers = [errorbounds.eps_b_upper(p.beliefs, max_grid_points=budget) for p in distinct]
-        eps_b, eps_method = max(uppers, key=lambda x: x[0])
-        eps_b_sampled = max(errorbounds.eps_b_sampled(p.beliefs, probe_rng, samples=2048) for p in distinct)
-        point_count = max(p.beliefs.shape[0] for p in stage_points)
-        union = k * point_count * model.num_actions * model.num_states
-        eps_o = errorbounds.eps_obs(result.max_regions, opts.samples, opts.delta / union)
-        err = k * (eps_b + eps_o / 2.0)
-        err_model = _error_model_text(model, opts.mode)
-        vacuous = err >= 1.0
-        point_model_bound = stat_bound
+        stat = statistical_side(model, part, k, maximize=maximize, prefix=prefix, options=opts, rng=rng)
         if model.is_interval:
-            if opts.interval_policy == "exclude":
-                notes.append(f"interval model: the policy was simulated on the point estimate; its "
-                             f"Clopper-Pearson limit {stat_bound:.6g} holds for that model only and is kept out "
-                             f"of the bracket, which holds for every model inside the intervals")
-                stat_bound = None
-            else:
+            if stat.in_bracket:
                 notes.append("interval model: the policy was simulated on the point estimate; its "
                              "Clopper-Pearson limit is in the bracket, which therefore certifies the point "
                              "model only, not every model inside the intervals")
+            else:
+                notes.append(f"interval model: the policy was simulated on the point estimate; its "
+                             f"Clopper-Pearson limit {stat.bound:.6g} holds for that model only and is kept out "
+                             f"of the bracket, which holds for every model inside the intervals")
+    bracket, more = combine(relax, blind_, stat, maximize=maximize, delta=opts.delta)
+    return PomdpBounds(bracket, maximize, relax, blind_, stat, k, opts.pbvi.mode, tuple(notes) + more)
 
-    if maximize:
-        lower_candidates = [(blind_value, True)] + ([(stat_bound, False)] if stat_bound is not None else [])
-        lower, lower_exact = max(lower_candidates, key=lambda x: (x[0], x[1]))
-        upper, upper_exact = fo_exact, True
-        best = max(v for v in (blind_value, rate) if v is not None)
-    else:
-        upper_candidates = [(blind_value, True)] + ([(stat_bound, False)] if stat_bound is not None else [])
-        upper, upper_exact = min(upper_candidates, key=lambda x: (x[0], not x[1]))
-        lower, lower_exact = fo_exact, True
-        best = min(v for v in (blind_value, rate) if v is not None)
-    if lower > upper and not (lower_exact and upper_exact):
-        # Only the statistical side can cross an exact one (probability <= delta, or a
-        # point-model policy bound on an interval model); never report an empty bracket.
-        notes.append(f"statistical bound {stat_bound:.6g} crossed the exact bound; replaced by the exact one")
-        if maximize:
-            lower, lower_exact = blind_value, True
-        else:
-            upper, upper_exact = blind_value, True
-    if lower > upper:  # two exact values equal up to rounding
-        if maximize:
-            lower = upper
-        else:
-            upper = lower
-    estimate = float(min(max(best, lower), upper))
-    return PomdpBounds(
-        lower=float(lower), upper=float(upper), estimate=estimate, lower_exact=bool(lower_exact),
-        upper_exact=bool(upper_exact), delta=opts.delta, eps_B=eps_b, eps_B_sampled=eps_b_sampled,
-        eps_obs=eps_o, error_bound=err, error_bound_model=err_model, error_bound_vacuous=vacuous,
-        pbvi_value=pbvi_value, episodes=episodes, successes=successes, blind_value=float(blind_value),
-        blind_actions=tuple(int(a) for a in blind_actions), mdp_upper=mdp_bound, qmdp_upper=qmdp_bound,
-        policy=policy, notes=tuple(notes), mode=opts.mode, horizon_used=k, belief_points=opts.belief_points,
-        samples=opts.samples, eps_B_method=eps_method, policy_rate=rate, policy_bound=point_model_bound)
+
+def details(bounds: PomdpBounds, model) -> dict:
+    """JSON details of one POMDP bracket, keys independent of the direction (max / min)."""
+    stat = bounds.statistical
+    out = {
+        "mdp_value": bounds.relaxation.mdp, "qmdp_value": bounds.relaxation.qmdp,
+        "blind_value": bounds.blind.value, "blind_actions": [model.actions[a] for a in bounds.blind.actions],
+        "mode": bounds.mode, "episodes": 0, "successes": 0, "policy_rate": None, "policy_bound": None,
+        "eps_B_sampled": None, "eps_obs": None, "error_bound_model": None, "error_bound_vacuous": None,
+    }
+    if stat is not None:
+        out.update(episodes=stat.episodes, successes=stat.successes, policy_rate=stat.rate,
+                   policy_bound=stat.bound, eps_B_sampled=stat.eps_B_sampled, eps_obs=stat.eps_obs,
+                   error_bound_model=stat.error_bound_model, error_bound_vacuous=stat.error_bound >= 1.0)
+    return out
+
+
+def complement_details(d: dict) -> dict:
+    """Details of ``1 - value`` (the G / W / R dual): every probability flipped, the count too."""
+    out = dict(d)
+    for key in ("mdp_value", "qmdp_value", "blind_value", "policy_rate", "policy_bound"):
+        if out.get(key) is not None:
+            out[key] = 1.0 - float(out[key])
+    if out.get("episodes"):
+        out["successes"] = int(out["episodes"]) - int(out["successes"])
+    return out
+
+
+__all__ = ["bound_until_pomdp", "PomdpBounds", "Relaxation", "BlindSide", "StatisticalSide", "combine",
+           "relaxation_side", "blind_side", "statistical_side", "details", "complement_details"]

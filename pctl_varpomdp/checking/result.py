@@ -11,17 +11,19 @@ VERDICTS = ("satisfied", "violated", "unknown")
 
 JSON_KEYS = ("name", "formula", "verdict", "estimate", "lower", "upper", "confidence", "eps_B",
              "error_bound", "horizon", "partition", "quantity", "pbvi_value", "method", "notes",
-             "details", "error")
+             "details", "error", "seconds")
 
 
 @dataclass(frozen=True)
 class CheckResult:
-    """Outcome of one property (DESIGN §5, §7).
+    """Outcome of one property (README "Verdicts and what is guaranteed", "JSON output").
 
     ``lower <= estimate <= upper`` bracket the probability of the path formula
     *as written*, for the optimum named by ``quantity`` ("max"/"min"; None for
     propositional formulas).  ``verdict`` is None for ``=?`` queries and for
     errors; ``error`` holds the message when the property could not be checked.
+    ``confidence = 1 - details["model_delta"] - details["check_delta"]``.
+    ``seconds`` is the wall time (the one field that differs between runs).
     """
 
     name: str | None
@@ -42,6 +44,15 @@ class CheckResult:
     details: Mapping[str, Any] = field(default_factory=dict)
     error: str | None = None
     policy: Any = field(default=None, compare=False, repr=False)  # PBVI policy object (not in the JSON)
+    seconds: float | None = field(default=None, compare=False)
+
+    @property
+    def model_delta(self) -> float:
+        return float(self.details.get("model_delta", 0.0) or 0.0)
+
+    @property
+    def check_delta(self) -> float:
+        return float(self.details.get("check_delta", 0.0) or 0.0)
 
     @property
     def is_query(self) -> bool:
@@ -50,3 +61,17 @@ class CheckResult:
     def to_json(self) -> dict:
         """JSON-safe dict with exactly the keys of :data:`JSON_KEYS`."""
         return {key: json_safe(getattr(self, key)) for key in JSON_KEYS}
+
+
+def joint_confidence(results) -> float | None:
+    """Probability that every checked result of one file holds at once (None: nothing was checked).
+
+    ``max(0, 1 - model_delta - sum_i check_delta_i)``: the model's intervals are one event shared
+    by every property; the properties' statistical sides draw independent streams, and a union
+    bound over them needs no independence at all.
+    """
+    checked = [r for r in results if r.error is None]
+    if not checked:
+        return None
+    model_delta = max(r.model_delta for r in checked)
+    return max(0.0, 1.0 - model_delta - sum(r.check_delta for r in checked))

@@ -8,6 +8,8 @@ Under ``--expect``: 0 when every ``// RESULT`` expectation holds, 1 otherwise.
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -15,17 +17,28 @@ from pathlib import Path
 from pctl_varpomdp.errors import PctlVarpomdpError
 
 
+def _belief_rows(path: str):
+    """``--user-beliefs FILE``: rows of probabilities, comma- or space-separated (CSV, .npy)."""
+    import numpy as np
+
+    try:
+        rows = np.load(path) if path.endswith(".npy") else np.loadtxt(path, delimiter="," if path.endswith(".csv")
+                                                                          else None, ndmin=2)
+    except (OSError, ValueError) as err:
+        raise argparse.ArgumentTypeError(f"cannot read belief rows from {path}: {err}") from None
+    return tuple(map(tuple, np.atleast_2d(rows).tolist()))
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
 def add_arguments(parser) -> None:
+    from pctl_varpomdp.checking.options import INTERVAL_POLICIES, PBVI_MODES
+
     parser.add_argument("model", metavar="MODEL", help="model file (.json, .npz or Storm's .drn)")
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
-    parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
-    parser.add_argument("--belief-points", type=int, metavar="M", help="PBVI belief points")
-    parser.add_argument("--samples", type=int, metavar="L", help="observation samples per state for PBVI")
-    parser.add_argument("--episodes", type=int, metavar="N", help="Monte Carlo episodes for the policy's lower bound")
-    parser.add_argument("--confidence", type=float, default=0.99, metavar="C",
-                        help="confidence 1 - delta of the statistical bounds (default 0.99)")
-    parser.add_argument("--mode", choices=("paper", "history"), help="PBVI mode (default: the planner's)")
     parser.add_argument("--policy", metavar="OUT.json", help="write the PBVI policies to this JSON file")
     parser.add_argument("--const", action="append", default=[], metavar="NAME=VAL",
                         help="set an undefined (or override a) constant of the property file; repeatable")
@@ -33,6 +46,35 @@ def add_arguments(parser) -> None:
                         help="compare results with the // RESULT comments; exit 0 iff all hold")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.add_argument("--plot", metavar="FILE.png", help="plot bracket and estimate against the horizon")
+    # check settings: dest = the CheckOptions setting of the same name, None = its default
+    opts = parser.add_argument_group("check settings (pctl_varpomdp.CheckOptions)")
+    opts.add_argument("--seed", type=int, help="seed of every random draw (default 0)")
+    opts.add_argument("--confidence", type=float, metavar="C",
+                      help="confidence 1 - delta of the statistical bounds (default 0.99)")
+    opts.add_argument("--episodes", type=int, metavar="N", help="Monte Carlo episodes for the policy's bound")
+    opts.add_argument("--unbounded-horizon", dest="unbounded_horizon", type=int, metavar="K",
+                      help="horizon of the policy/blind side of an unbounded U on a POMDP (default: adaptive)")
+    opts.add_argument("--interval-policy", dest="interval_policy", choices=INTERVAL_POLICIES,
+                      help="interval models: keep the point-model policy bound out of the bracket (exclude, "
+                           "the default) or put it in (point)")
+    opts.add_argument("--mode", choices=PBVI_MODES, help="PBVI mode (default: history)")
+    opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M",
+                      help="PBVI belief points per stage")
+    opts.add_argument("--samples", type=int, metavar="L", help="observation samples per state for PBVI")
+    opts.add_argument("--belief-sources", dest="belief_sources", type=_names, metavar="A,B,..",
+                      help="where PBVI belief points come from (default: all sources)")
+    opts.add_argument("--user-beliefs", dest="user_beliefs", type=_belief_rows, metavar="FILE",
+                      help="extra PBVI belief points: one probability row per line (.csv, whitespace, .npy)")
+    opts.add_argument("--block-bytes", dest="block_bytes", type=int, metavar="B",
+                      help="size of one PBVI score block in bytes")
+
+
+def settings_from(args) -> dict:
+    """The check settings given on the command line (flags named as the CheckOptions settings)."""
+    from pctl_varpomdp.checking.options import CheckOptions
+
+    return {name: getattr(args, name) for name in CheckOptions.setting_names()
+            if getattr(args, name, None) is not None}
 
 
 def _progress(args):
@@ -73,74 +115,80 @@ def _write_policies(path: str, results) -> None:
     write_text(path, json.dumps({"policies": entries}, indent=2, allow_nan=False), "--policy")
 
 
-def _plot(path: str, model, pfile, results, check_kwargs) -> None:
+def _plot(path: str, model, pfile, options, constants) -> None:
     from pctl_varpomdp import plotting
     from pctl_varpomdp.logic import ast, constant_values, resolve, step_limit
 
-    values = constant_values(pfile, check_kwargs.get("constants"))
-    for prop, res in zip(pfile.properties, results):
-        f = prop.formula
-        if res.error is None and isinstance(f, (ast.ProbBound, ast.ProbQuery)):
-            resolved = resolve(f, values)
+    values = constant_values(pfile, constants)
+    for prop in pfile.properties:
+        if isinstance(prop.formula, (ast.ProbBound, ast.ProbQuery)):
+            try:
+                resolved = resolve(prop.formula, values)
+            except PctlVarpomdpError:
+                continue
             k = step_limit(getattr(resolved.path, "bound", None))
             if k is not None:
-                plotting.plot_horizon_sweep(path, model, resolved, list(range(0, max(k, 1) + 1)),
-                                            check_kwargs={key: v for key, v in check_kwargs.items()
-                                                          if key != "constants"})
+                plotting.plot_horizon_sweep(path, model, resolved, list(range(0, max(k, 1) + 1)), options=options)
                 return
     raise PctlVarpomdpError("--plot needs a P operator with a bounded path formula (e.g. F<=10) among the properties")
+
+
+def _label(result, i: int) -> str:
+    return result.name or f"#{i}"
 
 
 def run(args) -> int:
     from pctl_varpomdp.checking import check_properties
     from pctl_varpomdp.checking.expect import compare
+    from pctl_varpomdp.checking.options import CheckOptions
     from pctl_varpomdp.logic import parse_const_options
     from pctl_varpomdp.logic.loading import load_property_argument
     from pctl_varpomdp.model.io import load_model
     from pctl_varpomdp.report import render_json, render_table
     from pctl_varpomdp.serialise import check_writable
 
-    if not (0.0 < args.confidence < 1.0):
-        raise PctlVarpomdpError(f"--confidence must lie strictly between 0 and 1, got {args.confidence}")
-    for flag in ("belief_points", "samples", "episodes"):
-        v = getattr(args, flag)
-        if v is not None and v <= 0:
-            raise PctlVarpomdpError(f"--{flag.replace('_', '-')} must be a positive integer, got {v}")
-    if args.seed < 0:
-        raise PctlVarpomdpError(f"--seed must be a non-negative integer, got {args.seed}")
+    try:
+        options = CheckOptions().with_(**settings_from(args))
+    except PctlVarpomdpError as err:  # name the flag: every message starts with the setting's name
+        msg = str(err)
+        flag = next((n for n in CheckOptions.setting_names() if msg.startswith(n + " ")), None)
+        raise PctlVarpomdpError(f"--{flag.replace('_', '-')}: {msg}" if flag else msg) from None
     for flag in ("policy", "plot"):
         if getattr(args, flag):
             check_writable(getattr(args, flag), f"--{flag}")
     constants = parse_const_options(args.const)
     model = load_model(args.model)
     pfile = load_property_argument(args.props, args.const, require_properties=True)
+    if args.expect and not any(p.expected is not None for p in pfile.properties):
+        raise PctlVarpomdpError(f"--expect: no property in {args.props} has a // RESULT expectation, so there is "
+                                "nothing to compare; add e.g. '// RESULT: true' before a property")
     if args.plot:
         from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
-    progress = _progress(args)
-    kwargs = dict(seed=args.seed, belief_points=args.belief_points, samples=args.samples, episodes=args.episodes,
-                  confidence=args.confidence, mode=args.mode, constants=constants or None, progress=progress)
-    results = check_properties(model, pfile, **kwargs)
-    if progress is not None:
+    options = dataclasses.replace(options, progress=_progress(args))
+    results = check_properties(model, pfile, options=options, constants=constants or None)
+    if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()
+    for i, r in enumerate(results, 1):
+        if r.error is not None:
+            print(f"pctl-varpomdp check: error: property {_label(r, i)}: {r.error}", file=sys.stderr)
+    outcomes = compare(pfile.properties, results) if args.expect else None
     name = model.name or Path(args.model).stem
     if args.json:
-        print(render_json(name, results))
+        print(render_json(name, results, expectations=outcomes))
     else:
         print(render_table(results, model=model))
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:
-        _plot(args.plot, model, pfile, results, kwargs)
-    if args.expect:
-        outcomes = compare(pfile.properties, results)
-        failed = [o for o in outcomes if not o.passed]
+        _plot(args.plot, model, pfile, options, constants or None)
+    if outcomes is not None:
+        checked = [o for o in outcomes if o is not None]
+        failed = [o for o in checked if not o.passed]
         stream = sys.stderr if args.json else sys.stdout
-        if not outcomes:
-            print("check --expect: no property has a // RESULT expectation", file=sys.stderr)
         for o in failed:
             print(f"EXPECTATION FAILED {o.name or o.formula}: expected {o.expected}, got {o.got}", file=stream)
-        if outcomes and not failed:
-            print(f"check --expect: all {len(outcomes)} expectations hold", file=stream)
+        if not failed:
+            print(f"check --expect: all {len(checked)} expectations hold", file=stream)
         return 1 if failed else 0
     return exit_status(results)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -18,10 +19,24 @@ from pctl_varpomdp.report import render_json, render_table
 F4 = '[ F<=4 "Fail" ]'
 
 
+def _exact_reach(model, target: str, k: int, maximize: bool) -> Fraction:
+    """p_max / p_min of F<=k target from b0 in exact rational arithmetic of the model's float entries."""
+    T = [[[Fraction(float(x)) for x in row] for row in t.toarray()] for t in model.transitions]
+    goal = model.label_mask(target)
+    v = [Fraction(int(g)) for g in goal]
+    pick = max if maximize else min
+    for _ in range(k):
+        v = [Fraction(1) if goal[s] else pick(sum(p * w for p, w in zip(t[s], v)) for t in T)
+             for s in range(len(v))]
+    return sum(Fraction(float(b)) * w for b, w in zip(model.initial_belief, v))
+
+
 def test_paper_mdp_queries_are_exact(paper_mdp):
     m = paper_mdp
     r = check(m, "Pmax=? " + F4)
-    assert r.lower == r.upper == r.estimate == pytest.approx(0.6839, abs=1e-12)
+    exact = _exact_reach(m, "Fail", 4, True)
+    assert Fraction(r.lower) <= exact <= Fraction(r.upper) and r.upper - r.lower < 1e-14
+    assert r.estimate == pytest.approx(0.6839, abs=1e-12)
     assert (r.verdict, r.confidence, r.quantity, r.horizon, r.eps_B, r.error_bound) == (None, 1.0, "max", 4, None, None)
     assert r.partition == {"yes": ["s2"], "no": [], "maybe": ["s0", "s1"]}
     assert check(m, "Pmin=? " + F4).estimate == pytest.approx(0.3439, abs=1e-12)
@@ -41,7 +56,18 @@ def test_paper_mdp_queries_are_exact(paper_mdp):
     ('P<0.65 [ G<=4 !"Fail" ]', "violated"),
 ])
 def test_bound_semantics(paper_mdp, formula, verdict):
-    assert check(paper_mdp, formula).verdict == verdict
+    r = check(paper_mdp, formula)
+    p = float(formula.split()[0].lstrip("P<>="))
+    if abs(r.estimate - p) > 1e-12:
+        assert r.verdict == verdict
+    else:  # at the threshold: decided only if the outward-rounded bracket does, never the wrong way
+        assert r.verdict in (verdict, "unknown")
+        exact = _exact_reach(paper_mdp, "Fail", 4, "<" in formula) if "G" not in formula \
+            else 1 - _exact_reach(paper_mdp, "Fail", 4, ">" in formula)
+        op = formula.split("[")[0].strip()[1:].rstrip("0123456789.")
+        holds = {"<=": exact <= Fraction(p), "<": exact < Fraction(p), ">=": exact >= Fraction(p),
+                 ">": exact > Fraction(p)}[op]
+        assert r.verdict == "unknown" or (r.verdict == "satisfied") == holds
 
 
 def test_globally_weak_until_release_reported_as_written(paper_mdp):
@@ -130,7 +156,10 @@ def test_propositional_top_level_at_initial_belief(paper_mdp):
     assert check(m, '"init" & !"Fail"').verdict == "satisfied"
     spread = dataclasses.replace(m, initial_belief=np.array([0.5, 0.0, 0.5]))
     r = check(spread, '"on_lane"')
-    assert r.verdict == "violated" and r.estimate == pytest.approx(0.5)  # not every support state satisfies it
+    # some support states satisfy it and some do not: the support of b0 decides nothing
+    assert r.verdict == "unknown" and r.estimate == pytest.approx(0.5)
+    assert check(spread, '!"on_lane"').verdict == "unknown"
+    assert check(spread, '"on_lane" | "Fail"').verdict == "satisfied"
 
 
 def test_kleene_combinations(paper_mdp):
@@ -199,14 +228,14 @@ def test_property_file_with_constants_errors_and_json(paper_mdp):
     assert "ERROR" in render_table(res)
 
 
-def test_unbounded_until_on_mdp_is_exact(paper_mdp, random_mdp):
+def test_unbounded_until_on_mdp_is_a_tight_bracket(paper_mdp, random_mdp):
     r = check(paper_mdp, 'Pmax=? [ F "Fail" ]')
-    assert r.lower == r.upper == r.estimate == pytest.approx(1.0)
+    assert r.lower == r.upper == r.estimate == 1.0  # Prob1: exact
     m = random_mdp(np.random.default_rng(5), 6, 2, density=0.3)
     r = check(m, 'Pmin=? [ "l1" U "l0" ]')
-    assert r.lower == r.upper == r.estimate  # interval iteration closed to within the rounding slack
-    lo, hi = r.details.get("interval_iteration", (r.lower, r.upper))
-    assert 0.0 <= hi - lo <= 1e-12 and lo <= r.estimate <= hi
+    # interval iteration's own bracket, rounded outward: never collapsed to its midpoint
+    assert 0.0 <= r.upper - r.lower <= 1e-12 and r.lower <= r.estimate <= r.upper
+    assert r.details["iterations"] > 0
 
 
 def test_json_is_nan_free_and_results_are_values():

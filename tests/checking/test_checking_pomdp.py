@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from pathlib import Path
 
 import numpy as np
@@ -51,8 +53,10 @@ def test_same_seed_gives_identical_json_and_mixed_file(pomdp):
     from pctl_varpomdp.logic import parse_properties
     pf = parse_properties('"x": Pmax=? [ F<=3 "Fail" ]; "y": P<=0.5 [ F<=3 "Fail" ] | "Fail"; '
                           '"z": Pmax=? [ X P<=0.2 [ X "Fail" ] ]; "w": Pmax=? [ X "Fail" ];')
-    a = render_json("m", check_properties(pomdp, pf, seed=7, **FAST))
-    b = render_json("m", check_properties(pomdp, pf, seed=7, **FAST))
+    a, b = (json.loads(render_json("m", check_properties(pomdp, pf, seed=7, **FAST))) for _ in range(2))
+    for doc in (a, b):
+        for entry in doc["properties"]:
+            assert entry.pop("seconds") >= 0.0  # the one key that differs between runs
     assert a == b
     res = check_properties(pomdp, pf, seed=7, **FAST)
     assert res[2].error and "nested" in res[2].error  # nested P rejected on a POMDP, others still checked

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import time
+from fractions import Fraction
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
 from pctl_varpomdp.checking import check, mdp
-from pctl_varpomdp.checking.checker import _Bracket, _confidence
+from pctl_varpomdp.checking.bracket import Bracket, verdict_and_delta
 from pctl_varpomdp.checking.partition import until_partition
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
@@ -23,48 +24,50 @@ def _chain(observable: bool = True) -> VarPomdp:
                     np.array([1.0, 0.0, 0.0]), observations=obs)
 
 
-def test_unbounded_value_equal_to_the_threshold_is_not_misjudged():
+def test_unbounded_value_next_to_the_threshold_is_not_misjudged():
     # The midpoint of a 1e-10 interval-iteration bracket came out as 0.25 + 2e-11 and was
-    # reported as exact: P<=0.25 "violated" and P>0.25 "satisfied", both with confidence 1.
+    # reported as exact, and a rounding slack then decided P>=0.25.  The exact value of this
+    # chain as written (float entries) is 0.005 / (1 - 0.98), a hair below 0.25.
     m = _chain()
+    exact = Fraction(0.005) / (1 - Fraction(0.98))
     r = check(m, 'P=? [ F "goal" ]')
-    # reported as one number within the rounding slack of the value; the raw bracket contains it
-    assert r.lower == r.upper and abs(r.lower - 0.25) <= 1e-12
-    lo, hi = r.details.get("interval_iteration", (r.lower, r.upper))
-    assert lo <= 0.25 <= hi
-    assert check(m, 'P<=0.25 [ F "goal" ]').verdict == "satisfied"
-    assert check(m, 'P>=0.25 [ F "goal" ]').verdict == "satisfied"
-    assert check(m, 'P>0.25 [ F "goal" ]').verdict == "violated"
-    assert check(m, 'P<0.25 [ F "goal" ]').verdict == "violated"
+    assert Fraction(r.lower) <= exact <= Fraction(r.upper) and r.upper - r.lower < 4e-12
+    for op in ("<=", "<", ">=", ">"):
+        res = check(m, f'P{op}0.25 [ F "goal" ]')
+        holds = {"<=": exact <= 0.25, "<": exact < 0.25, ">=": exact >= 0.25, ">": exact > 0.25}[op]
+        assert res.verdict in ("unknown", "satisfied" if holds else "violated"), (op, res.verdict)
     assert check(m, 'P>0.2500001 [ F "goal" ]').verdict == "violated"
+    assert check(m, 'P<=0.2500001 [ F "goal" ]').verdict == "satisfied"
 
 
 def _bracket(lower, upper, lower_exact, upper_exact, **kw):
-    return _Bracket(lower, upper, lower, lower_exact, upper_exact, "max", 4, None, "test", delta=0.01, **kw)
+    return Bracket(lower, upper, lower, lower_exact, upper_exact, check_delta=0.01, **kw)
 
 
 def test_confidence_is_one_when_the_exact_side_alone_decides():
     # statistical lower 0.7 is the reported side, but the exact (blind) 0.6 already exceeds 0.5
     br = _bracket(0.7, 0.8, False, True, exact_lower=0.6)
-    assert _confidence("<=", 0.5, "violated", br) == 1.0
-    assert _confidence("<=", 0.65, "violated", br) == pytest.approx(0.99)  # only the statistical side decides
-    assert _confidence("<=", 0.9, "satisfied", br) == 1.0                  # decided by the exact upper
-    assert _confidence(None, None, None, br) == pytest.approx(0.99)         # a query with a statistical side
-    assert _confidence("<=", 0.75, "unknown", br) == pytest.approx(0.99)
+    assert verdict_and_delta("<=", 0.5, br) == ("violated", 0.0)
+    assert verdict_and_delta("<=", 0.65, br) == ("violated", 0.01)  # only the statistical side decides
+    assert verdict_and_delta("<=", 0.9, br) == ("satisfied", 0.0)   # decided by the exact upper
+    assert verdict_and_delta(None, None, br) == (None, 0.01)         # a query with a statistical side
+    assert verdict_and_delta("<=", 0.75, br) == ("unknown", 0.01)
     # after the G/W/R duality the exact sides swap with the bounds
-    neg = br.negate()
-    assert (neg.lower, neg.upper) == pytest.approx((0.2, 0.3)) and neg.exact_bracket() == pytest.approx((0.2, 0.4))
-    assert _confidence(">=", 0.5, "violated", neg) == 1.0
-    assert _confidence(">=", 0.35, "violated", neg) == pytest.approx(0.99)
+    neg = br.complement()
+    assert (neg.lower, neg.upper) == pytest.approx((0.2, 0.3))
+    assert (neg.exact_lower, neg.exact_upper) == pytest.approx((0.2, 0.4))
+    assert neg.lower_exact and not neg.upper_exact
+    assert verdict_and_delta(">=", 0.5, neg) == ("violated", 0.0)
+    assert verdict_and_delta(">=", 0.35, neg) == ("violated", 0.01)
 
 
-def test_negation_flips_every_probability_in_the_details():
-    br = _bracket(0.7, 0.8, False, True, details={"policy_rate": 0.75, "policy_bound": 0.7, "blind_value": 0.6,
-                                                  "mdp_upper": 0.8, "episodes": 100, "successes": 75})
-    d = br.negate().details
+def test_complement_flips_every_probability_in_the_details():
+    from pctl_varpomdp.checking.pomdp import complement_details
+    d = complement_details({"policy_rate": 0.75, "policy_bound": 0.7, "blind_value": 0.6, "mdp_value": 0.8,
+                            "qmdp_value": None, "episodes": 100, "successes": 75})
     assert d["policy_rate"] == pytest.approx(0.25) and d["policy_bound"] == pytest.approx(0.3)
-    assert d["blind_value"] == pytest.approx(0.4) and d["mdp_lower"] == pytest.approx(0.2)
-    assert d["successes"] == 25
+    assert d["blind_value"] == pytest.approx(0.4) and d["mdp_value"] == pytest.approx(0.2)
+    assert d["qmdp_value"] is None and d["successes"] == 25
 
 
 def _slow_pomdp() -> VarPomdp:
@@ -181,7 +184,7 @@ def test_horizon_beyond_the_step_budget_gives_a_sound_bracket(paper_mdp, monkeyp
     # where a fixpoint is reached within the budget the value stays exact
     monkeypatch.undo()
     exact = check(paper_mdp, 'Pmax=? [ F<=1000000000 "Fail" ]')
-    assert exact.lower == exact.upper == pytest.approx(1.0) and not any("budget" in n for n in exact.notes)
+    assert exact.lower == pytest.approx(1.0) and exact.upper == 1.0 and not any("budget" in n for n in exact.notes)
 
 
 def test_kleene_confidence_is_one_when_exact_operands_decide(paper_mdp, monkeypatch):
@@ -192,7 +195,8 @@ def test_kleene_confidence_is_one_when_exact_operands_decide(paper_mdp, monkeypa
 
     def fake(self, node, name):
         verdict, conf = outcomes[str(node.threshold)]
-        return CheckResult(name=name, formula=str(node), verdict=verdict, confidence=conf)
+        return CheckResult(name=name, formula=str(node), verdict=verdict, confidence=conf,
+                           details={"model_delta": 0.0, "check_delta": 1.0 - conf})
 
     monkeypatch.setattr(checker._Checker, "probability", fake)
     m = paper_mdp
@@ -219,6 +223,7 @@ def test_prob1a_decides_almost_sure_reachability_on_a_pomdp(paper_pomdp, formula
     # [1 - 6e-11, 1] and these came out "unknown"
     r = check(paper_pomdp, formula, episodes=200, belief_points=4, samples=10)
     assert r.verdict == verdict and r.confidence == 1.0 and r.lower == r.upper
+    assert r.lower in (0.0, 1.0)  # decided by Prob0 / Prob1: exact, not rounded outward
 
 
 def test_reported_probabilities_stay_in_the_unit_interval():

@@ -1,4 +1,4 @@
-"""Certified POMDP brackets (DESIGN §5) on models whose answer is known by construction."""
+"""Certified POMDP brackets on models whose answer is known by construction."""
 
 import itertools
 import json
@@ -10,13 +10,18 @@ import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from pctl_varpomdp.checking import partition
-from pctl_varpomdp.checking.pomdp import PomdpOptions, bound_until_pomdp
+from pctl_varpomdp.checking.options import CheckOptions
+from pctl_varpomdp.checking.pomdp import bound_until_pomdp
 from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
 from pctl_varpomdp.model.io import load_model
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 SMALL = dict(belief_points=24, samples=64, episodes=4000)
+
+
+def PomdpOptions(**settings):  # noqa: N802  (flat settings, as check() takes them)
+    return CheckOptions().with_(**settings)
 
 
 def make_model(T, obs, b0, goal, h0=None, names=None):
@@ -77,10 +82,10 @@ def test_uninformative_observations_give_the_open_loop_optimum(seed, maximize):
     exact = brute_force_open_loop(T, b0, goal, k, maximize)
     r = bound_until_pomdp(model, reach_part(model, k, maximize), k, maximize=maximize,
                           options=PomdpOptions(episodes=10_000), rng=np.random.default_rng(seed))
-    assert r.lower - 1e-12 <= exact <= r.upper + 1e-12
-    assert abs(r.estimate - exact) <= 0.02
-    assert r.blind_value == pytest.approx(exact)
-    assert r.policy is not None and r.error_bound_model.startswith("true model")
+    assert r.bracket.lower - 1e-12 <= exact <= r.bracket.upper + 1e-12
+    assert abs(r.bracket.estimate - exact) <= 0.02
+    assert r.blind.value == pytest.approx(exact)
+    assert r.statistical is not None and r.statistical.error_bound_model.startswith("true model")
 
 
 # ------------------------------------------------------------------ perfectly separating observations
@@ -101,9 +106,9 @@ def test_separating_observations_reach_the_mdp_value(seed, mode):
     r = bound_until_pomdp(model, reach_part(model, k), k, maximize=True, options=PomdpOptions(mode=mode),
                           rng=np.random.default_rng(seed))
     target = mdp_value(T, [1.0, 0, 0, 0], goal, k)
-    assert r.mdp_upper == pytest.approx(target)
-    assert target - 0.03 <= r.lower <= r.upper + 1e-12
-    assert r.upper == pytest.approx(target)
+    assert r.relaxation.mdp == pytest.approx(target)
+    assert target - 0.03 <= r.bracket.lower <= r.bracket.upper + 1e-12
+    assert r.bracket.upper == pytest.approx(target)
 
 
 # ------------------------------------------------------------------ random models
@@ -129,19 +134,20 @@ def random_models(draw):
 def test_random_models_bracket_is_consistent(model, k, maximize, mode):
     r = bound_until_pomdp(model, reach_part(model, k, maximize), k, maximize=maximize,
                           options=PomdpOptions(mode=mode, **SMALL), rng=np.random.default_rng(1))
-    assert 0.0 <= r.lower <= r.estimate <= r.upper <= 1.0
+    assert 0.0 <= r.bracket.lower <= r.bracket.estimate <= r.bracket.upper <= 1.0
     tol = 4.0 * np.sqrt(0.25 / SMALL["episodes"])
     if maximize:
-        assert r.upper <= r.mdp_upper + 1e-12 and r.blind_value <= r.upper + 1e-12
-        if r.policy_rate is not None:
-            assert r.policy_rate <= r.upper + tol  # an executed policy never beats QMDP
+        assert r.bracket.upper <= r.relaxation.mdp + 1e-12 and r.blind.value <= r.bracket.upper + 1e-12
+        if r.statistical is not None:
+            assert r.statistical.rate <= r.bracket.upper + tol  # an executed policy never beats QMDP
     else:
-        assert r.lower >= r.mdp_upper - 1e-12 and r.blind_value >= r.lower - 1e-12
-        if r.policy_rate is not None:
-            assert r.policy_rate >= r.lower - tol
-    if r.eps_B is not None:
-        assert r.eps_B_sampled <= r.eps_B + 1e-12 <= 2.0 + 1e-12
-        assert r.error_bound_vacuous == (r.error_bound >= 1.0)
+        assert r.bracket.lower >= r.relaxation.mdp - 1e-12 and r.blind.value >= r.bracket.lower - 1e-12
+        if r.statistical is not None:
+            assert r.statistical.rate >= r.bracket.lower - tol
+    if r.statistical is not None:
+        st_ = r.statistical
+        assert st_.eps_B_sampled <= st_.eps_B + 1e-12 <= 2.0 + 1e-12
+        assert st_.error_bound == pytest.approx(k * (st_.eps_B + st_.eps_obs / 2))
 
 
 def permuted(model, perm):
@@ -161,12 +167,12 @@ def test_permuting_states_changes_nothing_but_noise(model, k, rnd):
     opts = PomdpOptions(**SMALL)
     r1 = bound_until_pomdp(model, reach_part(model, k), k, maximize=True, options=opts, rng=np.random.default_rng(3))
     r2 = bound_until_pomdp(other, reach_part(other, k), k, maximize=True, options=opts, rng=np.random.default_rng(3))
-    assert r1.mdp_upper == pytest.approx(r2.mdp_upper, abs=1e-12)
-    assert r1.qmdp_upper == pytest.approx(r2.qmdp_upper, abs=1e-12)
-    assert r1.blind_value == pytest.approx(r2.blind_value, abs=1e-12)
-    assert r1.upper == pytest.approx(r2.upper, abs=1e-12)
+    assert r1.relaxation.mdp == pytest.approx(r2.relaxation.mdp, abs=1e-12)
+    assert r1.relaxation.qmdp == pytest.approx(r2.relaxation.qmdp, abs=1e-12)
+    assert r1.blind.value == pytest.approx(r2.blind.value, abs=1e-12)
+    assert r1.bracket.upper == pytest.approx(r2.bracket.upper, abs=1e-12)
     # both brackets contain the same p_max (up to their failure probability delta each)
-    assert r1.lower <= r2.upper + 1e-12 and r2.lower <= r1.upper + 1e-12
+    assert r1.bracket.lower <= r2.bracket.upper + 1e-12 and r2.bracket.lower <= r1.bracket.upper + 1e-12
 
 
 def test_fixed_seed_is_reproducible():
@@ -174,12 +180,13 @@ def test_fixed_seed_is_reproducible():
     part = partition.until_partition(model, np.ones(3, bool), model.labels["Fail"], 4, maximize=True)
     runs = [bound_until_pomdp(model, part, 4, maximize=True, options=PomdpOptions(**SMALL),
                               rng=np.random.default_rng(42)) for _ in range(2)]
-    a, b = (dict((k, v) for k, v in vars(r).items() if k != "policy") for r in runs)
+    a, b = ((r.bracket, r.relaxation, r.blind, {k: v for k, v in vars(r.statistical).items() if k != "policy"},
+             r.notes) for r in runs)
     assert a == b
-    assert json.dumps(runs[0].policy.to_json()) == json.dumps(runs[1].policy.to_json())
+    assert json.dumps(runs[0].statistical.policy.to_json()) == json.dumps(runs[1].statistical.policy.to_json())
 
 
-# ------------------------------------------------------------------ history dependence (DESIGN §4)
+# ------------------------------------------------------------------ history dependence
 def ar1_model(h0):
     """Modes o' = 0.9 o + e and o' = -0.9 o + e; ``wait`` keeps the mode, ``go_plus`` / ``go_minus``
     reach the goal w.p. 0.9 in the matching mode (else stay) and fail in the other one."""
@@ -209,30 +216,30 @@ def ar1_results():
 
 def test_ar1_exact_bounds(ar1_results):
     for r in ar1_results.values():
-        assert r.blind_value == pytest.approx(0.4995)
-        assert r.mdp_upper == pytest.approx(0.999)
-        assert r.upper == pytest.approx(0.99)  # QMDP: the first action is chosen blind
+        assert r.blind.value == pytest.approx(0.4995)
+        assert r.relaxation.mdp == pytest.approx(0.999)
+        assert r.bracket.upper == pytest.approx(0.99)  # QMDP: the first action is chosen blind
 
 
 def test_ar1_history_mode_sees_the_history(ar1_results):
     informative = ar1_results[5.0, "history"]
-    assert informative.lower >= 0.975  # wait once, the mode is revealed, go: 0.99
+    assert informative.bracket.lower >= 0.975  # wait once, the mode is revealed, go: 0.99
     flat = ar1_results[0.0, "history"]
     optimum = 0.9 * (0.5 + np.arctan(0.9) / np.pi)  # wait twice, act on the posterior: 0.660
-    assert optimum - 0.03 <= flat.lower <= optimum + 0.01
-    assert flat.lower < informative.lower - 0.25
-    assert "history-sharing" in flat.error_bound_model
+    assert optimum - 0.03 <= flat.bracket.lower <= optimum + 0.01
+    assert flat.bracket.lower < informative.bracket.lower - 0.25
+    assert "history-sharing" in flat.statistical.error_bound_model
 
 
 def test_ar1_paper_mode_cannot_see_the_history(ar1_results):
     for h0 in (0.0, 5.0):
         paper = ar1_results[h0, "paper"]
-        assert paper.lower <= 0.4995 + 0.01
-        assert paper.lower < ar1_results[h0, "history"].lower - 0.1
-        assert "surrogate" in paper.error_bound_model
+        assert paper.bracket.lower <= 0.4995 + 0.01
+        assert paper.bracket.lower < ar1_results[h0, "history"].bracket.lower - 0.1
+        assert "surrogate" in paper.statistical.error_bound_model
 
 
-# ------------------------------------------------------------------ the paper's example (DESIGN §5)
+# ------------------------------------------------------------------ the paper's example
 @pytest.mark.parametrize("name", ["paper-example-3d.json", "paper-example.json"])
 @pytest.mark.parametrize("mode", ["history", "paper"])
 def test_paper_example_bracket(name, mode):
@@ -240,13 +247,13 @@ def test_paper_example_bracket(name, mode):
     part = partition.until_partition(model, np.ones(3, bool), model.labels["Fail"], 4, maximize=True)
     r = bound_until_pomdp(model, part, 4, maximize=True, options=PomdpOptions(mode=mode),
                           rng=np.random.default_rng(0))
-    assert 0.649 - 1e-9 <= r.lower and r.upper <= 0.6839 + 1e-9
-    assert r.lower > 0.5  # P<=0.5 is violated
-    assert r.blind_actions == (1, 0, 0, 0)
+    assert 0.649 - 1e-9 <= r.bracket.lower and r.bracket.upper <= 0.6839 + 1e-9
+    assert r.bracket.lower > 0.5  # P<=0.5 is violated
+    assert r.blind.actions == (1, 0, 0, 0)
     lo = partition.until_partition(model, np.ones(3, bool), model.labels["Fail"], 4, maximize=False)
     rmin = bound_until_pomdp(model, lo, 4, maximize=False, options=PomdpOptions(mode=mode),
                              rng=np.random.default_rng(0))
-    assert rmin.lower == pytest.approx(0.3439) and rmin.upper <= 0.402175 + 1e-9
+    assert rmin.bracket.lower == pytest.approx(0.3439) and rmin.bracket.upper <= 0.402175 + 1e-9
 
 
 # ------------------------------------------------------------------ unbounded until, interval models, errors
@@ -255,15 +262,15 @@ def test_unbounded_until_brackets():
     part_max = reach_part(model, None, True)
     r = bound_until_pomdp(model, part_max, None, maximize=True, options=PomdpOptions(**SMALL),
                           rng=np.random.default_rng(0))
-    assert r.upper == pytest.approx(1.0) and r.qmdp_upper is None
-    assert 0.97 <= r.lower <= r.upper and r.horizon_used >= 10
+    assert r.bracket.upper == pytest.approx(1.0) and r.relaxation.qmdp is None
+    assert 0.97 <= r.bracket.lower <= r.bracket.upper and r.horizon_used >= 10
     part_min = reach_part(model, None, False)
     r = bound_until_pomdp(model, part_min, None, maximize=False,
                           options=PomdpOptions(unbounded_horizon=6, **SMALL), rng=np.random.default_rng(0))
     # p_min = 0 (identify the mode, then take the wrong action); the bound counts undecided mass
-    assert r.lower == pytest.approx(0.0) and r.horizon_used == 6
-    assert r.upper <= 0.5 + 1e-12  # at least as good as the blind 'go_plus forever'
-    assert r.blind_value == pytest.approx(0.45)  # go_plus, then go_minus: fail unless the goal was hit
+    assert r.bracket.lower == pytest.approx(0.0) and r.horizon_used == 6
+    assert r.bracket.upper <= 0.5 + 1e-12  # at least as good as the blind 'go_plus forever'
+    assert r.blind.value == pytest.approx(0.45)  # go_plus, then go_minus: fail unless the goal was hit
 
 
 def test_interval_model_uses_robust_exact_sides():
@@ -283,17 +290,19 @@ def test_interval_model_uses_robust_exact_sides():
                           rng=np.random.default_rng(0))
     point = bound_until_pomdp(base, part, 4, maximize=True, options=PomdpOptions(**SMALL),
                               rng=np.random.default_rng(0))
-    assert r.upper >= point.upper - 1e-12 and r.blind_value <= point.blind_value + 1e-12
-    assert r.lower == r.blind_value and r.lower_exact and r.upper_exact
-    assert r.policy_bound is not None and any("point estimate" in note for note in r.notes)
+    assert r.bracket.upper >= point.bracket.upper - 1e-12 and r.blind.value <= point.blind.value + 1e-12
+    assert r.bracket.lower == r.blind.value and r.bracket.lower_exact and r.bracket.upper_exact
+    assert r.statistical is not None and not r.statistical.in_bracket and any("point estimate" in note for note in r.notes)
     opt_in = bound_until_pomdp(model, part, 4, maximize=True,
                                options=PomdpOptions(interval_policy="point", **SMALL), rng=np.random.default_rng(0))
-    assert opt_in.lower == max(opt_in.blind_value, opt_in.policy_bound)
+    assert opt_in.bracket.lower == max(opt_in.blind.value, opt_in.statistical.bound)
+    assert opt_in.bracket.lower_exact == (opt_in.bracket.lower == opt_in.blind.value)
     assert any("point model only" in note for note in opt_in.notes)
 
 
 @pytest.mark.parametrize("kwargs", [dict(mode="exact"), dict(belief_points=0), dict(samples=-3),
-                                    dict(episodes=1.5), dict(delta=1.0), dict(interval_policy="x")])
+                                    dict(episodes=1.5), dict(confidence=1.0), dict(interval_policy="x"),
+                                    dict(unbounded_horizon=0), dict(belief_sources=("nowhere",))])
 def test_bad_options_are_user_errors(kwargs):
     with pytest.raises(PctlVarpomdpError) as info:
         PomdpOptions(**kwargs)
@@ -311,7 +320,7 @@ def test_policy_json_is_executable_description():
     model = ar1_model(5.0)
     r = bound_until_pomdp(model, reach_part(model, 3), 3, maximize=True, options=PomdpOptions(**SMALL),
                           rng=np.random.default_rng(0))
-    doc = json.loads(json.dumps(r.policy.to_json()))
+    doc = json.loads(json.dumps(r.statistical.policy.to_json()))
     assert doc["horizon"] == 3 and doc["actions"] == ["wait", "go_plus", "go_minus"]
     assert [st_["steps_to_go"] for st_ in doc["stages"]] == [1, 2, 3]
     top = doc["stages"][-1]
@@ -328,8 +337,8 @@ def test_too_large_for_pbvi_falls_back_to_exact_bounds():
     model = make_model(T, obs, b0, np.arange(s) == s - 1)
     r = bound_until_pomdp(model, reach_part(model, 3), 3, maximize=True,
                           options=PomdpOptions(samples=5000), rng=np.random.default_rng(0))
-    assert r.policy is None and any("PBVI not run" in note for note in r.notes)
-    assert r.lower == r.blind_value and r.upper == pytest.approx(min(r.mdp_upper, r.qmdp_upper))
+    assert r.statistical is None and any("PBVI not run" in note for note in r.notes)
+    assert r.bracket.lower == r.blind.value and r.bracket.upper == pytest.approx(min(r.relaxation.mdp, r.relaxation.qmdp))
 
 
 def test_user_beliefs_are_used_and_validated():
@@ -338,6 +347,6 @@ def test_user_beliefs_are_used_and_validated():
     extra = np.array([[0.9, 0.1, 0, 0], [0.1, 0.9, 0, 0]])
     r = bound_until_pomdp(model, part, 3, maximize=True, options=PomdpOptions(user_beliefs=extra, **SMALL),
                           rng=np.random.default_rng(0))
-    assert r.lower >= 0.95
+    assert r.bracket.lower >= 0.95
     with pytest.raises(CheckError, match="user_beliefs"):
         bound_until_pomdp(model, part, 3, maximize=True, options=PomdpOptions(user_beliefs=[[0.5, 0.5]]))

@@ -37,6 +37,6 @@ def test_api_check_gives_the_same_bracket_for_the_same_seed():
     model = load_model(MODEL)
     a = check(model, 'P<=0.5 [ true U<=4 "Fail" ]', seed=5)
     b = check(model, 'P<=0.5 [ true U<=4 "Fail" ]', seed=5)
-    assert a.verdict == "violated" and a.to_json() == b.to_json()
+    assert a.verdict == "violated" and a == b  # equal but for the wall time (not compared)
     assert a.lower >= 0.649 - 1e-9 and a.upper <= 0.6839 + 1e-9
     assert a.confidence == pytest.approx(1.0)  # the exact bounds alone decide it

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -84,7 +85,9 @@ def test_pomdp_json_is_reproducible_and_policy_written(tmp_path):
     args = (model, 'P<=0.5 [ true U<=4 "Fail" ]', "--json", "--seed", "3", "--episodes", "1000",
             "--belief-points", "16", "--samples", "50", "--quiet")
     first, second = run(*args), run(*args, "--policy", tmp_path / "policy.json")
-    assert first.returncode == 1 and first.stdout == second.stdout
+    # byte-identical but for the wall time of each property
+    timeless = [re.sub(r'"seconds": [0-9.e-]+', '"seconds": 0', r.stdout) for r in (first, second)]
+    assert first.returncode == 1 and timeless[0] == timeless[1] and '"seconds"' in first.stdout
     entry = json.loads(first.stdout)["properties"][0]
     assert entry["verdict"] == "violated" and 0.649 - 1e-12 <= entry["lower"] <= entry["upper"] <= 0.6839 + 1e-12
     policy = json.loads((tmp_path / "policy.json").read_text())
