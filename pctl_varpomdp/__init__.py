@@ -19,7 +19,11 @@ _EXPORTS = {
     "load_model": "pctl_varpomdp.model.io",
     "save_model": "pctl_varpomdp.model.io",
     "check": "pctl_varpomdp.checking",
+    "check_properties": "pctl_varpomdp.checking",
     "CheckResult": "pctl_varpomdp.checking",
+    "CheckOptions": "pctl_varpomdp.checking",
+    "PbviSettings": "pctl_varpomdp.checking",
+    "Bracket": "pctl_varpomdp.checking",
     "VarPomdp": "pctl_varpomdp.model",
     "ObservationModel": "pctl_varpomdp.model",
 }

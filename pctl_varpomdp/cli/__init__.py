@@ -32,7 +32,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from pctl_varpomdp import __version__
+
     parser = _Parser(prog="pctl-varpomdp", description="PCTL model checking for VAR-POMDPs")
+    parser.add_argument("--version", action="version", version=f"pctl-varpomdp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, (module_name, help_text) in COMMANDS.items():

@@ -151,7 +151,7 @@ def run(args) -> int:
         options = CheckOptions().with_(**settings_from(args))
     except PctlVarpomdpError as err:  # name the flag: every message starts with the setting's name
         msg = str(err)
-        flag = next((n for n in CheckOptions.setting_names() if msg.startswith(n + " ")), None)
+        flag = next((n for n in CheckOptions.setting_names() if msg.startswith((n + " ", n + ":"))), None)
         raise PctlVarpomdpError(f"--{flag.replace('_', '-')}: {msg}" if flag else msg) from None
     for flag in ("policy", "plot"):
         if getattr(args, flag):

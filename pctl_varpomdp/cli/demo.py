@@ -188,10 +188,11 @@ def run(args) -> int:
           f"transition intervals hold simultaneously with probability >= {1 - model.delta:g}")
     print("       (time-uniform beta-binomial intervals, valid at the random number of visits, union bound over all")
     print("       entries; segmentation errors are not covered).")
-    print("       A verdict holds for every model inside the intervals; 'conf' is the checker's own confidence")
-    print("       (1.0: decided by exact bounds; else that of its statistical bound) on top of that.")
-    print(f"properties ({props_path if args.props else 'driving.pctl'}) over all policies; brackets hold for "
-          f"every model consistent with the data:")
+    print("       Exact bounds hold for every model inside the intervals; 'conf' = 1 - model delta - the check's")
+    print("       own delta (0 when decided by exact bounds). Brackets are conditional on the segmentation and")
+    print("       on the initial belief, an estimate from the first modes of the series.")
+    print(f"properties ({props_path if args.props else 'driving.pctl'}) over all policies; exact bounds hold for "
+          f"every model inside the intervals:")
     for r in results:
         print(_result_line(r))
     print("the same on the point estimate alone (intervals dropped; what more data would approach):")

@@ -1,7 +1,9 @@
 """`pctl-varpomdp parse FILE_OR_FORMULA [--json] [--const NAME=VALUE ...]`.
 
-Prints each property canonically, one per line (``"name": formula`` when
-named); with ``--json`` the constants and properties with their ASTs.
+Prints the input as a canonical property file: const declarations, ``// RESULT``
+comments, ``"name": formula;`` one per line, a fixed point of ``parse`` (parsing
+the output prints it again); with ``--json`` the constants and properties with
+their ASTs.
 """
 
 from __future__ import annotations
@@ -32,7 +34,6 @@ def run(args) -> int:
         json.dump(data, out, indent=2, allow_nan=False)
         out.write("\n")
     else:
-        for prop in pfile.properties:
-            out.write(to_text(prop) + "\n")
+        out.write(to_text(pfile))
     out.flush()
     return 0

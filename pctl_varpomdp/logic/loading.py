@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -13,8 +14,11 @@ PROPERTY_SUFFIXES = (".pctl", ".props", ".prop", ".pctl.txt")
 
 
 def _looks_like_path(arg: str) -> bool:
-    return (arg.lower().endswith(PROPERTY_SUFFIXES) and not any(ch in arg for ch in '"[]\n')
-            and " " not in arg.strip())
+    # a .pctl/.props name, or any one-token name with an extension (props.txt, dir/spec.prism): no
+    # formula has that shape, so a missing file is reported as one rather than parsed as a formula
+    if any(ch in arg for ch in '"[]\n') or " " in arg.strip():
+        return False
+    return arg.lower().endswith(PROPERTY_SUFFIXES) or re.fullmatch(r"[\w.~/\\-]*\.[A-Za-z]\w*", arg) is not None
 
 
 def is_existing_file(arg: str) -> bool:

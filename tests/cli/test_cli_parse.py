@@ -18,21 +18,23 @@ def run(*args, cwd=None):
 def test_formula_prints_canonically():
     out = run('P<=0.5 [ true U<=4 "Fail" ]')
     assert out.returncode == 0, out.stderr
-    assert out.stdout == 'P<=0.5 [ true U<=4 "Fail" ]\n'
+    assert out.stdout == 'P<=0.5 [ true U<=4 "Fail" ];\n'
     assert out.stderr == ""
 
 
-def test_property_file_one_per_line_with_names(tmp_path):
+def test_property_file_prints_as_a_fixed_point_of_parse(tmp_path):
     out = run("specs/paper-example.pctl")
     assert out.returncode == 0, out.stderr
-    assert out.stdout.splitlines() == [
-        '"bounded_fail": P<=0.5 [ true U<=H "Fail" ]',
-        '"max_fail": Pmax=? [ F<=H "Fail" ]',
-        '"min_fail": Pmin=? [ F<=H "Fail" ]',
-    ]
-    # the output is itself parseable property text
-    again = run(";\n".join(out.stdout.splitlines()).replace("<=H", "<=4"))
-    assert again.returncode == 0, again.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0] == "const int H = 4;"  # declarations, names, RESULT comments and ';' are kept
+    props = [line for line in lines if line.startswith('"')]
+    assert props == ['"bounded_fail": P<=0.5 [ true U<=H "Fail" ];', '"max_fail": Pmax=? [ F<=H "Fail" ];',
+                     '"min_fail": Pmin=? [ F<=H "Fail" ];']
+    assert sum(line.startswith("// RESULT: ") for line in lines) == 3
+    # parsing the output prints it again, byte for byte
+    (tmp_path / "again.pctl").write_text(out.stdout)
+    again = run(str(tmp_path / "again.pctl"))
+    assert again.returncode == 0 and again.stdout == out.stdout, again.stderr
 
 
 def test_json_ast():
@@ -74,7 +76,7 @@ def test_const_option_errors_and_usage(tmp_path):
     out = run('P<=p [ F "a" ]')
     assert out.returncode == 2 and "undefined constant p" in out.stderr
     out = run('P<=p [ F "a" ]', "--const", "p=0.2")
-    assert out.returncode == 0 and out.stdout == 'P<=p [ F "a" ]\n'
+    assert out.returncode == 0 and out.stdout == 'const double p = 0.2;\n\nP<=p [ F "a" ];\n'
     out = run('P<=p [ F "a" ]', "--const", "p")
     assert out.returncode == 2 and "NAME=VALUE" in out.stderr
     out = run('P<=p [ F "a" ]', "--const", "p=3")

@@ -74,4 +74,4 @@ def test_wheel_installs_and_parses_outside_the_checkout(tmp_path):
     cli = subprocess.run([str(script), "parse", 'Pmax=? [ F<=4 "Fail" ]'], capture_output=True, text=True,
                          cwd=work, env=_env(), timeout=120)
     assert cli.returncode == 0, cli.stderr
-    assert cli.stdout == 'Pmax=? [ F<=4 "Fail" ]\n'
+    assert cli.stdout == 'Pmax=? [ F<=4 "Fail" ];\n'
