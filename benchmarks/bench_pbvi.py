@@ -175,7 +175,8 @@ def compare_modes():
     """Certified lower bounds of both modes (default sizes, seed 0) on models with known structure."""
     from pathlib import Path
     from pctl_varpomdp.checking import partition
-    from pctl_varpomdp.checking.pomdp import PomdpOptions, bound_until_pomdp
+    from pctl_varpomdp.checking.options import CheckOptions
+    from pctl_varpomdp.checking.pomdp import bound_until_pomdp
     from pctl_varpomdp.model.io import load_model
     specs = Path(__file__).resolve().parent.parent / "specs"
     cases = []
@@ -193,17 +194,18 @@ def compare_modes():
                                          maximize=True)
         low = {}
         for mode in ("paper", "history"):
-            r = bound_until_pomdp(model, part, k, maximize=True, options=PomdpOptions(mode=mode),
+            r = bound_until_pomdp(model, part, k, maximize=True, options=CheckOptions().with_(mode=mode),
                                   rng=np.random.default_rng(0))
             low[mode] = r
-        print(f"{name:38s} {low['paper'].blind_value:7.4f} {low['paper'].upper:7.4f} "
-              f"{low['paper'].lower:12.4f} {low['history'].lower:14.4f}")
+        print(f"{name:38s} {low['paper'].blind.value:7.4f} {low['paper'].bracket.upper:7.4f} "
+              f"{low['paper'].bracket.lower:12.4f} {low['history'].bracket.lower:14.4f}")
 
 
 def sweep_defaults():
     """Certified lower bound and CPU seconds vs belief points M and samples L (history mode)."""
     from pctl_varpomdp.checking import partition
-    from pctl_varpomdp.checking.pomdp import PomdpOptions, bound_until_pomdp
+    from pctl_varpomdp.checking.options import CheckOptions
+    from pctl_varpomdp.checking.pomdp import bound_until_pomdp
     cases = [("AR(1) h0=0, k=3", ar1_model(0.0), 3), ("AR(1) h0=0, k=6", ar1_model(0.0), 6),
              ("random 6-state #3, k=5", random_pomdp(3), 5), ("random 15-state #0, k=8", random_pomdp(0, s=15), 8)]
     for name, model, k in cases:
@@ -215,8 +217,8 @@ def sweep_defaults():
             for l in (50, 100, 200, 400):
                 t0 = time.process_time()
                 r = bound_until_pomdp(model, part, k, maximize=True,
-                                      options=PomdpOptions(belief_points=m, samples=l), rng=np.random.default_rng(0))
-                cells.append(f"L={l}: {r.lower:.4f} ({time.process_time() - t0:.2f}s)")
+                                      options=CheckOptions().with_(belief_points=m, samples=l), rng=np.random.default_rng(0))
+                cells.append(f"L={l}: {r.bracket.lower:.4f} ({time.process_time() - t0:.2f}s)")
             print(f"  M={m:3d}  " + "  ".join(cells))
 
 

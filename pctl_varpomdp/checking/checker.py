@@ -39,9 +39,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import mdp, propositional
-from pctl_varpomdp.checking.bracket import (Bracket, at_belief, decide, gamma, outward, rounding_error, sum_error,
-                                            verdict_and_delta)
+from pctl_varpomdp.checking import mdp, observable, propositional
+from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
 from pctl_varpomdp.checking.result import CheckResult
@@ -186,10 +185,7 @@ class _Checker:
         p = _threshold(node)
         red = _reduce(node.path)
         optimum = _optimum_of_bound(node.comparison)
-        lo, up, info = self._state_values(red, _FLIP[optimum] if red.negated else optimum)
-        yes, no = info["yes"], info["no"]  # values exactly 1 / 0 by graph analysis
-        lo = np.where(yes, 1.0, np.where(no, 0.0, np.maximum(lo - info["error"], 0.0)))
-        up = np.where(yes, 1.0, np.where(no, 0.0, np.minimum(up + info["error"], 1.0)))
+        lo, up = self._state_values(red, _FLIP[optimum] if red.negated else optimum).exact_lower_upper()
         if red.negated:
             lo, up = 1.0 - up, 1.0 - lo
         verdicts = decide(node.comparison, p, lo, up)
@@ -200,133 +196,35 @@ class _Checker:
                              "set is not defined")
         return verdicts == "satisfied"
 
-    # -- fully observable per-state values ----------------------------------
-    def _natures(self) -> tuple[str, str]:
-        return ("min", "max") if self.model.is_interval else ("point", "point")
-
-    def _state_error(self, steps: int) -> float:
-        from pctl_varpomdp.checking.pomdp import _row_length
-
-        return rounding_error(steps, _row_length(self.model), robust=self.model.is_interval)
-
-    def _state_values(self, red: _Reduced, optimum: str):
-        """Per-state (lower (S,), upper (S,), info) of the reduced until/next for ``optimum``.
-
-        ``info["error"]`` bounds the rounding error of each entry.
-        """
-        model = self.model
-        maximize = optimum == "max"
-        nat_lo, nat_hi = self._natures()
-        info: dict[str, Any] = {"partition": None}
+    # -- fully observable ----------------------------------------------------
+    def _state_values(self, red: _Reduced, optimum: str) -> observable.StateValues:
+        """Per-state values of the reduced until / next for ``optimum`` (fully observable models)."""
         if red.kind == "next":
-            sat = self.sat(red.right)
-            reduce = np.max if maximize else np.min
-            lo = reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_lo), axis=0)
-            hi = lo if nat_hi == nat_lo else reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_hi),
-                                                    axis=0)
-            info.update(sat_next=sat, method="next-exact", error=self._next_error(sat),
-                        **self._next_structure(sat, maximize))
-        else:
-            part = until_partition(model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
-            info.update(partition=part, yes=part.yes, no=part.no)
-            if red.horizon is not None:
-                lo, hi, cut = mdp.bounded_until_bracket(model, part, red.horizon, maximize=maximize, nature=nat_lo)
-                if nat_hi != nat_lo:
-                    _, hi, cut_hi = mdp.bounded_until_bracket(model, part, red.horizon, maximize=maximize,
-                                                              nature=nat_hi)
-                    cut = cut or cut_hi
-                info.update(method="robust-value-iteration" if model.is_interval else "value-iteration",
-                            truncated=cut, error=self._state_error(min(red.horizon, mdp.step_budget(model))))
-            else:
-                # interval iteration; the bracket itself is reported (a midpoint may exclude the value)
-                r_lo = mdp.unbounded_until(model, part, maximize=maximize, nature=nat_lo, tol=UNBOUNDED_GAP)
-                r_hi = r_lo if nat_hi == nat_lo else mdp.unbounded_until(model, part, maximize=maximize,
-                                                                         nature=nat_hi, tol=UNBOUNDED_GAP)
-                lo, hi = r_lo.lower, r_hi.upper
-                iterations = max(r_lo.iterations, r_hi.iterations)
-                info.update(method="robust-interval-iteration" if model.is_interval else "interval-iteration",
-                            iterations=iterations, converged=bool(r_lo.converged and r_hi.converged),
-                            error=self._state_error(iterations))
-        # interval models: lower and upper come from separate computations and can cross by an ulp
-        return np.minimum(lo, hi), np.maximum(lo, hi), info
-
-    def _next_error(self, sat: np.ndarray) -> float:
-        """Rounding bound of one X step: a sum of the row entries into Sat (exact when there is one)."""
-        if self.model.is_interval:
-            return self._state_error(1)
-        from pctl_varpomdp.checking import structure
-
-        pattern = structure.stacked(self.model, "point")
-        csum = np.concatenate(([0], np.cumsum(sat[pattern.indices], dtype=np.int64)))
-        into = csum[pattern.indptr[1:]] - csum[pattern.indptr[:-1]]  # entries into Sat per (action, state) row
-        return sum_error(int(into.max(initial=0)))
-
-    def _next_structure(self, sat: np.ndarray, maximize: bool) -> dict:
-        """States whose X value is exactly 1 / 0 by the transition graph alone (point models).
-
-        Value 1: the optimal action(s) move into Sat surely (no mass outside it); 0: no mass into it.
-        Interval models: none (their robust values are not read off the graph here).
-        """
-        S = self.model.num_states
-        if self.model.is_interval:
-            return {"yes": np.zeros(S, bool), "no": np.zeros(S, bool)}
-        inside = mdp.next_values(self.model, sat, maximize=maximize) > 0.0     # (A, S)
-        outside = mdp.next_values(self.model, ~sat, maximize=maximize) > 0.0
-        # max: 1 if some action stays inside Sat, 0 if every action misses it; min: the other way round
-        over_yes, over_no = (np.any, np.all) if maximize else (np.all, np.any)
-        return {"yes": over_yes(~outside, axis=0), "no": over_no(~inside, axis=0)}
+            return observable.next_values(self.model, self.sat(red.right), optimum)
+        part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon,
+                               maximize=optimum == "max")
+        return observable.until_values(self.model, part, red.horizon, optimum)
 
     def _fully_observable(self, red: _Reduced, optimum: str) -> _Outcome:
-        lo_s, hi_s, info = self._state_values(red, optimum)
-        part = info["partition"]
-        lo, hi = at_belief(self.b0, lo_s, hi_s, info["yes"], info["no"], info["error"])
-        notes: list[str] = []
-        details: dict[str, Any] = {}
-        if self.model.is_interval:
-            est = self._point_estimate(red, optimum, info)
-            notes.append("interval model: lower/upper are the minimum/maximum over all models inside the "
-                         "intervals (nature chooses per state and step); estimate is the point model's value")
-        else:
-            est = 0.5 * (float(self.b0 @ lo_s) + float(self.b0 @ hi_s))
-        if info.get("truncated"):
-            notes.append(f"horizon {red.horizon} is beyond the value-iteration budget of "
-                         f"{mdp.step_budget(self.model)} steps: lower is the value after that many steps, "
-                         "upper the probability of not having failed by then (both sound)")
-        if "iterations" in info:
-            details["iterations"] = info["iterations"]
-            if not info["converged"]:
-                notes.append("interval iteration stopped before the bounds met; the bracket is sound but not tight")
-        return _Outcome(Bracket(lo, hi, est), optimum, red.horizon,
-                        part.names(self.model) if part is not None else None, info["method"],
-                        notes=tuple(notes), details=details)
-
-    def _point_estimate(self, red: _Reduced, optimum: str, info: dict) -> float:
-        """b0 · V of the point model, reusing the Sat set / partition of :meth:`_state_values`."""
-        maximize = optimum == "max"
-        if red.kind == "next":
-            q = mdp.next_values(self.model, info["sat_next"], maximize=maximize)
-            v = q.max(axis=0) if maximize else q.min(axis=0)
-        elif red.horizon is not None:
-            lo, hi, _ = mdp.bounded_until_bracket(self.model, info["partition"], red.horizon, maximize=maximize)
-            v = 0.5 * (lo + hi)
-        else:
-            r = mdp.unbounded_until(self.model, info["partition"], maximize=maximize)
-            v = 0.5 * (r.lower + r.upper)
-        return float(self.b0 @ v)
+        values = self._state_values(red, optimum)
+        bracket, notes, details = observable.at_b0(self.model, self.b0, values, red.horizon, optimum)
+        part = values.partition
+        return _Outcome(bracket, optimum, red.horizon, part.names(self.model) if part is not None else None,
+                        values.method, notes=notes, details=details)
 
     # -- partially observable ------------------------------------------------
     def _pomdp_next(self, red: _Reduced, optimum: str) -> _Outcome:
+        """X on a POMDP: the first action is chosen from b0 alone, so the value is max_a b0 · T_a 1_Sat."""
         maximize = optimum == "max"
         sat = self.sat(red.right)
-        nat_lo, nat_hi = self._natures()
-        # one evaluation per distinct nature (a point model has only "point"); the first action is blind
+        nat_lo, nat_hi = ("min", "max") if self.model.is_interval else ("point", "point")
         value = {}
-        for n in {nat_lo, nat_hi, "point"}:
+        for n in {nat_lo, nat_hi, "point"}:  # one evaluation per distinct nature
             q = self.b0 @ mdp.next_values(self.model, sat, maximize=maximize, nature=n).T
             value[n] = float(q.max() if maximize else q.min())
         point = int(self.support.sum()) == 1 and float(self.b0[self.support][0]) == 1.0
         lo, hi = outward(min(value[nat_lo], value[nat_hi]), max(value[nat_lo], value[nat_hi]),
-                         self._next_error(sat) + (0.0 if point else gamma(int(self.support.sum()) + 1)))
+                         observable.next_error(self.model, sat) + (0.0 if point else gamma(int(self.support.sum()) + 1)))
         return _Outcome(Bracket(lo, hi, value["point"]), optimum, 1, None, "next-exact",
                         notes=("X on a partially observable model: the first action is chosen from b0 alone",))
 
@@ -454,12 +352,6 @@ def _threshold(node: ast.ProbBound) -> float:
     if not (0.0 <= p <= 1.0):
         raise CheckError(f"probability bound {p} in {node} is outside [0, 1]")
     return p
-
-
-# Gap at which interval iteration for unbounded U on fully observable models stops.  The
-# bracket itself is reported, so this only decides how close a value may lie to a threshold
-# and still be decided.
-UNBOUNDED_GAP = 1e-13
 
 
 def _parse(formula_or_text):

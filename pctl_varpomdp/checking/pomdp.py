@@ -53,8 +53,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pctl_varpomdp.checking import belief as bf
-from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi, structure
-from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward, rounding_error
+from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
+from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
+from pctl_varpomdp.checking.observable import state_error as _state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.errors import CheckError
@@ -128,14 +129,6 @@ class PomdpBounds:
 # ------------------------------------------------------------------ helpers
 def _nature(model, want: str) -> str:
     return want if model.is_interval else "point"
-
-
-def _row_length(model) -> int:
-    return int(np.diff(structure.stacked(model, "point").indptr).max(initial=1))
-
-
-def _state_error(model, steps: int) -> float:
-    return rounding_error(steps, _row_length(model), robust=model.is_interval)
 
 
 def _error_model_text(model, mode: str) -> str:

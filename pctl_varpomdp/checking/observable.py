@@ -1,0 +1,165 @@
+"""Per-state values of one until / next on a fully observable model, and their bracket at b0.
+
+The exact engine of the checker for MDPs, DTMCs and interval MDPs (nature "min" / "max"
+inside the intervals): bounded until by value iteration, unbounded until by interval
+iteration, X by one step.  Every value comes with a bound on its floating-point error
+(:func:`~.bracket.rounding_error`) and the states whose value is exactly 1 / 0 by graph
+analysis (Prob0 / Prob1 or, for X, the transition pattern), so :func:`at_b0` can round
+the bracket outward without touching exact values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pctl_varpomdp.checking import mdp, structure
+from pctl_varpomdp.checking.bracket import Bracket, at_belief, rounding_error, sum_error
+from pctl_varpomdp.checking.partition import Partition
+
+# Gap at which interval iteration for unbounded U stops.  The bracket itself is reported, so
+# this only decides how close a value may lie to a threshold and still be decided.
+UNBOUNDED_GAP = 1e-13
+
+
+@dataclass(frozen=True, eq=False)
+class StateValues:
+    """``lower <= value <= upper`` per state, each within ``error`` of its exact computation
+    except on ``yes`` / ``no``, where the value is exactly 1 / 0."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    yes: np.ndarray
+    no: np.ndarray
+    error: float
+    method: str
+    partition: Partition | None = None
+    sat_next: np.ndarray | None = None
+    truncated: bool = False
+    iterations: int | None = None
+    converged: bool = True
+
+    def exact_lower_upper(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-state sound bounds: widened by the error, exact on yes / no."""
+        lo = np.where(self.yes, 1.0, np.where(self.no, 0.0, np.maximum(self.lower - self.error, 0.0)))
+        up = np.where(self.yes, 1.0, np.where(self.no, 0.0, np.minimum(self.upper + self.error, 1.0)))
+        return lo, up
+
+
+def row_length(model) -> int:
+    """Most stored entries in one (action, state) row."""
+    return int(np.diff(structure.stacked(model, "point").indptr).max(initial=1))
+
+
+def state_error(model, steps: int) -> float:
+    return rounding_error(steps, row_length(model), robust=model.is_interval)
+
+
+def _natures(model) -> tuple[str, str]:
+    return ("min", "max") if model.is_interval else ("point", "point")
+
+
+def _hull(lo, hi):
+    # interval models: lower and upper come from separate computations and can cross by an ulp
+    return np.minimum(lo, hi), np.maximum(lo, hi)
+
+
+def next_values(model, sat: np.ndarray, optimum: str) -> StateValues:
+    """Optimal one-step probability of moving into ``sat`` from every state."""
+    maximize = optimum == "max"
+    reduce = np.max if maximize else np.min
+    nat_lo, nat_hi = _natures(model)
+    lo = reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_lo), axis=0)
+    hi = lo if nat_hi == nat_lo else reduce(mdp.next_values(model, sat, maximize=maximize, nature=nat_hi), axis=0)
+    lo, hi = _hull(lo, hi)
+    yes, no = _next_structure(model, sat, maximize)
+    return StateValues(lo, hi, yes, no, next_error(model, sat), "next-exact", sat_next=sat)
+
+
+def next_error(model, sat: np.ndarray) -> float:
+    """Rounding bound of one X step: a sum of the row entries into Sat (exact when there is one)."""
+    if model.is_interval:
+        return state_error(model, 1)
+    pattern = structure.stacked(model, "point")
+    csum = np.concatenate(([0], np.cumsum(sat[pattern.indices], dtype=np.int64)))
+    into = csum[pattern.indptr[1:]] - csum[pattern.indptr[:-1]]  # entries into Sat per (action, state) row
+    return sum_error(int(into.max(initial=0)))
+
+
+def _next_structure(model, sat: np.ndarray, maximize: bool) -> tuple[np.ndarray, np.ndarray]:
+    """States whose X value is exactly 1 / 0 by the transition graph alone (point models).
+
+    Value 1: the optimal action(s) move into Sat surely (no mass outside it); 0: no mass into it.
+    Interval models: none (their robust values are not read off the graph here).
+    """
+    S = model.num_states
+    if model.is_interval:
+        return np.zeros(S, bool), np.zeros(S, bool)
+    inside = mdp.next_values(model, sat, maximize=maximize) > 0.0     # (A, S)
+    outside = mdp.next_values(model, ~sat, maximize=maximize) > 0.0
+    # max: 1 if some action stays inside Sat, 0 if every action misses it; min: the other way round
+    over_yes, over_no = (np.any, np.all) if maximize else (np.all, np.any)
+    return over_yes(~outside, axis=0), over_no(~inside, axis=0)
+
+
+def until_values(model, part: Partition, horizon: int | None, optimum: str) -> StateValues:
+    """Optimal probability of ``left U<=horizon right`` (``None``: unbounded) from every state."""
+    maximize = optimum == "max"
+    nat_lo, nat_hi = _natures(model)
+    if horizon is not None:
+        lo, hi, cut = mdp.bounded_until_bracket(model, part, horizon, maximize=maximize, nature=nat_lo)
+        if nat_hi != nat_lo:
+            _, hi, cut_hi = mdp.bounded_until_bracket(model, part, horizon, maximize=maximize, nature=nat_hi)
+            cut = cut or cut_hi
+        lo, hi = _hull(lo, hi)
+        return StateValues(lo, hi, part.yes, part.no, state_error(model, min(horizon, mdp.step_budget(model))),
+                           "robust-value-iteration" if model.is_interval else "value-iteration",
+                           partition=part, truncated=cut)
+    # interval iteration; the bracket itself is reported (a midpoint may exclude the value)
+    r_lo = mdp.unbounded_until(model, part, maximize=maximize, nature=nat_lo, tol=UNBOUNDED_GAP)
+    r_hi = r_lo if nat_hi == nat_lo else mdp.unbounded_until(model, part, maximize=maximize, nature=nat_hi,
+                                                             tol=UNBOUNDED_GAP)
+    lo, hi = _hull(r_lo.lower, r_hi.upper)
+    iterations = max(r_lo.iterations, r_hi.iterations)
+    return StateValues(lo, hi, part.yes, part.no, state_error(model, iterations),
+                       "robust-interval-iteration" if model.is_interval else "interval-iteration",
+                       partition=part, iterations=iterations, converged=bool(r_lo.converged and r_hi.converged))
+
+
+def point_estimate(model, b0: np.ndarray, values: StateValues, horizon: int | None, optimum: str) -> float:
+    """b0 · V of the point model (interval models), reusing the Sat set / partition of ``values``."""
+    maximize = optimum == "max"
+    if values.sat_next is not None:
+        q = mdp.next_values(model, values.sat_next, maximize=maximize)
+        v = q.max(axis=0) if maximize else q.min(axis=0)
+    elif horizon is not None:
+        lo, hi, _ = mdp.bounded_until_bracket(model, values.partition, horizon, maximize=maximize)
+        v = 0.5 * (lo + hi)
+    else:
+        r = mdp.unbounded_until(model, values.partition, maximize=maximize)
+        v = 0.5 * (r.lower + r.upper)
+    return float(b0 @ v)
+
+
+def at_b0(model, b0: np.ndarray, values: StateValues, horizon: int | None, optimum: str
+          ) -> tuple[Bracket, tuple[str, ...], dict]:
+    """The bracket at ``b0`` of per-state values, with its notes and details."""
+    lo, hi = at_belief(b0, values.lower, values.upper, values.yes, values.no, values.error)
+    notes: list[str] = []
+    details: dict = {}
+    if model.is_interval:
+        est = point_estimate(model, b0, values, horizon, optimum)
+        notes.append("interval model: lower/upper are the minimum/maximum over all models inside the "
+                     "intervals (nature chooses per state and step); estimate is the point model's value")
+    else:
+        est = 0.5 * (float(b0 @ values.lower) + float(b0 @ values.upper))
+    if values.truncated:
+        notes.append(f"horizon {horizon} is beyond the value-iteration budget of {mdp.step_budget(model)} steps: "
+                     "lower is the value after that many steps, upper the probability of not having failed by "
+                     "then (both sound)")
+    if values.iterations is not None:
+        details["iterations"] = values.iterations
+        if not values.converged:
+            notes.append("interval iteration stopped before the bounds met; the bracket is sound but not tight")
+    return Bracket(lo, hi, est), tuple(notes), details
