@@ -98,9 +98,10 @@ def _next_structure(model, sat: np.ndarray, maximize: bool) -> tuple[np.ndarray,
         return np.zeros(S, bool), np.zeros(S, bool)
     inside = mdp.next_values(model, sat, maximize=maximize) > 0.0     # (A, S)
     outside = mdp.next_values(model, ~sat, maximize=maximize) > 0.0
-    # max: 1 if some action stays inside Sat, 0 if every action misses it; min: the other way round
-    over_yes, over_no = (np.any, np.all) if maximize else (np.all, np.any)
-    return over_yes(~outside, axis=0), over_no(~inside, axis=0)
+    enabled = np.asarray(model.enabled, bool).T                        # (A, S); disabled pairs do not count
+    if maximize:  # 1 if some enabled action stays inside Sat, 0 if every enabled action misses it
+        return np.any(enabled & ~outside, axis=0), np.all(~enabled | ~inside, axis=0)
+    return np.all(~enabled | ~outside, axis=0), np.any(enabled & ~inside, axis=0)
 
 
 def until_values(model, part: Partition, horizon: int | None, optimum: str) -> StateValues:
