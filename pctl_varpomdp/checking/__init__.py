@@ -5,6 +5,8 @@ the entry points, ``CheckOptions`` their settings, ``Bracket`` the bound type.
 Names are loaded lazily, so that ``checking.options`` (read by the CLI for its
 ``--help``) does not import numpy."""
 
+from pctl_varpomdp._lazy import lazy_exports
+
 _EXPORTS = {
     "check": "pctl_varpomdp.checking.checker",
     "check_properties": "pctl_varpomdp.checking.checker",
@@ -13,17 +15,5 @@ _EXPORTS = {
     "PbviSettings": "pctl_varpomdp.checking.options",
     "Bracket": "pctl_varpomdp.checking.bracket",
 }
-
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        import importlib
-
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'pctl_varpomdp.checking' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
