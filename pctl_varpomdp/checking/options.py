@@ -107,7 +107,8 @@ class CheckOptions:
     ``interval_policy`` on interval models: "exclude" keeps the point-model policy's
     Clopper–Pearson limit out of the bracket (which then holds for every model inside
     the intervals), "point" puts it in (the bracket then certifies the point model
-    only); ``pbvi`` the planner's settings; ``progress`` a callback for long runs.
+    only); ``beam_width`` of the blind-sequence search when it is not exhaustive (None:
+    2000); ``pbvi`` the planner's settings; ``progress`` a callback for long runs.
     """
 
     seed: int = 0
@@ -115,6 +116,7 @@ class CheckOptions:
     episodes: int = 10_000
     unbounded_horizon: int | None = None
     interval_policy: IntervalPolicy = "exclude"
+    beam_width: int | None = None
     pbvi: PbviSettings = field(default_factory=PbviSettings)
     progress: Progress | None = field(default=None, compare=False, repr=False)
 
@@ -134,6 +136,8 @@ class CheckOptions:
         if self.unbounded_horizon is not None:
             set_("unbounded_horizon", _positive_int("unbounded_horizon", self.unbounded_horizon))
         set_("interval_policy", _choice("interval_policy", self.interval_policy, INTERVAL_POLICIES))
+        if self.beam_width is not None:
+            set_("beam_width", _positive_int("beam_width", self.beam_width))
         if not isinstance(self.pbvi, PbviSettings):
             raise CheckError(f"pbvi must be a PbviSettings, got {type(self.pbvi).__name__}")
         if self.progress is not None and not callable(self.progress):

@@ -57,6 +57,8 @@ def add_arguments(parser) -> None:
     opts.add_argument("--interval-policy", dest="interval_policy", choices=INTERVAL_POLICIES,
                       help="interval models: keep the point-model policy bound out of the bracket (exclude, "
                            "the default) or put it in (point)")
+    opts.add_argument("--beam-width", dest="beam_width", type=int, metavar="W",
+                      help="width of the blind-sequence beam search when |A|^k is too large to enumerate")
     opts.add_argument("--mode", choices=PBVI_MODES, help="PBVI mode (default: history)")
     opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M",
                       help="PBVI belief points per stage")

@@ -350,3 +350,15 @@ def test_user_beliefs_are_used_and_validated():
     assert r.bracket.lower >= 0.95
     with pytest.raises(CheckError, match="user_beliefs"):
         bound_until_pomdp(model, part, 3, maximize=True, options=PomdpOptions(user_beliefs=[[0.5, 0.5]]))
+
+
+def test_beam_width_is_a_check_option():
+    model = ar1_model(5.0)
+    part = reach_part(model, 12)  # 3^12 sequences: beyond exhaustive search
+    narrow = bound_until_pomdp(model, part, 12, maximize=True, options=PomdpOptions(beam_width=1, **SMALL),
+                               rng=np.random.default_rng(0))
+    wide = bound_until_pomdp(model, part, 12, maximize=True, options=PomdpOptions(beam_width=50, **SMALL),
+                             rng=np.random.default_rng(0))
+    assert not narrow.blind.exhaustive and narrow.blind.value <= wide.blind.value + 1e-12
+    with pytest.raises(PctlVarpomdpError, match="beam_width"):
+        PomdpOptions(beam_width=0)
