@@ -43,8 +43,10 @@ def test_fixtures_are_what_the_reference_describes():
 def test_matches_storm_exact_value(name, formula, exact):
     res = check(_model(name), formula)
     assert res.error is None
-    assert res.lower == res.upper == res.estimate
-    assert abs(res.estimate - float(exact)) <= 1e-9, (res.estimate, exact)
+    # the bracket (rounded outward, never collapsed to a point) holds Storm's exact value: the model's
+    # float entries differ from Storm's rationals by an ulp, hence the 1e-12
+    assert res.lower <= res.estimate <= res.upper and res.upper - res.lower <= 1e-9
+    assert res.lower - 1e-12 <= float(exact) <= res.upper + 1e-12, (res.lower, res.upper, exact)
 
 
 @pytest.mark.parametrize("name", sorted(REFERENCE))
