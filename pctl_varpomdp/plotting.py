@@ -1,8 +1,10 @@
 """PNG plots (optional extra ``plot``: ``pip install 'pctl_varpomdp[plot]'``).
 
 * :func:`plot_segmentations`: each series' channels as lines over coloured
-  bands of its segmentation, one row of panels per method, so an HMM and an
-  AR-HMM segmentation of the same data line up (the paper's Figures 3 and 4);
+  bands of its segmentation, one row of panels per series and one column per
+  method, so an HMM and an AR-HMM segmentation of the same data line up (the
+  paper's Figures 3 and 4), with a legend mapping colours to mode ids and
+  several pages for many series;
 * :func:`plot_horizon_sweep`: a property re-checked with its step bound set to
   each k, the certified bracket (shaded) and the estimate against k.
 
@@ -20,7 +22,7 @@ import numpy as np
 
 from pctl_varpomdp.errors import CheckError, DataError, OptionalDependencyError, PctlVarpomdpError
 
-__all__ = ["plot_segmentations", "plot_horizon_sweep", "with_step_bound"]
+__all__ = ["plot_segmentations", "plot_horizon_sweep", "with_step_bound", "page_paths"]
 
 _INSTALL = "install the extra with: pip install 'pctl_varpomdp[plot]'"
 
@@ -56,20 +58,39 @@ def _save(fig, path) -> None:
 def _mode_colours(count: int):
     from matplotlib import colormaps
 
-    # pastel, well-separated hues behind the channel lines (which use matplotlib's strong default cycle)
+    # pastel, well-separated hues behind the channel lines (which use matplotlib's strong default cycle);
+    # beyond the 29 pastel colours, evenly spaced light hues so that no two modes share a colour
     base = colormaps["Set3"].colors + colormaps["Pastel1"].colors + colormaps["Pastel2"].colors
-    return [base[i % len(base)] for i in range(max(count, 1))]
+    if count <= len(base):
+        return list(base[:max(count, 1)])
+    hues = colormaps["hsv"](np.linspace(0.0, 1.0, count, endpoint=False))[:, :3]
+    return [tuple(0.45 * h + 0.55) for h in hues]
+
+
+_BAND_ALPHA = 0.85
+
+
+def page_paths(path, pages: int) -> list[str]:
+    """``FILE.png`` for the first page, ``FILE-2.png``, ``FILE-3.png``, ... for the next ones."""
+    root, ext = os.path.splitext(os.fspath(path))
+    return [os.fspath(path)] + [f"{root}-{p}{ext or '.png'}" for p in range(2, pages + 1)]
 
 
 def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mapping[str, Sequence[np.ndarray]],
-                       *, title: str = "", max_series: int | None = 4, channel_names: Sequence[str] | None = None) -> None:
-    """Write a PNG comparing segmentations of the same series.
+                       *, title: str = "", max_series: int | None = None, channel_names: Sequence[str] | None = None,
+                       series_names: Sequence[str] | None = None, series_per_page: int = 8) -> list[str]:
+    """Write PNGs showing every series' channels over coloured bands of its segmentation(s).
 
     ``series``: list of (T_i, n) arrays (a 1-D array is one channel);
     ``segmentations``: method name -> list of int arrays (T_i,), one per series
-    (-1 = no mode, e.g. the first r rows of an AR fit; drawn blank).  Grid:
-    one row per method, one column per series (the first ``max_series``).
-    Mode colours are per method: mode ids of different methods are not matched.
+    (-1 = no mode, e.g. the first r rows of an AR fit; drawn blank).  One row of
+    panels per series, one column per method, so segmentations of the same series
+    line up side by side; above each column a legend maps every colour to its mode
+    id ``m0, m1, ...`` with the number of rows it labels (colours are per method:
+    mode ids of different methods are not matched); channels are named by
+    ``channel_names`` (e.g. the CSV header).  ``series_per_page`` series per PNG:
+    more series go to ``FILE-2.png``, ``FILE-3.png``, ... (:func:`page_paths`).
+    ``max_series`` (None: all) limits how many are drawn.  Returns the paths written.
     """
     arrays = [np.asarray(s, dtype=float) for s in series]
     arrays = [a[:, None] if a.ndim == 1 else a for a in arrays]
@@ -77,6 +98,8 @@ def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mappin
         raise DataError("series: expected a non-empty list of (T, n) arrays with T >= 1")
     if not segmentations:
         raise DataError("segmentations: expected at least one method name -> list of label arrays")
+    if series_per_page < 1:
+        raise DataError(f"series_per_page: expected >= 1, got {series_per_page}")
     labels = {}
     for method, segs in segmentations.items():
         segs = [np.asarray(z) for z in segs]
@@ -87,46 +110,82 @@ def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mappin
                 raise DataError(f"segmentations[{method!r}][{i}]: shape {z.shape}, expected ({a.shape[0]},) "
                                 f"to match series {i}")
         labels[method] = segs
+    names = list(series_names) if series_names is not None else [f"series {i}" for i in range(len(arrays))]
     shown = len(arrays) if max_series is None else min(len(arrays), max_series)
     methods = list(labels)
+    # per method: number of modes and rows per mode over ALL series (the legend is the same on every page)
+    usage = {m: np.bincount(np.concatenate([z[z >= 0] for z in labels[m]]).astype(int),
+                            minlength=int(max((z.max() for z in labels[m]), default=-1)) + 1)
+             for m in methods}
+    pages = [list(range(p, min(p + series_per_page, shown))) for p in range(0, shown, series_per_page)]
+    paths = page_paths(path, len(pages))
+    for page, (rows, out) in enumerate(zip(pages, paths), start=1):
+        heading = title or "segmentations"
+        if len(pages) > 1:
+            heading += f" (page {page} of {len(pages)}: series {rows[0] + 1}-{rows[-1] + 1} of {shown})"
+        elif shown < len(arrays):
+            heading += f" (first {shown} of {len(arrays)} series)"
+        fig = _segmentation_page([arrays[i] for i in rows], [names[i] for i in rows],
+                                 {m: [labels[m][i] for i in rows] for m in methods}, usage, channel_names, heading)
+        _save(fig, out)
+    return paths
 
-    fig = _figure(max(6.0, 4.8 * shown), 2.4 * len(methods) + 0.8)
-    axes = fig.subplots(len(methods), shown, squeeze=False, sharex="col")
+
+def _segmentation_page(arrays, names, labels, usage, channel_names, heading):
     from matplotlib.colors import ListedColormap
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
-    for row, method in enumerate(methods):
-        segs = labels[method]
-        k = int(max((z.max() for z in segs), default=-1)) + 1
-        cmap = ListedColormap(_mode_colours(k)).with_extremes(bad=(1, 1, 1, 0))
-        for col in range(shown):
-            ax, data, z = axes[row, col], arrays[col], segs[col]
+    methods = list(labels)
+    n_rows, n_cols = len(arrays), len(methods)
+    most_modes = max(u.size for u in usage.values())
+    legend_height = 0.35 + 0.22 * -(-most_modes // 6)
+    fig = _figure(max(7.0, (11.0 if n_cols == 1 else 7.5) * n_cols), legend_height + 1.9 * n_rows + 0.6)
+    grid = fig.add_gridspec(n_rows + 1, n_cols, height_ratios=[legend_height] + [1.9] * n_rows)
+    for col, method in enumerate(methods):
+        counts = usage[method]
+        k = counts.size
+        colours = _mode_colours(k)
+        cmap = ListedColormap(colours).with_extremes(bad=(1, 1, 1, 0))
+        key = fig.add_subplot(grid[0, col])
+        key.axis("off")
+        handles = [Patch(facecolor=colours[i], alpha=_BAND_ALPHA, edgecolor="0.4", lw=0.5,
+                         label=f"m{i} ({int(counts[i])} rows)") for i in range(k)]
+        modes_key = key.legend(handles=handles, loc="upper left", ncol=min(max(k, 1), 6), fontsize=7,
+                               title=f"{method}: {k} mode{'s' if k != 1 else ''}", title_fontsize=8,
+                               frameon=False, borderaxespad=0.0)
+        if col == 0 and arrays[0].shape[1] <= 12:
+            key.add_artist(modes_key)
+            lines = [Line2D([], [], color=f"C{c}", lw=1.2,
+                            label=channel_names[c] if channel_names is not None and c < len(channel_names)
+                            else f"ch {c}") for c in range(arrays[0].shape[1])]
+            key.legend(handles=lines, loc="upper right", ncol=min(len(lines), 6), fontsize=7, title="channels",
+                       title_fontsize=8, frameon=False, borderaxespad=0.0)
+        for row, (data, name) in enumerate(zip(arrays, names)):
+            ax = fig.add_subplot(grid[row + 1, col])
+            z = labels[method][row]
             t = np.arange(data.shape[0])
             lo, hi = float(data.min()), float(data.max())
             pad = 0.05 * (hi - lo) if hi > lo else 1.0
             lo, hi = lo - pad, hi + pad
             # the whole label sequence as one image row: bands without a loop over segments
             band = np.ma.masked_less(z[None, :].astype(float), 0)
-            ax.imshow(band, aspect="auto", cmap=cmap, vmin=-0.5, vmax=max(k, 1) - 0.5, alpha=0.85,
+            ax.imshow(band, aspect="auto", cmap=cmap, vmin=-0.5, vmax=max(k, 1) - 0.5, alpha=_BAND_ALPHA,
                       extent=(-0.5, data.shape[0] - 0.5, lo, hi), interpolation="nearest", zorder=0)
             for c in range(data.shape[1]):
-                name = channel_names[c] if channel_names is not None and c < len(channel_names) else f"ch {c}"
-                ax.plot(t, data[:, c], lw=0.9, zorder=2, label=name)
+                ax.plot(t, data[:, c], lw=0.9, zorder=2, color=f"C{c % 10}")
             ax.set_ylim(lo, hi)
             ax.set_xlim(-0.5, data.shape[0] - 0.5)
-            used = np.unique(z[z >= 0]).size
-            ax.set_title(f"{method}: series {col}, {used} mode{'s' if used != 1 else ''}", fontsize=9)
-            if row == len(methods) - 1:
-                ax.set_xlabel("time step")
-            if col == 0:
-                ax.set_ylabel(method)
-        if row == 0 and arrays[0].shape[1] <= 12:
-            axes[0, 0].legend(fontsize=7, loc="upper right", ncol=min(arrays[0].shape[1], 4), framealpha=0.7)
-    heading = title or "segmentations"
-    if shown < len(arrays):
-        heading += f" (first {shown} of {len(arrays)} series)"
-    fig.suptitle(heading)
+            used = np.unique(z[z >= 0])
+            ax.set_title(f"{name} ({method}): {used.size} mode{'s' if used.size != 1 else ''} "
+                         f"({', '.join(f'm{i}' for i in used[:12])}{', ...' if used.size > 12 else ''})",
+                         fontsize=8, loc="left")
+            ax.tick_params(labelsize=7)
+            if row == n_rows - 1:
+                ax.set_xlabel("time step (row)", fontsize=8)
+    fig.suptitle(heading, fontsize=10)
     fig.tight_layout()
-    _save(fig, path)
+    return fig
 
 
 def with_step_bound(formula, k: int):

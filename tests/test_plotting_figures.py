@@ -38,17 +38,47 @@ def test_segmentation_bands_per_method(tmp_path):
     fine = [z.copy() for z in truth]
     fine[0][0] = -1  # no mode on the first row (AR order 1)
     out = tmp_path / "seg.png"
-    plot_segmentations(out, series, {"HMM": coarse, "AR-HMM": fine}, title="driving")
+    assert plot_segmentations(out, series, {"HMM": coarse, "AR-HMM": fine}, title="driving") == [str(out)]
     img = imread(out)
-    assert img.shape[0] > 200 and img.shape[1] > img.shape[0]  # two series side by side, wide panels
-    top, bottom = img[: img.shape[0] // 2], img[img.shape[0] // 2:]
-    # first row of panels (HMM): bands of modes 0 and 1 only; second row (AR-HMM): all four
+    assert img.shape[0] > 200 and img.shape[1] > img.shape[0]  # two methods side by side, wide panels
+    left, right = img[:, : img.shape[1] // 2], img[:, img.shape[1] // 2:]
+    # left column of panels (HMM): bands (and legend patches) of modes 0 and 1 only; right (AR-HMM): all four
     for mode in (0, 1):
-        assert colour_fraction(top, band_colour(mode)) > 0.02
-        assert colour_fraction(bottom, band_colour(mode)) > 0.01
+        assert colour_fraction(left, band_colour(mode)) > 0.02
+        assert colour_fraction(right, band_colour(mode)) > 0.01
     for mode in (2, 3):
-        assert colour_fraction(top, band_colour(mode)) < 0.001
-        assert colour_fraction(bottom, band_colour(mode)) > 0.01
+        assert colour_fraction(left, band_colour(mode)) < 0.001
+        assert colour_fraction(right, band_colour(mode)) > 0.01
+
+
+def test_legend_maps_colours_to_mode_ids_with_row_counts_and_names_channels():
+    from matplotlib.legend import Legend
+
+    from pctl_varpomdp.plotting import _segmentation_page
+
+    segs = [np.r_[-1, np.repeat([0, 2], [9, 20])], np.repeat([1, 2], [5, 5])]
+    series = [np.zeros((30, 2)), np.ones((10, 2))]
+    usage = {"AR": np.bincount(np.concatenate([z[z >= 0] for z in segs]))}
+    fig = _segmentation_page(series, ["a.csv", "b.csv"], {"AR": segs}, usage, ["lh_x", "lh_y"], "t")
+    legends = [a for a in fig.axes[0].get_children() if isinstance(a, Legend)]
+    texts = [[t.get_text() for t in leg.get_texts()] for leg in legends]
+    assert ["m0 (9 rows)", "m1 (5 rows)", "m2 (25 rows)"] in texts
+    assert ["lh_x", "lh_y"] in texts
+    mode_legend = legends[[i for i, t in enumerate(texts) if t[0] == "m0 (9 rows)"][0]]
+    colours = [tuple(h.get_facecolor()[:3]) for h in mode_legend.legend_handles]
+    assert colours == [tuple(c) for c in colormaps["Set3"].colors[:3]]
+    assert [ax.get_title(loc="left") for ax in fig.axes[1:]] == ["a.csv (AR): 2 modes (m0, m2)",
+                                                                  "b.csv (AR): 2 modes (m1, m2)"]
+
+
+def test_many_series_go_to_several_pages(tmp_path):
+    series = [np.sin(np.arange(30.0))[:, None] * i for i in range(1, 11)]
+    segs = [np.arange(30) // 10 for _ in series]
+    paths = plot_segmentations(tmp_path / "s.png", series, {"AR-HMM": segs}, series_per_page=4)
+    assert paths == [str(tmp_path / n) for n in ("s.png", "s-2.png", "s-3.png")]
+    heights = [imread(p).shape[0] for p in paths]
+    assert heights[0] == heights[1] > heights[2]          # 4, 4 and 2 series
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s-2.png", "s-3.png", "s.png"]
 
 
 def test_segmentation_input_errors(tmp_path):
@@ -60,13 +90,13 @@ def test_segmentation_input_errors(tmp_path):
     assert not (tmp_path / "x.png").exists()
 
 
-def test_many_series_are_truncated(tmp_path):
+def test_max_series_limits_the_rows(tmp_path):
     series = [np.sin(np.arange(30.0))[:, None] * i for i in range(1, 7)]
     segs = [np.arange(30) // 10 for _ in series]
     plot_segmentations(tmp_path / "s.png", series, {"AR-HMM": segs}, max_series=2)
-    wide = imread(tmp_path / "s.png").shape[1]
+    short = imread(tmp_path / "s.png").shape[0]
     plot_segmentations(tmp_path / "t.png", series, {"AR-HMM": segs}, max_series=3)
-    assert imread(tmp_path / "t.png").shape[1] > wide
+    assert imread(tmp_path / "t.png").shape[0] > short
 
 
 def crash_within(k: int) -> ast.ProbBound:

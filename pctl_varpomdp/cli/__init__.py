@@ -21,6 +21,7 @@ COMMANDS = {
     "info": ("pctl_varpomdp.cli.info", "validate a model file and summarise it"),
     "check": ("pctl_varpomdp.cli.check", "check PCTL properties on a model"),
     "learn": ("pctl_varpomdp.cli.learn", "learn a VAR-POMDP from demonstration time series"),
+    "segment": ("pctl_varpomdp.cli.segment", "segment and score new time series with a learned model"),
     "demo": ("pctl_varpomdp.cli.demo", "run the driver-assistance pipeline end to end"),
 }
 

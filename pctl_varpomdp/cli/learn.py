@@ -45,7 +45,10 @@ def add_arguments(parser):
     parser.add_argument("--min-mode-rows", type=int, default=0, metavar="M",
                         help="merge modes used on fewer than M rows into their best-fitting kept mode "
                         "(fewer, better-estimated states; default 0: keep all)")
-    parser.add_argument("--plot", metavar="FILE.png", help="plot AR-HMM and Gaussian-HMM segmentations")
+    parser.add_argument("--plot", metavar="FILE.png", help="plot every series over its learned segmentation, with a "
+                        "legend of the mode ids (more than 8 series: also FILE-2.png, ...)")
+    parser.add_argument("--plot-baseline", action="store_true", help="with --plot: also fit the Gaussian HMM "
+                        "baseline (a second sampler run, as long as the first) and plot its segmentation beside")
     parser.add_argument("--max-time", type=float, metavar="SEC",
                         help="stop the sampler after SEC seconds (default: the sampler's own limit, 240 s)")
     parser.add_argument("--quiet", action="store_true", help="no progress or summary output")
@@ -88,6 +91,8 @@ def check_options(args) -> None:
         raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
     for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
         check_writable(path, option)
+    if args.plot_baseline and not args.plot:
+        raise PctlVarpomdpError("--plot-baseline adds the Gaussian HMM to the plot: give --plot FILE.png too")
     if args.plot:
         try:
             import matplotlib  # noqa: F401
@@ -96,40 +101,66 @@ def check_options(args) -> None:
 
 
 def run(args) -> int:
-    import numpy as np
-
-    from pctl_varpomdp.learning.data import load_demonstrations
-    from pctl_varpomdp.learning.pipeline import diagnostics_text, final_log_prob, fit_sampler, learn
-    from pctl_varpomdp.learning.segmentation import write_segmentation
-    from pctl_varpomdp.model.io import save_model, validate_model
+    from pctl_varpomdp.learning.workers import stop_on_signals
 
     check_options(args)
     labels = parse_labels(args.label)
+    # Ctrl-C / SIGTERM: the sampler stops with its best sample so far, which is written like a
+    # finished run; a signal after sampling is deferred until the files are written
+    with stop_on_signals() as stop:
+        status = _learn(args, labels, stop)
+        if stop.requested:
+            signame = stop.signal_name
+            print(f"pctl-varpomdp learn: stopped by {signame}; the files above hold the best sample so far"
+                  if status == 0 else f"pctl-varpomdp learn: stopped by {signame}", file=sys.stderr)
+            return 143 if signame == "SIGTERM" else 130
+    return status
+
+
+def _learn(args, labels, stop) -> int:
+    import numpy as np
+
+    from pctl_varpomdp.learning.data import load_demonstrations
+    from pctl_varpomdp.learning.pipeline import LabelError, diagnostics_text, final_log_prob, fit_sampler, learn
+    from pctl_varpomdp.learning.segmentation import write_segmentation
+    from pctl_varpomdp.model.io import save_model, validate_model
+
     demos = load_demonstrations(args.data, order=args.order, action_column=args.action_column)
     for warning in demos.warnings:
         print(f"pctl-varpomdp learn: warning: {warning}", file=sys.stderr)
-    learned = learn(demos, order=args.order, emission=args.emission, labels=labels, iterations=args.iterations,
-                    chains=args.chains, seed=args.seed, max_time=args.max_time, min_mode_rows=args.min_mode_rows,
-                    delta=args.delta, interval=args.interval, given_segmentation=args.given_segmentation,
-                    name=Path(args.out).stem, progress=not args.quiet,
-                    extra_metadata={"emission": args.emission, "iterations": args.iterations,
-                                    "chains": args.chains, "seed": args.seed})
+    if stop.requested:     # before any sampling: nothing worth keeping
+        raise KeyboardInterrupt
+    try:
+        learned = learn(demos, order=args.order, emission=args.emission, labels=labels,
+                        iterations=args.iterations, chains=args.chains, seed=args.seed, max_time=args.max_time,
+                        min_mode_rows=args.min_mode_rows, delta=args.delta, interval=args.interval,
+                        given_segmentation=args.given_segmentation, name=Path(args.out).stem,
+                        progress=not args.quiet,
+                        extra_metadata={"emission": args.emission, "iterations": args.iterations,
+                                        "chains": args.chains, "seed": args.seed})
+    except LabelError as err:
+        return _save_unlabelled(args, err)
     fit, modes, model, seg, elapsed = (learned.fit, learned.modes, learned.model, learned.segmentation,
                                        learned.seconds)
     k = modes.num_modes
     validate_model(model)
     save_model(model, args.out)
+    written = [args.out]
     if args.segmentation:
         write_segmentation(seg, args.segmentation)
+        written.append(args.segmentation)
     if args.plot:
         from pctl_varpomdp.plotting import plot_segmentations
 
-        base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
-                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
-        plot_segmentations(args.plot, list(demos.series),
-                           {f"AR({args.order})-HMM ({k} modes)": list(modes.segmentations),
-                            f"Gaussian HMM ({int(base.num_modes_)} modes)": list(base.segmentation_)},
-                           title="BP-AR-HMM segmentations")
+        shown = {f"AR({args.order})-HMM" if args.emission == "ar" else "Gaussian HMM": list(modes.segmentations)}
+        if args.plot_baseline and not stop.requested:
+            base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
+                               chains=args.chains, seed=args.seed, max_time=args.max_time,
+                               progress=not args.quiet)
+            shown["Gaussian HMM (baseline)"] = list(base.segmentation_)
+        written += plot_segmentations(args.plot, list(demos.series), shown, title="BP-AR-HMM segmentation",
+                                      channel_names=demos.channels,
+                                      series_names=[Path(demos.describe(i)).name for i in range(len(demos.series))])
     if not args.quiet:
         usage = np.bincount(np.concatenate([z[z >= 0] for z in seg.modes]), minlength=k)
         lengths = sorted({len(y) for y in demos.series})
@@ -151,7 +182,7 @@ def run(args) -> int:
             for warning in getattr(fit, "diagnostics_", {}).get("warnings", ()):
                 print(f"  warning: {warning}")
             for note in getattr(fit, "notes_", ()):
-                print(f"  note: {note}")
+                print(f"  note: {note} (also in the model's metadata.notes)")
         prep = getattr(fit, "preprocessing_", None)
         if prep:
             print(f"  preprocessing: {_short(prep)}")
@@ -166,9 +197,52 @@ def run(args) -> int:
             print(f"  never observed (vacuous intervals [0, 1]): {pairs}{more}")
         if labels:
             print("  labels: " + "; ".join(f"{n} = {', '.join(f'm{i}' for i in ids)}" for n, ids in labels.items()))
-        print(f"wrote {args.out}" + (f", {args.segmentation}" if args.segmentation else "")
-              + (f", {args.plot}" if args.plot else ""))
+        print("wrote " + ", ".join(map(str, written)))
     return 0
+
+
+def unlabelled_path(out) -> Path:
+    """``model.json`` -> ``model.unlabelled.json`` (same folder, same suffix)."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}.unlabelled{out.suffix}")
+
+
+def _save_unlabelled(args, err) -> int:
+    """A label named a mode that was not learned: keep the run (unlabelled model + segmentation
+    beside --out, never over it), then fail with the command that relabels it in seconds."""
+    import shlex
+
+    import numpy as np
+
+    from pctl_varpomdp.learning.segmentation import write_segmentation
+    from pctl_varpomdp.model.io import save_model
+
+    learned = err.learned
+    model_path = unlabelled_path(args.out)
+    seg_path = Path(args.segmentation) if args.segmentation else \
+        model_path.with_name(f"{Path(args.out).stem}.unlabelled.segmentation.json")
+    save_model(learned.model, model_path)
+    write_segmentation(learned.segmentation, seg_path)
+    k = learned.modes.num_modes
+    usage = np.bincount(np.concatenate([z[z >= 0] for z in learned.segmentation.modes]), minlength=k)
+    command = ["pctl-varpomdp", "learn", *args.data, "--order", str(args.order)]
+    if args.action_column is not None:
+        command += ["--action-column", str(args.action_column)]
+    if args.emission != "ar":
+        command += ["--emission", args.emission]
+    if args.delta != 0.01:
+        command += ["--delta", repr(args.delta)]
+    if args.interval != INTERVAL_BOUNDS[0]:
+        command += ["--interval", args.interval]
+    command += ["--given-segmentation", str(seg_path), "--out", str(args.out)]
+    for item in args.label:
+        command += ["--label", item]
+    print(f"pctl-varpomdp learn: error: {err}\n"
+          f"  nothing is lost: wrote the unlabelled model {model_path} and its segmentation {seg_path}\n"
+          f"  learned modes (rows): " + ", ".join(f"m{i} ({c})" for i, c in enumerate(usage)) + "\n"
+          f"  relabel in seconds, without sampling again (fix the --label values to modes 0..{k - 1}):\n"
+          f"    {shlex.join(command)}", file=sys.stderr)
+    return 2
 
 
 def _short(prep) -> str:

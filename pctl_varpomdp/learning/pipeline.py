@@ -149,12 +149,29 @@ def learned_modes(fit, demos: Demonstrations, min_mode_rows: int = 0) -> Learned
 
 def check_labels(labels: Mapping[str, Sequence[int]], num_modes: int) -> None:
     """Every mode id a label names must be a learned mode."""
+    problem = label_problem(labels, num_modes)
+    if problem:
+        raise PctlVarpomdpError(problem)
+
+
+def label_problem(labels: Mapping[str, Sequence[int]], num_modes: int) -> str | None:
+    """The message for the first label naming a mode that was not learned, else None."""
     for name, ids in labels.items():
         bad = [i for i in ids if not 0 <= i < num_modes]
         if bad:
-            raise PctlVarpomdpError(f"label {name}=...: mode {bad[0]} does not exist; the sampler "
-                                    f"used {num_modes} modes (0..{num_modes - 1}); see the segmentation for "
-                                    "which is which")
+            return (f"label {name}=...: mode {bad[0]} does not exist; the sampler used {num_modes} modes "
+                    f"(0..{num_modes - 1}); see the segmentation for which is which")
+    return None
+
+
+class LabelError(PctlVarpomdpError):
+    """A label names a mode that was not learned.  Nothing is lost: ``learned`` holds the whole
+    result with the model unlabelled, so a caller can save it and relabel from its segmentation
+    (``learn --given-segmentation SEG.json --label ...``) instead of sampling again."""
+
+    def __init__(self, message: str, learned: "Learned"):
+        super().__init__(message)
+        self.learned = learned
 
 
 def model_from_fit(fit, modes: LearnedModes, demos: Demonstrations, *, labels, delta: float,
@@ -177,6 +194,11 @@ def model_from_fit(fit, modes: LearnedModes, demos: Demonstrations, *, labels, d
             "rows_reassigned": int(modes.moved_rows),
             "rule": "each run of rows of a dropped mode goes to the kept mode with the largest AR "
                     "log-likelihood over the run; kept modes keep their parameters and order"}
+    notes = list(getattr(fit, "notes_", ()))
+    if notes:   # e.g. stopped by SIGINT or by max_time: the model says so, not only the terminal
+        meta["notes"] = notes
+    if getattr(fit, "stopped_by_", None):
+        meta["stopped_by"] = fit.stopped_by_
     meta.update(extra_metadata or {})
     return build_model(lags=modes.lags, offsets=modes.offsets, covs=modes.covs,
                        segmentations=modes.segmentations, series=demos.series, actions=demos.actions,
@@ -245,7 +267,12 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
           given_segmentation=None, name: str = "", extra_metadata: Mapping | None = None,
           progress: bool = False) -> Learned:
     """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
-    (T, n) arrays without actions); ``given_segmentation`` (a SEG.json path) skips the sampler."""
+    (T, n) arrays without actions); ``given_segmentation`` (a SEG.json path) skips the sampler.
+
+    A label naming a mode that was not learned raises :class:`LabelError` carrying the complete,
+    unlabelled result (the sampler's work is not lost).  SIGINT / SIGTERM during sampling stop
+    the chains with their best samples so far (:mod:`.workers`); the model's ``metadata.notes``
+    and ``metadata.stopped_by`` then say so."""
     check_learning_options(order=order, emission=emission, iterations=iterations, chains=chains, delta=delta,
                            min_mode_rows=min_mode_rows, max_time=max_time, seed=seed,
                            given_segmentation=given_segmentation is not None)
@@ -259,11 +286,14 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
                           seed=seed, max_time=max_time, progress=progress)
     seconds = time.perf_counter() - start
     modes = learned_modes(fit, demos, min_mode_rows)
-    check_labels(labels, modes.num_modes)
-    model = model_from_fit(fit, modes, demos, labels=labels, delta=delta, interval=interval, name=name,
-                           min_mode_rows=min_mode_rows, extra_metadata=extra_metadata)
+    problem = label_problem(labels, modes.num_modes)
+    model = model_from_fit(fit, modes, demos, labels={} if problem else labels, delta=delta, interval=interval,
+                           name=name, min_mode_rows=min_mode_rows, extra_metadata=extra_metadata)
     segmentation = make_segmentation(modes.segmentations, demos.sources, demos.keys, num_modes=modes.num_modes)
-    return Learned(fit=fit, modes=modes, model=model, segmentation=segmentation, seconds=seconds)
+    result = Learned(fit=fit, modes=modes, model=model, segmentation=segmentation, seconds=seconds)
+    if problem:
+        raise LabelError(problem, result)
+    return result
 
 
 def learn_model(series, **options) -> tuple[VarPomdp, Segmentation]:

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists() or os.name != "posix",
-                                reason="needs POSIX signals and /proc")
+from tests.processes import HAVE_PROC, children, still_alive, wait_for_children
+
+pytestmark = pytest.mark.skipif(not HAVE_PROC, reason="needs POSIX signals and /proc")
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -31,49 +32,14 @@ print(json.dumps({"stopped_by": fit.stopped_by_, "notes": list(fit.notes_), "mod
 """
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-        except OSError:
-            continue
-        fields = stat[stat.rindex(")") + 2:].split()
-        if int(fields[1]) == pid and fields[0] != "Z":
-            out.append(int(entry.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat[stat.rindex(")") + 2:].split()[0] != "Z"
-
-
 def _start(tmp_path, **popen):
     data = sorted(str(p) for p in (ROOT / "specs" / "driving").glob("demo_*.csv"))[:2]
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     proc = subprocess.Popen([sys.executable, "-c", FIT, *data], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=tmp_path, **popen)
-    deadline = time.monotonic() + 60
-    while len(_children(proc.pid)) < 2:
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "the chain workers never started"
-        time.sleep(0.05)
-    workers = _children(proc.pid)
+    workers = wait_for_children(proc, 2)
     time.sleep(1.5)                 # let the chains sample a little
     return proc, workers
-
-
-def _wait_gone(pids, seconds=15.0):
-    deadline = time.monotonic() + seconds
-    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return [p for p in pids if _alive(p)]
 
 
 @pytest.mark.parametrize("how", ["SIGTERM to the process", "SIGINT to the group"])
@@ -85,7 +51,7 @@ def test_signal_stops_workers_and_keeps_the_best_sample(tmp_path, how):
         os.killpg(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
-    assert _wait_gone(workers) == []
+    assert still_alive(workers) == []
     result = json.loads(out)
     name = "SIGTERM" if how.startswith("SIGTERM") else "SIGINT"
     assert result["stopped_by"] == name
@@ -97,7 +63,7 @@ def test_workers_exit_when_the_parent_is_killed_hard(tmp_path):
     proc, workers = _start(tmp_path)
     proc.kill()                      # SIGKILL: no handler runs in the parent
     proc.communicate(timeout=30)
-    assert _wait_gone(workers) == []
+    assert still_alive(workers) == []
 
 
 def test_second_signal_aborts_and_kills_the_workers(tmp_path):
@@ -107,7 +73,7 @@ def test_second_signal_aborts_and_kills_the_workers(tmp_path):
     os.kill(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode != 0 and "KeyboardInterrupt" in err
-    assert _wait_gone(workers) == []
+    assert still_alive(workers) == []
 
 
 def _count_until_stopped(task, should_stop):
@@ -143,4 +109,4 @@ def test_a_failing_worker_is_reported_with_its_traceback():
 
     with pytest.raises(RuntimeError, match=r"chain [01] failed in its worker process:(.|\n)*ValueError: bad task [ab]"):
         run_chains(_fail, ["a", "b"], jobs=2)
-    assert _children(os.getpid()) == []
+    assert children(os.getpid()) == []

@@ -1,0 +1,72 @@
+"""`pctl-varpomdp learn` interrupted: Ctrl-C (SIGINT to the process group) exits 130 and leaves a valid
+model with the best sample so far where --out points; SIGTERM to the learn process alone exits 143 the
+same way and leaves no worker running; --max-time writes its note into the model; --plot runs one
+sampler, --plot-baseline a second one."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pctl_varpomdp.model.io import load_model
+from tests.processes import HAVE_PROC, still_alive, wait_for_children
+
+DATA = sorted(str(p) for p in (Path(__file__).resolve().parents[2] / "specs" / "driving").glob("demo_*.csv"))[:2]
+LEARN = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *DATA, "--order", "1", "--action-column", "action",
+         "--out", "model.json", "--segmentation", "seg.json"]
+
+
+@pytest.mark.skipif(not HAVE_PROC, reason="needs POSIX signals and /proc")
+@pytest.mark.parametrize("how, status", [("SIGINT to the group", 130), ("SIGTERM to the process", 143)])
+def test_interrupted_learn_writes_the_best_sample_so_far(tmp_path, how, status):
+    (tmp_path / "model.json").write_text("previous\n")
+    proc = subprocess.Popen(LEARN + ["--iterations", "100000", "--chains", "2", "--max-time", "600"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            start_new_session=True)
+    workers = wait_for_children(proc, 2)
+    time.sleep(2.0)
+    if how.startswith("SIGINT"):
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        os.kill(proc.pid, signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == status, err
+    assert still_alive(workers) == []
+    name = how.split()[0]
+    assert f"note: stopped by {name}" in out and "best sample so far" in out
+    assert f"stopped by {name}; the files above hold the best sample so far" in err
+    assert "Traceback" not in err
+    model = load_model(tmp_path / "model.json")
+    assert model.metadata["stopped_by"] == name
+    assert any(f"stopped by {name}" in note for note in model.metadata["notes"])
+    assert (tmp_path / "seg.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.json", "seg.json"]    # no temporary files
+
+
+def test_max_time_is_noted_in_the_model(tmp_path):
+    proc = subprocess.run(LEARN + ["--iterations", "100000", "--chains", "1", "--max-time", "1.5", "--quiet"],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "warning: max_time=1.5 s reached" in proc.stderr
+    notes = load_model(tmp_path / "model.json").metadata["notes"]
+    assert any("max_time=1.5 s reached" in n for n in notes)
+
+
+def test_plot_runs_one_sampler_and_the_baseline_only_when_asked(tmp_path):
+    pytest.importorskip("matplotlib")
+    base = LEARN + ["--iterations", "4", "--chains", "1", "--plot", "seg.png"]
+    one = subprocess.run(base, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert one.returncode == 0, one.stderr
+    assert one.stderr.count("chain 0: iteration 4/4") == 1
+    assert (tmp_path / "seg.png").read_bytes()[:4] == b"\x89PNG"
+    two = subprocess.run(base + ["--plot-baseline"], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert two.returncode == 0, two.stderr
+    assert two.stderr.count("chain 0: iteration 4/4") == 2
+    alone = subprocess.run(LEARN + ["--plot-baseline"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert alone.returncode == 2 and "give --plot FILE.png too" in alone.stderr
