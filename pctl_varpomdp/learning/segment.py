@@ -38,7 +38,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.special import logsumexp
 
 from pctl_varpomdp.errors import DataError
-from pctl_varpomdp.model.varpomdp import VarPomdp
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
 from .data import Demonstrations, load_demonstrations
 from .segmentation import Segmentation
@@ -62,10 +62,14 @@ class SegmentResult:
     floor: float
 
 
-def _observations(model: VarPomdp):
+def _observations(model: VarPomdp) -> ObservationModel:
+    name = f"model {model.name!r}" if model.name else "the model"
     if model.observations is None:
-        raise DataError(f"model {model.name or ''}: fully observable (no observation model), so there is "
-                        "nothing to segment a time series with; use a learned VAR-POMDP")
+        raise DataError(f"{name} is fully observable (no observation model), so there is nothing to segment "
+                        "a time series with; use a learned VAR-POMDP")
+    if not isinstance(model.observations, ObservationModel):
+        raise DataError(f"{name} has discrete observations; segment needs continuous AR observations "
+                        "(a learned VAR-POMDP)")
     return model.observations
 
 

@@ -119,6 +119,8 @@ def test_segment_bad_input_is_one_message_with_file_and_line(wrong_label_run):
     proc = _cli("segment", "model.unlabelled.json", str(unknown), "--action-column", "action", "--out", "x.json",
                 cwd=tmp)
     assert proc.returncode == 2 and "unknown.csv, line 6: action 'brake' is not an action of the model" in proc.stderr
+    proc = _cli("segment", str(DRIVING.parent / "paper-example-mdp.json"), DATA[0], "--out", "x.json", cwd=tmp)
+    assert proc.returncode == 2 and "fully observable" in proc.stderr
     proc = _cli("segment", str(DRIVING / "truth.json"), DATA[0], "--out", "x.json", cwd=tmp)
     assert proc.returncode == 2 and "truth.json" in proc.stderr and "Traceback" not in proc.stderr
     proc = _cli("segment", "model.unlabelled.json", DATA[0], "--action-column", "action", "--out",
