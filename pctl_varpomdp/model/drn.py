@@ -58,7 +58,6 @@ NOLABEL = "__NOLABEL__"
 CHUNK_LINES = 1 << 20  # transition lines tokenised at once (bounds the temporary token lists)
 _LABEL = re.compile(r'"([^"]+?)"(?=\s|$|")|([^\s"]+)')
 _SPACE, _TAB, _CR, _NL, _COLON, _SLASH, _HASH = 32, 9, 13, 10, 58, 47, 35
-_WINDOW = 8  # leading bytes looked at at once for a line's first non-blank
 
 
 class _Problems(Problems):
@@ -180,28 +179,14 @@ class _Body:
             starts, ends = starts[:-1], ends[:-1]
         cr = (ends > starts) & (arr[np.maximum(ends - 1, 0)] == _CR)
         ends = ends - cr
-        # first non-blank within the first WINDOW bytes of every line, in one strided gather
-        # (the last lines of a short tail are clipped into the buffer and walked below)
+        # first non-blank: one pass per leading blank, each over the lines still in their indentation
         fs = starts.copy()
-        deep = np.zeros(0, np.int64)
-        if arr.size >= _WINDOW:
-            head = np.lib.stride_tricks.sliding_window_view(arr, _WINDOW)[np.minimum(starts, arr.size - _WINDOW)]
-            nonblank = (head != _SPACE) & (head != _TAB)
-            fs += np.argmax(nonblank, axis=1)
-            near_end = np.flatnonzero(starts > arr.size - _WINDOW)
-            fs[near_end] = starts[near_end]
-            deep = np.union1d(np.flatnonzero(~nonblank.any(axis=1)), near_end)
-        else:
-            deep = np.arange(starts.size)
-        blank_first = (arr[np.minimum(fs[deep], arr.size - 1)] == _SPACE) | (arr[np.minimum(fs[deep], arr.size - 1)]
-                                                                            == _TAB)
-        deep = deep[(fs[deep] < ends[deep]) & blank_first]
-        # more indentation than the window (or the tail): walk on
-        while deep.size:
-            fs[deep] += 1
-            deep = deep[fs[deep] < ends[deep]]
-            c = arr[fs[deep]]
-            deep = deep[(c == _SPACE) | (c == _TAB)]
+        live = np.flatnonzero(starts < ends)
+        while live.size:
+            c = arr[fs[live]]
+            live = live[(c == _SPACE) | (c == _TAB)]
+            fs[live] += 1
+            live = live[fs[live] < ends[live]]
         np.minimum(fs, ends, out=fs)
         return arr, starts, ends, fs
 
