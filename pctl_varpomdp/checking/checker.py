@@ -244,6 +244,35 @@ class _Checker:
                         pbvi_value=None if stat is None else stat.pbvi_value,
                         policy=None if stat is None else stat.policy)
 
+    # -- discrete-observation POMDPs (issue 12) ------------------------------------------
+    def _discrete_next(self, red: _Reduced, optimum: str) -> _Outcome:
+        """X on a discrete POMDP: the first action is chosen after the initial observation z0, so
+        the value is sum_z P(z0 = z) max_a (b0 conditioned on z) . T_a 1_Sat over the actions
+        enabled under z (exact up to rounding, bounded outward)."""
+        model, maximize = self.model, optimum == "max"
+        if model.is_interval:
+            raise CheckError("interval models with discrete observations are not supported; check the "
+                             "point model (pctl_varpomdp.model.point_model) or drop the intervals")
+        sat = self.sat(red.right)
+        joint = self.b0[:, None] * model.observations.matrix                      # P(s0, z0) (S, Z)
+        q = mdp.next_values(model, sat, maximize=maximize)                        # (A, S)
+        per_z = joint.T @ q.T                                                     # (Z, A)
+        per_z = np.where(model.observation_enabled, per_z, -np.inf if maximize else np.inf)
+        seen = joint.sum(axis=0) > 0
+        best = per_z.max(axis=1) if maximize else per_z.min(axis=1)
+        value = float(best[seen].sum())
+        S, Z = joint.shape
+        lo, hi = outward(value, value, observable.next_error(model, sat) + gamma(S + Z + 2))
+        return _Outcome(Bracket(lo, hi, value), optimum, 1, None, "next-exact",
+                        notes=("X on a discrete-observation POMDP: the first action is chosen after the "
+                               "initial observation",))
+
+    def _discrete_until(self, red: _Reduced, optimum: str) -> _Outcome:
+        raise CheckError("until on models with discrete observations is not checked yet (the discrete-POMDP "
+                         "engine is not wired in); X and the fully observable view work")
+
+    # -- end discrete-observation POMDPs ------------------------------------------------
+
     # -- one P operator -------------------------------------------------------
     def bracket(self, path, optimum: str) -> _Outcome:
         """The bracket of one path formula at b0: the one place that dispatches on the model kind."""
@@ -251,10 +280,9 @@ class _Checker:
         until_opt = _FLIP[optimum] if red.negated else optimum
         if self.model.is_fully_observable:
             out = self._fully_observable(red, until_opt)
-        # -- discrete-observation POMDPs (issue 12): the engine dispatch goes here ------------
+        # -- discrete-observation POMDPs (issue 12) ------------------------------------------
         elif self.model.is_discrete_pomdp:
-            raise CheckError("P operators on models with discrete observations are not checked yet "
-                             "(the discrete-POMDP engine is not wired in); 'info' and conversion work")
+            out = self._discrete_next(red, until_opt) if red.kind == "next" else self._discrete_until(red, until_opt)
         # -- end discrete-observation POMDPs ------------------------------------------------
         elif red.kind == "next":
             out = self._pomdp_next(red, until_opt)
