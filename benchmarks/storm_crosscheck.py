@@ -8,7 +8,9 @@ For each model of the PRISM benchmark suite shipped with stormpy (``stormpy.exam
    it to DRN (``@value_type: rational``: probabilities are fractions p/q);
 2. Storm reads that DRN back exactly (``build_model_from_drn[stormpy.Rational]``) and
    checks each property with its exact engine: the reference value is a rational;
-3. pctl_varpomdp loads the same DRN and checks the same property (floating point).
+3. pctl_varpomdp loads the same DRN and checks the same property (floating point);
+4. Storm reads the DRN that ``save_model`` writes back (doubles) and checks it again:
+   the writer's output means the same model to Storm (largest difference printed).
 
 Writes ``<out>/<model>.drn`` and ``<out>/reference.json`` (Storm's exact values as
 fractions and floats, sizes) for the test suite, which then needs no stormpy, and
@@ -26,6 +28,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import json  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from fractions import Fraction  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -35,7 +38,7 @@ import stormpy.io  # noqa: E402
 import stormpy.pomdp  # noqa: E402
 import stormpy.examples.files as files  # noqa: E402
 
-from pctl_varpomdp import check, load_model  # noqa: E402
+from pctl_varpomdp import check, load_model, save_model  # noqa: E402
 
 EX = Path(files.testfile_dir)
 
@@ -98,6 +101,7 @@ def main() -> None:
     reference = {}
     rows = []
     warm = True  # the first check pays for imports and the parser: keep it out of the timings
+    rewritten = 0.0  # Storm's value on our save_model output against its value on its own export
     for name, rel, constants, props in MODELS:
         if only and name not in only:
             continue
@@ -131,6 +135,10 @@ def main() -> None:
                                         "storm_float": float(exact)})
             rows.append((name, model.nr_states, model.nr_transitions, formula, float(exact), ours, diff, ours_time))
         reference[name] = entry
+        ours_drn = Path(tempfile.mkdtemp()) / f"{name}.drn"
+        save_model(load_model(drn), ours_drn)
+        for p in entry["properties"]:
+            rewritten = max(rewritten, abs(float(storm_exact(ours_drn, p["formula"])) - p["storm_float"]))
     (out / "reference.json").write_text(json.dumps(reference, indent=1) + "\n")
     print("| model | states | transitions | property | Storm (exact) | ours | abs diff | our time |")
     print("|---|---|---|---|---|---|---|---|")
@@ -138,6 +146,7 @@ def main() -> None:
         print(f"| {name} | {n} | {m} | `{formula}` | {exact:.12g} | {ours:.12g} | {diff:.1e} | {secs * 1e3:.0f} ms |")
     worst = max((r[6] for r in rows), default=0.0)
     print(f"\nlargest |diff| {worst:.2e} over {len(rows)} properties")
+    print(f"Storm on the DRN written by save_model: largest |diff| to its own export {rewritten:.2e}")
 
 
 if __name__ == "__main__":
