@@ -1,0 +1,167 @@
+"""The array problem and exact belief updates, vectorised over belief points.
+
+A :class:`Problem` holds the absorbing model of one until formula: ``yes`` and ``no``
+states loop on every action (their value never changes), ``terminal`` (S,) is the value
+collected at the horizon (``1_yes`` for reachability).
+
+Actions available at a belief are those enabled in *every* state of its support: the agent
+knows its belief, so it knows those actions are legal.  The model must satisfy "states that
+can emit a common observation enable the same actions" (Storm's rule; :func:`make_problem`
+checks it), so after observing ``z`` the available set is exactly ``obs_actions[z]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ATOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """Absorbing discrete POMDP: ``T`` (A, S, S), ``O`` (S, Z), ``enabled`` (S, A),
+    ``obs_actions`` (Z, A) the actions available after each observation, ``b0`` (S,),
+    ``terminal`` (S,) in [0, 1], ``yes`` / ``no`` (S,) bool (absorbing)."""
+
+    T: np.ndarray
+    O: np.ndarray
+    enabled: np.ndarray
+    obs_actions: np.ndarray
+    b0: np.ndarray
+    terminal: np.ndarray
+    yes: np.ndarray
+    no: np.ndarray
+
+    @property
+    def num_actions(self) -> int:
+        return self.T.shape[0]
+
+    @property
+    def num_states(self) -> int:
+        return self.T.shape[1]
+
+    @property
+    def num_observations(self) -> int:
+        return self.O.shape[1]
+
+    def with_terminal(self, terminal: np.ndarray) -> "Problem":
+        return Problem(self.T, self.O, self.enabled, self.obs_actions, self.b0,
+                       np.asarray(terminal, float), self.yes, self.no)
+
+
+def _stochastic(name: str, rows: np.ndarray) -> None:
+    if not np.all(np.isfinite(rows)) or (rows < 0).any():
+        raise ValueError(f"{name} must hold finite non-negative probabilities")
+    bad = np.flatnonzero(np.abs(rows.reshape(-1, rows.shape[-1]).sum(-1) - 1.0) > ATOL)
+    if bad.size:
+        raise ValueError(f"{name}: row {bad[0]} sums to {rows.reshape(-1, rows.shape[-1])[bad[0]].sum():.12g}, "
+                         "not 1 (each row must be a probability distribution)")
+
+
+def observation_actions(O: np.ndarray, enabled: np.ndarray) -> np.ndarray:
+    """(Z, A) bool: the actions enabled in the states that can emit each observation.
+
+    Raises ValueError when two states that can emit a common observation enable different
+    actions (an agent seeing that observation could not know which actions are legal)."""
+    emits = O > 0                                                  # (S, Z)
+    Z = O.shape[1]
+    first = np.where(emits.any(0), emits.argmax(0), -1)
+    allowed = np.ones((Z, enabled.shape[1]), dtype=bool)
+    seen = first >= 0
+    allowed[seen] = enabled[first[seen]]
+    # every emitter of z must have the row of the first emitter
+    clash = emits & (enabled[:, None, :] != allowed[None, :, :]).any(-1)     # (S, Z)
+    if clash.any():
+        s, z = np.argwhere(clash)[0]
+        raise ValueError(f"states {first[z]} and {s} can both emit observation {z} but enable different "
+                         "actions; an observation must determine the enabled actions")
+    return allowed
+
+
+def make_problem(T, O, enabled, b0, yes, no, terminal=None) -> Problem:
+    """Validate the arrays and make ``yes`` / ``no`` absorbing (every action loops there).
+
+    ``T`` (A, S, S); rows of disabled (s, a) pairs are never used and may hold anything.
+    ``terminal`` defaults to ``1_yes``."""
+    T = np.array(T, dtype=float)
+    O = np.asarray(O, dtype=float)
+    enabled = np.asarray(enabled, dtype=bool)
+    b0 = np.asarray(b0, dtype=float)
+    yes = np.asarray(yes, dtype=bool)
+    no = np.asarray(no, dtype=bool) & ~yes
+    A, S = T.shape[0], T.shape[1]
+    if T.shape != (A, S, S) or O.shape[0] != S or enabled.shape != (S, A) or b0.shape != (S,) \
+            or yes.shape != (S,) or no.shape != (S,):
+        raise ValueError(f"shapes: T {T.shape} must be (A, S, S), O {O.shape} (S, Z), enabled {enabled.shape} "
+                         f"(S, A), b0/yes/no {b0.shape}/{yes.shape}/{no.shape} (S,)")
+    if not enabled.any(1).all():
+        raise ValueError(f"state {int(np.flatnonzero(~enabled.any(1))[0])} enables no action")
+    absorbing = yes | no
+    T[:, absorbing, :] = 0.0
+    T[:, absorbing, absorbing] = 1.0
+    # disabled pairs: a self-loop, so that shapes stay dense; the masks keep them unused
+    dis = ~enabled.T & ~absorbing[None, :]
+    a_idx, s_idx = np.nonzero(dis)
+    T[a_idx, s_idx, :] = 0.0
+    T[a_idx, s_idx, s_idx] = 1.0
+    _stochastic("T", T)
+    _stochastic("O", O)
+    _stochastic("b0", b0[None, :])
+    obs_actions = observation_actions(O, enabled)
+    g = yes.astype(float) if terminal is None else np.asarray(terminal, dtype=float)
+    return Problem(T, O, enabled, obs_actions, b0, g, yes, no)
+
+
+def available(B: np.ndarray, enabled: np.ndarray) -> np.ndarray:
+    """(n, A) bool: actions enabled in every state of each belief's support; ``B`` (n, S)."""
+    return ((B > 0).astype(np.int32) @ (~enabled).astype(np.int32)) == 0
+
+
+def condition(B: np.ndarray, O: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Observe without moving (the initial observation): ``B`` (n, S) ->
+    P(z | b) (n, Z) and posteriors (n, Z, S) (zero rows where P(z | b) = 0)."""
+    joint = B[:, None, :] * O.T[None, :, :]
+    prob = joint.sum(-1)
+    post = np.divide(joint, prob[..., None], out=np.zeros_like(joint), where=prob[..., None] > 0)
+    return prob, post
+
+
+def predict(B: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(n, A, S) predicted state distributions ``b T_a``: one GEMM for all actions."""
+    A, S = T.shape[0], T.shape[1]
+    return (B @ T.transpose(1, 0, 2).reshape(S, A * S)).reshape(B.shape[0], A, S)
+
+
+def successors(B: np.ndarray, T: np.ndarray, O: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact updates of every belief under every action and observation.
+
+    ``B`` (n, S) -> P(z | b, a) (n, A, Z) and posteriors b^{a,z} (n, A, Z, S)."""
+    pred = predict(B, T)
+    joint = pred[:, :, None, :] * O.T[None, None, :, :]
+    prob = joint.sum(-1)
+    post = np.divide(joint, prob[..., None], out=np.zeros_like(joint), where=prob[..., None] > 0)
+    return prob, post
+
+
+def step(B: np.ndarray, actions: np.ndarray, T: np.ndarray, O: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Updates under one action per belief: ``actions`` (n,) -> P(z) (n, Z), posteriors (n, Z, S)."""
+    pred = np.einsum("ns,nst->nt", B, T[actions])
+    return condition(pred, O)
+
+
+def roots(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """The beliefs after the initial observation: weights P(z0) (r,) > 0 and beliefs (r, S)."""
+    prob, post = condition(problem.b0[None, :], problem.O)
+    keep = prob[0] > 0
+    return prob[0, keep], post[0, keep]
+
+
+def unique_beliefs(B: np.ndarray, weights: np.ndarray | None = None, decimals: int = 12
+                   ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Distinct beliefs (rows equal after rounding), summing the weights of merged rows."""
+    _, first, inverse = np.unique(np.round(B, decimals), axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    merged = None if weights is None else np.bincount(inverse, weights=weights, minlength=first.size)
+    return B[first], merged

@@ -1,0 +1,229 @@
+"""Certified brackets of ``Pmax`` / ``Pmin`` of ``phi1 U<=k phi2`` and ``phi1 U phi2`` on a
+discrete-observation POMDP, over all observation-based policies, from ``b0`` after the initial
+observation.
+
+Everything is computed for maximisation of a terminal value ``g``; minimisation uses
+``Pmin(g) = 1 - Pmax(1 - g)`` (every plan's value is linear in ``g`` and its probabilities sum to
+one), so each bound has its exact mirror.
+
+Bounded ``U<=k`` (``Pmax``; ``Pmin`` mirrored):
+
+* lower, exact: the value of a real policy, greedy on PBVI alpha vectors (exact backups) with
+  the exact belief filter, computed over its reachable belief tree; when that tree is too
+  large, the plan's own alpha value (also exact, and never above greedy) and, optionally,
+  Monte Carlo episodes of greedy execution with the Clopper–Pearson limit (statistical,
+  confidence ``1 - delta``);
+* upper, exact: the smaller of the fast informed bound and the sawtooth point-set bound, both
+  backed up stage by stage over the same belief points.  When the stage points are the whole
+  reachable belief tree both sides are the exact value.
+
+Unbounded ``U``: lower from the bounded policy value at the largest horizon tried (yes is
+absorbing, so reaching it by k is a lower bound); upper from the fast informed bound iterated
+from the fully observable value with end-component deflation (:mod:`.graph`; every iterate is
+an upper bound).  ``Pmin`` mirrors with "avoid yes forever", a safety objective whose value is
+the greatest fixed point, so iteration from above converges to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pctl_varpomdp.checking.discrete import evaluate, graph, pbvi, points, upper
+from pctl_varpomdp.checking.discrete.belief import Problem, make_problem, roots
+from pctl_varpomdp.checking.evaluation import clopper_pearson_lower
+
+DEFAULT_BUDGET = 400          # belief points per stage beyond the complete tree
+DEFAULT_DELTA = 0.01
+DEFAULT_EPISODES = 0          # Monte Carlo only on request: the exact sides usually suffice
+UNBOUNDED_LADDER = (10, 20, 40, 80, 160)
+
+
+@dataclass(frozen=True)
+class DiscreteOptions:
+    """``budget`` belief points per stage, ``episodes`` of Monte Carlo (0: none), ``delta`` its
+    failure probability, ``max_nodes`` for the exact tree evaluation, ``width`` the bracket
+    width at which unbounded iteration stops, ``seed``-independent: pass a Generator."""
+
+    budget: int = DEFAULT_BUDGET
+    episodes: int = DEFAULT_EPISODES
+    delta: float = DEFAULT_DELTA
+    max_nodes: int = evaluate.DEFAULT_MAX_NODES
+    width: float = 0.005
+    ladder: tuple[int, ...] = UNBOUNDED_LADDER
+    refine: int = 1
+
+    def __post_init__(self):
+        if self.budget < 1 or self.episodes < 0 or not 0.0 < self.delta < 1.0 or self.max_nodes < 1 \
+                or self.refine < 0:
+            raise ValueError(f"invalid options {self!r}: budget >= 1, episodes >= 0, 0 < delta < 1, "
+                             "max_nodes >= 1, refine >= 0")
+
+
+@dataclass(frozen=True, eq=False)
+class DiscreteBounds:
+    """Bracket of ``Pmax`` (maximize) or ``Pmin``.  ``lower_exact`` / ``upper_exact``: that side
+    is a deterministic bound (else it holds with confidence ``1 - delta``).  ``estimate`` is the
+    executed policy's value (exact or Monte Carlo rate) clipped into the bracket."""
+
+    lower: float
+    upper: float
+    estimate: float
+    lower_exact: bool
+    upper_exact: bool
+    delta: float
+    horizon: int | None
+    horizon_used: int
+    plan_value: float
+    policy_value: float | None
+    fib_value: float
+    mdp_value: float
+    sawtooth_value: float
+    episodes: int = 0
+    successes: int = 0
+    points: tuple[int, ...] = ()
+    complete: bool = False
+    partition: dict = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class _MaxSide:
+    lower: float
+    lower_exact: bool
+    upper: float
+    plan_value: float
+    policy_value: float | None
+    fib_value: float
+    sawtooth_value: float
+    episodes: int
+    successes: int
+    points: tuple[int, ...]
+    complete: bool
+    policy: pbvi.Plan
+
+
+def _root(problem: Problem, fn) -> float:
+    w, B = roots(problem)
+    return float(w @ fn(B))
+
+
+def _visited(problem: Problem, policy: pbvi.Plan, cap: int) -> list[np.ndarray | None]:
+    """Beliefs the greedy policy reaches at each stage (at most ``cap`` per stage, most likely
+    first): points where the bounds matter most."""
+    from pctl_varpomdp.checking.discrete.belief import step, unique_beliefs
+    out: list[np.ndarray | None] = [None] * (policy.horizon + 1)
+    w, B = roots(problem)
+    for t in range(policy.horizon, 0, -1):
+        out[t] = B
+        _, acts = policy.choose(B, t, problem.enabled)
+        prob, post = step(B, acts, problem.T, problem.O)
+        keep = prob > 0
+        B, w = unique_beliefs(post[keep], (w[:, None] * prob)[keep])
+        if B.shape[0] > cap:
+            top = np.argsort(-w)[:cap]
+            B, w = B[top], w[top]
+    return out
+
+
+def _max_side(problem: Problem, horizon: int, opts: DiscreteOptions, rng: np.random.Generator,
+              fib: list[np.ndarray]) -> _MaxSide:
+    plan_rng, eval_rng = rng.spawn(2)
+    extra = None
+    for round_ in range(opts.refine + 1):
+        sp = points.stage_points(problem, horizon, opts.budget, plan_rng, extra)
+        policy = pbvi.plan(problem, list(sp.points))
+        if sp.all_complete or round_ == opts.refine:
+            break
+        extra = _visited(problem, policy, opts.budget)
+    ub = pbvi.upper_plan(problem, fib, list(sp.points))
+    plan_value = _root(problem, lambda B: policy.value(B, horizon, problem.enabled))
+    saw = _root(problem, lambda B: ub.value(B, horizon, problem.enabled))
+    fibv = _root(problem, lambda B: upper.fib_value(fib[horizon], B, problem.enabled))
+    exact = evaluate.tree_value(problem, policy, opts.max_nodes)
+    lower, lower_exact = max(plan_value, exact if exact is not None else -np.inf), True
+    successes = 0
+    if opts.episodes and exact is None:
+        successes = evaluate.monte_carlo(problem, policy, opts.episodes, eval_rng)
+        cp = clopper_pearson_lower(successes, opts.episodes, opts.delta)
+        if cp > lower:
+            lower, lower_exact = cp, False
+    return _MaxSide(lower=float(lower), lower_exact=lower_exact, upper=float(min(saw, fibv)),
+                    plan_value=plan_value, policy_value=exact, fib_value=fibv, sawtooth_value=saw,
+                    episodes=opts.episodes if successes or (opts.episodes and exact is None) else 0,
+                    successes=successes, points=tuple(p.shape[0] for p in sp.points[1:]),
+                    complete=sp.all_complete, policy=policy)
+
+
+def _finish(maximize: bool, lower: float, upper: float, lower_exact: bool, upper_exact: bool,
+            policy_value: float | None, mc_rate: float | None):
+    """Mirror for min, clip, and pick the estimate (the executed policy's value)."""
+    if not maximize:
+        lower, upper = 1.0 - upper, 1.0 - lower
+        lower_exact, upper_exact = upper_exact, lower_exact
+        policy_value = None if policy_value is None else 1.0 - policy_value
+        mc_rate = None if mc_rate is None else 1.0 - mc_rate
+    lower, upper = max(0.0, lower), min(1.0, upper)
+    if lower > upper:   # equal up to rounding (both exact); a statistical side never crosses silently
+        mid = 0.5 * (lower + upper)
+        lower = upper = mid
+    best = policy_value if policy_value is not None else (mc_rate if mc_rate is not None
+                                                          else (lower if maximize else upper))
+    return lower, upper, lower_exact, upper_exact, float(min(max(best, lower), upper))
+
+
+def _partition(yes, no, maybe) -> dict:
+    return {"yes": int(yes.sum()), "no": int(no.sum()), "maybe": int(maybe.sum())}
+
+
+def bounded_until(T, O, enabled, b0, yes, no, horizon: int, *, maximize: bool,
+                  options: DiscreteOptions | None = None, rng: np.random.Generator | None = None
+                  ) -> DiscreteBounds:
+    """Certified ``[lower, upper]`` of ``Pmax`` / ``Pmin`` of ``phi1 U<=horizon phi2``.
+
+    ``T`` (A, S, S), ``O`` (S, Z), ``enabled`` (S, A), ``b0`` (S,), ``yes`` = Sat(phi2),
+    ``no`` = neither phi1 nor phi2 (S,) bool."""
+    opts = options or DiscreteOptions()
+    rng = rng if rng is not None else np.random.default_rng(0)
+    if int(horizon) != horizon or horizon < 0:
+        raise ValueError(f"horizon must be a non-negative integer, got {horizon!r}")
+    horizon = int(horizon)
+    base = make_problem(T, O, enabled, b0, yes, no)
+    no = base.no | graph.prob0_all(base.T, base.enabled, base.yes, base.no, horizon)
+    prob = make_problem(T, O, enabled, b0, base.yes, no)
+    maybe = ~(prob.yes | prob.no)
+    g = prob.yes.astype(float) if maximize else 1.0 - prob.yes.astype(float)
+    prob = prob.with_terminal(g)
+    notes = []
+    if horizon == 0 or not maybe.any():
+        v = _root(prob, lambda B: B @ g)
+        lo, up, le, ue, est = _finish(maximize, v, v, True, True, v, None)
+        return DiscreteBounds(lo, up, est, le, ue, opts.delta, horizon, horizon, v, v, v, v, v,
+                              complete=True, partition=_partition(prob.yes, prob.no, maybe),
+                              notes=("no undecided state or horizon 0: exact",))
+    fib = upper.fib_bounded(prob, horizon)
+    mdp = _mdp_bounded(prob, horizon)
+    side = _max_side(prob, horizon, opts, rng, fib)
+    upper_v = min(side.upper, mdp)
+    rate = side.successes / side.episodes if side.episodes else None
+    if side.complete:
+        notes.append("belief points = the whole reachable belief tree: both sides are the exact value")
+    lo, up, le, ue, est = _finish(maximize, side.lower, upper_v, side.lower_exact, True, side.policy_value, rate)
+    mirror = (lambda x: x) if maximize else (lambda x: 1.0 - x)
+    return DiscreteBounds(
+        lower=lo, upper=up, estimate=est, lower_exact=le, upper_exact=ue, delta=opts.delta,
+        horizon=horizon, horizon_used=horizon, plan_value=mirror(side.plan_value),
+        policy_value=None if side.policy_value is None else mirror(side.policy_value),
+        fib_value=mirror(side.fib_value), mdp_value=mirror(mdp), sawtooth_value=mirror(side.sawtooth_value),
+        episodes=side.episodes, successes=side.successes, points=side.points, complete=side.complete,
+        partition=_partition(prob.yes, prob.no, maybe), notes=tuple(notes))
+
+
+def _mdp_bounded(problem: Problem, horizon: int) -> float:
+    """Fully observable k-step maximum from the roots (observation-free upper bound, for reference)."""
+    v = problem.terminal.copy()
+    live = problem.enabled.T
+    for _ in range(horizon):
+        v = np.where(live, np.einsum("ast,t->as", problem.T, v), -np.inf).max(0)
+    return _root(problem, lambda B: B @ v)
