@@ -9,9 +9,10 @@ from pctl_varpomdp.checking.discrete.belief import make_problem
 from _dpomdp_oracle import optimal_value
 
 
-def random_pomdp(seed: int, S: int, A: int, Z: int = 3, sparse_obs: bool = True):
+def random_pomdp(seed: int, S: int, A: int, Z: int = 3, sparse_obs: bool = True, goal_action: bool = False):
     """Random stochastic POMDP; with ``sparse_obs`` two state classes emit disjoint observation
-    groups ({0, 1} and {2}) and enable different actions."""
+    groups ({0, 1} and {2}) and enable different actions.  ``goal_action``: as in Storm's
+    examples, the yes state has an observation of its own and one action nobody else has."""
     rng = np.random.default_rng(seed)
     mask = rng.random((A, S, S)) < 0.6
     mask[:, np.arange(S), rng.integers(0, S, S)] = True
@@ -32,6 +33,12 @@ def random_pomdp(seed: int, S: int, A: int, Z: int = 3, sparse_obs: bool = True)
     no = np.zeros(S, bool)
     if S > 2 and rng.random() < 0.5:
         no[rng.choice(np.flatnonzero(~yes))] = True
+    if goal_action:
+        T = np.concatenate([T, np.eye(S)[None]], axis=0)
+        enabled = np.concatenate([enabled & ~yes[:, None], yes[:, None]], axis=1)
+        enabled[yes] = False
+        enabled[yes, -1] = True
+        O = np.concatenate([O * ~yes[:, None], yes[:, None].astype(float)], axis=1)
     return T, O, enabled, b0, yes, no
 
 
@@ -42,9 +49,9 @@ def _oracle(T, O, enabled, b0, yes, no, k, maximize):
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10**6), S=st.integers(2, 5), A=st.integers(1, 3), k=st.integers(1, 4),
-       budget=st.sampled_from([2, 6, 400]), sparse=st.booleans())
-def test_bracket_contains_oracle(seed, S, A, k, budget, sparse):
-    T, O, en, b0, yes, no = random_pomdp(seed, S, A, sparse_obs=sparse)
+       budget=st.sampled_from([2, 6, 400]), sparse=st.booleans(), goal_action=st.booleans())
+def test_bracket_contains_oracle(seed, S, A, k, budget, sparse, goal_action):
+    T, O, en, b0, yes, no = random_pomdp(seed, S, A, sparse_obs=sparse, goal_action=goal_action)
     opts = until.DiscreteOptions(budget=budget)
     for maximize in (True, False):
         exact = _oracle(T, O, en, b0, yes, no, k, maximize)

@@ -5,7 +5,15 @@ states loop on every action (their value never changes), ``terminal`` (S,) is th
 collected at the horizon (``1_yes`` for reachability).
 
 Actions available at a belief are those enabled in *every* state of its support: the agent
-knows its belief, so it knows those actions are legal.  The model must satisfy "states that
+knows its belief, so it knows those actions are legal.
+
+:func:`make_problem` also refines the observations of ``yes`` and ``no`` states (each observation
+is split into its maybe / yes / no parts).  This never changes an until probability: once the
+state is in ``yes`` or ``no`` the outcome is decided and later actions do not matter, and before
+that the extra information ("not decided yet") is true on every path that still counts, so each
+policy of the refined model has a policy of the original with the same value and vice versa.  It
+makes beliefs pure (inside ``yes``, inside ``no``, or disjoint from both), tightens the fast
+informed bound and lets the support analysis of :mod:`.support` see when yes is reached.  The model must satisfy "states that
 can emit a common observation enable the same actions" (Storm's rule; :func:`make_problem`
 checks it), so after observing ``z`` the available set is exactly ``obs_actions[z]``.
 """
@@ -109,9 +117,18 @@ def make_problem(T, O, enabled, b0, yes, no, terminal=None) -> Problem:
     _stochastic("T", T)
     _stochastic("O", O)
     _stochastic("b0", b0[None, :])
+    O = refine_observations(O, yes, no)
     obs_actions = observation_actions(O, enabled)
     g = yes.astype(float) if terminal is None else np.asarray(terminal, dtype=float)
     return Problem(T, O, enabled, obs_actions, b0, g, yes, no)
+
+
+def refine_observations(O: np.ndarray, yes: np.ndarray, no: np.ndarray) -> np.ndarray:
+    """(S, Z') observation matrix whose columns are the maybe / yes / no parts of each column of
+    ``O`` (columns that no state can emit dropped)."""
+    maybe = ~(yes | no)
+    R = np.concatenate([O * maybe[:, None], O * yes[:, None], O * no[:, None]], axis=1)
+    return R[:, (R > 0).any(0)]
 
 
 def available(B: np.ndarray, enabled: np.ndarray) -> np.ndarray:

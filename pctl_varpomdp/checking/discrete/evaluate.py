@@ -11,6 +11,8 @@ count for Clopper–Pearson limits.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from pctl_varpomdp.checking.discrete.belief import Problem, roots, step, unique_beliefs
@@ -19,9 +21,11 @@ from pctl_varpomdp.checking.discrete.pbvi import Plan
 DEFAULT_MAX_NODES = 20_000
 
 
-def tree_value(problem: Problem, policy: Plan, max_nodes: int = DEFAULT_MAX_NODES) -> float | None:
+def tree_value(problem: Problem, policy: Plan, max_nodes: int = DEFAULT_MAX_NODES,
+               leaf: Callable[[np.ndarray], np.ndarray] | None = None) -> float | None:
     """Exact value of greedy execution of ``policy`` from the initial observation, or None when a
-    stage has more than ``max_nodes`` distinct beliefs."""
+    stage has more than ``max_nodes`` distinct beliefs.  ``leaf(B)`` (n,) in {0, 1}: a certified
+    continuation value at the horizon beyond ``B @ terminal`` (a support known to win)."""
     w, B = roots(problem)
     for t in range(policy.horizon, 0, -1):
         _, acts = policy.choose(B, t, problem.enabled)
@@ -30,7 +34,10 @@ def tree_value(problem: Problem, policy: Plan, max_nodes: int = DEFAULT_MAX_NODE
         B, w = unique_beliefs(post[keep], (w[:, None] * prob)[keep])
         if B.shape[0] > max_nodes:
             return None
-    return float(w @ (B @ problem.terminal))
+    value = B @ problem.terminal
+    if leaf is not None:
+        value = np.maximum(value, leaf(B))
+    return float(w @ value)
 
 
 def _draw(rng: np.random.Generator, P: np.ndarray) -> np.ndarray:
@@ -41,9 +48,10 @@ def _draw(rng: np.random.Generator, P: np.ndarray) -> np.ndarray:
 
 
 def monte_carlo(problem: Problem, policy: Plan, episodes: int, rng: np.random.Generator,
-                chunk: int = 8192) -> int:
-    """Episodes (of ``episodes``) whose final state has terminal value 1 (``terminal`` must be
-    0/1) under greedy execution; vectorised over episodes, the loop runs over steps only."""
+                chunk: int = 8192, leaf: Callable[[np.ndarray], np.ndarray] | None = None) -> int:
+    """Episodes (of ``episodes``) that succeed under greedy execution: the final state has
+    terminal value 1 (``terminal`` must be 0/1) or ``leaf`` of the final belief is 1;
+    vectorised over episodes, the loop runs over steps only."""
     T, O, g = problem.T, problem.O, problem.terminal
     if not np.all((g == 0) | (g == 1)):
         raise ValueError("monte_carlo needs a 0/1 terminal vector")
@@ -61,5 +69,8 @@ def monte_carlo(problem: Problem, policy: Plan, episodes: int, rng: np.random.Ge
             pred = np.einsum("ns,nst->nt", B, T[a])
             B = pred * O[:, z].T
             B /= B.sum(1, keepdims=True)
-        hits += int(g[s].sum())
+        ok = g[s] > 0
+        if leaf is not None:
+            ok |= leaf(B) > 0
+        hits += int(ok.sum())
     return hits

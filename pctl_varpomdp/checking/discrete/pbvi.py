@@ -93,15 +93,42 @@ def _dedupe(alphas: np.ndarray, acts: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return alphas[idx], acts[idx]
 
 
+def default_actions(problem: Problem) -> np.ndarray:
+    """(Z,) the first action available after each observation."""
+    return problem.obs_actions.argmax(1)
+
+
+def default_step(problem: Problem, prev: np.ndarray, horizon: bool) -> np.ndarray:
+    """(Z, S) values of the default policy (play :func:`default_actions` of the current
+    observation) with one more step to go, given ``prev`` (Z, S) (the terminal (1, S) when
+    ``horizon``).
+
+    Appended to every stage's alpha vectors so that each observation has at least one usable
+    vector: points need not cover every successor belief (e.g. the goal's)."""
+    T, O = problem.T, problem.O
+    # value on entering s': the terminal value at the horizon, else that of the observation seen
+    nxt = prev[0] if horizon else (O * prev.T).sum(1)
+    return np.einsum("zst,t->zs", T[default_actions(problem)], nxt)
+
+
+def extend(problem: Problem, alphas: list[np.ndarray], actions: list[np.ndarray], defaults: list[np.ndarray],
+           B: np.ndarray) -> None:
+    """One PBVI stage at points ``B``: back up ``alphas[-1]``, add the default vectors, dedupe."""
+    g, a, _ = backup(problem, alphas[-1], actions[-1], B)
+    d = default_step(problem, defaults[-1], len(defaults) == 1)
+    defaults.append(d)
+    g, a = _dedupe(np.concatenate([g, d]), np.concatenate([a, default_actions(problem)]))
+    alphas.append(g)
+    actions.append(a)
+
+
 def plan(problem: Problem, stage_points: list[np.ndarray]) -> Plan:
     """PBVI over ``stage_points[t]`` (points where t steps remain, t = 1..H; index 0 unused)."""
     alphas = [problem.terminal[None, :].copy()]
     actions = [np.array([-1])]
+    defaults = [problem.terminal[None, :].copy()]
     for t in range(1, len(stage_points)):
-        g, a, _ = backup(problem, alphas[-1], actions[-1], stage_points[t])
-        g, a = _dedupe(g, a)
-        alphas.append(g)
-        actions.append(a)
+        extend(problem, alphas, actions, defaults, stage_points[t])
     return Plan(tuple(alphas), tuple(actions))
 
 

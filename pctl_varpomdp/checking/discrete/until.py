@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pctl_varpomdp.checking.discrete import evaluate, graph, pbvi, points, upper
+from pctl_varpomdp.checking.discrete import evaluate, graph, pbvi, points, support, upper
 from pctl_varpomdp.checking.discrete.belief import Problem, make_problem, roots
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower
 
@@ -166,8 +166,7 @@ def _finish(maximize: bool, lower: float, upper: float, lower_exact: bool, upper
         mc_rate = None if mc_rate is None else 1.0 - mc_rate
     lower, upper = max(0.0, lower), min(1.0, upper)
     if lower > upper:   # equal up to rounding (both exact); a statistical side never crosses silently
-        mid = 0.5 * (lower + upper)
-        lower = upper = mid
+        lower = upper = min(1.0, max(0.0, 0.5 * (lower + upper)))
     best = policy_value if policy_value is not None else (mc_rate if mc_rate is not None
                                                           else (lower if maximize else upper))
     return lower, upper, lower_exact, upper_exact, float(min(max(best, lower), upper))
@@ -227,3 +226,103 @@ def _mdp_bounded(problem: Problem, horizon: int) -> float:
     for _ in range(horizon):
         v = np.where(live, np.einsum("ast,t->as", problem.T, v), -np.inf).max(0)
     return _root(problem, lambda B: B @ v)
+
+
+def _stationary_points(problem: Problem, depth: int, budget: int, rng: np.random.Generator) -> np.ndarray:
+    """One point set for every stage of a long horizon: the stage points of the first ``depth``
+    decisions pooled, thinned to ``budget`` by farthest-point selection (plus the roots)."""
+    sp = points.stage_points(problem, depth, budget, rng)
+    pool = np.concatenate([p for p in sp.points[1:] if p.size])
+    from pctl_varpomdp.checking.discrete.belief import unique_beliefs
+    pool = unique_beliefs(pool)[0]
+    if pool.shape[0] <= budget:
+        return pool
+    w, R = roots(problem)
+    start = unique_beliefs(R)[0]
+    first = np.flatnonzero((np.abs(pool[:, None, :] - start[None, :, :]).sum(-1) < 1e-12).any(1))
+    rest = points.farthest_points(rng, pool, first, budget - first.size)
+    return pool[np.concatenate([first, rest])]
+
+
+def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: DiscreteOptions | None = None,
+                    rng: np.random.Generator | None = None, state_upper: np.ndarray | None = None
+                    ) -> DiscreteBounds:
+    """Certified ``[lower, upper]`` of ``Pmax`` / ``Pmin`` of ``phi1 U phi2`` (see the module doc).
+
+    ``state_upper`` (S,): an upper bound on the fully observable maximum per state (e.g. the
+    checker's interval iteration); computed here with end-component deflation when None."""
+    opts = options or DiscreteOptions()
+    rng = rng if rng is not None else np.random.default_rng(0)
+    plan_rng, eval_rng = rng.spawn(2)
+    base = make_problem(T, O, enabled, b0, yes, no)
+    no2 = base.no | graph.prob0_all(base.T, base.enabled, base.yes, base.no)
+    yes2 = base.yes | graph.prob1_all(base.T, base.enabled, base.yes, no2)
+    prob = make_problem(T, O, enabled, b0, yes2, no2)
+    maybe = ~(prob.yes | prob.no)
+    notes = []
+    sg = support.explore(prob)
+    if not sg.complete:
+        notes.append(f"support analysis capped at {sg.supports.shape[0]} supports: unexplored ones count as unknown")
+    if maximize:
+        winning = support.almost_sure_supports(prob, sg, prob.yes)
+        goal = prob.with_terminal(prob.yes.astype(float))
+        start = state_upper if state_upper is not None else graph.mdp_reach_upper(prob.T, prob.enabled,
+                                                                                    prob.yes, prob.no)
+        start = np.where(prob.yes, 1.0, np.where(prob.no, 0.0, np.minimum(1.0, start)))
+        fib_problem = goal
+    else:
+        winning = support.safe_supports(sg, prob.yes)
+        goal = prob.with_terminal(prob.no.astype(float))           # certified avoidance: yes unreachable
+        # avoiding yes forever is a safety objective: iteration from 1 - 1_yes converges from above
+        fib_problem = prob.with_terminal(1.0 - prob.yes.astype(float))
+        start = fib_problem.terminal
+
+    def leaf(B):
+        rows = sg.lookup(B)
+        return np.where(rows >= 0, winning[np.maximum(rows, 0)], False).astype(float)
+
+    w, R = roots(prob)
+    root_fib = lambda alpha: float(w @ upper.fib_value(alpha, R, prob.enabled))   # noqa: E731
+    _, up, iters = upper.fib_iterate(fib_problem, start, root_fib)
+    mdp_root = float(w @ (R @ start))
+    up = min(up, mdp_root)
+    root_leaf = float(w @ np.maximum(R @ goal.terminal, leaf(R)))
+    lower, lower_exact, used, plan_value, policy_value = root_leaf, True, 0, root_leaf, None
+    successes = episodes = 0
+    if up - lower > opts.width and maybe.any():
+        P = _stationary_points(goal, min(max(opts.ladder), 30), opts.budget, plan_rng)
+        alphas = [goal.terminal[None, :].copy()]
+        actions = [np.array([-1])]
+        defaults = [goal.terminal[None, :].copy()]
+        for k in range(1, max(opts.ladder) + 1):
+            pbvi.extend(goal, alphas, actions, defaults, P)
+            if k not in opts.ladder:
+                continue
+            policy = pbvi.Plan(tuple(alphas), tuple(actions))
+            pv = float(w @ policy.value(R, k, prob.enabled))
+            tv = evaluate.tree_value(goal, policy, opts.max_nodes, leaf=leaf)
+            cand = max(pv, tv if tv is not None else -np.inf)
+            if cand > lower:
+                lower, used, plan_value, policy_value = cand, k, pv, tv
+            if up - lower <= opts.width:
+                break
+        if opts.episodes and up - lower > opts.width and used:
+            policy = pbvi.Plan(tuple(alphas[:used + 1]), tuple(actions[:used + 1]))
+            successes = evaluate.monte_carlo(goal, policy, opts.episodes, eval_rng, leaf=leaf)
+            episodes = opts.episodes
+            cp = clopper_pearson_lower(successes, episodes, opts.delta)
+            if cp > lower:
+                lower, lower_exact = cp, False
+        notes.append(f"lower side: policy of horizon {used} on {P.shape[0]} belief points"
+                     + ("" if maximize else " reaching states or supports from which yes is avoided surely"))
+    notes.append(f"upper side: fast informed bound iterated {iters} times from the "
+                 + ("fully observable value" if maximize else "all-ones avoidance value"))
+    rate = successes / episodes if episodes else None
+    lo, hi, le, ue, est = _finish(maximize, lower, up, lower_exact, True, policy_value, rate)
+    mirror = (lambda x: x) if maximize else (lambda x: 1.0 - x)
+    return DiscreteBounds(
+        lower=lo, upper=hi, estimate=est, lower_exact=le, upper_exact=ue, delta=opts.delta, horizon=None,
+        horizon_used=used, plan_value=mirror(plan_value),
+        policy_value=None if policy_value is None else mirror(policy_value), fib_value=mirror(up),
+        mdp_value=mirror(mdp_root), sawtooth_value=mirror(up), episodes=episodes, successes=successes,
+        points=(), complete=False, partition=_partition(prob.yes, prob.no, maybe), notes=tuple(notes))

@@ -74,3 +74,22 @@ def sawtooth(Q: np.ndarray, corner: np.ndarray, P: np.ndarray, v: np.ndarray) ->
         phi = ratio.min(-1)
         out[lo:lo + step] = np.minimum(0.0, (phi * gap[None, :]).min(1))
     return base + out
+
+
+def fib_iterate(problem: Problem, start: np.ndarray, root_value, tol: float = 1e-10,
+                max_iter: int = 5000) -> tuple[np.ndarray, float, int]:
+    """Fast informed backups from ``start`` (S,) -- an upper bound on the unbounded value at every
+    point mass, so ``b . start`` bounds it by convexity -- until the vectors move by <= ``tol``.
+
+    Every iterate bounds the unbounded value (a backup of an upper bound is one), so the best
+    root value seen is returned with the last vectors and the iteration count.  ``root_value``
+    maps (A, S) vectors to the root value."""
+    alpha = np.broadcast_to(start, (problem.num_actions, problem.num_states)).copy()
+    best = root_value(alpha)
+    for it in range(1, max_iter + 1):
+        new = fib_step(problem, alpha)
+        best = min(best, root_value(new))
+        if np.max(np.abs(new - alpha)) <= tol:
+            return new, best, it
+        alpha = new
+    return alpha, best, max_iter
