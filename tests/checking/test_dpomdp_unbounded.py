@@ -6,8 +6,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from pctl_varpomdp.checking.discrete import graph, support, until
 from pctl_varpomdp.checking.discrete.belief import make_problem
-from _dpomdp_oracle import optimal_value
-from test_dpomdp_bounded import random_pomdp
+from tests.oracles.dpomdp_tree import optimal_value, random_pomdp
 
 K = 4
 

@@ -161,8 +161,9 @@ def upper_plan(problem: Problem, fib: list[np.ndarray], stage_points: list[np.nd
         B = stage_points[t]
         n, A, Z = B.shape[0], problem.num_actions, problem.num_observations
         prob, post = successors(B, problem.T, problem.O)
-        nxt = ub.value(post.reshape(-1, S), t - 1, problem.enabled).reshape(n, A, Z)
-        nxt = np.where(prob > 0, nxt, 0.0)
+        live = prob > 0            # only successors that can occur (few per action when observations are sharp)
+        nxt = np.zeros((n, A, Z))
+        nxt[live] = ub.value(post[live], t - 1, problem.enabled)
         q = (prob * nxt).sum(-1)
         q = np.where(available(B, problem.enabled), q, -np.inf).max(1)
         v = np.minimum(q, fib_value(fib[t], B, problem.enabled))

@@ -62,17 +62,20 @@ def sawtooth(Q: np.ndarray, corner: np.ndarray, P: np.ndarray, v: np.ndarray) ->
     if not keep.any():
         return base
     P, gap = P[keep], gap[keep]
-    inv = np.where(P > 0, 1.0 / np.where(P > 0, P, 1.0), np.inf)   # (m, S)
-    out = np.empty(Q.shape[0])
-    step = max(1, CHUNK_FLOATS // max(1, P.size))
-    for lo in range(0, Q.shape[0], step):
-        q = Q[lo:lo + step]
-        # phi (n, m): min over the support of b_i of b(s) / b_i(s); 0 * inf -> nan guarded
+    # phi_i(b) > 0 only when supp(b_i) is inside supp(b): find those pairs with one GEMM of 0/1 matrices
+    outside = (P > 0).astype(np.float32) @ (Q == 0).astype(np.float32).T      # (m, N), exact counts
+    i, j = np.nonzero(outside == 0)
+    out = np.zeros(Q.shape[0])
+    if i.size == 0:
+        return base
+    inv = np.where(P > 0, 1.0 / np.where(P > 0, P, 1.0), np.inf)         # (m, S)
+    step = max(1, CHUNK_FLOATS // P.shape[1])
+    for lo in range(0, i.size, step):
+        ii, jj = i[lo:lo + step], j[lo:lo + step]
         with np.errstate(invalid="ignore"):
-            ratio = q[:, None, :] * inv[None, :, :]
-        ratio = np.where(np.isnan(ratio), np.inf, ratio)
-        phi = ratio.min(-1)
-        out[lo:lo + step] = np.minimum(0.0, (phi * gap[None, :]).min(1))
+            ratio = Q[jj] * inv[ii]                     # 0 * inf where b(s) = 0 = b_i(s): not a constraint
+        phi = np.where(np.isnan(ratio), np.inf, ratio).min(1)
+        np.minimum.at(out, jj, phi * gap[ii])
     return base + out
 
 
