@@ -21,6 +21,8 @@ import weakref
 import numpy as np
 import scipy.sparse as sp
 
+from pctl_varpomdp.model._parts import gather_rows  # noqa: F401  (re-exported: the checking code uses it from here)
+
 _CACHE: "weakref.WeakKeyDictionary[object, dict]" = weakref.WeakKeyDictionary()
 
 
@@ -81,17 +83,6 @@ def reverse_pairs(model) -> sp.csr_array:
     if "reverse_pairs" not in slot:
         slot["reverse_pairs"] = sp.csr_array(possible_edges(model).T.tocsr())
     return slot["reverse_pairs"]
-
-
-def gather_rows(indptr: np.ndarray, indices: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Concatenated column indices of the CSR ``rows`` (vectorised slice gather)."""
-    starts = indptr[rows]
-    lens = indptr[rows + 1] - starts
-    total = int(lens.sum())
-    if total == 0:
-        return np.empty(0, dtype=indices.dtype)
-    offsets = np.repeat(starts - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
-    return indices[offsets + np.arange(total)]
 
 
 def index_dtype(nnz: int, size: int):

@@ -248,6 +248,20 @@ def _enabled(value: object, states: list[str], actions: list[str], index: dict[s
     return out if len(problems) == before else None
 
 
+def _every_state_once(section: dict, path: str, states: list[str], problems: Problems, missing_message: str) -> bool:
+    """A per-state object: report keys that are not states and the states without a key
+    (True when no state is missing)."""
+    known = set(states)
+    for key in section:
+        if key not in known:
+            problems.add(f"{path}.{key}", "unknown state (not in states)")
+    missing = [s for s in states if s not in section]
+    if missing:
+        shown = ", ".join(missing[:10]) + (f" and {len(missing) - 10} more" if len(missing) > 10 else "")
+        problems.add(path, missing_message.format(shown))
+    return not missing
+
+
 def _discrete_observations(value: dict, states: list[str] | None, problems: Problems):
     """``{discrete: [names], probs: {state: name | {name: p} | [Z numbers]}}`` -> (names, (S, Z) CSR)."""
     value = _obj(value, "observations", problems, ("discrete", "probs"), ("discrete", "probs"))
@@ -258,15 +272,9 @@ def _discrete_observations(value: dict, states: list[str] | None, problems: Prob
     if names is None or probs is None or states is None:
         return None
     before = len(problems)
-    known = set(states)
-    for key in probs:
-        if key not in known:
-            problems.add(f"observations.probs.{key}", "unknown state (not in states)")
-    missing = [s for s in states if s not in probs]
-    if missing:
-        shown = ", ".join(missing[:10]) + (f" and {len(missing) - 10} more" if len(missing) > 10 else "")
-        problems.add("observations.probs", f"no observation probabilities for state(s) {shown}; every state needs "
-                                           f"an entry (an observation name means probability 1)")
+    _every_state_once(probs, "observations.probs", states, problems,
+                      "no observation probabilities for state(s) {}; every state needs an entry "
+                      "(an observation name means probability 1)")
     if len(problems) > before:
         return None
     z_index = {z: i for i, z in enumerate(names)}
@@ -438,15 +446,9 @@ def _observations(value: object, states: list[str] | None, problems: Problems):
         return None
     if states is None:
         return None
-    known = set(states)
-    for key in modes:
-        if key not in known:
-            problems.add(f"observations.modes.{key}", "unknown state (not in states)")
-    missing = [s for s in states if s not in modes]
-    if missing:
-        shown = ", ".join(missing[:10]) + (f" and {len(missing) - 10} more" if len(missing) > 10 else "")
-        problems.add("observations.modes", f"no observation mode for state(s) {shown}; every state needs one")
-    ok = n is not None and r is not None and not missing
+    complete = _every_state_once(modes, "observations.modes", states, problems,
+                                 "no observation mode for state(s) {}; every state needs one")
+    ok = n is not None and r is not None and complete
     fields = {"lags": [], "offset": [], "cov": []}
     for s in states:
         mode = _obj(modes.get(s), f"observations.modes.{s}", problems, ("lags", "offset", "cov"),

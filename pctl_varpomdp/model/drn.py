@@ -49,6 +49,7 @@ import scipy.sparse as sp
 
 from ..errors import ModelError
 from ._checks import MAX_LISTED, TOL, Problems, check_enabled, fmt
+from ._parts import gather_rows
 from .varpomdp import DiscreteObservations, VarPomdp
 
 TYPES = ("DTMC", "MDP", "POMDP")
@@ -499,12 +500,13 @@ class _Body:
         indptr_c = np.concatenate(([0], np.cumsum(counts)))
         idx = np.int32 if max(S, targets.size) < 2**31 - 1 else np.int64
         mats = []
+        positions = np.arange(targets.size)
         for a in range(A):
             ch = np.flatnonzero(action_of == a)
             lens = np.zeros(S, dtype=np.int64)
             lens[choice_state[ch]] = counts[ch]
             indptr = np.concatenate(([0], np.cumsum(lens))).astype(idx)
-            take = _gather(indptr_c, ch)
+            take = gather_rows(indptr_c, positions, ch)
             mats.append(sp.csr_array((probs[take], targets[take].astype(idx), indptr), shape=(S, S)))
         states = tuple(str(i) for i in range(S))
         label_masks = {}
@@ -600,17 +602,6 @@ class _LabelView:
 
     def __getitem__(self, c) -> str:
         return self.names[int(self.ids[c])]
-
-
-def _gather(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Concatenated entry positions of CSR ``rows``."""
-    starts = indptr[rows]
-    lens = indptr[rows + 1] - starts
-    total = int(lens.sum())
-    if total == 0:
-        return np.empty(0, dtype=np.int64)
-    offsets = np.repeat(starts - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
-    return offsets + np.arange(total)
 
 
 # -- writer -------------------------------------------------------------------
