@@ -104,6 +104,8 @@ def run(args) -> int:
         fit = fit_sampler(demos.series, order=ORDER, emission="ar", iterations=args.iterations,
                           chains=args.chains, seed=args.seed, max_time=args.max_time,
                           progress=not args.quiet and not args.json)
+        if getattr(fit, "stopped_by_", None):   # Ctrl-C while sampling: the demo stops (learn would keep the run)
+            raise KeyboardInterrupt
         learn_seconds = time.perf_counter() - t0
         raw = [np.asarray(z, dtype=int) for z in fit.segmentation_]
         modes = learned_modes(fit, demos, args.min_mode_rows)

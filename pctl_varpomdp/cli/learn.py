@@ -121,7 +121,7 @@ def _learn(args, labels, stop) -> int:
     import numpy as np
 
     from pctl_varpomdp.learning.data import load_demonstrations
-    from pctl_varpomdp.learning.pipeline import LabelError, diagnostics_text, final_log_prob, fit_sampler, learn
+    from pctl_varpomdp.learning.pipeline import LabelError, diagnostics_text, final_log_prob, learn
     from pctl_varpomdp.learning.segmentation import write_segmentation
     from pctl_varpomdp.model.io import save_model, validate_model
 
@@ -139,7 +139,7 @@ def _learn(args, labels, stop) -> int:
                         extra_metadata={"emission": args.emission, "iterations": args.iterations,
                                         "chains": args.chains, "seed": args.seed})
     except LabelError as err:
-        return _save_unlabelled(args, err)
+        return _save_unlabelled(args, err, demos, stop)
     fit, modes, model, seg, elapsed = (learned.fit, learned.modes, learned.model, learned.segmentation,
                                        learned.seconds)
     k = modes.num_modes
@@ -150,17 +150,7 @@ def _learn(args, labels, stop) -> int:
         write_segmentation(seg, args.segmentation)
         written.append(args.segmentation)
     if args.plot:
-        from pctl_varpomdp.plotting import plot_segmentations
-
-        shown = {f"AR({args.order})-HMM" if args.emission == "ar" else "Gaussian HMM": list(modes.segmentations)}
-        if args.plot_baseline and not stop.requested:
-            base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
-                               chains=args.chains, seed=args.seed, max_time=args.max_time,
-                               progress=not args.quiet)
-            shown["Gaussian HMM (baseline)"] = list(base.segmentation_)
-        written += plot_segmentations(args.plot, list(demos.series), shown, title="BP-AR-HMM segmentation",
-                                      channel_names=demos.channels,
-                                      series_names=[Path(demos.describe(i)).name for i in range(len(demos.series))])
+        written += _plot(args, demos, modes.segmentations, stop)
     if not args.quiet:
         usage = np.bincount(np.concatenate([z[z >= 0] for z in seg.modes]), minlength=k)
         lengths = sorted({len(y) for y in demos.series})
@@ -201,13 +191,29 @@ def _learn(args, labels, stop) -> int:
     return 0
 
 
+def _plot(args, demos, segmentations, stop) -> list[str]:
+    """The learned segmentation of every series (the Gaussian-HMM baseline beside it only with
+    --plot-baseline: a second sampler run); returns the PNG paths written."""
+    from pctl_varpomdp.learning.pipeline import fit_sampler
+    from pctl_varpomdp.plotting import plot_segmentations
+
+    shown = {f"AR({args.order})-HMM" if args.emission == "ar" else "Gaussian HMM": list(segmentations)}
+    if args.plot_baseline and not stop.requested:
+        base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
+                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
+        shown["Gaussian HMM (baseline)"] = list(base.segmentation_)
+    return plot_segmentations(args.plot, list(demos.series), shown, title="BP-AR-HMM segmentation",
+                              channel_names=demos.channels,
+                              series_names=[Path(demos.describe(i)).name for i in range(len(demos.series))])
+
+
 def unlabelled_path(out) -> Path:
     """``model.json`` -> ``model.unlabelled.json`` (same folder, same suffix)."""
     out = Path(out)
     return out.with_name(f"{out.stem}.unlabelled{out.suffix}")
 
 
-def _save_unlabelled(args, err) -> int:
+def _save_unlabelled(args, err, demos, stop) -> int:
     """A label named a mode that was not learned: keep the run (unlabelled model + segmentation
     beside --out, never over it), then fail with the command that relabels it in seconds."""
     import shlex
@@ -223,6 +229,7 @@ def _save_unlabelled(args, err) -> int:
         model_path.with_name(f"{Path(args.out).stem}.unlabelled.segmentation.json")
     save_model(learned.model, model_path)
     write_segmentation(learned.segmentation, seg_path)
+    plots = _plot(args, demos, learned.modes.segmentations, stop) if args.plot else []
     k = learned.modes.num_modes
     usage = np.bincount(np.concatenate([z[z >= 0] for z in learned.segmentation.modes]), minlength=k)
     command = ["pctl-varpomdp", "learn", *args.data, "--order", str(args.order)]
@@ -238,7 +245,8 @@ def _save_unlabelled(args, err) -> int:
     for item in args.label:
         command += ["--label", item]
     print(f"pctl-varpomdp learn: error: {err}\n"
-          f"  nothing is lost: wrote the unlabelled model {model_path} and its segmentation {seg_path}\n"
+          f"  nothing is lost: wrote the unlabelled model {model_path} and its segmentation {seg_path}"
+          + (f" (plot: {', '.join(plots)})" if plots else "") + "\n"
           f"  learned modes (rows): " + ", ".join(f"m{i} ({c})" for i, c in enumerate(usage)) + "\n"
           f"  relabel in seconds, without sampling again (fix the --label values to modes 0..{k - 1}):\n"
           f"    {shlex.join(command)}", file=sys.stderr)

@@ -80,7 +80,10 @@ class BpArHmm:
     probability above 1.1 or its ESS below 50; the learn summary prints them and the model's
     ``metadata.diagnostics`` keeps them),
     ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``, ``refinement_``
-    (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`).
+    (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`), ``stopped_by_``
+    (``"SIGINT"`` / ``"SIGTERM"`` when a signal stopped the chains early, else None: a first
+    Ctrl-C returns the best samples so far with a note and a RuntimeWarning, a second one raises
+    KeyboardInterrupt; :mod:`.workers`).
     """
 
     def __init__(self, order: int = 1, emission: str = "ar", n_iter: int = 400, burn_in: int | None = None,

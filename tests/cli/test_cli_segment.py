@@ -37,7 +37,7 @@ def wrong_label_run(tmp_path_factory):
     (tmp / "model.json").write_text("a good model from an earlier run\n")
     proc = _cli("learn", *DATA, "--order", "1", "--action-column", "action", "--out", "model.json",
                 "--iterations", "60", "--chains", "1", "--min-mode-rows", "20", "--seed", "0", "--quiet",
-                "--label", "off_lane=40", cwd=tmp)
+                "--label", "off_lane=40", "--plot", "seg.png", cwd=tmp)
     return tmp, proc
 
 
@@ -46,6 +46,7 @@ def test_a_wrong_label_keeps_the_run_and_prints_the_relabel_command(wrong_label_
     assert proc.returncode == 2, proc.stderr
     assert "mode 40 does not exist" in proc.stderr and "Traceback" not in proc.stderr
     assert (tmp / "model.json").read_text() == "a good model from an earlier run\n"     # never over --out
+    assert (tmp / "seg.png").read_bytes()[:4] == b"\x89PNG" and "(plot: seg.png)" in proc.stderr
     model = load_model(tmp / "model.unlabelled.json")
     assert model.labels == {} and model.num_states >= 2
     seg = tmp / "model.unlabelled.segmentation.json"
