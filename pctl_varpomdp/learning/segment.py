@@ -24,8 +24,8 @@ vectorised over time and modes).
   a segmentation instead of ``-inf``; the log-likelihood is that of the floored
   model (a difference of at most about ``T * floor`` nats where no zero is hit).
 
-All series are processed together, padded to a common length: the Python loop
-runs over time steps only, with (series, mode, mode) arrays per step.
+Series are processed in batches padded to a common length (shortest first, memory bounded):
+the Python loop runs over time steps only, with (series, mode, mode) arrays per step.
 """
 
 from __future__ import annotations
@@ -121,6 +121,11 @@ def _log_transitions(model: VarPomdp, marginalise: bool, floor: float) -> np.nda
     return logs
 
 
+# Series are processed in batches of at most this many (row, mode) cells (about 10 bytes each for the
+# evidence and the back pointers), shortest first so that little is padding.
+_BATCH_CELLS = 4_000_000
+
+
 def segment_series(model: VarPomdp, series: Sequence[np.ndarray], actions: Sequence[np.ndarray] | None = None,
                    *, floor: float = DEFAULT_FLOOR) -> SegmentResult:
     """Viterbi modes and log-likelihoods of ``series`` (list of (T_i, n) arrays) under ``model``.
@@ -135,48 +140,75 @@ def segment_series(model: VarPomdp, series: Sequence[np.ndarray], actions: Seque
     series = [np.asarray(y, dtype=float) for y in series]
     if not series:
         raise DataError("no series to segment")
-    logE = [mode_log_likelihoods(model, y) for y in series]              # (T_i - r, S) each
-    lengths = np.array([e.shape[0] for e in logE])
-    B, Tm = len(series), int(lengths.max())
     marginalise = actions is None or model.num_actions == 1
-    logP = _log_transitions(model, marginalise, floor)
-    pad = logP.shape[0] - 1
-    E = np.zeros((B, Tm, S))
-    # step[b, t]: which matrix takes series b from labelled step t-1 to t (action of row r + t - 1)
-    step = np.full((B, Tm), pad, dtype=np.intp)
-    for b in range(B):   # per series: copy into the padded batch
-        E[b, :lengths[b]] = logE[b]
+    steps = []            # per series: which matrix takes labelled step t-1 to t (action of row r + t - 1)
+    for b, y in enumerate(series):
+        if y.ndim != 2 or y.shape[0] <= r:
+            raise DataError(f"series {b}: shape {y.shape}; order {r} needs a (T, n) array with T >= {r + 1}")
         if marginalise:
-            step[b, 1:lengths[b]] = 0
-        else:
-            a = np.asarray(actions[b], dtype=np.intp)
-            if a.shape != (series[b].shape[0],):
-                raise DataError(f"series {b}: {a.shape} actions for {series[b].shape[0]} rows")
-            if a.size and (a.min() < 0 or a.max() >= model.num_actions):
-                raise DataError(f"series {b}: action index out of range 0..{model.num_actions - 1}")
-            step[b, 1:lengths[b]] = a[r:r + lengths[b] - 1]
+            steps.append(np.zeros(y.shape[0] - r - 1, dtype=np.intp))
+            continue
+        a = np.asarray(actions[b], dtype=np.intp)
+        if a.shape != (y.shape[0],):
+            raise DataError(f"series {b}: {a.shape} actions for {y.shape[0]} rows")
+        if a.size and (a.min() < 0 or a.max() >= model.num_actions):
+            raise DataError(f"series {b}: action index out of range 0..{model.num_actions - 1}")
+        steps.append(a[r:-1])
+    logP = _log_transitions(model, marginalise, floor)
     with np.errstate(divide="ignore"):
         log_init = np.log((1.0 - floor) * model.initial_belief + floor / S)
-    rows = np.arange(B)[:, None]
+    lengths = np.array([y.shape[0] - r for y in series])
+    modes: list = [None] * len(series)
+    loglik, best = np.empty(len(series)), np.empty(len(series))
+    order = np.argsort(lengths, kind="stable")
+    start = 0
+    while start < order.size:
+        # the largest batch of the next-shortest series within the cell budget (at least one series)
+        stop = start + 1
+        while stop < order.size and (stop + 1 - start) * lengths[order[stop]] * S <= _BATCH_CELLS:
+            stop += 1
+        idx = order[start:stop]
+        z, ll, bp = _viterbi_forward([mode_log_likelihoods(model, series[i]) for i in idx],
+                                     [steps[i] for i in idx], logP, log_init)
+        for j, i in enumerate(idx):
+            modes[i] = np.concatenate([np.full(r, -1, dtype=np.intp), z[j, :lengths[i]]])
+        loglik[idx], best[idx] = ll, bp
+        start = stop
+    return SegmentResult(modes=tuple(modes), log_likelihoods=loglik, viterbi_log_probs=best,
+                         transitions="marginalised" if marginalise else "actions", floor=float(floor))
+
+
+def _viterbi_forward(logE: list, steps: list, logP: np.ndarray, log_init: np.ndarray):
+    """One padded batch: Viterbi paths (B, Tm), log-likelihoods (B,) and Viterbi log probabilities (B,).
+
+    ``logE`` (T_b, S) per series, ``steps`` (T_b - 1,) matrix indices into ``logP`` per series; the
+    last matrix of ``logP`` is the identity, used on padded steps (padding changes nothing)."""
+    B, S = len(logE), logP.shape[1]
+    lengths = [e.shape[0] for e in logE]
+    Tm = max(lengths)
+    E = np.zeros((B, Tm, S))
+    step = np.full((B, Tm), logP.shape[0] - 1, dtype=np.intp)
+    for b in range(B):   # per series: copy into the padded batch
+        E[b, :lengths[b]] = logE[b]
+        step[b, 1:lengths[b]] = steps[b]
+    rows = np.arange(B)
     # forward (log-likelihood) and Viterbi (modes) in one pass over time
     alpha = log_init + E[:, 0]
     delta = alpha.copy()
-    back = np.empty((B, Tm, S), dtype=np.intp)
+    back = np.empty((B, Tm, S), dtype=np.min_scalar_type(S))
     for t in range(1, Tm):
         P = logP[step[:, t]]                                           # (B, S, S)
         alpha = logsumexp(alpha[:, :, None] + P, axis=1) + E[:, t]
         scores = delta[:, :, None] + P
-        back[:, t] = np.argmax(scores, axis=1)
-        delta = np.take_along_axis(scores, back[:, t][:, None, :], axis=1)[:, 0] + E[:, t]
-    loglik = logsumexp(alpha, axis=1)
+        arg = np.argmax(scores, axis=1)
+        back[:, t] = arg
+        delta = np.take_along_axis(scores, arg[:, None, :], axis=1)[:, 0] + E[:, t]
     z = np.empty((B, Tm), dtype=np.intp)
     z[:, Tm - 1] = np.argmax(delta, axis=1)
-    best = delta[rows[:, 0], z[:, Tm - 1]]
+    best = delta[rows, z[:, Tm - 1]]
     for t in range(Tm - 1, 0, -1):     # padded steps point back to the same mode (identity matrix)
-        z[:, t - 1] = back[rows[:, 0], t, z[:, t]]
-    modes = tuple(np.concatenate([np.full(r, -1, dtype=np.intp), z[b, :lengths[b]]]) for b in range(B))
-    return SegmentResult(modes=modes, log_likelihoods=loglik, viterbi_log_probs=best,
-                         transitions="marginalised" if marginalise else "actions", floor=float(floor))
+        z[:, t - 1] = back[rows, t, z[:, t]]
+    return z, logsumexp(alpha, axis=1), best
 
 
 def load_for_model(model: VarPomdp, paths: Sequence[str], *, action_column=None) -> Demonstrations:

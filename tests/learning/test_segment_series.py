@@ -177,3 +177,21 @@ def test_load_for_model_errors_name_file_and_line(tmp_path):
     b = load_for_model(model, [str(shuffled)], action_column="action")
     assert b.channels == tuple(cols[:6])
     np.testing.assert_array_equal(a.series[0], b.series[0])
+
+
+def test_batches_give_the_same_result_as_one_batch(monkeypatch):
+    from pctl_varpomdp.learning import segment
+
+    rng = np.random.default_rng(9)
+    model = _random_model(rng, 3, 2, 2, 1)
+    ys = [rng.standard_normal((T, 2)) * 2 for T in (40, 7, 25, 3, 40, 12)]
+    acts = [rng.integers(0, 2, size=len(y)) for y in ys]
+    whole = segment_series(model, ys, acts)
+    monkeypatch.setattr(segment, "_BATCH_CELLS", 40)          # one or two series per batch
+    parts = segment_series(model, ys, acts)
+    np.testing.assert_allclose(parts.log_likelihoods, whole.log_likelihoods, rtol=1e-12)
+    np.testing.assert_allclose(parts.viterbi_log_probs, whole.viterbi_log_probs, rtol=1e-12)
+    for a, b in zip(parts.modes, whole.modes):
+        np.testing.assert_array_equal(a, b)
+    single = [segment_series(model, [y], [a]) for y, a in zip(ys, acts)]
+    np.testing.assert_allclose([s.log_likelihoods[0] for s in single], whole.log_likelihoods, rtol=1e-12)
