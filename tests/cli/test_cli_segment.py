@@ -4,6 +4,7 @@ series (subprocess runs; one short sampler run shared by the tests)."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shlex
 import subprocess
@@ -19,6 +20,7 @@ from pctl_varpomdp.model.io import load_model
 
 DRIVING = Path(__file__).resolve().parents[2] / "specs" / "driving"
 DATA = sorted(str(p) for p in DRIVING.glob("demo_*.csv"))
+HAVE_MATPLOTLIB = importlib.util.find_spec("matplotlib") is not None
 
 
 def _cli(*args, cwd):
@@ -37,7 +39,7 @@ def wrong_label_run(tmp_path_factory):
     (tmp / "model.json").write_text("a good model from an earlier run\n")
     proc = _cli("learn", *DATA, "--order", "1", "--action-column", "action", "--out", "model.json",
                 "--iterations", "60", "--chains", "1", "--min-mode-rows", "20", "--seed", "0", "--quiet",
-                "--label", "off_lane=40", "--plot", "seg.png", cwd=tmp)
+                "--label", "off_lane=40", *(["--plot", "seg.png"] if HAVE_MATPLOTLIB else []), cwd=tmp)
     return tmp, proc
 
 
@@ -46,7 +48,8 @@ def test_a_wrong_label_keeps_the_run_and_prints_the_relabel_command(wrong_label_
     assert proc.returncode == 2, proc.stderr
     assert "mode 40 does not exist" in proc.stderr and "Traceback" not in proc.stderr
     assert (tmp / "model.json").read_text() == "a good model from an earlier run\n"     # never over --out
-    assert (tmp / "seg.png").read_bytes()[:4] == b"\x89PNG" and "(plot: seg.png)" in proc.stderr
+    if HAVE_MATPLOTLIB:   # the plot that says which mode is which is written on this path too
+        assert (tmp / "seg.png").read_bytes()[:4] == b"\x89PNG" and "(plot: seg.png)" in proc.stderr
     model = load_model(tmp / "model.unlabelled.json")
     assert model.labels == {} and model.num_states >= 2
     seg = tmp / "model.unlabelled.segmentation.json"
