@@ -268,8 +268,17 @@ class _Checker:
                                "initial observation",))
 
     def _discrete_until(self, red: _Reduced, optimum: str) -> _Outcome:
-        raise CheckError("until on models with discrete observations is not checked yet (the discrete-POMDP "
-                         "engine is not wired in); X and the fully observable view work")
+        """U on a discrete POMDP: the array engine of checking/discrete (exact belief updates, PBVI,
+        fast informed and sawtooth bounds, belief-support analysis), rounded outward."""
+        from pctl_varpomdp.checking import discrete_pomdp
+
+        maximize = optimum == "max"
+        part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
+        rng = np.random.default_rng(self.stream.spawn(1)[0])
+        b = discrete_pomdp.bound_until_discrete(self.model, part, red.horizon, maximize=maximize,
+                                                options=self.options, rng=rng)
+        return _Outcome(b.bracket, optimum, red.horizon, part.names(self.model), "discrete-pomdp-bounds",
+                        notes=b.notes, details=b.details, pbvi_value=b.pbvi_value)
 
     # -- end discrete-observation POMDPs ------------------------------------------------
 

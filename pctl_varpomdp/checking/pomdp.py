@@ -368,7 +368,8 @@ def details(bounds: PomdpBounds, model) -> dict:
 def complement_details(d: dict) -> dict:
     """Details of ``1 - value`` (the G / W / R dual): every probability flipped, the count too."""
     out = dict(d)
-    for key in ("mdp_value", "qmdp_value", "blind_value", "policy_rate", "policy_bound"):
+    for key in ("mdp_value", "qmdp_value", "blind_value", "policy_rate", "policy_bound",
+                "fib_value", "sawtooth_value", "plan_value"):  # the last three: discrete-POMDP engine
         if out.get(key) is not None:
             out[key] = 1.0 - float(out[key])
     if out.get("episodes"):

@@ -65,7 +65,9 @@ class DiscreteOptions:
 class DiscreteBounds:
     """Bracket of ``Pmax`` (maximize) or ``Pmin``.  ``lower_exact`` / ``upper_exact``: that side
     is a deterministic bound (else it holds with confidence ``1 - delta``).  ``estimate`` is the
-    executed policy's value (exact or Monte Carlo rate) clipped into the bracket."""
+    executed policy's value (exact or Monte Carlo rate) clipped into the bracket.
+    ``exact_policy_bound``: the best deterministic bound from the policy side (the lower bound of
+    ``Pmax``, the upper bound of ``Pmin``) whether or not a Monte Carlo limit beat it."""
 
     lower: float
     upper: float
@@ -80,6 +82,7 @@ class DiscreteBounds:
     fib_value: float
     mdp_value: float
     sawtooth_value: float
+    exact_policy_bound: float = 0.0
     episodes: int = 0
     successes: int = 0
     points: tuple[int, ...] = ()
@@ -92,6 +95,7 @@ class DiscreteBounds:
 class _MaxSide:
     lower: float
     lower_exact: bool
+    exact_lower: float
     upper: float
     plan_value: float
     policy_value: float | None
@@ -143,13 +147,14 @@ def _max_side(problem: Problem, horizon: int, opts: DiscreteOptions, rng: np.ran
     fibv = _root(problem, lambda B: upper.fib_value(fib[horizon], B, problem.enabled))
     exact = evaluate.tree_value(problem, policy, opts.max_nodes)
     lower, lower_exact = max(plan_value, exact if exact is not None else -np.inf), True
+    exact_lower = lower
     successes = 0
     if opts.episodes and exact is None:
         successes = evaluate.monte_carlo(problem, policy, opts.episodes, eval_rng)
         cp = clopper_pearson_lower(successes, opts.episodes, opts.delta)
         if cp > lower:
             lower, lower_exact = cp, False
-    return _MaxSide(lower=float(lower), lower_exact=lower_exact, upper=float(min(saw, fibv)),
+    return _MaxSide(lower=float(lower), lower_exact=lower_exact, exact_lower=float(exact_lower), upper=float(min(saw, fibv)),
                     plan_value=plan_value, policy_value=exact, fib_value=fibv, sawtooth_value=saw,
                     episodes=opts.episodes if successes or (opts.episodes and exact is None) else 0,
                     successes=successes, points=tuple(p.shape[0] for p in sp.points[1:]),
@@ -198,7 +203,7 @@ def bounded_until(T, O, enabled, b0, yes, no, horizon: int, *, maximize: bool,
     if horizon == 0 or not maybe.any():
         v = _root(prob, lambda B: B @ g)
         lo, up, le, ue, est = _finish(maximize, v, v, True, True, v, None)
-        return DiscreteBounds(lo, up, est, le, ue, opts.delta, horizon, horizon, v, v, v, v, v,
+        return DiscreteBounds(lo, up, est, le, ue, opts.delta, horizon, horizon, v, v, v, v, v, lo,
                               complete=True, partition=_partition(prob.yes, prob.no, maybe),
                               notes=("no undecided state or horizon 0: exact",))
     fib = upper.fib_bounded(prob, horizon)
@@ -215,6 +220,7 @@ def bounded_until(T, O, enabled, b0, yes, no, horizon: int, *, maximize: bool,
         horizon=horizon, horizon_used=horizon, plan_value=mirror(side.plan_value),
         policy_value=None if side.policy_value is None else mirror(side.policy_value),
         fib_value=mirror(side.fib_value), mdp_value=mirror(mdp), sawtooth_value=mirror(side.sawtooth_value),
+        exact_policy_bound=min(1.0, max(0.0, mirror(side.exact_lower))),
         episodes=side.episodes, successes=side.successes, points=side.points, complete=side.complete,
         partition=_partition(prob.yes, prob.no, maybe), notes=tuple(notes))
 
@@ -288,6 +294,7 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
     up = min(up, mdp_root)
     root_leaf = float(w @ np.maximum(R @ goal.terminal, leaf(R)))
     lower, lower_exact, used, plan_value, policy_value = root_leaf, True, 0, root_leaf, None
+    exact_lower = lower
     successes = episodes = 0
     if up - lower > opts.width and maybe.any():
         P = _stationary_points(goal, min(max(opts.ladder), 30), opts.budget, plan_rng)
@@ -306,6 +313,7 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
                 lower, used, plan_value, policy_value = cand, k, pv, tv
             if up - lower <= opts.width:
                 break
+        exact_lower = lower
         if opts.episodes and up - lower > opts.width and used:
             policy = pbvi.Plan(tuple(alphas[:used + 1]), tuple(actions[:used + 1]))
             successes = evaluate.monte_carlo(goal, policy, opts.episodes, eval_rng, leaf=leaf)
@@ -324,5 +332,6 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
         lower=lo, upper=hi, estimate=est, lower_exact=le, upper_exact=ue, delta=opts.delta, horizon=None,
         horizon_used=used, plan_value=mirror(plan_value),
         policy_value=None if policy_value is None else mirror(policy_value), fib_value=mirror(up),
-        mdp_value=mirror(mdp_root), sawtooth_value=mirror(up), episodes=episodes, successes=successes,
+        mdp_value=mirror(mdp_root), sawtooth_value=mirror(up),
+        exact_policy_bound=min(1.0, max(0.0, mirror(exact_lower))), episodes=episodes, successes=successes,
         points=(), complete=False, partition=_partition(prob.yes, prob.no, maybe), notes=tuple(notes))

@@ -1,0 +1,178 @@
+"""Discrete-observation POMDPs: this project's certified brackets against Storm's belief exploration.
+
+Run:  python benchmarks/bench_pomdp.py [--runs 3] [--threads 1] [--write-reference PATH]
+
+On the same DRN files (the Storm-exported fixtures of tests/checking/storm_pomdp and
+tests/model/storm) it reports, for unbounded reachability, the bracket width reached against
+wall time for both tools: ours is one call of ``check`` (lower and upper bound together); Storm's
+two one-sided runs are combined into a bracket -- ``verify_with_belief_unfolding`` (a lower bound
+for max, an upper one for min) at growing exploration sizes and ``verify_with_belief_discretization``
+(the other side) at growing resolutions.  For step-bounded until it reports our time to a bracket
+of width <= 0.01 (growing belief budgets) and whether Storm accepts the property (it refuses
+step-bounded properties on POMDPs).  Times are medians over ``--runs``; BLAS threads are pinned
+(threadpoolctl).  stormpy is optional: without it the Storm columns say so.
+``--write-reference`` stores Storm's values for the test fixtures (needs stormpy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pctl_varpomdp.checking import check  # noqa: E402
+from pctl_varpomdp.checking.options import CheckOptions, PbviSettings  # noqa: E402
+from pctl_varpomdp.model.io import load_model  # noqa: E402
+
+FIXTURES = ROOT / "tests" / "checking" / "storm_pomdp"
+CASES = [  # (DRN file, unbounded properties, step-bounded properties)
+    (ROOT / "tests" / "model" / "storm" / "maze_2.drn",
+     ['Pmax=? [ !"bad" U "goal" ]', 'Pmin=? [ F "goal" ]'],
+     ['Pmax=? [ F<=8 "goal" ]', 'Pmin=? [ !"bad" U<=8 "goal" ]']),
+    (ROOT / "tests" / "model" / "storm" / "3x3grid.drn",
+     ['Pmax=? [ F "goal" ]'],
+     ['Pmax=? [ F<=4 "goal" ]', 'Pmax=? [ F<=6 "goal" ]']),
+    (FIXTURES / "maze_concise.drn",
+     ['Pmax=? [ !"bad" U "goal" ]', 'Pmin=? [ !"bad" U "goal" ]'],
+     ['Pmax=? [ !"bad" U<=10 "goal" ]', 'Pmin=? [ !"bad" U<=10 "goal" ]', 'Pmax=? [ !"bad" U<=20 "goal" ]']),
+]
+STORM_SIZES = (100, 1_000, 10_000, 100_000)
+STORM_RESOLUTIONS = (2, 4, 8)
+BUDGETS = (25, 50, 100, 200, 400, 800)
+
+
+def _median_time(fn, runs: int):
+    times, out = [], None
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def _storm():
+    try:
+        import stormpy
+        import stormpy.pomdp
+    except ImportError:
+        return None
+    return stormpy
+
+
+def _storm_model(stormpy, drn: Path):
+    """The DRN as Storm reads it, with choice labels (belief exploration needs them)."""
+    opts = stormpy.io.DirectEncodingParserOptions()
+    opts.build_choice_labeling = True
+    return stormpy.build_model_from_drn(str(drn), options=opts)
+
+
+def storm_unbounded(stormpy, drn: Path, prop: str, runs: int) -> list[tuple[str, float, float, bool]]:
+    """[(setting, median seconds, value, completed)] of Storm's two one-sided belief-exploration methods."""
+    model = _storm_model(stormpy, drn)
+    formula = stormpy.parse_properties(prop)[0]
+    rows = []
+    for size in STORM_SIZES:
+        t, r = _median_time(lambda: stormpy.pomdp.verify_with_belief_unfolding(
+            model, formula, max_exploration_size=size), runs)
+        rows.append((f"unfold {size}", t, float(r.value), bool(r.completed_exploration)))
+        if r.completed_exploration:
+            break
+    for res in STORM_RESOLUTIONS:
+        t, r = _median_time(lambda: stormpy.pomdp.verify_with_belief_discretization(
+            model, formula, resolution=res), runs)
+        rows.append((f"discretize {res}", t, float(r.value), True))
+    return rows
+
+
+def storm_bounded_refusal(stormpy, drn: Path, prop: str) -> str:
+    model = _storm_model(stormpy, drn)
+    try:
+        r = stormpy.pomdp.verify_with_belief_unfolding(model, stormpy.parse_properties(prop)[0])
+        return f"accepted: {r.value}"
+    except Exception as err:  # Storm raises NotSupportedException for step bounds on POMDPs
+        return f"refused ({str(err).split(':')[0]})"
+
+
+def ours(drn: Path, prop: str, runs: int, budget: int | None = None):
+    model = load_model(drn)
+    opts = CheckOptions() if budget is None else CheckOptions(pbvi=PbviSettings(belief_points=budget))
+    return _median_time(lambda: check(model, prop, options=opts), runs)
+
+
+def write_reference(stormpy, path: Path) -> None:
+    """Storm's brackets for every unbounded case: the completed unfolding is the belief MDP's value;
+    otherwise [unfolding at the largest size, finest discretization] (both sound one-sided)."""
+    out = {}
+    for drn, unbounded, _ in CASES:
+        entry = []
+        for prop in unbounded:
+            rows = storm_unbounded(stormpy, drn, prop, 1)
+            unfold = [r for r in rows if r[0].startswith("unfold")][-1]
+            disc = [r for r in rows if r[0].startswith("discretize")][-1]
+            lo, hi = sorted((unfold[2], disc[2]))
+            if unfold[3]:
+                lo = hi = unfold[2]
+            entry.append({"formula": prop, "storm_lower": lo, "storm_upper": hi,
+                          "unfolding": unfold[0], "unfolding_complete": unfold[3], "discretization": disc[0]})
+        out[drn.name] = {"file": str(drn.relative_to(ROOT)), "properties": entry}
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {path}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--write-reference", type=Path, default=None)
+    args = ap.parse_args()
+    stormpy = _storm()
+    with threadpool_limits(args.threads):
+        if args.write_reference is not None:
+            if stormpy is None:
+                sys.exit("--write-reference needs stormpy")
+            write_reference(stormpy, args.write_reference)
+            return
+        if stormpy is None:
+            print("stormpy is not installed: Storm columns are skipped")
+        print("| model | property | tool / setting | median s | bracket | width |")
+        print("|---|---|---|---|---|---|")
+        for drn, unbounded, bounded in CASES:
+            for prop in unbounded:
+                t, r = ours(drn, prop, args.runs)
+                print(f"| {drn.stem} | `{prop}` | ours | {t:.3f} | [{r.lower:.6f}, {r.upper:.6f}] | "
+                      f"{r.upper - r.lower:.2g} |")
+                if stormpy is not None:
+                    rows = storm_unbounded(stormpy, drn, prop, args.runs)
+                    unf = [x for x in rows if x[0].startswith("unfold")]
+                    dis = [x for x in rows if x[0].startswith("discretize")]
+                    for u in unf:
+                        for d in dis:
+                            lo, hi = sorted((u[2], d[2]))
+                            if u[3]:
+                                lo = hi = u[2]
+                            print(f"| {drn.stem} | `{prop}` | Storm {u[0]} + {d[0]} | {u[1] + d[1]:.3f} | "
+                                  f"[{lo:.6f}, {hi:.6f}] | {hi - lo:.2g} |")
+        print()
+        print("| model | property | our budget to width <= 0.01 | median s | bracket | Storm |")
+        print("|---|---|---|---|---|---|")
+        for drn, _, bounded in CASES:
+            for prop in bounded:
+                for budget in BUDGETS:
+                    t, r = ours(drn, prop, args.runs, budget)
+                    if r.upper - r.lower <= 0.01:
+                        break
+                storm = storm_bounded_refusal(stormpy, drn, prop) if stormpy is not None else "stormpy not installed"
+                print(f"| {drn.stem} | `{prop}` | {budget} | {t:.3f} | [{r.lower:.6f}, {r.upper:.6f}] | {storm} |")
+
+
+if __name__ == "__main__":
+    main()
