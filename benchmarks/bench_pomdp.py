@@ -147,20 +147,22 @@ def main() -> None:
         print("|---|---|---|---|---|---|")
         for drn, unbounded, bounded in CASES:
             for prop in unbounded:
-                t, r = ours(drn, prop, args.runs)
-                print(f"| {drn.stem} | `{prop}` | ours | {t:.3f} | [{r.lower:.6f}, {r.upper:.6f}] | "
-                      f"{r.upper - r.lower:.2g} |")
+                for budget in (50, 100, 400):
+                    t, r = ours(drn, prop, args.runs, budget)
+                    print(f"| {drn.stem} | `{prop}` | ours, {budget} points | {t:.3f} | "
+                          f"[{r.lower:.6f}, {r.upper:.6f}] | {r.upper - r.lower:.2g} |")
                 if stormpy is not None:
                     rows = storm_unbounded(stormpy, drn, prop, args.runs)
                     unf = [x for x in rows if x[0].startswith("unfold")]
                     dis = [x for x in rows if x[0].startswith("discretize")]
-                    for u in unf:
-                        for d in dis:
-                            lo, hi = sorted((u[2], d[2]))
-                            if u[3]:
-                                lo = hi = u[2]
-                            print(f"| {drn.stem} | `{prop}` | Storm {u[0]} + {d[0]} | {u[1] + d[1]:.3f} | "
-                                  f"[{lo:.6f}, {hi:.6f}] | {hi - lo:.2g} |")
+                    # pair the i-th exploration size with the i-th resolution (the last one repeated)
+                    for i, u in enumerate(unf):
+                        d = dis[min(i, len(dis) - 1)]
+                        lo, hi = (u[2], u[2]) if u[3] else sorted((u[2], d[2]))
+                        setting = f"{u[0]} (complete)" if u[3] else f"{u[0]} + {d[0]}"
+                        seconds = u[1] if u[3] else u[1] + d[1]
+                        print(f"| {drn.stem} | `{prop}` | Storm {setting} | {seconds:.3f} | "
+                              f"[{lo:.6f}, {hi:.6f}] | {hi - lo:.2g} |")
         print()
         print("| model | property | our budget to width <= 0.01 | median s | bracket | Storm |")
         print("|---|---|---|---|---|---|")
