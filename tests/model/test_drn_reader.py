@@ -216,3 +216,21 @@ def test_mutated_files_load_or_fail_with_a_model_error():
             read_drn(bytes(b))
         except ModelError:
             pass
+
+
+def test_cli_check_on_drn_files(tmp_path):
+    """`check` picks the DRN reader by suffix: a Storm POMDP checks, a malformed file exits 2."""
+    from pathlib import Path
+
+    maze = Path(__file__).with_name("storm") / "maze_2.drn"
+    props = tmp_path / "p.pctl"
+    props.write_text('Pmax=? [ F<=5 "goal" ];\n')
+    ok = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(maze), str(props), "--json"],
+                        capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    bad = tmp_path / "bad.drn"
+    bad.write_text(MDP.replace("\t\t3 : 0.75\n", "\t\t7 : 0.75\n"))
+    err = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(bad), str(props)],
+                         capture_output=True, text=True)
+    assert err.returncode == 2 and "line 27: target state 7 out of range" in err.stderr
+    assert "Traceback" not in err.stderr
