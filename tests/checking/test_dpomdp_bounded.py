@@ -60,3 +60,19 @@ def test_min_is_mirror_of_max_on_complement():
     r = until.bounded_until(T, O, en, b0, yes, no, 3, maximize=False)
     exact = _oracle(T, O, en, b0, yes, no, 3, False)
     assert r.complete and abs(r.lower - exact) < 1e-9 and abs(r.upper - exact) < 1e-9
+
+
+def test_monte_carlo_fallback_when_tree_is_too_large():
+    """With the exact tree evaluation disabled (max_nodes=1) the policy side falls back to the plan's
+    alpha value (exact) and Monte Carlo with Clopper-Pearson (statistical); the bracket still holds."""
+    T, O, en, b0, yes, no = random_pomdp(11, 5, 2)
+    opts = until.DiscreteOptions(budget=3, max_nodes=1, episodes=4000)
+    for maximize in (True, False):
+        exact = _oracle(T, O, en, b0, yes, no, 4, maximize)
+        r = until.bounded_until(T, O, en, b0, yes, no, 4, maximize=maximize, options=opts,
+                                rng=np.random.default_rng(3))
+        assert r.episodes == 4000 and r.policy_value is None
+        assert r.lower - 1e-9 <= exact <= r.upper + 1e-9
+        side_exact = r.lower_exact if maximize else r.upper_exact
+        if side_exact:
+            assert (r.lower if maximize else r.upper) == pytest.approx(r.exact_policy_bound)

@@ -38,6 +38,7 @@ DEFAULT_BUDGET = 400          # belief points per stage beyond the complete tree
 DEFAULT_DELTA = 0.01
 DEFAULT_EPISODES = 0          # Monte Carlo only on request: the exact sides usually suffice
 UNBOUNDED_LADDER = (10, 20, 40, 80, 160)
+STATIONARY_DEPTH = 15        # decisions whose stage points are pooled into the one point set of a long horizon
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,7 @@ class DiscreteOptions:
     episodes: int = DEFAULT_EPISODES
     delta: float = DEFAULT_DELTA
     max_nodes: int = evaluate.DEFAULT_MAX_NODES
-    width: float = 0.005
+    width: float = 1e-4
     ladder: tuple[int, ...] = UNBOUNDED_LADDER
     refine: int = 1
 
@@ -297,7 +298,7 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
     exact_lower = lower
     successes = episodes = 0
     if up - lower > opts.width and maybe.any():
-        P = _stationary_points(goal, min(max(opts.ladder), 30), opts.budget, plan_rng)
+        P = _stationary_points(goal, min(max(opts.ladder), STATIONARY_DEPTH), opts.budget, plan_rng)
         alphas = [goal.terminal[None, :].copy()]
         actions = [np.array([-1])]
         defaults = [goal.terminal[None, :].copy()]
