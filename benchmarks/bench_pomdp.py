@@ -9,7 +9,8 @@ two one-sided runs are combined into a bracket -- ``verify_with_belief_unfolding
 for max, an upper one for min) at growing exploration sizes and ``verify_with_belief_discretization``
 (the other side) at growing resolutions.  For step-bounded until it reports our time to a bracket
 of width <= 0.01 (growing belief budgets) and whether Storm accepts the property (it refuses
-step-bounded properties on POMDPs).  Times are medians over ``--runs``; BLAS threads are pinned
+step-bounded properties on POMDPs), also on random 3-observation POMDPs (ours only: DRN cannot
+hold random observations).  Times are medians over ``--runs``; BLAS threads are pinned
 (threadpoolctl).  stormpy is optional: without it the Storm columns say so.
 ``--write-reference`` stores Storm's values for the test fixtures (needs stormpy).
 """
@@ -108,6 +109,38 @@ def ours(drn: Path, prop: str, runs: int, budget: int | None = None):
     return _median_time(lambda: check(model, prop, options=opts), runs)
 
 
+def random_pomdp(seed: int, S: int = 10, A: int = 3, Z: int = 3):
+    """A random stochastic POMDP with Z observations (sparse transitions, dense observation rows),
+    one goal state and one trap: the arrays of the engine (DRN cannot hold random observations)."""
+    rng = np.random.default_rng(seed)
+    T = rng.dirichlet(np.ones(S), size=(A, S)) * (rng.random((A, S, S)) < 0.5)
+    T[:, np.arange(S), rng.integers(0, S, S)] += 0.05
+    T /= T.sum(-1, keepdims=True)
+    O = rng.dirichlet(np.ones(Z), size=S)
+    yes, no = np.zeros(S, bool), np.zeros(S, bool)
+    yes[0], no[1] = True, True
+    return T, O, np.ones((S, A), bool), rng.dirichlet(np.ones(S)), yes, no
+
+
+def random_rows(runs: int) -> None:
+    """Step-bounded Pmax / Pmin on random 3-observation POMDPs: points per stage and time to width <= 0.01."""
+    from pctl_varpomdp.checking.discrete import until
+
+    print()
+    print("| random POMDP (S=10, A=3, Z=3), k = 9 | optimum | points to width <= 0.01 | median s | width |")
+    print("|---|---|---|---|---|")
+    for seed in range(5):
+        arrays = random_pomdp(seed)
+        for maximize in (True, False):
+            for budget in BUDGETS:
+                opts = until.DiscreteOptions(budget=budget)
+                t, r = _median_time(lambda: until.bounded_until(*arrays, 9, maximize=maximize, options=opts,
+                                                                rng=np.random.default_rng(seed)), runs)
+                if r.upper - r.lower <= 0.01:
+                    break
+            print(f"| seed {seed} | {'max' if maximize else 'min'} | {budget} | {t:.3f} | {r.upper - r.lower:.2g} |")
+
+
 def write_reference(stormpy, path: Path) -> None:
     """Storm's brackets for every unbounded case: the completed unfolding is the belief MDP's value;
     otherwise [unfolding at the largest size, finest discretization] (both sound one-sided)."""
@@ -174,6 +207,7 @@ def main() -> None:
                         break
                 storm = storm_bounded_refusal(stormpy, drn, prop) if stormpy is not None else "stormpy not installed"
                 print(f"| {drn.stem} | `{prop}` | {budget} | {t:.3f} | [{r.lower:.6f}, {r.upper:.6f}] | {storm} |")
+        random_rows(args.runs)
 
 
 if __name__ == "__main__":
