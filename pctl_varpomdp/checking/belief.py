@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+from scipy.special import logsumexp
 
 from pctl_varpomdp.model.varpomdp import ObservationModel
 
@@ -69,12 +70,10 @@ def normalise_log(log_unnorm: np.ndarray) -> np.ndarray:
     The fallback only triggers when every state of a row underflowed, i.e. the filter
     lost the true state numerically; uniform is then the least committal belief.
     """
-    m = log_unnorm.max(axis=1, keepdims=True)
-    bad = ~np.isfinite(m[:, 0])
-    m = np.where(np.isfinite(m), m, 0.0)
-    with np.errstate(divide="ignore"):
-        lse = np.log(np.exp(log_unnorm - m).sum(axis=1, keepdims=True)) + m
-    out = log_unnorm - lse
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lse = logsumexp(log_unnorm, axis=1, keepdims=True)
+        out = log_unnorm - lse
+    bad = ~np.isfinite(lse[:, 0])
     if bad.any():
         out[bad] = -np.log(log_unnorm.shape[1])
     return out

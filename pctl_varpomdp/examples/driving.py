@@ -37,7 +37,7 @@ from pctl_varpomdp._atomic import atomic_open, atomic_write_text
 DEFAULT_SEED = 20190801
 DEFAULT_LENGTHS = (400, 400, 400, 400, 400, 400)
 CHANNELS = ("lh_x", "lh_y", "rh_x", "rh_y", "wheel_x", "wheel_y")
-MODES = ("normal_driving", "turn_right", "turn_left", "off_lane")
+BEHAVIOURS = ("normal_driving", "turn_right", "turn_left", "off_lane")
 ACTIONS = ("none", "no_right_turn", "steering_torque")
 LABELS = {
     "on_lane": ("normal_driving", "turn_right", "turn_left"),
@@ -131,7 +131,7 @@ class DrivingScenario:
     transitions: np.ndarray
     start: np.ndarray
     action_block: tuple[int, int] = (10, 40)
-    modes: tuple[str, ...] = MODES
+    modes: tuple[str, ...] = BEHAVIOURS
     actions: tuple[str, ...] = ACTIONS
     channels: tuple[str, ...] = CHANNELS
     labels: dict = field(default_factory=lambda: {k: list(v) for k, v in LABELS.items()})

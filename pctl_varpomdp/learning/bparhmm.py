@@ -17,11 +17,11 @@ import warnings
 from typing import Sequence
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from pctl_varpomdp.errors import DataError
 
 from . import diagnostics, hmm, mniw, refine
-from ._blas import blas_threads
 from .chain import ChainConfig, ChainData, run_chain
 from .emission import log_evidence, regressors
 from .workers import run_chains, stop_on_signals
@@ -43,7 +43,7 @@ def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=
 
 def _run(args, should_stop):
     data, cfg, seed = args
-    with blas_threads(1):
+    with threadpool_limits(limits=1, user_api="blas"):  # small products: one thread per chain is fastest
         return run_chain(data, cfg, seed, should_stop)
 
 

@@ -16,16 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.special import gammaln
+from scipy.special import multigammaln
 
 _LOG_PI = np.log(np.pi)
 _LOG_2PI = np.log(2.0 * np.pi)
-
-
-def multigammaln(a, n: int):
-    """Multivariate log-gamma ``ln Gamma_n(a)``, elementwise over array ``a``."""
-    a = np.asarray(a, dtype=float)
-    return 0.25 * n * (n - 1) * _LOG_PI + gammaln(a[..., None] - 0.5 * np.arange(n)).sum(-1)
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,13 +7,16 @@ equality (``compare=False``).  Numbers in bounds and thresholds stay symbolic
 substitutes constants, so a property file prints back as it was written.
 
 Printing (``str(node)``) is the canonical printer, implemented in
-:mod:`pctl_varpomdp.logic.printer`.
+:mod:`pctl_varpomdp.logic.printer`.  The node groups (:data:`PATH_TYPES`, ...)
+are derived from the ``Union`` aliases below, and :func:`children` /
+:func:`map_children` give every walker the generic case, so a walker names
+only the nodes it treats specially (as lark's ``Transformer.__default__``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Union
+from dataclasses import dataclass, field, fields, replace
+from typing import Callable, Iterator, Union, get_args
 
 
 class _Node:
@@ -22,6 +25,8 @@ class _Node:
     __slots__ = ()
 
     def __str__(self) -> str:
+        # The printer depends on this module, not the other way round: it is
+        # looked up only when a node is printed.
         from pctl_varpomdp.logic.printer import to_text
 
         return to_text(self)
@@ -256,3 +261,51 @@ class PropertyFile(_Node):
 
     constants: tuple[ConstDecl, ...]
     properties: tuple[Property, ...]
+
+
+# ---------------------------------------------------------------- node groups
+EXPR_TYPES: tuple[type, ...] = get_args(Expr)
+STATE_TYPES: tuple[type, ...] = get_args(StateFormula)
+PATH_TYPES: tuple[type, ...] = get_args(PathFormula)
+BINARY_PATH_TYPES: tuple[type, ...] = tuple(t for t in PATH_TYPES if "left" in t.__dataclass_fields__)
+EXPECTED_TYPES: tuple[type, ...] = get_args(Expected)
+
+
+# ------------------------------------------------------------ generic walking
+def _child_fields(node):
+    """The compared fields of ``node`` (positions and source text are not children)."""
+    return [f.name for f in fields(node) if f.compare]
+
+
+def children(node) -> tuple:
+    """The AST nodes directly below ``node`` in field order (tuples of nodes flattened)."""
+    out = []
+    for name in _child_fields(node):
+        value = getattr(node, name)
+        if isinstance(value, _Node):
+            out.append(value)
+        elif isinstance(value, tuple):
+            out.extend(v for v in value if isinstance(v, _Node))
+    return tuple(out)
+
+
+def walk(node) -> Iterator:
+    """``node`` and every node below it, parents before children."""
+    stack = [node]
+    while stack:
+        current = stack.pop()
+        yield current
+        stack.extend(reversed(children(current)))
+
+
+def map_children(node, fn: Callable):
+    """``node`` with every child node replaced by ``fn(child)`` (other fields, including
+    source positions, kept); the default case of an AST-to-AST walker."""
+    changes = {}
+    for name in _child_fields(node):
+        value = getattr(node, name)
+        if isinstance(value, _Node):
+            changes[name] = fn(value)
+        elif isinstance(value, tuple) and any(isinstance(v, _Node) for v in value):
+            changes[name] = tuple(fn(v) if isinstance(v, _Node) else v for v in value)
+    return replace(node, **changes) if changes else node

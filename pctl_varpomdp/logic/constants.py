@@ -11,15 +11,14 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
+from dataclasses import replace
 
 from pctl_varpomdp.errors import SpecError
 from pctl_varpomdp.logic import ast as A
+from pctl_varpomdp.logic.numbers import INT_TEXT, NUMBER_TEXT, format_number
 
 Value = int | float | bool
 
-_INT = re.compile(r"[+-]?[0-9]+\Z")
-# A signed decimal number as written in --const values and // RESULT comments.
-NUMBER_TEXT = re.compile(r"[+-]?(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
@@ -82,14 +81,7 @@ def _require_number(value, expr) -> None:
 
 def first_ref(expr) -> A.ConstRef | None:
     """The first constant reference in an expression (for positioning errors)."""
-    t = type(expr)
-    if t is A.ConstRef:
-        return expr
-    if t is A.Negate:
-        return first_ref(expr.operand)
-    if t is A.Arith:
-        return first_ref(expr.left) or first_ref(expr.right)
-    return None
+    return next((node for node in A.walk(expr) if type(node) is A.ConstRef), None)
 
 
 def _describe(expr, value) -> str:
@@ -99,8 +91,6 @@ def _describe(expr, value) -> str:
 
 
 def _show(value) -> str:
-    from pctl_varpomdp.logic.printer import format_number
-
     return format_number(value)
 
 
@@ -137,7 +127,7 @@ def parse_value(name: str, text, declared_type: str | None = None) -> Value:
         raw = str(text).strip()
         if raw.lower() in ("true", "false"):
             value = raw.lower() == "true"
-        elif _INT.match(raw):
+        elif INT_TEXT.match(raw):
             try:
                 value = int(raw)
             except ValueError:
@@ -295,39 +285,24 @@ def resolve(formula, values: Mapping[str, Value]):
     bounds, expressions and :class:`Property` objects.
     """
     t = type(formula)
-    if t in (A.BoolLiteral, A.Label):
-        return formula
-    if t is A.Not:
-        return A.Not(resolve(formula.operand, values))
-    if t in (A.And, A.Or, A.Implies, A.Iff):
-        return t(resolve(formula.left, values), resolve(formula.right, values))
+    if t in A.EXPR_TYPES:
+        return literal(_value(formula, values))
     if t is A.ProbBound:
         value = _value(formula.threshold, values)
         problem = threshold_problem(formula.threshold, value)
         if problem:
             raise _ref_error(problem, first_ref(formula.threshold))
         return A.ProbBound(formula.comparison, A.Number(value), resolve(formula.path, values))
-    if t is A.ProbQuery:
-        return A.ProbQuery(formula.optimum, resolve(formula.path, values))
     if t is A.StepBound:
         value = _value(formula.value, values)
         problem = step_problem(formula.value, value, formula.strict)
         if problem:
             raise _ref_error(problem, first_ref(formula.value))
         return A.StepBound(formula.strict, A.Number(value))
-    if t is A.Next:
-        return A.Next(resolve(formula.operand, values))
-    if t in (A.Eventually, A.Globally):
-        bound = resolve(formula.bound, values) if formula.bound is not None else None
-        return t(resolve(formula.operand, values), bound)
-    if t in (A.Until, A.WeakUntil, A.Release):
-        bound = resolve(formula.bound, values) if formula.bound is not None else None
-        return t(resolve(formula.left, values), resolve(formula.right, values), bound)
-    if t in (A.Number, A.ConstRef, A.Arith, A.Negate):
-        return literal(_value(formula, values))
-    if t is A.Property:
-        return A.Property(resolve(formula.formula, values), formula.name, formula.expected,
-                          formula.line, formula.column, formula.source)
+    if t is A.Property:  # the expectation has no constants
+        return replace(formula, formula=resolve(formula.formula, values))
+    if t in A.STATE_TYPES or t in A.PATH_TYPES:
+        return A.map_children(formula, lambda child: resolve(child, values))
     raise TypeError(f"resolve() expects a formula, got {type(formula).__name__}")
 
 

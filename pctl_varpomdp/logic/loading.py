@@ -8,6 +8,7 @@ from pathlib import Path
 
 from pctl_varpomdp.errors import SpecError
 from pctl_varpomdp.logic import ast as A
+from pctl_varpomdp.logic.constants import parse_const_options
 from pctl_varpomdp.logic.parser import parse_file
 
 PROPERTY_SUFFIXES = (".pctl", ".props", ".prop", ".pctl.txt")
@@ -82,8 +83,6 @@ def load_property_argument(arg: str, const_items, *, require_properties: bool = 
     without properties (and, unless ``require_properties``, without
     constants) is an error.
     """
-    from pctl_varpomdp.logic.constants import parse_const_options
-
     constants = parse_const_options(const_items)
     try:
         pfile = load_properties(arg, constants=constants or None)

@@ -24,8 +24,8 @@ from pathlib import Path
 from pctl_varpomdp.errors import SpecError, SpecSyntaxError, UnsupportedConstructError
 from pctl_varpomdp.logic import ast as A
 from pctl_varpomdp.logic import constants as C
-from pctl_varpomdp.logic.diagnostics import accepted, error_at, translate
-from pctl_varpomdp.logic.results import matches, scan_result_comment
+from pctl_varpomdp.logic.parse_errors import accepted, error_at, translate
+from pctl_varpomdp.logic.result_comments import matches, scan_result_comment
 
 GRAMMAR_NAME = "pctl.lark"
 MAX_DEPTH = 150  # nesting limit: keeps printing/comparing ASTs far from Python's recursion limit
@@ -39,7 +39,6 @@ RESERVED = frozenset({
     "rate", "prob", "probabilistic", "nondeterministic", "stochastic", "clock",
 })
 
-_PATH_TYPES = (A.Next, A.Until, A.Eventually, A.Globally, A.WeakUntil, A.Release)
 _BINARY_PATH = {"UNTIL": A.Until, "WEAK_UNTIL": A.WeakUntil, "RELEASE": A.Release}
 _UNARY_PATH = {"EVENTUALLY": A.Eventually, "GLOBALLY": A.Globally}
 _OPTIMUM = {"P": None, "PMAX": "max", "PMIN": "min", "MAX": "max", "MIN": "min"}
@@ -129,7 +128,7 @@ class _Ctx:
     # PCTL placement rules
     def require_state(self, node, where) -> None:
         """``node`` is an operand of ``where`` (a token): it must be a state formula."""
-        if isinstance(node, _PATH_TYPES):
+        if isinstance(node, A.PATH_TYPES):
             op = self.anchor(node)
             raise self.error(
                 UnsupportedConstructError,
@@ -144,14 +143,14 @@ class _Ctx:
                 self.start(node))
 
     def require_path(self, node, lsqb) -> None:
-        if not isinstance(node, _PATH_TYPES):
+        if not isinstance(node, A.PATH_TYPES):
             raise self.error(
                 SpecSyntaxError,
                 "a P operator needs a path formula inside [ ... ] (X, U, F, G, W or R), not a state "
                 'formula; e.g. P>=0.9 [ F "goal" ] or P=? [ "safe" U<=10 "goal" ]', self.start(node))
 
     def require_top(self, node) -> None:
-        if isinstance(node, _PATH_TYPES):
+        if isinstance(node, A.PATH_TYPES):
             op = self.anchor(node)
             raise self.error(
                 SpecSyntaxError,
@@ -332,7 +331,7 @@ def _make_builder():
             left, op, right = c[0], c[1], c[-1]
             bound = c[2] if len(c) == 4 else None
             ctx = _ctx()
-            if isinstance(left, (A.Until, A.WeakUntil, A.Release)) and id(left) not in ctx.parens:
+            if isinstance(left, A.BINARY_PATH_TYPES) and id(left) not in ctx.parens:
                 first = ctx.anchor(left)
                 raise ctx.error(
                     SpecSyntaxError,

@@ -13,6 +13,7 @@ import math
 from dataclasses import fields, is_dataclass
 
 from pctl_varpomdp.logic import ast as A
+from pctl_varpomdp.logic.numbers import format_number, is_negative, parse_number
 
 # State-formula precedence, loosest first (PRISM: => < <=> < | < & < !).
 _IMPLIES, _IFF, _OR, _AND, _NOT, _ATOM = range(1, 7)
@@ -20,79 +21,60 @@ _IMPLIES, _IFF, _OR, _AND, _NOT, _ATOM = range(1, 7)
 _ADD, _MUL, _UNARY, _PRIMARY = range(1, 5)
 
 _STATE_PREC = {A.Implies: _IMPLIES, A.Iff: _IFF, A.Or: _OR, A.And: _AND, A.Not: _NOT}
-_BINARY_SYMBOL = {A.Implies: "=>", A.Iff: "<=>", A.Or: "|", A.And: "&"}
-_PATH_BINARY = {A.Until: "U", A.WeakUntil: "W", A.Release: "R"}
-_PATH_UNARY = {A.Eventually: "F", A.Globally: "G"}
-_PATH_TYPES = frozenset(_PATH_BINARY) | frozenset(_PATH_UNARY) | {A.Next}
+_SYMBOL = {A.Implies: "=>", A.Iff: "<=>", A.Or: "|", A.And: "&",
+           A.Until: "U", A.WeakUntil: "W", A.Release: "R", A.Eventually: "F", A.Globally: "G"}
 
 
 def to_text(node) -> str:
-    """Canonical text of any AST node (formula, expression, property, file)."""
-    printer = _PRINTERS.get(type(node))
-    if printer is None:
-        return repr(node)
-    return printer(node)
+    """Canonical text of any AST node (formula, expression, property, file); a path
+    formula prints bare, as inside ``P[ ... ]``."""
+    return _TEXT.get(type(node), repr)(node)
+
+
+def _state(f) -> str:
+    """``f`` where a state formula stands; a misplaced path formula (hand-built AST) in parentheses."""
+    return "(" + to_text(f) + ")" if type(f) in A.PATH_TYPES else to_text(f)
 
 
 # ----------------------------------------------------------------- numbers
-def format_number(value) -> str:
-    """``int`` as digits, ``float`` via ``repr`` (round-trips exactly)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float) and not math.isfinite(value):
-        return repr(value)  # not valid syntax; only reachable for hand-built ASTs
-    return repr(float(value))
-
-
 def _arith_prec(e) -> int:
-    if isinstance(e, A.Arith):
+    t = type(e)
+    if t is A.Arith:
         return _ADD if e.op in "+-" else _MUL
-    if isinstance(e, A.Negate):
-        return _UNARY
-    if isinstance(e, A.Number) and _is_negative(e.value):
+    if t is A.Negate or (t is A.Number and is_negative(e.value)):
         return _UNARY
     return _PRIMARY
 
 
-def _is_negative(value) -> bool:
-    return isinstance(value, (int, float)) and (value < 0 or (value == 0 and math.copysign(1.0, value) < 0))
+def _number(e: A.Number) -> str:
+    # A literal beyond the double range (1E310) parses to inf; print one that reads back as inf.
+    if isinstance(e.value, float) and math.isinf(e.value):
+        return "1e309" if e.value > 0 else "-1e309"
+    return format_number(e.value)
 
 
-def _expr(e) -> str:
-    if isinstance(e, A.Number):
-        return format_number(e.value)
-    if isinstance(e, A.ConstRef):
-        return e.name
-    if isinstance(e, A.Negate):
-        inner = e.operand
-        if isinstance(inner, A.ConstRef):
-            return "-" + inner.name
-        # `-(1)` keeps Negate(Number(1)) apart from the literal Number(-1).
-        return "-(" + _expr(inner) + ")"
-    if isinstance(e, A.Arith):
-        prec = _arith_prec(e)
-        left, right = e.left, e.right
-        lp, rp = _arith_prec(left), _arith_prec(right)
-        ltext, rtext = _expr(left), _expr(right)
-        # Negative operands are parenthesised for readability (`a - (-1)`).
-        if lp < prec or lp == _UNARY:
-            ltext = "(" + ltext + ")"
-        if rp <= prec or rp == _UNARY:
-            rtext = "(" + rtext + ")"
-        return f"{ltext} {e.op} {rtext}"
-    if isinstance(e, A.BoolLiteral):
-        return "true" if e.value else "false"
-    return repr(e)
+def _negate(e: A.Negate) -> str:
+    if type(e.operand) is A.ConstRef:
+        return "-" + e.operand.name
+    # `-(1)` keeps Negate(Number(1)) apart from the literal Number(-1).
+    return "-(" + to_text(e.operand) + ")"
+
+
+def _arith(e: A.Arith) -> str:
+    prec, lp, rp = _arith_prec(e), _arith_prec(e.left), _arith_prec(e.right)
+    ltext, rtext = to_text(e.left), to_text(e.right)
+    # Negative operands are parenthesised for readability (`a - (-1)`).
+    if lp < prec or lp == _UNARY:
+        ltext = "(" + ltext + ")"
+    if rp <= prec or rp == _UNARY:
+        rtext = "(" + rtext + ")"
+    return f"{ltext} {e.op} {rtext}"
 
 
 def _operand_expr(e) -> str:
     """Threshold or step bound: bare when atomic, else in parentheses."""
-    text = _expr(e)
-    if _arith_prec(e) == _PRIMARY:
-        return text
-    return "(" + text + ")"
+    text = to_text(e)
+    return text if _arith_prec(e) == _PRIMARY else "(" + text + ")"
 
 
 # ----------------------------------------------------------- state formulas
@@ -101,98 +83,59 @@ def quote(name: str) -> str:
     return '"' + name.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _state_prec(f) -> int:
-    return _STATE_PREC.get(type(f), _ATOM)
-
-
 def _wrap(f, ok: bool) -> str:
     text = _state(f)
     return text if ok else "(" + text + ")"
 
 
-def _state(f) -> str:
-    t = type(f)
-    if t is A.Label:
-        return quote(f.name)
-    if t is A.BoolLiteral:
-        return "true" if f.value else "false"
-    if t is A.Not:
-        return "!" + _wrap(f.operand, _state_prec(f.operand) >= _NOT)
-    if t in _BINARY_SYMBOL:
-        prec = _STATE_PREC[t]
-        lp, rp = _state_prec(f.left), _state_prec(f.right)
-        if t is A.Implies:  # right-associative
-            lok, rok = lp > prec, rp >= prec
-        else:  # left-associative
-            lok, rok = lp >= prec, rp > prec
-        return f"{_wrap(f.left, lok)} {_BINARY_SYMBOL[t]} {_wrap(f.right, rok)}"
-    if t is A.ProbBound:
-        return f"P{f.comparison}{_operand_expr(f.threshold)} [ {_path(f.path)} ]"
-    if t is A.ProbQuery:
-        return f"P{f.optimum or ''}=? [ {_path(f.path)} ]"
-    if t in _PATH_TYPES:
-        return "(" + _path(f) + ")"  # misplaced path formula (hand-built AST)
-    return repr(f)
+def _not(f: A.Not) -> str:
+    return "!" + _wrap(f.operand, _STATE_PREC.get(type(f.operand), _ATOM) >= _NOT)
+
+
+def _binary(f) -> str:
+    prec = _STATE_PREC[type(f)]
+    lp, rp = (_STATE_PREC.get(type(x), _ATOM) for x in (f.left, f.right))
+    if type(f) is A.Implies:  # right-associative
+        lok, rok = lp > prec, rp >= prec
+    else:  # left-associative
+        lok, rok = lp >= prec, rp > prec
+    return f"{_wrap(f.left, lok)} {_SYMBOL[type(f)]} {_wrap(f.right, rok)}"
 
 
 # ------------------------------------------------------------ path formulas
 def _bound(b) -> str:
-    if b is None:
-        return ""
-    return ("<" if b.strict else "<=") + _operand_expr(b.value)
+    return "" if b is None else ("<" if b.strict else "<=") + _operand_expr(b.value)
 
 
 def _path_operand(f) -> str:
     # Logical operators bind tighter than temporal ones, so parentheses around
     # binary logical operands are optional; they are kept for readability.
-    if type(f) in _BINARY_SYMBOL or type(f) in _PATH_TYPES:
-        return "(" + _state_or_path(f) + ")"
-    return _state(f)
+    if type(f) in _STATE_PREC and type(f) is not A.Not or type(f) in A.PATH_TYPES:
+        return "(" + to_text(f) + ")"
+    return to_text(f)
 
 
-def _state_or_path(f) -> str:
-    if type(f) in _PATH_TYPES:
-        return _path(f)
-    return _state(f)
+def _unary_path(f) -> str:
+    return f"{_SYMBOL[type(f)]}{_bound(f.bound)} {_path_operand(f.operand)}"
 
 
-def _path(f) -> str:
-    t = type(f)
-    if t is A.Next:
-        return "X " + _path_operand(f.operand)
-    if t in _PATH_UNARY:
-        return f"{_PATH_UNARY[t]}{_bound(f.bound)} {_path_operand(f.operand)}"
-    if t in _PATH_BINARY:
-        return f"{_path_operand(f.left)} {_PATH_BINARY[t]}{_bound(f.bound)} {_path_operand(f.right)}"
-    return _state(f)
+def _binary_path(f) -> str:
+    return f"{_path_operand(f.left)} {_SYMBOL[type(f)]}{_bound(f.bound)} {_path_operand(f.right)}"
 
 
 # ----------------------------------------------------------- property files
-def _expected(e) -> str:
-    if isinstance(e, A.ExpectedBool):
-        return "true" if e.value else "false"
-    if isinstance(e, A.ExpectedValue):
-        if e.text:
-            from pctl_varpomdp.logic.results import parse_number
-
-            try:
-                if parse_number(e.text) == e.value:
-                    return e.text
-            except ValueError:
-                pass
-        return format_number(float(e.value))
-    if isinstance(e, A.ExpectedInterval):
-        return f"[{format_number(float(e.low))},{format_number(float(e.high))}]"
-    if isinstance(e, A.ExpectedError):
-        return f"Error:{e.word}" if e.word else "Error"
-    return repr(e)
+def _expected_value(e: A.ExpectedValue) -> str:
+    try:  # keep the text as written (a fraction such as 5/7) when it denotes the value
+        if e.text and parse_number(e.text) == e.value:
+            return e.text
+    except ValueError:
+        pass
+    return format_number(float(e.value))
 
 
 def _const(c: A.ConstDecl) -> str:
     head = f"const {c.type} {c.name}"
-    if c.value is None:
-        return head + ";"
-    return f"{head} = {_expr(c.value)};"
+    return head + ";" if c.value is None else f"{head} = {to_text(c.value)};"
 
 
 def _property(p: A.Property) -> str:
@@ -206,18 +149,35 @@ def _file(pf: A.PropertyFile) -> str:
         lines.append("")
     for prop in pf.properties:
         if prop.expected is not None:
-            lines.append("// RESULT: " + _expected(prop.expected))
+            lines.append("// RESULT: " + to_text(prop.expected))
         lines.append(_property(prop) + ";")
     return "\n".join(lines) + ("\n" if lines else "")
 
 
-_PRINTERS = {
-    **{t: _expr for t in (A.Number, A.ConstRef, A.Arith, A.Negate)},
-    **{t: _state for t in (A.BoolLiteral, A.Label, A.Not, A.And, A.Or, A.Implies, A.Iff,
-                           A.ProbBound, A.ProbQuery)},
-    **{t: _path for t in (A.Next, A.Until, A.Eventually, A.Globally, A.WeakUntil, A.Release)},
+def _bool(node) -> str:
+    return "true" if node.value else "false"
+
+
+# One entry per node type: its canonical text (operands printed through to_text).
+_TEXT = {
+    A.Number: _number,
+    A.ConstRef: lambda e: e.name,
+    A.Negate: _negate,
+    A.Arith: _arith,
+    A.BoolLiteral: _bool,
+    A.Label: lambda f: quote(f.name),
+    A.Not: _not,
+    **dict.fromkeys((A.And, A.Or, A.Implies, A.Iff), _binary),
+    A.ProbBound: lambda f: f"P{f.comparison}{_operand_expr(f.threshold)} [ {to_text(f.path)} ]",
+    A.ProbQuery: lambda f: f"P{f.optimum or ''}=? [ {to_text(f.path)} ]",
+    A.Next: lambda f: "X " + _path_operand(f.operand),
+    **dict.fromkeys((A.Eventually, A.Globally), _unary_path),
+    **dict.fromkeys(A.BINARY_PATH_TYPES, _binary_path),
     A.StepBound: _bound,
-    **{t: _expected for t in (A.ExpectedBool, A.ExpectedValue, A.ExpectedInterval, A.ExpectedError)},
+    A.ExpectedBool: _bool,
+    A.ExpectedValue: _expected_value,
+    A.ExpectedInterval: lambda e: f"[{format_number(float(e.low))},{format_number(float(e.high))}]",
+    A.ExpectedError: lambda e: f"Error:{e.word}" if e.word else "Error",
     A.ConstDecl: _const,
     A.Property: _property,
     A.PropertyFile: _file,

@@ -10,12 +10,11 @@ comments, so no text pre-scan is needed.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 
 from pctl_varpomdp.logic.ast import ExpectedBool, ExpectedError, ExpectedInterval, ExpectedValue
-from pctl_varpomdp.logic.constants import NUMBER_TEXT
+from pctl_varpomdp.logic.numbers import parse_number
 
 _RESULT = re.compile(r"//\s*RESULT\b\s*(?:\((?P<valuation>[^)]*)\))?\s*:(?P<value>.*)\Z", re.DOTALL)
 _INTERVAL = re.compile(r"\[(?P<low>[^,\]]*),(?P<high>[^,\]]*)\]\Z")
@@ -33,27 +32,6 @@ class ResultComment:
     pos: int
     line: int
     column: int
-
-
-def parse_number(text: str) -> float:
-    """A finite number or fraction ``a/b`` as float; ``ValueError`` otherwise."""
-    text = text.strip()
-    bad = ValueError(f"'{text}' is not a finite number or fraction")
-    if "/" in text:
-        num, _, den = text.partition("/")
-        if not (NUMBER_TEXT.match(num.strip()) and NUMBER_TEXT.match(den.strip())):
-            raise bad
-        d = float(den)
-        if d == 0:
-            raise bad
-        value = float(num) / d
-    else:
-        if not NUMBER_TEXT.match(text):
-            raise bad
-        value = float(text)
-    if not math.isfinite(value):
-        raise bad
-    return value
 
 
 def parse_expected(text: str):
