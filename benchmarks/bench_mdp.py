@@ -162,7 +162,7 @@ def main() -> None:
                   f"{cpu_medians[1] / storm_cpu:.3f} (target <= 0.15); "
                   f"values differ by {abs(float(fields['value']) - values[1]):.2e}")
     print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    print(f"target 0.15 x Storm's 16.7 s (issue's measurement) = 2.5 s: wall {it_s:.3f} s, "
+    print(f"target 0.15 x 16.7 s (a reference time of Storm on this model) = 2.5 s: wall {it_s:.3f} s, "
           f"single-thread CPU {cpu_medians[1]:.3f} s")
 
 

@@ -137,7 +137,7 @@ def episodes_rate(rng, s=50, a=3, n=12, r=2, horizon=10, episodes=10_000, repeat
 
 
 def ar1_model(h0):
-    """DESIGN §4's history-dependence example (same as tests/checking/test_pbvi_bounds.py)."""
+    """The history-dependence example of docs/semantics.md (same as tests/checking/test_pbvi_bounds.py)."""
     import scipy.sparse as sp
     from pctl_varpomdp.model.varpomdp import VarPomdp
     t = np.zeros((3, 4, 4))

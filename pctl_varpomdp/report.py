@@ -1,4 +1,4 @@
-"""Rendering check results: a readable table and the JSON document (README "JSON output")."""
+"""Rendering check results: a readable table and the JSON document (docs/results.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Exact log-space belief filter and forward simulation, batched over episodes (DESIGN §2).
+"""Exact log-space belief filter and forward simulation, batched over episodes (docs/semantics.md#belief-filter).
 
 Conventions (N episodes, S states, A actions, n observation dims, r AR order):
 

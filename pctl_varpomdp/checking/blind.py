@@ -2,7 +2,7 @@
 
 A blind sequence ignores every observation, so its value is computable exactly
 and is achieved by a real (observation-based) policy: a lower bound on ``p_max``
-when maximising, an upper bound on ``p_min`` when minimising (DESIGN §5).
+when maximising, an upper bound on ``p_min`` when minimising (docs/semantics.md#certified-bounds).
 
 Search:
 

@@ -1,4 +1,4 @@
-"""Checking PCTL properties on a VAR-POMDP (semantics: README "Verdicts and what is guaranteed").
+"""Checking PCTL properties on a VAR-POMDP (semantics: docs/semantics.md).
 
 * A top-level ``P`` operator is evaluated at the initial belief ``b0`` (and
   history ``h0``), on every model.  ``P<=p`` / ``P<p`` refer to the maximum over

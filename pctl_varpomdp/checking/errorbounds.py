@@ -1,4 +1,4 @@
-"""Error terms of the PBVI planner (DESIGN §4, reference pbvi-bounds): eps_B and eps_obs.
+"""Error terms of the PBVI planner (docs/semantics.md#planning-pbvi): eps_B and eps_obs.
 
 ``eps_B = max_{b in simplex} min_{b~ in B} ||b - b~||_1``.  A random sample of the
 simplex only gives a *lower* estimate; :func:`eps_b_upper` gives a sound upper

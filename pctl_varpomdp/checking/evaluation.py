@@ -1,7 +1,8 @@
 """Monte Carlo evaluation of an executable policy on the TRUE model, with Clopper–Pearson limits.
 
-The policy (PBVI alpha vectors + the exact log-space belief filter of DESIGN §2)
-is run in N episodes at once: the loop is over time steps only.  The success
+The policy (PBVI alpha vectors + the exact log-space belief filter of
+docs/semantics.md#belief-filter) is run in N episodes at once: the loop is over
+time steps only.  The success
 count X is binomial(N, p) with p the policy's true success probability, so the
 Clopper–Pearson limits below hold with confidence 1 - delta *for the true model*,
 whatever approximation the planner made.  The caller must pass a generator

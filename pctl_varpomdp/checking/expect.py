@@ -1,4 +1,4 @@
-"""``// RESULT:`` expectations against check results (``check --expect``; README "Property files").
+"""``// RESULT:`` expectations against check results (``check --expect``; docs/property-files.md#expectations).
 
 * ``true`` / ``false``: the verdict must be ``satisfied`` / ``violated``
   (``unknown``, a query or an error fails);

@@ -1,4 +1,4 @@
-"""The yes / no / maybe partition of an until formula (DESIGN §3).
+"""The yes / no / maybe partition of an until formula (docs/semantics.md#bounded-until).
 
 ``yes = Sat(phi2)``, ``no = S \\ (Sat(phi1) ∪ Sat(phi2))``, ``maybe`` the rest,
 then strengthened by graph precomputations (PRISM's Prob0/Prob1), all run as

@@ -1,4 +1,4 @@
-"""Finite-horizon point-based value iteration for VAR-POMDPs (paper §IV, DESIGN §4).
+"""Finite-horizon point-based value iteration for VAR-POMDPs (paper §IV; docs/semantics.md#planning-pbvi).
 
 Values are reachability probabilities in [0, 1] on the absorbing model (S_yes and
 S_no self-loops, terminal vector ``alpha0``).  One backup at stage t (t steps to go)

@@ -1,4 +1,4 @@
-"""Sat sets of state formulas without ``P`` operators (DESIGN §3).
+"""Sat sets of state formulas without ``P`` operators (docs/semantics.md#pctl-on-a-var-pomdp).
 
 ``sat(model, formula)`` returns a boolean (S,) mask.  A ``P`` operator inside
 the formula is delegated to ``nested`` (a callable ``ProbBound -> (S,) mask``)

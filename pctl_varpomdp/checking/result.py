@@ -16,7 +16,7 @@ JSON_KEYS = ("name", "formula", "verdict", "estimate", "lower", "upper", "confid
 
 @dataclass(frozen=True)
 class CheckResult:
-    """Outcome of one property (README "Verdicts and what is guaranteed", "JSON output").
+    """Outcome of one property (docs/semantics.md, docs/results.md).
 
     ``lower <= estimate <= upper`` bracket the probability of the path formula
     *as written*, for the optimum named by ``quantity`` ("max"/"min"; None for

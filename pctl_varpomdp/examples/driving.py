@@ -8,7 +8,7 @@ mode moving them with its own AR(1) dynamics
 ``o_t = A_k o_{t-1} + c_k + e_t``, ``e_t ~ N(0, Sigma_k)``, around its own
 resting pose ``mu_k`` (``c_k = (I - A_k) mu_k``).
 
-Timeline (as in the model, DESIGN §2): the action of row t moves the mode
+Timeline (as in the model, docs/semantics.md): the action of row t moves the mode
 ``z_t -> z_{t+1}``; row t+1's observation is emitted by ``z_{t+1}``.
 
 Modes (index: name, labels):

@@ -1,4 +1,4 @@
-"""Learning VAR-POMDPs from demonstrations (DESIGN §6).
+"""Learning VAR-POMDPs from demonstrations (docs/learning.md).
 
 Pipeline: :func:`load_demonstrations` (CSV/npz) -> ``BpArHmm(...).fit(series)``
 (modes and segmentation) -> :func:`build_model` (interval transitions per

@@ -1,4 +1,4 @@
-"""From a segmentation and fitted modes to an interval VAR-POMDP (DESIGN §6).
+"""From a segmentation and fitted modes to an interval VAR-POMDP (docs/learning.md).
 
 * States: the modes in segmentation id order, named ``m0, m1, ...``.
 * Transitions: counts of ``z_t -> z_{t+1}`` credited to the action of row t,

@@ -1,4 +1,4 @@
-"""Reading, writing and validating VAR-POMDP model files.
+"""Reading, writing and validating VAR-POMDP model files (docs/model-format.md).
 
 Formats, chosen by file suffix through the READERS / WRITERS registries (a new
 format, e.g. PRISM's ``.tra``/``.lab`` or Cassandra's ``.POMDP``, is one entry):

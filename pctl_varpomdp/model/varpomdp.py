@@ -1,4 +1,4 @@
-"""The VAR-POMDP model as an immutable value.
+"""The VAR-POMDP model as an immutable value (docs/semantics.md, "The model").
 
 Structure only: loading, validation and saving live in :mod:`.io`.  Arrays are
 made read-only on construction so a model can be shared between checks.

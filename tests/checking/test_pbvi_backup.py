@@ -1,4 +1,4 @@
-"""The point-based backup against a scalar brute-force implementation of DESIGN §4's equations."""
+"""The point-based backup against a scalar brute-force implementation of the equations in docs/semantics.md#planning-pbvi."""
 
 import numpy as np
 import pytest
@@ -56,7 +56,7 @@ def test_sample_likelihoods_match_scipy():
 
 
 def brute_backup(alphas, b, T, lik, maximize):
-    """DESIGN §4 literally: regions per (b, a), Pr(z_k | s') by counting, alpha^{a,b}, best action."""
+    """docs/semantics.md#planning-pbvi literally: regions per (b, a), Pr(z_k | s') by counting, alpha^{a,b}, best action."""
     k_count, s_count = alphas.shape
     a_count = T.shape[0]
     l_count = lik.shape[1]
