@@ -2,38 +2,61 @@
 
 Library API (mirrors the CLI)::
 
-    from pctl_varpomdp import parse, load_model, check
+    from pctl_varpomdp import check, load_model
     model = load_model("specs/paper-example.json")
     result = check(model, 'P<=0.5 [ true U<=4 "Fail" ]')
     result.verdict, result.lower, result.upper
+
+Every name in ``__all__`` is imported from its submodule on first use, so
+``import pctl_varpomdp`` stays cheap (no numpy, scipy or lark until needed).
 """
 
 from __future__ import annotations
 
+from pctl_varpomdp._lazy import lazy_exports
+
 __version__ = "0.1.0"
 
-# Lazy re-exports keep `import pctl_varpomdp` cheap and avoid import cycles.
+# name -> submodule that defines it
 _EXPORTS = {
+    # properties
     "parse": "pctl_varpomdp.logic",
     "parse_properties": "pctl_varpomdp.logic",
+    "load_properties": "pctl_varpomdp.logic",
+    # models
+    "VarPomdp": "pctl_varpomdp.model",
+    "ObservationModel": "pctl_varpomdp.model",
     "load_model": "pctl_varpomdp.model.io",
     "save_model": "pctl_varpomdp.model.io",
+    "validate_model": "pctl_varpomdp.model.io",
+    "model_from_dict": "pctl_varpomdp.model.io",
+    "restrict": "pctl_varpomdp.model.transforms",
+    "point_model": "pctl_varpomdp.model.transforms",
+    # checking
     "check": "pctl_varpomdp.checking",
     "check_properties": "pctl_varpomdp.checking",
     "CheckResult": "pctl_varpomdp.checking",
     "CheckOptions": "pctl_varpomdp.checking",
     "PbviSettings": "pctl_varpomdp.checking",
     "Bracket": "pctl_varpomdp.checking",
-    "VarPomdp": "pctl_varpomdp.model",
-    "ObservationModel": "pctl_varpomdp.model",
+    # learning
+    "load_demonstrations": "pctl_varpomdp.learning.data",
+    "learn": "pctl_varpomdp.learning.pipeline",
+    "learn_model": "pctl_varpomdp.learning.pipeline",
+    "read_segmentation": "pctl_varpomdp.learning.segmentation",
+    "write_segmentation": "pctl_varpomdp.learning.segmentation",
+    # errors (every user error is a PctlVarpomdpError)
+    "PctlVarpomdpError": "pctl_varpomdp.errors",
+    "SpecError": "pctl_varpomdp.errors",
+    "SpecSyntaxError": "pctl_varpomdp.errors",
+    "UnsupportedConstructError": "pctl_varpomdp.errors",
+    "ModelError": "pctl_varpomdp.errors",
+    "DataError": "pctl_varpomdp.errors",
+    "CheckError": "pctl_varpomdp.errors",
+    "OptionalDependencyError": "pctl_varpomdp.errors",
 }
 
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name):
-    if name in _EXPORTS:
-        import importlib
-
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'pctl_varpomdp' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -2,14 +2,19 @@
 
 Pipeline: :func:`load_demonstrations` (CSV/npz) -> ``BpArHmm(...).fit(series)``
 (modes and segmentation) -> :func:`build_model` (interval transitions per
-action, labels, initial belief/history) -> ``pctl_varpomdp.model.io.save_model``.
+action, labels, initial belief/history) -> ``pctl_varpomdp.model.io.save_model``;
+:func:`learn` / :func:`learn_model` (:mod:`.pipeline`) run all of it in one call.
 Names are imported lazily so that ``import pctl_varpomdp.learning`` stays cheap.
 """
 
 from __future__ import annotations
 
+from pctl_varpomdp._lazy import lazy_exports
+
 _EXPORTS = {
     "BpArHmm": "pctl_varpomdp.learning.bparhmm",
+    "learn": "pctl_varpomdp.learning.pipeline",
+    "learn_model": "pctl_varpomdp.learning.pipeline",
     "hamming_distance": "pctl_varpomdp.learning.metrics",
     "num_modes": "pctl_varpomdp.learning.metrics",
     "Demonstrations": "pctl_varpomdp.learning.data",
@@ -30,9 +35,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name):
-    if name in _EXPORTS:
-        import importlib
-
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'pctl_varpomdp.learning' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
