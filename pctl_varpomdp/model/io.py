@@ -3,8 +3,8 @@
 Formats, chosen by file suffix through the READERS / WRITERS registries (a new
 format, e.g. PRISM's ``.tra``/``.lab`` or Cassandra's ``.POMDP``, is one entry):
 
-* ``.json`` — ``"format": "var-pomdp/1"``, human-readable (see the README's
-  model-format section and :mod:`._json`);
+* ``.json`` — ``"format": "var-pomdp/1"``, human-readable (docs/model-format.md,
+  :mod:`._json`);
 * ``.npz`` — arrays plus a JSON header, for large models (see :mod:`._npz`);
 * ``.drn`` — Storm's explicit format (DTMC, MDP, POMDP; see :mod:`.drn`), whose
   problems are located by line number (``("line 12", "...")``).
