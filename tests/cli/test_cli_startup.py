@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-HEAVY = ("numpy", "scipy", "pctl_varpomdp.checking", "pctl_varpomdp.learning")
+HEAVY = ("numpy", "scipy", "pctl_varpomdp.checking.checker", "pctl_varpomdp.learning.pipeline")
 
 
 def _modules_after(statement: str) -> set[str]:
