@@ -244,7 +244,7 @@ class _Checker:
                         pbvi_value=None if stat is None else stat.pbvi_value,
                         policy=None if stat is None else stat.policy)
 
-    # -- discrete-observation POMDPs (issue 12) ------------------------------------------
+    # -- discrete-observation POMDPs ------------------------------------------------------
     def _discrete_next(self, red: _Reduced, optimum: str) -> _Outcome:
         """X on a discrete POMDP: the first action is chosen after the initial observation z0, so
         the value is sum_z P(z0 = z) max_a (b0 conditioned on z) . T_a 1_Sat over the actions
@@ -289,7 +289,7 @@ class _Checker:
         until_opt = _FLIP[optimum] if red.negated else optimum
         if self.model.is_fully_observable:
             out = self._fully_observable(red, until_opt)
-        # -- discrete-observation POMDPs (issue 12) ------------------------------------------
+        # -- discrete-observation POMDPs ------------------------------------------------------
         elif self.model.is_discrete_pomdp:
             out = self._discrete_next(red, until_opt) if red.kind == "next" else self._discrete_until(red, until_opt)
         # -- end discrete-observation POMDPs ------------------------------------------------
