@@ -38,11 +38,20 @@ def model_lines(model, results: Sequence[CheckResult]) -> list[str]:
     if model_delta > 0:
         lines.append(f"learned model: its transition intervals hold together with probability >= "
                      f"{1 - model_delta:g} (model delta {model_delta:g}); every confidence below includes it")
-    meta = getattr(model, "metadata", {}) or {}
-    if "initial_belief" in meta or "guarantee" in meta:
-        lines.append("learned model: brackets are conditional on its segmentation and on its initial belief b0, "
-                     f"an estimate ({meta.get('initial_belief', 'from the training data')}), not a bound")
+    conditions = conditional_on(model)
+    if conditions:
+        lines.append("learned model: brackets are conditional on " + " and on ".join(conditions))
     return lines
+
+
+def conditional_on(model) -> list[str]:
+    """What the results on a learned model (one with learning metadata) take as given, not bounded."""
+    meta = getattr(model, "metadata", {}) or {}
+    if "initial_belief" not in meta and "guarantee" not in meta:
+        return []
+    return ["its segmentation (the modes as segmented)",
+            f"its initial belief b0, an estimate ({meta.get('initial_belief', 'from the training data')}), "
+            "not a bound"]
 
 
 def _joint_line(results: Sequence[CheckResult]) -> str | None:
@@ -100,25 +109,31 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
     return "\n".join(lines)
 
 
-def results_document(model_name: str, results: Iterable[CheckResult]) -> dict:
+def results_document(model_name: str, results: Iterable[CheckResult], *, model=None) -> dict:
     """``{"model": name, "model_delta": .., "joint_confidence": .., "properties": [result.to_json(), ...]}``.
 
-    ``joint_confidence = max(0, 1 - model_delta - sum_i check_delta_i)`` over the checked properties.
+    ``joint_confidence = max(0, 1 - model_delta - sum_i check_delta_i)`` over the checked properties;
+    with ``model`` a learned model also ``"conditional_on"`` (see :func:`conditional_on`).
     """
     results = list(results)
     checked = [r for r in results if r.error is None]
-    return {"model": model_name, "model_delta": max((r.model_delta for r in checked), default=0.0),
-            "joint_confidence": joint_confidence(results), "properties": [r.to_json() for r in results]}
+    doc = {"model": model_name, "model_delta": max((r.model_delta for r in checked), default=0.0),
+           "joint_confidence": joint_confidence(results)}
+    if model is not None and conditional_on(model):
+        doc["conditional_on"] = conditional_on(model)
+    doc["properties"] = [r.to_json() for r in results]
+    return doc
 
 
-def render_json(model_name: str, results: Iterable[CheckResult], *, expectations: Sequence | None = None) -> str:
+def render_json(model_name: str, results: Iterable[CheckResult], *, expectations: Sequence | None = None,
+                model=None) -> str:
     """Deterministic JSON text (no NaN: non-finite floats become null).
 
     ``expectations`` (``check --expect``): one ``ExpectationOutcome`` or None per result; each
     property then carries ``"expectation": {"expected", "passed", "got"}`` (null without one) and
     the document ``"expectations_hold"``.
     """
-    doc = results_document(model_name, results)
+    doc = results_document(model_name, results, model=model)
     if expectations is not None:
         for entry, outcome in zip(doc["properties"], expectations):
             entry["expectation"] = None if outcome is None else outcome.to_json()

@@ -177,7 +177,7 @@ def run(args) -> int:
     outcomes = compare(pfile.properties, results) if args.expect else None
     name = model.name or Path(args.model).stem
     if args.json:
-        print(render_json(name, results, expectations=outcomes))
+        print(render_json(name, results, expectations=outcomes, model=model))
     else:
         print(render_table(results, model=model))
     if args.policy:

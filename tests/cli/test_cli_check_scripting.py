@@ -46,12 +46,13 @@ def test_model_delta_enters_every_confidence_and_the_joint_line(learned_file):
     props = '"a": P>=0.1 [ F "g" ]; "b": P<=0.9 [ F<=3 "g" ]; "q": Pmax=? [ F "g" ];'
     doc = json.loads(cli("check", learned_file, props, "--json").stdout)
     assert doc["model_delta"] == 0.2 and doc["joint_confidence"] == pytest.approx(0.8)
+    assert any("initial belief" in c and "estimate" in c for c in doc["conditional_on"])
     for p in doc["properties"]:
         assert p["details"]["model_delta"] == 0.2 and p["details"]["check_delta"] == 0.0
         assert p["confidence"] == pytest.approx(0.8) and p["seconds"] >= 0.0
     table = cli("check", learned_file, props).stdout
     assert table.count("model delta 0.2") == 1                       # said once per file, not per row
-    assert "conditional on its segmentation and on its initial belief" in table
+    assert "conditional on its segmentation (the modes as segmented) and on its initial belief" in table
     assert "all 3 verdicts and brackets hold together with probability >= 0.8" in table
     assert any(line.startswith("name") and "seconds" in line for line in table.splitlines())
 
