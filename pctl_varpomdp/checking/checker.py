@@ -170,7 +170,9 @@ class _Checker:
     def __init__(self, model, options: CheckOptions, stream: np.random.SeedSequence):
         self.model = model
         self.options = options
-        self.stream = stream
+        # a fresh copy: spawning children mutates a SeedSequence, and a stream passed to check() twice
+        # must give the same result twice
+        self.stream = np.random.SeedSequence(stream.entropy, spawn_key=stream.spawn_key, pool_size=stream.pool_size)
         self.b0 = np.asarray(model.initial_belief, dtype=np.float64)
         self.support = self.b0 > 0
         self.model_delta = model_delta(model)

@@ -254,3 +254,15 @@ def test_properties_of_a_file_draw_independent_streams_and_a_joint_confidence():
     # a property checked alone draws the stream of the first property of a file
     alone = check(model, pfile.properties[0], constants={"H": 4}, episodes=2000, belief_points=8, samples=20)
     assert alone == res[0]
+
+
+def test_a_stream_reproduces_a_result_and_horizons_of_a_sweep_draw_their_own():
+    from pctl_varpomdp.checking.checker import property_streams
+    model = load_model(SPECS / "paper-example.json")
+    s = np.random.SeedSequence(5)
+    a, b = (check(model, 'Pmax=? [ F<=3 "Fail" ]', stream=s, **FAST) for _ in range(2))
+    assert a == b  # spawning inside the checker does not consume the caller's stream
+    k3, k4 = property_streams(0, 2)
+    r3 = check(model, 'Pmax=? [ F<=3 "Fail" ]', stream=k3, **FAST)
+    r3_other = check(model, 'Pmax=? [ F<=3 "Fail" ]', stream=k4, **FAST)
+    assert r3.details["successes"] != r3_other.details["successes"]
