@@ -38,17 +38,19 @@ def gamma(n: int) -> float:
     return nu / (1.0 - nu) if nu < 0.5 else float("inf")
 
 
-def rounding_error(steps: int, row_length: int, *, robust: bool = False) -> float:
+def rounding_error(steps: int, row_length: int, *, robust: bool = False, excess: float = 1e-9) -> float:
     """Bound on ``|computed - exact|`` of one state's value after ``steps`` Bellman steps.
 
-    ``robust`` (interval models): the sort-based inner problem does about three
-    sums per row instead of one.  Its global prefix sums over all rows are not
-    covered by this per-row bound (see the README's Limitations).
+    Each step adds at most ``gamma(row_length + 2)`` (``robust``, interval models: the sort-based
+    inner problem does about three sums per row: ``gamma(3 row_length + 4)``), and an error already
+    made grows by at most the largest row sum ``1 + excess`` per step (model files are stochastic
+    to within 1e-9; pass the model's own excess when known).  The global prefix sums of the robust
+    inner problem are not covered (see the README's Limitations).
     """
     per_step = gamma(3 * row_length + 4) if robust else gamma(row_length + 2)
-    # rows are stochastic to within 1e-9 (model validation), so an error can grow by that factor per step
-    growth = math.exp(min(700.0, max(int(steps), 0) * math.log1p(1e-9)))
-    return min(float(steps) * per_step * growth, 1.0)
+    n = max(int(steps), 0)
+    growth = math.exp(min(700.0, n * math.log1p(max(excess, 0.0))))
+    return min(float(n) * per_step * growth, 1.0)
 
 
 def sum_error(terms: int) -> float:

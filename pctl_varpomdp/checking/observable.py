@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pctl_varpomdp.checking import mdp, structure
-from pctl_varpomdp.checking.bracket import Bracket, at_belief, rounding_error, sum_error
+from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, rounding_error, sum_error
 from pctl_varpomdp.checking.partition import Partition
 
 # Gap at which interval iteration for unbounded U stops.  The bracket itself is reported, so
@@ -52,8 +52,16 @@ def row_length(model) -> int:
     return int(np.diff(structure.stacked(model, "point").indptr).max(initial=1))
 
 
+def row_sum_excess(model) -> float:
+    """How far the largest row sum may exceed 1: the float row sums' excess plus their own rounding."""
+    stacked = structure.stacked(model, "point")
+    sums = np.add.reduceat(stacked.data, stacked.indptr[:-1][np.diff(stacked.indptr) > 0]) if stacked.nnz else [0.0]
+    return max(float(np.max(sums)) - 1.0, 0.0) + gamma(row_length(model))
+
+
 def state_error(model, steps: int) -> float:
-    return rounding_error(steps, row_length(model), robust=model.is_interval)
+    excess = 1e-9 if model.is_interval else row_sum_excess(model)  # robust rows: chosen inside the box
+    return rounding_error(steps, row_length(model), robust=model.is_interval, excess=excess)
 
 
 def _natures(model) -> tuple[str, str]:
@@ -104,6 +112,13 @@ def _next_structure(model, sat: np.ndarray, maximize: bool) -> tuple[np.ndarray,
     return np.all(~enabled | ~outside, axis=0), np.any(enabled & ~inside, axis=0)
 
 
+def _steps(model, horizon: int, truncated: bool) -> int:
+    """Steps whose rounding the bound must cover: the budget when the iteration was truncated (its
+    bracket is sound for the budget's steps), else the whole horizon, also where the iteration stopped
+    early at a floating-point fixpoint (each skipped step could still move the exact value by one rounding)."""
+    return mdp.step_budget(model) if truncated else int(horizon)
+
+
 def until_values(model, part: Partition, horizon: int | None, optimum: str) -> StateValues:
     """Optimal probability of ``left U<=horizon right`` (``None``: unbounded) from every state."""
     maximize = optimum == "max"
@@ -114,7 +129,7 @@ def until_values(model, part: Partition, horizon: int | None, optimum: str) -> S
             _, hi, cut_hi = mdp.bounded_until_bracket(model, part, horizon, maximize=maximize, nature=nat_hi)
             cut = cut or cut_hi
         lo, hi = _hull(lo, hi)
-        return StateValues(lo, hi, part.yes, part.no, state_error(model, min(horizon, mdp.step_budget(model))),
+        return StateValues(lo, hi, part.yes, part.no, state_error(model, _steps(model, horizon, cut)),
                            "robust-value-iteration" if model.is_interval else "value-iteration",
                            partition=part, truncated=cut)
     # interval iteration; the bracket itself is reported (a midpoint may exclude the value)

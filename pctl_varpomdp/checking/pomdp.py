@@ -55,7 +55,7 @@ import numpy as np
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
-from pctl_varpomdp.checking.observable import state_error as _state_error
+from pctl_varpomdp.checking.observable import _steps, state_error as _state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.errors import CheckError
@@ -185,14 +185,14 @@ def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bo
         return Relaxation(bound, None, bound, other_side=float(b0 @ (r.lower if maximize else r.upper)))
     k = int(horizon)
     lo_vec, up_vec, cut = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=nature)
-    lo, hi = at_belief(b0, lo_vec, up_vec, part.yes, part.no, _state_error(model, min(k, mdp.step_budget(model))))
+    lo, hi = at_belief(b0, lo_vec, up_vec, part.yes, part.no, _state_error(model, _steps(model, k, cut)))
     mdp_bound = hi if maximize else lo
     if cut:  # QMDP would need the same k steps again
         return Relaxation(mdp_bound, None, mdp_bound, (
             f"horizon {k} is beyond the value-iteration budget of {mdp.step_budget(model)} steps: "
             "the fully observable bound is that of the truncated iteration (sound, not tight)",))
     q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=nature) @ b0
-    err = _state_error(model, min(k, mdp.step_budget(model))) + gamma(model.num_states + 1)
+    err = _state_error(model, k) + gamma(model.num_states + 1)
     qmdp = _sound(float(q.max() if maximize else q.min()), err, upward=maximize)
     return Relaxation(mdp_bound, qmdp, min(mdp_bound, qmdp) if maximize else max(mdp_bound, qmdp))
 
