@@ -59,7 +59,13 @@ def sum_error(terms: int) -> float:
 
 
 def outward(lower: float, upper: float, error: float) -> tuple[float, float]:
-    """``[lower - error, upper + error]`` rounded one ulp further out, clipped to [0, 1]."""
+    """``[lower - error, upper + error]`` rounded one ulp further out, clipped to [0, 1].
+
+    ``error == 0`` means the computation was exact (a single product with 1.0, one stored entry):
+    nothing to widen.
+    """
+    if error == 0.0:
+        return max(float(lower), 0.0), min(float(upper), 1.0)
     lo = float(np.nextafter(lower - error, -np.inf)) if lower > 0.0 else 0.0
     hi = float(np.nextafter(upper + error, np.inf)) if upper < 1.0 else 1.0
     return max(lo, 0.0), min(hi, 1.0)

@@ -310,13 +310,32 @@ class _Checker:
             comparison, p = node.comparison, _threshold(node)
             optimum = _optimum_of_bound(comparison)
         out = self.bracket(node.path, optimum)
+        verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
+        if verdict == "unknown" and comparison is not None and self.model.is_fully_observable:
+            out = self._rational(node.path, optimum, out)
+            verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
         br = out.bracket
-        verdict, check_delta = verdict_and_delta(comparison, p, br)
         return CheckResult(
             name=name, formula=str(node), verdict=verdict, estimate=br.estimate, lower=br.lower, upper=br.upper,
             confidence=self._confidence(check_delta), eps_B=out.eps_B, error_bound=out.error_bound,
             horizon=out.horizon, partition=out.partition, quantity=out.quantity, pbvi_value=out.pbvi_value,
             method=out.method, notes=out.notes, details=self._deltas(out.details, check_delta), policy=out.policy)
+
+    def _rational(self, path, optimum: str, out: _Outcome) -> _Outcome:
+        """``out`` with the value recomputed in exact rational arithmetic where that is cheap (see
+        :func:`observable.exact_value`): the bracket becomes the two floats around the exact value."""
+        red = _reduce(path)
+        until_opt = _FLIP[optimum] if red.negated else optimum
+        exact = observable.exact_value(self.model, self.b0, self._state_values(red, until_opt), red.horizon,
+                                       until_opt)
+        if exact is None:
+            return out
+        exact = 1 - exact if red.negated else exact
+        lo, hi = observable.rational_bracket(exact)
+        return dataclasses.replace(out, bracket=Bracket(lo, hi, float(exact)), method=out.method + "+rational",
+                                   notes=out.notes + ("the floating-point bracket straddled the threshold; the value "
+                                                      "was recomputed in exact rational arithmetic of the model's "
+                                                      "entries",))
 
     def _confidence(self, check_delta: float) -> float:
         return max(0.0, 1.0 - self.model_delta - check_delta)

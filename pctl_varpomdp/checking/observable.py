@@ -5,12 +5,15 @@ inside the intervals): bounded until by value iteration, unbounded until by inte
 iteration, X by one step.  Every value comes with a bound on its floating-point error
 (:func:`~.bracket.rounding_error`) and the states whose value is exactly 1 / 0 by graph
 analysis (Prob0 / Prob1 or, for X, the transition pattern), so :func:`at_b0` can round
-the bracket outward without touching exact values.
+the bracket outward without touching exact values.  Where that bracket straddles a
+threshold, :func:`exact_value` recomputes X and bounded until of a small point model in
+exact rational arithmetic.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
@@ -179,3 +182,51 @@ def at_b0(model, b0: np.ndarray, values: StateValues, horizon: int | None, optim
         if not values.converged:
             notes.append("interval iteration stopped before the bounds met; the bracket is sound but not tight")
     return Bracket(lo, hi, est), tuple(notes), details
+
+
+# ------------------------------------------------------------------ exact rational fallback
+RATIONAL_BUDGET = 200_000  # Fraction multiply-adds; beyond it no exact fallback (Python arithmetic)
+
+
+def exact_value(model, b0: np.ndarray, values: StateValues, horizon: int | None, optimum: str) -> Fraction | None:
+    """The value at b0 in exact rational arithmetic of the model's float entries, or None.
+
+    Only for point models, X and bounded until, and at most ``RATIONAL_BUDGET`` operations:
+    the checker calls it when the float bracket straddles a threshold, so a value within
+    rounding error of it is still decided exactly.  (Python loops over states: small models only.)
+    """
+    if model.is_interval or (horizon is None and values.sat_next is None):
+        return None
+    stacked = structure.stacked(model, "point")
+    steps = 1 if values.sat_next is not None else int(horizon)
+    if steps * max(stacked.nnz, 1) > RATIONAL_BUDGET:
+        return None
+    S, A = model.num_states, model.num_actions
+    pick = max if optimum == "max" else min
+    enabled = np.asarray(model.enabled, bool)
+    rows = [[[(int(j), Fraction(float(p))) for j, p in zip(stacked.indices[stacked.indptr[a * S + s]:
+                                                                       stacked.indptr[a * S + s + 1]],
+                                                          stacked.data[stacked.indptr[a * S + s]:
+                                                                       stacked.indptr[a * S + s + 1]])]
+             for a in range(A) if enabled[s, a]] for s in range(S)]
+    if values.sat_next is not None:
+        target = [Fraction(int(x)) for x in values.sat_next]
+        v = [pick(sum(p * target[j] for j, p in row) for row in rows[s]) for s in range(S)]
+    else:
+        yes, no = values.partition.yes, values.partition.no
+        v = [Fraction(int(x)) for x in yes]
+        maybe = [s for s in range(S) if not (yes[s] or no[s])]
+        for _ in range(steps):
+            new = list(v)
+            for s in maybe:
+                new[s] = pick(sum(p * v[j] for j, p in row) for row in rows[s])
+            v = new
+    return sum((Fraction(float(b)) * v[s] for s, b in enumerate(b0) if b > 0), Fraction(0))
+
+
+def rational_bracket(value: Fraction) -> tuple[float, float]:
+    """The two floats nearest ``value`` from below and above (equal when it is a float)."""
+    x = float(value)
+    lo = x if Fraction(x) <= value else float(np.nextafter(x, -np.inf))
+    hi = x if Fraction(x) >= value else float(np.nextafter(x, np.inf))
+    return max(lo, 0.0), min(hi, 1.0)

@@ -266,3 +266,19 @@ def test_a_stream_reproduces_a_result_and_horizons_of_a_sweep_draw_their_own():
     r3 = check(model, 'Pmax=? [ F<=3 "Fail" ]', stream=k3, **FAST)
     r3_other = check(model, 'Pmax=? [ F<=3 "Fail" ]', stream=k4, **FAST)
     assert r3.details["successes"] != r3_other.details["successes"]
+
+
+def test_a_value_at_the_threshold_is_decided_in_exact_rational_arithmetic():
+    # 0.2 + 0.6 * 0.5 is exactly 1/2 in the rationals of these floats; the float bracket, rounded
+    # outward, straddles 0.5, and the small model is recomputed exactly
+    T = _csr([[0, 0.6, 0.2, 0.2], [0, 0, 0.5, 0.5], [0, 0, 1, 0], [0, 0, 0, 1]])
+    m = VarPomdp(("s0", "s1", "g", "f"), ("go",), (T,), {"g": np.array([0, 0, 1, 0], bool)}, np.array([1.0, 0, 0, 0]))
+    assert Fraction(0.2) + Fraction(0.6) * Fraction(0.5) == Fraction(1, 2)
+    verdicts = {op: check(m, f'P{op}0.5 [ F<=2 "g" ]') for op in ("<=", "<", ">=", ">")}
+    assert {op: r.verdict for op, r in verdicts.items()} == {"<=": "satisfied", "<": "violated", ">=": "satisfied",
+                                                            ">": "violated"}
+    r = verdicts["<="]
+    assert (r.lower, r.upper) == (0.5, 0.5) and r.method.endswith("+rational") and r.confidence == 1.0
+    # a query is not recomputed: its bracket is the outward-rounded float one
+    q = check(m, 'P=? [ F<=2 "g" ]')
+    assert q.lower < 0.5 < q.upper and not q.method.endswith("+rational")
