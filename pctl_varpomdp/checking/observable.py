@@ -185,7 +185,7 @@ def at_b0(model, b0: np.ndarray, values: StateValues, horizon: int | None, optim
 
 
 # ------------------------------------------------------------------ exact rational fallback
-RATIONAL_BUDGET = 200_000  # Fraction multiply-adds; beyond it no exact fallback (Python arithmetic)
+RATIONAL_BUDGET = 100_000  # Fraction multiply-adds (about 1 s at most); beyond it no exact fallback
 
 
 def exact_value(model, b0: np.ndarray, values: StateValues, horizon: int | None, optimum: str) -> Fraction | None:
@@ -229,4 +229,5 @@ def rational_bracket(value: Fraction) -> tuple[float, float]:
     x = float(value)
     lo = x if Fraction(x) <= value else float(np.nextafter(x, -np.inf))
     hi = x if Fraction(x) >= value else float(np.nextafter(x, np.inf))
-    return max(lo, 0.0), min(hi, 1.0)
+    # rows that sum to a hair above 1 in the rationals can give a value above 1: a probability is in [0, 1]
+    return min(max(lo, 0.0), 1.0), min(max(hi, 0.0), 1.0)

@@ -282,3 +282,11 @@ def test_a_value_at_the_threshold_is_decided_in_exact_rational_arithmetic():
     # a query is not recomputed: its bracket is the outward-rounded float one
     q = check(m, 'P=? [ F<=2 "g" ]')
     assert q.lower < 0.5 < q.upper and not q.method.endswith("+rational")
+
+
+def test_rational_values_above_one_are_clipped_to_a_probability():
+    from pctl_varpomdp.checking.observable import rational_bracket
+    assert rational_bracket(Fraction(1) + Fraction(1, 10**17)) == (1.0, 1.0)
+    assert rational_bracket(Fraction(-1, 10**20)) == (0.0, 0.0)
+    lo, hi = rational_bracket(Fraction(1, 3))
+    assert Fraction(lo) < Fraction(1, 3) < Fraction(hi) and np.nextafter(lo, 1) == hi
