@@ -33,7 +33,8 @@ def add_arguments(parser):
     parser.add_argument("--iterations", type=int, default=200, metavar="N", help="MCMC iterations per chain (default %(default)s)")
     parser.add_argument("--chains", type=int, default=2, metavar="C", help="independent MCMC chains, run in parallel (default %(default)s)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed of learning and checking (default %(default)s)")
-    parser.add_argument("--out", metavar="DIR", help="write data, model.json and segmentation.json here")
+    parser.add_argument("--out", metavar="DIR", help="write data, model.json (six demonstrations), segmentation.json "
+                        "and model-more-data.json (after the extra demonstrations) here")
     parser.add_argument("--props", metavar="FILE.pctl", help="check these properties instead of driving.pctl")
     parser.add_argument("--delta", type=float, default=0.01, metavar="D",
                         help="transition intervals hold simultaneously with probability >= 1 - D, conditional on the "
@@ -44,6 +45,9 @@ def add_arguments(parser):
                         help="simulated episodes per PBVI policy evaluation (default %(default)s)")
     parser.add_argument("--max-time", type=float, default=90.0, metavar="SEC",
                         help="stop the sampler after SEC seconds even if iterations remain (default 90)")
+    parser.add_argument("--more-data", type=int, default=50, metavar="M",
+                        help="after the first check, collect the further demonstrations the projection asks for, up to "
+                        "M times the first six in all, and check again (0: skip; default %(default)s)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
@@ -60,6 +64,39 @@ def _result_line(r) -> str:
             f"  conf {r.confidence if r.confidence is not None else '-'}  {r.formula}")
 
 
+def more_data_lines(first, more, base_series: int) -> list[str]:
+    """The report's "how much more data" part: the projection of every unknown verdict, each round, and
+    which verdicts changed."""
+    lines = ["how much more data (projection: m x today's transition counts at the same frequencies; "
+             "not a guarantee):"]
+    unknown = [r for r in first if r.error is None and r.verdict == "unknown"]
+    for r in unknown:
+        need = r.details.get("data_needed", "n/a")
+        text = "none up to 100x" if need is None else (f"{need}x" if need != "n/a" else "not projected")
+        lines.append(f"  {(r.name or r.formula):<20} unknown    data needed: {text}")
+        note = r.details.get("data_needed_note")
+        if note and need is None:
+            lines.append(f"  {'':<20} ({note.split('; a projection')[0]})")
+    if not unknown:
+        lines.append("  (no unknown verdict)")
+    for i, rnd in enumerate(more.rounds, start=1):
+        lines.append(f"more data, round {i}: {rnd.reason}; simulated {rnd.demonstrations} further demonstrations, "
+                     f"segmented with the learned modes (Viterbi, no new sampler run), {rnd.transitions} "
+                     f"transitions recounted; now {rnd.total_multiple * base_series} demonstrations "
+                     f"({rnd.total_multiple}x):")
+        for r in rnd.results:
+            lines.append(_result_line(r))
+    lines.append(f"more data: stopped because {more.stopped}")
+    if more.final is not None:
+        before = {r.name or r.formula: r for r in first}
+        changed = [(before[r.name or r.formula], r) for r in more.final.results
+                   if (r.name or r.formula) in before and before[r.name or r.formula].verdict != r.verdict]
+        for old, new in changed:
+            lines.append(f"  {(new.name or new.formula):<20} {old.verdict} -> {new.verdict} with "
+                         f"{more.final.total_multiple}x the data, bracket [{_fmt(new.lower)}, {_fmt(new.upper)}]")
+    return lines
+
+
 def _flag(name: str) -> str:
     return "--" + name.replace("_", "-")
 
@@ -69,6 +106,7 @@ def run(args) -> int:
 
     from pctl_varpomdp.checking import check_properties
     from pctl_varpomdp.examples import driving
+    from pctl_varpomdp.examples.more_data import collect_until_decided
     from pctl_varpomdp.learning.data import load_demonstrations
     from pctl_varpomdp.learning.metrics import contingency, hamming_distance, majority_mapping, map_labels
     from pctl_varpomdp.learning.pipeline import (check_learning_options, diagnostics_text, fit_sampler,
@@ -83,6 +121,8 @@ def run(args) -> int:
                            min_mode_rows=args.min_mode_rows, max_time=args.max_time, seed=args.seed, spell=_flag)
     if args.episodes < 1:
         raise PctlVarpomdpError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.more_data < 0:
+        raise PctlVarpomdpError(f"--more-data must be >= 0 (0: no extra demonstrations), got {args.more_data}")
     if args.props and not Path(args.props).is_file():
         raise PctlVarpomdpError(f"--props {args.props!r}: no such property file")
     say = (lambda msg: None) if (args.quiet or args.json) else (lambda msg: print(msg, file=sys.stderr))
@@ -136,6 +176,16 @@ def run(args) -> int:
         per_action = {a: check_properties(restrict(model, i), pfile, **check_kwargs)
                       for i, a in enumerate(model.actions)}
         check_seconds = time.perf_counter() - t1
+        more = None
+        t2 = time.perf_counter()
+        if args.more_data > 1:
+            say("demo: collecting the further demonstrations the projection asks for")
+            more = collect_until_decided(model, results, lambda m: check_properties(m, pfile, **check_kwargs),
+                                         base_series=len(paths), seed=driving.DEFAULT_SEED,
+                                         max_total=args.more_data, name="driving-learned-more-data")
+            if args.out and more.final is not None:
+                save_model(more.final.model, out / "model-more-data.json")
+        more_seconds = time.perf_counter() - t2
     total = time.perf_counter() - started
 
     usage_true = np.bincount(np.concatenate([t[t >= 0] for t in true]), minlength=len(truth["modes"]))
@@ -162,8 +212,9 @@ def run(args) -> int:
         "properties": [r.to_json() for r in results],
         "point_model": [r.to_json() for r in point_results],
         "policies": {a: [r.to_json() for r in rs] for a, rs in per_action.items()},
+        "more_data": None if more is None else more.to_json(),
         "seconds": {"learning": round(learn_seconds, 2), "checking": round(check_seconds, 2),
-                    "total": round(total, 2)},
+                    "more_data": round(more_seconds, 2), "total": round(total, 2)},
         "out": str(out) if args.out else None,
     }
     if args.json:
@@ -204,6 +255,12 @@ def run(args) -> int:
         print(f"policy: always {a!r} (model restricted to this action)")
         for r in rs:
             print(_result_line(r))
-    print(f"time: learning {learn_seconds:.1f} s, checking {check_seconds:.1f} s, total {total:.1f} s"
-          + (f"; wrote {out}/model.json, {out}/segmentation.json" if args.out else ""))
+    if more is not None:
+        for line in more_data_lines(results, more, len(paths)):
+            print(line)
+    wrote = [f"{out}/model.json", f"{out}/segmentation.json"]
+    if more is not None and more.final is not None:
+        wrote.append(f"{out}/model-more-data.json")
+    print(f"time: learning {learn_seconds:.1f} s, checking {check_seconds:.1f} s, more data {more_seconds:.1f} s, "
+          f"total {total:.1f} s" + (f"; wrote {', '.join(wrote)}" if args.out else ""))
     return 0

@@ -58,6 +58,13 @@ class MoreData:
     def final(self) -> MoreDataRound | None:
         return self.rounds[-1] if self.rounds else None
 
+    def to_json(self) -> dict:
+        return {"rounds": [{"multiple": r.multiple, "reason": r.reason, "targets": list(r.targets),
+                            "demonstrations": r.demonstrations, "transitions": r.transitions,
+                            "total_multiple": r.total_multiple, "properties": [x.to_json() for x in r.results]}
+                           for r in self.rounds],
+                "stopped": self.stopped}
+
 
 def choose_multiple(results: Sequence, limit: int) -> tuple[int | None, str, tuple[str, ...]]:
     """The largest finite ``details.data_needed`` <= ``limit`` over unknown verdicts, why, and the names
