@@ -24,6 +24,18 @@ def _verdict(r: CheckResult) -> str:
     return r.verdict or "value"
 
 
+def _data_needed(r: CheckResult) -> str:
+    """"10x": the projected count multiple that decides an unknown verdict; ">100x": none up to the
+    last multiple tried; "-": not projected (decided, a query, or no recorded counts)."""
+    if "data_needed" not in (r.details or {}):
+        return "-"
+    m = r.details["data_needed"]
+    if m is None:
+        steps = r.details.get("data_needed_projection") or []
+        return f">{steps[-1]['multiple']}x" if steps else "?"
+    return f"{m}x"
+
+
 def model_summary(model) -> str:
     kind = "fully observable" if model.is_fully_observable else "partially observable"
     if model.is_interval:
@@ -65,12 +77,12 @@ def _joint_line(results: Sequence[CheckResult]) -> str | None:
 
 def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool = True) -> str:
     """Plain-text table, one row per property, errors and notes below."""
-    headers = ("name", "verdict", "estimate", "[lower, upper]", "confidence", "quantity", "eps_B", "error_bound",
-               "seconds", "formula")
+    headers = ("name", "verdict", "estimate", "[lower, upper]", "confidence", "data needed", "quantity", "eps_B",
+               "error_bound", "seconds", "formula")
     rows = []
     for i, r in enumerate(results, 1):
         rows.append((r.name or f"#{i}", _verdict(r), _num(r.estimate), _bracket(r),
-                     "-" if r.confidence is None else f"{r.confidence:g}", r.quantity or "-",
+                     "-" if r.confidence is None else f"{r.confidence:g}", _data_needed(r), r.quantity or "-",
                      _num(r.eps_B), _num(r.error_bound), "-" if r.seconds is None else f"{r.seconds:.2f}",
                      r.formula))
     widths = [max(len(h), *(len(row[j]) for row in rows)) if rows else len(h) for j, h in enumerate(headers)]
@@ -99,6 +111,8 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
                                  []).append(label)
             if r.details.get("error_bound_vacuous"):
                 extra.append(f"{label}: error_bound >= 1 is vacuous (no guarantee)")
+            if r.details.get("data_needed_note"):
+                extra.append(f"{label}: data needed: {r.details['data_needed_note']}")
             for n in r.notes:
                 notes.setdefault(n, []).append(label)
     # a note shared by several properties is printed once

@@ -436,9 +436,35 @@ def _check_one(model, formula, name, values, options, stream) -> CheckResult:
     try:
         resolved = resolve(formula, values)
         res = dataclasses.replace(_Checker(model, options, stream).top(resolved, name), formula=str(formula))
+        if options.data_needed and res.verdict == "unknown" and model.is_interval:
+            res = _with_data_needed(model, resolved, name, options, stream, res)
     except PctlVarpomdpError as err:
         res = CheckResult(name=name, formula=str(formula), error=str(err), method="error")
     return dataclasses.replace(res, seconds=time.perf_counter() - start)
+
+
+def _with_data_needed(model, resolved, name, options: CheckOptions, stream, res: CheckResult) -> CheckResult:
+    """``res`` with ``details.data_needed`` when the model records its transition counts: the smallest
+    count multiple whose exact bracket decides the property (a projection; see checking/data_needed.py)."""
+    from pctl_varpomdp.checking.data_needed import project_data_needed
+    from pctl_varpomdp.errors import DataError
+    from pctl_varpomdp.learning.projection import recorded_counts
+    from pctl_varpomdp.model.transforms import point_model
+
+    try:
+        if recorded_counts(model) is None:
+            return res
+    except DataError as err:
+        return dataclasses.replace(res, details={**res.details, "data_needed": None,
+                                                 "data_needed_note": f"no projection: {err}"})
+    exact = options.with_(exact_only=True, data_needed=False)
+
+    def decide(m):
+        r = _Checker(m, exact, stream).top(resolved, name)
+        return r.verdict, r.lower, r.upper
+
+    proj = project_data_needed(model, decide, limit_model=point_model(model))
+    return dataclasses.replace(res, details={**res.details, **proj.details()})
 
 
 def resolve_options(options: CheckOptions | None, settings: Mapping[str, Any]) -> CheckOptions:

@@ -22,7 +22,7 @@ from typing import Any, Callable, Literal, get_args
 from pctl_varpomdp.errors import CheckError
 
 PbviMode = Literal["history", "paper"]
-IntervalPolicy = Literal["exclude", "point"]
+IntervalPolicy = Literal["robust", "exclude", "point"]
 Progress = Callable[[str], None]
 """``progress(message)``: "PBVI (history mode): stage t of k", "policy evaluation: i of N episodes"."""
 
@@ -104,18 +104,26 @@ class CheckOptions:
     policy; ``unbounded_horizon``: bounded horizon of the policy/blind side of an
     unbounded U on a POMDP (None: the first of 10, 20, 40, 80 at which the fully
     observable bounded value is within 0.005 of the unbounded one);
-    ``interval_policy`` on interval models: "exclude" keeps the point-model policy's
-    Clopper–Pearson limit out of the bracket (which then holds for every model inside
-    the intervals), "point" puts it in (the bracket then certifies the point model
-    only); ``beam_width`` of the blind-sequence search when it is not exhaustive (None:
-    2000); ``pbvi`` the planner's settings; ``progress`` a callback for long runs.
+    ``interval_policy`` on interval models: "robust" (default) also runs the policy on the
+    coupling of every model inside the intervals (``checking/robust_policy.py``) and puts
+    that Clopper–Pearson limit into the bracket when it is tighter (the bracket holds for
+    every model inside the intervals), "exclude" keeps every policy bound out of it (exact
+    sides only), "point" puts the point-model policy's limit in (the bracket then
+    certifies the point model only); ``exact_only``: skip PBVI planning and simulation
+    altogether (the bracket is the fully observable and blind bounds); ``data_needed``:
+    project every ``unknown`` verdict on a model with recorded transition counts to more
+    data (``checking/data_needed.py``); ``beam_width`` of the blind-sequence search
+    when it is not exhaustive (None: 2000); ``pbvi`` the planner's settings; ``progress``
+    a callback for long runs.
     """
 
     seed: int = 0
     confidence: float = 0.99
     episodes: int = 10_000
     unbounded_horizon: int | None = None
-    interval_policy: IntervalPolicy = "exclude"
+    interval_policy: IntervalPolicy = "robust"
+    exact_only: bool = False
+    data_needed: bool = True
     beam_width: int | None = None
     pbvi: PbviSettings = field(default_factory=PbviSettings)
     progress: Progress | None = field(default=None, compare=False, repr=False)
@@ -138,6 +146,9 @@ class CheckOptions:
         set_("interval_policy", _choice("interval_policy", self.interval_policy, INTERVAL_POLICIES))
         if self.beam_width is not None:
             set_("beam_width", _positive_int("beam_width", self.beam_width))
+        for flag in ("exact_only", "data_needed"):
+            if not isinstance(getattr(self, flag), bool):
+                raise CheckError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         if not isinstance(self.pbvi, PbviSettings):
             raise CheckError(f"pbvi must be a PbviSettings, got {type(self.pbvi).__name__}")
         if self.progress is not None and not callable(self.progress):

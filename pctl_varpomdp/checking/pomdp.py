@@ -25,12 +25,15 @@ prefix (a prefix's P(yes) is a lower bound, its P(not in no) an upper one); the 
 observable side keeps the full horizon.
 
 Interval models: the exact sides use robust values (worst case for the side that
-must hold for every model), so by default (``interval_policy="exclude"``) the bracket
-holds for every model inside the intervals.  The policy is still simulated on the
-point estimate: its success rate feeds ``estimate`` and its Clopper–Pearson limit is
-reported as ``policy_bound`` (a bound for the point model only).
-``interval_policy="point"`` puts that limit into the bracket, which then certifies
-the point model rather than the whole set (a note says so).
+must hold for every model), so the bracket holds for every model inside the
+intervals.  The policy is simulated on the point estimate (its success rate feeds
+``estimate``, its Clopper–Pearson limit is reported as ``policy_bound``, a bound for
+the point model only) and, by default (``interval_policy="robust"``), also on the
+coupling of every model inside the intervals (:mod:`.robust_policy`): that limit,
+``robust_policy_bound``, holds for every model in the set and enters the bracket when
+it is tighter than the blind bound.  ``"exclude"`` keeps both out; ``"point"`` puts
+the point-model limit in, and the bracket then certifies the point model rather than
+the whole set (a note says so).
 
 Defaults (``benchmarks/bench_pbvi.py --modes`` / ``--sweep`` measure them): see
 :class:`~.options.CheckOptions`; unbounded U: the first horizon of 10, 20, 40, 80 at
@@ -48,6 +51,7 @@ Every exact side is widened by the a-priori rounding error of its computation
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +62,7 @@ from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
 from pctl_varpomdp.checking.observable import _steps, state_error as _state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
+from pctl_varpomdp.checking.robust_policy import RobustPolicyBound, coupled_policy_bound
 from pctl_varpomdp.errors import CheckError
 
 MEMORY_LIMIT = 1.5e9  # bytes PBVI may need (dense transitions, per-stage sample whitening)
@@ -103,10 +108,19 @@ class StatisticalSide:
     error_bound: float
     error_bound_model: str
     policy: pbvi.PbviPolicy | None = None
+    robust: RobustPolicyBound | None = None  # interval models: the bound for every model in the set
 
     @property
     def rate(self) -> float:
         return self.successes / self.episodes if self.episodes else 0.0
+
+    @property
+    def bracket_bound(self) -> float | None:
+        """The limit that may enter the bracket: the point-model one when ``in_bracket``, else the
+        robust one (None: neither)."""
+        if self.in_bracket:
+            return self.bound
+        return None if self.robust is None else self.robust.bound
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,6 +240,7 @@ def statistical_side(model, part: Partition, k: int, *, maximize: bool, prefix: 
     ``rng`` is split into independent planning, evaluation and eps_B-probe streams.
     """
     plan_rng, eval_rng, probe_rng = rng.spawn(3)
+    robust_rng = rng.spawn(1)[0]  # the fourth child: independent of planning and of the point-model run
     settings = options.pbvi
     b0 = np.asarray(model.initial_belief, dtype=float)
     trans = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
@@ -255,9 +270,16 @@ def statistical_side(model, part: Partition, k: int, *, maximize: bool, prefix: 
     # the Clopper-Pearson quantile is computed to about 1e-15; round it outward by a few ulps
     bound = _sound(ev.lower if maximize else ev.upper, 8 * 2.0 ** -53, upward=not maximize)
     in_bracket = not model.is_interval or options.interval_policy == "point"
+    robust = None
+    if model.is_interval and options.interval_policy == "robust":
+        lower = np.stack([m.toarray() for m in model.transitions_lower])
+        rb = coupled_policy_bound(robust_rng, lower, trans, obs, b0, model.initial_history, policy, terminal,
+                                  part.yes | part.no, maximize=maximize, episodes=options.episodes,
+                                  delta=options.delta, progress=options.progress)
+        robust = dataclasses.replace(rb, bound=_sound(rb.bound, 8 * 2.0 ** -53, upward=not maximize))
     return StatisticalSide(ev.episodes, ev.successes, bound, in_bracket, float(policy.value(b0)), float(eps_b),
                            eps_method, float(eps_b_sampled), float(eps_o), float(k * (eps_b + eps_o / 2.0)),
-                           _error_model_text(model, settings.mode), policy)
+                           _error_model_text(model, settings.mode), policy, robust)
 
 
 def combine(relax: Relaxation, blind_: BlindSide, stat: StatisticalSide | None, *, maximize: bool,
@@ -268,14 +290,15 @@ def combine(relax: Relaxation, blind_: BlindSide, stat: StatisticalSide | None, 
     if maximize and exact_inner > outer or not maximize and exact_inner < outer:
         exact_inner = outer  # two exact bounds of one value, crossed only by rounding
     inner, inner_exact = exact_inner, True
-    if stat is not None and stat.in_bracket:
-        tighter = stat.bound > inner if maximize else stat.bound < inner
-        crosses = stat.bound > outer if maximize else stat.bound < outer
+    candidate = None if stat is None else stat.bracket_bound
+    if candidate is not None:
+        tighter = candidate > inner if maximize else candidate < inner
+        crosses = candidate > outer if maximize else candidate < outer
         if crosses:
             # only the statistical side can cross an exact one (probability <= delta); never an empty bracket
-            notes.append(f"statistical bound {stat.bound:.6g} crossed the exact bound; replaced by the exact one")
+            notes.append(f"statistical bound {candidate:.6g} crossed the exact bound; replaced by the exact one")
         elif tighter:
-            inner, inner_exact = stat.bound, False
+            inner, inner_exact = candidate, False
     candidates = [v for v in (blind_.value, None if stat is None else stat.rate) if v is not None]
     best = max(candidates) if maximize else min(candidates)
     if maximize:
@@ -329,6 +352,8 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
     need = _pbvi_memory(model, opts, k)
     if k == 0 or gap <= 1e-12:
         notes.append("exact bounds coincide; PBVI not run")
+    elif opts.exact_only:
+        notes.append("exact sides only (exact_only): PBVI not run")
     elif need > MEMORY_LIMIT:
         notes.append(f"PBVI not run: it would need about {need / 1e9:.1f} GB for {model.num_states} states and "
                      f"{opts.pbvi.samples} samples per state and {opts.pbvi.belief_points} belief points over "
@@ -341,6 +366,14 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
                 notes.append("interval model: the policy was simulated on the point estimate; its "
                              "Clopper-Pearson limit is in the bracket, which therefore certifies the point "
                              "model only, not every model inside the intervals")
+            elif stat.robust is not None:
+                better = stat.robust.bound > blind_.value if maximize else stat.robust.bound < blind_.value
+                notes.append(f"interval model: the policy's Clopper-Pearson limit on the point estimate, "
+                             f"{stat.bound:.6g}, holds for that model only; on the coupling of every model inside "
+                             f"the intervals (their common lower mass, any other step counted against it) its "
+                             f"limit is {stat.robust.bound:.6g}, "
+                             + ("tighter than the blind bound, so it is in the bracket" if better else
+                                f"not tighter than the blind bound {blind_.value:.6g}"))
             else:
                 notes.append(f"interval model: the policy was simulated on the point estimate; its "
                              f"Clopper-Pearson limit {stat.bound:.6g} holds for that model only and is kept out "
@@ -357,18 +390,25 @@ def details(bounds: PomdpBounds, model) -> dict:
         "blind_value": bounds.blind.value, "blind_actions": [model.actions[a] for a in bounds.blind.actions],
         "mode": bounds.mode, "episodes": 0, "successes": 0, "policy_rate": None, "policy_bound": None,
         "eps_B_sampled": None, "eps_obs": None, "error_bound_model": None, "error_bound_vacuous": None,
+        "robust_policy_bound": None, "robust_policy_estimate": None, "robust_policy_scale": None,
     }
     if stat is not None:
         out.update(episodes=stat.episodes, successes=stat.successes, policy_rate=stat.rate,
                    policy_bound=stat.bound, eps_B_sampled=stat.eps_B_sampled, eps_obs=stat.eps_obs,
                    error_bound_model=stat.error_bound_model, error_bound_vacuous=stat.error_bound >= 1.0)
+        if stat.robust is not None:
+            # estimate: unbiased for the coupled probability (for max: of success, for min: of failure)
+            est = stat.robust.mean if bounds.maximize else 1.0 - stat.robust.mean
+            out.update(robust_policy_bound=stat.robust.bound, robust_policy_estimate=est,
+                       robust_policy_scale=stat.robust.scale)
     return out
 
 
 def complement_details(d: dict) -> dict:
     """Details of ``1 - value`` (the G / W / R dual): every probability flipped, the count too."""
     out = dict(d)
-    for key in ("mdp_value", "qmdp_value", "blind_value", "policy_rate", "policy_bound",
+    for key in ("mdp_value", "qmdp_value", "blind_value", "policy_rate", "policy_bound", "robust_policy_bound",
+                "robust_policy_estimate",
                 "fib_value", "sawtooth_value", "plan_value"):  # the last three: discrete-POMDP engine
         if out.get(key) is not None:
             out[key] = 1.0 - float(out[key])

@@ -55,8 +55,13 @@ def add_arguments(parser) -> None:
     opts.add_argument("--unbounded-horizon", dest="unbounded_horizon", type=int, metavar="K",
                       help="horizon of the policy/blind side of an unbounded U on a POMDP (default: adaptive)")
     opts.add_argument("--interval-policy", dest="interval_policy", choices=INTERVAL_POLICIES,
-                      help="interval models: keep the point-model policy bound out of the bracket (exclude, "
-                           "the default) or put it in (point)")
+                      help="interval models: put the policy's bound for every model inside the intervals into "
+                           "the bracket (robust, the default), keep policy bounds out (exclude) or put the "
+                           "point-model bound in (point: certifies the point model only)")
+    opts.add_argument("--exact-only", dest="exact_only", action="store_const", const=True,
+                      help="no PBVI planning or simulation: the bracket is the fully observable and blind bounds")
+    opts.add_argument("--no-data-needed", dest="data_needed", action="store_const", const=False,
+                      help="do not project unknown verdicts of learned models to more data")
     opts.add_argument("--beam-width", dest="beam_width", type=int, metavar="W",
                       help="width of the blind-sequence beam search when |A|^k is too large to enumerate")
     opts.add_argument("--mode", choices=PBVI_MODES, help="PBVI mode (default: history)")

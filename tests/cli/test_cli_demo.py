@@ -13,7 +13,7 @@ from pctl_varpomdp.model.io import load_model
 
 def test_demo_json_report(tmp_path):
     cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "10", "--chains", "1",
-           "--seed", "3", "--episodes", "200", "--json", "--out", str(tmp_path)]
+           "--seed", "3", "--episodes", "200", "--more-data", "5", "--json", "--out", str(tmp_path)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
@@ -29,6 +29,15 @@ def test_demo_json_report(tmp_path):
             assert r["lower"] <= r["estimate"] <= r["upper"]
             assert (r["verdict"] is None) == ("=?" in r["formula"])
             assert r["verdict"] in (None, "satisfied", "violated", "unknown")
+    for r in report["properties"]:   # every unknown verdict of the learned model is projected
+        assert (r["verdict"] == "unknown") == ("data_needed" in r["details"]), r
+    more = report["more_data"]
+    assert isinstance(more["stopped"], str)
+    assert all(rnd["total_multiple"] <= 5 and rnd["demonstrations"] > 0 for rnd in more["rounds"])
+    assert (tmp_path / "model-more-data.json").exists() == bool(more["rounds"])
+    if more["rounds"]:
+        bigger = load_model(tmp_path / "model-more-data.json")
+        assert bigger.metadata["added_demonstrations"]["series"] == sum(r["demonstrations"] for r in more["rounds"])
     model = load_model(tmp_path / "model.json")
     assert model.num_states == learning["num_modes"]
     assert (tmp_path / "segmentation.json").exists() and (tmp_path / "data" / "truth.json").exists()
@@ -36,7 +45,7 @@ def test_demo_json_report(tmp_path):
 
 def test_demo_text_report_sections():
     cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "5", "--chains", "1",
-           "--episodes", "100", "--quiet"]
+           "--episodes", "100", "--more-data", "0", "--quiet"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout

@@ -63,3 +63,25 @@ def test_budget_limits_the_multiple():
     more = collect_until_decided(model, [_result("a", "unknown", 10)], lambda m: [], base_series=2,
                                  max_total=5)
     assert more.rounds == () and "beyond the budget" in more.stopped
+
+
+def test_the_loop_decides_a_verdict_on_the_driving_scenario():
+    """Six true-mode demonstrations leave P<=0.2 [F<=10 off_lane] unknown; the rounds collect what the
+    projections ask for and the verdict is decided (exact sides only, to stay fast)."""
+    from pctl_varpomdp.checking import check_properties
+    from pctl_varpomdp.logic import parse_properties
+
+    sc = driving.default_scenario()
+    demos = driving.simulate(sc, driving.DEFAULT_LENGTHS, rng=np.random.default_rng(driving.DEFAULT_SEED))
+    segs = [np.where(np.arange(len(d.modes)) >= 1, d.modes, -1) for d in demos]
+    model = build_model(lags=sc.lags[:, None], offsets=sc.offsets, covs=sc.covs, segmentations=segs,
+                        series=[d.observations for d in demos], actions=[d.actions for d in demos],
+                        action_names=sc.actions, labels={"off_lane": [3]}, delta=0.01, name="truth-modes")
+    pfile = parse_properties('const int H = 10; "moderate": P<=0.2 [ F<=H "off_lane" ];')
+    check = lambda m: check_properties(m, pfile, exact_only=True)  # noqa: E731
+    first = check(model)
+    assert first[0].verdict == "unknown" and first[0].details["data_needed"] is not None
+    more = collect_until_decided(model, first, check, base_series=len(demos))
+    assert more.final is not None and more.final.results[0].verdict == "satisfied"
+    assert more.final.total_multiple <= 50
+    assert "data_needed" not in more.final.results[0].details    # decided: nothing to project

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -44,15 +46,14 @@ def test_scaled_model_is_the_estimate_from_m_times_the_counts():
 
 def test_recorded_counts_are_validated():
     model = _learned()
-    bad = VarPomdp(**{**model.__dict__, "metadata": {"transition_counts": {"a": [[1, 2], [3, 4]], "b": []}}})
+    bad = replace(model, metadata={"transition_counts": {"a": [[1, 2], [3, 4]], "b": []}})
     with pytest.raises(DataError, match=r"transition_counts\.a: shape"):
         recorded_counts(bad)
-    neg = VarPomdp(**{**model.__dict__, "metadata": {"transition_counts": {"a": (-COUNTS[0]).tolist(),
-                                                                            "b": COUNTS[1].tolist()}}})
+    neg = replace(model, metadata={"transition_counts": {"a": (-COUNTS[0]).tolist(), "b": COUNTS[1].tolist()}})
     with pytest.raises(DataError, match="non-negative integers"):
         recorded_counts(neg)
     with pytest.raises(DataError, match="no metadata.transition_counts"):
-        project_data_needed(VarPomdp(**{**model.__dict__, "metadata": {}}), lambda m: (None, 0, 1))
+        project_data_needed(replace(model, metadata={}), lambda m: (None, 0, 1))
 
 
 def _decide(formula):
