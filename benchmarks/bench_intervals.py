@@ -10,7 +10,10 @@ prints the mean and largest interval width, the robust (every model inside the i
 fully observable value of ``Pmax=? [ F<=H label ]`` -- the certified upper of the POMDP bracket --
 and the robust blind value, the exact side of its lower end. ``--multiples`` repeats this with
 m x the counts at the same frequencies (a projection, see pctl_varpomdp.learning.projection).
-Deterministic: no timing, no random draws.
+Deterministic: no timing, no random draws. ``--policy`` also runs the checker (PBVI, seed 0, 10^4
+episodes) on the default intervals at each multiple and prints the executed policy's bound for every
+model inside the intervals (``details.robust_policy_bound``) beside the blind and the robust fully
+observable lower values.
 """
 
 from __future__ import annotations
@@ -64,6 +67,7 @@ def main(argv=None) -> int:
     parser.add_argument("--horizon", type=int, default=10)
     parser.add_argument("--label", default="off_lane")
     parser.add_argument("--multiples", default="1", help="comma-separated count multiples (default 1)")
+    parser.add_argument("--policy", action="store_true", help="also the coupled policy bound (runs PBVI)")
     args = parser.parse_args(argv)
     base = load_model(args.model)
     counts = recorded_counts(base)
@@ -82,6 +86,21 @@ def main(argv=None) -> int:
             w = widths(model)
             up, lo = exact_sides(model, args.label, args.horizon)
             print(f"| {m} | {name} | {w.mean():.4f} | {w.max():.4f} | {up:.4f} | {lo:.6f} |")
+    if args.policy:
+        from pctl_varpomdp.checking import check
+
+        formula = f'Pmax=? [ F<={args.horizon} "{args.label}" ]'
+        print("| multiple | robust policy bound | blind | robust fully observable lower (ceiling) |")
+        print("|---|---|---|---|")
+        for m in (int(x) for x in args.multiples.split(",")):
+            model = scaled_model(base, m)
+            r = check(model, formula, data_needed=False)
+            target = model.label_mask(args.label)
+            part = Partition(yes=target, no=np.zeros_like(target), maybe=~target)
+            ceiling = float(model.initial_belief @ mdp.bounded_until_values(model, part, args.horizon,
+                                                                            maximize=True, nature="min"))
+            print(f"| {m} | {r.details['robust_policy_bound']:.6f} | {r.details['blind_value']:.6f} | "
+                  f"{ceiling:.6f} |")
     return 0
 
 
