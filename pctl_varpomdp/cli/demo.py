@@ -67,6 +67,8 @@ def _result_line(r) -> str:
 def more_data_lines(first, more, base_series: int) -> list[str]:
     """The report's "how much more data" part: the projection of every unknown verdict, each round, and
     which verdicts changed."""
+    from pctl_varpomdp.checking.data_needed import NOT_A_GUARANTEE
+
     lines = ["how much more data (projection: m x today's transition counts at the same frequencies; "
              "not a guarantee):"]
     unknown = [r for r in first if r.error is None and r.verdict == "unknown"]
@@ -76,7 +78,7 @@ def more_data_lines(first, more, base_series: int) -> list[str]:
         lines.append(f"  {(r.name or r.formula):<20} unknown    data needed: {text}")
         note = r.details.get("data_needed_note")
         if note and need is None:
-            lines.append(f"  {'':<20} ({note.split('; a projection')[0]})")
+            lines.append(f"  {'':<20} ({note.replace('; ' + NOT_A_GUARANTEE, '')})")
     if not unknown:
         lines.append("  (no unknown verdict)")
     for i, rnd in enumerate(more.rounds, start=1):
@@ -87,13 +89,14 @@ def more_data_lines(first, more, base_series: int) -> list[str]:
         for r in rnd.results:
             lines.append(_result_line(r))
     lines.append(f"more data: stopped because {more.stopped}")
-    if more.final is not None:
-        before = {r.name or r.formula: r for r in first}
-        changed = [(before[r.name or r.formula], r) for r in more.final.results
-                   if (r.name or r.formula) in before and before[r.name or r.formula].verdict != r.verdict]
-        for old, new in changed:
-            lines.append(f"  {(new.name or new.formula):<20} {old.verdict} -> {new.verdict} with "
-                         f"{more.final.total_multiple}x the data, bracket [{_fmt(new.lower)}, {_fmt(new.upper)}]")
+    for old in first:
+        key = old.name or old.formula
+        for rnd in more.rounds:
+            new = next((r for r in rnd.results if (r.name or r.formula) == key), None)
+            if new is not None and new.verdict != old.verdict:
+                lines.append(f"  {key:<20} {old.verdict} -> {new.verdict} with {rnd.total_multiple}x the data, "
+                             f"bracket [{_fmt(new.lower)}, {_fmt(new.upper)}]")
+                break
     return lines
 
 
