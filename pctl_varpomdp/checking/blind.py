@@ -118,8 +118,9 @@ def evaluate_sequences(model, part, sequences: np.ndarray, *, nature: str = "poi
 
 
 def best_blind_sequence(model, part, horizon: int, *, maximize: bool, nature: str = "point", belief=None,
-                        beam_width: int | None = None) -> BlindResult:
-    """Best open-loop sequence of length ``horizon`` for reaching yes through maybe."""
+                        beam_width: int | None = None, exhaustive: bool = True) -> BlindResult:
+    """Best open-loop sequence of length ``horizon`` for reaching yes through maybe (``exhaustive=False``:
+    always the beam search, cheaper; still the exact value of a real sequence)."""
     check_nature(model, nature)
     if horizon is None:
         raise CheckError("the blind bound needs a bounded horizon")
@@ -131,7 +132,7 @@ def best_blind_sequence(model, part, horizon: int, *, maximize: bool, nature: st
     count = A ** k
     # robust evaluation sorts every stored entry of every suffix: bound that work as well
     width = S if nature == "point" else max(S, structure.stacked(model).nnz // A)
-    if count <= EXHAUSTIVE_SEQUENCES and count * width <= BATCH_ENTRIES:
+    if exhaustive and count <= EXHAUSTIVE_SEQUENCES and count * width <= BATCH_ENTRIES:
         return _exhaustive(model, part, k, b, maximize, nature)
     return _beam(model, part, k, b, maximize, nature, beam_width or DEFAULT_BEAM_WIDTH)
 

@@ -443,6 +443,9 @@ def _check_one(model, formula, name, values, options, stream) -> CheckResult:
     return dataclasses.replace(res, seconds=time.perf_counter() - start)
 
 
+PROJECTION_BEAM = 128  # beam width of the blind side in data_needed projections
+
+
 def _with_data_needed(model, resolved, name, options: CheckOptions, stream, res: CheckResult) -> CheckResult:
     """``res`` with ``details.data_needed`` when the model records its transition counts: the smallest
     count multiple whose exact bracket decides the property (a projection; see checking/data_needed.py)."""
@@ -457,7 +460,9 @@ def _with_data_needed(model, resolved, name, options: CheckOptions, stream, res:
     except DataError as err:
         return dataclasses.replace(res, details={**res.details, "data_needed": None,
                                                  "data_needed_note": f"no projection: {err}"})
-    exact = options.with_(exact_only=True, data_needed=False)
+    # exact sides only, and the blind side by a narrow beam: a projection must stay cheap (a sound,
+    # possibly looser bracket; the projected need can only come out larger)
+    exact = options.with_(exact_only=True, data_needed=False, blind_exhaustive=False, beam_width=PROJECTION_BEAM)
 
     def decide(m):
         r = _Checker(m, exact, stream).top(resolved, name)

@@ -2,10 +2,12 @@
 
 For an ``unknown`` verdict on a model that records its transition counts
 (``metadata.transition_counts``), rebuild the intervals from ``m`` times those counts at the same
-empirical frequencies (:func:`pctl_varpomdp.learning.projection.scaled_model`) for m = 2, 5, 10, 20,
-50, 100, recompute the bracket's exact sides (robust fully observable and blind values; no policy
-simulation, so each step is cheap and deterministic) and report the first m whose bracket decides
-the property.
+empirical frequencies (:func:`pctl_varpomdp.learning.projection.scaled_model`) for m on the ladder
+2, 5, 10, 20, 50, 100, recompute the bracket's exact sides (robust fully observable and blind values; no
+policy simulation, so each step is deterministic) and report the smallest m whose bracket decides the
+property. The ladder is searched by bisection (the last multiple first, then halving), about three
+checks instead of six: at fixed frequencies more data only narrows the intervals, so a multiple that
+decides is followed by deciding ones.
 
 This is a projection, not a guarantee: it assumes the new data reproduce today's frequencies
 exactly. Real data move the frequencies (and so the point estimate and the intervals), and the
@@ -33,7 +35,8 @@ Decide = Callable[[object], tuple]
 @dataclass(frozen=True)
 class DataProjection:
     """``multiple``: the smallest count multiple whose projected bracket decides the property (None: none
-    up to the last tried); ``steps``: (multiple, verdict, lower, upper) per multiple tried; ``note``."""
+    up to the last of the ladder); ``steps``: (multiple, verdict, lower, upper) per multiple probed, in
+    increasing order; ``note``."""
 
     multiple: int | None
     steps: tuple[tuple[int, str | None, float, float], ...]
@@ -65,15 +68,32 @@ def project_data_needed(model, decide: Decide, *, multiples=DEFAULT_MULTIPLES,
     if recorded_counts(model) is None:
         raise DataError(f"{model.name or 'this model'} records no metadata.transition_counts; "
                         "a projection needs the counts behind the intervals")
-    steps = []
-    for m in multiples:
-        verdict, lower, upper = decide(scaled_model(model, int(m)))
-        steps.append((int(m), verdict, float(lower), float(upper)))
-        if _decided(verdict):
-            return DataProjection(int(m), tuple(steps),
-                                  f"{verdict} at {m}x the transition counts, bracket [{lower:.4g}, {upper:.4g}]; "
-                                  + NOT_A_GUARANTEE)
-    last = steps[-1]
+    ladder = sorted({int(m) for m in multiples})
+    if not ladder or ladder[0] < 1:
+        raise DataError(f"multiples must be positive integers, got {multiples!r}")
+    seen: dict[int, tuple] = {}
+
+    def probe(i: int) -> bool:
+        m = ladder[i]
+        verdict, lower, upper = decide(scaled_model(model, m))
+        seen[m] = (m, verdict, float(lower), float(upper))
+        return _decided(verdict)
+
+    def steps() -> tuple:
+        return tuple(seen[m] for m in sorted(seen))
+
+    if probe(len(ladder) - 1):
+        lo, hi = -1, len(ladder) - 1          # undecided below lo + 1 (at 1x: the caller's verdict), decided at hi
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if probe(mid):
+                hi = mid
+            else:
+                lo = mid
+        m, verdict, lower, upper = seen[ladder[hi]]
+        return DataProjection(m, steps(), f"{verdict} at {m}x the transition counts, bracket "
+                                          f"[{lower:.4g}, {upper:.4g}]; " + NOT_A_GUARANTEE)
+    last = seen[ladder[-1]]
     note = f"not decided by {last[0]}x the transition counts (bracket [{last[2]:.4g}, {last[3]:.4g}])"
     if limit_model is not None:
         verdict, lower, upper = decide(limit_model)
@@ -83,7 +103,7 @@ def project_data_needed(model, decide: Decide, *, multiples=DEFAULT_MULTIPLES,
         else:
             note += (f"; even the point estimate's exact bounds do not decide it ([{lower:.4g}, {upper:.4g}]): the "
                      "gap comes from partial observability (fully observable vs blind bounds), not from the data")
-    return DataProjection(None, tuple(steps), note + "; " + NOT_A_GUARANTEE)
+    return DataProjection(None, steps(), note + "; " + NOT_A_GUARANTEE)
 
 
 __all__ = ["DataProjection", "project_data_needed", "DEFAULT_MULTIPLES", "NOT_A_GUARANTEE"]

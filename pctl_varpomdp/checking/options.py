@@ -113,7 +113,8 @@ class CheckOptions:
     altogether (the bracket is the fully observable and blind bounds); ``data_needed``:
     project every ``unknown`` verdict on a model with recorded transition counts to more
     data (``checking/data_needed.py``); ``beam_width`` of the blind-sequence search
-    when it is not exhaustive (None: 2000); ``pbvi`` the planner's settings; ``progress``
+    when it is not exhaustive (None: 2000); ``blind_exhaustive``: False always uses the beam
+    (cheaper, possibly a worse sequence; the projection's checks use it); ``pbvi`` the planner's settings; ``progress``
     a callback for long runs.
     """
 
@@ -125,6 +126,7 @@ class CheckOptions:
     exact_only: bool = False
     data_needed: bool = True
     beam_width: int | None = None
+    blind_exhaustive: bool = True
     pbvi: PbviSettings = field(default_factory=PbviSettings)
     progress: Progress | None = field(default=None, compare=False, repr=False)
 
@@ -146,7 +148,7 @@ class CheckOptions:
         set_("interval_policy", _choice("interval_policy", self.interval_policy, INTERVAL_POLICIES))
         if self.beam_width is not None:
             set_("beam_width", _positive_int("beam_width", self.beam_width))
-        for flag in ("exact_only", "data_needed"):
+        for flag in ("exact_only", "data_needed", "blind_exhaustive"):
             if not isinstance(getattr(self, flag), bool):
                 raise CheckError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         if not isinstance(self.pbvi, PbviSettings):

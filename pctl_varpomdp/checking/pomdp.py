@@ -212,17 +212,18 @@ def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bo
 
 
 def blind_side(model, part: Partition, k: int, *, maximize: bool, prefix: bool,
-               beam_width: int | None = None) -> BlindSide:
+               beam_width: int | None = None, exhaustive: bool = True) -> BlindSide:
     """Best blind sequence for ``k`` steps (exact): lower bound for max, upper for min, rounded outward."""
     if prefix and not maximize:
         # upper bound on p_min: 1 - P(reach no within k), best sequence maximises P(no by k)
         swapped = Partition(yes=part.no, no=part.yes, maybe=part.maybe)
         res = blind.best_blind_sequence(model, swapped, k, maximize=True, nature=_nature(model, "min"),
-                                        beam_width=beam_width)
+                                        beam_width=beam_width, exhaustive=exhaustive)
         value = 1.0 - res.value
     else:
         res = blind.best_blind_sequence(model, part, k, maximize=maximize,
-                                        nature=_nature(model, "min" if maximize else "max"), beam_width=beam_width)
+                                        nature=_nature(model, "min" if maximize else "max"), beam_width=beam_width,
+                                        exhaustive=exhaustive)
         value = res.value
     support = np.asarray(model.initial_belief) > 0
     if part.yes[support].all() or part.no[support].all():
@@ -343,7 +344,8 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
                          + f"; the fully observable side is exact for {k} steps")
             k = MAX_PLANNING_HORIZON
     prefix = horizon is None or int(horizon) > MAX_PLANNING_HORIZON
-    blind_ = blind_side(model, part, k, maximize=maximize, prefix=prefix, beam_width=opts.beam_width)
+    blind_ = blind_side(model, part, k, maximize=maximize, prefix=prefix, beam_width=opts.beam_width,
+                        exhaustive=opts.blind_exhaustive)
     if not blind_.exhaustive:
         notes.append("blind bound from a beam search (not exhaustive): still the exact value of a real sequence")
 

@@ -12,8 +12,9 @@ from pctl_varpomdp.model.io import load_model
 
 
 def test_demo_json_report(tmp_path):
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "10", "--chains", "1",
-           "--seed", "3", "--episodes", "200", "--more-data", "5", "--json", "--out", str(tmp_path)]
+    # 40 iterations: a model of a few modes (10 give ~16, whose exhaustive blind searches dominate the run)
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "40", "--chains", "1",
+           "--seed", "3", "--episodes", "200", "--more-data", "10", "--json", "--out", str(tmp_path)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
@@ -33,7 +34,7 @@ def test_demo_json_report(tmp_path):
         assert (r["verdict"] == "unknown") == ("data_needed" in r["details"]), r
     more = report["more_data"]
     assert isinstance(more["stopped"], str)
-    assert all(rnd["total_multiple"] <= 5 and rnd["demonstrations"] > 0 for rnd in more["rounds"])
+    assert all(rnd["total_multiple"] <= 10 and rnd["demonstrations"] > 0 for rnd in more["rounds"])
     assert (tmp_path / "model-more-data.json").exists() == bool(more["rounds"])
     if more["rounds"]:
         bigger = load_model(tmp_path / "model-more-data.json")

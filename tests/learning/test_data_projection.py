@@ -71,13 +71,15 @@ def test_data_needed_is_the_first_multiple_whose_exact_bracket_decides():
     assert check(model, formula).verdict == "unknown"
     proj = project_data_needed(model, _decide(formula))
     assert proj.multiple == 20
-    # brute force: every smaller multiple on the ladder is undecided, this one decides
+    # brute force over the whole ladder: the bisection found the smallest deciding multiple
+    verdicts = {m: check(scaled_model(model, m), formula).verdict for m in (2, 5, 10, 20, 50, 100)}
+    assert min(m for m, v in verdicts.items() if v == "satisfied") == proj.multiple
     for m, verdict, lo, hi in proj.steps:
-        assert check(scaled_model(model, m), formula).verdict == verdict
-        assert (verdict == "satisfied") == (m == proj.multiple)
+        assert verdicts[m] == verdict
+    assert len(proj.steps) <= 4 and [s[0] for s in proj.steps] == sorted(s[0] for s in proj.steps)
     assert NOT_A_GUARANTEE in proj.note
     details = proj.details()
-    assert details["data_needed"] == proj.multiple and details["data_needed_projection"][-1]["multiple"] == proj.multiple
+    assert details["data_needed"] == proj.multiple and proj.multiple in [s["multiple"] for s in details["data_needed_projection"]]
 
 
 def test_no_multiple_up_to_100_gives_null_and_a_note():
@@ -85,6 +87,6 @@ def test_no_multiple_up_to_100_gives_null_and_a_note():
     point = check(point_model(model), 'Pmax=? [ F<=5 "goal" ]').lower
     formula = f'P<={point + 1e-4:.6f} [ F<=5 "goal" ]'   # decided only in the limit of far more data
     proj = project_data_needed(model, _decide(formula), limit_model=point_model(model))
-    assert proj.multiple is None and [s[0] for s in proj.steps] == [2, 5, 10, 20, 50, 100]
+    assert proj.multiple is None and [s[0] for s in proj.steps] == [100]    # undecided at the top: done
     assert "not decided by 100x" in proj.note and "still more data might" in proj.note
     assert proj.details()["data_needed"] is None
