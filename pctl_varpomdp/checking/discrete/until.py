@@ -294,6 +294,10 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
     mdp_root = float(w @ (R @ start))
     up = min(up, mdp_root)
     root_leaf = float(w @ np.maximum(R @ goal.terminal, leaf(R)))
+    if root_leaf > 0:
+        notes.append(f"belief supports: with probability {root_leaf:.6g} the initial observation gives a belief support "
+                     + ("from which yes is reached almost surely" if maximize else
+                        "inside no or from which yes is avoided surely"))
     lower, lower_exact, used, plan_value, policy_value = root_leaf, True, 0, root_leaf, None
     exact_lower = lower
     successes = episodes = 0
@@ -322,10 +326,15 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
             cp = clopper_pearson_lower(successes, episodes, opts.delta)
             if cp > lower:
                 lower, lower_exact = cp, False
-        notes.append(f"lower side: policy of horizon {used} on {P.shape[0]} belief points"
-                     + ("" if maximize else " reaching states or supports from which yes is avoided surely"))
-    notes.append(f"upper side: fast informed bound iterated {iters} times from the "
-                 + ("fully observable value" if maximize else "all-ones avoidance value"))
+        if maximize:
+            notes.append(f"lower bound: value of a horizon-{used} policy (PBVI on {P.shape[0]} belief points; a "
+                         "belief support that reaches yes almost surely counts as reaching it)")
+        else:
+            notes.append(f"upper bound: 1 - probability that a horizon-{used} policy (PBVI on {P.shape[0]} belief "
+                         "points) reaches a state or belief support from which yes is avoided surely")
+    notes.append(f"upper bound: fast informed bound iterated {iters} times from the fully observable value"
+                 if maximize else
+                 f"lower bound: 1 - fast informed bound on avoiding yes forever, iterated {iters} times from 1")
     rate = successes / episodes if episodes else None
     lo, hi, le, ue, est = _finish(maximize, lower, up, lower_exact, True, policy_value, rate)
     mirror = (lambda x: x) if maximize else (lambda x: 1.0 - x)
