@@ -295,8 +295,8 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
     up = min(up, mdp_root)
     root_leaf = float(w @ np.maximum(R @ goal.terminal, leaf(R)))
     if root_leaf > 0:
-        notes.append(f"belief supports: with probability {root_leaf:.6g} the initial observation gives a belief support "
-                     + ("from which yes is reached almost surely" if maximize else
+        notes.append(f"belief supports: with probability {root_leaf:.6g} the initial observation gives a "
+                     "belief support " + ("from which yes is reached almost surely" if maximize else
                         "inside no or from which yes is avoided surely"))
     lower, lower_exact, used, plan_value, policy_value = root_leaf, True, 0, root_leaf, None
     exact_lower = lower
