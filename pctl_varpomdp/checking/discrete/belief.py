@@ -5,7 +5,9 @@ states loop on every action (their value never changes), ``terminal`` (S,) is th
 collected at the horizon (``1_yes`` for reachability).
 
 Actions available at a belief are those enabled in *every* state of its support: the agent
-knows its belief, so it knows those actions are legal.
+knows its belief, so it knows those actions are legal.  The model must satisfy "states that
+can emit a common observation enable the same actions" (Storm's rule; :func:`make_problem`
+checks it), so after observing ``z`` the available set is exactly ``obs_actions[z]``.
 
 :func:`make_problem` also refines the observations of ``yes`` and ``no`` states (each observation
 is split into its maybe / yes / no parts).  This never changes an until probability: once the
@@ -13,9 +15,7 @@ state is in ``yes`` or ``no`` the outcome is decided and later actions do not ma
 that the extra information ("not decided yet") is true on every path that still counts, so each
 policy of the refined model has a policy of the original with the same value and vice versa.  It
 makes beliefs pure (inside ``yes``, inside ``no``, or disjoint from both), tightens the fast
-informed bound and lets the support analysis of :mod:`.support` see when yes is reached.  The model must satisfy "states that
-can emit a common observation enable the same actions" (Storm's rule; :func:`make_problem`
-checks it), so after observing ``z`` the available set is exactly ``obs_actions[z]``.
+informed bound and lets the support analysis of :mod:`.support` see when yes is reached.
 """
 
 from __future__ import annotations

@@ -155,7 +155,8 @@ def _max_side(problem: Problem, horizon: int, opts: DiscreteOptions, rng: np.ran
         cp = clopper_pearson_lower(successes, opts.episodes, opts.delta)
         if cp > lower:
             lower, lower_exact = cp, False
-    return _MaxSide(lower=float(lower), lower_exact=lower_exact, exact_lower=float(exact_lower), upper=float(min(saw, fibv)),
+    return _MaxSide(lower=float(lower), lower_exact=lower_exact, exact_lower=float(exact_lower),
+                    upper=float(min(saw, fibv)),
                     plan_value=plan_value, policy_value=exact, fib_value=fibv, sawtooth_value=saw,
                     episodes=opts.episodes if successes or (opts.episodes and exact is None) else 0,
                     successes=successes, points=tuple(p.shape[0] for p in sp.points[1:]),
