@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pctl_varpomdp.checking.discrete import evaluate, graph, pbvi, points, support, upper
-from pctl_varpomdp.checking.discrete.belief import Problem, make_problem, roots
+from pctl_varpomdp.checking.discrete.belief import Problem, make_problem, roots, step, unique_beliefs
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower
 
 DEFAULT_BUDGET = 400          # belief points per stage beyond the complete tree
@@ -45,7 +45,8 @@ STATIONARY_DEPTH = 15        # decisions whose stage points are pooled into the 
 class DiscreteOptions:
     """``budget`` belief points per stage, ``episodes`` of Monte Carlo (0: none), ``delta`` its
     failure probability, ``max_nodes`` for the exact tree evaluation, ``width`` the bracket
-    width at which unbounded iteration stops, ``seed``-independent: pass a Generator."""
+    width at which the unbounded horizon ladder ``ladder`` stops, ``refine`` rounds of adding the
+    beliefs the policy visits to the points (bounded U).  Randomness: pass a Generator."""
 
     budget: int = DEFAULT_BUDGET
     episodes: int = DEFAULT_EPISODES
@@ -117,7 +118,6 @@ def _root(problem: Problem, fn) -> float:
 def _visited(problem: Problem, policy: pbvi.Plan, cap: int) -> list[np.ndarray | None]:
     """Beliefs the greedy policy reaches at each stage (at most ``cap`` per stage, most likely
     first): points where the bounds matter most."""
-    from pctl_varpomdp.checking.discrete.belief import step, unique_beliefs
     out: list[np.ndarray | None] = [None] * (policy.horizon + 1)
     w, B = roots(problem)
     for t in range(policy.horizon, 0, -1):
@@ -241,7 +241,6 @@ def _stationary_points(problem: Problem, depth: int, budget: int, rng: np.random
     decisions pooled, thinned to ``budget`` by farthest-point selection (plus the roots)."""
     sp = points.stage_points(problem, depth, budget, rng)
     pool = np.concatenate([p for p in sp.points[1:] if p.size])
-    from pctl_varpomdp.checking.discrete.belief import unique_beliefs
     pool = unique_beliefs(pool)[0]
     if pool.shape[0] <= budget:
         return pool
