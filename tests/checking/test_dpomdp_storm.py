@@ -55,3 +55,29 @@ def test_step_bounded_widths_on_storm_models():
                 r = check(model, f"P{optimum}=? [ {until.format(k=k)} ]")
                 widths.append(r.upper - r.lower)
     assert np.mean(widths) <= 0.02
+
+
+def test_random_observation_model_through_check_and_json(tmp_path):
+    """A model with random (non-deterministic) observations and restricted actions, written as JSON
+    and read back, checks through ``check`` to brackets containing the oracle's value."""
+    import scipy.sparse as sp
+
+    from pctl_varpomdp.model.io import save_model
+    from pctl_varpomdp.model.varpomdp import DiscreteObservations, VarPomdp
+    from tests.oracles.dpomdp_tree import random_pomdp
+
+    T, O, en, b0, yes, no = random_pomdp(21, 5, 3, goal_action=True)
+    S, A = T.shape[1], T.shape[0]
+    T = T * en.T[:, :, None]             # disabled pairs: empty rows, as the model class wants
+    model = VarPomdp(states=tuple(f"s{i}" for i in range(S)), actions=tuple(f"a{i}" for i in range(A)),
+                     transitions=tuple(sp.csr_array(T[a]) for a in range(A)),
+                     labels={"goal": yes, "trap": no}, initial_belief=b0, enabled=en,
+                     observations=DiscreteObservations(tuple(f"z{i}" for i in range(O.shape[1])), O))
+    save_model(model, tmp_path / "m.json")
+    model = load_model(tmp_path / "m.json")
+    for k in (2, 4):
+        for optimum in ("max", "min"):
+            exact = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(), k,
+                                  maximize=optimum == "max")
+            r = check(model, f'P{optimum}=? [ !"trap" U<={k} "goal" ]')
+            assert r.lower - 1e-9 <= exact <= r.upper + 1e-9
