@@ -102,3 +102,19 @@ def test_almost_sure_needs_the_state_not_only_the_support():
     assert not support.almost_sure_supports(p, g, p.yes)[g.lookup(b0[None])[0]]
     r = until.unbounded_until(T, O, np.ones((3, 1), bool), b0, yes, no, maximize=True)
     assert r.lower - 1e-9 <= 0.5 <= r.upper + 1e-9
+
+
+def test_almost_sure_analysis_skipped_when_too_large(monkeypatch):
+    """Without the almost-sure sets the bracket is still sound, only wider, and says why."""
+    T = np.zeros((2, 3, 3))
+    T[0] = np.eye(3)                                   # stay: Prob1A does not apply
+    T[1, 0] = [0.5, 0.5, 0.0]
+    T[1, 1] = [0.0, 0.5, 0.5]
+    T[1, 2] = [0.0, 0.0, 1.0]
+    O = np.ones((3, 1))
+    en = np.ones((3, 2), bool)
+    b0, yes, no = np.array([1.0, 0.0, 0.0]), np.array([False, False, True]), np.zeros(3, bool)
+    monkeypatch.setattr(support, "PRODUCT_LIMIT", 0)
+    r = until.unbounded_until(T, O, en, b0, yes, no, maximize=True, options=until.DiscreteOptions(ladder=(5,)))
+    assert r.lower < 1.0 <= r.upper + 1e-12
+    assert any("almost-sure analysis skipped" in n for n in r.notes)

@@ -114,10 +114,16 @@ def safe_supports(g: SupportGraph, yes: np.ndarray) -> np.ndarray:
         safe = new
 
 
-def almost_sure_supports(problem: Problem, g: SupportGraph, yes: np.ndarray) -> np.ndarray:
-    """(N,) supports from which yes is reached with probability 1 (see the module doc)."""
+PRODUCT_LIMIT = 50_000_000  # (support, state, state, observation) entries the product edges may scan
+
+
+def almost_sure_supports(problem: Problem, g: SupportGraph, yes: np.ndarray) -> np.ndarray | None:
+    """(N,) supports from which yes is reached with probability 1 (see the module doc), or None when
+    the product of supports and states is too large to build (``PRODUCT_LIMIT``)."""
     N, S = g.supports.shape
     A = problem.num_actions
+    if N * S * S * problem.num_observations > PRODUCT_LIMIT:
+        return None
     target = (g.supports & ~yes[None, :]).sum(1) == 0
     # product edges (s, i) -> (s', succ[i, a, z]) for every available (i, a); node id = i * S + s
     Tpos, Opos = problem.T > 0, problem.O > 0

@@ -272,6 +272,9 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
         notes.append(f"support analysis capped at {sg.supports.shape[0]} supports: unexplored ones count as unknown")
     if maximize:
         winning = support.almost_sure_supports(prob, sg, prob.yes)
+        if winning is None:
+            winning = np.zeros(sg.supports.shape[0], bool)
+            notes.append("almost-sure analysis skipped (too many support-state pairs): no support counts as winning")
         goal = prob.with_terminal(prob.yes.astype(float))
         start = state_upper if state_upper is not None else graph.mdp_reach_upper(prob.T, prob.enabled,
                                                                                     prob.yes, prob.no)
