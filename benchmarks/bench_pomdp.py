@@ -42,6 +42,9 @@ CASES = [  # (DRN file, unbounded properties, step-bounded properties)
     (ROOT / "tests" / "model" / "storm" / "3x3grid.drn",
      ['Pmax=? [ F "goal" ]'],
      ['Pmax=? [ F<=4 "goal" ]', 'Pmax=? [ F<=6 "goal" ]']),
+    (FIXTURES / "storm_maze.drn",   # Storm's own DRN (stormpy.examples drn_pomdp_maze), rounded rows
+     ['Pmax=? [ F "goal" ]', 'Pmin=? [ F "goal" ]'],
+     ['Pmax=? [ F<=6 "goal" ]']),
     (FIXTURES / "maze_concise.drn",
      ['Pmax=? [ !"bad" U "goal" ]', 'Pmin=? [ !"bad" U "goal" ]'],
      ['Pmax=? [ !"bad" U<=10 "goal" ]', 'Pmin=? [ !"bad" U<=10 "goal" ]', 'Pmax=? [ !"bad" U<=20 "goal" ]']),

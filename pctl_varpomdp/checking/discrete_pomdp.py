@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pctl_varpomdp.checking import mdp
 from pctl_varpomdp.checking.bracket import Bracket, outward, rounding_error
 from pctl_varpomdp.checking.discrete import until
 from pctl_varpomdp.checking.options import CheckOptions, PbviSettings
@@ -59,16 +58,24 @@ def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximiz
     args = (T, O, model.enabled, model.initial_belief, part.yes, part.no)
     try:
         if horizon is None:
-            # the checker's interval iteration (end components collapsed) as the start of the upper side
-            _, up = mdp.unbounded_until_values(model, part, maximize=True)
-            b = until.unbounded_until(*args, maximize=maximize, options=eng, rng=rng, state_upper=up)
+            # the engine's own fully observable upper value (deflated iteration on the normalised rows)
+            b = until.unbounded_until(*args, maximize=maximize, options=eng, rng=rng)
         else:
             b = until.bounded_until(*args, int(horizon), maximize=maximize, options=eng, rng=rng)
     except ValueError as err:   # the engine's shape / consistency checks: a model the loader let through
         raise CheckError(f"discrete-observation model: {err}") from None
     S, Z = O.shape
     steps = (b.horizon_used or 0) + 2 * max(1, b.horizon_used or 1)
-    lo, hi = outward(b.lower, b.upper, rounding_error(steps, S * Z + 2))
+    notes = b.notes
+    # the engine normalises rows stored rounded in the file: k steps move a value by at most k times
+    # the largest row deviation (bounded U); for unbounded U that is not a bound, so say it
+    shift = steps * b.row_deviation if horizon is not None else 0.0
+    if b.row_deviation > 1e-15:
+        notes = notes + (f"probability rows deviate from 1 by up to {b.row_deviation:.2g} in the file (rounded "
+                         "numbers); they were normalised" + (f", the bracket widened by {shift:.2g}"
+                                                             if horizon is not None else
+                                                             "; the bracket is that of the normalised model"),)
+    lo, hi = outward(b.lower, b.upper, rounding_error(steps, S * Z + 2) + shift)
     exact_lo = b.exact_policy_bound if maximize else lo
     exact_hi = hi if maximize else b.exact_policy_bound
     statistical = not (b.lower_exact and b.upper_exact)
@@ -84,4 +91,4 @@ def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximiz
         "belief_points": list(b.points), "belief_tree_complete": b.complete, "bounded_horizon": b.horizon_used,
         "engine_partition": b.partition,
     }
-    return DiscreteOutcome(bracket, b.notes, details, b.plan_value)
+    return DiscreteOutcome(bracket, notes, details, b.plan_value)

@@ -41,6 +41,7 @@ class Problem:
     terminal: np.ndarray
     yes: np.ndarray
     no: np.ndarray
+    deviation: float = 0.0
 
     @property
     def num_actions(self) -> int:
@@ -56,7 +57,7 @@ class Problem:
 
     def with_terminal(self, terminal: np.ndarray) -> "Problem":
         return Problem(self.T, self.O, self.enabled, self.obs_actions, self.b0,
-                       np.asarray(terminal, float), self.yes, self.no)
+                       np.asarray(terminal, float), self.yes, self.no, self.deviation)
 
 
 def _stochastic(name: str, rows: np.ndarray) -> None:
@@ -117,10 +118,17 @@ def make_problem(T, O, enabled, b0, yes, no, terminal=None) -> Problem:
     _stochastic("T", T)
     _stochastic("O", O)
     _stochastic("b0", b0[None, :])
+    # Files store rounded probabilities (Storm's 0.07692307692 for 1/13): rows within 1e-9 of 1 are
+    # normalised, so that Pmin = 1 - Pmax of the complement holds; the deviation is reported.
+    rows = [T.sum(-1).ravel(), O.sum(1), b0.sum(keepdims=True)]
+    deviation = float(max(np.abs(r - 1.0).max() for r in rows))
+    T = T / T.sum(-1, keepdims=True)
+    O = O / O.sum(1, keepdims=True)
+    b0 = b0 / b0.sum()
     O = refine_observations(O, yes, no)
     obs_actions = observation_actions(O, enabled)
     g = yes.astype(float) if terminal is None else np.asarray(terminal, dtype=float)
-    return Problem(T, O, enabled, obs_actions, b0, g, yes, no)
+    return Problem(T, O, enabled, obs_actions, b0, g, yes, no, deviation)
 
 
 def refine_observations(O: np.ndarray, yes: np.ndarray, no: np.ndarray) -> np.ndarray:

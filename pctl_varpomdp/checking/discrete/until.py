@@ -85,6 +85,7 @@ class DiscreteBounds:
     mdp_value: float
     sawtooth_value: float
     exact_policy_bound: float = 0.0
+    row_deviation: float = 0.0
     episodes: int = 0
     successes: int = 0
     points: tuple[int, ...] = ()
@@ -222,7 +223,7 @@ def bounded_until(T, O, enabled, b0, yes, no, horizon: int, *, maximize: bool,
         horizon=horizon, horizon_used=horizon, plan_value=mirror(side.plan_value),
         policy_value=None if side.policy_value is None else mirror(side.policy_value),
         fib_value=mirror(side.fib_value), mdp_value=mirror(mdp), sawtooth_value=mirror(side.sawtooth_value),
-        exact_policy_bound=min(1.0, max(0.0, mirror(side.exact_lower))),
+        exact_policy_bound=min(1.0, max(0.0, mirror(side.exact_lower))), row_deviation=prob.deviation,
         episodes=side.episodes, successes=side.successes, points=side.points, complete=side.complete,
         partition=_partition(prob.yes, prob.no, maybe), notes=tuple(notes))
 
@@ -346,5 +347,6 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
         horizon_used=used, plan_value=mirror(plan_value),
         policy_value=None if policy_value is None else mirror(policy_value), fib_value=mirror(up),
         mdp_value=mirror(mdp_root), sawtooth_value=mirror(up),
-        exact_policy_bound=min(1.0, max(0.0, mirror(exact_lower))), episodes=episodes, successes=successes,
+        exact_policy_bound=min(1.0, max(0.0, mirror(exact_lower))), row_deviation=prob.deviation,
+        episodes=episodes, successes=successes,
         points=(), complete=False, partition=_partition(prob.yes, prob.no, maybe), notes=tuple(notes))
