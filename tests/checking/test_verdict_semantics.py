@@ -36,7 +36,7 @@ def _blind_obs(S):
     return ObservationModel(np.zeros((S, 0, 1, 1)), np.zeros((S, 1)), np.ones((S, 1, 1)))
 
 
-def issue_model(observable: bool) -> VarPomdp:
+def split_support_model(observable: bool) -> VarPomdp:
     """3 states, b0 = [0.5, 0.5, 0], "b" on state 0 only, every state reaches "g" (state 2) surely."""
     T = _csr([[0, 0, 1], [0, 0, 1], [0, 0, 1]])
     return VarPomdp(("s0", "s1", "g"), ("go",), (T,), {"b": np.array([1, 0, 0], bool), "g": np.array([0, 0, 1], bool)},
@@ -45,7 +45,7 @@ def issue_model(observable: bool) -> VarPomdp:
 
 @pytest.mark.parametrize("observable", [True, False])
 def test_the_reported_equivalent_formulas_get_the_same_verdict(observable):
-    m = issue_model(observable)
+    m = split_support_model(observable)
     v = lambda text: check(m, text, **FAST).verdict  # noqa: E731
     assert v('"b" => P<=0.1 [ F "g" ]') == v('!"b" | P<=0.1 [ F "g" ]') == "unknown"
     assert v('!("b" & P>=0 [ F "g" ])') == v('!"b"') == "unknown"

@@ -32,10 +32,23 @@ print(json.dumps({"stopped_by": fit.stopped_by_, "notes": list(fit.notes_), "mod
 """
 
 
-def _start(tmp_path, **popen):
+# Sweeps slowed to three seconds each: the second signal then always lands while the chains are still
+# finishing the sweep the first one interrupted (a fast sweep could end the fit between the two signals).
+SLOW_FIT = r"""
+import time
+from pctl_varpomdp.learning import chain
+_iterate = chain.iterate
+def _slow(*args, **kwargs):
+    time.sleep(3.0)
+    return _iterate(*args, **kwargs)
+chain.iterate = _slow
+""" + FIT
+
+
+def _start(tmp_path, script=FIT, **popen):
     data = sorted(str(p) for p in (ROOT / "specs" / "driving").glob("demo_*.csv"))[:2]
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    proc = subprocess.Popen([sys.executable, "-c", FIT, *data], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-c", script, *data], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=tmp_path, **popen)
     workers = wait_for_children(proc, 2)
     time.sleep(1.5)                 # let the chains sample a little
@@ -67,7 +80,7 @@ def test_workers_exit_when_the_parent_is_killed_hard(tmp_path):
 
 
 def test_second_signal_aborts_and_kills_the_workers(tmp_path):
-    proc, workers = _start(tmp_path)
+    proc, workers = _start(tmp_path, script=SLOW_FIT)
     os.kill(proc.pid, signal.SIGINT)
     time.sleep(0.2)                  # two signals at once would be delivered as one
     os.kill(proc.pid, signal.SIGINT)
