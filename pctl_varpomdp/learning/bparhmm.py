@@ -78,10 +78,13 @@ class BpArHmm:
     0..K-1 in order of first use), ``num_modes_`` K, ``lags_`` (K, r, n, n), ``offsets_`` (K, n),
     ``covs_`` (K, n, n) (MNIW posterior means given the chosen segmentation, original units),
     ``features_`` (N, K) bool, ``log_prob_trace_`` (chains, n_iter) collapsed joint log probability
-    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes"};
+    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes", "hamming"}: the last
+    traces the label-invariant Hamming distance of each chain's kept draws to the reported sample;
     None when undefined: fewer than 8 post-burn-in draws), ``diagnostics_`` (JSON-safe: those values,
-    why any is undefined, a one-line ``summary`` and the convergence ``warnings``: R-hat of the log
-    probability above 1.1 or its ESS below 50; the learn summary prints them and the model's
+    why any is undefined, ``agreement`` (the Hamming distances between the chains' reported samples and
+    the rows they disagree on, :func:`.diagnostics.chain_agreement`), a one-line ``summary`` and the
+    convergence ``warnings``: R-hat of the log probability above 1.1, its ESS below 50, or chains
+    disagreeing on more than 5% of the rows; the learn summary prints them and the model's
     ``metadata.diagnostics`` keeps them),
     ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``, ``refinement_``
     (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`), ``stopped_by_``
@@ -240,17 +243,42 @@ class BpArHmm:
         burn = min(self.n_iter // 2 if self.burn_in is None else self.burn_in, done // 2)
         lp = self.log_prob_trace_[:, burn:done]
         nm = self.num_modes_trace_[:, burn:done]
-        conv = [diagnostics.check_convergence(lp, "log_prob"), diagnostics.check_convergence(nm, "num_modes")]
+        agree = diagnostics.chain_agreement([res_.best_z for res_ in results], [res_.z_trace for res_ in results],
+                                            best)
+        conv = [diagnostics.check_convergence(lp, "log_prob"), diagnostics.check_convergence(nm, "num_modes"),
+                diagnostics.check_convergence(agree.trace, "hamming")]
         self.rhat_ = {c.name: c.rhat for c in conv}
         self.ess_ = {c.name: c.ess for c in conv}
-        # Only the log probability is judged: the mode count of a well-mixed chain can sit still.
+        # Only the log probability is judged by R-hat: the mode count of a well-mixed chain can sit
+        # still; the segmentations are judged by how many rows the chains disagree on.
         conv_warnings = list(conv[0].warnings)
+        summary = [c.text() for c in conv]
+        labelled = int((res.best_z >= 0).sum())
+        n_dis = int(agree.disagree.sum())
+        agreement = {
+            "reference_chain": best, "hamming_between_chains": agree.pairwise.tolist(),
+            "max_hamming": float(agree.pairwise.max()), "disagreeing_rows": n_dis,
+            "disagreeing_fraction": n_dis / max(labelled, 1),
+            "disagreeing_runs": diagnostics.row_runs(agree.disagree, data.starts, offset=r),
+            "description": "each chain's reported sample matched to the reference chain's (the reported one) "
+                           "by the best one-to-one matching of modes; disagreeing rows are those where some "
+                           "chain's matched mode differs; runs are [first, stop) row numbers per series"}
+        if len(results) > 1:
+            summary.append(f"chains disagree on {n_dis} of {labelled} rows ({n_dis / max(labelled, 1):.0%}; "
+                           f"largest Hamming between chains {agreement['max_hamming']:.3f})")
+            if n_dis > diagnostics.DISAGREE_MAX * labelled:
+                conv_warnings.append(
+                    f"the {len(results)} chains' segmentations disagree on {n_dis} of {labelled} rows: the reported "
+                    f"segmentation is chain {best}'s best sample, one of several answers; the rows are listed in "
+                    "metadata.diagnostics.agreement.disagreeing_runs")
         self.diagnostics_ = {
             "rhat": dict(self.rhat_), "ess": dict(self.ess_),
             "undefined": {c.name: c.undefined for c in conv if c.undefined},
             "post_burn_in_draws": conv[0].draws, "chains": conv[0].chains,
-            "thresholds": {"rhat_max": diagnostics.RHAT_MAX, "ess_min": diagnostics.ESS_MIN},
-            "summary": "; ".join(c.text() for c in conv),
+            "thresholds": {"rhat_max": diagnostics.RHAT_MAX, "ess_min": diagnostics.ESS_MIN,
+                           "disagree_max": diagnostics.DISAGREE_MAX},
+            "agreement": agreement,
+            "summary": "; ".join(summary),
             "warnings": conv_warnings}
         notes = []
         its = [res_.iterations for res_ in results]

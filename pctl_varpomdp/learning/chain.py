@@ -72,6 +72,13 @@ class ChainResult:
     stopped_early: bool
     timings: dict = field(default_factory=dict)
     stop_reason: str = ""        # "max_time" or "stop request" when stopped_early
+    z_trace: np.ndarray | None = None   # (draws, Ttot) int32: every ``z_stride``-th post-burn-in z
+    z_stride: int = 1
+
+
+# Post-burn-in segmentations kept per chain for the between-chain diagnostics (a bounded number, so
+# that a long run does not ship gigabytes back from its worker).
+Z_DRAWS = 200
 
 
 class ChainState:
@@ -394,6 +401,8 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence,
     best = (-np.inf, state.z.copy(), state.F.copy(), state.hyper_values())
     fallback = best          # best of any iteration, used when stopped before the burn-in ended
     every = max(1, cfg.n_iter // 20)
+    stride = max(1, -(-(cfg.n_iter - cfg.burn_in) // Z_DRAWS))
+    z_kept: list = []
     done, stopped, reason = 0, False, ""
     for it in range(cfg.n_iter):
         if cfg.max_time is not None and time.perf_counter() - start > cfg.max_time:
@@ -413,6 +422,8 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence,
         trace[it] = lp
         modes[it] = np.unique(state.z[state.z >= 0]).size
         done = it + 1
+        if it >= cfg.burn_in and (it - cfg.burn_in) % stride == 0:
+            z_kept.append(state.z.astype(np.int32))
         if it >= cfg.burn_in and lp > best[0]:
             best = (lp, state.z.copy(), state.F.copy(), state.hyper_values())
         elif it < cfg.burn_in and lp > fallback[0]:
@@ -424,4 +435,6 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence,
         best = fallback if done else (state.log_joint(), state.z.copy(), state.F.copy(), state.hyper_values())
     return ChainResult(log_prob=trace, num_modes=modes, best_z=best[1], best_F=best[2],
                        best_log_prob=float(best[0]), best_hyper=best[3], iterations=done,
-                       stopped_early=stopped, timings=timings, stop_reason=reason)
+                       stopped_early=stopped, timings=timings, stop_reason=reason,
+                       z_trace=np.stack(z_kept) if z_kept else np.zeros((0, state.z.size), np.int32),
+                       z_stride=stride)

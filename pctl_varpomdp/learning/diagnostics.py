@@ -1,10 +1,13 @@
-"""Convergence diagnostics across chains: split R-hat and effective sample size."""
+"""Convergence diagnostics across chains: split R-hat and effective sample size of traced scalars,
+and the agreement of the chains' segmentations (label-invariant Hamming distance, optimal matching)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+from .metrics import hamming_distance, match_labels
 
 
 def _split(chains: np.ndarray) -> np.ndarray:
@@ -113,3 +116,54 @@ def check_convergence(chains: np.ndarray, name: str = "log_prob", *, rhat_max: f
         warns.append(f"effective sample size of {name} is {e:.3g} < {ess_min:g} ({m} x {n} post-burn-in "
                      "draws): run more iterations")
     return Convergence(name, n, m, float(r), float(e), None, tuple(warns))
+
+
+# Chains whose reported segmentations differ on more than this fraction of rows (after optimal
+# matching) are reported as disagreeing: the reported sample is then one of several answers.
+DISAGREE_MAX = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class Agreement:
+    """How far the chains' segmentations are apart, in label-invariant Hamming distance.
+
+    ``reference`` is the chain whose reported sample the others are matched to; ``pairwise``
+    (C, C) the distances between the chains' reported samples; ``disagree`` (T,) bool the rows
+    where some chain's matched mode differs from the reference's; ``trace`` (C, draws) the distance
+    of each chain's kept post-burn-in draws to the reference sample (a traced scalar for R-hat/ESS).
+    """
+
+    reference: int
+    pairwise: np.ndarray
+    disagree: np.ndarray
+    trace: np.ndarray
+
+
+def chain_agreement(samples, traces, reference: int) -> Agreement:
+    """Agreement of ``samples`` (C arrays (T,), each chain's reported z, -1 = not labelled) with
+    ``samples[reference]``; ``traces`` (C arrays (draws_c, T)) are each chain's kept draws, cut to the
+    fewest draws of any chain so that the trace is rectangular."""
+    C = len(samples)
+    ref = np.asarray(samples[reference])
+    pairwise = np.zeros((C, C))
+    for a in range(C):          # C(C-1)/2 matchings of small contingency tables
+        for b in range(a + 1, C):
+            pairwise[a, b] = pairwise[b, a] = hamming_distance(samples[a], samples[b])
+    labelled = ref >= 0
+    disagree = np.zeros(ref.size, dtype=bool)
+    for c in range(C):
+        disagree |= labelled & (match_labels(ref, samples[c]) != ref)
+    draws = min(len(t) for t in traces) if C else 0
+    trace = np.array([[hamming_distance(ref, t[d]) for d in range(draws)] for t in traces]).reshape(C, draws)
+    return Agreement(reference, pairwise, disagree, trace)
+
+
+def row_runs(mask: np.ndarray, starts: np.ndarray, offset: int = 0) -> list[list[list[int]]]:
+    """Per series, the maximal runs ``[first, stop)`` of True in ``mask`` (T,), in the series' own row
+    numbers (``offset`` added: the conditioning rows in front of the first labelled one)."""
+    out = []
+    for a, b in zip(starts[:-1], starts[1:]):
+        m = np.concatenate([[False], np.asarray(mask[a:b], bool), [False]])
+        edges = np.flatnonzero(m[1:] != m[:-1]).reshape(-1, 2)
+        out.append((edges + offset).tolist())
+    return out

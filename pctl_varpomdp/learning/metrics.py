@@ -21,20 +21,33 @@ def hamming_distance(true: np.ndarray | Sequence[np.ndarray], est: np.ndarray | 
     contingency table).  Estimated labels left unmatched count as errors; entries that are -1
     in either argument (conditioning rows) are ignored.  Arrays or lists of arrays (series).
     """
-    t, e = _flatten(true), _flatten(est)
+    t = _flatten(true)
+    matched = match_labels(t, est)
+    keep = (t >= 0) & (matched != -1)
+    return float(np.mean(matched[keep] != t[keep])) if keep.any() else 0.0
+
+
+def match_labels(reference: np.ndarray | Sequence[np.ndarray], est: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
+    """``est`` (flattened) relabelled into ``reference``'s labels by the best one-to-one matching
+    (``linear_sum_assignment`` on the contingency table of rows labelled >= 0 in both); labels of
+    ``est`` left unmatched become -2 (never equal to a reference label), rows -1 in ``est`` stay -1."""
+    t, e = _flatten(reference), _flatten(est)
     if t.shape != e.shape:
-        raise ValueError(f"true and est have different total lengths ({t.size} vs {e.size}); "
+        raise ValueError(f"the two segmentations have different total lengths ({t.size} vs {e.size}); "
                          "pass segmentations of the same series")
     keep = (t >= 0) & (e >= 0)
-    t, e = t[keep], e[keep]
-    if t.size == 0:
-        return 0.0
-    tl, ti = np.unique(t, return_inverse=True)
-    el, ei = np.unique(e, return_inverse=True)
+    out = np.where(e >= 0, -2, -1)
+    if not keep.any():
+        return out
+    tl, ti = np.unique(t[keep], return_inverse=True)
+    el, ei = np.unique(e[keep], return_inverse=True)
     table = np.zeros((el.size, tl.size))
     np.add.at(table, (ei, ti), 1.0)
     rows, cols = linear_sum_assignment(table, maximize=True)
-    return float(1.0 - table[rows, cols].sum() / t.size)
+    to = np.full(int(e.max()) + 1, -2)
+    to[el[rows]] = tl[cols]
+    out[e >= 0] = to[e[e >= 0]]
+    return out
 
 
 def num_modes(segmentation: np.ndarray | Sequence[np.ndarray]) -> int:

@@ -29,7 +29,14 @@ def test_short_run_warns_and_never_prints_nan(tmp_path):
     assert "nan" not in out.lower()
     assert diag["warnings"] and all(f"warning: {w}" in out for w in diag["warnings"])
     assert any("effective sample size of log_prob" in w or "R-hat of log_prob" in w for w in diag["warnings"])
-    assert diag["thresholds"] == {"rhat_max": 1.1, "ess_min": 50.0}
+    assert diag["thresholds"] == {"rhat_max": 1.1, "ess_min": 50.0, "disagree_max": 0.05}
+    # the chains' segmentations are compared too, in the summary and the metadata
+    agree = diag["agreement"]
+    assert set(diag["rhat"]) == {"log_prob", "num_modes", "hamming"}
+    assert f"chains disagree on {agree['disagreeing_rows']} of" in out
+    assert agree["hamming_between_chains"][0][0] == 0.0 and agree["reference_chain"] in (0, 1)
+    runs = [b - a for series in agree["disagreeing_runs"] for a, b in series]
+    assert sum(runs) == agree["disagreeing_rows"] and all(n > 0 for n in runs)
 
 
 def test_too_few_draws_say_why_the_diagnostics_are_undefined(tmp_path):

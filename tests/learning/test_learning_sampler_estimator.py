@@ -33,7 +33,7 @@ def test_fitted_attributes(small):
     series, _ = small
     m = BpArHmm(n_iter=10, n_chains=2, n_jobs=1, seed=0).fit(series)
     assert m.log_prob_trace_.shape == (2, 10) and np.all(np.isfinite(m.log_prob_trace_))
-    assert set(m.rhat_) == {"log_prob", "num_modes"} and set(m.ess_) == {"log_prob", "num_modes"}
+    assert set(m.rhat_) == {"log_prob", "num_modes", "hamming"} and set(m.ess_) == set(m.rhat_)
     assert m.best_chain_ in (0, 1)
     K = m.num_modes_
     assert m.features_.shape == (2, K) and m.features_.dtype == bool
