@@ -28,6 +28,12 @@ of the papers).  ``--channels 0,3,...`` and ``--sequences 1,2,...`` select subse
 checks); ``--learn-args "..."`` passes extra options to ``learn``.
 
     python benchmarks/bench_learning.py --mocap [--seeds 0-4] [--channels ...] [--sequences ...]
+
+``--held-out`` learns on ``--sequences`` (default 2-5) and segments the held-out ``--test-sequences``
+(default: the other ones) with ``pctl-varpomdp segment``, printing the Hamming distance on the
+training and on the held-out sequences (each optimally matched) and jointly (one matching for both).
+
+    python benchmarks/bench_learning.py --mocap --held-out [--seeds 0-4] [--sequences 2-5]
 """
 
 import os
@@ -228,6 +234,33 @@ def _int_list(text):
     return out
 
 
+def _learn(paths, seed: int, folder: Path, learn_args: str):
+    """One default ``learn --order 1`` run: (segmentation, diagnostics, model path, wall s, CPU s)."""
+    seg, out = folder / f"seg{seed}.json", folder / f"model{seed}.json"
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *map(str, paths), "--order", "1",
+           "--seed", str(seed), "--out", str(out), "--segmentation", str(seg), "--quiet", *shlex.split(learn_args)]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    est = [np.asarray(s["modes"]) for s in json.loads(seg.read_text())["series"]]
+    diag = json.loads(out.read_text()).get("metadata", {}).get("diagnostics", {})
+    return est, diag, out, wall, cpu
+
+
+def _segment(model: Path, paths, out: Path):
+    """``pctl-varpomdp segment MODEL PATHS``: the Viterbi modes of new series under a learned model."""
+    subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "segment", str(model), *map(str, paths),
+                    "--out", str(out), "--quiet"], check=True)
+    return [np.asarray(s["modes"]) for s in json.loads(out.read_text())["series"]]
+
+
+def _fmt(value, spec=".2f"):
+    return "-" if value is None else format(value, spec)
+
+
 def mocap(args) -> None:
     """Default ``learn --order 1`` on mocap6 per seed, beside a Gaussian HMM (EM, known K)."""
     npz = fetch_mocap6(args.data_dir)
@@ -243,33 +276,54 @@ def mocap(args) -> None:
               f"{'; sequences ' + args.sequences if sequences else ''}; learn args: "
               f"--order 1 {args.learn_args}".rstrip())
         print(f"{'seed':>4}  {'Hamming':>7}  {'modes':>5}  {'wall s':>6}  {'CPU s':>6}  {'R-hat':>5}  "
-              f"{'Gaussian HMM (EM, K=' + str(K_true) + ')':>24}")
+              f"{'chains disagree':>15}  {'Gaussian HMM (EM, K=' + str(K_true) + ')':>24}")
         rows = []
         for seed in seeds:
-            seg, out = folder / f"seg{seed}.json", folder / f"model{seed}.json"
-            cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *map(str, paths), "--order", "1",
-                   "--seed", str(seed), "--out", str(out), "--segmentation", str(seg), "--quiet",
-                   *shlex.split(args.learn_args)]
-            before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            t0 = time.perf_counter()
-            subprocess.run(cmd, check=True)
-            wall = time.perf_counter() - t0
-            after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-            est = [np.asarray(s["modes"]) for s in json.loads(seg.read_text())["series"]]
-            diag = json.loads(out.read_text()).get("metadata", {}).get("diagnostics", {})
+            est, diag, _, wall, cpu = _learn(paths, seed, folder, args.learn_args)
             rhat = diag.get("rhat", {}).get("log_prob")
+            disagree = diag.get("agreement", {}).get("disagreeing_fraction")
             ys = [np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)[1:] for p in paths]
             base = gaussian_hmm(ys, K_true, seed)
             h_base = hamming_distance([t[1:] for t in truth], base)
             h = hamming_distance(truth, est)
             rows.append((h, num_modes(est), wall, cpu, h_base))
-            print(f"{seed:>4}  {h:7.3f}  {num_modes(est):>5}  {wall:6.0f}  {cpu:6.0f}  "
-                  f"{'-' if rhat is None else format(rhat, '.2f'):>5}  {h_base:24.3f}", flush=True)
+            print(f"{seed:>4}  {h:7.3f}  {num_modes(est):>5}  {wall:6.0f}  {cpu:6.0f}  {_fmt(rhat):>5}  "
+                  f"{_fmt(disagree, '.0%'):>15}  {h_base:24.3f}", flush=True)
         a = np.array(rows)
         for name, f in (("median", np.median), ("mean", np.mean), ("max", np.max)):
             print(f"{name:>6}{f(a[:, 0]):7.3f}  {f(a[:, 1]):5.0f}  {f(a[:, 2]):6.0f}  {f(a[:, 3]):6.0f}  "
-                  f"{'':>5}  {f(a[:, 4]):24.3f}")
+                  f"{'':>5}  {'':>15}  {f(a[:, 4]):24.3f}")
+
+
+def held_out(args) -> None:
+    """Learn on ``--sequences`` (default 2-5), segment ``--test-sequences`` (default: the other ones)
+    with ``pctl-varpomdp segment``, and report the Hamming distance on both (each with its own optimal
+    matching, and jointly: one matching of learned to true modes for training and held-out rows)."""
+    npz = fetch_mocap6(args.data_dir)
+    channels, seeds = _int_list(args.channels), _int_list(args.seeds)
+    train = _int_list(args.sequences) or [2, 3, 4, 5]
+    test = _int_list(args.test_sequences) or [i for i in range(6) if i not in train]
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        train_paths, train_truth = write_mocap_csvs(npz, folder, channels, train)
+        test_paths, test_truth = write_mocap_csvs(npz, folder, channels, test)
+        print(f"mocap6 held-out: learn on sequences {','.join(map(str, train))} "
+              f"({sum(len(t) - 1 for t in train_truth)} frames), segment sequences {','.join(map(str, test))} "
+              f"({sum(len(t) - 1 for t in test_truth)} frames); learn args: --order 1 {args.learn_args}".rstrip())
+        print(f"{'seed':>4}  {'train':>7}  {'held-out':>8}  {'joint':>7}  {'modes':>5}  {'wall s':>6}  {'R-hat':>5}")
+        rows = []
+        for seed in seeds:
+            est, diag, model, wall, _ = _learn(train_paths, seed, folder, args.learn_args)
+            held = _segment(model, test_paths, folder / f"held{seed}.json")
+            h_train, h_test = hamming_distance(train_truth, est), hamming_distance(test_truth, held)
+            h_joint = hamming_distance(train_truth + test_truth, est + held)
+            rows.append((h_train, h_test, h_joint, num_modes(est), wall))
+            print(f"{seed:>4}  {h_train:7.3f}  {h_test:8.3f}  {h_joint:7.3f}  {num_modes(est):>5}  {wall:6.0f}  "
+                  f"{_fmt(diag.get('rhat', {}).get('log_prob')):>5}", flush=True)
+        a = np.array(rows)
+        for name, f in (("median", np.median), ("mean", np.mean), ("max", np.max)):
+            print(f"{name:>6}{f(a[:, 0]):7.3f}  {f(a[:, 1]):8.3f}  {f(a[:, 2]):7.3f}  {f(a[:, 3]):5.0f}  "
+                  f"{f(a[:, 4]):6.0f}")
 
 
 def main():
@@ -282,12 +336,15 @@ def main():
     ap.add_argument("--seeds", default="0-4", help="--mocap: seeds, e.g. 0-4 or 0,2")
     ap.add_argument("--channels", help="--mocap: channel subset (0-based), e.g. 0,1,4-7")
     ap.add_argument("--sequences", help="--mocap: sequence subset (0-5), e.g. 0,2,3")
+    ap.add_argument("--held-out", action="store_true", help="--mocap: learn on --sequences (default 2-5) and "
+                    "segment --test-sequences with the learned model")
+    ap.add_argument("--test-sequences", help="--mocap --held-out: held-out sequences (default: the others)")
     ap.add_argument("--learn-args", default="", help="--mocap: extra learn options, e.g. '--chains 1'")
     ap.add_argument("--data-dir", type=Path, default=Path(tempfile.gettempdir()) / "pctl_varpomdp-mocap6",
                     help="--mocap: where the downloaded data set is kept")
     args = ap.parse_args()
     if args.mocap:
-        mocap(args)
+        (held_out if args.held_out else mocap)(args)
         return
     if args.stress:
         stress(args.stress, args.seed, args.similarity)

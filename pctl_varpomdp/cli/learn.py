@@ -29,6 +29,11 @@ def add_arguments(parser):
                         "segmentation and fit each mode's AR parameters by least squares")
     parser.add_argument("--iterations", type=int, default=300, metavar="N", help="MCMC iterations per chain (default %(default)s)")
     parser.add_argument("--chains", type=int, default=4, metavar="C", help="independent MCMC chains, run in parallel processes (one per core at a time); the best by joint log probability is reported (default %(default)s)")
+    parser.add_argument("--workers", type=int, metavar="N", help="run the chains on a local Dask cluster of N worker "
+                        "processes, started and stopped by this command (needs the dask extra); the model is the "
+                        "same as with the default local processes")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="run the chains on the running Dask cluster whose "
+                        "scheduler is at ADDRESS (e.g. tcp://10.0.0.5:8786; needs the dask extra)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="sampler seed (default %(default)s)")
     parser.add_argument("--init-features", type=int, metavar="K",
                         help="the sampler starts from K contiguous blocks per series, each its own mode (default: "
@@ -94,6 +99,17 @@ def check_options(args) -> None:
         raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
     for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
         check_writable(path, option)
+    if args.workers is not None and args.workers < 1:
+        raise PctlVarpomdpError(f"--workers {args.workers}: a local Dask cluster needs at least 1 worker")
+    if args.workers is not None and args.scheduler:
+        raise PctlVarpomdpError("--workers starts a local cluster, --scheduler uses an existing one: give one of them")
+    if (args.workers is not None or args.scheduler) and args.given_segmentation:
+        raise PctlVarpomdpError("--workers/--scheduler run the sampler's chains: --given-segmentation skips the sampler")
+    if args.workers is not None or args.scheduler:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise OptionalDependencyError("--workers/--scheduler need Dask: pip install 'pctl_varpomdp[dask]'") from None
     if args.plot_baseline and not args.plot:
         raise PctlVarpomdpError("--plot-baseline adds the Gaussian HMM to the plot: give --plot FILE.png too")
     if args.plot:
@@ -138,7 +154,7 @@ def _learn(args, labels, stop) -> int:
                         iterations=args.iterations, chains=args.chains, seed=args.seed, max_time=args.max_time,
                         min_mode_rows=args.min_mode_rows, delta=args.delta, interval=args.interval,
                         given_segmentation=args.given_segmentation, name=Path(args.out).stem,
-                        progress=not args.quiet, init_features=args.init_features,
+                        progress=not args.quiet, init_features=args.init_features, executor=_executor(args),
                         extra_metadata={"emission": args.emission, "iterations": args.iterations,
                                         "chains": args.chains, "seed": args.seed})
     except LabelError as err:
@@ -194,6 +210,15 @@ def _learn(args, labels, stop) -> int:
     return 0
 
 
+def _executor(args):
+    """The chains' executor: Dask for --workers / --scheduler, else None (local processes)."""
+    if args.workers is None and not args.scheduler:
+        return None
+    from pctl_varpomdp.learning.dask_chains import DaskExecutor
+
+    return DaskExecutor(scheduler=args.scheduler, workers=args.workers or 1)
+
+
 def _plot(args, demos, segmentations, stop) -> list[str]:
     """The learned segmentation of every series (the Gaussian-HMM baseline beside it only with
     --plot-baseline: a second sampler run); returns the PNG paths written."""
@@ -204,7 +229,8 @@ def _plot(args, demos, segmentations, stop) -> list[str]:
     if args.plot_baseline and not stop.requested:
         base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
                            init_features=args.init_features,
-                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
+                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet,
+                           executor=_executor(args))
         shown["Gaussian HMM (baseline)"] = list(base.segmentation_)
     return plot_segmentations(args.plot, list(demos.series), shown, title="BP-AR-HMM segmentation",
                               channel_names=demos.channels,

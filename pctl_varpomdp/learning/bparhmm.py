@@ -25,7 +25,7 @@ from pctl_varpomdp.errors import DataError
 from . import diagnostics, hmm, mniw, refine
 from .chain import ChainConfig, ChainData, run_chain
 from .emission import log_evidence, regressors
-from .workers import run_chains, stop_on_signals
+from .workers import Executor, LocalExecutor, run_chains, stop_on_signals
 
 
 def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=False):
@@ -90,7 +90,9 @@ class BpArHmm:
     (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`), ``stopped_by_``
     (``"SIGINT"`` / ``"SIGTERM"`` when a signal stopped the chains early, else None: a first
     Ctrl-C returns the best samples so far with a note and a RuntimeWarning, a second one raises
-    KeyboardInterrupt; :mod:`.workers`).
+    KeyboardInterrupt; :mod:`.workers`).  ``executor`` runs the chains (:class:`.workers.Executor`;
+    None: ``LocalExecutor(n_jobs)``, forked processes; :class:`.dask_chains.DaskExecutor` for a
+    Dask cluster); every chain has its own seed, so the fit is the same whichever runs them.
     """
 
     def __init__(self, order: int = 1, emission: str = "ar", n_iter: int = 400, burn_in: int | None = None,
@@ -99,7 +101,7 @@ class BpArHmm:
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int | None = None,
                  k0: float = 0.015, k0_offset: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
                  merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
-                 progress: bool = False, max_time: float | None = 240.0):
+                 progress: bool = False, max_time: float | None = 240.0, executor: Executor | None = None):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -124,6 +126,7 @@ class BpArHmm:
         self.burn_in_refine = burn_in_refine
         self.progress = progress
         self.max_time = max_time
+        self.executor = executor
 
     # ------------------------------------------------------------------------------------------
     def _validate_params(self):
@@ -210,7 +213,11 @@ class BpArHmm:
         data = ChainData(X=X, n=n, starts=np.concatenate([[0], np.cumsum(lengths)]), prior=prior)
         burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
         sh = bool(self.sample_hyper)
-        jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
+        if self.executor is None:
+            jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
+            executor = LocalExecutor(jobs)
+        else:
+            executor, jobs = self.executor, min(self.executor.slots, self.n_chains)
         # max_time bounds the whole fit: chains run in ceil(n_chains / jobs) waves.
         waves = -(-self.n_chains // jobs)
         per_chain_time = None if self.max_time is None else self.max_time / waves
@@ -226,7 +233,7 @@ class BpArHmm:
         tasks = list(zip([data] * self.n_chains, cfgs, seeds))
         # SIGINT/SIGTERM stop the chains with their best samples so far (workers never outlive the fit)
         with stop_on_signals() as stop:
-            results = run_chains(_run, tasks, jobs)
+            results = run_chains(_run, tasks, executor=executor)
         self.stopped_by_ = stop.signal_name
         elapsed = time.perf_counter() - t0
         self._set_fitted(results, data, xs, ys, r, mean, scale, elapsed)

@@ -72,14 +72,15 @@ def check_learning_options(*, order: int, emission: str = "ar", iterations: int 
 
 def fit_sampler(series: Sequence[np.ndarray], *, order: int, emission: Emission = "ar", iterations: int = 300,
                 chains: int = 4, seed: int = 0, max_time: float | None = None, progress: bool = False,
-                init_features: int | None = None):
+                init_features: int | None = None, executor=None):
     """Fit the BP-AR-HMM (``max_time`` None: the sampler's own limit; ``init_features`` contiguous
-    blocks per series, each its own mode, at the start, None: the sampler's default); its warnings
-    (e.g. the time limit was reached) are ordinary Python warnings."""
+    blocks per series, each its own mode, at the start, None: the sampler's default; ``executor``
+    runs the chains, None: local processes, :mod:`.workers`); its warnings (e.g. the time limit was
+    reached) are ordinary Python warnings."""
     from pctl_varpomdp.learning.bparhmm import BpArHmm
 
     kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
-                  progress=progress, init_features=init_features)
+                  progress=progress, init_features=init_features, executor=executor)
     if max_time is not None:
         kwargs["max_time"] = max_time
     return BpArHmm(**kwargs).fit(list(series))
@@ -272,7 +273,7 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
           iterations: int = 300, chains: int = 4, seed: int = 0, max_time: float | None = None,
           min_mode_rows: int = 0, delta: float = 0.01, interval: IntervalBound = "beta-binomial",
           given_segmentation=None, name: str = "", extra_metadata: Mapping | None = None,
-          progress: bool = False, init_features: int | None = None) -> Learned:
+          progress: bool = False, init_features: int | None = None, executor=None) -> Learned:
     """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
     (T, n) arrays without actions); ``given_segmentation`` (a SEG.json path) skips the sampler.
 
@@ -290,7 +291,8 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
         fit = fit_given(given_segmentation, demos, order, emission)
     else:
         fit = fit_sampler(demos.series, order=order, emission=emission, iterations=iterations, chains=chains,
-                          seed=seed, max_time=max_time, progress=progress, init_features=init_features)
+                          seed=seed, max_time=max_time, progress=progress, init_features=init_features,
+                          executor=executor)
     seconds = time.perf_counter() - start
     modes = learned_modes(fit, demos, min_mode_rows)
     problem = label_problem(labels, modes.num_modes)

@@ -1,5 +1,10 @@
 """Chains in worker processes that never outlive the fit, and stopping a fit early without losing it.
 
+**Executors.**  An executor runs independent tasks (the sampler's chains, the checker's Monte Carlo
+episode batches) somewhere and returns their results in task order: :class:`LocalExecutor` (the
+default) in forked processes on this machine, :class:`.dask_chains.DaskExecutor` on a Dask
+cluster.  Each task carries its own seed, so the results do not depend on which executor ran it.
+
 **Stop requests.**  While :func:`stop_on_signals` is active (in the main thread), SIGINT (Ctrl-C)
 and SIGTERM (a job scheduler, a CI timeout) do not kill the fit: they set a stop request that every
 chain reads after each sweep; each chain then returns its best sample so far, the fit completes as
@@ -27,10 +32,11 @@ import signal
 import threading
 import traceback
 from contextlib import contextmanager
+from dataclasses import dataclass
 from multiprocessing.connection import wait
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Iterator, Protocol, Sequence
 
-__all__ = ["StopRequest", "stop_on_signals", "active_stop_request", "run_chains"]
+__all__ = ["StopRequest", "stop_on_signals", "active_stop_request", "Executor", "LocalExecutor", "run_chains"]
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _active: "StopRequest | None" = None
@@ -128,16 +134,40 @@ def _worker(conn, run: Callable, task, parent: int, stop: StopRequest) -> None:
     conn.close()
 
 
-def run_chains(run: Callable, tasks: Sequence, jobs: int) -> list:
-    """``[run(task, should_stop) for task in tasks]``, in up to ``jobs`` forked processes.
+class Executor(Protocol):
+    """Runs ``[run(task, should_stop) for task in tasks]`` and returns the results in task order.
 
     ``run`` must check ``should_stop()`` regularly (after every sweep) and then return its best
-    result so far.  Sequential in this process when ``jobs <= 1`` or fork is unavailable.
+    result so far; the executor makes it true once :func:`stop_on_signals` has a stop request, and
+    leaves nothing running when ``map`` returns or raises.  ``slots`` is how many tasks run at once.
     """
-    with stop_on_signals() as stop:
-        if jobs <= 1 or len(tasks) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-            return [run(task, lambda: stop.requested) for task in tasks]
-        return _run_forked(run, list(tasks), jobs, stop)
+
+    slots: int
+
+    def map(self, run: Callable, tasks: Sequence) -> list: ...
+
+
+@dataclass(frozen=True)
+class LocalExecutor:
+    """Up to ``jobs`` forked processes on this machine, one per task; in this process when
+    ``jobs <= 1``, for a single task, or where fork is unavailable."""
+
+    jobs: int = 1
+
+    @property
+    def slots(self) -> int:
+        return max(1, self.jobs)
+
+    def map(self, run: Callable, tasks: Sequence) -> list:
+        with stop_on_signals() as stop:
+            if self.jobs <= 1 or len(tasks) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+                return [run(task, lambda: stop.requested) for task in tasks]
+            return _run_forked(run, list(tasks), self.jobs, stop)
+
+
+def run_chains(run: Callable, tasks: Sequence, jobs: int = 1, *, executor: Executor | None = None) -> list:
+    """``[run(task, should_stop) for task in tasks]`` on ``executor`` (default: ``LocalExecutor(jobs)``)."""
+    return (LocalExecutor(jobs) if executor is None else executor).map(run, list(tasks))
 
 
 def _run_forked(run, tasks, jobs, stop):
