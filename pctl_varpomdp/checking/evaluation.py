@@ -70,12 +70,29 @@ def run_policy(rng: np.random.Generator, transitions: np.ndarray, observations: 
     return int(np.count_nonzero(success_states[states]))
 
 
+def _episode_batch(task, should_stop) -> int:
+    """One batch of episodes on an executor (``should_stop`` unused: a batch is short)."""
+    seed, args, episodes = task
+    return run_policy(np.random.default_rng(seed), *args, episodes)
+
+
 def evaluate_policy(rng: np.random.Generator, transitions: np.ndarray, observations: ObservationModel,
                     initial_belief: np.ndarray, initial_history: np.ndarray, policy: PbviPolicy,
                     success_states: np.ndarray, *, episodes: int, delta: float,
                     progress: Callable[[str], None] | None = None,
-                    chunk: int = DEFAULT_CHUNK) -> Evaluation:
-    """Simulate ``episodes`` episodes in chunks; Clopper–Pearson limits at confidence ``1 - delta``."""
+                    chunk: int = DEFAULT_CHUNK, executor=None) -> Evaluation:
+    """Simulate ``episodes`` episodes in chunks; Clopper–Pearson limits at confidence ``1 - delta``.
+
+    With an ``executor`` (:class:`pctl_varpomdp.learning.workers.Executor`) the chunks run there,
+    each on its own child stream of one seed drawn from ``rng``, so the count is the same whichever
+    executor runs them (but differs from the sequential run without one, which uses ``rng`` itself)."""
+    if executor is not None:
+        sizes = [min(chunk, episodes - a) for a in range(0, episodes, chunk)]
+        seeds = np.random.SeedSequence(int(rng.integers(2**63))).spawn(len(sizes))
+        args = (transitions, observations, initial_belief, initial_history, policy, success_states)
+        successes = int(sum(executor.map(_episode_batch, [(s, args, n) for s, n in zip(seeds, sizes)])))
+        return Evaluation(episodes, successes, delta, clopper_pearson_lower(successes, episodes, delta),
+                          clopper_pearson_upper(successes, episodes, delta))
     successes = 0
     done = 0
     while done < episodes:
