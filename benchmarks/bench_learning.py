@@ -34,6 +34,12 @@ checks); ``--learn-args "..."`` passes extra options to ``learn``.
 training and on the held-out sequences (each optimally matched) and jointly (one matching for both).
 
     python benchmarks/bench_learning.py --mocap --held-out [--seeds 0-4] [--sequences 2-5]
+
+``--executors`` times one fit (``--chains 8``, ``--iterations 60``, mocap-like data) run one chain
+after another, on the local process pool (2 jobs) and on a 2-worker Dask LocalCluster, and checks
+that the three fits are identical.
+
+    python benchmarks/bench_learning.py --executors [--chains 8] [--iterations 60]
 """
 
 import os
@@ -326,6 +332,34 @@ def held_out(args) -> None:
                   f"{f(a[:, 4]):6.0f}")
 
 
+def executors(args) -> None:
+    """The same fit (``--chains`` chains, ``--iterations`` sweeps, mocap-like data of 6 x 300 frames)
+    run one chain after another in this process, on the local process pool with 2 jobs, and on a
+    local Dask cluster of 2 workers (cluster start-up included); wall times and whether the fits
+    are identical (log-probability traces and segmentations)."""
+    from pctl_varpomdp.learning.bparhmm import BpArHmm
+    from pctl_varpomdp.learning.dask_chains import DaskExecutor
+    from pctl_varpomdp.learning.workers import LocalExecutor
+
+    rng = np.random.default_rng(args.seed)
+    series, _ = mocap_like(rng, lengths=(300,) * 6)
+    runs = {"one after another": LocalExecutor(1), "local processes, 2 jobs": LocalExecutor(2),
+            "Dask LocalCluster, 2 workers": DaskExecutor(workers=2)}
+    print(f"{args.chains} chains x {args.iterations} sweeps, 6 x 300 frames, 12 channels (mocap-like, seed {args.seed})")
+    fits, walls = {}, {}
+    for name, executor in runs.items():
+        t0 = time.perf_counter()
+        fits[name] = BpArHmm(order=1, n_iter=args.iterations, n_chains=args.chains, seed=args.seed, max_time=None,
+                             executor=executor).fit(series)
+        walls[name] = time.perf_counter() - t0
+    ref = fits["one after another"]
+    for name, fit in fits.items():
+        same = (np.array_equal(fit.log_prob_trace_, ref.log_prob_trace_, equal_nan=True)
+                and all(np.array_equal(a, b) for a, b in zip(fit.segmentation_, ref.segmentation_)))
+        print(f"  {name:30s} wall {walls[name]:6.1f} s  ratio {walls[name] / walls['one after another']:.2f}  "
+              f"identical fit: {same}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=30)
@@ -339,10 +373,17 @@ def main():
     ap.add_argument("--held-out", action="store_true", help="--mocap: learn on --sequences (default 2-5) and "
                     "segment --test-sequences with the learned model")
     ap.add_argument("--test-sequences", help="--mocap --held-out: held-out sequences (default: the others)")
+    ap.add_argument("--executors", action="store_true", help="time one fit sequentially, on the local pool and "
+                    "on a 2-worker Dask LocalCluster (needs the dask extra)")
+    ap.add_argument("--chains", type=int, default=8, help="--executors: chains")
+    ap.add_argument("--iterations", type=int, default=60, help="--executors: sweeps per chain")
     ap.add_argument("--learn-args", default="", help="--mocap: extra learn options, e.g. '--chains 1'")
     ap.add_argument("--data-dir", type=Path, default=Path(tempfile.gettempdir()) / "pctl_varpomdp-mocap6",
                     help="--mocap: where the downloaded data set is kept")
     args = ap.parse_args()
+    if args.executors:
+        executors(args)
+        return
     if args.mocap:
         (held_out if args.held_out else mocap)(args)
         return

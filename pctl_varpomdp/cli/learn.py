@@ -29,6 +29,9 @@ def add_arguments(parser):
                         "segmentation and fit each mode's AR parameters by least squares")
     parser.add_argument("--iterations", type=int, default=300, metavar="N", help="MCMC iterations per chain (default %(default)s)")
     parser.add_argument("--chains", type=int, default=4, metavar="C", help="independent MCMC chains, run in parallel processes (one per core at a time); the best by joint log probability is reported (default %(default)s)")
+    parser.add_argument("--anneal", type=int, default=0, metavar="N", help="anneal the split-merge proposal's "
+                        "Hastings factor in over the first N sweeps (Hughes, Fox & Sudderth), within the burn-in "
+                        "(iterations / 2); default 0: off")
     parser.add_argument("--workers", type=int, metavar="N", help="run the chains on a local Dask cluster of N worker "
                         "processes, started and stopped by this command (needs the dask extra); the model is the "
                         "same as with the default local processes")
@@ -99,6 +102,9 @@ def check_options(args) -> None:
         raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
     for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
         check_writable(path, option)
+    if not 0 <= args.anneal <= args.iterations // 2:
+        raise PctlVarpomdpError(f"--anneal {args.anneal}: annealing must end within the burn-in, 0 to "
+                                f"{args.iterations // 2} sweeps for --iterations {args.iterations}")
     if args.workers is not None and args.workers < 1:
         raise PctlVarpomdpError(f"--workers {args.workers}: a local Dask cluster needs at least 1 worker")
     if args.workers is not None and args.scheduler:
@@ -155,7 +161,7 @@ def _learn(args, labels, stop) -> int:
                         min_mode_rows=args.min_mode_rows, delta=args.delta, interval=args.interval,
                         given_segmentation=args.given_segmentation, name=Path(args.out).stem,
                         progress=not args.quiet, init_features=args.init_features, executor=_executor(args),
-                        extra_metadata={"emission": args.emission, "iterations": args.iterations,
+                        anneal=args.anneal, extra_metadata={"emission": args.emission, "iterations": args.iterations,
                                         "chains": args.chains, "seed": args.seed})
     except LabelError as err:
         return _save_unlabelled(args, err, demos, stop)

@@ -90,7 +90,9 @@ class BpArHmm:
     (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`), ``stopped_by_``
     (``"SIGINT"`` / ``"SIGTERM"`` when a signal stopped the chains early, else None: a first
     Ctrl-C returns the best samples so far with a note and a RuntimeWarning, a second one raises
-    KeyboardInterrupt; :mod:`.workers`).  ``executor`` runs the chains (:class:`.workers.Executor`;
+    KeyboardInterrupt; :mod:`.workers`).  ``anneal`` > 0 anneals split-merge's Hastings factor in
+    over the first ``anneal`` sweeps (weight sweep / anneal; Hughes, Fox & Sudderth 2012), which
+    must lie within the burn-in; 0: off.  ``executor`` runs the chains (:class:`.workers.Executor`;
     None: ``LocalExecutor(n_jobs)``, forked processes; :class:`.dask_chains.DaskExecutor` for a
     Dask cluster); every chain has its own seed, so the fit is the same whichever runs them.
     """
@@ -101,7 +103,8 @@ class BpArHmm:
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int | None = None,
                  k0: float = 0.015, k0_offset: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
                  merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
-                 progress: bool = False, max_time: float | None = 240.0, executor: Executor | None = None):
+                 progress: bool = False, max_time: float | None = 240.0, executor: Executor | None = None,
+                 anneal: int = 0):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -127,6 +130,7 @@ class BpArHmm:
         self.progress = progress
         self.max_time = max_time
         self.executor = executor
+        self.anneal = anneal
 
     # ------------------------------------------------------------------------------------------
     def _validate_params(self):
@@ -140,6 +144,10 @@ class BpArHmm:
         _check_positive("n_chains", self.n_chains, integer=True)
         _check_positive("n_jobs", self.n_jobs, integer=True, allow_none=True)
         _check_positive("split_merge", self.split_merge, integer=True, allow_zero=True)
+        _check_positive("anneal", self.anneal, integer=True, allow_zero=True)
+        burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
+        if self.anneal > burn:
+            raise ValueError(f"anneal={self.anneal} is invalid: annealing must end within the burn-in ({burn} sweeps)")
         _check_positive("init_features", self.init_features, integer=True, allow_none=True)
         for name in ("gamma", "c", "alpha", "kappa", "k0", "k0_offset", "s0_scale"):
             _check_positive(name, getattr(self, name))
@@ -226,6 +234,7 @@ class BpArHmm:
                             sample_alpha=sh, sample_kappa=sh, split_merge=self.split_merge,
                             init_features=self.init_features_, max_time=per_chain_time,
                             refine_at=(50, 100, 200, 400, 800) if self.burn_in_refine else (),
+                            anneal=int(self.anneal),
                             progress=self.progress,
                             chain_id=j) for j in range(self.n_chains)]
         seeds = np.random.SeedSequence(self.seed).spawn(self.n_chains)

@@ -53,6 +53,7 @@ class ChainConfig:
     init_features: int = 5
     birth_window: tuple[int, int] = (15, 100)
     refine_at: tuple[int, ...] = (50, 100, 200, 400, 800)
+    anneal: int = 0          # burn-in sweeps over which split-merge's Hastings factor is annealed in
     max_time: float | None = None
     progress: bool = False
     chain_id: int = 0
@@ -117,6 +118,7 @@ class ChainState:
         self.sample_theta()
         self.sample_eta()
         self.ll_series = np.full(N, np.nan)
+        self.inv_temp = 1.0     # weight of split-merge's Hastings factor (< 1 only while annealing)
 
     # --- helpers ---------------------------------------------------------------------------
     @property
@@ -411,6 +413,10 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence,
         if should_stop is not None and should_stop():
             stopped, reason = True, "stop request"
             break
+        # Hughes, Fox & Sudderth's annealing: the split-merge proposal's Hastings factor weighted by
+        # it / anneal (0 at the start: moves judged by the target alone), 1 from sweep `anneal` on,
+        # which must end within the burn-in so that the retained draws come from valid kernels.
+        state.inv_temp = min(1.0, it / cfg.anneal) if cfg.anneal else 1.0
         iterate(state, timings)
         if it + 1 < cfg.burn_in and (it + 1) in cfg.refine_at:
             t = time.perf_counter()

@@ -72,15 +72,16 @@ def check_learning_options(*, order: int, emission: str = "ar", iterations: int 
 
 def fit_sampler(series: Sequence[np.ndarray], *, order: int, emission: Emission = "ar", iterations: int = 300,
                 chains: int = 4, seed: int = 0, max_time: float | None = None, progress: bool = False,
-                init_features: int | None = None, executor=None):
+                init_features: int | None = None, executor=None, anneal: int = 0):
     """Fit the BP-AR-HMM (``max_time`` None: the sampler's own limit; ``init_features`` contiguous
     blocks per series, each its own mode, at the start, None: the sampler's default; ``executor``
-    runs the chains, None: local processes, :mod:`.workers`); its warnings (e.g. the time limit was
+    runs the chains, None: local processes, :mod:`.workers`; ``anneal`` sweeps of split-merge
+    annealing, 0: off); its warnings (e.g. the time limit was
     reached) are ordinary Python warnings."""
     from pctl_varpomdp.learning.bparhmm import BpArHmm
 
     kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
-                  progress=progress, init_features=init_features, executor=executor)
+                  progress=progress, init_features=init_features, executor=executor, anneal=anneal)
     if max_time is not None:
         kwargs["max_time"] = max_time
     return BpArHmm(**kwargs).fit(list(series))
@@ -273,7 +274,7 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
           iterations: int = 300, chains: int = 4, seed: int = 0, max_time: float | None = None,
           min_mode_rows: int = 0, delta: float = 0.01, interval: IntervalBound = "beta-binomial",
           given_segmentation=None, name: str = "", extra_metadata: Mapping | None = None,
-          progress: bool = False, init_features: int | None = None, executor=None) -> Learned:
+          progress: bool = False, init_features: int | None = None, executor=None, anneal: int = 0) -> Learned:
     """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
     (T, n) arrays without actions); ``given_segmentation`` (a SEG.json path) skips the sampler.
 
@@ -292,7 +293,7 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
     else:
         fit = fit_sampler(demos.series, order=order, emission=emission, iterations=iterations, chains=chains,
                           seed=seed, max_time=max_time, progress=progress, init_features=init_features,
-                          executor=executor)
+                          executor=executor, anneal=anneal)
     seconds = time.perf_counter() - start
     modes = learned_modes(fit, demos, min_mode_rows)
     problem = label_problem(labels, modes.num_modes)

@@ -13,7 +13,10 @@ split proposal would have produced the current configuration, computed by the sa
 
 The target is ``log p(F) + sum_i log p(z_i | f_i) + sum_k log p(Y_k | z)`` with eta and theta
 integrated out (features distinguished by their data, so without the ``K_h!`` class term); eta
-and theta are re-drawn from their conditionals right after these moves.
+and theta are re-drawn from their conditionals right after these moves.  While ``state.inv_temp``
+is below 1 (annealing in the burn-in only, :func:`.chain.run_chain`) the Hastings factor (proposal
+and anchor probabilities) is weighted by it, as Hughes, Fox & Sudderth do: early moves are judged
+by the target alone.
 """
 
 from __future__ import annotations
@@ -208,7 +211,7 @@ def _split(state, rng, k, t1, t2, counts) -> bool:
     c_new[k] = int((lab == 0).sum())
     c_new[K] = int((lab == 1).sum())
     anchors = _anchor_log_prob(c_new, k, z.size) - _anchor_log_prob(counts, k, z.size)
-    if np.log(rng.random()) >= new - old - logq + anchors:
+    if np.log(rng.random()) >= new - old + state.inv_temp * (anchors - logq):
         return False
     state.F, state.z = Fs, zs
     state.invalidate()
@@ -241,7 +244,7 @@ def _merge(state, rng, ka, kb, t1, t2, counts) -> bool:
     c_new[ka] += c_new[kb]
     c_new = np.delete(c_new, kb)
     anchors = _anchor_log_prob(c_new, ka if ka < kb else ka - 1, z.size) - _anchor_log_prob(counts, ka, z.size)
-    if np.log(rng.random()) >= new - old + logq + anchors:
+    if np.log(rng.random()) >= new - old + state.inv_temp * (anchors + logq):
         return False
     state.F, state.z = Fm, zm
     state.invalidate()
