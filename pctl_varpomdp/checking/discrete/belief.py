@@ -182,10 +182,16 @@ def roots(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     return prob[0, keep], post[0, keep]
 
 
-def unique_beliefs(B: np.ndarray, weights: np.ndarray | None = None, decimals: int = 12
+def unique_beliefs(B: np.ndarray, weights: np.ndarray | None = None, decimals: int | None = None
                    ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Distinct beliefs (rows equal after rounding), summing the weights of merged rows."""
-    _, first, inverse = np.unique(np.round(B, decimals), axis=0, return_index=True, return_inverse=True)
+    """Distinct beliefs, summing the weights of merged rows: rows merge only when bit-for-bit equal
+    (``decimals`` None), else when equal after rounding to ``decimals``.
+
+    Rounded merging is for choosing belief points only: a value computed on a merged node is that
+    of the kept row's belief (and support), which can differ from the others' by more than the
+    outward rounding allows, so every evaluation of a policy merges exactly."""
+    key = B if decimals is None else np.round(B, decimals)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
     merged = None if weights is None else np.bincount(inverse, weights=weights, minlength=first.size)
     return B[first], merged

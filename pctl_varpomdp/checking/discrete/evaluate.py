@@ -3,8 +3,8 @@
 Greedy execution is at least as good as the plan's own alpha value (every stage's vectors are
 backups of the next stage's, so the value function is improvable), and its exact value is a
 certified bound.  :func:`tree_value` computes it exactly over the reachable belief tree, merging
-equal beliefs of a stage (the policy depends only on belief and stage, so they have the same
-future); it gives up beyond ``max_nodes`` beliefs in one stage.  :func:`monte_carlo` runs it in
+equal beliefs of a stage (bit-for-bit equal: the policy depends only on belief and stage, so they
+have the same future); it gives up beyond ``max_nodes`` beliefs in one stage.  :func:`monte_carlo` runs it in
 N episodes on the model (a seeded generator, independent of planning) and returns the success
 count for Clopper–Pearson limits.
 """
@@ -25,19 +25,24 @@ def tree_value(problem: Problem, policy: Plan, max_nodes: int = DEFAULT_MAX_NODE
                leaf: Callable[[np.ndarray], np.ndarray] | None = None) -> float | None:
     """Exact value of greedy execution of ``policy`` from the initial observation, or None when a
     stage has more than ``max_nodes`` distinct beliefs.  ``leaf(B)`` (n,) in {0, 1}: a certified
-    continuation value at the horizon beyond ``B @ terminal`` (a support known to win)."""
+    continuation value beyond ``B @ terminal`` (a support known to win); a belief where it is 1
+    is not expanded further (from there the executed policy switches to the winning strategy)."""
     w, B = roots(problem)
-    for t in range(policy.horizon, 0, -1):
+    won = 0.0
+    for t in range(policy.horizon, -1, -1):
+        if leaf is not None:
+            hit = leaf(B) > 0
+            won += float(w[hit].sum())
+            B, w = B[~hit], w[~hit]
+        if t == 0 or B.shape[0] == 0:
+            break
         _, acts = policy.choose(B, t, problem.enabled)
         prob, post = step(B, acts, problem.T, problem.O)
         keep = prob > 0
         B, w = unique_beliefs(post[keep], (w[:, None] * prob)[keep])
         if B.shape[0] > max_nodes:
             return None
-    value = B @ problem.terminal
-    if leaf is not None:
-        value = np.maximum(value, leaf(B))
-    return float(w @ value)
+    return won + float(w @ (B @ problem.terminal))
 
 
 def _draw(rng: np.random.Generator, P: np.ndarray) -> np.ndarray:

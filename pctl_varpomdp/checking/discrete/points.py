@@ -19,6 +19,7 @@ import numpy as np
 from pctl_varpomdp.checking.discrete.belief import Problem, available, roots, successors, unique_beliefs
 
 POOL_FACTOR = 20  # farthest-point candidates per selected point
+POINT_DECIMALS = 12  # beliefs this close are one point (points only guide the bounds; any set is sound)
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,7 +66,7 @@ def expand(problem: Problem, B: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, 
     share = avail / avail.sum(1, keepdims=True)
     weight = w[:, None, None] * share[:, :, None] * prob            # (n, A, Z)
     keep = (prob > 0) & avail[:, :, None]
-    C, cw = unique_beliefs(post[keep], weight[keep])
+    C, cw = unique_beliefs(post[keep], weight[keep], decimals=POINT_DECIMALS)
     return C, cw
 
 
@@ -95,7 +96,7 @@ def stage_points(problem: Problem, horizon: int, budget: int, rng: np.random.Gen
     for d, (P, c) in enumerate(zip(depth_points, depth_complete)):
         t = horizon - d
         if extra is not None and extra[t] is not None and extra[t].size:
-            P = unique_beliefs(np.concatenate([P, extra[t]]))[0]
+            P = unique_beliefs(np.concatenate([P, extra[t]]), decimals=POINT_DECIMALS)[0]
         points[t] = P
         complete[t] = c
     return StagePoints(tuple(points), tuple(complete))

@@ -126,7 +126,7 @@ def _visited(problem: Problem, policy: pbvi.Plan, cap: int) -> list[np.ndarray |
         _, acts = policy.choose(B, t, problem.enabled)
         prob, post = step(B, acts, problem.T, problem.O)
         keep = prob > 0
-        B, w = unique_beliefs(post[keep], (w[:, None] * prob)[keep])
+        B, w = unique_beliefs(post[keep], (w[:, None] * prob)[keep], decimals=points.POINT_DECIMALS)
         if B.shape[0] > cap:
             top = np.argsort(-w)[:cap]
             B, w = B[top], w[top]
@@ -166,15 +166,22 @@ def _max_side(problem: Problem, horizon: int, opts: DiscreteOptions, rng: np.ran
 
 def _finish(maximize: bool, lower: float, upper: float, lower_exact: bool, upper_exact: bool,
             policy_value: float | None, mc_rate: float | None):
-    """Mirror for min, clip, and pick the estimate (the executed policy's value)."""
+    """Mirror for min, clip, and pick the estimate (the executed policy's value).
+
+    Sides that cross collapse onto the exact one (the relaxation's when both are exact: two
+    bounds of one value crossed by rounding, and each is sound up to its own rounding error, which
+    the caller adds; a midpoint would move both by half the gap)."""
+    if lower > upper:
+        if upper_exact or not lower_exact:
+            lower, lower_exact = upper, upper_exact
+        else:
+            upper = lower
     if not maximize:
         lower, upper = 1.0 - upper, 1.0 - lower
         lower_exact, upper_exact = upper_exact, lower_exact
         policy_value = None if policy_value is None else 1.0 - policy_value
         mc_rate = None if mc_rate is None else 1.0 - mc_rate
-    lower, upper = max(0.0, lower), min(1.0, upper)
-    if lower > upper:   # equal up to rounding (both exact); a statistical side never crosses silently
-        lower = upper = min(1.0, max(0.0, 0.5 * (lower + upper)))
+    lower, upper = min(1.0, max(0.0, lower)), max(0.0, min(1.0, upper))
     best = policy_value if policy_value is not None else (mc_rate if mc_rate is not None
                                                           else (lower if maximize else upper))
     return lower, upper, lower_exact, upper_exact, float(min(max(best, lower), upper))
@@ -242,14 +249,53 @@ def _stationary_points(problem: Problem, depth: int, budget: int, rng: np.random
     decisions pooled, thinned to ``budget`` by farthest-point selection (plus the roots)."""
     sp = points.stage_points(problem, depth, budget, rng)
     pool = np.concatenate([p for p in sp.points[1:] if p.size])
-    pool = unique_beliefs(pool)[0]
+    pool = unique_beliefs(pool, decimals=points.POINT_DECIMALS)[0]
     if pool.shape[0] <= budget:
         return pool
     w, R = roots(problem)
-    start = unique_beliefs(R)[0]
+    start = unique_beliefs(R, decimals=points.POINT_DECIMALS)[0]
     first = np.flatnonzero((np.abs(pool[:, None, :] - start[None, :, :]).sum(-1) < 1e-12).any(1))
     rest = points.farthest_points(rng, pool, first, budget - first.size)
     return pool[np.concatenate([first, rest])]
+
+
+class _Ladder:
+    """PBVI stages grown one at a time on fixed points from the horizon vectors ``start`` (m, S)."""
+
+    def __init__(self, problem: Problem, start: np.ndarray):
+        self.problem = problem
+        self.alphas = [np.asarray(start, float)]
+        self.actions = [np.full(start.shape[0], -1)]
+        self.defaults = [problem.terminal[None, :].copy()]
+
+    def extend(self, P: np.ndarray) -> None:
+        pbvi.extend(self.problem, self.alphas, self.actions, self.defaults, P)
+
+    def plan(self, horizon: int | None = None) -> pbvi.Plan:
+        n = len(self.alphas) if horizon is None else horizon + 1
+        return pbvi.Plan(tuple(self.alphas[:n]), tuple(self.actions[:n]))
+
+
+MAX_SUPPORT_TARGETS = 2000   # winning supports considered as planning targets (the first found)
+
+
+def _support_targets(goal: Problem, sg: support.SupportGraph, winning: np.ndarray) -> np.ndarray:
+    """(m, S) horizon vectors for planning: the terminal values (row 0) and the indicator of every
+    maximal winning support not already inside the terminal's states.  ``1_W`` is the value of a
+    belief with support in ``W`` (such a support is winning too), so these rows make the planner
+    aim at winning supports; they over-value other beliefs, which is why only the evaluated tree of
+    such a plan is a bound."""
+    W = sg.supports[winning][:MAX_SUPPORT_TARGETS]
+    W = W[(W & ~(goal.terminal > 0)[None, :]).any(1)]
+    if W.shape[0]:
+        Wf = W.astype(np.float32)
+        outside = Wf @ (~W).astype(np.float32).T                  # |W_i minus W_j|, exact counts
+        inside = (outside == 0) & ~np.eye(W.shape[0], dtype=bool)
+        # W_i is dominated if it lies inside another W_j (ties: keep the first of equal rows)
+        order = np.arange(W.shape[0])
+        dominated = (inside & (~inside.T | (order[:, None] > order[None, :]))).any(1)
+        W = W[~dominated]
+    return np.concatenate([goal.terminal[None, :], W.astype(float)])
 
 
 def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: DiscreteOptions | None = None,
@@ -307,24 +353,31 @@ def unbounded_until(T, O, enabled, b0, yes, no, *, maximize: bool, options: Disc
     successes = episodes = 0
     if up - lower > opts.width and maybe.any():
         P = _stationary_points(goal, min(max(opts.ladder), STATIONARY_DEPTH), opts.budget, plan_rng)
-        alphas = [goal.terminal[None, :].copy()]
-        actions = [np.array([-1])]
-        defaults = [goal.terminal[None, :].copy()]
+        # two plans side by side: the plain one (its alpha value is a bound too) and one whose horizon
+        # vectors also reward the winning supports, so that it steers towards them (its alpha values
+        # are not values of that target, so only its evaluated tree counts)
+        plans = [_Ladder(goal, goal.terminal[None, :]), _Ladder(goal, _support_targets(goal, sg, winning))]
+        if plans[1].alphas[0].shape[0] == 1:
+            plans.pop()
+        best_plan = plans[0]
         for k in range(1, max(opts.ladder) + 1):
-            pbvi.extend(goal, alphas, actions, defaults, P)
+            for ladder in plans:
+                ladder.extend(P)
             if k not in opts.ladder:
                 continue
-            policy = pbvi.Plan(tuple(alphas), tuple(actions))
-            pv = float(w @ policy.value(R, k, prob.enabled))
-            tv = evaluate.tree_value(goal, policy, opts.max_nodes, leaf=leaf)
-            cand = max(pv, tv if tv is not None else -np.inf)
-            if cand > lower:
-                lower, used, plan_value, policy_value = cand, k, pv, tv
+            for i, ladder in enumerate(plans):
+                policy = ladder.plan()
+                pv = float(w @ policy.value(R, k, prob.enabled)) if i == 0 else -np.inf
+                tv = evaluate.tree_value(goal, policy, opts.max_nodes, leaf=leaf)
+                cand = max(pv, tv if tv is not None else -np.inf)
+                if cand > lower:
+                    lower, used, policy_value, best_plan = cand, k, tv, ladder
+                    plan_value = pv if i == 0 else plan_value
             if up - lower <= opts.width:
                 break
         exact_lower = lower
         if opts.episodes and up - lower > opts.width and used:
-            policy = pbvi.Plan(tuple(alphas[:used + 1]), tuple(actions[:used + 1]))
+            policy = best_plan.plan(used)
             successes = evaluate.monte_carlo(goal, policy, opts.episodes, eval_rng, leaf=leaf)
             episodes = opts.episodes
             cp = clopper_pearson_lower(successes, episodes, opts.delta)
