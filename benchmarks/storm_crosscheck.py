@@ -14,7 +14,7 @@ For each model of the PRISM benchmark suite shipped with stormpy (``stormpy.exam
 
 Writes ``<out>/<model>.drn`` and ``<out>/reference.json`` (Storm's exact values as
 fractions and floats, sizes) for the test suite, which then needs no stormpy, and
-prints the table of the README (model, states, transitions, property, Storm's exact
+prints the table of docs/storm.md (model, states, transitions, property, Storm's exact
 value, ours, |diff|, our time).  Not part of the package; stormpy is optional.
 """
 

@@ -1,4 +1,4 @@
-"""pctl_varpomdp.testing assertions, the README's pytest example, and the checker against the oracle.
+"""pctl_varpomdp.testing assertions, the pytest example of docs/testing.md, and the checker against the oracle.
 
 The property tests draw models and formulas with the package's own strategies
 and compare ``check`` with the brute-force oracle of ``tests.oracles.brute_force``
@@ -33,7 +33,7 @@ from tests.oracles.brute_force import blind_value, load_raw, tree_value, unbound
 
 SPECS = Path(__file__).resolve().parent.parent / "specs" / "operators"
 
-# The README's example, verbatim: a user's test file next to their model "robot.json".
+# The example of docs/testing.md, verbatim: a user's test file next to their model "robot.json".
 README_EXAMPLE = '''\
 from pathlib import Path
 from hypothesis import given, settings

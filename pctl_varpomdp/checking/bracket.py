@@ -45,7 +45,7 @@ def rounding_error(steps: int, row_length: int, *, robust: bool = False, excess:
     inner problem does about three sums per row: ``gamma(3 row_length + 4)``), and an error already
     made grows by at most the largest row sum ``1 + excess`` per step (model files are stochastic
     to within 1e-9; pass the model's own excess when known).  The global prefix sums of the robust
-    inner problem are not covered (see the README's Limitations).
+    inner problem are not covered (see docs/limitations.md).
     """
     per_step = gamma(3 * row_length + 4) if robust else gamma(row_length + 2)
     n = max(int(steps), 0)
