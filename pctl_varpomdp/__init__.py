@@ -54,6 +54,8 @@ _EXPORTS = {
     "DataError": "pctl_varpomdp.errors",
     "CheckError": "pctl_varpomdp.errors",
     "OptionalDependencyError": "pctl_varpomdp.errors",
+    "LabelError": "pctl_varpomdp.errors",
+    "ConvergenceWarning": "pctl_varpomdp.errors",
 }
 
 __all__ = sorted(_EXPORTS)

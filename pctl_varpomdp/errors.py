@@ -3,6 +3,8 @@
 Every error a user can cause (a malformed formula, model file, data file or
 command line) is a subclass of :class:`PctlVarpomdpError`; the CLI prints its
 message on stderr and exits with status 2.  Anything else escaping is a bug.
+Warnings that a result may not be what was asked for (a sampler that has not
+converged or was stopped early) are :class:`ConvergenceWarning`\ s.
 """
 
 from __future__ import annotations
@@ -74,3 +76,19 @@ class CheckError(PctlVarpomdpError):
 
 class OptionalDependencyError(PctlVarpomdpError):
     """An optional extra (e.g. ``plot``) is needed but not installed."""
+
+
+class LabelError(PctlVarpomdpError):
+    """A label names a mode that was not learned.  Nothing is lost: ``learned`` holds the whole
+    result (a :class:`pctl_varpomdp.learning.pipeline.Learned`) with the model unlabelled, so a
+    caller can save it and relabel from its segmentation (``learn --given-segmentation SEG.json
+    --label ...``) instead of sampling again."""
+
+    def __init__(self, message: str, learned: object):
+        super().__init__(message)
+        self.learned = learned
+
+
+class ConvergenceWarning(UserWarning):
+    """An iterative fit stopped before it converged (a time limit, a signal) or its chains have not
+    mixed (split R-hat above 1.1, too few effective draws), as scikit-learn's warning of that name."""

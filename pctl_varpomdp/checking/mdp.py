@@ -430,9 +430,3 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     np.minimum(upper, 1.0, out=upper)
     return UnboundedValues(lower, upper, it, converged)
 
-
-def unbounded_until_values(model, part, *, maximize: bool, nature: str = "point",
-                           tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
-    """``(lower (S,), upper (S,))`` sound bracket of the unbounded until probability."""
-    res = unbounded_until(model, part, maximize=maximize, nature=nature, tol=tol)
-    return res.lower, res.upper

@@ -54,10 +54,6 @@ class CheckResult:
     def check_delta(self) -> float:
         return float(self.details.get("check_delta", 0.0) or 0.0)
 
-    @property
-    def is_query(self) -> bool:
-        return self.error is None and self.verdict is None
-
     def to_json(self) -> dict:
         """JSON-safe dict with exactly the keys of :data:`JSON_KEYS`."""
         return {key: json_safe(getattr(self, key)) for key in JSON_KEYS}

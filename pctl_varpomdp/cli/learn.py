@@ -124,7 +124,8 @@ def _learn(args, labels, stop) -> int:
     import numpy as np
 
     from pctl_varpomdp.learning.data import load_demonstrations
-    from pctl_varpomdp.learning.pipeline import LabelError, diagnostics_text, final_log_prob, learn
+    from pctl_varpomdp.errors import LabelError
+    from pctl_varpomdp.learning.pipeline import diagnostics_text, final_log_prob, learn
     from pctl_varpomdp.learning.segmentation import write_segmentation
     from pctl_varpomdp.model.io import save_model, validate_model
 

@@ -20,7 +20,7 @@ from typing import Sequence
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from pctl_varpomdp.errors import DataError
+from pctl_varpomdp.errors import ConvergenceWarning, DataError
 
 from . import diagnostics, hmm, mniw, refine
 from .chain import ChainConfig, ChainData, run_chain
@@ -65,7 +65,7 @@ class BpArHmm:
     precision ``k0_offset``, ``S0 = s0_scale C``, ``nu0`` (None: n + 2), so the prior, and with it
     the fit, does not depend on the units of the channels (standardising or not changes rounding
     only); ``max_time`` wall-clock seconds for the whole fit (default 240; None: no limit; chains
-    stop early with a note in ``notes_`` and a RuntimeWarning; results then depend on machine
+    stop early with a note in ``notes_`` and a ConvergenceWarning; results then depend on machine
     speed); ``progress`` to stderr.  ``burn_in_refine`` applies the greedy merge/dissolve
     refinement to the chain state at iterations 50, 100, 200, 400, 800 of the burn-in, and
     ``merge_refine`` to the reported sample (:mod:`.refine`), there only to features of fewer than
@@ -86,7 +86,7 @@ class BpArHmm:
     ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``, ``refinement_``
     (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`), ``stopped_by_``
     (``"SIGINT"`` / ``"SIGTERM"`` when a signal stopped the chains early, else None: a first
-    Ctrl-C returns the best samples so far with a note and a RuntimeWarning, a second one raises
+    Ctrl-C returns the best samples so far with a note and a ConvergenceWarning, a second one raises
     KeyboardInterrupt; :mod:`.workers`).
     """
 
@@ -257,10 +257,10 @@ class BpArHmm:
         if self.stopped_by_ is not None:
             notes.append(f"stopped by {self.stopped_by_}: chains ran {its} of {self.n_iter} iterations; the best "
                          "sample so far is reported")
-            warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
+            warnings.warn(notes[-1], ConvergenceWarning, stacklevel=3)
         elif any(res_.stopped_early for res_ in results):
             notes.append(f"max_time={self.max_time} s reached: chains ran {its} of {self.n_iter} iterations")
-            warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
+            warnings.warn(notes[-1], ConvergenceWarning, stacklevel=3)
         self.notes_ = tuple(notes)
         z, Fb = res.best_z, res.best_F
         series_of = np.repeat(np.arange(data.N), data.lengths)

@@ -25,7 +25,7 @@ from typing import Callable, Literal, Mapping, Sequence
 
 import numpy as np
 
-from pctl_varpomdp.errors import PctlVarpomdpError
+from pctl_varpomdp.errors import LabelError, PctlVarpomdpError
 from pctl_varpomdp.learning.data import Demonstrations
 from pctl_varpomdp.learning.segmentation import Segmentation, make_segmentation
 from pctl_varpomdp.model.varpomdp import VarPomdp
@@ -152,13 +152,6 @@ def learned_modes(fit, demos: Demonstrations, min_mode_rows: int = 0) -> Learned
                         tuple(int(i) for i in res.merged), res.moved_rows)
 
 
-def check_labels(labels: Mapping[str, Sequence[int]], num_modes: int) -> None:
-    """Every mode id a label names must be a learned mode."""
-    problem = label_problem(labels, num_modes)
-    if problem:
-        raise PctlVarpomdpError(problem)
-
-
 def label_problem(labels: Mapping[str, Sequence[int]], num_modes: int) -> str | None:
     """The message for the first label naming a mode that was not learned, else None."""
     for name, ids in labels.items():
@@ -167,16 +160,6 @@ def label_problem(labels: Mapping[str, Sequence[int]], num_modes: int) -> str | 
             return (f"label {name}=...: mode {bad[0]} does not exist; the sampler used {num_modes} modes "
                     f"(0..{num_modes - 1}); see the segmentation for which is which")
     return None
-
-
-class LabelError(PctlVarpomdpError):
-    """A label names a mode that was not learned.  Nothing is lost: ``learned`` holds the whole
-    result with the model unlabelled, so a caller can save it and relabel from its segmentation
-    (``learn --given-segmentation SEG.json --label ...``) instead of sampling again."""
-
-    def __init__(self, message: str, learned: "Learned"):
-        super().__init__(message)
-        self.learned = learned
 
 
 def model_from_fit(fit, modes: LearnedModes, demos: Demonstrations, *, labels, delta: float,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pctl_varpomdp.errors import DataError, PctlVarpomdpError
+from pctl_varpomdp.errors import ConvergenceWarning, DataError, PctlVarpomdpError
 from pctl_varpomdp.learning.bparhmm import BpArHmm
 from pctl_varpomdp.learning.synthetic import random_modes, sample_series
 
@@ -50,7 +50,7 @@ def test_gaussian_baseline_has_no_lags(small):
 
 def test_max_time_stops_early_with_a_note(small):
     series, _ = small
-    with pytest.warns(RuntimeWarning, match="max_time"):
+    with pytest.warns(ConvergenceWarning, match="max_time"):
         m = BpArHmm(n_iter=100000, n_chains=1, seed=0, max_time=0.5).fit(series)
     assert m.notes_ and "max_time" in m.notes_[0]
     assert np.isnan(m.log_prob_trace_[0, -1]) and np.isfinite(m.log_prob_trace_[0, 0])
