@@ -11,12 +11,12 @@ from pctl_varpomdp.logic.ast import (
     And, Arith, BoolLiteral, ConstDecl, ConstRef, Eventually, Expected, ExpectedBool, ExpectedError,
     ExpectedInterval, ExpectedValue, Expr, Globally, Iff, Implies, Label, Negate, Next, Not, Number, Or,
     PathFormula, ProbBound, ProbQuery, Property, PropertyFile, Release, StateFormula, StepBound, Until,
-    WeakUntil,
+    WeakUntil, to_text,
 )
 from pctl_varpomdp.logic.constants import constant_values, parse_const_options, resolve, step_limit
 from pctl_varpomdp.logic.loading import load_properties
 from pctl_varpomdp.logic.parser import parse, parse_properties
-from pctl_varpomdp.logic.printer import to_data, to_text
+from pctl_varpomdp.logic.printer import to_data
 
 __all__ = [
     "parse", "parse_properties", "load_properties", "constant_values", "resolve", "step_limit",
