@@ -35,11 +35,11 @@ training and on the held-out sequences (each optimally matched) and jointly (one
 
     python benchmarks/bench_learning.py --mocap --held-out [--seeds 0-4] [--sequences 2-5]
 
-``--executors`` times one fit (``--chains 8``, ``--iterations 60``, mocap-like data) run one chain
+``--executors`` times one fit (``--chains 8``, ``--iterations 150``, mocap-like data) run one chain
 after another, on the local process pool (2 jobs) and on a 2-worker Dask LocalCluster, and checks
-that the three fits are identical.
+that the three fits are identical; ``--scheduler ADDRESS`` adds a run on an existing Dask cluster.
 
-    python benchmarks/bench_learning.py --executors [--chains 8] [--iterations 60]
+    python benchmarks/bench_learning.py --executors [--chains 8] [--iterations 150] [--scheduler tcp://...]
 """
 
 import os
@@ -345,6 +345,8 @@ def executors(args) -> None:
     series, _ = mocap_like(rng, lengths=(300,) * 6)
     runs = {"one after another": LocalExecutor(1), "local processes, 2 jobs": LocalExecutor(2),
             "Dask LocalCluster, 2 workers": DaskExecutor(workers=2)}
+    if args.scheduler:
+        runs[f"Dask cluster at {args.scheduler}"] = DaskExecutor(scheduler=args.scheduler, workers=args.cluster_slots)
     print(f"{args.chains} chains x {args.iterations} sweeps, 6 x 300 frames, 12 channels (mocap-like, seed {args.seed})")
     fits, walls = {}, {}
     for name, executor in runs.items():
@@ -376,7 +378,9 @@ def main():
     ap.add_argument("--executors", action="store_true", help="time one fit sequentially, on the local pool and "
                     "on a 2-worker Dask LocalCluster (needs the dask extra)")
     ap.add_argument("--chains", type=int, default=8, help="--executors: chains")
-    ap.add_argument("--iterations", type=int, default=60, help="--executors: sweeps per chain")
+    ap.add_argument("--scheduler", help="--executors: also run on the Dask cluster whose scheduler is at this address")
+    ap.add_argument("--cluster-slots", type=int, default=2, help="--executors --scheduler: its worker threads")
+    ap.add_argument("--iterations", type=int, default=150, help="--executors: sweeps per chain")
     ap.add_argument("--learn-args", default="", help="--mocap: extra learn options, e.g. '--chains 1'")
     ap.add_argument("--data-dir", type=Path, default=Path(tempfile.gettempdir()) / "pctl_varpomdp-mocap6",
                     help="--mocap: where the downloaded data set is kept")
