@@ -294,6 +294,11 @@ class BpArHmm:
             "thresholds": {"rhat_max": diagnostics.RHAT_MAX, "ess_min": diagnostics.ESS_MIN,
                            "disagree_max": diagnostics.DISAGREE_MAX},
             "agreement": agreement,
+            # how far apart the chains are, in nats: the best sample of each chain, and the mean and
+            # standard deviation of its post-burn-in log probability (what R-hat compares)
+            "chains_log_prob": {"best": [float(res_.best_log_prob) for res_ in results],
+                                "mean": [float(v) for v in np.nanmean(lp, 1)] if lp.size else None,
+                                "sd": [float(v) for v in np.nanstd(lp, 1)] if lp.size else None},
             "summary": "; ".join(summary),
             "warnings": conv_warnings}
         notes = []

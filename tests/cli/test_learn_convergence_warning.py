@@ -35,6 +35,8 @@ def test_short_run_warns_and_never_prints_nan(tmp_path):
     assert set(diag["rhat"]) == {"log_prob", "num_modes", "hamming"}
     assert f"chains disagree on {agree['disagreeing_rows']} of" in out
     assert agree["hamming_between_chains"][0][0] == 0.0 and agree["reference_chain"] in (0, 1)
+    best = diag["chains_log_prob"]["best"]
+    assert len(best) == 2 and best[agree["reference_chain"]] == max(best)
     runs = [b - a for series in agree["disagreeing_runs"] for a, b in series]
     assert sum(runs) == agree["disagreeing_rows"] and all(n > 0 for n in runs)
 
