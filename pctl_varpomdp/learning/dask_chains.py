@@ -75,7 +75,7 @@ class DaskExecutor:
         with stop_on_signals() as stop, ExitStack() as stack:
             if self.scheduler is None:
                 cluster = stack.enter_context(distributed.LocalCluster(
-                    n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                    n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                     silence_logs=logging.ERROR))
                 client = stack.enter_context(distributed.Client(cluster))
                 client.run(_ignore_sigint)

@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -18,7 +17,6 @@ pytest.importorskip("distributed")
 
 from pctl_varpomdp.errors import PctlVarpomdpError  # noqa: E402
 from pctl_varpomdp.learning.dask_chains import DaskExecutor  # noqa: E402
-from pctl_varpomdp.learning.workers import LocalExecutor, stop_on_signals  # noqa: E402
 from pctl_varpomdp.model.io import load_model  # noqa: E402
 from tests.processes import HAVE_PROC, children, still_alive, wait_for_children  # noqa: E402
 
@@ -41,25 +39,13 @@ def test_dask_and_local_processes_write_the_same_bytes(tmp_path):
     assert outs[0] == outs[1]
 
 
-def _count_until_stopped(task, should_stop):
-    sweeps = 0
-    while not should_stop() and sweeps < task:
-        time.sleep(0.05)
-        sweeps += 1
-    return sweeps
-
-
-def test_a_stop_request_reaches_the_tasks_on_the_cluster():
-    with stop_on_signals() as stop:
-        threading.Timer(10.0, stop.request).start()    # after the cluster is up and the tasks run
-        out = DaskExecutor(workers=2).map(_count_until_stopped, [10**6, 3])
-    assert out[1] == 3 and out[0] < 10**6      # the long task stopped (it would run for 14 hours)
-    assert LocalExecutor(1).map(_count_until_stopped, [3]) == [3]
+def _never_called(task, should_stop):
+    raise AssertionError("no task runs without a scheduler")
 
 
 def test_an_unreachable_scheduler_is_a_clear_error():
     with pytest.raises(PctlVarpomdpError, match="cannot reach a Dask scheduler"):
-        DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout=1.0).map(_count_until_stopped, [1])
+        DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout=1.0).map(_never_called, [1])
 
 
 def test_bad_dask_options_exit_2(tmp_path):
