@@ -1,0 +1,693 @@
+"""Anytime two-sided heuristic search on the belief MDP of a discrete-observation POMDP.
+
+Certified ``[lower, upper]`` of ``Pmax`` of ``phi1 U phi2`` and ``phi1 U<=k phi2`` from the
+initial belief, over all observation-based policies (docs/pomdp-engine.md).
+
+The value is a total reward: a belief ``b`` lives on the undecided (``maybe``) states; action
+``a`` earns the mass ``r(b, a)`` it moves into ``yes``, loses the mass moving into ``no`` and
+splits the rest by observation into successors ``b^{a,z}`` with probabilities ``p_z``:
+``V(b) = max_a r(b, a) + sum_z p_z V(b^{a,z})`` (least fixpoint; a node of a bounded until also
+carries its steps to go ``k``, with ``V_0 = 0``).
+
+Nodes of the explored graph are beliefs merged when equal to 12 decimals with the same
+support.  Every edge ``b -> b^{a,z}`` goes to the node ``rep`` of ``b^{a,z}`` with the
+weight ``phi = min_s b^{a,z}(s) / rep(s)`` (1 up to rounding): ``b^{a,z} = phi rep + (1 - phi) r``
+for a belief ``r``, so ``phi V(rep) <= V(b^{a,z}) <= phi V(rep) + c . (1 - phi) r`` (``V`` is
+convex, non-negative and below the corner values ``c``).  Merging therefore costs nothing in
+soundness; the remainders go to a goal (upper side) or a sink (lower side).
+
+* Upper: corner values ``c`` = the fully observable value (interval iteration with end-component
+  deflation, :mod:`pctl_varpomdp.checking.mdp`; for ``U<=k`` also capped by the k-step value), a
+  sawtooth interpolation over the explored beliefs with their upper values (HSVI, Smith &
+  Simmons), point backups along trials, and periodic solves of the explored graph as a finite
+  MDP whose unexplored nodes end in the goal with their sawtooth value (interval iteration with
+  end-component deflation: that deflation is what lets the bound fall below 1 on belief loops).
+* Lower: alpha vectors, each the state values of a real conditional plan (the zero plan,
+  memoryless observation-based policies evaluated on the model, and point backups of those, as
+  in HSVI), the values of the unexplored nodes; the same graph solved from below.
+
+Every bound is sound at every moment (monotone Bellman operators, true value a fixpoint of
+each), so the search stops at a time limit, a memory budget or a target width and returns what
+it has.  Trials start at the initial belief, take the action best for the upper bound and the
+observation with the largest probability-weighted gap, and back up on the way back.
+"""
+
+from __future__ import annotations
+
+import heapq
+import resource
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from pctl_varpomdp.checking import mdp, structure
+from pctl_varpomdp.checking.partition import Partition, until_partition
+from pctl_varpomdp.model._parts import gather_rows
+
+UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
+DECIMALS = 12                          # beliefs equal to this many decimals (same support) share a node
+EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
+NODE_BYTES = 600                       # bookkeeping of one node beyond its arrays (dicts, lists)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """``time_limit`` (s), ``memory_limit`` (MiB of peak resident memory), ``target_width``."""
+
+    time_limit: float = 60.0
+    memory_limit: float = 2048.0
+    target_width: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class SearchResult:
+    """``lower <= Pmax <= upper``; ``nodes`` explored beliefs, ``expanded`` of them, ``trials``,
+    ``solves`` graph solves, ``iterations`` value-iteration sweeps in all, ``alphas`` vectors,
+    ``complete`` (every reachable belief explored), ``stopped`` why the search ended,
+    ``grid_resolution`` of the grid upper bound used (0: none),
+    ``mdp_upper`` the fully observable bound, ``seconds`` spent."""
+
+    lower: float
+    upper: float
+    nodes: int
+    expanded: int
+    trials: int
+    solves: int
+    iterations: int
+    alphas: int
+    complete: bool
+    stopped: str
+    grid_resolution: int
+    mdp_upper: float
+    seconds: float
+
+
+def peak_memory_mib() -> float:
+    """Peak resident memory of this process plus its waited-for children (MiB)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return (own + kids) / 1024.0
+
+
+class _Grow:
+    """An append-only numpy buffer (amortised doubling)."""
+
+    def __init__(self, dtype, width: int | None = None):
+        shape = (64,) if width is None else (64, width)
+        self.data = np.zeros(shape, dtype)
+        self.n = 0
+
+    def extend(self, values) -> None:
+        values = np.asarray(values, self.data.dtype)
+        m = values.shape[0]
+        if self.n + m > self.data.shape[0]:
+            new = np.zeros((max(2 * self.data.shape[0], self.n + m),) + self.data.shape[1:], self.data.dtype)
+            new[:self.n] = self.data[:self.n]
+            self.data = new
+        self.data[self.n:self.n + m] = values
+        self.n += m
+
+    def view(self) -> np.ndarray:
+        return self.data[:self.n]
+
+
+class _Bucket:
+    """Sawtooth points of one observation: concatenated supports ``idx`` / probabilities ``p``,
+    ``start`` of each point, its node and steps to go."""
+
+    def __init__(self):
+        self.idx, self.p = _Grow(np.int64), _Grow(np.float64)
+        self.start, self.node, self.k = _Grow(np.int64), _Grow(np.int64), _Grow(np.int64)
+
+    def add(self, node: int, k: int, idx: np.ndarray, p: np.ndarray) -> None:
+        self.start.extend([self.idx.n])
+        self.node.extend([node])
+        self.k.extend([k])
+        self.idx.extend(idx)
+        self.p.extend(p)
+
+
+class _Model:
+    """The arrays of the search: stacked transitions ``P`` (A*S, S) with rows of undecided
+    states normalised, observations ``O`` (S, Z) CSR, ``enabled`` (S, A), masks, ``b0``."""
+
+    def __init__(self, model, part: Partition):
+        self.S, self.A = model.num_states, model.num_actions
+        P = structure.stacked(model, "point").copy()
+        sums = np.asarray(P.sum(axis=1)).ravel()
+        maybe_rows = np.tile(part.maybe, self.A) & (sums > 0)
+        self.deviation = float(np.abs(sums[maybe_rows] - 1.0).max()) if maybe_rows.any() else 0.0
+        scale = np.where(maybe_rows, 1.0 / np.where(sums > 0, sums, 1.0), 1.0)
+        P.data = P.data * np.repeat(scale, np.diff(P.indptr))
+        self.P = P
+        self.O = model.observations.probs
+        self.Z = self.O.shape[1]
+        self.deterministic = model.observations.deterministic
+        self.enabled = np.asarray(model.enabled, bool)
+        self.yes, self.no, self.maybe = part.yes, part.no, part.maybe
+        b0 = np.asarray(model.initial_belief, float)
+        self.b0 = b0 / b0.sum()
+        self.obs_of = model.observations.observation_of
+        self.obs_row = np.repeat(np.arange(self.S), np.diff(self.O.indptr))
+        self.per_action = [P[a * self.S:(a + 1) * self.S] for a in range(self.A)]
+
+    def successors(self, idx: np.ndarray, p: np.ndarray):
+        """Actions available at belief (idx, p), the mass each moves into yes (r) and into no, per action
+        the successors as (z, idx, p_z, belief) (undecided states only)."""
+        acts = np.flatnonzero(self.enabled[idx].all(0))
+        rows = (acts[:, None] * self.S + idx[None, :]).ravel()
+        sub = self.P[rows]
+        rowid = np.repeat(np.arange(rows.size), np.diff(sub.indptr))
+        mass = sub.data * np.tile(p, acts.size)[rowid]
+        act = rowid // idx.size
+        tgt = sub.indices.astype(np.int64)
+        hit, miss = self.yes[tgt], self.no[tgt]
+        r = np.bincount(act[hit], weights=mass[hit], minlength=acts.size)
+        lost = np.bincount(act[miss], weights=mass[miss], minlength=acts.size)
+        return acts, r, lost, self.split(act, tgt, mass, acts.size)
+
+    def split(self, act: np.ndarray, tgt: np.ndarray, mass: np.ndarray, num_acts: int):
+        """Group predicted masses on undecided states by (action, observation): a list per local
+        action of (z, idx, p_z, belief)."""
+        m = self
+        keep = m.maybe[tgt]
+        act, tgt, mass = act[keep], tgt[keep], mass[keep]
+        O = m.O
+        counts = np.diff(O.indptr)[tgt]
+        j = gather_rows(O.indptr, np.arange(O.nnz), tgt)
+        rep = np.repeat(np.arange(tgt.size), counts)
+        z = O.indices[j].astype(np.int64)
+        w = mass[rep] * O.data[j]
+        key = (act[rep] * m.Z + z) * m.S + tgt[rep]
+        uk, inv = np.unique(key, return_inverse=True)
+        w = np.bincount(inv.reshape(-1), weights=w, minlength=uk.size)
+        s = uk % m.S
+        az = uk // m.S
+        out = [[] for _ in range(num_acts)]
+        if uk.size == 0:
+            return out
+        cuts = np.flatnonzero(np.diff(az)) + 1
+        for lo, hi in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [uk.size]))):
+            pz = float(w[lo:hi].sum())
+            if pz <= 0.0:
+                continue
+            a, zz = divmod(int(az[lo]), m.Z)
+            out[a].append((zz, s[lo:hi], pz, w[lo:hi] / pz))
+        return out
+
+
+class _Alphas:
+
+
+    """Lower-bound vectors, each the state values of a real plan: ``GT`` (S, n) (state-major, so
+    the rows of a support are contiguous), the plan's first action (-1: any observation-based
+    continuation) and horizon (UNBOUNDED: no limit)."""
+
+    def __init__(self, S: int, cap: int):
+        self.GT = np.zeros((S, cap))
+        self.first = np.full(cap, -1, np.int64)
+        self.h = np.zeros(cap, np.int64)
+        self.used = np.zeros(cap, np.int64)
+        self.n = 1                         # vector 0: the zero plan (reaches nothing), valid everywhere
+        self.clock = 0
+
+    def best(self, idx: np.ndarray, p: np.ndarray, k: int, avail: np.ndarray) -> tuple[float, int]:
+        """(value, index) of the best vector valid at belief (idx, p) with ``k`` steps to go."""
+        n = self.n
+        vals = p @ self.GT[idx, :n]
+        first = self.first[:n]
+        ok = (self.h[:n] <= k) & ((first < 0) | avail[np.maximum(first, 0)])
+        vals = np.where(ok, vals, -1.0)
+        i = int(np.argmax(vals))
+        self.clock += 1
+        self.used[i] = self.clock
+        return max(float(vals[i]), 0.0), i
+
+    def add(self, alpha: np.ndarray, first: int, h: int) -> None:
+        if self.n < self.GT.shape[1]:
+            i = self.n
+            self.n += 1
+        else:   # full: replace the vector that was best least recently (never the zero plan)
+            i = 1 + int(np.argmin(self.used[1:self.n]))
+        self.GT[:, i], self.first[i], self.h[i] = alpha, first, h
+        self.clock += 1
+        self.used[i] = self.clock
+
+
+class BeliefSearch:
+    """The explored belief graph with both bounds; :meth:`run` searches within a :class:`Budget`.
+
+    ``model`` a discrete-observation POMDP, ``part`` the until partition (Prob0/Prob1 done),
+    ``horizon`` None (unbounded) or k >= 0."""
+
+    def __init__(self, model, part: Partition, horizon: int | None, budget: Budget):
+        self.m = _Model(model, part)
+        self.model, self.part, self.budget = model, part, budget
+        self.horizon = UNBOUNDED if horizon is None else int(horizon)
+        S = self.m.S
+        self._corners(model, part, horizon)
+        cap = int(min(4096, max(16, budget.memory_limit * 2 ** 20 * 0.15 / (8 * S))))
+        self.alphas = _Alphas(S, cap)
+        if horizon is None:
+            self._memoryless()
+        self.dense = np.zeros(S)
+        self.grid = None
+        self.grid_resolution = 0
+        # node storage
+        self.key: dict = {}
+        self.nidx: list[np.ndarray] = []
+        self.np_: list[np.ndarray] = []
+        self.nz = _Grow(np.int64)
+        self.nk = _Grow(np.int64)
+        self.U = _Grow(np.float64)
+        self.L = _Grow(np.float64)
+        self.expanded = _Grow(np.bool_)
+        self.succ: list = []               # per node: None or (acts, r, kappa_sum, edge_pair, dst, w)
+        self.has_succ = _Grow(np.bool_)
+        self.rho = _Grow(np.float64)         # largest path probability seen to each node
+        self.heap: list = []                 # unexpanded nodes by -(rho x gap), for stuck trials
+        self.pair_src, self.pair_act = _Grow(np.int64), _Grow(np.int64)
+        self.pair_r, self.pair_kap, self.pair_lost = _Grow(np.float64), _Grow(np.float64), _Grow(np.float64)
+        self.e_pair, self.e_dst, self.e_w = _Grow(np.int64), _Grow(np.int64), _Grow(np.float64)
+        self.buckets: dict[int, _Bucket] = {}
+        self.bytes = 0
+        self.iterations = 0
+        self.solves = 0
+        self.trials = 0
+        self._root()
+
+    # ------------------------------------------------------------------ bounds of single beliefs
+    def _corners(self, model, part: Partition, horizon: int | None) -> None:
+        """Corner values per steps to go: the fully observable unbounded upper value, capped by the
+        k-step value for bounded nodes (``self.corner_k`` (k+1, S), row k)."""
+        vals = mdp.unbounded_until(model, part, maximize=True)
+        c = np.where(part.yes, 1.0, np.where(part.no, 0.0, np.minimum(vals.upper, 1.0)))
+        self.corner = c
+        self.corner_k = None
+        if horizon is not None:
+            seq = mdp.bounded_until_sequence(model, part, int(horizon), maximize=True)
+            self.corner_k = np.minimum(seq, c[None, :])
+
+    def _c(self, k: int) -> np.ndarray:
+        return self.corner if k == UNBOUNDED else self.corner_k[k]
+
+    def _avail(self, idx: np.ndarray) -> np.ndarray:
+        return self.m.enabled[idx].all(0)
+
+    def _sawtooth(self, z: int, k: int, idx: np.ndarray, p: np.ndarray) -> float:
+        """Sawtooth upper bound at belief (idx, p) from the points of observation ``z``."""
+        c = self._c(k)
+        base = float(c[idx] @ p)
+        b = self.buckets.get(z)
+        if b is None or b.node.n == 0:
+            return base
+        d = self.dense
+        d[idx] = p
+        pidx, pp, start = b.idx.view(), b.p.view(), b.start.view()
+        phi = np.minimum.reduceat(d[pidx] / pp, start)
+        cb = np.add.reduceat(c[pidx] * pp, start)
+        d[idx] = 0.0
+        gap = self.U.data[b.node.view()] - cb
+        ok = (b.k.view() >= k) & (gap < 0) & (phi > 0)
+        if not ok.any():
+            return base
+        return base + min(0.0, float((phi[ok] * gap[ok]).min()))
+
+    # ------------------------------------------------------------------ graph
+    def _node(self, z: int, k: int, idx: np.ndarray, p: np.ndarray) -> tuple[int, float, float]:
+        """(node, phi, kappa) of belief (idx, p) after observation ``z`` with ``k`` steps to go."""
+        key = (k, idx.tobytes(), np.round(p, DECIMALS).tobytes())
+        n = self.key.get(key)
+        c = self._c(k)
+        if n is not None:
+            return (n,) + identify(p, self.np_[n], c[idx])
+        n = len(self.nidx)
+        self.key[key] = n
+        self.nidx.append(idx)
+        self.np_.append(p)
+        self.nz.extend([z])
+        self.nk.extend([k])
+        if k == 0:
+            up = lo = 0.0
+        else:
+            up = self._sawtooth(z, k, idx, p)
+            if self.grid is not None:
+                up = min(up, self.grid.bound(idx, p))
+            lo = min(self.alphas.best(idx, p, k, self._avail(idx))[0], up)
+        self.U.extend([up])
+        self.L.extend([lo])
+        self.expanded.extend([k == 0])
+        self.has_succ.extend([False])
+        self.rho.extend([0.0])
+        self.succ.append(None)
+        self.bytes += NODE_BYTES + 16 * idx.size
+        return n, 1.0, 0.0
+
+    def _root(self) -> None:
+        """Node 0: the initial belief before its observation, one action that observes."""
+        m = self.m
+        idx = np.flatnonzero(m.b0 > 0)
+        self.nidx.append(idx)
+        self.np_.append(m.b0[idx])
+        self.nz.extend([-1])
+        self.nk.extend([self.horizon])
+        self.U.extend([1.0])
+        self.L.extend([0.0])
+        self.expanded.extend([True])
+        self.succ.append(None)
+        r, lost = float(m.b0[m.yes].sum()), float(m.b0[m.no].sum())
+        self.has_succ.extend([False])
+        self.rho.extend([1.0])
+        groups = m.split(np.zeros(idx.size, np.int64), idx, m.b0[idx], 1)
+        self._edges(0, np.array([0]), np.array([r]), np.array([lost]), groups, self.horizon)
+        self._backup(0)
+
+    def _edges(self, n: int, acts, r, lost, groups, k) -> None:
+        """Record the pairs of node ``n`` (local actions ``acts``, rewards ``r``) and their edges."""
+        pair, dst, wt, kap = [], [], [], np.zeros(len(acts))
+        for i, g in enumerate(groups):
+            for z, idx, pz, b in g:
+                d, phi, kappa = self._node(z, k, idx, b)
+                pair.append(i)
+                dst.append(d)
+                wt.append(pz * phi)
+                kap[i] += pz * kappa
+        pair, dst, wt = np.array(pair, np.int64), np.array(dst, np.int64), np.array(wt)
+        reach = self.rho.data[n] * wt
+        for d, q in zip(dst.tolist(), reach.tolist()):
+            if q > self.rho.data[d]:
+                self.rho.data[d] = q
+                if not self.has_succ.data[d] and not self.expanded.data[d]:
+                    heapq.heappush(self.heap, (-q * (self.U.data[d] - self.L.data[d]), d))
+        self.e_pair.extend(pair + self.pair_src.n)
+        self.e_dst.extend(dst)
+        self.e_w.extend(wt)
+        self.pair_src.extend(np.full(len(acts), n))
+        self.pair_act.extend(acts)
+        self.pair_r.extend(r)
+        self.pair_lost.extend(lost)
+        self.pair_kap.extend(kap)
+        self.bytes += 24 * len(dst) + 32 * len(acts)
+        self.succ[n] = (acts, r, kap, pair, dst, wt)
+        self.has_succ.data[n] = True
+
+    def _expand(self, n: int) -> None:
+        idx, p, k = self.nidx[n], self.np_[n], int(self.nk.data[n])
+        acts, r, lost, groups = self.m.successors(idx, p)
+        self.expanded.data[n] = True
+        self._edges(n, acts, r, lost, groups, k if k == UNBOUNDED else k - 1)
+        z = int(self.nz.data[n])
+        self.buckets.setdefault(z, _Bucket()).add(n, k, idx, p)
+        self.bytes += 16 * idx.size
+
+    def _q(self, n: int):
+        acts, r, kap, pair, dst, w = self.succ[n]
+        qU = r + kap + np.bincount(pair, weights=w * self.U.data[dst], minlength=acts.size)
+        qL = r + np.bincount(pair, weights=w * self.L.data[dst], minlength=acts.size)
+        return qU, qL
+
+    def _backup(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        qU, qL = self._q(n)
+        self.U.data[n] = min(self.U.data[n], float(qU.max()))
+        self.L.data[n] = min(self.U.data[n], max(self.L.data[n], float(qL.max())))
+        return qU, qL
+
+    # ------------------------------------------------------------------ lower vectors
+    def _alpha_backup(self, n: int, qL: np.ndarray) -> None:
+        """Add the vector of "play the action best for the lower bound, then after each
+        observation the best valid vector there" when it beats the current ones at the node."""
+        k = int(self.nk.data[n])
+        if n == 0 or k == 0:
+            return
+        acts, r, kap, pair, dst, w = self.succ[n]
+        i = int(np.argmax(qL))
+        a = int(acts[i])
+        choice = np.zeros(self.m.Z, np.int64)          # vector 0 (the zero plan) after unseen observations
+        nk = k if k == UNBOUNDED else k - 1
+        for d in dst[pair == i]:
+            idx, p = self.nidx[d], self.np_[d]
+            choice[int(self.nz.data[d])] = self.alphas.best(idx, p, nk, self._avail(idx))[1]
+        m = self.m
+        O, rowid = m.O, m.obs_row
+        W = np.bincount(rowid, weights=O.data * self.alphas.GT[rowid, choice[O.indices]], minlength=m.S)
+        W = np.where(m.yes, 1.0, np.where(m.maybe, W, 0.0))
+        alpha = m.per_action[a] @ W
+        alpha = np.where(m.maybe, np.minimum(alpha, 1.0), 0.0)
+        idx, p = self.nidx[n], self.np_[n]
+        if float(alpha[idx] @ p) > self.alphas.best(idx, p, k, self._avail(idx))[0] + 1e-12:
+            self.alphas.add(alpha, a, k)             # a plan of k steps (UNBOUNDED: of any length)
+
+    def _memoryless(self) -> None:
+        """Vectors of memoryless observation-based policies (deterministic observations): per
+        observation the action best on average for the fully observable upper values, and the
+        uniform choice; each evaluated on the induced chain (a sub-fixpoint, hence sound)."""
+        m = self.m
+        if not m.deterministic:
+            return
+        S, A = m.S, m.A
+        q = (m.P @ self.corner).reshape(A, S).T                          # (S, A)
+        q = np.where(m.enabled, q, -np.inf)
+        Zq = np.zeros((m.Z, A))
+        np.add.at(Zq, m.obs_of, np.where(np.isfinite(q), q, 0.0))
+        greedy = np.argmax(np.where(self.model.observation_enabled, Zq, -np.inf), axis=1)[m.obs_of]
+        rows_g = greedy * S + np.arange(S)
+        policies = [sp.csr_array(m.P[rows_g])]
+        en = m.enabled.astype(float)
+        en /= en.sum(1, keepdims=True)
+        uni = sum(sp.diags_array(en[:, a]) @ m.P[a * S:(a + 1) * S] for a in range(A))
+        policies.append(sp.csr_array(uni))
+        for chain in policies:
+            v = chain_reach(chain, m.yes, m.maybe)
+            if v is not None:
+                self.alphas.add(v, -1, UNBOUNDED)
+
+    # ------------------------------------------------------------------ search
+    def gap(self) -> float:
+        return float(self.U.data[0] - self.L.data[0])
+
+    def _trial(self, eps: float, max_depth: int) -> None:
+        path: list[int] = []
+        on_path: set[int] = set()
+        n, rho = 0, 1.0
+        for _ in range(max_depth):
+            if not self.expanded.data[n]:
+                self._expand(n)
+            if self.succ[n] is None:
+                break
+            qU, qL = self._backup(n)
+            if rho * (self.U.data[n] - self.L.data[n]) <= eps:
+                break
+            path.append(n)
+            on_path.add(n)
+            acts, r, kap, pair, dst, w = self.succ[n]
+            # the action best for the upper bound, then the successor with the largest weighted gap;
+            # successors already on the trial are skipped (a belief loop would hold the trial
+            # forever: its upper bound falls only when the graph solve deflates it)
+            score = w * (self.U.data[dst] - self.L.data[dst])
+            score[[d in on_path for d in dst.tolist()]] = 0.0
+            best = np.full(acts.size, -1.0)
+            np.maximum.at(best, pair, score)
+            # among the actions best for the upper bound (ties within 1e-12), the largest weighted gap
+            live = np.flatnonzero(best > 0)
+            if live.size == 0:
+                break
+            top = live[qU[live] >= qU[live].max() - 1e-12]
+            i = int(top[np.argmax(best[top])])
+            j = int(np.flatnonzero(pair == i)[np.argmax(np.where(pair == i, score, -1.0)[pair == i])])
+            rho *= w[j]
+            n = int(dst[j])
+        for n in reversed(path):
+            _, qL = self._backup(n)
+            self._alpha_backup(n, qL)
+        self.trials += 1
+
+    def _expand_best(self, count: int) -> None:
+        """Expand up to ``count`` unexplored nodes with the largest (path probability) x (gap):
+        the fallback when trials end on belief loops without reaching anything new."""
+        done = 0
+        while self.heap and done < count:
+            _, n = heapq.heappop(self.heap)
+            if self.expanded.data[n] or self.U.data[n] <= self.L.data[n]:
+                continue
+            self._expand(n)
+            self._backup(n)
+            done += 1
+
+    def solve(self, max_sweeps: int) -> None:
+        """Both bounds of every node from the explored graph as a finite MDP (:func:`solve_graph`);
+        the upper side also sends the remainders ``kappa`` to the goal."""
+        N = len(self.nidx)
+        args = (N, self.m.A, self.pair_src.view(), self.pair_act.view(), self.e_pair.view(),
+                self.e_dst.view(), self.e_w.view(), np.flatnonzero(~self.has_succ.data[:N]), max_sweeps)
+        r = self.pair_r.view()
+        lost = self.pair_lost.view()
+        up = solve_graph(*args, gain=r + self.pair_kap.view(), lost=lost, front_value=self.U.data[:N])
+        lo = solve_graph(*args, gain=r, lost=lost, front_value=self.L.data[:N])
+        self.iterations += up.iterations + lo.iterations
+        self.U.data[:N] = np.minimum(self.U.data[:N], up.upper[:N])
+        self.L.data[:N] = np.minimum(self.U.data[:N], np.maximum(self.L.data[:N], lo.lower[:N]))
+        self.solves += 1
+
+    def _grid_phase(self, deadline: float, max_nodes: int) -> None:
+        """Grid upper bounds of resolution 2, 4, 8, ... until ``deadline``; the best one bounds
+        every node from then on (the unbounded value bounds every bounded one from above)."""
+        from pctl_varpomdp.checking.discrete.grid import GridUpper
+
+        M = 2
+        while time.monotonic() < deadline and self.gap() > self.budget.target_width:
+            g = GridUpper(self.m, self.corner, M)
+            g.build(deadline, max_nodes)
+            if self.grid is None or g.root < self.grid.root:
+                self.grid, self.grid_resolution = g, M
+            if not g.complete:
+                break
+            M *= 2
+        if self.grid is not None:
+            N = len(self.nidx)
+            self.U.data[0] = min(self.U.data[0], self.grid.root)
+            for n in range(1, N):
+                if int(self.nk.data[n]) != 0:
+                    self.U.data[n] = min(self.U.data[n], self.grid.bound(self.nidx[n], self.np_[n]))
+            self._backup(0)
+
+    def run(self) -> SearchResult:
+        t0 = time.monotonic()
+        b = self.budget
+        deadline = t0 + b.time_limit
+        mem_bytes = b.memory_limit * 2 ** 20
+        self._grid_phase(t0 + 0.3 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
+        stopped = "converged"
+        solve_every = 1.0
+        next_solve = time.monotonic() + solve_every
+        max_depth = 200 if self.horizon == UNBOUNDED else self.horizon + 1
+        scale = 0.2          # a trial stops where (path probability) x (gap) <= scale x (root gap)
+        while True:
+            gap = self.gap()
+            if gap <= max(b.target_width, EXACT):
+                stopped = "target width reached" if b.target_width else "converged"
+                break
+            now = time.monotonic()
+            if now >= deadline:
+                stopped = "time limit"
+                break
+            if self.bytes * 3 > mem_bytes or peak_memory_mib() > 0.8 * b.memory_limit:
+                stopped = "memory limit"
+                break
+            before = len(self.nidx), self.U.data[0], self.L.data[0]
+            self._trial(max(b.target_width * 0.25, scale * gap, 1e-13), max_depth)
+            stuck = (len(self.nidx), self.U.data[0], self.L.data[0]) == before
+            if stuck:
+                self._expand_best(32)
+            # a trial that changed nothing ended too early: look deeper next time
+            scale = max(scale * 0.5, 1e-12) if stuck else min(0.2, scale * 1.5)
+            if time.monotonic() >= next_solve or (stuck and scale < 1e-6):
+                self.solve(max_sweeps=2000)
+                solve_every = max(solve_every, 2.0 * (time.monotonic() - now))
+                next_solve = time.monotonic() + solve_every
+                if (len(self.nidx), self.U.data[0], self.L.data[0]) == before and self._closed():
+                    stopped = "belief graph complete"
+                    break
+        self.solve(max_sweeps=100_000)
+        return SearchResult(lower=float(self.L.data[0]), upper=float(self.U.data[0]), nodes=len(self.nidx),
+                            expanded=int(self.expanded.view().sum()), trials=self.trials, solves=self.solves,
+                            iterations=self.iterations, alphas=self.alphas.n, complete=self._closed(),
+                            stopped=stopped, grid_resolution=self.grid_resolution, mdp_upper=float(self.corner[self.nidx[0]] @ self.np_[0]),
+                            seconds=time.monotonic() - t0)
+
+    def _closed(self) -> bool:
+        """Every node expanded or with equal bounds."""
+        N = len(self.nidx)
+        open_ = ~self.expanded.data[:N] & (self.U.data[:N] > self.L.data[:N])
+        return not open_.any()
+
+
+def identify(b: np.ndarray, rep: np.ndarray, c: np.ndarray) -> tuple[float, float]:
+    """``(phi, kappa)`` of belief ``b`` sent to node ``rep`` (same support): ``phi V(rep) <=
+    V(b) <= phi V(rep) + kappa``.  Beliefs within floating-point rounding of each other (1e-12 in
+    every entry) are identified, ``(1, 0)``: the one place where rounding is treated as exactness,
+    as in the normalisation of the rows (docs/pomdp-engine.md)."""
+    if np.abs(b - rep).max() <= 1e-12:
+        return 1.0, 0.0
+    phi = min(1.0, float((b / rep).min()))
+    return phi, max(0.0, float(c @ b) - phi * float(c @ rep))
+
+
+def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, max_sweeps: int, *,
+                gain, lost, front_value) -> mdp.UnboundedValues:
+    """Interval iteration with end-component deflation on a finite graph of N nodes.
+
+    Pair i (node ``pair_src[i]``, action ``pair_act[i]`` < A) moves to node ``e_dst[j]`` with
+    weight ``e_w[j]`` for its edges ``e_pair == i``, to a goal with ``gain[i]`` and to a sink with
+    ``lost[i]`` (the mass moved into ``no``, computed as such: a complement ``1 - sum`` would turn
+    rounding noise into leaks that hide end components from the deflation); each node of ``front`` (no pairs) moves to the goal with ``front_value[n]``.  The
+    result's ``lower`` / ``upper`` (N + 2,) bound the least fixpoint (the value of reaching the
+    goal) at every node, both sound whenever the iteration stops
+    (:func:`pctl_varpomdp.checking.mdp.unbounded_until`)."""
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+
+    goal, sink = N, N + 1
+    fv = front_value[front]
+    R = np.concatenate([pair_src[e_pair], pair_src, pair_src, front, front, [goal, sink]])
+    C = np.concatenate([e_dst, np.full(pair_src.size, goal), np.full(pair_src.size, sink),
+                        np.full(front.size, goal), np.full(front.size, sink), [goal, sink]])
+    V = np.concatenate([e_w, gain, lost, fv, 1.0 - fv, [1.0, 1.0]])
+    act = np.concatenate([pair_act[e_pair], pair_act, pair_act, np.zeros(2 * front.size + 2, np.int64)])
+    keep = V > 0      # no explicit zeros: the end-component search reads the pattern
+    R, C, V, act = R[keep], C[keep], V[keep], act[keep]
+    mats = tuple(sp.csr_array((V[act == a], (R[act == a], C[act == a])), shape=(N + 2, N + 2)) for a in range(A))
+    enabled = np.zeros((N + 2, A), bool)
+    enabled[pair_src, pair_act] = True
+    enabled[front, 0] = True
+    enabled[[goal, sink], 0] = True
+    b0 = np.zeros(N + 2)
+    b0[0] = 1.0
+    g = VarPomdp(tuple(map(str, range(N + 2))), tuple(map(str, range(A))), mats, {}, b0, enabled=enabled)
+    left = np.ones(N + 2, bool)
+    left[sink] = False
+    right = np.zeros(N + 2, bool)
+    right[goal] = True
+    part = until_partition(g, left, right, None, maximize=True)
+    return mdp.unbounded_until(g, part, maximize=True, max_iterations=max_sweeps)
+
+
+def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray | None:
+    """(S,) a sound lower bound on the probability of reaching ``yes`` through ``maybe`` in the
+    Markov chain ``P`` (S, S), or None when no undecided state reaches yes.
+
+    On the states that reach yes (all transient) the value ``x`` solves ``(I - P) x = P 1_yes``
+    and the expected time to leave them ``h`` solves ``(I - P) h = 1``.  ``v = x - m h`` satisfies
+    ``v <= P v + P 1_yes`` with slack ``m`` wherever the solve's residual is below ``m``, and a
+    sub-fixpoint on transient states lies below the value, whatever the rounding of the solve."""
+    from scipy.sparse import csgraph
+    from scipy.sparse.linalg import splu
+
+    S = yes.size
+    M = sp.csr_array(P)
+    rows, cols = M.nonzero()
+    keep = maybe[rows]
+    seeds = np.flatnonzero(yes)
+    if seeds.size == 0:
+        return None
+    # reverse edges out of maybe states, plus a super source (node S) into yes
+    rev = sp.csr_array((np.ones(int(keep.sum()) + seeds.size),
+                        (np.concatenate([cols[keep], np.full(seeds.size, S)]),
+                         np.concatenate([rows[keep], seeds]))), shape=(S + 1, S + 1))
+    order = csgraph.breadth_first_order(rev, S, directed=True, return_predecessors=False)
+    t = np.sort(order[(order < S)])
+    t = t[maybe[t]]
+    if t.size == 0:
+        return None
+    Mt = M[t]
+    lu = splu(sp.csc_array(sp.eye_array(t.size) - Mt[:, t]))
+    rhs = Mt @ yes.astype(float)
+    x, h = lu.solve(rhs), lu.solve(np.ones(t.size))
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(h))):
+        return None
+    for margin in (1e-12, 1e-10, 1e-8):
+        v = np.where(yes, 1.0, 0.0)
+        v[t] = np.clip(x - margin * h, 0.0, 1.0)
+        if np.all(v[t] <= Mt @ v):
+            return v
+    return None
