@@ -53,7 +53,24 @@ def model_lines(model, results: Sequence[CheckResult]) -> list[str]:
     conditions = conditional_on(model)
     if conditions:
         lines.append("learned model: brackets are conditional on " + " and on ".join(conditions))
+    lines.extend(f"model note: {n}" for n in model_notes(model))
     return lines
+
+
+def model_notes(model) -> list[str]:
+    """The notes the loader recorded (``info`` prints them too): e.g. a uniform initial belief over
+    several initial states, rewards ignored, rounded rows renormalised."""
+    notes = (getattr(model, "metadata", {}) or {}).get("notes")
+    return [str(n) for n in notes] if isinstance(notes, list) else []
+
+
+def _per_initial(r: CheckResult) -> str | None:
+    rows = (r.details or {}).get("per_initial_state")
+    if not rows:
+        return None
+    parts = [f"{row['state']}: [{_num(row['lower'])}, {_num(row['upper'])}]"
+             + (f" {row['verdict']}" if row["verdict"] else "") for row in rows]
+    return "per initial state " + ", ".join(parts)
 
 
 def conditional_on(model) -> list[str]:
@@ -75,8 +92,10 @@ def _joint_line(results: Sequence[CheckResult]) -> str | None:
     return f"all {len(checked)} {what} hold together with probability >= {joint:g}"
 
 
-def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool = True) -> str:
-    """Plain-text table, one row per property, errors and notes below."""
+def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool = True,
+                 name: str | None = None) -> str:
+    """Plain-text table, one row per property, errors and notes below; ``name`` the model's name
+    (default ``model.name``), as in the JSON document."""
     headers = ("name", "verdict", "estimate", "[lower, upper]", "confidence", "data needed", "quantity", "eps_B",
                "error_bound", "seconds", "formula")
     rows = []
@@ -88,7 +107,7 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
     widths = [max(len(h), *(len(row[j]) for row in rows)) if rows else len(h) for j, h in enumerate(headers)]
     lines = []
     if model is not None:
-        lines.append(f"model: {model.name or '(unnamed)'} ({model_summary(model)})")
+        lines.append(f"model: {name or model.name or '(unnamed)'} ({model_summary(model)})")
         lines.extend(model_lines(model, results))
     fmt = "  ".join(f"{{:<{w}}}" for w in widths[:-1]) + "  {}"
     lines.append(fmt.format(*headers))
@@ -103,7 +122,11 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
         label = r.name or f"#{i}"
         if r.error is not None:
             extra.append(f"{label}: error: {r.error}")
-        elif show_notes:
+        else:
+            per_initial = _per_initial(r)
+            if per_initial is not None:
+                extra.append(f"{label}: {per_initial}")
+        if r.error is None and show_notes:
             if r.pbvi_value is not None:
                 extra.append(f"{label}: planner value pbvi_value={_num(r.pbvi_value)} (not a bound)")
             if r.error_bound is not None and r.details.get("error_bound_model"):
@@ -135,6 +158,8 @@ def results_document(model_name: str, results: Iterable[CheckResult], *, model=N
            "joint_confidence": joint_confidence(results)}
     if model is not None and conditional_on(model):
         doc["conditional_on"] = conditional_on(model)
+    if model is not None:
+        doc["model_notes"] = model_notes(model)
     doc["properties"] = [r.to_json() for r in results]
     return doc
 

@@ -39,7 +39,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import mdp, observable, propositional
+from pctl_varpomdp.checking import mdp, observable, propositional, written
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
@@ -47,6 +47,7 @@ from pctl_varpomdp.checking.result import CheckResult
 from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
 from pctl_varpomdp.logic import ast
 
+MAX_INITIAL_STATES = 16   # per-initial-state results beyond this many initial states are not computed
 AMBIGUOUS = "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
 _FLIP = {"max": "min", "min": "max"}
 _VERDICT = {True: "satisfied", False: "violated", None: "unknown"}
@@ -176,6 +177,7 @@ class _Checker:
         self.b0 = np.asarray(model.initial_belief, dtype=np.float64)
         self.support = self.b0 > 0
         self.model_delta = model_delta(model)
+        self.written_factors = written.factors(model)
 
     # -- Sat sets ------------------------------------------------------------
     def sat(self, formula) -> np.ndarray:
@@ -188,6 +190,9 @@ class _Checker:
         red = _reduce(node.path)
         optimum = _optimum_of_bound(node.comparison)
         lo, up = self._state_values(red, _FLIP[optimum] if red.negated else optimum).exact_lower_upper()
+        if self.written_factors is not None:     # both readings of rounded rows (see _as_written)
+            s = self._written_shift(red)
+            lo, up = np.maximum(lo - s.down, 0.0), np.minimum(up + s.up, 1.0)
         if red.negated:
             lo, up = 1.0 - up, 1.0 - lo
         verdicts = decide(node.comparison, p, lo, up)
@@ -314,12 +319,45 @@ class _Checker:
         if verdict == "unknown" and comparison is not None and self.model.is_fully_observable:
             out = self._rational(node.path, optimum, out)
             verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
+        out = self._as_written(node.path, out)
+        verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
         br = out.bracket
         return CheckResult(
             name=name, formula=str(node), verdict=verdict, estimate=br.estimate, lower=br.lower, upper=br.upper,
             confidence=self._confidence(check_delta), eps_B=out.eps_B, error_bound=out.error_bound,
             horizon=out.horizon, partition=out.partition, quantity=out.quantity, pbvi_value=out.pbvi_value,
             method=out.method, notes=out.notes, details=self._deltas(out.details, check_delta), policy=out.policy)
+
+    def _as_written(self, path, out: _Outcome) -> _Outcome:
+        """``out`` widened to contain the value of the model file as written where its rows were
+        stored rounded and are normalised for the engines (see :mod:`.written`)."""
+        if self.written_factors is None:
+            return out
+        red = _reduce(path)
+        s = self._written_shift(red)
+        down, up = s.at(self.b0)
+        if red.negated:
+            down, up = up, down
+        wide = written.widen(out.bracket, down, up)
+        note = (f"{s.choices} choices of the file sum to 1 only within {s.deviation:.2g} (rounded decimals): the "
+                f"bracket contains the value of the file as written and of the normalised rows (widened by "
+                f"{down:.2g} below, {up:.2g} above)")
+        details = {**out.details, "written_rows": {"choices": s.choices, "max_deviation": s.deviation,
+                                                    "widened_below": down, "widened_above": up}}
+        return dataclasses.replace(out, bracket=wide, notes=out.notes + (note,), details=details)
+
+    def _written_shift(self, red: _Reduced) -> written.Shift:
+        """Per-state shift of the reduced until / next between the two readings of the rows."""
+        S = self.model.num_states
+        if red.kind == "next":
+            none = np.zeros(S, bool)
+            return written.shift(self.model, self.written_factors, none, none, 1)
+        from pctl_varpomdp.checking.partition import prob0_max
+
+        yes = self.sat(red.right)
+        maybe = self.sat(red.left) & ~yes
+        no = ~(yes | maybe) | prob0_max(self.model, yes, maybe, red.horizon)
+        return written.shift(self.model, self.written_factors, yes, no, red.horizon)
 
     def _rational(self, path, optimum: str, out: _Outcome) -> _Outcome:
         """``out`` with the value recomputed in exact rational arithmetic where that is cheap (see
@@ -346,7 +384,7 @@ class _Checker:
     # -- top level ------------------------------------------------------------
     def top(self, formula, name) -> CheckResult:
         if isinstance(formula, (ast.ProbBound, ast.ProbQuery)):
-            return self.probability(formula, name)
+            return self._per_initial_state(formula, self.probability(formula, name))
         parts: list[CheckResult] = []
         three = self._three(formula, parts)
         value = _on_support(three.true, three.false, self.support)
@@ -367,6 +405,24 @@ class _Checker:
                                   "evaluated per state of the support of b0 in Kleene's logic and holds iff it "
                                   "holds in every one",),
                            details=self._deltas({"operands": [r.to_json() for r in parts]}, check_delta))
+
+    def _per_initial_state(self, node, res: CheckResult) -> CheckResult:
+        """With several states labelled ``init`` (Storm's DRN), ``res`` plus the result from each of
+        them (``details["per_initial_state"]``), as Storm reports them; b0 stays uniform over them."""
+        init = self.model.labels.get("init")
+        count = 0 if init is None else int(init.sum())
+        if count < 2 or res.error is not None:
+            return res
+        if count > MAX_INITIAL_STATES:
+            return dataclasses.replace(res, notes=res.notes + (
+                f"{count} initial states: values per initial state not computed (more than {MAX_INITIAL_STATES})",))
+        rows = []
+        for s in np.flatnonzero(init):
+            point = dataclasses.replace(self.model, initial_belief=np.eye(self.model.num_states)[s])
+            r = _Checker(point, self.options, self.stream).probability(node, None)
+            rows.append({"state": self.model.states[s], "verdict": r.verdict, "estimate": r.estimate,
+                         "lower": r.lower, "upper": r.upper})
+        return dataclasses.replace(res, details={**res.details, "per_initial_state": rows})
 
     def _three(self, f, parts: list) -> _Three:
         if isinstance(f, ast.ProbQuery):

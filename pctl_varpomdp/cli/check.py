@@ -184,7 +184,7 @@ def run(args) -> int:
     if args.json:
         print(render_json(name, results, expectations=outcomes, model=model))
     else:
-        print(render_table(results, model=model))
+        print(render_table(results, model=model, name=name))
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:

@@ -28,9 +28,10 @@ Mapping onto :class:`VarPomdp`:
 * POMDP observations ``{z}`` are deterministic observations named ``str(z)``;
 * reward models are ignored (PCTL here has no rewards): the model's metadata says so;
 * a choice whose probabilities sum to 1 within :data:`ROUNDING_TOL` per successor (but
-  not within the 1e-9 of the JSON format) is renormalised and counted in the
-  metadata: Storm writes doubles with 6 significant digits unless told otherwise, so
-  1/3 arrives as 0.333333.
+  not within the 1e-9 of the JSON format) is renormalised, and its sum as written is kept in
+  ``metadata["written_row_sums"]``: a file rounded to 6 digits has 1/3 as 0.333333, Storm
+  reads it as written, and the checker widens every bracket to contain both readings
+  (:mod:`pctl_varpomdp.checking.written`).
 
 The reader is vectorised: line classes, targets and probabilities come from numpy
 passes over the whole text and ``bytes.split``/``float`` over the transition block;
@@ -51,6 +52,8 @@ from ..errors import ModelError
 from ._checks import MAX_LISTED, TOL, Problems, check_enabled, fmt
 from ._parts import gather_rows
 from .varpomdp import DiscreteObservations, VarPomdp
+
+WRITTEN_KEY = "written_row_sums"  # read by pctl_varpomdp.checking.written (model -> check, one way)
 
 TYPES = ("DTMC", "MDP", "POMDP")
 VALUE_TYPES = ("double", "rational")
@@ -481,7 +484,9 @@ class _Body:
         sums = np.bincount(entry_choice, weights=probs, minlength=C)
         dev = np.abs(sums - 1.0)
         # rounded decimals: each successor's probability may be off by half a unit in its last digit
-        problems.capped_lines(np.flatnonzero(dev > ROUNDING_TOL * counts), lambda c: self.lineno(choice_line[c]),
+        # (relative slack: the float sum of four 0.249999 lies a hair above 4e-6 from 1)
+        problems.capped_lines(np.flatnonzero(dev > ROUNDING_TOL * counts * (1.0 + 1e-9)),
+                              lambda c: self.lineno(choice_line[c]),
                               lambda c: f"probabilities of choice {names[c]!r} of state {choice_state[c]} sum to "
                                         f"{fmt(sums[c])}, expected 1", "choices not summing to 1")
         self.fail_if_problems()
@@ -490,9 +495,15 @@ class _Body:
             probs = probs / sums[entry_choice] if rounded.all() else np.where(rounded[entry_choice],
                                                                               probs / sums[entry_choice], probs)
             self.notes.append(f"{int(rounded.sum())} choices renormalised: their probabilities summed to 1 only "
-                              f"within {float(dev.max()):.1g} (rounded decimals, e.g. Storm's default 6 digits)")
+                              f"within {float(dev.max()):.1g} (rounded decimals); brackets contain the value of "
+                              "the file as written and of the renormalised rows")
         action_of, actions = self._actions(choice_state, labels, choice_line)
         self.fail_if_problems()
+        written = None
+        if rounded.any():
+            ch = np.flatnonzero(rounded)
+            written = {"states": [str(s) for s in choice_state[ch].tolist()],
+                       "actions": [actions[a] for a in action_of[ch].tolist()], "sums": sums[ch].tolist()}
         A = len(actions)
         enabled = np.zeros((S, A), dtype=bool)
         enabled[choice_state, action_of] = True
@@ -520,8 +531,8 @@ class _Body:
             self.fail_if_problems()
         belief = init / init.sum()
         if init.sum() > 1:
-            self.notes.append(f"{int(init.sum())} initial states: the initial belief is uniform over them "
-                              f"(Storm reports one value per initial state)")
+            self.notes.append(f"{int(init.sum())} initial states: the initial belief is uniform over them; "
+                              f"check also reports the value from each initial state, as Storm does")
         observations = None
         if kind == "POMDP":
             ids = np.unique(self.observation)
@@ -536,6 +547,8 @@ class _Body:
             meta["drn_reward_models"] = list(self.head["reward_models"])
         if self.notes:
             meta["notes"] = list(self.notes)
+        if written is not None:
+            meta[WRITTEN_KEY] = written
         return VarPomdp(states, actions, mats, label_masks, belief, observations=observations,
                         name=self.name, metadata=meta, enabled=None if enabled.all() else enabled)
 
