@@ -59,12 +59,17 @@ def add_arguments(parser):
 
 def parse_labels(items) -> dict[str, list[int]]:
     """``["off_lane=2,3", "safe=m0"]`` -> ``{"off_lane": [2, 3], "safe": [0]}`` (ranges checked later)."""
+    from pctl_varpomdp.model.varpomdp import reserved_label
+
     labels: dict[str, list[int]] = {}
     for item in items:
         match = _LABEL.match(item)
         if not match:
             raise PctlVarpomdpError(f"--label {item!r}: expected NAME=MODE,... (e.g. off_lane=2,3)")
         name, rest = match.groups()
+        why = reserved_label(name)
+        if why is not None:
+            raise PctlVarpomdpError(f"--label {item!r}: reserved label name: {why}")
         ids = []
         for tok in filter(None, (t.strip() for t in rest.split(","))):
             digits = tok[1:] if tok[:1] == "m" else tok

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from pctl_varpomdp.errors import DataError
-from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp, reserved_label
 
 from .emission import regressors
 from .transitions import DEFAULT_BOUND, count_transitions, estimate_transitions
@@ -66,6 +66,9 @@ def initial_history(series: Sequence[np.ndarray], order: int) -> np.ndarray:
 def _label_masks(labels: Mapping[str, Sequence[int]] | None, num_modes: int) -> dict[str, np.ndarray]:
     masks = {}
     for name, modes in (labels or {}).items():
+        why = reserved_label(str(name))
+        if why is not None:
+            raise DataError(f"label {name!r}: reserved label name: {why}")
         ids = np.asarray(list(modes), dtype=int)
         bad = ids[(ids < 0) | (ids >= num_modes)]
         if bad.size:

@@ -361,3 +361,22 @@ def check_observation_probs(probs, state_names: Sequence[str], observation_names
                         lambda s: f"observation probabilities sum to {fmt(sums[s])}, expected 1 within {TOL:g}",
                         summary_path=path, what="states whose observation probabilities do not sum to 1")
     return len(problems) == before
+
+
+def check_label_names(labels, belief: np.ndarray | None, state_names: Sequence[str], problems: Problems) -> None:
+    """Reserved label names (:func:`.varpomdp.reserved_label`): ``true`` / ``false`` never; ``init``
+    only with its built-in meaning, the support of the initial belief (as DRN files and models
+    read from them carry it)."""
+    from .varpomdp import reserved_label
+
+    for name, mask in labels.items():
+        why = reserved_label(name)
+        if why is None:
+            continue
+        if name == "init" and belief is not None and np.shape(mask) == np.shape(belief) \
+                and np.array_equal(np.asarray(mask, bool), np.asarray(belief) > 0):
+            continue
+        if name == "init":
+            listed = [state_names[i] for i in np.flatnonzero(mask)[:MAX_LISTED]]
+            why = f"lists {listed}, not the states of the initial belief: " + why
+        problems.add(f"labels.{name}", f"reserved label name: {why}")

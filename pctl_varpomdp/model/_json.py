@@ -37,7 +37,8 @@ import scipy.sparse as sp
 from ..errors import ModelError
 from ..model.varpomdp import VarPomdp
 from ._arrays import to_array
-from ._checks import (Problems, check_distribution, check_enabled, check_finite, check_modes, check_names,
+from ._checks import (Problems, check_distribution, check_enabled, check_finite, check_label_names, check_modes,
+                      check_names,
                       check_observation_probs, check_transition_entries, json_repr, json_type)
 from ._parts import ActionParts, Parts, build, check_scalars, csr_pattern
 
@@ -207,6 +208,8 @@ def from_dict(obj: object, *, source: str | None = None, booleans: bool = True) 
     if "initial" in obj:
         belief, history = _initial(obj["initial"], states, index, obs, "observations" in obj and not discrete,
                                    problems, "discrete" if discrete else None)
+    if states is not None:
+        check_label_names(labels, belief, states, problems)
     check_scalars(obj.get("name", ""), obj.get("delta"), obj.get("metadata", {}), problems)
     if problems:
         raise ModelError(_without_echoes(problems.items, flagged), source=source)

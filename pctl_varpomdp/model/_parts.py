@@ -15,7 +15,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..model.varpomdp import DiscreteObservations, ObservationModel, VarPomdp
-from ._checks import (Problems, check_distribution, check_enabled, check_finite, check_modes, check_names,
+from ._checks import (Problems, check_distribution, check_enabled, check_finite, check_label_names, check_modes,
+                      check_names,
                       check_observation_probs, check_transition_entries, fmt, json_type)
 
 
@@ -120,6 +121,7 @@ def check_parts(parts: Parts, problems: Problems) -> None:
         problems.add("initial.belief", f"expected {S} probabilities, got shape {belief.shape}")
     else:
         check_distribution(belief, problems, "initial.belief", lambda s: f"initial.belief.{states[s]}")
+        check_label_names(parts.labels, belief, states, problems)
     if parts.lags is not None:
         check_observation_parts(parts, states, problems)
     elif parts.initial_history is not None and np.size(parts.initial_history):

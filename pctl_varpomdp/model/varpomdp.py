@@ -204,6 +204,23 @@ class DiscreteObservations:
         return out
 
 
+RESERVED_LABELS = ("init", "true", "false")
+
+
+def reserved_label(name: str) -> str | None:
+    """Why a user may not name a label ``name`` (None when the name is free).
+
+    ``"init"`` is built in (the support of the initial belief; Storm's initial-state marker in DRN)
+    and ``true`` / ``false`` are PCTL's constants, so such a label would have two meanings."""
+    if name == "init":
+        return ('"init" is built in: the states of the initial belief (in DRN, Storm\'s initial-state '
+                "marker); choose another name")
+    if name in ("true", "false"):
+        return f'"{name}" is a PCTL constant ({name} holds in {"every" if name == "true" else "no"} state); ' \
+               "choose another name"
+    return None
+
+
 @dataclass(frozen=True, eq=False)
 class VarPomdp:
     """A (possibly interval, possibly fully observable) VAR-POMDP."""

@@ -38,6 +38,8 @@ OPTION_CASES = {
     "segmentation_dir_missing": (["--segmentation", "nodir/seg.json"], "directory 'nodir' does not exist"),
     "out_is_directory": (["--out", "sub.json"], "is a directory"),
     "label_syntax": (["--label", "safe:0"], "expected NAME=MODE"),
+    "label_init": (["--label", "init=0"], "reserved label name: \"init\" is built in"),
+    "label_true": (["--label", "true=0"], "reserved label name: \"true\" is a PCTL constant"),
 }
 
 
