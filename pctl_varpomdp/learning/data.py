@@ -43,7 +43,8 @@ class Demonstrations:
     (T_i,) int arrays indexing ``action_names`` (None without an action column);
     ``sources`` the paths as given (``keys`` the npz array names, else None);
     ``channels`` the kept channel names; ``dropped_channels`` removed constant channels;
-    ``lines`` (T_i,) the 1-based file line (CSV) or row (npz) of every row, for error messages."""
+    ``lines`` (T_i,) the 1-based file line (CSV) or row (npz) of every row, for error messages;
+    ``from_files``: the sources name files (False for in-memory arrays, named ``series[i]``)."""
 
     series: tuple[np.ndarray, ...]
     actions: tuple[np.ndarray, ...] | None
@@ -54,6 +55,7 @@ class Demonstrations:
     dropped_channels: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     lines: tuple[np.ndarray, ...] = ()
+    from_files: bool = True
 
     @property
     def dim(self) -> int:

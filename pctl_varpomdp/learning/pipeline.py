@@ -101,24 +101,23 @@ class GivenFit:
 def fit_given(path, demos: Demonstrations, order: int, emission: Emission) -> GivenFit:
     """Read SEG.json at ``path``, check it matches the data, fit each mode by least squares."""
     from pctl_varpomdp.learning.build import fit_modes
-    from pctl_varpomdp.learning.segmentation import read_segmentation
+    from pctl_varpomdp.learning.segmentation import modes_for, read_segmentation
 
     seg = read_segmentation(path)
-    if len(seg.modes) != len(demos.series):
-        raise PctlVarpomdpError(f"{path}: {len(seg.modes)} series, but {len(demos.series)} data series were given")
-    for i, (z, y) in enumerate(zip(seg.modes, demos.series)):
+    modes = modes_for(seg, demos.sources if demos.from_files else None, demos.keys, str(path))
+    for i, (z, y) in enumerate(zip(modes, demos.series)):
         if len(z) != len(y):
-            raise PctlVarpomdpError(f"{path}: series[{i}] has {len(z)} modes, but {demos.describe(i)} has "
-                                    f"{len(y)} rows")
+            raise PctlVarpomdpError(f"{path}: the series of {demos.describe(i)} has {len(z)} modes, but the data "
+                                    f"has {len(y)} rows")
     r = 0 if emission == "gaussian" else order
     try:
-        lags, offsets, covs = fit_modes(demos.series, seg.modes, r, seg.num_modes)
+        lags, offsets, covs = fit_modes(demos.series, modes, r, seg.num_modes)
     except PctlVarpomdpError as err:
         raise PctlVarpomdpError(f"{path}: {err}; relabel its rows, or learn with a minimum number of rows "
                                 "per mode (--min-mode-rows) to merge small modes") from None
     if r == 0:
         lags = np.zeros((seg.num_modes, 0, demos.dim, demos.dim))
-    return GivenFit(segmentation_=list(seg.modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
+    return GivenFit(segmentation_=list(modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
                     covs_=covs, preprocessing_={"segmentation": str(path), "fit": "least squares per mode"})
 
 
@@ -265,7 +264,7 @@ def _as_demonstrations(series) -> Demonstrations:
     n = arrays[0].shape[1]
     return Demonstrations(series=arrays, actions=None, action_names=("a",),
                           sources=tuple(f"series[{i}]" for i in range(len(arrays))), keys=(None,) * len(arrays),
-                          channels=tuple(f"y{j}" for j in range(n)))
+                          channels=tuple(f"y{j}" for j in range(n)), from_files=False)
 
 
 def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str, Sequence[int]] | None = None,

@@ -29,12 +29,13 @@ from pctl_varpomdp.errors import DataError
 
 @dataclass(frozen=True, eq=False)
 class Segmentation:
-    """``modes``: tuple of (T_i,) int arrays; ``sources``/``keys`` per series; ``num_modes`` K;
-    ``log_likelihoods``: per series, or None (a learned segmentation)."""
+    """``modes``: tuple of (T_i,) int arrays; ``sources``/``keys`` per series (a source None: the
+    file names none); ``num_modes`` K; ``log_likelihoods``: per series, or None (a learned
+    segmentation)."""
 
     num_modes: int
     modes: tuple[np.ndarray, ...]
-    sources: tuple[str, ...]
+    sources: tuple[str | None, ...]
     keys: tuple[str | None, ...]
     log_likelihoods: tuple[float, ...] | None = None
 
@@ -42,7 +43,7 @@ class Segmentation:
         series = []
         scores = self.log_likelihoods or (None,) * len(self.modes)
         for z, src, key, score in zip(self.modes, self.sources, self.keys, scores):
-            entry = {"source": src}
+            entry = {} if src is None else {"source": src}
             if key is not None:
                 entry["key"] = key
             if score is not None:   # JSON has no -inf: null for a series the model cannot produce
@@ -103,11 +104,51 @@ def read_segmentation(path) -> Segmentation:
         if not all(isinstance(v, int) and not isinstance(v, bool) for v in z):
             raise DataError(f"{path}: series[{i}].modes must hold integers")
         modes.append(np.asarray(z, dtype=int))
-        sources.append(str(entry.get("source", f"series{i}")))
+        source = entry.get("source")
+        if source is not None and not isinstance(source, str):
+            raise DataError(f"{path}: series[{i}].source must be a string (the data file), got {source!r}")
+        sources.append(source)
         keys.append(entry.get("key"))
     seg = Segmentation(num_modes=k, modes=tuple(modes), sources=tuple(sources), keys=tuple(keys))
     _check(seg, path)
     return seg
 
 
-__all__ = ["Segmentation", "make_segmentation", "read_segmentation", "write_segmentation"]
+def _name(source: str | None, key: str | None) -> str:
+    return "(unnamed)" if source is None else source if key is None else f"{source}:{key}"
+
+
+def modes_for(seg: Segmentation, sources: Sequence[str] | None, keys: Sequence[str | None], where: str
+              ) -> tuple[np.ndarray, ...]:
+    """The mode sequences of ``seg`` for the data series ``sources`` / ``keys``, in their order.
+
+    Series are matched by the names the file records: the same path as given, else the same file
+    name (when that is unique in the file), and the same npz key.  A file that names no series, or
+    data without file names (``sources`` None: in-memory arrays), is taken in order.  Raises
+    DataError naming both sides when a data series has no match."""
+    if sources is None or all(s is None for s in seg.sources):
+        if len(seg.modes) != len(keys):
+            raise DataError(f"{where}: {len(seg.modes)} series, but {len(keys)} data series were given")
+        return seg.modes
+    recorded = [(s, k) for s, k in zip(seg.sources, seg.keys)]
+    base = [None if s is None else Path(s).name for s, _ in recorded]
+    out, used = [], set()
+    for i, (src, key) in enumerate(zip(sources, keys)):
+        hits = [j for j, (s, k) in enumerate(recorded) if s == src and k == key]
+        if not hits:
+            same = [j for j, (b, (_, k)) in enumerate(zip(base, recorded)) if b == Path(src).name and k == key]
+            hits = same if len(same) == 1 else []
+        if not hits or hits[0] in used:
+            listed = ", ".join(_name(s, k) for s, k in recorded)
+            raise DataError(f"{where}: data series {i + 1} ({_name(src, key)}) is not in the segmentation file, "
+                            f"whose series are {listed}; give the data files the segmentation was made from")
+        used.add(hits[0])
+        out.append(seg.modes[hits[0]])
+    if len(used) != len(recorded):
+        missing = ", ".join(_name(*recorded[j]) for j in range(len(recorded)) if j not in used)
+        raise DataError(f"{where}: the segmentation file also segments {missing}, which is not among the data "
+                        "series given; give every data file it was made from")
+    return tuple(out)
+
+
+__all__ = ["Segmentation", "modes_for", "make_segmentation", "read_segmentation", "write_segmentation"]
