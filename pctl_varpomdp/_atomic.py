@@ -7,6 +7,9 @@ over the target with :func:`os.replace`.  If writing fails or is interrupted
 previous file, if any, is left untouched: a reader never sees a truncated file.
 Only a hard kill (SIGKILL, power loss) during the write can leave the
 temporary file behind: it is named ``.NAME.XXXXXXXX.tmp`` beside the target.
+A target that exists and is not a regular file (``/dev/null``, ``/dev/stdout``, a FIFO) is
+written into directly, as :func:`open` would: it is a stream, and renaming over it would
+replace the device node or pipe with a regular file.
 
 Usage (text, binary, or any writer that takes a file object)::
 
@@ -32,6 +35,14 @@ def _target(path) -> str:
     """The file to replace: a symlink is written through (its target is replaced, the link kept)."""
     path = os.fspath(path)
     return os.path.realpath(path) if os.path.islink(path) else path
+
+
+def _special(target: str) -> bool:
+    """True for an existing target that is not a regular file (a device, FIFO or socket)."""
+    try:
+        return not stat.S_ISREG(os.stat(target).st_mode) and not stat.S_ISDIR(os.stat(target).st_mode)
+    except OSError:
+        return False
 
 
 def _new_file_mode(target: str) -> int:
@@ -70,10 +81,16 @@ def atomic_open(path, mode: str = "w", *, encoding: str | None = "utf-8",
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_open: mode must be 'w' or 'wb', got {mode!r}")
     target = _target(path)
+    kwargs = {} if mode == "wb" else {"encoding": encoding, "newline": newline}
+    if _special(target):
+        # a device or FIFO is a stream, not a file to replace: renaming over it would destroy the node
+        # (and a FIFO's reader would get nothing), so write into it as ``open`` does
+        with open(target, mode, **kwargs) as fh:
+            yield fh
+        return
     folder = os.path.dirname(os.path.abspath(target))
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(target)}.", suffix=".tmp")
     try:
-        kwargs = {} if mode == "wb" else {"encoding": encoding, "newline": newline}
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh
             fh.flush()

@@ -133,3 +133,53 @@ def test_failed_segmentation_and_plot_writes_keep_previous_files(tmp_path, monke
         plotting._save(HalfFigure(), png)
     assert png.read_bytes() == b"old png"
     assert _listing(tmp_path) == ["plot.png", "seg.json"]
+
+
+def _never_replace(monkeypatch):
+    """Make any rename by the atomic writer fail the test (and never touch a device node)."""
+    from pctl_varpomdp import _atomic
+
+    def refuse(src, dst):
+        raise AssertionError(f"atomic writer renamed over {dst}")
+
+    monkeypatch.setattr(_atomic.os, "replace", refuse)
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
+def test_fifo_target_is_written_into_not_replaced(tmp_path, monkeypatch):
+    import threading
+
+    _never_replace(monkeypatch)
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(open(fifo).read()), daemon=True)
+    reader.start()
+    atomic_write_text(fifo, '{"new": 1}\n')
+    reader.join(10)
+    assert got == ['{"new": 1}\n'] and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert _listing(tmp_path) == ["pipe"]
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/null"), reason="needs /dev/null")
+def test_device_target_is_written_into_not_replaced(monkeypatch):
+    _never_replace(monkeypatch)
+    with atomic_open("/dev/null", "wb") as fh:
+        fh.write(b"discarded")
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_full_device_is_an_error_not_a_success(tmp_path):
+    """``segment --out /dev/full``: the write fails, exit 2, and the device stays a device."""
+    import subprocess
+    import sys
+
+    csv = tmp_path / "seq.csv"
+    rng = np.random.default_rng(0)
+    csv.write_text("a,b\n" + "\n".join(f"{x:.3f},{y:.3f}" for x, y in rng.normal(size=(20, 2))) + "\n")
+    model = os.path.join(os.path.dirname(__file__), "..", "..", "specs", "paper-example.json")
+    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "segment", model, str(csv), "--out",
+                           "/dev/full", "--quiet"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "No space left" in proc.stderr and "wrote" not in proc.stdout
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
