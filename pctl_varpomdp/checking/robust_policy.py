@@ -53,6 +53,37 @@ class ExecutablePolicy(Protocol):
     def act(self, beliefs: np.ndarray, steps_to_go: int) -> np.ndarray: ...
 
 
+class Agent(Protocol):
+    """A policy with its own belief filter, batched over episodes (e.g. a controller file's runtime)."""
+
+    horizon: int
+
+    def start(self, episodes: int): ...
+
+    def act(self, state, step: int) -> np.ndarray: ...
+
+    def update(self, state, actions: np.ndarray, obs: np.ndarray): ...
+
+
+class _FilteredPolicy:
+    """An :class:`ExecutablePolicy` with the exact log-space filter of ``transitions`` / ``observations``."""
+
+    def __init__(self, policy: ExecutablePolicy, transitions: np.ndarray, observations: ObservationModel,
+                 b0: np.ndarray, h0: np.ndarray):
+        self.policy, self.T, self.obs, self.b0, self.h0 = policy, transitions, observations, b0, h0
+        self.horizon = policy.horizon
+
+    def start(self, episodes: int):
+        return bf.initial_log_belief(self.b0, episodes), np.broadcast_to(self.h0, (episodes,) + self.h0.shape).copy()
+
+    def act(self, state, step: int) -> np.ndarray:
+        return self.policy.act(bf.to_linear(state[0]), self.horizon - step)
+
+    def update(self, state, actions, obs):
+        log_b, history = state
+        return bf.update_log(log_b, self.T, actions, obs, history, self.obs), bf.shift_history(history, obs)
+
+
 @dataclass(frozen=True)
 class RobustPolicyBound:
     """Outcome of :func:`coupled_policy_bound`.
@@ -85,9 +116,9 @@ def _cap(lower_abs: np.ndarray, goal: np.ndarray, absorbing: np.ndarray, b0: np.
     return min(1.0, (1.0 - (1.0 - min(g_max, 1.0)) ** steps) * (1.0 + 1e-9))
 
 
-def _episode_values(rng: np.random.Generator, lower_abs: np.ndarray, filter_transitions: np.ndarray,
-                    observations: ObservationModel, b0: np.ndarray, h0: np.ndarray, policy: ExecutablePolicy,
-                    goal: np.ndarray, absorbing: np.ndarray, episodes: int) -> np.ndarray:
+def _episode_values(rng: np.random.Generator, lower_abs: np.ndarray, agent: Agent, observations: ObservationModel,
+                    b0: np.ndarray, h0: np.ndarray, goal: np.ndarray, absorbing: np.ndarray,
+                    episodes: int) -> np.ndarray:
     """Z for ``episodes`` episodes at once (loop over time steps only)."""
     maybe = ~absorbing
     goal_abs = (goal & absorbing).astype(float)
@@ -95,21 +126,20 @@ def _episode_values(rng: np.random.Generator, lower_abs: np.ndarray, filter_tran
     stay = lower_abs * maybe                                          # (A, S, S) mass kept in maybe
     stay_mass = stay.sum(axis=2)                                      # (A, S)
     stay_cum = np.cumsum(stay, axis=2)
-    horizon = policy.horizon
     states = bf.sample_categorical(rng, np.broadcast_to(np.cumsum(b0), (episodes, b0.size)))
     z = (goal & absorbing)[states].astype(float)
     w = maybe[states].astype(float)
-    log_b = bf.initial_log_belief(b0, episodes)
+    state = agent.start(episodes)
     history = np.broadcast_to(h0, (episodes,) + h0.shape).copy()
-    for step in range(horizon):
-        actions = np.asarray(policy.act(bf.to_linear(log_b), horizon - step), dtype=np.intp)
+    for step in range(agent.horizon):
+        actions = np.asarray(agent.act(state, step), dtype=np.intp)
         z += w * into_goal[actions, states]
         w = w * stay_mass[actions, states]
         # successor inside maybe; rows with no such mass (w is 0 from now on) draw an arbitrary state
         nxt = bf.sample_categorical(rng, stay_cum[actions, states])
         states = np.where(stay_mass[actions, states] > 0, nxt, states)
         obs = bf.sample_observations(rng, observations, states, history)
-        log_b = bf.update_log(log_b, filter_transitions, actions, obs, history, observations)
+        state = agent.update(state, actions, obs)
         history = bf.shift_history(history, obs)
     z += w * goal[states]
     return z
@@ -120,14 +150,15 @@ def coupled_policy_bound(rng: np.random.Generator, lower: np.ndarray, filter_tra
                          policy: ExecutablePolicy, success: np.ndarray, absorbing: np.ndarray, *,
                          maximize: bool, episodes: int, delta: float,
                          progress: Callable[[str], None] | None = None,
-                         chunk: int = DEFAULT_CHUNK) -> RobustPolicyBound:
+                         chunk: int = DEFAULT_CHUNK, agent: Agent | None = None) -> RobustPolicyBound:
     """Bound on ``policy``'s probability of ending in ``success`` (S,) bool under every model whose rows
     lie above ``lower`` (A, S, S) entrywise; see the module doc.
 
     ``filter_transitions`` (A, S, S) is the model the policy's belief filter runs on (the one it was
     planned on: absorbing rows already self-loops); ``absorbing`` (S,) the yes ∪ no states (their rows
     of ``lower`` are replaced by self-loops). ``maximize``: a lower bound (p_max side), else an upper
-    bound (p_min side). ``rng`` must be independent of the planner's.
+    bound (p_min side). ``rng`` must be independent of the planner's.  ``agent``: a policy that runs its
+    own belief filter (then ``policy`` and ``filter_transitions`` only fix the horizon and the shapes).
     """
     lower = np.asarray(lower, dtype=float)
     success = np.asarray(success, dtype=bool)
@@ -145,12 +176,14 @@ def coupled_policy_bound(rng: np.random.Generator, lower: np.ndarray, filter_tra
     b0 = np.asarray(initial_belief, dtype=float)
     h0 = np.asarray(initial_history, dtype=float)
     goal = success if maximize else ~success
-    cap = _cap(lower_abs, goal, absorbing, b0, policy.horizon)
+    if agent is None:
+        agent = _FilteredPolicy(policy, filter_transitions, observations, b0, h0)
+    cap = _cap(lower_abs, goal, absorbing, b0, agent.horizon)
     total = successes = 0
     value_sum = 0.0
     while total < episodes:
         n = min(chunk, episodes - total)
-        z = _episode_values(rng, lower_abs, filter_transitions, observations, b0, h0, policy, goal, absorbing, n)
+        z = _episode_values(rng, lower_abs, agent, observations, b0, h0, goal, absorbing, n)
         value_sum += float(z.sum())
         if cap > 0:
             successes += int(np.count_nonzero(rng.random(n) < np.minimum(z / cap, 1.0)))
@@ -164,4 +197,4 @@ def coupled_policy_bound(rng: np.random.Generator, lower: np.ndarray, filter_tra
                              delta=float(delta))
 
 
-__all__ = ["RobustPolicyBound", "coupled_policy_bound", "ExecutablePolicy"]
+__all__ = ["RobustPolicyBound", "coupled_policy_bound", "ExecutablePolicy", "Agent"]

@@ -1,0 +1,427 @@
+"""The certificate: the bracket of a controller's OWN value on a model (docs/controllers.md#certificate).
+
+The world is the model (its until's decided states absorbing); the agent is the controller's
+runtime code (:mod:`.runtime`'s batched filter and policy), fed the world's observations.  The
+value ``P(phi1 U<=k phi2)`` of the controller is bracketed by:
+
+* fully observable models: the exact finite-horizon recursion on the chain the controller's
+  scheduler induces (robust over the intervals of an interval model: the minimum and the maximum
+  over every model inside them), rounded outward;
+* discrete-observation models: the exact forward recursion on the product of the controller's
+  belief nodes with the model's states (beliefs merged when equal), rounded outward; when a stage
+  has more than ``MAX_NODES`` nodes, Monte Carlo episodes of the runtime instead;
+* VAR models: N Monte Carlo episodes of the runtime on the model and the one-sided
+  Clopper–Pearson limit at ``1 - delta`` on the side the controller was synthesised for (on
+  interval models the coupling of every model inside the intervals, :mod:`~pctl_varpomdp.checking.
+  robust_policy`); the other side is the exact fully observable bound of the model, which no
+  observation-based policy can pass.
+
+A controller of horizon k on an until with a longer (or no) step bound plays k steps and stops:
+the bracket is then [P(yes within k), P(yes within k) + P(undecided at k)], whatever comes after.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pctl_varpomdp.checking import belief as bf
+from pctl_varpomdp.checking import mdp
+from pctl_varpomdp.checking.bracket import gamma, outward, rounding_error
+from pctl_varpomdp.checking.evaluation import DEFAULT_CHUNK, clopper_pearson_lower, clopper_pearson_upper
+from pctl_varpomdp.checking.observable import state_error
+from pctl_varpomdp.checking.options import CheckOptions
+from pctl_varpomdp.checking.partition import Partition, prob1_min, until_partition
+from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
+from pctl_varpomdp.controller.runtime import AlphaPolicy, DiscreteFilter, VarFilter
+from pctl_varpomdp.errors import CheckError
+
+MAX_NODES = 50_000   # belief nodes of one stage of the exact discrete product
+
+
+def model_sha256(model) -> str:
+    """Content hash of a model: SHA-256 of its canonical JSON form."""
+    from pctl_varpomdp.model.io import model_to_dict
+
+    text = json.dumps(model_to_dict(model), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+# ------------------------------------------------------------------ the query
+@dataclass(frozen=True)
+class UntilQuery:
+    """A top-level ``P`` operator on an until: ``value = negated ? 1 - P(until) : P(until)``."""
+
+    text: str
+    left: Any
+    right: Any
+    horizon: int | None
+    maximize: bool | None      # the optimum of the until (None: ``P=?``, a fixed controller's value)
+    negated: bool
+    comparison: str | None
+    threshold: float | None
+
+
+def until_query(model, prop, *, require_optimum: bool) -> UntilQuery:
+    """Parse ``prop`` (text or AST) into the until it asks about."""
+    from pctl_varpomdp.checking import checker
+    from pctl_varpomdp.logic import ast, resolve
+
+    formula = resolve(checker._parse(prop)[0], {})
+    if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
+        raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
+                         "'Pmin=? [ F<=10 \"off_lane\" ]'")
+    red = checker._reduce(formula.path)
+    if red.kind != "until":
+        raise CheckError(f"{formula}: X is decided by the first action alone; a controller needs an until "
+                         "(F, U, G, W or R)")
+    if isinstance(formula, ast.ProbQuery):
+        optimum, comparison, p = formula.optimum, None, None
+        if optimum is None and require_optimum:
+            raise CheckError(f"{formula}: say which optimum to synthesise for: Pmax=? (e.g. of a goal) or "
+                             "Pmin=? (e.g. of a bad event)")
+    else:
+        comparison, p = formula.comparison, checker._threshold(formula)
+        optimum = checker._optimum_of_bound(comparison)
+    maximize = None if optimum is None else (optimum == "max") != red.negated
+    return UntilQuery(str(formula), red.left, red.right, red.horizon, maximize, red.negated, comparison, p)
+
+
+def _sat(model, formula) -> np.ndarray:
+    from pctl_varpomdp.checking import propositional
+
+    return propositional.sat(model, formula)
+
+
+def checker_partition(model, query: UntilQuery) -> Partition:
+    """The partition ``check`` uses for the optimum of ``query``."""
+    return until_partition(model, _sat(model, query.left), _sat(model, query.right), query.horizon,
+                           maximize=bool(query.maximize))
+
+
+def policy_partition(model, query: UntilQuery) -> Partition:
+    """A partition valid for EVERY policy: Prob0A (no policy reaches yes) and, for an unbounded until on
+    a point model, Prob1A (every policy reaches yes almost surely)."""
+    part = until_partition(model, _sat(model, query.left), _sat(model, query.right), query.horizon,
+                           maximize=True, prob1=False)
+    if query.horizon is None and not model.is_interval:
+        part = Partition.make(part.yes | prob1_min(model, part.yes, part.maybe), part.no)
+    return part
+
+
+# ------------------------------------------------------------------ agents (the runtime, batched)
+class _Agent:
+    """The controller's runtime for N episodes at once (the protocol of checking.robust_policy.Agent)."""
+
+    def __init__(self, spec: ControllerSpec):
+        self.spec, self.horizon = spec, spec.horizon
+        self.policy = AlphaPolicy(spec)
+        self.filter = VarFilter(spec) if spec.kind == "var" else DiscreteFilter(spec)
+
+    def start(self, episodes: int, history: np.ndarray | None = None):
+        b = np.broadcast_to(self.spec.initial_belief, (episodes, self.spec.num_states)).copy()
+        if self.spec.kind != "var":
+            return b, None
+        h = self.spec.initial_history if history is None else history
+        return b, np.broadcast_to(h, (episodes,) + h.shape).copy()
+
+    def act(self, state, step: int) -> np.ndarray:
+        avail = self.filter.available(state[0]) if self.spec.kind == "discrete" else None
+        return self.policy.act(state[0], self.horizon - step, avail)
+
+    def update(self, state, actions, obs):
+        return self.filter.update(state[0], actions, obs, state[1])
+
+
+# ------------------------------------------------------------------ compatibility
+def require_compatible(spec: ControllerSpec, model) -> None:
+    """Raise when ``model`` is not a world this controller can run in (names, kinds, dimensions)."""
+    kind = "observable" if model.is_fully_observable else ("discrete" if model.is_discrete_pomdp else "var")
+    if kind != spec.kind:
+        raise ControllerError(f"the controller is for a {spec.kind} model, the model is {kind}")
+    if tuple(model.states) != spec.states or tuple(model.actions) != spec.actions:
+        raise ControllerError("the model's states and actions differ from the controller's (same names in the "
+                              f"same order needed): model {list(model.states)[:6]} / {list(model.actions)[:6]}, "
+                              f"controller {list(spec.states)[:6]} / {list(spec.actions)[:6]}")
+    if kind == "var" and (model.observations.dim != spec.offsets.shape[1]):
+        raise ControllerError(f"the model's observations have {model.observations.dim} dimensions, the "
+                              f"controller's {spec.offsets.shape[1]}")
+    if kind == "discrete" and tuple(model.observations.names) != spec.observation_names:
+        raise ControllerError("the model's observation names differ from the controller's")
+
+
+# ------------------------------------------------------------------ exact values
+def _steps(spec: ControllerSpec, horizon: int | None) -> tuple[int, bool]:
+    """Steps the controller plays for this until, and whether the until goes on after them."""
+    if horizon is None:
+        return spec.horizon, True
+    return min(spec.horizon, int(horizon)), int(horizon) > spec.horizon
+
+
+def _scheduler_values(spec: ControllerSpec, model, part: Partition, steps: int, open_ended: bool
+                      ) -> tuple[float, float]:
+    """Exact [lower, upper] at b0 of the table policy's until value (robust on interval models)."""
+    b0 = np.asarray(model.initial_belief, float)
+    states = np.flatnonzero(part.maybe)
+    natures = ("min", "max") if model.is_interval else ("point",)
+
+    def value(init: np.ndarray, nature: str) -> float:
+        v = init.astype(float)
+        if states.size:
+            block = mdp.row_block(model, states, nature)
+            for t in range(1, steps + 1):
+                q = mdp._pair_values(block, v, nature, True).reshape(states.size, model.num_actions)
+                v = v.copy()
+                v[states] = q[np.arange(states.size), spec.table[spec.horizon - t, states]]
+        return float(b0 @ v)
+
+    lo = min(value(part.yes, n) for n in natures)
+    hi = max(value(part.yes | part.maybe if open_ended else part.yes, n) for n in natures)
+    return outward(lo, hi, state_error(model, steps) + gamma(model.num_states + 1))
+
+
+def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
+                    ) -> tuple[float, float, float] | None:
+    """Exact (P(yes), P(no), P(controller sees an impossible observation)) after ``steps``:
+    the forward recursion on (belief node, world state); None beyond ``MAX_NODES`` nodes."""
+    agent = _Agent(spec)
+    T = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
+    O = model.observations.matrix
+    Z = O.shape[1]
+    B, _ = agent.start(1)
+    W = np.asarray(model.initial_belief, float)[None, :] * O[:, :].T      # (Z, S) world joint with z0
+    keep = W.sum(axis=1) > 0
+    B, prob = agent.filter.condition(np.repeat(B, Z, axis=0), np.arange(Z))
+    lost = float(W[keep & (prob <= 0)].sum())
+    keep &= prob > 0
+    B, W = _merge(B[keep], W[keep])
+    for step in range(steps):
+        acts = agent.act((B, None), step)
+        Wn = np.einsum("ns,nst->nt", W, T[acts])                          # (N, S) world after the action
+        Wz = (Wn[:, None, :] * O.T[None, :, :]).reshape(-1, O.shape[0])    # (N Z, S)
+        Bn, prob = agent.filter.update(np.repeat(B, Z, axis=0), np.repeat(acts, Z), np.tile(np.arange(Z), len(B)))
+        mass = Wz.sum(axis=1)
+        lost += float(mass[(mass > 0) & (prob <= 0)].sum())
+        ok = (mass > 0) & (prob > 0)
+        B, W = _merge(Bn[ok], Wz[ok])
+        if B.shape[0] > MAX_NODES:
+            return None
+    return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), lost
+
+
+def _merge(B: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merge equal belief nodes (the controller's future depends on its belief only), summing weights."""
+    if B.shape[0] <= 1:
+        return B, W
+    _, first, inverse = np.unique(np.round(B, 12), axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    merged = np.zeros((first.size, W.shape[1]))
+    np.add.at(merged, inverse, W)
+    return B[first], merged
+
+
+# ------------------------------------------------------------------ Monte Carlo
+def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Partition, steps: int,
+              episodes: int) -> tuple[int, int, int]:
+    """Runtime episodes on the (point) model: counts of (ending in yes, ending undecided, stopped by an
+    observation the controller's model deems impossible)."""
+    agent = _Agent(spec)
+    T = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
+    cum = np.cumsum(T, axis=2)
+    b0 = np.asarray(model.initial_belief, float)
+    discrete = spec.kind == "discrete"
+    yes = maybe = lost = 0
+    for lo in range(0, episodes, DEFAULT_CHUNK):
+        n = min(DEFAULT_CHUNK, episodes - lo)
+        states = bf.sample_categorical(rng, np.broadcast_to(np.cumsum(b0), (n, b0.size)))
+        alive = np.ones(n, dtype=bool)          # the controller has not met an impossible observation
+        if discrete:
+            O_cum = np.cumsum(model.observations.matrix, axis=1)
+            z = bf.sample_categorical(rng, O_cum[states])
+            B, prob = agent.filter.condition(np.broadcast_to(spec.initial_belief, (n, b0.size)), z)
+            state, alive = (np.where(prob[:, None] > 0, B, spec.initial_belief), None), prob > 0
+        else:
+            history = np.broadcast_to(model.initial_history, (n,) + model.initial_history.shape).copy()
+            # the robot resets with the world's history when it has the controller's shape
+            same = model.initial_history.shape == spec.initial_history.shape
+            state = agent.start(n, model.initial_history if same else None)
+        for step in range(steps):
+            acts = agent.act(state, step)
+            states = bf.sample_successors(rng, cum, states, acts)
+            if discrete:
+                z = bf.sample_categorical(rng, O_cum[states])
+                B, prob = agent.update(state, acts, z)
+                alive &= prob > 0
+                state = (np.where(prob[:, None] > 0, B, state[0]), None)
+            else:
+                obs = bf.sample_observations(rng, model.observations, states, history)
+                state = agent.update(state, acts, obs)
+                history = bf.shift_history(history, obs)
+        yes += int(np.count_nonzero(part.yes[states] & alive))
+        maybe += int(np.count_nonzero(part.maybe[states] & alive))
+        lost += int(np.count_nonzero(~alive))
+    return yes, maybe, lost
+
+
+def _relaxation(model, part: Partition, horizon: int | None, maximize: bool) -> float:
+    """The exact fully observable bound at b0 (upper for max, lower for min) of every policy's value."""
+    from pctl_varpomdp.checking import pomdp
+
+    return pomdp.relaxation_side(model, part, horizon, maximize=maximize).value
+
+
+def _conditions(spec: ControllerSpec, model) -> tuple[str, ...]:
+    out = []
+    if model.is_interval:
+        out.append(f"the model's transition intervals hold (probability >= 1 - model_delta = "
+                   f"{1 - float(model.delta or 0):.6g})")
+        out.append("the segmentation the model was learned from (modes taken as given)")
+    if spec.kind == "var":
+        out.append("the initial belief b0 and history h0 of the model (b0 is an estimate for learned models)")
+        out.append("the observation model (AR coefficients and noise) is the world's, as the certificate's "
+                   "episodes assume")
+    if spec.kind == "discrete":
+        out.append("the initial observation is drawn from the model's observation function at b0")
+    return tuple(out)
+
+
+def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOptions | None = None, *,
+            statistics: dict | None = None, rng: np.random.Generator | None = None) -> Certificate:
+    """The bracket of ``spec``'s value of ``query`` on ``model`` (see the module doc).
+
+    ``statistics``: the checker's own Monte Carlo run of this very policy (synthesis) instead of a new
+    one; ``rng`` defaults to an independent child of ``SeedSequence(seed)``."""
+    opts = options or CheckOptions()
+    require_compatible(spec, model)
+    part = policy_partition(model, query)
+    steps, open_ended = _steps(spec, query.horizon)
+    delta = opts.delta
+    model_delta = float(model.delta) if model.is_interval and model.delta is not None else 0.0
+    side = "lower" if spec.objective == "max" else "upper"
+    episodes = successes = 0
+    value = None
+    notes: list[str] = []
+    if open_ended:
+        notes.append(f"the controller plays {steps} steps: the bracket holds whatever is played after them")
+    if spec.kind == "observable":
+        lo, hi = _scheduler_values(spec, model, part, steps, open_ended)
+        exact, method = True, "exact finite-horizon recursion on the controlled chain" + (
+            " (robust over the intervals)" if model.is_interval else "")
+    else:
+        product = None if spec.kind != "discrete" else _product_values(spec, model, part, steps)
+        if product is not None:
+            p_yes, p_no, lost = product
+            err = rounding_error(steps + 2, model.num_states * model.observations.num_observations + 2)
+            # undecided mass (and any the controller lost) may still go either way after its horizon
+            lo, hi = outward(p_yes, 1.0 - p_no if open_ended else p_yes + lost, err)
+            exact, method, value = True, "exact forward recursion on the product of belief nodes and states", p_yes
+            if lost > 0:
+                notes.append(f"with probability {lost:.6g} the controller meets an observation its model deems "
+                             "impossible and stops; counted against it")
+        else:
+            lo, hi, episodes, successes, method, exact = _statistical(spec, model, part, query, steps, open_ended,
+                                                                      opts, statistics, rng)
+    check_delta = 0.0 if exact else delta
+    if query.negated:
+        lo, hi, side = 1.0 - hi, 1.0 - lo, "upper" if side == "lower" else "lower"
+        value = None if value is None else 1.0 - value
+        successes = episodes - successes if episodes else 0
+    return Certificate(property=query.text, model_sha256=model_sha256(model), lower=float(lo), upper=float(hi),
+                       bound_side=side, exact=exact, method=method, confidence=1.0 - model_delta - check_delta,
+                       check_delta=check_delta, model_delta=model_delta, episodes=episodes, successes=successes,
+                       value=value, conditional_on=_conditions(spec, model), notes=tuple(notes))
+
+
+def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, rng):
+    """Monte Carlo side on the controller's objective, exact fully observable side opposite it."""
+    maximize = spec.objective == "max"
+    outer = _relaxation(model, part, query.horizon, maximize)
+    delta = opts.delta
+    if statistics is not None and statistics.get("exact"):
+        lo, hi = (statistics["bound"], outer) if maximize else (outer, statistics["bound"])
+        return min(lo, hi), max(lo, hi), 0, 0, statistics["method"] + "; exact fully observable bound on the other side", True
+    if statistics is not None:
+        episodes, successes, bound = statistics["episodes"], statistics["successes"], statistics["bound"]
+        method = ("the checker's Monte Carlo run of this policy" +
+                  (" on the coupling of every model inside the intervals" if statistics["robust"] else ""))
+    else:
+        rng = rng if rng is not None else np.random.default_rng(np.random.SeedSequence(opts.seed).spawn(2)[1])
+        episodes = opts.episodes
+        if model.is_interval:
+            bound, successes = _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta)
+            method = "Monte Carlo of the runtime on the coupling of every model inside the intervals"
+        else:
+            yes, undecided, lost = _simulate(rng, spec, model, part, steps, episodes)
+            successes = yes if maximize else yes + lost + (undecided if open_ended else 0)
+            cp = clopper_pearson_lower if maximize else clopper_pearson_upper
+            bound = float(cp(successes, episodes, delta))
+            method = "Monte Carlo of the runtime"
+        bound = outward(bound, bound, 8 * 2.0 ** -53)[0 if maximize else 1]
+    method += f", Clopper-Pearson at 1 - {delta:g}; exact fully observable bound on the other side"
+    if maximize:
+        lo, hi = min(bound, outer), outer
+    else:
+        lo, hi = outer, max(bound, outer)
+    return lo, hi, int(episodes), int(successes), method, False
+
+
+def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta) -> tuple[float, int]:
+    from pctl_varpomdp.checking.robust_policy import coupled_policy_bound
+
+    trunc = _Truncated(_Agent(spec), steps)
+    lower = np.stack([m.toarray() for m in model.transitions_lower])
+    success = part.yes | part.maybe if (open_ended and not maximize) else part.yes
+    rb = coupled_policy_bound(rng, lower, np.asarray(spec.transitions), model.observations,
+                              np.asarray(model.initial_belief, float), model.initial_history, trunc, success,
+                              part.yes | part.no, maximize=maximize, episodes=episodes, delta=delta, agent=trunc)
+    return rb.bound, rb.successes
+
+
+class _Truncated:
+    """An agent that plays only the first ``steps`` of its horizon (an until shorter than the controller)."""
+
+    def __init__(self, agent: _Agent, steps: int):
+        self.agent, self.horizon = agent, steps
+
+    def start(self, episodes: int):
+        return self.agent.start(episodes)
+
+    def act(self, state, step: int):
+        return self.agent.act(state, step)
+
+    def update(self, state, actions, obs):
+        return self.agent.update(state, actions, obs)
+
+
+# ------------------------------------------------------------------ check --controller
+def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | None = None, *,
+                     name: str | None = None, label: str = "controller"):
+    """The value of ``spec`` on ``model`` for ``prop``, reported as a CheckResult (``method`` names the
+    controller; ``quantity`` is "controller")."""
+    from pctl_varpomdp.checking.bracket import Bracket, verdict_and_delta
+    from pctl_varpomdp.checking.result import CheckResult
+    from pctl_varpomdp.model.io import validate_model
+
+    validate_model(model)
+    opts = options or CheckOptions()
+    query = until_query(model, prop, require_optimum=False)
+    cert = certify(spec, model, query, opts)
+    est = cert.value if cert.value is not None else (cert.rate if cert.rate is not None else cert.bound)
+    est = min(max(est, cert.lower), cert.upper)
+    br = Bracket(cert.lower, cert.upper, est, lower_exact=cert.exact or cert.bound_side == "upper",
+                 upper_exact=cert.exact or cert.bound_side == "lower", check_delta=cert.check_delta)
+    verdict, check_delta = verdict_and_delta(query.comparison, query.threshold, br)
+    return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
+                       upper=cert.upper, confidence=1.0 - cert.model_delta - check_delta,
+                       horizon=query.horizon, quantity="controller",
+                       method=f"controller {label} ({spec.source}, {spec.kind}): {cert.method}",
+                       notes=cert.notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
+                                                  "check_delta": check_delta})
+
+
+__all__ = ["UntilQuery", "until_query", "checker_partition", "policy_partition", "certify", "check_controller",
+           "require_compatible", "model_sha256"]

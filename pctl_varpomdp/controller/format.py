@@ -1,0 +1,322 @@
+"""The controller file: a versioned JSON document (docs/controllers.md), read and written here.
+
+numpy only (the runtime imports this module; it must not pull in the checker, scipy or lark).
+:class:`ControllerSpec` is the validated content; :func:`read_controller` turns every defect of a
+file into one :class:`ControllerError` naming the file and the field.
+
+Shapes (S states, A actions, n observation dims, r AR order, Z discrete observations, k horizon):
+``transitions`` (A, S, S) the belief filter's model (its until's decided states absorbing),
+``initial_belief`` (S,); VAR filter: ``lags`` (S, r, n, n), ``offsets`` (S, n), ``covs`` (S, n, n),
+``initial_history`` (r, n); discrete filter: ``observation_matrix`` (S, Z), ``enabled`` (S, A);
+alpha policy: ``alphas[t-1]`` (K_t, S) with ``vector_actions[t-1]`` (K_t,) for t steps to go;
+table policy (fully observable): ``table`` (k, S), row ``k - t`` the action at t steps to go.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pctl_varpomdp.errors import PctlVarpomdpError
+
+FORMAT = "pctl-varpomdp-controller"
+VERSION = 1
+KINDS = ("var", "discrete", "observable")
+ROW_TOLERANCE = 1e-9
+
+
+class ControllerError(PctlVarpomdpError):
+    """A controller file that cannot be used, or a runtime call out of protocol."""
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The bracket ``[lower, upper]`` of THIS controller's probability of the property's path formula.
+
+    ``bound`` is the side the controller was synthesised for (``upper`` for Pmin, ``lower`` for
+    Pmax); ``exact``: both sides are deterministic bounds (else ``check_delta`` is the failure
+    probability of the statistical one); ``confidence = 1 - model_delta - check_delta``;
+    ``conditional_on`` lists what the bracket assumes; ``checker`` the bracket the checker printed for
+    the optimum (synthesis only)."""
+
+    property: str
+    model_sha256: str
+    lower: float
+    upper: float
+    bound_side: str
+    exact: bool
+    method: str
+    confidence: float
+    check_delta: float
+    model_delta: float
+    episodes: int = 0
+    successes: int = 0
+    value: float | None = None
+    conditional_on: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    checker: dict | None = None
+
+    @property
+    def bound(self) -> float:
+        return self.upper if self.bound_side == "upper" else self.lower
+
+    @property
+    def rate(self) -> float | None:
+        return self.successes / self.episodes if self.episodes else None
+
+    def to_json(self) -> dict:
+        return {"property": self.property, "model_sha256": self.model_sha256, "lower": self.lower,
+                "upper": self.upper, "bound_side": self.bound_side, "bound": self.bound, "exact": self.exact,
+                "method": self.method, "confidence": self.confidence, "check_delta": self.check_delta,
+                "model_delta": self.model_delta, "episodes": self.episodes, "successes": self.successes,
+                "rate": self.rate, "value": self.value, "conditional_on": list(self.conditional_on),
+                "notes": list(self.notes), "checker": self.checker}
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerSpec:
+    """Everything a controller file holds (see the module doc for the shapes)."""
+
+    kind: str
+    property: str
+    objective: str                      # "max" | "min": the optimum of the until it was synthesised for
+    horizon: int
+    states: tuple[str, ...]
+    actions: tuple[str, ...]
+    model_name: str
+    model_sha256: str
+    initial_belief: np.ndarray
+    transitions: np.ndarray | None = None
+    lags: np.ndarray | None = None
+    offsets: np.ndarray | None = None
+    covs: np.ndarray | None = None
+    initial_history: np.ndarray | None = None
+    observation_names: tuple[str, ...] = ()
+    observation_matrix: np.ndarray | None = None
+    enabled: np.ndarray | None = None
+    select: str = "max"                 # alpha policy: arg max or arg min of b . alpha
+    alphas: tuple[np.ndarray, ...] = ()
+    vector_actions: tuple[np.ndarray, ...] = ()
+    table: np.ndarray | None = None
+    source: str = ""                    # which policy of the checker this is (pbvi, blind, plan, scheduler)
+    certificate: Certificate | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def num_states(self) -> int:
+        return len(self.states)
+
+    def to_json(self) -> dict:
+        filt: dict[str, Any] = {"initial_belief": self.initial_belief.tolist()}
+        if self.kind != "observable":
+            filt["transitions"] = self.transitions.tolist()
+        if self.kind == "var":
+            filt.update(lags=self.lags.tolist(), offsets=self.offsets.tolist(), covs=self.covs.tolist(),
+                        initial_history=self.initial_history.tolist())
+        if self.kind == "discrete":
+            filt.update(observations=list(self.observation_names),
+                        observation_matrix=self.observation_matrix.tolist(), enabled=self.enabled.tolist())
+        if self.kind == "observable":
+            policy = {"type": "table", "rule": "at t steps to go play actions[table[horizon - t][state]]",
+                      "table": self.table.tolist()}
+        else:
+            policy = {"type": "alpha", "select": self.select,
+                      "rule": "at t steps to go play the action of the vector of stages[t-1] with the largest "
+                              "(select=min: smallest) dot product with the belief",
+                      "stages": [{"steps_to_go": t + 1, "alpha": a.tolist(), "actions": v.tolist()}
+                                 for t, (a, v) in enumerate(zip(self.alphas, self.vector_actions))]}
+        return {"format": FORMAT, "version": VERSION, "kind": self.kind, "property": self.property,
+                "objective": self.objective, "horizon": self.horizon, "source": self.source,
+                "model": {"name": self.model_name, "sha256": self.model_sha256},
+                "states": list(self.states), "actions": list(self.actions), "filter": filt, "policy": policy,
+                "certificate": None if self.certificate is None else self.certificate.to_json(),
+                **({"extra": self.extra} if self.extra else {})}
+
+
+# ------------------------------------------------------------------ reading
+class _Reader:
+    """Field access with messages naming the file and the field."""
+
+    def __init__(self, where: str):
+        self.where = where
+
+    def fail(self, key: str, what: str) -> ControllerError:
+        return ControllerError(f"controller file {self.where}: {key}: {what}")
+
+    def get(self, obj: dict, key: str, types, path: str = ""):
+        name = f"{path}{key}"
+        if not isinstance(obj, dict) or key not in obj:
+            raise self.fail(name, "missing; rewrite the file with `pctl-varpomdp synthesize`")
+        value = obj[key]
+        allowed = types if isinstance(types, tuple) else (types,)
+        if not isinstance(value, allowed) or (isinstance(value, bool) and bool not in allowed):
+            kinds = " or ".join(t.__name__ for t in allowed)
+            raise self.fail(name, f"expected {kinds}, got {str(value)[:60]!r}")
+        return value
+
+    def array(self, obj: dict, key: str, shape: tuple, path: str = "", dtype=float) -> np.ndarray:
+        name = f"{path}{key}"
+        raw = self.get(obj, key, list, path)
+        try:
+            arr = np.array(raw, dtype=dtype)
+        except (TypeError, ValueError):
+            raise self.fail(name, "not a rectangular array of numbers") from None
+        want = tuple(arr.shape[i] if d is None else d for i, d in enumerate(shape)) if arr.ndim == len(shape) else shape
+        if arr.shape != want:
+            dims = ", ".join("?" if d is None else str(d) for d in shape)
+            raise self.fail(name, f"shape {arr.shape}, expected ({dims})")
+        if dtype is float and not np.all(np.isfinite(arr)):
+            raise self.fail(name, "holds a non-finite number")
+        arr.setflags(write=False)
+        return arr
+
+    def stochastic(self, arr: np.ndarray, name: str) -> None:
+        sums = arr.reshape(-1, arr.shape[-1]).sum(axis=1)
+        bad = np.flatnonzero((np.abs(sums - 1.0) > ROW_TOLERANCE))
+        if (arr < 0).any() or bad.size:
+            row = int(bad[0]) if bad.size else int(np.argwhere(arr.reshape(-1, arr.shape[-1]) < 0)[0][0])
+            raise self.fail(name, f"row {row} is not a probability distribution (negative entries or sum "
+                                  f"{sums[row]:.12g} != 1)")
+
+
+def _names(reader: _Reader, obj: dict, key: str) -> tuple[str, ...]:
+    names = reader.get(obj, key, list)
+    if not names or not all(isinstance(x, str) for x in names) or len(set(names)) != len(names):
+        raise reader.fail(key, "must be a non-empty list of distinct names")
+    return tuple(names)
+
+
+def _policy(reader: _Reader, doc: dict, kind: str, horizon: int, S: int, A: int) -> dict:
+    pol = reader.get(doc, "policy", dict)
+    ptype = reader.get(pol, "type", str, "policy.")
+    if kind == "observable":
+        if ptype != "table":
+            raise reader.fail("policy.type", f"{ptype!r}; a fully observable controller has type 'table'")
+        table = reader.array(pol, "table", (horizon, S), "policy.", dtype=np.int64)
+        if table.size and (table.min() < 0 or table.max() >= A):
+            raise reader.fail("policy.table", f"action indices must lie in 0..{A - 1}")
+        return {"table": table}
+    if ptype != "alpha":
+        raise reader.fail("policy.type", f"{ptype!r}; a partially observable controller has type 'alpha'")
+    select = reader.get(pol, "select", str, "policy.")
+    if select not in ("max", "min"):
+        raise reader.fail("policy.select", f"{select!r}; use 'max' or 'min'")
+    stages = reader.get(pol, "stages", list, "policy.")
+    if len(stages) != horizon:
+        raise reader.fail("policy.stages", f"{len(stages)} stages for horizon {horizon}; one per step to go")
+    alphas, acts = [], []
+    for t, stage in enumerate(stages):
+        where = f"policy.stages[{t}]."
+        a = reader.array(stage, "alpha", (None, S), where)
+        v = reader.array(stage, "actions", (a.shape[0],), where, dtype=np.int64)
+        if a.shape[0] == 0 or v.min() < 0 or v.max() >= A:
+            raise reader.fail(where + "actions", f"need at least one vector and action indices in 0..{A - 1}")
+        alphas.append(a)
+        acts.append(v)
+    return {"select": select, "alphas": tuple(alphas), "vector_actions": tuple(acts)}
+
+
+def _filter(reader: _Reader, doc: dict, kind: str, S: int, A: int) -> dict:
+    filt = reader.get(doc, "filter", dict)
+    p = "filter."
+    out: dict[str, Any] = {"initial_belief": reader.array(filt, "initial_belief", (S,), p)}
+    reader.stochastic(out["initial_belief"][None, :], p + "initial_belief")
+    if kind == "observable":
+        return out
+    out["transitions"] = reader.array(filt, "transitions", (A, S, S), p)
+    reader.stochastic(out["transitions"], p + "transitions")
+    if kind == "var":
+        offsets = reader.array(filt, "offsets", (S, None), p)
+        n = offsets.shape[1]
+        lags = reader.array(filt, "lags", (S, None, n, n), p)
+        covs = reader.array(filt, "covs", (S, n, n), p)
+        if not np.allclose(covs, covs.transpose(0, 2, 1), atol=1e-12):
+            raise reader.fail(p + "covs", "not symmetric")
+        try:
+            np.linalg.cholesky(covs)
+        except np.linalg.LinAlgError:
+            raise reader.fail(p + "covs", "a covariance is not positive definite") from None
+        out.update(offsets=offsets, lags=lags, covs=covs,
+                   initial_history=reader.array(filt, "initial_history", (lags.shape[1], n), p))
+    else:
+        names = _names(reader, filt, "observations")
+        out["observation_names"] = names
+        out["observation_matrix"] = reader.array(filt, "observation_matrix", (S, len(names)), p)
+        reader.stochastic(out["observation_matrix"], p + "observation_matrix")
+        enabled = reader.array(filt, "enabled", (S, A), p, dtype=bool)
+        if not enabled.any(axis=1).all():
+            raise reader.fail(p + "enabled", f"state {int(np.flatnonzero(~enabled.any(1))[0])} enables no action")
+        out["enabled"] = enabled
+    return out
+
+
+def _certificate(reader: _Reader, doc: dict) -> Certificate | None:
+    cert = doc.get("certificate")
+    if cert is None:
+        return None
+    g = lambda k, t: reader.get(cert, k, t, "certificate.")  # noqa: E731
+    num = (int, float)
+    side = g("bound_side", str)
+    if side not in ("lower", "upper"):
+        raise reader.fail("certificate.bound_side", f"{side!r}; use 'lower' or 'upper'")
+    lower, upper = float(g("lower", num)), float(g("upper", num))
+    if not 0.0 <= lower <= upper <= 1.0:
+        raise reader.fail("certificate", f"bracket [{lower}, {upper}] is not inside [0, 1]")
+    value = cert.get("value")
+    return Certificate(
+        property=g("property", str), model_sha256=g("model_sha256", str), lower=lower, upper=upper,
+        bound_side=side, exact=bool(g("exact", bool)), method=g("method", str),
+        confidence=float(g("confidence", num)), check_delta=float(g("check_delta", num)),
+        model_delta=float(g("model_delta", num)), episodes=int(g("episodes", int)),
+        successes=int(g("successes", int)), value=None if value is None else float(value),
+        conditional_on=tuple(g("conditional_on", list)), notes=tuple(cert.get("notes", ())),
+        checker=cert.get("checker"))
+
+
+def spec_from_json(doc: Any, where: str = "<dict>") -> ControllerSpec:
+    """Validate a parsed controller document; every defect raises one :class:`ControllerError`."""
+    reader = _Reader(where)
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise ControllerError(f"controller file {where}: not a controller (its \"format\" must be {FORMAT!r}); "
+                              "write one with `pctl-varpomdp synthesize MODEL PROPERTY --out FILE`")
+    version = doc.get("version")
+    if version != VERSION:
+        raise reader.fail("version", f"{version!r}; this pctl-varpomdp reads version {VERSION}")
+    kind = reader.get(doc, "kind", str)
+    if kind not in KINDS:
+        raise reader.fail("kind", f"{kind!r}; one of {', '.join(KINDS)}")
+    objective = reader.get(doc, "objective", str)
+    if objective not in ("max", "min"):
+        raise reader.fail("objective", f"{objective!r}; use 'max' or 'min'")
+    horizon = reader.get(doc, "horizon", int)
+    if horizon < 1:
+        raise reader.fail("horizon", f"{horizon}; a controller acts at least once")
+    states, actions = _names(reader, doc, "states"), _names(reader, doc, "actions")
+    model = reader.get(doc, "model", dict)
+    parts = {**_filter(reader, doc, kind, len(states), len(actions)),
+             **_policy(reader, doc, kind, horizon, len(states), len(actions))}
+    return ControllerSpec(kind=kind, property=reader.get(doc, "property", str), objective=objective,
+                          horizon=horizon, states=states, actions=actions,
+                          model_name=reader.get(model, "name", str, "model."),
+                          model_sha256=reader.get(model, "sha256", str, "model."),
+                          source=str(doc.get("source", "")), certificate=_certificate(reader, doc),
+                          extra=dict(doc.get("extra", {})), **parts)
+
+
+def read_controller(path) -> ControllerSpec:
+    """Load and validate a controller file."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except OSError as err:
+        raise ControllerError(f"controller file {path}: cannot read it ({err.strerror or err})") from None
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ControllerError(f"controller file {path}: not valid JSON ({err})") from None
+    return spec_from_json(doc, str(path))
+
+
+__all__ = ["FORMAT", "VERSION", "ControllerError", "Certificate", "ControllerSpec", "spec_from_json",
+           "read_controller"]

@@ -1,0 +1,258 @@
+"""Run a controller file on live observations: numpy only (no checker, scipy or lark).
+
+Protocol (docs/controllers.md#runtime)::
+
+    c = Controller.load("controller.json")
+    c.reset()                       # VAR: history h0 (default the model's); discrete: observation z0
+    while c.steps_left:
+        action = c.act()            # the action name to apply now
+        ...                         # the world moves
+        c.observe(observation)      # VAR: an (n,) vector; discrete: a name or index; observable: the state
+
+``act`` and ``observe`` alternate; acting after the horizon, observing twice, non-finite or
+wrongly shaped observations raise :class:`~.format.ControllerError`.
+
+The batched filters and policies below are what the certificate's simulation runs
+(:mod:`.evaluation`), so the certified code and the deployed code are one.  VAR filter: the
+whitened AR residuals of every mode are ONE matrix product ``[o, h (most recent first)] @ M + c``
+(M precomputed from the Cholesky factors), then ``b'(s') ∝ (b T_a)(s') exp(-|w_s'|^2 / 2) / sqrt(det)``
+in max-shifted log space (a 12-dim likelihood underflows in linear space).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pctl_varpomdp.controller.format import ControllerError, ControllerSpec, read_controller
+
+
+# ------------------------------------------------------------------ batched filters
+class VarFilter:
+    """Exact belief filter of a VAR observation model; beliefs (N, S), histories (N, r, n)."""
+
+    def __init__(self, spec: ControllerSpec):
+        self.T = np.ascontiguousarray(spec.transitions)            # (A, S, S)
+        S, r, n = spec.lags.shape[0], spec.lags.shape[1], spec.offsets.shape[1]
+        self.order, self.dim, self.num_states = r, n, S
+        chol = np.linalg.cholesky(spec.covs)
+        w = np.linalg.solve(chol, np.broadcast_to(np.eye(n), chol.shape))   # (S, n, n) whitening W_s
+        blocks = [w.transpose(2, 0, 1).reshape(n, S * n)]
+        if r:
+            wa = np.matmul(w[:, None], spec.lags)                   # (S, r, n, n): W_s A_{s,i}
+            blocks.append(-wa.transpose(1, 3, 0, 2).reshape(r * n, S * n))
+        self.matrix = np.ascontiguousarray(np.vstack(blocks))       # (n (r + 1), S n)
+        self.const = -np.einsum("sij,sj->si", w, spec.offsets).reshape(-1)
+        log_det = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+        self.log_norm = -0.5 * (log_det + n * np.log(2.0 * np.pi))  # (S,)
+
+    def log_likelihoods(self, obs: np.ndarray, history: np.ndarray) -> np.ndarray:
+        """(N, n), (N, r, n) -> (N, S) ``log N(o; mu_s(h), Sigma_s)``."""
+        x = obs if not self.order else np.concatenate(
+            [obs, history[:, ::-1, :].reshape(obs.shape[0], -1)], axis=1)
+        white = (x @ self.matrix + self.const).reshape(obs.shape[0], self.num_states, self.dim)
+        return self.log_norm - 0.5 * np.einsum("nsi,nsi->ns", white, white)
+
+    def update(self, beliefs: np.ndarray, actions: np.ndarray, obs: np.ndarray, history: np.ndarray):
+        """One step for N beliefs: returns (new beliefs (N, S), shifted histories (N, r, n))."""
+        pred = np.einsum("ns,nst->nt", beliefs, self.T[actions])
+        with np.errstate(divide="ignore"):
+            log_post = np.log(pred) + self.log_likelihoods(obs, history)
+        log_post -= log_post.max(axis=1, keepdims=True)
+        post = np.exp(log_post)
+        post /= post.sum(axis=1, keepdims=True)
+        if self.order:
+            history = np.concatenate([history[:, 1:, :], obs[:, None, :]], axis=1)
+        return post, history
+
+
+class DiscreteFilter:
+    """Exact belief filter of a discrete observation function ``O[s', z]``; beliefs (N, S)."""
+
+    def __init__(self, spec: ControllerSpec):
+        self.T = np.ascontiguousarray(spec.transitions)
+        self.O = np.ascontiguousarray(spec.observation_matrix)
+        self.disabled = (~spec.enabled).astype(float)               # (S, A)
+
+    def condition(self, pred: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior of predicted beliefs (N, S) given observations z (N,): (posteriors, P(z) (N,))."""
+        joint = pred * self.O[:, z].T
+        prob = joint.sum(axis=1)
+        post = np.divide(joint, prob[:, None], out=np.zeros_like(joint), where=prob[:, None] > 0)
+        return post, prob
+
+    def update(self, beliefs: np.ndarray, actions: np.ndarray, z: np.ndarray):
+        return self.condition(np.einsum("ns,nst->nt", beliefs, self.T[actions]), z)
+
+    def available(self, beliefs: np.ndarray) -> np.ndarray:
+        """(N, A) actions enabled in every state of each belief's support."""
+        return ((beliefs > 0) @ self.disabled) == 0
+
+
+class AlphaPolicy:
+    """Greedy choice over the stored alpha vectors (restricted to available actions when given)."""
+
+    def __init__(self, spec: ControllerSpec):
+        self.alphas_t = tuple(np.ascontiguousarray(a.T) for a in spec.alphas)   # (S, K_t)
+        self.acts = spec.vector_actions
+        self.maximize = spec.select == "max"
+
+    def act(self, beliefs: np.ndarray, steps_to_go: int, available: np.ndarray | None = None) -> np.ndarray:
+        """Action indices (N,) for beliefs (N, S) with ``steps_to_go`` steps left."""
+        scores = beliefs @ self.alphas_t[steps_to_go - 1]
+        acts = self.acts[steps_to_go - 1]
+        if available is not None:
+            ok = available[:, acts]
+            scores = np.where(ok, scores, -np.inf if self.maximize else np.inf)
+        k = scores.argmax(axis=1) if self.maximize else scores.argmin(axis=1)
+        return acts[k]
+
+
+# ------------------------------------------------------------------ the runtime
+class Controller:
+    """A loaded controller; see the module doc for the protocol."""
+
+    def __init__(self, spec: ControllerSpec):
+        self.spec = spec
+        self.kind = spec.kind
+        self.actions = spec.actions
+        if spec.kind == "var":
+            self._filter = VarFilter(spec)
+        elif spec.kind == "discrete":
+            self._filter = DiscreteFilter(spec)
+            self._obs_index = {name: i for i, name in enumerate(spec.observation_names)}
+        else:
+            self._state_index = {name: i for i, name in enumerate(spec.states)}
+        self._policy = AlphaPolicy(spec) if spec.kind != "observable" else None
+        self._belief: np.ndarray | None = None
+        self._history = None
+        self._steps_left = 0
+        self._pending: int | None = None    # the action played and not yet observed
+
+    @classmethod
+    def load(cls, path) -> "Controller":
+        return cls(read_controller(path))
+
+    # -- state ----------------------------------------------------------------
+    @property
+    def belief(self) -> np.ndarray:
+        """(S,) the current belief over ``spec.states`` (a copy)."""
+        self._require_reset()
+        return self._belief[0].copy()
+
+    @property
+    def history(self) -> np.ndarray | None:
+        """VAR controllers: the last r observations (r, n), oldest first."""
+        return None if self._history is None else self._history[0].copy()
+
+    @property
+    def steps_left(self) -> int:
+        return self._steps_left
+
+    def _require_reset(self) -> None:
+        if self._belief is None:
+            raise ControllerError("call reset() before using the controller")
+
+    # -- protocol -------------------------------------------------------------
+    def reset(self, history=None, observation=None) -> None:
+        """Start an episode.  VAR: ``history`` (r, n), oldest first (default the model's h0);
+        discrete: the initial ``observation`` z0 (required: its semantics show it before the first
+        action); fully observable: ``observation`` = the initial state (name or index)."""
+        spec = self.spec
+        b0 = spec.initial_belief[None, :].copy()
+        if self.kind == "var":
+            if observation is not None:
+                raise ControllerError("reset: a VAR controller takes history=, not observation= "
+                                      "(its first observation comes after the first action)")
+            h = spec.initial_history if history is None else self._vector(history, spec.initial_history.shape,
+                                                                           "reset history")
+            self._history = np.array(h, dtype=float)[None]
+        else:
+            if history is not None:
+                raise ControllerError("reset: history= is for VAR controllers; pass observation= "
+                                      + ("(the initial observation z0)" if self.kind == "discrete"
+                                         else "(the initial state)"))
+            if observation is None:
+                raise ControllerError("reset: pass observation= " + (
+                    "(the initial observation z0, seen before the first action)" if self.kind == "discrete"
+                    else "(the initial state: this controller's model is fully observable)"))
+            b0 = self._conditioned(b0, observation, "reset")
+        self._belief = b0
+        self._steps_left = spec.horizon
+        self._pending = None
+
+    def act(self) -> str:
+        """The action to apply now (its name); the index is ``action_index``."""
+        self._require_reset()
+        if self._pending is not None:
+            raise ControllerError("act: the last action's observation is missing; call observe() first")
+        if self._steps_left <= 0:
+            raise ControllerError(f"act: the controller's horizon of {self.spec.horizon} steps is over; its "
+                                  "certificate says nothing beyond it (reset() starts a new episode)")
+        t = self._steps_left
+        if self.kind == "observable":
+            a = int(self.spec.table[self.spec.horizon - t, int(np.argmax(self._belief[0]))])
+        else:
+            avail = self._filter.available(self._belief) if self.kind == "discrete" else None
+            a = int(self._policy.act(self._belief, t, avail)[0])
+        self._pending = a
+        self._steps_left -= 1
+        return self.actions[a]
+
+    @property
+    def action_index(self) -> int | None:
+        return self._pending
+
+    def observe(self, observation) -> None:
+        """The observation that followed the last action."""
+        self._require_reset()
+        if self._pending is None:
+            raise ControllerError("observe: no action is waiting for its observation; call act() first")
+        a = np.array([self._pending])
+        if self.kind == "var":
+            f = self._filter
+            o = self._vector(observation, (f.dim,), "observe")[None]
+            self._belief, self._history = f.update(self._belief, a, o, self._history)
+        elif self.kind == "discrete":
+            pred = self._belief @ self._filter.T[self._pending]
+            self._belief = self._conditioned(pred, observation, "observe")
+        else:
+            self._belief = self._conditioned(self._belief, observation, "observe")
+        self._pending = None
+
+    # -- helpers --------------------------------------------------------------
+    @staticmethod
+    def _vector(value, shape: tuple, where: str) -> np.ndarray:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ControllerError(f"{where}: expected an array of numbers of shape {shape}, got {value!r:.80}") from None
+        if arr.shape != shape:
+            raise ControllerError(f"{where}: observation of shape {arr.shape}, expected {shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ControllerError(f"{where}: observation holds a non-finite value ({arr})")
+        return arr
+
+    def _index(self, value, names: dict, what: str, where: str) -> int:
+        if isinstance(value, str):
+            if value not in names:
+                raise ControllerError(f"{where}: unknown {what} {value!r}; known: {', '.join(list(names)[:10])}")
+            return names[value]
+        if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and 0 <= value < len(names):
+            return int(value)
+        raise ControllerError(f"{where}: {what} must be a name or an index in 0..{len(names) - 1}, got {value!r}")
+
+    def _conditioned(self, pred: np.ndarray, observation, where: str) -> np.ndarray:
+        if self.kind == "observable":
+            s = self._index(observation, self._state_index, "state", where)
+            out = np.zeros_like(pred)
+            out[0, s] = 1.0
+            return out
+        z = self._index(observation, self._obs_index, "observation", where)
+        post, prob = self._filter.condition(pred, np.array([z]))
+        if prob[0] <= 0:
+            raise ControllerError(f"{where}: observation {self.spec.observation_names[z]!r} is impossible under "
+                                  "the controller's model here; the world is not the model it was certified on")
+        return post
+
+
+__all__ = ["Controller", "VarFilter", "DiscreteFilter", "AlphaPolicy"]

@@ -1,0 +1,239 @@
+"""Synthesis: the policy behind the checker's bracket, as a controller with its certificate.
+
+:func:`synthesize` checks ``Pmax=?`` / ``Pmin=?`` of an until (``F``, ``U``; a ``P`` bound asks for
+the optimum it compares) exactly as ``check`` does, with the same random stream, and keeps the
+policy the checker found for the side that bounds the optimum from the inside (the lower bound of
+``Pmax``, the upper bound of ``Pmin``):
+
+* VAR models: the PBVI policy when its Clopper–Pearson limit is that bound, else the best blind
+  sequence (one alpha vector per stage);
+* discrete-observation POMDPs: the PBVI plan of the discrete engine (exact backups);
+* fully observable models: the step-indexed scheduler of value iteration (robust against nature on
+  interval models).
+
+:func:`_extract` is the one place that reads engine internals, so a new engine changes only it.
+An unbounded until gets a controller of the horizon its policy side planned for; its certificate
+then holds whatever is played after that horizon (docs/controllers.md#unbounded-until).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from pctl_varpomdp.checking import mdp
+from pctl_varpomdp.checking.bracket import Bracket
+from pctl_varpomdp.checking.options import CheckOptions
+from pctl_varpomdp.controller import evaluation
+from pctl_varpomdp.controller.evaluation import model_sha256
+from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
+from pctl_varpomdp.errors import CheckError
+
+OBSERVABLE_UNBOUNDED_HORIZON = 100   # steps of a fully observable scheduler for an unbounded U
+DISCRETE_UNBOUNDED_HORIZON = 20      # ... of a discrete plan when the check used no bounded horizon
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisResult:
+    """The controller and the checker's bracket for the optimum it was synthesised for."""
+
+    spec: ControllerSpec
+    checker: Bracket
+    checker_method: str
+    notes: tuple[str, ...] = ()
+
+
+# ------------------------------------------------------------------ the engines' policies
+@dataclass(frozen=True, eq=False)
+class _Found:
+    """What :func:`_extract` returns: the checker's bracket and the policy behind its inner side."""
+
+    bracket: Bracket
+    method: str
+    horizon: int                        # the controller's horizon
+    source: str                         # pbvi | blind | plan | scheduler
+    alphas: tuple[np.ndarray, ...] = ()
+    vector_actions: tuple[np.ndarray, ...] = ()
+    select: str = "max"
+    table: np.ndarray | None = None
+    filter_transitions: np.ndarray | None = None
+    statistics: dict | None = None      # the checker's own simulation of this policy (VAR PBVI)
+    notes: tuple[str, ...] = ()
+
+
+def _checker_rng(options: CheckOptions) -> np.random.Generator:
+    """The generator ``check`` gives the first P operator of a property (checker.property_streams)."""
+    from pctl_varpomdp.checking.checker import property_streams
+
+    return np.random.default_rng(property_streams(options.seed, 1)[0].spawn(1)[0])
+
+
+def _blind_alphas(T: np.ndarray, terminal: np.ndarray, actions) -> tuple[tuple, tuple]:
+    """One vector per stage for a blind sequence: the suffix's value, its first action."""
+    k = len(actions)
+    v, alphas, acts = terminal.astype(float), [], []
+    for t in range(1, k + 1):
+        a = int(actions[k - t])
+        v = T[a] @ v
+        alphas.append(v[None, :].copy())
+        acts.append(np.array([a]))
+    return tuple(alphas), tuple(acts)
+
+
+def _var(model, part, horizon, maximize, options) -> _Found:
+    from pctl_varpomdp.checking import belief as bf
+    from pctl_varpomdp.checking import pomdp
+
+    b = pomdp.bound_until_pomdp(model, part, horizon, maximize=maximize, options=options, rng=_checker_rng(options))
+    k = b.horizon_used
+    prefix = horizon is None or horizon > pomdp.MAX_PLANNING_HORIZON
+    terminal = part.yes | part.maybe if (prefix and not maximize) else part.yes
+    trans = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
+    stat = b.statistical
+    inner_exact = b.bracket.lower_exact if maximize else b.bracket.upper_exact
+    if stat is not None and not inner_exact:
+        pol = stat.policy
+        robust = stat.robust is not None and not stat.in_bracket
+        stats = {"episodes": stat.robust.episodes if robust else stat.episodes,
+                 "successes": stat.robust.successes if robust else stat.successes,
+                 "bound": stat.bracket_bound, "robust": robust,
+                 "scale": stat.robust.scale if robust else 1.0}
+        return _Found(b.bracket, "pomdp-bounds", k, "pbvi", pol.alphas, pol.actions,
+                      "max" if maximize else "min", filter_transitions=trans, statistics=stats, notes=b.notes)
+    if k == 0:
+        raise CheckError("the property is decided before the first action (horizon 0 or no undecided "
+                         "state): there is no controller to synthesise")
+    alphas, acts = _blind_alphas(trans, terminal, b.blind.actions)
+    exact = {"exact": True, "bound": b.blind.value,
+             "method": "exact value of this blind action sequence" + (" (worst case over the intervals)"
+                                                                       if model.is_interval else "")}
+    return _Found(b.bracket, "pomdp-bounds", k, "blind", alphas, acts, "max" if maximize else "min",
+                  filter_transitions=trans, statistics=exact, notes=b.notes)
+
+
+def _discrete(model, part, horizon, maximize, options) -> _Found:
+    """The discrete engine's PBVI plan (the engine of checking/discrete; replaced by the new
+    engine's plan when it lands)."""
+    from pctl_varpomdp.checking.discrete import graph, upper
+    from pctl_varpomdp.checking.discrete import until as du
+    from pctl_varpomdp.checking.discrete.belief import make_problem
+    from pctl_varpomdp.checking.discrete_pomdp import bound_until_discrete, discrete_options
+
+    rng = _checker_rng(options)
+    out = bound_until_discrete(model, part, horizon, maximize=maximize, options=options, rng=rng)
+    k = int(horizon) if horizon is not None else int(out.details.get("bounded_horizon") or
+                                                     options.unbounded_horizon or DISCRETE_UNBOUNDED_HORIZON)
+    if k == 0:
+        raise CheckError("the property is decided before the first action (horizon 0): there is no controller")
+    eng = discrete_options(options)
+    T, O = model.transition_tensor, model.observations.matrix
+    base = make_problem(T, O, model.enabled, model.initial_belief, part.yes, part.no)
+    no = base.no | graph.prob0_all(base.T, base.enabled, base.yes, base.no, k)
+    prob = make_problem(T, O, model.enabled, model.initial_belief, base.yes, no)
+    g = prob.yes.astype(float) if maximize else 1.0 - prob.yes.astype(float)
+    prob = prob.with_terminal(g)
+    # the same generator state as the engine's bounded run (a fresh copy of the check's stream)
+    side = du._max_side(prob, k, eng, _checker_rng(options) if horizon is not None else rng,
+                        upper.fib_bounded(prob, k))
+    plan = side.policy
+    notes = out.notes
+    if horizon is None:
+        notes = notes + (f"unbounded U: the controller is the horizon-{k} plan; its certificate counts only what "
+                         "it reaches within those steps",)
+    # plan.alphas[t] maximise g (1 - yes for Pmin): the runtime maximises them too
+    return _Found(out.bracket, "discrete-pomdp-bounds", k, "plan", tuple(plan.alphas[1:]),
+                  tuple(np.asarray(a, dtype=np.int64) for a in plan.actions[1:]), "max",
+                  filter_transitions=prob.T, notes=notes)
+
+
+def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
+    """Step-indexed optimal scheduler of value iteration (robust against nature on interval models) on
+    ``policy_part`` (the checker's Prob0E / Prob1E classes presume its optimal scheduler), and the
+    checker's bracket on ``part``."""
+    from pctl_varpomdp.checking import observable
+
+    k = int(horizon) if horizon is not None else int(options.unbounded_horizon or OBSERVABLE_UNBOUNDED_HORIZON)
+    if k == 0:
+        raise CheckError("the property is decided before the first action (horizon 0): there is no controller")
+    nature = ("min" if maximize else "max") if model.is_interval else "point"
+    values = mdp.bounded_until_sequence(model, policy_part, k, maximize=maximize, nature=nature)
+    states = np.flatnonzero(policy_part.maybe)
+    table = np.zeros((k, model.num_states), dtype=np.int64)
+    table[:] = model.enabled.argmax(axis=1)       # decided states: any enabled action
+    if states.size:
+        block = mdp.row_block(model, states, nature)
+        for t in range(1, k + 1):
+            q = mdp._pair_values(block, values[t - 1], nature, maximize).reshape(states.size, -1)
+            q = np.where(model.enabled[states], q, -np.inf if maximize else np.inf)
+            table[k - t, states] = q.argmax(axis=1) if maximize else q.argmin(axis=1)
+    sv = observable.until_values(model, part, horizon, "max" if maximize else "min")
+    bracket, notes, _ = observable.at_b0(model, np.asarray(model.initial_belief, float), sv, horizon,
+                                         "max" if maximize else "min")
+    if horizon is None:
+        notes = notes + (f"unbounded U: the controller is a {k}-step scheduler; its certificate counts only what "
+                         "it reaches within those steps",)
+    return _Found(bracket, sv.method, k, "scheduler", table=table, notes=notes)
+
+
+def _extract(model, query, options) -> _Found:
+    """The checker's bracket and the policy behind it: the one place that knows the engines."""
+    part = evaluation.checker_partition(model, query)
+    horizon, maximize = query.horizon, query.maximize
+    if model.is_fully_observable:
+        return _scheduler(model, part, horizon, maximize, options, evaluation.policy_partition(model, query))
+    if model.is_discrete_pomdp:
+        return _discrete(model, part, horizon, maximize, options)
+    return _var(model, part, horizon, maximize, options)
+
+
+# ------------------------------------------------------------------ assembling the controller
+def _spec(model, prop_text: str, maximize: bool, found: _Found) -> ControllerSpec:
+    obs = model.observations
+    common = dict(property=prop_text, objective="max" if maximize else "min", horizon=found.horizon,
+                  states=model.states, actions=model.actions, model_name=model.name or "",
+                  model_sha256=model_sha256(model), initial_belief=np.asarray(model.initial_belief, float),
+                  source=found.source)
+    if model.is_fully_observable:
+        return ControllerSpec(kind="observable", table=found.table, **common)
+    policy = dict(transitions=np.asarray(found.filter_transitions, float), select=found.select,
+                  alphas=tuple(np.asarray(a, float) for a in found.alphas),
+                  vector_actions=tuple(np.asarray(v, np.int64) for v in found.vector_actions))
+    if model.is_discrete_pomdp:
+        return ControllerSpec(kind="discrete", observation_names=obs.names, observation_matrix=obs.matrix,
+                              enabled=np.asarray(model.enabled, bool), **policy, **common)
+    return ControllerSpec(kind="var", lags=obs.lags, offsets=obs.offsets, covs=obs.covs,
+                          initial_history=np.asarray(model.initial_history, float), **policy, **common)
+
+
+def synthesize(model, prop, options: CheckOptions | None = None, **settings) -> SynthesisResult:
+    """The best controller the checker found for the optimum of ``prop`` (text or AST), certified.
+
+    ``options`` / ``settings`` as for :func:`pctl_varpomdp.check` (the same stream: the checker's bracket
+    in the result is the one ``check`` prints); ``episodes`` also sets the Monte Carlo size of the
+    certificate where it is statistical."""
+    from pctl_varpomdp.checking.checker import resolve_options
+    from pctl_varpomdp.model.io import validate_model
+
+    validate_model(model)
+    opts = resolve_options(options, settings)
+    query = evaluation.until_query(model, prop, require_optimum=True)
+    found = _extract(model, query, opts)
+    spec = _spec(model, query.text, query.maximize, found)
+    cert = evaluation.certify(spec, model, query, opts, statistics=found.statistics)
+    checker = {"lower": found.bracket.lower, "upper": found.bracket.upper, "method": found.method}
+    spec = replace(spec, certificate=replace(cert, checker=checker))
+    return SynthesisResult(spec, found.bracket, found.method, found.notes)
+
+
+def write_controller(spec: ControllerSpec, path) -> None:
+    """Write a controller file (JSON, atomically); an unwritable path raises one message."""
+    from pctl_varpomdp.serialise import json_safe, write_text
+
+    if spec.certificate is None:
+        raise ControllerError("write_controller: the controller has no certificate; synthesise it first")
+    write_text(path, json.dumps(json_safe(spec.to_json()), allow_nan=False), "--out")
+
+
+__all__ = ["synthesize", "SynthesisResult", "write_controller", "model_sha256"]
