@@ -23,6 +23,8 @@ COMMANDS = {
     "learn": ("pctl_varpomdp.cli.learn", "learn a VAR-POMDP from demonstration time series"),
     "segment": ("pctl_varpomdp.cli.segment", "segment and score new time series with a learned model"),
     "demo": ("pctl_varpomdp.cli.demo", "run the driver-assistance pipeline end to end"),
+    "synthesize": ("pctl_varpomdp.cli.synthesize", "write the certified controller behind a property's bracket"),
+    "run": ("pctl_varpomdp.cli.run", "replay recorded observations through a controller"),
 }
 
 

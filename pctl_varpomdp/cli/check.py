@@ -40,6 +40,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
     parser.add_argument("--policy", metavar="OUT.json", help="write the PBVI policies to this JSON file")
+    parser.add_argument("--controller", metavar="CONTROLLER.json",
+                        help="the value of this controller (from `synthesize`) instead of the optimum over policies")
     parser.add_argument("--const", action="append", default=[], metavar="NAME=VAL",
                         help="set an undefined (or override a) constant of the property file; repeatable")
     parser.add_argument("--expect", action="store_true",
@@ -172,7 +174,12 @@ def run(args) -> int:
     if args.plot:
         from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
     options = dataclasses.replace(options, progress=_progress(args))
-    results = check_properties(model, pfile, options=options, constants=constants or None)
+    if args.controller:
+        from pctl_varpomdp.cli.controller_check import check_with_controller
+
+        results = check_with_controller(args.controller, model, pfile, options, constants or None)
+    else:
+        results = check_properties(model, pfile, options=options, constants=constants or None)
     if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()

@@ -184,6 +184,22 @@ def _scheduler_values(spec: ControllerSpec, model, part: Partition, steps: int, 
     return outward(lo, hi, state_error(model, steps) + gamma(model.num_states + 1))
 
 
+def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, open_ended: bool
+                      ) -> tuple[float, float]:
+    """Exact [lower, upper] of a controller with one vector per stage (it plays a fixed sequence)."""
+    from pctl_varpomdp.checking import blind
+
+    seq = [int(spec.vector_actions[spec.horizon - 1 - d][0]) for d in range(steps)]
+    lo_n, hi_n = ("min", "max") if model.is_interval else ("point", "point")
+    lo = blind.evaluate_sequence(model, part, seq, nature=lo_n)
+    if open_ended:  # 1 - P(no within the steps): no is absorbing, undecided mass may still reach yes
+        swapped = Partition(yes=part.no, no=part.yes, maybe=part.maybe)
+        hi = 1.0 - blind.evaluate_sequence(model, swapped, seq, nature=lo_n)
+    else:
+        hi = blind.evaluate_sequence(model, part, seq, nature=hi_n)
+    return outward(lo, hi, state_error(model, steps) + gamma(model.num_states + 1))
+
+
 def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
                     ) -> tuple[float, float, float] | None:
     """Exact (P(yes), P(no), P(controller sees an impossible observation)) after ``steps``:
@@ -267,6 +283,12 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
     return yes, maybe, lost
 
 
+def _point(model):
+    from pctl_varpomdp.model.transforms import point_model
+
+    return point_model(model) if model.is_interval else model
+
+
 def _relaxation(model, part: Partition, horizon: int | None, maximize: bool) -> float:
     """The exact fully observable bound at b0 (upper for max, lower for min) of every policy's value."""
     from pctl_varpomdp.checking import pomdp
@@ -307,7 +329,11 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     notes: list[str] = []
     if open_ended:
         notes.append(f"the controller plays {steps} steps: the bracket holds whatever is played after them")
-    if spec.kind == "observable":
+    if spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
+        lo, hi = _open_loop_values(spec, model, part, steps, open_ended)
+        exact, method = True, "exact value of the controller's open-loop action sequence" + (
+            " (robust over the intervals)" if model.is_interval else "")
+    elif spec.kind == "observable":
         lo, hi = _scheduler_values(spec, model, part, steps, open_ended)
         exact, method = True, "exact finite-horizon recursion on the controlled chain" + (
             " (robust over the intervals)" if model.is_interval else "")
@@ -326,6 +352,12 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
             lo, hi, episodes, successes, method, exact = _statistical(spec, model, part, query, steps, open_ended,
                                                                       opts, statistics, rng)
     check_delta = 0.0 if exact else delta
+    runtime = (0, 0)
+    if spec.kind == "var" and opts.episodes:
+        # the deployed code itself, on the point model: its rate, an estimate beside the bound
+        sim_rng = np.random.default_rng(np.random.SeedSequence(opts.seed).spawn(3)[2])
+        yes, undecided, lost = _simulate(sim_rng, spec, _point(model), part, steps, opts.episodes)
+        runtime = (opts.episodes, yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0))
     if query.negated:
         lo, hi, side = 1.0 - hi, 1.0 - lo, "upper" if side == "lower" else "lower"
         value = None if value is None else 1.0 - value
@@ -333,7 +365,9 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     return Certificate(property=query.text, model_sha256=model_sha256(model), lower=float(lo), upper=float(hi),
                        bound_side=side, exact=exact, method=method, confidence=1.0 - model_delta - check_delta,
                        check_delta=check_delta, model_delta=model_delta, episodes=episodes, successes=successes,
-                       value=value, conditional_on=_conditions(spec, model), notes=tuple(notes))
+                       value=value, conditional_on=_conditions(spec, model), notes=tuple(notes),
+                       runtime_episodes=runtime[0],
+                       runtime_successes=runtime[0] - runtime[1] if query.negated else runtime[1])
 
 
 def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, rng):

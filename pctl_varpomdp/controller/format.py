@@ -58,6 +58,8 @@ class Certificate:
     conditional_on: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
     checker: dict | None = None
+    runtime_episodes: int = 0           # VAR: episodes of the runtime on the point model (an estimate)
+    runtime_successes: int = 0
 
     @property
     def bound(self) -> float:
@@ -73,7 +75,9 @@ class Certificate:
                 "method": self.method, "confidence": self.confidence, "check_delta": self.check_delta,
                 "model_delta": self.model_delta, "episodes": self.episodes, "successes": self.successes,
                 "rate": self.rate, "value": self.value, "conditional_on": list(self.conditional_on),
-                "notes": list(self.notes), "checker": self.checker}
+                "notes": list(self.notes), "checker": self.checker, "runtime_episodes": self.runtime_episodes,
+                "runtime_successes": self.runtime_successes,
+                "runtime_rate": self.runtime_successes / self.runtime_episodes if self.runtime_episodes else None}
 
 
 @dataclass(frozen=True, eq=False)
@@ -273,7 +277,8 @@ def _certificate(reader: _Reader, doc: dict) -> Certificate | None:
         model_delta=float(g("model_delta", num)), episodes=int(g("episodes", int)),
         successes=int(g("successes", int)), value=None if value is None else float(value),
         conditional_on=tuple(g("conditional_on", list)), notes=tuple(cert.get("notes", ())),
-        checker=cert.get("checker"))
+        checker=cert.get("checker"), runtime_episodes=int(cert.get("runtime_episodes") or 0),
+        runtime_successes=int(cert.get("runtime_successes") or 0))
 
 
 def spec_from_json(doc: Any, where: str = "<dict>") -> ControllerSpec:

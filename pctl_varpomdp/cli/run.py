@@ -1,0 +1,61 @@
+"""`pctl-varpomdp run CONTROLLER.json DATA.csv --out STEPS.csv|STEPS.json`: replay recorded observations.
+
+A thin layer over :func:`pctl_varpomdp.controller.replay.replay`.  VAR controllers read DATA with the
+project's data loader (the first r rows are the initial history); discrete and fully observable ones
+read one observation (state) name per row, from the column ``observation`` (``state``) or the only one.
+"""
+
+from __future__ import annotations
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("controller", metavar="CONTROLLER.json", help="a controller file from `synthesize`")
+    parser.add_argument("data", metavar="DATA.csv", help="recorded observations, one row per step")
+    parser.add_argument("--out", required=True, metavar="STEPS.csv|STEPS.json",
+                        help="per-step actions and beliefs (.csv or .json)")
+    parser.add_argument("--action-column", metavar="NAME",
+                        help="VAR data: a column to leave out of the observations (e.g. the recorded actions)")
+
+
+def _names(path: str, kind: str) -> list[str]:
+    import csv
+
+    from pctl_varpomdp.errors import DataError
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if r]
+    except OSError as err:
+        raise DataError(f"{path}: cannot read it ({err.strerror or err})") from None
+    want = "observation" if kind == "discrete" else "state"
+    header = [h.strip() for h in rows[0]] if rows else []
+    col = header.index(want) if want in header else 0
+    if want not in header and len(header) != 1:
+        raise DataError(f"{path}: no column named {want!r}; give one {want} name per row (column {want!r})")
+    return [r[col].strip() for r in rows[1 if want in header else 0:]]
+
+
+def run(args) -> int:
+    from pctl_varpomdp.controller.replay import replay, steps_csv, steps_json
+    from pctl_varpomdp.controller.runtime import Controller
+    from pctl_varpomdp.errors import PctlVarpomdpError
+    from pctl_varpomdp.learning.data import load_demonstrations
+    from pctl_varpomdp.serialise import check_writable, write_text
+
+    if not args.out.endswith((".csv", ".json")):
+        raise PctlVarpomdpError(f"--out {args.out!r}: name a .csv or a .json file")
+    check_writable(args.out, "--out")
+    controller = Controller.load(args.controller)
+    spec = controller.spec
+    if spec.kind == "var":
+        demo = load_demonstrations([args.data], order=spec.initial_history.shape[0],
+                                   action_column=args.action_column, drop_constant=False)
+        data = demo.series[0]
+    else:
+        data = _names(args.data, spec.kind)
+    steps, final = replay(controller, data)
+    text = (steps_json(steps, final, spec.states, args.controller) if args.out.endswith(".json")
+            else steps_csv(steps, final, spec.states))
+    write_text(args.out, text, "--out")
+    print(f"replayed {len(steps)} steps of {args.data} (horizon {spec.horizon}); wrote {args.out}")
+    return 0

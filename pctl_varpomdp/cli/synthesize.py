@@ -1,0 +1,46 @@
+"""`pctl-varpomdp synthesize MODEL PROPERTY --out CONTROLLER.json`: the certified controller behind a bracket.
+
+A thin layer over :func:`pctl_varpomdp.controller.synthesize` (docs/controllers.md).
+"""
+
+from __future__ import annotations
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("model", metavar="MODEL", help="model file (.json, .npz or Storm's .drn)")
+    parser.add_argument("property", metavar="PROPERTY",
+                        help="one P operator on an until, e.g. 'Pmin=? [ F<=10 \"off_lane\" ]'")
+    parser.add_argument("--out", required=True, metavar="CONTROLLER.json", help="controller file to write")
+    opts = parser.add_argument_group("check settings (as for `check`)")
+    opts.add_argument("--seed", type=int, help="seed of every random draw (default 0)")
+    opts.add_argument("--confidence", type=float, metavar="C", help="confidence 1 - delta (default 0.99)")
+    opts.add_argument("--episodes", type=int, metavar="N", help="Monte Carlo episodes (default 10000)")
+    opts.add_argument("--unbounded-horizon", dest="unbounded_horizon", type=int, metavar="K",
+                      help="horizon of the controller of an unbounded U")
+    opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M", help="PBVI points per stage")
+    opts.add_argument("--samples", type=int, metavar="L", help="observation samples per state for PBVI")
+
+
+def run(args) -> int:
+    from pctl_varpomdp.checking.options import CheckOptions
+    from pctl_varpomdp.controller import synthesize, write_controller
+    from pctl_varpomdp.model.io import load_model
+    from pctl_varpomdp.serialise import check_writable
+
+    settings = {k: getattr(args, k) for k in ("seed", "confidence", "episodes", "unbounded_horizon",
+                                               "belief_points", "samples") if getattr(args, k) is not None}
+    options = CheckOptions().with_(**settings)
+    check_writable(args.out, "--out")
+    result = synthesize(load_model(args.model), args.property, options)
+    write_controller(result.spec, args.out)
+    c = result.spec.certificate
+    print(f"checker:     [{result.checker.lower:.6g}, {result.checker.upper:.6g}]  ({result.checker_method})")
+    print(f"controller:  {result.spec.kind}, {result.spec.source}, horizon {result.spec.horizon}, "
+          f"objective {result.spec.objective}")
+    print(f"certificate: [{c.lower:.6g}, {c.upper:.6g}]  {c.bound_side} bound {c.bound:.6g}  confidence "
+          f"{c.confidence:g}  ({'exact' if c.exact else 'statistical'}: {c.method})")
+    if c.runtime_episodes:
+        print(f"runtime:     rate {c.runtime_successes / c.runtime_episodes:.6g} over {c.runtime_episodes} "
+              "episodes on the point model")
+    print(f"wrote {args.out}")
+    return 0
