@@ -433,15 +433,16 @@ class _Truncated:
 
 # ------------------------------------------------------------------ check --controller
 def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | None = None, *,
-                     name: str | None = None, label: str = "controller"):
+                     name: str | None = None, label: str = "controller", **settings):
     """The value of ``spec`` on ``model`` for ``prop``, reported as a CheckResult (``method`` names the
-    controller; ``quantity`` is "controller")."""
+    controller; ``quantity`` is "controller"); ``options`` / ``settings`` as for ``check``."""
+    from pctl_varpomdp.checking.checker import resolve_options
     from pctl_varpomdp.checking.bracket import Bracket, verdict_and_delta
     from pctl_varpomdp.checking.result import CheckResult
     from pctl_varpomdp.model.io import validate_model
 
     validate_model(model)
-    opts = options or CheckOptions()
+    opts = resolve_options(options, settings)
     query = until_query(model, prop, require_optimum=False)
     cert = certify(spec, model, query, opts)
     est = cert.value if cert.value is not None else (cert.rate if cert.rate is not None else cert.bound)

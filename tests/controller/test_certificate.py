@@ -1,0 +1,166 @@
+"""The certificate holds: the controller, run with the runtime, lands inside its own bracket.
+
+Discrete and fully observable models: an independent brute force (every branch of the runtime's own
+single-step API, enumerated recursively) gives the exact value, which must lie in the bracket.  VAR
+models: episodes of the runtime (its single-step API, a world simulated here) on the model and on
+models sampled inside the intervals give a rate that must lie in the bracket up to 5 standard errors.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from pctl_varpomdp import check, load_model
+from pctl_varpomdp.controller import Controller, check_controller, synthesize
+from pctl_varpomdp.controller.evaluation import policy_partition, until_query
+
+ROOT = Path(__file__).resolve().parents[2]
+MAZE = ROOT / "tests" / "model" / "storm" / "maze_2.drn"
+MDP = ROOT / "specs" / "operators" / "mdp.json"
+
+
+def _brute_force(model, c: Controller, yes, no, steps: int, kind: str) -> float:
+    """P(yes within ``steps``, no never first) by enumerating states and observations with the runtime."""
+    T = model.transition_tensor
+    O = None if kind == "observable" else model.observations.matrix
+
+    def go(ctl, s, depth):
+        if yes[s]:
+            return 1.0
+        if no[s] or depth == steps:
+            return 0.0
+        ctl2 = copy.deepcopy(ctl)
+        a = model.actions.index(ctl2.act())
+        total = 0.0
+        for s2 in np.flatnonzero(T[a, s] > 0):
+            if kind == "observable":
+                nxt = copy.deepcopy(ctl2)
+                nxt.observe(int(s2))
+                total += T[a, s, s2] * go(nxt, s2, depth + 1)
+                continue
+            for z in np.flatnonzero(O[s2] > 0):
+                nxt = copy.deepcopy(ctl2)
+                nxt.observe(int(z))
+                total += T[a, s, s2] * O[s2, z] * go(nxt, s2, depth + 1)
+        return total
+
+    value = 0.0
+    for s0 in np.flatnonzero(model.initial_belief > 0):
+        for z0 in ([s0] if kind == "observable" else np.flatnonzero(O[s0] > 0)):
+            c.reset(observation=int(z0))
+            w = model.initial_belief[s0] * (1.0 if kind == "observable" else O[s0, z0])
+            value += w * go(c, s0, 0)
+    return value
+
+
+@pytest.mark.parametrize("prop", ['Pmax=? [ !"bad" U<=6 "goal" ]', 'Pmin=? [ F<=5 "goal" ]'])
+def test_discrete_certificate_contains_the_brute_force_value_and_is_the_checkers_bound(prop):
+    model = load_model(MAZE)
+    res = synthesize(model, prop)
+    cert = res.spec.certificate
+    assert cert.exact and cert.check_delta == 0.0
+    q = until_query(model, prop, require_optimum=True)
+    part = policy_partition(model, q)
+    value = _brute_force(model, Controller(res.spec), part.yes, part.no, q.horizon, "discrete")
+    assert cert.lower <= value <= cert.upper
+    assert cert.upper - cert.lower < 1e-9
+    printed = check(model, prop)
+    assert cert.bound == pytest.approx(printed.lower if q.maximize else printed.upper, abs=1e-9)
+
+
+@pytest.mark.parametrize("prop", ['Pmax=? [ F<=3 "goal" ]', 'Pmin=? [ !"crash" U<=3 "goal" ]'])
+def test_observable_certificate_contains_the_brute_force_value(prop):
+    model = load_model(MDP)
+    res = synthesize(model, prop)
+    cert = res.spec.certificate
+    q = until_query(model, prop, require_optimum=True)
+    part = policy_partition(model, q)
+    value = _brute_force(model, Controller(res.spec), part.yes, part.no, q.horizon, "observable")
+    assert cert.exact and cert.lower <= value <= cert.upper
+    # the step-indexed scheduler is optimal: its value is the checker's optimum
+    printed = check(model, prop)
+    assert printed.lower - 1e-12 <= value <= printed.upper + 1e-12
+
+
+def _rate(model, c: Controller, steps: int, yes, no, episodes: int, seed: int) -> float:
+    """Episodes of the runtime's single-step API in a world simulated here (its own code, not the checker's)."""
+    rng = np.random.default_rng(seed)
+    T, obs = model.transition_tensor, model.observations
+    hits = 0
+    for _ in range(episodes):
+        s = rng.choice(model.num_states, p=model.initial_belief)
+        h = np.array(model.initial_history, dtype=float)
+        c.reset()
+        for _ in range(steps):
+            if yes[s] or no[s]:
+                break
+            a = model.actions.index(c.act())
+            s = rng.choice(model.num_states, p=T[a, s])
+            mean = obs.offsets[s] + sum(obs.lags[s, i] @ h[-1 - i] for i in range(obs.order))
+            o = rng.multivariate_normal(mean, obs.covs[s])
+            c.observe(o)
+            h = np.vstack([h[1:], o[None]]) if obs.order else h
+        hits += bool(yes[s])
+    return hits / episodes
+
+
+def _interval(model, width: float):
+    lows = tuple(sp.csr_array((np.clip(t.data - width, 0, 1), t.indices, t.indptr), shape=t.shape)
+                 for t in model.transitions)
+    highs = tuple(sp.csr_array((np.clip(t.data + width, 0, 1), t.indices, t.indptr), shape=t.shape)
+                  for t in model.transitions)
+    return replace(model, transitions_lower=lows, transitions_upper=highs, delta=0.01, name="paper-interval")
+
+
+def _within(rate: float, lo: float, hi: float, n: int) -> bool:
+    se = np.sqrt(max(min(lo, 1 - lo), 1e-3) * 1.0 / n) + np.sqrt(max(hi * (1 - hi), 1e-3) / n)
+    return lo - 5 * se <= rate <= hi + 5 * se
+
+
+@pytest.mark.parametrize("prop", ['Pmax=? [ true U<=4 "Fail" ]', 'Pmin=? [ true U<=4 "Fail" ]'])
+def test_var_certificate_holds_for_the_runtime(paper_pomdp, prop):
+    res = synthesize(paper_pomdp, prop, episodes=4000)
+    cert = res.spec.certificate
+    printed = check(paper_pomdp, prop, episodes=4000)
+    assert cert.bound == (printed.lower if cert.bound_side == "lower" else printed.upper)
+    assert cert.confidence == pytest.approx(0.99 if not cert.exact else 1.0)
+    part = policy_partition(paper_pomdp, until_query(paper_pomdp, prop, require_optimum=True))
+    rate = _rate(paper_pomdp, Controller(res.spec), 4, part.yes, part.no, 1500, seed=11)
+    assert _within(rate, cert.lower, cert.upper, 1500)
+    assert cert.runtime_episodes == 4000 and _within(cert.runtime_successes / 4000, cert.lower, cert.upper, 4000)
+
+
+def test_var_certificate_on_an_interval_model_holds_inside_the_intervals(paper_pomdp, sample_inside):
+    model = _interval(paper_pomdp, 0.03)
+    prop = 'Pmax=? [ true U<=4 "Fail" ]'
+    res = synthesize(model, prop, episodes=3000)
+    cert = res.spec.certificate
+    assert cert.model_delta == 0.01
+    part = policy_partition(model, until_query(model, prop, require_optimum=True))
+    rng = np.random.default_rng(5)
+    for i in range(3):
+        inside = replace(sample_inside(rng, model), observations=model.observations,
+                         initial_history=model.initial_history)
+        rate = _rate(inside, Controller(res.spec), 4, part.yes, part.no, 800, seed=20 + i)
+        assert _within(rate, cert.lower, cert.upper, 800), (i, rate, cert)
+    # and re-checked on a model inside the intervals, the controller's bracket contains its rate there
+    rechecked = check_controller(inside, res.spec, 'P=? [ true U<=4 "Fail" ]', episodes=3000)
+    assert _within(rate, rechecked.lower, rechecked.upper, 800)
+    assert rechecked.quantity == "controller" and "controller" in rechecked.method
+
+
+def test_recheck_of_a_discrete_controller_on_its_own_model_is_its_certificate():
+    model = load_model(MAZE)
+    res = synthesize(model, 'Pmax=? [ !"bad" U<=6 "goal" ]')
+    again = check_controller(model, res.spec, 'P=? [ !"bad" U<=6 "goal" ]')
+    assert (again.lower, again.upper) == (res.spec.certificate.lower, res.spec.certificate.upper)
+    assert again.confidence == 1.0
+    # a shorter horizon: the controller's first 3 steps, still exact
+    short = check_controller(model, res.spec, 'P>=0.5 [ !"bad" U<=3 "goal" ]')
+    assert short.upper <= again.upper + 1e-12 and short.verdict in ("satisfied", "violated")

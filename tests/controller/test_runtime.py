@@ -1,0 +1,103 @@
+"""The controller runtime: numpy only, the checker's filter and policy reproduced, the protocol enforced."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp.checking import belief as bf
+from pctl_varpomdp.checking.pbvi import PbviPolicy
+from pctl_varpomdp.controller import synthesize
+from pctl_varpomdp.controller.format import ControllerError, spec_from_json
+from pctl_varpomdp.controller.runtime import Controller, VarFilter
+from pctl_varpomdp.model.varpomdp import ObservationModel
+
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[2] / "benchmarks"))
+from bench_controller import synthetic_spec  # noqa: E402
+
+
+def test_importing_the_runtime_pulls_in_neither_lark_nor_the_checker():
+    code = ("import sys; import pctl_varpomdp.controller.runtime as r; "
+            "bad = [m for m in sys.modules if m == 'lark' or m.startswith(('lark.', 'pctl_varpomdp.checking', "
+            "'pctl_varpomdp.logic', 'scipy'))]; print(bad); sys.exit(1 if bad else 0)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_var_filter_and_policy_equal_the_checkers(rng=np.random.default_rng(3)):
+    """Batched: the runtime's whitened update is the checker's log-space filter, its choice PbviPolicy.act."""
+    spec = synthetic_spec(rng, S=6, n=3, r=2, K=5, horizon=4)
+    obs_model = ObservationModel(spec.lags, spec.offsets, spec.covs)
+    f = VarFilter(spec)
+    N = 200
+    B = rng.dirichlet(np.ones(6), size=N)
+    H = rng.normal(size=(N, 2, 3))
+    O = rng.normal(size=(N, 3)) * 2
+    acts = rng.integers(0, 3, N)
+    mine, h2 = f.update(B, acts, O, H)
+    ref = bf.to_linear(bf.update_log(np.log(B), spec.transitions, acts, O, H, obs_model))
+    np.testing.assert_allclose(mine, ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(h2, bf.shift_history(H, O))
+    pol = PbviPolicy(spec.alphas, spec.vector_actions, True, "history")
+    c = Controller(spec)
+    for t in (4, 1):
+        np.testing.assert_array_equal(c._policy.act(B, t), pol.act(B, t))
+
+
+def test_runtime_follows_the_checker_filter_along_an_episode(paper_pomdp):
+    spec = synthesize(paper_pomdp, 'Pmax=? [ true U<=4 "Fail" ]', episodes=500).spec
+    c = Controller(spec)
+    c.reset()
+    log_b = np.log(np.clip(paper_pomdp.initial_belief, 1e-300, None))[None]
+    hist = paper_pomdp.initial_history[None]
+    rng = np.random.default_rng(0)
+    for _ in range(spec.horizon):
+        a = spec.actions.index(c.act())
+        o = rng.normal(size=(1, 1))
+        log_b = bf.update_log(log_b, spec.transitions, np.array([a]), o, hist, paper_pomdp.observations)
+        hist = bf.shift_history(hist, o)
+        c.observe(o[0])
+        np.testing.assert_allclose(c.belief, bf.to_linear(log_b)[0], atol=1e-12)
+    assert c.steps_left == 0
+
+
+def _small():
+    return synthetic_spec(np.random.default_rng(1), S=3, n=2, r=1, K=2, horizon=2)
+
+
+@pytest.mark.parametrize("calls, message", [
+    (lambda c: c.act(), "reset"),
+    (lambda c: (c.reset(), c.observe([0.0, 0.0])), "call act"),
+    (lambda c: (c.reset(), c.act(), c.act()), "observe"),
+    (lambda c: (c.reset(), c.act(), c.observe([0.0])), "shape"),
+    (lambda c: (c.reset(), c.act(), c.observe([np.nan, 0.0])), "non-finite"),
+    (lambda c: (c.reset(), c.act(), c.observe("x")), "numbers"),
+    (lambda c: c.reset(history=np.zeros((2, 2))), "shape"),
+    (lambda c: c.reset(observation=1), "history="),
+    (lambda c: (c.reset(), c.act(), c.observe([0, 0]), c.act(), c.observe([0, 0]), c.act()), "horizon"),
+])
+def test_protocol_errors_are_clear(calls, message):
+    with pytest.raises(ControllerError, match=message):
+        calls(Controller(_small()))
+
+
+def test_discrete_runtime_needs_its_initial_observation_and_refuses_impossible_ones():
+    doc = {"format": "pctl-varpomdp-controller", "version": 1, "kind": "discrete", "property": "p",
+           "objective": "max", "horizon": 1, "states": ["a", "b"], "actions": ["go"], "source": "plan",
+           "model": {"name": "", "sha256": "-"},
+           "filter": {"initial_belief": [0.5, 0.5], "transitions": [[[0, 1], [0, 1]]],
+                      "observations": ["x", "y"], "observation_matrix": [[1, 0], [0, 1]], "enabled": [[True], [True]]},
+           "policy": {"type": "alpha", "select": "max", "stages": [{"alpha": [[0, 1]], "actions": [0]}]}}
+    c = Controller(spec_from_json(doc))
+    with pytest.raises(ControllerError, match="initial observation"):
+        c.reset()
+    c.reset(observation="x")
+    np.testing.assert_array_equal(c.belief, [1.0, 0.0])
+    assert c.act() == "go"
+    with pytest.raises(ControllerError, match="impossible"):
+        c.observe("x")
+    with pytest.raises(ControllerError, match="unknown observation"):
+        c.reset(observation="zz")
