@@ -433,7 +433,7 @@ class _Truncated:
 
 # ------------------------------------------------------------------ check --controller
 def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | None = None, *,
-                     name: str | None = None, label: str = "controller", **settings):
+                     name: str | None = None, label: str = "", **settings):
     """The value of ``spec`` on ``model`` for ``prop``, reported as a CheckResult (``method`` names the
     controller; ``quantity`` is "controller"); ``options`` / ``settings`` as for ``check``."""
     from pctl_varpomdp.checking.checker import resolve_options
@@ -453,7 +453,7 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
     return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
                        upper=cert.upper, confidence=1.0 - cert.model_delta - check_delta,
                        horizon=query.horizon, quantity="controller",
-                       method=f"controller {label} ({spec.source}, {spec.kind}): {cert.method}",
+                       method=f"controller{' ' + label if label else ''} ({spec.source}, {spec.kind}): {cert.method}",
                        notes=cert.notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
                                                   "check_delta": check_delta})
 

@@ -123,17 +123,21 @@ def _within(rate: float, lo: float, hi: float, n: int) -> bool:
     return lo - 5 * se <= rate <= hi + 5 * se
 
 
-@pytest.mark.parametrize("prop", ['Pmax=? [ true U<=4 "Fail" ]', 'Pmin=? [ true U<=4 "Fail" ]'])
-def test_var_certificate_holds_for_the_runtime(paper_pomdp, prop):
-    res = synthesize(paper_pomdp, prop, episodes=4000)
+@pytest.mark.parametrize("prop, source", [('Pmax=? [ true U<=4 "Fail" ]', "pbvi"),
+                                          ('Pmin=? [ true U<=4 "Fail" ]', None)])
+def test_var_certificate_holds_for_the_runtime(prop, source):
+    """specs/paper-example.json: the PBVI policy's Clopper-Pearson limit is the checker's bound for Pmax."""
+    model = load_model(ROOT / "specs" / "paper-example.json")
+    res = synthesize(model, prop, episodes=10000)
     cert = res.spec.certificate
-    printed = check(paper_pomdp, prop, episodes=4000)
+    assert source is None or res.spec.source == source
+    printed = check(model, prop, episodes=10000)
     assert cert.bound == (printed.lower if cert.bound_side == "lower" else printed.upper)
-    assert cert.confidence == pytest.approx(0.99 if not cert.exact else 1.0)
-    part = policy_partition(paper_pomdp, until_query(paper_pomdp, prop, require_optimum=True))
-    rate = _rate(paper_pomdp, Controller(res.spec), 4, part.yes, part.no, 1500, seed=11)
+    assert cert.confidence == pytest.approx(1.0 if cert.exact else 0.99)
+    part = policy_partition(model, until_query(model, prop, require_optimum=True))
+    rate = _rate(model, Controller(res.spec), 4, part.yes, part.no, 1500, seed=11)
     assert _within(rate, cert.lower, cert.upper, 1500)
-    assert cert.runtime_episodes == 4000 and _within(cert.runtime_successes / 4000, cert.lower, cert.upper, 4000)
+    assert cert.runtime_episodes == 10000 and _within(cert.runtime_successes / 10000, cert.lower, cert.upper, 10000)
 
 
 def test_var_certificate_on_an_interval_model_holds_inside_the_intervals(paper_pomdp, sample_inside):
@@ -164,3 +168,25 @@ def test_recheck_of_a_discrete_controller_on_its_own_model_is_its_certificate():
     # a shorter horizon: the controller's first 3 steps, still exact
     short = check_controller(model, res.spec, 'P>=0.5 [ !"bad" U<=3 "goal" ]')
     assert short.upper <= again.upper + 1e-12 and short.verdict in ("satisfied", "violated")
+
+
+def test_pbvi_controller_rechecked_on_an_interval_model_holds_inside_it(sample_inside):
+    """The robust coupling with the controller's own filter (checking/robust_policy.py's Agent)."""
+    model = load_model(ROOT / "specs" / "paper-example.json")
+    res = synthesize(model, 'Pmax=? [ true U<=4 "Fail" ]', episodes=10000)
+    assert res.spec.source == "pbvi"
+    wide = _interval(model, 0.01)
+    again = check_controller(wide, res.spec, 'P=? [ true U<=4 "Fail" ]', episodes=4000)
+    cert = again.details["certificate"]
+    assert "coupling" in cert["method"] and again.confidence == pytest.approx(1 - 0.01 - 0.01)
+    part = policy_partition(wide, until_query(wide, 'P=? [ true U<=4 "Fail" ]', require_optimum=False))
+    rng = np.random.default_rng(8)
+    for i in range(2):
+        inside = replace(sample_inside(rng, wide), observations=wide.observations,
+                         initial_history=wide.initial_history)
+        rate = _rate(inside, Controller(res.spec), 4, part.yes, part.no, 800, seed=40 + i)
+        assert _within(rate, again.lower, again.upper, 800), (rate, again.lower, again.upper)
+    # G is the complement of F: the same controller, the bracket mirrored
+    g = check_controller(model, res.spec, 'P=? [ G<=4 !"Fail" ]', episodes=4000)
+    f = check_controller(model, res.spec, 'P=? [ F<=4 "Fail" ]', episodes=4000)
+    assert (g.lower, g.upper) == pytest.approx((1 - f.upper, 1 - f.lower), abs=1e-15)

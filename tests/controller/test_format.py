@@ -1,0 +1,96 @@
+"""Controller files: a round trip keeps every array, and every defect is one ControllerError naming the field."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp import load_model
+from pctl_varpomdp.controller import synthesize, write_controller
+from pctl_varpomdp.controller.format import ControllerError, read_controller, spec_from_json
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def documents(tmp_path_factory):
+    """One synthesised controller file of each kind: {kind: parsed JSON}."""
+    out = {}
+    cases = {"var": ("paper-example.json", 'Pmax=? [ true U<=3 "Fail" ]'),
+             "discrete": ("../tests/model/storm/maze_2.drn", 'Pmax=? [ !"bad" U<=4 "goal" ]'),
+             "observable": ("operators/mdp.json", 'Pmin=? [ F<=3 "goal" ]')}
+    for kind, (name, prop) in cases.items():
+        spec = synthesize(load_model(ROOT / "specs" / name), prop, episodes=500).spec
+        path = tmp_path_factory.mktemp(kind) / "c.json"
+        write_controller(spec, path)
+        out[kind] = (spec, json.loads(path.read_text()))
+    return out
+
+
+@pytest.mark.parametrize("kind", ["var", "discrete", "observable"])
+def test_round_trip_keeps_every_field(documents, kind, tmp_path):
+    spec, doc = documents[kind]
+    again = spec_from_json(doc)
+    assert again.kind == kind and again.horizon == spec.horizon and again.states == spec.states
+    for field in ("initial_belief", "transitions", "lags", "offsets", "covs", "initial_history",
+                  "observation_matrix", "enabled", "table"):
+        a, b = getattr(spec, field), getattr(again, field)
+        assert (a is None) == (b is None), field
+        if a is not None:
+            np.testing.assert_array_equal(a, b)
+    for a, b in zip(spec.alphas, again.alphas):
+        np.testing.assert_array_equal(a, b)
+    assert again.certificate == spec.certificate
+
+
+def _broken(doc, path, value):
+    doc = json.loads(json.dumps(doc))
+    node = doc
+    for key in path[:-1]:
+        node = node[key]
+    if value is KeyError:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return doc
+
+
+@pytest.mark.parametrize("kind, path, value, message", [
+    ("var", ("format",), "something", "not a controller"),
+    ("var", ("version",), 7, "version: 7"),
+    ("var", ("kind",), "quantum", "kind"),
+    ("var", ("horizon",), 0, "horizon"),
+    ("var", ("states",), [], "states"),
+    ("var", ("filter", "covs"), KeyError, "filter.covs: missing"),
+    ("var", ("filter", "offsets"), [[1.0], [None]], "filter.offsets"),
+    ("var", ("filter", "transitions"), [[[1.0]]], "filter.transitions: shape"),
+    ("var", ("filter", "initial_belief"), [0.5, 0.6, 0.0], "not a probability distribution"),
+    ("var", ("policy", "stages"), [], "policy.stages"),
+    ("var", ("policy", "select"), "median", "policy.select"),
+    ("var", ("certificate", "lower"), 2.0, "certificate"),
+    ("discrete", ("filter", "enabled"), "yes", "filter.enabled: expected list"),
+    ("discrete", ("policy", "type"), "table", "policy.type"),
+    ("observable", ("policy", "table"), [[99] * 5] * 3, "action indices"),
+])
+def test_each_defect_names_its_field(documents, kind, path, value, message):
+    doc = _broken(documents[kind][1], path, value)
+    with pytest.raises(ControllerError, match=message):
+        spec_from_json(doc, "c.json")
+
+
+def test_non_finite_and_non_json_files(documents, tmp_path):
+    doc = json.loads(json.dumps(documents["var"][1]))
+    doc["filter"]["offsets"][0][0] = float("nan")
+    bad = tmp_path / "nan.json"
+    bad.write_text(json.dumps(doc))          # Python writes NaN, which JSON readers may accept
+    with pytest.raises(ControllerError, match="filter.offsets: holds a non-finite number"):
+        read_controller(bad)
+    junk = tmp_path / "junk.json"
+    junk.write_text("{ not json")
+    with pytest.raises(ControllerError, match="not valid JSON"):
+        read_controller(junk)
+    with pytest.raises(ControllerError, match="cannot read"):
+        read_controller(tmp_path / "missing.json")
