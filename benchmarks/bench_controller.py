@@ -44,7 +44,7 @@ def synthetic_spec(rng: np.random.Generator, S: int, n: int, r: int, K: int, hor
     return ControllerSpec(
         kind="var", property="Pmax=? [ F<=H \"goal\" ]", objective="max", horizon=horizon,
         states=tuple(f"m{i}" for i in range(S)), actions=tuple(f"a{i}" for i in range(A)),
-        model_name="synthetic", model_sha256="-", initial_belief=np.full(S, 1.0 / S), transitions=T,
+        model_name="synthetic", model_sha256="-", initial_belief=np.full(S, 1.0 / S), transitions=T, decided=np.zeros(S, bool),
         lags=lags, offsets=rng.normal(size=(S, n)), covs=covs, initial_history=np.zeros((r, n)),
         alphas=tuple(rng.random((K, S)) for _ in range(horizon)),
         vector_actions=tuple(rng.integers(0, A, K) for _ in range(horizon)))
@@ -63,7 +63,7 @@ def main() -> None:
     horizon = 100
     spec = synthetic_spec(rng, args.modes, args.dim, args.order, args.vectors, horizon)
     c = Controller(spec)
-    # observations from the controller's own model (a realistic spread of likelihoods)
+    # the work of an update does not depend on the observation's value
     obs = rng.normal(size=(args.steps, args.dim))
     times = np.empty(args.steps)
     c.reset()

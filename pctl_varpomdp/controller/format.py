@@ -5,7 +5,7 @@ numpy only (the runtime imports this module; it must not pull in the checker, sc
 file into one :class:`ControllerError` naming the file and the field.
 
 Shapes (S states, A actions, n observation dims, r AR order, Z discrete observations, k horizon):
-``transitions`` (A, S, S) the belief filter's model (its until's decided states absorbing),
+``transitions`` (A, S, S) the belief filter's model (its until's ``decided`` (S,) states absorbing),
 ``initial_belief`` (S,); VAR filter: ``lags`` (S, r, n, n), ``offsets`` (S, n), ``covs`` (S, n, n),
 ``initial_history`` (r, n); discrete filter: ``observation_matrix`` (S, Z), ``enabled`` (S, A);
 alpha policy: ``alphas[t-1]`` (K_t, S) with ``vector_actions[t-1]`` (K_t,) for t steps to go;
@@ -94,6 +94,7 @@ class ControllerSpec:
     model_sha256: str
     initial_belief: np.ndarray
     transitions: np.ndarray | None = None
+    decided: np.ndarray | None = None   # (S,) bool: the until's yes and no states (absorbing in the filter)
     lags: np.ndarray | None = None
     offsets: np.ndarray | None = None
     covs: np.ndarray | None = None
@@ -117,6 +118,7 @@ class ControllerSpec:
         filt: dict[str, Any] = {"initial_belief": self.initial_belief.tolist()}
         if self.kind != "observable":
             filt["transitions"] = self.transitions.tolist()
+            filt["decided"] = self.decided.tolist()
         if self.kind == "var":
             filt.update(lags=self.lags.tolist(), offsets=self.offsets.tolist(), covs=self.covs.tolist(),
                         initial_history=self.initial_history.tolist())
@@ -232,6 +234,7 @@ def _filter(reader: _Reader, doc: dict, kind: str, S: int, A: int) -> dict:
         return out
     out["transitions"] = reader.array(filt, "transitions", (A, S, S), p)
     reader.stochastic(out["transitions"], p + "transitions")
+    out["decided"] = reader.array(filt, "decided", (S,), p, dtype=bool)
     if kind == "var":
         offsets = reader.array(filt, "offsets", (S, None), p)
         n = offsets.shape[1]

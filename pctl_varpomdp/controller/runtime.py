@@ -10,7 +10,9 @@ Protocol (docs/controllers.md#runtime)::
         c.observe(observation)      # VAR: an (n,) vector; discrete: a name or index; observable: the state
 
 ``act`` and ``observe`` alternate; acting after the horizon, observing twice, non-finite or
-wrongly shaped observations raise :class:`~.format.ControllerError`.
+wrongly shaped observations raise :class:`~.format.ControllerError`.  ``decided`` turns True once
+the until is decided (the belief lies in its yes / no states, where the filter's model stops: an
+observation only the world beyond that point can give is taken as that news, not as an error).
 
 The batched filters and policies below are what the certificate's simulation runs
 (:mod:`.evaluation`), so the certified code and the deployed code are one.  VAR filter: the
@@ -127,6 +129,14 @@ class Controller:
         self._history = None
         self._steps_left = 0
         self._pending: int | None = None    # the action played and not yet observed
+        self._decided_mask = spec.decided
+
+    @property
+    def decided(self) -> bool:
+        """True when the belief lies in the until's yes / no states: the property is settled."""
+        self._require_reset()
+        mask = self._decided_mask
+        return bool(mask is not None and self._belief[0, ~mask].sum() <= 1e-12)
 
     @classmethod
     def load(cls, path) -> "Controller":
@@ -208,13 +218,17 @@ class Controller:
         if self._pending is None:
             raise ControllerError("observe: no action is waiting for its observation; call act() first")
         a = np.array([self._pending])
-        if self.kind == "var":
+        if self.kind == "var" and self.decided:
+            self._vector(observation, (self._filter.dim,), "observe")   # refused if malformed, else news-free
+        elif self.kind == "discrete" and self.decided:
+            self._index(observation, self._obs_index, "observation", "observe")
+        elif self.kind == "var":
             f = self._filter
             o = self._vector(observation, (f.dim,), "observe")[None]
             self._belief, self._history = f.update(self._belief, a, o, self._history)
         elif self.kind == "discrete":
             pred = self._belief @ self._filter.T[self._pending]
-            self._belief = self._conditioned(pred, observation, "observe")
+            self._belief = self._conditioned(pred, observation, "observe", decided=self._decided_mask)
         else:
             self._belief = self._conditioned(self._belief, observation, "observe")
         self._pending = None
@@ -241,7 +255,8 @@ class Controller:
             return int(value)
         raise ControllerError(f"{where}: {what} must be a name or an index in 0..{len(names) - 1}, got {value!r}")
 
-    def _conditioned(self, pred: np.ndarray, observation, where: str) -> np.ndarray:
+    def _conditioned(self, pred: np.ndarray, observation, where: str, decided: np.ndarray | None = None
+                     ) -> np.ndarray:
         if self.kind == "observable":
             s = self._index(observation, self._state_index, "state", where)
             out = np.zeros_like(pred)
@@ -249,6 +264,11 @@ class Controller:
             return out
         z = self._index(observation, self._obs_index, "observation", where)
         post, prob = self._filter.condition(pred, np.array([z]))
+        if prob[0] <= 0 and decided is not None and pred[0, decided].sum() > 0:
+            # the maybe states' rows are the world's, so only a path through a decided state (where the
+            # filter's model stops and the world goes on) explains this observation: the until is decided
+            out = np.where(decided, pred[0], 0.0)
+            return out[None] / out.sum()
         if prob[0] <= 0:
             raise ControllerError(f"{where}: observation {self.spec.observation_names[z]!r} is impossible under "
                                   "the controller's model here; the world is not the model it was certified on")

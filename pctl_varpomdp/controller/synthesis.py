@@ -59,6 +59,7 @@ class _Found:
     select: str = "max"
     table: np.ndarray | None = None
     filter_transitions: np.ndarray | None = None
+    decided: np.ndarray | None = None   # the filter's absorbing (yes and no) states
     statistics: dict | None = None      # the checker's own simulation of this policy (VAR PBVI)
     notes: tuple[str, ...] = ()
 
@@ -101,7 +102,8 @@ def _var(model, part, horizon, maximize, options) -> _Found:
                  "bound": stat.bracket_bound, "robust": robust,
                  "scale": stat.robust.scale if robust else 1.0}
         return _Found(b.bracket, "pomdp-bounds", k, "pbvi", pol.alphas, pol.actions,
-                      "max" if maximize else "min", filter_transitions=trans, statistics=stats, notes=b.notes)
+                      "max" if maximize else "min", filter_transitions=trans, decided=part.yes | part.no,
+                      statistics=stats, notes=b.notes)
     if k == 0:
         raise CheckError("the property is decided before the first action (horizon 0 or no undecided "
                          "state): there is no controller to synthesise")
@@ -110,7 +112,7 @@ def _var(model, part, horizon, maximize, options) -> _Found:
              "method": "exact value of this blind action sequence" + (" (worst case over the intervals)"
                                                                        if model.is_interval else "")}
     return _Found(b.bracket, "pomdp-bounds", k, "blind", alphas, acts, "max" if maximize else "min",
-                  filter_transitions=trans, statistics=exact, notes=b.notes)
+                  filter_transitions=trans, decided=part.yes | part.no, statistics=exact, notes=b.notes)
 
 
 def _discrete(model, part, horizon, maximize, options) -> _Found:
@@ -145,7 +147,7 @@ def _discrete(model, part, horizon, maximize, options) -> _Found:
     # plan.alphas[t] maximise g (1 - yes for Pmin): the runtime maximises them too
     return _Found(out.bracket, "discrete-pomdp-bounds", k, "plan", tuple(plan.alphas[1:]),
                   tuple(np.asarray(a, dtype=np.int64) for a in plan.actions[1:]), "max",
-                  filter_transitions=prob.T, notes=notes)
+                  filter_transitions=prob.T, decided=prob.yes | prob.no, notes=notes)
 
 
 def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
@@ -197,7 +199,8 @@ def _spec(model, prop_text: str, maximize: bool, found: _Found) -> ControllerSpe
                   source=found.source)
     if model.is_fully_observable:
         return ControllerSpec(kind="observable", table=found.table, **common)
-    policy = dict(transitions=np.asarray(found.filter_transitions, float), select=found.select,
+    policy = dict(transitions=np.asarray(found.filter_transitions, float), decided=np.asarray(found.decided, bool),
+                  select=found.select,
                   alphas=tuple(np.asarray(a, float) for a in found.alphas),
                   vector_actions=tuple(np.asarray(v, np.int64) for v in found.vector_actions))
     if model.is_discrete_pomdp:

@@ -107,16 +107,17 @@ def test_discrete_controller_replays_observation_names(tmp_path):
     seen = [names[rng.choice(O.shape[1], p=O[s])]]
     c.reset(observation=seen[0])
     actions = []
-    while c.steps_left:
+    while c.steps_left and not c.decided:     # once decided, the world may leave the filter's model
         actions.append(c.act())
-        s = rng.choice(model.num_states, p=T[model.actions.index(actions[-1]), s])
+        row = T[model.actions.index(actions[-1]), s]
+        s = rng.choice(model.num_states, p=row / row.sum())      # the file's rows are rounded
         seen.append(names[rng.choice(O.shape[1], p=O[s])])
         c.observe(seen[-1])
     (tmp_path / "z.csv").write_text("observation\n" + "\n".join(seen) + "\n")
     out = _cli("run", tmp_path / "m.json", tmp_path / "z.csv", "--out", tmp_path / "z_steps.csv", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     rows = list(csv.DictReader((tmp_path / "z_steps.csv").open()))
-    assert [r["action"] for r in rows[:-1]] == actions
+    assert [r["action"] for r in rows[:-1]] == actions and len(actions) >= 1
     np.testing.assert_allclose([float(rows[-1][st]) for st in model.states], c.belief, atol=1e-11)
 
 

@@ -88,7 +88,7 @@ def test_discrete_runtime_needs_its_initial_observation_and_refuses_impossible_o
     doc = {"format": "pctl-varpomdp-controller", "version": 1, "kind": "discrete", "property": "p",
            "objective": "max", "horizon": 1, "states": ["a", "b"], "actions": ["go"], "source": "plan",
            "model": {"name": "", "sha256": "-"},
-           "filter": {"initial_belief": [0.5, 0.5], "transitions": [[[0, 1], [0, 1]]],
+           "filter": {"initial_belief": [0.5, 0.5], "transitions": [[[0, 1], [0, 1]]], "decided": [False, False],
                       "observations": ["x", "y"], "observation_matrix": [[1, 0], [0, 1]], "enabled": [[True], [True]]},
            "policy": {"type": "alpha", "select": "max", "stages": [{"alpha": [[0, 1]], "actions": [0]}]}}
     c = Controller(spec_from_json(doc))
@@ -101,3 +101,24 @@ def test_discrete_runtime_needs_its_initial_observation_and_refuses_impossible_o
         c.observe("x")
     with pytest.raises(ControllerError, match="unknown observation"):
         c.reset(observation="zz")
+
+
+def test_an_observation_only_the_world_beyond_a_decided_state_gives_settles_the_property():
+    """b is the until's goal (absorbing in the filter); the world leaves it and shows y, which no undecided
+    path explains: the controller takes it as the news that the until is decided, not as an error."""
+    doc = {"format": "pctl-varpomdp-controller", "version": 1, "kind": "discrete", "property": "p",
+           "objective": "max", "horizon": 3, "states": ["a", "b", "c"], "actions": ["go"], "source": "plan",
+           "model": {"name": "", "sha256": "-"},
+           "filter": {"initial_belief": [1, 0, 0], "transitions": [[[0.5, 0.5, 0], [0, 1, 0], [0, 0, 1]]],
+                      "decided": [False, True, False], "observations": ["x", "y", "w"],
+                      "observation_matrix": [[1, 0, 0], [0, 0, 1], [0, 1, 0]], "enabled": [[True]] * 3},
+           "policy": {"type": "alpha", "select": "max",
+                      "stages": [{"alpha": [[0.5, 1, 0]], "actions": [0]}] * 3}}
+    c = Controller(spec_from_json(doc))
+    c.reset(observation="x")
+    c.act()
+    c.observe("y")           # impossible from a (it goes to a or b, showing x or w) -> via b, decided
+    assert c.decided and c.belief[1] == 1.0
+    c.act()
+    c.observe("x")           # news-free once decided
+    assert c.decided
