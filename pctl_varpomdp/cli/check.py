@@ -146,8 +146,19 @@ def _label(result, i: int) -> str:
     return result.name or f"#{i}"
 
 
+def _results(args, model, pfile, options, constants):
+    """The optimum over policies of every property or, with ``--controller``, that controller's value."""
+    if not args.controller:
+        from pctl_varpomdp.checking import check_properties
+
+        return check_properties(model, pfile, options=options, constants=constants)
+    from pctl_varpomdp.controller import check_controller_properties, read_controller
+
+    return check_controller_properties(model, read_controller(args.controller), pfile, options,
+                                       constants=constants, label=args.controller)
+
+
 def run(args) -> int:
-    from pctl_varpomdp.checking import check_properties
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
     from pctl_varpomdp.logic import parse_const_options
@@ -174,12 +185,7 @@ def run(args) -> int:
     if args.plot:
         from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
     options = dataclasses.replace(options, progress=_progress(args))
-    if args.controller:
-        from pctl_varpomdp.cli.controller_check import check_with_controller
-
-        results = check_with_controller(args.controller, model, pfile, options, constants or None)
-    else:
-        results = check_properties(model, pfile, options=options, constants=constants or None)
+    results = _results(args, model, pfile, options, constants or None)
     if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()

@@ -21,6 +21,7 @@ _EXPORTS = {
     "SynthesisResult": "pctl_varpomdp.controller.synthesis",
     "certify": "pctl_varpomdp.controller.evaluation",
     "check_controller": "pctl_varpomdp.controller.evaluation",
+    "check_controller_properties": "pctl_varpomdp.controller.evaluation",
     "write_controller": "pctl_varpomdp.controller.synthesis",
 }
 

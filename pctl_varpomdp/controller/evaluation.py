@@ -458,5 +458,27 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
                                                   "check_delta": check_delta})
 
 
-__all__ = ["UntilQuery", "until_query", "checker_partition", "policy_partition", "certify", "check_controller",
+def check_controller_properties(model, spec: ControllerSpec, pfile, options: CheckOptions | None = None, *,
+                                constants=None, label: str = "") -> list:
+    """:func:`check_controller` for every property of a PropertyFile; an error in one property becomes its
+    error entry, as in ``check_properties``."""
+    import dataclasses
+
+    from pctl_varpomdp.checking.result import CheckResult
+    from pctl_varpomdp.errors import PctlVarpomdpError
+    from pctl_varpomdp.logic import constant_values, resolve
+
+    values = dict(constant_values(pfile, constants))
+    results = []
+    for prop in pfile.properties:
+        try:
+            res = check_controller(model, spec, resolve(prop.formula, values), options, name=prop.name, label=label)
+            res = dataclasses.replace(res, formula=str(prop.formula))
+        except PctlVarpomdpError as err:
+            res = CheckResult(name=prop.name, formula=str(prop.formula), error=str(err), method="error")
+        results.append(res)
+    return results
+
+
+__all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition", "certify", "check_controller",
            "require_compatible", "model_sha256"]
