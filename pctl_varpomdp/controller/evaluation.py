@@ -134,6 +134,8 @@ class _Agent:
         return self.policy.act(state[0], self.horizon - step, avail)
 
     def update(self, state, actions, obs):
+        if self.spec.kind == "discrete":
+            return self.filter.update(state[0], actions, obs)
         return self.filter.update(state[0], actions, obs, state[1])
 
 

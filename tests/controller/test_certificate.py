@@ -190,3 +190,16 @@ def test_pbvi_controller_rechecked_on_an_interval_model_holds_inside_it(sample_i
     g = check_controller(model, res.spec, 'P=? [ G<=4 !"Fail" ]', episodes=4000)
     f = check_controller(model, res.spec, 'P=? [ F<=4 "Fail" ]', episodes=4000)
     assert (g.lower, g.upper) == pytest.approx((1 - f.upper, 1 - f.lower), abs=1e-15)
+
+
+def test_discrete_certificate_falls_back_to_runtime_episodes_beyond_the_node_budget(monkeypatch):
+    from pctl_varpomdp.controller import evaluation
+
+    model = load_model(MAZE)
+    prop = 'Pmax=? [ !"bad" U<=6 "goal" ]'
+    exact = synthesize(model, prop).spec
+    monkeypatch.setattr(evaluation, "MAX_NODES", 1)
+    res = check_controller(model, exact, 'P=? [ !"bad" U<=6 "goal" ]', episodes=3000)
+    cert = res.details["certificate"]
+    assert not cert["exact"] and cert["episodes"] == 3000 and res.confidence == pytest.approx(0.99)
+    assert res.lower <= exact.certificate.value <= res.upper

@@ -1,0 +1,96 @@
+"""Validation of synthesised controllers (docs/controllers.md#validation): for each model and property,
+the checker's bracket, the certificate of the controller ``synthesize`` writes, whether its certified
+bound is the checker's, and the rate of N runtime episodes (default 10^5) against the certificate.
+
+Run:  python benchmarks/validate_controllers.py [--episodes 100000] [--demo DIR] [--threads 1]
+
+``--demo DIR``: also the demo's learned models (after ``pctl-varpomdp demo --out DIR``): the controller
+synthesised on DIR/model.json and re-certified (``check --controller``) on DIR/model-more-data.json.
+Runtime episodes run the controller's own code (controller/runtime.py's batched filter and policy) in a
+world simulated from the point model; "inside" means the rate lies in the certificate's bracket up to
+4 standard errors (an interval model's bracket is for every model inside its intervals, so its point
+model's rate must lie in it too).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+_T = sys.argv[sys.argv.index("--threads") + 1] if "--threads" in sys.argv else "1"
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = _T
+
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from pctl_varpomdp import load_model  # noqa: E402
+from pctl_varpomdp.controller import check_controller, synthesize  # noqa: E402
+from pctl_varpomdp.controller.evaluation import _point, _simulate, _steps, policy_partition, until_query  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = [
+    ("tests/model/storm/maze_2.drn", 'Pmax=? [ !"bad" U<=10 "goal" ]'),
+    ("tests/model/storm/maze_2.drn", 'Pmax=? [ !"bad" U "goal" ]'),
+    ("tests/checking/storm_pomdp/maze_concise.drn", 'Pmax=? [ !"bad" U<=12 "goal" ]'),
+    ("tests/checking/storm_pomdp/maze_concise.drn", 'Pmin=? [ F<=12 "bad" ]'),
+    ("specs/paper-example.json", 'Pmax=? [ true U<=4 "Fail" ]'),
+    ("specs/paper-example.json", 'Pmin=? [ true U<=4 "Fail" ]'),
+    ("specs/paper-example-3d.json", 'Pmax=? [ true U<=4 "Fail" ]'),
+]
+
+
+def _runtime_rate(spec, model, prop, episodes, seed):
+    q = until_query(model, prop, require_optimum=False)
+    part = policy_partition(model, q)
+    steps, open_ended = _steps(spec, q.horizon)
+    yes, undecided, lost = _simulate(np.random.default_rng(seed), spec, _point(model), part, steps, episodes)
+    count = yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0)
+    return count / episodes
+
+
+def _line(name, prop, res, rate, episodes):
+    c = res.spec.certificate
+    printed = res.checker.lower if c.bound_side == "lower" else res.checker.upper
+    se = np.sqrt(max(rate * (1 - rate), 1.0 / episodes) / episodes)
+    inside = c.lower - 4 * se <= rate <= c.upper + 4 * se
+    print(f"{name:<22} {prop:<34} {res.spec.source:<9} checker [{res.checker.lower:.6f}, {res.checker.upper:.6f}]  "
+          f"certificate [{c.lower:.6f}, {c.upper:.6f}] {'exact' if c.exact else 'conf ' + format(c.confidence, 'g')}  "
+          f"bound = checker's: {abs(c.bound - printed) <= 1e-9}  runtime rate {rate:.6f} "
+          f"({episodes} episodes) inside: {inside}")
+    return inside and abs(c.bound - printed) <= 1e-9
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=100_000)
+    p.add_argument("--demo", metavar="DIR")
+    p.add_argument("--threads", default="1")
+    args = p.parse_args()
+    cases = [(ROOT / f, prop) for f, prop in CASES]
+    if args.demo:
+        cases += [(Path(args.demo) / "model.json", 'Pmin=? [ F<=10 "off_lane" ]'),
+                  (Path(args.demo) / "model.json", 'Pmax=? [ F<=10 "off_lane" ]')]
+    ok = True
+    for i, (path, prop) in enumerate(cases):
+        model = load_model(path)
+        t0 = time.perf_counter()
+        res = synthesize(model, prop, episodes=args.episodes)
+        rate = _runtime_rate(res.spec, model, prop, args.episodes, seed=1000 + i)
+        ok &= _line(path.stem, prop, res, rate, args.episodes)
+        print(f"{'':<22} ({time.perf_counter() - t0:.1f} s)")
+        if args.demo and path.name == "model.json" and prop.startswith("Pmin"):
+            more = load_model(path.with_name("model-more-data.json"))
+            again = check_controller(more, res.spec, prop.replace("Pmin", "P"), episodes=args.episodes)
+            rate2 = _runtime_rate(res.spec, more, prop, args.episodes, seed=2000 + i)
+            print(f"{'  re-certified on':<22} model-more-data.json: [{again.lower:.6f}, {again.upper:.6f}] "
+                  f"confidence {again.confidence:g}; runtime rate {rate2:.6f}; {again.method}")
+    print("all certified bounds are the checker's and every runtime rate lies in its certificate:", ok)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
