@@ -20,12 +20,12 @@ from typing import Sequence
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from pctl_varpomdp.errors import DataError
+from pctl_varpomdp.errors import ConvergenceWarning, DataError
 
 from . import diagnostics, hmm, mniw, refine
 from .chain import ChainConfig, ChainData, run_chain
 from .emission import log_evidence, regressors
-from .workers import run_chains, stop_on_signals
+from .workers import Executor, LocalExecutor, run_chains, stop_on_signals
 
 
 def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=False):
@@ -65,7 +65,7 @@ class BpArHmm:
     precision ``k0_offset``, ``S0 = s0_scale C``, ``nu0`` (None: n + 2), so the prior, and with it
     the fit, does not depend on the units of the channels (standardising or not changes rounding
     only); ``max_time`` wall-clock seconds for the whole fit (default 240; None: no limit; chains
-    stop early with a note in ``notes_`` and a RuntimeWarning; results then depend on machine
+    stop early with a note in ``notes_`` and a ConvergenceWarning; results then depend on machine
     speed); ``progress`` to stderr.  ``burn_in_refine`` applies the greedy merge/dissolve
     refinement to the chain state at iterations 50, 100, 200, 400, 800 of the burn-in, and
     ``merge_refine`` to the reported sample (:mod:`.refine`), there only to features of fewer than
@@ -78,16 +78,23 @@ class BpArHmm:
     0..K-1 in order of first use), ``num_modes_`` K, ``lags_`` (K, r, n, n), ``offsets_`` (K, n),
     ``covs_`` (K, n, n) (MNIW posterior means given the chosen segmentation, original units),
     ``features_`` (N, K) bool, ``log_prob_trace_`` (chains, n_iter) collapsed joint log probability
-    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes"};
+    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes", "hamming"}: the last
+    traces the label-invariant Hamming distance of each chain's kept draws to the reported sample;
     None when undefined: fewer than 8 post-burn-in draws), ``diagnostics_`` (JSON-safe: those values,
-    why any is undefined, a one-line ``summary`` and the convergence ``warnings``: R-hat of the log
-    probability above 1.1 or its ESS below 50; the learn summary prints them and the model's
+    why any is undefined, ``agreement`` (the Hamming distances between the chains' reported samples and
+    the rows they disagree on, :func:`.diagnostics.chain_agreement`), a one-line ``summary`` and the
+    convergence ``warnings``: R-hat of the log probability above 1.1, its ESS below 50, or chains
+    disagreeing on more than 5% of the rows; the learn summary prints them and the model's
     ``metadata.diagnostics`` keeps them),
     ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``, ``refinement_``
     (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`), ``stopped_by_``
     (``"SIGINT"`` / ``"SIGTERM"`` when a signal stopped the chains early, else None: a first
-    Ctrl-C returns the best samples so far with a note and a RuntimeWarning, a second one raises
-    KeyboardInterrupt; :mod:`.workers`).
+    Ctrl-C returns the best samples so far with a note and a ConvergenceWarning, a second one raises
+    KeyboardInterrupt; :mod:`.workers`).  ``anneal`` > 0 anneals split-merge's Hastings factor in
+    over the first ``anneal`` sweeps (weight sweep / anneal; Hughes, Fox & Sudderth 2012), which
+    must lie within the burn-in; 0: off.  ``executor`` runs the chains (:class:`.workers.Executor`;
+    None: ``LocalExecutor(n_jobs)``, forked processes; :class:`.dask_chains.DaskExecutor` for a
+    Dask cluster); every chain has its own seed, so the fit is the same whichever runs them.
     """
 
     def __init__(self, order: int = 1, emission: str = "ar", n_iter: int = 400, burn_in: int | None = None,
@@ -96,7 +103,8 @@ class BpArHmm:
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int | None = None,
                  k0: float = 0.015, k0_offset: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
                  merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
-                 progress: bool = False, max_time: float | None = 240.0):
+                 progress: bool = False, max_time: float | None = 240.0, executor: Executor | None = None,
+                 anneal: int = 0):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -121,6 +129,8 @@ class BpArHmm:
         self.burn_in_refine = burn_in_refine
         self.progress = progress
         self.max_time = max_time
+        self.executor = executor
+        self.anneal = anneal
 
     # ------------------------------------------------------------------------------------------
     def _validate_params(self):
@@ -134,6 +144,10 @@ class BpArHmm:
         _check_positive("n_chains", self.n_chains, integer=True)
         _check_positive("n_jobs", self.n_jobs, integer=True, allow_none=True)
         _check_positive("split_merge", self.split_merge, integer=True, allow_zero=True)
+        _check_positive("anneal", self.anneal, integer=True, allow_zero=True)
+        burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
+        if self.anneal > burn:
+            raise ValueError(f"anneal={self.anneal} is invalid: annealing must end within the burn-in ({burn} sweeps)")
         _check_positive("init_features", self.init_features, integer=True, allow_none=True)
         for name in ("gamma", "c", "alpha", "kappa", "k0", "k0_offset", "s0_scale"):
             _check_positive(name, getattr(self, name))
@@ -207,7 +221,11 @@ class BpArHmm:
         data = ChainData(X=X, n=n, starts=np.concatenate([[0], np.cumsum(lengths)]), prior=prior)
         burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
         sh = bool(self.sample_hyper)
-        jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
+        if self.executor is None:
+            jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
+            executor = LocalExecutor(jobs)
+        else:
+            executor, jobs = self.executor, min(self.executor.slots, self.n_chains)
         # max_time bounds the whole fit: chains run in ceil(n_chains / jobs) waves.
         waves = -(-self.n_chains // jobs)
         per_chain_time = None if self.max_time is None else self.max_time / waves
@@ -216,6 +234,7 @@ class BpArHmm:
                             sample_alpha=sh, sample_kappa=sh, split_merge=self.split_merge,
                             init_features=self.init_features_, max_time=per_chain_time,
                             refine_at=(50, 100, 200, 400, 800) if self.burn_in_refine else (),
+                            anneal=int(self.anneal),
                             progress=self.progress,
                             chain_id=j) for j in range(self.n_chains)]
         seeds = np.random.SeedSequence(self.seed).spawn(self.n_chains)
@@ -223,7 +242,7 @@ class BpArHmm:
         tasks = list(zip([data] * self.n_chains, cfgs, seeds))
         # SIGINT/SIGTERM stop the chains with their best samples so far (workers never outlive the fit)
         with stop_on_signals() as stop:
-            results = run_chains(_run, tasks, jobs)
+            results = run_chains(_run, tasks, executor=executor)
         self.stopped_by_ = stop.signal_name
         elapsed = time.perf_counter() - t0
         self._set_fitted(results, data, xs, ys, r, mean, scale, elapsed)
@@ -240,27 +259,52 @@ class BpArHmm:
         burn = min(self.n_iter // 2 if self.burn_in is None else self.burn_in, done // 2)
         lp = self.log_prob_trace_[:, burn:done]
         nm = self.num_modes_trace_[:, burn:done]
-        conv = [diagnostics.check_convergence(lp, "log_prob"), diagnostics.check_convergence(nm, "num_modes")]
+        agree = diagnostics.chain_agreement([res_.best_z for res_ in results], [res_.z_trace for res_ in results],
+                                            best)
+        conv = [diagnostics.check_convergence(lp, "log_prob"), diagnostics.check_convergence(nm, "num_modes"),
+                diagnostics.check_convergence(agree.trace, "hamming")]
         self.rhat_ = {c.name: c.rhat for c in conv}
         self.ess_ = {c.name: c.ess for c in conv}
-        # Only the log probability is judged: the mode count of a well-mixed chain can sit still.
+        # Only the log probability is judged by R-hat: the mode count of a well-mixed chain can sit
+        # still; the segmentations are judged by how many rows the chains disagree on.
         conv_warnings = list(conv[0].warnings)
+        summary = [c.text() for c in conv]
+        labelled = int((res.best_z >= 0).sum())
+        n_dis = int(agree.disagree.sum())
+        agreement = {
+            "reference_chain": best, "hamming_between_chains": agree.pairwise.tolist(),
+            "max_hamming": float(agree.pairwise.max()), "disagreeing_rows": n_dis,
+            "disagreeing_fraction": n_dis / max(labelled, 1),
+            "disagreeing_runs": diagnostics.row_runs(agree.disagree, data.starts, offset=r),
+            "description": "each chain's reported sample matched to the reference chain's (the reported one) "
+                           "by the best one-to-one matching of modes; disagreeing rows are those where some "
+                           "chain's matched mode differs; runs are [first, stop) row numbers per series"}
+        if len(results) > 1:
+            summary.append(f"chains disagree on {n_dis} of {labelled} rows ({n_dis / max(labelled, 1):.0%}; "
+                           f"largest Hamming between chains {agreement['max_hamming']:.3f})")
+            if n_dis > diagnostics.DISAGREE_MAX * labelled:
+                conv_warnings.append(
+                    f"the {len(results)} chains' segmentations disagree on {n_dis} of {labelled} rows: the reported "
+                    f"segmentation is chain {best}'s best sample, one of several answers; the rows are listed in "
+                    "metadata.diagnostics.agreement.disagreeing_runs")
         self.diagnostics_ = {
             "rhat": dict(self.rhat_), "ess": dict(self.ess_),
             "undefined": {c.name: c.undefined for c in conv if c.undefined},
             "post_burn_in_draws": conv[0].draws, "chains": conv[0].chains,
-            "thresholds": {"rhat_max": diagnostics.RHAT_MAX, "ess_min": diagnostics.ESS_MIN},
-            "summary": "; ".join(c.text() for c in conv),
+            "thresholds": {"rhat_max": diagnostics.RHAT_MAX, "ess_min": diagnostics.ESS_MIN,
+                           "disagree_max": diagnostics.DISAGREE_MAX},
+            "agreement": agreement,
+            "summary": "; ".join(summary),
             "warnings": conv_warnings}
         notes = []
         its = [res_.iterations for res_ in results]
         if self.stopped_by_ is not None:
             notes.append(f"stopped by {self.stopped_by_}: chains ran {its} of {self.n_iter} iterations; the best "
                          "sample so far is reported")
-            warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
+            warnings.warn(notes[-1], ConvergenceWarning, stacklevel=3)
         elif any(res_.stopped_early for res_ in results):
             notes.append(f"max_time={self.max_time} s reached: chains ran {its} of {self.n_iter} iterations")
-            warnings.warn(notes[-1], RuntimeWarning, stacklevel=3)
+            warnings.warn(notes[-1], ConvergenceWarning, stacklevel=3)
         self.notes_ = tuple(notes)
         z, Fb = res.best_z, res.best_F
         series_of = np.repeat(np.arange(data.N), data.lengths)

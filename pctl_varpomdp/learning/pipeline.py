@@ -25,7 +25,7 @@ from typing import Callable, Literal, Mapping, Sequence
 
 import numpy as np
 
-from pctl_varpomdp.errors import PctlVarpomdpError
+from pctl_varpomdp.errors import LabelError, PctlVarpomdpError
 from pctl_varpomdp.learning.data import Demonstrations
 from pctl_varpomdp.learning.segmentation import Segmentation, make_segmentation
 from pctl_varpomdp.model.varpomdp import VarPomdp
@@ -72,14 +72,16 @@ def check_learning_options(*, order: int, emission: str = "ar", iterations: int 
 
 def fit_sampler(series: Sequence[np.ndarray], *, order: int, emission: Emission = "ar", iterations: int = 300,
                 chains: int = 4, seed: int = 0, max_time: float | None = None, progress: bool = False,
-                init_features: int | None = None):
+                init_features: int | None = None, executor=None, anneal: int = 0):
     """Fit the BP-AR-HMM (``max_time`` None: the sampler's own limit; ``init_features`` contiguous
-    blocks per series, each its own mode, at the start, None: the sampler's default); its warnings
-    (e.g. the time limit was reached) are ordinary Python warnings."""
+    blocks per series, each its own mode, at the start, None: the sampler's default; ``executor``
+    runs the chains, None: local processes, :mod:`.workers`; ``anneal`` sweeps of split-merge
+    annealing, 0: off); its warnings (e.g. the time limit was
+    reached) are ordinary Python warnings."""
     from pctl_varpomdp.learning.bparhmm import BpArHmm
 
     kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
-                  progress=progress, init_features=init_features)
+                  progress=progress, init_features=init_features, executor=executor, anneal=anneal)
     if max_time is not None:
         kwargs["max_time"] = max_time
     return BpArHmm(**kwargs).fit(list(series))
@@ -101,24 +103,23 @@ class GivenFit:
 def fit_given(path, demos: Demonstrations, order: int, emission: Emission) -> GivenFit:
     """Read SEG.json at ``path``, check it matches the data, fit each mode by least squares."""
     from pctl_varpomdp.learning.build import fit_modes
-    from pctl_varpomdp.learning.segmentation import read_segmentation
+    from pctl_varpomdp.learning.segmentation import modes_for, read_segmentation
 
     seg = read_segmentation(path)
-    if len(seg.modes) != len(demos.series):
-        raise PctlVarpomdpError(f"{path}: {len(seg.modes)} series, but {len(demos.series)} data series were given")
-    for i, (z, y) in enumerate(zip(seg.modes, demos.series)):
+    modes = modes_for(seg, demos.sources if demos.from_files else None, demos.keys, str(path))
+    for i, (z, y) in enumerate(zip(modes, demos.series)):
         if len(z) != len(y):
-            raise PctlVarpomdpError(f"{path}: series[{i}] has {len(z)} modes, but {demos.describe(i)} has "
-                                    f"{len(y)} rows")
+            raise PctlVarpomdpError(f"{path}: the series of {demos.describe(i)} has {len(z)} modes, but the data "
+                                    f"has {len(y)} rows")
     r = 0 if emission == "gaussian" else order
     try:
-        lags, offsets, covs = fit_modes(demos.series, seg.modes, r, seg.num_modes)
+        lags, offsets, covs = fit_modes(demos.series, modes, r, seg.num_modes)
     except PctlVarpomdpError as err:
         raise PctlVarpomdpError(f"{path}: {err}; relabel its rows, or learn with a minimum number of rows "
                                 "per mode (--min-mode-rows) to merge small modes") from None
     if r == 0:
         lags = np.zeros((seg.num_modes, 0, demos.dim, demos.dim))
-    return GivenFit(segmentation_=list(seg.modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
+    return GivenFit(segmentation_=list(modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
                     covs_=covs, preprocessing_={"segmentation": str(path), "fit": "least squares per mode"})
 
 
@@ -152,13 +153,6 @@ def learned_modes(fit, demos: Demonstrations, min_mode_rows: int = 0) -> Learned
                         tuple(int(i) for i in res.merged), res.moved_rows)
 
 
-def check_labels(labels: Mapping[str, Sequence[int]], num_modes: int) -> None:
-    """Every mode id a label names must be a learned mode."""
-    problem = label_problem(labels, num_modes)
-    if problem:
-        raise PctlVarpomdpError(problem)
-
-
 def label_problem(labels: Mapping[str, Sequence[int]], num_modes: int) -> str | None:
     """The message for the first label naming a mode that was not learned, else None."""
     for name, ids in labels.items():
@@ -167,16 +161,6 @@ def label_problem(labels: Mapping[str, Sequence[int]], num_modes: int) -> str | 
             return (f"label {name}=...: mode {bad[0]} does not exist; the sampler used {num_modes} modes "
                     f"(0..{num_modes - 1}); see the segmentation for which is which")
     return None
-
-
-class LabelError(PctlVarpomdpError):
-    """A label names a mode that was not learned.  Nothing is lost: ``learned`` holds the whole
-    result with the model unlabelled, so a caller can save it and relabel from its segmentation
-    (``learn --given-segmentation SEG.json --label ...``) instead of sampling again."""
-
-    def __init__(self, message: str, learned: "Learned"):
-        super().__init__(message)
-        self.learned = learned
 
 
 def model_from_fit(fit, modes: LearnedModes, demos: Demonstrations, *, labels, delta: float,
@@ -265,14 +249,14 @@ def _as_demonstrations(series) -> Demonstrations:
     n = arrays[0].shape[1]
     return Demonstrations(series=arrays, actions=None, action_names=("a",),
                           sources=tuple(f"series[{i}]" for i in range(len(arrays))), keys=(None,) * len(arrays),
-                          channels=tuple(f"y{j}" for j in range(n)))
+                          channels=tuple(f"y{j}" for j in range(n)), from_files=False)
 
 
 def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str, Sequence[int]] | None = None,
           iterations: int = 300, chains: int = 4, seed: int = 0, max_time: float | None = None,
           min_mode_rows: int = 0, delta: float = 0.01, interval: IntervalBound = "beta-binomial",
           given_segmentation=None, name: str = "", extra_metadata: Mapping | None = None,
-          progress: bool = False, init_features: int | None = None) -> Learned:
+          progress: bool = False, init_features: int | None = None, executor=None, anneal: int = 0) -> Learned:
     """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
     (T, n) arrays without actions); ``given_segmentation`` (a SEG.json path) skips the sampler.
 
@@ -290,7 +274,8 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
         fit = fit_given(given_segmentation, demos, order, emission)
     else:
         fit = fit_sampler(demos.series, order=order, emission=emission, iterations=iterations, chains=chains,
-                          seed=seed, max_time=max_time, progress=progress, init_features=init_features)
+                          seed=seed, max_time=max_time, progress=progress, init_features=init_features,
+                          executor=executor, anneal=anneal)
     seconds = time.perf_counter() - start
     modes = learned_modes(fit, demos, min_mode_rows)
     problem = label_problem(labels, modes.num_modes)
