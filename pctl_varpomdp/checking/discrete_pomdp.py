@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pctl_varpomdp.checking.bracket import Bracket, outward, rounding_error
-from pctl_varpomdp.checking.discrete import until
+from pctl_varpomdp.checking.discrete import search, until
 from pctl_varpomdp.checking.options import CheckOptions, PbviSettings
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.errors import CheckError
@@ -42,6 +42,71 @@ def discrete_options(options: CheckOptions | None) -> until.DiscreteOptions:
     return until.DiscreteOptions(budget=budget, episodes=opts.episodes, delta=1.0 - opts.confidence, ladder=ladder)
 
 
+ANY_HORIZON = 256   # beyond this many steps, U<=k is bracketed by the 256-step and the unbounded values
+
+
+def _budget(opts: CheckOptions, share: float = 1.0) -> search.Budget:
+    return search.Budget(time_limit=opts.time_limit * share, memory_limit=opts.memory_limit,
+                         target_width=opts.target_width or 0.0)
+
+
+def _run(model, part: Partition, horizon: int | None, budget: search.Budget) -> search.SearchResult:
+    if horizon is not None and horizon == 0:
+        value = float(np.asarray(model.initial_belief) @ part.yes)
+        return search.SearchResult(lower=value, upper=value, nodes=0, expanded=0, trials=0, solves=0, iterations=0,
+                                   alphas=0, complete=True, stopped="horizon 0", grid_resolution=0,
+                                   mdp_upper=value, seconds=0.0)
+    return search.BeliefSearch(model, part, horizon, budget).run()
+
+
+def _search_outcome(model, part: Partition, horizon: int | None, opts: CheckOptions) -> DiscreteOutcome:
+    """``Pmax`` by the belief search of :mod:`.discrete.search` within the options' budget.
+
+    ``U<=k`` with k beyond :data:`ANY_HORIZON`: the value is non-decreasing in k and below the
+    unbounded value, so ``[lower of U<=ANY_HORIZON, upper of U]`` holds for every such k and its
+    cost does not depend on k."""
+    notes = []
+    if horizon is not None and horizon > ANY_HORIZON:
+        lo_res = _run(model, part, ANY_HORIZON, _budget(opts, 0.5))
+        up_res = _run(model, part, None, _budget(opts, 0.5))
+        lower, upper = lo_res.lower, min(up_res.upper, 1.0)
+        notes.append(f"U<={horizon}: lower bound from {ANY_HORIZON} steps (the value only grows with the "
+                     "horizon), upper bound from the unbounded value (it only grows towards it): the cost "
+                     "does not depend on the horizon")
+        results = (lo_res, up_res)
+    else:
+        res = _run(model, part, horizon, _budget(opts))
+        lower, upper = res.lower, res.upper
+        results = (res,)
+    main = results[-1]
+    iterations = sum(r.iterations for r in results)
+    steps = iterations + 2 * sum(r.trials for r in results) + (horizon or 0 if horizon is not None else 0) + 2
+    row = max(model.observations.num_observations, 1) * max(model.num_actions, 1) + 2
+    lo, hi = outward(lower, max(upper, lower), rounding_error(min(steps, 10 ** 7), row))
+    for r in results:
+        notes.append(_describe(r))
+    bracket = Bracket(lo, hi, 0.5 * (lo + hi))
+    details = {
+        "engine": "belief-search", "stopped": [r.stopped for r in results], "nodes": sum(r.nodes for r in results),
+        "expanded": sum(r.expanded for r in results), "trials": sum(r.trials for r in results),
+        "graph_solves": sum(r.solves for r in results), "sweeps": iterations,
+        "alpha_vectors": max(r.alphas for r in results), "grid_resolution": max(r.grid_resolution for r in results),
+        "mdp_value": main.mdp_upper, "seconds": sum(r.seconds for r in results),
+        "peak_memory_mib": search.peak_memory_mib(), "bounded_horizon": ANY_HORIZON if len(results) == 2 else horizon,
+        "engine_partition": {"yes": int(part.yes.sum()), "no": int(part.no.sum()), "maybe": int(part.maybe.sum())},
+    }
+    return DiscreteOutcome(bracket, tuple(notes), details, None)
+
+
+def _describe(r: search.SearchResult) -> str:
+    why = {"time limit": "stopped at the time limit", "memory limit": "stopped at the memory limit (wider bracket)",
+           "target width reached": "stopped at the target width", "converged": "converged (exact up to rounding)",
+           "belief graph complete": "every reachable belief explored", "horizon 0": "horizon 0: exact"}
+    grid = f", grid of resolution {r.grid_resolution}" if r.grid_resolution else ""
+    return (f"belief search {why.get(r.stopped, r.stopped)} after {r.seconds:.3g} s: {r.expanded} of {r.nodes} "
+            f"beliefs expanded, {r.trials} trials, {r.alphas} alpha vectors{grid}")
+
+
 def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximize: bool,
                          options: CheckOptions | None = None, rng: np.random.Generator | None = None
                          ) -> DiscreteOutcome:
@@ -52,6 +117,8 @@ def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximiz
     if model.is_interval:
         raise CheckError("interval models with discrete observations are not supported; check the point "
                          "model (pctl_varpomdp.model.point_model) or drop the intervals")
+    if maximize:
+        return _search_outcome(model, part, horizon, options or CheckOptions())
     eng = discrete_options(options)
     T = model.transition_tensor
     O = model.observations.matrix

@@ -37,6 +37,16 @@ def _positive_int(name: str, value) -> int:
     return int(value)
 
 
+def _positive_float(name: str, value, hint: str) -> float:
+    try:
+        out = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError):
+        out = math.nan
+    if not (math.isfinite(out) and out > 0.0):
+        raise CheckError(f"{name} must be a positive finite number ({hint}), got {value!r}")
+    return out
+
+
 def _choice(name: str, value, choices: tuple[str, ...]) -> str:
     if value not in choices:
         raise CheckError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
@@ -114,7 +124,11 @@ class CheckOptions:
     project every ``unknown`` verdict on a model with recorded transition counts to more
     data (``checking/data_needed.py``); ``beam_width`` of the blind-sequence search
     when it is not exhaustive (None: 2000); ``blind_exhaustive``: False always uses the beam
-    (cheaper, possibly a worse sequence; the projection's checks use it); ``pbvi`` the planner's settings; ``progress``
+    (cheaper, possibly a worse sequence; the projection's checks use it); ``time_limit`` (seconds,
+    default 60), ``memory_limit`` (MiB of peak resident memory of the process and its children,
+    default 2048) and ``target_width`` (None: until exact up to rounding) are the budget of the
+    discrete-observation belief search per property (docs/pomdp-engine.md): it stops at the first
+    of the three and returns the bracket it has; ``pbvi`` the planner's settings; ``progress``
     a callback for long runs.
     """
 
@@ -127,6 +141,9 @@ class CheckOptions:
     data_needed: bool = True
     beam_width: int | None = None
     blind_exhaustive: bool = True
+    time_limit: float = 60.0
+    memory_limit: float = 2048.0
+    target_width: float | None = None
     pbvi: PbviSettings = field(default_factory=PbviSettings)
     progress: Progress | None = field(default=None, compare=False, repr=False)
 
@@ -151,6 +168,14 @@ class CheckOptions:
         for flag in ("exact_only", "data_needed", "blind_exhaustive"):
             if not isinstance(getattr(self, flag), bool):
                 raise CheckError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
+        set_("time_limit", _positive_float("time_limit", self.time_limit, "seconds, e.g. 60"))
+        set_("memory_limit", _positive_float("memory_limit", self.memory_limit, "MiB, e.g. 2048"))
+        if self.target_width is not None:
+            width = _positive_float("target_width", self.target_width, "e.g. 0.01")
+            if width >= 1.0:
+                raise CheckError(f"target_width must lie strictly between 0 and 1 (a bracket width), got "
+                                 f"{self.target_width!r}")
+            set_("target_width", width)
         if not isinstance(self.pbvi, PbviSettings):
             raise CheckError(f"pbvi must be a PbviSettings, got {type(self.pbvi).__name__}")
         if self.progress is not None and not callable(self.progress):

@@ -56,6 +56,13 @@ def add_arguments(parser) -> None:
     opts.add_argument("--episodes", type=int, metavar="N", help="Monte Carlo episodes for the policy's bound")
     opts.add_argument("--unbounded-horizon", dest="unbounded_horizon", type=int, metavar="K",
                       help="horizon of the policy/blind side of an unbounded U on a POMDP (default: adaptive)")
+    opts.add_argument("--time-limit", dest="time_limit", type=float, metavar="SECONDS",
+                      help="time budget of the belief search on a discrete-observation POMDP, per property "
+                           "(default 60)")
+    opts.add_argument("--memory-limit", dest="memory_limit", type=float, metavar="MiB",
+                      help="peak resident memory the belief search may reach (default 2048)")
+    opts.add_argument("--target-width", dest="target_width", type=float, metavar="W",
+                      help="stop the belief search once the bracket is this narrow (default: exact up to rounding)")
     opts.add_argument("--interval-policy", dest="interval_policy", choices=INTERVAL_POLICIES,
                       help="interval models: put the policy's bound for every model inside the intervals into "
                            "the bracket (robust, the default), keep policy bounds out (exclude) or put the "

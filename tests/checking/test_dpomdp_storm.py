@@ -85,9 +85,10 @@ def test_random_observation_model_through_check_and_json(tmp_path):
 
 def test_rounded_rows_of_storms_own_file_are_normalised_with_a_note():
     """Storm's maze.drn stores 1/13 as 0.07692307692: Pmin = 0 and Pmax = 1 as Storm says, and the
-    bounded bracket is widened by k times the row deviation, with a note."""
+    bounded bracket is widened to hold the file's value as written too (at least one row
+    deviation), with a note."""
     model = load_model(HERE / "storm_maze.drn")
     r = check(model, 'Pmax=? [ F<=6 "goal" ]')
     assert any("normalised" in n for n in r.notes)
-    assert r.upper - r.lower >= 6 * 3e-11
+    assert r.upper - r.lower >= 3e-11
     assert check(model, 'Pmin=? [ F "goal" ]').lower == 0.0

@@ -48,6 +48,7 @@ from pctl_varpomdp.model._parts import gather_rows
 
 UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
 DECIMALS = 12                          # beliefs equal to this many decimals (same support) share a node
+MAX_RESOLUTION = 64                    # finest grid tried
 EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
 NODE_BYTES = 600                       # bookkeeping of one node beyond its arrays (dicts, lists)
 
@@ -138,7 +139,6 @@ class _Model:
         P = structure.stacked(model, "point").copy()
         sums = np.asarray(P.sum(axis=1)).ravel()
         maybe_rows = np.tile(part.maybe, self.A) & (sums > 0)
-        self.deviation = float(np.abs(sums[maybe_rows] - 1.0).max()) if maybe_rows.any() else 0.0
         scale = np.where(maybe_rows, 1.0 / np.where(sums > 0, sums, 1.0), 1.0)
         P.data = P.data * np.repeat(scale, np.diff(P.indptr))
         self.P = P
@@ -250,8 +250,7 @@ class BeliefSearch:
         self._corners(model, part, horizon)
         cap = int(min(4096, max(16, budget.memory_limit * 2 ** 20 * 0.15 / (8 * S))))
         self.alphas = _Alphas(S, cap)
-        if horizon is None:
-            self._memoryless()
+        self._memoryless()
         self.dense = np.zeros(S)
         self.grid = None
         self.grid_resolution = 0
@@ -442,7 +441,8 @@ class BeliefSearch:
     def _memoryless(self) -> None:
         """Vectors of memoryless observation-based policies (deterministic observations): per
         observation the action best on average for the fully observable upper values, and the
-        uniform choice; each evaluated on the induced chain (a sub-fixpoint, hence sound)."""
+        uniform choice; each evaluated on the induced chain (unbounded: a sub-fixpoint, hence
+        sound; ``U<=k``: the j-step values for j = 1, 2, 4, ..., k)."""
         m = self.m
         if not m.deterministic:
             return
@@ -458,10 +458,20 @@ class BeliefSearch:
         en /= en.sum(1, keepdims=True)
         uni = sum(sp.diags_array(en[:, a]) @ m.P[a * S:(a + 1) * S] for a in range(A))
         policies.append(sp.csr_array(uni))
+        yes = m.yes.astype(float)
         for chain in policies:
-            v = chain_reach(chain, m.yes, m.maybe)
-            if v is not None:
-                self.alphas.add(v, -1, UNBOUNDED)
+            if self.horizon == UNBOUNDED:
+                v = chain_reach(chain, m.yes, m.maybe)
+                if v is not None:
+                    self.alphas.add(v, -1, UNBOUNDED)
+                continue
+            # j-step values (exact iterates) at j = 1, 2, 4, ..., k: valid at every node with >= j steps to go
+            marks = set(2 ** np.arange(int(np.log2(max(self.horizon, 1))) + 1)) | {self.horizon}
+            v = yes.copy()
+            for j in range(1, self.horizon + 1):
+                v = np.where(m.yes, 1.0, np.where(m.maybe, chain @ v, 0.0))
+                if j in marks:
+                    self.alphas.add(np.where(m.maybe, v, 0.0), -1, j)
 
     # ------------------------------------------------------------------ search
     def gap(self) -> float:
@@ -536,12 +546,13 @@ class BeliefSearch:
         from pctl_varpomdp.checking.discrete.grid import GridUpper
 
         M = 2
-        while time.monotonic() < deadline and self.gap() > self.budget.target_width:
+        while time.monotonic() < deadline and M <= MAX_RESOLUTION:
             g = GridUpper(self.m, self.corner, M)
             g.build(deadline, max_nodes)
-            if self.grid is None or g.root < self.grid.root:
+            better = self.grid is None or g.root < self.grid.root - EXACT
+            if better:
                 self.grid, self.grid_resolution = g, M
-            if not g.complete:
+            if not (g.complete and better) or g.root <= self.L.data[0] + max(self.budget.target_width, EXACT):
                 break
             M *= 2
         if self.grid is not None:
@@ -557,7 +568,7 @@ class BeliefSearch:
         b = self.budget
         deadline = t0 + b.time_limit
         mem_bytes = b.memory_limit * 2 ** 20
-        self._grid_phase(t0 + 0.3 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
+        grid_at = t0 + 0.15 * b.time_limit     # trials alone first: many models need no grid
         stopped = "converged"
         solve_every = 1.0
         next_solve = time.monotonic() + solve_every
@@ -575,6 +586,10 @@ class BeliefSearch:
             if self.bytes * 3 > mem_bytes or peak_memory_mib() > 0.8 * b.memory_limit:
                 stopped = "memory limit"
                 break
+            if grid_at is not None and now >= grid_at:
+                grid_at = None
+                self._grid_phase(now + 0.25 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
+                continue
             before = len(self.nidx), self.U.data[0], self.L.data[0]
             self._trial(max(b.target_width * 0.25, scale * gap, 1e-13), max_depth)
             stuck = (len(self.nidx), self.U.data[0], self.L.data[0]) == before

@@ -1,0 +1,119 @@
+"""The belief search of checking/discrete/search.py (docs/pomdp-engine.md): sound brackets against
+brute-force oracles on tiny POMDPs, the Freudenthal triangulation, the chain lower bound, budgets,
+and two of Storm's benchmark models (tests/checking/bench_models/README.md)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from pctl_varpomdp import check
+from pctl_varpomdp.checking.discrete import grid, search
+from pctl_varpomdp.checking.partition import until_partition
+from pctl_varpomdp import load_model
+from pctl_varpomdp.model import DiscreteObservations, VarPomdp
+from tests.oracles.dpomdp_tree import optimal_value, random_pomdp
+
+MODELS = Path(__file__).parent / "bench_models"
+
+
+def _model(T, O, en, b0, yes, no) -> VarPomdp:
+    S, A = T.shape[1], T.shape[0]
+    mats = [sp.csr_array(T[a] * en[:, a][:, None]) for a in range(A)]
+    return VarPomdp(tuple(f"s{i}" for i in range(S)), tuple(f"a{i}" for i in range(A)), mats,
+                    {"goal": yes, "bad": no}, b0,
+                    observations=DiscreteObservations(tuple(f"z{i}" for i in range(O.shape[1])), sp.csr_array(O)),
+                    enabled=en)
+
+
+def _search(model, horizon, seconds=2.0):
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], horizon, maximize=True)
+    return search.BeliefSearch(model, part, horizon, search.Budget(time_limit=seconds)).run()
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), S=st.integers(2, 4), A=st.integers(1, 2), k=st.integers(0, 4),
+       goal_action=st.booleans())
+def test_bounded_bracket_contains_the_brute_force_value(seed, S, A, k, goal_action):
+    T, O, en, b0, yes, no = random_pomdp(seed, S, A, goal_action=goal_action)
+    r = _search(_model(T, O, en, b0, yes, no), k)
+    want = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(), k, True)
+    assert r.lower - 1e-9 <= want <= r.upper + 1e-9
+    assert r.upper - r.lower < 1e-6      # tiny belief trees are explored completely
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), S=st.integers(2, 4), A=st.integers(1, 2), goal_action=st.booleans())
+def test_unbounded_bracket_between_bounded_oracles(seed, S, A, goal_action):
+    """P(reach by K) <= P(reach ever) <= P(not caught in no by K)."""
+    K = 5
+    T, O, en, b0, yes, no = random_pomdp(seed, S, A, goal_action=goal_action)
+    r = _search(_model(T, O, en, b0, yes, no), None)
+    args = (T.tolist(), O.tolist(), en.tolist(), b0.tolist())
+    reach_k = optimal_value(*args, yes.tolist(), no.tolist(), K, True)
+    not_no_k = 1.0 - optimal_value(*args, no.tolist(), yes.tolist(), K, False)
+    assert r.upper >= reach_k - 1e-9
+    assert r.lower <= not_no_k + 1e-9
+    assert r.lower <= r.upper
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 10**6), d=st.integers(1, 7), M=st.integers(1, 20))
+def test_freudenthal_vertices_rebuild_the_belief(seed, d, M):
+    p = np.random.default_rng(seed).dirichlet(np.ones(d) * 0.5)
+    counts, w = grid.freudenthal(p, M)
+    assert (counts >= 0).all() and (counts.sum(1) == M).all()
+    assert (w > 0).all() and abs(w.sum() - 1.0) < 1e-12
+    np.testing.assert_allclose(w @ counts / M, p, atol=1e-12)
+    assert len({row.tobytes() for row in counts}) == counts.shape[0]
+
+
+def test_chain_lower_bound_is_below_the_exact_value():
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        S = 12
+        P = rng.dirichlet(np.ones(S), size=S) * (rng.random((S, S)) < 0.4)
+        P[np.arange(S), np.arange(S)] += 0.05
+        P /= P.sum(1, keepdims=True)
+        yes = np.zeros(S, bool)
+        yes[0] = True
+        maybe = ~yes
+        P[0] = np.eye(S)[0]
+        exact = yes.astype(float)
+        for _ in range(20000):
+            exact = np.where(yes, 1.0, P @ exact)
+        v = search.chain_reach(sp.csr_array(P), yes, maybe)
+        assert v is not None
+        assert (v <= exact + 1e-15).all() and np.abs(v - exact).max() < 1e-6
+
+
+def test_time_limit_gives_a_sound_bracket_at_once():
+    model = load_model(MODELS / "crypt3.drn")
+    full = check(model, 'Pmax=? [ F "goal" ]')
+    rushed = check(model, 'Pmax=? [ F "goal" ]', time_limit=1e-3)
+    assert rushed.lower <= full.lower + 1e-9 and full.upper <= rushed.upper + 1e-9
+
+
+@pytest.mark.parametrize("name, formula, value", [
+    # values of Storm 2.0 (belief exploration, exact: the unfolding completes) on the same files
+    ("crypt3.drn", 'Pmax=? [ F "goal" ]', 1 / 2),
+    ("4x4grid-avoid.drn", 'Pmax=? [ !"bad" U "goal" ]', 13 / 14),
+])
+def test_benchmark_models_are_exact(name, formula, value):
+    res = check(load_model(MODELS / name), formula)
+    assert res.error is None, res.error
+    assert res.lower <= value <= res.upper
+    assert res.upper - res.lower <= 1e-6
+
+
+def test_any_horizon_brackets_agree_with_the_unbounded_value():
+    model = load_model(MODELS / "4x4grid-avoid.drn")
+    far = check(model, 'Pmax=? [ !"bad" U<=1000000000 "goal" ]')
+    ever = check(model, 'Pmax=? [ !"bad" U "goal" ]')
+    near = check(model, 'Pmax=? [ !"bad" U<=8 "goal" ]')
+    # (the checker widens a bounded bracket by the horizon times the rows' rounding, capped: 2e-6 here)
+    assert far.upper - far.lower <= 1e-5
+    assert abs(far.lower - ever.lower) <= 1e-5
+    assert near.upper <= far.upper + 1e-12
