@@ -1,13 +1,11 @@
 """The checker's entry point for models with discrete observations (``model.is_discrete_pomdp``).
 
-Hands the model's arrays (transition tensor, enabled actions, observation matrix, initial belief)
-and the until partition to the array engine of :mod:`pctl_varpomdp.checking.discrete` and turns
-its result into a :class:`~pctl_varpomdp.checking.bracket.Bracket` rounded outward by a bound on
-the floating-point error of the backups.  Option mapping: ``delta = 1 - confidence``;
-``episodes`` are used only when the executed policy's belief tree is too large for exact
-evaluation; ``pbvi.belief_points`` is the point budget per stage (the discrete engine's own default
-of 400 when the option is left at its default); ``unbounded_horizon`` fixes the bounded horizon
-of the policy side of an unbounded U.
+Runs the belief search of :mod:`pctl_varpomdp.checking.discrete.search` (docs/pomdp-engine.md)
+on the model and the until partition within the budget of the :class:`CheckOptions`
+(``time_limit``, ``memory_limit``, ``target_width``) and turns its result into a
+:class:`~pctl_varpomdp.checking.bracket.Bracket` rounded outward by a bound on the
+floating-point error of the backups.  :func:`discrete_options` maps the options to the earlier
+PBVI engine of :mod:`.discrete.until`, which the controller synthesis still plans with.
 """
 
 from __future__ import annotations
@@ -34,7 +32,8 @@ class DiscreteOutcome:
 
 
 def discrete_options(options: CheckOptions | None) -> until.DiscreteOptions:
-    """The engine settings a :class:`CheckOptions` asks for (see the module doc)."""
+    """The settings of the PBVI engine of :mod:`.discrete.until` a :class:`CheckOptions` asks for
+    (its own default of 400 points per stage unless ``belief_points`` is set)."""
     opts = options or CheckOptions()
     default_points = PbviSettings().belief_points
     budget = until.DEFAULT_BUDGET if opts.pbvi.belief_points == default_points else opts.pbvi.belief_points
@@ -50,32 +49,33 @@ def _budget(opts: CheckOptions, share: float = 1.0) -> search.Budget:
                          target_width=opts.target_width or 0.0)
 
 
-def _run(model, part: Partition, horizon: int | None, budget: search.Budget) -> search.SearchResult:
+def _run(model, part: Partition, horizon: int | None, maximize: bool, budget: search.Budget) -> search.SearchResult:
     if horizon is not None and horizon == 0:
         value = float(np.asarray(model.initial_belief) @ part.yes)
         return search.SearchResult(lower=value, upper=value, nodes=0, expanded=0, trials=0, solves=0, iterations=0,
                                    alphas=0, complete=True, stopped="horizon 0", grid_resolution=0,
-                                   mdp_upper=value, seconds=0.0)
-    return search.BeliefSearch(model, part, horizon, budget).run()
+                                   mdp_value=value, seconds=0.0)
+    return search.BeliefSearch(model, part, horizon, budget, maximize).run()
 
 
-def _search_outcome(model, part: Partition, horizon: int | None, opts: CheckOptions) -> DiscreteOutcome:
-    """``Pmax`` by the belief search of :mod:`.discrete.search` within the options' budget.
+def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool, opts: CheckOptions
+                    ) -> DiscreteOutcome:
+    """``Pmax`` / ``Pmin`` by the belief search of :mod:`.discrete.search` within the options' budget.
 
-    ``U<=k`` with k beyond :data:`ANY_HORIZON`: the value is non-decreasing in k and below the
-    unbounded value, so ``[lower of U<=ANY_HORIZON, upper of U]`` holds for every such k and its
-    cost does not depend on k."""
+    ``U<=k`` with k beyond :data:`ANY_HORIZON`: the value (for either optimum) is non-decreasing
+    in k and below the unbounded value, so ``[lower of U<=ANY_HORIZON, upper of U]`` holds for
+    every such k and its cost does not depend on k."""
     notes = []
     if horizon is not None and horizon > ANY_HORIZON:
-        lo_res = _run(model, part, ANY_HORIZON, _budget(opts, 0.5))
-        up_res = _run(model, part, None, _budget(opts, 0.5))
+        lo_res = _run(model, part, ANY_HORIZON, maximize, _budget(opts, 0.5))
+        up_res = _run(model, part, None, maximize, _budget(opts, 0.5))
         lower, upper = lo_res.lower, min(up_res.upper, 1.0)
         notes.append(f"U<={horizon}: lower bound from {ANY_HORIZON} steps (the value only grows with the "
                      "horizon), upper bound from the unbounded value (it only grows towards it): the cost "
                      "does not depend on the horizon")
         results = (lo_res, up_res)
     else:
-        res = _run(model, part, horizon, _budget(opts))
+        res = _run(model, part, horizon, maximize, _budget(opts))
         lower, upper = res.lower, res.upper
         results = (res,)
     main = results[-1]
@@ -91,7 +91,7 @@ def _search_outcome(model, part: Partition, horizon: int | None, opts: CheckOpti
         "expanded": sum(r.expanded for r in results), "trials": sum(r.trials for r in results),
         "graph_solves": sum(r.solves for r in results), "sweeps": iterations,
         "alpha_vectors": max(r.alphas for r in results), "grid_resolution": max(r.grid_resolution for r in results),
-        "mdp_value": main.mdp_upper, "seconds": sum(r.seconds for r in results),
+        "mdp_value": main.mdp_value, "seconds": sum(r.seconds for r in results),
         "peak_memory_mib": search.peak_memory_mib(), "bounded_horizon": ANY_HORIZON if len(results) == 2 else horizon,
         "engine_partition": {"yes": int(part.yes.sum()), "no": int(part.no.sum()), "maybe": int(part.maybe.sum())},
     }
@@ -111,51 +111,11 @@ def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximiz
                          options: CheckOptions | None = None, rng: np.random.Generator | None = None
                          ) -> DiscreteOutcome:
     """Certified bracket of ``Pmax`` / ``Pmin`` of the until with partition ``part`` from b0,
-    over observation-based policies, the initial observation seen first."""
+    over observation-based policies, the initial observation seen first.  ``rng`` is accepted for
+    the engines' common signature; the search draws nothing at random."""
     if not model.is_discrete_pomdp:
         raise CheckError("bound_until_discrete needs a model with discrete observations")
     if model.is_interval:
         raise CheckError("interval models with discrete observations are not supported; check the point "
                          "model (pctl_varpomdp.model.point_model) or drop the intervals")
-    if maximize:
-        return _search_outcome(model, part, horizon, options or CheckOptions())
-    eng = discrete_options(options)
-    T = model.transition_tensor
-    O = model.observations.matrix
-    args = (T, O, model.enabled, model.initial_belief, part.yes, part.no)
-    try:
-        if horizon is None:
-            # the engine's own fully observable upper value (deflated iteration on the normalised rows)
-            b = until.unbounded_until(*args, maximize=maximize, options=eng, rng=rng)
-        else:
-            b = until.bounded_until(*args, int(horizon), maximize=maximize, options=eng, rng=rng)
-    except ValueError as err:   # the engine's shape / consistency checks: a model the loader let through
-        raise CheckError(f"discrete-observation model: {err}") from None
-    S, Z = O.shape
-    steps = (b.horizon_used or 0) + 2 * max(1, b.horizon_used or 1)
-    notes = b.notes
-    # the engine normalises rows stored rounded in the file: k steps move a value by at most k times
-    # the largest row deviation (bounded U); for unbounded U that is not a bound, so say it
-    shift = steps * b.row_deviation if horizon is not None else 0.0
-    if b.row_deviation > 1e-15:
-        notes = notes + (f"probability rows deviate from 1 by up to {b.row_deviation:.2g} in the file (rounded "
-                         "numbers); they were normalised" + (f", the bracket widened by {shift:.2g}"
-                                                             if horizon is not None else
-                                                             "; the bracket is that of the normalised model"),)
-    lo, hi = outward(b.lower, b.upper, rounding_error(steps, S * Z + 2) + shift)
-    exact_lo = b.exact_policy_bound if maximize else lo
-    exact_hi = hi if maximize else b.exact_policy_bound
-    statistical = not (b.lower_exact and b.upper_exact)
-    bracket = Bracket(lo, hi, b.estimate, lower_exact=b.lower_exact, upper_exact=b.upper_exact,
-                      exact_lower=min(exact_lo, hi), exact_upper=max(exact_hi, lo),
-                      check_delta=b.delta if statistical else 0.0)
-    details = {
-        "mdp_value": b.mdp_value, "fib_value": b.fib_value, "sawtooth_value": b.sawtooth_value,
-        "plan_value": b.plan_value, "policy_bound": b.policy_value,
-        "policy_rate": None if not b.episodes else (b.successes / b.episodes if maximize
-                                                    else 1.0 - b.successes / b.episodes),
-        "episodes": b.episodes, "successes": b.successes if maximize else b.episodes - b.successes,
-        "belief_points": list(b.points), "belief_tree_complete": b.complete, "bounded_horizon": b.horizon_used,
-        "engine_partition": b.partition,
-    }
-    return DiscreteOutcome(bracket, notes, details, b.plan_value)
+    return _search_outcome(model, part, horizon, maximize, options or CheckOptions())

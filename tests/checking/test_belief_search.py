@@ -28,32 +28,33 @@ def _model(T, O, en, b0, yes, no) -> VarPomdp:
                     enabled=en)
 
 
-def _search(model, horizon, seconds=2.0):
-    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], horizon, maximize=True)
-    return search.BeliefSearch(model, part, horizon, search.Budget(time_limit=seconds)).run()
+def _search(model, horizon, maximize=True, seconds=2.0):
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], horizon, maximize=maximize)
+    return search.BeliefSearch(model, part, horizon, search.Budget(time_limit=seconds), maximize).run()
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10**6), S=st.integers(2, 4), A=st.integers(1, 2), k=st.integers(0, 4),
-       goal_action=st.booleans())
-def test_bounded_bracket_contains_the_brute_force_value(seed, S, A, k, goal_action):
+       goal_action=st.booleans(), maximize=st.booleans())
+def test_bounded_bracket_contains_the_brute_force_value(seed, S, A, k, goal_action, maximize):
     T, O, en, b0, yes, no = random_pomdp(seed, S, A, goal_action=goal_action)
-    r = _search(_model(T, O, en, b0, yes, no), k)
-    want = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(), k, True)
+    r = _search(_model(T, O, en, b0, yes, no), k, maximize)
+    want = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(), k, maximize)
     assert r.lower - 1e-9 <= want <= r.upper + 1e-9
     assert r.upper - r.lower < 1e-6      # tiny belief trees are explored completely
 
 
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10**6), S=st.integers(2, 4), A=st.integers(1, 2), goal_action=st.booleans())
-def test_unbounded_bracket_between_bounded_oracles(seed, S, A, goal_action):
-    """P(reach by K) <= P(reach ever) <= P(not caught in no by K)."""
+@given(seed=st.integers(0, 10**6), S=st.integers(2, 4), A=st.integers(1, 2), goal_action=st.booleans(),
+       maximize=st.booleans())
+def test_unbounded_bracket_between_bounded_oracles(seed, S, A, goal_action, maximize):
+    """P(reach by K) <= P(reach ever) <= P(not caught in no by K), for either optimum."""
     K = 5
     T, O, en, b0, yes, no = random_pomdp(seed, S, A, goal_action=goal_action)
-    r = _search(_model(T, O, en, b0, yes, no), None)
+    r = _search(_model(T, O, en, b0, yes, no), None, maximize)
     args = (T.tolist(), O.tolist(), en.tolist(), b0.tolist())
-    reach_k = optimal_value(*args, yes.tolist(), no.tolist(), K, True)
-    not_no_k = 1.0 - optimal_value(*args, no.tolist(), yes.tolist(), K, False)
+    reach_k = optimal_value(*args, yes.tolist(), no.tolist(), K, maximize)
+    not_no_k = 1.0 - optimal_value(*args, no.tolist(), yes.tolist(), K, not maximize)
     assert r.upper >= reach_k - 1e-9
     assert r.lower <= not_no_k + 1e-9
     assert r.lower <= r.upper
@@ -99,6 +100,7 @@ def test_time_limit_gives_a_sound_bracket_at_once():
 @pytest.mark.parametrize("name, formula, value", [
     # values of Storm 2.0 (belief exploration, exact: the unfolding completes) on the same files
     ("crypt3.drn", 'Pmax=? [ F "goal" ]', 1 / 2),
+    ("crypt3.drn", 'Pmin=? [ F "goal" ]', 1 / 2),
     ("4x4grid-avoid.drn", 'Pmax=? [ !"bad" U "goal" ]', 13 / 14),
 ])
 def test_benchmark_models_are_exact(name, formula, value):

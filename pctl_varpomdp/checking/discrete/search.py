@@ -68,7 +68,7 @@ class SearchResult:
     ``solves`` graph solves, ``iterations`` value-iteration sweeps in all, ``alphas`` vectors,
     ``complete`` (every reachable belief explored), ``stopped`` why the search ended,
     ``grid_resolution`` of the grid upper bound used (0: none),
-    ``mdp_upper`` the fully observable bound, ``seconds`` spent."""
+    ``mdp_value`` the fully observable bound, ``seconds`` spent."""
 
     lower: float
     upper: float
@@ -81,7 +81,7 @@ class SearchResult:
     complete: bool
     stopped: str
     grid_resolution: int
-    mdp_upper: float
+    mdp_value: float
     seconds: float
 
 
@@ -199,18 +199,23 @@ class _Model:
 
 
 class _Alphas:
+    """Plan vectors, each the state values of a real conditional plan (a lower bound of ``Pmax``,
+    an upper bound of ``Pmin``): ``GT`` (S, n) (state-major, so the rows of a support are
+    contiguous), the plan's first action (-1: any observation-based continuation) and horizon
+    ``h``.  Maximising, a vector of an h-step plan bounds every node with k >= h steps to go
+    (more steps only reach more); minimising, with k <= h.  Vector 0 is the trivial plan: 0
+    (maximising, reaches nothing for sure) or 1 (minimising), valid everywhere."""
 
-
-    """Lower-bound vectors, each the state values of a real plan: ``GT`` (S, n) (state-major, so
-    the rows of a support are contiguous), the plan's first action (-1: any observation-based
-    continuation) and horizon (UNBOUNDED: no limit)."""
-
-    def __init__(self, S: int, cap: int):
+    def __init__(self, S: int, cap: int, maximize: bool):
+        self.maximize = maximize
         self.GT = np.zeros((S, cap))
         self.first = np.full(cap, -1, np.int64)
         self.h = np.zeros(cap, np.int64)
+        if not maximize:
+            self.GT[:, 0] = 1.0
+            self.h[0] = UNBOUNDED
         self.used = np.zeros(cap, np.int64)
-        self.n = 1                         # vector 0: the zero plan (reaches nothing), valid everywhere
+        self.n = 1
         self.clock = 0
 
     def best(self, idx: np.ndarray, p: np.ndarray, k: int, avail: np.ndarray) -> tuple[float, int]:
@@ -218,12 +223,20 @@ class _Alphas:
         n = self.n
         vals = p @ self.GT[idx, :n]
         first = self.first[:n]
-        ok = (self.h[:n] <= k) & ((first < 0) | avail[np.maximum(first, 0)])
-        vals = np.where(ok, vals, -1.0)
-        i = int(np.argmax(vals))
+        fits = self.h[:n] <= k if self.maximize else self.h[:n] >= k
+        ok = fits & ((first < 0) | avail[np.maximum(first, 0)])
+        if self.maximize:
+            i = int(np.argmax(np.where(ok, vals, -1.0)))
+            value = max(float(vals[i]), 0.0)
+        else:
+            i = int(np.argmin(np.where(ok, vals, 2.0)))
+            value = min(float(vals[i]), 1.0)
         self.clock += 1
         self.used[i] = self.clock
-        return max(float(vals[i]), 0.0), i
+        return value, i
+
+    def better(self, value: float, than: float) -> bool:
+        return value > than + 1e-12 if self.maximize else value < than - 1e-12
 
     def add(self, alpha: np.ndarray, first: int, h: int) -> None:
         if self.n < self.GT.shape[1]:
@@ -242,14 +255,15 @@ class BeliefSearch:
     ``model`` a discrete-observation POMDP, ``part`` the until partition (Prob0/Prob1 done),
     ``horizon`` None (unbounded) or k >= 0."""
 
-    def __init__(self, model, part: Partition, horizon: int | None, budget: Budget):
+    def __init__(self, model, part: Partition, horizon: int | None, budget: Budget, maximize: bool = True):
+        self.maximize = maximize
         self.m = _Model(model, part)
         self.model, self.part, self.budget = model, part, budget
         self.horizon = UNBOUNDED if horizon is None else int(horizon)
         S = self.m.S
         self._corners(model, part, horizon)
         cap = int(min(4096, max(16, budget.memory_limit * 2 ** 20 * 0.15 / (8 * S))))
-        self.alphas = _Alphas(S, cap)
+        self.alphas = _Alphas(S, cap, maximize)
         self._memoryless()
         self.dense = np.zeros(S)
         self.grid = None
@@ -268,7 +282,8 @@ class BeliefSearch:
         self.rho = _Grow(np.float64)         # largest path probability seen to each node
         self.heap: list = []                 # unexpanded nodes by -(rho x gap), for stuck trials
         self.pair_src, self.pair_act = _Grow(np.int64), _Grow(np.int64)
-        self.pair_r, self.pair_kap, self.pair_lost = _Grow(np.float64), _Grow(np.float64), _Grow(np.float64)
+        self.pair_r, self.pair_lost = _Grow(np.float64), _Grow(np.float64)
+        self.pair_kap, self.pair_kap_lo = _Grow(np.float64), _Grow(np.float64)
         self.e_pair, self.e_dst, self.e_w = _Grow(np.int64), _Grow(np.int64), _Grow(np.float64)
         self.buckets: dict[int, _Bucket] = {}
         self.bytes = 0
@@ -279,15 +294,17 @@ class BeliefSearch:
 
     # ------------------------------------------------------------------ bounds of single beliefs
     def _corners(self, model, part: Partition, horizon: int | None) -> None:
-        """Corner values per steps to go: the fully observable unbounded upper value, capped by the
-        k-step value for bounded nodes (``self.corner_k`` (k+1, S), row k)."""
-        vals = mdp.unbounded_until(model, part, maximize=True)
-        c = np.where(part.yes, 1.0, np.where(part.no, 0.0, np.minimum(vals.upper, 1.0)))
+        """Corner values per steps to go: the fully observable value (knowing the state only helps
+        either optimiser: an upper bound of ``Pmax``, a lower bound of ``Pmin``), for bounded nodes
+        the k-step value, capped by the unbounded one when maximising (``self.corner_k`` (k+1, S))."""
+        vals = mdp.unbounded_until(model, part, maximize=self.maximize)
+        side = np.minimum(vals.upper, 1.0) if self.maximize else np.maximum(vals.lower, 0.0)
+        c = np.where(part.yes, 1.0, np.where(part.no, 0.0, side))
         self.corner = c
         self.corner_k = None
         if horizon is not None:
-            seq = mdp.bounded_until_sequence(model, part, int(horizon), maximize=True)
-            self.corner_k = np.minimum(seq, c[None, :])
+            seq = mdp.bounded_until_sequence(model, part, int(horizon), maximize=self.maximize)
+            self.corner_k = np.minimum(seq, c[None, :]) if self.maximize else seq
 
     def _c(self, k: int) -> np.ndarray:
         return self.corner if k == UNBOUNDED else self.corner_k[k]
@@ -296,7 +313,9 @@ class BeliefSearch:
         return self.m.enabled[idx].all(0)
 
     def _sawtooth(self, z: int, k: int, idx: np.ndarray, p: np.ndarray) -> float:
-        """Sawtooth upper bound at belief (idx, p) from the points of observation ``z``."""
+        """Sawtooth bound at belief (idx, p) from the points of observation ``z``: from above for
+        the convex ``Pmax`` (points with their upper values), from below for the concave ``Pmin``
+        (points with their lower values; ``V(b) >= c . b + phi_i (v_i - c . b_i)``)."""
         c = self._c(k)
         base = float(c[idx] @ p)
         b = self.buckets.get(z)
@@ -308,11 +327,13 @@ class BeliefSearch:
         phi = np.minimum.reduceat(d[pidx] / pp, start)
         cb = np.add.reduceat(c[pidx] * pp, start)
         d[idx] = 0.0
-        gap = self.U.data[b.node.view()] - cb
-        ok = (b.k.view() >= k) & (gap < 0) & (phi > 0)
-        if not ok.any():
-            return base
-        return base + min(0.0, float((phi[ok] * gap[ok]).min()))
+        if self.maximize:
+            gap = self.U.data[b.node.view()] - cb
+            ok = (b.k.view() >= k) & (gap < 0) & (phi > 0)
+            return base + min(0.0, float((phi[ok] * gap[ok]).min())) if ok.any() else base
+        gap = self.L.data[b.node.view()] - cb
+        ok = (b.k.view() <= k) & (gap > 0) & (phi > 0)
+        return base + max(0.0, float((phi[ok] * gap[ok]).max())) if ok.any() else base
 
     # ------------------------------------------------------------------ graph
     def _node(self, z: int, k: int, idx: np.ndarray, p: np.ndarray) -> tuple[int, float, float]:
@@ -321,7 +342,10 @@ class BeliefSearch:
         n = self.key.get(key)
         c = self._c(k)
         if n is not None:
-            return (n,) + identify(p, self.np_[n], c[idx])
+            phi, kappa = identify(p, self.np_[n], c[idx])
+            # maximising, the remainder counts at the corners on the upper side; minimising, at the
+            # corners on the lower side and at 1 on the upper side (the rep's plan applied to b)
+            return n, phi, kappa if self.maximize else 1.0 - phi, 0.0 if self.maximize else kappa
         n = len(self.nidx)
         self.key[key] = n
         self.nidx.append(idx)
@@ -330,11 +354,14 @@ class BeliefSearch:
         self.nk.extend([k])
         if k == 0:
             up = lo = 0.0
-        else:
+        elif self.maximize:
             up = self._sawtooth(z, k, idx, p)
             if self.grid is not None:
                 up = min(up, self.grid.bound(idx, p))
             lo = min(self.alphas.best(idx, p, k, self._avail(idx))[0], up)
+        else:
+            lo = self._sawtooth(z, k, idx, p)
+            up = max(self.alphas.best(idx, p, k, self._avail(idx))[0], lo)
         self.U.extend([up])
         self.L.extend([lo])
         self.expanded.extend([k == 0])
@@ -342,7 +369,7 @@ class BeliefSearch:
         self.rho.extend([0.0])
         self.succ.append(None)
         self.bytes += NODE_BYTES + 16 * idx.size
-        return n, 1.0, 0.0
+        return n, 1.0, 0.0, 0.0
 
     def _root(self) -> None:
         """Node 0: the initial belief before its observation, one action that observes."""
@@ -365,14 +392,15 @@ class BeliefSearch:
 
     def _edges(self, n: int, acts, r, lost, groups, k) -> None:
         """Record the pairs of node ``n`` (local actions ``acts``, rewards ``r``) and their edges."""
-        pair, dst, wt, kap = [], [], [], np.zeros(len(acts))
+        pair, dst, wt, kap, kap_lo = [], [], [], np.zeros(len(acts)), np.zeros(len(acts))
         for i, g in enumerate(groups):
             for z, idx, pz, b in g:
-                d, phi, kappa = self._node(z, k, idx, b)
+                d, phi, kappa, kappa_lo = self._node(z, k, idx, b)
                 pair.append(i)
                 dst.append(d)
                 wt.append(pz * phi)
                 kap[i] += pz * kappa
+                kap_lo[i] += pz * kappa_lo
         pair, dst, wt = np.array(pair, np.int64), np.array(dst, np.int64), np.array(wt)
         reach = self.rho.data[n] * wt
         for d, q in zip(dst.tolist(), reach.tolist()):
@@ -388,8 +416,9 @@ class BeliefSearch:
         self.pair_r.extend(r)
         self.pair_lost.extend(lost)
         self.pair_kap.extend(kap)
+        self.pair_kap_lo.extend(kap_lo)
         self.bytes += 24 * len(dst) + 32 * len(acts)
-        self.succ[n] = (acts, r, kap, pair, dst, wt)
+        self.succ[n] = (acts, r, kap, kap_lo, pair, dst, wt)
         self.has_succ.data[n] = True
 
     def _expand(self, n: int) -> None:
@@ -402,26 +431,28 @@ class BeliefSearch:
         self.bytes += 16 * idx.size
 
     def _q(self, n: int):
-        acts, r, kap, pair, dst, w = self.succ[n]
+        acts, r, kap, kap_lo, pair, dst, w = self.succ[n]
         qU = r + kap + np.bincount(pair, weights=w * self.U.data[dst], minlength=acts.size)
-        qL = r + np.bincount(pair, weights=w * self.L.data[dst], minlength=acts.size)
+        qL = r + kap_lo + np.bincount(pair, weights=w * self.L.data[dst], minlength=acts.size)
         return qU, qL
 
     def _backup(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         qU, qL = self._q(n)
-        self.U.data[n] = min(self.U.data[n], float(qU.max()))
-        self.L.data[n] = min(self.U.data[n], max(self.L.data[n], float(qL.max())))
+        best = np.max if self.maximize else np.min
+        self.U.data[n] = min(self.U.data[n], float(best(qU)))
+        self.L.data[n] = min(self.U.data[n], max(self.L.data[n], float(best(qL))))
         return qU, qL
 
     # ------------------------------------------------------------------ lower vectors
-    def _alpha_backup(self, n: int, qL: np.ndarray) -> None:
-        """Add the vector of "play the action best for the lower bound, then after each
-        observation the best valid vector there" when it beats the current ones at the node."""
+    def _alpha_backup(self, n: int, qU: np.ndarray, qL: np.ndarray) -> None:
+        """Add the vector of "play the action best for the plan side (the lower bound of Pmax, the
+        upper of Pmin), then after each observation the best valid vector there" when it beats
+        the current ones at the node."""
         k = int(self.nk.data[n])
         if n == 0 or k == 0:
             return
-        acts, r, kap, pair, dst, w = self.succ[n]
-        i = int(np.argmax(qL))
+        acts, r, kap, kap_lo, pair, dst, w = self.succ[n]
+        i = int(np.argmax(qL)) if self.maximize else int(np.argmin(qU))
         a = int(acts[i])
         choice = np.zeros(self.m.Z, np.int64)          # vector 0 (the zero plan) after unseen observations
         nk = k if k == UNBOUNDED else k - 1
@@ -435,7 +466,7 @@ class BeliefSearch:
         alpha = m.per_action[a] @ W
         alpha = np.where(m.maybe, np.minimum(alpha, 1.0), 0.0)
         idx, p = self.nidx[n], self.np_[n]
-        if float(alpha[idx] @ p) > self.alphas.best(idx, p, k, self._avail(idx))[0] + 1e-12:
+        if self.alphas.better(float(alpha[idx] @ p), self.alphas.best(idx, p, k, self._avail(idx))[0]):
             self.alphas.add(alpha, a, k)             # a plan of k steps (UNBOUNDED: of any length)
 
     def _memoryless(self) -> None:
@@ -448,9 +479,9 @@ class BeliefSearch:
             return
         S, A = m.S, m.A
         q = (m.P @ self.corner).reshape(A, S).T                          # (S, A)
-        q = np.where(m.enabled, q, -np.inf)
+        sign = 1.0 if self.maximize else -1.0
         Zq = np.zeros((m.Z, A))
-        np.add.at(Zq, m.obs_of, np.where(np.isfinite(q), q, 0.0))
+        np.add.at(Zq, m.obs_of, np.where(m.enabled, sign * q, 0.0))
         greedy = np.argmax(np.where(self.model.observation_enabled, Zq, -np.inf), axis=1)[m.obs_of]
         rows_g = greedy * S + np.arange(S)
         policies = [sp.csr_array(m.P[rows_g])]
@@ -461,7 +492,7 @@ class BeliefSearch:
         yes = m.yes.astype(float)
         for chain in policies:
             if self.horizon == UNBOUNDED:
-                v = chain_reach(chain, m.yes, m.maybe)
+                v = chain_reach(chain, m.yes, m.maybe, upper=not self.maximize)
                 if v is not None:
                     self.alphas.add(v, -1, UNBOUNDED)
                 continue
@@ -491,8 +522,8 @@ class BeliefSearch:
                 break
             path.append(n)
             on_path.add(n)
-            acts, r, kap, pair, dst, w = self.succ[n]
-            # the action best for the upper bound, then the successor with the largest weighted gap;
+            acts, r, kap, kap_lo, pair, dst, w = self.succ[n]
+            # the action best for the optimistic bound (upper of Pmax, lower of Pmin), then the successor with the largest weighted gap;
             # successors already on the trial are skipped (a belief loop would hold the trial
             # forever: its upper bound falls only when the graph solve deflates it)
             score = w * (self.U.data[dst] - self.L.data[dst])
@@ -503,14 +534,17 @@ class BeliefSearch:
             live = np.flatnonzero(best > 0)
             if live.size == 0:
                 break
-            top = live[qU[live] >= qU[live].max() - 1e-12]
+            if self.maximize:
+                top = live[qU[live] >= qU[live].max() - 1e-12]
+            else:
+                top = live[qL[live] <= qL[live].min() + 1e-12]
             i = int(top[np.argmax(best[top])])
             j = int(np.flatnonzero(pair == i)[np.argmax(np.where(pair == i, score, -1.0)[pair == i])])
             rho *= w[j]
             n = int(dst[j])
         for n in reversed(path):
-            _, qL = self._backup(n)
-            self._alpha_backup(n, qL)
+            qU, qL = self._backup(n)
+            self._alpha_backup(n, qU, qL)
         self.trials += 1
 
     def _expand_best(self, count: int) -> None:
@@ -533,8 +567,10 @@ class BeliefSearch:
                 self.e_dst.view(), self.e_w.view(), np.flatnonzero(~self.has_succ.data[:N]), max_sweeps)
         r = self.pair_r.view()
         lost = self.pair_lost.view()
-        up = solve_graph(*args, gain=r + self.pair_kap.view(), lost=lost, front_value=self.U.data[:N])
-        lo = solve_graph(*args, gain=r, lost=lost, front_value=self.L.data[:N])
+        up = solve_graph(*args, gain=r + self.pair_kap.view(), lost=lost, front_value=self.U.data[:N],
+                         maximize=self.maximize)
+        lo = solve_graph(*args, gain=r + self.pair_kap_lo.view(), lost=lost, front_value=self.L.data[:N],
+                         maximize=self.maximize)
         self.iterations += up.iterations + lo.iterations
         self.U.data[:N] = np.minimum(self.U.data[:N], up.upper[:N])
         self.L.data[:N] = np.minimum(self.U.data[:N], np.maximum(self.L.data[:N], lo.lower[:N]))
@@ -586,7 +622,7 @@ class BeliefSearch:
             if self.bytes * 3 > mem_bytes or peak_memory_mib() > 0.8 * b.memory_limit:
                 stopped = "memory limit"
                 break
-            if grid_at is not None and now >= grid_at:
+            if grid_at is not None and now >= grid_at and self.maximize:
                 grid_at = None
                 self._grid_phase(now + 0.25 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
                 continue
@@ -608,7 +644,7 @@ class BeliefSearch:
         return SearchResult(lower=float(self.L.data[0]), upper=float(self.U.data[0]), nodes=len(self.nidx),
                             expanded=int(self.expanded.view().sum()), trials=self.trials, solves=self.solves,
                             iterations=self.iterations, alphas=self.alphas.n, complete=self._closed(),
-                            stopped=stopped, grid_resolution=self.grid_resolution, mdp_upper=float(self.corner[self.nidx[0]] @ self.np_[0]),
+                            stopped=stopped, grid_resolution=self.grid_resolution, mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
                             seconds=time.monotonic() - t0)
 
     def _closed(self) -> bool:
@@ -630,7 +666,7 @@ def identify(b: np.ndarray, rep: np.ndarray, c: np.ndarray) -> tuple[float, floa
 
 
 def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, max_sweeps: int, *,
-                gain, lost, front_value) -> mdp.UnboundedValues:
+                gain, lost, front_value, maximize: bool = True) -> mdp.UnboundedValues:
     """Interval iteration with end-component deflation on a finite graph of N nodes.
 
     Pair i (node ``pair_src[i]``, action ``pair_act[i]`` < A) moves to node ``e_dst[j]`` with
@@ -663,18 +699,19 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
     left[sink] = False
     right = np.zeros(N + 2, bool)
     right[goal] = True
-    part = until_partition(g, left, right, None, maximize=True)
-    return mdp.unbounded_until(g, part, maximize=True, max_iterations=max_sweeps)
+    part = until_partition(g, left, right, None, maximize=maximize)
+    return mdp.unbounded_until(g, part, maximize=maximize, max_iterations=max_sweeps)
 
 
-def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray | None:
-    """(S,) a sound lower bound on the probability of reaching ``yes`` through ``maybe`` in the
-    Markov chain ``P`` (S, S), or None when no undecided state reaches yes.
+def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool = False) -> np.ndarray | None:
+    """(S,) a sound lower (``upper``: upper) bound on the probability of reaching ``yes`` through
+    ``maybe`` in the Markov chain ``P`` (S, S), or None when no undecided state reaches yes.
 
-    On the states that reach yes (all transient) the value ``x`` solves ``(I - P) x = P 1_yes``
-    and the expected time to leave them ``h`` solves ``(I - P) h = 1``.  ``v = x - m h`` satisfies
-    ``v <= P v + P 1_yes`` with slack ``m`` wherever the solve's residual is below ``m``, and a
-    sub-fixpoint on transient states lies below the value, whatever the rounding of the solve."""
+    On the states that reach yes (all transient; the others have value 0 exactly) the value ``x``
+    solves ``(I - P) x = P 1_yes`` and the expected time to leave them ``h`` solves
+    ``(I - P) h = 1``.  ``v = x - m h`` satisfies ``v <= P v + P 1_yes`` with slack ``m`` wherever
+    the solve's residual is below ``m``; a sub-fixpoint on transient states lies below the value
+    (a super-fixpoint ``x + m h`` above it), whatever the rounding of the solve."""
     from scipy.sparse import csgraph
     from scipy.sparse.linalg import splu
 
@@ -702,7 +739,7 @@ def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarr
         return None
     for margin in (1e-12, 1e-10, 1e-8):
         v = np.where(yes, 1.0, 0.0)
-        v[t] = np.clip(x - margin * h, 0.0, 1.0)
-        if np.all(v[t] <= Mt @ v):
+        v[t] = np.clip(x + margin * h if upper else x - margin * h, 0.0, 1.0)
+        if np.all(v[t] >= Mt @ v) if upper else np.all(v[t] <= Mt @ v):
             return v
     return None
