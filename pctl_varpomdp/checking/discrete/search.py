@@ -48,6 +48,8 @@ from pctl_varpomdp.model._parts import gather_rows
 
 UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
 DECIMALS = 12                          # beliefs equal to this many decimals (same support) share a node
+SOLVE_SHARE = 0.08                     # of the time limit, kept for the final graph solve
+MEMORYLESS_SHARE = 0.15               # of the time limit, for improving the memoryless policy
 MAX_RESOLUTION = 64                    # finest grid tried
 EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
 NODE_BYTES = 600                       # bookkeeping of one node beyond its arrays (dicts, lists)
@@ -256,6 +258,7 @@ class BeliefSearch:
     ``horizon`` None (unbounded) or k >= 0."""
 
     def __init__(self, model, part: Partition, horizon: int | None, budget: Budget, maximize: bool = True):
+        self.t0 = time.monotonic()           # the budget counts from here (corners and policies included)
         self.maximize = maximize
         self.m = _Model(model, part)
         self.model, self.part, self.budget = model, part, budget
@@ -470,10 +473,13 @@ class BeliefSearch:
             self.alphas.add(alpha, a, k)             # a plan of k steps (UNBOUNDED: of any length)
 
     def _memoryless(self) -> None:
-        """Vectors of memoryless observation-based policies (deterministic observations): per
-        observation the action best on average for the fully observable upper values, and the
-        uniform choice; each evaluated on the induced chain (unbounded: a sub-fixpoint, hence
-        sound; ``U<=k``: the j-step values for j = 1, 2, 4, ..., k)."""
+        """Vectors of memoryless observation-based policies (deterministic observations): the
+        uniform choice, and a deterministic choice per observation, started from the action best
+        on average for the fully observable values and improved by coordinate ascent (one
+        observation's action changed at a time, kept when the value at the initial belief
+        improves) for up to MEMORYLESS_SHARE of the time limit.  Each is evaluated on its induced
+        chain: unbounded, a sub-fixpoint (super-fixpoint for Pmin) of the linear solve, hence sound
+        (:func:`chain_reach`); ``U<=k``, the exact j-step values for j = 1, 2, 4, ..., k."""
         m = self.m
         if not m.deterministic:
             return
@@ -482,9 +488,10 @@ class BeliefSearch:
         sign = 1.0 if self.maximize else -1.0
         Zq = np.zeros((m.Z, A))
         np.add.at(Zq, m.obs_of, np.where(m.enabled, sign * q, 0.0))
-        greedy = np.argmax(np.where(self.model.observation_enabled, Zq, -np.inf), axis=1)[m.obs_of]
-        rows_g = greedy * S + np.arange(S)
-        policies = [sp.csr_array(m.P[rows_g])]
+        allowed = self.model.observation_enabled
+        choice = np.argmax(np.where(allowed, Zq, -np.inf), axis=1)
+        choice = self._ascend(choice, allowed, time.monotonic() + MEMORYLESS_SHARE * self.budget.time_limit)
+        policies = [sp.csr_array(m.P[choice[m.obs_of] * S + np.arange(S)])]
         en = m.enabled.astype(float)
         en /= en.sum(1, keepdims=True)
         uni = sum(sp.diags_array(en[:, a]) @ m.P[a * S:(a + 1) * S] for a in range(A))
@@ -503,6 +510,50 @@ class BeliefSearch:
                 v = np.where(m.yes, 1.0, np.where(m.maybe, chain @ v, 0.0))
                 if j in marks:
                     self.alphas.add(np.where(m.maybe, v, 0.0), -1, j)
+
+    def _policy_score(self, choice: np.ndarray) -> float:
+        """Value at the initial belief of the memoryless policy ``choice`` (Z,), to be maximised
+        (``-value`` for Pmin); only a guide for :meth:`_ascend`, the vectors are certified apart."""
+        from scipy.sparse.linalg import splu
+
+        m = self.m
+        P = sp.csr_array(m.P[choice[m.obs_of] * m.S + np.arange(m.S)])
+        sign = 1.0 if self.maximize else -1.0
+        if self.horizon == UNBOUNDED:
+            t = reaching(P, m.yes, m.maybe)          # the other undecided states have value 0
+            if t.size == 0:
+                return sign * float(m.b0 @ m.yes)
+            Pt = P[t]
+            x = splu(sp.csc_array(sp.eye_array(t.size) - Pt[:, t])).solve(Pt @ m.yes.astype(float))
+            if not np.all(np.isfinite(x)):
+                return -np.inf
+            return sign * float(m.b0[t] @ np.clip(x, 0.0, 1.0) + m.b0 @ m.yes)
+        v = m.yes.astype(float)
+        for _ in range(self.horizon):
+            v = np.where(m.yes, 1.0, np.where(m.maybe, P @ v, 0.0))
+        return sign * float(m.b0 @ v)
+
+    def _ascend(self, choice: np.ndarray, allowed: np.ndarray, deadline: float) -> np.ndarray:
+        """Coordinate ascent over deterministic memoryless policies until ``deadline`` or a sweep
+        without improvement."""
+        m = self.m
+        seen = np.unique(m.obs_of[m.maybe])
+        choice = choice.copy()
+        best = self._policy_score(choice)
+        improved = True
+        while improved and time.monotonic() < deadline:
+            improved = False
+            for z in seen.tolist():
+                for a in np.flatnonzero(allowed[z]).tolist():
+                    if a == choice[z] or time.monotonic() >= deadline:
+                        continue
+                    old, choice[z] = choice[z], a
+                    score = self._policy_score(choice)
+                    if score > best + 1e-12:
+                        best, improved = score, True
+                    else:
+                        choice[z] = old
+        return choice
 
     # ------------------------------------------------------------------ search
     def gap(self) -> float:
@@ -585,8 +636,8 @@ class BeliefSearch:
         while time.monotonic() < deadline and M <= MAX_RESOLUTION:
             g = GridUpper(self.m, self.corner, M)
             g.build(deadline, max_nodes)
-            better = self.grid is None or g.root < self.grid.root - EXACT
-            if better:
+            better = g.root < (self.U.data[0] if self.grid is None else self.grid.root) - EXACT
+            if better:      # a grid that does not beat the search at the root is not worth its lookups
                 self.grid, self.grid_resolution = g, M
             if not (g.complete and better) or g.root <= self.L.data[0] + max(self.budget.target_width, EXACT):
                 break
@@ -600,9 +651,10 @@ class BeliefSearch:
             self._backup(0)
 
     def run(self) -> SearchResult:
-        t0 = time.monotonic()
+        t0 = self.t0
         b = self.budget
-        deadline = t0 + b.time_limit
+        # the last graph solve runs after the loop: leave it SOLVE_SHARE of the time
+        deadline = t0 + (1.0 - SOLVE_SHARE) * b.time_limit
         mem_bytes = b.memory_limit * 2 ** 20
         grid_at = t0 + 0.15 * b.time_limit     # trials alone first: many models need no grid
         stopped = "converged"
@@ -619,7 +671,7 @@ class BeliefSearch:
             if now >= deadline:
                 stopped = "time limit"
                 break
-            if self.bytes * 3 > mem_bytes or peak_memory_mib() > 0.8 * b.memory_limit:
+            if self.bytes * 3 > mem_bytes or (self.trials % 16 == 0 and peak_memory_mib() > 0.8 * b.memory_limit):
                 stopped = "memory limit"
                 break
             if grid_at is not None and now >= grid_at and self.maximize:
@@ -640,7 +692,7 @@ class BeliefSearch:
                 if (len(self.nidx), self.U.data[0], self.L.data[0]) == before and self._closed():
                     stopped = "belief graph complete"
                     break
-        self.solve(max_sweeps=100_000)
+        self.solve(max_sweeps=10_000)
         return SearchResult(lower=float(self.L.data[0]), upper=float(self.U.data[0]), nodes=len(self.nidx),
                             expanded=int(self.expanded.view().sum()), trials=self.trials, solves=self.solves,
                             iterations=self.iterations, alphas=self.alphas.n, complete=self._closed(),
@@ -703,6 +755,26 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
     return mdp.unbounded_until(g, part, maximize=maximize, max_iterations=max_sweeps)
 
 
+def reaching(M: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+    """Sorted undecided states of the chain ``M`` (S, S) that reach ``yes`` through undecided
+    states: transient ones, so ``I - M`` restricted to them is non-singular."""
+    from scipy.sparse import csgraph
+
+    S = yes.size
+    rows, cols = M.nonzero()
+    keep = maybe[rows]
+    seeds = np.flatnonzero(yes)
+    if seeds.size == 0:
+        return np.empty(0, np.int64)
+    # reverse edges out of maybe states, plus a super source (node S) into yes
+    rev = sp.csr_array((np.ones(int(keep.sum()) + seeds.size),
+                        (np.concatenate([cols[keep], np.full(seeds.size, S)]),
+                         np.concatenate([rows[keep], seeds]))), shape=(S + 1, S + 1))
+    order = csgraph.breadth_first_order(rev, S, directed=True, return_predecessors=False)
+    t = np.sort(order[order < S])
+    return t[maybe[t]]
+
+
 def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool = False) -> np.ndarray | None:
     """(S,) a sound lower (``upper``: upper) bound on the probability of reaching ``yes`` through
     ``maybe`` in the Markov chain ``P`` (S, S), or None when no undecided state reaches yes.
@@ -712,23 +784,10 @@ def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool
     ``(I - P) h = 1``.  ``v = x - m h`` satisfies ``v <= P v + P 1_yes`` with slack ``m`` wherever
     the solve's residual is below ``m``; a sub-fixpoint on transient states lies below the value
     (a super-fixpoint ``x + m h`` above it), whatever the rounding of the solve."""
-    from scipy.sparse import csgraph
     from scipy.sparse.linalg import splu
 
-    S = yes.size
     M = sp.csr_array(P)
-    rows, cols = M.nonzero()
-    keep = maybe[rows]
-    seeds = np.flatnonzero(yes)
-    if seeds.size == 0:
-        return None
-    # reverse edges out of maybe states, plus a super source (node S) into yes
-    rev = sp.csr_array((np.ones(int(keep.sum()) + seeds.size),
-                        (np.concatenate([cols[keep], np.full(seeds.size, S)]),
-                         np.concatenate([rows[keep], seeds]))), shape=(S + 1, S + 1))
-    order = csgraph.breadth_first_order(rev, S, directed=True, return_predecessors=False)
-    t = np.sort(order[(order < S)])
-    t = t[maybe[t]]
+    t = reaching(M, yes, maybe)
     if t.size == 0:
         return None
     Mt = M[t]
