@@ -21,6 +21,8 @@ def _bracket(r: CheckResult) -> str:
 def _verdict(r: CheckResult) -> str:
     if r.error is not None:
         return "ERROR"
+    if r.interrupted:
+        return f"interrupted ({r.verdict})" if r.verdict else "interrupted"
     return r.verdict or "value"
 
 
@@ -165,14 +167,18 @@ def results_document(model_name: str, results: Iterable[CheckResult], *, model=N
 
 
 def render_json(model_name: str, results: Iterable[CheckResult], *, expectations: Sequence | None = None,
-                model=None) -> str:
+                model=None, unchecked: Sequence[str] | None = None) -> str:
     """Deterministic JSON text (no NaN: non-finite floats become null).
 
     ``expectations`` (``check --expect``): one ``ExpectationOutcome`` or None per result; each
     property then carries ``"expectation": {"expected", "passed", "got"}`` (null without one) and
-    the document ``"expectations_hold"``.
+    the document ``"expectations_hold"``.  ``unchecked`` (an interrupted check): the properties not
+    reached, as ``"unchecked"``, with ``"interrupted": true``.
     """
     doc = results_document(model_name, results, model=model)
+    if unchecked is not None:   # interrupted: the properties after the interrupted one
+        doc["interrupted"] = True
+        doc["unchecked"] = list(unchecked)
     if expectations is not None:
         for entry, outcome in zip(doc["properties"], expectations):
             entry["expectation"] = None if outcome is None else outcome.to_json()

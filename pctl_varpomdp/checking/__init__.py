@@ -14,6 +14,7 @@ _EXPORTS = {
     "CheckOptions": "pctl_varpomdp.checking.options",
     "PbviSettings": "pctl_varpomdp.checking.options",
     "Bracket": "pctl_varpomdp.checking.bracket",
+    "CheckInterrupted": "pctl_varpomdp.checking.interrupt",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

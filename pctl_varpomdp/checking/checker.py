@@ -39,7 +39,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import mdp, observable, propositional, written
+from pctl_varpomdp.checking import interrupt, mdp, observable, propositional, written
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
@@ -189,7 +189,8 @@ class _Checker:
         p = _threshold(node)
         red = _reduce(node.path)
         optimum = _optimum_of_bound(node.comparison)
-        lo, up = self._state_values(red, _FLIP[optimum] if red.negated else optimum).exact_lower_upper()
+        with interrupt.operator(red.negated):
+            lo, up = self._state_values(red, _FLIP[optimum] if red.negated else optimum).exact_lower_upper()
         if self.written_factors is not None:     # both readings of rounded rows (see _as_written)
             s = self._written_shift(red)
             lo, up = np.maximum(lo - s.down, 0.0), np.minimum(up + s.up, 1.0)
@@ -208,9 +209,18 @@ class _Checker:
         """Per-state values of the reduced until / next for ``optimum`` (fully observable models)."""
         if red.kind == "next":
             return observable.next_values(self.model, self.sat(red.right), optimum)
-        part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon,
-                               maximize=optimum == "max")
+        right = self.sat(red.right)
+        part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=optimum == "max")
+        self._offer_partition(right, part)
         return observable.until_values(self.model, part, red.horizon, optimum)
+
+    def _offer_partition(self, right: np.ndarray, part) -> None:
+        """The precomputation's bracket of the until for :mod:`.interrupt`: Sat(phi2) has value 1 and
+        ``no`` value 0 in every reading of the model (unlike Prob1 states of rounded files)."""
+        b0 = self.b0
+        lo, hi = outward(float(b0[right].sum()), 1.0 - float(b0[part.no].sum()), gamma(int(self.support.sum()) + 1))
+        interrupt.offer(lo, max(lo, hi), "the precomputation's bracket (Sat(phi2) and the states that cannot reach "
+                                         "it); no engine bound yet")
 
     def _fully_observable(self, red: _Reduced, optimum: str) -> _Outcome:
         values = self._state_values(red, optimum)
@@ -239,7 +249,9 @@ class _Checker:
         from pctl_varpomdp.checking import pomdp
 
         maximize = optimum == "max"
-        part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
+        right = self.sat(red.right)
+        part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=maximize)
+        self._offer_partition(right, part)
         # every P operator of a property draws its own child of the property's stream
         rng = np.random.default_rng(self.stream.spawn(1)[0])
         b = pomdp.bound_until_pomdp(self.model, part, red.horizon, maximize=maximize, options=self.options, rng=rng)
@@ -280,7 +292,9 @@ class _Checker:
         from pctl_varpomdp.checking import discrete_pomdp
 
         maximize = optimum == "max"
-        part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
+        right = self.sat(red.right)
+        part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=maximize)
+        self._offer_partition(right, part)
         rng = np.random.default_rng(self.stream.spawn(1)[0])
         b = discrete_pomdp.bound_until_discrete(self.model, part, red.horizon, maximize=maximize,
                                                 options=self.options, rng=rng)
@@ -294,16 +308,18 @@ class _Checker:
         """The bracket of one path formula at b0: the one place that dispatches on the model kind."""
         red = _reduce(path)
         until_opt = _FLIP[optimum] if red.negated else optimum
-        if self.model.is_fully_observable:
-            out = self._fully_observable(red, until_opt)
-        # -- discrete-observation POMDPs ------------------------------------------------------
-        elif self.model.is_discrete_pomdp:
-            out = self._discrete_next(red, until_opt) if red.kind == "next" else self._discrete_until(red, until_opt)
-        # -- end discrete-observation POMDPs ------------------------------------------------
-        elif red.kind == "next":
-            out = self._pomdp_next(red, until_opt)
-        else:
-            out = self._pomdp_until(red, until_opt)
+        with interrupt.operator(red.negated):
+            if self.model.is_fully_observable:
+                out = self._fully_observable(red, until_opt)
+            # -- discrete-observation POMDPs ------------------------------------------------------
+            elif self.model.is_discrete_pomdp:
+                out = self._discrete_next(red, until_opt) if red.kind == "next" else \
+                    self._discrete_until(red, until_opt)
+            # -- end discrete-observation POMDPs ------------------------------------------------
+            elif red.kind == "next":
+                out = self._pomdp_next(red, until_opt)
+            else:
+                out = self._pomdp_until(red, until_opt)
         return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
 
     def probability(self, node, name) -> CheckResult:
@@ -417,11 +433,16 @@ class _Checker:
             return dataclasses.replace(res, notes=res.notes + (
                 f"{count} initial states: values per initial state not computed (more than {MAX_INITIAL_STATES})",))
         rows = []
-        for s in np.flatnonzero(init):
-            point = dataclasses.replace(self.model, initial_belief=np.eye(self.model.num_states)[s])
-            r = _Checker(point, self.options, self.stream).probability(node, None)
-            rows.append({"state": self.model.states[s], "verdict": r.verdict, "estimate": r.estimate,
-                         "lower": r.lower, "upper": r.upper})
+        try:
+            for s in np.flatnonzero(init):
+                point = dataclasses.replace(self.model, initial_belief=np.eye(self.model.num_states)[s])
+                r = _Checker(point, self.options, self.stream).probability(node, None)
+                rows.append({"state": self.model.states[s], "verdict": r.verdict, "estimate": r.estimate,
+                             "lower": r.lower, "upper": r.upper})
+        except KeyboardInterrupt:   # the result itself is complete: return it, without the values per state
+            raise interrupt.ResultReady(dataclasses.replace(res, interrupted=True, notes=res.notes + (
+                "interrupted (Ctrl-C) while computing the values per initial state; the bracket above is "
+                "complete",))) from None
         return dataclasses.replace(res, details={**res.details, "per_initial_state": rows})
 
     def _three(self, f, parts: list) -> _Three:
@@ -496,7 +517,30 @@ def _check_one(model, formula, name, values, options, stream) -> CheckResult:
             res = _with_data_needed(model, resolved, name, options, stream, res)
     except PctlVarpomdpError as err:
         res = CheckResult(name=name, formula=str(formula), error=str(err), method="error")
+    except interrupt.ResultReady as ready:
+        raise interrupt.CheckInterrupted([dataclasses.replace(ready.result, seconds=time.perf_counter() - start)]
+                                         ) from None
+    except KeyboardInterrupt as stop:
+        res = _interrupted(formula, name, stop)
+        raise interrupt.CheckInterrupted([dataclasses.replace(res, seconds=time.perf_counter() - start)]) from None
     return dataclasses.replace(res, seconds=time.perf_counter() - start)
+
+
+def _interrupted(formula, name, stop: KeyboardInterrupt) -> CheckResult:
+    """The result of a property stopped by Ctrl-C: a top-level P operator with the bracket its engine
+    reached (:mod:`.interrupt`), its verdict if that bracket already decides it; else no bracket."""
+    text = str(formula)
+    if not isinstance(formula, (ast.ProbBound, ast.ProbQuery)) or not isinstance(stop, interrupt.OperatorInterrupted):
+        return CheckResult(name=name, formula=text, method="interrupted", interrupted=True,
+                           notes=("interrupted (Ctrl-C) before any bracket of this property was reached",))
+    lo, hi = stop.lower, stop.upper
+    verdict = None
+    if isinstance(formula, ast.ProbBound) and isinstance(formula.threshold, ast.Number):
+        verdict = str(decide(formula.comparison, float(formula.threshold.value), lo, hi))
+    quantity = formula.optimum if isinstance(formula, ast.ProbQuery) else _optimum_of_bound(formula.comparison)
+    return CheckResult(name=name, formula=text, verdict=verdict, lower=lo, upper=hi, quantity=quantity or "max",
+                       method="interrupted", interrupted=True,
+                       notes=(f"interrupted (Ctrl-C): the bracket reached so far ({stop.note})",))
 
 
 PROJECTION_BEAM = 128  # beam width of the blind side in data_needed projections
@@ -552,7 +596,8 @@ def check(model, formula_or_text, *, options: CheckOptions | None = None,
     file).  Parse errors raise; a formula that cannot be checked on this model gives
     a result whose ``error`` holds the message.  An invalid model (one ``validate_model`` rejects,
     e.g. a hand-built interval model whose bounds lost the point matrix's sparsity pattern) raises
-    ModelError: its brackets would not be bounds.
+    ModelError: its brackets would not be bounds.  Ctrl-C raises :class:`~.interrupt.CheckInterrupted`
+    carrying the result with the bracket reached so far (``interrupted=True``).
     """
     from pctl_varpomdp.model.io import validate_model
 
@@ -568,7 +613,9 @@ def check_properties(model, pfile, *, options: CheckOptions | None = None,
     """Check every property of a PropertyFile; one result (possibly an error entry) per property.
 
     Property i draws from child i of ``SeedSequence(seed)``, independent of the others.
-    An invalid model raises ModelError, as in :func:`check`.
+    An invalid model raises ModelError, as in :func:`check`.  Ctrl-C raises
+    :class:`~.interrupt.CheckInterrupted` whose ``results`` are the finished properties and the
+    running one, marked ``interrupted`` with the bracket reached so far (see :mod:`.interrupt`).
     """
     from pctl_varpomdp.logic import constant_values
     from pctl_varpomdp.model.io import validate_model
@@ -578,5 +625,12 @@ def check_properties(model, pfile, *, options: CheckOptions | None = None,
     opts = resolve_options(options, settings)
     values = dict(constant_values(pfile, constants))
     streams = property_streams(opts.seed, len(pfile.properties))
-    return [_check_one(model, prop.formula, prop.name, values, opts, s)
-            for prop, s in zip(pfile.properties, streams)]
+    results: list[CheckResult] = []
+    for prop, s in zip(pfile.properties, streams):
+        try:
+            results.append(_check_one(model, prop.formula, prop.name, values, opts, s))
+        except interrupt.CheckInterrupted as stop:
+            raise interrupt.CheckInterrupted(results + stop.results) from None
+        except KeyboardInterrupt:   # between properties: all of the finished ones, none running
+            raise interrupt.CheckInterrupted(results) from None
+    return results

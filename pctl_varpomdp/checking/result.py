@@ -11,7 +11,7 @@ VERDICTS = ("satisfied", "violated", "unknown")
 
 JSON_KEYS = ("name", "formula", "verdict", "estimate", "lower", "upper", "confidence", "eps_B",
              "error_bound", "horizon", "partition", "quantity", "pbvi_value", "method", "notes",
-             "details", "error", "seconds")
+             "details", "error", "interrupted", "seconds")
 
 
 @dataclass(frozen=True)
@@ -23,7 +23,9 @@ class CheckResult:
     propositional formulas).  ``verdict`` is None for ``=?`` queries and for
     errors; ``error`` holds the message when the property could not be checked.
     ``confidence = 1 - details["model_delta"] - details["check_delta"]``.
-    ``seconds`` is the wall time (the one field that differs between runs).
+    ``interrupted``: the check was stopped (Ctrl-C) while this property ran; the bracket is the one
+    reached so far (docs/results.md).  ``seconds`` is the wall time (the one field that differs
+    between runs).
     """
 
     name: str | None
@@ -43,6 +45,7 @@ class CheckResult:
     notes: tuple[str, ...] = ()
     details: Mapping[str, Any] = field(default_factory=dict)
     error: str | None = None
+    interrupted: bool = False
     policy: Any = field(default=None, compare=False, repr=False)  # PBVI policy object (not in the JSON)
     seconds: float | None = field(default=None, compare=False)
 

@@ -2,7 +2,9 @@
 
 PROPS is a property file (.pctl/.props) or the literal text of properties.
 Exit status: 0 all satisfied (queries count as fine), 1 some violated,
-3 some unknown and none violated, 2 bad input or any property errored.
+3 some unknown and none violated, 2 bad input or any property errored, 130
+interrupted (Ctrl-C: the properties checked so far are printed in full, the
+running one with the bracket reached so far, marked interrupted).
 Under ``--expect``: 0 when every ``// RESULT`` expectation holds, 1 otherwise.
 """
 
@@ -145,7 +147,7 @@ def _label(result, i: int) -> str:
 
 
 def run(args) -> int:
-    from pctl_varpomdp.checking import check_properties
+    from pctl_varpomdp.checking import CheckInterrupted, check_properties
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
     from pctl_varpomdp.logic import parse_const_options
@@ -172,19 +174,29 @@ def run(args) -> int:
     if args.plot:
         from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
     options = dataclasses.replace(options, progress=_progress(args))
-    results = check_properties(model, pfile, options=options, constants=constants or None)
+    try:
+        results = check_properties(model, pfile, options=options, constants=constants or None)
+        stopped = False
+    except CheckInterrupted as stop:   # Ctrl-C: print what was checked, the running one as reached so far
+        results, stopped = stop.results, True
     if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()
+    unchecked = [p.name or p.formula for p in pfile.properties[len(results):]] if stopped else []
     for i, r in enumerate(results, 1):
         if r.error is not None:
             print(f"pctl-varpomdp check: error: property {_label(r, i)}: {r.error}", file=sys.stderr)
-    outcomes = compare(pfile.properties, results) if args.expect else None
+    outcomes = compare(pfile.properties[:len(results)], results) if args.expect else None
     name = model.name or Path(args.model).stem
     if args.json:
-        print(render_json(name, results, expectations=outcomes, model=model))
+        print(render_json(name, results, expectations=outcomes, model=model, unchecked=unchecked if stopped else None))
     else:
         print(render_table(results, model=model, name=name))
+    if stopped:
+        print(f"pctl-varpomdp check: interrupted: {sum(not r.interrupted for r in results)} of "
+              f"{len(pfile.properties)} properties checked" + (f"; not checked: {', '.join(map(str, unchecked))}"
+                                                               if unchecked else ""), file=sys.stderr)
+        return 130
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:
