@@ -20,9 +20,14 @@ Unbounded until: for max the statistical/blind side uses the bounded horizon
 bound is P(yes by k) + P(still in maybe at k), planned as a minimisation with
 terminal value 1 on yes ∪ maybe.  The exact relaxation is the MDP's unbounded value.
 
-Bounded horizons above ``MAX_PLANNING_HORIZON``: the policy/blind side plans for that
-prefix (a prefix's P(yes) is a lower bound, its P(not in no) an upper one); the fully
-observable side keeps the full horizon.
+Bounded horizons above ``MAX_PLANNING_HORIZON`` (any horizon, up to 10^9 and beyond, at a
+cost independent of it): the value is monotone in the horizon (yes and no are absorbing), so
+every side is computed for a horizon r <= k whose bound holds for *every* horizon >= r.  r is the
+first rung of ``UNBOUNDED_LADDER`` at which the fully observable bounded value at b0 is provably
+within ``LADDER_TOLERANCE`` of the unbounded one (the bracket of every horizon past r is then the
+same), else ``MAX_PLANNING_HORIZON``.  For max: upper = the unbounded fully observable value (>= the
+value at every horizon), lower = a policy's / the blind sequence's P(yes by r); for min: lower = the
+fully observable (MDP, QMDP) value at r, upper = a policy's P(yes by r) + P(still undecided at r).
 
 Interval models: the exact sides use robust values (worst case for the side that
 must hold for every model), so the bracket holds for every model inside the
@@ -68,7 +73,8 @@ from pctl_varpomdp.errors import CheckError
 MEMORY_LIMIT = 1.5e9  # bytes PBVI may need (dense transitions, per-stage sample whitening)
 UNBOUNDED_LADDER = (10, 20, 40, 80)
 LADDER_TOLERANCE = 0.005  # bounded value this close to the unbounded one: the ladder stops
-MAX_PLANNING_HORIZON = 256  # longer bounded horizons: the policy/blind side plans for a prefix
+MAX_PLANNING_HORIZON = 256  # longer bounded horizons: every side is computed for a prefix
+ANY_HORIZON_ITERATIONS = 10_000  # interval-iteration sweeps behind a long horizon's convergence test
 
 
 # ------------------------------------------------------------------ records
@@ -162,13 +168,64 @@ def _error_model_text(model, mode: str) -> str:
             "cover; not a bound with respect to the true model")
 
 
-def _adaptive_horizon(model, part, maximize: bool, nature: str, target: float) -> int:
+def _converged_horizon(model, part, maximize: bool, nature: str, target: float) -> int | None:
+    """First rung of ``UNBOUNDED_LADDER`` whose fully observable bounded value at b0 is within
+    ``LADDER_TOLERANCE`` of ``target`` (the unbounded value), None if none is."""
     b0 = model.initial_belief
     for k in UNBOUNDED_LADDER:
         v = float(b0 @ mdp.bounded_until_values(model, part, k, maximize=maximize, nature=nature))
         if abs(target - v) <= LADDER_TOLERANCE:
             return k
-    return UNBOUNDED_LADDER[-1]
+    return None
+
+
+def _adaptive_horizon(model, part, maximize: bool, nature: str, target: float) -> int:
+    return _converged_horizon(model, part, maximize, nature, target) or UNBOUNDED_LADDER[-1]
+
+
+def _long_horizon(model, part, k: int, maximize: bool) -> tuple[int, Relaxation, str]:
+    """A bounded horizon ``k`` > MAX_PLANNING_HORIZON: (prefix r, a fully observable bound valid for
+    every horizon >= r, the note saying how r was chosen), at a cost independent of ``k``.
+
+    Max: the unbounded value bounds every horizon from above.  Min: the r-step value bounds every
+    longer horizon from below.  r: where the bounded value has provably converged (it lies between
+    the r-step value and the unbounded upper iterate, within LADDER_TOLERANCE), else the planner's limit.
+    """
+    nature = _nature(model, "max" if maximize else "min")
+    unbounded = relaxation_side(model, part, None, maximize=True, max_iterations=ANY_HORIZON_ITERATIONS) \
+        if maximize else None
+    if maximize:
+        upper = unbounded.value
+    else:  # the unbounded minimum's upper iterate: only the convergence test uses it
+        r = mdp.unbounded_until(model, part, maximize=False, nature=nature, max_iterations=ANY_HORIZON_ITERATIONS)
+        upper = float(model.initial_belief @ r.upper)
+    rung = _converged_horizon(model, part, maximize, nature, upper)
+    if rung is not None:
+        why = (f"the fully observable value has converged by {rung} steps (within {LADDER_TOLERANCE} of "
+               "the unbounded one at b0)")
+    else:
+        rung = MAX_PLANNING_HORIZON
+        why = (f"the fully observable value had not converged by {UNBOUNDED_LADDER[-1]} steps, so the "
+               f"planner's limit {rung} is used")
+    if maximize:
+        # also an upper bound for every horizon >= rung: the best probability of not being in no
+        # after rung steps (no is absorbing); tighter where the interval iteration stopped early
+        swapped = Partition(yes=part.no, no=part.yes, maybe=part.maybe)
+        into_no = mdp.bounded_until_values(model, swapped, rung, maximize=False, nature=nature)
+        err = _state_error(model, rung) + gamma(model.num_states + 1)
+        survive = min(_sound(1.0 - float(model.initial_belief @ into_no), err, upward=True), 1.0)
+        relax = dataclasses.replace(unbounded, value=min(unbounded.value, survive))
+    else:
+        relax = relaxation_side(model, part, rung, maximize=False)
+    sides = ("upper: the smaller of the unbounded fully observable value and the best probability of "
+             f"not having failed after {rung} steps; lower: a policy's / the blind sequence's "
+             f"P(yes within {rung} steps)" if maximize else
+             f"lower: the fully observable value for {rung} steps; upper: a policy's / the blind "
+             f"sequence's P(yes within {rung} steps) + P(still undecided after {rung} steps)")
+    note = (f"horizon {k}: {why}; every side is computed for {rung} steps in a form that bounds every "
+            f"horizon >= {rung} (the value only grows with the horizon), so any such horizon gets this "
+            f"bracket ({sides})")
+    return rung, dataclasses.replace(relax, notes=()), note
 
 
 def _pbvi_memory(model, options: CheckOptions, horizon: int) -> float:
@@ -187,12 +244,15 @@ def _sound(value: float, error: float, upward: bool) -> float:
 
 
 # ------------------------------------------------------------------ the three sides
-def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bool) -> Relaxation:
-    """Fully observable (exact) bound at b0: upper for max, lower for min, rounded outward."""
+def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bool,
+                    max_iterations: int = 100_000) -> Relaxation:
+    """Fully observable (exact) bound at b0: upper for max, lower for min, rounded outward.
+
+    ``max_iterations``: sweeps of the unbounded interval iteration (its iterates are sound at every sweep)."""
     b0 = np.asarray(model.initial_belief, dtype=float)
     nature = _nature(model, "max" if maximize else "min")
     if horizon is None:
-        r = mdp.unbounded_until(model, part, maximize=maximize, nature=nature)
+        r = mdp.unbounded_until(model, part, maximize=maximize, nature=nature, max_iterations=max_iterations)
         err = _state_error(model, r.iterations)
         lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, err)
         bound = hi if maximize else lo
@@ -323,9 +383,12 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
         raise CheckError(f"horizon must be a non-negative integer or None, got {horizon!r}")
     rng = rng if rng is not None else np.random.default_rng(opts.seed)
     notes: list[str] = []
-    relax = relaxation_side(model, part, horizon, maximize=maximize)
-    notes.extend(relax.notes)
-    if horizon is None:
+    long = horizon is not None and int(horizon) > MAX_PLANNING_HORIZON
+    if long:
+        k, relax, note = _long_horizon(model, part, int(horizon), maximize)
+        notes.append(note)
+    elif horizon is None:
+        relax = relaxation_side(model, part, None, maximize=maximize)
         k = opts.unbounded_horizon or _adaptive_horizon(model, part, maximize,
                                                         _nature(model, "max" if maximize else "min"),
                                                         relax.other_side)
@@ -334,16 +397,11 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
                      + "; the fully observable side is the unbounded MDP value")
     else:
         k = int(horizon)
-        if k > MAX_PLANNING_HORIZON:
-            # Blind search, belief sets and PBVI are linear in k (and the beam stores k value
-            # vectors): plan for a prefix instead.  A prefix's P(yes by k') is a lower bound for
-            # k (yes is absorbing) and P(not in no at k') an upper one (no is absorbing).
-            notes.append(f"horizon {k} is longer than the planner's limit {MAX_PLANNING_HORIZON}: the "
-                         f"policy/blind side plans for the first {MAX_PLANNING_HORIZON} steps"
-                         + ("" if maximize else " (value P(yes by then) + P(still undecided then))")
-                         + f"; the fully observable side is exact for {k} steps")
-            k = MAX_PLANNING_HORIZON
-    prefix = horizon is None or int(horizon) > MAX_PLANNING_HORIZON
+        relax = relaxation_side(model, part, k, maximize=maximize)
+        notes.extend(relax.notes)
+    # a prefix's P(yes by k) bounds every longer horizon from below (yes is absorbing) and its
+    # P(not in no at k) from above (no is absorbing)
+    prefix = horizon is None or long
     blind_ = blind_side(model, part, k, maximize=maximize, prefix=prefix, beam_width=opts.beam_width,
                         exhaustive=opts.blind_exhaustive)
     if not blind_.exhaustive:

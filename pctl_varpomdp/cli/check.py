@@ -36,12 +36,14 @@ def _names(text: str) -> tuple[str, ...]:
 def add_arguments(parser) -> None:
     from pctl_varpomdp.checking.options import INTERVAL_POLICIES, PBVI_MODES
 
-    parser.add_argument("model", metavar="MODEL", help="model file (.json, .npz or Storm's .drn)")
+    parser.add_argument("model", metavar="MODEL",
+                        help="model file (.json, .npz, Storm's .drn, or .prism with the [storm] extra)")
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
     parser.add_argument("--policy", metavar="OUT.json", help="write the PBVI policies to this JSON file")
     parser.add_argument("--const", action="append", default=[], metavar="NAME=VAL",
-                        help="set an undefined (or override a) constant of the property file; repeatable")
+                        help="set an undefined (or override a) constant of the property file, or an "
+                             "undefined constant of a .prism model; repeatable")
     parser.add_argument("--expect", action="store_true",
                         help="compare results with the // RESULT comments; exit 0 iff all hold")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
@@ -140,6 +142,39 @@ def _plot(path: str, model, pfile, options, constants) -> None:
     raise PctlVarpomdpError("--plot needs a P operator with a bounded path formula (e.g. F<=10) among the properties")
 
 
+def _load_inputs(args):
+    """(model, property file) of MODEL and PROPS.  A PRISM model (built by Storm) takes the ``--const``
+    values of the constants its program declares; properties this project's parser rejects (expression
+    atoms such as ``F correct=1``) are parsed by Storm against the program and checked as Storm prints
+    them, the expressions as the labels Storm builds for them (docs/model-format.md#prism)."""
+    from pctl_varpomdp.errors import SpecError
+    from pctl_varpomdp.logic import parse_const_options
+    from pctl_varpomdp.logic.loading import load_property_argument, read_property_text
+    from pctl_varpomdp.model.io import load_model
+
+    if Path(args.model).suffix.lower() != ".prism":
+        return load_model(args.model), load_property_argument(args.props, args.const, require_properties=True)
+    from pctl_varpomdp.model import prism
+
+    program = prism.parse_program(args.model)
+    constants = parse_const_options(args.const)
+    declared = prism.constant_names(program)
+    program = prism.instantiate(program, {k: v for k, v in constants.items() if k in declared}, args.model)
+    prop_consts = [f"{k}={v}" for k, v in constants.items() if k not in declared]
+    try:
+        pfile = load_property_argument(args.props, prop_consts, require_properties=True)
+        return prism.build_model(program, source=args.model, name=Path(args.model).stem), pfile
+    except SpecError as ours:
+        text, source = read_property_text(args.props)
+        try:
+            props = prism.storm_properties(program, text, source)
+        except SpecError as storms:  # neither parser takes it: both say where
+            raise SpecError(f"{ours}\n{storms}") from None
+    model = prism.build_model(program, props, source=args.model, name=Path(args.model).stem)
+    texts = prism.storm_property_texts(program, props, model)
+    return model, load_property_argument("".join(t + ";\n" for t in texts), prop_consts, require_properties=True)
+
+
 def _label(result, i: int) -> str:
     return result.name or f"#{i}"
 
@@ -149,8 +184,6 @@ def run(args) -> int:
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
     from pctl_varpomdp.logic import parse_const_options
-    from pctl_varpomdp.logic.loading import load_property_argument
-    from pctl_varpomdp.model.io import load_model
     from pctl_varpomdp.report import render_json, render_table
     from pctl_varpomdp.serialise import check_writable
 
@@ -164,8 +197,7 @@ def run(args) -> int:
         if getattr(args, flag):
             check_writable(getattr(args, flag), f"--{flag}")
     constants = parse_const_options(args.const)
-    model = load_model(args.model)
-    pfile = load_property_argument(args.props, args.const, require_properties=True)
+    model, pfile = _load_inputs(args)
     if args.expect and not any(p.expected is not None for p in pfile.properties):
         raise PctlVarpomdpError(f"--expect: no property in {args.props} has a // RESULT expectation, so there is "
                                 "nothing to compare; add e.g. '// RESULT: true' before a property")

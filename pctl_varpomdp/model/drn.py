@@ -493,21 +493,7 @@ class _Body:
                               f"within {float(dev.max()):.1g} (rounded decimals, e.g. Storm's default 6 digits)")
         action_of, actions = self._actions(choice_state, labels, choice_line)
         self.fail_if_problems()
-        A = len(actions)
-        enabled = np.zeros((S, A), dtype=bool)
-        enabled[choice_state, action_of] = True
-        # one CSR per action: rows of its choices, in state order (choices are already state-ordered)
-        indptr_c = np.concatenate(([0], np.cumsum(counts)))
-        idx = np.int32 if max(S, targets.size) < 2**31 - 1 else np.int64
-        mats = []
-        positions = np.arange(targets.size)
-        for a in range(A):
-            ch = np.flatnonzero(action_of == a)
-            lens = np.zeros(S, dtype=np.int64)
-            lens[choice_state[ch]] = counts[ch]
-            indptr = np.concatenate(([0], np.cumsum(lens))).astype(idx)
-            take = gather_rows(indptr_c, positions, ch)
-            mats.append(sp.csr_array((probs[take], targets[take].astype(idx), indptr), shape=(S, S)))
+        enabled, mats = action_matrices(S, len(actions), action_of, choice_state, counts, targets, probs)
         states = tuple(str(i) for i in range(S))
         label_masks = {}
         for lab, members in self.labels.items():
@@ -543,7 +529,6 @@ class _Body:
         """Global action of each choice: (label, occurrence within its state); DTMCs get one action."""
         lab, label_names = labels
         C = lab.size
-        names = _LabelView(lab, label_names)
         if self.head["type"] == "DTMC":
             multi = np.flatnonzero(np.bincount(choice_state) > 1)
             self.problems.capped_lines(multi, lambda s: self.lineno(self.state_lines[s]),
@@ -552,23 +537,7 @@ class _Body:
                                        "DTMC states with several choices")
             used = np.unique(lab)
             return np.zeros(C, dtype=np.int64), (label_names[used[0]] if used.size == 1 else "0",)
-        # occurrence of each choice's label among the choices of its state (choices are state-ordered)
-        key = choice_state.astype(np.int64) * len(label_names) + lab
-        order = np.argsort(key, kind="stable")
-        sk = key[order]
-        group_start = np.concatenate(([True], sk[1:] != sk[:-1]))
-        rank = np.arange(C) - np.maximum.accumulate(np.where(group_start, np.arange(C), 0))
-        occ = np.empty(C, dtype=np.int64)
-        occ[order] = rank
-        pair = lab * (int(occ.max()) + 1) + occ
-        _, first_seen, action_of = np.unique(pair, return_index=True, return_inverse=True)
-        # number actions by first appearance in the file
-        appearance = np.argsort(first_seen, kind="stable")
-        renumber = np.empty_like(appearance)
-        renumber[appearance] = np.arange(appearance.size)
-        action_of = renumber[action_of.ravel()]
-        firsts = first_seen[appearance]
-        actions = tuple(names[c] if occ[c] == 0 else f"{names[c]}#{occ[c] + 1}" for c in firsts.tolist())
+        action_of, actions, firsts = actions_by_label(choice_state, lab, label_names)
         if len(set(actions)) != len(actions):
             seen: dict[str, int] = {}
             for a, c in zip(actions, firsts.tolist()):
@@ -592,6 +561,54 @@ class _Body:
             else:
                 self.problems.add(path, message)
         self.fail_if_problems()
+
+
+def actions_by_label(choice_state: np.ndarray, lab: np.ndarray, label_names: list[str]
+                     ) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+    """Global action of each choice: (its label, occurrence of that label within its state).
+
+    ``choice_state`` (C,) state of each choice (state-ordered), ``lab`` (C,) label ids into
+    ``label_names``.  Returns (action id per choice, action names ``a``, ``a#2``, ... numbered by
+    first appearance, the first choice of each action); names may clash (``a#2`` as a label).
+    """
+    C = lab.size
+    names = _LabelView(lab, label_names)
+    key = choice_state.astype(np.int64) * len(label_names) + lab
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    group_start = np.concatenate(([True], sk[1:] != sk[:-1]))
+    rank = np.arange(C) - np.maximum.accumulate(np.where(group_start, np.arange(C), 0))
+    occ = np.empty(C, dtype=np.int64)
+    occ[order] = rank
+    pair = lab * (int(occ.max()) + 1) + occ
+    _, first_seen, action_of = np.unique(pair, return_index=True, return_inverse=True)
+    appearance = np.argsort(first_seen, kind="stable")
+    renumber = np.empty_like(appearance)
+    renumber[appearance] = np.arange(appearance.size)
+    action_of = renumber[action_of.ravel()]
+    firsts = first_seen[appearance]
+    actions = tuple(names[c] if occ[c] == 0 else f"{names[c]}#{occ[c] + 1}" for c in firsts.tolist())
+    return action_of, actions, firsts
+
+
+def action_matrices(S: int, A: int, action_of: np.ndarray, choice_state: np.ndarray, counts: np.ndarray,
+                    targets: np.ndarray, probs: np.ndarray) -> tuple[np.ndarray, list]:
+    """(enabled (S, A), one (S, S) CSR per action) from choice rows: ``counts`` (C,) entries per choice,
+    ``targets``/``probs`` the entries sorted by (choice, target); choices are state-ordered."""
+    enabled = np.zeros((S, A), dtype=bool)
+    enabled[choice_state, action_of] = True
+    indptr_c = np.concatenate(([0], np.cumsum(counts)))
+    idx = np.int32 if max(S, targets.size) < 2**31 - 1 else np.int64
+    mats = []
+    positions = np.arange(targets.size)
+    for a in range(A):
+        ch = np.flatnonzero(action_of == a)
+        lens = np.zeros(S, dtype=np.int64)
+        lens[choice_state[ch]] = counts[ch]
+        indptr = np.concatenate(([0], np.cumsum(lens))).astype(idx)
+        take = gather_rows(indptr_c, positions, ch)
+        mats.append(sp.csr_array((probs[take], targets[take].astype(idx), indptr), shape=(S, S)))
+    return enabled, mats
 
 
 class _LabelView:

@@ -7,7 +7,9 @@ format, e.g. PRISM's ``.tra``/``.lab`` or Cassandra's ``.POMDP``, is one entry):
   :mod:`._json`);
 * ``.npz`` — arrays plus a JSON header, for large models (see :mod:`._npz`);
 * ``.drn`` — Storm's explicit format (DTMC, MDP, POMDP; see :mod:`.drn`), whose
-  problems are located by line number (``("line 12", "...")``).
+  problems are located by line number (``("line 12", "...")``);
+* ``.prism`` — PRISM programs, built by Storm (the optional ``[storm]`` extra; see
+  :mod:`.prism`), with ``constants`` for the program's undefined constants.
 
 Every problem found in a model is collected and raised together as one
 :class:`~pctl_varpomdp.errors.ModelError` whose ``problems`` are
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import os
 import weakref
+from collections.abc import Mapping
 from pathlib import Path
 
 from .._atomic import atomic_open
@@ -45,6 +48,12 @@ def _read_drn(path: Path, source: str) -> VarPomdp:
     return read_drn(path.read_bytes(), source)
 
 
+def _read_prism(path: Path, source: str, constants=None, properties=None) -> VarPomdp:
+    from .prism import read_prism  # stormpy is imported only for PRISM files
+
+    return read_prism(path, source, constants, properties)
+
+
 def _write_json(model: VarPomdp, path: Path, options: dict) -> None:
     with atomic_open(path, "w", encoding="utf-8") as fh:
         write(to_dict(model, dense=options.get("dense"), plain=False), fh.write)
@@ -66,7 +75,9 @@ def _write_drn(model: VarPomdp, path: Path, options: dict) -> None:
             fh.write(chunk)
 
 
-READERS = {".json": _read_json, ".npz": load_npz, ".drn": _read_drn}
+READERS = {".json": _read_json, ".npz": load_npz, ".drn": _read_drn, ".prism": _read_prism}
+# readers taking the PRISM-only keywords of load_model
+SYMBOLIC = (".prism",)
 # Models known to be valid (loaded, saved or validated), by identity: check() validates every model
 # it is given, and checking a 6-million-transition model twice would cost seconds.  Models are
 # frozen; arrays changed in place after validation are the caller's responsibility.
@@ -75,20 +86,28 @@ WRITERS = {".json": _write_json, ".npz": _write_npz, ".drn": _write_drn}
 SUFFIXES = tuple(READERS)
 
 
-def load_model(path: str | os.PathLike) -> VarPomdp:
-    """Read and validate a model file (``.json``, ``.npz`` or Storm's ``.drn``).
+def load_model(path: str | os.PathLike, *, constants: Mapping[str, object] | None = None,
+               properties: str | None = None) -> VarPomdp:
+    """Read and validate a model file (``.json``, ``.npz``, Storm's ``.drn`` or PRISM's ``.prism``).
 
+    PRISM only (needs stormpy, the ``[storm]`` extra): ``constants`` set the program's undefined
+    constants (``{"N": 4}``); ``properties`` is PRISM property text whose expression atoms
+    (``F correct=1``) Storm turns into labels (docs/model-format.md#prism).
     Raises ModelError naming the file and every problem found in it.
     """
     source = str(path)
     path = Path(path)
     suffix = _suffix(path, source)
+    extra = {k: v for k, v in (("constants", constants), ("properties", properties)) if v}
+    if extra and suffix not in SYMBOLIC:
+        raise ModelError([("", f"{' and '.join(extra)} apply to PRISM models (.prism) only, not to "
+                               f"{suffix} files")], source=source)
     if not path.exists():
         raise ModelError([("", "file not found")], source=source)
     if path.is_dir():
         raise ModelError([("", "is a directory, expected a model file")], source=source)
     try:
-        model = READERS[suffix](path, source)
+        model = READERS[suffix](path, source, **extra)
     except OSError as err:
         raise ModelError([("", f"cannot read file: {err.strerror or err}")], source=source) from None
     _VALID.add(model)    # every reader validates what it builds
@@ -111,7 +130,7 @@ def save_model(model: VarPomdp, path: str | os.PathLike, *, dense: bool | None =
     """
     source = str(path)
     path = Path(path)
-    suffix = _suffix(path, source)
+    suffix = _suffix(path, source, tuple(WRITERS))  # PRISM is read only
     validate_model(model)
     try:
         WRITERS[suffix](model, path, {"dense": dense, "compress": compress, "initial_support": initial_support})
@@ -149,9 +168,9 @@ def validate_model(model: VarPomdp) -> None:
     _VALID.add(model)
 
 
-def _suffix(path: Path, source: str) -> str:
+def _suffix(path: Path, source: str, known: tuple[str, ...] = SUFFIXES) -> str:
     suffix = path.suffix.lower()
-    if suffix not in SUFFIXES:
+    if suffix not in known:
         raise ModelError([("", f"unsupported model file type {path.suffix or '(no suffix)'!r}; "
-                               f"use {', '.join(SUFFIXES[:-1])} or {SUFFIXES[-1]}")], source=source)
+                               f"use {', '.join(known[:-1])} or {known[-1]}")], source=source)
     return suffix

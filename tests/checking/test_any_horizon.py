@@ -1,0 +1,93 @@
+"""Bounded horizons of any length on VAR POMDPs (checking/pomdp.py, docs/semantics.md#any-horizon).
+
+Past ``MAX_PLANNING_HORIZON`` every side is computed for a prefix r in a form that bounds every horizon
+>= r (the value is monotone in k), so all such horizons get one bracket at a cost independent of k;
+the oracles are the open-loop optimum on uninformative observations (the POMDP value there) at a
+short horizon and the fully observable value, which bracket the long-horizon value.
+"""
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp.checking.options import CheckOptions
+from pctl_varpomdp.checking.pomdp import MAX_PLANNING_HORIZON, bound_until_pomdp
+from pctl_varpomdp.model.varpomdp import ObservationModel
+
+from .test_pbvi_bounds import brute_force_open_loop, make_model, mdp_value, random_transitions, reach_part
+
+LONG = (MAX_PLANNING_HORIZON + 44, 10**6, 10**9, 10**15)
+# what a note may say of the fully observable side: one description per result
+FULLY_OBSERVABLE_CLAIMS = ("truncated iteration", "exact for", "unbounded MDP value", "unbounded fully observable",
+                           "fully observable value for")
+
+
+def blind_model(seed: int):
+    """Uninformative observations: observation-based policies are open-loop sequences."""
+    rng = np.random.default_rng(seed)
+    s, a, n = 4, 2, 2
+    goal = np.arange(s) == s - 1
+    T = random_transitions(rng, a, s, s - 1)
+    shared = ObservationModel(np.broadcast_to(0.5 * np.eye(n), (s, 1, n, n)), np.ones((s, n)),
+                              np.broadcast_to(np.eye(n), (s, n, n)))
+    b0 = np.array(rng.dirichlet(np.ones(s - 1)).tolist() + [0.0])
+    return make_model(T, shared, b0, goal), T, b0, goal
+
+
+def constant_action_limit(T, b0, goal, a: int) -> float:
+    """Unbounded reachability of always playing action ``a`` (>= its value at every horizon)."""
+    maybe = ~goal
+    Q = T[a][np.ix_(maybe, maybe)]
+    v = np.linalg.solve(np.eye(maybe.sum()) - Q, T[a][np.ix_(maybe, goal)].sum(axis=1))
+    return float(b0[maybe] @ v)
+
+
+def fully_observable_claims(notes) -> list[str]:
+    return [n for n in notes if any(c in n for c in FULLY_OBSERVABLE_CLAIMS)]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("maximize", [True, False])
+def test_every_long_horizon_gets_one_sound_bracket(seed, maximize):
+    model, T, b0, goal = blind_model(seed)
+    opts = CheckOptions().with_(exact_only=True)
+    results = [bound_until_pomdp(model, reach_part(model, k, maximize), k, maximize=maximize, options=opts,
+                                 rng=np.random.default_rng(0)) for k in LONG]
+    first = results[0]
+    for r in results[1:]:
+        assert (r.bracket.lower, r.bracket.upper) == (first.bracket.lower, first.bracket.upper)
+        assert r.horizon_used == first.horizon_used <= MAX_PLANNING_HORIZON
+    lo, hi = first.bracket.lower, first.bracket.upper
+    if maximize:
+        # value(k) >= value(6) = open-loop optimum at 6; value(k) <= the fully observable unbounded value
+        assert hi >= brute_force_open_loop(T, b0, goal, 6, True) - 1e-12
+        assert lo <= mdp_value(T, b0, goal, 5000, True) + 1e-12
+    else:
+        # value(k) >= the fully observable minimum at k >= at 2000 steps; <= any constant action's limit
+        assert hi >= mdp_value(T, b0, goal, 2000, False) - 1e-9
+        assert lo <= min(constant_action_limit(T, b0, goal, a) for a in range(T.shape[0])) + 1e-12
+    assert lo <= hi
+
+
+@pytest.mark.parametrize("maximize", [True, False])
+@pytest.mark.parametrize("k", [3, MAX_PLANNING_HORIZON, MAX_PLANNING_HORIZON + 1, 10**9])
+def test_notes_never_contradict(k, maximize):
+    """One description of the fully observable side per result, and it names the horizon it is for."""
+    model, *_ = blind_model(0)
+    opts = CheckOptions().with_(belief_points=8, samples=16, episodes=200)
+    r = bound_until_pomdp(model, reach_part(model, k, maximize), k, maximize=maximize, options=opts,
+                          rng=np.random.default_rng(0))
+    claims = fully_observable_claims(r.notes)
+    assert len(claims) <= 1, claims
+    if k > MAX_PLANNING_HORIZON:
+        assert len(claims) == 1 and f"horizon {k}:" in claims[0]
+        assert f"{r.horizon_used} steps" in claims[0]
+        assert "exact for" not in claims[0] and "truncated" not in claims[0]
+
+
+def test_long_horizon_of_a_converging_model_plans_for_a_short_prefix():
+    """A model whose fully observable value converges fast plans for a ladder rung, not the limit."""
+    model, *_ = blind_model(1)
+    r = bound_until_pomdp(model, reach_part(model, 10**9, True), 10**9, maximize=True,
+                          options=CheckOptions().with_(exact_only=True), rng=np.random.default_rng(0))
+    assert r.horizon_used < MAX_PLANNING_HORIZON
+    assert any("has converged by" in n for n in r.notes)
