@@ -85,7 +85,6 @@ class Relaxation:
     mdp: float
     qmdp: float | None
     value: float
-    notes: tuple[str, ...] = ()
     other_side: float | None = None  # unbounded U: the interval iteration's other iterate at b0
 
 
@@ -225,7 +224,7 @@ def _long_horizon(model, part, k: int, maximize: bool) -> tuple[int, Relaxation,
     note = (f"horizon {k}: {why}; every side is computed for {rung} steps in a form that bounds every "
             f"horizon >= {rung} (the value only grows with the horizon), so any such horizon gets this "
             f"bracket ({sides})")
-    return rung, dataclasses.replace(relax, notes=()), note
+    return rung, relax, note
 
 
 def _pbvi_memory(model, options: CheckOptions, horizon: int) -> float:
@@ -261,10 +260,8 @@ def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bo
     lo_vec, up_vec, cut = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=nature)
     lo, hi = at_belief(b0, lo_vec, up_vec, part.yes, part.no, _state_error(model, _steps(model, k, cut)))
     mdp_bound = hi if maximize else lo
-    if cut:  # QMDP would need the same k steps again
-        return Relaxation(mdp_bound, None, mdp_bound, (
-            f"horizon {k} is beyond the value-iteration budget of {mdp.step_budget(model)} steps: "
-            "the fully observable bound is that of the truncated iteration (sound, not tight)",))
+    if cut:  # k > the step budget (not for k <= MAX_PLANNING_HORIZON): QMDP would need k steps again
+        return Relaxation(mdp_bound, None, mdp_bound)
     q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=nature) @ b0
     err = _state_error(model, k) + gamma(model.num_states + 1)
     qmdp = _sound(float(q.max() if maximize else q.min()), err, upward=maximize)
@@ -398,7 +395,6 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
     else:
         k = int(horizon)
         relax = relaxation_side(model, part, k, maximize=maximize)
-        notes.extend(relax.notes)
     # a prefix's P(yes by k) bounds every longer horizon from below (yes is absorbing) and its
     # P(not in no at k) from above (no is absorbing)
     prefix = horizon is None or long

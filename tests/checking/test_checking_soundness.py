@@ -89,7 +89,7 @@ def test_huge_horizon_on_a_pomdp_is_bounded_work_with_a_sound_bracket(formula, v
     r = check(_slow_pomdp(), formula, episodes=200, belief_points=4, samples=10)
     assert time.perf_counter() - t0 < 10.0
     assert r.error is None and r.lower - 1e-12 <= value <= r.upper + 1e-12
-    assert any("plans for the first" in n for n in r.notes)
+    assert any("in a form that bounds every horizon >=" in n for n in r.notes)
 
 
 def test_value_iteration_stops_at_a_floating_point_fixpoint(paper_mdp):
@@ -178,7 +178,8 @@ def test_horizon_beyond_the_step_budget_gives_a_sound_bracket(paper_mdp, monkeyp
     k = 10**12  # the value is 0.5 (1 - (1 - 2e-4)^k) = 0.5 up to 1e-80; no fixpoint within 100 steps
     r = check(_slow_chain(observable), f'P=? [ F<={k} "goal" ]', episodes=100, belief_points=4, samples=10)
     assert r.error is None and r.lower <= 0.5 <= r.upper and r.upper - r.lower < 1.0
-    assert any("budget" in n for n in r.notes)
+    # MDPs: the truncated iteration; POMDPs: every side for a prefix, bounding every longer horizon
+    assert any(("budget" if observable else "bounds every horizon >=") in n for n in r.notes)
     g = check(_slow_chain(observable), f'P=? [ G<={k} !"goal" ]', episodes=100, belief_points=4, samples=10)
     assert g.lower <= 0.5 <= g.upper
     # where a fixpoint is reached within the budget the value stays exact
