@@ -29,6 +29,14 @@ def add_arguments(parser):
                         "segmentation and fit each mode's AR parameters by least squares")
     parser.add_argument("--iterations", type=int, default=300, metavar="N", help="MCMC iterations per chain (default %(default)s)")
     parser.add_argument("--chains", type=int, default=4, metavar="C", help="independent MCMC chains, run in parallel processes (one per core at a time); the best by joint log probability is reported (default %(default)s)")
+    parser.add_argument("--anneal", type=int, default=0, metavar="N", help="anneal the split-merge proposal's "
+                        "Hastings factor in over the first N sweeps (Hughes, Fox & Sudderth), within the burn-in "
+                        "(iterations / 2); default 0: off")
+    parser.add_argument("--workers", type=int, metavar="N", help="run the chains on a local Dask cluster of N worker "
+                        "processes, started and stopped by this command (needs the dask extra); the model is the "
+                        "same as with the default local processes")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="run the chains on the running Dask cluster whose "
+                        "scheduler is at ADDRESS (e.g. tcp://10.0.0.5:8786; needs the dask extra)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="sampler seed (default %(default)s)")
     parser.add_argument("--init-features", type=int, metavar="K",
                         help="the sampler starts from K contiguous blocks per series, each its own mode (default: "
@@ -59,12 +67,17 @@ def add_arguments(parser):
 
 def parse_labels(items) -> dict[str, list[int]]:
     """``["off_lane=2,3", "safe=m0"]`` -> ``{"off_lane": [2, 3], "safe": [0]}`` (ranges checked later)."""
+    from pctl_varpomdp.model.varpomdp import reserved_label
+
     labels: dict[str, list[int]] = {}
     for item in items:
         match = _LABEL.match(item)
         if not match:
             raise PctlVarpomdpError(f"--label {item!r}: expected NAME=MODE,... (e.g. off_lane=2,3)")
         name, rest = match.groups()
+        why = reserved_label(name)
+        if why is not None:
+            raise PctlVarpomdpError(f"--label {item!r}: reserved label name: {why}")
         ids = []
         for tok in filter(None, (t.strip() for t in rest.split(","))):
             digits = tok[1:] if tok[:1] == "m" else tok
@@ -94,6 +107,20 @@ def check_options(args) -> None:
         raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
     for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
         check_writable(path, option)
+    if not 0 <= args.anneal <= args.iterations // 2:
+        raise PctlVarpomdpError(f"--anneal {args.anneal}: annealing must end within the burn-in, 0 to "
+                                f"{args.iterations // 2} sweeps for --iterations {args.iterations}")
+    if args.workers is not None and args.workers < 1:
+        raise PctlVarpomdpError(f"--workers {args.workers}: a local Dask cluster needs at least 1 worker")
+    if args.workers is not None and args.scheduler:
+        raise PctlVarpomdpError("--workers starts a local cluster, --scheduler uses an existing one: give one of them")
+    if (args.workers is not None or args.scheduler) and args.given_segmentation:
+        raise PctlVarpomdpError("--workers/--scheduler run the sampler's chains: --given-segmentation skips the sampler")
+    if args.workers is not None or args.scheduler:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise OptionalDependencyError("--workers/--scheduler need Dask: pip install 'pctl_varpomdp[dask]'") from None
     if args.plot_baseline and not args.plot:
         raise PctlVarpomdpError("--plot-baseline adds the Gaussian HMM to the plot: give --plot FILE.png too")
     if args.plot:
@@ -124,7 +151,8 @@ def _learn(args, labels, stop) -> int:
     import numpy as np
 
     from pctl_varpomdp.learning.data import load_demonstrations
-    from pctl_varpomdp.learning.pipeline import LabelError, diagnostics_text, final_log_prob, learn
+    from pctl_varpomdp.errors import LabelError
+    from pctl_varpomdp.learning.pipeline import diagnostics_text, final_log_prob, learn
     from pctl_varpomdp.learning.segmentation import write_segmentation
     from pctl_varpomdp.model.io import save_model, validate_model
 
@@ -138,8 +166,8 @@ def _learn(args, labels, stop) -> int:
                         iterations=args.iterations, chains=args.chains, seed=args.seed, max_time=args.max_time,
                         min_mode_rows=args.min_mode_rows, delta=args.delta, interval=args.interval,
                         given_segmentation=args.given_segmentation, name=Path(args.out).stem,
-                        progress=not args.quiet, init_features=args.init_features,
-                        extra_metadata={"emission": args.emission, "iterations": args.iterations,
+                        progress=not args.quiet, init_features=args.init_features, executor=_executor(args),
+                        anneal=args.anneal, extra_metadata={"emission": args.emission, "iterations": args.iterations,
                                         "chains": args.chains, "seed": args.seed})
     except LabelError as err:
         return _save_unlabelled(args, err, demos, stop)
@@ -194,6 +222,15 @@ def _learn(args, labels, stop) -> int:
     return 0
 
 
+def _executor(args):
+    """The chains' executor: Dask for --workers / --scheduler, else None (local processes)."""
+    if args.workers is None and not args.scheduler:
+        return None
+    from pctl_varpomdp.learning.dask_chains import DaskExecutor
+
+    return DaskExecutor(scheduler=args.scheduler, workers=args.workers or 1)
+
+
 def _plot(args, demos, segmentations, stop) -> list[str]:
     """The learned segmentation of every series (the Gaussian-HMM baseline beside it only with
     --plot-baseline: a second sampler run); returns the PNG paths written."""
@@ -204,7 +241,8 @@ def _plot(args, demos, segmentations, stop) -> list[str]:
     if args.plot_baseline and not stop.requested:
         base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
                            init_features=args.init_features,
-                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
+                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet,
+                           executor=_executor(args))
         shown["Gaussian HMM (baseline)"] = list(base.segmentation_)
     return plot_segmentations(args.plot, list(demos.series), shown, title="BP-AR-HMM segmentation",
                               channel_names=demos.channels,
