@@ -201,10 +201,10 @@ def write_storm_reference(models: Path, path: Path, budget: float, names: list[s
            "storm": f"stormpy {stormpy.__version__}",
            "how": "python benchmarks/pomdp_suite.py --models DIR --write PATH --budget "
                   f"{budget:g}: unfolding with max_exploration_time={budget:g} s, then discretization at "
-                  f"resolutions {list(RESOLUTIONS)} while {budget:g} s last; unfolding capped at "
-                  f"max_exploration_size={MAX_EXPLORATION_SIZE}, every call at {MEMORY_MIB} MiB of address "
-                  "space; each call a child process (wall s and peak resident MiB its own); machine: 2 "
-                  "cores, shared with other jobs",
+                  f"resolutions {list(RESOLUTIONS)} while {budget:g} s last; unfolding capped at each row's "
+                  f"max_exploration_size (--max-beliefs), every call at {MEMORY_MIB} MiB of address space; "
+                  "each call a child process (wall s and peak resident MiB its own); machine: 2 cores, "
+                  "shared with other jobs",
            "models": {}}
     if path.exists():  # keep the entries of models not rerun
         out["models"] = json.loads(path.read_text()).get("models", {})
