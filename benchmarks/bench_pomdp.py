@@ -13,13 +13,23 @@ step-bounded properties on POMDPs), also on random 3-observation POMDPs (ours on
 hold random observations).  Times are medians over ``--runs``; BLAS threads are pinned
 (threadpoolctl).  stormpy is optional: without it the Storm columns say so.
 ``--write-reference`` stores Storm's values for the test fixtures (needs stormpy).
+
+``--suite --models DIR`` (DIR: the ``models/`` folder of the public repository
+moves-rwth/indefinite-horizon-pomdps, see benchmarks/pomdp_suite.py; needs stormpy to build the
+PRISM files) runs ``check`` on every suite model and property (the models' .props files; reward
+queries are left out: PCTL here has none) in a child process with the same time budget as Storm
+(``--time-limit S``, passed on to ``check --time-limit`` where ``check`` has it, else a kill after
+1.5 S + 30 s; 2048 MiB of address space, as for Storm), and prints bracket, width, wall time and peak resident memory against Storm's belief
+exploration: rerun live, or read from ``--storm-reference benchmarks/storm_pomdp_suite.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -29,7 +39,9 @@ from threadpoolctl import threadpool_limits
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import pomdp_suite  # noqa: E402  (benchmarks/ is on sys.path when this script runs)
 from pctl_varpomdp.checking import check  # noqa: E402
 from pctl_varpomdp.checking.options import CheckOptions, PbviSettings  # noqa: E402
 from pctl_varpomdp.model.io import load_model  # noqa: E402
@@ -164,12 +176,105 @@ def write_reference(stormpy, path: Path) -> None:
     print(f"wrote {path}")
 
 
+def _check_has_time_limit() -> bool:
+    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", "--help"], capture_output=True,
+                         text=True, env=_child_env())
+    return "--time-limit" in out.stdout
+
+
+def _child_env() -> dict:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+               MKL_NUM_THREADS="1")
+    return env
+
+
+def ours_suite(prism: Path, prop: str, time_limit: float, budgeted: bool) -> dict:
+    """One ``check`` of one property in a child process: bracket, wall s, peak MiB (or why none)."""
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "check", str(prism), prop, "--json", "--quiet"]
+    if budgeted:
+        cmd += ["--time-limit", f"{time_limit:g}"]
+    timeout = 1.5 * time_limit + 30
+    rc, wall, peak, text = pomdp_suite.run_measured(cmd, timeout, pomdp_suite.MEMORY_MIB, env=_child_env())
+    row = {"wall_s": wall, "peak_mib": peak}
+    if rc is None:
+        return {**row, "none": f"no answer in {timeout:.0f} s (killed)"}
+    try:
+        (result,) = json.loads(text[text.index("{"):text.rindex("}") + 1])["properties"]
+    except (ValueError, KeyError):
+        return {**row, "none": f"exit {rc}: {text.strip().splitlines()[-1][:120] if text.strip() else ''}"}
+    if result.get("error"):
+        return {**row, "none": f"error: {result['error'][:120]}"}
+    return {**row, "bracket": [result["lower"], result["upper"]], "width": result["upper"] - result["lower"]}
+
+
+def _storm_rows(models: Path, entry, reference: dict | None, time_limit: float) -> list[dict]:
+    if reference is not None:
+        return reference["models"].get(entry.name, {}).get("properties", [])
+    return [pomdp_suite.storm_bracket(models / entry.prism, p, time_limit)
+            for p in pomdp_suite.suite_properties(models, entry)]
+
+
+def _cell(row: dict) -> str:
+    """'bracket | width | s | MiB' of one tool's row (Storm's rows keep a refused call's figures in 'unfolding')."""
+    unfold = row.get("unfolding") or {}
+    wall, peak = row.get("wall_s", unfold.get("wall_s", 0.0)), row.get("peak_mib", unfold.get("peak_mib", 0.0))
+    if "bracket" not in row:
+        why = row.get("none") or ("refused (step bound)" if "refused" in unfold else unfold.get("error", "no answer"))
+        return f"{why} | - | {wall:.1f} | {peak:.0f}"
+    lo, hi = row["bracket"]
+    return f"[{lo:.5f}, {hi:.5f}] | {hi - lo:.3g} | {wall:.1f} | {peak:.0f}"
+
+
+def suite(models: Path, time_limit: float, reference_path: Path | None, names: list[str]) -> None:
+    """The suite table: per model and property, Storm's and our bracket, width, seconds, peak MiB."""
+    reference = json.loads(reference_path.read_text()) if reference_path else None
+    budgeted = _check_has_time_limit()
+    print(f"time limit {time_limit:g} s per property; ours: check "
+          + (f"--time-limit {time_limit:g}" if budgeted else "with its defaults (it has no --time-limit), "
+             f"killed after {1.5 * time_limit + 30:.0f} s")
+          + "; Storm: " + (f"stored rows of {reference_path}" if reference else "run now (benchmarks/pomdp_suite.py)"))
+    print("| model | property | Storm bracket | Storm width | Storm s | Storm MiB "
+          "| our bracket | our width | our s | our MiB |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for entry in pomdp_suite.SUITE:
+        if names and entry.name not in names:
+            continue
+        storm = {r["property"]: r for r in _storm_rows(models, entry, reference, time_limit)}
+        for prop in pomdp_suite.suite_properties(models, entry):
+            if prop.replace(" ", "").split(":")[-1].startswith("R"):
+                continue  # a reward query: outside PCTL here
+            ours = ours_suite(models / entry.prism, prop, time_limit, budgeted)
+            srow = storm.get(prop, {"none": "not run"})
+            print(f"| {entry.name} | `{prop}` | {_cell(srow)} | {_cell(ours)} |", flush=True)
+        # width against time: Storm's unfolding, then each finished discretization
+        for prop, row in storm.items():
+            unfold = row.get("unfolding", {})
+            if "value" not in unfold or unfold.get("completed"):
+                continue
+            t, points = unfold["wall_s"], []
+            for d in row.get("discretization", []):
+                t += d["wall_s"]
+                if "value" in d:
+                    points.append(f"{t:.1f} s: {abs(d['value'] - unfold['value']):.3g}")
+            print(f"|   | Storm width against time, `{prop}` | " + "; ".join(points) + " | | | | | | | |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--write-reference", type=Path, default=None)
+    ap.add_argument("--suite", action="store_true", help="the POMDP suite against Storm (needs --models)")
+    ap.add_argument("--models", type=Path, help="models/ folder of moves-rwth/indefinite-horizon-pomdps")
+    ap.add_argument("--time-limit", type=float, default=60.0, help="seconds per property, both tools (default 60)")
+    ap.add_argument("--storm-reference", type=Path, help="Storm's rows from this JSON instead of rerunning Storm")
+    ap.add_argument("--only", default="", help="comma-separated suite model names (default: all)")
     args = ap.parse_args()
+    if args.suite:
+        if args.models is None:
+            ap.error("--suite needs --models DIR (the models/ folder of moves-rwth/indefinite-horizon-pomdps)")
+        suite(args.models, args.time_limit, args.storm_reference, [n for n in args.only.split(",") if n])
+        return
     stormpy = _storm()
     with threadpool_limits(args.threads):
         if args.write_reference is not None:

@@ -76,7 +76,7 @@ def suite_properties(models: Path, entry: SuiteModel) -> list[str]:
     return props + list(entry.extra)
 
 
-def run_measured(cmd: list[str], timeout: float, memory_mib: float | None = None
+def run_measured(cmd: list[str], timeout: float, memory_mib: float | None = None, env: dict | None = None
                  ) -> tuple[int | None, float, float, str]:
     """(exit status or None if killed at ``timeout``, wall s, peak resident MiB, stdout) of one child;
     ``memory_mib`` caps its address space (an allocation past it fails in the child)."""
@@ -88,7 +88,7 @@ def run_measured(cmd: list[str], timeout: float, memory_mib: float | None = None
     with tempfile.TemporaryFile("w+") as out:
         t = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                preexec_fn=limit)
+                                preexec_fn=limit, env=env)
         killed = threading.Event()
 
         def kill():

@@ -1,4 +1,4 @@
-"""Bounded horizons of any length on VAR POMDPs (checking/pomdp.py, docs/semantics.md#any-horizon).
+"""Bounded horizons of any length on VAR POMDPs (checking/pomdp.py, docs/semantics.md#certified-bounds).
 
 Past ``MAX_PLANNING_HORIZON`` every side is computed for a prefix r in a form that bounds every horizon
 >= r (the value is monotone in k), so all such horizons get one bracket at a cost independent of k;
