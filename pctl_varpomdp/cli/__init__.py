@@ -22,6 +22,8 @@ COMMANDS = {
     "check": ("pctl_varpomdp.cli.check", "check PCTL properties on a model"),
     "learn": ("pctl_varpomdp.cli.learn", "learn a VAR-POMDP from demonstration time series"),
     "segment": ("pctl_varpomdp.cli.segment", "segment and score new time series with a learned model"),
+    "label": ("pctl_varpomdp.cli.label", "name the modes of a model and set its labels (numbers unchanged)"),
+    "update": ("pctl_varpomdp.cli.update", "add new series to a learned model's counts and rebuild its intervals"),
     "demo": ("pctl_varpomdp.cli.demo", "run the driver-assistance pipeline end to end"),
 }
 

@@ -184,7 +184,7 @@ def run(args) -> int:
         if args.more_data > 1:
             say("demo: collecting the further demonstrations the projection asks for")
             more = collect_until_decided(model, results, lambda m: check_properties(m, pfile, **check_kwargs),
-                                         base_series=len(paths), seed=driving.DEFAULT_SEED,
+                                         base_series=len(paths), data_dir=data_dir, seed=driving.DEFAULT_SEED,
                                          max_total=args.more_data, name="driving-learned-more-data")
             if args.out and more.final is not None:
                 save_model(more.final.model, out / "model-more-data.json")

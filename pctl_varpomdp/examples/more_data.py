@@ -6,8 +6,9 @@ smallest multiple of its current transition counts whose projected bracket decid
 largest such multiple that stays within the data budget (so every verdict the projection says that
 much data decides gets it), simulates ``(m - 1)`` times as many further demonstrations as the model
 has seen from the driving scenario (:func:`pctl_varpomdp.examples.driving.extra_demonstrations`),
-segments them with the learned modes and adds their transitions to the counts
-(:func:`pctl_varpomdp.learning.more_data.add_demonstrations`; no second sampler run), and checks
+writes them as CSV files, segments them with the learned modes and adds their transitions to the counts
+(:func:`pctl_varpomdp.learning.more_data.update_from_files`, what ``pctl-varpomdp update`` runs; no
+second sampler run), and checks
 the properties again on the rebuilt model.
 
 The projection assumes today's frequencies; the new demonstrations have their own, so the next
@@ -18,9 +19,9 @@ the larger data set, until nothing the budget allows is left to decide.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Sequence
 
-import numpy as np
 
 from pctl_varpomdp.errors import DataError
 
@@ -85,20 +86,27 @@ def choose_multiple(results: Sequence, limit: int) -> tuple[int | None, str, tup
     return None, "no unknown verdict left with a data projection", ()
 
 
+def round_directory(data_dir, batch: int) -> Path:
+    """Where round ``batch`` (0-based) writes its demonstrations: ``DATA_DIR/more-data-round<N>``."""
+    return Path(data_dir) / f"more-data-round{batch + 1}"
+
+
 def collect_until_decided(model, results: Sequence, check: Callable[[object], Sequence], *, base_series: int,
-                          length: int = driving.DEFAULT_LENGTHS[0], seed: int = driving.DEFAULT_SEED,
+                          data_dir, length: int = driving.DEFAULT_LENGTHS[0], seed: int = driving.DEFAULT_SEED,
                           max_total: int = DEFAULT_MAX_TOTAL, max_rounds: int = DEFAULT_MAX_ROUNDS,
                           name: str | None = None) -> MoreData:
     """Rounds of "collect what the projection asks for, recount, ``check``" (see the module doc), starting
-    from ``model`` learned on ``base_series`` demonstrations and its ``results``."""
-    from pctl_varpomdp.learning.more_data import add_demonstrations
+    from ``model`` learned on ``base_series`` demonstrations and its ``results``. Each round's
+    demonstrations are written as CSV files to :func:`round_directory` and read back by
+    :func:`~pctl_varpomdp.learning.more_data.update_from_files`, so ``pctl-varpomdp update MODEL
+    DATA_DIR/more-data-round1/*.csv --action-column action`` (and so on per round) reproduces the loop."""
+    from pctl_varpomdp.learning.more_data import update_from_files
 
     scenario_actions = driving.default_scenario().actions
     missing = [a for a in scenario_actions if a not in model.actions]
     if missing:
         raise DataError(f"the model has no action {missing[0]!r} of the driving scenario "
                         f"(its actions: {', '.join(model.actions)})")
-    to_model = np.array([model.actions.index(a) for a in scenario_actions])
     rounds: list[MoreDataRound] = []
     total, current, current_results = 1, model, list(results)
     stopped = f"the round limit ({max_rounds}) was reached"
@@ -109,11 +117,12 @@ def collect_until_decided(model, results: Sequence, check: Callable[[object], Se
             break
         count = (multiple - 1) * total * int(base_series)
         demos = driving.extra_demonstrations(count, seed=seed, batch=batch, length=length)
+        paths = driving.write_demonstrations(demos, round_directory(data_dir, batch), seed=seed, prefix="extra")
         total *= multiple
-        rec = add_demonstrations(current, [d.observations for d in demos], [to_model[d.actions] for d in demos],
-                                 name=name or f"{model.name}x{total}",
-                                 note=f"{count} simulated demonstrations of {length} rows (driving scenario, "
-                                      f"stream SeedSequence({seed}).spawn({batch + 1})[{batch}])")
+        rec = update_from_files(current, [str(p) for p in paths], action_column="action",
+                                name=name or f"{model.name}x{total}",
+                                note=f"{count} simulated demonstrations of {length} rows (driving scenario, "
+                                     f"stream SeedSequence({seed}).spawn({batch + 1})[{batch}])")
         current, current_results = rec.model, list(check(rec.model))
         rounds.append(MoreDataRound(multiple=multiple, reason=reason, targets=targets, demonstrations=count,
                                     transitions=int(rec.new_counts.sum()), total_multiple=total, model=current,
@@ -121,5 +130,5 @@ def collect_until_decided(model, results: Sequence, check: Callable[[object], Se
     return MoreData(rounds=tuple(rounds), stopped=stopped)
 
 
-__all__ = ["MoreData", "MoreDataRound", "choose_multiple", "collect_until_decided", "DEFAULT_MAX_TOTAL",
+__all__ = ["MoreData", "MoreDataRound", "choose_multiple", "collect_until_decided", "round_directory", "DEFAULT_MAX_TOTAL",
            "DEFAULT_MAX_ROUNDS"]

@@ -45,15 +45,21 @@ def _dense_csr(matrix: np.ndarray) -> sp.csr_array:
     return sp.csr_array((np.ascontiguousarray(matrix, dtype=float).ravel(), indices, indptr), shape=(k, k))
 
 
-def initial_belief(segmentations: Sequence[np.ndarray], num_modes: int) -> np.ndarray:
-    """(K,) empirical distribution of the first non-conditioning mode of each series."""
+def initial_counts(segmentations: Sequence[np.ndarray], num_modes: int) -> np.ndarray:
+    """(K,) how many series start (first non-conditioning row) in each mode."""
     firsts = []
     for i, z in enumerate(segmentations):
         labelled = np.flatnonzero(np.asarray(z) >= 0)
         if labelled.size == 0:
             raise DataError(f"segmentation of series {i + 1} has no labelled row")
         firsts.append(int(z[labelled[0]]))
-    return np.bincount(firsts, minlength=num_modes) / len(firsts)
+    return np.bincount(firsts, minlength=num_modes)
+
+
+def initial_belief(segmentations: Sequence[np.ndarray], num_modes: int) -> np.ndarray:
+    """(K,) empirical distribution of the first non-conditioning mode of each series."""
+    counts = initial_counts(segmentations, num_modes)
+    return counts / counts.sum()
 
 
 def initial_history(series: Sequence[np.ndarray], order: int) -> np.ndarray:
@@ -224,6 +230,7 @@ def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
         "unobserved_row_treatment": "vacuous interval [0, 1]; point = the row pooled over actions "
                                     "(self-loop if the mode has no outgoing data)",
         "initial_belief": "empirical distribution of the first labelled mode of each series",
+        "initial_counts": initial_counts(segmentations, num_modes).tolist(),
         "initial_history": "mean over series of the r observations ending at the first labelled row",
     }
     meta.update(metadata or {})
@@ -243,4 +250,4 @@ def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
     )
 
 
-__all__ = ["build_model", "fit_modes", "merge_small_modes", "MergedModes", "initial_belief", "initial_history", "state_names", "GUARANTEE"]
+__all__ = ["build_model", "fit_modes", "merge_small_modes", "MergedModes", "initial_belief", "initial_counts", "initial_history", "state_names", "GUARANTEE"]

@@ -3,14 +3,18 @@
 New series are segmented with the model's own modes (Viterbi, :func:`.segment.segment_series`),
 their mode changes counted with the learner's convention (:func:`.transitions.count_transitions`)
 and added to the counts the model records (``metadata.transition_counts``); the point estimates and
-intervals are then rebuilt from the sum (:func:`.projection.with_counts`). The AR parameters, labels,
-initial belief and history stay those of the model. Like the original intervals, the new ones are
+intervals are then rebuilt from the sum (:func:`.projection.with_counts`) at the model's ``delta``;
+the intervals are time-uniform confidence sequences (docs/learning.md), so they stay valid however
+many times data are added. The first modes of the new series are added to the initial counts and
+``b0`` re-estimated from them. The AR parameters, labels and initial history stay those of the model. Like the original intervals, the new ones are
 conditional on the segmentation -- here the Viterbi segmentation under the learned modes.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
+from datetime import datetime, timezone
 from typing import Sequence
 
 import numpy as np
@@ -18,24 +22,57 @@ import numpy as np
 from pctl_varpomdp.errors import DataError
 
 from .projection import recorded_counts, with_counts
-from .segment import segment_series
+from .segment import load_for_model, segment_series
 from .transitions import count_transitions
 
 
 @dataclass(frozen=True, eq=False)
 class Recount:
     """``model`` rebuilt from old + new counts; ``new_counts`` (A, K, K) from the new series;
-    ``modes`` their Viterbi segmentations (-1 on conditioning rows)."""
+    ``new_initial`` (K,) their first modes; ``modes`` their Viterbi segmentations (-1 on
+    conditioning rows)."""
 
     model: object
     new_counts: np.ndarray
+    new_initial: np.ndarray
     modes: tuple[np.ndarray, ...]
 
 
+def recorded_initial_counts(model) -> np.ndarray | None:
+    """(K,) first-mode counts behind the model's initial belief: ``metadata.initial_counts`` (as
+    :func:`.build.build_model` writes), else ``initial_belief`` x the number of series in
+    ``metadata.learned_from`` when that gives whole numbers (models learned before the counts were
+    recorded), else None."""
+    meta = model.metadata or {}
+    k = model.num_states
+    if "initial_counts" in meta:
+        arr = np.asarray(meta["initial_counts"], dtype=float)
+        if arr.shape != (k,) or not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr != np.round(arr)):
+            raise DataError(f"metadata.initial_counts must be {k} non-negative integers (one per state), "
+                            f"got {meta['initial_counts']!r}")
+        return arr.astype(np.int64)
+    sources = meta.get("learned_from")
+    if isinstance(sources, list) and sources:
+        scaled = np.asarray(model.initial_belief, dtype=float) * len(sources)
+        whole = np.round(scaled)
+        if np.all(np.abs(scaled - whole) < 1e-9) and whole.sum() == len(sources):
+            return whole.astype(np.int64)
+    return None
+
+
 def add_demonstrations(model, series: Sequence[np.ndarray], actions: Sequence[np.ndarray], *,
-                       name: str | None = None, note: str | None = None) -> Recount:
+                       name: str | None = None, note: str | None = None,
+                       sources: Sequence[str] | None = None) -> Recount:
     """``model`` with the transitions of ``series`` (list of (T_i, n) arrays in the model's channels)
-    under ``actions`` (one (T_i,) int array per series indexing ``model.actions``) added to its counts."""
+    under ``actions`` (one (T_i,) int array per series indexing ``model.actions``) added to its
+    counts, and their first modes to its initial counts (``initial_belief`` re-estimated from the
+    sum when the model records them). One entry per call is appended to ``metadata.updates``
+    (``sources``: the files, for the audit trail)."""
+    bound = (model.metadata or {}).get("interval_bound")
+    if bound not in (None, "beta-binomial"):
+        warnings.warn(f"the model's intervals use the {bound!r} bound, which is not a time-uniform confidence "
+                      "sequence: after a data-dependent update it is not guaranteed to hold (the default "
+                      "beta-binomial bound is)", stacklevel=2)
     old = recorded_counts(model)
     if old is None:
         raise DataError(f"{model.name or 'this model'} records no metadata.transition_counts: "
@@ -44,18 +81,41 @@ def add_demonstrations(model, series: Sequence[np.ndarray], actions: Sequence[np
         raise DataError(f"{len(series)} series but {len(actions)} action sequences")
     seg = segment_series(model, series, actions)
     new = count_transitions(seg.modes, actions, model.num_states, model.num_actions)
+    new_initial = np.bincount([int(z[np.flatnonzero(z >= 0)[0]]) for z in seg.modes], minlength=model.num_states)
     recorded_n = (model.metadata or {}).get("counted_transitions")
     pairs = sum(max(len(y) - 1, 0) for y in series)
     max_samples = None if recorded_n is None else int(recorded_n) + pairs
     rebuilt = with_counts(model, old + new, max_samples=max_samples)
     meta = dict(rebuilt.metadata)
-    meta["added_demonstrations"] = {
+    old_initial = recorded_initial_counts(model)
+    b0 = model.initial_belief
+    if old_initial is not None:
+        total_initial = old_initial + new_initial
+        meta["initial_counts"] = total_initial.tolist()
+        b0 = total_initial / total_initial.sum()
+    meta["updates"] = list(meta.get("updates", [])) + [{
+        "at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        **({"files": list(map(str, sources))} if sources is not None else {}),
         "series": len(series), "rows": int(sum(len(y) for y in series)), "transitions": int(new.sum()),
+        "initial_counts_added": new_initial.tolist() if old_initial is not None else None,
         "segmented_by": "Viterbi under the model's learned modes (no new sampler run)",
-        **({"note": note} if note else {})}
+        **({"note": note} if note else {})}]
+    return Recount(model=replace(rebuilt, metadata=meta, initial_belief=b0, name=name or rebuilt.name),
+                   new_counts=new, new_initial=new_initial, modes=tuple(seg.modes))
 
-    return Recount(model=replace(rebuilt, metadata=meta, name=name or rebuilt.name), new_counts=new,
-                   modes=tuple(seg.modes))
+
+def update_from_files(model, paths: Sequence[str], *, action_column=None, name: str | None = None,
+                      note: str | None = None) -> Recount:
+    """:func:`add_demonstrations` of the series in data files (CSV or one .npz, read as ``segment``
+    reads them: the model's channels, actions from ``action_column`` mapped onto its actions) --
+    what ``pctl-varpomdp update`` and the demo's more-data loop run."""
+    demos = load_for_model(model, paths, action_column=action_column)
+    if demos.actions is None and model.num_actions > 1:
+        raise DataError(f"{model.name or 'the model'} has {model.num_actions} actions "
+                        f"({', '.join(model.actions)}); name the column holding them (--action-column)")
+    actions = demos.actions or tuple(np.zeros(len(y), dtype=np.intp) for y in demos.series)
+    return add_demonstrations(model, demos.series, actions, name=name, note=note,
+                              sources=[demos.describe(i) for i in range(len(demos.series))])
 
 
-__all__ = ["Recount", "add_demonstrations"]
+__all__ = ["Recount", "add_demonstrations", "recorded_initial_counts", "update_from_files"]

@@ -38,10 +38,39 @@ def test_demo_json_report(tmp_path):
     assert (tmp_path / "model-more-data.json").exists() == bool(more["rounds"])
     if more["rounds"]:
         bigger = load_model(tmp_path / "model-more-data.json")
-        assert bigger.metadata["added_demonstrations"]["series"] == sum(r["demonstrations"] for r in more["rounds"])
+        assert sum(u["series"] for u in bigger.metadata["updates"]) == sum(r["demonstrations"] for r in more["rounds"])
+        _update_replays_the_rounds(tmp_path, more, bigger)
     model = load_model(tmp_path / "model.json")
     assert model.num_states == learning["num_modes"]
     assert (tmp_path / "segmentation.json").exists() and (tmp_path / "data" / "truth.json").exists()
+
+
+def _update_replays_the_rounds(out, more, bigger):
+    """`pctl-varpomdp update` on each round's files reproduces model-more-data.json bit for bit, and its
+    check the demo's brackets (the loop and the subcommand run the same library function)."""
+    import numpy as np
+
+    from pctl_varpomdp.checking import check_properties
+    from pctl_varpomdp.examples.more_data import round_directory
+
+    current = out / "model.json"
+    for i in range(len(more["rounds"])):
+        files = sorted(round_directory(out / "data", i).glob("extra_*.csv"))
+        cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "update", str(current), *map(str, files),
+               "--action-column", "action", "--out", str(out / f"updated{i}.json"), "--quiet"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        current = out / f"updated{i}.json"
+    updated = load_model(current)
+    for kind in ("transitions", "transitions_lower", "transitions_upper"):
+        for a, b in zip(getattr(updated, kind), getattr(bigger, kind)):
+            assert a.data.tobytes() == b.data.tobytes()
+    assert updated.initial_belief.tobytes() == bigger.initial_belief.tobytes()
+    assert updated.metadata["transition_counts"] == bigger.metadata["transition_counts"]
+    results = check_properties(updated, parse_properties(driving.DRIVING_PCTL), seed=3, episodes=200)
+    for r, want in zip(results, more["rounds"][-1]["properties"]):
+        assert (r.lower, r.upper, r.verdict) == (want["lower"], want["upper"], want["verdict"]), r.name
+    assert np.all([u["files"] for u in updated.metadata["updates"]])
 
 
 def test_demo_text_report_sections():

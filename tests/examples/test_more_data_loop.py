@@ -37,7 +37,7 @@ def _model():
                        action_names=sc.actions, labels={"off_lane": [3]}, delta=0.01, name="m")
 
 
-def test_rounds_collect_what_is_asked_and_stop_when_nothing_is_left():
+def test_rounds_collect_what_is_asked_and_stop_when_nothing_is_left(tmp_path):
     model = _model()
     answers = iter([[_result("a", "unknown", 2)], [_result("a", "satisfied", projected=False)]])
     seen = []
@@ -47,7 +47,7 @@ def test_rounds_collect_what_is_asked_and_stop_when_nothing_is_left():
         return next(answers)
 
     more = collect_until_decided(model, [_result("a", "unknown", 3)], check, base_series=2, length=120,
-                                 max_total=20)
+                                 max_total=20, data_dir=tmp_path)
     assert [r.multiple for r in more.rounds] == [3, 2]
     # round 1: (3 - 1) x 2 series; round 2: (2 - 1) x (3 x 2) series
     assert [r.demonstrations for r in more.rounds] == [4, 6]
@@ -58,14 +58,14 @@ def test_rounds_collect_what_is_asked_and_stop_when_nothing_is_left():
     assert second == first + more.rounds[1].transitions
 
 
-def test_budget_limits_the_multiple():
+def test_budget_limits_the_multiple(tmp_path):
     model = _model()
     more = collect_until_decided(model, [_result("a", "unknown", 10)], lambda m: [], base_series=2,
-                                 max_total=5)
+                                 max_total=5, data_dir=tmp_path)
     assert more.rounds == () and "beyond the budget" in more.stopped
 
 
-def test_the_loop_decides_a_verdict_on_the_driving_scenario():
+def test_the_loop_decides_a_verdict_on_the_driving_scenario(tmp_path):
     """Six true-mode demonstrations leave P<=0.2 [F<=10 off_lane] unknown; the rounds collect what the
     projections ask for and the verdict is decided (exact sides only, to stay fast)."""
     from pctl_varpomdp.checking import check_properties
@@ -81,7 +81,7 @@ def test_the_loop_decides_a_verdict_on_the_driving_scenario():
     check = lambda m: check_properties(m, pfile, exact_only=True)  # noqa: E731
     first = check(model)
     assert first[0].verdict == "unknown" and first[0].details["data_needed"] is not None
-    more = collect_until_decided(model, first, check, base_series=len(demos))
+    more = collect_until_decided(model, first, check, base_series=len(demos), data_dir=tmp_path)
     assert more.final is not None and more.final.results[0].verdict == "satisfied"
     assert more.final.total_multiple <= 50
     assert "data_needed" not in more.final.results[0].details    # decided: nothing to project

@@ -48,7 +48,12 @@ def test_new_counts_are_added_and_the_intervals_rebuilt():
     est = estimate_transitions(total, 0.01, max_samples=pairs)
     np.testing.assert_allclose(np.stack([m.toarray() for m in res.model.transitions_upper]), est.upper)
     assert res.model.metadata["counted_transitions"] == pairs
-    assert res.model.metadata["added_demonstrations"]["series"] == 4 and res.model.name == "more"
+    update = res.model.metadata["updates"][-1]
+    assert update["series"] == 4 and update["rows"] == 4 * 300 and res.model.name == "more"
+    # the first modes of the new series join the initial counts, and b0 is their frequency
+    firsts = np.bincount([d.modes[1] for d in base_demos] + [m[1] for m in res.modes], minlength=4)
+    assert res.model.metadata["initial_counts"] == firsts.tolist()
+    np.testing.assert_array_equal(res.model.initial_belief, firsts / 6)
     # the modes' AR parameters are the model's own
     np.testing.assert_array_equal(res.model.observations.lags, model.observations.lags)
     with pytest.raises(DataError, match="2 series but 1"):
