@@ -27,7 +27,8 @@
 * Every property of a file, every ``P`` operator inside one, and every horizon of
   a sweep draws its own stream: a ``SeedSequence(seed).spawn`` child.
 
-Dispatch by model kind is in one place, :meth:`_Checker.bracket`.
+Dispatch by model kind is in one place, :meth:`_Checker.bracket`; an action-free partially observable
+model is replaced by its chain before that (``hidden_chain.py``: no policy, so the exact chain value).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import mdp, observable, propositional
+from pctl_varpomdp.checking import hidden_chain, mdp, observable, propositional
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
@@ -168,7 +169,9 @@ class _Checker:
     """Checks one property on one model with one random stream."""
 
     def __init__(self, model, options: CheckOptions, stream: np.random.SeedSequence):
-        self.model = model
+        # an action-free partially observable model is checked as its chain, exactly (hidden_chain.py)
+        self.action_free = not model.is_fully_observable and hidden_chain.is_action_free(model)
+        self.model = hidden_chain.as_chain(model) if self.action_free else model
         self.options = options
         # a fresh copy: spawning children mutates a SeedSequence, and a stream passed to check() twice
         # must give the same result twice
@@ -299,6 +302,8 @@ class _Checker:
             out = self._pomdp_next(red, until_opt)
         else:
             out = self._pomdp_until(red, until_opt)
+        if self.action_free:
+            out = dataclasses.replace(out, method=f"hidden-chain-{out.method}", notes=out.notes + (hidden_chain.NOTE,))
         return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
 
     def probability(self, node, name) -> CheckResult:
