@@ -78,7 +78,8 @@ def page_paths(path, pages: int) -> list[str]:
 
 def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mapping[str, Sequence[np.ndarray]],
                        *, title: str = "", max_series: int | None = None, channel_names: Sequence[str] | None = None,
-                       series_names: Sequence[str] | None = None, series_per_page: int = 8) -> list[str]:
+                       series_names: Sequence[str] | None = None, series_per_page: int = 8,
+                       mode_names: Mapping[str, Sequence[str]] | None = None) -> list[str]:
     """Write PNGs showing every series' channels over coloured bands of its segmentation(s).
 
     ``series``: list of (T_i, n) arrays (a 1-D array is one channel);
@@ -90,7 +91,9 @@ def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mappin
     mode ids of different methods are not matched); channels are named by
     ``channel_names`` (e.g. the CSV header).  ``series_per_page`` series per PNG:
     more series go to ``FILE-2.png``, ``FILE-3.png``, ... (:func:`page_paths`).
-    ``max_series`` (None: all) limits how many are drawn.  Returns the paths written.
+    ``max_series`` (None: all) limits how many are drawn.  ``mode_names``: method -> a name per mode
+    id for the legend and titles (e.g. a model's state names with their labels; default ``m0, m1, ...``).
+    Returns the paths written.
     """
     arrays = [np.asarray(s, dtype=float) for s in series]
     arrays = [a[:, None] if a.ndim == 1 else a for a in arrays]
@@ -126,40 +129,51 @@ def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mappin
         elif shown < len(arrays):
             heading += f" (first {shown} of {len(arrays)} series)"
         fig = _segmentation_page([arrays[i] for i in rows], [names[i] for i in rows],
-                                 {m: [labels[m][i] for i in rows] for m in methods}, usage, channel_names, heading)
+                                 {m: [labels[m][i] for i in rows] for m in methods}, usage, channel_names, heading,
+                                 dict(mode_names or {}))
         _save(fig, out)
     return paths
 
 
-def _segmentation_page(arrays, names, labels, usage, channel_names, heading):
+def _segmentation_page(arrays, names, labels, usage, channel_names, heading, mode_names=None):
     from matplotlib.colors import ListedColormap
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     methods = list(labels)
+    mode_names = mode_names or {}
     n_rows, n_cols = len(arrays), len(methods)
-    most_modes = max(u.size for u in usage.values())
-    legend_height = 0.35 + 0.22 * -(-most_modes // 6)
+    called_by = {m: list(mode_names.get(m, ()))[:usage[m].size] + [f"m{i}" for i in range(len(mode_names.get(m, ())),
+                                                                                        usage[m].size)]
+                 for m in methods}
+    # legend columns: as many as fit the panel width at the longest entry (at most 6)
+    ncols = {m: max(1, min(6, usage[m].size, int((100 if n_cols == 1 else 70) //
+                                                  (max((len(c) for c in called_by[m]), default=2) + 12))))
+             for m in methods}
+    key_rows = max(-(-usage[m].size // ncols[m]) for m in methods)
+    show_channels = arrays[0].shape[1] <= 12
+    legend_height = 0.35 + 0.22 * key_rows + (0.5 if show_channels else 0.0)
     fig = _figure(max(7.0, (11.0 if n_cols == 1 else 7.5) * n_cols), legend_height + 1.9 * n_rows + 0.6)
     grid = fig.add_gridspec(n_rows + 1, n_cols, height_ratios=[legend_height] + [1.9] * n_rows)
     for col, method in enumerate(methods):
         counts = usage[method]
         k = counts.size
+        called = called_by[method]
         colours = _mode_colours(k)
         cmap = ListedColormap(colours).with_extremes(bad=(1, 1, 1, 0))
         key = fig.add_subplot(grid[0, col])
         key.axis("off")
         handles = [Patch(facecolor=colours[i], alpha=_BAND_ALPHA, edgecolor="0.4", lw=0.5,
-                         label=f"m{i} ({int(counts[i])} rows)") for i in range(k)]
-        modes_key = key.legend(handles=handles, loc="upper left", ncol=min(max(k, 1), 6), fontsize=7,
+                         label=f"{called[i]} ({int(counts[i])} rows)") for i in range(k)]
+        modes_key = key.legend(handles=handles, loc="upper left", ncol=ncols[method], fontsize=7,
                                title=f"{method}: {k} mode{'s' if k != 1 else ''}", title_fontsize=8,
                                frameon=False, borderaxespad=0.0)
-        if col == 0 and arrays[0].shape[1] <= 12:
+        if col == 0 and show_channels:   # under the modes' legend, so that the two never overlap
             key.add_artist(modes_key)
             lines = [Line2D([], [], color=f"C{c}", lw=1.2,
                             label=channel_names[c] if channel_names is not None and c < len(channel_names)
                             else f"ch {c}") for c in range(arrays[0].shape[1])]
-            key.legend(handles=lines, loc="upper right", ncol=min(len(lines), 6), fontsize=7, title="channels",
+            key.legend(handles=lines, loc="lower left", ncol=min(len(lines), 6), fontsize=7, title="channels",
                        title_fontsize=8, frameon=False, borderaxespad=0.0)
         for row, (data, name) in enumerate(zip(arrays, names)):
             ax = fig.add_subplot(grid[row + 1, col])
@@ -177,8 +191,10 @@ def _segmentation_page(arrays, names, labels, usage, channel_names, heading):
             ax.set_ylim(lo, hi)
             ax.set_xlim(-0.5, data.shape[0] - 0.5)
             used = np.unique(z[z >= 0])
-            ax.set_title(f"{name} ({method}): {used.size} mode{'s' if used.size != 1 else ''} "
-                         f"({', '.join(f'm{i}' for i in used[:12])}{', ...' if used.size > 12 else ''})",
+            listed = ", ".join(called[i] for i in used[:12]) + (", ..." if used.size > 12 else "")
+            if len(listed) > (90 if n_cols == 1 else 45):   # long names: the legend has them
+                listed = listed[:(87 if n_cols == 1 else 42)].rstrip(", ") + "..."
+            ax.set_title(f"{name} ({method}): {used.size} mode{'s' if used.size != 1 else ''} ({listed})",
                          fontsize=8, loc="left")
             ax.tick_params(labelsize=7)
             if row == n_rows - 1:

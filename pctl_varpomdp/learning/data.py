@@ -43,7 +43,8 @@ class Demonstrations:
     (T_i,) int arrays indexing ``action_names`` (None without an action column);
     ``sources`` the paths as given (``keys`` the npz array names, else None);
     ``channels`` the kept channel names; ``dropped_channels`` removed constant channels;
-    ``lines`` (T_i,) the 1-based file line (CSV) or row (npz) of every row, for error messages."""
+    ``lines`` (T_i,) the 1-based file line (CSV) or row (npz) of every row, for error messages;
+    ``set_aside`` per series the (T_i,) str cells of the columns excluded by name (e.g. annotations)."""
 
     series: tuple[np.ndarray, ...]
     actions: tuple[np.ndarray, ...] | None
@@ -54,6 +55,7 @@ class Demonstrations:
     dropped_channels: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     lines: tuple[np.ndarray, ...] = ()
+    set_aside: tuple[dict, ...] = ()
 
     @property
     def dim(self) -> int:
@@ -84,6 +86,7 @@ class _Raw:
     lines: np.ndarray            # (T,) 1-based line numbers (or row numbers for npz)
     channels: tuple[str, ...]
     row_word: str                # "line" for CSV, "row" for npz
+    set_aside: dict | None = None  # column name -> (T,) str cells, for columns excluded by name
 
 
 def _is_number(text: str) -> bool:
@@ -108,7 +111,7 @@ def _delimiter(text: str) -> str | None:
     return None
 
 
-def _read_csv(path: str, action_column) -> _Raw:
+def _read_csv(path: str, action_column, set_aside: Sequence[str] = ()) -> _Raw:
     try:
         text = Path(path).read_text()
     except FileNotFoundError:
@@ -173,7 +176,13 @@ def _read_csv(path: str, action_column) -> _Raw:
         action_index = header.index(action_column)
     if not cells.shape[0]:
         raise DataError(f"{path}: only a header row (line {first_line}), no data rows")
-    keep = [j for j in range(width) if j != action_index]
+    aside = {}
+    for name in set_aside:
+        if not has_header or name not in header:
+            raise DataError(f"{path}, line 1: no column named {name!r} in the header "
+                            f"{list(header) if has_header else '(the file has none)'}")
+        aside[name] = header.index(name)
+    keep = [j for j in range(width) if j != action_index and j not in aside.values()]
     if not keep:
         raise DataError(f"{path}: no observation columns besides the action column")
     numeric = cells[:, keep]
@@ -197,7 +206,8 @@ def _read_csv(path: str, action_column) -> _Raw:
         if empty.size:
             raise DataError(f"{path}, line {numbers[empty[0]]}: empty action cell in column "
                             f"{header[action_index]!r}")
-    return _Raw(path, None, values, raw_actions, numbers, tuple(header[j] for j in keep), "line")
+    return _Raw(path, None, values, raw_actions, numbers, tuple(header[j] for j in keep), "line",
+                {name: cells[:, j] for name, j in aside.items()})
 
 
 def _read_npz(path: str) -> list[_Raw]:
@@ -264,7 +274,7 @@ def _action_codes(raws: list[_Raw]) -> tuple[tuple[np.ndarray, ...] | None, tupl
 
 
 def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=None,
-                        drop_constant: bool = True) -> Demonstrations:
+                        drop_constant: bool = True, set_aside: Sequence[str] = ()) -> Demonstrations:
     """Load series from CSV and/or .npz files (see module docstring).
 
     ``order`` is the AR order r (each series needs at least r + 2 rows);
@@ -272,6 +282,8 @@ def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=N
     .npz files carry their actions as ``NAME__actions`` arrays). ``drop_constant=False``
     keeps constant channels (for data scored by an already learned model, where a channel
     that happens to be constant in a few new series is still one of the model's channels).
+    ``set_aside``: CSV header names of columns that are not observations (e.g. per-row annotations),
+    returned as text in :attr:`Demonstrations.set_aside`.
     """
     if not paths:
         raise DataError("no data files given")
@@ -281,9 +293,11 @@ def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=N
     for path in paths:
         path = str(path)
         if path.lower().endswith(".npz"):
+            if set_aside:
+                raise DataError(f"{path}: columns by name ({', '.join(set_aside)}) need CSV files with a header")
             raws.extend(_read_npz(path))
         else:
-            raws.append(_read_csv(path, action_column))
+            raws.append(_read_csv(path, action_column, set_aside))
     if action_column is not None:
         for r in raws:
             if r.raw_actions is None:
@@ -336,6 +350,7 @@ def load_demonstrations(paths: Sequence[str], *, order: int = 1, action_column=N
         dropped_channels=dropped,
         warnings=tuple(warnings),
         lines=tuple(r.lines for r in raws),
+        set_aside=tuple(r.set_aside or {} for r in raws),
     )
 
 

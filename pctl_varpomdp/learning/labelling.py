@@ -94,6 +94,15 @@ def _renamed_metadata(model, states: list[str]) -> dict:
     return meta
 
 
+def mode_descriptions(model) -> list[str]:
+    """Per state: its name and the labels that hold there, e.g. ``"m2 [off_lane]"`` (for legends)."""
+    out = []
+    for i, name in enumerate(model.states):
+        labels = [n for n, mask in model.labels.items() if mask[i] and n != name]
+        out.append(f"{name} [{', '.join(labels)}]" if labels else name)
+    return out
+
+
 def parse_assignments(items: Sequence[str], option: str) -> list[tuple[str, str]]:
     """``["m3=jump", ...]`` -> ``[("m3", "jump"), ...]``; DataError naming ``option`` otherwise."""
     out = []
@@ -105,4 +114,4 @@ def parse_assignments(items: Sequence[str], option: str) -> list[tuple[str, str]
     return out
 
 
-__all__ = ["RESERVED_NAMES", "check_name", "mode_index", "relabel", "parse_assignments"]
+__all__ = ["RESERVED_NAMES", "check_name", "mode_index", "relabel", "parse_assignments", "mode_descriptions"]

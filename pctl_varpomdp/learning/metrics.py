@@ -1,8 +1,10 @@
-"""Segmentation quality: Hungarian-matched Hamming distance, modes used, and the
-majority overlap of learned with true modes (contingency table, label transfer)."""
+"""Segmentation quality: Hungarian-matched Hamming distance, modes used, the majority overlap of
+learned with true modes (contingency table, label transfer), and the full comparison with
+annotations that ``segment --truth`` reports (:func:`compare_with_truth`)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -69,3 +71,45 @@ def map_labels(mapping: np.ndarray, true_modes: Sequence[str],
         ids = {list(true_modes).index(n) for n in names}
         out[label] = [k for k, j in enumerate(mapping) if j in ids]
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class TruthComparison:
+    """A segmentation against per-row annotations: ``hamming`` (fraction of rows annotated and
+    segmented whose mode is not matched to their annotation under the best one-to-one matching),
+    ``matching`` (K,) annotation index of each mode (-1: unmatched), ``confusion`` (K, C) row counts,
+    ``series`` per-series (rows compared, rows in error under that matching)."""
+
+    hamming: float
+    matching: np.ndarray
+    confusion: np.ndarray
+    series: tuple[tuple[int, int], ...]
+
+    def to_json(self, mode_names: Sequence[str], truth_names: Sequence[str], sources: Sequence[str]) -> dict:
+        return {"hamming": self.hamming,
+                "matching": {m: (truth_names[j] if j >= 0 else None) for m, j in zip(mode_names, self.matching)},
+                "confusion": {"modes": list(mode_names), "truth": list(truth_names),
+                              "counts": self.confusion.tolist()},
+                "series": [{"source": src, "rows": rows, "errors": err, "hamming": err / rows if rows else None}
+                           for src, (rows, err) in zip(sources, self.series)]}
+
+
+def compare_with_truth(modes: Sequence[np.ndarray], truth: Sequence[np.ndarray], num_modes: int,
+                       num_truth: int) -> TruthComparison:
+    """Score ``modes`` (per series, ids 0..num_modes-1, -1 ignored) against ``truth`` (ids
+    0..num_truth-1, -1 unannotated) under the one-to-one matching that agrees on the most rows
+    (``linear_sum_assignment`` on the confusion table)."""
+    if len(modes) != len(truth):
+        raise ValueError(f"{len(modes)} segmented series but {len(truth)} annotated ones")
+    table = contingency(truth, modes, num_modes, num_truth)
+    rows, cols = linear_sum_assignment(table, maximize=True)
+    matching = np.full(num_modes, -1)
+    matching[rows] = cols
+    total = int(table.sum())
+    series = []
+    for z, t in zip(modes, truth):
+        z, t = np.asarray(z), np.asarray(t)
+        ok = (z >= 0) & (t >= 0)
+        series.append((int(ok.sum()), int(np.count_nonzero(matching[z[ok]] != t[ok]))))
+    hamming = 1.0 - float(table[rows, cols].sum()) / total if total else 0.0
+    return TruthComparison(hamming=hamming, matching=matching, confusion=table, series=tuple(series))

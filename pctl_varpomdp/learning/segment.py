@@ -211,12 +211,15 @@ def _viterbi_forward(logE: list, steps: list, logP: np.ndarray, log_init: np.nda
     return z, logsumexp(alpha, axis=1), best
 
 
-def load_for_model(model: VarPomdp, paths: Sequence[str], *, action_column=None) -> Demonstrations:
+def load_for_model(model: VarPomdp, paths: Sequence[str], *, action_column=None,
+                   set_aside: Sequence[str] = ()) -> Demonstrations:
     """Load data files to be scored by ``model``: its channels picked by name when the model records
     them (``metadata.channels``, as ``learn`` writes) and the file has a header, else by position;
-    actions mapped onto the model's action names.  Every mismatch is a DataError naming file and line."""
+    actions mapped onto the model's action names; ``set_aside`` columns (by name) are not observations
+    (see :func:`load_demonstrations`).  Every mismatch is a DataError naming file and line."""
     obs = _observations(model)
-    demos = load_demonstrations(paths, order=obs.order, action_column=action_column, drop_constant=False)
+    demos = load_demonstrations(paths, order=obs.order, action_column=action_column, drop_constant=False,
+                                set_aside=set_aside)
     channels = model.metadata.get("channels")
     named = isinstance(channels, list) and len(channels) == obs.dim and all(isinstance(c, str) for c in channels)
     have = list(demos.channels)
@@ -250,7 +253,7 @@ def load_for_model(model: VarPomdp, paths: Sequence[str], *, action_column=None)
         actions = tuple(code[a] for a in demos.actions)
     return Demonstrations(series=series, actions=actions, action_names=tuple(model.actions) if actions else (),
                           sources=demos.sources, keys=demos.keys, channels=tuple(have[j] for j in pick),
-                          lines=demos.lines)
+                          lines=demos.lines, set_aside=demos.set_aside)
 
 
 def segment_demonstrations(model: VarPomdp, demos: Demonstrations, *, floor: float = DEFAULT_FLOOR
