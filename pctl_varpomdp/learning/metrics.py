@@ -77,7 +77,7 @@ def map_labels(mapping: np.ndarray, true_modes: Sequence[str],
 class TruthComparison:
     """A segmentation against per-row annotations: ``hamming`` (fraction of rows annotated and
     segmented whose mode is not matched to their annotation under the best one-to-one matching),
-    ``matching`` (K,) annotation index of each mode (-1: unmatched), ``confusion`` (K, C) row counts,
+    ``matching`` (K,) annotation index of each mode (-1: unmatched, or matched to no common row), ``confusion`` (K, C) row counts,
     ``series`` per-series (rows compared, rows in error under that matching)."""
 
     hamming: float
@@ -104,7 +104,8 @@ def compare_with_truth(modes: Sequence[np.ndarray], truth: Sequence[np.ndarray],
     table = contingency(truth, modes, num_modes, num_truth)
     rows, cols = linear_sum_assignment(table, maximize=True)
     matching = np.full(num_modes, -1)
-    matching[rows] = cols
+    agree = table[rows, cols] > 0       # a pair without a common row is no match (and changes no count)
+    matching[rows[agree]] = cols[agree]
     total = int(table.sum())
     series = []
     for z, t in zip(modes, truth):

@@ -118,3 +118,39 @@ def test_update_adds_the_counts_of_new_series(learned):
     assert after.observations.lags.tobytes() == before.observations.lags.tobytes()
     proc = _cli("update", "model.json", *extra, "--out", "more2.json", cwd=learned)
     assert proc.returncode == 2 and "--action-column" in proc.stderr
+
+
+def test_segment_truth_from_a_file_and_from_a_column_agree(learned):
+    truth = json.loads((DRIVING / "truth.json").read_text())
+    proc = _cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--truth",
+                str(DRIVING / "truth.json").replace("truth.json", "two.json"), "--out", "s.json", cwd=learned)
+    assert proc.returncode == 2 and "no such file" in proc.stderr
+    (learned / "two.json").write_text(json.dumps({**truth, "series": truth["series"][:2]}))
+    with_column = []
+    for i, path in enumerate(DATA[:2]):   # the same annotations as a text column of the data files
+        lines = Path(path).read_text().splitlines()
+        names = [truth["modes"][m] for m in truth["series"][i]["modes"]]
+        rows = [lines[0] + ",behaviour"] + [f"{line},{n}" for line, n in zip(lines[1:], names)]
+        (learned / f"annotated{i}.csv").write_text("\n".join(rows) + "\n")
+        with_column.append(f"annotated{i}.csv")
+    by_file = _cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--truth", "two.json",
+                   "--out", "by-file.json", cwd=learned)
+    by_column = _cli("segment", "model.json", *with_column, "--action-column", "action", "--truth", "behaviour",
+                     "--out", "by-column.json", cwd=learned)
+    assert by_file.returncode == 0 and by_column.returncode == 0, by_file.stderr + by_column.stderr
+    a = json.loads((learned / "by-file.json").read_text())["truth"]
+    b = json.loads((learned / "by-column.json").read_text())["truth"]
+    assert a["hamming"] == b["hamming"] < 0.05 and a["matching"] == b["matching"]
+    assert a["matching"]["m3"] == "off_lane"        # the learner's m3 is the simulator's off-lane mode
+    assert [s["rows"] for s in a["series"]] == [399, 399] and "Hamming distance" in by_file.stdout
+    bad = _cli("segment", "model.json", *DATA[:1], "--action-column", "action", "--truth", "nope", "--out",
+               "x.json", cwd=learned)
+    assert bad.returncode == 2 and "no column named 'nope'" in bad.stderr
+
+
+def test_segment_plot(learned):
+    pytest.importorskip("matplotlib")
+    proc = _cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--plot", "seg.png",
+                "--out", "s.json", "--quiet", cwd=learned)
+    assert proc.returncode == 0, proc.stderr
+    assert (learned / "seg.png").read_bytes()[:4] == b"\x89PNG"
