@@ -50,20 +50,31 @@ def model_lines(model, results: Sequence[CheckResult]) -> list[str]:
     if model_delta > 0:
         lines.append(f"learned model: its transition intervals hold together with probability >= "
                      f"{1 - model_delta:g} (model delta {model_delta:g}); every confidence below includes it")
-    conditions = conditional_on(model)
+    conditions = conditional_on(model, results)
     if conditions:
         lines.append("learned model: brackets are conditional on " + " and on ".join(conditions))
+    covered = {r.details.get("initial", {}).get("kind") for r in results if r.error is None} == {"robust"}
+    if covered and results:
+        lines.append(f"initial belief: covered by a confidence set (delta {results[0].initial_delta:g}, "
+                     "included in every confidence below)")
     return lines
 
 
-def conditional_on(model) -> list[str]:
-    """What the results on a learned model (one with learning metadata) take as given, not bounded."""
+def conditional_on(model, results: Sequence[CheckResult] = ()) -> list[str]:
+    """What the results on a learned model (one with learning metadata) take as given, not bounded:
+    the segmentation, and ``b0`` unless every result was checked robustly over a confidence set for it
+    (``check --initial robust``) or with a stated one."""
     meta = getattr(model, "metadata", {}) or {}
     if "initial_belief" not in meta and "guarantee" not in meta:
         return []
-    return ["its segmentation (the modes as segmented)",
-            f"its initial belief b0, an estimate ({meta.get('initial_belief', 'from the training data')}), "
-            "not a bound"]
+    kinds = {r.details.get("initial", {}).get("kind", "estimate") for r in results if r.error is None}
+    out = ["its segmentation (the modes as segmented)"]
+    if kinds == {"stated"}:
+        out.append("the initial belief stated with --initial (an assumption, not estimated)")
+    elif kinds != {"robust"}:
+        out.append(f"its initial belief b0, an estimate ({meta.get('initial_belief', 'from the training data')}), "
+                   "not a bound (check --initial robust covers it)")
+    return out
 
 
 def _joint_line(results: Sequence[CheckResult]) -> str | None:
@@ -133,8 +144,8 @@ def results_document(model_name: str, results: Iterable[CheckResult], *, model=N
     checked = [r for r in results if r.error is None]
     doc = {"model": model_name, "model_delta": max((r.model_delta for r in checked), default=0.0),
            "joint_confidence": joint_confidence(results)}
-    if model is not None and conditional_on(model):
-        doc["conditional_on"] = conditional_on(model)
+    if model is not None and conditional_on(model, results):
+        doc["conditional_on"] = conditional_on(model, results)
     doc["properties"] = [r.to_json() for r in results]
     return doc
 

@@ -40,7 +40,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import hidden_chain, mdp, observable, propositional
+from pctl_varpomdp.checking import hidden_chain, initial, mdp, observable, propositional
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
@@ -169,6 +169,9 @@ class _Checker:
     """Checks one property on one model with one random stream."""
 
     def __init__(self, model, options: CheckOptions, stream: np.random.SeedSequence):
+        self.initial = initial.resolve(model, options.initial)
+        if self.initial.kind == "stated":
+            model = dataclasses.replace(model, initial_belief=self.initial.b0)
         # an action-free partially observable model is checked as its chain, exactly (hidden_chain.py)
         self.action_free = not model.is_fully_observable and hidden_chain.is_action_free(model)
         self.model = hidden_chain.as_chain(model) if self.action_free else model
@@ -176,8 +179,8 @@ class _Checker:
         # a fresh copy: spawning children mutates a SeedSequence, and a stream passed to check() twice
         # must give the same result twice
         self.stream = np.random.SeedSequence(stream.entropy, spawn_key=stream.spawn_key, pool_size=stream.pool_size)
-        self.b0 = np.asarray(model.initial_belief, dtype=np.float64)
-        self.support = self.b0 > 0
+        self.b0 = self.initial.b0
+        self.support = self.initial.support
         self.model_delta = model_delta(model)
 
     # -- Sat sets ------------------------------------------------------------
@@ -213,6 +216,8 @@ class _Checker:
     def _fully_observable(self, red: _Reduced, optimum: str) -> _Outcome:
         values = self._state_values(red, optimum)
         bracket, notes, details = observable.at_b0(self.model, self.b0, values, red.horizon, optimum)
+        if self.initial.kind == initial.ROBUST:   # linear in b0: each side at the worst b0 of the set
+            bracket = initial.robust_bracket(self.initial, *values.exact_lower_upper(), bracket)
         part = values.partition
         return _Outcome(bracket, optimum, red.horizon, part.names(self.model) if part is not None else None,
                         values.method, notes=notes, details=details)
@@ -294,6 +299,10 @@ class _Checker:
         until_opt = _FLIP[optimum] if red.negated else optimum
         if self.model.is_fully_observable:
             out = self._fully_observable(red, until_opt)
+        elif self.initial.kind == initial.ROBUST:
+            raise CheckError("initial 'robust' needs a model whose value at b0 is linear in b0 (fully observable "
+                             "or action-free); on a partially observable model with several actions the optimal "
+                             "value is convex in b0: state b0 instead (--initial STATE or STATE=P,...)")
         # -- discrete-observation POMDPs ------------------------------------------------------
         elif self.model.is_discrete_pomdp:
             out = self._discrete_next(red, until_opt) if red.kind == "next" else self._discrete_until(red, until_opt)
@@ -316,7 +325,8 @@ class _Checker:
             optimum = _optimum_of_bound(comparison)
         out = self.bracket(node.path, optimum)
         verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
-        if verdict == "unknown" and comparison is not None and self.model.is_fully_observable:
+        if (verdict == "unknown" and comparison is not None and self.model.is_fully_observable
+                and self.initial.kind != initial.ROBUST):
             out = self._rational(node.path, optimum, out)
             verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
         br = out.bracket
@@ -324,7 +334,8 @@ class _Checker:
             name=name, formula=str(node), verdict=verdict, estimate=br.estimate, lower=br.lower, upper=br.upper,
             confidence=self._confidence(check_delta), eps_B=out.eps_B, error_bound=out.error_bound,
             horizon=out.horizon, partition=out.partition, quantity=out.quantity, pbvi_value=out.pbvi_value,
-            method=out.method, notes=out.notes, details=self._deltas(out.details, check_delta), policy=out.policy)
+            method=out.method, notes=out.notes + self._initial_note(), details=self._deltas(out.details, check_delta),
+            policy=out.policy)
 
     def _rational(self, path, optimum: str, out: _Outcome) -> _Outcome:
         """``out`` with the value recomputed in exact rational arithmetic where that is cheap (see
@@ -343,10 +354,14 @@ class _Checker:
                                                       "entries",))
 
     def _confidence(self, check_delta: float) -> float:
-        return max(0.0, 1.0 - self.model_delta - check_delta)
+        return max(0.0, 1.0 - self.model_delta - self.initial.delta - check_delta)
 
     def _deltas(self, details, check_delta: float) -> dict:
-        return {**details, "model_delta": self.model_delta, "check_delta": check_delta}
+        return {**details, "model_delta": self.model_delta, "check_delta": check_delta,
+                "initial_delta": self.initial.delta, "initial": self.initial.to_json()}
+
+    def _initial_note(self) -> tuple[str, ...]:
+        return () if self.initial.kind == "estimate" else (self.initial.text,)
 
     # -- top level ------------------------------------------------------------
     def top(self, formula, name) -> CheckResult:
@@ -366,11 +381,11 @@ class _Checker:
                                method="propositional", details=self._deltas({}, check_delta),
                                notes=("a P-free formula holds at the initial belief iff it holds in every state "
                                       "of its support, is violated iff it holds in none, else unknown; estimate "
-                                      "is the belief mass of its Sat set",))
+                                      "is the belief mass of its Sat set",) + self._initial_note())
         return CheckResult(**common, method="three-valued-combination",
                            notes=("top-level P operators are three-valued constants at b0; the combination is "
                                   "evaluated per state of the support of b0 in Kleene's logic and holds iff it "
-                                  "holds in every one",),
+                                  "holds in every one",) + self._initial_note(),
                            details=self._deltas({"operands": [r.to_json() for r in parts]}, check_delta))
 
     def _three(self, f, parts: list) -> _Three:

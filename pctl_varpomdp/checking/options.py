@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Literal, get_args
+from typing import Any, Callable, Literal, Mapping, get_args
 
 from pctl_varpomdp.errors import CheckError
 
@@ -114,7 +114,9 @@ class CheckOptions:
     project every ``unknown`` verdict on a model with recorded transition counts to more
     data (``checking/data_needed.py``); ``beam_width`` of the blind-sequence search
     when it is not exhaustive (None: 2000); ``blind_exhaustive``: False always uses the beam
-    (cheaper, possibly a worse sequence; the projection's checks use it); ``pbvi`` the planner's settings; ``progress``
+    (cheaper, possibly a worse sequence; the projection's checks use it); ``initial`` the initial belief:
+    None the model's b0, a state name / ``"s=p,..."`` / mapping a stated b0, ``"robust"`` every bound
+    over a confidence set for b0 (``checking/initial.py``); ``pbvi`` the planner's settings; ``progress``
     a callback for long runs.
     """
 
@@ -127,6 +129,7 @@ class CheckOptions:
     data_needed: bool = True
     beam_width: int | None = None
     blind_exhaustive: bool = True
+    initial: str | Mapping[str, float] | None = None
     pbvi: PbviSettings = field(default_factory=PbviSettings)
     progress: Progress | None = field(default=None, compare=False, repr=False)
 
@@ -151,6 +154,9 @@ class CheckOptions:
         for flag in ("exact_only", "data_needed", "blind_exhaustive"):
             if not isinstance(getattr(self, flag), bool):
                 raise CheckError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
+        if self.initial is not None and not isinstance(self.initial, (str, Mapping)):
+            raise CheckError(f"initial must be 'robust', a state name, 'STATE=P,...' or a mapping state -> "
+                             f"probability, got {self.initial!r}")
         if not isinstance(self.pbvi, PbviSettings):
             raise CheckError(f"pbvi must be a PbviSettings, got {type(self.pbvi).__name__}")
         if self.progress is not None and not callable(self.progress):

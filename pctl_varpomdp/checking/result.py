@@ -22,7 +22,8 @@ class CheckResult:
     *as written*, for the optimum named by ``quantity`` ("max"/"min"; None for
     propositional formulas).  ``verdict`` is None for ``=?`` queries and for
     errors; ``error`` holds the message when the property could not be checked.
-    ``confidence = 1 - details["model_delta"] - details["check_delta"]``.
+    ``confidence = 1 - details["model_delta"] - details["initial_delta"] - details["check_delta"]``
+    (``initial_delta``: the confidence set of ``check --initial robust``, else 0).
     ``seconds`` is the wall time (the one field that differs between runs).
     """
 
@@ -51,6 +52,10 @@ class CheckResult:
         return float(self.details.get("model_delta", 0.0) or 0.0)
 
     @property
+    def initial_delta(self) -> float:
+        return float(self.details.get("initial_delta", 0.0) or 0.0)
+
+    @property
     def check_delta(self) -> float:
         return float(self.details.get("check_delta", 0.0) or 0.0)
 
@@ -62,12 +67,13 @@ class CheckResult:
 def joint_confidence(results) -> float | None:
     """Probability that every checked result of one file holds at once (None: nothing was checked).
 
-    ``max(0, 1 - model_delta - sum_i check_delta_i)``: the model's intervals are one event shared
-    by every property; the properties' statistical sides draw independent streams, and a union
+    ``max(0, 1 - model_delta - initial_delta - sum_i check_delta_i)``: the model's intervals (and
+    the initial belief's confidence set) are one event shared by every property; the properties' statistical sides draw independent streams, and a union
     bound over them needs no independence at all.
     """
     checked = [r for r in results if r.error is None]
     if not checked:
         return None
     model_delta = max(r.model_delta for r in checked)
-    return max(0.0, 1.0 - model_delta - sum(r.check_delta for r in checked))
+    initial_delta = max(r.initial_delta for r in checked)
+    return max(0.0, 1.0 - model_delta - initial_delta - sum(r.check_delta for r in checked))

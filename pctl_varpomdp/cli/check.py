@@ -64,6 +64,11 @@ def add_arguments(parser) -> None:
                       help="do not project unknown verdicts of learned models to more data")
     opts.add_argument("--beam-width", dest="beam_width", type=int, metavar="W",
                       help="width of the blind-sequence beam search when |A|^k is too large to enumerate")
+    opts.add_argument("--initial", metavar="STATE|S=P,...|robust",
+                      help="initial belief: a state or a distribution stated as an assumption (repeated in the "
+                           "output), or 'robust': every bound over a confidence set for b0 from a learned model's "
+                           "first-mode counts, its delta added to the confidence (default: the model's b0, on a "
+                           "learned model an estimate)")
     opts.add_argument("--mode", choices=PBVI_MODES, help="PBVI mode (default: history)")
     opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M",
                       help="PBVI belief points per stage")

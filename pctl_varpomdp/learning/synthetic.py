@@ -116,3 +116,20 @@ def mocap_like(rng: np.random.Generator, *, num_behaviours: int = 12, dim: int =
         z[0] = -1
         labels.append(z)
     return series, labels
+
+
+def chain_counts(rng: np.random.Generator, P: np.ndarray, b0: np.ndarray, num_series: int, length: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Counts of ``num_series`` runs of ``length`` states of the chain ``P`` (K, K) started from ``b0``:
+    (1, K, K) transition counts and (K,) first-state counts, as a learner would record them. All
+    series step together (one inverse-CDF draw per step for every series)."""
+    K = P.shape[0]
+    cum = np.cumsum(P, axis=1)
+    z = np.minimum(np.searchsorted(np.cumsum(b0), rng.random(num_series), side="right"), K - 1)
+    initial = np.bincount(z, minlength=K)
+    counts = np.zeros((1, K, K), dtype=np.int64)
+    for _ in range(length - 1):   # time steps; the series are vectorised
+        nxt = np.minimum((rng.random(num_series)[:, None] > cum[z]).sum(axis=1), K - 1)
+        np.add.at(counts[0], (z, nxt), 1)
+        z = nxt
+    return counts, initial

@@ -1,0 +1,139 @@
+"""The initial belief a check starts from: the model's estimate, a stated assumption, or a confidence set.
+
+``CheckOptions.initial`` (``check --initial``):
+
+* ``None`` (default): the model's ``b0``. On a learned model that is the empirical distribution of
+  the first modes of a handful of series, an estimate: results are conditional on it, and say so.
+* a state name, or a distribution ``"m0=0.25,m2=0.75"`` (or a mapping state -> probability): ``b0``
+  is *stated*, an assumption of the user's that every result repeats; nothing is estimated.
+* ``"robust"``: a simultaneous confidence set for ``b0`` from the first-mode counts the learner
+  records (``metadata.initial_counts``), built like the transition intervals: one time-uniform
+  beta-binomial interval per state (``learning/transitions.py``) at ``delta / S`` each, tightened by
+  the row sum. It holds with probability ``>= 1 - delta`` (``delta`` the model's own, added to the
+  model's delta in every confidence) and stays valid after any number of updates. Values at a
+  belief are linear in it (``b · v``), so each bound is taken at the worst point of the set: the
+  sort-and-fill of the interval step (:func:`.mdp.robust_expectation`), rounded outward. Only where
+  the value at ``b0`` is ``b0 · v``: fully observable and action-free models; on a partially
+  observable model with several actions the optimal value is convex, not linear, in ``b0``, and
+  the robust bound is refused (CheckError) rather than guessed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from pctl_varpomdp.checking import mdp
+from pctl_varpomdp.checking.bracket import Bracket, gamma, outward
+from pctl_varpomdp.errors import CheckError
+
+ROBUST = "robust"
+DEFAULT_DELTA = 0.01   # the confidence set's delta on a model that records none
+
+
+@dataclass(frozen=True, eq=False)
+class InitialCondition:
+    """``b0`` (S,) the belief estimates are taken at; ``kind`` "estimate" | "stated" | "robust";
+    for "robust" the confidence set ``lower <= b <= upper`` (S,) with failure probability ``delta``;
+    ``text`` what every result says about it."""
+
+    b0: np.ndarray
+    kind: str
+    text: str
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    delta: float = 0.0
+
+    @property
+    def support(self) -> np.ndarray:
+        """States some admissible initial belief puts mass on."""
+        return (self.upper > 0) if self.kind == ROBUST else (self.b0 > 0)
+
+    def to_json(self) -> dict:
+        out = {"kind": self.kind, "b0": self.b0.tolist()}
+        if self.kind == ROBUST:
+            out.update(lower=self.lower.tolist(), upper=self.upper.tolist(), delta=self.delta)
+        return out
+
+
+def _stated(model, spec) -> np.ndarray:
+    """``spec`` (a state name, ``"s=p,..."`` text or a mapping) as a distribution over the states."""
+    if isinstance(spec, str) and "=" not in spec:
+        spec = {spec.strip(): 1.0}
+    if isinstance(spec, str):
+        pairs = {}
+        for item in spec.split(","):
+            name, _, p = item.partition("=")
+            try:
+                pairs[name.strip()] = float(p)
+            except ValueError:
+                raise CheckError(f"initial {spec!r}: {p.strip()!r} is not a probability (e.g. m0=0.25,m2=0.75)") \
+                    from None
+        spec = pairs
+    if not isinstance(spec, Mapping):
+        raise CheckError(f"initial must be 'robust', a state name, 'STATE=P,...' or a mapping, got {spec!r}")
+    b0 = np.zeros(model.num_states)
+    for name, p in spec.items():
+        if name not in model.states:
+            raise CheckError(f"initial: {name!r} is not a state of the model; its states are "
+                             f"{', '.join(model.states[:12])}{', ...' if model.num_states > 12 else ''}")
+        p = float(p)
+        if not 0.0 <= p <= 1.0:
+            raise CheckError(f"initial: probability {p} of {name!r} is outside [0, 1]")
+        b0[model.states.index(name)] += p
+    if abs(b0.sum() - 1.0) > 1e-9:
+        raise CheckError(f"initial: the probabilities sum to {b0.sum():.12g}, not 1")
+    return b0 / b0.sum()
+
+
+def confidence_set(counts: np.ndarray, delta: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) (S,) of a set holding the true initial distribution with probability >= 1 - delta,
+    from (S,) first-mode counts: the transition intervals' time-uniform construction on one row."""
+    from pctl_varpomdp.learning.transitions import simultaneous_intervals
+
+    lower, upper = simultaneous_intervals(np.asarray(counts)[None, None, :], delta)
+    return lower[0, 0], upper[0, 0]
+
+
+def resolve(model, spec) -> InitialCondition:
+    """The initial condition ``spec`` (``CheckOptions.initial``) asks for on ``model``."""
+    b0 = np.asarray(model.initial_belief, dtype=np.float64)
+    if spec is None:
+        learned = "initial_belief" in (model.metadata or {})
+        text = ("initial belief: the model's estimate b0 (from the first modes of the training series), "
+                "not covered by the confidence" if learned else "initial belief: the model's b0")
+        return InitialCondition(b0, "estimate", text)
+    if spec != ROBUST:
+        stated = _stated(model, spec)
+        shown = ", ".join(f"{s}={p:g}" for s, p in zip(model.states, stated) if p > 0)
+        return InitialCondition(stated, "stated", f"initial belief stated as an assumption: {shown}")
+    from pctl_varpomdp.learning.more_data import recorded_initial_counts
+
+    counts = recorded_initial_counts(model)
+    if counts is None or counts.sum() == 0:
+        raise CheckError("initial 'robust' needs the first-mode counts of a learned model "
+                         "(metadata.initial_counts); this model records none: state b0 instead "
+                         "(--initial STATE or STATE=P,...)")
+    delta = float(model.delta) if model.delta else DEFAULT_DELTA
+    lower, upper = confidence_set(counts, delta)
+    text = (f"initial belief covered: every bound holds for all b0 in a confidence set from {int(counts.sum())} "
+            f"first modes (delta {delta:g}, added to the confidence)")
+    return InitialCondition(b0, ROBUST, text, lower=lower, upper=upper, delta=delta)
+
+
+def robust_bracket(cond: InitialCondition, lower_values: np.ndarray, upper_values: np.ndarray,
+                   estimate: Bracket) -> Bracket:
+    """``[min_b b · lower_values, max_b b · upper_values]`` over the confidence set of ``cond``,
+    rounded outward; per-state values already sound (rounding included, exact on Prob0/Prob1)."""
+    S = lower_values.size
+    indptr, cols = np.array([0, S]), np.arange(S)
+    lo = float(mdp.robust_expectation(indptr, cols, cond.lower, cond.upper, lower_values, best=False)[0, 0])
+    hi = float(mdp.robust_expectation(indptr, cols, cond.lower, cond.upper, upper_values, best=True)[0, 0])
+    lo, hi = outward(lo, hi, gamma(2 * S + 4))   # the fill's sums and products, values in [0, 1]
+    return estimate.replace(lower=lo, upper=hi, estimate=float(np.clip(estimate.estimate, lo, hi)),
+                            exact_lower=lo, exact_upper=hi)
+
+
+__all__ = ["InitialCondition", "resolve", "robust_bracket", "confidence_set", "ROBUST"]

@@ -1,0 +1,104 @@
+"""`check --initial`: a stated b0 is used and repeated; `robust` covers b0 by a confidence set whose
+delta joins the confidence, and a coverage simulation (known b0, few series) holds at that level."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp.checking import check
+from pctl_varpomdp.checking.initial import confidence_set
+from pctl_varpomdp.learning.build import _dense_csr
+from pctl_varpomdp.learning.synthetic import chain_counts
+from pctl_varpomdp.learning.transitions import estimate_transitions
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+
+P_TRUE = np.array([[0.97, 0.02, 0.01], [0.05, 0.55, 0.4], [0.3, 0.2, 0.5]])
+B0_TRUE = np.array([0.6, 0.4, 0.0])
+FORMULA = 'P=? [ F<=8 "goal" ]'
+
+
+def _true_value() -> float:
+    Q, v = P_TRUE.copy(), np.array([0.0, 0.0, 1.0])
+    Q[2] = [0.0, 0.0, 1.0]            # F: the goal is absorbing for the property
+    for _ in range(8):
+        v = Q @ v
+    return float(B0_TRUE @ v)
+
+
+def _learned(counts, initial, delta):
+    """The action-free VAR-POMDP a learner would build from these counts (1-D AR(0) emissions)."""
+    est = estimate_transitions(counts, delta)
+    K = counts.shape[1]
+    obs = ObservationModel(lags=np.zeros((K, 0, 1, 1)), offsets=np.arange(K, dtype=float)[:, None],
+                           covs=np.ones((K, 1, 1)))
+    return VarPomdp(states=("m0", "m1", "m2"), actions=("default",), transitions=(_dense_csr(est.point[0]),),
+                    transitions_lower=(_dense_csr(est.lower[0]),), transitions_upper=(_dense_csr(est.upper[0]),),
+                    labels={"goal": np.array([False, False, True])}, initial_belief=initial / initial.sum(),
+                    observations=obs, delta=delta,
+                    metadata={"initial_counts": initial.tolist(), "initial_belief": "empirical first modes"})
+
+
+def test_robust_initial_belief_covers_the_true_value_at_the_stated_level():
+    """100 learned models from 4 long series each (transitions well known, b0 from 4 first modes): the
+    robust bracket holds the true value in at least the stated fraction; the estimate's bracket
+    (conditional on the estimated b0) does not."""
+    rng = np.random.default_rng(20)
+    delta = 0.05
+    truth = _true_value()
+    robust_hits = estimate_hits = 0
+    trials = 100
+    for _ in range(trials):
+        counts, initial = chain_counts(rng, P_TRUE, B0_TRUE, 4, 1500)
+        m = _learned(counts, initial, delta)
+        r = check(m, FORMULA, initial="robust")
+        e = check(m, FORMULA)
+        assert r.confidence == pytest.approx(1 - 2 * delta) and e.confidence == pytest.approx(1 - delta)
+        assert r.lower <= e.lower and r.upper >= e.upper
+        robust_hits += r.lower <= truth <= r.upper
+        estimate_hits += e.lower <= truth <= e.upper
+    assert robust_hits / trials >= 1 - 2 * delta
+    assert estimate_hits / trials < 1 - delta     # few series: the estimated b0 is often off
+
+
+def test_confidence_set_holds_the_true_distribution_simultaneously():
+    rng = np.random.default_rng(3)
+    b0 = np.array([0.5, 0.3, 0.15, 0.05])
+    draws = rng.multinomial(6, b0, size=2000)
+    lower, upper = confidence_set(draws, 0.1)          # leading axis: independent data sets
+    inside = np.all((lower <= b0) & (b0 <= upper), axis=-1)
+    assert inside.mean() >= 0.9
+    assert np.all(lower.sum(axis=-1) <= 1 + 1e-12) and np.all(upper.sum(axis=-1) >= 1 - 1e-12)
+
+
+def test_robust_bounds_are_the_extremes_over_the_set(random_mdp):
+    """On a fully observable point model the robust bracket is [min, max] of b . v over the set, which an
+    LP over the box-and-simplex finds too."""
+    from scipy.optimize import linprog
+
+    m = random_mdp(np.random.default_rng(1), 4, 1)
+    counts = np.array([3, 1, 0, 2])
+    m = VarPomdp(states=m.states, actions=m.actions, transitions=m.transitions, labels=m.labels,
+                 initial_belief=counts / 6, metadata={"initial_counts": counts.tolist()})
+    r = check(m, 'P=? [ F<=5 "l0" ]', initial="robust")
+    lo, hi = confidence_set(counts, 0.01)
+    v = np.array([check(m, 'P=? [ F<=5 "l0" ]', initial=s).lower for s in m.states])
+    ends = [linprog(sign * v, A_eq=np.ones((1, 4)), b_eq=[1.0], bounds=list(zip(lo, hi))).fun * sign
+            for sign in (1, -1)]
+    assert r.lower == pytest.approx(ends[0], abs=1e-9) and r.upper == pytest.approx(ends[1], abs=1e-9)
+    assert r.lower <= ends[0] + 1e-12 and r.upper >= ends[1] - 1e-12
+    assert r.confidence == pytest.approx(0.99) and r.details["initial"]["kind"] == "robust"
+
+
+def test_stated_initial_belief(random_mdp):
+    m = random_mdp(np.random.default_rng(2), 4, 2, observable=False)
+    r = check(m, 'Pmax=? [ F<=3 "l0" ]', initial="s2=0.5,s3=0.5", exact_only=True)
+    moved = VarPomdp(states=m.states, actions=m.actions, transitions=m.transitions, labels=m.labels,
+                     initial_belief=np.array([0, 0, 0.5, 0.5]), observations=m.observations)
+    s = check(moved, 'Pmax=? [ F<=3 "l0" ]', exact_only=True)
+    assert (r.lower, r.upper) == (s.lower, s.upper)
+    assert "initial belief stated as an assumption: s2=0.5, s3=0.5" in r.notes
+    for bad, message in [("s9", "'s9' is not a state"), ("s1=0.5", "sum to 0.5"), ("s1=x", "not a probability")]:
+        assert message in check(m, 'Pmax=? [ F<=3 "l0" ]', initial=bad).error
+    assert "convex in b0" in check(m, 'Pmax=? [ F<=3 "l0" ]', initial="robust").error \
+        or "counts" in check(m, 'Pmax=? [ F<=3 "l0" ]', initial="robust").error
