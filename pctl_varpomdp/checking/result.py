@@ -68,8 +68,8 @@ def joint_confidence(results) -> float | None:
     """Probability that every checked result of one file holds at once (None: nothing was checked).
 
     ``max(0, 1 - model_delta - initial_delta - sum_i check_delta_i)``: the model's intervals (and
-    the initial belief's confidence set) are one event shared by every property; the properties' statistical sides draw independent streams, and a union
-    bound over them needs no independence at all.
+    the initial belief's confidence set) are one event shared by every property; the properties'
+    statistical sides draw independent streams, and a union bound over them needs no independence at all.
     """
     checked = [r for r in results if r.error is None]
     if not checked:

@@ -130,5 +130,5 @@ def collect_until_decided(model, results: Sequence, check: Callable[[object], Se
     return MoreData(rounds=tuple(rounds), stopped=stopped)
 
 
-__all__ = ["MoreData", "MoreDataRound", "choose_multiple", "collect_until_decided", "round_directory", "DEFAULT_MAX_TOTAL",
-           "DEFAULT_MAX_ROUNDS"]
+__all__ = ["MoreData", "MoreDataRound", "choose_multiple", "collect_until_decided", "round_directory",
+           "DEFAULT_MAX_TOTAL", "DEFAULT_MAX_ROUNDS"]

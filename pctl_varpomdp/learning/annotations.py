@@ -2,7 +2,9 @@
 
 The JSON file has the segmentation-file layout (docs/model-format.md#segmentation-files): ``{"series":
 [{"modes": [...]}, ...]}`` with one entry per data series, in the order the series are given, and one
-value per data row (header excluded); values are integers (``-1``: not annotated) or names
+value per data row (header excluded) -- or entries naming their data file (``"file"`` or
+``"source"``), matched to the data files by file name, so one file can annotate any subset; values
+are integers (``-1``: not annotated) or names
 (``null`` / ``""``: not annotated); an optional top-level ``"modes"`` list names the integers (as
 ``specs/driving/truth.json`` does). A column holds the same values as text (empty or ``-1``: not
 annotated).
@@ -62,16 +64,26 @@ def read_truth_file(path: str, lengths: Sequence[int], sources: Sequence[str]) -
     try:
         obj = json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise DataError(f"--truth {path}: no such file (a JSON annotation file, or the name of a data column)") from None
+        raise DataError(f"--truth {path}: no such file (a JSON annotation file, or the name of a data "
+                        "column)") from None
     except (OSError, ValueError) as err:
         raise DataError(f"--truth {path}: not a JSON annotation file ({err})") from None
     series = obj.get("series") if isinstance(obj, dict) else None
     if not isinstance(series, list) or not all(isinstance(s, dict) and isinstance(s.get("modes"), list)
                                                for s in series):
-        raise DataError(f"--truth {path}: expected {{\"series\": [{{\"modes\": [...]}}, ...]}}, one entry per data series")
+        raise DataError(f"--truth {path}: expected {{\"series\": [{{\"modes\": [...]}}, ...]}}, one entry "
+                        "per data series")
+    named = [s.get("file", s.get("source")) for s in series]
+    if all(isinstance(n, str) for n in named) and len(series) != len(lengths):
+        # entries that name their file (as truth.json does) are matched to the data files by file name
+        by_name = {Path(n).name: s for n, s in zip(named, series)}
+        missing = [src for src in sources if Path(src).name not in by_name]
+        if missing:
+            raise DataError(f"--truth {path}: no entry for {missing[0]} (entries name {', '.join(sorted(by_name))})")
+        series = [by_name[Path(src).name] for src in sources]
     if len(series) != len(lengths):
         raise DataError(f"--truth {path}: {len(series)} annotated series for {len(lengths)} data series; give one "
-                        "entry per data file, in the same order")
+                        "entry per data file, in the same order (or name each entry's \"file\")")
     for i, (s, n) in enumerate(zip(series, lengths)):
         if len(s["modes"]) != n:
             raise DataError(f"--truth {path}: series[{i}] has {len(s['modes'])} annotations but {sources[i]} has "

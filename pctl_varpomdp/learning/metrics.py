@@ -77,7 +77,8 @@ def map_labels(mapping: np.ndarray, true_modes: Sequence[str],
 class TruthComparison:
     """A segmentation against per-row annotations: ``hamming`` (fraction of rows annotated and
     segmented whose mode is not matched to their annotation under the best one-to-one matching),
-    ``matching`` (K,) annotation index of each mode (-1: unmatched, or matched to no common row), ``confusion`` (K, C) row counts,
+    ``matching`` (K,) annotation index of each mode (-1: unmatched, or matched to no common row),
+    ``confusion`` (K, C) row counts,
     ``series`` per-series (rows compared, rows in error under that matching)."""
 
     hamming: float

@@ -6,8 +6,10 @@ and added to the counts the model records (``metadata.transition_counts``); the 
 intervals are then rebuilt from the sum (:func:`.projection.with_counts`) at the model's ``delta``;
 the intervals are time-uniform confidence sequences (docs/learning.md), so they stay valid however
 many times data are added. The first modes of the new series are added to the initial counts and
-``b0`` re-estimated from them. The AR parameters, labels and initial history stay those of the model. Like the original intervals, the new ones are
-conditional on the segmentation -- here the Viterbi segmentation under the learned modes.
+``b0`` re-estimated from them. The AR parameters, labels and initial history stay those of the
+model. Like the original intervals, the new ones are conditional on the segmentation -- here the
+Viterbi segmentation under the learned modes. (Only the default beta-binomial bound is time-uniform;
+an update of a model with another bound warns that its guarantee lapses.)
 """
 
 from __future__ import annotations

@@ -133,3 +133,23 @@ def chain_counts(rng: np.random.Generator, P: np.ndarray, b0: np.ndarray, num_se
         np.add.at(counts[0], (z, nxt), 1)
         z = nxt
     return counts, initial
+
+
+def counts_model(counts: np.ndarray, initial: np.ndarray, delta: float, goal: int):
+    """The action-free interval VAR-POMDP a learner would build from (1, K, K) ``counts`` and (K,)
+    first-mode counts ``initial`` (states ``m0..``, label ``goal`` on state ``goal``, 1-D AR(0)
+    emissions that only make it partially observable)."""
+    from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+
+    from .build import _dense_csr, state_names
+    from .transitions import estimate_transitions
+
+    est = estimate_transitions(counts, delta)
+    K = counts.shape[1]
+    obs = ObservationModel(lags=np.zeros((K, 0, 1, 1)), offsets=np.arange(K, dtype=float)[:, None],
+                           covs=np.ones((K, 1, 1)))
+    return VarPomdp(states=state_names(K), actions=("default",), transitions=(_dense_csr(est.point[0]),),
+                    transitions_lower=(_dense_csr(est.lower[0]),), transitions_upper=(_dense_csr(est.upper[0]),),
+                    labels={"goal": np.arange(K) == goal}, initial_belief=initial / initial.sum(),
+                    observations=obs, delta=delta,
+                    metadata={"initial_counts": initial.tolist(), "initial_belief": "empirical first modes"})

@@ -8,10 +8,8 @@ import pytest
 
 from pctl_varpomdp.checking import check
 from pctl_varpomdp.checking.initial import confidence_set
-from pctl_varpomdp.learning.build import _dense_csr
-from pctl_varpomdp.learning.synthetic import chain_counts
-from pctl_varpomdp.learning.transitions import estimate_transitions
-from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+from pctl_varpomdp.learning.synthetic import chain_counts, counts_model
+from pctl_varpomdp.model.varpomdp import VarPomdp
 
 P_TRUE = np.array([[0.97, 0.02, 0.01], [0.05, 0.55, 0.4], [0.3, 0.2, 0.5]])
 B0_TRUE = np.array([0.6, 0.4, 0.0])
@@ -26,19 +24,6 @@ def _true_value() -> float:
     return float(B0_TRUE @ v)
 
 
-def _learned(counts, initial, delta):
-    """The action-free VAR-POMDP a learner would build from these counts (1-D AR(0) emissions)."""
-    est = estimate_transitions(counts, delta)
-    K = counts.shape[1]
-    obs = ObservationModel(lags=np.zeros((K, 0, 1, 1)), offsets=np.arange(K, dtype=float)[:, None],
-                           covs=np.ones((K, 1, 1)))
-    return VarPomdp(states=("m0", "m1", "m2"), actions=("default",), transitions=(_dense_csr(est.point[0]),),
-                    transitions_lower=(_dense_csr(est.lower[0]),), transitions_upper=(_dense_csr(est.upper[0]),),
-                    labels={"goal": np.array([False, False, True])}, initial_belief=initial / initial.sum(),
-                    observations=obs, delta=delta,
-                    metadata={"initial_counts": initial.tolist(), "initial_belief": "empirical first modes"})
-
-
 def test_robust_initial_belief_covers_the_true_value_at_the_stated_level():
     """100 learned models from 4 long series each (transitions well known, b0 from 4 first modes): the
     robust bracket holds the true value in at least the stated fraction; the estimate's bracket
@@ -50,7 +35,7 @@ def test_robust_initial_belief_covers_the_true_value_at_the_stated_level():
     trials = 100
     for _ in range(trials):
         counts, initial = chain_counts(rng, P_TRUE, B0_TRUE, 4, 1500)
-        m = _learned(counts, initial, delta)
+        m = counts_model(counts, initial, delta, goal=2)
         r = check(m, FORMULA, initial="robust")
         e = check(m, FORMULA)
         assert r.confidence == pytest.approx(1 - 2 * delta) and e.confidence == pytest.approx(1 - delta)
