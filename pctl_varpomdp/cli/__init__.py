@@ -25,6 +25,8 @@ COMMANDS = {
     "label": ("pctl_varpomdp.cli.label", "name the modes of a model and set its labels (numbers unchanged)"),
     "update": ("pctl_varpomdp.cli.update", "add new series to a learned model's counts and rebuild its intervals"),
     "demo": ("pctl_varpomdp.cli.demo", "run the driver-assistance pipeline end to end"),
+    "synthesize": ("pctl_varpomdp.cli.synthesize", "write the certified controller behind a property's bracket"),
+    "run": ("pctl_varpomdp.cli.run", "replay recorded observations through a controller"),
 }
 
 

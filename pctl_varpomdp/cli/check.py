@@ -40,6 +40,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
     parser.add_argument("--policy", metavar="OUT.json", help="write the PBVI policies to this JSON file")
+    parser.add_argument("--controller", metavar="CONTROLLER.json",
+                        help="the value of this controller (from `synthesize`) instead of the optimum over policies")
     parser.add_argument("--const", action="append", default=[], metavar="NAME=VAL",
                         help="set an undefined (or override a) constant of the property file; repeatable")
     parser.add_argument("--expect", action="store_true",
@@ -149,8 +151,19 @@ def _label(result, i: int) -> str:
     return result.name or f"#{i}"
 
 
+def _results(args, model, pfile, options, constants):
+    """The optimum over policies of every property or, with ``--controller``, that controller's value."""
+    if not args.controller:
+        from pctl_varpomdp.checking import check_properties
+
+        return check_properties(model, pfile, options=options, constants=constants)
+    from pctl_varpomdp.controller import check_controller_properties, read_controller
+
+    return check_controller_properties(model, read_controller(args.controller), pfile, options,
+                                       constants=constants, label=args.controller)
+
+
 def run(args) -> int:
-    from pctl_varpomdp.checking import check_properties
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
     from pctl_varpomdp.logic import parse_const_options
@@ -177,7 +190,7 @@ def run(args) -> int:
     if args.plot:
         from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
     options = dataclasses.replace(options, progress=_progress(args))
-    results = check_properties(model, pfile, options=options, constants=constants or None)
+    results = _results(args, model, pfile, options, constants or None)
     if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()
@@ -189,7 +202,7 @@ def run(args) -> int:
     if args.json:
         print(render_json(name, results, expectations=outcomes, model=model))
     else:
-        print(render_table(results, model=model))
+        print(render_table(results, model=model, name=name))
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:

@@ -44,7 +44,8 @@ class Demonstrations:
     ``sources`` the paths as given (``keys`` the npz array names, else None);
     ``channels`` the kept channel names; ``dropped_channels`` removed constant channels;
     ``lines`` (T_i,) the 1-based file line (CSV) or row (npz) of every row, for error messages;
-    ``set_aside`` per series the (T_i,) str cells of the columns excluded by name (e.g. annotations)."""
+    ``set_aside`` per series the (T_i,) str cells of the columns excluded by name (e.g. annotations);
+    ``from_files``: the sources name files (False for in-memory arrays, named ``series[i]``)."""
 
     series: tuple[np.ndarray, ...]
     actions: tuple[np.ndarray, ...] | None
@@ -56,6 +57,7 @@ class Demonstrations:
     warnings: tuple[str, ...] = ()
     lines: tuple[np.ndarray, ...] = ()
     set_aside: tuple[dict, ...] = ()
+    from_files: bool = True
 
     @property
     def dim(self) -> int:
