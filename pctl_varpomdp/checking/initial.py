@@ -109,7 +109,7 @@ def resolve(model, spec) -> InitialCondition:
         stated = _stated(model, spec)
         shown = ", ".join(f"{s}={p:g}" for s, p in zip(model.states, stated) if p > 0)
         return InitialCondition(stated, "stated", f"initial belief stated as an assumption: {shown}")
-    from pctl_varpomdp.learning.more_data import recorded_initial_counts
+    from pctl_varpomdp.learning.projection import recorded_initial_counts
 
     counts = recorded_initial_counts(model)
     if counts is None or counts.sum() == 0:

@@ -23,7 +23,7 @@ import numpy as np
 
 from pctl_varpomdp.errors import DataError
 
-from .projection import recorded_counts, with_counts
+from .projection import recorded_counts, recorded_initial_counts, with_counts
 from .segment import load_for_model, segment_series
 from .transitions import count_transitions
 
@@ -38,28 +38,6 @@ class Recount:
     new_counts: np.ndarray
     new_initial: np.ndarray
     modes: tuple[np.ndarray, ...]
-
-
-def recorded_initial_counts(model) -> np.ndarray | None:
-    """(K,) first-mode counts behind the model's initial belief: ``metadata.initial_counts`` (as
-    :func:`.build.build_model` writes), else ``initial_belief`` x the number of series in
-    ``metadata.learned_from`` when that gives whole numbers (models learned before the counts were
-    recorded), else None."""
-    meta = model.metadata or {}
-    k = model.num_states
-    if "initial_counts" in meta:
-        arr = np.asarray(meta["initial_counts"], dtype=float)
-        if arr.shape != (k,) or not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr != np.round(arr)):
-            raise DataError(f"metadata.initial_counts must be {k} non-negative integers (one per state), "
-                            f"got {meta['initial_counts']!r}")
-        return arr.astype(np.int64)
-    sources = meta.get("learned_from")
-    if isinstance(sources, list) and sources:
-        scaled = np.asarray(model.initial_belief, dtype=float) * len(sources)
-        whole = np.round(scaled)
-        if np.all(np.abs(scaled - whole) < 1e-9) and whole.sum() == len(sources):
-            return whole.astype(np.int64)
-    return None
 
 
 def add_demonstrations(model, series: Sequence[np.ndarray], actions: Sequence[np.ndarray], *,
@@ -120,4 +98,4 @@ def update_from_files(model, paths: Sequence[str], *, action_column=None, name: 
                               sources=[demos.describe(i) for i in range(len(demos.series))])
 
 
-__all__ = ["Recount", "add_demonstrations", "recorded_initial_counts", "update_from_files"]
+__all__ = ["Recount", "add_demonstrations", "update_from_files"]

@@ -53,6 +53,28 @@ def recorded_counts(model) -> np.ndarray | None:
     return out
 
 
+def recorded_initial_counts(model) -> np.ndarray | None:
+    """(K,) first-mode counts behind the model's initial belief: ``metadata.initial_counts`` (as
+    :func:`.build.build_model` writes), else ``initial_belief`` x the number of series in
+    ``metadata.learned_from`` when that gives whole numbers (models learned before the counts were
+    recorded), else None."""
+    meta = model.metadata or {}
+    k = model.num_states
+    if "initial_counts" in meta:
+        arr = np.asarray(meta["initial_counts"], dtype=float)
+        if arr.shape != (k,) or not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr != np.round(arr)):
+            raise DataError(f"metadata.initial_counts must be {k} non-negative integers (one per state), "
+                            f"got {meta['initial_counts']!r}")
+        return arr.astype(np.int64)
+    sources = meta.get("learned_from")
+    if isinstance(sources, list) and sources:
+        scaled = np.asarray(model.initial_belief, dtype=float) * len(sources)
+        whole = np.round(scaled)
+        if np.all(np.abs(scaled - whole) < 1e-9) and whole.sum() == len(sources):
+            return whole.astype(np.int64)
+    return None
+
+
 def with_counts(model, counts: np.ndarray, *, max_samples: int | None = None, bound: str | None = None):
     """``model`` with point, lower and upper transitions re-estimated from (A, K, K) ``counts`` at the
     model's ``delta`` (interval formula: ``bound``, default the one recorded in the model)."""
@@ -85,4 +107,4 @@ def scaled_model(model, multiple: int):
     return with_counts(model, counts * int(multiple), max_samples=max_samples)
 
 
-__all__ = ["recorded_counts", "with_counts", "scaled_model"]
+__all__ = ["recorded_counts", "recorded_initial_counts", "with_counts", "scaled_model"]

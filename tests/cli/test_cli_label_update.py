@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from pctl_varpomdp.examples import driving
-from pctl_varpomdp.learning.more_data import recorded_initial_counts
+from pctl_varpomdp.learning.projection import recorded_initial_counts
 from pctl_varpomdp.learning.projection import recorded_counts
 from pctl_varpomdp.learning.transitions import estimate_transitions
 from pctl_varpomdp.model.io import load_model
