@@ -7,11 +7,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from pctl_varpomdp.checking import check
 from pctl_varpomdp.checking.hidden_chain import as_chain, is_action_free
 from pctl_varpomdp.model.varpomdp import VarPomdp
+from pctl_varpomdp.testing import assert_bracket_contains, varpomdps
 
 
 def _reach_within(P: np.ndarray, goal: np.ndarray, k: int) -> np.ndarray:
@@ -85,3 +88,19 @@ def test_nested_and_unbounded_operators_on_a_hidden_chain(random_mdp):
     chain = check(as_chain(m), 'P=? [ F "l0" ]')
     assert (r.lower, r.upper) == (chain.lower, chain.upper) and r.error is None
     assert check(m, 'P>=0 [ F<=3 P>=0.5 [ X "l1" ] ]').error is None      # per-state Sat sets of the chain
+
+
+@settings(max_examples=30, deadline=None)
+@given(varpomdps(num_actions=1, observable=False, interval=False))
+def test_one_action_varpomdps_are_exact_through_the_testing_helpers(model):
+    v = _reach_within(model.transitions[0].toarray(), model.labels["goal"], 3)
+    r = assert_bracket_contains(model, 'P=? [ F<=3 "goal" ]', float(model.initial_belief @ v), tol=0.0)
+    assert r.upper - r.lower <= 1e-9 and r.method.startswith("hidden-chain") and r.confidence == 1.0
+
+
+@settings(max_examples=30, deadline=None)
+@given(varpomdps(num_actions=1, observable=False, interval=True), st.integers(0, 2 ** 32 - 1))
+def test_interval_bracket_contains_every_model_inside(sample_inside, model, seed):
+    inside = sample_inside(np.random.default_rng(seed), model)
+    v = _reach_within(inside.transitions[0].toarray(), model.labels["goal"], 4)
+    assert_bracket_contains(model, 'P=? [ F<=4 "goal" ]', float(model.initial_belief @ v), tol=0.0)
