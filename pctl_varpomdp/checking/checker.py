@@ -27,7 +27,8 @@
 * Every property of a file, every ``P`` operator inside one, and every horizon of
   a sweep draws its own stream: a ``SeedSequence(seed).spawn`` child.
 
-Dispatch by model kind is in one place, :meth:`_Checker.bracket`.
+Dispatch by model kind is in one place, :meth:`_Checker.bracket`; an action-free partially observable
+model is replaced by its chain before that (``hidden_chain.py``: no policy, so the exact chain value).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import interrupt, mdp, observable, propositional, written
+from pctl_varpomdp.checking import hidden_chain, initial, interrupt, mdp, observable, propositional, written
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
@@ -169,13 +170,18 @@ class _Checker:
     """Checks one property on one model with one random stream."""
 
     def __init__(self, model, options: CheckOptions, stream: np.random.SeedSequence):
-        self.model = model
+        self.initial = initial.resolve(model, options.initial)
+        if self.initial.kind == "stated":
+            model = dataclasses.replace(model, initial_belief=self.initial.b0)
+        # an action-free partially observable model is checked as its chain, exactly (hidden_chain.py)
+        self.action_free = not model.is_fully_observable and hidden_chain.is_action_free(model)
+        self.model = hidden_chain.as_chain(model) if self.action_free else model
         self.options = options
         # a fresh copy: spawning children mutates a SeedSequence, and a stream passed to check() twice
         # must give the same result twice
         self.stream = np.random.SeedSequence(stream.entropy, spawn_key=stream.spawn_key, pool_size=stream.pool_size)
-        self.b0 = np.asarray(model.initial_belief, dtype=np.float64)
-        self.support = self.b0 > 0
+        self.b0 = self.initial.b0
+        self.support = self.initial.support
         self.model_delta = model_delta(model)
         self.written_factors = written.factors(model)
 
@@ -217,6 +223,8 @@ class _Checker:
     def _offer_partition(self, right: np.ndarray, part) -> None:
         """The precomputation's bracket of the until for :mod:`.interrupt`: Sat(phi2) has value 1 and
         ``no`` value 0 in every reading of the model (unlike Prob1 states of rounded files)."""
+        if self.initial.kind == initial.ROBUST:   # b0 is a set: the trivial bracket stays
+            return
         b0 = self.b0
         lo, hi = outward(float(b0[right].sum()), 1.0 - float(b0[part.no].sum()), gamma(int(self.support.sum()) + 1))
         interrupt.offer(lo, max(lo, hi), "the precomputation's bracket (Sat(phi2) and the states that cannot reach "
@@ -225,6 +233,8 @@ class _Checker:
     def _fully_observable(self, red: _Reduced, optimum: str) -> _Outcome:
         values = self._state_values(red, optimum)
         bracket, notes, details = observable.at_b0(self.model, self.b0, values, red.horizon, optimum)
+        if self.initial.kind == initial.ROBUST:   # linear in b0: each side at the worst b0 of the set
+            bracket = initial.robust_bracket(self.initial, *values.exact_lower_upper(), bracket)
         part = values.partition
         return _Outcome(bracket, optimum, red.horizon, part.names(self.model) if part is not None else None,
                         values.method, notes=notes, details=details)
@@ -311,6 +321,11 @@ class _Checker:
         with interrupt.operator(red.negated):
             if self.model.is_fully_observable:
                 out = self._fully_observable(red, until_opt)
+            elif self.initial.kind == initial.ROBUST:
+                raise CheckError("initial 'robust' needs a model whose value at b0 is linear in b0 (fully "
+                                 "observable or action-free); on a partially observable model with several actions "
+                                 "the optimal value is convex in b0: state b0 instead (--initial STATE or "
+                                 "STATE=P,...)")
             # -- discrete-observation POMDPs ------------------------------------------------------
             elif self.model.is_discrete_pomdp:
                 out = self._discrete_next(red, until_opt) if red.kind == "next" else \
@@ -320,6 +335,8 @@ class _Checker:
                 out = self._pomdp_next(red, until_opt)
             else:
                 out = self._pomdp_until(red, until_opt)
+        if self.action_free:
+            out = dataclasses.replace(out, method=f"hidden-chain-{out.method}", notes=out.notes + (hidden_chain.NOTE,))
         return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
 
     def probability(self, node, name) -> CheckResult:
@@ -332,7 +349,8 @@ class _Checker:
             optimum = _optimum_of_bound(comparison)
         out = self.bracket(node.path, optimum)
         verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
-        if verdict == "unknown" and comparison is not None and self.model.is_fully_observable:
+        if (verdict == "unknown" and comparison is not None and self.model.is_fully_observable
+                and self.initial.kind != initial.ROBUST):
             out = self._rational(node.path, optimum, out)
             verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
         out = self._as_written(node.path, out)
@@ -342,7 +360,8 @@ class _Checker:
             name=name, formula=str(node), verdict=verdict, estimate=br.estimate, lower=br.lower, upper=br.upper,
             confidence=self._confidence(check_delta), eps_B=out.eps_B, error_bound=out.error_bound,
             horizon=out.horizon, partition=out.partition, quantity=out.quantity, pbvi_value=out.pbvi_value,
-            method=out.method, notes=out.notes, details=self._deltas(out.details, check_delta), policy=out.policy)
+            method=out.method, notes=out.notes + self._initial_note(), details=self._deltas(out.details, check_delta),
+            policy=out.policy)
 
     def _as_written(self, path, out: _Outcome) -> _Outcome:
         """``out`` widened to contain the value of the model file as written where its rows were
@@ -351,7 +370,11 @@ class _Checker:
             return out
         red = _reduce(path)
         s = self._written_shift(red)
-        down, up = s.at(self.b0)
+        if self.initial.kind == initial.ROBUST:   # any b0 of the set: the largest shift on its support
+            sup = self.support
+            down, up = float(s.down[sup].max()), float(s.up[sup].max())
+        else:
+            down, up = s.at(self.b0)
         if red.negated:
             down, up = up, down
         wide = written.widen(out.bracket, down, up)
@@ -392,10 +415,14 @@ class _Checker:
                                                       "entries",))
 
     def _confidence(self, check_delta: float) -> float:
-        return max(0.0, 1.0 - self.model_delta - check_delta)
+        return max(0.0, 1.0 - self.model_delta - self.initial.delta - check_delta)
 
     def _deltas(self, details, check_delta: float) -> dict:
-        return {**details, "model_delta": self.model_delta, "check_delta": check_delta}
+        return {**details, "model_delta": self.model_delta, "check_delta": check_delta,
+                "initial_delta": self.initial.delta, "initial": self.initial.to_json()}
+
+    def _initial_note(self) -> tuple[str, ...]:
+        return () if self.initial.kind == "estimate" else (self.initial.text,)
 
     # -- top level ------------------------------------------------------------
     def top(self, formula, name) -> CheckResult:
@@ -415,11 +442,11 @@ class _Checker:
                                method="propositional", details=self._deltas({}, check_delta),
                                notes=("a P-free formula holds at the initial belief iff it holds in every state "
                                       "of its support, is violated iff it holds in none, else unknown; estimate "
-                                      "is the belief mass of its Sat set",))
+                                      "is the belief mass of its Sat set",) + self._initial_note())
         return CheckResult(**common, method="three-valued-combination",
                            notes=("top-level P operators are three-valued constants at b0; the combination is "
                                   "evaluated per state of the support of b0 in Kleene's logic and holds iff it "
-                                  "holds in every one",),
+                                  "holds in every one",) + self._initial_note(),
                            details=self._deltas({"operands": [r.to_json() for r in parts]}, check_delta))
 
     def _per_initial_state(self, node, res: CheckResult) -> CheckResult:

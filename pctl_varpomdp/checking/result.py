@@ -22,7 +22,8 @@ class CheckResult:
     *as written*, for the optimum named by ``quantity`` ("max"/"min"; None for
     propositional formulas).  ``verdict`` is None for ``=?`` queries and for
     errors; ``error`` holds the message when the property could not be checked.
-    ``confidence = 1 - details["model_delta"] - details["check_delta"]``.
+    ``confidence = 1 - details["model_delta"] - details["initial_delta"] - details["check_delta"]``
+    (``initial_delta``: the confidence set of ``check --initial robust``, else 0).
     ``interrupted``: the check was stopped (Ctrl-C) while this property ran; the bracket is the one
     reached so far (docs/results.md).  ``seconds`` is the wall time (the one field that differs
     between runs).
@@ -54,12 +55,12 @@ class CheckResult:
         return float(self.details.get("model_delta", 0.0) or 0.0)
 
     @property
-    def check_delta(self) -> float:
-        return float(self.details.get("check_delta", 0.0) or 0.0)
+    def initial_delta(self) -> float:
+        return float(self.details.get("initial_delta", 0.0) or 0.0)
 
     @property
-    def is_query(self) -> bool:
-        return self.error is None and self.verdict is None
+    def check_delta(self) -> float:
+        return float(self.details.get("check_delta", 0.0) or 0.0)
 
     def to_json(self) -> dict:
         """JSON-safe dict with exactly the keys of :data:`JSON_KEYS`."""
@@ -69,12 +70,13 @@ class CheckResult:
 def joint_confidence(results) -> float | None:
     """Probability that every checked result of one file holds at once (None: nothing was checked).
 
-    ``max(0, 1 - model_delta - sum_i check_delta_i)``: the model's intervals are one event shared
-    by every property; the properties' statistical sides draw independent streams, and a union
-    bound over them needs no independence at all.
+    ``max(0, 1 - model_delta - initial_delta - sum_i check_delta_i)``: the model's intervals (and
+    the initial belief's confidence set) are one event shared by every property; the properties'
+    statistical sides draw independent streams, and a union bound over them needs no independence at all.
     """
     checked = [r for r in results if r.error is None]
     if not checked:
         return None
     model_delta = max(r.model_delta for r in checked)
-    return max(0.0, 1.0 - model_delta - sum(r.check_delta for r in checked))
+    initial_delta = max(r.initial_delta for r in checked)
+    return max(0.0, 1.0 - model_delta - initial_delta - sum(r.check_delta for r in checked))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pctl_varpomdp.errors import DataError, PctlVarpomdpError
+from pctl_varpomdp.errors import ConvergenceWarning, DataError, PctlVarpomdpError
 from pctl_varpomdp.learning.bparhmm import BpArHmm
 from pctl_varpomdp.learning.synthetic import random_modes, sample_series
 
@@ -33,7 +33,7 @@ def test_fitted_attributes(small):
     series, _ = small
     m = BpArHmm(n_iter=10, n_chains=2, n_jobs=1, seed=0).fit(series)
     assert m.log_prob_trace_.shape == (2, 10) and np.all(np.isfinite(m.log_prob_trace_))
-    assert set(m.rhat_) == {"log_prob", "num_modes"} and set(m.ess_) == {"log_prob", "num_modes"}
+    assert set(m.rhat_) == {"log_prob", "num_modes", "hamming"} and set(m.ess_) == set(m.rhat_)
     assert m.best_chain_ in (0, 1)
     K = m.num_modes_
     assert m.features_.shape == (2, K) and m.features_.dtype == bool
@@ -50,7 +50,7 @@ def test_gaussian_baseline_has_no_lags(small):
 
 def test_max_time_stops_early_with_a_note(small):
     series, _ = small
-    with pytest.warns(RuntimeWarning, match="max_time"):
+    with pytest.warns(ConvergenceWarning, match="max_time"):
         m = BpArHmm(n_iter=100000, n_chains=1, seed=0, max_time=0.5).fit(series)
     assert m.notes_ and "max_time" in m.notes_[0]
     assert np.isnan(m.log_prob_trace_[0, -1]) and np.isfinite(m.log_prob_trace_[0, 0])
