@@ -37,10 +37,11 @@ from pctl_varpomdp.checking.observable import state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition, prob1_min, until_partition
 from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
-from pctl_varpomdp.controller.runtime import AlphaPolicy, DiscreteFilter, VarFilter
+from pctl_varpomdp.controller.runtime import AlphaPolicy, DiscreteFilter, VarFilter, predict
 from pctl_varpomdp.errors import CheckError
 
-MAX_NODES = 50_000   # belief nodes of one stage of the exact discrete product
+MAX_NODES = 50_000          # belief nodes of one stage of the exact discrete product
+PRODUCT_BYTES = 400 << 20   # ... and the memory their beliefs and world weights may take
 
 
 def model_sha256(model) -> str:
@@ -205,30 +206,56 @@ def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, 
 def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
                     ) -> tuple[float, float, float] | None:
     """Exact (P(yes), P(no), P(controller sees an impossible observation)) after ``steps``:
-    the forward recursion on (belief node, world state); None beyond ``MAX_NODES`` nodes."""
+    the forward recursion on (belief node, world state); None when a stage needs more than
+    ``MAX_NODES`` nodes or ``PRODUCT_BYTES`` of them."""
     agent = _Agent(spec)
     T = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
     O = model.observations.matrix
-    Z = O.shape[1]
-    B, _ = agent.start(1)
-    W = np.asarray(model.initial_belief, float)[None, :] * O[:, :].T      # (Z, S) world joint with z0
-    keep = W.sum(axis=1) > 0
-    B, prob = agent.filter.condition(np.repeat(B, Z, axis=0), np.arange(Z))
-    lost = float(W[keep & (prob <= 0)].sum())
-    keep &= prob > 0
-    B, W = _merge(B[keep], W[keep])
+    S, Z = O.shape
+    cap = int(min(MAX_NODES, PRODUCT_BYTES // (16 * S)))
+    B = np.asarray(spec.initial_belief, float)[None, :]
+    W = np.asarray(model.initial_belief, float)[None, :]
+    B, W, lost = _split(agent.filter, B, W, O, cap)
     for step in range(steps):
-        acts = agent.act((B, None), step)
-        Wn = np.einsum("ns,nst->nt", W, T[acts])                          # (N, S) world after the action
-        Wz = (Wn[:, None, :] * O.T[None, :, :]).reshape(-1, O.shape[0])    # (N Z, S)
-        Bn, prob = agent.filter.update(np.repeat(B, Z, axis=0), np.repeat(acts, Z), np.tile(np.arange(Z), len(B)))
-        mass = Wz.sum(axis=1)
-        lost += float(mass[(mass > 0) & (prob <= 0)].sum())
-        ok = (mass > 0) & (prob > 0)
-        B, W = _merge(Bn[ok], Wz[ok])
-        if B.shape[0] > MAX_NODES:
+        if B is None:
             return None
+        acts = agent.act((B, None), step)
+        B, W, more = _split(agent.filter, predict(B, agent.filter.T, acts), predict(W, T, acts), O, cap)
+        lost += more
+    if B is None:
+        return None
     return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), lost
+
+
+def _split(filt: DiscreteFilter, pred: np.ndarray, world: np.ndarray, O: np.ndarray, cap: int):
+    """Condition every node's predicted belief (N, S) and world mass (N, S) on every observation the
+    world can show: the merged next nodes (B, W) or (None, None) beyond ``cap``, and the world mass
+    the controller's filter calls impossible."""
+    S = O.shape[0]
+    mass = world @ O                                   # (N, Z) P(node, z)
+    node, z = np.nonzero(mass > 0)
+    seen = pred @ filt.O                               # (N, Z) the filter's P(z | node)
+    ok = seen[node, z] > 0
+    lost = float(mass[node[~ok], z[~ok]].sum())
+    node, z = node[ok], z[ok]
+    chunk = max(1, cap)
+    Bs, Ws = [], []
+    for lo in range(0, node.size, chunk):
+        n, zz = node[lo:lo + chunk], z[lo:lo + chunk]
+        b = pred[n] * filt.O[:, zz].T
+        b /= seen[n, zz][:, None]
+        Bm, Wm = _merge(b, world[n] * O[:, zz].T)
+        Bs.append(Bm)
+        Ws.append(Wm)
+        if sum(x.shape[0] for x in Bs) > 2 * cap:     # merge what we have before going on
+            Bm, Wm = _merge(np.concatenate(Bs), np.concatenate(Ws))
+            Bs, Ws = [Bm], [Wm]
+            if Bm.shape[0] > cap:
+                return None, None, lost
+    if not Bs:
+        return np.empty((0, S)), np.empty((0, S)), lost
+    B, W = _merge(np.concatenate(Bs), np.concatenate(Ws))
+    return (None, None, lost) if B.shape[0] > cap else (B, W, lost)
 
 
 def _merge(B: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -237,9 +264,9 @@ def _merge(B: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return B, W
     _, first, inverse = np.unique(np.round(B, 12), axis=0, return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
-    merged = np.zeros((first.size, W.shape[1]))
-    np.add.at(merged, inverse, W)
-    return B[first], merged
+    order = np.argsort(inverse, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(inverse[order]) > 0])
+    return B[first], np.add.reduceat(W[order], starts, axis=0)
 
 
 # ------------------------------------------------------------------ Monte Carlo

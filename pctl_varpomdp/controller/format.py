@@ -28,6 +28,17 @@ KINDS = ("var", "discrete", "observable")
 ROW_TOLERANCE = 1e-9
 
 
+SPARSE_DENSITY = 0.25   # arrays with fewer nonzero entries are written as coordinates
+
+
+def _array_json(arr: np.ndarray):
+    """Nested lists, or ``{"shape", "index": [[i, j, ...]...], "value": [...]}`` for a sparse array."""
+    nz = np.nonzero(arr)
+    if arr.ndim < 2 or nz[0].size >= SPARSE_DENSITY * arr.size:
+        return arr.tolist()
+    return {"shape": list(arr.shape), "index": np.stack(nz, axis=1).tolist(), "value": arr[nz].tolist()}
+
+
 class ControllerError(PctlVarpomdpError):
     """A controller file that cannot be used, or a runtime call out of protocol."""
 
@@ -117,14 +128,14 @@ class ControllerSpec:
     def to_json(self) -> dict:
         filt: dict[str, Any] = {"initial_belief": self.initial_belief.tolist()}
         if self.kind != "observable":
-            filt["transitions"] = self.transitions.tolist()
+            filt["transitions"] = _array_json(self.transitions)
             filt["decided"] = self.decided.tolist()
         if self.kind == "var":
             filt.update(lags=self.lags.tolist(), offsets=self.offsets.tolist(), covs=self.covs.tolist(),
                         initial_history=self.initial_history.tolist())
         if self.kind == "discrete":
             filt.update(observations=list(self.observation_names),
-                        observation_matrix=self.observation_matrix.tolist(), enabled=self.enabled.tolist())
+                        observation_matrix=_array_json(self.observation_matrix), enabled=self.enabled.tolist())
         if self.kind == "observable":
             policy = {"type": "table", "rule": "at t steps to go play actions[table[horizon - t][state]]",
                       "table": self.table.tolist()}
@@ -163,11 +174,12 @@ class _Reader:
             raise self.fail(name, f"expected {kinds}, got {str(value)[:60]!r}")
         return value
 
-    def array(self, obj: dict, key: str, shape: tuple, path: str = "", dtype=float) -> np.ndarray:
+    def array(self, obj: dict, key: str, shape: tuple, path: str = "", dtype=float, sparse: bool = False
+              ) -> np.ndarray:
         name = f"{path}{key}"
-        raw = self.get(obj, key, list, path)
+        raw = self.get(obj, key, (list, dict) if sparse else list, path)
         try:
-            arr = np.array(raw, dtype=dtype)
+            arr = self._coordinates(raw, name) if isinstance(raw, dict) else np.array(raw, dtype=dtype)
         except (TypeError, ValueError):
             raise self.fail(name, "not a rectangular array of numbers") from None
         want = tuple(arr.shape[i] if d is None else d for i, d in enumerate(shape)) if arr.ndim == len(shape) else shape
@@ -177,6 +189,19 @@ class _Reader:
         if dtype is float and not np.all(np.isfinite(arr)):
             raise self.fail(name, "holds a non-finite number")
         arr.setflags(write=False)
+        return arr
+
+    def _coordinates(self, raw: dict, name: str) -> np.ndarray:
+        """A sparse array ``{"shape", "index", "value"}`` made dense."""
+        shape = tuple(int(d) for d in raw.get("shape", ()))
+        index = np.array(raw.get("index", []), dtype=np.int64).reshape(-1, len(shape))
+        value = np.array(raw.get("value", []), dtype=float)
+        if not shape or min(shape) < 0 or index.shape[0] != value.size:
+            raise self.fail(name, "a sparse array needs \"shape\", and as many \"index\" rows as \"value\"s")
+        if index.size and (index.min() < 0 or (index >= np.array(shape)).any()):
+            raise self.fail(name, f"an index lies outside the shape {shape}")
+        arr = np.zeros(shape)
+        arr[tuple(index.T)] = value
         return arr
 
     def stochastic(self, arr: np.ndarray, name: str) -> None:
@@ -232,7 +257,7 @@ def _filter(reader: _Reader, doc: dict, kind: str, S: int, A: int) -> dict:
     reader.stochastic(out["initial_belief"][None, :], p + "initial_belief")
     if kind == "observable":
         return out
-    out["transitions"] = reader.array(filt, "transitions", (A, S, S), p)
+    out["transitions"] = reader.array(filt, "transitions", (A, S, S), p, sparse=True)
     reader.stochastic(out["transitions"], p + "transitions")
     out["decided"] = reader.array(filt, "decided", (S,), p, dtype=bool)
     if kind == "var":
@@ -251,7 +276,7 @@ def _filter(reader: _Reader, doc: dict, kind: str, S: int, A: int) -> dict:
     else:
         names = _names(reader, filt, "observations")
         out["observation_names"] = names
-        out["observation_matrix"] = reader.array(filt, "observation_matrix", (S, len(names)), p)
+        out["observation_matrix"] = reader.array(filt, "observation_matrix", (S, len(names)), p, sparse=True)
         reader.stochastic(out["observation_matrix"], p + "observation_matrix")
         enabled = reader.array(filt, "enabled", (S, A), p, dtype=bool)
         if not enabled.any(axis=1).all():

@@ -29,6 +29,17 @@ from pctl_varpomdp.controller.format import ControllerError, ControllerSpec, rea
 
 
 # ------------------------------------------------------------------ batched filters
+def predict(beliefs: np.ndarray, T: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """``b_n T[a_n]`` for beliefs (N, S) and actions (N,): one GEMM per action used (never (N, S, S))."""
+    if beliefs.shape[0] == 1:
+        return beliefs @ T[int(actions[0])]
+    out = np.empty_like(beliefs)
+    for a in np.unique(actions):
+        rows = actions == a
+        out[rows] = beliefs[rows] @ T[a]
+    return out
+
+
 class VarFilter:
     """Exact belief filter of a VAR observation model; beliefs (N, S), histories (N, r, n)."""
 
@@ -56,7 +67,7 @@ class VarFilter:
 
     def update(self, beliefs: np.ndarray, actions: np.ndarray, obs: np.ndarray, history: np.ndarray):
         """One step for N beliefs: returns (new beliefs (N, S), shifted histories (N, r, n))."""
-        pred = np.einsum("ns,nst->nt", beliefs, self.T[actions])
+        pred = predict(beliefs, self.T, actions)
         with np.errstate(divide="ignore"):
             log_post = np.log(pred) + self.log_likelihoods(obs, history)
         log_post -= log_post.max(axis=1, keepdims=True)
@@ -83,7 +94,7 @@ class DiscreteFilter:
         return post, prob
 
     def update(self, beliefs: np.ndarray, actions: np.ndarray, z: np.ndarray):
-        return self.condition(np.einsum("ns,nst->nt", beliefs, self.T[actions]), z)
+        return self.condition(predict(beliefs, self.T, actions), z)
 
     def available(self, beliefs: np.ndarray) -> np.ndarray:
         """(N, A) actions enabled in every state of each belief's support."""
@@ -275,4 +286,4 @@ class Controller:
         return post
 
 
-__all__ = ["Controller", "VarFilter", "DiscreteFilter", "AlphaPolicy"]
+__all__ = ["Controller", "VarFilter", "DiscreteFilter", "AlphaPolicy", "predict"]

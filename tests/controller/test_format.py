@@ -33,6 +33,8 @@ def documents(tmp_path_factory):
 @pytest.mark.parametrize("kind", ["var", "discrete", "observable"])
 def test_round_trip_keeps_every_field(documents, kind, tmp_path):
     spec, doc = documents[kind]
+    if kind == "discrete":   # Storm's maze: sparse transitions, written as coordinates
+        assert isinstance(doc["filter"]["transitions"], dict)
     again = spec_from_json(doc)
     assert again.kind == kind and again.horizon == spec.horizon and again.states == spec.states
     for field in ("initial_belief", "transitions", "lags", "offsets", "covs", "initial_history",
@@ -72,6 +74,8 @@ def _broken(doc, path, value):
     ("var", ("policy", "select"), "median", "policy.select"),
     ("var", ("certificate", "lower"), 2.0, "certificate"),
     ("discrete", ("filter", "enabled"), "yes", "filter.enabled: expected list"),
+    ("discrete", ("filter", "transitions", "shape"), [1, 1, 1], "outside the shape"),
+    ("discrete", ("filter", "transitions", "value"), [1.0], "as many"),
     ("discrete", ("policy", "type"), "table", "policy.type"),
     ("observable", ("policy", "table"), [[99] * 5] * 3, "action indices"),
 ])
