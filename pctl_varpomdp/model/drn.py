@@ -28,9 +28,10 @@ Mapping onto :class:`VarPomdp`:
 * POMDP observations ``{z}`` are deterministic observations named ``str(z)``;
 * reward models are ignored (PCTL here has no rewards): the model's metadata says so;
 * a choice whose probabilities sum to 1 within :data:`ROUNDING_TOL` per successor (but
-  not within the 1e-9 of the JSON format) is renormalised and counted in the
-  metadata: Storm writes doubles with 6 significant digits unless told otherwise, so
-  1/3 arrives as 0.333333.
+  not within the 1e-9 of the JSON format) is renormalised, and its sum as written is kept in
+  ``metadata["written_row_sums"]``: a file rounded to 6 digits has 1/3 as 0.333333, Storm
+  reads it as written, and the checker widens every bracket to contain both readings
+  (:mod:`pctl_varpomdp.checking.written`).
 
 The reader is vectorised: line classes, targets and probabilities come from numpy
 passes over the whole text and ``bytes.split``/``float`` over the transition block;
@@ -51,6 +52,8 @@ from ..errors import ModelError
 from ._checks import MAX_LISTED, TOL, Problems, check_enabled, fmt
 from ._parts import gather_rows
 from .varpomdp import DiscreteObservations, VarPomdp
+
+WRITTEN_KEY = "written_row_sums"  # read by pctl_varpomdp.checking.written (model -> check, one way)
 
 TYPES = ("DTMC", "MDP", "POMDP")
 VALUE_TYPES = ("double", "rational")
@@ -481,7 +484,9 @@ class _Body:
         sums = np.bincount(entry_choice, weights=probs, minlength=C)
         dev = np.abs(sums - 1.0)
         # rounded decimals: each successor's probability may be off by half a unit in its last digit
-        problems.capped_lines(np.flatnonzero(dev > ROUNDING_TOL * counts), lambda c: self.lineno(choice_line[c]),
+        # (relative slack: the float sum of four 0.249999 lies a hair above 4e-6 from 1)
+        problems.capped_lines(np.flatnonzero(dev > ROUNDING_TOL * counts * (1.0 + 1e-9)),
+                              lambda c: self.lineno(choice_line[c]),
                               lambda c: f"probabilities of choice {names[c]!r} of state {choice_state[c]} sum to "
                                         f"{fmt(sums[c])}, expected 1", "choices not summing to 1")
         self.fail_if_problems()
@@ -490,24 +495,16 @@ class _Body:
             probs = probs / sums[entry_choice] if rounded.all() else np.where(rounded[entry_choice],
                                                                               probs / sums[entry_choice], probs)
             self.notes.append(f"{int(rounded.sum())} choices renormalised: their probabilities summed to 1 only "
-                              f"within {float(dev.max()):.1g} (rounded decimals, e.g. Storm's default 6 digits)")
+                              f"within {float(dev.max()):.1g} (rounded decimals); brackets contain the value of "
+                              "the file as written and of the renormalised rows")
         action_of, actions = self._actions(choice_state, labels, choice_line)
         self.fail_if_problems()
-        A = len(actions)
-        enabled = np.zeros((S, A), dtype=bool)
-        enabled[choice_state, action_of] = True
-        # one CSR per action: rows of its choices, in state order (choices are already state-ordered)
-        indptr_c = np.concatenate(([0], np.cumsum(counts)))
-        idx = np.int32 if max(S, targets.size) < 2**31 - 1 else np.int64
-        mats = []
-        positions = np.arange(targets.size)
-        for a in range(A):
-            ch = np.flatnonzero(action_of == a)
-            lens = np.zeros(S, dtype=np.int64)
-            lens[choice_state[ch]] = counts[ch]
-            indptr = np.concatenate(([0], np.cumsum(lens))).astype(idx)
-            take = gather_rows(indptr_c, positions, ch)
-            mats.append(sp.csr_array((probs[take], targets[take].astype(idx), indptr), shape=(S, S)))
+        written = None
+        if rounded.any():
+            ch = np.flatnonzero(rounded)
+            written = {"states": [str(s) for s in choice_state[ch].tolist()],
+                       "actions": [actions[a] for a in action_of[ch].tolist()], "sums": sums[ch].tolist()}
+        enabled, mats = action_matrices(S, len(actions), action_of, choice_state, counts, targets, probs)
         states = tuple(str(i) for i in range(S))
         label_masks = {}
         for lab, members in self.labels.items():
@@ -520,8 +517,8 @@ class _Body:
             self.fail_if_problems()
         belief = init / init.sum()
         if init.sum() > 1:
-            self.notes.append(f"{int(init.sum())} initial states: the initial belief is uniform over them "
-                              f"(Storm reports one value per initial state)")
+            self.notes.append(f"{int(init.sum())} initial states: the initial belief is uniform over them; "
+                              f"check also reports the value from each initial state, as Storm does")
         observations = None
         if kind == "POMDP":
             ids = np.unique(self.observation)
@@ -536,6 +533,8 @@ class _Body:
             meta["drn_reward_models"] = list(self.head["reward_models"])
         if self.notes:
             meta["notes"] = list(self.notes)
+        if written is not None:
+            meta[WRITTEN_KEY] = written
         return VarPomdp(states, actions, mats, label_masks, belief, observations=observations,
                         name=self.name, metadata=meta, enabled=None if enabled.all() else enabled)
 
@@ -543,7 +542,6 @@ class _Body:
         """Global action of each choice: (label, occurrence within its state); DTMCs get one action."""
         lab, label_names = labels
         C = lab.size
-        names = _LabelView(lab, label_names)
         if self.head["type"] == "DTMC":
             multi = np.flatnonzero(np.bincount(choice_state) > 1)
             self.problems.capped_lines(multi, lambda s: self.lineno(self.state_lines[s]),
@@ -552,23 +550,7 @@ class _Body:
                                        "DTMC states with several choices")
             used = np.unique(lab)
             return np.zeros(C, dtype=np.int64), (label_names[used[0]] if used.size == 1 else "0",)
-        # occurrence of each choice's label among the choices of its state (choices are state-ordered)
-        key = choice_state.astype(np.int64) * len(label_names) + lab
-        order = np.argsort(key, kind="stable")
-        sk = key[order]
-        group_start = np.concatenate(([True], sk[1:] != sk[:-1]))
-        rank = np.arange(C) - np.maximum.accumulate(np.where(group_start, np.arange(C), 0))
-        occ = np.empty(C, dtype=np.int64)
-        occ[order] = rank
-        pair = lab * (int(occ.max()) + 1) + occ
-        _, first_seen, action_of = np.unique(pair, return_index=True, return_inverse=True)
-        # number actions by first appearance in the file
-        appearance = np.argsort(first_seen, kind="stable")
-        renumber = np.empty_like(appearance)
-        renumber[appearance] = np.arange(appearance.size)
-        action_of = renumber[action_of.ravel()]
-        firsts = first_seen[appearance]
-        actions = tuple(names[c] if occ[c] == 0 else f"{names[c]}#{occ[c] + 1}" for c in firsts.tolist())
+        action_of, actions, firsts = actions_by_label(choice_state, lab, label_names)
         if len(set(actions)) != len(actions):
             seen: dict[str, int] = {}
             for a, c in zip(actions, firsts.tolist()):
@@ -592,6 +574,54 @@ class _Body:
             else:
                 self.problems.add(path, message)
         self.fail_if_problems()
+
+
+def actions_by_label(choice_state: np.ndarray, lab: np.ndarray, label_names: list[str]
+                     ) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+    """Global action of each choice: (its label, occurrence of that label within its state).
+
+    ``choice_state`` (C,) state of each choice (state-ordered), ``lab`` (C,) label ids into
+    ``label_names``.  Returns (action id per choice, action names ``a``, ``a#2``, ... numbered by
+    first appearance, the first choice of each action); names may clash (``a#2`` as a label).
+    """
+    C = lab.size
+    names = _LabelView(lab, label_names)
+    key = choice_state.astype(np.int64) * len(label_names) + lab
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    group_start = np.concatenate(([True], sk[1:] != sk[:-1]))
+    rank = np.arange(C) - np.maximum.accumulate(np.where(group_start, np.arange(C), 0))
+    occ = np.empty(C, dtype=np.int64)
+    occ[order] = rank
+    pair = lab * (int(occ.max()) + 1) + occ
+    _, first_seen, action_of = np.unique(pair, return_index=True, return_inverse=True)
+    appearance = np.argsort(first_seen, kind="stable")
+    renumber = np.empty_like(appearance)
+    renumber[appearance] = np.arange(appearance.size)
+    action_of = renumber[action_of.ravel()]
+    firsts = first_seen[appearance]
+    actions = tuple(names[c] if occ[c] == 0 else f"{names[c]}#{occ[c] + 1}" for c in firsts.tolist())
+    return action_of, actions, firsts
+
+
+def action_matrices(S: int, A: int, action_of: np.ndarray, choice_state: np.ndarray, counts: np.ndarray,
+                    targets: np.ndarray, probs: np.ndarray) -> tuple[np.ndarray, list]:
+    """(enabled (S, A), one (S, S) CSR per action) from choice rows: ``counts`` (C,) entries per choice,
+    ``targets``/``probs`` the entries sorted by (choice, target); choices are state-ordered."""
+    enabled = np.zeros((S, A), dtype=bool)
+    enabled[choice_state, action_of] = True
+    indptr_c = np.concatenate(([0], np.cumsum(counts)))
+    idx = np.int32 if max(S, targets.size) < 2**31 - 1 else np.int64
+    mats = []
+    positions = np.arange(targets.size)
+    for a in range(A):
+        ch = np.flatnonzero(action_of == a)
+        lens = np.zeros(S, dtype=np.int64)
+        lens[choice_state[ch]] = counts[ch]
+        indptr = np.concatenate(([0], np.cumsum(lens))).astype(idx)
+        take = gather_rows(indptr_c, positions, ch)
+        mats.append(sp.csr_array((probs[take], targets[take].astype(idx), indptr), shape=(S, S)))
+    return enabled, mats
 
 
 class _LabelView:
