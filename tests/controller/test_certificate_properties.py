@@ -1,0 +1,72 @@
+"""Hypothesis: on random small discrete POMDPs and MDPs the exact certificate contains the controller's
+value computed by brute force (every branch of the runtime's single-step API), for both optima."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pctl_varpomdp.controller import Controller, synthesize
+from pctl_varpomdp.controller.evaluation import policy_partition, until_query
+from pctl_varpomdp.errors import CheckError
+from pctl_varpomdp.model.varpomdp import DiscreteObservations, VarPomdp
+from pctl_varpomdp.testing import varpomdps
+from tests.controller.test_certificate import _brute_force
+
+
+@st.composite
+def discrete_pomdps(draw):
+    """2-4 states, 1-2 actions, 1-3 observations; probabilities multiples of 1/8 (exact sums)."""
+    S, A, Z = draw(st.integers(2, 4)), draw(st.integers(1, 2)), draw(st.integers(1, 3))
+
+    def rows(n, m):
+        out = np.zeros((n, m))
+        for i in range(n):
+            cuts = sorted(draw(st.lists(st.integers(0, 8), min_size=m - 1, max_size=m - 1)))
+            out[i] = np.diff([0, *cuts, 8]) / 8
+        return out
+
+    T = [sp.csr_array(rows(S, S)) for _ in range(A)]
+    O = rows(S, Z)
+    goal = np.array(draw(st.lists(st.booleans(), min_size=S, max_size=S)))
+    safe = np.array(draw(st.lists(st.booleans(), min_size=S, max_size=S)))
+    b0 = rows(1, S)[0]
+    return VarPomdp(states=tuple(f"s{i}" for i in range(S)), actions=tuple(f"a{i}" for i in range(A)),
+                    transitions=tuple(T), labels={"goal": goal, "safe": safe}, initial_belief=b0,
+                    observations=DiscreteObservations(tuple(f"z{i}" for i in range(Z)), sp.csr_array(O)))
+
+
+def _holds(model, prop, kind):
+    try:
+        res = synthesize(model, prop)
+    except CheckError as err:          # decided before the first action: nothing to control
+        assert "no controller" in str(err)
+        return False
+    cert = res.spec.certificate
+    q = until_query(model, prop, require_optimum=True)
+    part = policy_partition(model, q)
+    value = _brute_force(model, Controller(res.spec), part.yes, part.no, q.horizon, kind)
+    assert cert.exact and cert.lower <= value <= cert.upper, (value, cert)
+    assert cert.upper - cert.lower < 1e-9
+    # the controller is a real policy: it cannot beat the optimum's bracket
+    if q.maximize:
+        assert value <= res.checker.upper + 1e-9
+    else:
+        assert value >= res.checker.lower - 1e-9
+    return True
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(discrete_pomdps(), st.sampled_from(["max", "min"]), st.integers(1, 3))
+def test_discrete_certificate_contains_the_value(model, optimum, k):
+    _holds(model, f'P{optimum}=? [ "safe" U<={k} "goal" ]', "discrete")
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(varpomdps(num_states=(2, 4), num_actions=(1, 2), observable=True, interval=False, labels=("goal", "safe")),
+       st.sampled_from(["max", "min"]), st.integers(1, 3))
+def test_observable_certificate_contains_the_value(model, optimum, k):
+    _holds(model, f'P{optimum}=? [ "safe" U<={k} "goal" ]', "observable")
