@@ -409,8 +409,12 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
         return min(lo, hi), max(lo, hi), 0, 0, statistics["method"] + "; exact fully observable bound on the other side", True
     if statistics is not None:
         episodes, successes, bound = statistics["episodes"], statistics["successes"], statistics["bound"]
-        method = ("the checker's Monte Carlo run of this policy" +
-                  (" on the coupling of every model inside the intervals" if statistics["robust"] else ""))
+        method = "the checker's Monte Carlo run of this policy"
+        if statistics["robust"]:
+            method += " on the coupling of every model inside the intervals"
+        elif model.is_interval:   # interval_policy="point": the checker's bracket is the point model's too
+            method += (" on the point model only (interval_policy='point'), not on every model inside the "
+                       "intervals")
     else:
         rng = rng if rng is not None else np.random.default_rng(np.random.SeedSequence(opts.seed).spawn(2)[1])
         episodes = opts.episodes

@@ -37,7 +37,7 @@ DISCRETE_UNBOUNDED_HORIZON = 20      # ... of a discrete plan when the check use
 
 @dataclass(frozen=True, eq=False)
 class SynthesisResult:
-    """The controller and the checker's bracket for the optimum it was synthesised for."""
+    """The controller and the bracket the checker prints for the property (as written)."""
 
     spec: ControllerSpec
     checker: Bracket
@@ -225,9 +225,11 @@ def synthesize(model, prop, options: CheckOptions | None = None, **settings) -> 
     found = _extract(model, query, opts)
     spec = _spec(model, query.text, query.maximize, found)
     cert = evaluation.certify(spec, model, query, opts, statistics=found.statistics)
-    checker = {"lower": found.bracket.lower, "upper": found.bracket.upper, "method": found.method}
+    # the checker prints the property as written: a G / W / R is the complement of the until computed
+    printed = found.bracket.complement() if query.negated else found.bracket
+    checker = {"lower": printed.lower, "upper": printed.upper, "method": found.method}
     spec = replace(spec, certificate=replace(cert, checker=checker))
-    return SynthesisResult(spec, found.bracket, found.method, found.notes)
+    return SynthesisResult(spec, printed, found.method, found.notes)
 
 
 def write_controller(spec: ControllerSpec, path) -> None:

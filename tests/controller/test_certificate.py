@@ -203,3 +203,14 @@ def test_discrete_certificate_falls_back_to_runtime_episodes_beyond_the_node_bud
     cert = res.details["certificate"]
     assert not cert["exact"] and cert["episodes"] == 3000 and res.confidence == pytest.approx(0.99)
     assert res.lower <= exact.certificate.value <= res.upper
+
+
+def test_a_globally_property_is_certified_as_written(paper_pomdp):
+    """G is the complement of an until: the certificate and the checker's bracket are both for G."""
+    prop = 'Pmin=? [ G<=4 !"Fail" ]'
+    res = synthesize(paper_pomdp, prop, episodes=2000)
+    printed = check(paper_pomdp, prop, episodes=2000)
+    cert = res.spec.certificate
+    assert (res.checker.lower, res.checker.upper) == (printed.lower, printed.upper)
+    assert cert.bound_side == "upper" and cert.bound == printed.upper
+    assert res.spec.objective == "max"      # it maximises P(F<=4 "Fail")
