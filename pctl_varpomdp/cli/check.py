@@ -2,7 +2,9 @@
 
 PROPS is a property file (.pctl/.props) or the literal text of properties.
 Exit status: 0 all satisfied (queries count as fine), 1 some violated,
-3 some unknown and none violated, 2 bad input or any property errored.
+3 some unknown and none violated, 2 bad input or any property errored, 130
+interrupted (Ctrl-C: the properties checked so far are printed in full, the
+running one with the bracket reached so far, marked interrupted).
 Under ``--expect``: 0 when every ``// RESULT`` expectation holds, 1 otherwise.
 """
 
@@ -36,14 +38,16 @@ def _names(text: str) -> tuple[str, ...]:
 def add_arguments(parser) -> None:
     from pctl_varpomdp.checking.options import INTERVAL_POLICIES, PBVI_MODES
 
-    parser.add_argument("model", metavar="MODEL", help="model file (.json, .npz or Storm's .drn)")
+    parser.add_argument("model", metavar="MODEL",
+                        help="model file (.json, .npz, Storm's .drn, or .prism with the [storm] extra)")
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
     parser.add_argument("--policy", metavar="OUT.json", help="write the PBVI policies to this JSON file")
     parser.add_argument("--controller", metavar="CONTROLLER.json",
                         help="the value of this controller (from `synthesize`) instead of the optimum over policies")
     parser.add_argument("--const", action="append", default=[], metavar="NAME=VAL",
-                        help="set an undefined (or override a) constant of the property file; repeatable")
+                        help="set an undefined (or override a) constant of the property file, or an "
+                             "undefined constant of a .prism model; repeatable")
     parser.add_argument("--expect", action="store_true",
                         help="compare results with the // RESULT comments; exit 0 iff all hold")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
@@ -73,6 +77,11 @@ def add_arguments(parser) -> None:
                       help="do not project unknown verdicts of learned models to more data")
     opts.add_argument("--beam-width", dest="beam_width", type=int, metavar="W",
                       help="width of the blind-sequence beam search when |A|^k is too large to enumerate")
+    opts.add_argument("--initial", metavar="STATE|S=P,...|robust",
+                      help="initial belief: a state or a distribution stated as an assumption (repeated in the "
+                           "output), or 'robust': every bound over a confidence set for b0 from a learned model's "
+                           "first-mode counts, its delta added to the confidence (default: the model's b0, on a "
+                           "learned model an estimate)")
     opts.add_argument("--mode", choices=PBVI_MODES, help="PBVI mode (default: history)")
     opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M",
                       help="PBVI belief points per stage")
@@ -149,6 +158,39 @@ def _plot(path: str, model, pfile, options, constants) -> None:
     raise PctlVarpomdpError("--plot needs a P operator with a bounded path formula (e.g. F<=10) among the properties")
 
 
+def _load_inputs(args):
+    """(model, property file) of MODEL and PROPS.  A PRISM model (built by Storm) takes the ``--const``
+    values of the constants its program declares; properties this project's parser rejects (expression
+    atoms such as ``F correct=1``) are parsed by Storm against the program and checked as Storm prints
+    them, the expressions as the labels Storm builds for them (docs/model-format.md#prism)."""
+    from pctl_varpomdp.errors import SpecError
+    from pctl_varpomdp.logic import parse_const_options
+    from pctl_varpomdp.logic.loading import load_property_argument, read_property_text
+    from pctl_varpomdp.model.io import load_model
+
+    if Path(args.model).suffix.lower() != ".prism":
+        return load_model(args.model), load_property_argument(args.props, args.const, require_properties=True)
+    from pctl_varpomdp.model import prism
+
+    program = prism.parse_program(args.model)
+    constants = parse_const_options(args.const)
+    declared = prism.constant_names(program)
+    program = prism.instantiate(program, {k: v for k, v in constants.items() if k in declared}, args.model)
+    prop_consts = [f"{k}={v}" for k, v in constants.items() if k not in declared]
+    try:
+        pfile = load_property_argument(args.props, prop_consts, require_properties=True)
+        return prism.build_model(program, source=args.model, name=Path(args.model).stem), pfile
+    except SpecError as ours:
+        text, source = read_property_text(args.props)
+        try:
+            props = prism.storm_properties(program, text, source)
+        except SpecError as storms:  # neither parser takes it: both say where
+            raise SpecError(f"{ours}\n{storms}") from None
+    model = prism.build_model(program, props, source=args.model, name=Path(args.model).stem)
+    texts = prism.storm_property_texts(program, props, model)
+    return model, load_property_argument("".join(t + ";\n" for t in texts), prop_consts, require_properties=True)
+
+
 def _label(result, i: int) -> str:
     return result.name or f"#{i}"
 
@@ -166,11 +208,10 @@ def _results(args, model, pfile, options, constants):
 
 
 def run(args) -> int:
+    from pctl_varpomdp.checking import CheckInterrupted
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
     from pctl_varpomdp.logic import parse_const_options
-    from pctl_varpomdp.logic.loading import load_property_argument
-    from pctl_varpomdp.model.io import load_model
     from pctl_varpomdp.report import render_json, render_table
     from pctl_varpomdp.serialise import check_writable
 
@@ -184,27 +225,36 @@ def run(args) -> int:
         if getattr(args, flag):
             check_writable(getattr(args, flag), f"--{flag}")
     constants = parse_const_options(args.const)
-    model = load_model(args.model)
-    pfile = load_property_argument(args.props, args.const, require_properties=True)
+    model, pfile = _load_inputs(args)
     if args.expect and not any(p.expected is not None for p in pfile.properties):
         raise PctlVarpomdpError(f"--expect: no property in {args.props} has a // RESULT expectation, so there is "
                                 "nothing to compare; add e.g. '// RESULT: true' before a property")
     if args.plot:
         from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
     options = dataclasses.replace(options, progress=_progress(args))
-    results = _results(args, model, pfile, options, constants or None)
+    try:
+        results = _results(args, model, pfile, options, constants or None)
+        stopped = False
+    except CheckInterrupted as stop:   # Ctrl-C: print what was checked, the running one as reached so far
+        results, stopped = stop.results, True
     if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()
+    unchecked = [p.name or p.formula for p in pfile.properties[len(results):]] if stopped else []
     for i, r in enumerate(results, 1):
         if r.error is not None:
             print(f"pctl-varpomdp check: error: property {_label(r, i)}: {r.error}", file=sys.stderr)
-    outcomes = compare(pfile.properties, results) if args.expect else None
+    outcomes = compare(pfile.properties[:len(results)], results) if args.expect else None
     name = model.name or Path(args.model).stem
     if args.json:
-        print(render_json(name, results, expectations=outcomes, model=model))
+        print(render_json(name, results, expectations=outcomes, model=model, unchecked=unchecked if stopped else None))
     else:
         print(render_table(results, model=model, name=name))
+    if stopped:
+        print(f"pctl-varpomdp check: interrupted: {sum(not r.interrupted for r in results)} of "
+              f"{len(pfile.properties)} properties checked" + (f"; not checked: {', '.join(map(str, unchecked))}"
+                                                               if unchecked else ""), file=sys.stderr)
+        return 130
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:
