@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pctl_varpomdp.checking.bracket import Bracket, outward, rounding_error
+from pctl_varpomdp.checking.bracket import Bracket, outward
 from pctl_varpomdp.checking.discrete import search, until
 from pctl_varpomdp.checking.options import CheckOptions, PbviSettings
 from pctl_varpomdp.checking.partition import Partition
@@ -49,13 +49,14 @@ def _budget(opts: CheckOptions, share: float = 1.0) -> search.Budget:
                          target_width=opts.target_width or 0.0)
 
 
-def _run(model, part: Partition, horizon: int | None, maximize: bool, budget: search.Budget) -> search.SearchResult:
+def _run(model, part: Partition, horizon: int | None, maximize: bool, budget: search.Budget,
+         offer: tuple[bool, bool] = (True, True)) -> search.SearchResult:
     if horizon is not None and horizon == 0:
         value = float(np.asarray(model.initial_belief) @ part.yes)
         return search.SearchResult(lower=value, upper=value, nodes=0, expanded=0, trials=0, solves=0, iterations=0,
                                    alphas=0, complete=True, stopped="horizon 0", grid_resolution=0,
-                                   mdp_value=value, seconds=0.0)
-    return search.BeliefSearch(model, part, horizon, budget, maximize).run()
+                                   mdp_value=value, seconds=0.0, rounding=0.0)
+    return search.BeliefSearch(model, part, horizon, budget, maximize, offer).run()
 
 
 def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool, opts: CheckOptions
@@ -67,8 +68,9 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
     every such k and its cost does not depend on k."""
     notes = []
     if horizon is not None and horizon > ANY_HORIZON:
-        lo_res = _run(model, part, ANY_HORIZON, maximize, _budget(opts, 0.5))
-        up_res = _run(model, part, None, maximize, _budget(opts, 0.5))
+        # each run bounds the asked horizon on one side only: it offers that side alone on Ctrl-C
+        lo_res = _run(model, part, ANY_HORIZON, maximize, _budget(opts, 0.5), offer=(True, False))
+        up_res = _run(model, part, None, maximize, _budget(opts, 0.5), offer=(False, True))
         lower, upper = lo_res.lower, min(up_res.upper, 1.0)
         notes.append(f"U<={horizon}: lower bound from {ANY_HORIZON} steps (the value only grows with the "
                      "horizon), upper bound from the unbounded value (it only grows towards it): the cost "
@@ -80,9 +82,7 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
         results = (res,)
     main = results[-1]
     iterations = sum(r.iterations for r in results)
-    steps = iterations + 2 * sum(r.trials for r in results) + (horizon or 0 if horizon is not None else 0) + 2
-    row = max(model.observations.num_observations, 1) * max(model.num_actions, 1) + 2
-    lo, hi = outward(lower, max(upper, lower), rounding_error(min(steps, 10 ** 7), row))
+    lo, hi = outward(lower, max(upper, lower), sum(r.rounding for r in results))
     for r in results:
         notes.append(_describe(r))
     bracket = Bracket(lo, hi, 0.5 * (lo + hi))

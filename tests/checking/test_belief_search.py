@@ -119,3 +119,24 @@ def test_any_horizon_brackets_agree_with_the_unbounded_value():
     assert far.upper - far.lower <= 1e-5
     assert abs(far.lower - ever.lower) <= 1e-5
     assert near.upper <= far.upper + 1e-12
+
+
+def test_ctrl_c_returns_the_bracket_reached_so_far(monkeypatch):
+    """checking/interrupt.py: the running property comes back marked interrupted with the search's
+    last offered bracket, which holds the value."""
+    from pctl_varpomdp.checking.interrupt import CheckInterrupted
+
+    model = load_model(MODELS / "crypt3.drn")
+    real = search.BeliefSearch.solve
+
+    def solve(self, *args, **kwargs):
+        real(self, *args, **kwargs)          # offers its bracket, then the user presses Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(search.BeliefSearch, "solve", solve)
+    with pytest.raises(CheckInterrupted) as stop:
+        check(model, 'Pmax=? [ F "goal" ]')
+    res = stop.value.results[-1]
+    assert res.interrupted
+    assert res.lower <= 0.5 <= res.upper
+    assert any("belief search interrupted" in n for n in res.notes)

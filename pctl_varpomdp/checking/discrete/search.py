@@ -42,7 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from pctl_varpomdp.checking import mdp, structure
+from pctl_varpomdp.checking import interrupt, mdp, structure
+from pctl_varpomdp.checking.bracket import outward, rounding_error
 from pctl_varpomdp.checking.partition import Partition, until_partition
 from pctl_varpomdp.model._parts import gather_rows
 
@@ -70,7 +71,8 @@ class SearchResult:
     ``solves`` graph solves, ``iterations`` value-iteration sweeps in all, ``alphas`` vectors,
     ``complete`` (every reachable belief explored), ``stopped`` why the search ended,
     ``grid_resolution`` of the grid upper bound used (0: none),
-    ``mdp_value`` the fully observable bound, ``seconds`` spent."""
+    ``mdp_value`` the fully observable bound, ``seconds`` spent, ``rounding`` a bound on the
+    floating-point error of both sides (the caller rounds outward by it)."""
 
     lower: float
     upper: float
@@ -85,6 +87,7 @@ class SearchResult:
     grid_resolution: int
     mdp_value: float
     seconds: float
+    rounding: float
 
 
 def peak_memory_mib() -> float:
@@ -257,8 +260,10 @@ class BeliefSearch:
     ``model`` a discrete-observation POMDP, ``part`` the until partition (Prob0/Prob1 done),
     ``horizon`` None (unbounded) or k >= 0."""
 
-    def __init__(self, model, part: Partition, horizon: int | None, budget: Budget, maximize: bool = True):
+    def __init__(self, model, part: Partition, horizon: int | None, budget: Budget, maximize: bool = True,
+                 offer: tuple[bool, bool] = (True, True)):
         self.t0 = time.monotonic()           # the budget counts from here (corners and policies included)
+        self.offer_sides = offer
         self.maximize = maximize
         self.m = _Model(model, part)
         self.model, self.part, self.budget = model, part, budget
@@ -626,6 +631,17 @@ class BeliefSearch:
         self.U.data[:N] = np.minimum(self.U.data[:N], up.upper[:N])
         self.L.data[:N] = np.minimum(self.U.data[:N], np.maximum(self.L.data[:N], lo.lower[:N]))
         self.solves += 1
+        lo_side, up_side = self.offer_sides
+        if lo_side or up_side:      # the bracket so far, for a Ctrl-C (checking/interrupt.py)
+            low, high = outward(self.L.data[0], self.U.data[0], self.rounding())
+            interrupt.offer(low if lo_side else 0.0, high if up_side else 1.0,
+                            f"belief search interrupted after {self.trials} trials and {self.solves} graph solves")
+
+    def rounding(self) -> float:
+        """Bound on the floating-point error of the root bounds (checking/bracket.py): every sweep,
+        trial backup and step of a row of at most Z * A + 2 entries."""
+        steps = self.iterations + 2 * self.trials + 2
+        return rounding_error(min(steps, 10 ** 7), self.m.Z * self.m.A + 2)
 
     def _grid_phase(self, deadline: float, max_nodes: int) -> None:
         """Grid upper bounds of resolution 2, 4, 8, ... until ``deadline``; the best one bounds
@@ -697,7 +713,7 @@ class BeliefSearch:
                             expanded=int(self.expanded.view().sum()), trials=self.trials, solves=self.solves,
                             iterations=self.iterations, alphas=self.alphas.n, complete=self._closed(),
                             stopped=stopped, grid_resolution=self.grid_resolution, mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
-                            seconds=time.monotonic() - t0)
+                            seconds=time.monotonic() - t0, rounding=self.rounding())
 
     def _closed(self) -> bool:
         """Every node expanded or with equal bounds."""
