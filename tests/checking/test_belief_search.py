@@ -140,3 +140,33 @@ def test_ctrl_c_returns_the_bracket_reached_so_far(monkeypatch):
     assert res.interrupted
     assert res.lower <= 0.5 <= res.upper
     assert any("belief search interrupted" in n for n in res.notes)
+
+
+@pytest.mark.parametrize("flag, value, says", [
+    ("--time-limit", "-1", "time_limit must be a positive finite number"),
+    ("--memory-limit", "0", "memory_limit must be a positive finite number"),
+    ("--target-width", "2", "target_width must lie strictly between 0 and 1"),
+])
+def test_cli_budget_flags_refuse_bad_values(flag, value, says):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODELS / "4x4grid-avoid.drn"),
+                          'Pmax=? [ F "goal" ]', flag, value], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert says in out.stderr and "Traceback" not in out.stderr
+
+
+def test_cli_target_width_stops_early_with_a_note():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODELS / "crypt3.drn"),
+                          'Pmax=? [ F "goal" ]', "--target-width", "0.9", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    import json
+
+    prop = json.loads(out.stdout)["properties"][0]
+    assert prop["lower"] <= 0.5 <= prop["upper"]
+    assert prop["details"]["stopped"] == ["target width reached"]
