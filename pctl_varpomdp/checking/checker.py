@@ -40,7 +40,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import hidden_chain, initial, interrupt, mdp, observable, propositional, written
+from pctl_varpomdp.checking import engine, hidden_chain, initial, interrupt, mdp, observable, propositional, written
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
@@ -255,23 +255,18 @@ class _Checker:
         return _Outcome(Bracket(lo, hi, value["point"]), optimum, 1, None, "next-exact",
                         notes=("X on a partially observable model: the first action is chosen from b0 alone",))
 
-    def _pomdp_until(self, red: _Reduced, optimum: str) -> _Outcome:
-        from pctl_varpomdp.checking import pomdp
-
+    def _partially_observable_until(self, red: _Reduced, optimum: str) -> _Outcome:
+        """U on a POMDP (VAR or discrete observations): one engine interface (checking/engine.py)."""
         maximize = optimum == "max"
         right = self.sat(red.right)
         part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=maximize)
         self._offer_partition(right, part)
         # every P operator of a property draws its own child of the property's stream
         rng = np.random.default_rng(self.stream.spawn(1)[0])
-        b = pomdp.bound_until_pomdp(self.model, part, red.horizon, maximize=maximize, options=self.options, rng=rng)
-        stat = b.statistical
-        details = {**pomdp.details(b, self.model), "bounded_horizon": b.horizon_used}
-        return _Outcome(b.bracket, optimum, red.horizon, part.names(self.model), "pomdp-bounds", notes=b.notes,
-                        details=details, eps_B=None if stat is None else stat.eps_B,
-                        error_bound=None if stat is None else stat.error_bound,
-                        pbvi_value=None if stat is None else stat.pbvi_value,
-                        policy=None if stat is None else stat.policy)
+        e = engine.until_bracket(self.model, part, red.horizon, maximize=maximize, options=self.options, rng=rng)
+        return _Outcome(e.bracket, optimum, red.horizon, part.names(self.model), e.method, notes=e.notes,
+                        details=dict(e.details), eps_B=e.eps_B, error_bound=e.error_bound,
+                        pbvi_value=e.pbvi_value, policy=e.policy)
 
     # -- discrete-observation POMDPs ------------------------------------------------------
     def _discrete_next(self, red: _Reduced, optimum: str) -> _Outcome:
@@ -296,21 +291,6 @@ class _Checker:
                         notes=("X on a discrete-observation POMDP: the first action is chosen after the "
                                "initial observation",))
 
-    def _discrete_until(self, red: _Reduced, optimum: str) -> _Outcome:
-        """U on a discrete POMDP: the array engine of checking/discrete (exact belief updates, PBVI,
-        fast informed and sawtooth bounds, belief-support analysis), rounded outward."""
-        from pctl_varpomdp.checking import discrete_pomdp
-
-        maximize = optimum == "max"
-        right = self.sat(red.right)
-        part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=maximize)
-        self._offer_partition(right, part)
-        rng = np.random.default_rng(self.stream.spawn(1)[0])
-        b = discrete_pomdp.bound_until_discrete(self.model, part, red.horizon, maximize=maximize,
-                                                options=self.options, rng=rng)
-        return _Outcome(b.bracket, optimum, red.horizon, part.names(self.model), "discrete-pomdp-bounds",
-                        notes=b.notes, details=b.details, pbvi_value=b.pbvi_value)
-
     # -- end discrete-observation POMDPs ------------------------------------------------
 
     # -- one P operator -------------------------------------------------------
@@ -326,15 +306,11 @@ class _Checker:
                                  "observable or action-free); on a partially observable model with several actions "
                                  "the optimal value is convex in b0: state b0 instead (--initial STATE or "
                                  "STATE=P,...)")
-            # -- discrete-observation POMDPs ------------------------------------------------------
-            elif self.model.is_discrete_pomdp:
-                out = self._discrete_next(red, until_opt) if red.kind == "next" else \
-                    self._discrete_until(red, until_opt)
-            # -- end discrete-observation POMDPs ------------------------------------------------
             elif red.kind == "next":
-                out = self._pomdp_next(red, until_opt)
+                out = self._discrete_next(red, until_opt) if self.model.is_discrete_pomdp else \
+                    self._pomdp_next(red, until_opt)
             else:
-                out = self._pomdp_until(red, until_opt)
+                out = self._partially_observable_until(red, until_opt)
         if self.action_free:
             out = dataclasses.replace(out, method=f"hidden-chain-{out.method}", notes=out.notes + (hidden_chain.NOTE,))
         return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out

@@ -10,25 +10,14 @@ PBVI engine of :mod:`.discrete.until`, which the controller synthesis still plan
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from pctl_varpomdp.checking.bracket import Bracket, outward
 from pctl_varpomdp.checking.discrete import search, until
+from pctl_varpomdp.checking.engine import EngineResult
 from pctl_varpomdp.checking.options import CheckOptions, PbviSettings
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.errors import CheckError
-
-
-@dataclass(frozen=True, eq=False)
-class DiscreteOutcome:
-    """Bracket of one until probability at b0 with its notes, JSON details and the planner value."""
-
-    bracket: Bracket
-    notes: tuple[str, ...]
-    details: dict = field(default_factory=dict)
-    pbvi_value: float | None = None
 
 
 def discrete_options(options: CheckOptions | None) -> until.DiscreteOptions:
@@ -60,7 +49,7 @@ def _run(model, part: Partition, horizon: int | None, maximize: bool, budget: se
 
 
 def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool, opts: CheckOptions
-                    ) -> DiscreteOutcome:
+                    ) -> EngineResult:
     """``Pmax`` / ``Pmin`` by the belief search of :mod:`.discrete.search` within the options' budget.
 
     ``U<=k`` with k beyond :data:`ANY_HORIZON`: the value (for either optimum) is non-decreasing
@@ -95,7 +84,7 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
         "peak_memory_mib": search.peak_memory_mib(), "bounded_horizon": ANY_HORIZON if len(results) == 2 else horizon,
         "engine_partition": {"yes": int(part.yes.sum()), "no": int(part.no.sum()), "maybe": int(part.maybe.sum())},
     }
-    return DiscreteOutcome(bracket, tuple(notes), details, None)
+    return EngineResult(bracket, "discrete-pomdp-bounds", tuple(notes), details)
 
 
 def _describe(r: search.SearchResult) -> str:
@@ -109,7 +98,7 @@ def _describe(r: search.SearchResult) -> str:
 
 def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximize: bool,
                          options: CheckOptions | None = None, rng: np.random.Generator | None = None
-                         ) -> DiscreteOutcome:
+                         ) -> EngineResult:
     """Certified bracket of ``Pmax`` / ``Pmin`` of the until with partition ``part`` from b0,
     over observation-based policies, the initial observation seen first.  ``rng`` is accepted for
     the engines' common signature; the search draws nothing at random."""
