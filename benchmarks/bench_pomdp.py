@@ -225,6 +225,10 @@ def _cell(row: dict) -> str:
     return f"[{lo:.5f}, {hi:.5f}] | {hi - lo:.3g} | {wall:.1f} | {peak:.0f}"
 
 
+def _is_reward(prop: str) -> bool:
+    return prop.replace(" ", "").split(":")[-1].startswith("R")
+
+
 def suite(models: Path, time_limit: float, reference_path: Path | None, names: list[str]) -> None:
     """The suite table: per model and property, Storm's and our bracket, width, seconds, peak MiB."""
     reference = json.loads(reference_path.read_text()) if reference_path else None
@@ -241,15 +245,15 @@ def suite(models: Path, time_limit: float, reference_path: Path | None, names: l
             continue
         storm = {r["property"]: r for r in _storm_rows(models, entry, reference, time_limit)}
         for prop in pomdp_suite.suite_properties(models, entry):
-            if prop.replace(" ", "").split(":")[-1].startswith("R"):
-                continue  # a reward query: outside PCTL here
+            if _is_reward(prop):
+                continue  # outside PCTL here
             ours = ours_suite(models / entry.prism, prop, time_limit, budgeted)
             srow = storm.get(prop, {"none": "not run"})
             print(f"| {entry.name} | `{prop}` | {_cell(srow)} | {_cell(ours)} |", flush=True)
         # width against time: Storm's unfolding, then each finished discretization
         for prop, row in storm.items():
             unfold = row.get("unfolding", {})
-            if "value" not in unfold or unfold.get("completed"):
+            if "value" not in unfold or unfold.get("completed") or _is_reward(prop):
                 continue
             t, points = unfold["wall_s"], []
             for d in row.get("discretization", []):
