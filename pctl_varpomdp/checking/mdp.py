@@ -34,6 +34,9 @@ MAX_THREADS = 4
 FIXPOINT_CHECK_EVERY = 16  # value-iteration steps between exact-fixpoint checks
 # bounded horizons beyond the step budget give a bracket (bounded_until_bracket)
 MIN_STEPS, MAX_STEPS, MAX_WORK = 1_000, 1_000_000, 2_000_000_000
+# a robust (interval) step's fixed cost in stored-entry updates: about 60 us of numpy calls whatever the
+# size (a 4-state interval MDP: 63 us per step against 1 us for its point model)
+ROBUST_STEP_OVERHEAD = 60_000
 
 try:  # the C kernel behind CSR @ vector, writing into a preallocated output
     from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
@@ -258,7 +261,7 @@ def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: s
 
 def step_budget(model) -> int:
     """Most value-iteration steps spent on one bounded horizon (about MAX_WORK stored-entry updates)."""
-    nnz = structure.stacked(model, "point").nnz
+    nnz = structure.stacked(model, "point").nnz + (ROBUST_STEP_OVERHEAD if model.is_interval else 0)
     return int(max(MIN_STEPS, min(MAX_STEPS, MAX_WORK // max(1, nnz))))
 
 
