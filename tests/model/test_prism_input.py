@@ -126,3 +126,17 @@ def test_without_stormpy_the_message_says_how_to_install(monkeypatch):
     out = cli("check", HERE / "coin.prism", 'P=? [ F "two_heads" ]', without_stormpy=True)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.count("pip install 'pctl_varpomdp[storm]'") == 1
+
+
+def test_expression_atoms_become_quoted_labels_of_the_built_model():
+    """Storm names an expression label by its print; the nested one is quoted whole, not its parts."""
+    pytest.importorskip("stormpy")
+    from pctl_varpomdp.model import prism
+
+    program = prism.parse_program(HERE / "guess.prism")
+    props = prism.storm_properties(program, (HERE / "guess.props").read_text())
+    model = prism.build_model(program, props, source="guess.prism")
+    texts = prism.storm_property_texts(program, props, model)
+    assert texts == ['"win_max": Pmax=? [F "(correct = 1)"]',
+                     '"win_min": Pmin=? [F "((correct = 1) & (secret = 2))"]']
+    np.testing.assert_array_equal(model.labels["(correct = 1)"], model.labels["won"])
