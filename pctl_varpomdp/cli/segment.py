@@ -68,6 +68,7 @@ def run(args) -> int:
 
 def _truth(args, model, demos, seg):
     """(annotations, comparison) of ``--truth``."""
+    from pctl_varpomdp.errors import PctlVarpomdpError
     from pctl_varpomdp.learning.annotations import is_truth_file, read_truth_file, truth_from_column
     from pctl_varpomdp.learning.metrics import compare_with_truth
 
@@ -76,7 +77,11 @@ def _truth(args, model, demos, seg):
                               [demos.describe(i) for i in range(len(seg.modes))])
     else:
         ann = truth_from_column(demos.set_aside, args.truth)
-    return ann, compare_with_truth(seg.modes, ann.ids, model.num_states, len(ann.names))
+    cmp = compare_with_truth(seg.modes, ann.ids, model.num_states, len(ann.names))
+    if cmp.confusion.sum() == 0:
+        raise PctlVarpomdpError(f"{ann.origin}: no row is both annotated and segmented (annotations -1 or empty "
+                                "everywhere, or only on the conditioning rows); nothing to compare")
+    return ann, cmp
 
 
 def _plot(args, model, demos, seg, truth) -> list[str]:
