@@ -210,13 +210,15 @@ class _Checker:
         return verdicts == "satisfied"
 
     # -- fully observable ----------------------------------------------------
-    def _state_values(self, red: _Reduced, optimum: str) -> observable.StateValues:
-        """Per-state values of the reduced until / next for ``optimum`` (fully observable models)."""
+    def _state_values(self, red: _Reduced, optimum: str, model=None) -> observable.StateValues:
+        """Per-state values of the reduced until / next for ``optimum`` on the fully observable reading
+        of ``model`` (default the checked model; another one must have the same states and labels)."""
+        model = self.model if model is None else model
         if red.kind == "next":
-            return observable.next_values(self.model, self.sat(red.right), optimum)
-        part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon,
+            return observable.next_values(model, self.sat(red.right), optimum)
+        part = until_partition(model, self.sat(red.left), self.sat(red.right), red.horizon,
                                maximize=optimum == "max")
-        return observable.until_values(self.model, part, red.horizon, optimum)
+        return observable.until_values(model, part, red.horizon, optimum)
 
     def _fully_observable(self, red: _Reduced, optimum: str) -> _Outcome:
         values = self._state_values(red, optimum)
@@ -304,10 +306,10 @@ class _Checker:
         until_opt = _FLIP[optimum] if red.negated else optimum
         if self.model.is_fully_observable:
             out = self._fully_observable(red, until_opt)
-        elif self.initial.kind == initial.ROBUST:
-            raise CheckError("initial 'robust' needs a model whose value at b0 is linear in b0 (fully observable "
-                             "or action-free); on a partially observable model with several actions the optimal "
-                             "value is convex in b0: state b0 instead (--initial STATE or STATE=P,...)")
+        elif self.initial.kind == initial.ROBUST:   # value convex in b0: linear bounds at the set's worst b0
+            br = initial.pomdp_bracket(self.model, self.initial, lambda m: self._state_values(red, until_opt, m),
+                                       until_opt == "max")
+            out = _Outcome(br, until_opt, red.horizon, None, "robust-initial-bounds", notes=(initial.POMDP_NOTE,))
         # -- discrete-observation POMDPs ------------------------------------------------------
         elif self.model.is_discrete_pomdp:
             out = self._discrete_next(red, until_opt) if red.kind == "next" else self._discrete_until(red, until_opt)

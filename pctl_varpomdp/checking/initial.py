@@ -12,10 +12,10 @@
   the row sum. It holds with probability ``>= 1 - delta`` (``delta`` the model's own, added to the
   model's delta in every confidence) and stays valid after any number of updates. Values at a
   belief are linear in it (``b · v``), so each bound is taken at the worst point of the set: the
-  sort-and-fill of the interval step (:func:`.mdp.robust_expectation`), rounded outward. Only where
-  the value at ``b0`` is ``b0 · v``: fully observable and action-free models; on a partially
-  observable model with several actions the optimal value is convex, not linear, in ``b0``, and
-  the robust bound is refused (CheckError) rather than guessed.
+  sort-and-fill of the interval step (:func:`.mdp.robust_expectation`), rounded outward. That is
+  exact where the value at ``b0`` is ``b0 · v`` (fully observable and action-free models); on a
+  partially observable model with several actions the optimal value is convex, not linear, in
+  ``b0``, and :func:`pomdp_bracket` bounds it by two linear functions instead (looser).
 """
 
 from __future__ import annotations
@@ -123,17 +123,60 @@ def resolve(model, spec) -> InitialCondition:
     return InitialCondition(b0, ROBUST, text, lower=lower, upper=upper, delta=delta)
 
 
+def extreme(cond: InitialCondition, values: np.ndarray, best: bool) -> float:
+    """``max`` (``best``) or ``min`` of ``b · values`` over the confidence set of ``cond``, rounded
+    outward (down for a minimum, up for a maximum); ``values`` (S,) sound per-state bounds in [0, 1]."""
+    S = values.size
+    x = float(mdp.robust_expectation(np.array([0, S]), np.arange(S), cond.lower, cond.upper, values, best=best)[0, 0])
+    lo, hi = outward(x, x, gamma(2 * S + 4))   # the fill's sums and products, values in [0, 1]
+    return hi if best else lo
+
+
 def robust_bracket(cond: InitialCondition, lower_values: np.ndarray, upper_values: np.ndarray,
                    estimate: Bracket) -> Bracket:
-    """``[min_b b · lower_values, max_b b · upper_values]`` over the confidence set of ``cond``,
-    rounded outward; per-state values already sound (rounding included, exact on Prob0/Prob1)."""
-    S = lower_values.size
-    indptr, cols = np.array([0, S]), np.arange(S)
-    lo = float(mdp.robust_expectation(indptr, cols, cond.lower, cond.upper, lower_values, best=False)[0, 0])
-    hi = float(mdp.robust_expectation(indptr, cols, cond.lower, cond.upper, upper_values, best=True)[0, 0])
-    lo, hi = outward(lo, hi, gamma(2 * S + 4))   # the fill's sums and products, values in [0, 1]
+    """``[min_b b · lower_values, max_b b · upper_values]`` over the confidence set of ``cond``;
+    per-state values already sound (rounding included, exact on Prob0/Prob1)."""
+    lo, hi = extreme(cond, lower_values, best=False), extreme(cond, upper_values, best=True)
     return estimate.replace(lower=lo, upper=hi, estimate=float(np.clip(estimate.estimate, lo, hi)),
                             exact_lower=lo, exact_upper=hi)
 
 
-__all__ = ["InitialCondition", "resolve", "robust_bracket", "confidence_set", "ROBUST"]
+POMDP_NOTE = ("initial 'robust' on a partially observable model: the optimal value is convex, not linear, in b0, "
+              "so the sides are linear bounds taken at the worst b0 of the set: for Pmax the fully observable "
+              "value above and the best always-the-same-action policy below, for Pmin the fully observable value "
+              "below and the best always-the-same-action policy above (sound, looser than the engine's bracket "
+              "at one b0); estimate: their mean at the estimated b0")
+
+
+def pomdp_bracket(model, cond: InitialCondition, values_of, maximize: bool) -> Bracket:
+    """Bracket of ``max`` / ``min`` over observation-based policies valid for every b0 of the set.
+
+    ``values_of(m)`` gives the per-state :class:`~.observable.StateValues` of the property on the
+    fully observable reading of ``m``. Knowing the state only helps, so the fully observable value
+    bounds every policy from the optimum's side (``b · V_fo``); any fixed action ``a`` enabled
+    everywhere is a policy, so ``b · v_a`` (the chain of "always a") bounds the optimum from the
+    other side. Both are linear in b, so each side is its worst over the set: max_b for an upper
+    side, min_b for a lower one; for several actions ``max_a min_b`` (lower, Pmax) / ``min_a max_b``
+    (upper, Pmin), sound because exchanging the max and min can only loosen it."""
+    from pctl_varpomdp.checking.hidden_chain import as_chain
+    from pctl_varpomdp.model.transforms import restrict
+
+    fo_lo, fo_hi = values_of(model).exact_lower_upper()
+    fixed = [values_of(as_chain(restrict(model, a))).exact_lower_upper()
+             for a in range(model.num_actions) if model.enabled[:, a].all()]
+    if maximize:
+        hi = extreme(cond, fo_hi, best=True)
+        lo = max((extreme(cond, v_lo, best=False) for v_lo, _ in fixed), default=0.0)
+        inner = max((float(cond.b0 @ v_lo) for v_lo, _ in fixed), default=0.0)
+        est = 0.5 * (inner + float(cond.b0 @ fo_hi))
+    else:
+        lo = extreme(cond, fo_lo, best=False)
+        hi = min((extreme(cond, v_hi, best=True) for _, v_hi in fixed), default=1.0)
+        inner = min((float(cond.b0 @ v_hi) for _, v_hi in fixed), default=1.0)
+        est = 0.5 * (inner + float(cond.b0 @ fo_lo))
+    lo, hi = min(lo, hi), max(lo, hi)
+    return Bracket(lo, hi, float(np.clip(est, lo, hi)))
+
+
+__all__ = ["InitialCondition", "resolve", "robust_bracket", "pomdp_bracket", "extreme", "confidence_set", "ROBUST",
+           "POMDP_NOTE"]

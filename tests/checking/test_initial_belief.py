@@ -3,13 +3,16 @@ delta joins the confidence, and a coverage simulation (known b0, few series) hol
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
+import scipy.sparse as sp
 import pytest
 
 from pctl_varpomdp.checking import check
 from pctl_varpomdp.checking.initial import confidence_set
 from pctl_varpomdp.learning.synthetic import chain_counts, counts_model
-from pctl_varpomdp.model.varpomdp import VarPomdp
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
 P_TRUE = np.array([[0.97, 0.02, 0.01], [0.05, 0.55, 0.4], [0.3, 0.2, 0.5]])
 B0_TRUE = np.array([0.6, 0.4, 0.0])
@@ -85,5 +88,43 @@ def test_stated_initial_belief(random_mdp):
     assert "initial belief stated as an assumption: s2=0.5, s3=0.5" in r.notes
     for bad, message in [("s9", "'s9' is not a state"), ("s1=0.5", "sum to 0.5"), ("s1=x", "not a probability")]:
         assert message in check(m, 'Pmax=? [ F<=3 "l0" ]', initial=bad).error
-    assert "convex in b0" in check(m, 'Pmax=? [ F<=3 "l0" ]', initial="robust").error \
-        or "counts" in check(m, 'Pmax=? [ F<=3 "l0" ]', initial="robust").error
+    assert "metadata.initial_counts" in check(m, 'Pmax=? [ F<=3 "l0" ]', initial="robust").error
+
+
+def _open_loop_optimum(Ts, goal, b, k, maximize):
+    """Exact optimum of P(F<=k goal) from belief b when observations say nothing: the best of all A^k
+    action sequences (brute force)."""
+    best = None
+    for seq in itertools.product(range(len(Ts)), repeat=k):
+        v = goal.astype(float)
+        for a in reversed(seq):
+            v = np.where(goal, 1.0, Ts[a] @ v)
+        x = float(b @ v)
+        best = x if best is None else (max(best, x) if maximize else min(best, x))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_robust_initial_belief_on_a_pomdp_with_actions_is_sound(seed):
+    """Two actions, uninformative observations (the open-loop optimum is the POMDP's): the robust bracket
+    holds the exact optimum at every belief of the confidence set (its fill vertices and random points)."""
+    rng = np.random.default_rng(seed)
+    S, k = 3, 4
+    Ts = [rng.dirichlet(np.ones(S), size=S) for _ in range(2)]
+    counts = np.array([2, 1, 1])
+    obs = ObservationModel(lags=np.zeros((S, 0, 1, 1)), offsets=np.zeros((S, 1)), covs=np.ones((S, 1, 1)))
+    goal = np.array([False, False, True])
+    m = VarPomdp(states=("m0", "m1", "m2"), actions=("a", "b"), transitions=tuple(sp.csr_array(T) for T in Ts),
+                 labels={"goal": goal}, initial_belief=counts / 4, observations=obs,
+                 metadata={"initial_counts": counts.tolist()})
+    lo, hi = confidence_set(counts, 0.01)
+    beliefs = [counts / 4]
+    for _ in range(200):                      # points of the set: Dirichlet draws inside the box
+        b = rng.dirichlet(np.ones(S))
+        if np.all((lo <= b) & (b <= hi)):
+            beliefs.append(b)
+    for maximize, formula in ((True, f'Pmax=? [ F<={k} "goal" ]'), (False, f'Pmin=? [ F<={k} "goal" ]')):
+        r = check(m, formula, initial="robust")
+        assert r.method == "robust-initial-bounds" and r.confidence == pytest.approx(0.99)
+        for b in beliefs:
+            assert r.lower <= _open_loop_optimum(Ts, goal, b, k, maximize) <= r.upper
