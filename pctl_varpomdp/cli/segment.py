@@ -24,8 +24,8 @@ def add_arguments(parser) -> None:
                         help="mix transition and initial probabilities with F of the uniform distribution, so "
                         "a transition never seen in training is unlikely, not impossible (default 1e-6; 0: none)")
     parser.add_argument("--truth", metavar="COLUMN|FILE", help="per-row annotations: a CSV column name, or a JSON "
-                        "file with one {\"modes\": [...]} entry per series (docs/learning.md#judging-a-segmentation); "
-                        "prints the matched Hamming distance, the matching and the confusion table")
+                        "file with one {\"modes\": [...]} entry per series (docs/learning.md, 'Keeping a learned "
+                        "model'); prints the matched Hamming distance, the matching and the confusion table")
     parser.add_argument("--plot", metavar="FILE.png", help="draw every series over coloured bands of its modes "
                         "(legend: mode names and labels; beside the annotations with --truth); needs matplotlib")
     parser.add_argument("--quiet", action="store_true", help="no summary output")
