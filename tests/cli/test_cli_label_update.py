@@ -154,3 +154,19 @@ def test_segment_plot(learned):
                 "--out", "s.json", "--quiet", cwd=learned)
     assert proc.returncode == 0, proc.stderr
     assert (learned / "seg.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_check_initial_from_the_command_line(learned):
+    assert _cli("label", "model.json", "--label", "off_lane=m3", "--out", "off.json", cwd=learned).returncode == 0
+    prop = 'P<=0.5 [ F<=5 "off_lane" ]'
+    robust = _cli("check", "off.json", prop, "--initial", "robust", "--json", "--no-data-needed", cwd=learned)
+    assert robust.returncode in (0, 3), robust.stderr
+    doc = json.loads(robust.stdout)
+    (r,) = doc["properties"]
+    assert r["method"] == "robust-initial-bounds" and r["confidence"] == pytest.approx(0.98)
+    assert r["details"]["initial"]["kind"] == "robust" and doc["joint_confidence"] == pytest.approx(0.98)
+    assert not any("initial belief b0, an estimate" in c for c in doc.get("conditional_on", []))
+    stated = _cli("check", "off.json", prop, "--initial", "m0", "--exact-only", cwd=learned)
+    assert "initial belief stated as an assumption: m0=1" in stated.stdout, stated.stdout
+    bad = _cli("check", "off.json", prop, "--initial", "m0=0.5", cwd=learned)
+    assert bad.returncode == 2 and "sum to 0.5" in bad.stderr and "Traceback" not in bad.stderr
