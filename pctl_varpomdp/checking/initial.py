@@ -45,6 +45,7 @@ class InitialCondition:
     lower: np.ndarray | None = None
     upper: np.ndarray | None = None
     delta: float = 0.0
+    states: tuple[str, ...] = ()
 
     @property
     def support(self) -> np.ndarray:
@@ -52,9 +53,14 @@ class InitialCondition:
         return (self.upper > 0) if self.kind == ROBUST else (self.b0 > 0)
 
     def to_json(self) -> dict:
-        out = {"kind": self.kind, "b0": self.b0.tolist()}
-        if self.kind == ROBUST:
-            out.update(lower=self.lower.tolist(), upper=self.upper.tolist(), delta=self.delta)
+        """``{"kind"}``, plus the stated b0 on its support or the confidence set per state (the model's
+        own b0 is in the model file: not repeated, as it can have millions of entries)."""
+        out: dict = {"kind": self.kind}
+        if self.kind == "stated":
+            out["b0"] = {s: float(p) for s, p in zip(self.states, self.b0) if p > 0}
+        elif self.kind == ROBUST:
+            out.update(delta=self.delta, set={s: [float(lo), float(hi)]
+                                              for s, lo, hi in zip(self.states, self.lower, self.upper)})
         return out
 
 
@@ -108,7 +114,8 @@ def resolve(model, spec) -> InitialCondition:
     if spec != ROBUST:
         stated = _stated(model, spec)
         shown = ", ".join(f"{s}={p:g}" for s, p in zip(model.states, stated) if p > 0)
-        return InitialCondition(stated, "stated", f"initial belief stated as an assumption: {shown}")
+        return InitialCondition(stated, "stated", f"initial belief stated as an assumption: {shown}",
+                                states=model.states)
     from pctl_varpomdp.learning.projection import recorded_initial_counts
 
     counts = recorded_initial_counts(model)
@@ -120,7 +127,7 @@ def resolve(model, spec) -> InitialCondition:
     lower, upper = confidence_set(counts, delta)
     text = (f"initial belief covered: every bound holds for all b0 in a confidence set from {int(counts.sum())} "
             f"first modes (delta {delta:g}, added to the confidence)")
-    return InitialCondition(b0, ROBUST, text, lower=lower, upper=upper, delta=delta)
+    return InitialCondition(b0, ROBUST, text, lower=lower, upper=upper, delta=delta, states=model.states)
 
 
 def extreme(cond: InitialCondition, values: np.ndarray, best: bool) -> float:

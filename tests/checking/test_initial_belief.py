@@ -86,6 +86,7 @@ def test_stated_initial_belief(random_mdp):
     s = check(moved, 'Pmax=? [ F<=3 "l0" ]', exact_only=True)
     assert (r.lower, r.upper) == (s.lower, s.upper)
     assert "initial belief stated as an assumption: s2=0.5, s3=0.5" in r.notes
+    assert r.details["initial"] == {"kind": "stated", "b0": {"s2": 0.5, "s3": 0.5}}
     for bad, message in [("s9", "'s9' is not a state"), ("s1=0.5", "sum to 0.5"), ("s1=x", "not a probability")]:
         assert message in check(m, 'Pmax=? [ F<=3 "l0" ]', initial=bad).error
     assert "metadata.initial_counts" in check(m, 'Pmax=? [ F<=3 "l0" ]', initial="robust").error
