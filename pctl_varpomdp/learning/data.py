@@ -23,6 +23,8 @@ singular) is dropped; :attr:`Demonstrations.dropped_channels` and
 
 from __future__ import annotations
 
+import codecs
+
 import csv
 import io
 from dataclasses import dataclass
@@ -113,13 +115,23 @@ def _delimiter(text: str) -> str | None:
     return None
 
 
+def _decode(data: bytes) -> str:
+    """UTF-8 text of a data file; a byte-order mark (Excel's "CSV UTF-8", or UTF-16 "Unicode text")
+    says the encoding and is not part of the first column name."""
+    if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        return data.decode("utf-16")
+    return data.decode("utf-8-sig")
+
+
 def _read_csv(path: str, action_column, set_aside: Sequence[str] = ()) -> _Raw:
     try:
-        text = Path(path).read_text()
+        text = _decode(Path(path).read_bytes())
     except FileNotFoundError:
         raise DataError(f"{path}: no such data file") from None
-    except (OSError, UnicodeDecodeError) as err:
+    except OSError as err:
         raise DataError(f"{path}: cannot read data file ({err})") from None
+    except UnicodeDecodeError as err:
+        raise DataError(f"{path}: not UTF-8 text ({err}); save the CSV as UTF-8") from None
     delimiter = _delimiter(text)
     rows, line_numbers = [], []
     if delimiter is None:  # whitespace-separated columns
