@@ -152,9 +152,14 @@ def _segmentation_page(arrays, names, labels, usage, channel_names, heading, mod
              for m in methods}
     key_rows = max(-(-usage[m].size // ncols[m]) for m in methods)
     show_channels = arrays[0].shape[1] <= 12
-    legend_height = 0.35 + 0.22 * key_rows + (0.5 if show_channels else 0.0)
-    fig = _figure(max(7.0, (11.0 if n_cols == 1 else 7.5) * n_cols), legend_height + 1.9 * n_rows + 0.6)
-    grid = fig.add_gridspec(n_rows + 1, n_cols, height_ratios=[legend_height] + [1.9] * n_rows)
+    # the modes' legend and the channels' legend get rows of their own (heights in inches from their
+    # entries), so that neither can run into the other however many modes and channels there are
+    legend_height = 0.35 + 0.22 * key_rows
+    channel_height = 0.3 + 0.2 * -(-arrays[0].shape[1] // 6) if show_channels else 0.0
+    heads = [legend_height] + ([channel_height] if show_channels else [])
+    first = len(heads)
+    fig = _figure(max(7.0, (11.0 if n_cols == 1 else 7.5) * n_cols), sum(heads) + 1.9 * n_rows + 0.6)
+    grid = fig.add_gridspec(n_rows + first, n_cols, height_ratios=heads + [1.9] * n_rows)
     for col, method in enumerate(methods):
         counts = usage[method]
         k = counts.size
@@ -165,18 +170,19 @@ def _segmentation_page(arrays, names, labels, usage, channel_names, heading, mod
         key.axis("off")
         handles = [Patch(facecolor=colours[i], alpha=_BAND_ALPHA, edgecolor="0.4", lw=0.5,
                          label=f"{called[i]} ({int(counts[i])} rows)") for i in range(k)]
-        modes_key = key.legend(handles=handles, loc="upper left", ncol=ncols[method], fontsize=7,
-                               title=f"{method}: {k} mode{'s' if k != 1 else ''}", title_fontsize=8,
-                               frameon=False, borderaxespad=0.0)
-        if col == 0 and show_channels:   # under the modes' legend, so that the two never overlap
-            key.add_artist(modes_key)
+        key.legend(handles=handles, loc="upper left", ncol=ncols[method], fontsize=7,
+                   title=f"{method}: {k} mode{'s' if k != 1 else ''}", title_fontsize=8, frameon=False,
+                   borderaxespad=0.0)
+        if col == 0 and show_channels:   # in the row under the modes' legend
+            chan = fig.add_subplot(grid[1, col])
+            chan.axis("off")
             lines = [Line2D([], [], color=f"C{c}", lw=1.2,
                             label=channel_names[c] if channel_names is not None and c < len(channel_names)
                             else f"ch {c}") for c in range(arrays[0].shape[1])]
-            key.legend(handles=lines, loc="lower left", ncol=min(len(lines), 6), fontsize=7, title="channels",
-                       title_fontsize=8, frameon=False, borderaxespad=0.0)
+            chan.legend(handles=lines, loc="upper left", ncol=min(len(lines), 6), fontsize=7, title="channels",
+                        title_fontsize=8, frameon=False, borderaxespad=0.0)
         for row, (data, name) in enumerate(zip(arrays, names)):
-            ax = fig.add_subplot(grid[row + 1, col])
+            ax = fig.add_subplot(grid[row + first, col])
             z = labels[method][row]
             t = np.arange(data.shape[0])
             lo, hi = float(data.min()), float(data.max())
@@ -200,7 +206,9 @@ def _segmentation_page(arrays, names, labels, usage, channel_names, heading, mod
             if row == n_rows - 1:
                 ax.set_xlabel("time step (row)", fontsize=8)
     fig.suptitle(heading, fontsize=10)
-    fig.tight_layout()
+    # tight_layout ignores the suptitle: keep a band of about 0.35 in at the top for it, so that the
+    # legends below never run into it (a tall page of many series left it a smaller fraction)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.35 / fig.get_figheight()))
     return fig
 
 

@@ -60,15 +60,38 @@ def test_legend_maps_colours_to_mode_ids_with_row_counts_and_names_channels():
     series = [np.zeros((30, 2)), np.ones((10, 2))]
     usage = {"AR": np.bincount(np.concatenate([z[z >= 0] for z in segs]))}
     fig = _segmentation_page(series, ["a.csv", "b.csv"], {"AR": segs}, usage, ["lh_x", "lh_y"], "t")
-    legends = [a for a in fig.axes[0].get_children() if isinstance(a, Legend)]
+    legends = [a for ax in fig.axes[:2] for a in ax.get_children() if isinstance(a, Legend)]
     texts = [[t.get_text() for t in leg.get_texts()] for leg in legends]
     assert ["m0 (9 rows)", "m1 (5 rows)", "m2 (25 rows)"] in texts
     assert ["lh_x", "lh_y"] in texts
     mode_legend = legends[[i for i, t in enumerate(texts) if t[0] == "m0 (9 rows)"][0]]
     colours = [tuple(h.get_facecolor()[:3]) for h in mode_legend.legend_handles]
     assert colours == [tuple(c) for c in colormaps["Set3"].colors[:3]]
-    assert [ax.get_title(loc="left") for ax in fig.axes[1:]] == ["a.csv (AR): 2 modes (m0, m2)",
+    assert [ax.get_title(loc="left") for ax in fig.axes[2:]] == ["a.csv (AR): 2 modes (m0, m2)",
                                                                   "b.csv (AR): 2 modes (m1, m2)"]
+
+
+@pytest.mark.parametrize("modes, channels, series, methods", [(3, 2, 2, 1), (10, 3, 8, 1), (12, 12, 1, 1),
+                                                                (30, 12, 1, 2), (40, 4, 2, 2), (6, 20, 2, 1)])
+def test_legends_titles_and_panels_never_overlap(modes, channels, series, methods):
+    """Mode legend, channel legend, page title and panels: pairwise disjoint on the drawn page."""
+    from matplotlib.legend import Legend
+
+    from pctl_varpomdp.plotting import _segmentation_page
+
+    rng = np.random.default_rng(0)
+    segs = [rng.integers(0, modes, 100) for _ in range(series)]
+    data = [rng.normal(size=(100, channels)) for _ in range(series)]
+    usage = {f"M{j}": np.bincount(np.concatenate(segs), minlength=modes) for j in range(methods)}
+    fig = _segmentation_page(data, [f"s{i}.csv" for i in range(series)], {f"M{j}": segs for j in range(methods)},
+                             usage, [f"channel_{c}" for c in range(channels)], "learn --plot")
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    boxes = [c.get_window_extent(r) for ax in fig.axes for c in ax.get_children() if isinstance(c, Legend)]
+    boxes += [ax.get_tightbbox(r) for ax in fig.axes if ax.axison] + [fig._suptitle.get_window_extent(r)]
+    assert len(boxes) >= 2 + series * methods
+    clashes = [(i, j) for i, a in enumerate(boxes) for j, b in enumerate(boxes[i + 1:], i + 1) if a.overlaps(b)]
+    assert clashes == []
 
 
 def test_many_series_go_to_several_pages(tmp_path):
