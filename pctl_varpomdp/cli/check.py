@@ -184,6 +184,13 @@ def _load_inputs(args):
     return model, load_property_argument("".join(t + ";\n" for t in texts), prop_consts, require_properties=True)
 
 
+def _where(i: int, prop, props: str) -> str:
+    """``property 3 (props.pctl, line 12)``: where a property stands in PROPS (a file or the text)."""
+    if prop.line is None:
+        return f"property {i}"
+    return f"property {i} ({props if Path(props).is_file() else 'PROPS'}, line {prop.line})"
+
+
 def _label(result, i: int) -> str:
     return result.name or f"#{i}"
 
@@ -256,8 +263,10 @@ def run(args) -> int:
         checked = [o for o in outcomes if o is not None]
         failed = [o for o in checked if not o.passed]
         stream = sys.stderr if args.json else sys.stdout
-        for o in failed:
-            print(f"EXPECTATION FAILED {o.name or o.formula}: expected {o.expected}, got {o.got}", file=stream)
+        for i, (prop, o) in enumerate(zip(pfile.properties, outcomes), 1):
+            if o is not None and not o.passed:
+                print(f"EXPECTATION FAILED {_where(i, prop, args.props)}: {o.name or o.formula}: expected "
+                      f"{o.expected}, got {o.got}", file=stream)
         if not failed:
             print(f"check --expect: all {len(checked)} expectations hold", file=stream)
         return 1 if failed else 0

@@ -108,10 +108,10 @@ def _plot(args, model, demos, seg, truth) -> list[str]:
 def _summary(args, model, demos, seg, res) -> None:
     import numpy as np
 
-    how = ("per action (the action column)" if res.transitions == "actions" else
-           "averaged over actions" if model.num_actions > 1 else "the model's single action")
+    how = ("transitions per action (the action column)" if res.transitions == "actions" else
+           "transitions averaged over actions" if model.num_actions > 1 else "transitions of the model's single action")
     print(f"segmented {len(seg.modes)} series with {args.model} ({model.num_states} modes, order "
-          f"{model.observations.order}); transitions {how}")
+          f"{model.observations.order}); {how}")
     for i, (z, ll) in enumerate(zip(seg.modes, res.log_likelihoods)):
         used = np.unique(z[z >= 0])
         rows = int(np.count_nonzero(z >= 0))

@@ -153,12 +153,14 @@ def learned_modes(fit, demos: Demonstrations, min_mode_rows: int = 0) -> Learned
                         tuple(int(i) for i in res.merged), res.moved_rows)
 
 
-def label_problem(labels: Mapping[str, Sequence[int]], num_modes: int) -> str | None:
-    """The message for the first label naming a mode that was not learned, else None."""
+def label_problem(labels: Mapping[str, Sequence[int]], num_modes: int, source: str = "the sampler used"
+                  ) -> str | None:
+    """The message for the first label naming a mode that was not learned, else None; ``source``
+    says where the modes came from (``"the segmentation seg.json has"`` for a given one)."""
     for name, ids in labels.items():
         bad = [i for i in ids if not 0 <= i < num_modes]
         if bad:
-            return (f"label {name}=...: mode {bad[0]} does not exist; the sampler used {num_modes} modes "
+            return (f"label {name}=...: mode {bad[0]} does not exist; {source} {num_modes} modes "
                     f"(0..{num_modes - 1}); see the segmentation for which is which")
     return None
 
@@ -261,7 +263,8 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
     (T, n) arrays without actions); ``given_segmentation`` (a SEG.json path) skips the sampler.
 
     A label naming a mode that was not learned raises :class:`LabelError` carrying the complete,
-    unlabelled result (the sampler's work is not lost).  SIGINT / SIGTERM during sampling stop
+    unlabelled result (the sampler's work is not lost); with ``given_segmentation`` (no sampler
+    ran) it is a plain PctlVarpomdpError naming the segmentation's modes.  SIGINT / SIGTERM during sampling stop
     the chains with their best samples so far (:mod:`.workers`); the model's ``metadata.notes``
     and ``metadata.stopped_by`` then say so."""
     check_learning_options(order=order, emission=emission, iterations=iterations, chains=chains, delta=delta,
@@ -278,6 +281,12 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
                           executor=executor, anneal=anneal)
     seconds = time.perf_counter() - start
     modes = learned_modes(fit, demos, min_mode_rows)
+    if given_segmentation is not None:
+        # nothing was sampled, so nothing is lost: a plain error, before any model is built
+        problem = label_problem(labels, modes.num_modes, f"the segmentation {given_segmentation} has"
+                                + (" (after merging small modes)" if modes.merged else ""))
+        if problem:
+            raise PctlVarpomdpError(problem)
     problem = label_problem(labels, modes.num_modes)
     model = model_from_fit(fit, modes, demos, labels={} if problem else labels, delta=delta, interval=interval,
                            name=name, min_mode_rows=min_mode_rows, extra_metadata=extra_metadata)

@@ -48,6 +48,7 @@ def test_segment_finds_the_channels_of_an_excel_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     excel = tmp_path / "excel.csv"
     excel.write_bytes(codecs.BOM_UTF8 + _text(1)[0].encode())
-    proc = subprocess.run(cli + ["segment", str(tmp_path / "m.json"), str(excel), "--out", str(tmp_path / "s.json"),
-                                 "--quiet"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(cli + ["segment", str(tmp_path / "m.json"), str(excel), "--out", str(tmp_path / "s.json")],
+                          capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+    assert "; transitions of the model's single action" in proc.stdout     # (a one-action model)

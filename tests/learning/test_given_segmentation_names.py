@@ -64,3 +64,14 @@ def test_unknown_data_file_is_named_with_the_file_series(tmp_path):
                            "--out", str(tmp_path / "m.json"), "--given-segmentation", str(tmp_path / "seg.json"),
                            "--quiet"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "seq3.csv" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_bad_label_with_a_given_segmentation_writes_nothing(tmp_path):
+    """No sampler ran, so there is nothing to keep: one error naming the segmentation's modes."""
+    paths = _files(tmp_path)
+    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1",
+                           "--out", str(tmp_path / "m.json"), "--given-segmentation", str(tmp_path / "seg.json"),
+                           "--label", "high=5", "--quiet"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "seg.json has 2 modes (0..1)" in proc.stderr, proc.stderr
+    assert "sampler" not in proc.stderr and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seg.json", "seq4.csv", "seq5.csv"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pctl_varpomdp.errors import PctlVarpomdpError
+from pctl_varpomdp.errors import LabelError, PctlVarpomdpError
 from pctl_varpomdp.learning.metrics import contingency, majority_mapping, map_labels
 from pctl_varpomdp.learning.pipeline import check_learning_options, learn, learn_model
 from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
@@ -83,8 +83,10 @@ def test_labels_naming_missing_modes_are_rejected(tmp_path):
     rng = np.random.default_rng(6)
     y, z = _two_mode_series(rng)
     write_segmentation(make_segmentation([np.r_[-1, z[1:]]], ["a"], num_modes=2), tmp_path / "s.json")
-    with pytest.raises(PctlVarpomdpError, match="mode 7 does not exist; the sampler used 2 modes"):
+    with pytest.raises(PctlVarpomdpError, match=r"mode 7 does not exist; the segmentation .*s.json has 2 modes") \
+            as info:
         learn([y], order=1, given_segmentation=tmp_path / "s.json", labels={"x": [7]})
+    assert "sampler" not in str(info.value) and not isinstance(info.value, LabelError)
 
 
 @pytest.mark.parametrize("options, fragment", [

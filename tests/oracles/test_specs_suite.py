@@ -57,6 +57,13 @@ def test_a_wrong_value_fails_through_the_cli(tmp_path):
     failures = [line for line in out.splitlines() if "EXPECTATION FAILED" in line]
     assert len(failures) == 1 and "until_le" in failures[0] and "0.5105" in failures[0], out
     assert "0.5005" in failures[0]  # what was found
+    # where: the property's number and line in the file
+    from pctl_varpomdp import load_properties
+
+    parsed = load_properties(props).properties
+    number = next(i for i, prop in enumerate(parsed, 1) if prop.name == "until_le")
+    line = next(i for i, text in enumerate(props.read_text().splitlines(), 1) if text.startswith('"until_le"'))
+    assert f"property {number} ({props}, line {line})" in failures[0], failures[0]
     assert "Traceback" not in out
 
 
