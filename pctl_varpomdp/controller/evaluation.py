@@ -22,12 +22,14 @@ the bracket is then [P(yes within k), P(yes within k) + P(undecided at k)], what
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import mdp
@@ -160,6 +162,8 @@ def require_compatible(spec: ControllerSpec, model) -> None:
 # ------------------------------------------------------------------ exact values
 def _steps(spec: ControllerSpec, horizon: int | None) -> tuple[int, bool]:
     """Steps the controller plays for this until, and whether the until goes on after them."""
+    if spec.memoryless is not None:        # no horizon of its own: it plays as long as the until asks
+        return (0 if horizon is None else int(horizon)), False
     if horizon is None:
         return spec.horizon, True
     return min(spec.horizon, int(horizon)), int(horizon) > spec.horizon
@@ -185,6 +189,29 @@ def _scheduler_values(spec: ControllerSpec, model, part: Partition, steps: int, 
     lo = min(value(part.yes, n) for n in natures)
     hi = max(value(part.yes | part.maybe if open_ended else part.yes, n) for n in natures)
     return outward(lo, hi, state_error(model, steps) + gamma(model.num_states + 1))
+
+
+def _memoryless_values(spec: ControllerSpec, model, part: Partition, horizon: int | None
+                       ) -> tuple[float, float, str]:
+    """Exact [lower, upper] of a memoryless scheduler: the checker's own fully observable engine on the
+    chain it induces (one action per state; interval iteration for an unbounded until; robust over the
+    intervals of an interval model)."""
+    from pctl_varpomdp.checking import observable, structure
+
+    S = model.num_states
+    indptr, take, cols = structure.select_rows(model, spec.memoryless * S + np.arange(S))
+
+    def rows(which: str) -> tuple:
+        data = structure.stacked(model, which).data[take]
+        return (sp.csr_array((data, cols, indptr), shape=(S, S)),)
+
+    chain = dataclasses.replace(model, actions=("controller",), transitions=rows("point"), enabled=None,
+                                transitions_lower=rows("lower") if model.is_interval else None,
+                                transitions_upper=rows("upper") if model.is_interval else None,
+                                name=f"{model.name}|controller")
+    sv = observable.until_values(chain, part, horizon, "max")
+    br, _, _ = observable.at_b0(chain, np.asarray(model.initial_belief, float), sv, horizon, "max")
+    return br.lower, br.upper, f"{sv.method} on the chain the memoryless scheduler induces"
 
 
 def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, open_ended: bool
@@ -358,7 +385,10 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     notes: list[str] = []
     if open_ended:
         notes.append(f"the controller plays {steps} steps: the bracket holds whatever is played after them")
-    if spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
+    if spec.memoryless is not None:
+        lo, hi, method = _memoryless_values(spec, model, part, query.horizon)
+        exact = True
+    elif spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
         lo, hi = _open_loop_values(spec, model, part, steps, open_ended)
         exact, method = True, "exact value of the controller's open-loop action sequence" + (
             " (robust over the intervals)" if model.is_interval else "")

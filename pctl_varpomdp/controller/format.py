@@ -9,7 +9,8 @@ Shapes (S states, A actions, n observation dims, r AR order, Z discrete observat
 ``initial_belief`` (S,); VAR filter: ``lags`` (S, r, n, n), ``offsets`` (S, n), ``covs`` (S, n, n),
 ``initial_history`` (r, n); discrete filter: ``observation_matrix`` (S, Z), ``enabled`` (S, A);
 alpha policy: ``alphas[t-1]`` (K_t, S) with ``vector_actions[t-1]`` (K_t,) for t steps to go;
-table policy (fully observable): ``table`` (k, S), row ``k - t`` the action at t steps to go.
+table policy (fully observable): ``table`` (k, S), row ``k - t`` the action at t steps to go;
+memoryless policy (fully observable, unbounded until): ``memoryless`` (S,) and ``horizon`` 0 (none).
 """
 
 from __future__ import annotations
@@ -117,6 +118,7 @@ class ControllerSpec:
     alphas: tuple[np.ndarray, ...] = ()
     vector_actions: tuple[np.ndarray, ...] = ()
     table: np.ndarray | None = None
+    memoryless: np.ndarray | None = None  # (S,) one action per state, no horizon (``horizon`` 0)
     source: str = ""                    # which policy of the checker this is (pbvi, blind, plan, scheduler)
     certificate: Certificate | None = None
     extra: dict = field(default_factory=dict)
@@ -136,7 +138,10 @@ class ControllerSpec:
         if self.kind == "discrete":
             filt.update(observations=list(self.observation_names),
                         observation_matrix=_array_json(self.observation_matrix), enabled=self.enabled.tolist())
-        if self.kind == "observable":
+        if self.memoryless is not None:
+            policy = {"type": "memoryless", "rule": "in every step play actions[actions_of[state]]",
+                      "actions_of": self.memoryless.tolist()}
+        elif self.kind == "observable":
             policy = {"type": "table", "rule": "at t steps to go play actions[table[horizon - t][state]]",
                       "table": self.table.tolist()}
         else:
@@ -146,7 +151,7 @@ class ControllerSpec:
                       "stages": [{"steps_to_go": t + 1, "alpha": a.tolist(), "actions": v.tolist()}
                                  for t, (a, v) in enumerate(zip(self.alphas, self.vector_actions))]}
         return {"format": FORMAT, "version": VERSION, "kind": self.kind, "property": self.property,
-                "objective": self.objective, "horizon": self.horizon, "source": self.source,
+                "objective": self.objective, "horizon": self.horizon or None, "source": self.source,
                 "model": {"name": self.model_name, "sha256": self.model_sha256},
                 "states": list(self.states), "actions": list(self.actions), "filter": filt, "policy": policy,
                 "certificate": None if self.certificate is None else self.certificate.to_json(),
@@ -223,9 +228,17 @@ def _names(reader: _Reader, obj: dict, key: str) -> tuple[str, ...]:
 def _policy(reader: _Reader, doc: dict, kind: str, horizon: int, S: int, A: int) -> dict:
     pol = reader.get(doc, "policy", dict)
     ptype = reader.get(pol, "type", str, "policy.")
+    if kind == "observable" and ptype == "memoryless" and horizon == 0:
+        acts = reader.array(pol, "actions_of", (S,), "policy.", dtype=np.int64)
+        if acts.min() < 0 or acts.max() >= A:
+            raise reader.fail("policy.actions_of", f"action indices must lie in 0..{A - 1}")
+        return {"memoryless": acts}
+    if horizon == 0:
+        raise reader.fail("horizon", "null (no horizon) is for memoryless policies only; give the steps it acts")
     if kind == "observable":
         if ptype != "table":
-            raise reader.fail("policy.type", f"{ptype!r}; a fully observable controller has type 'table'")
+            raise reader.fail("policy.type", f"{ptype!r}; a fully observable controller has type 'table' "
+                                             "(or 'memoryless' with horizon null)")
         table = reader.array(pol, "table", (horizon, S), "policy.", dtype=np.int64)
         if table.size and (table.min() < 0 or table.max() >= A):
             raise reader.fail("policy.table", f"action indices must lie in 0..{A - 1}")
@@ -324,9 +337,9 @@ def spec_from_json(doc: Any, where: str = "<dict>") -> ControllerSpec:
     objective = reader.get(doc, "objective", str)
     if objective not in ("max", "min"):
         raise reader.fail("objective", f"{objective!r}; use 'max' or 'min'")
-    horizon = reader.get(doc, "horizon", int)
-    if horizon < 1:
-        raise reader.fail("horizon", f"{horizon}; a controller acts at least once")
+    horizon = 0 if doc.get("horizon", 0) is None else reader.get(doc, "horizon", int)
+    if horizon < 0 or horizon == 0 and doc.get("horizon") is not None:
+        raise reader.fail("horizon", f"{horizon}; a controller acts at least once (null: no horizon)")
     states, actions = _names(reader, doc, "states"), _names(reader, doc, "actions")
     model = reader.get(doc, "model", dict)
     parts = {**_filter(reader, doc, kind, len(states), len(actions)),

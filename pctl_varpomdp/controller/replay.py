@@ -3,7 +3,7 @@
 ``replay`` is runtime-only (numpy): row 0.. of a VAR recording start with the r rows of the initial
 history h0, then one observation per action; a discrete recording starts with the initial
 observation z0 (a fully observable one with the initial state), then one per action.  The replay
-stops at the controller's horizon or at the end of the data, whichever comes first.
+stops at the controller's horizon (a memoryless one has none) or at the end of the data.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def replay(controller: Controller, observations: Sequence) -> tuple[list[Step], 
         controller.reset(observation=observations[0])
         rest = list(observations[1:])
     steps = []
-    for i, obs in enumerate(rest[:spec.horizon]):
+    for i, obs in enumerate(rest if spec.memoryless is not None else rest[:spec.horizon]):
         belief = controller.belief
         action = controller.act()
         controller.observe(obs)

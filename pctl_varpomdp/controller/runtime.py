@@ -166,8 +166,9 @@ class Controller:
         return None if self._history is None else self._history[0].copy()
 
     @property
-    def steps_left(self) -> int:
-        return self._steps_left
+    def steps_left(self) -> int | None:
+        """Steps the controller may still act (None: a memoryless controller, no horizon)."""
+        return None if self.spec.memoryless is not None else self._steps_left
 
     def _require_reset(self) -> None:
         if self._belief is None:
@@ -206,11 +207,13 @@ class Controller:
         self._require_reset()
         if self._pending is not None:
             raise ControllerError("act: the last action's observation is missing; call observe() first")
-        if self._steps_left <= 0:
+        if self._steps_left <= 0 and self.spec.memoryless is None:
             raise ControllerError(f"act: the controller's horizon of {self.spec.horizon} steps is over; its "
                                   "certificate says nothing beyond it (reset() starts a new episode)")
         t = self._steps_left
-        if self.kind == "observable":
+        if self.spec.memoryless is not None:
+            a = int(self.spec.memoryless[int(np.argmax(self._belief[0]))])
+        elif self.kind == "observable":
             a = int(self.spec.table[self.spec.horizon - t, int(np.argmax(self._belief[0]))])
         else:
             avail = self._filter.available(self._belief) if self.kind == "discrete" else None

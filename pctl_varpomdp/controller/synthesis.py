@@ -8,12 +8,13 @@ policy the checker found for the side that bounds the optimum from the inside (t
 * VAR models: the PBVI policy when its Clopper–Pearson limit is that bound, else the best blind
   sequence (one alpha vector per stage);
 * discrete-observation POMDPs: the PBVI plan of the discrete engine (exact backups);
-* fully observable models: the step-indexed scheduler of value iteration (robust against nature on
-  interval models).
+* fully observable models: the step-indexed scheduler of value iteration for a bounded until, a
+  memoryless optimal scheduler for an unbounded one (robust against nature on interval models).
 
 :func:`_extract` is the one place that reads engine internals, so a new engine changes only it.
-An unbounded until gets a controller of the horizon its policy side planned for; its certificate
-then holds whatever is played after that horizon (docs/controllers.md#unbounded-until).
+On a partially observable model an unbounded until gets a controller of the horizon its policy side
+planned for; its certificate then holds whatever is played after that horizon
+(docs/controllers.md#unbounded-until).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pctl_varpomdp.checking import mdp
+from pctl_varpomdp.checking import mdp, structure
 from pctl_varpomdp.checking.bracket import Bracket
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.controller import evaluation
@@ -31,7 +32,6 @@ from pctl_varpomdp.controller.evaluation import model_sha256
 from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
 from pctl_varpomdp.errors import CheckError
 
-OBSERVABLE_UNBOUNDED_HORIZON = 100   # steps of a fully observable scheduler for an unbounded U
 DISCRETE_UNBOUNDED_HORIZON = 20      # ... of a discrete plan when the check used no bounded horizon
 
 
@@ -151,15 +151,21 @@ def _discrete(model, part, horizon, maximize, options) -> _Found:
 
 
 def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
-    """Step-indexed optimal scheduler of value iteration (robust against nature on interval models) on
-    ``policy_part`` (the checker's Prob0E / Prob1E classes presume its optimal scheduler), and the
-    checker's bracket on ``part``."""
+    """Fully observable models: the checker's bracket on ``part`` and an optimal scheduler, robust against
+    nature on interval models: step-indexed for a bounded until (value iteration on ``policy_part``: the
+    checker's Prob0E / Prob1E classes presume its optimal scheduler), memoryless for an unbounded one."""
     from pctl_varpomdp.checking import observable
 
-    k = int(horizon) if horizon is not None else int(options.unbounded_horizon or OBSERVABLE_UNBOUNDED_HORIZON)
+    optimum = "max" if maximize else "min"
+    sv = observable.until_values(model, part, horizon, optimum)
+    bracket, notes, _ = observable.at_b0(model, np.asarray(model.initial_belief, float), sv, horizon, optimum)
+    nature = ("min" if maximize else "max") if model.is_interval else "point"
+    if horizon is None:
+        table = _memoryless(model, part, policy_part, sv, maximize, nature)
+        return _Found(bracket, sv.method, 0, "scheduler", table=table, notes=notes)
+    k = int(horizon)
     if k == 0:
         raise CheckError("the property is decided before the first action (horizon 0): there is no controller")
-    nature = ("min" if maximize else "max") if model.is_interval else "point"
     values = mdp.bounded_until_sequence(model, policy_part, k, maximize=maximize, nature=nature)
     states = np.flatnonzero(policy_part.maybe)
     table = np.zeros((k, model.num_states), dtype=np.int64)
@@ -170,13 +176,50 @@ def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
             q = mdp._pair_values(block, values[t - 1], nature, maximize).reshape(states.size, -1)
             q = np.where(model.enabled[states], q, -np.inf if maximize else np.inf)
             table[k - t, states] = q.argmax(axis=1) if maximize else q.argmin(axis=1)
-    sv = observable.until_values(model, part, horizon, "max" if maximize else "min")
-    bracket, notes, _ = observable.at_b0(model, np.asarray(model.initial_belief, float), sv, horizon,
-                                         "max" if maximize else "min")
-    if horizon is None:
-        notes = notes + (f"unbounded U: the controller is a {k}-step scheduler; its certificate counts only what "
-                         "it reaches within those steps",)
     return _Found(bracket, sv.method, k, "scheduler", table=table, notes=notes)
+
+
+GREEDY_TOLERANCE = 1e-9   # an action within this of the optimal value counts as optimal
+
+
+def _memoryless(model, part, policy_part, sv, maximize: bool, nature: str) -> np.ndarray:
+    """(S,) an optimal memoryless scheduler for an unbounded until from the checker's values ``sv`` (on its
+    partition ``part``), choosing in every state undecided for every policy (``policy_part.maybe``).
+
+    Minimum: any action greedy for the optimal values.  Maximum: greedy is not enough (an end component
+    of optimal actions can keep the value from ever being collected), so among the optimal actions each
+    state takes one with a successor in an earlier layer of the attractor of ``yes`` under them."""
+    S, A = model.num_states, model.num_actions
+    out = model.enabled.argmax(axis=1).astype(np.int64)
+    states = np.flatnonzero(policy_part.maybe)
+    if not states.size:
+        return out
+    v = np.where(part.yes, 1.0, np.where(part.no, 0.0, 0.5 * (sv.lower + sv.upper)))
+    q = mdp._pair_values(mdp.row_block(model, states, nature), v, nature, maximize).reshape(states.size, A)
+    q = np.where(model.enabled[states], q, -np.inf if maximize else np.inf)
+    best = q.max(axis=1) if maximize else q.min(axis=1)
+    optimal = np.abs(q - best[:, None]) <= GREEDY_TOLERANCE
+    out[states] = np.argmax(optimal, axis=1)
+    if not maximize:
+        return out
+    reached = policy_part.yes.copy()
+    free = np.ones(states.size, dtype=bool)
+    # successor pattern of every (maybe state, action) pair: a transition that may be positive
+    rows = (np.arange(A)[None, :] * S + states[:, None]).ravel()
+    indptr, take, cols = structure.select_rows(model, rows)
+    data = structure.stacked(model, "upper" if model.is_interval else "point").data[take]
+    rowid = np.repeat(np.arange(rows.size), np.diff(indptr))
+    while free.any():
+        hits = np.bincount(rowid, weights=(data > 0) & reached[cols], minlength=rows.size)
+        hits = hits.reshape(states.size, A) > 0
+        step = free[:, None] & optimal & hits
+        newly = step.any(axis=1)
+        if not newly.any():
+            break
+        out[states[newly]] = np.argmax(step[newly], axis=1)
+        free &= ~newly
+        reached[states[newly]] = True
+    return out
 
 
 def _extract(model, query, options) -> _Found:
@@ -198,7 +241,9 @@ def _spec(model, prop_text: str, maximize: bool, found: _Found) -> ControllerSpe
                   model_sha256=model_sha256(model), initial_belief=np.asarray(model.initial_belief, float),
                   source=found.source)
     if model.is_fully_observable:
-        return ControllerSpec(kind="observable", table=found.table, **common)
+        memoryless = found.table.ndim == 1
+        return ControllerSpec(kind="observable", table=None if memoryless else found.table,
+                              memoryless=found.table if memoryless else None, **common)
     policy = dict(transitions=np.asarray(found.filter_transitions, float), decided=np.asarray(found.decided, bool),
                   select=found.select,
                   alphas=tuple(np.asarray(a, float) for a in found.alphas),

@@ -214,3 +214,36 @@ def test_a_globally_property_is_certified_as_written(paper_pomdp):
     assert (res.checker.lower, res.checker.upper) == (printed.lower, printed.upper)
     assert cert.bound_side == "upper" and cert.bound == printed.upper
     assert res.spec.objective == "max"      # it maximises P(F<=4 "Fail")
+
+
+@pytest.mark.parametrize("name, index", [("coin2-2", 0), ("coin2-2", 1), ("two_dice", 1), ("csma2-2", 1)])
+def test_memoryless_scheduler_attains_storms_optimum(name, index):
+    """Unbounded until on Storm's MDPs: the memoryless scheduler's certified value is Storm's exact optimum
+    (tests/model/storm/reference.json), so the attractor choice avoids end components that never win."""
+    import json
+
+    ref = json.loads((ROOT / "tests" / "model" / "storm" / "reference.json").read_text())[name]["properties"][index]
+    model = load_model(ROOT / "tests" / "model" / "storm" / f"{name}.drn")
+    res = synthesize(model, ref["formula"])
+    cert = res.spec.certificate
+    assert res.spec.memoryless is not None and res.spec.horizon == 0
+    assert cert.exact and cert.lower <= ref["storm_float"] <= cert.upper and cert.upper - cert.lower < 1e-9
+    c = Controller(res.spec)
+    c.reset(observation=int(np.argmax(model.initial_belief)))
+    assert c.steps_left is None
+    for _ in range(3):               # no horizon: it keeps acting
+        c.act()
+        c.observe(0)
+
+
+def test_memoryless_max_scheduler_leaves_an_end_component_of_optimal_actions():
+    """s0 --stay--> s0 and s0 --go--> goal: both actions are greedy for V = 1, only "go" ever wins."""
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+
+    stay = sp.csr_array(np.array([[1.0, 0.0], [0.0, 1.0]]))
+    go = sp.csr_array(np.array([[0.0, 1.0], [0.0, 1.0]]))
+    model = VarPomdp(states=("s0", "goal"), actions=("stay", "go"), transitions=(stay, go),
+                     labels={"goal": np.array([False, True])}, initial_belief=np.array([1.0, 0.0]))
+    res = synthesize(model, 'Pmax=? [ F "goal" ]')
+    assert res.spec.actions[res.spec.memoryless[0]] == "go"
+    assert res.spec.certificate.lower > 1 - 1e-12
