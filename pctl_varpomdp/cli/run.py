@@ -57,5 +57,6 @@ def run(args) -> int:
     text = (steps_json(steps, final, spec.states, args.controller) if args.out.endswith(".json")
             else steps_csv(steps, final, spec.states))
     write_text(args.out, text, "--out")
-    print(f"replayed {len(steps)} steps of {args.data} (horizon {spec.horizon}); wrote {args.out}")
+    horizon = f"horizon {spec.horizon}" if spec.horizon else "memoryless"
+    print(f"replayed {len(steps)} steps of {args.data} ({horizon}); wrote {args.out}")
     return 0

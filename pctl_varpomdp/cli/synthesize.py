@@ -35,7 +35,8 @@ def run(args) -> int:
     write_controller(result.spec, args.out)
     c = result.spec.certificate
     print(f"checker:     [{result.checker.lower:.6g}, {result.checker.upper:.6g}]  ({result.checker_method})")
-    print(f"controller:  {result.spec.kind}, {result.spec.source}, horizon {result.spec.horizon} "
+    print(f"controller:  {result.spec.kind}, {result.spec.source}, "
+          f"{f'horizon {result.spec.horizon}' if result.spec.horizon else 'memoryless, no horizon'} "
           f"(it {'maximises' if result.spec.objective == 'max' else 'minimises'} the until of {c.property})")
     print(f"certificate: [{c.lower:.6g}, {c.upper:.6g}]  {c.bound_side} bound {c.bound:.6g}  confidence "
           f"{c.confidence:g}  ({'exact' if c.exact else 'statistical'}: {c.method})")
