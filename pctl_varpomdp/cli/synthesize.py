@@ -11,6 +11,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("property", metavar="PROPERTY",
                         help="one P operator on an until, e.g. 'Pmin=? [ F<=10 \"off_lane\" ]'")
     parser.add_argument("--out", required=True, metavar="CONTROLLER.json", help="controller file to write")
+    parser.add_argument("--const", action="append", default=[], metavar="NAME=VAL",
+                        help="set a constant of the property (e.g. --const H=10); repeatable")
     opts = parser.add_argument_group("check settings (as for `check`)")
     opts.add_argument("--seed", type=int, help="seed of every random draw (default 0)")
     opts.add_argument("--confidence", type=float, metavar="C", help="confidence 1 - delta (default 0.99)")
@@ -24,6 +26,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from pctl_varpomdp.checking.options import CheckOptions
     from pctl_varpomdp.controller import synthesize, write_controller
+    from pctl_varpomdp.logic import parse_const_options
     from pctl_varpomdp.model.io import load_model
     from pctl_varpomdp.serialise import check_writable
 
@@ -31,7 +34,8 @@ def run(args) -> int:
                                                "belief_points", "samples") if getattr(args, k) is not None}
     options = CheckOptions().with_(**settings)
     check_writable(args.out, "--out")
-    result = synthesize(load_model(args.model), args.property, options)
+    result = synthesize(load_model(args.model), args.property, options,
+                        constants=parse_const_options(args.const) or None)
     write_controller(result.spec, args.out)
     c = result.spec.certificate
     print(f"checker:     [{result.checker.lower:.6g}, {result.checker.upper:.6g}]  ({result.checker_method})")

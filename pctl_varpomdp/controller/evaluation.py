@@ -69,12 +69,12 @@ class UntilQuery:
     threshold: float | None
 
 
-def until_query(model, prop, *, require_optimum: bool) -> UntilQuery:
-    """Parse ``prop`` (text or AST) into the until it asks about."""
+def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQuery:
+    """Parse ``prop`` (text or AST; ``constants`` as for ``check``) into the until it asks about."""
     from pctl_varpomdp.checking import checker
     from pctl_varpomdp.logic import ast, resolve
 
-    formula = resolve(checker._parse(prop)[0], {})
+    formula = resolve(checker._parse(prop)[0], checker._constant_dict(constants))
     if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
         raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
                          "'Pmin=? [ F<=10 \"off_lane\" ]'")

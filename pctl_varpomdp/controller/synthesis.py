@@ -255,18 +255,18 @@ def _spec(model, prop_text: str, maximize: bool, found: _Found) -> ControllerSpe
                           initial_history=np.asarray(model.initial_history, float), **policy, **common)
 
 
-def synthesize(model, prop, options: CheckOptions | None = None, **settings) -> SynthesisResult:
+def synthesize(model, prop, options: CheckOptions | None = None, *, constants=None, **settings) -> SynthesisResult:
     """The best controller the checker found for the optimum of ``prop`` (text or AST), certified.
 
-    ``options`` / ``settings`` as for :func:`pctl_varpomdp.check` (the same stream: the checker's bracket
-    in the result is the one ``check`` prints); ``episodes`` also sets the Monte Carlo size of the
-    certificate where it is statistical."""
+    ``options`` / ``settings`` / ``constants`` as for :func:`pctl_varpomdp.check` (the same stream: the
+    checker's bracket in the result is the one ``check`` prints); ``episodes`` also sets the Monte Carlo
+    size of the certificate where it is statistical."""
     from pctl_varpomdp.checking.checker import resolve_options
     from pctl_varpomdp.model.io import validate_model
 
     validate_model(model)
     opts = resolve_options(options, settings)
-    query = evaluation.until_query(model, prop, require_optimum=True)
+    query = evaluation.until_query(model, prop, require_optimum=True, constants=constants)
     found = _extract(model, query, opts)
     spec = _spec(model, query.text, query.maximize, found)
     cert = evaluation.certify(spec, model, query, opts, statistics=found.statistics)
