@@ -17,26 +17,8 @@ def add_arguments(parser) -> None:
                         help="VAR data: a column to leave out of the observations (e.g. the recorded actions)")
 
 
-def _names(path: str, kind: str) -> list[str]:
-    import csv
-
-    from pctl_varpomdp.errors import DataError
-
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = [r for r in csv.reader(fh) if r]
-    except OSError as err:
-        raise DataError(f"{path}: cannot read it ({err.strerror or err})") from None
-    want = "observation" if kind == "discrete" else "state"
-    header = [h.strip() for h in rows[0]] if rows else []
-    col = header.index(want) if want in header else 0
-    if want not in header and len(header) != 1:
-        raise DataError(f"{path}: no column named {want!r}; give one {want} name per row (column {want!r})")
-    return [r[col].strip() for r in rows[1 if want in header else 0:]]
-
-
 def run(args) -> int:
-    from pctl_varpomdp.controller.replay import replay, steps_csv, steps_json
+    from pctl_varpomdp.controller.replay import read_names, replay, steps_csv, steps_json
     from pctl_varpomdp.controller.runtime import Controller
     from pctl_varpomdp.errors import PctlVarpomdpError
     from pctl_varpomdp.learning.data import load_demonstrations
@@ -50,9 +32,11 @@ def run(args) -> int:
     if spec.kind == "var":
         demo = load_demonstrations([args.data], order=spec.initial_history.shape[0],
                                    action_column=args.action_column, drop_constant=False)
+        if len(demo.series) != 1:
+            raise PctlVarpomdpError(f"{args.data}: holds {len(demo.series)} series; run replays one (split the file)")
         data = demo.series[0]
     else:
-        data = _names(args.data, spec.kind)
+        data = read_names(args.data, "observation" if spec.kind == "discrete" else "state")
     steps, final = replay(controller, data)
     text = (steps_json(steps, final, spec.states, args.controller) if args.out.endswith(".json")
             else steps_csv(steps, final, spec.states))

@@ -59,6 +59,22 @@ def replay(controller: Controller, observations: Sequence) -> tuple[list[Step], 
     return steps, controller.belief
 
 
+def read_names(path, column: str) -> list[str]:
+    """One name per row of a CSV file: the column headed ``column``, or the only column (header optional)."""
+    from pctl_varpomdp.errors import DataError
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if r]
+    except (OSError, UnicodeDecodeError) as err:
+        raise DataError(f"{path}: cannot read it ({getattr(err, 'strerror', None) or err})") from None
+    header = [h.strip() for h in rows[0]] if rows else []
+    if column not in header and len(header) != 1:
+        raise DataError(f"{path}: no column named {column!r}; give one {column} name per row")
+    col = header.index(column) if column in header else 0
+    return [r[col].strip() for r in rows[1 if column in header else 0:]]
+
+
 def steps_csv(steps: list[Step], final: np.ndarray, states: Sequence[str]) -> str:
     """CSV text: ``step,action,<one belief column per state>``; a last row (empty action) with the
     belief after the last observation."""
@@ -79,4 +95,4 @@ def steps_json(steps: list[Step], final: np.ndarray, states: Sequence[str], sour
     return json.dumps(doc, indent=1, allow_nan=False)
 
 
-__all__ = ["Step", "replay", "steps_csv", "steps_json"]
+__all__ = ["Step", "replay", "read_names", "steps_csv", "steps_json"]
