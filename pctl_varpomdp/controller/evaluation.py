@@ -513,11 +513,15 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
     br = Bracket(cert.lower, cert.upper, est, lower_exact=cert.exact or cert.bound_side == "upper",
                  upper_exact=cert.exact or cert.bound_side == "lower", check_delta=cert.check_delta)
     verdict, check_delta = verdict_and_delta(query.comparison, query.threshold, br)
+    same = cert.model_sha256 == spec.model_sha256
+    notes = cert.notes + ((f"the model is the one the controller was synthesised on (sha256 {spec.model_sha256[:12]})",)
+                          if same else (f"the model (sha256 {cert.model_sha256[:12]}) is not the one the controller "
+                                        f"was synthesised on ({spec.model_sha256[:12]}): re-certified here",))
     return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
                        upper=cert.upper, confidence=1.0 - cert.model_delta - check_delta,
                        horizon=query.horizon, quantity="controller",
                        method=f"controller{' ' + label if label else ''} ({spec.source}, {spec.kind}): {cert.method}",
-                       notes=cert.notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
+                       notes=notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
                                                   "check_delta": check_delta})
 
 
