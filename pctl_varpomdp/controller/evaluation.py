@@ -441,7 +441,8 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
         episodes, successes, bound = statistics["episodes"], statistics["successes"], statistics["bound"]
         method = "the checker's Monte Carlo run of this policy"
         if statistics["robust"]:
-            method += " on the coupling of every model inside the intervals"
+            method += (" on the coupling of every model inside the intervals (successes count Bernoulli draws "
+                       f"of the episode values scaled by c = {statistics['scale']:.3g})")
         elif model.is_interval:   # interval_policy="point": the checker's bracket is the point model's too
             method += (" on the point model only (interval_policy='point'), not on every model inside the "
                        "intervals")
@@ -449,8 +450,9 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
         rng = rng if rng is not None else np.random.default_rng(np.random.SeedSequence(opts.seed).spawn(2)[1])
         episodes = opts.episodes
         if model.is_interval:
-            bound, successes = _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta)
-            method = "Monte Carlo of the runtime on the coupling of every model inside the intervals"
+            bound, successes, scale = _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta)
+            method = ("Monte Carlo of the runtime on the coupling of every model inside the intervals (successes "
+                      f"count Bernoulli draws of the episode values scaled by c = {scale:.3g})")
         else:
             yes, undecided, lost = _simulate(rng, spec, model, part, steps, episodes)
             successes = yes if maximize else yes + lost + (undecided if open_ended else 0)
@@ -466,7 +468,7 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
     return lo, hi, int(episodes), int(successes), method, False
 
 
-def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta) -> tuple[float, int]:
+def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta) -> tuple[float, int, float]:
     from pctl_varpomdp.checking.robust_policy import coupled_policy_bound
 
     trunc = _Truncated(_Agent(spec), steps)
@@ -475,7 +477,7 @@ def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta
     rb = coupled_policy_bound(rng, lower, np.asarray(spec.transitions), model.observations,
                               np.asarray(model.initial_belief, float), model.initial_history, trunc, success,
                               part.yes | part.no, maximize=maximize, episodes=episodes, delta=delta, agent=trunc)
-    return rb.bound, rb.successes
+    return rb.bound, rb.successes, rb.scale
 
 
 class _Truncated:
