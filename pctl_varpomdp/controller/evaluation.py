@@ -436,7 +436,8 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
     delta = opts.delta
     if statistics is not None and statistics.get("exact"):
         lo, hi = (statistics["bound"], outer) if maximize else (outer, statistics["bound"])
-        return min(lo, hi), max(lo, hi), 0, 0, statistics["method"] + "; exact fully observable bound on the other side", True
+        method = statistics["method"] + "; exact fully observable bound on the other side"
+        return min(lo, hi), max(lo, hi), 0, 0, method, True
     if statistics is not None:
         episodes, successes, bound = statistics["episodes"], statistics["successes"], statistics["bound"]
         method = "the checker's Monte Carlo run of this policy"
@@ -549,5 +550,5 @@ def check_controller_properties(model, spec: ControllerSpec, pfile, options: Che
     return results
 
 
-__all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition", "certify", "check_controller",
-           "require_compatible", "model_sha256"]
+__all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition",
+           "certify", "check_controller", "require_compatible", "model_sha256"]

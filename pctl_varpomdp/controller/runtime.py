@@ -253,7 +253,8 @@ class Controller:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise ControllerError(f"{where}: expected an array of numbers of shape {shape}, got {value!r:.80}") from None
+            raise ControllerError(f"{where}: expected an array of numbers of shape {shape}, "
+                                  f"got {str(value)[:80]!r}") from None
         if arr.shape != shape:
             raise ControllerError(f"{where}: observation of shape {arr.shape}, expected {shape}")
         if not np.all(np.isfinite(arr)):

@@ -29,7 +29,7 @@ from pctl_varpomdp.checking.bracket import Bracket
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.controller import evaluation
 from pctl_varpomdp.controller.evaluation import model_sha256
-from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
+from pctl_varpomdp.controller.format import ControllerError, ControllerSpec
 from pctl_varpomdp.errors import CheckError
 
 DISCRETE_UNBOUNDED_HORIZON = 20      # ... of a discrete plan when the check used no bounded horizon
