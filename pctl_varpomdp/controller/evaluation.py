@@ -232,7 +232,8 @@ def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, 
 
 def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
                     ) -> tuple[float, float, float] | None:
-    """Exact (P(yes), P(no), P(controller sees an impossible observation)) after ``steps``:
+    """Exact (P(yes), P(no), P(undecided)) after ``steps`` on the paths the controller follows (the rest:
+    observations its filter calls impossible, disabled actions on a world other than its model):
     the forward recursion on (belief node, world state); None when a stage needs more than
     ``MAX_NODES`` nodes or ``PRODUCT_BYTES`` of them."""
     agent = _Agent(spec)
@@ -242,28 +243,25 @@ def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
     cap = int(min(MAX_NODES, PRODUCT_BYTES // (16 * S)))
     B = np.asarray(spec.initial_belief, float)[None, :]
     W = np.asarray(model.initial_belief, float)[None, :]
-    B, W, lost = _split(agent.filter, B, W, O, cap)
+    B, W = _split(agent.filter, B, W, O, cap)
     for step in range(steps):
         if B is None:
             return None
         acts = agent.act((B, None), step)
-        B, W, more = _split(agent.filter, predict(B, agent.filter.T, acts), predict(W, T, acts), O, cap)
-        lost += more
+        B, W = _split(agent.filter, predict(B, agent.filter.T, acts), predict(W, T, acts), O, cap)
     if B is None:
         return None
-    return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), lost
+    return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), float(W[:, part.maybe].sum())
 
 
 def _split(filt: DiscreteFilter, pred: np.ndarray, world: np.ndarray, O: np.ndarray, cap: int):
     """Condition every node's predicted belief (N, S) and world mass (N, S) on every observation the
-    world can show: the merged next nodes (B, W) or (None, None) beyond ``cap``, and the world mass
-    the controller's filter calls impossible."""
+    world can show and its filter deems possible (the rest is dropped: the controller stops there): the
+    merged next nodes (B, W), or (None, None) beyond ``cap``."""
     S = O.shape[0]
-    mass = world @ O                                   # (N, Z) P(node, z)
-    node, z = np.nonzero(mass > 0)
+    node, z = np.nonzero(world @ O > 0)                # (node, z) pairs the world can produce
     seen = pred @ filt.O                               # (N, Z) the filter's P(z | node)
     ok = seen[node, z] > 0
-    lost = float(mass[node[~ok], z[~ok]].sum())
     node, z = node[ok], z[ok]
     chunk = max(1, cap)
     Bs, Ws = [], []
@@ -278,11 +276,11 @@ def _split(filt: DiscreteFilter, pred: np.ndarray, world: np.ndarray, O: np.ndar
             Bm, Wm = _merge(np.concatenate(Bs), np.concatenate(Ws))
             Bs, Ws = [Bm], [Wm]
             if Bm.shape[0] > cap:
-                return None, None, lost
+                return None, None
     if not Bs:
-        return np.empty((0, S)), np.empty((0, S)), lost
+        return np.empty((0, S)), np.empty((0, S))
     B, W = _merge(np.concatenate(Bs), np.concatenate(Ws))
-    return (None, None, lost) if B.shape[0] > cap else (B, W, lost)
+    return (None, None) if B.shape[0] > cap else (B, W)
 
 
 def _merge(B: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -399,14 +397,15 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     else:
         product = None if spec.kind != "discrete" else _product_values(spec, model, part, steps)
         if product is not None:
-            p_yes, p_no, lost = product
+            p_yes, p_no, p_maybe = product
+            lost = max(0.0, 1.0 - p_yes - p_no - p_maybe)
             err = rounding_error(steps + 2, model.num_states * model.observations.num_observations + 2)
-            # undecided mass (and any the controller lost) may still go either way after its horizon
-            lo, hi = outward(p_yes, 1.0 - p_no if open_ended else p_yes + lost, err)
+            # undecided mass may still go either way after the horizon; lost mass counts against the controller
+            lo, hi = outward(p_yes, 1.0 - p_no if open_ended else 1.0 - p_no - p_maybe, err)
             exact, method, value = True, "exact forward recursion on the product of belief nodes and states", p_yes
-            if lost > 0:
+            if lost > 1e-12:
                 notes.append(f"with probability {lost:.6g} the controller meets an observation its model deems "
-                             "impossible and stops; counted against it")
+                             "impossible (or plays an action the world does not enable); counted against it")
         else:
             lo, hi, episodes, successes, method, exact = _statistical(spec, model, part, query, steps, open_ended,
                                                                       opts, statistics, rng)

@@ -247,3 +247,25 @@ def test_memoryless_max_scheduler_leaves_an_end_component_of_optimal_actions():
     res = synthesize(model, 'Pmax=? [ F "goal" ]')
     assert res.spec.actions[res.spec.memoryless[0]] == "go"
     assert res.spec.certificate.lower > 1 - 1e-12
+
+
+def test_discrete_controller_rechecked_on_another_model_holds_there():
+    """The maze with other probabilities on the same support: the re-certified bracket (world = the new
+    model, filter = the controller's) contains the brute-force value of the controller in the new world."""
+    model = load_model(MAZE)
+    prop = 'Pmax=? [ !"bad" U<=5 "goal" ]'
+    spec = synthesize(model, prop).spec
+    rng = np.random.default_rng(4)
+    mats = []
+    for t in model.transitions:
+        w = t.copy()
+        w.data = w.data * rng.uniform(0.5, 1.5, w.data.size)
+        sums = np.asarray(w.sum(axis=1)).ravel()
+        mats.append(sp.csr_array(sp.diags(np.where(sums > 0, 1 / np.where(sums > 0, sums, 1), 0)) @ w))
+    other = replace(model, transitions=tuple(mats), name="maze-perturbed")
+    again = check_controller(other, spec, 'P=? [ !"bad" U<=5 "goal" ]')
+    q = until_query(other, prop, require_optimum=True)
+    part = policy_partition(other, q)
+    value = _brute_force(other, Controller(spec), part.yes, part.no, 5, "discrete")
+    assert again.confidence == 1.0 and again.lower <= value <= again.upper
+    assert abs(value - spec.certificate.value) > 1e-3      # it really is another world
