@@ -22,12 +22,14 @@ the bracket is then [P(yes within k), P(yes within k) + P(undecided at k)], what
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import mdp
@@ -67,12 +69,12 @@ class UntilQuery:
     threshold: float | None
 
 
-def until_query(model, prop, *, require_optimum: bool) -> UntilQuery:
-    """Parse ``prop`` (text or AST) into the until it asks about."""
+def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQuery:
+    """Parse ``prop`` (text or AST; ``constants`` as for ``check``) into the until it asks about."""
     from pctl_varpomdp.checking import checker
     from pctl_varpomdp.logic import ast, resolve
 
-    formula = resolve(checker._parse(prop)[0], {})
+    formula = resolve(checker._parse(prop)[0], checker._constant_dict(constants))
     if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
         raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
                          "'Pmin=? [ F<=10 \"off_lane\" ]'")
@@ -160,6 +162,8 @@ def require_compatible(spec: ControllerSpec, model) -> None:
 # ------------------------------------------------------------------ exact values
 def _steps(spec: ControllerSpec, horizon: int | None) -> tuple[int, bool]:
     """Steps the controller plays for this until, and whether the until goes on after them."""
+    if spec.memoryless is not None:        # no horizon of its own: it plays as long as the until asks
+        return (0 if horizon is None else int(horizon)), False
     if horizon is None:
         return spec.horizon, True
     return min(spec.horizon, int(horizon)), int(horizon) > spec.horizon
@@ -187,6 +191,29 @@ def _scheduler_values(spec: ControllerSpec, model, part: Partition, steps: int, 
     return outward(lo, hi, state_error(model, steps) + gamma(model.num_states + 1))
 
 
+def _memoryless_values(spec: ControllerSpec, model, part: Partition, horizon: int | None
+                       ) -> tuple[float, float, str]:
+    """Exact [lower, upper] of a memoryless scheduler: the checker's own fully observable engine on the
+    chain it induces (one action per state; interval iteration for an unbounded until; robust over the
+    intervals of an interval model)."""
+    from pctl_varpomdp.checking import observable, structure
+
+    S = model.num_states
+    indptr, take, cols = structure.select_rows(model, spec.memoryless * S + np.arange(S))
+
+    def rows(which: str) -> tuple:
+        data = structure.stacked(model, which).data[take]
+        return (sp.csr_array((data, cols, indptr), shape=(S, S)),)
+
+    chain = dataclasses.replace(model, actions=("controller",), transitions=rows("point"), enabled=None,
+                                transitions_lower=rows("lower") if model.is_interval else None,
+                                transitions_upper=rows("upper") if model.is_interval else None,
+                                name=f"{model.name}|controller")
+    sv = observable.until_values(chain, part, horizon, "max")
+    br, _, _ = observable.at_b0(chain, np.asarray(model.initial_belief, float), sv, horizon, "max")
+    return br.lower, br.upper, f"{sv.method} on the chain the memoryless scheduler induces"
+
+
 def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, open_ended: bool
                       ) -> tuple[float, float]:
     """Exact [lower, upper] of a controller with one vector per stage (it plays a fixed sequence)."""
@@ -205,7 +232,8 @@ def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, 
 
 def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
                     ) -> tuple[float, float, float] | None:
-    """Exact (P(yes), P(no), P(controller sees an impossible observation)) after ``steps``:
+    """Exact (P(yes), P(no), P(undecided)) after ``steps`` on the paths the controller follows (the rest:
+    observations its filter calls impossible, disabled actions on a world other than its model):
     the forward recursion on (belief node, world state); None when a stage needs more than
     ``MAX_NODES`` nodes or ``PRODUCT_BYTES`` of them."""
     agent = _Agent(spec)
@@ -215,28 +243,25 @@ def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
     cap = int(min(MAX_NODES, PRODUCT_BYTES // (16 * S)))
     B = np.asarray(spec.initial_belief, float)[None, :]
     W = np.asarray(model.initial_belief, float)[None, :]
-    B, W, lost = _split(agent.filter, B, W, O, cap)
+    B, W = _split(agent.filter, B, W, O, cap)
     for step in range(steps):
         if B is None:
             return None
         acts = agent.act((B, None), step)
-        B, W, more = _split(agent.filter, predict(B, agent.filter.T, acts), predict(W, T, acts), O, cap)
-        lost += more
+        B, W = _split(agent.filter, predict(B, agent.filter.T, acts), predict(W, T, acts), O, cap)
     if B is None:
         return None
-    return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), lost
+    return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), float(W[:, part.maybe].sum())
 
 
 def _split(filt: DiscreteFilter, pred: np.ndarray, world: np.ndarray, O: np.ndarray, cap: int):
     """Condition every node's predicted belief (N, S) and world mass (N, S) on every observation the
-    world can show: the merged next nodes (B, W) or (None, None) beyond ``cap``, and the world mass
-    the controller's filter calls impossible."""
+    world can show and its filter deems possible (the rest is dropped: the controller stops there): the
+    merged next nodes (B, W), or (None, None) beyond ``cap``."""
     S = O.shape[0]
-    mass = world @ O                                   # (N, Z) P(node, z)
-    node, z = np.nonzero(mass > 0)
+    node, z = np.nonzero(world @ O > 0)                # (node, z) pairs the world can produce
     seen = pred @ filt.O                               # (N, Z) the filter's P(z | node)
     ok = seen[node, z] > 0
-    lost = float(mass[node[~ok], z[~ok]].sum())
     node, z = node[ok], z[ok]
     chunk = max(1, cap)
     Bs, Ws = [], []
@@ -251,11 +276,11 @@ def _split(filt: DiscreteFilter, pred: np.ndarray, world: np.ndarray, O: np.ndar
             Bm, Wm = _merge(np.concatenate(Bs), np.concatenate(Ws))
             Bs, Ws = [Bm], [Wm]
             if Bm.shape[0] > cap:
-                return None, None, lost
+                return None, None
     if not Bs:
-        return np.empty((0, S)), np.empty((0, S)), lost
+        return np.empty((0, S)), np.empty((0, S))
     B, W = _merge(np.concatenate(Bs), np.concatenate(Ws))
-    return (None, None, lost) if B.shape[0] > cap else (B, W, lost)
+    return (None, None) if B.shape[0] > cap else (B, W)
 
 
 def _merge(B: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -358,7 +383,10 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     notes: list[str] = []
     if open_ended:
         notes.append(f"the controller plays {steps} steps: the bracket holds whatever is played after them")
-    if spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
+    if spec.memoryless is not None:
+        lo, hi, method = _memoryless_values(spec, model, part, query.horizon)
+        exact = True
+    elif spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
         lo, hi = _open_loop_values(spec, model, part, steps, open_ended)
         exact, method = True, "exact value of the controller's open-loop action sequence" + (
             " (robust over the intervals)" if model.is_interval else "")
@@ -369,14 +397,15 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     else:
         product = None if spec.kind != "discrete" else _product_values(spec, model, part, steps)
         if product is not None:
-            p_yes, p_no, lost = product
+            p_yes, p_no, p_maybe = product
+            lost = max(0.0, 1.0 - p_yes - p_no - p_maybe)
             err = rounding_error(steps + 2, model.num_states * model.observations.num_observations + 2)
-            # undecided mass (and any the controller lost) may still go either way after its horizon
-            lo, hi = outward(p_yes, 1.0 - p_no if open_ended else p_yes + lost, err)
+            # undecided mass may still go either way after the horizon; lost mass counts against the controller
+            lo, hi = outward(p_yes, 1.0 - p_no if open_ended else 1.0 - p_no - p_maybe, err)
             exact, method, value = True, "exact forward recursion on the product of belief nodes and states", p_yes
-            if lost > 0:
+            if lost > 1e-12:
                 notes.append(f"with probability {lost:.6g} the controller meets an observation its model deems "
-                             "impossible and stops; counted against it")
+                             "impossible (or plays an action the world does not enable); counted against it")
         else:
             lo, hi, episodes, successes, method, exact = _statistical(spec, model, part, query, steps, open_ended,
                                                                       opts, statistics, rng)
@@ -406,12 +435,14 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
     delta = opts.delta
     if statistics is not None and statistics.get("exact"):
         lo, hi = (statistics["bound"], outer) if maximize else (outer, statistics["bound"])
-        return min(lo, hi), max(lo, hi), 0, 0, statistics["method"] + "; exact fully observable bound on the other side", True
+        method = statistics["method"] + "; exact fully observable bound on the other side"
+        return min(lo, hi), max(lo, hi), 0, 0, method, True
     if statistics is not None:
         episodes, successes, bound = statistics["episodes"], statistics["successes"], statistics["bound"]
         method = "the checker's Monte Carlo run of this policy"
         if statistics["robust"]:
-            method += " on the coupling of every model inside the intervals"
+            method += (" on the coupling of every model inside the intervals (successes count Bernoulli draws "
+                       f"of the episode values scaled by c = {statistics['scale']:.3g})")
         elif model.is_interval:   # interval_policy="point": the checker's bracket is the point model's too
             method += (" on the point model only (interval_policy='point'), not on every model inside the "
                        "intervals")
@@ -419,8 +450,9 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
         rng = rng if rng is not None else np.random.default_rng(np.random.SeedSequence(opts.seed).spawn(2)[1])
         episodes = opts.episodes
         if model.is_interval:
-            bound, successes = _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta)
-            method = "Monte Carlo of the runtime on the coupling of every model inside the intervals"
+            bound, successes, scale = _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta)
+            method = ("Monte Carlo of the runtime on the coupling of every model inside the intervals (successes "
+                      f"count Bernoulli draws of the episode values scaled by c = {scale:.3g})")
         else:
             yes, undecided, lost = _simulate(rng, spec, model, part, steps, episodes)
             successes = yes if maximize else yes + lost + (undecided if open_ended else 0)
@@ -436,7 +468,7 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
     return lo, hi, int(episodes), int(successes), method, False
 
 
-def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta) -> tuple[float, int]:
+def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta) -> tuple[float, int, float]:
     from pctl_varpomdp.checking.robust_policy import coupled_policy_bound
 
     trunc = _Truncated(_Agent(spec), steps)
@@ -445,7 +477,7 @@ def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta
     rb = coupled_policy_bound(rng, lower, np.asarray(spec.transitions), model.observations,
                               np.asarray(model.initial_belief, float), model.initial_history, trunc, success,
                               part.yes | part.no, maximize=maximize, episodes=episodes, delta=delta, agent=trunc)
-    return rb.bound, rb.successes
+    return rb.bound, rb.successes, rb.scale
 
 
 class _Truncated:
@@ -483,11 +515,15 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
     br = Bracket(cert.lower, cert.upper, est, lower_exact=cert.exact or cert.bound_side == "upper",
                  upper_exact=cert.exact or cert.bound_side == "lower", check_delta=cert.check_delta)
     verdict, check_delta = verdict_and_delta(query.comparison, query.threshold, br)
+    same = cert.model_sha256 == spec.model_sha256
+    notes = cert.notes + ((f"the model is the one the controller was synthesised on (sha256 {spec.model_sha256[:12]})",)
+                          if same else (f"the model (sha256 {cert.model_sha256[:12]}) is not the one the controller "
+                                        f"was synthesised on ({spec.model_sha256[:12]}): re-certified here",))
     return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
                        upper=cert.upper, confidence=1.0 - cert.model_delta - check_delta,
                        horizon=query.horizon, quantity="controller",
                        method=f"controller{' ' + label if label else ''} ({spec.source}, {spec.kind}): {cert.method}",
-                       notes=cert.notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
+                       notes=notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
                                                   "check_delta": check_delta})
 
 
@@ -513,5 +549,5 @@ def check_controller_properties(model, spec: ControllerSpec, pfile, options: Che
     return results
 
 
-__all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition", "certify", "check_controller",
-           "require_compatible", "model_sha256"]
+__all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition",
+           "certify", "check_controller", "require_compatible", "model_sha256"]
