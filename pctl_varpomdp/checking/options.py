@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Literal, get_args
+from typing import Any, Callable, Literal, Mapping, get_args
 
 from pctl_varpomdp.errors import CheckError
 
@@ -35,6 +35,16 @@ def _positive_int(name: str, value) -> int:
     if isinstance(value, bool) or not hasattr(value, "__index__") or int(value) < 1:
         raise CheckError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
+
+
+def _positive_float(name: str, value, hint: str) -> float:
+    try:
+        out = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError):
+        out = math.nan
+    if not (math.isfinite(out) and out > 0.0):
+        raise CheckError(f"{name} must be a positive finite number ({hint}), got {value!r}")
+    return out
 
 
 def _choice(name: str, value, choices: tuple[str, ...]) -> str:
@@ -114,7 +124,13 @@ class CheckOptions:
     project every ``unknown`` verdict on a model with recorded transition counts to more
     data (``checking/data_needed.py``); ``beam_width`` of the blind-sequence search
     when it is not exhaustive (None: 2000); ``blind_exhaustive``: False always uses the beam
-    (cheaper, possibly a worse sequence; the projection's checks use it); ``pbvi`` the planner's settings; ``progress``
+    (cheaper, possibly a worse sequence; the projection's checks use it); ``initial`` the initial belief:
+    None the model's b0, a state name / ``"s=p,..."`` / mapping a stated b0, ``"robust"`` every bound
+    over a confidence set for b0 (``checking/initial.py``); ``time_limit`` (seconds, default 60),
+    ``memory_limit`` (MiB of peak resident memory of the process and its children, default 2048)
+    and ``target_width`` (None: until exact up to rounding) are the budget of the
+    discrete-observation belief search per property (docs/pomdp-engine.md): it stops at the first
+    of the three and returns the bracket it has; ``pbvi`` the planner's settings; ``progress``
     a callback for long runs.
     """
 
@@ -127,6 +143,10 @@ class CheckOptions:
     data_needed: bool = True
     beam_width: int | None = None
     blind_exhaustive: bool = True
+    initial: str | Mapping[str, float] | None = None
+    time_limit: float = 60.0
+    memory_limit: float = 2048.0
+    target_width: float | None = None
     pbvi: PbviSettings = field(default_factory=PbviSettings)
     progress: Progress | None = field(default=None, compare=False, repr=False)
 
@@ -151,6 +171,17 @@ class CheckOptions:
         for flag in ("exact_only", "data_needed", "blind_exhaustive"):
             if not isinstance(getattr(self, flag), bool):
                 raise CheckError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
+        if self.initial is not None and not isinstance(self.initial, (str, Mapping)):
+            raise CheckError(f"initial must be 'robust', a state name, 'STATE=P,...' or a mapping state -> "
+                             f"probability, got {self.initial!r}")
+        set_("time_limit", _positive_float("time_limit", self.time_limit, "seconds, e.g. 60"))
+        set_("memory_limit", _positive_float("memory_limit", self.memory_limit, "MiB, e.g. 2048"))
+        if self.target_width is not None:
+            width = _positive_float("target_width", self.target_width, "e.g. 0.01")
+            if width >= 1.0:
+                raise CheckError(f"target_width must lie strictly between 0 and 1 (a bracket width), got "
+                                 f"{self.target_width!r}")
+            set_("target_width", width)
         if not isinstance(self.pbvi, PbviSettings):
             raise CheckError(f"pbvi must be a PbviSettings, got {type(self.pbvi).__name__}")
         if self.progress is not None and not callable(self.progress):

@@ -3,7 +3,7 @@
 ``replay`` is runtime-only (numpy): row 0.. of a VAR recording start with the r rows of the initial
 history h0, then one observation per action; a discrete recording starts with the initial
 observation z0 (a fully observable one with the initial state), then one per action.  The replay
-stops at the controller's horizon or at the end of the data, whichever comes first.
+stops at the controller's horizon (a memoryless one has none) or at the end of the data.
 """
 
 from __future__ import annotations
@@ -51,12 +51,28 @@ def replay(controller: Controller, observations: Sequence) -> tuple[list[Step], 
         controller.reset(observation=observations[0])
         rest = list(observations[1:])
     steps = []
-    for i, obs in enumerate(rest[:spec.horizon]):
+    for i, obs in enumerate(rest if spec.memoryless is not None else rest[:spec.horizon]):
         belief = controller.belief
         action = controller.act()
         controller.observe(obs)
         steps.append(Step(i, action, belief, obs))
     return steps, controller.belief
+
+
+def read_names(path, column: str) -> list[str]:
+    """One name per row of a CSV file: the column headed ``column``, or the only column (header optional)."""
+    from pctl_varpomdp.errors import DataError
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if r]
+    except (OSError, UnicodeDecodeError) as err:
+        raise DataError(f"{path}: cannot read it ({getattr(err, 'strerror', None) or err})") from None
+    header = [h.strip() for h in rows[0]] if rows else []
+    if column not in header and len(header) != 1:
+        raise DataError(f"{path}: no column named {column!r}; give one {column} name per row")
+    col = header.index(column) if column in header else 0
+    return [r[col].strip() for r in rows[1 if column in header else 0:]]
 
 
 def steps_csv(steps: list[Step], final: np.ndarray, states: Sequence[str]) -> str:
@@ -79,4 +95,4 @@ def steps_json(steps: list[Step], final: np.ndarray, states: Sequence[str], sour
     return json.dumps(doc, indent=1, allow_nan=False)
 
 
-__all__ = ["Step", "replay", "steps_csv", "steps_json"]
+__all__ = ["Step", "replay", "read_names", "steps_csv", "steps_json"]

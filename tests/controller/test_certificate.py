@@ -203,3 +203,69 @@ def test_discrete_certificate_falls_back_to_runtime_episodes_beyond_the_node_bud
     cert = res.details["certificate"]
     assert not cert["exact"] and cert["episodes"] == 3000 and res.confidence == pytest.approx(0.99)
     assert res.lower <= exact.certificate.value <= res.upper
+
+
+def test_a_globally_property_is_certified_as_written(paper_pomdp):
+    """G is the complement of an until: the certificate and the checker's bracket are both for G."""
+    prop = 'Pmin=? [ G<=4 !"Fail" ]'
+    res = synthesize(paper_pomdp, prop, episodes=2000)
+    printed = check(paper_pomdp, prop, episodes=2000)
+    cert = res.spec.certificate
+    assert (res.checker.lower, res.checker.upper) == (printed.lower, printed.upper)
+    assert cert.bound_side == "upper" and cert.bound == printed.upper
+    assert res.spec.objective == "max"      # it maximises P(F<=4 "Fail")
+
+
+@pytest.mark.parametrize("name, index", [("coin2-2", 0), ("coin2-2", 1), ("two_dice", 1), ("csma2-2", 1)])
+def test_memoryless_scheduler_attains_storms_optimum(name, index):
+    """Unbounded until on Storm's MDPs: the memoryless scheduler's certified value is Storm's exact optimum
+    (tests/model/storm/reference.json), so the attractor choice avoids end components that never win."""
+    import json
+
+    ref = json.loads((ROOT / "tests" / "model" / "storm" / "reference.json").read_text())[name]["properties"][index]
+    model = load_model(ROOT / "tests" / "model" / "storm" / f"{name}.drn")
+    res = synthesize(model, ref["formula"])
+    cert = res.spec.certificate
+    assert res.spec.memoryless is not None and res.spec.horizon == 0
+    assert cert.exact and cert.lower <= ref["storm_float"] <= cert.upper and cert.upper - cert.lower < 1e-9
+    c = Controller(res.spec)
+    c.reset(observation=int(np.argmax(model.initial_belief)))
+    assert c.steps_left is None
+    for _ in range(3):               # no horizon: it keeps acting
+        c.act()
+        c.observe(0)
+
+
+def test_memoryless_max_scheduler_leaves_an_end_component_of_optimal_actions():
+    """s0 --stay--> s0 and s0 --go--> goal: both actions are greedy for V = 1, only "go" ever wins."""
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+
+    stay = sp.csr_array(np.array([[1.0, 0.0], [0.0, 1.0]]))
+    go = sp.csr_array(np.array([[0.0, 1.0], [0.0, 1.0]]))
+    model = VarPomdp(states=("s0", "goal"), actions=("stay", "go"), transitions=(stay, go),
+                     labels={"goal": np.array([False, True])}, initial_belief=np.array([1.0, 0.0]))
+    res = synthesize(model, 'Pmax=? [ F "goal" ]')
+    assert res.spec.actions[res.spec.memoryless[0]] == "go"
+    assert res.spec.certificate.lower > 1 - 1e-12
+
+
+def test_discrete_controller_rechecked_on_another_model_holds_there():
+    """The maze with other probabilities on the same support: the re-certified bracket (world = the new
+    model, filter = the controller's) contains the brute-force value of the controller in the new world."""
+    model = load_model(MAZE)
+    prop = 'Pmax=? [ !"bad" U<=5 "goal" ]'
+    spec = synthesize(model, prop).spec
+    rng = np.random.default_rng(4)
+    mats = []
+    for t in model.transitions:
+        w = t.copy()
+        w.data = w.data * rng.uniform(0.5, 1.5, w.data.size)
+        sums = np.asarray(w.sum(axis=1)).ravel()
+        mats.append(sp.csr_array(sp.diags(np.where(sums > 0, 1 / np.where(sums > 0, sums, 1), 0)) @ w))
+    other = replace(model, transitions=tuple(mats), name="maze-perturbed")
+    again = check_controller(other, spec, 'P=? [ !"bad" U<=5 "goal" ]')
+    q = until_query(other, prop, require_optimum=True)
+    part = policy_partition(other, q)
+    value = _brute_force(other, Controller(spec), part.yes, part.no, 5, "discrete")
+    assert again.confidence == 1.0 and again.lower <= value <= again.upper
+    assert abs(value - spec.certificate.value) > 1e-3      # it really is another world
