@@ -45,24 +45,21 @@ def _stormpy(source: str):
 
 @contextlib.contextmanager
 def _storm_messages():
-    """Keep what Storm's C++ logger writes to file descriptors 1 and 2 off the terminal (its errors
-    repeat the exception's text, which is reported instead): yields a list holding that text afterwards."""
-    captured: list[str] = []
+    """Keep what Storm's C++ logger writes to file descriptors 1 and 2 off the terminal: its errors
+    repeat the exception's text, which is reported instead."""
     sys.stdout.flush()
     sys.stderr.flush()
-    with tempfile.TemporaryFile("w+b") as tmp:
+    with tempfile.TemporaryFile("w+b") as sink:
         saved = [os.dup(1), os.dup(2)]
-        os.dup2(tmp.fileno(), 1)
-        os.dup2(tmp.fileno(), 2)
+        os.dup2(sink.fileno(), 1)
+        os.dup2(sink.fileno(), 2)
         try:
-            yield captured
+            yield
         finally:
             os.dup2(saved[0], 1)
             os.dup2(saved[1], 2)
             for fd in saved:
                 os.close(fd)
-            tmp.seek(0)
-            captured.append(tmp.read().decode("utf-8", "replace"))
 
 
 def _storm_error(err: Exception) -> str:
