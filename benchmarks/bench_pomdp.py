@@ -188,9 +188,9 @@ def _child_env() -> dict:
     return env
 
 
-def ours_suite(prism: Path, prop: str, time_limit: float, budgeted: bool) -> dict:
+def ours_suite(prism: Path, prop: str, time_limit: float, budgeted: bool, const_args: list[str]) -> dict:
     """One ``check`` of one property in a child process: bracket, wall s, peak MiB (or why none)."""
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "check", str(prism), prop, "--json", "--quiet"]
+    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "check", str(prism), prop, "--json", "--quiet", *const_args]
     if budgeted:
         cmd += ["--time-limit", f"{time_limit:g}"]
     timeout = 1.5 * time_limit + 30
@@ -210,7 +210,7 @@ def ours_suite(prism: Path, prop: str, time_limit: float, budgeted: bool) -> dic
 def _storm_rows(models: Path, entry, reference: dict | None, time_limit: float) -> list[dict]:
     if reference is not None:
         return reference["models"].get(entry.name, {}).get("properties", [])
-    return [pomdp_suite.storm_bracket(models / entry.prism, p, time_limit)
+    return [pomdp_suite.storm_bracket(models / entry.prism, p, time_limit, constants=dict(entry.constants))
             for p in pomdp_suite.suite_properties(models, entry)]
 
 
@@ -229,7 +229,8 @@ def _is_reward(prop: str) -> bool:
     return prop.replace(" ", "").split(":")[-1].startswith("R")
 
 
-def suite(models: Path, time_limit: float, reference_path: Path | None, names: list[str]) -> None:
+def suite(models: Path, time_limit: float, reference_path: Path | None, names: list[str],
+          held_back: bool = False) -> None:
     """The suite table: per model and property, Storm's and our bracket, width, seconds, peak MiB."""
     reference = json.loads(reference_path.read_text()) if reference_path else None
     budgeted = _check_has_time_limit()
@@ -240,14 +241,14 @@ def suite(models: Path, time_limit: float, reference_path: Path | None, names: l
     print("| model | property | Storm bracket | Storm width | Storm s | Storm MiB "
           "| our bracket | our width | our s | our MiB |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for entry in pomdp_suite.SUITE:
+    for entry in pomdp_suite.HELD_BACK if held_back else pomdp_suite.SUITE:
         if names and entry.name not in names:
             continue
         storm = {r["property"]: r for r in _storm_rows(models, entry, reference, time_limit)}
         for prop in pomdp_suite.suite_properties(models, entry):
             if _is_reward(prop):
                 continue  # outside PCTL here
-            ours = ours_suite(models / entry.prism, prop, time_limit, budgeted)
+            ours = ours_suite(models / entry.prism, prop, time_limit, budgeted, entry.const_args())
             srow = storm.get(prop, {"none": "not run"})
             print(f"| {entry.name} | `{prop}` | {_cell(srow)} | {_cell(ours)} |", flush=True)
         # width against time: Storm's unfolding, then each finished discretization
@@ -273,11 +274,13 @@ def main() -> None:
     ap.add_argument("--time-limit", type=float, default=60.0, help="seconds per property, both tools (default 60)")
     ap.add_argument("--storm-reference", type=Path, help="Storm's rows from this JSON instead of rerunning Storm")
     ap.add_argument("--only", default="", help="comma-separated suite model names (default: all)")
+    ap.add_argument("--held-back", action="store_true", help="the held-back models of benchmarks/pomdp_suite.py")
     args = ap.parse_args()
     if args.suite:
         if args.models is None:
             ap.error("--suite needs --models DIR (the models/ folder of moves-rwth/indefinite-horizon-pomdps)")
-        suite(args.models, args.time_limit, args.storm_reference, [n for n in args.only.split(",") if n])
+        suite(args.models, args.time_limit, args.storm_reference, [n for n in args.only.split(",") if n],
+              args.held_back)
         return
     stormpy = _storm()
     with threadpool_limits(args.threads):

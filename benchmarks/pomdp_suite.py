@@ -47,6 +47,11 @@ class SuiteModel:
     prism: str
     props: str
     extra: tuple[str, ...] = ()  # properties beyond the .props file (P versions of reward queries)
+    constants: tuple[tuple[str, float], ...] = ()  # values of the program's undefined constants
+
+    def const_args(self) -> list[str]:
+        """``--const NAME=VALUE`` arguments of ``check``."""
+        return [arg for name, value in self.constants for arg in ("--const", f"{name}={value}")]
 
 
 SUITE = (
@@ -65,6 +70,20 @@ SUITE = (
                ('Pmax=? [ F "goal" ]', 'Pmax=? [ F<=20 "goal" ]')),
     SuiteModel("maze2", "maze2/maze2.prism", "maze2/maze2.props",
                ('Pmax=? [ F "goal" ]', 'Pmax=? [ F<=1000000 "goal" ]')),
+)
+# other models and sizes of the same repository, for checks not tuned on (slippery variants at sl = 0.1)
+HELD_BACK = (
+    SuiteModel("refuel10", "refuel/refuel10_explicit.prism", "refuel/refuel.props"),
+    SuiteModel("drone4-2", "drone/drone4-2_explicit.prism", "drone/drone.props"),
+    SuiteModel("drone5-1", "drone/drone5-1_explicit.prism", "drone/drone.props"),
+    SuiteModel("crypt5", "crypt/crypt5.prism", "crypt/crypt.props"),
+    SuiteModel("crypt6", "crypt/crypt6.prism", "crypt/crypt.props"),
+    SuiteModel("4x4grid-avoid-sl", "grid-avoid/4x4grid-avoid-sl.prism", "grid-avoid/grid-avoid.props",
+               ('Pmax=? [ !"bad" U<=100 "goal" ]',), (("sl", 0.1),)),
+    SuiteModel("4x4grid-sl", "grid/4x4grid-sl.prism", "grid/grid.props", ('Pmax=? [ F "goal" ]',), (("sl", 0.1),)),
+    SuiteModel("maze2-sl", "maze2/maze2-sl.prism", "maze2/maze2.props", ('Pmax=? [ F "goal" ]',), (("sl", 0.1),)),
+    SuiteModel("samplerocks08", "samplerocks/samplerocks08_explicit.prism", "samplerocks/samplerocks.props",
+               ('Pmax=? [ F "goal" ]',)),
 )
 
 
@@ -108,11 +127,13 @@ def run_measured(cmd: list[str], timeout: float, memory_mib: float | None = None
 
 # ---- Storm, one call per child process -------------------------------------------------------------
 
-def build_storm_pomdp(stormpy, prism: Path, props: list[str]):
+def build_storm_pomdp(stormpy, prism: Path, props: list[str], constants: dict | None = None):
     """The POMDP as the suite's export builds it (full build, canonic), with the properties' labels."""
     import stormpy.pomdp
 
     program = stormpy.parse_prism_program(str(prism))
+    if constants:
+        program = stormpy.instantiate_constants(program, constants)[0]
     properties = stormpy.parse_properties(";".join(props), program)
     model = stormpy.build_model(program, options=stormpy.BuilderOptions(properties, build_full=True))
     return stormpy.pomdp.make_canonic(model), properties
@@ -123,7 +144,7 @@ def _storm_job(spec: dict) -> dict:
     import stormpy.pomdp
 
     t = time.perf_counter()
-    model, (prop,) = build_storm_pomdp(stormpy, Path(spec["prism"]), [spec["property"]])
+    model, (prop,) = build_storm_pomdp(stormpy, Path(spec["prism"]), [spec["property"]], spec["constants"])
     build_s = time.perf_counter() - t
     t = time.perf_counter()
     try:
@@ -142,11 +163,11 @@ def _storm_job(spec: dict) -> dict:
 
 
 def storm_call(prism: Path, prop: str, method: str, budget: float, resolution: int = 0,
-               max_size: int = MAX_EXPLORATION_SIZE) -> dict:
+               max_size: int = MAX_EXPLORATION_SIZE, constants: dict | None = None) -> dict:
     """One Storm call in a child process: its JSON result plus ``wall_s`` and ``peak_mib``; ``killed``
     if it ran past ``budget`` (plus slack for unfolding, whose time option stops the exploration only)."""
     spec = {"prism": str(prism), "property": prop, "method": method, "budget": int(budget),
-            "resolution": resolution, "max_size": max_size}
+            "resolution": resolution, "max_size": max_size, "constants": constants or {}}
     timeout = budget * 2 + 30 if method == "unfolding" else budget
     rc, wall, peak, text = run_measured([sys.executable, __file__, "--storm-job", json.dumps(spec)], timeout,
                                         MEMORY_MIB)
@@ -158,11 +179,12 @@ def storm_call(prism: Path, prop: str, method: str, budget: float, resolution: i
     return {**json.loads(text.strip().splitlines()[-1]), "wall_s": wall, "peak_mib": peak}
 
 
-def storm_bracket(prism: Path, prop: str, budget: float, max_size: int = MAX_EXPLORATION_SIZE) -> dict:
+def storm_bracket(prism: Path, prop: str, budget: float, max_size: int = MAX_EXPLORATION_SIZE,
+                  constants: dict | None = None) -> dict:
     """Storm's combined bracket for one property within ``budget`` seconds per side."""
     op = prop.replace(" ", "")
     maximize, reward = op[1:4] == "max", op.startswith("R")
-    unfold = storm_call(prism, prop, "unfolding", budget, max_size=max_size)
+    unfold = storm_call(prism, prop, "unfolding", budget, max_size=max_size, constants=constants)
     out = {"property": prop, "budget_s": budget, "max_exploration_size": max_size, "unfolding": unfold}
     if "refused" in unfold or "value" not in unfold:
         return out
@@ -172,7 +194,7 @@ def storm_bracket(prism: Path, prop: str, budget: float, max_size: int = MAX_EXP
             left = budget - spent
             if left <= 1:
                 break
-            d = storm_call(prism, prop, "discretization", left, res)
+            d = storm_call(prism, prop, "discretization", left, res, constants=constants)
             spent += d["wall_s"]
             disc.append({"resolution": res, **d})
             if "value" not in d:
@@ -194,7 +216,7 @@ def storm_bracket(prism: Path, prop: str, budget: float, max_size: int = MAX_EXP
 
 
 def write_storm_reference(models: Path, path: Path, budget: float, names: list[str] | None,
-                          max_size: int = MAX_EXPLORATION_SIZE) -> None:
+                          max_size: int = MAX_EXPLORATION_SIZE, held_back: bool = False) -> None:
     import stormpy
 
     out = {"source": "moves-rwth/indefinite-horizon-pomdps, folder models/",
@@ -208,15 +230,16 @@ def write_storm_reference(models: Path, path: Path, budget: float, names: list[s
            "models": {}}
     if path.exists():  # keep the entries of models not rerun
         out["models"] = json.loads(path.read_text()).get("models", {})
-    for entry in SUITE:
+    for entry in HELD_BACK if held_back else SUITE:
         if names and entry.name not in names:
             continue
         rows = []
         for prop in suite_properties(models, entry):
-            row = storm_bracket(models / entry.prism, prop, budget, max_size)
+            row = storm_bracket(models / entry.prism, prop, budget, max_size, dict(entry.constants))
             print(entry.name, json.dumps(row), flush=True)
             rows.append(row)
-        out["models"][entry.name] = {"prism": entry.prism, "props": entry.props, "properties": rows}
+        out["models"][entry.name] = {"prism": entry.prism, "props": entry.props, "constants": dict(entry.constants),
+                                     "properties": rows}
         path.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {path}")
 
@@ -229,6 +252,7 @@ def main() -> None:
     ap.add_argument("--only", default="", help="comma-separated model names (default: the whole suite)")
     ap.add_argument("--max-beliefs", type=int, default=MAX_EXPLORATION_SIZE,
                     help=f"max_exploration_size of the unfolding (default {MAX_EXPLORATION_SIZE})")
+    ap.add_argument("--held-back", action="store_true", help="the held-back models (HELD_BACK) instead of SUITE")
     ap.add_argument("--storm-job", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.storm_job:
@@ -237,7 +261,7 @@ def main() -> None:
     if args.models is None or args.write is None:
         ap.error("--models DIR and --write PATH are required")
     write_storm_reference(args.models, args.write, args.budget, [n for n in args.only.split(",") if n],
-                          args.max_beliefs)
+                          args.max_beliefs, args.held_back)
 
 
 if __name__ == "__main__":
