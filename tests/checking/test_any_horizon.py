@@ -91,3 +91,55 @@ def test_long_horizon_of_a_converging_model_plans_for_a_short_prefix():
                           options=CheckOptions().with_(exact_only=True), rng=np.random.default_rng(0))
     assert r.horizon_used < MAX_PLANNING_HORIZON
     assert any("has converged by" in n for n in r.notes)
+
+
+def interval_trap_model(seed: int, width: float):
+    """Uninformative observations, an absorbing goal (state 4) and trap (state 3), and transition
+    intervals of +-width around the point rows (absorbing rows exact)."""
+    import scipy.sparse as sp
+
+    from pctl_varpomdp.model.varpomdp import VarPomdp
+
+    rng = np.random.default_rng(seed)
+    s, a, n = 5, 2, 2
+    T = rng.dirichlet(np.ones(s), size=(a, s))
+    T[:, 3:, :] = 0
+    T[:, 3, 3] = T[:, 4, 4] = 1
+    lo, hi = np.clip(T - width, 0, 1), np.clip(T + width, 0, 1)
+    lo[:, 3:], hi[:, 3:] = T[:, 3:], T[:, 3:]
+    goal = np.arange(s) == 4
+    shared = ObservationModel(np.broadcast_to(0.5 * np.eye(n), (s, 1, n, n)), np.ones((s, n)),
+                              np.broadcast_to(np.eye(n), (s, n, n)))
+    b0 = np.array([1.0, 0, 0, 0, 0])
+
+    def csr(arr):  # the point model's pattern, zero bounds stored
+        return tuple(sp.csr_array((x[T[i] > 0], np.nonzero(T[i] > 0)), shape=x.shape) for i, x in enumerate(arr))
+
+    model = VarPomdp(tuple(f"s{i}" for i in range(s)), ("a0", "a1"), csr(T), {"goal": goal}, b0, shared,
+                     np.zeros((1, n)), csr(lo), csr(hi))
+    return model, T, lo, hi, b0, goal
+
+
+def constant_action_value(T, b0, goal, a: int, steps: int) -> float:
+    """P(goal within ``steps``) of always playing ``a``: a lower bound for every longer horizon."""
+    v = goal.astype(float)
+    for _ in range(steps):
+        v = np.where(goal, 1.0, T[a] @ v)
+    return float(b0 @ v)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_long_horizon_upper_holds_for_every_model_in_the_intervals(seed):
+    """p_max's upper bound must exceed the value of each model inside the intervals, here the rows
+    pushed towards the goal (as far as the intervals allow), under a constant action."""
+    model, T, lo, hi, b0, goal = interval_trap_model(seed, 0.15)
+    r = bound_until_pomdp(model, reach_part(model, 10**9, True), 10**9, maximize=True,
+                          options=CheckOptions().with_(exact_only=True), rng=np.random.default_rng(0))
+    towards = T.copy()
+    for act in range(T.shape[0]):  # move mass from the trap to the goal within the bounds, rows stay sums of 1
+        for s in range(3):
+            move = min(T[act, s, 3] - lo[act, s, 3], hi[act, s, 4] - T[act, s, 4])
+            towards[act, s, 3] -= move
+            towards[act, s, 4] += move
+    best = max(constant_action_value(towards, b0, goal, act, 2000) for act in range(T.shape[0]))
+    assert r.bracket.upper >= best - 1e-9
