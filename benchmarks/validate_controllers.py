@@ -1,6 +1,7 @@
 """Validation of synthesised controllers (docs/controllers.md#validation): for each model and property,
 the checker's bracket, the certificate of the controller ``synthesize`` writes, whether its certified
-bound is the checker's, and the rate of N runtime episodes (default 10^5) against the certificate.
+bound is the checker's (``=``) or tighter (``better``: a discrete controller whose exact value beats the
+belief search's lower bound), and the rate of N runtime episodes (default 10^5) against the certificate.
 
 Run:  python benchmarks/validate_controllers.py [--episodes 100000] [--demo DIR] [--threads 1]
 
@@ -29,7 +30,7 @@ import numpy as np  # noqa: E402
 
 from pctl_varpomdp import load_model  # noqa: E402
 from pctl_varpomdp.controller import check_controller, synthesize  # noqa: E402
-from pctl_varpomdp.controller.evaluation import _point, _simulate, _steps, policy_partition, until_query  # noqa: E402
+from pctl_varpomdp.controller.evaluation import runtime_successes, until_query  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [
@@ -45,11 +46,7 @@ CASES = [
 
 def _runtime_rate(spec, model, prop, episodes, seed):
     q = until_query(model, prop, require_optimum=False)
-    part = policy_partition(model, q)
-    steps, open_ended = _steps(spec, q.horizon)
-    yes, undecided, lost = _simulate(np.random.default_rng(seed), spec, _point(model), part, steps, episodes)
-    count = yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0)
-    return count / episodes
+    return runtime_successes(np.random.default_rng(seed), spec, model, q, episodes) / episodes
 
 
 def _line(name, prop, res, rate, episodes):
@@ -57,11 +54,12 @@ def _line(name, prop, res, rate, episodes):
     printed = res.checker.lower if c.bound_side == "lower" else res.checker.upper
     se = np.sqrt(max(rate * (1 - rate), 1.0 / episodes) / episodes)
     inside = c.lower - 4 * se <= rate <= c.upper + 4 * se
+    gain = (c.bound - printed) if c.bound_side == "lower" else (printed - c.bound)
+    versus = "=" if abs(gain) <= 1e-9 else ("better" if gain > 0 else "WORSE")
     print(f"{name:<22} {prop:<34} {res.spec.source:<9} checker [{res.checker.lower:.6f}, {res.checker.upper:.6f}]  "
           f"certificate [{c.lower:.6f}, {c.upper:.6f}] {'exact' if c.exact else 'conf ' + format(c.confidence, 'g')}  "
-          f"bound = checker's: {abs(c.bound - printed) <= 1e-9}  runtime rate {rate:.6f} "
-          f"({episodes} episodes) inside: {inside}")
-    return inside and abs(c.bound - printed) <= 1e-9
+          f"certified bound vs checker's: {versus}  runtime rate {rate:.6f} ({episodes} episodes) inside: {inside}")
+    return inside and versus != "WORSE"
 
 
 def main() -> int:
@@ -88,7 +86,7 @@ def main() -> int:
             rate2 = _runtime_rate(res.spec, more, prop, args.episodes, seed=2000 + i)
             print(f"{'  re-certified on':<22} model-more-data.json: [{again.lower:.6f}, {again.upper:.6f}] "
                   f"confidence {again.confidence:g}; runtime rate {rate2:.6f}; {again.method}")
-    print("all certified bounds are the checker's and every runtime rate lies in its certificate:", ok)
+    print("every certified bound is the checker's or better, every runtime rate inside its certificate:", ok)
     return 0 if ok else 1
 
 

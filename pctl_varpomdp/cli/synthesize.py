@@ -21,6 +21,8 @@ def add_arguments(parser) -> None:
                       help="horizon of the controller of an unbounded U")
     opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M", help="PBVI points per stage")
     opts.add_argument("--samples", type=int, metavar="L", help="observation samples per state for PBVI")
+    opts.add_argument("--time-limit", dest="time_limit", type=float, metavar="SEC",
+                      help="budget of the discrete-observation belief search (default 60)")
 
 
 def run(args) -> int:
@@ -31,7 +33,8 @@ def run(args) -> int:
     from pctl_varpomdp.serialise import check_writable
 
     settings = {k: getattr(args, k) for k in ("seed", "confidence", "episodes", "unbounded_horizon",
-                                               "belief_points", "samples") if getattr(args, k) is not None}
+                                               "belief_points", "samples", "time_limit")
+                if getattr(args, k) is not None}
     options = CheckOptions().with_(**settings)
     check_writable(args.out, "--out")
     result = synthesize(load_model(args.model), args.property, options,

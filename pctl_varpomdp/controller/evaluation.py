@@ -337,6 +337,18 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
     return yes, maybe, lost
 
 
+def runtime_successes(rng: np.random.Generator, spec: ControllerSpec, model, query: UntilQuery, episodes: int
+                      ) -> int:
+    """Episodes (of ``episodes``) of the runtime on the point model in which the property holds (an
+    unbounded or longer until counts an episode undecided at the controller's horizon as a success for a
+    ``Pmin`` controller, as its certificate does)."""
+    part = policy_partition(model, query)
+    steps, open_ended = _steps(spec, query.horizon)
+    yes, undecided, lost = _simulate(rng, spec, _point(model), part, steps, episodes)
+    count = yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0)
+    return episodes - count if query.negated else count
+
+
 def _point(model):
     from pctl_varpomdp.model.transforms import point_model
 
@@ -410,12 +422,11 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
             lo, hi, episodes, successes, method, exact = _statistical(spec, model, part, query, steps, open_ended,
                                                                       opts, statistics, rng)
     check_delta = 0.0 if exact else delta
-    runtime = (0, 0)
+    runtime = 0
     if spec.kind == "var" and opts.episodes:
         # the deployed code itself, on the point model: its rate, an estimate beside the bound
         sim_rng = np.random.default_rng(np.random.SeedSequence(opts.seed).spawn(3)[2])
-        yes, undecided, lost = _simulate(sim_rng, spec, _point(model), part, steps, opts.episodes)
-        runtime = (opts.episodes, yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0))
+        runtime = runtime_successes(sim_rng, spec, model, query, opts.episodes)
     if query.negated:
         lo, hi, side = 1.0 - hi, 1.0 - lo, "upper" if side == "lower" else "lower"
         value = None if value is None else 1.0 - value
@@ -424,8 +435,7 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
                        bound_side=side, exact=exact, method=method, confidence=1.0 - model_delta - check_delta,
                        check_delta=check_delta, model_delta=model_delta, episodes=episodes, successes=successes,
                        value=value, conditional_on=_conditions(spec, model), notes=tuple(notes),
-                       runtime_episodes=runtime[0],
-                       runtime_successes=runtime[0] - runtime[1] if query.negated else runtime[1])
+                       runtime_episodes=opts.episodes if spec.kind == "var" else 0, runtime_successes=runtime)
 
 
 def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, rng):
@@ -550,4 +560,4 @@ def check_controller_properties(model, spec: ControllerSpec, pfile, options: Che
 
 
 __all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition",
-           "certify", "check_controller", "require_compatible", "model_sha256"]
+           "certify", "check_controller", "require_compatible", "model_sha256", "runtime_successes"]

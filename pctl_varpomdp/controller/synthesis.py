@@ -32,7 +32,8 @@ from pctl_varpomdp.controller.evaluation import model_sha256
 from pctl_varpomdp.controller.format import ControllerError, ControllerSpec
 from pctl_varpomdp.errors import CheckError
 
-DISCRETE_UNBOUNDED_HORIZON = 20      # ... of a discrete plan when the check used no bounded horizon
+DISCRETE_LADDER = (10, 20, 40, 80)   # horizons of a discrete plan for an unbounded until
+LADDER_GAIN = 1e-6                   # ... a longer one must add this much to the plan's exact value
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,31 +116,42 @@ def _var(model, part, horizon, maximize, options) -> _Found:
                   filter_transitions=trans, decided=part.yes | part.no, statistics=exact, notes=b.notes)
 
 
-def _discrete(model, part, horizon, maximize, options) -> _Found:
-    """The discrete engine's PBVI plan (the engine of checking/discrete; replaced by the new
-    engine's plan when it lands)."""
+def _discrete_plan(model, part, k: int, maximize: bool, options):
+    """The PBVI plan of checking/discrete/until.py for ``k`` steps (exact backups): (plan, problem, value),
+    value the engine's exact bound of executing it.  The checker now brackets with the belief search of
+    checking/discrete/search.py; its lower side is not yet a policy this function could take instead."""
     from pctl_varpomdp.checking.discrete import graph, upper
     from pctl_varpomdp.checking.discrete import until as du
     from pctl_varpomdp.checking.discrete.belief import make_problem
-    from pctl_varpomdp.checking.discrete_pomdp import bound_until_discrete, discrete_options
+    from pctl_varpomdp.checking.discrete_pomdp import discrete_options
 
-    rng = _checker_rng(options)
-    out = bound_until_discrete(model, part, horizon, maximize=maximize, options=options, rng=rng)
-    k = int(horizon) if horizon is not None else int(out.details.get("bounded_horizon") or
-                                                     options.unbounded_horizon or DISCRETE_UNBOUNDED_HORIZON)
-    if k == 0:
-        raise CheckError("the property is decided before the first action (horizon 0): there is no controller")
-    eng = discrete_options(options)
     T, O = model.transition_tensor, model.observations.matrix
     base = make_problem(T, O, model.enabled, model.initial_belief, part.yes, part.no)
     no = base.no | graph.prob0_all(base.T, base.enabled, base.yes, base.no, k)
     prob = make_problem(T, O, model.enabled, model.initial_belief, base.yes, no)
-    g = prob.yes.astype(float) if maximize else 1.0 - prob.yes.astype(float)
-    prob = prob.with_terminal(g)
-    # the same generator state as the engine's bounded run (a fresh copy of the check's stream)
-    side = du._max_side(prob, k, eng, _checker_rng(options) if horizon is not None else rng,
-                        upper.fib_bounded(prob, k))
-    plan = side.policy
+    prob = prob.with_terminal(prob.yes.astype(float) if maximize else 1.0 - prob.yes.astype(float))
+    side = du._max_side(prob, k, discrete_options(options), _checker_rng(options), upper.fib_bounded(prob, k))
+    return side.policy, prob, side.exact_lower
+
+
+def _discrete(model, part, horizon, maximize, options) -> _Found:
+    """The checker's bracket (belief search) and a PBVI plan: for ``U<=k`` of k steps; for an unbounded
+    U the first of ``DISCRETE_LADDER`` (or ``unbounded_horizon``) after which a longer plan gains less
+    than ``LADDER_GAIN``."""
+    from pctl_varpomdp.checking.discrete_pomdp import bound_until_discrete
+
+    out = bound_until_discrete(model, part, horizon, maximize=maximize, options=options, rng=_checker_rng(options))
+    if horizon is not None and int(horizon) == 0:
+        raise CheckError("the property is decided before the first action (horizon 0): there is no controller")
+    ladder = ((int(horizon),) if horizon is not None else
+              (int(options.unbounded_horizon),) if options.unbounded_horizon else DISCRETE_LADDER)
+    best = None
+    for k in ladder:
+        plan, prob, value = _discrete_plan(model, part, k, maximize, options)
+        if best is not None and value - best[3] < LADDER_GAIN:
+            break
+        best = (k, plan, prob, value)
+    k, plan, prob, _ = best
     notes = out.notes
     if horizon is None:
         notes = notes + (f"unbounded U: the controller is the horizon-{k} plan; its certificate counts only what "
