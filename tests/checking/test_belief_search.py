@@ -119,3 +119,54 @@ def test_any_horizon_brackets_agree_with_the_unbounded_value():
     assert far.upper - far.lower <= 1e-5
     assert abs(far.lower - ever.lower) <= 1e-5
     assert near.upper <= far.upper + 1e-12
+
+
+def test_ctrl_c_returns_the_bracket_reached_so_far(monkeypatch):
+    """checking/interrupt.py: the running property comes back marked interrupted with the search's
+    last offered bracket, which holds the value."""
+    from pctl_varpomdp.checking.interrupt import CheckInterrupted
+
+    model = load_model(MODELS / "crypt3.drn")
+    real = search.BeliefSearch.solve
+
+    def solve(self, *args, **kwargs):
+        real(self, *args, **kwargs)          # offers its bracket, then the user presses Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(search.BeliefSearch, "solve", solve)
+    with pytest.raises(CheckInterrupted) as stop:
+        check(model, 'Pmax=? [ F "goal" ]')
+    res = stop.value.results[-1]
+    assert res.interrupted
+    assert res.lower <= 0.5 <= res.upper
+    assert any("belief search interrupted" in n for n in res.notes)
+
+
+@pytest.mark.parametrize("flag, value, says", [
+    ("--time-limit", "-1", "time_limit must be a positive finite number"),
+    ("--memory-limit", "0", "memory_limit must be a positive finite number"),
+    ("--target-width", "2", "target_width must lie strictly between 0 and 1"),
+])
+def test_cli_budget_flags_refuse_bad_values(flag, value, says):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODELS / "4x4grid-avoid.drn"),
+                          'Pmax=? [ F "goal" ]', flag, value], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert says in out.stderr and "Traceback" not in out.stderr
+
+
+def test_cli_target_width_stops_early_with_a_note():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODELS / "crypt3.drn"),
+                          'Pmax=? [ F "goal" ]', "--target-width", "0.9", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    import json
+
+    prop = json.loads(out.stdout)["properties"][0]
+    assert prop["lower"] <= 0.5 <= prop["upper"]
+    assert prop["details"]["stopped"] == ["target width reached"]
