@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Iterator
 
 
-@dataclass
+@dataclass(eq=False)   # frames are removed by identity: a nested operator's frame may equal its parent's
 class _Frame:
     negated: bool
     lower: float = 0.0
