@@ -126,10 +126,10 @@ class GridUpper:
         front_value = np.zeros(N)
         front_value[front] = [float(self.corner[self.idx[j]] @ self.p[j]) for j in front]
         cat = lambda parts, dt: np.concatenate(parts).astype(dt) if parts else np.empty(0, dt)  # noqa: E731
-        res = search.solve_graph(N, m.A, np.array(src, np.int64), np.array(act, np.int64),
-                                 cat(e_pair, np.int64), cat(e_dst, np.int64), cat(e_w, np.float64), front,
-                                 100_000, gain=np.array(gain), lost=np.array(lost),
-                                 front_value=front_value)
+        ep, ed, ew = cat(e_pair, np.int64), cat(e_dst, np.int64), cat(e_w, np.float64)
+        sweeps = search.sweeps_for(max(0.5, deadline - time.monotonic()), ew.size + 4 * len(src) + 2 * N)
+        res = search.solve_graph(N, m.A, np.array(src, np.int64), np.array(act, np.int64), ep, ed, ew, front,
+                                 sweeps, gain=np.array(gain), lost=np.array(lost), front_value=front_value)
         self.value = np.minimum(res.upper[:N], 1.0)
         self.complete = complete
         self.nodes = N

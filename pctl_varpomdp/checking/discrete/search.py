@@ -615,12 +615,13 @@ class BeliefSearch:
             self._backup(n)
             done += 1
 
-    def solve(self, max_sweeps: int) -> None:
-        """Both bounds of every node from the explored graph as a finite MDP (:func:`solve_graph`);
-        the upper side also sends the remainders ``kappa`` to the goal."""
+    def solve(self, seconds: float) -> None:
+        """Both bounds of every node from the explored graph as a finite MDP (:func:`solve_graph`),
+        in about ``seconds``; the upper side also sends the remainders ``kappa`` to the goal."""
         N = len(self.nidx)
+        sweeps = sweeps_for(0.5 * seconds, self.e_w.n + 4 * self.pair_src.n + 2 * N)
         args = (N, self.m.A, self.pair_src.view(), self.pair_act.view(), self.e_pair.view(),
-                self.e_dst.view(), self.e_w.view(), np.flatnonzero(~self.has_succ.data[:N]), max_sweeps)
+                self.e_dst.view(), self.e_w.view(), np.flatnonzero(~self.has_succ.data[:N]), sweeps)
         r = self.pair_r.view()
         lost = self.pair_lost.view()
         up = solve_graph(*args, gain=r + self.pair_kap.view(), lost=lost, front_value=self.U.data[:N],
@@ -702,13 +703,13 @@ class BeliefSearch:
             # a trial that changed nothing ended too early: look deeper next time
             scale = max(scale * 0.5, 1e-12) if stuck else min(0.2, scale * 1.5)
             if time.monotonic() >= next_solve or (stuck and scale < 1e-6):
-                self.solve(max_sweeps=2000)
+                self.solve(seconds=max(0.5, 0.05 * b.time_limit))
                 solve_every = max(solve_every, 2.0 * (time.monotonic() - now))
                 next_solve = time.monotonic() + solve_every
                 if (len(self.nidx), self.U.data[0], self.L.data[0]) == before and self._closed():
                     stopped = "belief graph complete"
                     break
-        self.solve(max_sweeps=10_000)
+        self.solve(seconds=max(0.5, t0 + b.time_limit - time.monotonic()))
         return SearchResult(lower=float(self.L.data[0]), upper=float(self.U.data[0]), nodes=len(self.nidx),
                             expanded=int(self.expanded.view().sum()), trials=self.trials, solves=self.solves,
                             iterations=self.iterations, alphas=self.alphas.n, complete=self._closed(),
@@ -731,6 +732,12 @@ def identify(b: np.ndarray, rep: np.ndarray, c: np.ndarray) -> tuple[float, floa
         return 1.0, 0.0
     phi = min(1.0, float((b / rep).min()))
     return phi, max(0.0, float(c @ b) - phi * float(c @ rep))
+
+
+def sweeps_for(seconds: float, entries: int) -> int:
+    """Interval-iteration sweeps (both iterates) of a graph with ``entries`` stored entries that fit
+    in about ``seconds`` (measured: some 3e-8 s per entry and sweep plus the per-sweep overhead)."""
+    return int(max(16, min(100_000, seconds / (3e-8 * max(entries, 1) + 2e-5))))
 
 
 def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, max_sweeps: int, *,
