@@ -695,9 +695,10 @@ class BeliefSearch:
                 grid_at = None
                 self._grid_phase(now + 0.25 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
                 continue
-            before = len(self.nidx), self.U.data[0], self.L.data[0]
+            nodes_before, gap_before = len(self.nidx), self.gap()
             self._trial(max(b.target_width * 0.25, scale * gap, 1e-13), max_depth)
-            stuck = (len(self.nidx), self.U.data[0], self.L.data[0]) == before
+            # no new belief and the root gap no narrower (beyond rounding creep of backups on loops)
+            stuck = len(self.nidx) == nodes_before and gap_before - self.gap() <= max(EXACT * 1e-3, 1e-9 * gap_before)
             if stuck:
                 self._expand_best(32)
             # a trial that changed nothing ended too early: look deeper next time
@@ -706,7 +707,7 @@ class BeliefSearch:
                 self.solve(seconds=max(0.5, 0.05 * b.time_limit))
                 solve_every = max(solve_every, 2.0 * (time.monotonic() - now))
                 next_solve = time.monotonic() + solve_every
-                if (len(self.nidx), self.U.data[0], self.L.data[0]) == before and self._closed():
+                if len(self.nidx) == nodes_before and gap_before - self.gap() <= EXACT * 1e-3 and self._closed():
                     stopped = "belief graph complete"
                     break
         self.solve(seconds=max(0.5, t0 + b.time_limit - time.monotonic()))
