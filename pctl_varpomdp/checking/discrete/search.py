@@ -1,7 +1,9 @@
 """Anytime two-sided heuristic search on the belief MDP of a discrete-observation POMDP.
 
-Certified ``[lower, upper]`` of ``Pmax`` of ``phi1 U phi2`` and ``phi1 U<=k phi2`` from the
-initial belief, over all observation-based policies (docs/pomdp-engine.md).
+Certified ``[lower, upper]`` of ``Pmax`` and ``Pmin`` of ``phi1 U phi2`` and ``phi1 U<=k phi2``
+from the initial belief, over all observation-based policies (docs/pomdp-engine.md).  What
+follows is written for ``Pmax``; ``Pmin`` mirrors it (its value is concave: plan vectors bound it
+from above, the sawtooth and the corner values from below).
 
 The value is a total reward: a belief ``b`` lives on the undecided (``maybe``) states; action
 ``a`` earns the mass ``r(b, a)`` it moves into ``yes``, loses the mass moving into ``no`` and
@@ -21,10 +23,12 @@ soundness; the remainders go to a goal (upper side) or a sink (lower side).
   sawtooth interpolation over the explored beliefs with their upper values (HSVI, Smith &
   Simmons), point backups along trials, and periodic solves of the explored graph as a finite
   MDP whose unexplored nodes end in the goal with their sawtooth value (interval iteration with
-  end-component deflation: that deflation is what lets the bound fall below 1 on belief loops).
+  end-component deflation: that deflation is what lets the bound fall below 1 on belief loops),
+  and the Freudenthal grid of :mod:`.grid` when trials alone leave a gap.
 * Lower: alpha vectors, each the state values of a real conditional plan (the zero plan,
-  memoryless observation-based policies evaluated on the model, and point backups of those, as
-  in HSVI), the values of the unexplored nodes; the same graph solved from below.
+  memoryless observation-based policies improved by coordinate ascent and evaluated on the
+  model, and point backups of those, as in HSVI), the values of the unexplored nodes; the same
+  graph solved from below.
 
 Every bound is sound at every moment (monotone Bellman operators, true value a fixpoint of
 each), so the search stops at a time limit, a memory budget or a target width and returns what
@@ -45,7 +49,6 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import interrupt, mdp, structure
 from pctl_varpomdp.checking.bracket import outward, rounding_error
 from pctl_varpomdp.checking.partition import Partition, until_partition
-from pctl_varpomdp.model._parts import gather_rows
 
 UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
 DECIMALS = 12                          # beliefs equal to this many decimals (same support) share a node
@@ -181,7 +184,7 @@ class _Model:
         act, tgt, mass = act[keep], tgt[keep], mass[keep]
         O = m.O
         counts = np.diff(O.indptr)[tgt]
-        j = gather_rows(O.indptr, np.arange(O.nnz), tgt)
+        j = structure.gather_rows(O.indptr, np.arange(O.nnz), tgt)
         rep = np.repeat(np.arange(tgt.size), counts)
         z = O.indices[j].astype(np.int64)
         w = mass[rep] * O.data[j]
@@ -579,7 +582,8 @@ class BeliefSearch:
             path.append(n)
             on_path.add(n)
             acts, r, kap, kap_lo, pair, dst, w = self.succ[n]
-            # the action best for the optimistic bound (upper of Pmax, lower of Pmin), then the successor with the largest weighted gap;
+            # the action best for the optimistic bound (upper of Pmax, lower of Pmin), then the successor
+            # with the largest weighted gap;
             # successors already on the trial are skipped (a belief loop would hold the trial
             # forever: its upper bound falls only when the graph solve deflates it)
             score = w * (self.U.data[dst] - self.L.data[dst])
@@ -714,7 +718,8 @@ class BeliefSearch:
         return SearchResult(lower=float(self.L.data[0]), upper=float(self.U.data[0]), nodes=len(self.nidx),
                             expanded=int(self.expanded.view().sum()), trials=self.trials, solves=self.solves,
                             iterations=self.iterations, alphas=self.alphas.n, complete=self._closed(),
-                            stopped=stopped, grid_resolution=self.grid_resolution, mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
+                            stopped=stopped, grid_resolution=self.grid_resolution,
+                            mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
                             seconds=time.monotonic() - t0, rounding=self.rounding())
 
     def _closed(self) -> bool:
@@ -748,7 +753,8 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
     Pair i (node ``pair_src[i]``, action ``pair_act[i]`` < A) moves to node ``e_dst[j]`` with
     weight ``e_w[j]`` for its edges ``e_pair == i``, to a goal with ``gain[i]`` and to a sink with
     ``lost[i]`` (the mass moved into ``no``, computed as such: a complement ``1 - sum`` would turn
-    rounding noise into leaks that hide end components from the deflation); each node of ``front`` (no pairs) moves to the goal with ``front_value[n]``.  The
+    rounding noise into leaks that hide end components from the deflation); each node of ``front``
+    (no pairs) moves to the goal with ``front_value[n]``.  The
     result's ``lower`` / ``upper`` (N + 2,) bound the least fixpoint (the value of reaching the
     goal) at every node, both sound whenever the iteration stops
     (:func:`pctl_varpomdp.checking.mdp.unbounded_until`)."""
