@@ -170,3 +170,12 @@ def test_cli_target_width_stops_early_with_a_note():
     prop = json.loads(out.stdout)["properties"][0]
     assert prop["lower"] <= 0.5 <= prop["upper"]
     assert prop["details"]["stopped"] == ["target width reached"]
+
+
+def test_memory_limit_stops_with_a_wider_sound_bracket_and_a_note():
+    model = load_model(MODELS / "crypt3.drn")
+    full = check(model, 'Pmax=? [ F<=30 "goal" ]')
+    tight = check(model, 'Pmax=? [ F<=30 "goal" ]', memory_limit=1)     # below this process's own size
+    assert tight.error is None
+    assert tight.lower <= full.lower + 1e-9 and full.upper <= tight.upper + 1e-9
+    assert any("memory limit" in n for n in tight.notes)

@@ -313,12 +313,17 @@ class BeliefSearch:
         c = np.where(part.yes, 1.0, np.where(part.no, 0.0, side))
         self.corner = c
         self.corner_k = None
-        if horizon is not None:
+        self.flat_corner = c if self.maximize else part.yes.astype(float)
+        # the (k+1, S) table only when it fits an eighth of the memory budget; else one row for all k
+        # (Pmax: the unbounded values, V_k <= V; Pmin: 1 on yes, 0 elsewhere, V_k >= 0)
+        if horizon is not None and (int(horizon) + 1) * c.size * 8 <= self.budget.memory_limit * 2 ** 20 / 8:
             seq = mdp.bounded_until_sequence(model, part, int(horizon), maximize=self.maximize)
             self.corner_k = np.minimum(seq, c[None, :]) if self.maximize else seq
 
     def _c(self, k: int) -> np.ndarray:
-        return self.corner if k == UNBOUNDED else self.corner_k[k]
+        if k == UNBOUNDED:
+            return self.corner
+        return self.flat_corner if self.corner_k is None else self.corner_k[k]
 
     def _avail(self, idx: np.ndarray) -> np.ndarray:
         return self.m.enabled[idx].all(0)
