@@ -187,6 +187,9 @@ class _Reader:
             arr = self._coordinates(raw, name) if isinstance(raw, dict) else np.array(raw, dtype=dtype)
         except (TypeError, ValueError):
             raise self.fail(name, "not a rectangular array of numbers") from None
+        if arr.size == 0 and arr.ndim < len(shape):
+            # JSON keeps no shape for an empty array (an order-0 model's lags and history): restore it
+            arr = np.zeros(tuple(0 if d is None else d for d in shape), dtype=dtype)
         want = tuple(arr.shape[i] if d is None else d for i, d in enumerate(shape)) if arr.ndim == len(shape) else shape
         if arr.shape != want:
             dims = ", ".join("?" if d is None else str(d) for d in shape)

@@ -98,3 +98,24 @@ def test_non_finite_and_non_json_files(documents, tmp_path):
         read_controller(junk)
     with pytest.raises(ControllerError, match="cannot read"):
         read_controller(tmp_path / "missing.json")
+
+
+def test_an_order_zero_var_controller_round_trips(tmp_path):
+    """Lags (S, 0, n, n) and history (0, n) are empty: JSON keeps no shape for them, the reader restores it."""
+    import scipy.sparse as sp
+
+    from pctl_varpomdp.controller import Controller
+    from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+
+    T = np.array([[0.5, 0.5], [0.0, 1.0]])
+    model = VarPomdp(states=("a", "b"), actions=("go", "wait"), transitions=(sp.csr_array(T), sp.csr_array(np.eye(2))),
+                     labels={"goal": np.array([False, True])}, initial_belief=np.array([1.0, 0.0]),
+                     observations=ObservationModel(np.zeros((2, 0, 1, 1)), np.array([[0.0], [2.0]]), np.ones((2, 1, 1))))
+    spec = synthesize(model, 'Pmax=? [ F<=2 "goal" ]', episodes=200).spec
+    write_controller(spec, tmp_path / "c.json")
+    c = Controller.load(tmp_path / "c.json")
+    assert c.spec.lags.shape == (2, 0, 1, 1) and c.spec.initial_history.shape == (0, 1)
+    c.reset()
+    assert c.act() == "go"
+    c.observe([2.0])
+    assert c.belief[1] > 0.8
