@@ -70,3 +70,33 @@ def test_discrete_certificate_contains_the_value(model, optimum, k):
        st.sampled_from(["max", "min"]), st.integers(1, 3))
 def test_observable_certificate_contains_the_value(model, optimum, k):
     _holds(model, f'P{optimum}=? [ "safe" U<={k} "goal" ]', "observable")
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(varpomdps(num_states=(2, 3), num_actions=(1, 2), order=(0, 2), dim=(1, 2), observable=False,
+                 labels=("goal",)),
+       st.sampled_from(["max", "min"]), st.integers(1, 3))
+def test_var_controllers_round_trip_and_their_runtime_stays_in_the_certificate(tmp_path_factory, model, optimum, k):
+    """Random small VAR-POMDPs (point and interval, AR order 0-2): the written file reloads to the same
+    controller, and runtime episodes on the point model land inside the certificate."""
+    from pctl_varpomdp.controller import write_controller
+    from pctl_varpomdp.controller.evaluation import runtime_successes
+
+    prop = f'P{optimum}=? [ F<={k} "goal" ]'
+    try:
+        res = synthesize(model, prop, episodes=600, belief_points=8, samples=16)
+    except CheckError as err:
+        assert "no controller" in str(err)
+        return
+    path = tmp_path_factory.mktemp("c") / "c.json"
+    write_controller(res.spec, path)
+    again = Controller.load(path).spec
+    for a, b in zip(res.spec.alphas, again.alphas):
+        np.testing.assert_array_equal(a, b)
+    cert = res.spec.certificate
+    assert 0.0 <= cert.lower <= cert.upper <= 1.0
+    n = 800
+    rate = runtime_successes(np.random.default_rng(1), res.spec, model,
+                             until_query(model, prop, require_optimum=True), n) / n
+    slack = 5 * np.sqrt(0.25 / n)
+    assert cert.lower - slack <= rate <= cert.upper + slack
