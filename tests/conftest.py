@@ -1,12 +1,16 @@
-"""Fixtures shared by the whole suite: small models built in code.
+"""Fixtures shared by the whole suite: small models built in code, and the CLI in a subprocess.
 
 ``paper_mdp`` / ``paper_pomdp`` are the paper's three-state example without and
 with an AR(1) observation model; ``random_mdp``, ``sample_inside`` and
 ``permuted`` are model factories (session-scoped, so hypothesis tests can use
-them: every model is a frozen value).
+them: every model is a frozen value).  ``run_cli(*args)`` runs
+``python -m pctl_varpomdp.cli ARGS`` as a user would.
 """
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -124,3 +128,18 @@ def sample_inside():
 def permuted():
     """``permuted(model, perm)``: the same model with states reordered and renamed."""
     return _permuted
+
+
+def _run_cli(*args, cwd=None, timeout: float = 300, input: str | None = None) -> subprocess.CompletedProcess:
+    """``pctl-varpomdp ARGS`` in a fresh interpreter (text output captured, any exit status); a
+    traceback on stderr fails the test, since every error must reach the user as one message."""
+    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=timeout, input=input)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    return proc
+
+
+@pytest.fixture(scope="session")
+def run_cli():
+    """``run_cli(*args, cwd=None, timeout=300, input=None)`` -> ``subprocess.CompletedProcess``."""
+    return _run_cli

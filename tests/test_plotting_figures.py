@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -150,13 +148,9 @@ def test_step_bound_rewrite():
         with_step_bound(ast.ProbQuery("max", ast.Next(ast.Label("a"))), 2)
 
 
-def test_check_plot_writes_the_sweep(tmp_path):
+def test_check_plot_writes_the_sweep(run_cli, tmp_path):
     out = tmp_path / "sweep.png"
-    proc = subprocess.run(
-        [sys.executable, "-m", "pctl_varpomdp.cli", "check", str(SPECS / "operators" / "mdp.json"),
-         'P<=0.3 [ F<=4 "crash" ]', "--plot", str(out), "--quiet"],
-        capture_output=True, text=True, timeout=120,
-    )
+    proc = run_cli("check", SPECS / "operators" / "mdp.json", 'P<=0.3 [ F<=4 "crash" ]', "--plot", out, "--quiet")
     assert proc.returncode == 1, proc.stderr  # violated at k = 4
     img = imread(out)
     assert img.shape[0] > 300

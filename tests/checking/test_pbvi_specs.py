@@ -1,8 +1,6 @@
 """The paper's example with a three-dimensional AR observation model, through the CLI and the API."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,9 +16,8 @@ def test_model_file_documents_its_observation_model():
     assert "three-dimensional" in obj["metadata"]["description"]
 
 
-def test_cli_expectations_hold_and_bracket_is_certified():
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODEL), str(PROPS), "--json",
-                           "--expect", "--seed", "3"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+def test_cli_expectations_hold_and_bracket_is_certified(run_cli):
+    proc = run_cli("check", MODEL, PROPS, "--json", "--expect", "--seed", "3", cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
     first = doc["properties"][0]

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -16,11 +14,6 @@ from pctl_varpomdp.model.io import save_model
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 
 
-def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
-
-
 @pytest.fixture(scope="module")
 def mdp_file(paper_mdp, tmp_path_factory):
     path = tmp_path_factory.mktemp("models") / "paper-mdp.json"
@@ -28,14 +21,14 @@ def mdp_file(paper_mdp, tmp_path_factory):
     return path
 
 
-def test_exit_statuses(mdp_file):
+def test_exit_statuses(run_cli, mdp_file):
     props = ('"ok": P<=0.7 [ F<=4 "Fail" ]; "q": Pmax=? [ F<=4 "Fail" ];')
-    assert run(mdp_file, props).returncode == 0
-    bad = run(mdp_file, props + ' "bad": P<=0.5 [ F<=4 "Fail" ];')
+    assert run_cli("check", mdp_file, props).returncode == 0
+    bad = run_cli("check", mdp_file, props + ' "bad": P<=0.5 [ F<=4 "Fail" ];')
     assert bad.returncode == 1 and "violated" in bad.stdout
-    unknown = run(SPECS / "paper-example-mdp.json", 'P<=0.7 [ F<=4 "Fail" ]')  # interval bracket straddles 0.7
+    unknown = run_cli("check", SPECS / "paper-example-mdp.json", 'P<=0.7 [ F<=4 "Fail" ]')  # interval bracket straddles 0.7
     assert unknown.returncode == 3 and "unknown" in unknown.stdout
-    errored = run(mdp_file, props + ' "amb": P=? [ F<=4 "Fail" ];')
+    errored = run_cli("check", mdp_file, props + ' "amb": P=? [ F<=4 "Fail" ];')
     assert errored.returncode == 2 and "ambiguous" in errored.stdout
 
 
@@ -46,15 +39,15 @@ def test_exit_statuses(mdp_file):
     ((None, 'Pmax=? [ F "Fail" ]', "--const", "H"), "NAME=VALUE"),
     ((None, 'Pmax=? [ F "Fail" ]', "--confidence", "1.5"), "confidence"),
 ])
-def test_bad_input_exits_2_without_traceback(mdp_file, args, needle):
+def test_bad_input_exits_2_without_traceback(run_cli, mdp_file, args, needle):
     args = tuple(mdp_file if a is None else a for a in args)
-    res = run(*args)
+    res = run_cli("check", *args)
     assert res.returncode == 2
     assert needle in res.stderr and "Traceback" not in res.stderr
 
 
-def test_json_document_keys_and_constants(mdp_file):
-    res = run(mdp_file, 'const int H; "a": Pmax=? [ F<=H "Fail" ]; "b": P>=0.3 [ F<=H "Fail" ];', "--json",
+def test_json_document_keys_and_constants(run_cli, mdp_file):
+    res = run_cli("check", mdp_file, 'const int H; "a": Pmax=? [ F<=H "Fail" ]; "b": P>=0.3 [ F<=H "Fail" ];', "--json",
               "--const", "H=4")
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
@@ -66,25 +59,25 @@ def test_json_document_keys_and_constants(mdp_file):
     assert b["verdict"] == "satisfied" and b["quantity"] == "min" and b["partition"]["yes"] == ["s2"]
 
 
-def test_expect_pass_and_fail(mdp_file, tmp_path):
+def test_expect_pass_and_fail(run_cli, mdp_file, tmp_path):
     good = tmp_path / "good.pctl"
     good.write_text('const int H = 4;\n// RESULT: false\nP<=0.5 [ F<=H "Fail" ];\n// RESULT: 0.6839\n'
                     'Pmax=? [ F<=H "Fail" ];\n// RESULT: [0.3,0.35]\nPmin=? [ F<=H "Fail" ];\n'
                     '// RESULT: Error:ambiguous\nP=? [ F<=H "Fail" ];\n')
-    res = run(mdp_file, good, "--expect")
+    res = run_cli("check", mdp_file, good, "--expect")
     assert res.returncode == 0, res.stdout + res.stderr  # a violated verdict and an error are both expected
     wrong = tmp_path / "wrong.pctl"
     wrong.write_text(good.read_text().replace("RESULT: 0.6839", "RESULT: 0.7"))
-    res = run(mdp_file, wrong, "--expect")
+    res = run_cli("check", mdp_file, wrong, "--expect")
     assert res.returncode == 1
     assert "expected 0.7" in res.stdout and "0.6839" in res.stdout
 
 
-def test_pomdp_json_is_reproducible_and_policy_written(tmp_path):
+def test_pomdp_json_is_reproducible_and_policy_written(run_cli, tmp_path):
     model = SPECS / "paper-example.json"
     args = (model, 'P<=0.5 [ true U<=4 "Fail" ]', "--json", "--seed", "3", "--episodes", "1000",
             "--belief-points", "16", "--samples", "50", "--quiet")
-    first, second = run(*args), run(*args, "--policy", tmp_path / "policy.json")
+    first, second = run_cli("check", *args), run_cli("check", *args, "--policy", tmp_path / "policy.json")
     # byte-identical but for the wall time of each property
     timeless = [re.sub(r'"seconds": [0-9.e-]+', '"seconds": 0', r.stdout) for r in (first, second)]
     assert first.returncode == 1 and timeless[0] == timeless[1] and '"seconds"' in first.stdout

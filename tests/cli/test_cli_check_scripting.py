@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +14,6 @@ from pctl_varpomdp.model.io import save_model
 from pctl_varpomdp.model.varpomdp import VarPomdp
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
-
-
-def cli(*args):
-    return subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=300)
 
 
 @pytest.fixture(scope="module")
@@ -37,37 +30,37 @@ def learned_file(tmp_path_factory):
     return path
 
 
-def test_version():
-    out = cli("--version")
+def test_version(run_cli):
+    out = run_cli("--version")
     assert out.returncode == 0 and re.fullmatch(r"pctl-varpomdp \d+\.\d+\.\d+\n", out.stdout)
 
 
-def test_model_delta_enters_every_confidence_and_the_joint_line(learned_file):
+def test_model_delta_enters_every_confidence_and_the_joint_line(run_cli, learned_file):
     props = '"a": P>=0.1 [ F "g" ]; "b": P<=0.9 [ F<=3 "g" ]; "q": Pmax=? [ F "g" ];'
-    doc = json.loads(cli("check", learned_file, props, "--json").stdout)
+    doc = json.loads(run_cli("check", learned_file, props, "--json").stdout)
     assert doc["model_delta"] == 0.2 and doc["joint_confidence"] == pytest.approx(0.8)
     assert any("initial belief" in c and "estimate" in c for c in doc["conditional_on"])
     for p in doc["properties"]:
         assert p["details"]["model_delta"] == 0.2 and p["details"]["check_delta"] == 0.0
         assert p["confidence"] == pytest.approx(0.8) and p["seconds"] >= 0.0
-    table = cli("check", learned_file, props).stdout
+    table = run_cli("check", learned_file, props).stdout
     assert table.count("model delta 0.2") == 1                       # said once per file, not per row
     assert "conditional on its segmentation (the modes as segmented) and on its initial belief" in table
     assert "all 3 verdicts and brackets hold together with probability >= 0.8" in table
     assert any(line.startswith("name") and "seconds" in line for line in table.splitlines())
 
 
-def test_expect_without_any_result_exits_2(learned_file, tmp_path):
+def test_expect_without_any_result_exits_2(run_cli, learned_file, tmp_path):
     bare = tmp_path / "bare.pctl"
     bare.write_text('P>=0.1 [ F "g" ];\n')
-    out = cli("check", learned_file, bare, "--expect")
+    out = run_cli("check", learned_file, bare, "--expect")
     assert out.returncode == 2 and "no property" in out.stderr and "RESULT" in out.stderr
 
 
-def test_json_expect_carries_each_expectation(learned_file, tmp_path):
+def test_json_expect_carries_each_expectation(run_cli, learned_file, tmp_path):
     f = tmp_path / "e.pctl"
     f.write_text('// RESULT: true\n"a": P>=0.1 [ F "g" ];\n"b": Pmax=? [ F "g" ];\n// RESULT: 0\n"c": Pmax=? [ X "f" ];\n')
-    out = cli("check", learned_file, f, "--expect", "--json")
+    out = run_cli("check", learned_file, f, "--expect", "--json")
     doc = json.loads(out.stdout)
     a, b, c = doc["properties"]
     assert a["expectation"] == {"expected": "true", "passed": True, "got": a["expectation"]["got"]}
@@ -86,19 +79,19 @@ def test_relative_tolerance_does_not_pass_zero_for_a_small_value():
     assert holds(ExpectedValue(0.0), CheckResult(name=None, formula="f", lower=0.0, upper=1e-7))
 
 
-def test_unchecked_property_is_reported_on_stderr_too(learned_file):
-    out = cli("check", learned_file, '"ok": P>=0.1 [ F "g" ]; "bad": Pmax=? [ F "nolabel" ];')
+def test_unchecked_property_is_reported_on_stderr_too(run_cli, learned_file):
+    out = run_cli("check", learned_file, '"ok": P>=0.1 [ F "g" ]; "bad": Pmax=? [ F "nolabel" ];')
     assert out.returncode == 2
     assert "property bad" in out.stderr and '"nolabel"' in out.stderr and "ok" in out.stdout
 
 
-def test_missing_property_file_is_named_as_one(learned_file):
-    out = cli("check", learned_file, "props.txt")
+def test_missing_property_file_is_named_as_one(run_cli, learned_file):
+    out = run_cli("check", learned_file, "props.txt")
     assert out.returncode == 2 and "property file props.txt not found" in out.stderr
 
 
-def test_error_bound_model_is_shown_where_an_error_bound_is_printed():
-    out = cli("check", SPECS / "paper-example.json", 'P<=0.5 [ true U<=4 "Fail" ]', "--episodes", "500",
+def test_error_bound_model_is_shown_where_an_error_bound_is_printed(run_cli):
+    out = run_cli("check", SPECS / "paper-example.json", 'P<=0.5 [ true U<=4 "Fail" ]', "--episodes", "500",
               "--belief-points", "8", "--samples", "20")
     assert out.returncode == 1
     assert "error_bound is relative to the" in out.stdout
@@ -108,19 +101,19 @@ def test_error_bound_model_is_shown_where_an_error_bound_is_printed():
     ("--interval-policy", "everything", "invalid choice"), ("--unbounded-horizon", "0", "--unbounded-horizon"),
     ("--belief-sources", "nowhere", "--belief-sources"), ("--seed", "-1", "--seed"),
 ])
-def test_every_check_setting_is_a_validated_flag(learned_file, flag, value, needle):
-    out = cli("check", learned_file, 'P>=0.1 [ F "g" ]', flag, value)
+def test_every_check_setting_is_a_validated_flag(run_cli, learned_file, flag, value, needle):
+    out = run_cli("check", learned_file, 'P>=0.1 [ F "g" ]', flag, value)
     assert out.returncode == 2 and needle in out.stderr and "Traceback" not in out.stderr
 
 
-def test_user_beliefs_from_a_file(tmp_path):
+def test_user_beliefs_from_a_file(run_cli, tmp_path):
     rows = tmp_path / "beliefs.csv"
     rows.write_text("0.5,0.5,0\n1,0,0\n")
-    out = cli("check", SPECS / "paper-example.json", 'Pmax=? [ F<=3 "Fail" ]', "--user-beliefs", rows,
+    out = run_cli("check", SPECS / "paper-example.json", 'Pmax=? [ F<=3 "Fail" ]', "--user-beliefs", rows,
               "--episodes", "300", "--belief-points", "4", "--samples", "10", "--unbounded-horizon", "5",
               "--interval-policy", "point", "--json")
     assert out.returncode == 0, out.stderr
     bad = tmp_path / "bad.csv"
     bad.write_text("0.5,0.5\n")
-    out = cli("check", SPECS / "paper-example.json", 'Pmax=? [ F<=3 "Fail" ]', "--user-beliefs", bad)
+    out = run_cli("check", SPECS / "paper-example.json", 'Pmax=? [ F<=3 "Fail" ]', "--user-beliefs", bad)
     assert out.returncode == 2 and "user_beliefs" in out.stdout + out.stderr

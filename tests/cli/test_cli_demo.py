@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 from pctl_varpomdp.examples import driving
 from pctl_varpomdp.logic import parse_properties
 from pctl_varpomdp.model.io import load_model
 
 
-def test_demo_json_report(tmp_path):
+def test_demo_json_report(run_cli, tmp_path):
     # 40 iterations: a model of a few modes (10 give ~16, whose exhaustive blind searches dominate the run)
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "40", "--chains", "1",
+    cmd = ["demo", "--iterations", "40", "--chains", "1",
            "--seed", "3", "--episodes", "200", "--more-data", "10", "--json", "--out", str(tmp_path)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    proc = run_cli(*cmd)
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     names = [p.name for p in parse_properties(driving.DRIVING_PCTL).properties]
@@ -44,10 +42,10 @@ def test_demo_json_report(tmp_path):
     assert (tmp_path / "segmentation.json").exists() and (tmp_path / "data" / "truth.json").exists()
 
 
-def test_demo_text_report_sections():
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "5", "--chains", "1",
+def test_demo_text_report_sections(run_cli):
+    cmd = ["demo", "--iterations", "5", "--chains", "1",
            "--episodes", "100", "--more-data", "0", "--quiet"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    proc = run_cli(*cmd)
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     for fragment in ("modes: sampler", "Hamming distance", "true 4", "labels (majority overlap with the ground truth)",
@@ -60,16 +58,15 @@ def test_demo_text_report_sections():
     assert proc.stderr == ""
 
 
-def test_demo_rejects_bad_options():
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--iterations", "0"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+def test_demo_rejects_bad_options(run_cli):
+    cmd = ["demo", "--iterations", "0"]
+    proc = run_cli(*cmd)
     assert proc.returncode == 2 and "--iterations" in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_demo_out_that_cannot_be_created_is_a_usage_error(tmp_path):
+def test_demo_out_that_cannot_be_created_is_a_usage_error(run_cli, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "demo", "--out", str(blocker / "sub"),
-                           "--iterations", "2", "--quiet"], capture_output=True, text=True, timeout=120)
+    proc = run_cli("demo", "--out", blocker / "sub", "--iterations", "2", "--quiet")
     assert proc.returncode == 2
     assert "--out" in proc.stderr and "Traceback" not in proc.stderr

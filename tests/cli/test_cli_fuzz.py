@@ -143,17 +143,15 @@ def test_bad_arguments_exit_2_with_one_message(files):
     (["info", "{d}/deep.json"], "too deep"),
     (["check", "{m}", "P>=1 [ F \"goal\" ]", "--seed", "-5"], "--seed"),
 ])
-def test_real_processes_exit_2_without_traceback(files, argv, words):
+def test_real_processes_exit_2_without_traceback(run_cli, files, argv, words):
     argv = [a.format(m=MDP, d=files) for a in argv]
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", *argv], capture_output=True, text=True,
-                          timeout=300)
+    proc = run_cli(*argv)
     assert proc.returncode == 2
     assert words in proc.stderr and "Traceback" not in proc.stderr
     assert len([line for line in proc.stderr.splitlines() if "error:" in line]) == 1
 
 
-def test_huge_seed_is_accepted(files):
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MDP), PROPS, "--seed",
-                           str(10 ** 30), "--json"], capture_output=True, text=True, timeout=300)
+def test_huge_seed_is_accepted(run_cli, files):
+    proc = run_cli("check", MDP, PROPS, "--seed", 10 ** 30, "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["properties"][0]["estimate"] is not None

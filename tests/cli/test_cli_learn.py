@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 
@@ -12,15 +10,15 @@ from pctl_varpomdp.examples import driving
 from pctl_varpomdp.model.io import load_model, validate_model
 
 
-def test_learn_writes_a_valid_interval_model_and_segmentation(tmp_path):
+def test_learn_writes_a_valid_interval_model_and_segmentation(run_cli, tmp_path):
     sc = driving.default_scenario()
     demos = driving.simulate(sc, (150, 150), rng=np.random.default_rng(3))
     paths = [str(p) for p in driving.write_demonstrations(demos, tmp_path, sc)]
     out, seg = tmp_path / "m.json", tmp_path / "seg.json"
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1", "--out", str(out),
+    cmd = ["learn", *paths, "--order", "1", "--out", str(out),
            "--segmentation", str(seg), "--iterations", "15", "--chains", "1", "--seed", "1",
            "--action-column", "action", "--label", "first=m0", "--delta", "0.05"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    proc = run_cli(*cmd)
     assert proc.returncode == 0, proc.stderr
     assert "learned" in proc.stdout and "modes" in proc.stdout and "wrote" in proc.stdout
     model = load_model(out)
@@ -44,7 +42,7 @@ def test_learn_writes_a_valid_interval_model_and_segmentation(tmp_path):
     assert counted == total == 2 * 148
 
 
-def test_learn_plot_writes_png(tmp_path):
+def test_learn_plot_writes_png(run_cli, tmp_path):
     import pytest
 
     pytest.importorskip("matplotlib")
@@ -52,11 +50,11 @@ def test_learn_plot_writes_png(tmp_path):
     demos = driving.simulate(sc, (80,), rng=np.random.default_rng(4))
     paths = [str(p) for p in driving.write_demonstrations(demos, tmp_path, sc)]
     png = tmp_path / "seg.png"
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1", "--out",
+    cmd = ["learn", *paths, "--order", "1", "--out",
            str(tmp_path / "m.json"), "--iterations", "5", "--chains", "1", "--plot", str(png), "--quiet"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    proc = run_cli(*cmd)
     # without --action-column the action names are bad observations, and the message says what to do
     assert proc.returncode == 2 and "pass --action-column action" in proc.stderr
-    proc = subprocess.run(cmd + ["--action-column", "action"], capture_output=True, text=True, timeout=300)
+    proc = run_cli(*cmd + ["--action-column", "action"])
     assert proc.returncode == 0, proc.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -20,11 +18,8 @@ def _good(path, header=True):
     return str(path)
 
 
-def _learn(tmp_path, *args):
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *args, "--quiet"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=120)
-    assert "Traceback" not in proc.stderr
-    return proc
+def _learn(run_cli, tmp_path, *args):
+    return run_cli("learn", *args, "--quiet", cwd=tmp_path, timeout=120)
 
 
 # options rejected before any data is read or any sampling starts (one subprocess each)
@@ -42,12 +37,12 @@ OPTION_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(OPTION_CASES))
-def test_bad_options_exit_2_before_sampling(tmp_path, case):
+def test_bad_options_exit_2_before_sampling(run_cli, tmp_path, case):
     extra, fragment = OPTION_CASES[case]
     (tmp_path / "sub.json").mkdir()
     data = _good(tmp_path / "a.csv")
     args = [data, "--order", "1", "--out", "m.json", *extra]
-    proc = _learn(tmp_path, *args)
+    proc = _learn(run_cli, tmp_path, *args)
     assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
     assert proc.stderr.count("error:") == 1 and not (tmp_path / "m.json").exists()
 

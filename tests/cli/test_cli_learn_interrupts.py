@@ -18,7 +18,7 @@ from pctl_varpomdp.model.io import load_model
 from tests.processes import HAVE_PROC, still_alive, wait_for_children
 
 DATA = sorted(str(p) for p in (Path(__file__).resolve().parents[2] / "specs" / "driving").glob("demo_*.csv"))[:2]
-LEARN = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *DATA, "--order", "1", "--action-column", "action",
+LEARN = ["learn", *DATA, "--order", "1", "--action-column", "action",
          "--out", "model.json", "--segmentation", "seg.json"]
 
 
@@ -26,7 +26,8 @@ LEARN = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *DATA, "--order", "
 @pytest.mark.parametrize("how, status", [("SIGINT to the group", 130), ("SIGTERM to the process", 143)])
 def test_interrupted_learn_writes_the_best_sample_so_far(tmp_path, how, status):
     (tmp_path / "model.json").write_text("previous\n")
-    proc = subprocess.Popen(LEARN + ["--iterations", "100000", "--chains", "2", "--max-time", "600"],
+    proc = subprocess.Popen([sys.executable, "-m", "pctl_varpomdp.cli", *LEARN, "--iterations", "100000",
+                             "--chains", "2", "--max-time", "600"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
                             start_new_session=True)
     workers = wait_for_children(proc, 2)
@@ -49,24 +50,23 @@ def test_interrupted_learn_writes_the_best_sample_so_far(tmp_path, how, status):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model.json", "seg.json"]    # no temporary files
 
 
-def test_max_time_is_noted_in_the_model(tmp_path):
-    proc = subprocess.run(LEARN + ["--iterations", "100000", "--chains", "1", "--max-time", "1.5", "--quiet"],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+def test_max_time_is_noted_in_the_model(run_cli, tmp_path):
+    proc = run_cli(*LEARN + ["--iterations", "100000", "--chains", "1", "--max-time", "1.5", "--quiet"], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "warning: max_time=1.5 s reached" in proc.stderr
     notes = load_model(tmp_path / "model.json").metadata["notes"]
     assert any("max_time=1.5 s reached" in n for n in notes)
 
 
-def test_plot_runs_one_sampler_and_the_baseline_only_when_asked(tmp_path):
+def test_plot_runs_one_sampler_and_the_baseline_only_when_asked(run_cli, tmp_path):
     pytest.importorskip("matplotlib")
     base = LEARN + ["--iterations", "4", "--chains", "1", "--plot", "seg.png"]
-    one = subprocess.run(base, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    one = run_cli(*base, cwd=tmp_path)
     assert one.returncode == 0, one.stderr
     assert one.stderr.count("chain 0: iteration 4/4") == 1
     assert (tmp_path / "seg.png").read_bytes()[:4] == b"\x89PNG"
-    two = subprocess.run(base + ["--plot-baseline"], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    two = run_cli(*base + ["--plot-baseline"], cwd=tmp_path)
     assert two.returncode == 0, two.stderr
     assert two.stderr.count("chain 0: iteration 4/4") == 2
-    alone = subprocess.run(LEARN + ["--plot-baseline"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    alone = run_cli(*LEARN + ["--plot-baseline"], cwd=tmp_path)
     assert alone.returncode == 2 and "give --plot FILE.png too" in alone.stderr

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 
 import numpy as np
 
@@ -12,28 +10,28 @@ from pctl_varpomdp.learning import diagnostics
 from pctl_varpomdp.model.io import load_model
 
 
-def _learn(tmp_path, iterations):
+def _learn(run_cli, tmp_path, iterations):
     sc = driving.default_scenario()
     demos = driving.simulate(sc, (120, 120), rng=np.random.default_rng(3))
     paths = [str(p) for p in driving.write_demonstrations(demos, tmp_path, sc)]
     out = tmp_path / "m.json"
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1", "--out", str(out),
+    cmd = ["learn", *paths, "--order", "1", "--out", str(out),
            "--iterations", str(iterations), "--chains", "2", "--seed", "1", "--action-column", "action"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    proc = run_cli(*cmd)
     assert proc.returncode == 0, proc.stderr
     return proc.stdout, load_model(out).metadata["diagnostics"]
 
 
-def test_short_run_warns_and_never_prints_nan(tmp_path):
-    out, diag = _learn(tmp_path, 20)
+def test_short_run_warns_and_never_prints_nan(run_cli, tmp_path):
+    out, diag = _learn(run_cli, tmp_path, 20)
     assert "nan" not in out.lower()
     assert diag["warnings"] and all(f"warning: {w}" in out for w in diag["warnings"])
     assert any("effective sample size of log_prob" in w or "R-hat of log_prob" in w for w in diag["warnings"])
     assert diag["thresholds"] == {"rhat_max": 1.1, "ess_min": 50.0}
 
 
-def test_too_few_draws_say_why_the_diagnostics_are_undefined(tmp_path):
-    out, diag = _learn(tmp_path, 4)
+def test_too_few_draws_say_why_the_diagnostics_are_undefined(run_cli, tmp_path):
+    out, diag = _learn(run_cli, tmp_path, 4)
     assert "nan" not in out.lower()
     assert diag["rhat"]["log_prob"] is None and diag["ess"]["log_prob"] is None
     assert "post-burn-in draws per chain" in diag["undefined"]["log_prob"]

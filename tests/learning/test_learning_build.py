@@ -168,7 +168,7 @@ def test_merge_small_modes_reassigns_whole_runs_to_the_best_mode():
     np.testing.assert_allclose(res.offsets, offsets[:2])
 
 
-def test_learn_with_given_segmentation(tmp_path):
+def test_learn_with_given_segmentation(run_cli, tmp_path):
     import subprocess
     import sys
 
@@ -180,10 +180,10 @@ def test_learn_with_given_segmentation(tmp_path):
     seg = make_segmentation([np.r_[-1, d.modes[1:]] for d in demos], paths, num_modes=4)
     write_segmentation(seg, tmp_path / "given.json")
     out = tmp_path / "m.json"
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1", "--out", str(out),
+    cmd = ["learn", *paths, "--order", "1", "--out", str(out),
            "--given-segmentation", str(tmp_path / "given.json"), "--action-column", "action",
            "--label", "off_lane=3"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    proc = run_cli(*cmd)
     assert proc.returncode == 0, proc.stderr
     model = load_model(out)
     assert model.num_states == 4 and model.labels["off_lane"].tolist() == [False, False, False, True]
@@ -193,5 +193,5 @@ def test_learn_with_given_segmentation(tmp_path):
     bad = make_segmentation([np.r_[-1, d.modes[1:-1]] for d in demos], paths, num_modes=4)
     write_segmentation(bad, tmp_path / "bad.json")
     cmd[cmd.index(str(tmp_path / "given.json"))] = str(tmp_path / "bad.json")
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    proc = run_cli(*cmd)
     assert proc.returncode == 2 and "has 299 modes" in proc.stderr and "Traceback" not in proc.stderr

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -62,10 +60,8 @@ def test_constant_channel_dropped_with_warning(tmp_path):
     assert d.series[0].shape == (6, 2) and "constant" in d.warnings[0]
 
 
-def _cli_learn(paths, *extra, cwd):
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1",
-           "--out", str(cwd / "m.json"), "--quiet", *extra]
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, timeout=120)
+def _cli_learn(run_cli, paths, *extra, cwd):
+    return run_cli("learn", *paths, "--order", "1", "--out", cwd / "m.json", "--quiet", *extra, cwd=cwd, timeout=120)
 
 
 BAD_CASES = {
@@ -82,7 +78,7 @@ BAD_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(BAD_CASES))
-def test_bad_data_exits_2_naming_file_and_row(tmp_path, case):
+def test_bad_data_exits_2_naming_file_and_row(run_cli, tmp_path, case):
     rows, action, fragments = BAD_CASES[case]
     path = _csv(tmp_path / f"{case}.csv", rows)
     with pytest.raises(DataError) as info:  # the library error, in-process
@@ -90,42 +86,42 @@ def test_bad_data_exits_2_naming_file_and_row(tmp_path, case):
     for fragment in fragments + [f"{case}.csv"]:
         assert fragment in str(info.value)
     extra = ["--action-column", action] if action else []
-    proc = _cli_learn([path], *extra, cwd=tmp_path)
+    proc = _cli_learn(run_cli, [path], *extra, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
     assert f"{case}.csv" in proc.stderr and fragments[0] in proc.stderr
 
 
-def test_inconsistent_columns_across_files(tmp_path):
+def test_inconsistent_columns_across_files(run_cli, tmp_path):
     a = _csv(tmp_path / "a.csv", [["x", "y"]] + [[t, t * t % 5] for t in range(5)])
     b = _csv(tmp_path / "b.csv", [["x", "y", "z"]] + [[t, t % 2, t % 3] for t in range(5)])
-    proc = _cli_learn([a, b], cwd=tmp_path)
+    proc = _cli_learn(run_cli, [a, b], cwd=tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "b.csv, line 2" in proc.stderr and "3 observation columns" in proc.stderr
 
 
-def test_missing_file_and_bad_label(tmp_path):
-    proc = _cli_learn([str(tmp_path / "nope.csv")], cwd=tmp_path)
+def test_missing_file_and_bad_label(run_cli, tmp_path):
+    proc = _cli_learn(run_cli, [str(tmp_path / "nope.csv")], cwd=tmp_path)
     assert proc.returncode == 2 and "nope.csv" in proc.stderr and "Traceback" not in proc.stderr
     a = _csv(tmp_path / "a.csv", [["x", "y"]] + _good_rows(header=False, action=False))
-    proc = _cli_learn([a], "--label", "bad label", cwd=tmp_path)
+    proc = _cli_learn(run_cli, [a], "--label", "bad label", cwd=tmp_path)
     assert proc.returncode == 2 and "--label" in proc.stderr
 
 
-def test_npz_bad_data_through_the_cli(tmp_path):
+def test_npz_bad_data_through_the_cli(run_cli, tmp_path):
     path = tmp_path / "d.npz"
     good = np.random.default_rng(0).normal(size=(6, 2))
     bad = good.copy()
     bad[3, 1] = np.nan
     np.savez(path, walk=good, broken=bad)
-    proc = _cli_learn([str(path)], cwd=tmp_path)
+    proc = _cli_learn(run_cli, [str(path)], cwd=tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "d.npz:broken, row 4" in proc.stderr
     np.savez(path, walk=good, walk__actions=np.array(["a"] * 5))
-    proc = _cli_learn([str(path)], cwd=tmp_path)
+    proc = _cli_learn(run_cli, [str(path)], cwd=tmp_path)
     assert proc.returncode == 2 and "5 actions for 6 rows" in proc.stderr
     np.savez(path, walk=good)
-    proc = _cli_learn([str(path)], "--action-column", "act", cwd=tmp_path)
+    proc = _cli_learn(run_cli, [str(path)], "--action-column", "act", cwd=tmp_path)
     assert proc.returncode == 2 and "walk__actions" in proc.stderr
 
 

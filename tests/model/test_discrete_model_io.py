@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -103,11 +101,12 @@ def test_var_models_must_enable_everything():
         model_from_dict(doc)
 
 
-def test_cli_info_reports_discrete_observations(tmp_path):
+def test_cli_info_reports_discrete_observations(run_cli, tmp_path):
     path = tmp_path / "m.json"
     path.write_text(json.dumps(DOC))
-    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "info", str(path), "--json"],
-                         capture_output=True, text=True, check=True).stdout
+    proc = run_cli("info", path, "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
     info = json.loads(out)
     assert info["discrete_observations"] == 3 and info["disabled_pairs"] == 2
     assert info["deterministic_observations"] is False

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -140,15 +138,13 @@ def test_pomdp_states_sharing_an_observation_offer_the_same_labels():
     assert any(p in ("line 11", "line 15") and "same observation '0'" in m for p, m in problems), problems
 
 
-def test_cli_reads_drn_and_exits_2_on_errors(tmp_path):
+def test_cli_reads_drn_and_exits_2_on_errors(run_cli, tmp_path):
     good, bad = tmp_path / "m.drn", tmp_path / "bad.drn"
     good.write_text(MDP)
     bad.write_text(MDP.replace("\t\t2 : 0.5\n", "\t\t2 : 0.4\n"))
-    run = lambda p: subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "info", str(p)],  # noqa: E731
-                                   capture_output=True, text=True)
-    ok = run(good)
+    ok = run_cli("info", good)
     assert ok.returncode == 0 and "4 states" not in ok.stderr and "MDP" in ok.stdout
-    err = run(bad)
+    err = run_cli("info", bad)
     assert err.returncode == 2 and "line 16" in err.stderr and "Traceback" not in err.stderr
 
 
@@ -218,19 +214,17 @@ def test_mutated_files_load_or_fail_with_a_model_error():
             pass
 
 
-def test_cli_check_on_drn_files(tmp_path):
+def test_cli_check_on_drn_files(run_cli, tmp_path):
     """`check` picks the DRN reader by suffix: a Storm POMDP checks, a malformed file exits 2."""
     from pathlib import Path
 
     maze = Path(__file__).with_name("storm") / "maze_2.drn"
     props = tmp_path / "p.pctl"
     props.write_text('Pmax=? [ F<=5 "goal" ];\n')
-    ok = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(maze), str(props), "--json"],
-                        capture_output=True, text=True)
+    ok = run_cli("check", maze, props, "--json")
     assert ok.returncode == 0, ok.stderr
     bad = tmp_path / "bad.drn"
     bad.write_text(MDP.replace("\t\t3 : 0.75\n", "\t\t7 : 0.75\n"))
-    err = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(bad), str(props)],
-                         capture_output=True, text=True)
+    err = run_cli("check", bad, props)
     assert err.returncode == 2 and "line 27: target state 7 out of range" in err.stderr
     assert "Traceback" not in err.stderr

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -71,10 +69,9 @@ def test_state_names_true_do_not_trip_the_check(tmp_path):
     (json.dumps(POMDP).replace("0.7", "1" + "0" * 400, 1), "transitions.a1[0][1]"),
     (json.dumps(POMDP)[:-1] + ', "metadata": ' + "[" * 50000 + "]" * 50000 + "}", ""),
 ])
-def test_cli_info_rejects_absurd_numbers_and_nesting(tmp_path, text, where):
+def test_cli_info_rejects_absurd_numbers_and_nesting(run_cli, tmp_path, text, where):
     f = tmp_path / "m.json"
     f.write_text(text)
-    res = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "info", str(f)], capture_output=True,
-                         text=True, timeout=120)
+    res = run_cli("info", f, timeout=120)
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert where in res.stderr and "error" in res.stderr

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -94,12 +92,9 @@ def test_names_are_quoted():
     assert '"say \\"hi\\"" [label="say \\"hi\\"\\n{odd \\"label\\"}"]' in text
 
 
-def test_cli_info_dot(tmp_path):
+def test_cli_info_dot(run_cli, tmp_path):
     out = tmp_path / "model.dot"
-    proc = subprocess.run(
-        [sys.executable, "-m", "pctl_varpomdp.cli", "info", str(SPECS / "operators" / "imdp.json"), "--dot", str(out)],
-        capture_output=True, text=True, timeout=60,
-    )
+    proc = run_cli("info", SPECS / "operators" / "imdp.json", "--dot", out)
     assert proc.returncode == 0, proc.stderr
     text = out.read_text()
     assert text == to_dot(load_model(SPECS / "operators" / "imdp.json"))

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -280,11 +278,6 @@ def test_corrupted_npz_content_is_validated(tmp_path):
 
 # -- CLI ------------------------------------------------------------------------
 
-def _info(*args):
-    return subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "info", *map(str, args)],
-                          capture_output=True, text=True, timeout=60)
-
-
 def _model_file(tmp_path, base, mutation=None, name="m.json"):
     obj = copy.deepcopy(base)
     if mutation is not None:
@@ -297,35 +290,35 @@ CLI_CASES = [c for c in CASES if c[0] in {
 
 
 @pytest.mark.parametrize("base, mutate, path, text", [c[1:] for c in CLI_CASES], ids=[c[0] for c in CLI_CASES])
-def test_cli_info_reports_path(tmp_path, base, mutate, path, text):
-    proc = _info(_model_file(tmp_path, base, mutate))
+def test_cli_info_reports_path(run_cli, tmp_path, base, mutate, path, text):
+    proc = run_cli("info", _model_file(tmp_path, base, mutate))
     assert proc.returncode == 2
     assert f"{path}: " in proc.stderr and text in proc.stderr
     assert "Traceback" not in proc.stderr and proc.stdout == ""
 
 
-def test_cli_info_bad_files(tmp_path):
+def test_cli_info_bad_files(run_cli, tmp_path):
     for args, text in [((tmp_path / "absent.json",), "file not found"),
                        ((_write(tmp_path, "bad.json", "{\n  \"a\": }"),), "line 2, column 8")]:
-        proc = _info(*args)
+        proc = run_cli("info", *args)
         assert proc.returncode == 2 and text in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_cli_info_json_lists_all_problems(tmp_path):
+def test_cli_info_json_lists_all_problems(run_cli, tmp_path):
     bad = _model_file(tmp_path, POMDP, _both(_set(A1 + (2, 2), 0.93), _append(("labels", "Fail"), "s9")))
-    proc = _info(bad, "--json")
+    proc = run_cli("info", bad, "--json")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     out = json.loads(proc.stdout)
     assert out["valid"] is False
     assert {p["path"] for p in out["problems"]} == {"transitions.a1[2]", "labels.Fail[1]"}
 
 
-def test_cli_info_summary(tmp_path):
-    proc = _info(_model_file(tmp_path, MDP, _set(("delta",), 0.05)))
+def test_cli_info_summary(run_cli, tmp_path):
+    proc = run_cli("info", _model_file(tmp_path, MDP, _set(("delta",), 0.05)))
     assert proc.returncode == 0, proc.stderr
     assert "interval bounds (delta = 0.05)" in proc.stdout and "fully observable (MDP)" in proc.stdout
     assert "Fail (1 state), on_lane (2 states)" in proc.stdout
-    proc = _info(_model_file(tmp_path, POMDP), "--json")
+    proc = run_cli("info", _model_file(tmp_path, POMDP), "--json")
     assert proc.returncode == 0, proc.stderr
     info = json.loads(proc.stdout)
     assert info["states"] == 3 and info["actions"] == ["a1", "a2"] and info["transitions"] == 14
@@ -334,20 +327,20 @@ def test_cli_info_summary(tmp_path):
     assert info["interval"] is False and info["delta"] is None
 
 
-def test_cli_info_npz(tmp_path):
+def test_cli_info_npz(run_cli, tmp_path):
     save_model(model_from_dict(copy.deepcopy(POMDP)), tmp_path / "m.npz")
-    proc = _info(tmp_path / "m.npz", "--json")
+    proc = run_cli("info", tmp_path / "m.npz", "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["observation_order"] == 1
 
 
-def test_cli_info_dot(tmp_path):
+def test_cli_info_dot(run_cli, tmp_path):
     pytest.importorskip("pctl_varpomdp.model.dot")
     path = _model_file(tmp_path, MDP)
-    proc = _info(path, "--dot")
+    proc = run_cli("info", path, "--dot")
     assert proc.returncode == 0, proc.stderr
     assert "digraph" in proc.stdout and "s0" in proc.stdout
-    proc = _info(path, "--dot", tmp_path / "g.dot")
+    proc = run_cli("info", path, "--dot", tmp_path / "g.dot")
     assert proc.returncode == 0, proc.stderr
     assert "digraph" in (tmp_path / "g.dot").read_text() and "states:" in proc.stdout
 

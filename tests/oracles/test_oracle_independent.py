@@ -236,11 +236,9 @@ def test_interval_brackets_match_vertex_adversary_and_contain_static_vertex_mode
             assert res.lower - TOL <= float(b0 @ bounded(T, left, b, k, mx)) <= res.upper + TOL
 
 
-def test_cli_json_values_of_model_files_match_independent_checker(tmp_path):
+def test_cli_json_values_of_model_files_match_independent_checker(run_cli, tmp_path):
     """End to end: a random MDP written as a sparse JSON file by hand, checked by the CLI."""
     import json
-    import subprocess
-    import sys
 
     rng = np.random.default_rng(2024)
     S, A, k = 9, 3, 5
@@ -262,8 +260,7 @@ def test_cli_json_values_of_model_files_match_independent_checker(tmp_path):
         for opt, mx in (("max", True), ("min", False)):
             cases.append((text.format(opt), float(b0 @ ref(T, a, b, mx))))
     props = "".join(f'"p{i}": {text};\n' for i, (text, _) in enumerate(cases))
-    res = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(path), props, "--json"],
-                         capture_output=True, text=True, timeout=300)
+    res = run_cli("check", path, props, "--json")
     assert res.returncode == 0, res.stderr
     got = {p["name"]: p for p in json.loads(res.stdout)["properties"]}
     for i, (text, want) in enumerate(cases):

@@ -9,7 +9,6 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,11 +17,8 @@ SPECS = Path(__file__).resolve().parents[2] / "specs"
 PAIRS = sorted(p.with_suffix("") for p in SPECS.rglob("*.pctl") if p.with_suffix(".json").exists())
 
 
-def run_check(model: Path, props: Path, *extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "pctl_varpomdp.cli", "check", str(model), str(props), "--expect", "--quiet", *extra],
-        capture_output=True, text=True, timeout=300,
-    )
+def run_check(run_cli, model: Path, props: Path, *extra: str) -> subprocess.CompletedProcess:
+    return run_cli("check", model, props, "--expect", "--quiet", *extra)
 
 
 def test_the_operator_specs_are_shipped():
@@ -31,8 +27,8 @@ def test_the_operator_specs_are_shipped():
 
 
 @pytest.mark.parametrize("stem", PAIRS, ids=lambda p: p.relative_to(SPECS).as_posix())
-def test_spec_pair_passes_check_expect(stem):
-    proc = run_check(stem.with_suffix(".json"), stem.with_suffix(".pctl"))
+def test_spec_pair_passes_check_expect(run_cli, stem):
+    proc = run_check(run_cli, stem.with_suffix(".json"), stem.with_suffix(".pctl"))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "EXPECTATION FAILED" not in proc.stdout + proc.stderr
     n = len(re.findall(r"^\s*//\s*RESULT:", stem.with_suffix(".pctl").read_text(), re.M))
@@ -47,11 +43,11 @@ def _copy_with(tmp_path: Path, stem: Path, old: str, new: str) -> Path:
     return tmp_path / "p.pctl"
 
 
-def test_a_wrong_value_fails_through_the_cli(tmp_path):
+def test_a_wrong_value_fails_through_the_cli(run_cli, tmp_path):
     # a value off by 0.01: outside the exact bracket
     props = _copy_with(tmp_path, SPECS / "operators/dtmc", '// RESULT: 0.5005\n"until_le"',
                        '// RESULT: 0.5105\n"until_le"')
-    proc = run_check(tmp_path / "m.json", props)
+    proc = run_check(run_cli, tmp_path / "m.json", props)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 1, out
     failures = [line for line in out.splitlines() if "EXPECTATION FAILED" in line]
