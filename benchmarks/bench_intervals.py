@@ -9,7 +9,7 @@ count), rebuilds the model's intervals from ``metadata.transition_counts`` at th
 prints the mean and largest interval width, the robust (every model inside the intervals)
 fully observable value of ``Pmax=? [ F<=H label ]`` -- the certified upper of the POMDP bracket --
 and the robust blind value, the exact side of its lower end. ``--multiples`` repeats this with
-m x the counts at the same frequencies (a projection, see pctl_varpomdp.learning.projection).
+m x the counts at the same frequencies (a projection, see pctl_varpomdp.model.counts).
 Deterministic: no timing, no random draws. ``--policy`` also runs the checker (PBVI, seed 0, 10^4
 episodes) on the default intervals at each multiple and prints the executed policy's bound for every
 model inside the intervals (``details.robust_policy_bound``) beside the blind and the robust fully
@@ -30,9 +30,9 @@ import numpy as np  # noqa: E402
 
 from pctl_varpomdp.checking import blind, mdp  # noqa: E402
 from pctl_varpomdp.checking.partition import Partition  # noqa: E402
-from pctl_varpomdp.learning.build import _dense_csr  # noqa: E402
-from pctl_varpomdp.learning.projection import recorded_counts, scaled_model  # noqa: E402
-from pctl_varpomdp.learning.transitions import BOUNDS, clopper_pearson  # noqa: E402
+from pctl_varpomdp.model.sparse import dense_csr  # noqa: E402
+from pctl_varpomdp.model.counts import recorded_counts, scaled_model  # noqa: E402
+from pctl_varpomdp.model.intervals import BOUNDS, clopper_pearson  # noqa: E402
 from pctl_varpomdp.model.io import load_model  # noqa: E402
 
 
@@ -51,8 +51,8 @@ def fixed_n_reference(model):
     n = np.maximum(counts.sum(axis=2, keepdims=True), 1)
     lower, upper = clopper_pearson(counts, n, model.delta / counts.size)
     upper = np.minimum(upper, 1.0 - (lower.sum(axis=2, keepdims=True) - lower))
-    return replace(model, transitions_lower=tuple(_dense_csr(x) for x in lower),
-                   transitions_upper=tuple(_dense_csr(x) for x in upper))
+    return replace(model, transitions_lower=tuple(dense_csr(x) for x in lower),
+                   transitions_upper=tuple(dense_csr(x) for x in upper))
 
 
 def widths(model) -> np.ndarray:

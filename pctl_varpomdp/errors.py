@@ -4,7 +4,7 @@ Every error a user can cause (a malformed formula, model file, data file or
 command line) is a subclass of :class:`PctlVarpomdpError`; the CLI prints its
 message on stderr and exits with status 2.  Anything else escaping is a bug.
 Warnings that a result may not be what was asked for (a sampler that has not
-converged or was stopped early) are :class:`ConvergenceWarning`\ s.
+converged or was stopped early) are of class :class:`ConvergenceWarning`.
 """
 
 from __future__ import annotations

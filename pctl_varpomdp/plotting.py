@@ -21,6 +21,10 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from pctl_varpomdp.errors import CheckError, DataError, OptionalDependencyError, PctlVarpomdpError
+from pctl_varpomdp._atomic import atomic_open
+from pctl_varpomdp.checking import check
+from pctl_varpomdp.checking.checker import property_streams, resolve_options
+from pctl_varpomdp.logic import ast, parse, resolve
 
 __all__ = ["plot_segmentations", "plot_horizon_sweep", "with_step_bound", "page_paths"]
 
@@ -36,8 +40,8 @@ _VERDICT_COLOURS = {"satisfied": "#009E73", "violated": "#D55E00", "unknown": "#
 
 def _figure(width: float, height: float):
     try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+        from matplotlib.backends.backend_agg import FigureCanvasAgg  # optional extra 'plot'
+        from matplotlib.figure import Figure  # optional extra 'plot'
     except ImportError as err:
         raise OptionalDependencyError(f"plotting needs matplotlib, which is not installed; {_INSTALL}") from err
     fig = Figure(figsize=(width, height), dpi=110)
@@ -46,8 +50,6 @@ def _figure(width: float, height: float):
 
 
 def _save(fig, path) -> None:
-    from pctl_varpomdp._atomic import atomic_open
-
     try:
         with atomic_open(path, "wb") as fh:   # a failed or interrupted draw never truncates an old plot
             fig.savefig(fh, format="png")
@@ -56,7 +58,7 @@ def _save(fig, path) -> None:
 
 
 def _mode_colours(count: int):
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # optional extra 'plot'
 
     # pastel, well-separated hues behind the channel lines (which use matplotlib's strong default cycle);
     # beyond the 29 pastel colours, evenly spaced light hues so that no two modes share a colour
@@ -132,9 +134,9 @@ def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mappin
 
 
 def _segmentation_page(arrays, names, labels, usage, channel_names, heading):
-    from matplotlib.colors import ListedColormap
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
+    from matplotlib.colors import ListedColormap  # optional extra 'plot'
+    from matplotlib.lines import Line2D  # optional extra 'plot'
+    from matplotlib.patches import Patch  # optional extra 'plot'
 
     methods = list(labels)
     n_rows, n_cols = len(arrays), len(methods)
@@ -194,8 +196,6 @@ def with_step_bound(formula, k: int):
     Works on unbounded operators too (they become bounded); ``X`` has no step
     bound and raises CheckError.
     """
-    from pctl_varpomdp.logic import ast
-
     if not isinstance(formula, (ast.ProbBound, ast.ProbQuery)):
         raise CheckError(f"horizon sweep: {formula} is not a P[...] property")
     if isinstance(formula.path, ast.Next):
@@ -206,14 +206,10 @@ def with_step_bound(formula, k: int):
 
 
 def _threshold(formula, constants) -> float | None:
-    from pctl_varpomdp.logic import ast
-
     if not isinstance(formula, ast.ProbBound):
         return None
     if isinstance(formula.threshold, ast.Number):
         return float(formula.threshold.value)
-    from pctl_varpomdp.logic import resolve
-
     return float(resolve(formula, dict(constants or {})).threshold.value)
 
 
@@ -227,10 +223,6 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, options
     shows the certified bracket [lower, upper] (shaded), the estimate, the
     verdict of each k (marker colour) and, for a bound, the threshold line.
     """
-    from pctl_varpomdp.checking import check
-    from pctl_varpomdp.checking.checker import property_streams, resolve_options
-    from pctl_varpomdp.logic import ast, parse
-
     ks = [int(k) for k in horizons]
     if not ks or any(k < 0 for k in ks) or any(k != h for k, h in zip(ks, horizons)):
         raise CheckError(f"horizons={list(horizons)!r}: expected a non-empty list of integers >= 0")

@@ -28,9 +28,12 @@ from __future__ import annotations
 from typing import Any, Iterable, Sequence
 
 import numpy as np
+import scipy.sparse as sp
 
 from pctl_varpomdp.errors import OptionalDependencyError, PctlVarpomdpError
 from pctl_varpomdp.logic import ast
+from pctl_varpomdp.checking import check
+from pctl_varpomdp.model import ObservationModel, VarPomdp
 
 __all__ = [
     "varpomdps",
@@ -49,8 +52,8 @@ _COMPARISONS = ("<=", "<", ">=", ">")
 
 def _hypothesis():
     try:
-        import hypothesis.extra.numpy as hnp
-        import hypothesis.strategies as st
+        import hypothesis.extra.numpy as hnp  # optional extra 'test'
+        import hypothesis.strategies as st  # optional extra 'test'
     except ImportError as err:  # pragma: no cover - exercised only without hypothesis
         raise OptionalDependencyError(
             "the strategies of pctl_varpomdp.testing need hypothesis; "
@@ -86,8 +89,6 @@ def _flag(st, value, name: str):
 
 def _csr(data: np.ndarray, mask: np.ndarray):
     """CSR (S, S) holding ``data`` at every True of ``mask``, explicit zeros kept."""
-    import scipy.sparse as sp
-
     rows, cols = np.nonzero(mask)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=mask.shape[0]))])
     return sp.csr_array((data[rows, cols], cols, indptr), shape=mask.shape)
@@ -143,8 +144,6 @@ def varpomdps(
 
     @st.composite
     def build(draw):
-        from pctl_varpomdp.model import ObservationModel, VarPomdp
-
         S, A = draw(n_states), draw(n_actions)
         # each row: `units` equal shares of probability dealt to successors (multiples of 1/units)
         dealt = draw(hnp.arrays(np.int64, (A, S, units), elements=ints(0, S - 1)))
@@ -323,8 +322,6 @@ def describe_result(result) -> str:
 
 
 def _run_check(model, formula, check_kwargs):
-    from pctl_varpomdp.checking import check
-
     return check(model, formula, **check_kwargs)
 
 

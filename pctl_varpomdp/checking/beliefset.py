@@ -26,11 +26,11 @@ import numpy as np
 
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking.errorbounds import min_l1_distances
+from pctl_varpomdp.checking.options import BELIEF_SOURCES
 from pctl_varpomdp.checking.pbvi import BeliefPoints
 from pctl_varpomdp.model.varpomdp import ObservationModel
 
-SOURCES = ("initial", "user", "vertices", "random", "simulated", "expansion")
-DEFAULT_SOURCES = SOURCES
+SOURCES = DEFAULT_SOURCES = BELIEF_SOURCES
 
 
 def farthest_point_order(candidates: np.ndarray, selected: np.ndarray, count: int) -> np.ndarray:

@@ -39,13 +39,19 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import mdp, observable, propositional
+from pctl_varpomdp.checking import discrete_pomdp, mdp, observable, pomdp, propositional
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
+from pctl_varpomdp.checking.data_needed import project_data_needed
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import until_partition
+from pctl_varpomdp.checking.pomdp import complement_details
 from pctl_varpomdp.checking.result import CheckResult
-from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
-from pctl_varpomdp.logic import ast
+from pctl_varpomdp.errors import CheckError, DataError, PctlVarpomdpError
+from pctl_varpomdp.logic import ast, constant_values, parse, resolve, step_limit
+from pctl_varpomdp.logic.constants import parse_value
+from pctl_varpomdp.model.counts import recorded_counts
+from pctl_varpomdp.model.io import validate_model
+from pctl_varpomdp.model.transforms import point_model
 
 AMBIGUOUS = "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
 _FLIP = {"max": "min", "min": "max"}
@@ -70,8 +76,6 @@ def _not(f):
 
 
 def _reduce(path) -> _Reduced:
-    from pctl_varpomdp.logic import step_limit
-
     if isinstance(path, ast.Next):
         return _Reduced("next", None, path.operand, 1, False, str(path))
     k = step_limit(path.bound)
@@ -109,8 +113,6 @@ class _Outcome:
     policy: Any = None
 
     def complement(self, computed_as: str) -> "_Outcome":
-        from pctl_varpomdp.checking.pomdp import complement_details
-
         pbvi = None if self.pbvi_value is None else 1.0 - self.pbvi_value
         return dataclasses.replace(self, bracket=self.bracket.complement(), quantity=_FLIP[self.quantity],
                                    pbvi_value=pbvi,
@@ -231,8 +233,6 @@ class _Checker:
                         notes=("X on a partially observable model: the first action is chosen from b0 alone",))
 
     def _pomdp_until(self, red: _Reduced, optimum: str) -> _Outcome:
-        from pctl_varpomdp.checking import pomdp
-
         maximize = optimum == "max"
         part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
         # every P operator of a property draws its own child of the property's stream
@@ -272,8 +272,6 @@ class _Checker:
     def _discrete_until(self, red: _Reduced, optimum: str) -> _Outcome:
         """U on a discrete POMDP: the array engine of checking/discrete (exact belief updates, PBVI,
         fast informed and sawtooth bounds, belief-support analysis), rounded outward."""
-        from pctl_varpomdp.checking import discrete_pomdp
-
         maximize = optimum == "max"
         part = until_partition(self.model, self.sat(red.left), self.sat(red.right), red.horizon, maximize=maximize)
         rng = np.random.default_rng(self.stream.spawn(1)[0])
@@ -416,22 +414,16 @@ def _parse(formula_or_text):
     if isinstance(formula_or_text, ast.Property):
         return formula_or_text.formula, formula_or_text.name
     if isinstance(formula_or_text, str):
-        from pctl_varpomdp.logic import parse
-
         return parse(formula_or_text), None
     return formula_or_text, None
 
 
 def _constant_dict(constants: Mapping[str, Any] | None) -> dict:
     """``--const``-style values (``"4"``, ``0.5``, ``"true"``) of a formula without declarations."""
-    from pctl_varpomdp.logic.constants import parse_value
-
     return {key: parse_value(key, val) for key, val in (constants or {}).items()}
 
 
 def _check_one(model, formula, name, values, options, stream) -> CheckResult:
-    from pctl_varpomdp.logic import resolve
-
     start = time.perf_counter()
     try:
         resolved = resolve(formula, values)
@@ -449,11 +441,6 @@ PROJECTION_BEAM = 128  # beam width of the blind side in data_needed projections
 def _with_data_needed(model, resolved, name, options: CheckOptions, stream, res: CheckResult) -> CheckResult:
     """``res`` with ``details.data_needed`` when the model records its transition counts: the smallest
     count multiple whose exact bracket decides the property (a projection; see checking/data_needed.py)."""
-    from pctl_varpomdp.checking.data_needed import project_data_needed
-    from pctl_varpomdp.errors import DataError
-    from pctl_varpomdp.learning.projection import recorded_counts
-    from pctl_varpomdp.model.transforms import point_model
-
     try:
         if recorded_counts(model) is None:
             return res
@@ -498,8 +485,6 @@ def check(model, formula_or_text, *, options: CheckOptions | None = None,
     e.g. a hand-built interval model whose bounds lost the point matrix's sparsity pattern) raises
     ModelError: its brackets would not be bounds.
     """
-    from pctl_varpomdp.model.io import validate_model
-
     validate_model(model)
     opts = resolve_options(options, settings)
     formula, name = _parse(formula_or_text)
@@ -514,9 +499,6 @@ def check_properties(model, pfile, *, options: CheckOptions | None = None,
     Property i draws from child i of ``SeedSequence(seed)``, independent of the others.
     An invalid model raises ModelError, as in :func:`check`.
     """
-    from pctl_varpomdp.logic import constant_values
-    from pctl_varpomdp.model.io import validate_model
-
     validate_model(model)
 
     opts = resolve_options(options, settings)

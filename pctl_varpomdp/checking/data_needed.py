@@ -2,7 +2,7 @@
 
 For an ``unknown`` verdict on a model that records its transition counts
 (``metadata.transition_counts``), rebuild the intervals from ``m`` times those counts at the same
-empirical frequencies (:func:`pctl_varpomdp.learning.projection.scaled_model`) for m on the ladder
+empirical frequencies (:func:`pctl_varpomdp.model.counts.scaled_model`) for m on the ladder
 2, 5, 10, 20, 50, 100, recompute the bracket's exact sides (robust fully observable and blind values; no
 policy simulation, so each step is deterministic) and report the smallest m whose bracket decides the
 property. The ladder is searched by bisection (the last multiple first, then halving), about three
@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from pctl_varpomdp.errors import DataError
+from pctl_varpomdp.model.counts import recorded_counts, scaled_model
 
 DEFAULT_MULTIPLES = (2, 5, 10, 20, 50, 100)
 NOT_A_GUARANTEE = ("a projection, not a guarantee: it assumes m times the data at exactly today's transition "
@@ -63,8 +64,6 @@ def project_data_needed(model, decide: Decide, *, multiples=DEFAULT_MULTIPLES,
     multiple decides, to say whether more data at these frequencies could decide it at all.
     Raises DataError when the model records no transition counts.
     """
-    from pctl_varpomdp.learning.projection import recorded_counts, scaled_model
-
     if recorded_counts(model) is None:
         raise DataError(f"{model.name or 'this model'} records no metadata.transition_counts; "
                         "a projection needs the counts behind the intervals")

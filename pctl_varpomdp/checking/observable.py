@@ -115,7 +115,7 @@ def _next_structure(model, sat: np.ndarray, maximize: bool) -> tuple[np.ndarray,
     return np.all(~enabled | ~outside, axis=0), np.any(enabled & ~inside, axis=0)
 
 
-def _steps(model, horizon: int, truncated: bool) -> int:
+def rounded_steps(model, horizon: int, truncated: bool) -> int:
     """Steps whose rounding the bound must cover: the budget when the iteration was truncated (its
     bracket is sound for the budget's steps), else the whole horizon, also where the iteration stopped
     early at a floating-point fixpoint (each skipped step could still move the exact value by one rounding)."""
@@ -132,7 +132,7 @@ def until_values(model, part: Partition, horizon: int | None, optimum: str) -> S
             _, hi, cut_hi = mdp.bounded_until_bracket(model, part, horizon, maximize=maximize, nature=nat_hi)
             cut = cut or cut_hi
         lo, hi = _hull(lo, hi)
-        return StateValues(lo, hi, part.yes, part.no, state_error(model, _steps(model, horizon, cut)),
+        return StateValues(lo, hi, part.yes, part.no, state_error(model, rounded_steps(model, horizon, cut)),
                            "robust-value-iteration" if model.is_interval else "value-iteration",
                            partition=part, truncated=cut)
     # interval iteration; the bracket itself is reported (a midpoint may exclude the value)

@@ -21,6 +21,9 @@ from typing import Any, Callable, Literal, get_args
 
 from pctl_varpomdp.errors import CheckError
 
+# where PBVI's belief points come from (checking/beliefset.py draws them in this order)
+BELIEF_SOURCES = ("initial", "user", "vertices", "random", "simulated", "expansion")
+
 PbviMode = Literal["history", "paper"]
 IntervalPolicy = Literal["robust", "exclude", "point"]
 Progress = Callable[[str], None]
@@ -58,7 +61,7 @@ class PbviSettings:
     mode: PbviMode = "history"
     belief_points: int = 64
     samples: int = 200
-    belief_sources: tuple[str, ...] = ("initial", "user", "vertices", "random", "simulated", "expansion")
+    belief_sources: tuple[str, ...] = BELIEF_SOURCES
     user_beliefs: tuple[tuple[float, ...], ...] | None = None
     block_bytes: int = 4 << 20
 
@@ -68,12 +71,10 @@ class PbviSettings:
         set_("belief_points", _positive_int("belief_points", self.belief_points))
         set_("samples", _positive_int("samples", self.samples))
         set_("block_bytes", _positive_int("block_bytes", self.block_bytes))
-        from pctl_varpomdp.checking.beliefset import SOURCES
-
         sources = (self.belief_sources,) if isinstance(self.belief_sources, str) else tuple(self.belief_sources)
-        bad = [s for s in sources if s not in SOURCES]
+        bad = [s for s in sources if s not in BELIEF_SOURCES]
         if bad or not sources:
-            raise CheckError(f"belief_sources: unknown or no source(s) {bad}; choose from {', '.join(SOURCES)}")
+            raise CheckError(f"belief_sources: unknown or no source(s) {bad}; choose from {', '.join(BELIEF_SOURCES)}")
         set_("belief_sources", sources)
         if self.user_beliefs is not None:
             set_("user_beliefs", _belief_rows(self.user_beliefs))
@@ -81,7 +82,7 @@ class PbviSettings:
 
 def _belief_rows(value) -> tuple[tuple[float, ...], ...]:
     """Rows of probabilities as a hashable tuple; the model's state count is checked at use."""
-    import numpy as np
+    import numpy as np   # start-up time: the CLI builds its parser from this module without numpy
 
     try:
         rows = np.asarray(value, dtype=float)

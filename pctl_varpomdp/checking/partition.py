@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pctl_varpomdp.checking import structure
+from pctl_varpomdp.model.sparse import gather_rows
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,7 +70,7 @@ def _pairs_into(model, frontier: np.ndarray) -> np.ndarray:
         return (structure.possible_edges(model) @ mask) > 0
     rp = structure.reverse_pairs(model)
     hit = np.zeros(model.num_actions * S, dtype=bool)
-    hit[structure.gather_rows(rp.indptr, rp.indices, frontier)] = True
+    hit[gather_rows(rp.indptr, rp.indices, frontier)] = True
     return hit
 
 

@@ -59,7 +59,7 @@ import numpy as np
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
-from pctl_varpomdp.checking.observable import _steps, state_error as _state_error
+from pctl_varpomdp.checking.observable import rounded_steps, state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.checking.robust_policy import RobustPolicyBound, coupled_policy_bound
@@ -193,20 +193,20 @@ def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bo
     nature = _nature(model, "max" if maximize else "min")
     if horizon is None:
         r = mdp.unbounded_until(model, part, maximize=maximize, nature=nature)
-        err = _state_error(model, r.iterations)
+        err = state_error(model, r.iterations)
         lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, err)
         bound = hi if maximize else lo
         return Relaxation(bound, None, bound, other_side=float(b0 @ (r.lower if maximize else r.upper)))
     k = int(horizon)
     lo_vec, up_vec, cut = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=nature)
-    lo, hi = at_belief(b0, lo_vec, up_vec, part.yes, part.no, _state_error(model, _steps(model, k, cut)))
+    lo, hi = at_belief(b0, lo_vec, up_vec, part.yes, part.no, state_error(model, rounded_steps(model, k, cut)))
     mdp_bound = hi if maximize else lo
     if cut:  # QMDP would need the same k steps again
         return Relaxation(mdp_bound, None, mdp_bound, (
             f"horizon {k} is beyond the value-iteration budget of {mdp.step_budget(model)} steps: "
             "the fully observable bound is that of the truncated iteration (sound, not tight)",))
     q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=nature) @ b0
-    err = _state_error(model, k) + gamma(model.num_states + 1)
+    err = state_error(model, k) + gamma(model.num_states + 1)
     qmdp = _sound(float(q.max() if maximize else q.min()), err, upward=maximize)
     return Relaxation(mdp_bound, qmdp, min(mdp_bound, qmdp) if maximize else max(mdp_bound, qmdp))
 
@@ -229,7 +229,7 @@ def blind_side(model, part: Partition, k: int, *, maximize: bool, prefix: bool,
     if part.yes[support].all() or part.no[support].all():
         value = float(part.yes[support].all())  # decided by the graph: exactly 1 / 0, no rounding
     else:
-        err = _state_error(model, min(k, mdp.step_budget(model))) + gamma(model.num_states + 1)
+        err = state_error(model, min(k, mdp.step_budget(model))) + gamma(model.num_states + 1)
         value = _sound(float(value), err, upward=not maximize)
     return BlindSide(value, tuple(int(a) for a in res.actions), bool(res.exhaustive))
 

@@ -21,7 +21,7 @@ import weakref
 import numpy as np
 import scipy.sparse as sp
 
-from pctl_varpomdp.model._parts import gather_rows  # noqa: F401  (re-exported: the checking code uses it from here)
+from pctl_varpomdp.model.sparse import gather_rows
 
 _CACHE: "weakref.WeakKeyDictionary[object, dict]" = weakref.WeakKeyDictionary()
 

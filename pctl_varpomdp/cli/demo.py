@@ -114,7 +114,7 @@ def run(args) -> int:
     from pctl_varpomdp.learning.metrics import contingency, hamming_distance, majority_mapping, map_labels
     from pctl_varpomdp.learning.pipeline import (check_learning_options, diagnostics_text, fit_sampler,
                                                  learned_modes, model_from_fit)
-    from pctl_varpomdp.learning.transitions import DEFAULT_BOUND
+    from pctl_varpomdp.model.intervals import DEFAULT_BOUND
     from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
     from pctl_varpomdp.logic import load_properties
     from pctl_varpomdp.model.io import save_model, validate_model

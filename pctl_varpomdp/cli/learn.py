@@ -16,7 +16,7 @@ from pctl_varpomdp.errors import OptionalDependencyError, PctlVarpomdpError
 _LABEL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*)$")
 
 
-# the choices of learning.transitions.BOUNDS, spelled out so that building the parser stays numpy-free
+# the choices of model.intervals.BOUNDS, spelled out so that building the parser stays numpy-free
 INTERVAL_BOUNDS = ("beta-binomial", "binomial", "hoeffding-anytime", "hoeffding")
 
 

@@ -25,6 +25,7 @@ departures from the lane and faster recovery).
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 from dataclasses import dataclass, field
@@ -277,8 +278,6 @@ def load_truth(directory) -> dict:
 
 def main(argv=None) -> int:
     """``python -m pctl_varpomdp.examples.driving OUTDIR [--seed S]``: regenerate the data set."""
-    import argparse
-
     parser = argparse.ArgumentParser(prog="python -m pctl_varpomdp.examples.driving",
                                      description="regenerate the driver-assistance demonstrations")
     parser.add_argument("outdir")

@@ -23,6 +23,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from pctl_varpomdp.errors import DataError
+from pctl_varpomdp.learning.more_data import add_demonstrations
 
 from . import driving
 
@@ -91,8 +92,6 @@ def collect_until_decided(model, results: Sequence, check: Callable[[object], Se
                           name: str | None = None) -> MoreData:
     """Rounds of "collect what the projection asks for, recount, ``check``" (see the module doc), starting
     from ``model`` learned on ``base_series`` demonstrations and its ``results``."""
-    from pctl_varpomdp.learning.more_data import add_demonstrations
-
     scenario_actions = driving.default_scenario().actions
     missing = [a for a in scenario_actions if a not in model.actions]
     if missing:

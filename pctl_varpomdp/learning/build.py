@@ -27,7 +27,8 @@ from pctl_varpomdp.errors import DataError
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
 from .emission import regressors
-from .transitions import DEFAULT_BOUND, count_transitions, estimate_transitions
+from pctl_varpomdp.model.sparse import dense_csr
+from pctl_varpomdp.model.intervals import DEFAULT_BOUND, count_transitions, estimate_transitions
 
 GUARANTEE = ("conditional on the segmentation: the transition intervals hold simultaneously with "
              "probability >= 1 - delta for the modes as segmented; segmentation errors are not covered")
@@ -35,14 +36,6 @@ GUARANTEE = ("conditional on the segmentation: the transition intervals hold sim
 
 def state_names(num_modes: int) -> tuple[str, ...]:
     return tuple(f"m{k}" for k in range(num_modes))
-
-
-def _dense_csr(matrix: np.ndarray) -> sp.csr_array:
-    """CSR with every entry stored (explicit zeros kept) so all three matrices share a pattern."""
-    k = matrix.shape[0]
-    indptr = np.arange(0, k * k + 1, k)
-    indices = np.tile(np.arange(k), k)
-    return sp.csr_array((np.ascontiguousarray(matrix, dtype=float).ravel(), indices, indptr), shape=(k, k))
 
 
 def initial_belief(segmentations: Sequence[np.ndarray], num_modes: int) -> np.ndarray:
@@ -230,13 +223,13 @@ def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
     return VarPomdp(
         states=states,
         actions=action_names,
-        transitions=tuple(_dense_csr(p) for p in est.point),
+        transitions=tuple(dense_csr(p) for p in est.point),
         labels=_label_masks(labels, num_modes),
         initial_belief=initial_belief(segmentations, num_modes),
         observations=obs,
         initial_history=initial_history(series, order),
-        transitions_lower=tuple(_dense_csr(p) for p in est.lower),
-        transitions_upper=tuple(_dense_csr(p) for p in est.upper),
+        transitions_lower=tuple(dense_csr(p) for p in est.lower),
+        transitions_upper=tuple(dense_csr(p) for p in est.upper),
         name=name,
         delta=est.delta,
         metadata=meta,

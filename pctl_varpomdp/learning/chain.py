@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import hmm, hyper, mniw
+from . import hmm, hyper, mniw, refine, splitmerge
 from .emission import log_evidence
 
 
@@ -335,9 +335,7 @@ class ChainState:
         """Burn-in only: greedy merge/dissolve of (z, F) on the collapsed joint, then eta and theta
         re-drawn from their conditionals (an optimisation step that moves the chain to a better start;
         never used after burn-in, so the retained samples come from valid MCMC kernels only)."""
-        from .refine import refine
-
-        self.z, self.F, counts = refine(self.data, self.z, self.F, self.hyper_values(), self.series_of,
+        self.z, self.F, counts = refine.refine(self.data, self.z, self.F, self.hyper_values(), self.series_of,
                                         self.pair_from)
         self.invalidate()
         self.sample_eta()
@@ -350,8 +348,6 @@ class ChainState:
 
 def iterate(state: ChainState, timings: dict):
     """One sweep: shared flips, birth/death, FFBS, split-merge, eta, theta, kappa/alpha, gamma, c."""
-    from .splitmerge import split_merge
-
     cfg, rng = state.cfg, state.rng
     t0 = time.perf_counter()
     state.ll_series[:] = np.nan
@@ -363,7 +359,7 @@ def iterate(state: ChainState, timings: dict):
     state.sample_z()
     t2 = time.perf_counter()
     for _ in range(cfg.split_merge):
-        split_merge(state)
+        splitmerge.split_merge(state)
     t3 = time.perf_counter()
     state.sample_eta()
     state.sample_theta()

@@ -17,9 +17,10 @@ import numpy as np
 
 from pctl_varpomdp.errors import DataError
 
-from .projection import recorded_counts, with_counts
+from pctl_varpomdp.model.counts import recorded_counts, with_counts
+from pctl_varpomdp.model.intervals import count_transitions
+
 from .segment import segment_series
-from .transitions import count_transitions
 
 
 @dataclass(frozen=True, eq=False)

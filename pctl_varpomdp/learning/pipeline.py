@@ -26,8 +26,10 @@ from typing import Callable, Literal, Mapping, Sequence
 import numpy as np
 
 from pctl_varpomdp.errors import LabelError, PctlVarpomdpError
+from pctl_varpomdp.learning.bparhmm import BpArHmm
+from pctl_varpomdp.learning.build import build_model, fit_modes, merge_small_modes
 from pctl_varpomdp.learning.data import Demonstrations
-from pctl_varpomdp.learning.segmentation import Segmentation, make_segmentation
+from pctl_varpomdp.learning.segmentation import Segmentation, make_segmentation, read_segmentation
 from pctl_varpomdp.model.varpomdp import VarPomdp
 from pctl_varpomdp.serialise import json_safe
 
@@ -76,8 +78,6 @@ def fit_sampler(series: Sequence[np.ndarray], *, order: int, emission: Emission 
     """Fit the BP-AR-HMM (``max_time`` None: the sampler's own limit; ``init_features`` contiguous
     blocks per series, each its own mode, at the start, None: the sampler's default); its warnings
     (e.g. the time limit was reached) are ordinary Python warnings."""
-    from pctl_varpomdp.learning.bparhmm import BpArHmm
-
     kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
                   progress=progress, init_features=init_features)
     if max_time is not None:
@@ -100,9 +100,6 @@ class GivenFit:
 
 def fit_given(path, demos: Demonstrations, order: int, emission: Emission) -> GivenFit:
     """Read SEG.json at ``path``, check it matches the data, fit each mode by least squares."""
-    from pctl_varpomdp.learning.build import fit_modes
-    from pctl_varpomdp.learning.segmentation import read_segmentation
-
     seg = read_segmentation(path)
     if len(seg.modes) != len(demos.series):
         raise PctlVarpomdpError(f"{path}: {len(seg.modes)} series, but {len(demos.series)} data series were given")
@@ -141,8 +138,6 @@ class LearnedModes:
 
 def learned_modes(fit, demos: Demonstrations, min_mode_rows: int = 0) -> LearnedModes:
     """The fit's modes, with modes of fewer than ``min_mode_rows`` rows merged away."""
-    from pctl_varpomdp.learning.build import merge_small_modes
-
     segs = [np.asarray(z, dtype=int) for z in fit.segmentation_]
     raw = int(fit.num_modes_)
     if min_mode_rows <= 1:
@@ -165,8 +160,6 @@ def label_problem(labels: Mapping[str, Sequence[int]], num_modes: int) -> str | 
 def model_from_fit(fit, modes: LearnedModes, demos: Demonstrations, *, labels, delta: float,
                    interval: IntervalBound, name: str, min_mode_rows: int = 0, extra_metadata=None) -> VarPomdp:
     """Build the interval VAR-POMDP from the (merged) learned modes and the demonstrations."""
-    from pctl_varpomdp.learning.build import build_model
-
     meta = {
         "num_modes": modes.num_modes,
         "sampler_num_modes": modes.raw_num_modes,

@@ -225,7 +225,7 @@ def translate(err, text: str, previous_token, expected_at) -> SpecError:
     at ``pos`` (None: the text before ``pos`` is complete).  Both are only
     called on this error path.
     """
-    from lark.exceptions import UnexpectedCharacters, UnexpectedToken
+    from lark.exceptions import UnexpectedCharacters, UnexpectedToken  # start-up time: only on the error path
 
     if isinstance(err, UnexpectedCharacters):
         pos = err.pos_in_stream

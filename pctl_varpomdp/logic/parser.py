@@ -69,14 +69,14 @@ def grammar_text() -> str:
 @functools.cache
 def lark_grammar():
     """The grammar as a plain lark LALR parser (parse trees; for tools and fuzzing)."""
-    import lark
+    import lark  # start-up time: lark loads only when a formula is parsed
 
     return lark.Lark(grammar_text(), parser="lalr", lexer="basic", start=["formula", "file"])
 
 
 @functools.cache
 def _parser():
-    import lark
+    import lark  # start-up time: lark loads only when a formula is parsed
 
     return lark.Lark(grammar_text(), parser="lalr", lexer="basic", start=["formula", "file"],
                      transformer=_make_builder()(), lexer_callbacks={"LINE_COMMENT": _collect_comment})
@@ -189,7 +189,7 @@ class _RawConst:
 
 
 def _make_builder():
-    from lark import Transformer
+    from lark import Transformer  # start-up time: lark loads only when a formula is parsed
 
     class Builder(Transformer):
         """Inline transformer: lark calls one method per reduced rule (children already built)."""
@@ -395,7 +395,7 @@ def _run(text: str, start: str):
     """Parse ``text`` from ``start``; returns (result, ctx); raises SpecError only."""
     if not isinstance(text, str):
         raise SpecSyntaxError(f"expected the formula as a string, got {type(text).__name__}")
-    from lark.exceptions import LarkError, UnexpectedInput
+    from lark.exceptions import LarkError, UnexpectedInput  # start-up time: lark loads only when a formula is parsed
 
     parser = _parser()
     ctx = _Ctx(text)
@@ -421,7 +421,7 @@ def _run(text: str, start: str):
 
 def _previous_token(text: str, pos: int):
     """The last non-ignored token ending at or before ``pos`` (error path only)."""
-    from lark.exceptions import LarkError
+    from lark.exceptions import LarkError  # start-up time: lark loads only when a formula is parsed
 
     last = None
     try:
@@ -436,7 +436,7 @@ def _previous_token(text: str, pos: int):
 
 def _expected_at(text: str, start: str, pos: int):
     """Terminals accepted right after ``text[:pos]``; None if that prefix is complete (error path only)."""
-    from lark.exceptions import UnexpectedToken
+    from lark.exceptions import UnexpectedToken  # start-up time: lark loads only when a formula is parsed
 
     ctx = _Ctx(text[:pos])
     previous = getattr(_local, "ctx", None)

@@ -79,7 +79,7 @@ def _join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
 
 
-def _obj(value: object, path: str, problems: Problems, allowed: tuple[str, ...] | None,
+def check_object(value: object, path: str, problems: Problems, allowed: tuple[str, ...] | None,
          required: tuple[str, ...] = ()) -> dict | None:
     """Check that ``value`` is an object with only ``allowed`` keys (None: any) and all ``required`` ones."""
     if not isinstance(value, dict):
@@ -173,7 +173,7 @@ def from_dict(obj: object, *, source: str | None = None, booleans: bool = True) 
     if not isinstance(obj, dict):
         raise ModelError([("", f"the top level must be a JSON object, got {json_type(obj)}")], source=source)
     problems = Problems()
-    _obj(obj, "", problems, TOP_LEVEL_KEYS, REQUIRED_KEYS)
+    check_object(obj, "", problems, TOP_LEVEL_KEYS, REQUIRED_KEYS)
     flagged = _booleans_as_numbers(obj) if booleans else []
     if flagged:
         problems.add_capped(np.arange(len(flagged)), lambda k: flagged[k],
@@ -222,7 +222,7 @@ def from_dict(obj: object, *, source: str | None = None, booleans: bool = True) 
 def _enabled(value: object, states: list[str], actions: list[str], index: dict[str, int],
              problems: Problems) -> np.ndarray | None:
     """``{state: [action names]}`` -> (S, A) mask; states not listed enable every action."""
-    value = _obj(value, "enabled", problems, allowed=None)
+    value = check_object(value, "enabled", problems, allowed=None)
     if value is None:
         return None
     before = len(problems)
@@ -264,11 +264,11 @@ def _every_state_once(section: dict, path: str, states: list[str], problems: Pro
 
 def _discrete_observations(value: dict, states: list[str] | None, problems: Problems):
     """``{discrete: [names], probs: {state: name | {name: p} | [Z numbers]}}`` -> (names, (S, Z) CSR)."""
-    value = _obj(value, "observations", problems, ("discrete", "probs"), ("discrete", "probs"))
+    value = check_object(value, "observations", problems, ("discrete", "probs"), ("discrete", "probs"))
     if value is None or "discrete" not in value or "probs" not in value:
         return None
     names = check_names(value["discrete"], "observations.discrete", problems, "observation")
-    probs = _obj(value["probs"], "observations.probs", problems, None)
+    probs = check_object(value["probs"], "observations.probs", problems, None)
     if names is None or probs is None or states is None:
         return None
     before = len(problems)
@@ -288,7 +288,7 @@ def _discrete_observations(value: dict, states: list[str] | None, problems: Prob
                 continue
             rows.append(s), cols.append(z_index[entry]), data.append(1.0)
         elif isinstance(entry, dict):
-            _obj(entry, path, problems, None)
+            check_object(entry, path, problems, None)
             for z, p in entry.items():
                 if z not in z_index:
                     problems.add(f"{path}.{z}", "unknown observation (not in observations.discrete)")
@@ -315,7 +315,7 @@ def _discrete_observations(value: dict, states: list[str] | None, problems: Prob
 
 def _labels(value: object, index: dict[str, int] | None, problems: Problems) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
-    value = _obj(value, "labels", problems, allowed=None)
+    value = check_object(value, "labels", problems, allowed=None)
     if value is None:
         return out
     for label, members in value.items():
@@ -339,7 +339,7 @@ def _labels(value: object, index: dict[str, int] | None, problems: Problems) -> 
 
 def _transitions(value: object, states: list[str], actions: list[str], problems: Problems,
                  enabled: np.ndarray | None = None):
-    value = _obj(value, "transitions", problems, allowed=tuple(actions), required=tuple(actions))
+    value = check_object(value, "transitions", problems, allowed=tuple(actions), required=tuple(actions))
     if value is None:
         return None
     out = [_action(value[a], f"transitions.{a}", states, problems, None if enabled is None else enabled[:, i])
@@ -367,7 +367,7 @@ def _action(value: object, path: str, states: list[str], problems: Problems,
     allowed = ("rows", "cols", "probs", "lower", "upper") if sparse else ("probs", "lower", "upper")
     required = ("rows", "cols", "probs") if sparse else ("probs",)
     before = len(problems)
-    _obj(value, path, problems, allowed, required)
+    check_object(value, path, problems, allowed, required)
     if ("lower" in value) != ("upper" in value):
         problems.add(path, "give both 'lower' and 'upper' interval bounds, or neither")
     if len(problems) > before:
@@ -436,13 +436,13 @@ def _dense(path: str, states: list[str], problems: Problems, value: dict, *, pla
 
 def _observations(value: object, states: list[str] | None, problems: Problems):
     """-> (lags (S,r,n,n), offsets (S,n), covs (S,n,n)) or None."""
-    value = _obj(value, "observations", problems, ("dim", "order", "modes"), ("dim", "order", "modes"))
+    value = check_object(value, "observations", problems, ("dim", "order", "modes"), ("dim", "order", "modes"))
     if value is None:
         return None
     n = _int(value["dim"], "observations.dim", problems, 1) if "dim" in value else None
     r = _int(value["order"], "observations.order", problems, 0) if "order" in value else None
     modes = value.get("modes")
-    if "modes" not in value or _obj(modes, "observations.modes", problems, None) is None:
+    if "modes" not in value or check_object(modes, "observations.modes", problems, None) is None:
         return None
     if states is None:
         return None
@@ -451,7 +451,7 @@ def _observations(value: object, states: list[str] | None, problems: Problems):
     ok = n is not None and r is not None and complete
     fields = {"lags": [], "offset": [], "cov": []}
     for s in states:
-        mode = _obj(modes.get(s), f"observations.modes.{s}", problems, ("lags", "offset", "cov"),
+        mode = check_object(modes.get(s), f"observations.modes.{s}", problems, ("lags", "offset", "cov"),
                     ("lags", "offset", "cov")) if s in modes else None
         if mode is None or any(k not in mode for k in fields):
             ok = False
@@ -489,13 +489,13 @@ def _stack(values: list, key: str, states: list[str], shape: tuple, problems: Pr
 
 def _initial(value: object, states: list[str] | None, index: dict[str, int] | None, obs,
              has_obs_section: bool, problems: Problems, obs_kind: str | None = None):
-    value = _obj(value, "initial", problems, ("belief", "history"), ("belief",))
+    value = check_object(value, "initial", problems, ("belief", "history"), ("belief",))
     if value is None or states is None:
         return None, None
     belief = None
     raw = value.get("belief")
     if isinstance(raw, dict):
-        _obj(raw, "initial.belief", problems, None)
+        check_object(raw, "initial.belief", problems, None)
         belief = np.zeros(len(states))
         good = True
         for name, p in raw.items():

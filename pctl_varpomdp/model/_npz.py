@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from ..errors import ModelError
 from ..model.varpomdp import VarPomdp
 from ._checks import Problems, json_repr
-from ._json import FORMAT, _obj, loads
+from ._json import FORMAT, check_object, loads
 from ._parts import ActionParts, Parts, build, check_parts
 
 HEADER_KEYS = ("format", "name", "states", "actions", "labels", "delta", "metadata", "interval", "observed")
@@ -91,7 +91,7 @@ def _read(archive, source: str) -> VarPomdp:
         header = loads(bytes(np.asarray(raw, dtype=np.uint8)).decode("utf-8"), source)
     except (UnicodeDecodeError, ValueError):
         raise ModelError([("npz:header", "not UTF-8 JSON text")], source=source) from None
-    if _obj(header, "", problems, HEADER_KEYS + OPTIONAL_HEADER_KEYS, HEADER_KEYS) is None or problems:
+    if check_object(header, "", problems, HEADER_KEYS + OPTIONAL_HEADER_KEYS, HEADER_KEYS) is None or problems:
         raise ModelError(problems.items, source=source)
     if header["format"] != FORMAT:
         problems.add("format", f"unsupported format {json_repr(header['format'])}, expected {FORMAT!r}")

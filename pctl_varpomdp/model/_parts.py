@@ -53,17 +53,6 @@ class Parts:
     observation_probs: sp.csr_array | None = None  # (S, Z)
 
 
-def gather_rows(indptr: np.ndarray, indices: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Concatenated column indices of the CSR ``rows`` (vectorised slice gather)."""
-    starts = indptr[rows]
-    lens = indptr[rows + 1] - starts
-    total = int(lens.sum())
-    if total == 0:
-        return np.empty(0, dtype=indices.dtype)
-    offsets = np.repeat(starts - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
-    return indices[offsets + np.arange(total)]
-
-
 def csr_pattern(rows: np.ndarray, cols: np.ndarray, num_states: int, problems: Problems, path: str,
                 entry_path) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Row-major order of (rows, cols) entries: ``(order, indptr, indices)``.

@@ -1,6 +1,6 @@
 """A learned model's transition intervals recomputed from its recorded counts, as they are or scaled.
 
-A model learned by :func:`~pctl_varpomdp.learning.build.build_model` records the counts behind its
+A model learned by :func:`pctl_varpomdp.learning.build.build_model` records the counts behind its
 intervals (``metadata.transition_counts``, one K x K list per action), the interval formula
 (``metadata.interval_bound``), the N of any union over visit counts (``metadata.counted_transitions``)
 and ``delta``. :func:`with_counts` rebuilds the point and interval matrices from other counts;
@@ -18,8 +18,8 @@ import numpy as np
 
 from pctl_varpomdp.errors import DataError
 
-from .build import _dense_csr
-from .transitions import DEFAULT_BOUND, BOUNDS, estimate_transitions
+from .intervals import DEFAULT_BOUND, BOUNDS, estimate_transitions
+from .sparse import dense_csr
 
 
 def recorded_counts(model) -> np.ndarray | None:
@@ -67,9 +67,9 @@ def with_counts(model, counts: np.ndarray, *, max_samples: int | None = None, bo
                  "interval_bound": est.bound, "counted_transitions": est.num_samples,
                  "unobserved_rows": [{"action": model.actions[a], "state": model.states[s]}
                                      for a, s in est.unobserved]})
-    return replace(model, transitions=tuple(_dense_csr(p) for p in est.point),
-                   transitions_lower=tuple(_dense_csr(p) for p in est.lower),
-                   transitions_upper=tuple(_dense_csr(p) for p in est.upper), metadata=meta)
+    return replace(model, transitions=tuple(dense_csr(p) for p in est.point),
+                   transitions_lower=tuple(dense_csr(p) for p in est.lower),
+                   transitions_upper=tuple(dense_csr(p) for p in est.upper), metadata=meta)
 
 
 def scaled_model(model, multiple: int):

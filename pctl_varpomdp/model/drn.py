@@ -49,7 +49,7 @@ import scipy.sparse as sp
 
 from ..errors import ModelError
 from ._checks import MAX_LISTED, TOL, Problems, check_enabled, fmt
-from ._parts import gather_rows
+from .sparse import gather_rows
 from .varpomdp import DiscreteObservations, VarPomdp
 
 TYPES = ("DTMC", "MDP", "POMDP")

@@ -106,7 +106,7 @@ def hoeffding_eps(n: np.ndarray, delta_entry: float, *, anytime: bool = False, n
 
 def clopper_pearson(counts: np.ndarray, n: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact two-sided binomial interval (each tail alpha / 2) for ``counts`` of ``n`` (broadcast)."""
-    from scipy.stats import beta
+    from scipy.stats import beta  # start-up time: scipy.stats costs ~0.3 s, only this bound needs it
 
     x = np.asarray(counts, dtype=float)
     n = np.broadcast_to(np.asarray(n, dtype=float), x.shape)
@@ -118,7 +118,7 @@ def clopper_pearson(counts: np.ndarray, n: np.ndarray, alpha: float) -> tuple[np
 
 def _log_mixture_ratio(p: np.ndarray, k: np.ndarray, n: np.ndarray, log_norm: np.ndarray) -> np.ndarray:
     """``log M_n(p)`` of the beta-binomial mixture; ``log_norm`` = log B(a + k, b + n - k) - log B(a, b)."""
-    from scipy.special import xlog1py, xlogy
+    from scipy.special import xlog1py, xlogy  # start-up time: only the mixture bound needs scipy.special
 
     with np.errstate(divide="ignore"):
         return log_norm - xlogy(k, p) - xlog1py(n - k, -p)
@@ -134,7 +134,7 @@ def beta_binomial_interval(counts: np.ndarray, n: np.ndarray, alpha: float, *,
     by bisection on all entries at once; the ends returned are the outer ends of the final
     brackets, so the interval contains the exact one. ``n = 0`` gives [0, 1].
     """
-    from scipy.special import betaln
+    from scipy.special import betaln  # start-up time: only the mixture bound needs scipy.special
 
     a, b = (float(x) for x in prior)
     if not (a > 0 and b > 0):

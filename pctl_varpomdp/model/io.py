@@ -56,7 +56,7 @@ def _write_npz(model: VarPomdp, path: Path, options: dict) -> None:
 
 
 def _write_drn(model: VarPomdp, path: Path, options: dict) -> None:
-    from .drn import drn_text_chunks
+    from .drn import drn_text_chunks  # only DRN users pay for the module
 
     chunks = drn_text_chunks(model, initial_support=options.get("initial_support", False))
     first = next(chunks)  # model-level problems (e.g. a non-uniform initial belief) before the file opens

@@ -8,8 +8,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from pctl_varpomdp.checking import check
-from pctl_varpomdp.learning.build import _dense_csr
-from pctl_varpomdp.learning.projection import with_counts
+from pctl_varpomdp.model.sparse import dense_csr
+from pctl_varpomdp.model.counts import with_counts
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 from pctl_varpomdp.report import render_table
 
@@ -31,9 +31,9 @@ def _guess_model(width: float) -> VarPomdp:
     obs = ObservationModel(lags=np.zeros((5, 0, 1, 1)), offsets=np.array([[0.0], [-3.0], [3.0], [0.0], [0.0]]),
                            covs=np.full((5, 1, 1), 0.25))
     return VarPomdp(states=("init", "s0", "s1", "goal", "fail"), actions=("a", "b"),
-                    transitions=tuple(_dense_csr(x) for x in t), labels={"goal": np.eye(5, dtype=bool)[3]},
-                    initial_belief=np.eye(5)[0], observations=obs, transitions_lower=tuple(_dense_csr(x) for x in lo),
-                    transitions_upper=tuple(_dense_csr(x) for x in hi), delta=0.01, name="guess")
+                    transitions=tuple(dense_csr(x) for x in t), labels={"goal": np.eye(5, dtype=bool)[3]},
+                    initial_belief=np.eye(5)[0], observations=obs, transitions_lower=tuple(dense_csr(x) for x in lo),
+                    transitions_upper=tuple(dense_csr(x) for x in hi), delta=0.01, name="guess")
 
 
 def test_robust_policy_bound_enters_the_bracket_when_it_beats_every_blind_sequence():

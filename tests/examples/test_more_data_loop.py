@@ -8,7 +8,7 @@ from pctl_varpomdp.checking.result import CheckResult
 from pctl_varpomdp.examples import driving
 from pctl_varpomdp.examples.more_data import choose_multiple, collect_until_decided
 from pctl_varpomdp.learning.build import build_model
-from pctl_varpomdp.learning.projection import recorded_counts
+from pctl_varpomdp.model.counts import recorded_counts
 
 
 def _result(name, verdict, needed=None, projected=True):

@@ -13,7 +13,7 @@ from scipy.optimize import brentq
 from scipy.special import betaln, xlog1py, xlogy
 
 from pctl_varpomdp.errors import DataError
-from pctl_varpomdp.learning.transitions import (
+from pctl_varpomdp.model.intervals import (
     DEFAULT_BOUND, beta_binomial_interval, clopper_pearson, estimate_transitions, simultaneous_intervals)
 
 
@@ -124,6 +124,6 @@ def test_every_front_end_offers_the_same_formulas():
 
     from pctl_varpomdp.cli.learn import INTERVAL_BOUNDS
     from pctl_varpomdp.learning.pipeline import IntervalBound
-    from pctl_varpomdp.learning.transitions import BOUNDS
+    from pctl_varpomdp.model.intervals import BOUNDS
 
     assert INTERVAL_BOUNDS == BOUNDS == get_args(IntervalBound) and BOUNDS[0] == DEFAULT_BOUND

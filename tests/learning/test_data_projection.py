@@ -11,8 +11,8 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import check
 from pctl_varpomdp.checking.data_needed import NOT_A_GUARANTEE, project_data_needed
 from pctl_varpomdp.errors import DataError
-from pctl_varpomdp.learning.projection import recorded_counts, scaled_model, with_counts
-from pctl_varpomdp.learning.transitions import estimate_transitions
+from pctl_varpomdp.model.counts import recorded_counts, scaled_model, with_counts
+from pctl_varpomdp.model.intervals import estimate_transitions
 from pctl_varpomdp.model.transforms import point_model, restrict
 from pctl_varpomdp.model.varpomdp import VarPomdp
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pctl_varpomdp.learning.transitions import (
+from pctl_varpomdp.model.intervals import (
     BOUNDS, clopper_pearson, count_transitions, estimate_transitions, hoeffding_eps)
 
 

@@ -9,8 +9,8 @@ from pctl_varpomdp.errors import DataError
 from pctl_varpomdp.examples import driving
 from pctl_varpomdp.learning.build import build_model
 from pctl_varpomdp.learning.more_data import add_demonstrations
-from pctl_varpomdp.learning.projection import recorded_counts
-from pctl_varpomdp.learning.transitions import count_transitions, estimate_transitions
+from pctl_varpomdp.model.counts import recorded_counts
+from pctl_varpomdp.model.intervals import count_transitions, estimate_transitions
 
 
 def _true_parameter_model(demos):
