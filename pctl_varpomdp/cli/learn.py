@@ -12,12 +12,10 @@ import sys
 from pathlib import Path
 
 from pctl_varpomdp.errors import OptionalDependencyError, PctlVarpomdpError
+from pctl_varpomdp.learning.options import EMISSIONS, INTERVAL_BOUNDS, LearnOptions, as_flags
 
 _LABEL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*)$")
-
-
-# the choices of model.intervals.BOUNDS, spelled out so that building the parser stays numpy-free
-INTERVAL_BOUNDS = ("beta-binomial", "binomial", "hoeffding-anytime", "hoeffding")
+_DEFAULT = LearnOptions()
 
 
 def add_arguments(parser):
@@ -27,25 +25,29 @@ def add_arguments(parser):
     parser.add_argument("--segmentation", metavar="SEG.json", help="also write the learned segmentation here")
     parser.add_argument("--given-segmentation", metavar="SEG.json", help="skip the sampler: use this "
                         "segmentation and fit each mode's AR parameters by least squares")
-    parser.add_argument("--iterations", type=int, default=300, metavar="N", help="MCMC iterations per chain (default %(default)s)")
-    parser.add_argument("--chains", type=int, default=4, metavar="C", help="independent MCMC chains, run in parallel processes (one per core at a time); the best by joint log probability is reported (default %(default)s)")
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="sampler seed (default %(default)s)")
+    # learning settings: dest = the LearnOptions field of the same name, None = its default
+    parser.add_argument("--iterations", type=int, metavar="N",
+                        help=f"MCMC iterations per chain (default {_DEFAULT.iterations})")
+    parser.add_argument("--chains", type=int, metavar="C", help="independent MCMC chains, run in parallel processes "
+                        "(one per core at a time); the best by joint log probability is reported "
+                        f"(default {_DEFAULT.chains})")
+    parser.add_argument("--seed", type=int, metavar="S", help=f"sampler seed (default {_DEFAULT.seed})")
     parser.add_argument("--init-features", type=int, metavar="K",
                         help="the sampler starts from K contiguous blocks per series, each its own mode (default: "
                         "max(5, ceil(30 / number of series)), the published five per series and about 30 in all)")
-    parser.add_argument("--emission", choices=("ar", "gaussian"), default="ar",
+    parser.add_argument("--emission", choices=EMISSIONS,
                         help="AR(r) emissions (default) or Gaussian (the HMM baseline)")
     parser.add_argument("--action-column", metavar="NAME", help="CSV column holding the robot's action "
                         "(a header name or a 0-based index); excluded from the observations")
     parser.add_argument("--label", action="append", default=[], metavar="NAME=MODE,...",
                         help="label learned modes (ids 0.. or m0..), repeatable, e.g. --label off_lane=2,3")
-    parser.add_argument("--delta", type=float, default=0.01, metavar="D",
+    parser.add_argument("--delta", type=float, metavar="D",
                         help="all transition intervals hold simultaneously with probability >= 1 - D, conditional on "
-                        "the segmentation (default %(default)s)")
-    parser.add_argument("--interval", choices=INTERVAL_BOUNDS, default=INTERVAL_BOUNDS[0],
-                        help="confidence interval formula for the transitions (default %(default)s: Robbins' "
+                        f"the segmentation (default {_DEFAULT.delta})")
+    parser.add_argument("--interval", choices=INTERVAL_BOUNDS,
+                        help=f"confidence interval formula for the transitions (default {_DEFAULT.interval}: Robbins' "
                         "beta-binomial mixture, valid at every visit count at once, union bound over entries)")
-    parser.add_argument("--min-mode-rows", type=int, default=0, metavar="M",
+    parser.add_argument("--min-mode-rows", type=int, metavar="M",
                         help="merge modes used on fewer than M rows into their best-fitting kept mode "
                         "(fewer, better-estimated states; default 0: keep all)")
     parser.add_argument("--plot", metavar="FILE.png", help="plot every series over its learned segmentation, with a "
@@ -53,7 +55,7 @@ def add_arguments(parser):
     parser.add_argument("--plot-baseline", action="store_true", help="with --plot: also fit the Gaussian HMM "
                         "baseline (a second sampler run, as long as the first) and plot its segmentation beside")
     parser.add_argument("--max-time", type=float, metavar="SEC",
-                        help="stop the sampler after SEC seconds (default: the sampler's own limit, 240 s)")
+                        help=f"stop the sampler after SEC seconds (default {_DEFAULT.max_time:g})")
     parser.add_argument("--quiet", action="store_true", help="no progress or summary output")
 
 
@@ -77,19 +79,23 @@ def parse_labels(items) -> dict[str, list[int]]:
     return labels
 
 
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
+def learn_options(args) -> LearnOptions:
+    """The learning settings given on the command line (flags named as the LearnOptions fields),
+    validated before any data is read; a message names the flag."""
+    given = {name: getattr(args, name) for name in LearnOptions.setting_names()
+             if name != "labels" and getattr(args, name, None) is not None}
+    labels = parse_labels(args.label)     # its messages already name --label
+    try:
+        return LearnOptions(labels=labels, **given)
+    except PctlVarpomdpError as err:
+        raise PctlVarpomdpError(as_flags(str(err))) from None
 
 
-def check_options(args) -> None:
+def check_options(args) -> LearnOptions:
     """Reject bad options before any data is read (and long before sampling ends)."""
-    from pctl_varpomdp.learning.pipeline import check_learning_options
     from pctl_varpomdp.serialise import check_writable
 
-    check_learning_options(order=args.order, emission=args.emission, iterations=args.iterations,
-                           chains=args.chains, delta=args.delta, min_mode_rows=args.min_mode_rows,
-                           max_time=args.max_time, seed=args.seed, init_features=args.init_features,
-                           given_segmentation=bool(args.given_segmentation), spell=_flag)
+    options = learn_options(args)
     if not str(args.out).lower().endswith((".json", ".npz")):
         raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
     for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
@@ -101,17 +107,17 @@ def check_options(args) -> None:
             import matplotlib  # noqa: F401
         except ImportError:
             raise OptionalDependencyError("--plot needs matplotlib: pip install 'pctl_varpomdp[plot]'") from None
+    return options
 
 
 def run(args) -> int:
     from pctl_varpomdp.learning.workers import stop_on_signals
 
-    check_options(args)
-    labels = parse_labels(args.label)
+    options = check_options(args)
     # Ctrl-C / SIGTERM: the sampler stops with its best sample so far, which is written like a
     # finished run; a signal after sampling is deferred until the files are written
     with stop_on_signals() as stop:
-        status = _learn(args, labels, stop)
+        status = _learn(args, options, stop)
         if stop.requested:
             signame = stop.signal_name
             print(f"pctl-varpomdp learn: stopped by {signame}; the files above hold the best sample so far"
@@ -120,92 +126,91 @@ def run(args) -> int:
     return status
 
 
-def _learn(args, labels, stop) -> int:
-    import numpy as np
-
-    from pctl_varpomdp.learning.data import load_demonstrations
+def _learn(args, options: LearnOptions, stop) -> int:
     from pctl_varpomdp.errors import LabelError
-    from pctl_varpomdp.learning.pipeline import diagnostics_text, final_log_prob, learn
+    from pctl_varpomdp.learning.data import load_demonstrations
+    from pctl_varpomdp.learning.pipeline import learn
     from pctl_varpomdp.learning.segmentation import write_segmentation
     from pctl_varpomdp.model.io import save_model, validate_model
 
-    demos = load_demonstrations(args.data, order=args.order, action_column=args.action_column)
+    demos = load_demonstrations(args.data, order=options.order, action_column=args.action_column)
     for warning in demos.warnings:
         print(f"pctl-varpomdp learn: warning: {warning}", file=sys.stderr)
     if stop.requested:     # before any sampling: nothing worth keeping
         raise KeyboardInterrupt
     try:
-        learned = learn(demos, order=args.order, emission=args.emission, labels=labels,
-                        iterations=args.iterations, chains=args.chains, seed=args.seed, max_time=args.max_time,
-                        min_mode_rows=args.min_mode_rows, delta=args.delta, interval=args.interval,
-                        given_segmentation=args.given_segmentation, name=Path(args.out).stem,
-                        progress=not args.quiet, init_features=args.init_features,
-                        extra_metadata={"emission": args.emission, "iterations": args.iterations,
-                                        "chains": args.chains, "seed": args.seed})
+        learned = learn(demos, options, name=Path(args.out).stem, progress=not args.quiet,
+                        extra_metadata={"emission": options.emission, "iterations": options.iterations,
+                                        "chains": options.chains, "seed": options.seed})
     except LabelError as err:
-        return _save_unlabelled(args, err, demos, stop)
-    fit, modes, model, seg, elapsed = (learned.fit, learned.modes, learned.model, learned.segmentation,
-                                       learned.seconds)
-    k = modes.num_modes
-    validate_model(model)
-    save_model(model, args.out)
+        return _save_unlabelled(args, options, err, demos, stop)
+    validate_model(learned.model)
+    save_model(learned.model, args.out)
     written = [args.out]
     if args.segmentation:
-        write_segmentation(seg, args.segmentation)
+        write_segmentation(learned.segmentation, args.segmentation)
         written.append(args.segmentation)
     if args.plot:
-        written += _plot(args, demos, modes.segmentations, stop)
+        written += _plot(args, options, demos, learned.modes.segmentations, stop)
     if not args.quiet:
-        usage = np.bincount(np.concatenate([z[z >= 0] for z in seg.modes]), minlength=k)
-        lengths = sorted({len(y) for y in demos.series})
-        span = f"{lengths[0]}" if len(lengths) == 1 else f"{lengths[0]}-{lengths[-1]}"
-        print(f"learned {k} modes from {len(demos.series)} series ({demos.num_rows} rows, {span} per series, "
-              f"{demos.dim} channels) in {elapsed:.1f} s")
-        print("  rows per mode: " + ", ".join(f"m{i}={c}" for i, c in enumerate(usage)))
-        if modes.merged:
-            print(f"  merged {len(modes.merged)} of the sampler's {modes.raw_num_modes} modes (fewer than "
-                  f"{args.min_mode_rows} rows; {modes.moved_rows} rows reassigned to their best-fitting mode)")
-        if args.given_segmentation:
-            print(f"  segmentation given ({args.given_segmentation}); modes fitted by least squares, "
-                  f"emission {args.emission}")
-        else:
-            lp = final_log_prob(fit)
-            print(f"  emission: {args.emission}, order {model.observations.order}, {args.iterations} iterations x {args.chains} "
-                  f"chains, seed {args.seed}" + (f", final log prob {lp:.1f}" if lp is not None else ""))
-            print(f"  diagnostics: {diagnostics_text(fit)}")
-            for warning in getattr(fit, "diagnostics_", {}).get("warnings", ()):
-                print(f"  warning: {warning}")
-            for note in getattr(fit, "notes_", ()):
-                print(f"  note: {note} (also in the model's metadata.notes)")
-        prep = getattr(fit, "preprocessing_", None)
-        if prep:
-            print(f"  preprocessing: {_short(prep)}")
-        if demos.dropped_channels:
-            print(f"  dropped constant channels: {', '.join(demos.dropped_channels)}")
-        print(f"  actions: {', '.join(model.actions)}; transition intervals: {args.interval}, "
-              f"simultaneous confidence {1 - args.delta:g} (conditional on the segmentation)")
-        unobserved = model.metadata.get("unobserved_rows", [])
-        if unobserved:
-            pairs = ", ".join(f"{u['state']} under {u['action']}" for u in unobserved[:5])
-            more = f" and {len(unobserved) - 5} more" if len(unobserved) > 5 else ""
-            print(f"  never observed (vacuous intervals [0, 1]): {pairs}{more}")
-        if labels:
-            print("  labels: " + "; ".join(f"{n} = {', '.join(f'm{i}' for i in ids)}" for n, ids in labels.items()))
+        _print_summary(options, demos, learned)
         print("wrote " + ", ".join(map(str, written)))
     return 0
 
 
-def _plot(args, demos, segmentations, stop) -> list[str]:
+def _print_summary(options: LearnOptions, demos, learned) -> None:
+    import numpy as np
+
+    from pctl_varpomdp.learning.pipeline import diagnostics_text, final_log_prob
+
+    fit, modes, model = learned.fit, learned.modes, learned.model
+    k = modes.num_modes
+    usage = np.bincount(np.concatenate([z[z >= 0] for z in learned.segmentation.modes]), minlength=k)
+    lengths = sorted({len(y) for y in demos.series})
+    span = f"{lengths[0]}" if len(lengths) == 1 else f"{lengths[0]}-{lengths[-1]}"
+    print(f"learned {k} modes from {len(demos.series)} series ({demos.num_rows} rows, {span} per series, "
+          f"{demos.dim} channels) in {learned.seconds:.1f} s")
+    print("  rows per mode: " + ", ".join(f"m{i}={c}" for i, c in enumerate(usage)))
+    if modes.merged:
+        print(f"  merged {len(modes.merged)} of the sampler's {modes.raw_num_modes} modes (fewer than "
+              f"{options.min_mode_rows} rows; {modes.moved_rows} rows reassigned to their best-fitting mode)")
+    if options.given_segmentation:
+        print(f"  segmentation given ({options.given_segmentation}); modes fitted by least squares, "
+              f"emission {options.emission}")
+    else:
+        lp = final_log_prob(fit)
+        print(f"  emission: {options.emission}, order {model.observations.order}, {options.iterations} iterations "
+              f"x {options.chains} chains, seed {options.seed}" + (f", final log prob {lp:.1f}" if lp is not None else ""))
+        print(f"  diagnostics: {diagnostics_text(fit)}")
+        for warning in getattr(fit, "diagnostics_", {}).get("warnings", ()):
+            print(f"  warning: {warning}")
+        for note in getattr(fit, "notes_", ()):
+            print(f"  note: {note} (also in the model's metadata.notes)")
+    prep = getattr(fit, "preprocessing_", None)
+    if prep:
+        print(f"  preprocessing: {_short(prep)}")
+    if demos.dropped_channels:
+        print(f"  dropped constant channels: {', '.join(demos.dropped_channels)}")
+    print(f"  actions: {', '.join(model.actions)}; transition intervals: {options.interval}, "
+          f"simultaneous confidence {1 - options.delta:g} (conditional on the segmentation)")
+    unobserved = model.metadata.get("unobserved_rows", [])
+    if unobserved:
+        pairs = ", ".join(f"{u['state']} under {u['action']}" for u in unobserved[:5])
+        more = f" and {len(unobserved) - 5} more" if len(unobserved) > 5 else ""
+        print(f"  never observed (vacuous intervals [0, 1]): {pairs}{more}")
+    if options.labels:
+        print("  labels: " + "; ".join(f"{n} = {', '.join(f'm{i}' for i in ids)}" for n, ids in options.labels))
+
+
+def _plot(args, options: LearnOptions, demos, segmentations, stop) -> list[str]:
     """The learned segmentation of every series (the Gaussian-HMM baseline beside it only with
     --plot-baseline: a second sampler run); returns the PNG paths written."""
     from pctl_varpomdp.learning.pipeline import fit_sampler
     from pctl_varpomdp.plotting import plot_segmentations
 
-    shown = {f"AR({args.order})-HMM" if args.emission == "ar" else "Gaussian HMM": list(segmentations)}
+    shown = {f"AR({options.order})-HMM" if options.emission == "ar" else "Gaussian HMM": list(segmentations)}
     if args.plot_baseline and not stop.requested:
-        base = fit_sampler(demos.series, order=args.order, emission="gaussian", iterations=args.iterations,
-                           init_features=args.init_features,
-                           chains=args.chains, seed=args.seed, max_time=args.max_time, progress=not args.quiet)
+        base = fit_sampler(demos.series, options.with_(emission="gaussian"), progress=not args.quiet)
         shown["Gaussian HMM (baseline)"] = list(base.segmentation_)
     return plot_segmentations(args.plot, list(demos.series), shown, title="BP-AR-HMM segmentation",
                               channel_names=demos.channels,
@@ -218,7 +223,22 @@ def unlabelled_path(out) -> Path:
     return out.with_name(f"{out.stem}.unlabelled{out.suffix}")
 
 
-def _save_unlabelled(args, err, demos, stop) -> int:
+def relabel_command(args, options: LearnOptions, segmentation) -> list[str]:
+    """The ``learn`` command that relabels a run from its ``segmentation`` file without sampling: the
+    options that shape the model (from the options object, defaults left out) plus the given segmentation."""
+    command = ["pctl-varpomdp", "learn", *args.data, "--order", str(options.order)]
+    if args.action_column is not None:
+        command += ["--action-column", str(args.action_column)]
+    # the sampler's own settings do not matter when the segmentation is given
+    command += options.flags(skip=("order", "iterations", "chains", "seed", "init_features", "max_time",
+                                   "given_segmentation", "labels"))
+    command += ["--given-segmentation", str(segmentation), "--out", str(args.out)]
+    for item in args.label:
+        command += ["--label", item]
+    return command
+
+
+def _save_unlabelled(args, options: LearnOptions, err, demos, stop) -> int:
     """A label named a mode that was not learned: keep the run (unlabelled model + segmentation
     beside --out, never over it), then fail with the command that relabels it in seconds."""
     import shlex
@@ -234,21 +254,10 @@ def _save_unlabelled(args, err, demos, stop) -> int:
         model_path.with_name(f"{Path(args.out).stem}.unlabelled.segmentation.json")
     save_model(learned.model, model_path)
     write_segmentation(learned.segmentation, seg_path)
-    plots = _plot(args, demos, learned.modes.segmentations, stop) if args.plot else []
+    plots = _plot(args, options, demos, learned.modes.segmentations, stop) if args.plot else []
     k = learned.modes.num_modes
     usage = np.bincount(np.concatenate([z[z >= 0] for z in learned.segmentation.modes]), minlength=k)
-    command = ["pctl-varpomdp", "learn", *args.data, "--order", str(args.order)]
-    if args.action_column is not None:
-        command += ["--action-column", str(args.action_column)]
-    if args.emission != "ar":
-        command += ["--emission", args.emission]
-    if args.delta != 0.01:
-        command += ["--delta", repr(args.delta)]
-    if args.interval != INTERVAL_BOUNDS[0]:
-        command += ["--interval", args.interval]
-    command += ["--given-segmentation", str(seg_path), "--out", str(args.out)]
-    for item in args.label:
-        command += ["--label", item]
+    command = relabel_command(args, options, seg_path)
     print(f"pctl-varpomdp learn: error: {err}\n"
           f"  nothing is lost: wrote the unlabelled model {model_path} and its segmentation {seg_path}"
           + (f" (plot: {', '.join(plots)})" if plots else "") + "\n"

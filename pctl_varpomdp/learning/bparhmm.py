@@ -25,7 +25,10 @@ from pctl_varpomdp.errors import ConvergenceWarning, DataError
 from . import diagnostics, hmm, mniw, refine
 from .chain import ChainConfig, ChainData, run_chain
 from .emission import log_evidence, regressors
+from .options import LearnOptions
 from .workers import run_chains, stop_on_signals
+
+_DEFAULTS = LearnOptions()   # the defaults shared with learn(): one place
 
 
 def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=False):
@@ -90,13 +93,15 @@ class BpArHmm:
     KeyboardInterrupt; :mod:`.workers`).
     """
 
-    def __init__(self, order: int = 1, emission: str = "ar", n_iter: int = 400, burn_in: int | None = None,
-                 n_chains: int = 4, n_jobs: int | None = None, standardize: bool = True, seed: int = 0,
+    def __init__(self, order: int = _DEFAULTS.order, emission: str = _DEFAULTS.emission,
+                 n_iter: int = _DEFAULTS.iterations, burn_in: int | None = None,
+                 n_chains: int = _DEFAULTS.chains, n_jobs: int | None = None, standardize: bool = True,
+                 seed: int = _DEFAULTS.seed,
                  gamma: float = 5.0, c: float = 1.0, alpha: float = 1.0, kappa: float = 25.0,
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int | None = None,
                  k0: float = 0.015, k0_offset: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
                  merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
-                 progress: bool = False, max_time: float | None = 240.0):
+                 progress: bool = False, max_time: float | None = _DEFAULTS.max_time):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -121,6 +126,13 @@ class BpArHmm:
         self.burn_in_refine = burn_in_refine
         self.progress = progress
         self.max_time = max_time
+
+    @classmethod
+    def from_options(cls, options: LearnOptions, *, progress: bool = False) -> "BpArHmm":
+        """The sampler that :func:`~pctl_varpomdp.learning.pipeline.learn` runs for ``options``."""
+        return cls(order=options.order, emission=options.emission, n_iter=options.iterations,
+                   n_chains=options.chains, seed=options.seed, init_features=options.init_features,
+                   max_time=options.max_time, progress=progress)
 
     # ------------------------------------------------------------------------------------------
     def _validate_params(self):

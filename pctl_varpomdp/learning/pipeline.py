@@ -5,6 +5,8 @@
 modes after merging small ones, the model, the segmentation).  The steps are
 public so that a caller can stop after any of them:
 
+Every setting is a field of :class:`~pctl_varpomdp.learning.options.LearnOptions`.
+
 1. :func:`fit_sampler` (BP-AR-HMM) or :func:`fit_given` (a given segmentation,
    modes fitted by least squares);
 2. :func:`learned_modes`: modes used on fewer than ``min_mode_rows`` rows merged
@@ -18,10 +20,9 @@ finite data, not for segmentation errors.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Literal, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -29,60 +30,16 @@ from pctl_varpomdp.errors import LabelError, PctlVarpomdpError
 from pctl_varpomdp.learning.bparhmm import BpArHmm
 from pctl_varpomdp.learning.build import build_model, fit_modes, merge_small_modes
 from pctl_varpomdp.learning.data import Demonstrations
+from pctl_varpomdp.learning.options import Emission, IntervalBound, LearnOptions
 from pctl_varpomdp.learning.segmentation import Segmentation, make_segmentation, read_segmentation
 from pctl_varpomdp.model.varpomdp import VarPomdp
 from pctl_varpomdp.serialise import json_safe
 
-Emission = Literal["ar", "gaussian"]
-IntervalBound = Literal["beta-binomial", "binomial", "hoeffding-anytime", "hoeffding"]
 
-
-def _same(name: str) -> str:
-    return name
-
-
-def check_learning_options(*, order: int, emission: str = "ar", iterations: int = 1, chains: int = 1,
-                           delta: float = 0.5, min_mode_rows: int = 0, max_time: float | None = None,
-                           seed: int = 0, given_segmentation: bool = False, init_features: int | None = None,
-                           spell: Callable[[str], str] = _same) -> None:
-    """Reject bad learning options with one message each, before any data is read.
-
-    ``spell`` renders a parameter name in the caller's vocabulary (the CLI passes
-    ``max_time -> --max-time``), so messages name what the user typed.
-    """
-    if order < 0:
-        raise PctlVarpomdpError(f"{spell('order')} must be >= 0, got {order}")
-    if order == 0 and emission == "ar" and not given_segmentation:
-        raise PctlVarpomdpError(f"{spell('order')} 0 has no lags: use {spell('order')} 1 (or more) for AR "
-                                f"modes, or {spell('emission')} gaussian for zero-lag modes")
-    if iterations < 1:
-        raise PctlVarpomdpError(f"{spell('iterations')} must be >= 1, got {iterations}")
-    if chains < 1:
-        raise PctlVarpomdpError(f"{spell('chains')} must be >= 1, got {chains}")
-    if not 0.0 < delta < 1.0:
-        raise PctlVarpomdpError(f"{spell('delta')} must be in (0, 1), got {delta}")
-    if min_mode_rows < 0:
-        raise PctlVarpomdpError(f"{spell('min_mode_rows')} must be >= 0, got {min_mode_rows}")
-    if max_time is not None and not (math.isfinite(max_time) and max_time > 0):
-        raise PctlVarpomdpError(f"{spell('max_time')} must be a positive number of seconds, got {max_time}")
-    if seed < 0:
-        raise PctlVarpomdpError(f"{spell('seed')} must be >= 0, got {seed}")
-    if init_features is not None and init_features < 1:
-        raise PctlVarpomdpError(f"{spell('init_features')} must be >= 1 (blocks per series at the start), "
-                                f"got {init_features}")
-
-
-def fit_sampler(series: Sequence[np.ndarray], *, order: int, emission: Emission = "ar", iterations: int = 300,
-                chains: int = 4, seed: int = 0, max_time: float | None = None, progress: bool = False,
-                init_features: int | None = None):
-    """Fit the BP-AR-HMM (``max_time`` None: the sampler's own limit; ``init_features`` contiguous
-    blocks per series, each its own mode, at the start, None: the sampler's default); its warnings
-    (e.g. the time limit was reached) are ordinary Python warnings."""
-    kwargs = dict(order=order, emission=emission, n_iter=iterations, n_chains=chains, seed=seed,
-                  progress=progress, init_features=init_features)
-    if max_time is not None:
-        kwargs["max_time"] = max_time
-    return BpArHmm(**kwargs).fit(list(series))
+def fit_sampler(series: Sequence[np.ndarray], options: LearnOptions, *, progress: bool = False):
+    """Fit the BP-AR-HMM with ``options``; a time limit or signal that stops it early is a
+    :class:`~pctl_varpomdp.errors.ConvergenceWarning`."""
+    return BpArHmm.from_options(options, progress=progress).fit(list(series))
 
 
 @dataclass(frozen=True, eq=False)
@@ -244,34 +201,31 @@ def _as_demonstrations(series) -> Demonstrations:
                           channels=tuple(f"y{j}" for j in range(n)))
 
 
-def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str, Sequence[int]] | None = None,
-          iterations: int = 300, chains: int = 4, seed: int = 0, max_time: float | None = None,
-          min_mode_rows: int = 0, delta: float = 0.01, interval: IntervalBound = "beta-binomial",
-          given_segmentation=None, name: str = "", extra_metadata: Mapping | None = None,
-          progress: bool = False, init_features: int | None = None) -> Learned:
+def learn(series, options: LearnOptions | None = None, *, name: str = "", extra_metadata: Mapping | None = None,
+          progress: bool = False, **settings) -> Learned:
     """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
-    (T, n) arrays without actions); ``given_segmentation`` (a SEG.json path) skips the sampler.
+    (T, n) arrays without actions) with ``options`` (default :class:`LearnOptions`) and any
+    ``settings`` by name over them (``learn(series, order=1, iterations=50)``); the options'
+    ``given_segmentation`` (a SEG.json path) skips the sampler.
 
     A label naming a mode that was not learned raises :class:`LabelError` carrying the complete,
     unlabelled result (the sampler's work is not lost).  SIGINT / SIGTERM during sampling stop
     the chains with their best samples so far (:mod:`.workers`); the model's ``metadata.notes``
     and ``metadata.stopped_by`` then say so."""
-    check_learning_options(order=order, emission=emission, iterations=iterations, chains=chains, delta=delta,
-                           min_mode_rows=min_mode_rows, max_time=max_time, seed=seed,
-                           given_segmentation=given_segmentation is not None, init_features=init_features)
+    options = (options or LearnOptions()).with_(**settings)
     demos = _as_demonstrations(series)
-    labels = dict(labels or {})
+    labels = options.label_map()
     start = time.perf_counter()
-    if given_segmentation is not None:
-        fit = fit_given(given_segmentation, demos, order, emission)
+    if options.given_segmentation is not None:
+        fit = fit_given(options.given_segmentation, demos, options.order, options.emission)
     else:
-        fit = fit_sampler(demos.series, order=order, emission=emission, iterations=iterations, chains=chains,
-                          seed=seed, max_time=max_time, progress=progress, init_features=init_features)
+        fit = fit_sampler(demos.series, options, progress=progress)
     seconds = time.perf_counter() - start
-    modes = learned_modes(fit, demos, min_mode_rows)
+    modes = learned_modes(fit, demos, options.min_mode_rows)
     problem = label_problem(labels, modes.num_modes)
-    model = model_from_fit(fit, modes, demos, labels={} if problem else labels, delta=delta, interval=interval,
-                           name=name, min_mode_rows=min_mode_rows, extra_metadata=extra_metadata)
+    model = model_from_fit(fit, modes, demos, labels={} if problem else labels, delta=options.delta,
+                           interval=options.interval, name=name, min_mode_rows=options.min_mode_rows,
+                           extra_metadata=extra_metadata)
     segmentation = make_segmentation(modes.segmentations, demos.sources, demos.keys, num_modes=modes.num_modes)
     result = Learned(fit=fit, modes=modes, model=model, segmentation=segmentation, seconds=seconds)
     if problem:
@@ -279,7 +233,7 @@ def learn(series, *, order: int, emission: Emission = "ar", labels: Mapping[str,
     return result
 
 
-def learn_model(series, **options) -> tuple[VarPomdp, Segmentation]:
-    """``(model, segmentation)`` learned from ``series``; ``options`` as for :func:`learn`."""
-    result = learn(series, **options)
+def learn_model(series, options: LearnOptions | None = None, **settings) -> tuple[VarPomdp, Segmentation]:
+    """``(model, segmentation)`` learned from ``series``; ``options`` and ``settings`` as for :func:`learn`."""
+    result = learn(series, options, **settings)
     return result.model, result.segmentation

@@ -7,7 +7,8 @@ import pytest
 
 from pctl_varpomdp.errors import PctlVarpomdpError
 from pctl_varpomdp.learning.metrics import contingency, majority_mapping, map_labels
-from pctl_varpomdp.learning.pipeline import check_learning_options, learn, learn_model
+from pctl_varpomdp.learning.options import LearnOptions, as_flags
+from pctl_varpomdp.learning.pipeline import learn, learn_model
 from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
 
 
@@ -91,15 +92,38 @@ def test_labels_naming_missing_modes_are_rejected(tmp_path):
     ({"iterations": 0}, "--iterations must be >= 1, got 0"),
     ({"max_time": float("nan")}, "--max-time must be a positive number"),
     ({"min_mode_rows": -1}, "--min-mode-rows must be >= 0"),
-    ({"order": 0}, "--order 0 has no lags"),
+    ({"order": 0}, "--order 0 has no lags: use --order 1 (or more) for AR modes, or --emission gaussian"),
     ({"init_features": 0}, "--init-features must be >= 1"),
+    ({"delta": 1.0}, "--delta must be in (0, 1)"),
+    ({"interval": "wald"}, "--interval must be one of"),
+    ({"labels": {"x": [-1]}}, "labels['x'] must be >= 0"),
+    ({"chains": 1.5}, "--chains must be an integer >= 1, got 1.5"),
 ])
-def test_option_messages_use_the_callers_spelling(options, fragment):
-    base = {"order": 1}
-    with pytest.raises(PctlVarpomdpError, match=fragment.replace("(", r"\(")):
-        check_learning_options(**{**base, **options}, spell=lambda p: "--" + p.replace("_", "-"))
-    with pytest.raises(PctlVarpomdpError, match=fragment.removeprefix("--").split(" ")[0].replace("-", "_")):
-        check_learning_options(**{**base, **options})
+def test_one_validation_whose_messages_name_the_option(options, fragment):
+    with pytest.raises(PctlVarpomdpError) as info:
+        LearnOptions(**options)
+    assert str(info.value).startswith(fragment.removeprefix("--").split(" ")[0].replace("-", "_"))
+    assert as_flags(str(info.value)).startswith(fragment) or fragment.startswith("labels")
+    with pytest.raises(PctlVarpomdpError) as again:
+        learn([np.zeros((10, 1))], **options)      # learn validates through the same object
+    assert str(again.value) == str(info.value)
+
+
+def test_learn_options_defaults_are_the_samplers_and_the_relabel_flags_round_trip():
+    from pctl_varpomdp.learning.bparhmm import BpArHmm
+
+    default = LearnOptions()
+    sampler = BpArHmm()
+    assert (sampler.n_iter, sampler.n_chains, sampler.order, sampler.max_time) == \
+        (default.iterations, default.chains, default.order, default.max_time)
+    opts = LearnOptions(order=2, delta=0.05, interval="binomial", labels={"a": [1, 2]}, min_mode_rows=3)
+    flags = opts.flags()
+    assert flags == ["--order", "2", "--min-mode-rows", "3", "--delta", "0.05", "--interval", "binomial",
+                     "--label", "a=1,2"]
+    assert default.flags() == [] and opts.with_(delta=0.01).flags(skip=("labels",)) == \
+        ["--order", "2", "--min-mode-rows", "3", "--interval", "binomial"]
+    fitted = BpArHmm.from_options(opts.with_(iterations=7, chains=1, seed=3))
+    assert (fitted.n_iter, fitted.n_chains, fitted.seed, fitted.order) == (7, 1, 3, 2)
 
 
 def test_contingency_majority_and_label_transfer():
