@@ -5,7 +5,7 @@
   method, so an HMM and an AR-HMM segmentation of the same data line up (the
   paper's Figures 3 and 4), with a legend mapping colours to mode ids and
   several pages for many series;
-* :func:`plot_horizon_sweep`: a property re-checked with its step bound set to
+* :func:`plot_sweep` (:func:`plot_horizon_sweep` checks and plots): a property re-checked with its step bound set to
   each k, the certified bracket (shaded) and the estimate against k.
 
 Figures are drawn with matplotlib's Agg canvas directly (no pyplot state, no
@@ -20,13 +20,12 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from pctl_varpomdp.errors import CheckError, DataError, OptionalDependencyError, PctlVarpomdpError
+from pctl_varpomdp.errors import DataError, OptionalDependencyError, PctlVarpomdpError
 from pctl_varpomdp._atomic import atomic_open
-from pctl_varpomdp.checking import check
-from pctl_varpomdp.checking.checker import property_streams, resolve_options
-from pctl_varpomdp.logic import ast, parse, resolve
+from pctl_varpomdp.checking.sweep import HorizonSweep, horizon_sweep
+from pctl_varpomdp.logic import ast
 
-__all__ = ["plot_segmentations", "plot_horizon_sweep", "with_step_bound", "page_paths"]
+__all__ = ["plot_segmentations", "plot_horizon_sweep", "plot_sweep", "page_paths"]
 
 _INSTALL = "install the extra with: pip install 'pctl_varpomdp[plot]'"
 
@@ -190,57 +189,23 @@ def _segmentation_page(arrays, names, labels, usage, channel_names, heading):
     return fig
 
 
-def with_step_bound(formula, k: int):
-    """The top-level P formula with its path formula's step bound replaced by ``<=k``.
-
-    Works on unbounded operators too (they become bounded); ``X`` has no step
-    bound and raises CheckError.
-    """
-    if not isinstance(formula, (ast.ProbBound, ast.ProbQuery)):
-        raise CheckError(f"horizon sweep: {formula} is not a P[...] property")
-    if isinstance(formula.path, ast.Next):
-        raise CheckError(f"horizon sweep: {formula} uses X, which has no step bound to vary; "
-                         "use U<=k, F<=k, G<=k, W<=k or R<=k")
-    bound = ast.StepBound(False, ast.Number(int(k)))
-    return dataclasses.replace(formula, path=dataclasses.replace(formula.path, bound=bound))
-
-
-def _threshold(formula, constants) -> float | None:
-    if not isinstance(formula, ast.ProbBound):
-        return None
-    if isinstance(formula.threshold, ast.Number):
-        return float(formula.threshold.value)
-    return float(resolve(formula, dict(constants or {})).threshold.value)
-
-
 def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, options=None,
                        check_kwargs: Mapping | None = None):
-    """Re-check ``formula`` with step bound k for every k in ``horizons``; write a PNG; return the results.
-
-    ``formula``: text or AST of a top-level ``P`` bound or query.  ``options`` a
-    ``CheckOptions``, ``check_kwargs`` flat settings over it (and ``constants``);
-    every horizon draws its own ``SeedSequence(seed).spawn`` child.  The plot
-    shows the certified bracket [lower, upper] (shaded), the estimate, the
-    verdict of each k (marker colour) and, for a bound, the threshold line.
-    """
-    ks = [int(k) for k in horizons]
-    if not ks or any(k < 0 for k in ks) or any(k != h for k, h in zip(ks, horizons)):
-        raise CheckError(f"horizons={list(horizons)!r}: expected a non-empty list of integers >= 0")
-    ks = sorted(set(ks))
+    """Re-check ``formula`` with step bound k for every k in ``horizons``
+    (:func:`pctl_varpomdp.checking.sweep.horizon_sweep`), write the PNG (:func:`plot_sweep`) and
+    return the results; ``check_kwargs`` are flat settings over ``options`` (and ``constants``)."""
     kwargs = dict(check_kwargs or {})
-    constants = kwargs.pop("constants", None)
-    opts = resolve_options(options, kwargs)
-    base = parse(formula) if isinstance(formula, str) else formula
-    results = [check(model, with_step_bound(base, k), options=opts, constants=constants, stream=s)
-               for k, s in zip(ks, property_streams(opts.seed, len(ks)))]
-    failed = [r for r in results if r.error]
-    if failed:
-        raise CheckError(f"horizon sweep: {failed[0].formula}: {failed[0].error}")
-    lower = np.array([r.lower for r in results], dtype=float)
-    upper = np.array([r.upper for r in results], dtype=float)
-    estimate = np.array([r.estimate for r in results], dtype=float)
-    quantity = results[0].quantity
+    sweep = horizon_sweep(model, formula, horizons, options=options, **kwargs)
+    plot_sweep(path, sweep)
+    return list(sweep.results)
 
+
+def plot_sweep(path, sweep: HorizonSweep) -> None:
+    """The certified bracket [lower, upper] of every k (shaded), the estimate, the verdict of each k
+    (marker colour) and, for a bound, the threshold line; written to ``path`` as PNG."""
+    ks, results, base, threshold = list(sweep.horizons), sweep.results, sweep.formula, sweep.threshold
+    lower, upper, estimate = sweep.lower, sweep.upper, sweep.estimate
+    quantity = results[0].quantity
     fig = _figure(7.0, 4.2)
     ax = fig.subplots()
     exact = bool(np.all(lower == upper))
@@ -249,7 +214,6 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, options
     ax.plot(ks, lower, color="#0072B2", lw=0.8)
     ax.plot(ks, upper, color="#0072B2", lw=0.8)
     ax.plot(ks, estimate, color="black", lw=1.2, label="estimate (best policy found)")
-    threshold = _threshold(base, constants)
     if threshold is not None:
         ax.axhline(threshold, color="#444444", ls="--", lw=1.2, label=f"threshold: P{base.comparison}{threshold:g}")
         for verdict, colour in _VERDICT_COLOURS.items():
@@ -268,4 +232,3 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, options
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     _save(fig, path)
-    return results

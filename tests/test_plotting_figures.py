@@ -14,7 +14,8 @@ from matplotlib.image import imread  # noqa: E402
 from pctl_varpomdp.errors import CheckError, DataError  # noqa: E402
 from pctl_varpomdp.logic import ast  # noqa: E402
 from pctl_varpomdp.model.io import load_model  # noqa: E402
-from pctl_varpomdp.plotting import plot_horizon_sweep, plot_segmentations, with_step_bound  # noqa: E402
+from pctl_varpomdp.checking.sweep import with_step_bound  # noqa: E402
+from pctl_varpomdp.plotting import plot_horizon_sweep, plot_segmentations  # noqa: E402
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from pctl_varpomdp.errors import PctlVarpomdpError
+from pctl_varpomdp.model.formats import listing
 
 
 def _belief_rows(path: str):
@@ -36,7 +37,7 @@ def _names(text: str) -> tuple[str, ...]:
 def add_arguments(parser) -> None:
     from pctl_varpomdp.checking.options import INTERVAL_POLICIES, PBVI_MODES
 
-    parser.add_argument("model", metavar="MODEL", help="model file (.json, .npz or Storm's .drn)")
+    parser.add_argument("model", metavar="MODEL", help=f"model file ({listing()})")
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
     parser.add_argument("--policy", metavar="OUT.json", help="write the PBVI policies to this JSON file")
@@ -122,32 +123,15 @@ def _write_policies(path: str, results) -> None:
     write_text(path, json.dumps({"policies": entries}, indent=2, allow_nan=False), "--policy")
 
 
-def _plot(path: str, model, pfile, options, constants) -> None:
-    from pctl_varpomdp import plotting
-    from pctl_varpomdp.logic import ast, constant_values, resolve, step_limit
-
-    values = constant_values(pfile, constants)
-    for prop in pfile.properties:
-        if isinstance(prop.formula, (ast.ProbBound, ast.ProbQuery)):
-            try:
-                resolved = resolve(prop.formula, values)
-            except PctlVarpomdpError:
-                continue
-            k = step_limit(getattr(resolved.path, "bound", None))
-            if k is not None:
-                plotting.plot_horizon_sweep(path, model, resolved, list(range(0, max(k, 1) + 1)), options=options)
-                return
-    raise PctlVarpomdpError("--plot needs a P operator with a bounded path formula (e.g. F<=10) among the properties")
-
-
 def _label(result, i: int) -> str:
     return result.name or f"#{i}"
 
 
 def run(args) -> int:
-    from pctl_varpomdp.checking import check_properties
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
+    from pctl_varpomdp.checking.sweep import check_file
+    from pctl_varpomdp.errors import CheckError
     from pctl_varpomdp.logic import parse_const_options
     from pctl_varpomdp.logic.loading import load_property_argument
     from pctl_varpomdp.model.io import load_model
@@ -170,9 +154,13 @@ def run(args) -> int:
         raise PctlVarpomdpError(f"--expect: no property in {args.props} has a // RESULT expectation, so there is "
                                 "nothing to compare; add e.g. '// RESULT: true' before a property")
     if args.plot:
-        from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
+        from pctl_varpomdp import plotting   # fail early (no matplotlib), before the long check
     options = dataclasses.replace(options, progress=_progress(args))
-    results = check_properties(model, pfile, options=options, constants=constants or None)
+    try:
+        checked = check_file(model, pfile, options=options, constants=constants or None, sweep=bool(args.plot))
+    except CheckError as err:
+        raise PctlVarpomdpError(f"--plot: {err}" if args.plot and "horizon sweep" in str(err) else str(err)) from None
+    results = checked.results
     if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()
@@ -188,14 +176,18 @@ def run(args) -> int:
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:
-        _plot(args.plot, model, pfile, options, constants or None)
+        plotting.plot_sweep(args.plot, checked.sweep)
     if outcomes is not None:
-        checked = [o for o in outcomes if o is not None]
-        failed = [o for o in checked if not o.passed]
-        stream = sys.stderr if args.json else sys.stdout
-        for o in failed:
-            print(f"EXPECTATION FAILED {o.name or o.formula}: expected {o.expected}, got {o.got}", file=stream)
-        if not failed:
-            print(f"check --expect: all {len(checked)} expectations hold", file=stream)
-        return 1 if failed else 0
+        return _expectation_status(outcomes, sys.stderr if args.json else sys.stdout)
     return exit_status(results)
+
+
+def _expectation_status(outcomes, stream) -> int:
+    """``--expect``: print every failed expectation (or that all hold); 1 when one failed, else 0."""
+    checked = [o for o in outcomes if o is not None]
+    failed = [o for o in checked if not o.passed]
+    for o in failed:
+        print(f"EXPECTATION FAILED {o.name or o.formula}: expected {o.expected}, got {o.got}", file=stream)
+    if not failed:
+        print(f"check --expect: all {len(checked)} expectations hold", file=stream)
+    return 1 if failed else 0

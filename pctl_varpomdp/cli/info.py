@@ -8,9 +8,11 @@ from __future__ import annotations
 import json
 import sys
 
+from pctl_varpomdp.model.formats import listing
+
 
 def add_arguments(parser) -> None:
-    parser.add_argument("model", metavar="MODEL", help="model file (.json, .npz or Storm's .drn)")
+    parser.add_argument("model", metavar="MODEL", help=f"model file ({listing()})")
     parser.add_argument("--json", action="store_true",
                         help="print the summary (or the problems) as one JSON object")
     parser.add_argument("--dot", nargs="?", const="-", metavar="FILE",

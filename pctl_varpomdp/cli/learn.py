@@ -13,6 +13,7 @@ from pathlib import Path
 
 from pctl_varpomdp.errors import OptionalDependencyError, PctlVarpomdpError
 from pctl_varpomdp.learning.options import EMISSIONS, INTERVAL_BOUNDS, LearnOptions, as_flags
+from pctl_varpomdp.model.formats import LOSSLESS_SUFFIXES, listing
 
 _LABEL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*)$")
 _DEFAULT = LearnOptions()
@@ -96,8 +97,8 @@ def check_options(args) -> LearnOptions:
     from pctl_varpomdp.serialise import check_writable
 
     options = learn_options(args)
-    if not str(args.out).lower().endswith((".json", ".npz")):
-        raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in .json or .npz")
+    if not str(args.out).lower().endswith(LOSSLESS_SUFFIXES):   # DRN would drop the intervals and observations
+        raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in {listing(LOSSLESS_SUFFIXES)}")
     for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
         check_writable(path, option)
     if args.plot_baseline and not args.plot:
@@ -140,10 +141,11 @@ def _learn(args, options: LearnOptions, stop) -> int:
         raise KeyboardInterrupt
     try:
         learned = learn(demos, options, name=Path(args.out).stem, progress=not args.quiet,
+                        baseline=bool(args.plot and args.plot_baseline), stop=stop,
                         extra_metadata={"emission": options.emission, "iterations": options.iterations,
                                         "chains": options.chains, "seed": options.seed})
     except LabelError as err:
-        return _save_unlabelled(args, options, err, demos, stop)
+        return _save_unlabelled(args, options, err, demos)
     validate_model(learned.model)
     save_model(learned.model, args.out)
     written = [args.out]
@@ -151,7 +153,7 @@ def _learn(args, options: LearnOptions, stop) -> int:
         write_segmentation(learned.segmentation, args.segmentation)
         written.append(args.segmentation)
     if args.plot:
-        written += _plot(args, options, demos, learned.modes.segmentations, stop)
+        written += _plot(args, options, demos, learned)
     if not args.quiet:
         _print_summary(options, demos, learned)
         print("wrote " + ", ".join(map(str, written)))
@@ -202,16 +204,15 @@ def _print_summary(options: LearnOptions, demos, learned) -> None:
         print("  labels: " + "; ".join(f"{n} = {', '.join(f'm{i}' for i in ids)}" for n, ids in options.labels))
 
 
-def _plot(args, options: LearnOptions, demos, segmentations, stop) -> list[str]:
-    """The learned segmentation of every series (the Gaussian-HMM baseline beside it only with
-    --plot-baseline: a second sampler run); returns the PNG paths written."""
-    from pctl_varpomdp.learning.pipeline import fit_sampler
+def _plot(args, options: LearnOptions, demos, learned) -> list[str]:
+    """The learned segmentation of every series (the Gaussian-HMM baseline beside it with
+    --plot-baseline); returns the PNG paths written."""
     from pctl_varpomdp.plotting import plot_segmentations
 
-    shown = {f"AR({options.order})-HMM" if options.emission == "ar" else "Gaussian HMM": list(segmentations)}
-    if args.plot_baseline and not stop.requested:
-        base = fit_sampler(demos.series, options.with_(emission="gaussian"), progress=not args.quiet)
-        shown["Gaussian HMM (baseline)"] = list(base.segmentation_)
+    shown = {f"AR({options.order})-HMM" if options.emission == "ar" else "Gaussian HMM":
+             list(learned.modes.segmentations)}
+    if learned.baseline is not None:
+        shown["Gaussian HMM (baseline)"] = learned.baseline
     return plot_segmentations(args.plot, list(demos.series), shown, title="BP-AR-HMM segmentation",
                               channel_names=demos.channels,
                               series_names=[Path(demos.describe(i)).name for i in range(len(demos.series))])
@@ -238,7 +239,7 @@ def relabel_command(args, options: LearnOptions, segmentation) -> list[str]:
     return command
 
 
-def _save_unlabelled(args, options: LearnOptions, err, demos, stop) -> int:
+def _save_unlabelled(args, options: LearnOptions, err, demos) -> int:
     """A label named a mode that was not learned: keep the run (unlabelled model + segmentation
     beside --out, never over it), then fail with the command that relabels it in seconds."""
     import shlex
@@ -254,7 +255,7 @@ def _save_unlabelled(args, options: LearnOptions, err, demos, stop) -> int:
         model_path.with_name(f"{Path(args.out).stem}.unlabelled.segmentation.json")
     save_model(learned.model, model_path)
     write_segmentation(learned.segmentation, seg_path)
-    plots = _plot(args, options, demos, learned.modes.segmentations, stop) if args.plot else []
+    plots = _plot(args, options, demos, learned) if args.plot else []
     k = learned.modes.num_modes
     usage = np.bincount(np.concatenate([z[z >= 0] for z in learned.segmentation.modes]), minlength=k)
     command = relabel_command(args, options, seg_path)

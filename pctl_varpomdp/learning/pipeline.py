@@ -179,13 +179,15 @@ def final_log_prob(fit) -> float | None:
 @dataclass(frozen=True, eq=False)
 class Learned:
     """Everything :func:`learn` produced: the fit (sampler or :class:`GivenFit`), the modes after
-    merging, the model, the segmentation and the fitting time in seconds."""
+    merging, the model, the segmentation, the fitting time in seconds and, when asked for, the
+    segmentations of the Gaussian-HMM baseline (a second sampler run on the same data)."""
 
     fit: object
     modes: LearnedModes
     model: VarPomdp
     segmentation: Segmentation
     seconds: float
+    baseline: list | None = None    # the Gaussian-HMM baseline's segmentations, when asked for
 
 
 def _as_demonstrations(series) -> Demonstrations:
@@ -202,11 +204,13 @@ def _as_demonstrations(series) -> Demonstrations:
 
 
 def learn(series, options: LearnOptions | None = None, *, name: str = "", extra_metadata: Mapping | None = None,
-          progress: bool = False, **settings) -> Learned:
+          progress: bool = False, baseline: bool = False, stop=None, **settings) -> Learned:
     """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
     (T, n) arrays without actions) with ``options`` (default :class:`LearnOptions`) and any
     ``settings`` by name over them (``learn(series, order=1, iterations=50)``); the options'
-    ``given_segmentation`` (a SEG.json path) skips the sampler.
+    ``given_segmentation`` (a SEG.json path) skips the sampler.  ``baseline`` also fits the
+    Gaussian-HMM baseline (the paper's comparison) unless ``stop`` (a :func:`.workers.stop_on_signals`
+    handle) says a signal came.
 
     A label naming a mode that was not learned raises :class:`LabelError` carrying the complete,
     unlabelled result (the sampler's work is not lost).  SIGINT / SIGTERM during sampling stop
@@ -221,13 +225,16 @@ def learn(series, options: LearnOptions | None = None, *, name: str = "", extra_
     else:
         fit = fit_sampler(demos.series, options, progress=progress)
     seconds = time.perf_counter() - start
+    base = None
+    if baseline and not (stop is not None and stop.requested):
+        base = list(fit_sampler(demos.series, options.with_(emission="gaussian"), progress=progress).segmentation_)
     modes = learned_modes(fit, demos, options.min_mode_rows)
     problem = label_problem(labels, modes.num_modes)
     model = model_from_fit(fit, modes, demos, labels={} if problem else labels, delta=options.delta,
                            interval=options.interval, name=name, min_mode_rows=options.min_mode_rows,
                            extra_metadata=extra_metadata)
     segmentation = make_segmentation(modes.segmentations, demos.sources, demos.keys, num_modes=modes.num_modes)
-    result = Learned(fit=fit, modes=modes, model=model, segmentation=segmentation, seconds=seconds)
+    result = Learned(fit=fit, modes=modes, model=model, segmentation=segmentation, seconds=seconds, baseline=base)
     if problem:
         raise LabelError(problem, result)
     return result

@@ -28,6 +28,7 @@ from ._checks import Problems
 from ._json import FORMAT, from_dict, loads, may_hold_booleans, to_dict, write
 from ._npz import load_npz, save_npz
 from ._parts import check_parts, parts_of
+from .formats import SUFFIXES, listing
 
 __all__ = ["FORMAT", "load_model", "save_model", "model_from_dict", "model_to_dict", "validate_model"]
 
@@ -72,7 +73,7 @@ READERS = {".json": _read_json, ".npz": load_npz, ".drn": _read_drn}
 # frozen; arrays changed in place after validation are the caller's responsibility.
 _VALID: "weakref.WeakSet[VarPomdp]" = weakref.WeakSet()
 WRITERS = {".json": _write_json, ".npz": _write_npz, ".drn": _write_drn}
-SUFFIXES = tuple(READERS)
+assert tuple(READERS) == tuple(WRITERS) == SUFFIXES, "model/formats.py lists every format io reads and writes"
 
 
 def load_model(path: str | os.PathLike) -> VarPomdp:
@@ -153,5 +154,5 @@ def _suffix(path: Path, source: str) -> str:
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
         raise ModelError([("", f"unsupported model file type {path.suffix or '(no suffix)'!r}; "
-                               f"use {', '.join(SUFFIXES[:-1])} or {SUFFIXES[-1]}")], source=source)
+                               f"use {listing()}")], source=source)
     return suffix
