@@ -215,7 +215,7 @@ def gaussian_hmm(series, K: int, seed: int, n_iter: int = 100):
         cov = np.einsum("tk,tki,tkj->kij", gamma, D, D) / w[:, None, None] + ridge
         logP = np.log(xi / xi.sum(1, keepdims=True) + 1e-300)
     logE = log_evidence()
-    return [hmm.viterbi(logE[a:b], logP, log_init) for a, b in zip(starts[:-1], starts[1:])]
+    return [hmm.viterbi(logE[a:b][None], logP, log_init)[0][0] for a, b in zip(starts[:-1], starts[1:])]
 
 
 def _int_list(text):

@@ -24,7 +24,7 @@ from pctl_varpomdp.errors import ConvergenceWarning, DataError
 
 from . import diagnostics, hmm, mniw, refine
 from .chain import ChainConfig, ChainData, run_chain
-from .emission import log_evidence, regressors
+from .emission import ar_log_likelihoods, regressors
 from .options import LearnOptions
 from .workers import run_chains, stop_on_signals
 
@@ -343,12 +343,9 @@ class BpArHmm:
     def mode_log_likelihoods(self, series: Sequence[np.ndarray]) -> list[np.ndarray]:
         """``log p(y_t | mode k, history)`` (T_i - r, K) per series under the fitted modes (original units)."""
         self._check_fitted()
-        r, n, K = self.preprocessing_["order"], self.lags_.shape[2], self.num_modes_
+        r, n = self.preprocessing_["order"], self.lags_.shape[2]
         ys = self._validate_series(series, r + 2, n)
-        A = np.concatenate([self.lags_.transpose(0, 2, 1, 3).reshape(K, n, r * n), self.offsets_[:, :, None]],
-                           axis=2)
-        L = np.linalg.cholesky(self.covs_)
-        return [log_evidence(regressors(y, r), A, L) for y in ys]
+        return [ar_log_likelihoods(y, self.lags_, self.offsets_, self.covs_) for y in ys]
 
     def predict(self, series: Sequence[np.ndarray]) -> list[np.ndarray]:
         """Viterbi mode sequences of ``series`` under the fitted modes and pooled sticky transitions
@@ -357,6 +354,6 @@ class BpArHmm:
         r, K = self.preprocessing_["order"], self.num_modes_
         out = []
         for le in self.mode_log_likelihoods(series):
-            z = hmm.viterbi(le, self._log_transmat, np.full(K, -np.log(K)))
+            z = hmm.viterbi(le[None], self._log_transmat, np.full(K, -np.log(K)))[0][0]
             out.append(np.concatenate([np.full(r, -1, dtype=np.intp), z]))
         return out

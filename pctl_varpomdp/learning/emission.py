@@ -29,6 +29,15 @@ def whitening(A: np.ndarray, L: np.ndarray):
     return np.concatenate([top, bottom], axis=0), half_logdet
 
 
+def ar_log_likelihoods(y: np.ndarray, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray) -> np.ndarray:
+    """``log p(y_t | mode k, y_{t-r..t-1})`` (T - r, K) of one series ``y`` (T, n) under AR modes with
+    ``lags`` (K, r, n, n) (``lags[k, i]`` multiplies the observation i+1 steps back), ``offsets`` (K, n)
+    and ``covs`` (K, n, n)."""
+    K, r, n, _ = lags.shape
+    A = np.concatenate([lags.transpose(0, 2, 1, 3).reshape(K, n, r * n), offsets[:, :, None]], axis=2)
+    return log_evidence(regressors(np.asarray(y, dtype=float), r), A, np.linalg.cholesky(covs))
+
+
 def log_evidence(X: np.ndarray, A: np.ndarray, L: np.ndarray) -> np.ndarray:
     """``log N(y_t; A_k psi_t, Sigma_k)`` for rows ``X = [Y, Psi]`` (T, n+d) and all K modes -> (T, K).
 

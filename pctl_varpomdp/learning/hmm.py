@@ -1,4 +1,6 @@
-"""Batched scaled forward filtering, forward-filtering backward-sampling, and Viterbi.
+"""HMM inference, in one place: the sampler's batched scaled forward pass and forward-filtering
+backward-sampling, and the log-space filter, forward log-likelihood and Viterbi that score fitted
+models (``BpArHmm.predict``, ``segment``, the Gaussian-HMM baseline).
 
 B filters (candidate feature sets of one series, or several series padded to a
 common length) run in one Python loop over time with (B, K) arrays.  Each filter
@@ -135,17 +137,80 @@ def ffbs(rng: np.random.Generator, logE, mask, P, lengths=None):
     return z.T, loglik
 
 
-def viterbi(logE: np.ndarray, logP: np.ndarray, log_init: np.ndarray) -> np.ndarray:
-    """Most likely state sequence (T,) for log evidence (T, K), log transitions (K, K), log initial (K,)."""
-    T, K = logE.shape
-    back = np.empty((T, K), dtype=np.intp)
-    delta = log_init + logE[0]
+# ------------------------------------------------------------------ log-space inference for scoring
+# Plain functions on padded batches, as dynamax writes them: B sequences of up to T steps over K
+# states, per-step transition matrices picked from a stack of M by ``steps`` (e.g. one per action),
+# ``lengths`` (B,) real steps per sequence (None: all T).  Padded steps use the identity and flat
+# evidence, so they change neither the likelihood nor the path.  The sampler's scaled, masked
+# :func:`forward` / :func:`ffbs` above are its own fast path; these score fitted models (Viterbi
+# segmentations, held-out log-likelihoods, filtered mode posteriors).
+
+def _padded(log_evidence: np.ndarray, log_transitions: np.ndarray, steps: np.ndarray | None,
+            lengths: np.ndarray | None):
+    """Evidence (B, T, K) with 0 beyond each length, the stack (M + 1, K, K) with the identity last,
+    and step indices (B, T) into it (column 0 unused)."""
+    E = np.asarray(log_evidence, dtype=float)
+    B, T, K = E.shape
+    logP = np.asarray(log_transitions, dtype=float)
+    if logP.ndim == 2:
+        logP = logP[None]
+    with np.errstate(divide="ignore"):
+        stack = np.concatenate([logP, np.log(np.eye(K))[None]])
+    idx = np.zeros((B, T), dtype=np.intp)
+    if steps is not None:
+        idx[:, 1:] = np.asarray(steps, dtype=np.intp)
+    if lengths is not None:
+        beyond = np.arange(T)[None, :] >= np.asarray(lengths)[:, None]
+        idx[beyond] = logP.shape[0]
+        E = np.where(beyond[..., None], 0.0, E)
+    return E, stack, idx
+
+
+def log_filter(log_evidence: np.ndarray, log_transitions: np.ndarray, log_initial: np.ndarray, *,
+               steps: np.ndarray | None = None, lengths: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Filtered log posteriors ``log p(z_t | y_0..t)`` (B, T, K) and log-likelihoods ``log p(y)`` (B,).
+
+    ``log_evidence`` (B, T, K) ``log p(y_t | z_t = k)``, ``log_transitions`` (M, K, K) or (K, K),
+    ``log_initial`` (K,), ``steps`` (B, T - 1) the matrix of step t -> t+1 (None: matrix 0)."""
+    from scipy.special import logsumexp  # start-up time: scipy.special loads only for scoring
+
+    E, stack, idx = _padded(log_evidence, log_transitions, steps, lengths)
+    B, T, K = E.shape
+    out = np.empty((B, T, K))
+    alpha = np.asarray(log_initial, dtype=float) + E[:, 0]
+    for t in range(T):
+        if t:
+            alpha = logsumexp(alpha[:, :, None] + stack[idx[:, t]], axis=1) + E[:, t]
+        out[:, t] = alpha
+    loglik = logsumexp(alpha, axis=1)
+    with np.errstate(invalid="ignore"):
+        out -= logsumexp(out, axis=2, keepdims=True)
+    return out, loglik
+
+
+def forward_log_likelihood(log_evidence: np.ndarray, log_transitions: np.ndarray, log_initial: np.ndarray, *,
+                           steps: np.ndarray | None = None, lengths: np.ndarray | None = None) -> np.ndarray:
+    """``log p(y)`` (B,), the states marginalised (arguments as for :func:`log_filter`)."""
+    return log_filter(log_evidence, log_transitions, log_initial, steps=steps, lengths=lengths)[1]
+
+
+def viterbi(log_evidence: np.ndarray, log_transitions: np.ndarray, log_initial: np.ndarray, *,
+            steps: np.ndarray | None = None, lengths: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Most likely state paths (B, T) (entries beyond a length repeat the last real state) and their
+    joint log probabilities ``max_z log p(y, z)`` (B,) (arguments as for :func:`log_filter`)."""
+    E, stack, idx = _padded(log_evidence, log_transitions, steps, lengths)
+    B, T, K = E.shape
+    back = np.empty((B, T, K), dtype=np.min_scalar_type(K))
+    delta = np.asarray(log_initial, dtype=float) + E[:, 0]
     for t in range(1, T):
-        s = delta[:, None] + logP
-        back[t] = np.argmax(s, axis=0)
-        delta = s[back[t], np.arange(K)] + logE[t]
-    z = np.empty(T, dtype=np.intp)
-    z[T - 1] = int(np.argmax(delta))
+        scores = delta[:, :, None] + stack[idx[:, t]]                       # (B, K_from, K_to)
+        arg = np.argmax(scores, axis=1)
+        back[:, t] = arg
+        delta = np.take_along_axis(scores, arg[:, None, :], axis=1)[:, 0] + E[:, t]
+    rows = np.arange(B)
+    z = np.empty((B, T), dtype=np.intp)
+    z[:, T - 1] = np.argmax(delta, axis=1)
+    best = delta[rows, z[:, T - 1]]
     for t in range(T - 1, 0, -1):
-        z[t - 1] = back[t, z[t]]
-    return z
+        z[:, t - 1] = back[rows, t, z[:, t]]
+    return z, best

@@ -5,12 +5,12 @@ series are conditioning rows (mode ``-1``, as in training); the mode of row ``r`
 is drawn from the model's initial belief; the mode of row ``t + 1`` from row
 ``t``'s mode by the transition matrix of the action of row ``t`` (how
 ``learn`` credits transitions); row ``t`` is emitted by its mode's AR(r)
-Gaussian given the ``r`` previous rows (:meth:`ObservationModel.log_likelihoods`,
+Gaussian given the ``r`` previous rows (:func:`.emission.ar_log_likelihoods`, the sampler's own,
 vectorised over time and modes).
 
 * **Modes:** the Viterbi path (most probable mode sequence).
 * **Log-likelihood:** ``log p(y_r, ..., y_{T-1} | y_0, ..., y_{r-1})`` by the
-  forward algorithm in log space (:func:`scipy.special.logsumexp`), the
+  forward algorithm in log space (:func:`.hmm.forward_log_likelihood`), the
   conditioning rows excluded (as ``hmmlearn``'s ``score``).
 * **Transitions:** interval models use their point estimates.  Without actions
   (no action column) the mode process depends on the unknown policy; it is
@@ -34,13 +34,13 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
-from scipy.special import logsumexp
 
 from pctl_varpomdp.errors import DataError
 from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
 
+from . import hmm
 from .data import Demonstrations, load_demonstrations
+from .emission import ar_log_likelihoods
 from .segmentation import Segmentation
 
 DEFAULT_FLOOR = 1e-6
@@ -82,12 +82,7 @@ def mode_log_likelihoods(model: VarPomdp, y: np.ndarray) -> np.ndarray:
         raise DataError(f"series of shape {y.shape}: the model observes {n} channels")
     if y.shape[0] <= r:
         raise DataError(f"series of {y.shape[0]} rows: order {r} needs at least {r + 1}")
-    if r:
-        # windows[t] = rows t..t+r-1 (oldest first), the history of row t + r
-        history = np.moveaxis(sliding_window_view(y[:-1], r, axis=0), -1, 1)
-    else:
-        history = np.zeros((y.shape[0], 0, n))
-    return obs.log_likelihoods(y[r:], history)
+    return ar_log_likelihoods(y, obs.lags, obs.offsets, obs.covs)
 
 
 def action_weights(model: VarPomdp) -> np.ndarray:
@@ -109,16 +104,14 @@ def action_weights(model: VarPomdp) -> np.ndarray:
 
 
 def _log_transitions(model: VarPomdp, marginalise: bool, floor: float) -> np.ndarray:
-    """(M + 1, S, S) log transition matrices: one per action (or one marginal one), then the identity
-    used on padded steps."""
+    """(M, S, S) log transition matrices: one per action (or one marginal one)."""
     T = np.asarray(model.transition_tensor, dtype=float)          # (A, S, S) point estimates
     S = model.num_states
     if marginalise:
         T = np.einsum("sa,ast->st", action_weights(model), T)[None]
     T = (1.0 - floor) * T + floor / S
     with np.errstate(divide="ignore"):
-        logs = np.log(np.concatenate([T, np.eye(S)[None]]))
-    return logs
+        return np.log(T)
 
 
 # Series are processed in batches of at most this many (row, mode) cells (about 10 bytes each for the
@@ -181,34 +174,17 @@ def segment_series(model: VarPomdp, series: Sequence[np.ndarray], actions: Seque
 def _viterbi_forward(logE: list, steps: list, logP: np.ndarray, log_init: np.ndarray):
     """One padded batch: Viterbi paths (B, Tm), log-likelihoods (B,) and Viterbi log probabilities (B,).
 
-    ``logE`` (T_b, S) per series, ``steps`` (T_b - 1,) matrix indices into ``logP`` per series; the
-    last matrix of ``logP`` is the identity, used on padded steps (padding changes nothing)."""
+    ``logE`` (T_b, S) per series, ``steps`` (T_b - 1,) matrix indices into ``logP`` (M, S, S) per series."""
     B, S = len(logE), logP.shape[1]
-    lengths = [e.shape[0] for e in logE]
-    Tm = max(lengths)
+    lengths = np.array([e.shape[0] for e in logE])
+    Tm = int(lengths.max())
     E = np.zeros((B, Tm, S))
-    step = np.full((B, Tm), logP.shape[0] - 1, dtype=np.intp)
+    step = np.zeros((B, Tm - 1), dtype=np.intp)
     for b in range(B):   # per series: copy into the padded batch
         E[b, :lengths[b]] = logE[b]
-        step[b, 1:lengths[b]] = steps[b]
-    rows = np.arange(B)
-    # forward (log-likelihood) and Viterbi (modes) in one pass over time
-    alpha = log_init + E[:, 0]
-    delta = alpha.copy()
-    back = np.empty((B, Tm, S), dtype=np.min_scalar_type(S))
-    for t in range(1, Tm):
-        P = logP[step[:, t]]                                           # (B, S, S)
-        alpha = logsumexp(alpha[:, :, None] + P, axis=1) + E[:, t]
-        scores = delta[:, :, None] + P
-        arg = np.argmax(scores, axis=1)
-        back[:, t] = arg
-        delta = np.take_along_axis(scores, arg[:, None, :], axis=1)[:, 0] + E[:, t]
-    z = np.empty((B, Tm), dtype=np.intp)
-    z[:, Tm - 1] = np.argmax(delta, axis=1)
-    best = delta[rows, z[:, Tm - 1]]
-    for t in range(Tm - 1, 0, -1):     # padded steps point back to the same mode (identity matrix)
-        z[:, t - 1] = back[rows, t, z[:, t]]
-    return z, logsumexp(alpha, axis=1), best
+        step[b, :lengths[b] - 1] = steps[b]
+    z, best = hmm.viterbi(E, logP, log_init, steps=step, lengths=lengths)
+    return z, hmm.forward_log_likelihood(E, logP, log_init, steps=step, lengths=lengths), best
 
 
 def load_for_model(model: VarPomdp, paths: Sequence[str], *, action_column=None) -> Demonstrations:

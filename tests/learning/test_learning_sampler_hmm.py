@@ -97,16 +97,52 @@ def test_ffbs_samples_follow_exact_posterior():
         assert stats.chi2.sf(chi2, len(obs) - 1) > 1e-3
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_viterbi_matches_brute_force(seed):
+def _tiny_batch(seed):
+    """Three sequences of up to 5 steps over 3 states, two transition matrices chosen per step,
+    the second sequence 3 steps long (padded)."""
     rng = np.random.default_rng(seed)
-    T, K = 5, 3
-    logE = rng.normal(0, 2, size=(T, K))
-    P = rng.dirichlet(np.ones(K), size=K)
-    init = rng.dirichlet(np.ones(K))
-    z = hmm.viterbi(logE, np.log(P), np.log(init))
-    def score(p):
-        return np.log(init[p[0]]) + logE[0, p[0]] + sum(np.log(P[p[t - 1], p[t]]) + logE[t, p[t]] for t in range(1, T))
-    best = max(_all_paths(T, K), key=score)
-    assert score(z) == pytest.approx(score(best))
-    np.testing.assert_array_equal(z, best)
+    B, T, K, M = 3, 5, 3, 2
+    logE = rng.normal(0, 2, size=(B, T, K))
+    logP = np.log(rng.dirichlet(np.ones(K), size=(M, K)))
+    steps = rng.integers(0, M, size=(B, T - 1))
+    log_init = np.log(rng.dirichlet(np.ones(K)))
+    return logE, logP, steps, log_init, np.array([5, 3, 5])
+
+
+def _path_score(logE, logP, steps, log_init, p):
+    """log p(y, z = p) of one sequence, its length len(p)."""
+    return log_init[p[0]] + logE[0, p[0]] + sum(logP[steps[t - 1], p[t - 1], p[t]] + logE[t, p[t]]
+                                                 for t in range(1, len(p)))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_viterbi_forward_and_filter_match_brute_force_enumeration(seed):
+    logE, logP, steps, log_init, lengths = _tiny_batch(seed)
+    K = logE.shape[2]
+    z, best = hmm.viterbi(logE, logP, log_init, steps=steps, lengths=lengths)
+    loglik = hmm.forward_log_likelihood(logE, logP, log_init, steps=steps, lengths=lengths)
+    filtered, loglik_f = hmm.log_filter(logE, logP, log_init, steps=steps, lengths=lengths)
+    np.testing.assert_allclose(loglik_f, loglik)
+    for b, Tb in enumerate(lengths):
+        paths = _all_paths(Tb, K)
+        scores = np.array([_path_score(logE[b], logP, steps[b], log_init, p) for p in paths])
+        np.testing.assert_array_equal(z[b, :Tb], paths[int(np.argmax(scores))])
+        assert best[b] == pytest.approx(scores.max())
+        assert loglik[b] == pytest.approx(np.logaddexp.reduce(scores))
+        for t in range(Tb):    # p(z_t | y_0..t): enumerate the prefixes of length t + 1
+            prefixes = _all_paths(t + 1, K)
+            pre = np.array([_path_score(logE[b], logP, steps[b], log_init, p) for p in prefixes])
+            want = np.array([np.logaddexp.reduce(pre[[p[-1] == k for p in prefixes]]) for k in range(K)])
+            np.testing.assert_allclose(filtered[b, t], want - np.logaddexp.reduce(pre), atol=1e-10)
+
+
+def test_one_matrix_and_no_padding_is_the_plain_hmm():
+    logE, logP, _, log_init, _ = _tiny_batch(7)
+    z, best = hmm.viterbi(logE, logP[0], log_init)
+    again, _ = hmm.viterbi(logE, logP[:1], log_init, steps=np.zeros((3, 4), dtype=int), lengths=np.full(3, 5))
+    np.testing.assert_array_equal(z, again)
+    # the sampler's scaled forward pass gives the same likelihood on a uniform start
+    mask = np.ones((3, 3), dtype=bool)
+    P = np.broadcast_to(np.exp(logP[0]), (3, 3, 3))
+    uniform = np.full(3, -np.log(3))
+    np.testing.assert_allclose(hmm.forward(logE, mask, P), hmm.forward_log_likelihood(logE, logP[0], uniform))
