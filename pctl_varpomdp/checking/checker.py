@@ -27,7 +27,8 @@
 * Every property of a file, every ``P`` operator inside one, and every horizon of
   a sweep draws its own stream: a ``SeedSequence(seed).spawn`` child.
 
-Dispatch by model kind is in one place, :meth:`_Checker.bracket`.
+Dispatch by model kind is in one place, :meth:`_Checker.bracket`; an action-free partially observable
+model is replaced by its chain before that (``hidden_chain.py``: no policy, so the exact chain value).
 """
 
 from __future__ import annotations
@@ -39,11 +40,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import discrete_pomdp, mdp, observable, pomdp, propositional
+from pctl_varpomdp.checking import discrete_pomdp, hidden_chain, initial, mdp, observable, pomdp, propositional, written
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.data_needed import project_data_needed
 from pctl_varpomdp.checking.options import CheckOptions
-from pctl_varpomdp.checking.partition import until_partition
+from pctl_varpomdp.checking.partition import prob0_max, until_partition
 from pctl_varpomdp.checking.pomdp import complement_details
 from pctl_varpomdp.checking.result import CheckResult
 from pctl_varpomdp.errors import CheckError, DataError, PctlVarpomdpError
@@ -53,6 +54,7 @@ from pctl_varpomdp.model.counts import recorded_counts
 from pctl_varpomdp.model.io import validate_model
 from pctl_varpomdp.model.transforms import point_model
 
+MAX_INITIAL_STATES = 16   # per-initial-state results beyond this many initial states are not computed
 AMBIGUOUS = "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
 _FLIP = {"max": "min", "min": "max"}
 _VERDICT = {True: "satisfied", False: "violated", None: "unknown"}
@@ -170,14 +172,20 @@ class _Checker:
     """Checks one property on one model with one random stream."""
 
     def __init__(self, model, options: CheckOptions, stream: np.random.SeedSequence):
-        self.model = model
+        self.initial = initial.resolve(model, options.initial)
+        if self.initial.kind == "stated":
+            model = dataclasses.replace(model, initial_belief=self.initial.b0)
+        # an action-free partially observable model is checked as its chain, exactly (hidden_chain.py)
+        self.action_free = not model.is_fully_observable and hidden_chain.is_action_free(model)
+        self.model = hidden_chain.as_chain(model) if self.action_free else model
         self.options = options
         # a fresh copy: spawning children mutates a SeedSequence, and a stream passed to check() twice
         # must give the same result twice
         self.stream = np.random.SeedSequence(stream.entropy, spawn_key=stream.spawn_key, pool_size=stream.pool_size)
-        self.b0 = np.asarray(model.initial_belief, dtype=np.float64)
-        self.support = self.b0 > 0
+        self.b0 = self.initial.b0
+        self.support = self.initial.support
         self.model_delta = model_delta(model)
+        self.written_factors = written.factors(model)
 
     # -- Sat sets ------------------------------------------------------------
     def sat(self, formula) -> np.ndarray:
@@ -190,6 +198,9 @@ class _Checker:
         red = _reduce(node.path)
         optimum = _optimum_of_bound(node.comparison)
         lo, up = self._state_values(red, _FLIP[optimum] if red.negated else optimum).exact_lower_upper()
+        if self.written_factors is not None:     # both readings of rounded rows (see _as_written)
+            s = self._written_shift(red)
+            lo, up = np.maximum(lo - s.down, 0.0), np.minimum(up + s.up, 1.0)
         if red.negated:
             lo, up = 1.0 - up, 1.0 - lo
         verdicts = decide(node.comparison, p, lo, up)
@@ -212,6 +223,8 @@ class _Checker:
     def _fully_observable(self, red: _Reduced, optimum: str) -> _Outcome:
         values = self._state_values(red, optimum)
         bracket, notes, details = observable.at_b0(self.model, self.b0, values, red.horizon, optimum)
+        if self.initial.kind == initial.ROBUST:   # linear in b0: each side at the worst b0 of the set
+            bracket = initial.robust_bracket(self.initial, *values.exact_lower_upper(), bracket)
         part = values.partition
         return _Outcome(bracket, optimum, red.horizon, part.names(self.model) if part is not None else None,
                         values.method, notes=notes, details=details)
@@ -289,6 +302,10 @@ class _Checker:
         until_opt = _FLIP[optimum] if red.negated else optimum
         if self.model.is_fully_observable:
             out = self._fully_observable(red, until_opt)
+        elif self.initial.kind == initial.ROBUST:
+            raise CheckError("initial 'robust' needs a model whose value at b0 is linear in b0 (fully observable "
+                             "or action-free); on a partially observable model with several actions the optimal "
+                             "value is convex in b0: state b0 instead (--initial STATE or STATE=P,...)")
         # -- discrete-observation POMDPs ------------------------------------------------------
         elif self.model.is_discrete_pomdp:
             out = self._discrete_next(red, until_opt) if red.kind == "next" else self._discrete_until(red, until_opt)
@@ -297,6 +314,8 @@ class _Checker:
             out = self._pomdp_next(red, until_opt)
         else:
             out = self._pomdp_until(red, until_opt)
+        if self.action_free:
+            out = dataclasses.replace(out, method=f"hidden-chain-{out.method}", notes=out.notes + (hidden_chain.NOTE,))
         return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
 
     def probability(self, node, name) -> CheckResult:
@@ -309,15 +328,52 @@ class _Checker:
             optimum = _optimum_of_bound(comparison)
         out = self.bracket(node.path, optimum)
         verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
-        if verdict == "unknown" and comparison is not None and self.model.is_fully_observable:
+        if (verdict == "unknown" and comparison is not None and self.model.is_fully_observable
+                and self.initial.kind != initial.ROBUST):
             out = self._rational(node.path, optimum, out)
             verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
+        out = self._as_written(node.path, out)
+        verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
         br = out.bracket
         return CheckResult(
             name=name, formula=str(node), verdict=verdict, estimate=br.estimate, lower=br.lower, upper=br.upper,
             confidence=self._confidence(check_delta), eps_B=out.eps_B, error_bound=out.error_bound,
             horizon=out.horizon, partition=out.partition, quantity=out.quantity, pbvi_value=out.pbvi_value,
-            method=out.method, notes=out.notes, details=self._deltas(out.details, check_delta), policy=out.policy)
+            method=out.method, notes=out.notes + self._initial_note(), details=self._deltas(out.details, check_delta),
+            policy=out.policy)
+
+    def _as_written(self, path, out: _Outcome) -> _Outcome:
+        """``out`` widened to contain the value of the model file as written where its rows were
+        stored rounded and are normalised for the engines (see :mod:`.written`)."""
+        if self.written_factors is None:
+            return out
+        red = _reduce(path)
+        s = self._written_shift(red)
+        if self.initial.kind == initial.ROBUST:   # any b0 of the set: the largest shift on its support
+            sup = self.support
+            down, up = float(s.down[sup].max()), float(s.up[sup].max())
+        else:
+            down, up = s.at(self.b0)
+        if red.negated:
+            down, up = up, down
+        wide = written.widen(out.bracket, down, up)
+        note = (f"{s.choices} choices of the file sum to 1 only within {s.deviation:.2g} (rounded decimals): the "
+                f"bracket contains the value of the file as written and of the normalised rows (widened by "
+                f"{down:.2g} below, {up:.2g} above)")
+        details = {**out.details, "written_rows": {"choices": s.choices, "max_deviation": s.deviation,
+                                                    "widened_below": down, "widened_above": up}}
+        return dataclasses.replace(out, bracket=wide, notes=out.notes + (note,), details=details)
+
+    def _written_shift(self, red: _Reduced) -> written.Shift:
+        """Per-state shift of the reduced until / next between the two readings of the rows."""
+        S = self.model.num_states
+        if red.kind == "next":
+            none = np.zeros(S, bool)
+            return written.shift(self.model, self.written_factors, none, none, 1)
+        yes = self.sat(red.right)
+        maybe = self.sat(red.left) & ~yes
+        no = ~(yes | maybe) | prob0_max(self.model, yes, maybe, red.horizon)
+        return written.shift(self.model, self.written_factors, yes, no, red.horizon)
 
     def _rational(self, path, optimum: str, out: _Outcome) -> _Outcome:
         """``out`` with the value recomputed in exact rational arithmetic where that is cheap (see
@@ -336,15 +392,19 @@ class _Checker:
                                                       "entries",))
 
     def _confidence(self, check_delta: float) -> float:
-        return max(0.0, 1.0 - self.model_delta - check_delta)
+        return max(0.0, 1.0 - self.model_delta - self.initial.delta - check_delta)
 
     def _deltas(self, details, check_delta: float) -> dict:
-        return {**details, "model_delta": self.model_delta, "check_delta": check_delta}
+        return {**details, "model_delta": self.model_delta, "check_delta": check_delta,
+                "initial_delta": self.initial.delta, "initial": self.initial.to_json()}
+
+    def _initial_note(self) -> tuple[str, ...]:
+        return () if self.initial.kind == "estimate" else (self.initial.text,)
 
     # -- top level ------------------------------------------------------------
     def top(self, formula, name) -> CheckResult:
         if isinstance(formula, (ast.ProbBound, ast.ProbQuery)):
-            return self.probability(formula, name)
+            return self._per_initial_state(formula, self.probability(formula, name))
         parts: list[CheckResult] = []
         three = self._three(formula, parts)
         value = _on_support(three.true, three.false, self.support)
@@ -359,12 +419,30 @@ class _Checker:
                                method="propositional", details=self._deltas({}, check_delta),
                                notes=("a P-free formula holds at the initial belief iff it holds in every state "
                                       "of its support, is violated iff it holds in none, else unknown; estimate "
-                                      "is the belief mass of its Sat set",))
+                                      "is the belief mass of its Sat set",) + self._initial_note())
         return CheckResult(**common, method="three-valued-combination",
                            notes=("top-level P operators are three-valued constants at b0; the combination is "
                                   "evaluated per state of the support of b0 in Kleene's logic and holds iff it "
-                                  "holds in every one",),
+                                  "holds in every one",) + self._initial_note(),
                            details=self._deltas({"operands": [r.to_json() for r in parts]}, check_delta))
+
+    def _per_initial_state(self, node, res: CheckResult) -> CheckResult:
+        """With several states labelled ``init`` (Storm's DRN), ``res`` plus the result from each of
+        them (``details["per_initial_state"]``), as Storm reports them; b0 stays uniform over them."""
+        init = self.model.labels.get("init")
+        count = 0 if init is None else int(init.sum())
+        if count < 2 or res.error is not None:
+            return res
+        if count > MAX_INITIAL_STATES:
+            return dataclasses.replace(res, notes=res.notes + (
+                f"{count} initial states: values per initial state not computed (more than {MAX_INITIAL_STATES})",))
+        rows = []
+        for s in np.flatnonzero(init):
+            point = dataclasses.replace(self.model, initial_belief=np.eye(self.model.num_states)[s])
+            r = _Checker(point, self.options, self.stream).probability(node, None)
+            rows.append({"state": self.model.states[s], "verdict": r.verdict, "estimate": r.estimate,
+                         "lower": r.lower, "upper": r.upper})
+        return dataclasses.replace(res, details={**res.details, "per_initial_state": rows})
 
     def _three(self, f, parts: list) -> _Three:
         if isinstance(f, ast.ProbQuery):

@@ -111,7 +111,15 @@ def check_file(model, pfile: ast.PropertyFile, *, options: CheckOptions | None =
     any check runs."""
     target = first_bounded(pfile, constants) if sweep else None
     results = check_properties(model, pfile, options=options, constants=constants)
-    if target is None:
-        return CheckedFile(results)
-    formula, k = target
-    return CheckedFile(results, horizon_sweep(model, formula, list(range(0, max(k, 1) + 1)), options=options))
+    return CheckedFile(results, None if target is None else _sweep_to(model, *target, options))
+
+
+def sweep_first_bounded(model, pfile: ast.PropertyFile, *, options: CheckOptions | None = None,
+                        constants: Mapping[str, Any] | None = None) -> HorizonSweep:
+    """The sweep ``check --plot`` draws: the file's first bounded P operator (step bound K) at
+    k = 0, 1, ..., max(K, 1)."""
+    return _sweep_to(model, *first_bounded(pfile, constants), options)
+
+
+def _sweep_to(model, formula, k: int, options) -> HorizonSweep:
+    return horizon_sweep(model, formula, list(range(0, max(k, 1) + 1)), options=options)

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from pctl_varpomdp.errors import PctlVarpomdpError
-from pctl_varpomdp.model.formats import listing
+from pctl_varpomdp.model.formats import help_text
 
 
 def _belief_rows(path: str):
@@ -37,12 +37,15 @@ def _names(text: str) -> tuple[str, ...]:
 def add_arguments(parser) -> None:
     from pctl_varpomdp.checking.options import INTERVAL_POLICIES, PBVI_MODES
 
-    parser.add_argument("model", metavar="MODEL", help=f"model file ({listing()})")
+    parser.add_argument("model", metavar="MODEL", help=help_text())
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
     parser.add_argument("--policy", metavar="OUT.json", help="write the PBVI policies to this JSON file")
+    parser.add_argument("--controller", metavar="CONTROLLER.json",
+                        help="the value of this controller (from `synthesize`) instead of the optimum over policies")
     parser.add_argument("--const", action="append", default=[], metavar="NAME=VAL",
-                        help="set an undefined (or override a) constant of the property file; repeatable")
+                        help="set an undefined (or override a) constant of the property file, or an "
+                             "undefined constant of a .prism model; repeatable")
     parser.add_argument("--expect", action="store_true",
                         help="compare results with the // RESULT comments; exit 0 iff all hold")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
@@ -65,6 +68,11 @@ def add_arguments(parser) -> None:
                       help="do not project unknown verdicts of learned models to more data")
     opts.add_argument("--beam-width", dest="beam_width", type=int, metavar="W",
                       help="width of the blind-sequence beam search when |A|^k is too large to enumerate")
+    opts.add_argument("--initial", metavar="STATE|S=P,...|robust",
+                      help="initial belief: a state or a distribution stated as an assumption (repeated in the "
+                           "output), or 'robust': every bound over a confidence set for b0 from a learned model's "
+                           "first-mode counts, its delta added to the confidence (default: the model's b0, on a "
+                           "learned model an estimate)")
     opts.add_argument("--mode", choices=PBVI_MODES, help="PBVI mode (default: history)")
     opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M",
                       help="PBVI belief points per stage")
@@ -123,18 +131,63 @@ def _write_policies(path: str, results) -> None:
     write_text(path, json.dumps({"policies": entries}, indent=2, allow_nan=False), "--policy")
 
 
+def _load_inputs(args):
+    """(model, property file) of MODEL and PROPS.  A PRISM model (built by Storm) takes the ``--const``
+    values of the constants its program declares; properties this project's parser rejects (expression
+    atoms such as ``F correct=1``) are parsed by Storm against the program and checked as Storm prints
+    them, the expressions as the labels Storm builds for them (docs/model-format.md#prism)."""
+    from pctl_varpomdp.errors import SpecError
+    from pctl_varpomdp.logic import parse_const_options
+    from pctl_varpomdp.logic.loading import load_property_argument, read_property_text
+    from pctl_varpomdp.model.io import load_model
+
+    if Path(args.model).suffix.lower() != ".prism":
+        return load_model(args.model), load_property_argument(args.props, args.const, require_properties=True)
+    from pctl_varpomdp.model import prism
+
+    program = prism.parse_program(args.model)
+    constants = parse_const_options(args.const)
+    declared = prism.constant_names(program)
+    program = prism.instantiate(program, {k: v for k, v in constants.items() if k in declared}, args.model)
+    prop_consts = [f"{k}={v}" for k, v in constants.items() if k not in declared]
+    try:
+        pfile = load_property_argument(args.props, prop_consts, require_properties=True)
+        return prism.build_model(program, source=args.model, name=Path(args.model).stem), pfile
+    except SpecError as ours:
+        text, source = read_property_text(args.props)
+        try:
+            props = prism.storm_properties(program, text, source)
+        except SpecError as storms:  # neither parser takes it: both say where
+            raise SpecError(f"{ours}\n{storms}") from None
+    model = prism.build_model(program, props, source=args.model, name=Path(args.model).stem)
+    texts = prism.storm_property_texts(program, props, model)
+    return model, load_property_argument("".join(t + ";\n" for t in texts), prop_consts, require_properties=True)
+
+
 def _label(result, i: int) -> str:
     return result.name or f"#{i}"
+
+
+def _results(args, model, pfile, options, constants):
+    """The optimum over policies of every property (and the --plot sweep) or, with ``--controller``,
+    that controller's value (and the sweep of the optimum)."""
+    from pctl_varpomdp.checking.sweep import CheckedFile, check_file, sweep_first_bounded
+
+    if not args.controller:
+        return check_file(model, pfile, options=options, constants=constants, sweep=bool(args.plot))
+    from pctl_varpomdp.controller import check_controller_properties, read_controller
+
+    results = check_controller_properties(model, read_controller(args.controller), pfile, options,
+                                          constants=constants, label=args.controller)
+    sweep = sweep_first_bounded(model, pfile, options=options, constants=constants) if args.plot else None
+    return CheckedFile(results, sweep)
 
 
 def run(args) -> int:
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
-    from pctl_varpomdp.checking.sweep import check_file
     from pctl_varpomdp.errors import CheckError
     from pctl_varpomdp.logic import parse_const_options
-    from pctl_varpomdp.logic.loading import load_property_argument
-    from pctl_varpomdp.model.io import load_model
     from pctl_varpomdp.report import render_json, render_table
     from pctl_varpomdp.serialise import check_writable
 
@@ -148,8 +201,7 @@ def run(args) -> int:
         if getattr(args, flag):
             check_writable(getattr(args, flag), f"--{flag}")
     constants = parse_const_options(args.const)
-    model = load_model(args.model)
-    pfile = load_property_argument(args.props, args.const, require_properties=True)
+    model, pfile = _load_inputs(args)
     if args.expect and not any(p.expected is not None for p in pfile.properties):
         raise PctlVarpomdpError(f"--expect: no property in {args.props} has a // RESULT expectation, so there is "
                                 "nothing to compare; add e.g. '// RESULT: true' before a property")
@@ -157,7 +209,7 @@ def run(args) -> int:
         from pctl_varpomdp import plotting   # fail early (no matplotlib), before the long check
     options = dataclasses.replace(options, progress=_progress(args))
     try:
-        checked = check_file(model, pfile, options=options, constants=constants or None, sweep=bool(args.plot))
+        checked = _results(args, model, pfile, options, constants or None)
     except CheckError as err:
         raise PctlVarpomdpError(f"--plot: {err}" if args.plot and "horizon sweep" in str(err) else str(err)) from None
     results = checked.results
@@ -172,7 +224,7 @@ def run(args) -> int:
     if args.json:
         print(render_json(name, results, expectations=outcomes, model=model))
     else:
-        print(render_table(results, model=model))
+        print(render_table(results, model=model, name=name))
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:

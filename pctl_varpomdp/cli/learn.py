@@ -32,6 +32,14 @@ def add_arguments(parser):
     parser.add_argument("--chains", type=int, metavar="C", help="independent MCMC chains, run in parallel processes "
                         "(one per core at a time); the best by joint log probability is reported "
                         f"(default {_DEFAULT.chains})")
+    parser.add_argument("--anneal", type=int, metavar="N", help="anneal the split-merge proposal's "
+                        "Hastings factor in over the first N sweeps (Hughes, Fox & Sudderth), within the burn-in "
+                        "(iterations / 2); default 0: off")
+    parser.add_argument("--workers", type=int, metavar="N", help="run the chains on a local Dask cluster of N worker "
+                        "processes, started and stopped by this command (needs the dask extra); the model is the "
+                        "same as with the default local processes")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="run the chains on the running Dask cluster whose "
+                        "scheduler is at ADDRESS (e.g. tcp://10.0.0.5:8786; needs the dask extra)")
     parser.add_argument("--seed", type=int, metavar="S", help=f"sampler seed (default {_DEFAULT.seed})")
     parser.add_argument("--init-features", type=int, metavar="K",
                         help="the sampler starts from K contiguous blocks per series, each its own mode (default: "
@@ -62,12 +70,17 @@ def add_arguments(parser):
 
 def parse_labels(items) -> dict[str, list[int]]:
     """``["off_lane=2,3", "safe=m0"]`` -> ``{"off_lane": [2, 3], "safe": [0]}`` (ranges checked later)."""
+    from pctl_varpomdp.model.varpomdp import reserved_label
+
     labels: dict[str, list[int]] = {}
     for item in items:
         match = _LABEL.match(item)
         if not match:
             raise PctlVarpomdpError(f"--label {item!r}: expected NAME=MODE,... (e.g. off_lane=2,3)")
         name, rest = match.groups()
+        why = reserved_label(name)
+        if why is not None:
+            raise PctlVarpomdpError(f"--label {item!r}: reserved label name: {why}")
         ids = []
         for tok in filter(None, (t.strip() for t in rest.split(","))):
             digits = tok[1:] if tok[:1] == "m" else tok
@@ -101,6 +114,7 @@ def check_options(args) -> LearnOptions:
         raise PctlVarpomdpError(f"--out {args.out!r}: the model file must end in {listing(LOSSLESS_SUFFIXES)}")
     for option, path in (("--out", args.out), ("--segmentation", args.segmentation), ("--plot", args.plot)):
         check_writable(path, option)
+    _check_executor(args)
     if args.plot_baseline and not args.plot:
         raise PctlVarpomdpError("--plot-baseline adds the Gaussian HMM to the plot: give --plot FILE.png too")
     if args.plot:
@@ -109,6 +123,29 @@ def check_options(args) -> LearnOptions:
         except ImportError:
             raise OptionalDependencyError("--plot needs matplotlib: pip install 'pctl_varpomdp[plot]'") from None
     return options
+
+
+def _check_executor(args) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise PctlVarpomdpError(f"--workers {args.workers}: a local Dask cluster needs at least 1 worker")
+    if args.workers is not None and args.scheduler:
+        raise PctlVarpomdpError("--workers starts a local cluster, --scheduler uses an existing one: give one of them")
+    if (args.workers is not None or args.scheduler) and args.given_segmentation:
+        raise PctlVarpomdpError("--workers/--scheduler run the sampler's chains: --given-segmentation skips the sampler")
+    if args.workers is not None or args.scheduler:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise OptionalDependencyError("--workers/--scheduler need Dask: pip install 'pctl_varpomdp[dask]'") from None
+
+
+def _executor(args):
+    """The chains' executor: Dask for --workers / --scheduler, else None (local processes)."""
+    if args.workers is None and not args.scheduler:
+        return None
+    from pctl_varpomdp.learning.dask_chains import DaskExecutor
+
+    return DaskExecutor(scheduler=args.scheduler, workers=args.workers or 1)
 
 
 def run(args) -> int:
@@ -141,7 +178,7 @@ def _learn(args, options: LearnOptions, stop) -> int:
         raise KeyboardInterrupt
     try:
         learned = learn(demos, options, name=Path(args.out).stem, progress=not args.quiet,
-                        baseline=bool(args.plot and args.plot_baseline), stop=stop,
+                        baseline=bool(args.plot and args.plot_baseline), stop=stop, executor=_executor(args),
                         extra_metadata={"emission": options.emission, "iterations": options.iterations,
                                         "chains": options.chains, "seed": options.seed})
     except LabelError as err:

@@ -182,7 +182,7 @@ def run_demo(options: DemoOptions = DemoOptions(), *, say: Callable[[str], None]
         if options.more_data > 1:
             say("demo: collecting the further demonstrations the projection asks for")
             more = collect_until_decided(model, results, lambda m: check_properties(m, pfile, **settings),
-                                         base_series=len(paths), seed=driving.DEFAULT_SEED,
+                                         base_series=len(paths), data_dir=data_dir, seed=driving.DEFAULT_SEED,
                                          max_total=options.more_data, name="driving-learned-more-data")
             if options.out and more.final is not None:
                 save_model(more.final.model, out / "model-more-data.json")

@@ -26,7 +26,7 @@ from . import diagnostics, hmm, mniw, refine
 from .chain import ChainConfig, ChainData, run_chain
 from .emission import ar_log_likelihoods, regressors
 from .options import LearnOptions
-from .workers import run_chains, stop_on_signals
+from .workers import Executor, LocalExecutor, run_chains, stop_on_signals
 
 _DEFAULTS = LearnOptions()   # the defaults shared with learn(): one place
 
@@ -81,16 +81,23 @@ class BpArHmm:
     0..K-1 in order of first use), ``num_modes_`` K, ``lags_`` (K, r, n, n), ``offsets_`` (K, n),
     ``covs_`` (K, n, n) (MNIW posterior means given the chosen segmentation, original units),
     ``features_`` (N, K) bool, ``log_prob_trace_`` (chains, n_iter) collapsed joint log probability
-    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes"};
+    (NaN after an early stop), ``num_modes_trace_``, ``rhat_`` / ``ess_`` ({"log_prob", "num_modes", "hamming"}: the last
+    traces the label-invariant Hamming distance of each chain's kept draws to the reported sample;
     None when undefined: fewer than 8 post-burn-in draws), ``diagnostics_`` (JSON-safe: those values,
-    why any is undefined, a one-line ``summary`` and the convergence ``warnings``: R-hat of the log
-    probability above 1.1 or its ESS below 50; the learn summary prints them and the model's
+    why any is undefined, ``agreement`` (the Hamming distances between the chains' reported samples and
+    the rows they disagree on, :func:`.diagnostics.chain_agreement`), a one-line ``summary`` and the
+    convergence ``warnings``: R-hat of the log probability above 1.1, its ESS below 50, or chains
+    disagreeing on more than 5% of the rows; the learn summary prints them and the model's
     ``metadata.diagnostics`` keeps them),
     ``preprocessing_``, ``best_chain_``, ``hyperparameters_``, ``timings_``, ``notes_``, ``refinement_``
     (greedy merges of the reported sample when ``merge_refine``; see :mod:`.refine`), ``stopped_by_``
     (``"SIGINT"`` / ``"SIGTERM"`` when a signal stopped the chains early, else None: a first
     Ctrl-C returns the best samples so far with a note and a ConvergenceWarning, a second one raises
-    KeyboardInterrupt; :mod:`.workers`).
+    KeyboardInterrupt; :mod:`.workers`).  ``anneal`` > 0 anneals split-merge's Hastings factor in
+    over the first ``anneal`` sweeps (weight sweep / anneal; Hughes, Fox & Sudderth 2012), which
+    must lie within the burn-in; 0: off.  ``executor`` runs the chains (:class:`.workers.Executor`;
+    None: ``LocalExecutor(n_jobs)``, forked processes; :class:`.dask_chains.DaskExecutor` for a
+    Dask cluster); every chain has its own seed, so the fit is the same whichever runs them.
     """
 
     def __init__(self, order: int = _DEFAULTS.order, emission: str = _DEFAULTS.emission,
@@ -101,7 +108,8 @@ class BpArHmm:
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int | None = None,
                  k0: float = 0.015, k0_offset: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
                  merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
-                 progress: bool = False, max_time: float | None = _DEFAULTS.max_time):
+                 progress: bool = False, max_time: float | None = _DEFAULTS.max_time,
+                 executor: Executor | None = None, anneal: int = _DEFAULTS.anneal):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -126,13 +134,16 @@ class BpArHmm:
         self.burn_in_refine = burn_in_refine
         self.progress = progress
         self.max_time = max_time
+        self.executor = executor
+        self.anneal = anneal
 
     @classmethod
-    def from_options(cls, options: LearnOptions, *, progress: bool = False) -> "BpArHmm":
+    def from_options(cls, options: LearnOptions, *, progress: bool = False,
+                     executor: Executor | None = None) -> "BpArHmm":
         """The sampler that :func:`~pctl_varpomdp.learning.pipeline.learn` runs for ``options``."""
         return cls(order=options.order, emission=options.emission, n_iter=options.iterations,
                    n_chains=options.chains, seed=options.seed, init_features=options.init_features,
-                   max_time=options.max_time, progress=progress)
+                   max_time=options.max_time, anneal=options.anneal, progress=progress, executor=executor)
 
     # ------------------------------------------------------------------------------------------
     def _validate_params(self):
@@ -146,6 +157,10 @@ class BpArHmm:
         _check_positive("n_chains", self.n_chains, integer=True)
         _check_positive("n_jobs", self.n_jobs, integer=True, allow_none=True)
         _check_positive("split_merge", self.split_merge, integer=True, allow_zero=True)
+        _check_positive("anneal", self.anneal, integer=True, allow_zero=True)
+        burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
+        if self.anneal > burn:
+            raise ValueError(f"anneal={self.anneal} is invalid: annealing must end within the burn-in ({burn} sweeps)")
         _check_positive("init_features", self.init_features, integer=True, allow_none=True)
         for name in ("gamma", "c", "alpha", "kappa", "k0", "k0_offset", "s0_scale"):
             _check_positive(name, getattr(self, name))
@@ -219,7 +234,11 @@ class BpArHmm:
         data = ChainData(X=X, n=n, starts=np.concatenate([[0], np.cumsum(lengths)]), prior=prior)
         burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
         sh = bool(self.sample_hyper)
-        jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
+        if self.executor is None:
+            jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)
+            executor = LocalExecutor(jobs)
+        else:
+            executor, jobs = self.executor, min(self.executor.slots, self.n_chains)
         # max_time bounds the whole fit: chains run in ceil(n_chains / jobs) waves.
         waves = -(-self.n_chains // jobs)
         per_chain_time = None if self.max_time is None else self.max_time / waves
@@ -228,6 +247,7 @@ class BpArHmm:
                             sample_alpha=sh, sample_kappa=sh, split_merge=self.split_merge,
                             init_features=self.init_features_, max_time=per_chain_time,
                             refine_at=(50, 100, 200, 400, 800) if self.burn_in_refine else (),
+                            anneal=int(self.anneal),
                             progress=self.progress,
                             chain_id=j) for j in range(self.n_chains)]
         seeds = np.random.SeedSequence(self.seed).spawn(self.n_chains)
@@ -235,7 +255,7 @@ class BpArHmm:
         tasks = list(zip([data] * self.n_chains, cfgs, seeds))
         # SIGINT/SIGTERM stop the chains with their best samples so far (workers never outlive the fit)
         with stop_on_signals() as stop:
-            results = run_chains(_run, tasks, jobs)
+            results = run_chains(_run, tasks, executor=executor)
         self.stopped_by_ = stop.signal_name
         elapsed = time.perf_counter() - t0
         self._set_fitted(results, data, xs, ys, r, mean, scale, elapsed)
@@ -252,17 +272,42 @@ class BpArHmm:
         burn = min(self.n_iter // 2 if self.burn_in is None else self.burn_in, done // 2)
         lp = self.log_prob_trace_[:, burn:done]
         nm = self.num_modes_trace_[:, burn:done]
-        conv = [diagnostics.check_convergence(lp, "log_prob"), diagnostics.check_convergence(nm, "num_modes")]
+        agree = diagnostics.chain_agreement([res_.best_z for res_ in results], [res_.z_trace for res_ in results],
+                                            best)
+        conv = [diagnostics.check_convergence(lp, "log_prob"), diagnostics.check_convergence(nm, "num_modes"),
+                diagnostics.check_convergence(agree.trace, "hamming")]
         self.rhat_ = {c.name: c.rhat for c in conv}
         self.ess_ = {c.name: c.ess for c in conv}
-        # Only the log probability is judged: the mode count of a well-mixed chain can sit still.
+        # Only the log probability is judged by R-hat: the mode count of a well-mixed chain can sit
+        # still; the segmentations are judged by how many rows the chains disagree on.
         conv_warnings = list(conv[0].warnings)
+        summary = [c.text() for c in conv]
+        labelled = int((res.best_z >= 0).sum())
+        n_dis = int(agree.disagree.sum())
+        agreement = {
+            "reference_chain": best, "hamming_between_chains": agree.pairwise.tolist(),
+            "max_hamming": float(agree.pairwise.max()), "disagreeing_rows": n_dis,
+            "disagreeing_fraction": n_dis / max(labelled, 1),
+            "disagreeing_runs": diagnostics.row_runs(agree.disagree, data.starts, offset=r),
+            "description": "each chain's reported sample matched to the reference chain's (the reported one) "
+                           "by the best one-to-one matching of modes; disagreeing rows are those where some "
+                           "chain's matched mode differs; runs are [first, stop) row numbers per series"}
+        if len(results) > 1:
+            summary.append(f"chains disagree on {n_dis} of {labelled} rows ({n_dis / max(labelled, 1):.0%}; "
+                           f"largest Hamming between chains {agreement['max_hamming']:.3f})")
+            if n_dis > diagnostics.DISAGREE_MAX * labelled:
+                conv_warnings.append(
+                    f"the {len(results)} chains' segmentations disagree on {n_dis} of {labelled} rows: the reported "
+                    f"segmentation is chain {best}'s best sample, one of several answers; the rows are listed in "
+                    "metadata.diagnostics.agreement.disagreeing_runs")
         self.diagnostics_ = {
             "rhat": dict(self.rhat_), "ess": dict(self.ess_),
             "undefined": {c.name: c.undefined for c in conv if c.undefined},
             "post_burn_in_draws": conv[0].draws, "chains": conv[0].chains,
-            "thresholds": {"rhat_max": diagnostics.RHAT_MAX, "ess_min": diagnostics.ESS_MIN},
-            "summary": "; ".join(c.text() for c in conv),
+            "thresholds": {"rhat_max": diagnostics.RHAT_MAX, "ess_min": diagnostics.ESS_MIN,
+                           "disagree_max": diagnostics.DISAGREE_MAX},
+            "agreement": agreement,
+            "summary": "; ".join(summary),
             "warnings": conv_warnings}
         notes = []
         its = [res_.iterations for res_ in results]

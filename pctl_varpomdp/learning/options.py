@@ -48,7 +48,9 @@ class LearnOptions:
     modes used on fewer rows are merged into their best-fitting kept mode; ``delta``: all transition
     intervals hold together with probability >= 1 - delta (conditional on the segmentation);
     ``interval`` the interval formula (docs/learning.md); ``labels`` label name -> learned mode ids;
-    ``given_segmentation`` a SEG.json path whose segmentation replaces the sampler.
+    ``given_segmentation`` a SEG.json path whose segmentation replaces the sampler; ``anneal`` sweeps
+    over which the split-merge proposal's Hastings factor is annealed in (Hughes, Fox & Sudderth),
+    within the burn-in (at most iterations / 2; 0: off).
     """
 
     order: int = 1
@@ -63,6 +65,7 @@ class LearnOptions:
     interval: IntervalBound = "beta-binomial"
     labels: tuple[tuple[str, tuple[int, ...]], ...] = ()
     given_segmentation: str | None = None
+    anneal: int = 0
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -100,6 +103,10 @@ class LearnOptions:
         set_("labels", _labels(self.labels))
         if self.given_segmentation is not None:
             set_("given_segmentation", str(self.given_segmentation))
+        set_("anneal", _int("anneal", self.anneal, minimum=0))
+        if self.anneal > self.iterations // 2:
+            raise PctlVarpomdpError(f"anneal {self.anneal}: annealing must end within the burn-in, 0 to "
+                                    f"{self.iterations // 2} sweeps for iterations {self.iterations}")
 
     @staticmethod
     def setting_names() -> tuple[str, ...]:

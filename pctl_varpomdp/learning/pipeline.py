@@ -31,15 +31,15 @@ from pctl_varpomdp.learning.bparhmm import BpArHmm
 from pctl_varpomdp.learning.build import build_model, fit_modes, merge_small_modes
 from pctl_varpomdp.learning.data import Demonstrations
 from pctl_varpomdp.learning.options import Emission, IntervalBound, LearnOptions
-from pctl_varpomdp.learning.segmentation import Segmentation, make_segmentation, read_segmentation
+from pctl_varpomdp.learning.segmentation import Segmentation, make_segmentation, modes_for, read_segmentation
 from pctl_varpomdp.model.varpomdp import VarPomdp
 from pctl_varpomdp.serialise import json_safe
 
 
-def fit_sampler(series: Sequence[np.ndarray], options: LearnOptions, *, progress: bool = False):
+def fit_sampler(series: Sequence[np.ndarray], options: LearnOptions, *, progress: bool = False, executor=None):
     """Fit the BP-AR-HMM with ``options``; a time limit or signal that stops it early is a
     :class:`~pctl_varpomdp.errors.ConvergenceWarning`."""
-    return BpArHmm.from_options(options, progress=progress).fit(list(series))
+    return BpArHmm.from_options(options, progress=progress, executor=executor).fit(list(series))
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,21 +58,20 @@ class GivenFit:
 def fit_given(path, demos: Demonstrations, order: int, emission: Emission) -> GivenFit:
     """Read SEG.json at ``path``, check it matches the data, fit each mode by least squares."""
     seg = read_segmentation(path)
-    if len(seg.modes) != len(demos.series):
-        raise PctlVarpomdpError(f"{path}: {len(seg.modes)} series, but {len(demos.series)} data series were given")
-    for i, (z, y) in enumerate(zip(seg.modes, demos.series)):
+    modes = modes_for(seg, demos.sources if demos.from_files else None, demos.keys, str(path))
+    for i, (z, y) in enumerate(zip(modes, demos.series)):
         if len(z) != len(y):
-            raise PctlVarpomdpError(f"{path}: series[{i}] has {len(z)} modes, but {demos.describe(i)} has "
-                                    f"{len(y)} rows")
+            raise PctlVarpomdpError(f"{path}: the series of {demos.describe(i)} has {len(z)} modes, but the data "
+                                    f"has {len(y)} rows")
     r = 0 if emission == "gaussian" else order
     try:
-        lags, offsets, covs = fit_modes(demos.series, seg.modes, r, seg.num_modes)
+        lags, offsets, covs = fit_modes(demos.series, modes, r, seg.num_modes)
     except PctlVarpomdpError as err:
         raise PctlVarpomdpError(f"{path}: {err}; relabel its rows, or learn with a minimum number of rows "
                                 "per mode (--min-mode-rows) to merge small modes") from None
     if r == 0:
         lags = np.zeros((seg.num_modes, 0, demos.dim, demos.dim))
-    return GivenFit(segmentation_=list(seg.modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
+    return GivenFit(segmentation_=list(modes), num_modes_=seg.num_modes, lags_=lags, offsets_=offsets,
                     covs_=covs, preprocessing_={"segmentation": str(path), "fit": "least squares per mode"})
 
 
@@ -200,17 +199,17 @@ def _as_demonstrations(series) -> Demonstrations:
     n = arrays[0].shape[1]
     return Demonstrations(series=arrays, actions=None, action_names=("a",),
                           sources=tuple(f"series[{i}]" for i in range(len(arrays))), keys=(None,) * len(arrays),
-                          channels=tuple(f"y{j}" for j in range(n)))
+                          channels=tuple(f"y{j}" for j in range(n)), from_files=False)
 
 
 def learn(series, options: LearnOptions | None = None, *, name: str = "", extra_metadata: Mapping | None = None,
-          progress: bool = False, baseline: bool = False, stop=None, **settings) -> Learned:
+          progress: bool = False, baseline: bool = False, stop=None, executor=None, **settings) -> Learned:
     """Learn an interval VAR-POMDP from ``series`` (a :class:`Demonstrations` or a list of
     (T, n) arrays without actions) with ``options`` (default :class:`LearnOptions`) and any
     ``settings`` by name over them (``learn(series, order=1, iterations=50)``); the options'
     ``given_segmentation`` (a SEG.json path) skips the sampler.  ``baseline`` also fits the
     Gaussian-HMM baseline (the paper's comparison) unless ``stop`` (a :func:`.workers.stop_on_signals`
-    handle) says a signal came.
+    handle) says a signal came; ``executor`` runs the chains (None: local processes, :mod:`.workers`).
 
     A label naming a mode that was not learned raises :class:`LabelError` carrying the complete,
     unlabelled result (the sampler's work is not lost).  SIGINT / SIGTERM during sampling stop
@@ -223,11 +222,12 @@ def learn(series, options: LearnOptions | None = None, *, name: str = "", extra_
     if options.given_segmentation is not None:
         fit = fit_given(options.given_segmentation, demos, options.order, options.emission)
     else:
-        fit = fit_sampler(demos.series, options, progress=progress)
+        fit = fit_sampler(demos.series, options, progress=progress, executor=executor)
     seconds = time.perf_counter() - start
     base = None
     if baseline and not (stop is not None and stop.requested):
-        base = list(fit_sampler(demos.series, options.with_(emission="gaussian"), progress=progress).segmentation_)
+        base = list(fit_sampler(demos.series, options.with_(emission="gaussian"), progress=progress,
+                                executor=executor).segmentation_)
     modes = learned_modes(fit, demos, options.min_mode_rows)
     problem = label_problem(labels, modes.num_modes)
     model = model_from_fit(fit, modes, demos, labels={} if problem else labels, delta=options.delta,

@@ -11,19 +11,28 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class ModelFormat:
-    """``suffix`` (lower case, with the dot), a ``name`` for messages, and whether the format holds
-    every model (``lossless``: intervals and VAR observations included; DRN keeps the fully
-    observable part of a learned model only)."""
+    """``suffix`` (lower case, with the dot), a ``name`` for messages, whether the format holds every
+    model (``lossless``: intervals and VAR observations included; DRN keeps the fully observable part
+    of a learned model only) and whether models can be written to it."""
 
     suffix: str
     name: str
     lossless: bool
+    writable: bool = True
 
 
 FORMATS = (ModelFormat(".json", "JSON", True), ModelFormat(".npz", "NumPy archive", True),
-           ModelFormat(".drn", "Storm's DRN", False))
+           ModelFormat(".drn", "Storm's DRN", False),
+           ModelFormat(".prism", "PRISM program (the [storm] extra)", False, writable=False))
 SUFFIXES: tuple[str, ...] = tuple(f.suffix for f in FORMATS)
+WRITABLE_SUFFIXES: tuple[str, ...] = tuple(f.suffix for f in FORMATS if f.writable)
 LOSSLESS_SUFFIXES: tuple[str, ...] = tuple(f.suffix for f in FORMATS if f.lossless)
+
+
+def help_text() -> str:
+    """``"model file (.json, .npz, .drn or .prism: PRISM program (the [storm] extra))"``."""
+    named = [f.suffix if f.lossless or f.writable else f"{f.suffix}: {f.name}" for f in FORMATS]
+    return f"model file ({listing(tuple(named))})"
 
 
 def listing(suffixes=SUFFIXES) -> str:
