@@ -43,6 +43,7 @@ _EXPORTS = {
     "load_demonstrations": "pctl_varpomdp.learning.data",
     "learn": "pctl_varpomdp.learning.pipeline",
     "learn_model": "pctl_varpomdp.learning.pipeline",
+    "LearnOptions": "pctl_varpomdp.learning.options",
     "read_segmentation": "pctl_varpomdp.learning.segmentation",
     "write_segmentation": "pctl_varpomdp.learning.segmentation",
     # errors (every user error is a PctlVarpomdpError)

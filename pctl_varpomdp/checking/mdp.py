@@ -258,8 +258,7 @@ def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: s
 
 def step_budget(model) -> int:
     """Most value-iteration steps spent on one bounded horizon (about MAX_WORK stored-entry updates)."""
-    nnz = structure.stacked(model, "point").nnz
-    return int(max(MIN_STEPS, min(MAX_STEPS, MAX_WORK // max(1, nnz))))
+    return int(max(MIN_STEPS, min(MAX_STEPS, MAX_WORK // max(1, structure.row_stats(model).nnz))))
 
 
 def bounded_until_bracket(model, part, horizon: int, *, maximize: bool, nature: str = "point"

@@ -18,7 +18,7 @@ from fractions import Fraction
 import numpy as np
 
 from pctl_varpomdp.checking import mdp, structure
-from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, rounding_error, sum_error
+from pctl_varpomdp.checking.bracket import Bracket, at_belief, rounding_error, sum_error
 from pctl_varpomdp.checking.partition import Partition
 
 # Gap at which interval iteration for unbounded U stops.  The bracket itself is reported, so
@@ -50,21 +50,11 @@ class StateValues:
         return lo, up
 
 
-def row_length(model) -> int:
-    """Most stored entries in one (action, state) row."""
-    return int(np.diff(structure.stacked(model, "point").indptr).max(initial=1))
-
-
-def row_sum_excess(model) -> float:
-    """How far the largest row sum may exceed 1: the float row sums' excess plus their own rounding."""
-    stacked = structure.stacked(model, "point")
-    sums = np.add.reduceat(stacked.data, stacked.indptr[:-1][np.diff(stacked.indptr) > 0]) if stacked.nnz else [0.0]
-    return max(float(np.max(sums)) - 1.0, 0.0) + gamma(row_length(model))
-
-
 def state_error(model, steps: int) -> float:
-    excess = 1e-9 if model.is_interval else row_sum_excess(model)  # robust rows: chosen inside the box
-    return rounding_error(steps, row_length(model), robust=model.is_interval, excess=excess)
+    """A-priori rounding bound of ``steps`` value-iteration steps on ``model``'s rows."""
+    rows = structure.row_stats(model)
+    excess = 1e-9 if model.is_interval else rows.excess  # robust rows: chosen inside the box
+    return rounding_error(steps, rows.longest, robust=model.is_interval, excess=excess)
 
 
 def _natures(model) -> tuple[str, str]:

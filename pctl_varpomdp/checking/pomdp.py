@@ -211,7 +211,7 @@ def _long_horizon(model, part, k: int, maximize: bool) -> tuple[int, Relaxation,
         # after rung steps (no is absorbing); tighter where the interval iteration stopped early
         swapped = Partition(yes=part.no, no=part.yes, maybe=part.maybe)
         into_no = mdp.bounded_until_values(model, swapped, rung, maximize=False, nature=nature)
-        err = _state_error(model, rung) + gamma(model.num_states + 1)
+        err = state_error(model, rung) + gamma(model.num_states + 1)
         survive = min(_sound(1.0 - float(model.initial_belief @ into_no), err, upward=True), 1.0)
         relax = dataclasses.replace(unbounded, value=min(unbounded.value, survive))
     else:

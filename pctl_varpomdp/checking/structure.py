@@ -12,15 +12,19 @@ weak-keyed cache, so repeated checks on one model do not rebuild them.
   state-action pairs that may move to ``t`` (possible edges).
 * ``fallback_rows(model)``: (A*S,) stacked row played for each pair when
   "action a" means "a where enabled, else the state's first enabled action".
+* ``row_stats(model)``: the longest point row, how far a row sum may exceed 1, and the
+  stored entries -- what every rounding bound and the step budget need, in one call.
 """
 
 from __future__ import annotations
 
 import weakref
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
+from pctl_varpomdp.checking.bracket import gamma
 from pctl_varpomdp.model.sparse import gather_rows
 
 _CACHE: "weakref.WeakKeyDictionary[object, dict]" = weakref.WeakKeyDictionary()
@@ -121,3 +125,24 @@ def fallback_rows(model) -> np.ndarray:
         rows.setflags(write=False)
         slot["fallback"] = rows
     return slot["fallback"]
+
+
+@dataclass(frozen=True)
+class RowStats:
+    """Of the point model's stacked rows: ``longest`` stored entries in one row, ``excess`` how far a
+    row sum may exceed 1 (the float sums' excess plus their own rounding), ``nnz`` stored entries."""
+
+    longest: int
+    excess: float
+    nnz: int
+
+
+def row_stats(model) -> RowStats:
+    slot = _slot(model)
+    if "row_stats" not in slot:
+        point = stacked(model, "point")
+        lengths = np.diff(point.indptr)
+        longest = int(lengths.max(initial=1))
+        sums = np.add.reduceat(point.data, point.indptr[:-1][lengths > 0]) if point.nnz else [0.0]
+        slot["row_stats"] = RowStats(longest, max(float(np.max(sums)) - 1.0, 0.0) + gamma(longest), int(point.nnz))
+    return slot["row_stats"]

@@ -32,7 +32,7 @@ from pctl_varpomdp.checking.discrete_pomdp import bound_until_discrete, discrete
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.controller import evaluation
 from pctl_varpomdp.controller.evaluation import model_sha256
-from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
+from pctl_varpomdp.controller.format import ControllerError, ControllerSpec
 from pctl_varpomdp.errors import CheckError
 from pctl_varpomdp.model.io import validate_model
 from pctl_varpomdp.serialise import json_safe, write_text

@@ -160,8 +160,10 @@ def _slow_chain(observable: bool) -> VarPomdp:
     T = np.array([[1 - 2e-4, 1e-4, 1e-4], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
     obs = None if observable else ObservationModel(np.zeros((3, 0, 1, 1)), np.array([[0.0], [1.0], [2.0]]),
                                                    np.ones((3, 1, 1)))
-    return VarPomdp(("s", "g", "f"), ("go",), (sp.csr_array(T),), {"goal": np.array([False, True, False])},
-                    np.array([1.0, 0.0, 0.0]), observations=obs)
+    # a second action (never better) keeps the POMDP case off the action-free (hidden chain) route
+    T_away = np.array([[1 - 1e-4, 0.0, 1e-4], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    return VarPomdp(("s", "g", "f"), ("go", "away"), (sp.csr_array(T), sp.csr_array(T_away)),
+                    {"goal": np.array([False, True, False])}, np.array([1.0, 0.0, 0.0]), observations=obs)
 
 
 @pytest.mark.parametrize("observable", [True, False])
@@ -169,11 +171,11 @@ def test_horizon_beyond_the_step_budget_gives_a_sound_bracket(paper_mdp, monkeyp
     monkeypatch.setattr(mdp, "MIN_STEPS", 100)
     monkeypatch.setattr(mdp, "MAX_STEPS", 100)
     k = 10**12  # the value is 0.5 (1 - (1 - 2e-4)^k) = 0.5 up to 1e-80; no fixpoint within 100 steps
-    r = check(_slow_chain(observable), f'P=? [ F<={k} "goal" ]', episodes=100, belief_points=4, samples=10)
+    r = check(_slow_chain(observable), f'Pmax=? [ F<={k} "goal" ]', episodes=100, belief_points=4, samples=10)
     assert r.error is None and r.lower <= 0.5 <= r.upper and r.upper - r.lower < 1.0
     # MDPs: the truncated iteration; POMDPs: every side for a prefix, bounding every longer horizon
     assert any(("budget" if observable else "bounds every horizon >=") in n for n in r.notes)
-    g = check(_slow_chain(observable), f'P=? [ G<={k} !"goal" ]', episodes=100, belief_points=4, samples=10)
+    g = check(_slow_chain(observable), f'Pmin=? [ G<={k} !"goal" ]', episodes=100, belief_points=4, samples=10)
     assert g.lower <= 0.5 <= g.upper
     # where a fixpoint is reached within the budget the value stays exact
     monkeypatch.undo()
