@@ -2,7 +2,9 @@
 
 PROPS is a property file (.pctl/.props) or the literal text of properties.
 Exit status: 0 all satisfied (queries count as fine), 1 some violated,
-3 some unknown and none violated, 2 bad input or any property errored.
+3 some unknown and none violated, 2 bad input or any property errored, 130
+interrupted (Ctrl-C: the properties checked so far are printed in full, the
+running one with the bracket reached so far, marked interrupted).
 Under ``--expect``: 0 when every ``// RESULT`` expectation holds, 1 otherwise.
 """
 
@@ -58,6 +60,13 @@ def add_arguments(parser) -> None:
     opts.add_argument("--episodes", type=int, metavar="N", help="Monte Carlo episodes for the policy's bound")
     opts.add_argument("--unbounded-horizon", dest="unbounded_horizon", type=int, metavar="K",
                       help="horizon of the policy/blind side of an unbounded U on a POMDP (default: adaptive)")
+    opts.add_argument("--time-limit", dest="time_limit", type=float, metavar="SECONDS",
+                      help="time budget of the belief search on a discrete-observation POMDP, per property "
+                           "(default 60)")
+    opts.add_argument("--memory-limit", dest="memory_limit", type=float, metavar="MiB",
+                      help="peak resident memory the belief search may reach (default 2048)")
+    opts.add_argument("--target-width", dest="target_width", type=float, metavar="W",
+                      help="stop the belief search once the bracket is this narrow (default: exact up to rounding)")
     opts.add_argument("--interval-policy", dest="interval_policy", choices=INTERVAL_POLICIES,
                       help="interval models: put the policy's bound for every model inside the intervals into "
                            "the bracket (robust, the default), keep policy bounds out (exclude) or put the "
@@ -164,6 +173,13 @@ def _load_inputs(args):
     return model, load_property_argument("".join(t + ";\n" for t in texts), prop_consts, require_properties=True)
 
 
+def _where(i: int, prop, props: str) -> str:
+    """``property 3 (props.pctl, line 12)``: where a property stands in PROPS (a file or the text)."""
+    if prop.line is None:
+        return f"property {i}"
+    return f"property {i} ({props if Path(props).is_file() else 'PROPS'}, line {prop.line})"
+
+
 def _label(result, i: int) -> str:
     return result.name or f"#{i}"
 
@@ -184,8 +200,10 @@ def _results(args, model, pfile, options, constants):
 
 
 def run(args) -> int:
+    from pctl_varpomdp.checking import CheckInterrupted
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
+    from pctl_varpomdp.checking.sweep import CheckedFile
     from pctl_varpomdp.errors import CheckError
     from pctl_varpomdp.logic import parse_const_options
     from pctl_varpomdp.report import render_json, render_table
@@ -210,36 +228,47 @@ def run(args) -> int:
     options = dataclasses.replace(options, progress=_progress(args))
     try:
         checked = _results(args, model, pfile, options, constants or None)
+        stopped = False
+    except CheckInterrupted as stop:   # Ctrl-C: print what was checked, the running one as reached so far
+        checked, stopped = CheckedFile(stop.results), True
     except CheckError as err:
         raise PctlVarpomdpError(f"--plot: {err}" if args.plot and "horizon sweep" in str(err) else str(err)) from None
     results = checked.results
     if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()
+    unchecked = [p.name or p.formula for p in pfile.properties[len(results):]] if stopped else []
     for i, r in enumerate(results, 1):
         if r.error is not None:
             print(f"pctl-varpomdp check: error: property {_label(r, i)}: {r.error}", file=sys.stderr)
-    outcomes = compare(pfile.properties, results) if args.expect else None
+    outcomes = compare(pfile.properties[:len(results)], results) if args.expect else None
     name = model.name or Path(args.model).stem
     if args.json:
-        print(render_json(name, results, expectations=outcomes, model=model))
+        print(render_json(name, results, expectations=outcomes, model=model, unchecked=unchecked if stopped else None))
     else:
         print(render_table(results, model=model, name=name))
+    if stopped:
+        print(f"pctl-varpomdp check: interrupted: {sum(not r.interrupted for r in results)} of "
+              f"{len(pfile.properties)} properties checked" + (f"; not checked: {', '.join(map(str, unchecked))}"
+                                                               if unchecked else ""), file=sys.stderr)
+        return 130
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:
         plotting.plot_sweep(args.plot, checked.sweep)
     if outcomes is not None:
-        return _expectation_status(outcomes, sys.stderr if args.json else sys.stdout)
+        return _expectation_status(outcomes, pfile, args, sys.stderr if args.json else sys.stdout)
     return exit_status(results)
 
 
-def _expectation_status(outcomes, stream) -> int:
+def _expectation_status(outcomes, pfile, args, stream) -> int:
     """``--expect``: print every failed expectation (or that all hold); 1 when one failed, else 0."""
     checked = [o for o in outcomes if o is not None]
     failed = [o for o in checked if not o.passed]
-    for o in failed:
-        print(f"EXPECTATION FAILED {o.name or o.formula}: expected {o.expected}, got {o.got}", file=stream)
+    for i, (prop, o) in enumerate(zip(pfile.properties, outcomes), 1):
+        if o is not None and not o.passed:
+            print(f"EXPECTATION FAILED {_where(i, prop, args.props)}: {o.name or o.formula}: expected "
+                  f"{o.expected}, got {o.got}", file=stream)
     if not failed:
         print(f"check --expect: all {len(checked)} expectations hold", file=stream)
     return 1 if failed else 0

@@ -24,8 +24,8 @@ def add_arguments(parser) -> None:
                         help="mix transition and initial probabilities with F of the uniform distribution, so "
                         "a transition never seen in training is unlikely, not impossible (default 1e-6; 0: none)")
     parser.add_argument("--truth", metavar="COLUMN|FILE", help="per-row annotations: a CSV column name, or a JSON "
-                        "file with one {\"modes\": [...]} entry per series (docs/learning.md#judging-a-segmentation); "
-                        "prints the matched Hamming distance, the matching and the confusion table")
+                        "file with one {\"modes\": [...]} entry per series (docs/learning.md, 'Keeping a learned "
+                        "model'); prints the matched Hamming distance, the matching and the confusion table")
     parser.add_argument("--plot", metavar="FILE.png", help="draw every series over coloured bands of its modes "
                         "(legend: mode names and labels; beside the annotations with --truth); needs matplotlib")
     parser.add_argument("--quiet", action="store_true", help="no summary output")
@@ -68,6 +68,7 @@ def run(args) -> int:
 
 def _truth(args, model, demos, seg):
     """(annotations, comparison) of ``--truth``."""
+    from pctl_varpomdp.errors import PctlVarpomdpError
     from pctl_varpomdp.learning.annotations import is_truth_file, read_truth_file, truth_from_column
     from pctl_varpomdp.learning.metrics import compare_with_truth
 
@@ -76,7 +77,11 @@ def _truth(args, model, demos, seg):
                               [demos.describe(i) for i in range(len(seg.modes))])
     else:
         ann = truth_from_column(demos.set_aside, args.truth)
-    return ann, compare_with_truth(seg.modes, ann.ids, model.num_states, len(ann.names))
+    cmp = compare_with_truth(seg.modes, ann.ids, model.num_states, len(ann.names))
+    if cmp.confusion.sum() == 0:
+        raise PctlVarpomdpError(f"{ann.origin}: no row is both annotated and segmented (annotations -1 or empty "
+                                "everywhere, or only on the conditioning rows); nothing to compare")
+    return ann, cmp
 
 
 def _plot(args, model, demos, seg, truth) -> list[str]:
@@ -108,10 +113,10 @@ def _plot(args, model, demos, seg, truth) -> list[str]:
 def _summary(args, model, demos, seg, res) -> None:
     import numpy as np
 
-    how = ("per action (the action column)" if res.transitions == "actions" else
-           "averaged over actions" if model.num_actions > 1 else "the model's single action")
+    how = ("transitions per action (the action column)" if res.transitions == "actions" else
+           "transitions averaged over actions" if model.num_actions > 1 else "transitions of the model's single action")
     print(f"segmented {len(seg.modes)} series with {args.model} ({model.num_states} modes, order "
-          f"{model.observations.order}); transitions {how}")
+          f"{model.observations.order}); {how}")
     for i, (z, ll) in enumerate(zip(seg.modes, res.log_likelihoods)):
         used = np.unique(z[z >= 0])
         rows = int(np.count_nonzero(z >= 0))

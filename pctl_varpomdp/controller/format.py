@@ -9,7 +9,8 @@ Shapes (S states, A actions, n observation dims, r AR order, Z discrete observat
 ``initial_belief`` (S,); VAR filter: ``lags`` (S, r, n, n), ``offsets`` (S, n), ``covs`` (S, n, n),
 ``initial_history`` (r, n); discrete filter: ``observation_matrix`` (S, Z), ``enabled`` (S, A);
 alpha policy: ``alphas[t-1]`` (K_t, S) with ``vector_actions[t-1]`` (K_t,) for t steps to go;
-table policy (fully observable): ``table`` (k, S), row ``k - t`` the action at t steps to go.
+table policy (fully observable): ``table`` (k, S), row ``k - t`` the action at t steps to go;
+memoryless policy (fully observable, unbounded until): ``memoryless`` (S,) and ``horizon`` 0 (none).
 """
 
 from __future__ import annotations
@@ -26,6 +27,17 @@ FORMAT = "pctl-varpomdp-controller"
 VERSION = 1
 KINDS = ("var", "discrete", "observable")
 ROW_TOLERANCE = 1e-9
+
+
+SPARSE_DENSITY = 0.25   # arrays with fewer nonzero entries are written as coordinates
+
+
+def _array_json(arr: np.ndarray):
+    """Nested lists, or ``{"shape", "index": [[i, j, ...]...], "value": [...]}`` for a sparse array."""
+    nz = np.nonzero(arr)
+    if arr.ndim < 2 or nz[0].size >= SPARSE_DENSITY * arr.size:
+        return arr.tolist()
+    return {"shape": list(arr.shape), "index": np.stack(nz, axis=1).tolist(), "value": arr[nz].tolist()}
 
 
 class ControllerError(PctlVarpomdpError):
@@ -106,6 +118,7 @@ class ControllerSpec:
     alphas: tuple[np.ndarray, ...] = ()
     vector_actions: tuple[np.ndarray, ...] = ()
     table: np.ndarray | None = None
+    memoryless: np.ndarray | None = None  # (S,) one action per state, no horizon (``horizon`` 0)
     source: str = ""                    # which policy of the checker this is (pbvi, blind, plan, scheduler)
     certificate: Certificate | None = None
     extra: dict = field(default_factory=dict)
@@ -117,15 +130,18 @@ class ControllerSpec:
     def to_json(self) -> dict:
         filt: dict[str, Any] = {"initial_belief": self.initial_belief.tolist()}
         if self.kind != "observable":
-            filt["transitions"] = self.transitions.tolist()
+            filt["transitions"] = _array_json(self.transitions)
             filt["decided"] = self.decided.tolist()
         if self.kind == "var":
             filt.update(lags=self.lags.tolist(), offsets=self.offsets.tolist(), covs=self.covs.tolist(),
                         initial_history=self.initial_history.tolist())
         if self.kind == "discrete":
             filt.update(observations=list(self.observation_names),
-                        observation_matrix=self.observation_matrix.tolist(), enabled=self.enabled.tolist())
-        if self.kind == "observable":
+                        observation_matrix=_array_json(self.observation_matrix), enabled=self.enabled.tolist())
+        if self.memoryless is not None:
+            policy = {"type": "memoryless", "rule": "in every step play actions[actions_of[state]]",
+                      "actions_of": self.memoryless.tolist()}
+        elif self.kind == "observable":
             policy = {"type": "table", "rule": "at t steps to go play actions[table[horizon - t][state]]",
                       "table": self.table.tolist()}
         else:
@@ -135,7 +151,7 @@ class ControllerSpec:
                       "stages": [{"steps_to_go": t + 1, "alpha": a.tolist(), "actions": v.tolist()}
                                  for t, (a, v) in enumerate(zip(self.alphas, self.vector_actions))]}
         return {"format": FORMAT, "version": VERSION, "kind": self.kind, "property": self.property,
-                "objective": self.objective, "horizon": self.horizon, "source": self.source,
+                "objective": self.objective, "horizon": self.horizon or None, "source": self.source,
                 "model": {"name": self.model_name, "sha256": self.model_sha256},
                 "states": list(self.states), "actions": list(self.actions), "filter": filt, "policy": policy,
                 "certificate": None if self.certificate is None else self.certificate.to_json(),
@@ -163,11 +179,12 @@ class _Reader:
             raise self.fail(name, f"expected {kinds}, got {str(value)[:60]!r}")
         return value
 
-    def array(self, obj: dict, key: str, shape: tuple, path: str = "", dtype=float) -> np.ndarray:
+    def array(self, obj: dict, key: str, shape: tuple, path: str = "", dtype=float, sparse: bool = False
+              ) -> np.ndarray:
         name = f"{path}{key}"
-        raw = self.get(obj, key, list, path)
+        raw = self.get(obj, key, (list, dict) if sparse else list, path)
         try:
-            arr = np.array(raw, dtype=dtype)
+            arr = self._coordinates(raw, name) if isinstance(raw, dict) else np.array(raw, dtype=dtype)
         except (TypeError, ValueError):
             raise self.fail(name, "not a rectangular array of numbers") from None
         want = tuple(arr.shape[i] if d is None else d for i, d in enumerate(shape)) if arr.ndim == len(shape) else shape
@@ -177,6 +194,19 @@ class _Reader:
         if dtype is float and not np.all(np.isfinite(arr)):
             raise self.fail(name, "holds a non-finite number")
         arr.setflags(write=False)
+        return arr
+
+    def _coordinates(self, raw: dict, name: str) -> np.ndarray:
+        """A sparse array ``{"shape", "index", "value"}`` made dense."""
+        shape = tuple(int(d) for d in raw.get("shape", ()))
+        index = np.array(raw.get("index", []), dtype=np.int64).reshape(-1, len(shape))
+        value = np.array(raw.get("value", []), dtype=float)
+        if not shape or min(shape) < 0 or index.shape[0] != value.size:
+            raise self.fail(name, "a sparse array needs \"shape\", and as many \"index\" rows as \"value\"s")
+        if index.size and (index.min() < 0 or (index >= np.array(shape)).any()):
+            raise self.fail(name, f"an index lies outside the shape {shape}")
+        arr = np.zeros(shape)
+        arr[tuple(index.T)] = value
         return arr
 
     def stochastic(self, arr: np.ndarray, name: str) -> None:
@@ -198,9 +228,17 @@ def _names(reader: _Reader, obj: dict, key: str) -> tuple[str, ...]:
 def _policy(reader: _Reader, doc: dict, kind: str, horizon: int, S: int, A: int) -> dict:
     pol = reader.get(doc, "policy", dict)
     ptype = reader.get(pol, "type", str, "policy.")
+    if kind == "observable" and ptype == "memoryless" and horizon == 0:
+        acts = reader.array(pol, "actions_of", (S,), "policy.", dtype=np.int64)
+        if acts.min() < 0 or acts.max() >= A:
+            raise reader.fail("policy.actions_of", f"action indices must lie in 0..{A - 1}")
+        return {"memoryless": acts}
+    if horizon == 0:
+        raise reader.fail("horizon", "null (no horizon) is for memoryless policies only; give the steps it acts")
     if kind == "observable":
         if ptype != "table":
-            raise reader.fail("policy.type", f"{ptype!r}; a fully observable controller has type 'table'")
+            raise reader.fail("policy.type", f"{ptype!r}; a fully observable controller has type 'table' "
+                                             "(or 'memoryless' with horizon null)")
         table = reader.array(pol, "table", (horizon, S), "policy.", dtype=np.int64)
         if table.size and (table.min() < 0 or table.max() >= A):
             raise reader.fail("policy.table", f"action indices must lie in 0..{A - 1}")
@@ -232,7 +270,7 @@ def _filter(reader: _Reader, doc: dict, kind: str, S: int, A: int) -> dict:
     reader.stochastic(out["initial_belief"][None, :], p + "initial_belief")
     if kind == "observable":
         return out
-    out["transitions"] = reader.array(filt, "transitions", (A, S, S), p)
+    out["transitions"] = reader.array(filt, "transitions", (A, S, S), p, sparse=True)
     reader.stochastic(out["transitions"], p + "transitions")
     out["decided"] = reader.array(filt, "decided", (S,), p, dtype=bool)
     if kind == "var":
@@ -251,7 +289,7 @@ def _filter(reader: _Reader, doc: dict, kind: str, S: int, A: int) -> dict:
     else:
         names = _names(reader, filt, "observations")
         out["observation_names"] = names
-        out["observation_matrix"] = reader.array(filt, "observation_matrix", (S, len(names)), p)
+        out["observation_matrix"] = reader.array(filt, "observation_matrix", (S, len(names)), p, sparse=True)
         reader.stochastic(out["observation_matrix"], p + "observation_matrix")
         enabled = reader.array(filt, "enabled", (S, A), p, dtype=bool)
         if not enabled.any(axis=1).all():
@@ -299,9 +337,9 @@ def spec_from_json(doc: Any, where: str = "<dict>") -> ControllerSpec:
     objective = reader.get(doc, "objective", str)
     if objective not in ("max", "min"):
         raise reader.fail("objective", f"{objective!r}; use 'max' or 'min'")
-    horizon = reader.get(doc, "horizon", int)
-    if horizon < 1:
-        raise reader.fail("horizon", f"{horizon}; a controller acts at least once")
+    horizon = 0 if doc.get("horizon", 0) is None else reader.get(doc, "horizon", int)
+    if horizon < 0 or horizon == 0 and doc.get("horizon") is not None:
+        raise reader.fail("horizon", f"{horizon}; a controller acts at least once (null: no horizon)")
     states, actions = _names(reader, doc, "states"), _names(reader, doc, "actions")
     model = reader.get(doc, "model", dict)
     parts = {**_filter(reader, doc, kind, len(states), len(actions)),

@@ -29,6 +29,17 @@ from pctl_varpomdp.controller.format import ControllerError, ControllerSpec, rea
 
 
 # ------------------------------------------------------------------ batched filters
+def predict(beliefs: np.ndarray, T: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """``b_n T[a_n]`` for beliefs (N, S) and actions (N,): one GEMM per action used (never (N, S, S))."""
+    if beliefs.shape[0] == 1:
+        return beliefs @ T[int(actions[0])]
+    out = np.empty_like(beliefs)
+    for a in np.unique(actions):
+        rows = actions == a
+        out[rows] = beliefs[rows] @ T[a]
+    return out
+
+
 class VarFilter:
     """Exact belief filter of a VAR observation model; beliefs (N, S), histories (N, r, n)."""
 
@@ -56,7 +67,7 @@ class VarFilter:
 
     def update(self, beliefs: np.ndarray, actions: np.ndarray, obs: np.ndarray, history: np.ndarray):
         """One step for N beliefs: returns (new beliefs (N, S), shifted histories (N, r, n))."""
-        pred = np.einsum("ns,nst->nt", beliefs, self.T[actions])
+        pred = predict(beliefs, self.T, actions)
         with np.errstate(divide="ignore"):
             log_post = np.log(pred) + self.log_likelihoods(obs, history)
         log_post -= log_post.max(axis=1, keepdims=True)
@@ -83,7 +94,7 @@ class DiscreteFilter:
         return post, prob
 
     def update(self, beliefs: np.ndarray, actions: np.ndarray, z: np.ndarray):
-        return self.condition(np.einsum("ns,nst->nt", beliefs, self.T[actions]), z)
+        return self.condition(predict(beliefs, self.T, actions), z)
 
     def available(self, beliefs: np.ndarray) -> np.ndarray:
         """(N, A) actions enabled in every state of each belief's support."""
@@ -155,8 +166,9 @@ class Controller:
         return None if self._history is None else self._history[0].copy()
 
     @property
-    def steps_left(self) -> int:
-        return self._steps_left
+    def steps_left(self) -> int | None:
+        """Steps the controller may still act (None: a memoryless controller, no horizon)."""
+        return None if self.spec.memoryless is not None else self._steps_left
 
     def _require_reset(self) -> None:
         if self._belief is None:
@@ -195,11 +207,13 @@ class Controller:
         self._require_reset()
         if self._pending is not None:
             raise ControllerError("act: the last action's observation is missing; call observe() first")
-        if self._steps_left <= 0:
+        if self._steps_left <= 0 and self.spec.memoryless is None:
             raise ControllerError(f"act: the controller's horizon of {self.spec.horizon} steps is over; its "
                                   "certificate says nothing beyond it (reset() starts a new episode)")
         t = self._steps_left
-        if self.kind == "observable":
+        if self.spec.memoryless is not None:
+            a = int(self.spec.memoryless[int(np.argmax(self._belief[0]))])
+        elif self.kind == "observable":
             a = int(self.spec.table[self.spec.horizon - t, int(np.argmax(self._belief[0]))])
         else:
             avail = self._filter.available(self._belief) if self.kind == "discrete" else None
@@ -239,7 +253,8 @@ class Controller:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise ControllerError(f"{where}: expected an array of numbers of shape {shape}, got {value!r:.80}") from None
+            raise ControllerError(f"{where}: expected an array of numbers of shape {shape}, "
+                                  f"got {str(value)[:80]!r}") from None
         if arr.shape != shape:
             raise ControllerError(f"{where}: observation of shape {arr.shape}, expected {shape}")
         if not np.all(np.isfinite(arr)):
@@ -275,4 +290,4 @@ class Controller:
         return post
 
 
-__all__ = ["Controller", "VarFilter", "DiscreteFilter", "AlphaPolicy"]
+__all__ = ["Controller", "VarFilter", "DiscreteFilter", "AlphaPolicy", "predict"]

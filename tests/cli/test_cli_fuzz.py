@@ -82,7 +82,7 @@ def _cases(d):
         (["info", f + "/garbage.json"], "UTF-8"),
         (["info", f + "/dir.json"], "directory"),
         (["info", f + "/missing.json"], "not found"),
-        (["info", f + "/model.txt"], ".drn or .prism"),
+        (["info", f + "/model.txt"], "unsupported model file type"),
         (["info", f + "/deep.json"], "too deep"),
         (["info", f + "/notobj.json"], "object"),
         (["info", f + "/bigint.json"], "transitions.safe[0][0]"),
@@ -90,7 +90,7 @@ def _cases(d):
         (["info", m, "--dot", f], "--dot"),
         (["check", f + "/garbage.json", PROPS], "UTF-8"),
         (["check", f + "/dir.json", PROPS], "directory"),
-        (["check", str(SPECS / "operators" / "mdp.pctl"), m], ".drn or .prism"),
+        (["check", str(SPECS / "operators" / "mdp.pctl"), m], "unsupported model file type"),
         (["check", m, f + "/empty.pctl"], "no properties"),
         (["check", m, f + "/comments.pctl"], "no properties"),
         (["check", m, f + "/garbage.pctl"], "UTF-8"),
@@ -143,15 +143,17 @@ def test_bad_arguments_exit_2_with_one_message(files):
     (["info", "{d}/deep.json"], "too deep"),
     (["check", "{m}", "P>=1 [ F \"goal\" ]", "--seed", "-5"], "--seed"),
 ])
-def test_real_processes_exit_2_without_traceback(run_cli, files, argv, words):
+def test_real_processes_exit_2_without_traceback(files, argv, words):
     argv = [a.format(m=MDP, d=files) for a in argv]
-    proc = run_cli(*argv)
+    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", *argv], capture_output=True, text=True,
+                          timeout=300)
     assert proc.returncode == 2
     assert words in proc.stderr and "Traceback" not in proc.stderr
     assert len([line for line in proc.stderr.splitlines() if "error:" in line]) == 1
 
 
-def test_huge_seed_is_accepted(run_cli, files):
-    proc = run_cli("check", MDP, PROPS, "--seed", 10 ** 30, "--json")
+def test_huge_seed_is_accepted(files):
+    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MDP), PROPS, "--seed",
+                           str(10 ** 30), "--json"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["properties"][0]["estimate"] is not None
