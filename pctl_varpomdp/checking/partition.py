@@ -57,31 +57,42 @@ class Partition:
         return Partition(yes, no, maybe)
 
 
-def _pairs_into(model, frontier: np.ndarray) -> np.ndarray:
-    """(A*S,) mask of the state-action pairs that may move into the ``frontier`` states.
+class _Edges:
+    """The possible edges of one model, fetched once per search (``structure`` caches them): the
+    (A*S, S) forward pattern, and the (S, A*S) reverse one only when a small frontier needs it."""
 
-    Small frontiers gather their predecessor lists; large ones use one sparse
-    matvec of the forward pattern, which beats gathering most of the matrix.
-    """
-    S = model.num_states
-    if frontier.size * 16 > S:
-        mask = np.zeros(S, np.float32)
-        mask[frontier] = 1.0
-        return (structure.possible_edges(model) @ mask) > 0
-    rp = structure.reverse_pairs(model)
-    hit = np.zeros(model.num_actions * S, dtype=bool)
-    hit[gather_rows(rp.indptr, rp.indices, frontier)] = True
-    return hit
+    def __init__(self, model):
+        self._model = model
+        self.forward = structure.possible_edges(model)
+        self._reverse = None
+
+    def pairs_into(self, frontier: np.ndarray) -> np.ndarray:
+        """(A*S,) mask of the state-action pairs that may move into the ``frontier`` states.
+
+        Small frontiers gather their predecessor lists; large ones use one sparse
+        matvec of the forward pattern, which beats gathering most of the matrix.
+        """
+        pairs, S = self.forward.shape
+        if frontier.size * 16 > S:
+            mask = np.zeros(S, np.float32)
+            mask[frontier] = 1.0
+            return (self.forward @ mask) > 0
+        if self._reverse is None:
+            self._reverse = structure.reverse_pairs(self._model)
+        hit = np.zeros(pairs, dtype=bool)
+        hit[gather_rows(self._reverse.indptr, self._reverse.indices, frontier)] = True
+        return hit
 
 
 def _backward_reach(model, seeds: np.ndarray, allowed: np.ndarray, max_depth: int | None) -> np.ndarray:
     """States reaching ``seeds`` in at most ``max_depth`` steps with all earlier states in ``allowed``."""
     S, A = model.num_states, model.num_actions
+    edges = _Edges(model)
     reached = seeds.copy()
     frontier = np.flatnonzero(seeds)
     depth = 0
     while frontier.size and (max_depth is None or depth < max_depth):
-        hit = _pairs_into(model, frontier).reshape(A, S).any(axis=0)
+        hit = edges.pairs_into(frontier).reshape(A, S).any(axis=0)
         frontier = np.flatnonzero(hit & allowed & ~reached)
         reached[frontier] = True
         depth += 1
@@ -106,10 +117,11 @@ def prob0_min(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) ->
     forced = yes.copy()
     good = np.zeros(A * S, dtype=bool)
     count = np.zeros(S, dtype=np.int64)
+    edges = _Edges(model)
     frontier = np.flatnonzero(yes)
     depth = 0
     while frontier.size and (horizon is None or depth < horizon):
-        pairs = np.flatnonzero(_pairs_into(model, frontier) & ~good)
+        pairs = np.flatnonzero(edges.pairs_into(frontier) & ~good)
         good[pairs] = True
         count += np.bincount(pairs % S, minlength=S)
         frontier = np.flatnonzero((count == need) & maybe & ~forced)
@@ -125,14 +137,15 @@ def prob1_max(model, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
     stays in U and may move into R}; each inner fixpoint is a frontier search.
     """
     S, A = model.num_states, model.num_actions
-    pat = structure.possible_edges(model)
+    edges = _Edges(model)
+    pat = edges.forward
     U = yes | (maybe & ~prob0_max(model, yes, maybe, None))
     while True:
         stay = (pat @ (~U).astype(np.float32)) == 0  # (A*S,) pairs with all successors in U
         R = yes.copy()
         frontier = np.flatnonzero(yes)
         while frontier.size:
-            moved = (_pairs_into(model, frontier) & stay).reshape(A, S).any(axis=0)
+            moved = (edges.pairs_into(frontier) & stay).reshape(A, S).any(axis=0)
             frontier = np.flatnonzero(moved & maybe & U & ~R)
             R[frontier] = True
         if np.array_equal(R, U):
