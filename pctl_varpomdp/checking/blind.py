@@ -56,13 +56,21 @@ class BlindResult:
     sequences_evaluated: int = 0
 
 
-def _rows(model, a: int, states: np.ndarray):
-    """CSR pieces (indptr, cols, point, lower, upper) of T_a restricted to ``states`` rows."""
-    indptr, take, cols = structure.select_rows(model, structure.fallback_rows(model)[a * model.num_states + states])
-    point = structure.stacked(model, "point").data[take]
-    if model.is_interval:
-        return indptr, cols, point, structure.stacked(model, "lower").data[take], structure.stacked(model, "upper").data[take]
-    return indptr, cols, point, None, None
+def _rows(model, states: np.ndarray) -> list[tuple]:
+    """Per action a: CSR pieces (indptr, cols, point, lower, upper) of T_a restricted to ``states`` rows
+    (all actions selected at once, then split)."""
+    S, n = model.num_states, states.size
+    rows = structure.fallback_rows(model)[(np.arange(model.num_actions)[:, None] * S + states[None, :]).ravel()]
+    indptr, take, cols = structure.select_rows(model, rows)
+    data = [structure.stacked(model, w).data[take] for w in (("point", "lower", "upper") if model.is_interval
+                                                              else ("point",))]
+    pieces = []
+    for a in range(model.num_actions):
+        lo, hi = indptr[a * n], indptr[(a + 1) * n]
+        own = [d[lo:hi] for d in data]
+        pieces.append((indptr[a * n:(a + 1) * n + 1] - lo, cols[lo:hi], own[0],
+                       own[1] if len(own) > 1 else None, own[2] if len(own) > 1 else None))
+    return pieces
 
 
 class _Backward:
@@ -71,7 +79,7 @@ class _Backward:
     def __init__(self, model, part, nature: str):
         self.model, self.part, self.nature = model, part, nature
         self.states = np.flatnonzero(part.maybe)
-        self.pieces = [_rows(model, a, self.states) for a in range(model.num_actions)]
+        self.pieces = _rows(model, self.states)
         # point matrices built once: step() runs horizon x actions times per search
         self.mats = [sp.csr_array((point, cols, indptr), shape=(self.states.size, model.num_states))
                      for indptr, cols, point, _, _ in self.pieces] if nature == "point" else None
