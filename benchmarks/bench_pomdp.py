@@ -19,7 +19,8 @@ moves-rwth/indefinite-horizon-pomdps, see benchmarks/pomdp_suite.py; needs storm
 PRISM files) runs ``check`` on every suite model and property (the models' .props files; reward
 queries are left out: PCTL here has none) in a child process with the same time budget as Storm
 (``--time-limit S``, passed on to ``check --time-limit`` where ``check`` has it, else a kill after
-1.5 S + 30 s; 2048 MiB of address space, as for Storm), and prints bracket, width, wall time and peak resident memory against Storm's belief
+1.5 S + 30 s; 4096 MiB of address space as a guard, check's own memory budget being 2048 MiB resident),
+and prints bracket, width, wall time and peak resident memory against Storm's belief
 exploration: rerun live, or read from ``--storm-reference benchmarks/storm_pomdp_suite.json``.
 """
 
@@ -194,7 +195,8 @@ def ours_suite(prism: Path, prop: str, time_limit: float, budgeted: bool, const_
     if budgeted:
         cmd += ["--time-limit", f"{time_limit:g}"]
     timeout = 1.5 * time_limit + 30
-    rc, wall, peak, text = pomdp_suite.run_measured(cmd, timeout, pomdp_suite.MEMORY_MIB, env=_child_env())
+    # the address-space cap only guards the machine: check keeps its own --memory-limit (resident, 2048 MiB)
+    rc, wall, peak, text = pomdp_suite.run_measured(cmd, timeout, 2 * pomdp_suite.MEMORY_MIB, env=_child_env())
     row = {"wall_s": wall, "peak_mib": peak}
     if rc is None:
         return {**row, "none": f"no answer in {timeout:.0f} s (killed)"}
