@@ -40,13 +40,21 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import engine, hidden_chain, initial, interrupt, mdp, observable, propositional, written
+from pctl_varpomdp.checking import (
+    engine, hidden_chain, initial, interrupt, mdp, observable, propositional, written,
+)
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
+from pctl_varpomdp.checking.data_needed import project_data_needed
 from pctl_varpomdp.checking.options import CheckOptions
-from pctl_varpomdp.checking.partition import until_partition
+from pctl_varpomdp.checking.partition import prob0_max, until_partition
+from pctl_varpomdp.checking.pomdp import complement_details
 from pctl_varpomdp.checking.result import CheckResult
-from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
-from pctl_varpomdp.logic import ast
+from pctl_varpomdp.errors import CheckError, DataError, PctlVarpomdpError
+from pctl_varpomdp.logic import ast, constant_values, parse, resolve, step_limit
+from pctl_varpomdp.logic.constants import parse_value
+from pctl_varpomdp.model.counts import recorded_counts
+from pctl_varpomdp.model.io import validate_model
+from pctl_varpomdp.model.transforms import point_model
 
 MAX_INITIAL_STATES = 16   # per-initial-state results beyond this many initial states are not computed
 AMBIGUOUS = "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
@@ -72,8 +80,6 @@ def _not(f):
 
 
 def _reduce(path) -> _Reduced:
-    from pctl_varpomdp.logic import step_limit
-
     if isinstance(path, ast.Next):
         return _Reduced("next", None, path.operand, 1, False, str(path))
     k = step_limit(path.bound)
@@ -111,8 +117,6 @@ class _Outcome:
     policy: Any = None
 
     def complement(self, computed_as: str) -> "_Outcome":
-        from pctl_varpomdp.checking.pomdp import complement_details
-
         pbvi = None if self.pbvi_value is None else 1.0 - self.pbvi_value
         return dataclasses.replace(self, bracket=self.bracket.complement(), quantity=_FLIP[self.quantity],
                                    pbvi_value=pbvi,
@@ -370,8 +374,6 @@ class _Checker:
         if red.kind == "next":
             none = np.zeros(S, bool)
             return written.shift(self.model, self.written_factors, none, none, 1)
-        from pctl_varpomdp.checking.partition import prob0_max
-
         yes = self.sat(red.right)
         maybe = self.sat(red.left) & ~yes
         no = ~(yes | maybe) | prob0_max(self.model, yes, maybe, red.horizon)
@@ -499,22 +501,16 @@ def _parse(formula_or_text):
     if isinstance(formula_or_text, ast.Property):
         return formula_or_text.formula, formula_or_text.name
     if isinstance(formula_or_text, str):
-        from pctl_varpomdp.logic import parse
-
         return parse(formula_or_text), None
     return formula_or_text, None
 
 
 def _constant_dict(constants: Mapping[str, Any] | None) -> dict:
     """``--const``-style values (``"4"``, ``0.5``, ``"true"``) of a formula without declarations."""
-    from pctl_varpomdp.logic.constants import parse_value
-
     return {key: parse_value(key, val) for key, val in (constants or {}).items()}
 
 
 def _check_one(model, formula, name, values, options, stream) -> CheckResult:
-    from pctl_varpomdp.logic import resolve
-
     start = time.perf_counter()
     try:
         resolved = resolve(formula, values)
@@ -555,11 +551,6 @@ PROJECTION_BEAM = 128  # beam width of the blind side in data_needed projections
 def _with_data_needed(model, resolved, name, options: CheckOptions, stream, res: CheckResult) -> CheckResult:
     """``res`` with ``details.data_needed`` when the model records its transition counts: the smallest
     count multiple whose exact bracket decides the property (a projection; see checking/data_needed.py)."""
-    from pctl_varpomdp.checking.data_needed import project_data_needed
-    from pctl_varpomdp.errors import DataError
-    from pctl_varpomdp.learning.projection import recorded_counts
-    from pctl_varpomdp.model.transforms import point_model
-
     try:
         if recorded_counts(model) is None:
             return res
@@ -605,8 +596,6 @@ def check(model, formula_or_text, *, options: CheckOptions | None = None,
     ModelError: its brackets would not be bounds.  Ctrl-C raises :class:`~.interrupt.CheckInterrupted`
     carrying the result with the bracket reached so far (``interrupted=True``).
     """
-    from pctl_varpomdp.model.io import validate_model
-
     validate_model(model)
     opts = resolve_options(options, settings)
     formula, name = _parse(formula_or_text)
@@ -623,9 +612,6 @@ def check_properties(model, pfile, *, options: CheckOptions | None = None,
     :class:`~.interrupt.CheckInterrupted` whose ``results`` are the finished properties and the
     running one, marked ``interrupted`` with the bracket reached so far (see :mod:`.interrupt`).
     """
-    from pctl_varpomdp.logic import constant_values
-    from pctl_varpomdp.model.io import validate_model
-
     validate_model(model)
 
     opts = resolve_options(options, settings)

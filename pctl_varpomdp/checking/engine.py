@@ -14,6 +14,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from pctl_varpomdp.checking import pomdp
 from pctl_varpomdp.checking.bracket import Bracket
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
@@ -43,8 +44,6 @@ class EngineResult:
 
 
 def _var(model, part, horizon, maximize, options, rng) -> EngineResult:
-    from pctl_varpomdp.checking import pomdp
-
     b = pomdp.bound_until_pomdp(model, part, horizon, maximize=maximize, options=options, rng=rng)
     stat = b.statistical
     return EngineResult(b.bracket, "pomdp-bounds", b.notes,
@@ -56,7 +55,7 @@ def _var(model, part, horizon, maximize, options, rng) -> EngineResult:
 
 
 def _discrete(model, part, horizon, maximize, options, rng) -> EngineResult:
-    from pctl_varpomdp.checking import discrete_pomdp
+    from pctl_varpomdp.checking import discrete_pomdp  # import cycle: it returns this module's EngineResult
 
     return discrete_pomdp.bound_until_discrete(model, part, horizon, maximize=maximize, options=options, rng=rng)
 

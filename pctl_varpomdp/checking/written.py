@@ -31,8 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from pctl_varpomdp.checking.bracket import UNIT_ROUNDOFF, Bracket
+from pctl_varpomdp.checking import observable
+from pctl_varpomdp.checking.bracket import Bracket, UNIT_ROUNDOFF
+from pctl_varpomdp.checking.partition import until_partition
 from pctl_varpomdp.model.drn import WRITTEN_KEY
+from pctl_varpomdp.model.varpomdp import VarPomdp
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,10 +85,6 @@ def factors(model) -> np.ndarray | None:
 def _marks(model, mark: np.ndarray, absorbing: np.ndarray, horizon: int | None) -> np.ndarray:
     """(S,) sound upper bound on the largest probability of a mark (``mark`` (A, S) per step) before
     entering ``absorbing`` (within ``horizon`` steps): reachability of one extra state."""
-    from pctl_varpomdp.checking import observable
-    from pctl_varpomdp.checking.partition import until_partition
-    from pctl_varpomdp.model.varpomdp import VarPomdp
-
     S, A = model.num_states, model.num_actions
     live = ~absorbing
     mats = []

@@ -31,16 +31,21 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from pctl_varpomdp.checking import belief as bf
-from pctl_varpomdp.checking import mdp
-from pctl_varpomdp.checking.bracket import gamma, outward, rounding_error
-from pctl_varpomdp.checking.evaluation import DEFAULT_CHUNK, clopper_pearson_lower, clopper_pearson_upper
+from pctl_varpomdp.checking import belief as bf, blind, checker, mdp, observable, pomdp, propositional, structure
+from pctl_varpomdp.checking.bracket import Bracket, gamma, outward, rounding_error, verdict_and_delta
+from pctl_varpomdp.checking.checker import resolve_options
+from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper, DEFAULT_CHUNK
 from pctl_varpomdp.checking.observable import state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition, prob1_min, until_partition
+from pctl_varpomdp.checking.result import CheckResult
+from pctl_varpomdp.checking.robust_policy import coupled_policy_bound
 from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
-from pctl_varpomdp.controller.runtime import AlphaPolicy, DiscreteFilter, VarFilter, predict
-from pctl_varpomdp.errors import CheckError
+from pctl_varpomdp.controller.runtime import AlphaPolicy, DiscreteFilter, predict, VarFilter
+from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
+from pctl_varpomdp.logic import ast, constant_values, resolve
+from pctl_varpomdp.model.io import model_to_dict, validate_model
+from pctl_varpomdp.model.transforms import point_model
 
 MAX_NODES = 50_000          # belief nodes of one stage of the exact discrete product
 PRODUCT_BYTES = 400 << 20   # ... and the memory their beliefs and world weights may take
@@ -48,8 +53,6 @@ PRODUCT_BYTES = 400 << 20   # ... and the memory their beliefs and world weights
 
 def model_sha256(model) -> str:
     """Content hash of a model: SHA-256 of its canonical JSON form."""
-    from pctl_varpomdp.model.io import model_to_dict
-
     text = json.dumps(model_to_dict(model), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -71,9 +74,6 @@ class UntilQuery:
 
 def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQuery:
     """Parse ``prop`` (text or AST; ``constants`` as for ``check``) into the until it asks about."""
-    from pctl_varpomdp.checking import checker
-    from pctl_varpomdp.logic import ast, resolve
-
     formula = resolve(checker._parse(prop)[0], checker._constant_dict(constants))
     if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
         raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
@@ -95,8 +95,6 @@ def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQ
 
 
 def _sat(model, formula) -> np.ndarray:
-    from pctl_varpomdp.checking import propositional
-
     return propositional.sat(model, formula)
 
 
@@ -196,8 +194,6 @@ def _memoryless_values(spec: ControllerSpec, model, part: Partition, horizon: in
     """Exact [lower, upper] of a memoryless scheduler: the checker's own fully observable engine on the
     chain it induces (one action per state; interval iteration for an unbounded until; robust over the
     intervals of an interval model)."""
-    from pctl_varpomdp.checking import observable, structure
-
     S = model.num_states
     indptr, take, cols = structure.select_rows(model, spec.memoryless * S + np.arange(S))
 
@@ -217,8 +213,6 @@ def _memoryless_values(spec: ControllerSpec, model, part: Partition, horizon: in
 def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, open_ended: bool
                       ) -> tuple[float, float]:
     """Exact [lower, upper] of a controller with one vector per stage (it plays a fixed sequence)."""
-    from pctl_varpomdp.checking import blind
-
     seq = [int(spec.vector_actions[spec.horizon - 1 - d][0]) for d in range(steps)]
     lo_n, hi_n = ("min", "max") if model.is_interval else ("point", "point")
     lo = blind.evaluate_sequence(model, part, seq, nature=lo_n)
@@ -350,15 +344,11 @@ def runtime_successes(rng: np.random.Generator, spec: ControllerSpec, model, que
 
 
 def _point(model):
-    from pctl_varpomdp.model.transforms import point_model
-
     return point_model(model) if model.is_interval else model
 
 
 def _relaxation(model, part: Partition, horizon: int | None, maximize: bool) -> float:
     """The exact fully observable bound at b0 (upper for max, lower for min) of every policy's value."""
-    from pctl_varpomdp.checking import pomdp
-
     return pomdp.relaxation_side(model, part, horizon, maximize=maximize).value
 
 
@@ -479,8 +469,6 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
 
 
 def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta) -> tuple[float, int, float]:
-    from pctl_varpomdp.checking.robust_policy import coupled_policy_bound
-
     trunc = _Truncated(_Agent(spec), steps)
     lower = np.stack([m.toarray() for m in model.transitions_lower])
     success = part.yes | part.maybe if (open_ended and not maximize) else part.yes
@@ -511,11 +499,6 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
                      name: str | None = None, label: str = "", **settings):
     """The value of ``spec`` on ``model`` for ``prop``, reported as a CheckResult (``method`` names the
     controller; ``quantity`` is "controller"); ``options`` / ``settings`` as for ``check``."""
-    from pctl_varpomdp.checking.checker import resolve_options
-    from pctl_varpomdp.checking.bracket import Bracket, verdict_and_delta
-    from pctl_varpomdp.checking.result import CheckResult
-    from pctl_varpomdp.model.io import validate_model
-
     validate_model(model)
     opts = resolve_options(options, settings)
     query = until_query(model, prop, require_optimum=False)
@@ -541,11 +524,6 @@ def check_controller_properties(model, spec: ControllerSpec, pfile, options: Che
                                 constants=None, label: str = "") -> list:
     """:func:`check_controller` for every property of a PropertyFile; an error in one property becomes its
     error entry, as in ``check_properties``."""
-    import dataclasses
-
-    from pctl_varpomdp.checking.result import CheckResult
-    from pctl_varpomdp.errors import PctlVarpomdpError
-    from pctl_varpomdp.logic import constant_values, resolve
 
     values = dict(constant_values(pfile, constants))
     results = []

@@ -24,8 +24,11 @@ from pctl_varpomdp.errors import ConvergenceWarning, DataError
 
 from . import diagnostics, hmm, mniw, refine
 from .chain import ChainConfig, ChainData, run_chain
-from .emission import log_evidence, regressors
+from .emission import ar_log_likelihoods, regressors
+from .options import LearnOptions
 from .workers import Executor, LocalExecutor, run_chains, stop_on_signals
+
+_DEFAULTS = LearnOptions()   # the defaults shared with learn(): one place
 
 
 def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=False):
@@ -97,14 +100,16 @@ class BpArHmm:
     Dask cluster); every chain has its own seed, so the fit is the same whichever runs them.
     """
 
-    def __init__(self, order: int = 1, emission: str = "ar", n_iter: int = 400, burn_in: int | None = None,
-                 n_chains: int = 4, n_jobs: int | None = None, standardize: bool = True, seed: int = 0,
+    def __init__(self, order: int = _DEFAULTS.order, emission: str = _DEFAULTS.emission,
+                 n_iter: int = _DEFAULTS.iterations, burn_in: int | None = None,
+                 n_chains: int = _DEFAULTS.chains, n_jobs: int | None = None, standardize: bool = True,
+                 seed: int = _DEFAULTS.seed,
                  gamma: float = 5.0, c: float = 1.0, alpha: float = 1.0, kappa: float = 25.0,
                  sample_hyper: bool = True, split_merge: int = 3, init_features: int | None = None,
                  k0: float = 0.015, k0_offset: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
                  merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
-                 progress: bool = False, max_time: float | None = 240.0, executor: Executor | None = None,
-                 anneal: int = 0):
+                 progress: bool = False, max_time: float | None = _DEFAULTS.max_time,
+                 executor: Executor | None = None, anneal: int = _DEFAULTS.anneal):
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -131,6 +136,14 @@ class BpArHmm:
         self.max_time = max_time
         self.executor = executor
         self.anneal = anneal
+
+    @classmethod
+    def from_options(cls, options: LearnOptions, *, progress: bool = False,
+                     executor: Executor | None = None) -> "BpArHmm":
+        """The sampler that :func:`~pctl_varpomdp.learning.pipeline.learn` runs for ``options``."""
+        return cls(order=options.order, emission=options.emission, n_iter=options.iterations,
+                   n_chains=options.chains, seed=options.seed, init_features=options.init_features,
+                   max_time=options.max_time, anneal=options.anneal, progress=progress, executor=executor)
 
     # ------------------------------------------------------------------------------------------
     def _validate_params(self):
@@ -380,12 +393,9 @@ class BpArHmm:
     def mode_log_likelihoods(self, series: Sequence[np.ndarray]) -> list[np.ndarray]:
         """``log p(y_t | mode k, history)`` (T_i - r, K) per series under the fitted modes (original units)."""
         self._check_fitted()
-        r, n, K = self.preprocessing_["order"], self.lags_.shape[2], self.num_modes_
+        r, n = self.preprocessing_["order"], self.lags_.shape[2]
         ys = self._validate_series(series, r + 2, n)
-        A = np.concatenate([self.lags_.transpose(0, 2, 1, 3).reshape(K, n, r * n), self.offsets_[:, :, None]],
-                           axis=2)
-        L = np.linalg.cholesky(self.covs_)
-        return [log_evidence(regressors(y, r), A, L) for y in ys]
+        return [ar_log_likelihoods(y, self.lags_, self.offsets_, self.covs_) for y in ys]
 
     def predict(self, series: Sequence[np.ndarray]) -> list[np.ndarray]:
         """Viterbi mode sequences of ``series`` under the fitted modes and pooled sticky transitions
@@ -394,6 +404,6 @@ class BpArHmm:
         r, K = self.preprocessing_["order"], self.num_modes_
         out = []
         for le in self.mode_log_likelihoods(series):
-            z = hmm.viterbi(le, self._log_transmat, np.full(K, -np.log(K)))
+            z = hmm.viterbi(le[None], self._log_transmat, np.full(K, -np.log(K)))[0][0]
             out.append(np.concatenate([np.full(r, -1, dtype=np.intp), z]))
         return out

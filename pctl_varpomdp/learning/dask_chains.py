@@ -31,7 +31,7 @@ _POLL = 0.2   # seconds between looks at the stop request and the futures
 
 def _distributed():
     try:
-        import distributed
+        import distributed  # optional extra 'dask'
     except ImportError:
         raise OptionalDependencyError("running chains on Dask needs the dask extra: "
                                       "pip install 'pctl_varpomdp[dask]'") from None
@@ -45,7 +45,7 @@ def _ignore_sigint() -> None:
 
 def _remote(run: Callable, task, event_name: str):
     """A task on a worker: ``run(task, should_stop)`` with the stop request read from the event."""
-    from distributed import Event
+    from distributed import Event  # optional extra 'dask'
 
     event = Event(event_name)
     return run(task, event.is_set)

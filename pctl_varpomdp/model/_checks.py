@@ -367,7 +367,7 @@ def check_label_names(labels, belief: np.ndarray | None, state_names: Sequence[s
     """Reserved label names (:func:`.varpomdp.reserved_label`): ``true`` / ``false`` never; ``init``
     only with its built-in meaning, the support of the initial belief (as DRN files and models
     read from them carry it)."""
-    from .varpomdp import reserved_label
+    from .varpomdp import reserved_label  # import cycle: varpomdp validates through this module
 
     for name, mask in labels.items():
         why = reserved_label(name)

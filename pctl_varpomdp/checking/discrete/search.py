@@ -49,6 +49,7 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import interrupt, mdp, structure
 from pctl_varpomdp.checking.bracket import outward, rounding_error
 from pctl_varpomdp.checking.partition import Partition, until_partition
+from pctl_varpomdp.model.sparse import gather_rows
 
 UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
 DECIMALS = 12                          # beliefs equal to this many decimals (same support) share a node
@@ -184,7 +185,7 @@ class _Model:
         act, tgt, mass = act[keep], tgt[keep], mass[keep]
         O = m.O
         counts = np.diff(O.indptr)[tgt]
-        j = structure.gather_rows(O.indptr, np.arange(O.nnz), tgt)
+        j = gather_rows(O.indptr, np.arange(O.nnz), tgt)
         rep = np.repeat(np.arange(tgt.size), counts)
         z = O.indices[j].astype(np.int64)
         w = mass[rep] * O.data[j]
@@ -527,7 +528,7 @@ class BeliefSearch:
     def _policy_score(self, choice: np.ndarray) -> float:
         """Value at the initial belief of the memoryless policy ``choice`` (Z,), to be maximised
         (``-value`` for Pmin); only a guide for :meth:`_ascend`, the vectors are certified apart."""
-        from scipy.sparse.linalg import splu
+        from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
 
         m = self.m
         P = sp.csr_array(m.P[choice[m.obs_of] * m.S + np.arange(m.S)])
@@ -656,7 +657,7 @@ class BeliefSearch:
     def _grid_phase(self, deadline: float, max_nodes: int) -> None:
         """Grid upper bounds of resolution 2, 4, 8, ... until ``deadline``; the best one bounds
         every node from then on (the unbounded value bounds every bounded one from above)."""
-        from pctl_varpomdp.checking.discrete.grid import GridUpper
+        from pctl_varpomdp.checking.discrete.grid import GridUpper  # import cycle: grid builds on this module
 
         M = 2
         while time.monotonic() < deadline and M <= MAX_RESOLUTION:
@@ -763,7 +764,7 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
     result's ``lower`` / ``upper`` (N + 2,) bound the least fixpoint (the value of reaching the
     goal) at every node, both sound whenever the iteration stops
     (:func:`pctl_varpomdp.checking.mdp.unbounded_until`)."""
-    from pctl_varpomdp.model.varpomdp import VarPomdp
+    from pctl_varpomdp.model.varpomdp import VarPomdp  # only this fallback builds a model
 
     goal, sink = N, N + 1
     fv = front_value[front]
@@ -793,7 +794,7 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
 def reaching(M: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
     """Sorted undecided states of the chain ``M`` (S, S) that reach ``yes`` through undecided
     states: transient ones, so ``I - M`` restricted to them is non-singular."""
-    from scipy.sparse import csgraph
+    from scipy.sparse import csgraph  # start-up time: only the chain solves need it
 
     S = yes.size
     rows, cols = M.nonzero()
@@ -819,7 +820,7 @@ def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool
     ``(I - P) h = 1``.  ``v = x - m h`` satisfies ``v <= P v + P 1_yes`` with slack ``m`` wherever
     the solve's residual is below ``m``; a sub-fixpoint on transient states lies below the value
     (a super-fixpoint ``x + m h`` above it), whatever the rounding of the solve."""
-    from scipy.sparse.linalg import splu
+    from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
 
     M = sp.csr_array(P)
     t = reaching(M, yes, maybe)
