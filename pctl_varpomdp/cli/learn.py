@@ -137,17 +137,21 @@ def run(args) -> int:
     labels = parse_labels(args.label)
     # Ctrl-C / SIGTERM: the sampler stops with its best sample so far, which is written like a
     # finished run; a signal after sampling is deferred until the files are written
+    written: list = []
     with stop_on_signals() as stop:
-        status = _learn(args, labels, stop)
+        status = _learn(args, labels, stop, written)
         if stop.requested:
             signame = stop.signal_name
-            print(f"pctl-varpomdp learn: stopped by {signame}; the files above hold the best sample so far"
-                  if status == 0 else f"pctl-varpomdp learn: stopped by {signame}", file=sys.stderr)
+            # name the files: with --quiet nothing above lists them
+            print(f"pctl-varpomdp learn: stopped by {signame}; {', '.join(map(str, written))} hold the best sample "
+                  "so far" if status == 0 and written else f"pctl-varpomdp learn: stopped by {signame}",
+                  file=sys.stderr)
             return 143 if signame == "SIGTERM" else 130
     return status
 
 
-def _learn(args, labels, stop) -> int:
+def _learn(args, labels, stop, written: list) -> int:
+    """One learn run; appends the paths it wrote to ``written``."""
     import numpy as np
 
     from pctl_varpomdp.learning.data import load_demonstrations
@@ -176,7 +180,7 @@ def _learn(args, labels, stop) -> int:
     k = modes.num_modes
     validate_model(model)
     save_model(model, args.out)
-    written = [args.out]
+    written.append(args.out)
     if args.segmentation:
         write_segmentation(seg, args.segmentation)
         written.append(args.segmentation)

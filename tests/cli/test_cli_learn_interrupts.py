@@ -40,13 +40,27 @@ def test_interrupted_learn_writes_the_best_sample_so_far(tmp_path, how, status):
     assert still_alive(workers) == []
     name = how.split()[0]
     assert f"note: stopped by {name}" in out and "best sample so far" in out
-    assert f"stopped by {name}; the files above hold the best sample so far" in err
+    assert f"stopped by {name}; model.json, seg.json hold the best sample so far" in err
     assert "Traceback" not in err
     model = load_model(tmp_path / "model.json")
     assert model.metadata["stopped_by"] == name
     assert any(f"stopped by {name}" in note for note in model.metadata["notes"])
     assert (tmp_path / "seg.json").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model.json", "seg.json"]    # no temporary files
+
+
+@pytest.mark.skipif(not HAVE_PROC, reason="needs POSIX signals and /proc")
+def test_quiet_interrupted_learn_names_the_files_it_wrote(tmp_path):
+    """With --quiet nothing lists the files, so the stop message names them."""
+    proc = subprocess.Popen(LEARN + ["--iterations", "100000", "--chains", "2", "--max-time", "600", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            start_new_session=True)
+    wait_for_children(proc, 2)
+    time.sleep(2.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert out == "" and "stopped by SIGINT; model.json, seg.json hold the best sample so far" in err
 
 
 def test_max_time_is_noted_in_the_model(tmp_path):
