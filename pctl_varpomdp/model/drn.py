@@ -53,6 +53,7 @@ from ._checks import MAX_LISTED, TOL, Problems, check_enabled, fmt
 from ._parts import gather_rows
 from .varpomdp import DiscreteObservations, VarPomdp
 
+EMPTY_LABELS = "// labels without states:"  # writer's comment line, read back (other readers skip it)
 WRITTEN_KEY = "written_row_sums"  # read by pctl_varpomdp.checking.written (model -> check, one way)
 
 TYPES = ("DTMC", "MDP", "POMDP")
@@ -86,7 +87,7 @@ def _header(data: bytes, source):
     """Parse up to ``@model``: (header dict, byte offset of the body, line number of its first line)."""
     problems = _Problems()
     head: dict = {"type": None, "value_type": None, "parameters": [], "reward_models": [],
-                  "nr_states": None, "nr_choices": None}
+                  "nr_states": None, "nr_choices": None, "empty_labels": []}
     pos, line_no = 0, 0
 
     def next_line():
@@ -109,6 +110,8 @@ def _header(data: bytes, source):
         line = next_line()
         if line is None:
             fail("reached the end of the file before '@model' (not a DRN file?)")
+        if line.startswith(EMPTY_LABELS):
+            head["empty_labels"] += [a or b for a, b in _LABEL.findall(line[len(EMPTY_LABELS):])]
         if not line or line.startswith("//"):
             continue
         if line.startswith("@type:"):
@@ -511,6 +514,8 @@ class _Body:
             mask = np.zeros(S, dtype=bool)
             mask[members] = True
             label_masks[lab] = mask
+        for lab in self.head["empty_labels"]:     # declared in the writer's comment: no state carries them
+            label_masks.setdefault(lab, np.zeros(S, dtype=bool))
         init = label_masks.get("init")
         if init is None or not init.any():
             problems.at(self.first_line, "no state has the label 'init' (DRN marks the initial states with it)")
@@ -690,6 +695,9 @@ def drn_text_chunks(model: VarPomdp, *, initial_support: bool = False):
     masks = np.stack([labels[lab] for lab in label_names]) if label_names else np.zeros((0, S), bool)
     write_names = _written_action_names(model)
     header = ["// Exported by pctl-varpomdp\n"] + [f"// {note}\n" for note in notes]
+    empty = [shown[i] for i, lab in enumerate(label_names) if not labels[lab].any()]
+    if empty:   # DRN names labels only on the states that carry them: keep the others in a comment
+        header.append(EMPTY_LABELS + "".join(empty) + "\n")
     header.append(f"@type: {kind}\n@value_type: double\n@parameters\n\n@reward_models\n\n")
     header.append(f"@nr_states\n{S}\n@nr_choices\n{int(model.enabled.sum())}\n@model\n")
     yield "".join(header)

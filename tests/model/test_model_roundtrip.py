@@ -279,3 +279,20 @@ def test_save_model_refuses_invalid_model_and_bad_suffix(tmp_path):
     assert not (tmp_path / "m.json").exists()
     with pytest.raises(ModelError, match="use .json, .npz or .drn"):
         save_model(_mdp(), tmp_path / "m.yaml")
+
+
+def test_labels_no_state_carries_survive_json_drn_json(tmp_path):
+    """DRN names labels on the states that carry them; the writer keeps the others in a comment
+    line that the reader reads back (Storm and other readers skip it)."""
+    from pctl_varpomdp import check, model_from_dict
+
+    m = model_from_dict({"format": "var-pomdp/1", "states": ["s0", "s1"], "actions": ["a"],
+                         "labels": {"never": [], "not ever": [], "goal": ["s1"]},
+                         "transitions": {"a": [[0.5, 0.5], [0.0, 1.0]]}, "initial": {"belief": {"s0": 1.0}}})
+    save_model(m, tmp_path / "m.drn")
+    back = load_model(tmp_path / "m.drn")
+    save_model(back, tmp_path / "back.json")
+    again = load_model(tmp_path / "back.json")
+    for name in ("never", "not ever", "goal"):
+        assert again.labels[name].tolist() == m.labels[name].tolist()
+    assert check(again, 'P=? [ F "never" ]').upper == 0.0
