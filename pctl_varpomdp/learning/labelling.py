@@ -17,18 +17,18 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from pctl_varpomdp.errors import DataError
+from pctl_varpomdp.model.varpomdp import RESERVED_LABELS, reserved_label
 
-# names the property language gives a meaning of its own ("init" is the support of b0, "deadlock"
-# Storm's label), so a state or label called that would be shadowed or would shadow it
-RESERVED_NAMES = frozenset({"init", "true", "false", "deadlock"})
+# names the property language gives a meaning of its own, so a state or label called that would be
+# shadowed or would shadow it (one list for learn --label, label and model files)
+RESERVED_NAMES = frozenset(RESERVED_LABELS)
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
 
 
 def check_name(name: str, what: str) -> str:
     """``name`` if it can name a state or label; DataError naming ``what`` otherwise."""
     if name in RESERVED_NAMES:
-        raise DataError(f"{what} {name!r} is reserved ({', '.join(sorted(RESERVED_NAMES))} have a meaning in "
-                        f"properties); pick another name, e.g. {name}_mode")
+        raise DataError(f"{what} {name!r} is reserved: {reserved_label(name)}, e.g. {name}_mode")
     if not _NAME.fullmatch(name):
         raise DataError(f"{what} {name!r} is not a name: use letters, digits, '_', '.', '-', starting with a "
                         "letter or '_' (e.g. off_lane)")

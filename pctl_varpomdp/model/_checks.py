@@ -364,14 +364,14 @@ def check_observation_probs(probs, state_names: Sequence[str], observation_names
 
 
 def check_label_names(labels, belief: np.ndarray | None, state_names: Sequence[str], problems: Problems) -> None:
-    """Reserved label names (:func:`.varpomdp.reserved_label`): ``true`` / ``false`` never; ``init``
-    only with its built-in meaning, the support of the initial belief (as DRN files and models
-    read from them carry it)."""
+    """Reserved label names (:func:`.varpomdp.reserved_label`) in a model file: ``true`` / ``false``
+    never; ``init`` only with its built-in meaning, the support of the initial belief, and
+    ``deadlock`` as Storm writes it (models read from DRN carry both)."""
     from .varpomdp import reserved_label
 
     for name, mask in labels.items():
         why = reserved_label(name)
-        if why is None:
+        if why is None or name == "deadlock":
             continue
         if name == "init" and belief is not None and np.shape(mask) == np.shape(belief) \
                 and np.array_equal(np.asarray(mask, bool), np.asarray(belief) > 0):

@@ -204,20 +204,23 @@ class DiscreteObservations:
         return out
 
 
-RESERVED_LABELS = ("init", "true", "false")
+RESERVED_LABELS = ("init", "true", "false", "deadlock")
 
 
 def reserved_label(name: str) -> str | None:
-    """Why a user may not name a label ``name`` (None when the name is free).
+    """Why a user may not name a label (or a state) ``name``; None when the name is free.
 
-    ``"init"`` is built in (the support of the initial belief; Storm's initial-state marker in DRN)
-    and ``true`` / ``false`` are PCTL's constants, so such a label would have two meanings."""
+    ``"init"`` is built in (the support of the initial belief; Storm's initial-state marker in DRN),
+    ``true`` / ``false`` are PCTL's constants and ``"deadlock"`` is Storm's label of states without a
+    choice, so such a label would have two meanings."""
     if name == "init":
         return ('"init" is built in: the states of the initial belief (in DRN, Storm\'s initial-state '
                 "marker); choose another name")
     if name in ("true", "false"):
         return f'"{name}" is a PCTL constant ({name} holds in {"every" if name == "true" else "no"} state); ' \
                "choose another name"
+    if name == "deadlock":
+        return '"deadlock" is Storm\'s label of the states without a choice; choose another name'
     return None
 
 

@@ -40,6 +40,7 @@ OPTION_CASES = {
     "label_syntax": (["--label", "safe:0"], "expected NAME=MODE"),
     "label_init": (["--label", "init=0"], "reserved label name: \"init\" is built in"),
     "label_true": (["--label", "true=0"], "reserved label name: \"true\" is a PCTL constant"),
+    "label_deadlock": (["--label", "deadlock=0"], "reserved label name: \"deadlock\" is Storm's label"),
 }
 
 
