@@ -74,7 +74,9 @@ def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximiz
         notes = notes + (f"probability rows deviate from 1 by up to {b.row_deviation:.2g} in the file (rounded "
                          "numbers); they were normalised" + (f", the bracket widened by {shift:.2g}"
                                                              if horizon is not None else
-                                                             "; the bracket is that of the normalised model"),)
+                                                             "; the checker widens the bracket for transition rows "
+                                                             "as written, observation rows and b0 count as "
+                                                             "normalised"),)
     lo, hi = outward(b.lower, b.upper, rounding_error(steps, S * Z + 2) + shift)
     exact_lo = b.exact_policy_bound if maximize else lo
     exact_hi = hi if maximize else b.exact_policy_bound
