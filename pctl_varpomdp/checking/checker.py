@@ -211,14 +211,17 @@ class _Checker:
         return verdicts == "satisfied"
 
     # -- fully observable ----------------------------------------------------
-    def _state_values(self, red: _Reduced, optimum: str) -> observable.StateValues:
-        """Per-state values of the reduced until / next for ``optimum`` (fully observable models)."""
+    def _state_values(self, red: _Reduced, optimum: str, model=None) -> observable.StateValues:
+        """Per-state values of the reduced until / next for ``optimum`` on the fully observable reading
+        of ``model`` (default the checked model; another one must have the same states and labels)."""
+        model = self.model if model is None else model
         if red.kind == "next":
-            return observable.next_values(self.model, self.sat(red.right), optimum)
+            return observable.next_values(model, self.sat(red.right), optimum)
         right = self.sat(red.right)
-        part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=optimum == "max")
-        self._offer_partition(right, part)
-        return observable.until_values(self.model, part, red.horizon, optimum)
+        part = until_partition(model, self.sat(red.left), right, red.horizon, maximize=optimum == "max")
+        if model is self.model:
+            self._offer_partition(right, part)
+        return observable.until_values(model, part, red.horizon, optimum)
 
     def _offer_partition(self, right: np.ndarray, part) -> None:
         """The precomputation's bracket of the until for :mod:`.interrupt`: Sat(phi2) has value 1 and
@@ -321,11 +324,11 @@ class _Checker:
         with interrupt.operator(red.negated):
             if self.model.is_fully_observable:
                 out = self._fully_observable(red, until_opt)
-            elif self.initial.kind == initial.ROBUST:
-                raise CheckError("initial 'robust' needs a model whose value at b0 is linear in b0 (fully "
-                                 "observable or action-free); on a partially observable model with several actions "
-                                 "the optimal value is convex in b0: state b0 instead (--initial STATE or "
-                                 "STATE=P,...)")
+            elif self.initial.kind == initial.ROBUST:   # value convex in b0: linear bounds at the set's worst b0
+                br = initial.pomdp_bracket(self.model, self.initial, lambda m: self._state_values(red, until_opt, m),
+                                           until_opt == "max")
+                out = _Outcome(br, until_opt, red.horizon, None, "robust-initial-bounds",
+                               notes=(initial.POMDP_NOTE,))
             # -- discrete-observation POMDPs ------------------------------------------------------
             elif self.model.is_discrete_pomdp:
                 out = self._discrete_next(red, until_opt) if red.kind == "next" else \

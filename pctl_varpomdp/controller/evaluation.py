@@ -22,12 +22,14 @@ the bracket is then [P(yes within k), P(yes within k) + P(undecided at k)], what
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import mdp
@@ -37,10 +39,11 @@ from pctl_varpomdp.checking.observable import state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition, prob1_min, until_partition
 from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
-from pctl_varpomdp.controller.runtime import AlphaPolicy, DiscreteFilter, VarFilter
+from pctl_varpomdp.controller.runtime import AlphaPolicy, DiscreteFilter, VarFilter, predict
 from pctl_varpomdp.errors import CheckError
 
-MAX_NODES = 50_000   # belief nodes of one stage of the exact discrete product
+MAX_NODES = 50_000          # belief nodes of one stage of the exact discrete product
+PRODUCT_BYTES = 400 << 20   # ... and the memory their beliefs and world weights may take
 
 
 def model_sha256(model) -> str:
@@ -66,12 +69,12 @@ class UntilQuery:
     threshold: float | None
 
 
-def until_query(model, prop, *, require_optimum: bool) -> UntilQuery:
-    """Parse ``prop`` (text or AST) into the until it asks about."""
+def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQuery:
+    """Parse ``prop`` (text or AST; ``constants`` as for ``check``) into the until it asks about."""
     from pctl_varpomdp.checking import checker
     from pctl_varpomdp.logic import ast, resolve
 
-    formula = resolve(checker._parse(prop)[0], {})
+    formula = resolve(checker._parse(prop)[0], checker._constant_dict(constants))
     if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
         raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
                          "'Pmin=? [ F<=10 \"off_lane\" ]'")
@@ -159,6 +162,8 @@ def require_compatible(spec: ControllerSpec, model) -> None:
 # ------------------------------------------------------------------ exact values
 def _steps(spec: ControllerSpec, horizon: int | None) -> tuple[int, bool]:
     """Steps the controller plays for this until, and whether the until goes on after them."""
+    if spec.memoryless is not None:        # no horizon of its own: it plays as long as the until asks
+        return (0 if horizon is None else int(horizon)), False
     if horizon is None:
         return spec.horizon, True
     return min(spec.horizon, int(horizon)), int(horizon) > spec.horizon
@@ -186,6 +191,29 @@ def _scheduler_values(spec: ControllerSpec, model, part: Partition, steps: int, 
     return outward(lo, hi, state_error(model, steps) + gamma(model.num_states + 1))
 
 
+def _memoryless_values(spec: ControllerSpec, model, part: Partition, horizon: int | None
+                       ) -> tuple[float, float, str]:
+    """Exact [lower, upper] of a memoryless scheduler: the checker's own fully observable engine on the
+    chain it induces (one action per state; interval iteration for an unbounded until; robust over the
+    intervals of an interval model)."""
+    from pctl_varpomdp.checking import observable, structure
+
+    S = model.num_states
+    indptr, take, cols = structure.select_rows(model, spec.memoryless * S + np.arange(S))
+
+    def rows(which: str) -> tuple:
+        data = structure.stacked(model, which).data[take]
+        return (sp.csr_array((data, cols, indptr), shape=(S, S)),)
+
+    chain = dataclasses.replace(model, actions=("controller",), transitions=rows("point"), enabled=None,
+                                transitions_lower=rows("lower") if model.is_interval else None,
+                                transitions_upper=rows("upper") if model.is_interval else None,
+                                name=f"{model.name}|controller")
+    sv = observable.until_values(chain, part, horizon, "max")
+    br, _, _ = observable.at_b0(chain, np.asarray(model.initial_belief, float), sv, horizon, "max")
+    return br.lower, br.upper, f"{sv.method} on the chain the memoryless scheduler induces"
+
+
 def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, open_ended: bool
                       ) -> tuple[float, float]:
     """Exact [lower, upper] of a controller with one vector per stage (it plays a fixed sequence)."""
@@ -204,31 +232,55 @@ def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, 
 
 def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
                     ) -> tuple[float, float, float] | None:
-    """Exact (P(yes), P(no), P(controller sees an impossible observation)) after ``steps``:
-    the forward recursion on (belief node, world state); None beyond ``MAX_NODES`` nodes."""
+    """Exact (P(yes), P(no), P(undecided)) after ``steps`` on the paths the controller follows (the rest:
+    observations its filter calls impossible, disabled actions on a world other than its model):
+    the forward recursion on (belief node, world state); None when a stage needs more than
+    ``MAX_NODES`` nodes or ``PRODUCT_BYTES`` of them."""
     agent = _Agent(spec)
     T = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
     O = model.observations.matrix
-    Z = O.shape[1]
-    B, _ = agent.start(1)
-    W = np.asarray(model.initial_belief, float)[None, :] * O[:, :].T      # (Z, S) world joint with z0
-    keep = W.sum(axis=1) > 0
-    B, prob = agent.filter.condition(np.repeat(B, Z, axis=0), np.arange(Z))
-    lost = float(W[keep & (prob <= 0)].sum())
-    keep &= prob > 0
-    B, W = _merge(B[keep], W[keep])
+    S, Z = O.shape
+    cap = int(min(MAX_NODES, PRODUCT_BYTES // (16 * S)))
+    B = np.asarray(spec.initial_belief, float)[None, :]
+    W = np.asarray(model.initial_belief, float)[None, :]
+    B, W = _split(agent.filter, B, W, O, cap)
     for step in range(steps):
-        acts = agent.act((B, None), step)
-        Wn = np.einsum("ns,nst->nt", W, T[acts])                          # (N, S) world after the action
-        Wz = (Wn[:, None, :] * O.T[None, :, :]).reshape(-1, O.shape[0])    # (N Z, S)
-        Bn, prob = agent.filter.update(np.repeat(B, Z, axis=0), np.repeat(acts, Z), np.tile(np.arange(Z), len(B)))
-        mass = Wz.sum(axis=1)
-        lost += float(mass[(mass > 0) & (prob <= 0)].sum())
-        ok = (mass > 0) & (prob > 0)
-        B, W = _merge(Bn[ok], Wz[ok])
-        if B.shape[0] > MAX_NODES:
+        if B is None:
             return None
-    return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), lost
+        acts = agent.act((B, None), step)
+        B, W = _split(agent.filter, predict(B, agent.filter.T, acts), predict(W, T, acts), O, cap)
+    if B is None:
+        return None
+    return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), float(W[:, part.maybe].sum())
+
+
+def _split(filt: DiscreteFilter, pred: np.ndarray, world: np.ndarray, O: np.ndarray, cap: int):
+    """Condition every node's predicted belief (N, S) and world mass (N, S) on every observation the
+    world can show and its filter deems possible (the rest is dropped: the controller stops there): the
+    merged next nodes (B, W), or (None, None) beyond ``cap``."""
+    S = O.shape[0]
+    node, z = np.nonzero(world @ O > 0)                # (node, z) pairs the world can produce
+    seen = pred @ filt.O                               # (N, Z) the filter's P(z | node)
+    ok = seen[node, z] > 0
+    node, z = node[ok], z[ok]
+    chunk = max(1, cap)
+    Bs, Ws = [], []
+    for lo in range(0, node.size, chunk):
+        n, zz = node[lo:lo + chunk], z[lo:lo + chunk]
+        b = pred[n] * filt.O[:, zz].T
+        b /= seen[n, zz][:, None]
+        Bm, Wm = _merge(b, world[n] * O[:, zz].T)
+        Bs.append(Bm)
+        Ws.append(Wm)
+        if sum(x.shape[0] for x in Bs) > 2 * cap:     # merge what we have before going on
+            Bm, Wm = _merge(np.concatenate(Bs), np.concatenate(Ws))
+            Bs, Ws = [Bm], [Wm]
+            if Bm.shape[0] > cap:
+                return None, None
+    if not Bs:
+        return np.empty((0, S)), np.empty((0, S))
+    B, W = _merge(np.concatenate(Bs), np.concatenate(Ws))
+    return (None, None) if B.shape[0] > cap else (B, W)
 
 
 def _merge(B: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -237,9 +289,9 @@ def _merge(B: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return B, W
     _, first, inverse = np.unique(np.round(B, 12), axis=0, return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
-    merged = np.zeros((first.size, W.shape[1]))
-    np.add.at(merged, inverse, W)
-    return B[first], merged
+    order = np.argsort(inverse, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(inverse[order]) > 0])
+    return B[first], np.add.reduceat(W[order], starts, axis=0)
 
 
 # ------------------------------------------------------------------ Monte Carlo
@@ -283,6 +335,18 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
         maybe += int(np.count_nonzero(part.maybe[states] & alive))
         lost += int(np.count_nonzero(~alive))
     return yes, maybe, lost
+
+
+def runtime_successes(rng: np.random.Generator, spec: ControllerSpec, model, query: UntilQuery, episodes: int
+                      ) -> int:
+    """Episodes (of ``episodes``) of the runtime on the point model in which the property holds (an
+    unbounded or longer until counts an episode undecided at the controller's horizon as a success for a
+    ``Pmin`` controller, as its certificate does)."""
+    part = policy_partition(model, query)
+    steps, open_ended = _steps(spec, query.horizon)
+    yes, undecided, lost = _simulate(rng, spec, _point(model), part, steps, episodes)
+    count = yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0)
+    return episodes - count if query.negated else count
 
 
 def _point(model):
@@ -331,7 +395,10 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     notes: list[str] = []
     if open_ended:
         notes.append(f"the controller plays {steps} steps: the bracket holds whatever is played after them")
-    if spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
+    if spec.memoryless is not None:
+        lo, hi, method = _memoryless_values(spec, model, part, query.horizon)
+        exact = True
+    elif spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
         lo, hi = _open_loop_values(spec, model, part, steps, open_ended)
         exact, method = True, "exact value of the controller's open-loop action sequence" + (
             " (robust over the intervals)" if model.is_interval else "")
@@ -342,24 +409,24 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     else:
         product = None if spec.kind != "discrete" else _product_values(spec, model, part, steps)
         if product is not None:
-            p_yes, p_no, lost = product
+            p_yes, p_no, p_maybe = product
+            lost = max(0.0, 1.0 - p_yes - p_no - p_maybe)
             err = rounding_error(steps + 2, model.num_states * model.observations.num_observations + 2)
-            # undecided mass (and any the controller lost) may still go either way after its horizon
-            lo, hi = outward(p_yes, 1.0 - p_no if open_ended else p_yes + lost, err)
+            # undecided mass may still go either way after the horizon; lost mass counts against the controller
+            lo, hi = outward(p_yes, 1.0 - p_no if open_ended else 1.0 - p_no - p_maybe, err)
             exact, method, value = True, "exact forward recursion on the product of belief nodes and states", p_yes
-            if lost > 0:
+            if lost > 1e-12:
                 notes.append(f"with probability {lost:.6g} the controller meets an observation its model deems "
-                             "impossible and stops; counted against it")
+                             "impossible (or plays an action the world does not enable); counted against it")
         else:
             lo, hi, episodes, successes, method, exact = _statistical(spec, model, part, query, steps, open_ended,
                                                                       opts, statistics, rng)
     check_delta = 0.0 if exact else delta
-    runtime = (0, 0)
+    runtime = 0
     if spec.kind == "var" and opts.episodes:
         # the deployed code itself, on the point model: its rate, an estimate beside the bound
         sim_rng = np.random.default_rng(np.random.SeedSequence(opts.seed).spawn(3)[2])
-        yes, undecided, lost = _simulate(sim_rng, spec, _point(model), part, steps, opts.episodes)
-        runtime = (opts.episodes, yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0))
+        runtime = runtime_successes(sim_rng, spec, model, query, opts.episodes)
     if query.negated:
         lo, hi, side = 1.0 - hi, 1.0 - lo, "upper" if side == "lower" else "lower"
         value = None if value is None else 1.0 - value
@@ -368,8 +435,7 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
                        bound_side=side, exact=exact, method=method, confidence=1.0 - model_delta - check_delta,
                        check_delta=check_delta, model_delta=model_delta, episodes=episodes, successes=successes,
                        value=value, conditional_on=_conditions(spec, model), notes=tuple(notes),
-                       runtime_episodes=runtime[0],
-                       runtime_successes=runtime[0] - runtime[1] if query.negated else runtime[1])
+                       runtime_episodes=opts.episodes if spec.kind == "var" else 0, runtime_successes=runtime)
 
 
 def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, rng):
@@ -379,17 +445,24 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
     delta = opts.delta
     if statistics is not None and statistics.get("exact"):
         lo, hi = (statistics["bound"], outer) if maximize else (outer, statistics["bound"])
-        return min(lo, hi), max(lo, hi), 0, 0, statistics["method"] + "; exact fully observable bound on the other side", True
+        method = statistics["method"] + "; exact fully observable bound on the other side"
+        return min(lo, hi), max(lo, hi), 0, 0, method, True
     if statistics is not None:
         episodes, successes, bound = statistics["episodes"], statistics["successes"], statistics["bound"]
-        method = ("the checker's Monte Carlo run of this policy" +
-                  (" on the coupling of every model inside the intervals" if statistics["robust"] else ""))
+        method = "the checker's Monte Carlo run of this policy"
+        if statistics["robust"]:
+            method += (" on the coupling of every model inside the intervals (successes count Bernoulli draws "
+                       f"of the episode values scaled by c = {statistics['scale']:.3g})")
+        elif model.is_interval:   # interval_policy="point": the checker's bracket is the point model's too
+            method += (" on the point model only (interval_policy='point'), not on every model inside the "
+                       "intervals")
     else:
         rng = rng if rng is not None else np.random.default_rng(np.random.SeedSequence(opts.seed).spawn(2)[1])
         episodes = opts.episodes
         if model.is_interval:
-            bound, successes = _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta)
-            method = "Monte Carlo of the runtime on the coupling of every model inside the intervals"
+            bound, successes, scale = _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta)
+            method = ("Monte Carlo of the runtime on the coupling of every model inside the intervals (successes "
+                      f"count Bernoulli draws of the episode values scaled by c = {scale:.3g})")
         else:
             yes, undecided, lost = _simulate(rng, spec, model, part, steps, episodes)
             successes = yes if maximize else yes + lost + (undecided if open_ended else 0)
@@ -405,7 +478,7 @@ def _statistical(spec, model, part, query, steps, open_ended, opts, statistics, 
     return lo, hi, int(episodes), int(successes), method, False
 
 
-def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta) -> tuple[float, int]:
+def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta) -> tuple[float, int, float]:
     from pctl_varpomdp.checking.robust_policy import coupled_policy_bound
 
     trunc = _Truncated(_Agent(spec), steps)
@@ -414,7 +487,7 @@ def _robust(rng, spec, model, part, steps, open_ended, maximize, episodes, delta
     rb = coupled_policy_bound(rng, lower, np.asarray(spec.transitions), model.observations,
                               np.asarray(model.initial_belief, float), model.initial_history, trunc, success,
                               part.yes | part.no, maximize=maximize, episodes=episodes, delta=delta, agent=trunc)
-    return rb.bound, rb.successes
+    return rb.bound, rb.successes, rb.scale
 
 
 class _Truncated:
@@ -452,11 +525,15 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
     br = Bracket(cert.lower, cert.upper, est, lower_exact=cert.exact or cert.bound_side == "upper",
                  upper_exact=cert.exact or cert.bound_side == "lower", check_delta=cert.check_delta)
     verdict, check_delta = verdict_and_delta(query.comparison, query.threshold, br)
+    same = cert.model_sha256 == spec.model_sha256
+    notes = cert.notes + ((f"the model is the one the controller was synthesised on (sha256 {spec.model_sha256[:12]})",)
+                          if same else (f"the model (sha256 {cert.model_sha256[:12]}) is not the one the controller "
+                                        f"was synthesised on ({spec.model_sha256[:12]}): re-certified here",))
     return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
                        upper=cert.upper, confidence=1.0 - cert.model_delta - check_delta,
                        horizon=query.horizon, quantity="controller",
                        method=f"controller{' ' + label if label else ''} ({spec.source}, {spec.kind}): {cert.method}",
-                       notes=cert.notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
+                       notes=notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
                                                   "check_delta": check_delta})
 
 
@@ -482,5 +559,5 @@ def check_controller_properties(model, spec: ControllerSpec, pfile, options: Che
     return results
 
 
-__all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition", "certify", "check_controller",
-           "require_compatible", "model_sha256"]
+__all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition",
+           "certify", "check_controller", "require_compatible", "model_sha256", "runtime_successes"]
