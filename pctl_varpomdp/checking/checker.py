@@ -384,6 +384,11 @@ class _Checker:
         note = (f"{s.choices} choices of the file sum to 1 only within {s.deviation:.2g} (rounded decimals): the "
                 f"bracket contains the value of the file as written and of the normalised rows (widened by "
                 f"{down:.2g} below, {up:.2g} above)")
+        if (out.bracket.lower - down < 0.0) if red.negated else (out.bracket.upper + up > 1.0):
+            # rows summing above 1 can lift the file's own value above 1 (Storm's exact engine reports
+            # e.g. 1.0000003): that is no probability, and the bracket stays inside [0, 1]
+            note += ("; as written, the until's value may exceed 1 (rows summing above 1), which the "
+                     "bracket, a probability's, does not show")
         details = {**out.details, "written_rows": {"choices": s.choices, "max_deviation": s.deviation,
                                                     "widened_below": down, "widened_above": up}}
         return dataclasses.replace(out, bracket=wide, notes=out.notes + (note,), details=details)

@@ -206,3 +206,13 @@ def test_against_storm_exact_reading(tmp_path, seed):
             value = Fraction(str(res.get_value(0)))
             r = check(model, formula)
             assert Fraction(r.lower) <= value <= Fraction(r.upper), (kind, formula, r.lower, r.upper, float(value))
+
+
+def test_value_above_one_as_written_is_said(tmp_path):
+    """Rows summing above 1 on the way to a sure goal: as written the value exceeds 1 (Storm's exact
+    reading 1.000002...); the bracket stays [.., 1] and a note says what it cannot show."""
+    path = tmp_path / "over.drn"
+    path.write_text(_drn({(0, 0): [(1, "0.500001"), (2, "0.500001")], (1, 0): [(2, "1")], (2, 0): [(2, "1")]},
+                         3, 1, "DTMC", goal=2))
+    r = check(load_model(path), 'P=? [ F<=3 "goal" ]')
+    assert r.upper == 1.0 and any("may exceed 1" in n for n in r.notes)
