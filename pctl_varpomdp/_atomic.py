@@ -28,7 +28,7 @@ import tempfile
 from contextlib import contextmanager
 from typing import IO, Iterator
 
-__all__ = ["atomic_open", "atomic_write_text", "atomic_write_bytes"]
+__all__ = ["atomic_open", "atomic_write_text", "atomic_write_bytes", "is_special"]
 
 
 def _target(path) -> str:
@@ -37,12 +37,14 @@ def _target(path) -> str:
     return os.path.realpath(path) if os.path.islink(path) else path
 
 
-def _special(target: str) -> bool:
-    """True for an existing target that is not a regular file (a device, FIFO or socket)."""
+def is_special(path) -> bool:
+    """True for an existing path (symlinks followed) that is neither a regular file nor a folder: a
+    device, FIFO or socket."""
     try:
-        return not stat.S_ISREG(os.stat(target).st_mode) and not stat.S_ISDIR(os.stat(target).st_mode)
+        mode = os.stat(os.fspath(path)).st_mode
     except OSError:
         return False
+    return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
 
 
 def _new_file_mode(target: str) -> int:
@@ -80,14 +82,15 @@ def atomic_open(path, mode: str = "w", *, encoding: str | None = "utf-8",
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_open: mode must be 'w' or 'wb', got {mode!r}")
-    target = _target(path)
     kwargs = {} if mode == "wb" else {"encoding": encoding, "newline": newline}
-    if _special(target):
+    if is_special(path):
         # a device or FIFO is a stream, not a file to replace: renaming over it would destroy the node
-        # (and a FIFO's reader would get nothing), so write into it as ``open`` does
-        with open(target, mode, **kwargs) as fh:
+        # (and a FIFO's reader would get nothing), so write into it as ``open`` does (through any
+        # symlink: /dev/stdout resolves to a pipe that has no path of its own)
+        with open(os.fspath(path), mode, **kwargs) as fh:
             yield fh
         return
+    target = _target(path)
     folder = os.path.dirname(os.path.abspath(target))
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(target)}.", suffix=".tmp")
     try:

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp._atomic import atomic_write_text
+from pctl_varpomdp._atomic import atomic_write_text, is_special
 from pctl_varpomdp.errors import PctlVarpomdpError
 
 
@@ -50,6 +50,10 @@ def check_writable(path, option: str) -> None:
                                 f"{str(target / 'out')!r}")
     if not parent.is_dir():
         raise PctlVarpomdpError(f"{option} {str(path)!r}: directory {str(parent)!r} does not exist; create it first")
+    if is_special(target):    # a device or FIFO is written into, not replaced: its own permission counts
+        if not os.access(target, os.W_OK):
+            raise PctlVarpomdpError(f"{option} {str(path)!r} is not writable")
+        return
     if not os.access(parent, os.W_OK):
         raise PctlVarpomdpError(f"{option} {str(path)!r}: directory {str(parent)!r} is not writable")
 

@@ -183,3 +183,38 @@ def test_full_device_is_an_error_not_a_success(tmp_path):
                            "/dev/full", "--quiet"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "No space left" in proc.stderr and "wrote" not in proc.stdout
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/stdout"), reason="needs /dev/stdout")
+def test_dev_stdout_into_a_pipe(tmp_path):
+    """``--out /dev/stdout`` with stdout a pipe: the symlink leads to a pipe with no path of its own,
+    so the file is written through the link."""
+    import json
+    import subprocess
+    import sys
+
+    csv = tmp_path / "seq.csv"
+    rng = np.random.default_rng(0)
+    csv.write_text("a,b\n" + "\n".join(f"{x:.3f},{y:.3f}" for x, y in rng.normal(size=(20, 2))) + "\n")
+    model = os.path.join(os.path.dirname(__file__), "..", "..", "specs", "paper-example.json")
+    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "segment", model, str(csv), "--out",
+                           "/dev/stdout", "--quiet"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["num_modes"] == 3
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
+def test_symlink_to_a_fifo_is_written_through(tmp_path, monkeypatch):
+    import threading
+
+    _never_replace(monkeypatch)
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    link = tmp_path / "link"
+    link.symlink_to(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(open(fifo).read()), daemon=True)
+    reader.start()
+    atomic_write_text(link, "through\n")
+    reader.join(10)
+    assert got == ["through\n"] and link.is_symlink() and stat.S_ISFIFO(os.stat(fifo).st_mode)
