@@ -8,7 +8,7 @@
   is *stated*, an assumption of the user's that every result repeats; nothing is estimated.
 * ``"robust"``: a simultaneous confidence set for ``b0`` from the first-mode counts the learner
   records (``metadata.initial_counts``), built like the transition intervals: one time-uniform
-  beta-binomial interval per state (``learning/transitions.py``) at ``delta / S`` each, tightened by
+  beta-binomial interval per state (``model/intervals.py``) at ``delta / S`` each, tightened by
   the row sum. It holds with probability ``>= 1 - delta`` (``delta`` the model's own, added to the
   model's delta in every confidence) and stays valid after any number of updates. Values at a
   belief are linear in it (``b · v``), so each bound is taken at the worst point of the set: the
@@ -27,7 +27,11 @@ import numpy as np
 
 from pctl_varpomdp.checking import mdp
 from pctl_varpomdp.checking.bracket import Bracket, gamma, outward
+from pctl_varpomdp.checking.hidden_chain import as_chain
 from pctl_varpomdp.errors import CheckError
+from pctl_varpomdp.model.counts import recorded_initial_counts
+from pctl_varpomdp.model.intervals import simultaneous_intervals
+from pctl_varpomdp.model.transforms import restrict
 
 ROBUST = "robust"
 DEFAULT_DELTA = 0.01   # the confidence set's delta on a model that records none
@@ -97,8 +101,6 @@ def _stated(model, spec) -> np.ndarray:
 def confidence_set(counts: np.ndarray, delta: float) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) (S,) of a set holding the true initial distribution with probability >= 1 - delta,
     from (S,) first-mode counts: the transition intervals' time-uniform construction on one row."""
-    from pctl_varpomdp.learning.transitions import simultaneous_intervals
-
     lower, upper = simultaneous_intervals(np.asarray(counts)[None, None, :], delta)
     return lower[0, 0], upper[0, 0]
 
@@ -116,8 +118,6 @@ def resolve(model, spec) -> InitialCondition:
         shown = ", ".join(f"{s}={p:g}" for s, p in zip(model.states, stated) if p > 0)
         return InitialCondition(stated, "stated", f"initial belief stated as an assumption: {shown}",
                                 states=model.states)
-    from pctl_varpomdp.learning.projection import recorded_initial_counts
-
     counts = recorded_initial_counts(model)
     if counts is None or counts.sum() == 0:
         raise CheckError("initial 'robust' needs the first-mode counts of a learned model "
@@ -165,9 +165,6 @@ def pomdp_bracket(model, cond: InitialCondition, values_of, maximize: bool) -> B
     other side. Both are linear in b, so each side is its worst over the set: max_b for an upper
     side, min_b for a lower one; for several actions ``max_a min_b`` (lower, Pmax) / ``min_a max_b``
     (upper, Pmin), sound because exchanging the max and min can only loosen it."""
-    from pctl_varpomdp.checking.hidden_chain import as_chain
-    from pctl_varpomdp.model.transforms import restrict
-
     fo_lo, fo_hi = values_of(model).exact_lower_upper()
     fixed = [values_of(as_chain(restrict(model, a))).exact_lower_upper()
              for a in range(model.num_actions) if model.enabled[:, a].all()]

@@ -18,6 +18,7 @@ import numpy as np
 
 from pctl_varpomdp.controller.format import ControllerError
 from pctl_varpomdp.controller.runtime import Controller
+from pctl_varpomdp.errors import DataError
 
 
 @dataclass(frozen=True)
@@ -61,8 +62,6 @@ def replay(controller: Controller, observations: Sequence) -> tuple[list[Step], 
 
 def read_names(path, column: str) -> list[str]:
     """One name per row of a CSV file: the column headed ``column``, or the only column (header optional)."""
-    from pctl_varpomdp.errors import DataError
-
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             rows = [r for r in csv.reader(fh) if r]

@@ -24,13 +24,19 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pctl_varpomdp.checking import mdp, structure
+from pctl_varpomdp.checking import belief as bf, mdp, observable, pomdp, structure
 from pctl_varpomdp.checking.bracket import Bracket
+from pctl_varpomdp.checking.checker import property_streams, resolve_options
+from pctl_varpomdp.checking.discrete import graph, until as du, upper
+from pctl_varpomdp.checking.discrete.belief import make_problem
+from pctl_varpomdp.checking.discrete_pomdp import bound_until_discrete, discrete_options
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.controller import evaluation
 from pctl_varpomdp.controller.evaluation import model_sha256
 from pctl_varpomdp.controller.format import ControllerError, ControllerSpec
 from pctl_varpomdp.errors import CheckError
+from pctl_varpomdp.model.io import validate_model
+from pctl_varpomdp.serialise import json_safe, write_text
 
 DISCRETE_LADDER = (10, 20, 40, 80)   # horizons of a discrete plan for an unbounded until
 LADDER_GAIN = 1e-6                   # ... a longer one must add this much to the plan's exact value
@@ -67,8 +73,6 @@ class _Found:
 
 def _checker_rng(options: CheckOptions) -> np.random.Generator:
     """The generator ``check`` gives the first P operator of a property (checker.property_streams)."""
-    from pctl_varpomdp.checking.checker import property_streams
-
     return np.random.default_rng(property_streams(options.seed, 1)[0].spawn(1)[0])
 
 
@@ -85,9 +89,6 @@ def _blind_alphas(T: np.ndarray, terminal: np.ndarray, actions) -> tuple[tuple, 
 
 
 def _var(model, part, horizon, maximize, options) -> _Found:
-    from pctl_varpomdp.checking import belief as bf
-    from pctl_varpomdp.checking import pomdp
-
     b = pomdp.bound_until_pomdp(model, part, horizon, maximize=maximize, options=options, rng=_checker_rng(options))
     k = b.horizon_used
     prefix = horizon is None or horizon > pomdp.MAX_PLANNING_HORIZON
@@ -120,11 +121,6 @@ def _discrete_plan(model, part, k: int, maximize: bool, options):
     """The PBVI plan of checking/discrete/until.py for ``k`` steps (exact backups): (plan, problem, value),
     value the engine's exact bound of executing it.  The checker now brackets with the belief search of
     checking/discrete/search.py; its lower side is not yet a policy this function could take instead."""
-    from pctl_varpomdp.checking.discrete import graph, upper
-    from pctl_varpomdp.checking.discrete import until as du
-    from pctl_varpomdp.checking.discrete.belief import make_problem
-    from pctl_varpomdp.checking.discrete_pomdp import discrete_options
-
     T, O = model.transition_tensor, model.observations.matrix
     base = make_problem(T, O, model.enabled, model.initial_belief, part.yes, part.no)
     no = base.no | graph.prob0_all(base.T, base.enabled, base.yes, base.no, k)
@@ -138,8 +134,6 @@ def _discrete(model, part, horizon, maximize, options) -> _Found:
     """The checker's bracket (belief search) and a PBVI plan: for ``U<=k`` of k steps; for an unbounded
     U the first of ``DISCRETE_LADDER`` (or ``unbounded_horizon``) after which a longer plan gains less
     than ``LADDER_GAIN``."""
-    from pctl_varpomdp.checking.discrete_pomdp import bound_until_discrete
-
     out = bound_until_discrete(model, part, horizon, maximize=maximize, options=options, rng=_checker_rng(options))
     if horizon is not None and int(horizon) == 0:
         raise CheckError("the property is decided before the first action (horizon 0): there is no controller")
@@ -166,8 +160,6 @@ def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
     """Fully observable models: the checker's bracket on ``part`` and an optimal scheduler, robust against
     nature on interval models: step-indexed for a bounded until (value iteration on ``policy_part``: the
     checker's Prob0E / Prob1E classes presume its optimal scheduler), memoryless for an unbounded one."""
-    from pctl_varpomdp.checking import observable
-
     optimum = "max" if maximize else "min"
     sv = observable.until_values(model, part, horizon, optimum)
     bracket, notes, _ = observable.at_b0(model, np.asarray(model.initial_belief, float), sv, horizon, optimum)
@@ -273,9 +265,6 @@ def synthesize(model, prop, options: CheckOptions | None = None, *, constants=No
     ``options`` / ``settings`` / ``constants`` as for :func:`pctl_varpomdp.check` (the same stream: the
     checker's bracket in the result is the one ``check`` prints); ``episodes`` also sets the Monte Carlo
     size of the certificate where it is statistical."""
-    from pctl_varpomdp.checking.checker import resolve_options
-    from pctl_varpomdp.model.io import validate_model
-
     validate_model(model)
     opts = resolve_options(options, settings)
     query = evaluation.until_query(model, prop, require_optimum=True, constants=constants)
@@ -291,8 +280,6 @@ def synthesize(model, prop, options: CheckOptions | None = None, *, constants=No
 
 def write_controller(spec: ControllerSpec, path) -> None:
     """Write a controller file (JSON, atomically); an unwritable path raises one message."""
-    from pctl_varpomdp.serialise import json_safe, write_text
-
     if spec.certificate is None:
         raise ControllerError("write_controller: the controller has no certificate; synthesise it first")
     write_text(path, json.dumps(json_safe(spec.to_json()), allow_nan=False), "--out")

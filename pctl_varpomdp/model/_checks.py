@@ -367,7 +367,7 @@ def check_label_names(labels, belief: np.ndarray | None, state_names: Sequence[s
     """Reserved label names (:func:`.varpomdp.reserved_label`) in a model file: ``true`` / ``false``
     never; ``init`` only with its built-in meaning, the support of the initial belief, and
     ``deadlock`` as Storm writes it (models read from DRN carry both)."""
-    from .varpomdp import reserved_label
+    from .varpomdp import reserved_label  # import cycle: varpomdp validates through this module
 
     for name, mask in labels.items():
         why = reserved_label(name)

@@ -50,7 +50,7 @@ import scipy.sparse as sp
 
 from ..errors import ModelError
 from ._checks import MAX_LISTED, TOL, Problems, check_enabled, fmt
-from ._parts import gather_rows
+from .sparse import gather_rows
 from .varpomdp import DiscreteObservations, VarPomdp
 
 EMPTY_LABELS = "// labels without states:"  # writer's comment line, read back (other readers skip it)

@@ -31,6 +31,7 @@ from ._checks import Problems
 from ._json import FORMAT, from_dict, loads, may_hold_booleans, to_dict, write
 from ._npz import load_npz, save_npz
 from ._parts import check_parts, parts_of
+from .formats import SUFFIXES, WRITABLE_SUFFIXES, listing
 
 __all__ = ["FORMAT", "load_model", "save_model", "model_from_dict", "model_to_dict", "validate_model"]
 
@@ -65,7 +66,7 @@ def _write_npz(model: VarPomdp, path: Path, options: dict) -> None:
 
 
 def _write_drn(model: VarPomdp, path: Path, options: dict) -> None:
-    from .drn import drn_text_chunks
+    from .drn import drn_text_chunks  # only DRN users pay for the module
 
     chunks = drn_text_chunks(model, initial_support=options.get("initial_support", False))
     first = next(chunks)  # model-level problems (e.g. a non-uniform initial belief) before the file opens
@@ -83,7 +84,7 @@ SYMBOLIC = (".prism",)
 # frozen; arrays changed in place after validation are the caller's responsibility.
 _VALID: "weakref.WeakSet[VarPomdp]" = weakref.WeakSet()
 WRITERS = {".json": _write_json, ".npz": _write_npz, ".drn": _write_drn}
-SUFFIXES = tuple(READERS)
+assert (tuple(READERS), tuple(WRITERS)) == (SUFFIXES, WRITABLE_SUFFIXES), "model/formats.py lists every format"
 
 
 def load_model(path: str | os.PathLike, *, constants: Mapping[str, object] | None = None,
@@ -172,5 +173,5 @@ def _suffix(path: Path, source: str, known: tuple[str, ...] = SUFFIXES) -> str:
     suffix = path.suffix.lower()
     if suffix not in known:
         raise ModelError([("", f"unsupported model file type {path.suffix or '(no suffix)'!r}; "
-                               f"use {', '.join(known[:-1])} or {known[-1]}")], source=source)
+                               f"use {listing(known)}")], source=source)
     return suffix

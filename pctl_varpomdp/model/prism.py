@@ -36,7 +36,7 @@ _KINDS = ("DTMC", "MDP", "POMDP")
 
 def _stormpy(source: str):
     try:
-        import stormpy
+        import stormpy  # optional extra 'storm'
         import stormpy.pomdp  # noqa: F401
     except ImportError:
         raise ModelError([("", INSTALL_HINT)], source=source) from None

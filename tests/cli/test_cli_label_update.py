@@ -13,9 +13,8 @@ import numpy as np
 import pytest
 
 from pctl_varpomdp.examples import driving
-from pctl_varpomdp.learning.projection import recorded_initial_counts
-from pctl_varpomdp.learning.projection import recorded_counts
-from pctl_varpomdp.learning.transitions import estimate_transitions
+from pctl_varpomdp.model.counts import recorded_counts, recorded_initial_counts
+from pctl_varpomdp.model.intervals import estimate_transitions
 from pctl_varpomdp.model.io import load_model
 
 DRIVING = Path(__file__).resolve().parents[2] / "specs" / "driving"
