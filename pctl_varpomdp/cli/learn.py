@@ -154,17 +154,21 @@ def run(args) -> int:
     options = check_options(args)
     # Ctrl-C / SIGTERM: the sampler stops with its best sample so far, which is written like a
     # finished run; a signal after sampling is deferred until the files are written
+    written: list = []
     with stop_on_signals() as stop:
-        status = _learn(args, options, stop)
+        status = _learn(args, options, stop, written)
         if stop.requested:
             signame = stop.signal_name
-            print(f"pctl-varpomdp learn: stopped by {signame}; the files above hold the best sample so far"
-                  if status == 0 else f"pctl-varpomdp learn: stopped by {signame}", file=sys.stderr)
+            # name the files: with --quiet nothing above lists them
+            print(f"pctl-varpomdp learn: stopped by {signame}; {', '.join(map(str, written))} hold the best sample "
+                  "so far" if status == 0 and written else f"pctl-varpomdp learn: stopped by {signame}",
+                  file=sys.stderr)
             return 143 if signame == "SIGTERM" else 130
     return status
 
 
-def _learn(args, options: LearnOptions, stop) -> int:
+def _learn(args, options: LearnOptions, stop, written: list) -> int:
+    """One learn run; appends the paths it wrote to ``written``."""
     from pctl_varpomdp.errors import LabelError
     from pctl_varpomdp.learning.data import load_demonstrations
     from pctl_varpomdp.learning.pipeline import learn
@@ -185,7 +189,7 @@ def _learn(args, options: LearnOptions, stop) -> int:
         return _save_unlabelled(args, options, err, demos)
     validate_model(learned.model)
     save_model(learned.model, args.out)
-    written = [args.out]
+    written.append(args.out)
     if args.segmentation:
         write_segmentation(learned.segmentation, args.segmentation)
         written.append(args.segmentation)
