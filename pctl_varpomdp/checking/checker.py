@@ -40,13 +40,21 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pctl_varpomdp.checking import hidden_chain, initial, interrupt, mdp, observable, propositional, written
+from pctl_varpomdp.checking import (
+    engine, hidden_chain, initial, interrupt, mdp, observable, propositional, written,
+)
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
+from pctl_varpomdp.checking.data_needed import project_data_needed
 from pctl_varpomdp.checking.options import CheckOptions
-from pctl_varpomdp.checking.partition import until_partition
+from pctl_varpomdp.checking.partition import prob0_max, until_partition
+from pctl_varpomdp.checking.pomdp import complement_details
 from pctl_varpomdp.checking.result import CheckResult
-from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
-from pctl_varpomdp.logic import ast
+from pctl_varpomdp.errors import CheckError, DataError, PctlVarpomdpError
+from pctl_varpomdp.logic import ast, constant_values, parse, resolve, step_limit
+from pctl_varpomdp.logic.constants import parse_value
+from pctl_varpomdp.model.counts import recorded_counts
+from pctl_varpomdp.model.io import validate_model
+from pctl_varpomdp.model.transforms import point_model
 
 MAX_INITIAL_STATES = 16   # per-initial-state results beyond this many initial states are not computed
 AMBIGUOUS = "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
@@ -72,8 +80,6 @@ def _not(f):
 
 
 def _reduce(path) -> _Reduced:
-    from pctl_varpomdp.logic import step_limit
-
     if isinstance(path, ast.Next):
         return _Reduced("next", None, path.operand, 1, False, str(path))
     k = step_limit(path.bound)
@@ -111,8 +117,6 @@ class _Outcome:
     policy: Any = None
 
     def complement(self, computed_as: str) -> "_Outcome":
-        from pctl_varpomdp.checking.pomdp import complement_details
-
         pbvi = None if self.pbvi_value is None else 1.0 - self.pbvi_value
         return dataclasses.replace(self, bracket=self.bracket.complement(), quantity=_FLIP[self.quantity],
                                    pbvi_value=pbvi,
@@ -258,23 +262,18 @@ class _Checker:
         return _Outcome(Bracket(lo, hi, value["point"]), optimum, 1, None, "next-exact",
                         notes=("X on a partially observable model: the first action is chosen from b0 alone",))
 
-    def _pomdp_until(self, red: _Reduced, optimum: str) -> _Outcome:
-        from pctl_varpomdp.checking import pomdp
-
+    def _partially_observable_until(self, red: _Reduced, optimum: str) -> _Outcome:
+        """U on a POMDP (VAR or discrete observations): one engine interface (checking/engine.py)."""
         maximize = optimum == "max"
         right = self.sat(red.right)
         part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=maximize)
         self._offer_partition(right, part)
         # every P operator of a property draws its own child of the property's stream
         rng = np.random.default_rng(self.stream.spawn(1)[0])
-        b = pomdp.bound_until_pomdp(self.model, part, red.horizon, maximize=maximize, options=self.options, rng=rng)
-        stat = b.statistical
-        details = {**pomdp.details(b, self.model), "bounded_horizon": b.horizon_used}
-        return _Outcome(b.bracket, optimum, red.horizon, part.names(self.model), "pomdp-bounds", notes=b.notes,
-                        details=details, eps_B=None if stat is None else stat.eps_B,
-                        error_bound=None if stat is None else stat.error_bound,
-                        pbvi_value=None if stat is None else stat.pbvi_value,
-                        policy=None if stat is None else stat.policy)
+        e = engine.until_bracket(self.model, part, red.horizon, maximize=maximize, options=self.options, rng=rng)
+        return _Outcome(e.bracket, optimum, red.horizon, part.names(self.model), e.method, notes=e.notes,
+                        details=dict(e.details), eps_B=e.eps_B, error_bound=e.error_bound,
+                        pbvi_value=e.pbvi_value, policy=e.policy)
 
     # -- discrete-observation POMDPs ------------------------------------------------------
     def _discrete_next(self, red: _Reduced, optimum: str) -> _Outcome:
@@ -299,21 +298,6 @@ class _Checker:
                         notes=("X on a discrete-observation POMDP: the first action is chosen after the "
                                "initial observation",))
 
-    def _discrete_until(self, red: _Reduced, optimum: str) -> _Outcome:
-        """U on a discrete POMDP: the array engine of checking/discrete (exact belief updates, PBVI,
-        fast informed and sawtooth bounds, belief-support analysis), rounded outward."""
-        from pctl_varpomdp.checking import discrete_pomdp
-
-        maximize = optimum == "max"
-        right = self.sat(red.right)
-        part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=maximize)
-        self._offer_partition(right, part)
-        rng = np.random.default_rng(self.stream.spawn(1)[0])
-        b = discrete_pomdp.bound_until_discrete(self.model, part, red.horizon, maximize=maximize,
-                                                options=self.options, rng=rng)
-        return _Outcome(b.bracket, optimum, red.horizon, part.names(self.model), "discrete-pomdp-bounds",
-                        notes=b.notes, details=b.details, pbvi_value=b.pbvi_value)
-
     # -- end discrete-observation POMDPs ------------------------------------------------
 
     # -- one P operator -------------------------------------------------------
@@ -329,15 +313,11 @@ class _Checker:
                                            until_opt == "max")
                 out = _Outcome(br, until_opt, red.horizon, None, "robust-initial-bounds",
                                notes=(initial.POMDP_NOTE,))
-            # -- discrete-observation POMDPs ------------------------------------------------------
-            elif self.model.is_discrete_pomdp:
-                out = self._discrete_next(red, until_opt) if red.kind == "next" else \
-                    self._discrete_until(red, until_opt)
-            # -- end discrete-observation POMDPs ------------------------------------------------
             elif red.kind == "next":
-                out = self._pomdp_next(red, until_opt)
+                out = self._discrete_next(red, until_opt) if self.model.is_discrete_pomdp else \
+                    self._pomdp_next(red, until_opt)
             else:
-                out = self._pomdp_until(red, until_opt)
+                out = self._partially_observable_until(red, until_opt)
         if self.action_free:
             out = dataclasses.replace(out, method=f"hidden-chain-{out.method}", notes=out.notes + (hidden_chain.NOTE,))
         return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
@@ -394,8 +374,6 @@ class _Checker:
         if red.kind == "next":
             none = np.zeros(S, bool)
             return written.shift(self.model, self.written_factors, none, none, 1)
-        from pctl_varpomdp.checking.partition import prob0_max
-
         yes = self.sat(red.right)
         maybe = self.sat(red.left) & ~yes
         no = ~(yes | maybe) | prob0_max(self.model, yes, maybe, red.horizon)
@@ -523,22 +501,16 @@ def _parse(formula_or_text):
     if isinstance(formula_or_text, ast.Property):
         return formula_or_text.formula, formula_or_text.name
     if isinstance(formula_or_text, str):
-        from pctl_varpomdp.logic import parse
-
         return parse(formula_or_text), None
     return formula_or_text, None
 
 
 def _constant_dict(constants: Mapping[str, Any] | None) -> dict:
     """``--const``-style values (``"4"``, ``0.5``, ``"true"``) of a formula without declarations."""
-    from pctl_varpomdp.logic.constants import parse_value
-
     return {key: parse_value(key, val) for key, val in (constants or {}).items()}
 
 
 def _check_one(model, formula, name, values, options, stream) -> CheckResult:
-    from pctl_varpomdp.logic import resolve
-
     start = time.perf_counter()
     try:
         resolved = resolve(formula, values)
@@ -579,11 +551,6 @@ PROJECTION_BEAM = 128  # beam width of the blind side in data_needed projections
 def _with_data_needed(model, resolved, name, options: CheckOptions, stream, res: CheckResult) -> CheckResult:
     """``res`` with ``details.data_needed`` when the model records its transition counts: the smallest
     count multiple whose exact bracket decides the property (a projection; see checking/data_needed.py)."""
-    from pctl_varpomdp.checking.data_needed import project_data_needed
-    from pctl_varpomdp.errors import DataError
-    from pctl_varpomdp.learning.projection import recorded_counts
-    from pctl_varpomdp.model.transforms import point_model
-
     try:
         if recorded_counts(model) is None:
             return res
@@ -629,8 +596,6 @@ def check(model, formula_or_text, *, options: CheckOptions | None = None,
     ModelError: its brackets would not be bounds.  Ctrl-C raises :class:`~.interrupt.CheckInterrupted`
     carrying the result with the bracket reached so far (``interrupted=True``).
     """
-    from pctl_varpomdp.model.io import validate_model
-
     validate_model(model)
     opts = resolve_options(options, settings)
     formula, name = _parse(formula_or_text)
@@ -647,9 +612,6 @@ def check_properties(model, pfile, *, options: CheckOptions | None = None,
     :class:`~.interrupt.CheckInterrupted` whose ``results`` are the finished properties and the
     running one, marked ``interrupted`` with the bracket reached so far (see :mod:`.interrupt`).
     """
-    from pctl_varpomdp.logic import constant_values
-    from pctl_varpomdp.model.io import validate_model
-
     validate_model(model)
 
     opts = resolve_options(options, settings)

@@ -261,7 +261,7 @@ def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: s
 
 def step_budget(model) -> int:
     """Most value-iteration steps spent on one bounded horizon (about MAX_WORK stored-entry updates)."""
-    nnz = structure.stacked(model, "point").nnz + (ROBUST_STEP_OVERHEAD if model.is_interval else 0)
+    nnz = structure.row_stats(model).nnz + (ROBUST_STEP_OVERHEAD if model.is_interval else 0)
     return int(max(MIN_STEPS, min(MAX_STEPS, MAX_WORK // max(1, nnz))))
 
 

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from pctl_varpomdp.errors import PctlVarpomdpError
+from pctl_varpomdp.model.formats import help_text
 
 
 def _belief_rows(path: str):
@@ -38,8 +39,7 @@ def _names(text: str) -> tuple[str, ...]:
 def add_arguments(parser) -> None:
     from pctl_varpomdp.checking.options import INTERVAL_POLICIES, PBVI_MODES
 
-    parser.add_argument("model", metavar="MODEL",
-                        help="model file (.json, .npz, Storm's .drn, or .prism with the [storm] extra)")
+    parser.add_argument("model", metavar="MODEL", help=help_text())
     parser.add_argument("props", metavar="PROPS", help="property file, or the text of properties")
     parser.add_argument("--json", action="store_true", help='print {"model": ..., "properties": [...]} as JSON')
     parser.add_argument("--policy", metavar="OUT.json", help="write the PBVI policies to this JSON file")
@@ -140,24 +140,6 @@ def _write_policies(path: str, results) -> None:
     write_text(path, json.dumps({"policies": entries}, indent=2, allow_nan=False), "--policy")
 
 
-def _plot(path: str, model, pfile, options, constants) -> None:
-    from pctl_varpomdp import plotting
-    from pctl_varpomdp.logic import ast, constant_values, resolve, step_limit
-
-    values = constant_values(pfile, constants)
-    for prop in pfile.properties:
-        if isinstance(prop.formula, (ast.ProbBound, ast.ProbQuery)):
-            try:
-                resolved = resolve(prop.formula, values)
-            except PctlVarpomdpError:
-                continue
-            k = step_limit(getattr(resolved.path, "bound", None))
-            if k is not None:
-                plotting.plot_horizon_sweep(path, model, resolved, list(range(0, max(k, 1) + 1)), options=options)
-                return
-    raise PctlVarpomdpError("--plot needs a P operator with a bounded path formula (e.g. F<=10) among the properties")
-
-
 def _load_inputs(args):
     """(model, property file) of MODEL and PROPS.  A PRISM model (built by Storm) takes the ``--const``
     values of the constants its program declares; properties this project's parser rejects (expression
@@ -203,21 +185,26 @@ def _label(result, i: int) -> str:
 
 
 def _results(args, model, pfile, options, constants):
-    """The optimum over policies of every property or, with ``--controller``, that controller's value."""
-    if not args.controller:
-        from pctl_varpomdp.checking import check_properties
+    """The optimum over policies of every property (and the --plot sweep) or, with ``--controller``,
+    that controller's value (and the sweep of the optimum)."""
+    from pctl_varpomdp.checking.sweep import CheckedFile, check_file, sweep_first_bounded
 
-        return check_properties(model, pfile, options=options, constants=constants)
+    if not args.controller:
+        return check_file(model, pfile, options=options, constants=constants, sweep=bool(args.plot))
     from pctl_varpomdp.controller import check_controller_properties, read_controller
 
-    return check_controller_properties(model, read_controller(args.controller), pfile, options,
-                                       constants=constants, label=args.controller)
+    results = check_controller_properties(model, read_controller(args.controller), pfile, options,
+                                          constants=constants, label=args.controller)
+    sweep = sweep_first_bounded(model, pfile, options=options, constants=constants) if args.plot else None
+    return CheckedFile(results, sweep)
 
 
 def run(args) -> int:
     from pctl_varpomdp.checking import CheckInterrupted
     from pctl_varpomdp.checking.expect import compare
     from pctl_varpomdp.checking.options import CheckOptions
+    from pctl_varpomdp.checking.sweep import CheckedFile
+    from pctl_varpomdp.errors import CheckError
     from pctl_varpomdp.logic import parse_const_options
     from pctl_varpomdp.report import render_json, render_table
     from pctl_varpomdp.serialise import check_writable
@@ -237,13 +224,16 @@ def run(args) -> int:
         raise PctlVarpomdpError(f"--expect: no property in {args.props} has a // RESULT expectation, so there is "
                                 "nothing to compare; add e.g. '// RESULT: true' before a property")
     if args.plot:
-        from pctl_varpomdp import plotting  # noqa: F401  (fail early, before the long check)
+        from pctl_varpomdp import plotting   # fail early (no matplotlib), before the long check
     options = dataclasses.replace(options, progress=_progress(args))
     try:
-        results = _results(args, model, pfile, options, constants or None)
+        checked = _results(args, model, pfile, options, constants or None)
         stopped = False
     except CheckInterrupted as stop:   # Ctrl-C: print what was checked, the running one as reached so far
-        results, stopped = stop.results, True
+        checked, stopped = CheckedFile(stop.results), True
+    except CheckError as err:
+        raise PctlVarpomdpError(f"--plot: {err}" if args.plot and "horizon sweep" in str(err) else str(err)) from None
+    results = checked.results
     if options.progress is not None:
         sys.stderr.write("\r\x1b[K")
         sys.stderr.flush()
@@ -265,16 +255,20 @@ def run(args) -> int:
     if args.policy:
         _write_policies(args.policy, results)
     if args.plot:
-        _plot(args.plot, model, pfile, options, constants or None)
+        plotting.plot_sweep(args.plot, checked.sweep)
     if outcomes is not None:
-        checked = [o for o in outcomes if o is not None]
-        failed = [o for o in checked if not o.passed]
-        stream = sys.stderr if args.json else sys.stdout
-        for i, (prop, o) in enumerate(zip(pfile.properties, outcomes), 1):
-            if o is not None and not o.passed:
-                print(f"EXPECTATION FAILED {_where(i, prop, args.props)}: {o.name or o.formula}: expected "
-                      f"{o.expected}, got {o.got}", file=stream)
-        if not failed:
-            print(f"check --expect: all {len(checked)} expectations hold", file=stream)
-        return 1 if failed else 0
+        return _expectation_status(outcomes, pfile, args, sys.stderr if args.json else sys.stdout)
     return exit_status(results)
+
+
+def _expectation_status(outcomes, pfile, args, stream) -> int:
+    """``--expect``: print every failed expectation (or that all hold); 1 when one failed, else 0."""
+    checked = [o for o in outcomes if o is not None]
+    failed = [o for o in checked if not o.passed]
+    for i, (prop, o) in enumerate(zip(pfile.properties, outcomes), 1):
+        if o is not None and not o.passed:
+            print(f"EXPECTATION FAILED {_where(i, prop, args.props)}: {o.name or o.formula}: expected "
+                  f"{o.expected}, got {o.got}", file=stream)
+    if not failed:
+        print(f"check --expect: all {len(checked)} expectations hold", file=stream)
+    return 1 if failed else 0

@@ -24,6 +24,7 @@ from typing import Callable, Sequence
 
 
 from pctl_varpomdp.errors import DataError
+from pctl_varpomdp.learning.more_data import update_from_files
 
 from . import driving
 
@@ -100,8 +101,6 @@ def collect_until_decided(model, results: Sequence, check: Callable[[object], Se
     demonstrations are written as CSV files to :func:`round_directory` and read back by
     :func:`~pctl_varpomdp.learning.more_data.update_from_files`, so ``pctl-varpomdp update MODEL
     DATA_DIR/more-data-round1/*.csv --action-column action`` (and so on per round) reproduces the loop."""
-    from pctl_varpomdp.learning.more_data import update_from_files
-
     scenario_actions = driving.default_scenario().actions
     missing = [a for a in scenario_actions if a not in model.actions]
     if missing:

@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from pctl_varpomdp.model.intervals import estimate_transitions
+from pctl_varpomdp.model.sparse import dense_csr
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+
+from .build import state_names
+
 
 def random_modes(rng: np.random.Generator, K: int, dim: int, order: int, *, spread: float = 3.0,
                  noise: float = 0.3, radius: float = 0.6):
@@ -139,17 +145,12 @@ def counts_model(counts: np.ndarray, initial: np.ndarray, delta: float, goal: in
     """The action-free interval VAR-POMDP a learner would build from (1, K, K) ``counts`` and (K,)
     first-mode counts ``initial`` (states ``m0..``, label ``goal`` on state ``goal``, 1-D AR(0)
     emissions that only make it partially observable)."""
-    from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
-
-    from .build import _dense_csr, state_names
-    from .transitions import estimate_transitions
-
     est = estimate_transitions(counts, delta)
     K = counts.shape[1]
     obs = ObservationModel(lags=np.zeros((K, 0, 1, 1)), offsets=np.arange(K, dtype=float)[:, None],
                            covs=np.ones((K, 1, 1)))
-    return VarPomdp(states=state_names(K), actions=("default",), transitions=(_dense_csr(est.point[0]),),
-                    transitions_lower=(_dense_csr(est.lower[0]),), transitions_upper=(_dense_csr(est.upper[0]),),
+    return VarPomdp(states=state_names(K), actions=("default",), transitions=(dense_csr(est.point[0]),),
+                    transitions_lower=(dense_csr(est.lower[0]),), transitions_upper=(dense_csr(est.upper[0]),),
                     labels={"goal": np.arange(K) == goal}, initial_belief=initial / initial.sum(),
                     observations=obs, delta=delta,
                     metadata={"initial_counts": initial.tolist(), "initial_belief": "empirical first modes"})

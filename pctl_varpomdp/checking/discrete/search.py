@@ -1,7 +1,9 @@
 """Anytime two-sided heuristic search on the belief MDP of a discrete-observation POMDP.
 
-Certified ``[lower, upper]`` of ``Pmax`` of ``phi1 U phi2`` and ``phi1 U<=k phi2`` from the
-initial belief, over all observation-based policies (docs/pomdp-engine.md).
+Certified ``[lower, upper]`` of ``Pmax`` and ``Pmin`` of ``phi1 U phi2`` and ``phi1 U<=k phi2``
+from the initial belief, over all observation-based policies (docs/pomdp-engine.md).  What
+follows is written for ``Pmax``; ``Pmin`` mirrors it (its value is concave: plan vectors bound it
+from above, the sawtooth and the corner values from below).
 
 The value is a total reward: a belief ``b`` lives on the undecided (``maybe``) states; action
 ``a`` earns the mass ``r(b, a)`` it moves into ``yes``, loses the mass moving into ``no`` and
@@ -21,10 +23,12 @@ soundness; the remainders go to a goal (upper side) or a sink (lower side).
   sawtooth interpolation over the explored beliefs with their upper values (HSVI, Smith &
   Simmons), point backups along trials, and periodic solves of the explored graph as a finite
   MDP whose unexplored nodes end in the goal with their sawtooth value (interval iteration with
-  end-component deflation: that deflation is what lets the bound fall below 1 on belief loops).
+  end-component deflation: that deflation is what lets the bound fall below 1 on belief loops),
+  and the Freudenthal grid of :mod:`.grid` when trials alone leave a gap.
 * Lower: alpha vectors, each the state values of a real conditional plan (the zero plan,
-  memoryless observation-based policies evaluated on the model, and point backups of those, as
-  in HSVI), the values of the unexplored nodes; the same graph solved from below.
+  memoryless observation-based policies improved by coordinate ascent and evaluated on the
+  model, and point backups of those, as in HSVI), the values of the unexplored nodes; the same
+  graph solved from below.
 
 Every bound is sound at every moment (monotone Bellman operators, true value a fixpoint of
 each), so the search stops at a time limit, a memory budget or a target width and returns what
@@ -45,7 +49,7 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import interrupt, mdp, structure
 from pctl_varpomdp.checking.bracket import outward, rounding_error
 from pctl_varpomdp.checking.partition import Partition, until_partition
-from pctl_varpomdp.model._parts import gather_rows
+from pctl_varpomdp.model.sparse import gather_rows
 
 UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
 DECIMALS = 12                          # beliefs equal to this many decimals (same support) share a node
@@ -310,12 +314,17 @@ class BeliefSearch:
         c = np.where(part.yes, 1.0, np.where(part.no, 0.0, side))
         self.corner = c
         self.corner_k = None
-        if horizon is not None:
+        self.flat_corner = c if self.maximize else part.yes.astype(float)
+        # the (k+1, S) table only when it fits an eighth of the memory budget; else one row for all k
+        # (Pmax: the unbounded values, V_k <= V; Pmin: 1 on yes, 0 elsewhere, V_k >= 0)
+        if horizon is not None and (int(horizon) + 1) * c.size * 8 <= self.budget.memory_limit * 2 ** 20 / 8:
             seq = mdp.bounded_until_sequence(model, part, int(horizon), maximize=self.maximize)
             self.corner_k = np.minimum(seq, c[None, :]) if self.maximize else seq
 
     def _c(self, k: int) -> np.ndarray:
-        return self.corner if k == UNBOUNDED else self.corner_k[k]
+        if k == UNBOUNDED:
+            return self.corner
+        return self.flat_corner if self.corner_k is None else self.corner_k[k]
 
     def _avail(self, idx: np.ndarray) -> np.ndarray:
         return self.m.enabled[idx].all(0)
@@ -519,7 +528,7 @@ class BeliefSearch:
     def _policy_score(self, choice: np.ndarray) -> float:
         """Value at the initial belief of the memoryless policy ``choice`` (Z,), to be maximised
         (``-value`` for Pmin); only a guide for :meth:`_ascend`, the vectors are certified apart."""
-        from scipy.sparse.linalg import splu
+        from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
 
         m = self.m
         P = sp.csr_array(m.P[choice[m.obs_of] * m.S + np.arange(m.S)])
@@ -579,7 +588,8 @@ class BeliefSearch:
             path.append(n)
             on_path.add(n)
             acts, r, kap, kap_lo, pair, dst, w = self.succ[n]
-            # the action best for the optimistic bound (upper of Pmax, lower of Pmin), then the successor with the largest weighted gap;
+            # the action best for the optimistic bound (upper of Pmax, lower of Pmin), then the successor
+            # with the largest weighted gap;
             # successors already on the trial are skipped (a belief loop would hold the trial
             # forever: its upper bound falls only when the graph solve deflates it)
             score = w * (self.U.data[dst] - self.L.data[dst])
@@ -615,12 +625,13 @@ class BeliefSearch:
             self._backup(n)
             done += 1
 
-    def solve(self, max_sweeps: int) -> None:
-        """Both bounds of every node from the explored graph as a finite MDP (:func:`solve_graph`);
-        the upper side also sends the remainders ``kappa`` to the goal."""
+    def solve(self, seconds: float) -> None:
+        """Both bounds of every node from the explored graph as a finite MDP (:func:`solve_graph`),
+        in about ``seconds``; the upper side also sends the remainders ``kappa`` to the goal."""
         N = len(self.nidx)
+        sweeps = sweeps_for(0.5 * seconds, self.e_w.n + 4 * self.pair_src.n + 2 * N)
         args = (N, self.m.A, self.pair_src.view(), self.pair_act.view(), self.e_pair.view(),
-                self.e_dst.view(), self.e_w.view(), np.flatnonzero(~self.has_succ.data[:N]), max_sweeps)
+                self.e_dst.view(), self.e_w.view(), np.flatnonzero(~self.has_succ.data[:N]), sweeps)
         r = self.pair_r.view()
         lost = self.pair_lost.view()
         up = solve_graph(*args, gain=r + self.pair_kap.view(), lost=lost, front_value=self.U.data[:N],
@@ -646,7 +657,7 @@ class BeliefSearch:
     def _grid_phase(self, deadline: float, max_nodes: int) -> None:
         """Grid upper bounds of resolution 2, 4, 8, ... until ``deadline``; the best one bounds
         every node from then on (the unbounded value bounds every bounded one from above)."""
-        from pctl_varpomdp.checking.discrete.grid import GridUpper
+        from pctl_varpomdp.checking.discrete.grid import GridUpper  # import cycle: grid builds on this module
 
         M = 2
         while time.monotonic() < deadline and M <= MAX_RESOLUTION:
@@ -694,25 +705,27 @@ class BeliefSearch:
                 grid_at = None
                 self._grid_phase(now + 0.25 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
                 continue
-            before = len(self.nidx), self.U.data[0], self.L.data[0]
+            nodes_before, gap_before = len(self.nidx), self.gap()
             self._trial(max(b.target_width * 0.25, scale * gap, 1e-13), max_depth)
-            stuck = (len(self.nidx), self.U.data[0], self.L.data[0]) == before
+            # no new belief and the root gap no narrower (beyond rounding creep of backups on loops)
+            stuck = len(self.nidx) == nodes_before and gap_before - self.gap() <= max(EXACT * 1e-3, 1e-9 * gap_before)
             if stuck:
                 self._expand_best(32)
             # a trial that changed nothing ended too early: look deeper next time
             scale = max(scale * 0.5, 1e-12) if stuck else min(0.2, scale * 1.5)
             if time.monotonic() >= next_solve or (stuck and scale < 1e-6):
-                self.solve(max_sweeps=2000)
+                self.solve(seconds=max(0.5, 0.05 * b.time_limit))
                 solve_every = max(solve_every, 2.0 * (time.monotonic() - now))
                 next_solve = time.monotonic() + solve_every
-                if (len(self.nidx), self.U.data[0], self.L.data[0]) == before and self._closed():
+                if len(self.nidx) == nodes_before and gap_before - self.gap() <= EXACT * 1e-3 and self._closed():
                     stopped = "belief graph complete"
                     break
-        self.solve(max_sweeps=10_000)
+        self.solve(seconds=max(0.5, t0 + b.time_limit - time.monotonic()))
         return SearchResult(lower=float(self.L.data[0]), upper=float(self.U.data[0]), nodes=len(self.nidx),
                             expanded=int(self.expanded.view().sum()), trials=self.trials, solves=self.solves,
                             iterations=self.iterations, alphas=self.alphas.n, complete=self._closed(),
-                            stopped=stopped, grid_resolution=self.grid_resolution, mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
+                            stopped=stopped, grid_resolution=self.grid_resolution,
+                            mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
                             seconds=time.monotonic() - t0, rounding=self.rounding())
 
     def _closed(self) -> bool:
@@ -733,6 +746,12 @@ def identify(b: np.ndarray, rep: np.ndarray, c: np.ndarray) -> tuple[float, floa
     return phi, max(0.0, float(c @ b) - phi * float(c @ rep))
 
 
+def sweeps_for(seconds: float, entries: int) -> int:
+    """Interval-iteration sweeps (both iterates) of a graph with ``entries`` stored entries that fit
+    in about ``seconds`` (measured: some 3e-8 s per entry and sweep plus the per-sweep overhead)."""
+    return int(max(16, min(100_000, seconds / (3e-8 * max(entries, 1) + 2e-5))))
+
+
 def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, max_sweeps: int, *,
                 gain, lost, front_value, maximize: bool = True) -> mdp.UnboundedValues:
     """Interval iteration with end-component deflation on a finite graph of N nodes.
@@ -740,11 +759,12 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
     Pair i (node ``pair_src[i]``, action ``pair_act[i]`` < A) moves to node ``e_dst[j]`` with
     weight ``e_w[j]`` for its edges ``e_pair == i``, to a goal with ``gain[i]`` and to a sink with
     ``lost[i]`` (the mass moved into ``no``, computed as such: a complement ``1 - sum`` would turn
-    rounding noise into leaks that hide end components from the deflation); each node of ``front`` (no pairs) moves to the goal with ``front_value[n]``.  The
+    rounding noise into leaks that hide end components from the deflation); each node of ``front``
+    (no pairs) moves to the goal with ``front_value[n]``.  The
     result's ``lower`` / ``upper`` (N + 2,) bound the least fixpoint (the value of reaching the
     goal) at every node, both sound whenever the iteration stops
     (:func:`pctl_varpomdp.checking.mdp.unbounded_until`)."""
-    from pctl_varpomdp.model.varpomdp import VarPomdp
+    from pctl_varpomdp.model.varpomdp import VarPomdp  # only this fallback builds a model
 
     goal, sink = N, N + 1
     fv = front_value[front]
@@ -774,7 +794,7 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
 def reaching(M: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
     """Sorted undecided states of the chain ``M`` (S, S) that reach ``yes`` through undecided
     states: transient ones, so ``I - M`` restricted to them is non-singular."""
-    from scipy.sparse import csgraph
+    from scipy.sparse import csgraph  # start-up time: only the chain solves need it
 
     S = yes.size
     rows, cols = M.nonzero()
@@ -800,7 +820,7 @@ def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool
     ``(I - P) h = 1``.  ``v = x - m h`` satisfies ``v <= P v + P 1_yes`` with slack ``m`` wherever
     the solve's residual is below ``m``; a sub-fixpoint on transient states lies below the value
     (a super-fixpoint ``x + m h`` above it), whatever the rounding of the solve."""
-    from scipy.sparse.linalg import splu
+    from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
 
     M = sp.csr_array(P)
     t = reaching(M, yes, maybe)
