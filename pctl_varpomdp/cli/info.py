@@ -1,4 +1,4 @@
-"""`pctl-varpomdp info MODEL [--json] [--dot [FILE]]`: validate a model file and summarise it.
+"""`pctl-varpomdp info MODEL [--json] [--dot [FILE]] [--const N=V]`: validate a model file and summarise it.
 
 Exit status 0 for a valid model, 2 (with every problem listed) otherwise.
 """
@@ -17,6 +17,8 @@ def add_arguments(parser) -> None:
                         help="print the summary (or the problems) as one JSON object")
     parser.add_argument("--dot", nargs="?", const="-", metavar="FILE",
                         help="write the transition graph in Graphviz DOT to FILE (stdout when FILE is omitted)")
+    parser.add_argument("--const", action="append", default=[], metavar="NAME=VAL",
+                        help="set an undefined constant of a .prism model; repeatable")
 
 
 def summary(model, source: str) -> dict:
@@ -85,10 +87,12 @@ def _text(info: dict, model) -> str:
 
 def run(args) -> int:
     from pctl_varpomdp.errors import ModelError
+    from pctl_varpomdp.logic import parse_const_options
     from pctl_varpomdp.model.io import load_model
 
+    constants = parse_const_options(args.const)
     try:
-        model = load_model(args.model)
+        model = load_model(args.model, constants=constants or None)
     except ModelError as err:
         if args.json:
             print(json.dumps({"source": args.model, "valid": False,

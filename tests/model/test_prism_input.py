@@ -140,3 +140,13 @@ def test_expression_atoms_become_quoted_labels_of_the_built_model():
     assert texts == ['"win_max": Pmax=? [F "(correct = 1)"]',
                      '"win_min": Pmin=? [F "((correct = 1) & (secret = 2))"]']
     np.testing.assert_array_equal(model.labels["(correct = 1)"], model.labels["won"])
+
+
+def test_info_takes_the_program_constants():
+    pytest.importorskip("stormpy")
+    out = cli("info", HERE / "walk.prism", "--const", "N=6", "--json")
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    assert summary["states"] == 7 and summary["actions"] == ["left", "right", "stay"]
+    missing = cli("info", HERE / "walk.prism")
+    assert missing.returncode == 2 and "undefined constants N" in missing.stderr
