@@ -166,7 +166,11 @@ def build_model(program, properties: Sequence = (), *, source: str, name: str = 
     stormpy = _stormpy(source)
     try:
         with _storm_messages():
-            options = stormpy.BuilderOptions(list(properties) or None)
+            # Storm makes the target states of a single formula terminal (absorbing, unlabelled
+            # self-loops), which changes the model for every other question; with the formula listed
+            # twice it builds the program as written
+            formulas = list(properties) * (2 if len(properties) == 1 else 1)
+            options = stormpy.BuilderOptions(formulas or None)
             options.set_build_all_labels()
             options.set_build_choice_labels()
             sparse = stormpy.build_model(program, options=options)

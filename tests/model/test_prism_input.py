@@ -150,3 +150,13 @@ def test_info_takes_the_program_constants():
     assert summary["states"] == 7 and summary["actions"] == ["left", "right", "stay"]
     missing = cli("info", HERE / "walk.prism")
     assert missing.returncode == 2 and "undefined constants N" in missing.stderr
+
+
+def test_one_property_does_not_change_the_built_model():
+    """Storm would make a single formula's target states absorbing; the model must stay the program's."""
+    pytest.importorskip("stormpy")
+    plain = load_model(HERE / "walk.prism", constants={"N": 3})
+    with_prop = load_model(HERE / "walk.prism", constants={"N": 3}, properties='Pmax=? [ F<=N "goal" ]')
+    assert with_prop.actions == plain.actions == ("left", "right", "stay")
+    for a, b in zip(with_prop.transitions, plain.transitions):
+        np.testing.assert_array_equal(a.toarray(), b.toarray())
