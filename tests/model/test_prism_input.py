@@ -140,3 +140,23 @@ def test_expression_atoms_become_quoted_labels_of_the_built_model():
     assert texts == ['"win_max": Pmax=? [F "(correct = 1)"]',
                      '"win_min": Pmin=? [F "((correct = 1) & (secret = 2))"]']
     np.testing.assert_array_equal(model.labels["(correct = 1)"], model.labels["won"])
+
+
+def test_info_takes_the_program_constants():
+    pytest.importorskip("stormpy")
+    out = cli("info", HERE / "walk.prism", "--const", "N=6", "--json")
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    assert summary["states"] == 7 and summary["actions"] == ["left", "right", "stay"]
+    missing = cli("info", HERE / "walk.prism")
+    assert missing.returncode == 2 and "undefined constants N" in missing.stderr
+
+
+def test_one_property_does_not_change_the_built_model():
+    """Storm would make a single formula's target states absorbing; the model must stay the program's."""
+    pytest.importorskip("stormpy")
+    plain = load_model(HERE / "walk.prism", constants={"N": 3})
+    with_prop = load_model(HERE / "walk.prism", constants={"N": 3}, properties='Pmax=? [ F<=N "goal" ]')
+    assert with_prop.actions == plain.actions == ("left", "right", "stay")
+    for a, b in zip(with_prop.transitions, plain.transitions):
+        np.testing.assert_array_equal(a.toarray(), b.toarray())
