@@ -7,6 +7,9 @@ over the target with :func:`os.replace`.  If writing fails or is interrupted
 previous file, if any, is left untouched: a reader never sees a truncated file.
 Only a hard kill (SIGKILL, power loss) during the write can leave the
 temporary file behind: it is named ``.NAME.XXXXXXXX.tmp`` beside the target.
+A target that exists and is not a regular file (``/dev/null``, ``/dev/stdout``, a FIFO) is
+written into directly, as :func:`open` would: it is a stream, and renaming over it would
+replace the device node or pipe with a regular file.
 
 Usage (text, binary, or any writer that takes a file object)::
 
@@ -25,13 +28,23 @@ import tempfile
 from contextlib import contextmanager
 from typing import IO, Iterator
 
-__all__ = ["atomic_open", "atomic_write_text", "atomic_write_bytes"]
+__all__ = ["atomic_open", "atomic_write_text", "atomic_write_bytes", "is_special"]
 
 
 def _target(path) -> str:
     """The file to replace: a symlink is written through (its target is replaced, the link kept)."""
     path = os.fspath(path)
     return os.path.realpath(path) if os.path.islink(path) else path
+
+
+def is_special(path) -> bool:
+    """True for an existing path (symlinks followed) that is neither a regular file nor a folder: a
+    device, FIFO or socket."""
+    try:
+        mode = os.stat(os.fspath(path)).st_mode
+    except OSError:
+        return False
+    return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
 
 
 def _new_file_mode(target: str) -> int:
@@ -69,11 +82,18 @@ def atomic_open(path, mode: str = "w", *, encoding: str | None = "utf-8",
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_open: mode must be 'w' or 'wb', got {mode!r}")
+    kwargs = {} if mode == "wb" else {"encoding": encoding, "newline": newline}
+    if is_special(path):
+        # a device or FIFO is a stream, not a file to replace: renaming over it would destroy the node
+        # (and a FIFO's reader would get nothing), so write into it as ``open`` does (through any
+        # symlink: /dev/stdout resolves to a pipe that has no path of its own)
+        with open(os.fspath(path), mode, **kwargs) as fh:
+            yield fh
+        return
     target = _target(path)
     folder = os.path.dirname(os.path.abspath(target))
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(target)}.", suffix=".tmp")
     try:
-        kwargs = {} if mode == "wb" else {"encoding": encoding, "newline": newline}
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh
             fh.flush()

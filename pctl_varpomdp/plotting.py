@@ -5,7 +5,7 @@
   method, so an HMM and an AR-HMM segmentation of the same data line up (the
   paper's Figures 3 and 4), with a legend mapping colours to mode ids and
   several pages for many series;
-* :func:`plot_horizon_sweep`: a property re-checked with its step bound set to
+* :func:`plot_sweep` (:func:`plot_horizon_sweep` checks and plots): a property re-checked with its step bound set to
   each k, the certified bracket (shaded) and the estimate against k.
 
 Figures are drawn with matplotlib's Agg canvas directly (no pyplot state, no
@@ -20,9 +20,12 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from pctl_varpomdp.errors import CheckError, DataError, OptionalDependencyError, PctlVarpomdpError
+from pctl_varpomdp.errors import DataError, OptionalDependencyError, PctlVarpomdpError
+from pctl_varpomdp._atomic import atomic_open
+from pctl_varpomdp.checking.sweep import HorizonSweep, horizon_sweep
+from pctl_varpomdp.logic import ast
 
-__all__ = ["plot_segmentations", "plot_horizon_sweep", "with_step_bound", "page_paths"]
+__all__ = ["plot_segmentations", "plot_horizon_sweep", "plot_sweep", "page_paths"]
 
 _INSTALL = "install the extra with: pip install 'pctl_varpomdp[plot]'"
 
@@ -36,8 +39,8 @@ _VERDICT_COLOURS = {"satisfied": "#009E73", "violated": "#D55E00", "unknown": "#
 
 def _figure(width: float, height: float):
     try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
+        from matplotlib.backends.backend_agg import FigureCanvasAgg  # optional extra 'plot'
+        from matplotlib.figure import Figure  # optional extra 'plot'
     except ImportError as err:
         raise OptionalDependencyError(f"plotting needs matplotlib, which is not installed; {_INSTALL}") from err
     fig = Figure(figsize=(width, height), dpi=110)
@@ -46,8 +49,6 @@ def _figure(width: float, height: float):
 
 
 def _save(fig, path) -> None:
-    from pctl_varpomdp._atomic import atomic_open
-
     try:
         with atomic_open(path, "wb") as fh:   # a failed or interrupted draw never truncates an old plot
             fig.savefig(fh, format="png")
@@ -56,7 +57,7 @@ def _save(fig, path) -> None:
 
 
 def _mode_colours(count: int):
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # optional extra 'plot'
 
     # pastel, well-separated hues behind the channel lines (which use matplotlib's strong default cycle);
     # beyond the 29 pastel colours, evenly spaced light hues so that no two modes share a colour
@@ -78,7 +79,8 @@ def page_paths(path, pages: int) -> list[str]:
 
 def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mapping[str, Sequence[np.ndarray]],
                        *, title: str = "", max_series: int | None = None, channel_names: Sequence[str] | None = None,
-                       series_names: Sequence[str] | None = None, series_per_page: int = 8) -> list[str]:
+                       series_names: Sequence[str] | None = None, series_per_page: int = 8,
+                       mode_names: Mapping[str, Sequence[str]] | None = None) -> list[str]:
     """Write PNGs showing every series' channels over coloured bands of its segmentation(s).
 
     ``series``: list of (T_i, n) arrays (a 1-D array is one channel);
@@ -90,7 +92,9 @@ def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mappin
     mode ids of different methods are not matched); channels are named by
     ``channel_names`` (e.g. the CSV header).  ``series_per_page`` series per PNG:
     more series go to ``FILE-2.png``, ``FILE-3.png``, ... (:func:`page_paths`).
-    ``max_series`` (None: all) limits how many are drawn.  Returns the paths written.
+    ``max_series`` (None: all) limits how many are drawn.  ``mode_names``: method -> a name per mode
+    id for the legend and titles (e.g. a model's state names with their labels; default ``m0, m1, ...``).
+    Returns the paths written.
     """
     arrays = [np.asarray(s, dtype=float) for s in series]
     arrays = [a[:, None] if a.ndim == 1 else a for a in arrays]
@@ -126,43 +130,60 @@ def plot_segmentations(path, series: Sequence[np.ndarray], segmentations: Mappin
         elif shown < len(arrays):
             heading += f" (first {shown} of {len(arrays)} series)"
         fig = _segmentation_page([arrays[i] for i in rows], [names[i] for i in rows],
-                                 {m: [labels[m][i] for i in rows] for m in methods}, usage, channel_names, heading)
+                                 {m: [labels[m][i] for i in rows] for m in methods}, usage, channel_names, heading,
+                                 dict(mode_names or {}))
         _save(fig, out)
     return paths
 
 
-def _segmentation_page(arrays, names, labels, usage, channel_names, heading):
-    from matplotlib.colors import ListedColormap
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
+def _segmentation_page(arrays, names, labels, usage, channel_names, heading, mode_names=None):
+    from matplotlib.colors import ListedColormap  # optional extra 'plot'
+    from matplotlib.lines import Line2D  # optional extra 'plot'
+    from matplotlib.patches import Patch  # optional extra 'plot'
 
     methods = list(labels)
+    mode_names = mode_names or {}
     n_rows, n_cols = len(arrays), len(methods)
-    most_modes = max(u.size for u in usage.values())
-    legend_height = 0.35 + 0.22 * -(-most_modes // 6)
-    fig = _figure(max(7.0, (11.0 if n_cols == 1 else 7.5) * n_cols), legend_height + 1.9 * n_rows + 0.6)
-    grid = fig.add_gridspec(n_rows + 1, n_cols, height_ratios=[legend_height] + [1.9] * n_rows)
+    called_by = {m: list(mode_names.get(m, ()))[:usage[m].size] + [f"m{i}" for i in range(len(mode_names.get(m, ())),
+                                                                                        usage[m].size)]
+                 for m in methods}
+    # legend columns: as many as fit the panel width at the longest entry (at most 6)
+    ncols = {m: max(1, min(6, usage[m].size, int((100 if n_cols == 1 else 70) //
+                                                  (max((len(c) for c in called_by[m]), default=2) + 12))))
+             for m in methods}
+    key_rows = max(-(-usage[m].size // ncols[m]) for m in methods)
+    show_channels = arrays[0].shape[1] <= 12
+    # the modes' legend and the channels' legend get rows of their own (heights in inches from their
+    # entries), so that neither can run into the other however many modes and channels there are
+    legend_height = 0.35 + 0.22 * key_rows
+    channel_height = 0.3 + 0.2 * -(-arrays[0].shape[1] // 6) if show_channels else 0.0
+    heads = [legend_height] + ([channel_height] if show_channels else [])
+    first = len(heads)
+    fig = _figure(max(7.0, (11.0 if n_cols == 1 else 7.5) * n_cols), sum(heads) + 1.9 * n_rows + 0.6)
+    grid = fig.add_gridspec(n_rows + first, n_cols, height_ratios=heads + [1.9] * n_rows)
     for col, method in enumerate(methods):
         counts = usage[method]
         k = counts.size
+        called = called_by[method]
         colours = _mode_colours(k)
         cmap = ListedColormap(colours).with_extremes(bad=(1, 1, 1, 0))
         key = fig.add_subplot(grid[0, col])
         key.axis("off")
         handles = [Patch(facecolor=colours[i], alpha=_BAND_ALPHA, edgecolor="0.4", lw=0.5,
-                         label=f"m{i} ({int(counts[i])} rows)") for i in range(k)]
-        modes_key = key.legend(handles=handles, loc="upper left", ncol=min(max(k, 1), 6), fontsize=7,
-                               title=f"{method}: {k} mode{'s' if k != 1 else ''}", title_fontsize=8,
-                               frameon=False, borderaxespad=0.0)
-        if col == 0 and arrays[0].shape[1] <= 12:
-            key.add_artist(modes_key)
+                         label=f"{called[i]} ({int(counts[i])} rows)") for i in range(k)]
+        key.legend(handles=handles, loc="upper left", ncol=ncols[method], fontsize=7,
+                   title=f"{method}: {k} mode{'s' if k != 1 else ''}", title_fontsize=8, frameon=False,
+                   borderaxespad=0.0)
+        if col == 0 and show_channels:   # in the row under the modes' legend
+            chan = fig.add_subplot(grid[1, col])
+            chan.axis("off")
             lines = [Line2D([], [], color=f"C{c}", lw=1.2,
                             label=channel_names[c] if channel_names is not None and c < len(channel_names)
                             else f"ch {c}") for c in range(arrays[0].shape[1])]
-            key.legend(handles=lines, loc="upper right", ncol=min(len(lines), 6), fontsize=7, title="channels",
-                       title_fontsize=8, frameon=False, borderaxespad=0.0)
+            chan.legend(handles=lines, loc="upper left", ncol=min(len(lines), 6), fontsize=7, title="channels",
+                        title_fontsize=8, frameon=False, borderaxespad=0.0)
         for row, (data, name) in enumerate(zip(arrays, names)):
-            ax = fig.add_subplot(grid[row + 1, col])
+            ax = fig.add_subplot(grid[row + first, col])
             z = labels[method][row]
             t = np.arange(data.shape[0])
             lo, hi = float(data.min()), float(data.max())
@@ -177,78 +198,38 @@ def _segmentation_page(arrays, names, labels, usage, channel_names, heading):
             ax.set_ylim(lo, hi)
             ax.set_xlim(-0.5, data.shape[0] - 0.5)
             used = np.unique(z[z >= 0])
-            ax.set_title(f"{name} ({method}): {used.size} mode{'s' if used.size != 1 else ''} "
-                         f"({', '.join(f'm{i}' for i in used[:12])}{', ...' if used.size > 12 else ''})",
+            listed = ", ".join(called[i] for i in used[:12]) + (", ..." if used.size > 12 else "")
+            if len(listed) > (90 if n_cols == 1 else 45):   # long names: the legend has them
+                listed = listed[:(87 if n_cols == 1 else 42)].rstrip(", ") + "..."
+            ax.set_title(f"{name} ({method}): {used.size} mode{'s' if used.size != 1 else ''} ({listed})",
                          fontsize=8, loc="left")
             ax.tick_params(labelsize=7)
             if row == n_rows - 1:
                 ax.set_xlabel("time step (row)", fontsize=8)
     fig.suptitle(heading, fontsize=10)
-    fig.tight_layout()
+    # tight_layout ignores the suptitle: keep a band of about 0.35 in at the top for it, so that the
+    # legends below never run into it (a tall page of many series left it a smaller fraction)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.35 / fig.get_figheight()))
     return fig
-
-
-def with_step_bound(formula, k: int):
-    """The top-level P formula with its path formula's step bound replaced by ``<=k``.
-
-    Works on unbounded operators too (they become bounded); ``X`` has no step
-    bound and raises CheckError.
-    """
-    from pctl_varpomdp.logic import ast
-
-    if not isinstance(formula, (ast.ProbBound, ast.ProbQuery)):
-        raise CheckError(f"horizon sweep: {formula} is not a P[...] property")
-    if isinstance(formula.path, ast.Next):
-        raise CheckError(f"horizon sweep: {formula} uses X, which has no step bound to vary; "
-                         "use U<=k, F<=k, G<=k, W<=k or R<=k")
-    bound = ast.StepBound(False, ast.Number(int(k)))
-    return dataclasses.replace(formula, path=dataclasses.replace(formula.path, bound=bound))
-
-
-def _threshold(formula, constants) -> float | None:
-    from pctl_varpomdp.logic import ast
-
-    if not isinstance(formula, ast.ProbBound):
-        return None
-    if isinstance(formula.threshold, ast.Number):
-        return float(formula.threshold.value)
-    from pctl_varpomdp.logic import resolve
-
-    return float(resolve(formula, dict(constants or {})).threshold.value)
 
 
 def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, options=None,
                        check_kwargs: Mapping | None = None):
-    """Re-check ``formula`` with step bound k for every k in ``horizons``; write a PNG; return the results.
-
-    ``formula``: text or AST of a top-level ``P`` bound or query.  ``options`` a
-    ``CheckOptions``, ``check_kwargs`` flat settings over it (and ``constants``);
-    every horizon draws its own ``SeedSequence(seed).spawn`` child.  The plot
-    shows the certified bracket [lower, upper] (shaded), the estimate, the
-    verdict of each k (marker colour) and, for a bound, the threshold line.
-    """
-    from pctl_varpomdp.checking import check
-    from pctl_varpomdp.checking.checker import property_streams, resolve_options
-    from pctl_varpomdp.logic import ast, parse
-
-    ks = [int(k) for k in horizons]
-    if not ks or any(k < 0 for k in ks) or any(k != h for k, h in zip(ks, horizons)):
-        raise CheckError(f"horizons={list(horizons)!r}: expected a non-empty list of integers >= 0")
-    ks = sorted(set(ks))
+    """Re-check ``formula`` with step bound k for every k in ``horizons``
+    (:func:`pctl_varpomdp.checking.sweep.horizon_sweep`), write the PNG (:func:`plot_sweep`) and
+    return the results; ``check_kwargs`` are flat settings over ``options`` (and ``constants``)."""
     kwargs = dict(check_kwargs or {})
-    constants = kwargs.pop("constants", None)
-    opts = resolve_options(options, kwargs)
-    base = parse(formula) if isinstance(formula, str) else formula
-    results = [check(model, with_step_bound(base, k), options=opts, constants=constants, stream=s)
-               for k, s in zip(ks, property_streams(opts.seed, len(ks)))]
-    failed = [r for r in results if r.error]
-    if failed:
-        raise CheckError(f"horizon sweep: {failed[0].formula}: {failed[0].error}")
-    lower = np.array([r.lower for r in results], dtype=float)
-    upper = np.array([r.upper for r in results], dtype=float)
-    estimate = np.array([r.estimate for r in results], dtype=float)
-    quantity = results[0].quantity
+    sweep = horizon_sweep(model, formula, horizons, options=options, **kwargs)
+    plot_sweep(path, sweep)
+    return list(sweep.results)
 
+
+def plot_sweep(path, sweep: HorizonSweep) -> None:
+    """The certified bracket [lower, upper] of every k (shaded), the estimate, the verdict of each k
+    (marker colour) and, for a bound, the threshold line; written to ``path`` as PNG."""
+    ks, results, base, threshold = list(sweep.horizons), sweep.results, sweep.formula, sweep.threshold
+    lower, upper, estimate = sweep.lower, sweep.upper, sweep.estimate
+    quantity = results[0].quantity
     fig = _figure(7.0, 4.2)
     ax = fig.subplots()
     exact = bool(np.all(lower == upper))
@@ -257,7 +238,6 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, options
     ax.plot(ks, lower, color="#0072B2", lw=0.8)
     ax.plot(ks, upper, color="#0072B2", lw=0.8)
     ax.plot(ks, estimate, color="black", lw=1.2, label="estimate (best policy found)")
-    threshold = _threshold(base, constants)
     if threshold is not None:
         ax.axhline(threshold, color="#444444", ls="--", lw=1.2, label=f"threshold: P{base.comparison}{threshold:g}")
         for verdict, colour in _VERDICT_COLOURS.items():
@@ -276,4 +256,3 @@ def plot_horizon_sweep(path, model, formula, horizons: Sequence[int], *, options
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     _save(fig, path)
-    return results

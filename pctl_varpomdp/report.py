@@ -21,6 +21,8 @@ def _bracket(r: CheckResult) -> str:
 def _verdict(r: CheckResult) -> str:
     if r.error is not None:
         return "ERROR"
+    if r.interrupted:
+        return f"interrupted ({r.verdict})" if r.verdict else "interrupted"
     return r.verdict or "value"
 
 
@@ -50,20 +52,48 @@ def model_lines(model, results: Sequence[CheckResult]) -> list[str]:
     if model_delta > 0:
         lines.append(f"learned model: its transition intervals hold together with probability >= "
                      f"{1 - model_delta:g} (model delta {model_delta:g}); every confidence below includes it")
-    conditions = conditional_on(model)
+    conditions = conditional_on(model, results)
     if conditions:
         lines.append("learned model: brackets are conditional on " + " and on ".join(conditions))
+    covered = {r.details.get("initial", {}).get("kind") for r in results if r.error is None} == {"robust"}
+    if covered and results:
+        lines.append(f"initial belief: covered by a confidence set (delta {results[0].initial_delta:g}, "
+                     "included in every confidence below)")
+    lines.extend(f"model note: {n}" for n in model_notes(model))
     return lines
 
 
-def conditional_on(model) -> list[str]:
-    """What the results on a learned model (one with learning metadata) take as given, not bounded."""
+def model_notes(model) -> list[str]:
+    """The notes the loader recorded (``info`` prints them too): e.g. a uniform initial belief over
+    several initial states, rewards ignored, rounded rows renormalised."""
+    notes = (getattr(model, "metadata", {}) or {}).get("notes")
+    return [str(n) for n in notes] if isinstance(notes, list) else []
+
+
+def _per_initial(r: CheckResult) -> str | None:
+    rows = (r.details or {}).get("per_initial_state")
+    if not rows:
+        return None
+    parts = [f"{row['state']}: [{_num(row['lower'])}, {_num(row['upper'])}]"
+             + (f" {row['verdict']}" if row["verdict"] else "") for row in rows]
+    return "per initial state " + ", ".join(parts)
+
+
+def conditional_on(model, results: Sequence[CheckResult] = ()) -> list[str]:
+    """What the results on a learned model (one with learning metadata) take as given, not bounded:
+    the segmentation, and ``b0`` unless every result was checked robustly over a confidence set for it
+    (``check --initial robust``) or with a stated one."""
     meta = getattr(model, "metadata", {}) or {}
     if "initial_belief" not in meta and "guarantee" not in meta:
         return []
-    return ["its segmentation (the modes as segmented)",
-            f"its initial belief b0, an estimate ({meta.get('initial_belief', 'from the training data')}), "
-            "not a bound"]
+    kinds = {r.details.get("initial", {}).get("kind", "estimate") for r in results if r.error is None}
+    out = ["its segmentation (the modes as segmented)"]
+    if kinds == {"stated"}:
+        out.append("the initial belief stated with --initial (an assumption, not estimated)")
+    elif kinds != {"robust"}:
+        out.append(f"its initial belief b0, an estimate ({meta.get('initial_belief', 'from the training data')}), "
+                   "not a bound (check --initial robust covers it)")
+    return out
 
 
 def _joint_line(results: Sequence[CheckResult]) -> str | None:
@@ -75,8 +105,10 @@ def _joint_line(results: Sequence[CheckResult]) -> str | None:
     return f"all {len(checked)} {what} hold together with probability >= {joint:g}"
 
 
-def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool = True) -> str:
-    """Plain-text table, one row per property, errors and notes below."""
+def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool = True,
+                 name: str | None = None) -> str:
+    """Plain-text table, one row per property, errors and notes below; ``name`` the model's name
+    (default ``model.name``), as in the JSON document."""
     headers = ("name", "verdict", "estimate", "[lower, upper]", "confidence", "data needed", "quantity", "eps_B",
                "error_bound", "seconds", "formula")
     rows = []
@@ -88,7 +120,7 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
     widths = [max(len(h), *(len(row[j]) for row in rows)) if rows else len(h) for j, h in enumerate(headers)]
     lines = []
     if model is not None:
-        lines.append(f"model: {model.name or '(unnamed)'} ({model_summary(model)})")
+        lines.append(f"model: {name or model.name or '(unnamed)'} ({model_summary(model)})")
         lines.extend(model_lines(model, results))
     fmt = "  ".join(f"{{:<{w}}}" for w in widths[:-1]) + "  {}"
     lines.append(fmt.format(*headers))
@@ -103,7 +135,11 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
         label = r.name or f"#{i}"
         if r.error is not None:
             extra.append(f"{label}: error: {r.error}")
-        elif show_notes:
+        else:
+            per_initial = _per_initial(r)
+            if per_initial is not None:
+                extra.append(f"{label}: {per_initial}")
+        if r.error is None and show_notes:
             if r.pbvi_value is not None:
                 extra.append(f"{label}: planner value pbvi_value={_num(r.pbvi_value)} (not a bound)")
             if r.error_bound is not None and r.details.get("error_bound_model"):
@@ -133,21 +169,27 @@ def results_document(model_name: str, results: Iterable[CheckResult], *, model=N
     checked = [r for r in results if r.error is None]
     doc = {"model": model_name, "model_delta": max((r.model_delta for r in checked), default=0.0),
            "joint_confidence": joint_confidence(results)}
-    if model is not None and conditional_on(model):
-        doc["conditional_on"] = conditional_on(model)
+    if model is not None and conditional_on(model, results):
+        doc["conditional_on"] = conditional_on(model, results)
+    if model is not None:
+        doc["model_notes"] = model_notes(model)
     doc["properties"] = [r.to_json() for r in results]
     return doc
 
 
 def render_json(model_name: str, results: Iterable[CheckResult], *, expectations: Sequence | None = None,
-                model=None) -> str:
+                model=None, unchecked: Sequence[str] | None = None) -> str:
     """Deterministic JSON text (no NaN: non-finite floats become null).
 
     ``expectations`` (``check --expect``): one ``ExpectationOutcome`` or None per result; each
     property then carries ``"expectation": {"expected", "passed", "got"}`` (null without one) and
-    the document ``"expectations_hold"``.
+    the document ``"expectations_hold"``.  ``unchecked`` (an interrupted check): the properties not
+    reached, as ``"unchecked"``, with ``"interrupted": true``.
     """
     doc = results_document(model_name, results, model=model)
+    if unchecked is not None:   # interrupted: the properties after the interrupted one
+        doc["interrupted"] = True
+        doc["unchecked"] = list(unchecked)
     if expectations is not None:
         for entry, outcome in zip(doc["properties"], expectations):
             entry["expectation"] = None if outcome is None else outcome.to_json()

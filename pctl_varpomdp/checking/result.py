@@ -11,7 +11,7 @@ VERDICTS = ("satisfied", "violated", "unknown")
 
 JSON_KEYS = ("name", "formula", "verdict", "estimate", "lower", "upper", "confidence", "eps_B",
              "error_bound", "horizon", "partition", "quantity", "pbvi_value", "method", "notes",
-             "details", "error", "seconds")
+             "details", "error", "interrupted", "seconds")
 
 
 @dataclass(frozen=True)
@@ -22,8 +22,11 @@ class CheckResult:
     *as written*, for the optimum named by ``quantity`` ("max"/"min"; None for
     propositional formulas).  ``verdict`` is None for ``=?`` queries and for
     errors; ``error`` holds the message when the property could not be checked.
-    ``confidence = 1 - details["model_delta"] - details["check_delta"]``.
-    ``seconds`` is the wall time (the one field that differs between runs).
+    ``confidence = 1 - details["model_delta"] - details["initial_delta"] - details["check_delta"]``
+    (``initial_delta``: the confidence set of ``check --initial robust``, else 0).
+    ``interrupted``: the check was stopped (Ctrl-C) while this property ran; the bracket is the one
+    reached so far (docs/results.md).  ``seconds`` is the wall time (the one field that differs
+    between runs).
     """
 
     name: str | None
@@ -43,12 +46,17 @@ class CheckResult:
     notes: tuple[str, ...] = ()
     details: Mapping[str, Any] = field(default_factory=dict)
     error: str | None = None
+    interrupted: bool = False
     policy: Any = field(default=None, compare=False, repr=False)  # PBVI policy object (not in the JSON)
     seconds: float | None = field(default=None, compare=False)
 
     @property
     def model_delta(self) -> float:
         return float(self.details.get("model_delta", 0.0) or 0.0)
+
+    @property
+    def initial_delta(self) -> float:
+        return float(self.details.get("initial_delta", 0.0) or 0.0)
 
     @property
     def check_delta(self) -> float:
@@ -62,12 +70,13 @@ class CheckResult:
 def joint_confidence(results) -> float | None:
     """Probability that every checked result of one file holds at once (None: nothing was checked).
 
-    ``max(0, 1 - model_delta - sum_i check_delta_i)``: the model's intervals are one event shared
-    by every property; the properties' statistical sides draw independent streams, and a union
-    bound over them needs no independence at all.
+    ``max(0, 1 - model_delta - initial_delta - sum_i check_delta_i)``: the model's intervals (and
+    the initial belief's confidence set) are one event shared by every property; the properties'
+    statistical sides draw independent streams, and a union bound over them needs no independence at all.
     """
     checked = [r for r in results if r.error is None]
     if not checked:
         return None
     model_delta = max(r.model_delta for r in checked)
-    return max(0.0, 1.0 - model_delta - sum(r.check_delta for r in checked))
+    initial_delta = max(r.initial_delta for r in checked)
+    return max(0.0, 1.0 - model_delta - initial_delta - sum(r.check_delta for r in checked))

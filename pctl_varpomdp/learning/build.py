@@ -21,13 +21,14 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
-import scipy.sparse as sp
 
 from pctl_varpomdp.errors import DataError
-from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp
+from pctl_varpomdp.model.varpomdp import ObservationModel, VarPomdp, reserved_label
+
+from pctl_varpomdp.model.intervals import DEFAULT_BOUND, count_transitions, estimate_transitions
+from pctl_varpomdp.model.sparse import dense_csr
 
 from .emission import regressors
-from .transitions import DEFAULT_BOUND, count_transitions, estimate_transitions
 
 GUARANTEE = ("conditional on the segmentation: the transition intervals hold simultaneously with "
              "probability >= 1 - delta for the modes as segmented; segmentation errors are not covered")
@@ -37,23 +38,21 @@ def state_names(num_modes: int) -> tuple[str, ...]:
     return tuple(f"m{k}" for k in range(num_modes))
 
 
-def _dense_csr(matrix: np.ndarray) -> sp.csr_array:
-    """CSR with every entry stored (explicit zeros kept) so all three matrices share a pattern."""
-    k = matrix.shape[0]
-    indptr = np.arange(0, k * k + 1, k)
-    indices = np.tile(np.arange(k), k)
-    return sp.csr_array((np.ascontiguousarray(matrix, dtype=float).ravel(), indices, indptr), shape=(k, k))
-
-
-def initial_belief(segmentations: Sequence[np.ndarray], num_modes: int) -> np.ndarray:
-    """(K,) empirical distribution of the first non-conditioning mode of each series."""
+def initial_counts(segmentations: Sequence[np.ndarray], num_modes: int) -> np.ndarray:
+    """(K,) how many series start (first non-conditioning row) in each mode."""
     firsts = []
     for i, z in enumerate(segmentations):
         labelled = np.flatnonzero(np.asarray(z) >= 0)
         if labelled.size == 0:
             raise DataError(f"segmentation of series {i + 1} has no labelled row")
         firsts.append(int(z[labelled[0]]))
-    return np.bincount(firsts, minlength=num_modes) / len(firsts)
+    return np.bincount(firsts, minlength=num_modes)
+
+
+def initial_belief(segmentations: Sequence[np.ndarray], num_modes: int) -> np.ndarray:
+    """(K,) empirical distribution of the first non-conditioning mode of each series."""
+    counts = initial_counts(segmentations, num_modes)
+    return counts / counts.sum()
 
 
 def initial_history(series: Sequence[np.ndarray], order: int) -> np.ndarray:
@@ -66,6 +65,9 @@ def initial_history(series: Sequence[np.ndarray], order: int) -> np.ndarray:
 def _label_masks(labels: Mapping[str, Sequence[int]] | None, num_modes: int) -> dict[str, np.ndarray]:
     masks = {}
     for name, modes in (labels or {}).items():
+        why = reserved_label(str(name))
+        if why is not None:
+            raise DataError(f"label {name!r}: reserved label name: {why}")
         ids = np.asarray(list(modes), dtype=int)
         bad = ids[(ids < 0) | (ids >= num_modes)]
         if bad.size:
@@ -224,23 +226,24 @@ def build_model(*, lags: np.ndarray, offsets: np.ndarray, covs: np.ndarray,
         "unobserved_row_treatment": "vacuous interval [0, 1]; point = the row pooled over actions "
                                     "(self-loop if the mode has no outgoing data)",
         "initial_belief": "empirical distribution of the first labelled mode of each series",
+        "initial_counts": initial_counts(segmentations, num_modes).tolist(),
         "initial_history": "mean over series of the r observations ending at the first labelled row",
     }
     meta.update(metadata or {})
     return VarPomdp(
         states=states,
         actions=action_names,
-        transitions=tuple(_dense_csr(p) for p in est.point),
+        transitions=tuple(dense_csr(p) for p in est.point),
         labels=_label_masks(labels, num_modes),
         initial_belief=initial_belief(segmentations, num_modes),
         observations=obs,
         initial_history=initial_history(series, order),
-        transitions_lower=tuple(_dense_csr(p) for p in est.lower),
-        transitions_upper=tuple(_dense_csr(p) for p in est.upper),
+        transitions_lower=tuple(dense_csr(p) for p in est.lower),
+        transitions_upper=tuple(dense_csr(p) for p in est.upper),
         name=name,
         delta=est.delta,
         metadata=meta,
     )
 
 
-__all__ = ["build_model", "fit_modes", "merge_small_modes", "MergedModes", "initial_belief", "initial_history", "state_names", "GUARANTEE"]
+__all__ = ["build_model", "fit_modes", "merge_small_modes", "MergedModes", "initial_belief", "initial_counts", "initial_history", "state_names", "GUARANTEE"]

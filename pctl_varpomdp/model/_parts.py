@@ -15,7 +15,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..model.varpomdp import DiscreteObservations, ObservationModel, VarPomdp
-from ._checks import (Problems, check_distribution, check_enabled, check_finite, check_modes, check_names,
+from ._checks import (Problems, check_distribution, check_enabled, check_finite, check_label_names, check_modes,
+                      check_names,
                       check_observation_probs, check_transition_entries, fmt, json_type)
 
 
@@ -51,17 +52,6 @@ class Parts:
     enabled: np.ndarray | None = None  # (S, A) bool; None = every action everywhere
     observation_names: list[str] | None = None  # discrete observations (Z,)
     observation_probs: sp.csr_array | None = None  # (S, Z)
-
-
-def gather_rows(indptr: np.ndarray, indices: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Concatenated column indices of the CSR ``rows`` (vectorised slice gather)."""
-    starts = indptr[rows]
-    lens = indptr[rows + 1] - starts
-    total = int(lens.sum())
-    if total == 0:
-        return np.empty(0, dtype=indices.dtype)
-    offsets = np.repeat(starts - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
-    return indices[offsets + np.arange(total)]
 
 
 def csr_pattern(rows: np.ndarray, cols: np.ndarray, num_states: int, problems: Problems, path: str,
@@ -120,6 +110,7 @@ def check_parts(parts: Parts, problems: Problems) -> None:
         problems.add("initial.belief", f"expected {S} probabilities, got shape {belief.shape}")
     else:
         check_distribution(belief, problems, "initial.belief", lambda s: f"initial.belief.{states[s]}")
+        check_label_names(parts.labels, belief, states, problems)
     if parts.lags is not None:
         check_observation_parts(parts, states, problems)
     elif parts.initial_history is not None and np.size(parts.initial_history):
