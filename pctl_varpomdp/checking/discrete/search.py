@@ -737,10 +737,9 @@ class BeliefSearch:
 
 def identify(b: np.ndarray, rep: np.ndarray, c: np.ndarray) -> tuple[float, float]:
     """``(phi, kappa)`` of belief ``b`` sent to node ``rep`` (same support): ``phi V(rep) <=
-    V(b) <= phi V(rep) + kappa``.  Beliefs within floating-point rounding of each other (1e-12 in
-    every entry) are identified, ``(1, 0)``: the one place where rounding is treated as exactness,
-    as in the normalisation of the rows (docs/pomdp-engine.md)."""
-    if np.abs(b - rep).max() <= 1e-12:
+    V(b) <= phi V(rep) + kappa``.  Only a bit-equal belief gets ``(1, 0)``: beliefs that agree to
+    12 decimals can still have different futures (docs/pomdp-engine.md)."""
+    if np.array_equal(b, rep):
         return 1.0, 0.0
     phi = min(1.0, float((b / rep).min()))
     return phi, max(0.0, float(c @ b) - phi * float(c @ rep))
