@@ -68,6 +68,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except BrokenPipeError:
         return 0
+    except MemoryError:  # the engines budget their own memory; this is what an address-space cap leaves
+        print(f"pctl-varpomdp {args.command}: error: out of memory; give the process more memory or "
+              "lower --memory-limit (check) so that the engines stop earlier with a wider bracket",
+              file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -85,3 +85,17 @@ def test_pomdp_json_is_reproducible_and_policy_written(run_cli, tmp_path):
     assert entry["verdict"] == "violated" and 0.649 - 1e-12 <= entry["lower"] <= entry["upper"] <= 0.6839 + 1e-12
     policy = json.loads((tmp_path / "policy.json").read_text())
     assert policy["policies"] and policy["policies"][0]["formula"] == 'P<=0.5 [ true U<=4 "Fail" ]'
+
+
+def test_running_out_of_memory_is_one_message_not_a_traceback(monkeypatch, capsys):
+    # the engines keep --memory-limit; an address-space cap below it still raises MemoryError in numpy
+    import pctl_varpomdp.cli.check as check_command
+    from pctl_varpomdp.cli import main
+
+    def exhausted(args):
+        raise MemoryError
+
+    monkeypatch.setattr(check_command, "run", exhausted)
+    assert main(["check", "model.json", 'P=? [ F "a" ]']) == 1
+    err = capsys.readouterr().err
+    assert "out of memory" in err and "--memory-limit" in err and "Traceback" not in err
