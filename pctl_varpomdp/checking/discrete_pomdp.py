@@ -4,8 +4,8 @@ Runs the belief search of :mod:`pctl_varpomdp.checking.discrete.search` (docs/po
 on the model and the until partition within the budget of the :class:`CheckOptions`
 (``time_limit``, ``memory_limit``, ``target_width``) and turns its result into a
 :class:`~pctl_varpomdp.checking.bracket.Bracket` rounded outward by a bound on the
-floating-point error of the backups.  :func:`discrete_options` maps the options to the earlier
-PBVI engine of :mod:`.discrete.until`, which the controller synthesis still plans with.
+floating-point error of the backups.  :func:`search_until_discrete` also hands back the search,
+whose :meth:`~.discrete.search.BeliefSearch.plan` the controller synthesis plays.
 """
 
 from __future__ import annotations
@@ -13,21 +13,11 @@ from __future__ import annotations
 import numpy as np
 
 from pctl_varpomdp.checking.bracket import Bracket, outward
-from pctl_varpomdp.checking.discrete import search, until
+from pctl_varpomdp.checking.discrete import search
 from pctl_varpomdp.checking.engine import EngineResult
-from pctl_varpomdp.checking.options import CheckOptions, PbviSettings
+from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.errors import CheckError
-
-
-def discrete_options(options: CheckOptions | None) -> until.DiscreteOptions:
-    """The settings of the PBVI engine of :mod:`.discrete.until` a :class:`CheckOptions` asks for
-    (its own default of 400 points per stage unless ``belief_points`` is set)."""
-    opts = options or CheckOptions()
-    default_points = PbviSettings().belief_points
-    budget = until.DEFAULT_BUDGET if opts.pbvi.belief_points == default_points else opts.pbvi.belief_points
-    ladder = (opts.unbounded_horizon,) if opts.unbounded_horizon is not None else until.UNBOUNDED_LADDER
-    return until.DiscreteOptions(budget=budget, episodes=opts.episodes, delta=1.0 - opts.confidence, ladder=ladder)
 
 
 ANY_HORIZON = 256   # beyond this many steps, U<=k is bracketed by the 256-step and the unbounded values
@@ -39,17 +29,18 @@ def _budget(opts: CheckOptions, share: float = 1.0) -> search.Budget:
 
 
 def _run(model, part: Partition, horizon: int | None, maximize: bool, budget: search.Budget,
-         offer: tuple[bool, bool] = (True, True)) -> search.SearchResult:
+         offer: tuple[bool, bool] = (True, True)) -> tuple[search.SearchResult, search.BeliefSearch | None]:
     if horizon is not None and horizon == 0:
         value = float(np.asarray(model.initial_belief) @ part.yes)
         return search.SearchResult(lower=value, upper=value, nodes=0, expanded=0, trials=0, solves=0, iterations=0,
                                    alphas=0, complete=True, stopped="horizon 0", grid_resolution=0,
-                                   mdp_value=value, seconds=0.0, rounding=0.0)
-    return search.BeliefSearch(model, part, horizon, budget, maximize, offer).run()
+                                   mdp_value=value, seconds=0.0, rounding=0.0), None
+    s = search.BeliefSearch(model, part, horizon, budget, maximize, offer)
+    return s.run(), s
 
 
 def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool, opts: CheckOptions
-                    ) -> EngineResult:
+                    ) -> tuple[EngineResult, search.BeliefSearch | None]:
     """``Pmax`` / ``Pmin`` by the belief search of :mod:`.discrete.search` within the options' budget.
 
     ``U<=k`` with k beyond :data:`ANY_HORIZON`: the value (for either optimum) is non-decreasing
@@ -58,15 +49,17 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
     notes = []
     if horizon is not None and horizon > ANY_HORIZON:
         # each run bounds the asked horizon on one side only: it offers that side alone on Ctrl-C
-        lo_res = _run(model, part, ANY_HORIZON, maximize, _budget(opts, 0.5), offer=(True, False))
-        up_res = _run(model, part, None, maximize, _budget(opts, 0.5), offer=(False, True))
+        (lo_res, lo_search), (up_res, up_search) = (
+            _run(model, part, ANY_HORIZON, maximize, _budget(opts, 0.5), offer=(True, False)),
+            _run(model, part, None, maximize, _budget(opts, 0.5), offer=(False, True)))
+        plan_side = lo_search if maximize else up_search    # Pmin: the plan side (upper bound) is unbounded
         lower, upper = lo_res.lower, min(up_res.upper, 1.0)
         notes.append(f"U<={horizon}: lower bound from {ANY_HORIZON} steps (the value only grows with the "
                      "horizon), upper bound from the unbounded value (it only grows towards it): the cost "
                      "does not depend on the horizon")
         results = (lo_res, up_res)
     else:
-        res = _run(model, part, horizon, maximize, _budget(opts))
+        res, plan_side = _run(model, part, horizon, maximize, _budget(opts))
         lower, upper = res.lower, res.upper
         results = (res,)
     main = results[-1]
@@ -84,7 +77,7 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
         "peak_memory_mib": search.peak_memory_mib(), "bounded_horizon": ANY_HORIZON if len(results) == 2 else horizon,
         "engine_partition": {"yes": int(part.yes.sum()), "no": int(part.no.sum()), "maybe": int(part.maybe.sum())},
     }
-    return EngineResult(bracket, "discrete-pomdp-bounds", tuple(notes), details)
+    return EngineResult(bracket, "discrete-pomdp-bounds", tuple(notes), details), plan_side
 
 
 def _describe(r: search.SearchResult) -> str:
@@ -102,6 +95,13 @@ def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximiz
     """Certified bracket of ``Pmax`` / ``Pmin`` of the until with partition ``part`` from b0,
     over observation-based policies, the initial observation seen first.  ``rng`` is accepted for
     the engines' common signature; the search draws nothing at random."""
+    return search_until_discrete(model, part, horizon, maximize=maximize, options=options)[0]
+
+
+def search_until_discrete(model, part: Partition, horizon: int | None, *, maximize: bool,
+                          options: CheckOptions | None = None) -> tuple[EngineResult, search.BeliefSearch | None]:
+    """:func:`bound_until_discrete` and the search behind the side a plan bounds (the lower side of
+    ``Pmax``, the upper of ``Pmin``; None for horizon 0)."""
     if not model.is_discrete_pomdp:
         raise CheckError("bound_until_discrete needs a model with discrete observations")
     if model.is_interval:

@@ -7,7 +7,8 @@ policy the checker found for the side that bounds the optimum from the inside (t
 
 * VAR models: the PBVI policy when its Clopper–Pearson limit is that bound, else the best blind
   sequence (one alpha vector per stage);
-* discrete-observation POMDPs: the PBVI plan of the discrete engine (exact backups);
+* discrete-observation POMDPs: the conditional plan behind the belief search's inner bound, as stage
+  vectors (point backups at the beliefs it explored, docs/pomdp-engine.md#the-plan);
 * fully observable models: the step-indexed scheduler of value iteration for a bounded until, a
   memoryless optimal scheduler for an unbounded one (robust against nature on interval models).
 
@@ -27,9 +28,8 @@ import numpy as np
 from pctl_varpomdp.checking import belief as bf, mdp, observable, pomdp, structure
 from pctl_varpomdp.checking.bracket import Bracket
 from pctl_varpomdp.checking.checker import property_streams, resolve_options
-from pctl_varpomdp.checking.discrete import graph, until as du, upper
-from pctl_varpomdp.checking.discrete.belief import make_problem
-from pctl_varpomdp.checking.discrete_pomdp import bound_until_discrete, discrete_options
+from pctl_varpomdp.checking.discrete import search
+from pctl_varpomdp.checking.discrete_pomdp import search_until_discrete
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.controller import evaluation
 from pctl_varpomdp.controller.evaluation import model_sha256
@@ -117,43 +117,54 @@ def _var(model, part, horizon, maximize, options) -> _Found:
                   filter_transitions=trans, decided=part.yes | part.no, statistics=exact, notes=b.notes)
 
 
-def _discrete_plan(model, part, k: int, maximize: bool, options):
-    """The PBVI plan of checking/discrete/until.py for ``k`` steps (exact backups): (plan, problem, value),
-    value the engine's exact bound of executing it.  The checker now brackets with the belief search of
-    checking/discrete/search.py; its lower side is not yet a policy this function could take instead."""
-    T, O = model.transition_tensor, model.observations.matrix
-    base = make_problem(T, O, model.enabled, model.initial_belief, part.yes, part.no)
-    no = base.no | graph.prob0_all(base.T, base.enabled, base.yes, base.no, k)
-    prob = make_problem(T, O, model.enabled, model.initial_belief, base.yes, no)
-    prob = prob.with_terminal(prob.yes.astype(float) if maximize else 1.0 - prob.yes.astype(float))
-    side = du._max_side(prob, k, discrete_options(options), _checker_rng(options), upper.fib_bounded(prob, k))
-    return side.policy, prob, side.exact_lower
-
-
 def _discrete(model, part, horizon, maximize, options) -> _Found:
-    """The checker's bracket (belief search) and a PBVI plan: for ``U<=k`` of k steps; for an unbounded
-    U the first of ``DISCRETE_LADDER`` (or ``unbounded_horizon``) after which a longer plan gains less
-    than ``LADDER_GAIN``."""
-    out = bound_until_discrete(model, part, horizon, maximize=maximize, options=options, rng=_checker_rng(options))
-    if horizon is not None and int(horizon) == 0:
-        raise CheckError("the property is decided before the first action (horizon 0): there is no controller")
-    ladder = ((int(horizon),) if horizon is not None else
-              (int(options.unbounded_horizon),) if options.unbounded_horizon else DISCRETE_LADDER)
+    """The checker's bracket (belief search) and the plan behind its inner side
+    (:meth:`~pctl_varpomdp.checking.discrete.search.BeliefSearch.plan`): for ``U<=k`` of k steps (of
+    :data:`~pctl_varpomdp.checking.discrete_pomdp.ANY_HORIZON` beyond it); for an unbounded U the first
+    of ``DISCRETE_LADDER`` (or ``unbounded_horizon``) after which a longer plan gains less than
+    ``LADDER_GAIN`` at the initial belief."""
+    out, found = search_until_discrete(model, part, horizon, maximize=maximize, options=options)
+    if found is None:
+        raise CheckError("the property is decided before the first action (horizon 0 or no undecided "
+                         "state): there is no controller to synthesise")
+    unbounded = found.horizon == search.UNBOUNDED
+    ladder = ((int(options.unbounded_horizon),) if options.unbounded_horizon else DISCRETE_LADDER) \
+        if unbounded else (found.horizon,)
+    b0 = np.asarray(model.initial_belief, float)
+    sign = 1.0 if maximize else -1.0
     best = None
     for k in ladder:
-        plan, prob, value = _discrete_plan(model, part, k, maximize, options)
+        alphas, acts = found.plan(k)
+        # the plan's worth at b0: the best last-stage vector on each initial observation's belief
+        value = sign * _at_b0(model, b0, alphas[-1], acts[-1], maximize)
         if best is not None and value - best[3] < LADDER_GAIN:
             break
-        best = (k, plan, prob, value)
-    k, plan, prob, _ = best
+        best = (k, alphas, acts, value)
+    k, alphas, acts, _ = best
     notes = out.notes
-    if horizon is None:
-        notes = notes + (f"unbounded U: the controller is the horizon-{k} plan; its certificate counts only what "
-                         "it reaches within those steps",)
-    # plan.alphas[t] maximise g (1 - yes for Pmin): the runtime maximises them too
-    return _Found(out.bracket, "discrete-pomdp-bounds", k, "plan", tuple(plan.alphas[1:]),
-                  tuple(np.asarray(a, dtype=np.int64) for a in plan.actions[1:]), "max",
-                  filter_transitions=prob.T, decided=prob.yes | prob.no, notes=notes)
+    if horizon is None or int(horizon) > k:
+        notes = notes + (f"the controller is the horizon-{k} plan; its certificate counts only what it reaches "
+                         "within those steps",)
+    trans = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
+    # disabled pairs: a self-loop, so that every row of the filter is a distribution (the runtime never
+    # plays them); Storm's rounded rows (0.07692307692 for 1/13) are normalised
+    a_idx, s_idx = np.nonzero(~np.asarray(model.enabled, bool).T & ~(part.yes | part.no)[None, :])
+    trans[a_idx, s_idx, :] = 0.0
+    trans[a_idx, s_idx, s_idx] = 1.0
+    trans /= trans.sum(axis=2, keepdims=True)
+    return _Found(out.bracket, "discrete-pomdp-bounds", k, "plan", alphas, acts, "max" if maximize else "min",
+                  filter_transitions=trans, decided=part.yes | part.no, notes=notes)
+
+
+def _at_b0(model, b0: np.ndarray, G: np.ndarray, acts: np.ndarray, maximize: bool) -> float:
+    """sum_z Pr(z) best_j G_j . b0^z over the vectors ``G`` (n, S) whose action ``acts`` (n,) is enabled
+    on the support of b0^z: the value at b0 of the runtime's greedy first choice."""
+    joint = b0[:, None] * model.observations.matrix          # (S, Z) Pr(s, z)
+    vals = G @ joint                                          # (n, Z) Pr(z) G_j . b0^z
+    blocked = ((joint > 0).T.astype(float) @ (~np.asarray(model.enabled, bool)[:, acts]).astype(float)) > 0
+    vals = np.where(blocked.T, -np.inf if maximize else np.inf, vals)   # (n, Z)
+    seen = joint.sum(axis=0) > 0
+    return float((vals.max(axis=0) if maximize else vals.min(axis=0))[seen].sum())
 
 
 def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
@@ -183,6 +194,7 @@ def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
     return _Found(bracket, sv.method, k, "scheduler", table=table, notes=notes)
 
 
+SHORT_TOLERANCE = 1e-9    # a certificate this far inside the checker's bound is the same bound up to rounding
 GREEDY_TOLERANCE = 1e-9   # an action within this of the optimal value counts as optimal
 
 
@@ -275,7 +287,14 @@ def synthesize(model, prop, options: CheckOptions | None = None, *, constants=No
     printed = found.bracket.complement() if query.negated else found.bracket
     checker = {"lower": printed.lower, "upper": printed.upper, "method": found.method}
     spec = replace(spec, certificate=replace(cert, checker=checker))
-    return SynthesisResult(spec, printed, found.method, found.notes)
+    notes = found.notes
+    inner = found.bracket.lower if query.maximize else found.bracket.upper
+    short = (inner - cert.bound) if query.maximize else (cert.bound - inner)
+    if cert.exact and short > SHORT_TOLERANCE:
+        notes = notes + (f"the controller's exact value {cert.bound:.6g} falls {short:.3g} short of the checker's "
+                         f"{'lower' if query.maximize else 'upper'} bound {inner:.6g}: its plan was built on fewer "
+                         "beliefs than the checker explored (docs/controllers.md)",)
+    return SynthesisResult(spec, printed, found.method, notes)
 
 
 def write_controller(spec: ControllerSpec, path) -> None:
