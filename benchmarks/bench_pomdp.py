@@ -8,7 +8,7 @@ wall time for both tools: ours is one call of ``check`` (lower and upper bound t
 two one-sided runs are combined into a bracket -- ``verify_with_belief_unfolding`` (a lower bound
 for max, an upper one for min) at growing exploration sizes and ``verify_with_belief_discretization``
 (the other side) at growing resolutions.  For step-bounded until it reports our time to a bracket
-of width <= 0.01 (growing belief budgets) and whether Storm accepts the property (it refuses
+of width <= 0.01 (growing ``--time-limit`` of ``check``) and whether Storm accepts the property (it refuses
 step-bounded properties on POMDPs), also on random 3-observation POMDPs (ours only: DRN cannot
 hold random observations).  Times are medians over ``--runs``; BLAS threads are pinned
 (threadpoolctl).  stormpy is optional: without it the Storm columns say so.
@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import pomdp_suite  # noqa: E402  (benchmarks/ is on sys.path when this script runs)
 from pctl_varpomdp.checking import check  # noqa: E402
-from pctl_varpomdp.checking.options import CheckOptions, PbviSettings  # noqa: E402
+from pctl_varpomdp.checking.options import CheckOptions  # noqa: E402
 from pctl_varpomdp.model.io import load_model  # noqa: E402
 
 FIXTURES = ROOT / "tests" / "checking" / "storm_pomdp"
@@ -64,7 +64,7 @@ CASES = [  # (DRN file, unbounded properties, step-bounded properties)
 ]
 STORM_SIZES = (100, 1_000, 10_000, 100_000)
 STORM_RESOLUTIONS = (2, 4, 8)
-BUDGETS = (25, 50, 100, 200, 400, 800)
+TIME_LIMITS = (0.5, 2.0, 8.0, 30.0)   # s: the time limits of check tried in turn
 
 
 def _median_time(fn, runs: int):
@@ -119,15 +119,29 @@ def storm_bounded_refusal(stormpy, drn: Path, prop: str) -> str:
         return f"refused ({str(err).split(':')[0]})"
 
 
-def ours(drn: Path, prop: str, runs: int, budget: int | None = None):
-    model = load_model(drn)
-    opts = CheckOptions() if budget is None else CheckOptions(pbvi=PbviSettings(belief_points=budget))
+def ours(model, prop: str, runs: int, time_limit: float | None = None):
+    """(median s, result) of the public ``check`` on ``model`` (a path or a model) with ``time_limit`` s."""
+    model = load_model(model) if isinstance(model, Path) else model
+    opts = CheckOptions() if time_limit is None else CheckOptions(time_limit=time_limit)
     return _median_time(lambda: check(model, prop, options=opts), runs)
+
+
+def _to_width(model, prop: str, runs: int, width: float = 0.01):
+    """(time limit, median s, result) of the first of ``TIME_LIMITS`` giving a bracket of ``width``."""
+    for limit in TIME_LIMITS:
+        t, r = ours(model, prop, runs, limit)
+        if r.upper - r.lower <= width:
+            break
+    return limit, t, r
 
 
 def random_pomdp(seed: int, S: int = 10, A: int = 3, Z: int = 3):
     """A random stochastic POMDP with Z observations (sparse transitions, dense observation rows),
-    one goal state and one trap: the arrays of the engine (DRN cannot hold random observations)."""
+    labels ``goal`` (one state) and ``bad`` (one trap); DRN cannot hold random observations."""
+    import scipy.sparse as sp
+
+    from pctl_varpomdp.model import DiscreteObservations, VarPomdp
+
     rng = np.random.default_rng(seed)
     T = rng.dirichlet(np.ones(S), size=(A, S)) * (rng.random((A, S, S)) < 0.5)
     T[:, np.arange(S), rng.integers(0, S, S)] += 0.05
@@ -135,26 +149,21 @@ def random_pomdp(seed: int, S: int = 10, A: int = 3, Z: int = 3):
     O = rng.dirichlet(np.ones(Z), size=S)
     yes, no = np.zeros(S, bool), np.zeros(S, bool)
     yes[0], no[1] = True, True
-    return T, O, np.ones((S, A), bool), rng.dirichlet(np.ones(S)), yes, no
+    return VarPomdp(tuple(f"s{i}" for i in range(S)), tuple(f"a{i}" for i in range(A)),
+                    [sp.csr_array(T[a]) for a in range(A)], {"goal": yes, "bad": no}, rng.dirichlet(np.ones(S)),
+                    observations=DiscreteObservations(tuple(f"z{i}" for i in range(Z)), sp.csr_array(O)))
 
 
 def random_rows(runs: int) -> None:
-    """Step-bounded Pmax / Pmin on random 3-observation POMDPs: points per stage and time to width <= 0.01."""
-    from pctl_varpomdp.checking.discrete import until
-
+    """Step-bounded Pmax / Pmin on random 3-observation POMDPs: time limit and time to width <= 0.01."""
     print()
-    print("| random POMDP (S=10, A=3, Z=3), k = 9 | optimum | points to width <= 0.01 | median s | width |")
+    print("| random POMDP (S=10, A=3, Z=3), k = 9 | optimum | time limit to width <= 0.01 | median s | width |")
     print("|---|---|---|---|---|")
     for seed in range(5):
-        arrays = random_pomdp(seed)
-        for maximize in (True, False):
-            for budget in BUDGETS:
-                opts = until.DiscreteOptions(budget=budget)
-                t, r = _median_time(lambda: until.bounded_until(*arrays, 9, maximize=maximize, options=opts,
-                                                                rng=np.random.default_rng(seed)), runs)
-                if r.upper - r.lower <= 0.01:
-                    break
-            print(f"| seed {seed} | {'max' if maximize else 'min'} | {budget} | {t:.3f} | {r.upper - r.lower:.2g} |")
+        model = random_pomdp(seed)
+        for optimum in ("max", "min"):
+            limit, t, r = _to_width(model, f'P{optimum}=? [ !"bad" U<=9 "goal" ]', runs)
+            print(f"| seed {seed} | {optimum} | {limit:g} s | {t:.3f} | {r.upper - r.lower:.2g} |")
 
 
 def write_reference(stormpy, path: Path) -> None:
@@ -297,9 +306,9 @@ def main() -> None:
         print("|---|---|---|---|---|---|")
         for drn, unbounded, bounded in CASES:
             for prop in unbounded:
-                for budget in (50, 100, 400):
-                    t, r = ours(drn, prop, args.runs, budget)
-                    print(f"| {drn.stem} | `{prop}` | ours, {budget} points | {t:.3f} | "
+                for limit in TIME_LIMITS[:3]:
+                    t, r = ours(drn, prop, args.runs, limit)
+                    print(f"| {drn.stem} | `{prop}` | ours, --time-limit {limit:g} | {t:.3f} | "
                           f"[{r.lower:.6f}, {r.upper:.6f}] | {r.upper - r.lower:.2g} |")
                 if stormpy is not None:
                     rows = storm_unbounded(stormpy, drn, prop, args.runs)
@@ -314,16 +323,13 @@ def main() -> None:
                         print(f"| {drn.stem} | `{prop}` | Storm {setting} | {seconds:.3f} | "
                               f"[{lo:.6f}, {hi:.6f}] | {hi - lo:.2g} |")
         print()
-        print("| model | property | our budget to width <= 0.01 | median s | bracket | Storm |")
+        print("| model | property | our time limit to width <= 0.01 | median s | bracket | Storm |")
         print("|---|---|---|---|---|---|")
         for drn, _, bounded in CASES:
             for prop in bounded:
-                for budget in BUDGETS:
-                    t, r = ours(drn, prop, args.runs, budget)
-                    if r.upper - r.lower <= 0.01:
-                        break
+                limit, t, r = _to_width(load_model(drn), prop, args.runs)
                 storm = storm_bounded_refusal(stormpy, drn, prop) if stormpy is not None else "stormpy not installed"
-                print(f"| {drn.stem} | `{prop}` | {budget} | {t:.3f} | [{r.lower:.6f}, {r.upper:.6f}] | {storm} |")
+                print(f"| {drn.stem} | `{prop}` | {limit:g} s | {t:.3f} | [{r.lower:.6f}, {r.upper:.6f}] | {storm} |")
         random_rows(args.runs)
 
 

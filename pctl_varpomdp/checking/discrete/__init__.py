@@ -1,8 +1,7 @@
-"""Certified brackets for discrete-observation POMDPs, as plain functions on arrays.
+"""The belief search for models with discrete observations (docs/pomdp-engine.md).
 
-Shapes (A actions, S states, Z observations): transitions ``T`` (A, S, S) with
-``T[a, s, s']``, observation matrix ``O`` (S, Z) with ``O[s', z]`` the probability of
-seeing ``z`` on entering ``s'``, ``enabled`` (S, A) bool, initial distribution ``b0`` (S,),
-until partition masks ``yes`` / ``no`` (S,).  The observation of the initial state is seen at
-step 0.  See :mod:`.until` for the brackets and what each bound is.
+:mod:`.search` brackets ``Pmax`` / ``Pmin`` of an until by an anytime two-sided search on the
+belief MDP and hands out the plan behind its inner bound (:meth:`.search.BeliefSearch.plan`);
+:mod:`.grid` is its Freudenthal-grid upper bound.  The checker's entry point is
+:mod:`pctl_varpomdp.checking.discrete_pomdp`.
 """
