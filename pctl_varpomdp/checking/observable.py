@@ -42,6 +42,7 @@ class StateValues:
     truncated: bool = False
     iterations: int | None = None
     converged: bool = True
+    past_fixpoint: bool = False   # bounded horizon past value iteration's fixpoint (see until_values)
 
     def exact_lower_upper(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-state sound bounds: widened by the error, exact on yes / no."""
@@ -122,9 +123,21 @@ def until_values(model, part: Partition, horizon: int | None, optimum: str) -> S
             _, hi, cut_hi = mdp.bounded_until_bracket(model, part, horizon, maximize=maximize, nature=nat_hi)
             cut = cut or cut_hi
         lo, hi = _hull(lo, hi)
+        method = "robust-value-iteration" if model.is_interval else "value-iteration"
+        budget = mdp.step_budget(model)
+        if int(horizon) > budget and not cut:
+            # the iteration met a floating-point fixpoint within the budget, but the exact value may
+            # still move in the remaining steps (rounding of `horizon` steps is vacuous for huge
+            # horizons).  yes is absorbing, so the value only grows with the horizon: the iterate
+            # is a lower bound (rounding of at most `budget` steps) and the unbounded value an upper
+            # bound, for every longer horizon alike (docs/semantics.md, "any horizon")
+            inf = until_values(model, part, None, optimum)
+            return StateValues(lo, np.maximum(inf.upper, lo), part.yes, part.no,
+                               max(state_error(model, budget), inf.error), f"{method}+{inf.method}",
+                               partition=part, iterations=inf.iterations, converged=inf.converged,
+                               past_fixpoint=True)
         return StateValues(lo, hi, part.yes, part.no, state_error(model, rounded_steps(model, horizon, cut)),
-                           "robust-value-iteration" if model.is_interval else "value-iteration",
-                           partition=part, truncated=cut)
+                           method, partition=part, truncated=cut)
     # interval iteration; the bracket itself is reported (a midpoint may exclude the value)
     r_lo = mdp.unbounded_until(model, part, maximize=maximize, nature=nat_lo, tol=UNBOUNDED_GAP)
     r_hi = r_lo if nat_hi == nat_lo else mdp.unbounded_until(model, part, maximize=maximize, nature=nat_hi,
@@ -167,6 +180,11 @@ def at_b0(model, b0: np.ndarray, values: StateValues, horizon: int | None, optim
         notes.append(f"horizon {horizon} is beyond the value-iteration budget of {mdp.step_budget(model)} steps: "
                      "lower is the value after that many steps, upper the probability of not having failed by "
                      "then (both sound)")
+    if values.past_fixpoint:
+        notes.append(f"horizon {horizon} is past the fixpoint value iteration met within {mdp.step_budget(model)} "
+                     "steps: the until's value only grows with the horizon, so lower is its value at that shorter "
+                     "horizon and upper the unbounded value (interval iteration); the same bracket holds "
+                     "for every longer horizon")
     if values.iterations is not None:
         details["iterations"] = values.iterations
         if not values.converged:
