@@ -97,24 +97,32 @@ def conditional_on(model, results: Sequence[CheckResult] = ()) -> list[str]:
 
 
 def _joint_line(results: Sequence[CheckResult]) -> str | None:
+    """The joint confidence of the verdicts (a query's verdict is its bracket) and, apart, of the
+    brackets: a bracket with a statistical side can fail where the verdict, decided by exact bounds
+    alone, cannot (docs/results.md)."""
     joint = joint_confidence(results)
     checked = [r for r in results if r.error is None]
     if joint is None or len(checked) < 2:
         return None
-    what = "verdicts" if all(r.verdict is not None for r in checked) else "verdicts and brackets"
-    return f"all {len(checked)} {what} hold together with probability >= {joint:g}"
+    what = "verdicts" if all(r.verdict is not None for r in checked) else "verdicts (brackets of the =? queries)"
+    line = f"all {len(checked)} {what} hold together with probability >= {joint:g}"
+    bracketed = sum(r.lower is not None for r in checked)
+    if bracketed:
+        line += f"; all {bracketed} brackets with probability >= {joint_confidence(results, brackets=True):g}"
+    return line
 
 
 def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool = True,
                  name: str | None = None) -> str:
     """Plain-text table, one row per property, errors and notes below; ``name`` the model's name
     (default ``model.name``), as in the JSON document."""
-    headers = ("name", "verdict", "estimate", "[lower, upper]", "confidence", "data needed", "quantity", "eps_B",
+    headers = ("name", "verdict", "estimate", "[lower, upper]", "confidence", "bracket conf", "data needed", "quantity", "eps_B",
                "error_bound", "seconds", "formula")
     rows = []
     for i, r in enumerate(results, 1):
         rows.append((r.name or f"#{i}", _verdict(r), _num(r.estimate), _bracket(r),
-                     "-" if r.confidence is None else f"{r.confidence:g}", _data_needed(r), r.quantity or "-",
+                     "-" if r.confidence is None else f"{r.confidence:g}",
+                     "-" if r.bracket_confidence is None else f"{r.bracket_confidence:g}", _data_needed(r), r.quantity or "-",
                      _num(r.eps_B), _num(r.error_bound), "-" if r.seconds is None else f"{r.seconds:.2f}",
                      r.formula))
     widths = [max(len(h), *(len(row[j]) for row in rows)) if rows else len(h) for j, h in enumerate(headers)]
@@ -160,15 +168,18 @@ def render_table(results: Sequence[CheckResult], *, model=None, show_notes: bool
 
 
 def results_document(model_name: str, results: Iterable[CheckResult], *, model=None) -> dict:
-    """``{"model": name, "model_delta": .., "joint_confidence": .., "properties": [result.to_json(), ...]}``.
+    """``{"model": name, "model_delta": .., "joint_confidence": .., "joint_bracket_confidence": ..,
+    "properties": [result.to_json(), ...]}``.
 
-    ``joint_confidence = max(0, 1 - model_delta - sum_i check_delta_i)`` over the checked properties;
+    ``joint_confidence = max(0, 1 - model_delta - initial_delta - sum_i check_delta_i)`` over the checked
+    properties (their verdicts), ``joint_bracket_confidence`` the same with ``bracket_delta_i`` (their brackets);
     with ``model`` a learned model also ``"conditional_on"`` (see :func:`conditional_on`).
     """
     results = list(results)
     checked = [r for r in results if r.error is None]
     doc = {"model": model_name, "model_delta": max((r.model_delta for r in checked), default=0.0),
-           "joint_confidence": joint_confidence(results)}
+           "joint_confidence": joint_confidence(results),
+           "joint_bracket_confidence": joint_confidence(results, brackets=True)}
     if model is not None and conditional_on(model, results):
         doc["conditional_on"] = conditional_on(model, results)
     if model is not None:

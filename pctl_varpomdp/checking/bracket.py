@@ -167,6 +167,12 @@ def decide(comparison: str, p: float, lower, upper):
     return np.where(sat, "satisfied", np.where(vio, "violated", "unknown"))
 
 
+def bracket_check_delta(bracket: Bracket) -> float:
+    """Failure probability of ``bracket`` itself: 0 when both sides are exact, else its ``check_delta``
+    (a verdict can be surer than its bracket, see :func:`verdict_and_delta`)."""
+    return 0.0 if bracket.exact else bracket.check_delta
+
+
 def verdict_and_delta(comparison: str | None, p: float | None, bracket: Bracket) -> tuple[str | None, float]:
     """Verdict of ``bracket ~ p`` and the check's own failure probability for it.
 
@@ -175,7 +181,7 @@ def verdict_and_delta(comparison: str | None, p: float | None, bracket: Bracket)
     a query (``comparison`` None) has delta 0 only when both sides are exact.
     """
     if comparison is None:
-        return None, (0.0 if bracket.exact else bracket.check_delta)
+        return None, bracket_check_delta(bracket)
     verdict = str(decide(comparison, p, bracket.lower, bracket.upper))
     if bracket.exact:
         return verdict, 0.0

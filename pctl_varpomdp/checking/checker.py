@@ -43,7 +43,7 @@ import numpy as np
 from pctl_varpomdp.checking import (
     engine, hidden_chain, initial, interrupt, mdp, observable, propositional, written,
 )
-from pctl_varpomdp.checking.bracket import Bracket, at_belief, decide, gamma, outward, verdict_and_delta
+from pctl_varpomdp.checking.bracket import Bracket, at_belief, bracket_check_delta, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.data_needed import project_data_needed
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import prob0_max, until_partition
@@ -339,12 +339,14 @@ class _Checker:
         out = self._as_written(node.path, out)
         verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
         br = out.bracket
+        bracket_delta = bracket_check_delta(br)
         return CheckResult(
             name=name, formula=str(node), verdict=verdict, estimate=br.estimate, lower=br.lower, upper=br.upper,
-            confidence=self._confidence(check_delta), eps_B=out.eps_B, error_bound=out.error_bound,
+            confidence=self._confidence(check_delta), bracket_confidence=self._confidence(bracket_delta),
+            eps_B=out.eps_B, error_bound=out.error_bound,
             horizon=out.horizon, partition=out.partition, quantity=out.quantity, pbvi_value=out.pbvi_value,
-            method=out.method, notes=out.notes + self._initial_note(), details=self._deltas(out.details, check_delta),
-            policy=out.policy)
+            method=out.method, notes=out.notes + self._initial_note(),
+            details=self._deltas(out.details, check_delta, bracket_delta), policy=out.policy)
 
     def _as_written(self, path, out: _Outcome) -> _Outcome:
         """``out`` widened to contain the value of the model file as written where its rows were
@@ -403,8 +405,10 @@ class _Checker:
     def _confidence(self, check_delta: float) -> float:
         return max(0.0, 1.0 - self.model_delta - self.initial.delta - check_delta)
 
-    def _deltas(self, details, check_delta: float) -> dict:
-        return {**details, "model_delta": self.model_delta, "check_delta": check_delta,
+    def _deltas(self, details, check_delta: float, bracket_delta: float | None = None) -> dict:
+        """``details`` with the deltas; ``bracket_delta`` only for results that have a bracket."""
+        extra = {} if bracket_delta is None else {"bracket_delta": bracket_delta}
+        return {**details, "model_delta": self.model_delta, "check_delta": check_delta, **extra,
                 "initial_delta": self.initial.delta, "initial": self.initial.to_json()}
 
     def _initial_note(self) -> tuple[str, ...]:
@@ -425,7 +429,8 @@ class _Checker:
             sat = three.true
             lo, hi = at_belief(self.b0, sat.astype(float), sat.astype(float), sat, ~sat, 0.0)
             return CheckResult(**common, estimate=float(np.clip(self.b0 @ sat, lo, hi)), lower=lo, upper=hi,
-                               method="propositional", details=self._deltas({}, check_delta),
+                               bracket_confidence=self._confidence(0.0),   # the Sat set's mass: exact
+                               method="propositional", details=self._deltas({}, check_delta, 0.0),
                                notes=("a P-free formula holds at the initial belief iff it holds in every state "
                                       "of its support, is violated iff it holds in none, else unknown; estimate "
                                       "is the belief mass of its Sat set",) + self._initial_note())

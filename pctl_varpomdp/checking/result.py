@@ -9,7 +9,8 @@ from pctl_varpomdp.serialise import json_safe
 
 VERDICTS = ("satisfied", "violated", "unknown")
 
-JSON_KEYS = ("name", "formula", "verdict", "estimate", "lower", "upper", "confidence", "eps_B",
+JSON_KEYS = ("name", "formula", "verdict", "estimate", "lower", "upper", "confidence",
+             "bracket_confidence", "eps_B",
              "error_bound", "horizon", "partition", "quantity", "pbvi_value", "method", "notes",
              "details", "error", "interrupted", "seconds")
 
@@ -23,7 +24,10 @@ class CheckResult:
     propositional formulas).  ``verdict`` is None for ``=?`` queries and for
     errors; ``error`` holds the message when the property could not be checked.
     ``confidence = 1 - details["model_delta"] - details["initial_delta"] - details["check_delta"]``
-    (``initial_delta``: the confidence set of ``check --initial robust``, else 0).
+    is the verdict's (``check_delta`` 0 when the exact bounds alone decide it; ``initial_delta``: the
+    confidence set of ``check --initial robust``, else 0); ``bracket_confidence`` the same with
+    ``details["bracket_delta"]``, the failure probability of the bracket's statistical sides (0 only
+    when both are exact), so it is the probability that ``[lower, upper]`` holds (None: no bracket).
     ``interrupted``: the check was stopped (Ctrl-C) while this property ran; the bracket is the one
     reached so far (docs/results.md).  ``seconds`` is the wall time (the one field that differs
     between runs).
@@ -36,6 +40,7 @@ class CheckResult:
     lower: float | None = None
     upper: float | None = None
     confidence: float | None = None
+    bracket_confidence: float | None = None
     eps_B: float | None = None
     error_bound: float | None = None
     horizon: int | None = None
@@ -62,21 +67,30 @@ class CheckResult:
     def check_delta(self) -> float:
         return float(self.details.get("check_delta", 0.0) or 0.0)
 
+    @property
+    def bracket_delta(self) -> float:
+        """Failure probability of the bracket's statistical sides (the verdict's ``check_delta`` where
+        the result records none)."""
+        return float(self.details.get("bracket_delta", self.check_delta) or 0.0)
+
     def to_json(self) -> dict:
         """JSON-safe dict with exactly the keys of :data:`JSON_KEYS`."""
         return {key: json_safe(getattr(self, key)) for key in JSON_KEYS}
 
 
-def joint_confidence(results) -> float | None:
-    """Probability that every checked result of one file holds at once (None: nothing was checked).
+def joint_confidence(results, *, brackets: bool = False) -> float | None:
+    """Probability that every checked verdict (``brackets``: every bracket) of one file holds at once
+    (None: nothing was checked).
 
-    ``max(0, 1 - model_delta - initial_delta - sum_i check_delta_i)``: the model's intervals (and
-    the initial belief's confidence set) are one event shared by every property; the properties'
-    statistical sides draw independent streams, and a union bound over them needs no independence at all.
+    ``max(0, 1 - model_delta - initial_delta - sum_i delta_i)`` with ``delta_i`` the verdict's
+    ``check_delta`` (``brackets``: ``bracket_delta``): the model's intervals (and the initial belief's
+    confidence set) are one event shared by every property; the properties' statistical sides draw
+    independent streams, and a union bound over them needs no independence at all.
     """
     checked = [r for r in results if r.error is None]
     if not checked:
         return None
     model_delta = max(r.model_delta for r in checked)
     initial_delta = max(r.initial_delta for r in checked)
-    return max(0.0, 1.0 - model_delta - initial_delta - sum(r.check_delta for r in checked))
+    deltas = (r.bracket_delta if brackets else r.check_delta for r in checked)
+    return max(0.0, 1.0 - model_delta - initial_delta - sum(deltas))

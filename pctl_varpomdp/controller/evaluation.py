@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from pctl_varpomdp.checking import belief as bf, blind, checker, mdp, observable, pomdp, propositional, structure
-from pctl_varpomdp.checking.bracket import Bracket, gamma, outward, rounding_error, verdict_and_delta
+from pctl_varpomdp.checking.bracket import Bracket, bracket_check_delta, gamma, outward, rounding_error, verdict_and_delta
 from pctl_varpomdp.checking.checker import resolve_options
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper, DEFAULT_CHUNK
 from pctl_varpomdp.checking.observable import state_error
@@ -508,16 +508,18 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
     br = Bracket(cert.lower, cert.upper, est, lower_exact=cert.exact or cert.bound_side == "upper",
                  upper_exact=cert.exact or cert.bound_side == "lower", check_delta=cert.check_delta)
     verdict, check_delta = verdict_and_delta(query.comparison, query.threshold, br)
+    bracket_delta = bracket_check_delta(br)
     same = cert.model_sha256 == spec.model_sha256
     notes = cert.notes + ((f"the model is the one the controller was synthesised on (sha256 {spec.model_sha256[:12]})",)
                           if same else (f"the model (sha256 {cert.model_sha256[:12]}) is not the one the controller "
                                         f"was synthesised on ({spec.model_sha256[:12]}): re-certified here",))
     return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
                        upper=cert.upper, confidence=1.0 - cert.model_delta - check_delta,
+                       bracket_confidence=1.0 - cert.model_delta - bracket_delta,
                        horizon=query.horizon, quantity="controller",
                        method=f"controller{' ' + label if label else ''} ({spec.source}, {spec.kind}): {cert.method}",
                        notes=notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
-                                                  "check_delta": check_delta})
+                                                  "check_delta": check_delta, "bracket_delta": bracket_delta})
 
 
 def check_controller_properties(model, spec: ControllerSpec, pfile, options: CheckOptions | None = None, *,

@@ -237,6 +237,29 @@ def test_a_learned_models_delta_is_part_of_every_confidence():
     assert table.count("model delta 0.2") == 1 and "all 2 verdicts hold together with probability >= 0.8" in table
 
 
+def test_a_verdict_can_be_surer_than_its_bracket():
+    """``confidence`` is the verdict's; ``bracket_confidence`` counts every statistical side of the
+    bracket (docs/results.md): some_policy_avoids is decided by its exact lower side, while its upper
+    side is a Clopper-Pearson limit of the simulated policy."""
+    model = load_model(SPECS / "paper-example-3d.json")
+    res = check_properties(model, parse_properties((SPECS / "paper-example-3d.pctl").read_text()))
+    by = {r.name: r for r in res}
+    avoid = by["some_policy_avoids"]
+    assert avoid.verdict == "satisfied" and avoid.confidence == 1.0 and avoid.details["check_delta"] == 0.0
+    assert avoid.upper == pytest.approx(avoid.details["policy_bound"])          # the statistical side
+    assert avoid.details["bracket_delta"] == pytest.approx(0.01)
+    assert avoid.bracket_confidence == pytest.approx(0.99)
+    for r in res:
+        assert r.bracket_confidence == pytest.approx(1.0 - r.details["model_delta"] - r.details["bracket_delta"])
+        assert r.bracket_confidence <= r.confidence
+    doc = json.loads(render_json("paper", res))
+    assert [p["bracket_confidence"] for p in doc["properties"]] == [r.bracket_confidence for r in res]
+    total = sum(r.details["bracket_delta"] for r in res)
+    assert doc["joint_bracket_confidence"] == pytest.approx(1.0 - total)
+    assert doc["joint_bracket_confidence"] < doc["joint_confidence"]
+    assert f"all 4 brackets with probability >= {doc['joint_bracket_confidence']:g}" in render_table(res)
+
+
 def test_properties_of_a_file_draw_independent_streams_and_a_joint_confidence():
     model = load_model(SPECS / "paper-example-3d.json")
     pfile = parse_properties((SPECS / "paper-example-3d.pctl").read_text())
@@ -250,7 +273,8 @@ def test_properties_of_a_file_draw_independent_streams_and_a_joint_confidence():
     assert doc["joint_confidence"] == pytest.approx(max(0.0, 1.0 - total))
     for r in res:
         assert r.confidence == pytest.approx(1.0 - r.details["model_delta"] - r.details["check_delta"])
-    assert f"all {len(res)} verdicts and brackets hold together with probability >= " in render_table(res)
+    assert f"all {len(res)} verdicts (brackets of the =? queries) hold together with probability >= " \
+        in render_table(res)
     # a property checked alone draws the stream of the first property of a file
     alone = check(model, pfile.properties[0], constants={"H": 4}, episodes=2000, belief_points=8, samples=20)
     assert alone == res[0]

@@ -46,7 +46,8 @@ def test_model_delta_enters_every_confidence_and_the_joint_line(run_cli, learned
     table = run_cli("check", learned_file, props).stdout
     assert table.count("model delta 0.2") == 1                       # said once per file, not per row
     assert "conditional on its segmentation (the modes as segmented) and on its initial belief" in table
-    assert "all 3 verdicts and brackets hold together with probability >= 0.8" in table
+    assert "all 3 verdicts (brackets of the =? queries) hold together with probability >= 0.8; all 3 brackets " \
+        "with probability >= 0.8" in table
     assert any(line.startswith("name") and "seconds" in line for line in table.splitlines())
 
 
