@@ -4,6 +4,7 @@ horizon and the unbounded value bracket every longer horizon; the bracket must n
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pctl_varpomdp.checking import check
@@ -28,3 +29,21 @@ def test_bracket_is_independent_of_the_horizon_past_the_fixpoint():
     got = {(r.lower, r.upper, r.notes[0].replace(str(k), "k")) for k in (10**7, 10**12, 10**18)
            for r in [check(model, f'P=? [ F<={k} "six" ]')]}
     assert len(got) == 1
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("optimum", ["max", "min"])
+@pytest.mark.parametrize("interval", [0.0, 0.05])
+def test_past_the_fixpoint_the_bracket_lies_between_a_shorter_horizon_and_the_unbounded_value(
+        random_mdp, seed, optimum, interval):
+    """Random (interval) MDPs with end components: V_5000 <= V_k <= V_inf for k = 10^12, both optima."""
+    m = random_mdp(np.random.default_rng(seed), 6, 2, interval=interval)
+    far = check(m, f'P{optimum}=? [ F<=1000000000000 "l0" ]')
+    short = check(m, f'P{optimum}=? [ F<=5000 "l0" ]')
+    unbounded = check(m, f'P{optimum}=? [ F "l0" ]')
+    assert far.upper - far.lower <= 1e-6
+    assert far.upper >= short.lower and far.lower <= unbounded.upper
+    # point models meet their fixpoint within the budget; robust iteration may not (then the
+    # truncated bracket [budget-step value, not failed by then] applies, also sound for every k)
+    said = ("past the fixpoint",) if interval == 0 else ("past the fixpoint", "beyond the value-iteration budget")
+    assert any(s in note for note in far.notes for s in said)
