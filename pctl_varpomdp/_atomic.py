@@ -28,7 +28,7 @@ import tempfile
 from contextlib import contextmanager
 from typing import IO, Iterator
 
-__all__ = ["atomic_open", "atomic_write_text", "atomic_write_bytes", "is_special"]
+__all__ = ["atomic_open", "atomic_write_text", "is_special"]
 
 
 def _target(path) -> str:
@@ -112,8 +112,3 @@ def atomic_open(path, mode: str = "w", *, encoding: str | None = "utf-8",
 def atomic_write_text(path, text: str, *, encoding: str = "utf-8") -> None:
     with atomic_open(path, "w", encoding=encoding) as fh:
         fh.write(text)
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    with atomic_open(path, "wb") as fh:
-        fh.write(data)

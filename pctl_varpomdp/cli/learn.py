@@ -265,19 +265,13 @@ def unlabelled_path(out) -> Path:
     return out.with_name(f"{out.stem}.unlabelled{out.suffix}")
 
 
-def relabel_command(args, options: LearnOptions, segmentation) -> list[str]:
-    """The ``learn`` command that relabels a run from its ``segmentation`` file without sampling: the
-    options that shape the model (from the options object, defaults left out) plus the given segmentation."""
-    command = ["pctl-varpomdp", "learn", *args.data, "--order", str(options.order)]
-    if args.action_column is not None:
-        command += ["--action-column", str(args.action_column)]
-    # the sampler's own settings do not matter when the segmentation is given
-    command += options.flags(skip=("order", "iterations", "chains", "seed", "init_features", "max_time",
-                                   "given_segmentation", "labels"))
-    command += ["--given-segmentation", str(segmentation), "--out", str(args.out)]
+def relabel_command(args, model_path) -> list[str]:
+    """The ``label`` command that attaches ``learn``'s ``--label`` values to the unlabelled model at
+    ``model_path`` and writes ``--out``: no sampling and no refit, every number stays as learned."""
+    command = ["pctl-varpomdp", "label", str(model_path)]
     for item in args.label:
         command += ["--label", item]
-    return command
+    return command + ["--out", str(args.out)]
 
 
 def _save_unlabelled(args, options: LearnOptions, err, demos) -> int:
@@ -299,12 +293,12 @@ def _save_unlabelled(args, options: LearnOptions, err, demos) -> int:
     plots = _plot(args, options, demos, learned) if args.plot else []
     k = learned.modes.num_modes
     usage = np.bincount(np.concatenate([z[z >= 0] for z in learned.segmentation.modes]), minlength=k)
-    command = relabel_command(args, options, seg_path)
+    command = relabel_command(args, model_path)
     print(f"pctl-varpomdp learn: error: {err}\n"
           f"  nothing is lost: wrote the unlabelled model {model_path} and its segmentation {seg_path}"
           + (f" (plot: {', '.join(plots)})" if plots else "") + "\n"
           f"  learned modes (rows): " + ", ".join(f"m{i} ({c})" for i, c in enumerate(usage)) + "\n"
-          f"  relabel in seconds, without sampling again (fix the --label values to modes 0..{k - 1}):\n"
+          f"  label it without sampling again, every number as learned (fix the --label values to modes 0..{k - 1}):\n"
           f"    {shlex.join(command)}", file=sys.stderr)
     return 2
 

@@ -123,22 +123,6 @@ class LearnOptions:
     def label_map(self) -> dict[str, list[int]]:
         return {name: list(ids) for name, ids in self.labels}
 
-    def flags(self, *, skip: Sequence[str] = ()) -> list[str]:
-        """The ``learn`` flags that give these options (settings at their default left out), e.g. for
-        a command that reruns the same learning; ``skip`` names settings the caller spells itself."""
-        default = LearnOptions()
-        out: list[str] = []
-        for name in self.setting_names():
-            value = getattr(self, name)
-            if name in skip or value == getattr(default, name):
-                continue
-            if name == "labels":
-                for label, ids in value:
-                    out += ["--label", f"{label}={','.join(map(str, ids))}"]
-            elif value is not None:
-                out += ["--" + name.replace("_", "-"), repr(value) if isinstance(value, float) else str(value)]
-        return out
-
 
 def _labels(value) -> tuple[tuple[str, tuple[int, ...]], ...]:
     """``{"off_lane": [2, 3]}`` or pairs -> ``(("off_lane", (2, 3)),)``; mode ids are checked against

@@ -47,16 +47,17 @@ def test_a_wrong_label_keeps_the_run_and_prints_the_relabel_command(run_cli, wro
     assert model.labels == {} and model.num_states >= 2
     seg = tmp / "model.unlabelled.segmentation.json"
     assert json.loads(seg.read_text())["num_modes"] == model.num_states
-    line = [l.strip() for l in proc.stderr.splitlines() if l.strip().startswith("pctl-varpomdp learn ")]
+    line = [l.strip() for l in proc.stderr.splitlines() if l.strip().startswith("pctl-varpomdp label ")]
     assert len(line) == 1
     command = shlex.split(line[0])
-    assert command[command.index("--given-segmentation") + 1] == str(seg.name)
-    # the printed command, with the label fixed, relabels without sampling
+    assert command[2] == "model.unlabelled.json" and command[command.index("--out") + 1] == "model.json"
+    # the printed command, with the label fixed, labels the learned model: no sampling, no refit
     command[command.index("off_lane=40")] = "off_lane=1"
-    fixed = run_cli(*command[1:], "--quiet", cwd=tmp)
+    fixed = run_cli(*command[1:], cwd=tmp)
     assert fixed.returncode == 0, fixed.stderr
     relabelled = load_model(tmp / "model.json")
     assert relabelled.labels["off_lane"].tolist() == [i == 1 for i in range(model.num_states)]
+    assert all(np.array_equal(a.data, b.data) for a, b in zip(relabelled.transitions, model.transitions))
     assert relabelled.metadata["transition_counts"] == model.metadata["transition_counts"]
 
 

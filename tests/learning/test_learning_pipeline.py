@@ -111,7 +111,7 @@ def test_one_validation_whose_messages_name_the_option(options, fragment):
     assert str(again.value) == str(info.value)
 
 
-def test_learn_options_defaults_are_the_samplers_and_the_relabel_flags_round_trip():
+def test_learn_options_defaults_are_the_samplers():
     from pctl_varpomdp.learning.bparhmm import BpArHmm
 
     default = LearnOptions()
@@ -119,11 +119,6 @@ def test_learn_options_defaults_are_the_samplers_and_the_relabel_flags_round_tri
     assert (sampler.n_iter, sampler.n_chains, sampler.order, sampler.max_time) == \
         (default.iterations, default.chains, default.order, default.max_time)
     opts = LearnOptions(order=2, delta=0.05, interval="binomial", labels={"a": [1, 2]}, min_mode_rows=3)
-    flags = opts.flags()
-    assert flags == ["--order", "2", "--min-mode-rows", "3", "--delta", "0.05", "--interval", "binomial",
-                     "--label", "a=1,2"]
-    assert default.flags() == [] and opts.with_(delta=0.01).flags(skip=("labels",)) == \
-        ["--order", "2", "--min-mode-rows", "3", "--interval", "binomial"]
     fitted = BpArHmm.from_options(opts.with_(iterations=7, chains=1, seed=3))
     assert (fitted.n_iter, fitted.n_chains, fitted.seed, fitted.order) == (7, 1, 3, 2)
 
