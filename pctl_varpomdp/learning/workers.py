@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import wait
 from typing import Callable, Iterator, Protocol, Sequence
 
-__all__ = ["StopRequest", "stop_on_signals", "active_stop_request", "Executor", "LocalExecutor", "run_chains"]
+__all__ = ["StopRequest", "stop_on_signals", "Executor", "LocalExecutor", "run_chains"]
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _active: "StopRequest | None" = None
@@ -68,11 +68,6 @@ class StopRequest:
 
 class _Plain:
     value = 0
-
-
-def active_stop_request() -> StopRequest | None:
-    """The stop request of the enclosing :func:`stop_on_signals`, if any."""
-    return _active
 
 
 @contextmanager
