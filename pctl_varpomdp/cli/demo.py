@@ -138,7 +138,8 @@ def _result_line(r) -> str:
         return f"  {r.name or r.formula:<20} error: {r.error}"
     verdict = r.verdict if r.verdict is not None else f"{r.quantity or ''}=?"
     return (f"  {(r.name or ''):<20} {verdict:<10} [{_fmt(r.lower)}, {_fmt(r.upper)}]  est {_fmt(r.estimate)}"
-            f"  conf {r.confidence if r.confidence is not None else '-'}  {r.formula}")
+            f"  conf {r.confidence if r.confidence is not None else '-'}"
+            f"  bracket conf {r.bracket_confidence if r.bracket_confidence is not None else '-'}  {r.formula}")
 
 
 def more_data_lines(first, more, base_series: int) -> list[str]:
