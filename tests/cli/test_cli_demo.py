@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from pctl_varpomdp.checking.result import CheckResult
+from pctl_varpomdp.cli.demo import _result_line
 from pctl_varpomdp.examples import driving
 from pctl_varpomdp.logic import parse_properties
 from pctl_varpomdp.model.io import load_model
@@ -101,9 +103,6 @@ def test_demo_out_that_cannot_be_created_is_a_usage_error(run_cli, tmp_path):
 
 
 def test_result_line_shows_the_brackets_confidence_beside_the_verdicts():
-    from pctl_varpomdp.checking.result import CheckResult
-    from pctl_varpomdp.cli.demo import _result_line
-
     r = CheckResult(name="b", formula='P<=0.1 [ F<=5 "off_lane" ]', verdict="satisfied", lower=0.04, upper=0.05,
                     estimate=0.045, confidence=1.0, bracket_confidence=0.99)
     assert "conf 1.0  bracket conf 0.99" in _result_line(r)
