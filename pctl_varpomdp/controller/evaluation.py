@@ -34,6 +34,7 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import belief as bf, blind, checker, mdp, observable, pomdp, propositional, structure
 from pctl_varpomdp.checking.bracket import Bracket, gamma, outward, rounding_error, verdict_and_delta
 from pctl_varpomdp.checking.checker import resolve_options
+from pctl_varpomdp.checking.initial import ROBUST, InitialCondition, resolve as resolve_initial
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper, DEFAULT_CHUNK
 from pctl_varpomdp.checking.observable import state_error
 from pctl_varpomdp.checking.options import CheckOptions
@@ -131,7 +132,8 @@ class _Agent:
         return b, np.broadcast_to(h, (episodes,) + h.shape).copy()
 
     def act(self, state, step: int) -> np.ndarray:
-        avail = self.filter.available(state[0]) if self.spec.kind == "discrete" else None
+        """state: (beliefs (N, S), VAR histories (N, r, n) | discrete last observations (N,))."""
+        avail = self.filter.available(state[0], state[1]) if self.spec.kind == "discrete" else None
         return self.policy.act(state[0], self.horizon - step, avail)
 
     def update(self, state, actions, obs):
@@ -227,72 +229,108 @@ def _open_loop_values(spec: ControllerSpec, model, part: Partition, steps: int, 
 def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
                     ) -> tuple[float, float, float] | None:
     """Exact (P(yes), P(no), P(undecided)) after ``steps`` on the paths the controller follows (the rest:
-    observations its filter calls impossible, disabled actions on a world other than its model):
-    the forward recursion on (belief node, world state); None when a stage needs more than
-    ``MAX_NODES`` nodes or ``PRODUCT_BYTES`` of them."""
+    observations its filter calls impossible away from a decided state, disabled actions on a world
+    other than its model): the forward recursion on (belief node, last observation, world state), by
+    the runtime's rules (:meth:`.runtime.Controller.observe`); world mass entering the query's yes / no
+    is frozen there, as the until is decided whatever the controller does next.  None when a stage
+    needs more than ``MAX_NODES`` nodes or ``PRODUCT_BYTES`` of them."""
     agent = _Agent(spec)
-    T = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
+    T = model.transition_tensor
     O = model.observations.matrix
     S, Z = O.shape
     cap = int(min(MAX_NODES, PRODUCT_BYTES // (16 * S)))
+    frozen = np.zeros(2)                     # world mass decided (yes, no) so far
+
+    def freeze(W):
+        frozen[:] += W[:, part.yes].sum(), W[:, part.no].sum()
+        W[:, part.yes | part.no] = 0.0
+        return W
+
     B = np.asarray(spec.initial_belief, float)[None, :]
-    W = np.asarray(model.initial_belief, float)[None, :]
-    B, W = _split(agent.filter, B, W, O, cap)
+    W = freeze(np.asarray(model.initial_belief, float)[None, :].copy())
+    B, W, seen = _split(agent.filter, None, B, W, O, np.zeros(1, bool), cap)
     for step in range(steps):
         if B is None:
             return None
-        acts = agent.act((B, None), step)
-        B, W = _split(agent.filter, predict(B, agent.filter.T, acts), predict(W, T, acts), O, cap)
+        acts = agent.act((B, seen), step)
+        settled = _settled(spec, B)
+        pred = predict(B, agent.filter.T, acts)
+        pred[settled] = B[settled]           # the runtime keeps a decided belief as it is
+        W = freeze(predict(W, T, acts))
+        B, W, seen = _split(agent.filter, spec.decided, pred, W, O, settled, cap)
     if B is None:
         return None
-    return float(W[:, part.yes].sum()), float(W[:, part.no].sum()), float(W[:, part.maybe].sum())
+    return float(frozen[0]), float(frozen[1]), float(W[:, part.maybe].sum())
 
 
-def _split(filt: DiscreteFilter, pred: np.ndarray, world: np.ndarray, O: np.ndarray, cap: int):
+def _settled(spec: ControllerSpec, B: np.ndarray) -> np.ndarray:
+    """(N,) beliefs the runtime calls decided (``Controller.decided``): it ignores observations there."""
+    if spec.decided is None:
+        return np.zeros(B.shape[0], bool)
+    return B[:, ~spec.decided].sum(axis=1) <= 1e-12
+
+
+def _posterior(filt: DiscreteFilter, decided, pred: np.ndarray, z: np.ndarray, settled: np.ndarray):
+    """The runtime's next beliefs (N, S) after predicted beliefs ``pred`` and observations z (N,), and
+    (N,) whether the runtime goes on (False: it refuses an observation its model deems impossible).
+    A decided belief stays; an impossible observation with predicted mass on decided states moves the
+    belief onto them (only the world beyond that point explains it)."""
+    post, prob = filt.condition(pred, z)
+    post[settled] = pred[settled]
+    ok = settled | (prob > 0)
+    if decided is not None:
+        onto = pred * decided
+        rescue = ~ok & (onto.sum(axis=1) > 0)
+        post[rescue] = onto[rescue] / onto[rescue].sum(axis=1, keepdims=True)
+        ok |= rescue
+    return post, ok
+
+
+def _split(filt: DiscreteFilter, decided, pred: np.ndarray, world: np.ndarray, O: np.ndarray,
+           settled: np.ndarray, cap: int):
     """Condition every node's predicted belief (N, S) and world mass (N, S) on every observation the
-    world can show and its filter deems possible (the rest is dropped: the controller stops there): the
-    merged next nodes (B, W), or (None, None) beyond ``cap``."""
+    world can show, by :func:`_posterior` (pairs the runtime refuses are dropped: the controller stops
+    there): the merged next nodes (B, W, last observation), or (None, None, None) beyond ``cap``."""
     S = O.shape[0]
     node, z = np.nonzero(world @ O > 0)                # (node, z) pairs the world can produce
-    seen = pred @ filt.O                               # (N, Z) the filter's P(z | node)
-    ok = seen[node, z] > 0
-    node, z = node[ok], z[ok]
     chunk = max(1, cap)
-    Bs, Ws = [], []
+    Bs, Ws, Zs = [], [], []
     for lo in range(0, node.size, chunk):
         n, zz = node[lo:lo + chunk], z[lo:lo + chunk]
-        b = pred[n] * filt.O[:, zz].T
-        b /= seen[n, zz][:, None]
-        Bm, Wm = _merge(b, world[n] * O[:, zz].T)
+        b, ok = _posterior(filt, decided, pred[n], zz, settled[n])
+        Bm, Wm, Zm = _merge(b[ok], world[n[ok]] * O[:, zz[ok]].T, zz[ok])
         Bs.append(Bm)
         Ws.append(Wm)
+        Zs.append(Zm)
         if sum(x.shape[0] for x in Bs) > 2 * cap:     # merge what we have before going on
-            Bm, Wm = _merge(np.concatenate(Bs), np.concatenate(Ws))
-            Bs, Ws = [Bm], [Wm]
+            Bm, Wm, Zm = _merge(np.concatenate(Bs), np.concatenate(Ws), np.concatenate(Zs))
+            Bs, Ws, Zs = [Bm], [Wm], [Zm]
             if Bm.shape[0] > cap:
-                return None, None
+                return None, None, None
     if not Bs:
-        return np.empty((0, S)), np.empty((0, S))
-    B, W = _merge(np.concatenate(Bs), np.concatenate(Ws))
-    return (None, None) if B.shape[0] > cap else (B, W)
+        return np.empty((0, S)), np.empty((0, S)), np.empty(0, np.int64)
+    B, W, Zn = _merge(np.concatenate(Bs), np.concatenate(Ws), np.concatenate(Zs))
+    return (None, None, None) if B.shape[0] > cap else (B, W, Zn)
 
 
-def _merge(B: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Merge equal belief nodes (the controller's future depends on its belief only), summing weights."""
+def _merge(B: np.ndarray, W: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Merge nodes of equal belief and last observation (the controller's future depends on these only:
+    the observation restricts its next action to the ones it enables), summing weights."""
     if B.shape[0] <= 1:
-        return B, W
-    _, first, inverse = np.unique(np.round(B, 12), axis=0, return_index=True, return_inverse=True)
+        return B, W, z
+    key = np.column_stack([np.round(B, 12), z])
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
     order = np.argsort(inverse, kind="stable")
     starts = np.flatnonzero(np.r_[True, np.diff(inverse[order]) > 0])
-    return B[first], np.add.reduceat(W[order], starts, axis=0)
+    return B[first], np.add.reduceat(W[order], starts, axis=0), z[first]
 
 
 # ------------------------------------------------------------------ Monte Carlo
 def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Partition, steps: int,
               episodes: int) -> tuple[int, int, int]:
-    """Runtime episodes on the (point) model: counts of (ending in yes, ending undecided, stopped by an
-    observation the controller's model deems impossible)."""
+    """Runtime episodes on the (point) model: counts of (ending in yes, ending undecided, stopped while
+    undecided by an observation the controller's runtime refuses or an action the world does not enable)."""
     agent = _Agent(spec)
     T = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
     cum = np.cumsum(T, axis=2)
@@ -302,12 +340,12 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
     for lo in range(0, episodes, DEFAULT_CHUNK):
         n = min(DEFAULT_CHUNK, episodes - lo)
         states = bf.sample_categorical(rng, np.broadcast_to(np.cumsum(b0), (n, b0.size)))
-        alive = np.ones(n, dtype=bool)          # the controller has not met an impossible observation
+        stopped = np.zeros(n, dtype=bool)        # the runtime stopped while the until was undecided
         if discrete:
             O_cum = np.cumsum(model.observations.matrix, axis=1)
             z = bf.sample_categorical(rng, O_cum[states])
             B, prob = agent.filter.condition(np.broadcast_to(spec.initial_belief, (n, b0.size)), z)
-            state, alive = (np.where(prob[:, None] > 0, B, spec.initial_belief), None), prob > 0
+            state, stopped = (np.where(prob[:, None] > 0, B, spec.initial_belief), z), (prob <= 0) & part.maybe[states]
         else:
             history = np.broadcast_to(model.initial_history, (n,) + model.initial_history.shape).copy()
             # the robot resets with the world's history when it has the controller's shape
@@ -315,19 +353,24 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
             state = agent.start(n, model.initial_history if same else None)
         for step in range(steps):
             acts = agent.act(state, step)
-            states = bf.sample_successors(rng, cum, states, acts)
             if discrete:
+                stopped |= ~T[acts, states].any(axis=1)     # disabled in the world (absorbing rows never are)
+                moved = bf.sample_successors(rng, cum, states, acts)
+                states = np.where(stopped, states, moved)
                 z = bf.sample_categorical(rng, O_cum[states])
-                B, prob = agent.update(state, acts, z)
-                alive &= prob > 0
-                state = (np.where(prob[:, None] > 0, B, state[0]), None)
+                settled = _settled(spec, state[0])
+                pred = predict(state[0], agent.filter.T, acts)
+                B, ok = _posterior(agent.filter, spec.decided, pred, z, settled)
+                stopped |= ~ok & part.maybe[states]
+                state = (np.where(ok[:, None], B, state[0]), z)
             else:
+                states = bf.sample_successors(rng, cum, states, acts)
                 obs = bf.sample_observations(rng, model.observations, states, history)
                 state = agent.update(state, acts, obs)
                 history = bf.shift_history(history, obs)
-        yes += int(np.count_nonzero(part.yes[states] & alive))
-        maybe += int(np.count_nonzero(part.maybe[states] & alive))
-        lost += int(np.count_nonzero(~alive))
+        yes += int(np.count_nonzero(part.yes[states] & ~stopped))
+        maybe += int(np.count_nonzero(part.maybe[states] & ~stopped))
+        lost += int(np.count_nonzero(stopped))
     return yes, maybe, lost
 
 
@@ -352,8 +395,11 @@ def _relaxation(model, part: Partition, horizon: int | None, maximize: bool) -> 
     return pomdp.relaxation_side(model, part, horizon, maximize=maximize).value
 
 
-def _conditions(spec: ControllerSpec, model) -> tuple[str, ...]:
+def _conditions(spec: ControllerSpec, model, stated: bool = False) -> tuple[str, ...]:
     out = []
+    if stated:
+        out.append("the world starts from the stated initial belief; the controller's filter from its own b0, "
+                   "as the deployed runtime does (its reset takes no belief)")
     if model.is_interval:
         out.append(f"the model's transition intervals hold (probability >= 1 - model_delta = "
                    f"{1 - float(model.delta or 0):.6g})")
@@ -368,13 +414,19 @@ def _conditions(spec: ControllerSpec, model) -> tuple[str, ...]:
 
 
 def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOptions | None = None, *,
-            statistics: dict | None = None, rng: np.random.Generator | None = None) -> Certificate:
+            statistics: dict | None = None, rng: np.random.Generator | None = None,
+            initial: InitialCondition | None = None) -> Certificate:
     """The bracket of ``spec``'s value of ``query`` on ``model`` (see the module doc).
 
     ``statistics``: the checker's own Monte Carlo run of this very policy (synthesis) instead of a new
-    one; ``rng`` defaults to an independent child of ``SeedSequence(seed)``."""
+    one; ``rng`` defaults to an independent child of ``SeedSequence(seed)``; ``initial``: the world's
+    initial condition (:func:`controller_initial`; default the model's b0)."""
     opts = options or CheckOptions()
     require_compatible(spec, model)
+    sha = model_sha256(model)
+    stated = initial is not None and initial.kind == "stated"
+    if stated:   # the world starts there; the controller's filter from its own prior, as deployed
+        model = dataclasses.replace(model, initial_belief=initial.b0)
     part = policy_partition(model, query)
     steps, open_ended = _steps(spec, query.horizon)
     delta = opts.delta
@@ -421,10 +473,10 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
         lo, hi, side = 1.0 - hi, 1.0 - lo, "upper" if side == "lower" else "lower"
         value = None if value is None else 1.0 - value
         successes = episodes - successes if episodes else 0
-    return Certificate(property=query.text, model_sha256=model_sha256(model), lower=float(lo), upper=float(hi),
+    return Certificate(property=query.text, model_sha256=sha, lower=float(lo), upper=float(hi),
                        bound_side=side, exact=exact, method=method, confidence=1.0 - model_delta - check_delta,
                        check_delta=check_delta, model_delta=model_delta, episodes=episodes, successes=successes,
-                       value=value, conditional_on=_conditions(spec, model), notes=tuple(notes),
+                       value=value, conditional_on=_conditions(spec, model, stated), notes=tuple(notes),
                        runtime_episodes=opts.episodes if spec.kind == "var" else 0, runtime_successes=runtime)
 
 
@@ -495,14 +547,27 @@ class _Truncated:
 
 
 # ------------------------------------------------------------------ check --controller
+def controller_initial(model, opts: CheckOptions) -> InitialCondition:
+    """The initial condition ``opts.initial`` asks for (:func:`checking.initial.resolve`), refusing
+    'robust': a controller's value is linear in the world's b0, but the certificate's exact and Monte
+    Carlo sides are computed at one b0, not as per-state values a worst point of the set could use."""
+    cond = resolve_initial(model, opts.initial)
+    if cond.kind == ROBUST:
+        raise CheckError("initial 'robust' is not supported with a controller (its certificate is computed at "
+                         "one initial belief): state b0 instead (--initial STATE or STATE=P,...), or leave "
+                         "--initial out for the model's b0")
+    return cond
+
+
 def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | None = None, *,
                      name: str | None = None, label: str = "", **settings):
     """The value of ``spec`` on ``model`` for ``prop``, reported as a CheckResult (``method`` names the
     controller; ``quantity`` is "controller"); ``options`` / ``settings`` as for ``check``."""
     validate_model(model)
     opts = resolve_options(options, settings)
+    cond = controller_initial(model, opts)
     query = until_query(model, prop, require_optimum=False)
-    cert = certify(spec, model, query, opts)
+    cert = certify(spec, model, query, opts, initial=cond)
     est = cert.value if cert.value is not None else (cert.rate if cert.rate is not None else cert.bound)
     est = min(max(est, cert.lower), cert.upper)
     br = Bracket(cert.lower, cert.upper, est, lower_exact=cert.exact or cert.bound_side == "upper",
@@ -512,12 +577,14 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
     notes = cert.notes + ((f"the model is the one the controller was synthesised on (sha256 {spec.model_sha256[:12]})",)
                           if same else (f"the model (sha256 {cert.model_sha256[:12]}) is not the one the controller "
                                         f"was synthesised on ({spec.model_sha256[:12]}): re-certified here",))
+    notes += () if cond.kind == "estimate" else (cond.text,)
     return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
                        upper=cert.upper, confidence=1.0 - cert.model_delta - check_delta,
                        horizon=query.horizon, quantity="controller",
                        method=f"controller{' ' + label if label else ''} ({spec.source}, {spec.kind}): {cert.method}",
                        notes=notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
-                                                  "check_delta": check_delta})
+                                                  "check_delta": check_delta, "initial_delta": cond.delta,
+                                                  "initial": cond.to_json()})
 
 
 def check_controller_properties(model, spec: ControllerSpec, pfile, options: CheckOptions | None = None, *,
@@ -526,6 +593,7 @@ def check_controller_properties(model, spec: ControllerSpec, pfile, options: Che
     error entry, as in ``check_properties``."""
 
     values = dict(constant_values(pfile, constants))
+    controller_initial(model, resolve_options(options, {}))   # a bad --initial: one message, not one per property
     results = []
     for prop in pfile.properties:
         try:
@@ -538,4 +606,4 @@ def check_controller_properties(model, spec: ControllerSpec, pfile, options: Che
 
 
 __all__ = ["UntilQuery", "check_controller_properties", "until_query", "checker_partition", "policy_partition",
-           "certify", "check_controller", "require_compatible", "model_sha256", "runtime_successes"]
+           "certify", "check_controller", "controller_initial", "require_compatible", "model_sha256", "runtime_successes"]

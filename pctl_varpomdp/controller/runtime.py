@@ -85,6 +85,9 @@ class DiscreteFilter:
         self.T = np.ascontiguousarray(spec.transitions)
         self.O = np.ascontiguousarray(spec.observation_matrix)
         self.disabled = (~spec.enabled).astype(float)               # (S, A)
+        # (Z, A) actions enabled in every state that can show z: the world's true state is one of them,
+        # whatever the belief says (on Storm's POMDPs the enabled set is a function of the observation)
+        self.seen_enabled = ((self.O > 0).T.astype(float) @ self.disabled) == 0
 
     def condition(self, pred: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior of predicted beliefs (N, S) given observations z (N,): (posteriors, P(z) (N,))."""
@@ -96,9 +99,17 @@ class DiscreteFilter:
     def update(self, beliefs: np.ndarray, actions: np.ndarray, z: np.ndarray):
         return self.condition(predict(beliefs, self.T, actions), z)
 
-    def available(self, beliefs: np.ndarray) -> np.ndarray:
-        """(N, A) actions enabled in every state of each belief's support."""
-        return ((beliefs > 0) @ self.disabled) == 0
+    def available(self, beliefs: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
+        """(N, A) actions enabled in every state of each belief's support and, given the last observations
+        z (N,), in every state that can show z; where the two share none (a belief the world has left,
+        e.g. a decided one), the observation's set alone, then the belief's."""
+        support = ((beliefs > 0) @ self.disabled) == 0
+        if z is None:
+            return support
+        seen = self.seen_enabled[z]
+        both = support & seen
+        return np.where(both.any(axis=1, keepdims=True), both,
+                        np.where(seen.any(axis=1, keepdims=True), seen, support))
 
 
 class AlphaPolicy:
@@ -113,11 +124,15 @@ class AlphaPolicy:
         """Action indices (N,) for beliefs (N, S) with ``steps_to_go`` steps left."""
         scores = beliefs @ self.alphas_t[steps_to_go - 1]
         acts = self.acts[steps_to_go - 1]
-        if available is not None:
-            ok = available[:, acts]
-            scores = np.where(ok, scores, -np.inf if self.maximize else np.inf)
+        if available is None:
+            k = scores.argmax(axis=1) if self.maximize else scores.argmin(axis=1)
+            return acts[k]
+        ok = available[:, acts]
+        scores = np.where(ok, scores, -np.inf if self.maximize else np.inf)
         k = scores.argmax(axis=1) if self.maximize else scores.argmin(axis=1)
-        return acts[k]
+        # no stored vector's action is available (a decided belief keeps only the vectors of the plan's
+        # undecided beliefs): any available action, as the value there no longer depends on it
+        return np.where(ok.any(axis=1), acts[k], available.argmax(axis=1))
 
 
 # ------------------------------------------------------------------ the runtime
@@ -140,6 +155,7 @@ class Controller:
         self._history = None
         self._steps_left = 0
         self._pending: int | None = None    # the action played and not yet observed
+        self._seen: int | None = None       # discrete: the last observation (its enabled actions)
         self._decided_mask = spec.decided
 
     @property
@@ -198,6 +214,8 @@ class Controller:
                     "(the initial observation z0, seen before the first action)" if self.kind == "discrete"
                     else "(the initial state: this controller's model is fully observable)"))
             b0 = self._conditioned(b0, observation, "reset")
+            if self.kind == "discrete":
+                self._seen = self._index(observation, self._obs_index, "observation", "reset")
         self._belief = b0
         self._steps_left = spec.horizon
         self._pending = None
@@ -216,7 +234,8 @@ class Controller:
         elif self.kind == "observable":
             a = int(self.spec.table[self.spec.horizon - t, int(np.argmax(self._belief[0]))])
         else:
-            avail = self._filter.available(self._belief) if self.kind == "discrete" else None
+            avail = self._filter.available(self._belief, np.array([self._seen])) if self.kind == "discrete" \
+                else None
             a = int(self._policy.act(self._belief, t, avail)[0])
         self._pending = a
         self._steps_left -= 1
@@ -235,7 +254,7 @@ class Controller:
         if self.kind == "var" and self.decided:
             self._vector(observation, (self._filter.dim,), "observe")   # refused if malformed, else news-free
         elif self.kind == "discrete" and self.decided:
-            self._index(observation, self._obs_index, "observation", "observe")
+            self._seen = self._index(observation, self._obs_index, "observation", "observe")
         elif self.kind == "var":
             f = self._filter
             o = self._vector(observation, (f.dim,), "observe")[None]
@@ -243,6 +262,7 @@ class Controller:
         elif self.kind == "discrete":
             pred = self._belief @ self._filter.T[self._pending]
             self._belief = self._conditioned(pred, observation, "observe", decided=self._decided_mask)
+            self._seen = self._index(observation, self._obs_index, "observation", "observe")
         else:
             self._belief = self._conditioned(self._belief, observation, "observe")
         self._pending = None

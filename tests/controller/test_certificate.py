@@ -269,3 +269,76 @@ def test_discrete_controller_rechecked_on_another_model_holds_there():
     value = _brute_force(other, Controller(spec), part.yes, part.no, 5, "discrete")
     assert again.confidence == 1.0 and again.lower <= value <= again.upper
     assert abs(value - spec.certificate.value) > 1e-3      # it really is another world
+
+
+def _maze_controller():
+    model = load_model(MAZE)
+    return model, synthesize(model, 'Pmax=? [ F<=5 "goal" ]').spec
+
+
+def _runtime_mass(model, c: Controller, yes, no, steps: int) -> tuple[float, float]:
+    """(P(yes within ``steps``), P(undecided after them)) of the runtime's own API, enumerating every
+    state and observation; the until is decided on entering yes / no, whatever the controller does next."""
+    T, O = model.transition_tensor, model.observations.matrix
+
+    def go(ctl, s, depth):
+        if yes[s] or no[s]:
+            return float(yes[s]), 0.0
+        if depth == steps:
+            return 0.0, 1.0
+        ctl2 = copy.deepcopy(ctl)
+        a = model.actions.index(ctl2.act())
+        assert model.enabled[s, a], (s, model.actions[a])
+        out = np.zeros(2)
+        for s2 in np.flatnonzero(T[a, s] > 0):
+            for z in np.flatnonzero(O[s2] > 0):
+                nxt = copy.deepcopy(ctl2)
+                nxt.observe(int(z))
+                out += T[a, s, s2] * O[s2, z] * np.array(go(nxt, s2, depth + 1))
+        return tuple(out)
+
+    total = np.zeros(2)
+    for s0 in np.flatnonzero(model.initial_belief > 0):
+        for z0 in np.flatnonzero(O[s0] > 0):
+            c.reset(observation=int(z0))
+            total += model.initial_belief[s0] * O[s0, z0] * np.array(go(c, s0, 0))
+    return float(total[0]), float(total[1])
+
+
+@pytest.mark.parametrize("k", [3, 10])
+def test_recheck_at_another_horizon_keeps_the_mass_of_decided_states(k):
+    """A controller of horizon 5 re-checked at F<=3 / F<=10: the query's yes / no (its horizon's Prob0)
+    differ from the controller's decided set, yet no mass is lost on its own model: the bracket is the
+    runtime's [P(yes within min(k, 5)), + P(undecided after them) when k > 5], by enumeration."""
+    model, spec = _maze_controller()
+    res = check_controller(model, spec, f'P=? [ F<={k} "goal" ]')
+    part = policy_partition(model, until_query(model, f'P=? [ F<={k} "goal" ]', require_optimum=False))
+    p_yes, p_undecided = _runtime_mass(model, Controller(spec), part.yes, part.no, min(k, 5))
+    assert res.lower == pytest.approx(p_yes, abs=1e-9)
+    assert res.upper == pytest.approx(p_yes + (p_undecided if k > 5 else 0.0), abs=1e-9)
+    assert not any("impossible" in n for n in res.notes), res.notes
+
+
+def test_stated_initial_belief_is_where_the_world_starts():
+    """`--initial`: the world starts from the stated b0 (the controller's filter from its own prior): in
+    the goal state the value is 1, and at a mixture it is the mixture of the two values."""
+    model, spec = _maze_controller()
+    base = check_controller(model, spec, 'P=? [ F<=5 "goal" ]')
+    assert (base.lower, base.upper) == pytest.approx((4 / 13, 4 / 13), abs=1e-9)
+    at_goal = check_controller(model, spec, 'P=? [ F<=5 "goal" ]', initial="14")
+    assert at_goal.upper == 1.0 and at_goal.lower == pytest.approx(1.0, abs=1e-9)   # rounded outward
+    mixed = check_controller(model, spec, 'P>=0.6 [ F<=5 "goal" ]', initial="0=0.5,14=0.5")
+    assert (mixed.lower, mixed.upper) == pytest.approx((0.5 * 4 / 13 + 0.5,) * 2, abs=1e-9)
+    assert mixed.verdict == "satisfied" and any("stated" in n for n in mixed.notes)
+    assert mixed.details["initial"] == {"kind": "stated", "b0": {"0": 0.5, "14": 0.5}}
+    # the certificate's model is the file's, not the one with the stated b0
+    assert mixed.details["certificate"]["model_sha256"] == spec.model_sha256
+
+
+def test_robust_initial_belief_is_refused_with_a_controller(paper_pomdp):
+    from pctl_varpomdp.errors import CheckError
+
+    model = replace(paper_pomdp, metadata={"initial_counts": [3, 1, 0][:paper_pomdp.num_states]})
+    spec = synthesize(model, 'Pmax=? [ F<=3 "Fail" ]', episodes=200).spec
+    with pytest.raises(CheckError, match="'robust' is not supported with a controller"):
+        check_controller(model, spec, 'P=? [ F<=3 "Fail" ]', initial="robust", episodes=200)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import subprocess
+from pathlib import Path
 import sys
 
 import numpy as np
@@ -122,3 +123,25 @@ def test_an_observation_only_the_world_beyond_a_decided_state_gives_settles_the_
     c.act()
     c.observe("x")           # news-free once decided
     assert c.decided
+
+
+def test_discrete_runtime_plays_only_actions_the_world_enables():
+    """maze_2, horizon 5: after the until is decided (the belief in the bad states) the runtime still acts;
+    every action it picks is enabled in the world's state, on episodes simulated here."""
+    from pctl_varpomdp import load_model
+
+    model = load_model(Path(__file__).resolve().parents[2] / "tests" / "model" / "storm" / "maze_2.drn")
+    c = Controller(synthesize(model, 'Pmax=? [ F<=5 "goal" ]').spec)
+    T, O = model.transition_tensor, model.observations.matrix
+    rng = np.random.default_rng(11)
+    played = 0
+    for _ in range(300):
+        s = rng.choice(model.num_states, p=model.initial_belief)
+        c.reset(observation=int(rng.choice(O.shape[1], p=O[s])))
+        while c.steps_left:
+            a = model.actions.index(c.act())
+            assert model.enabled[s, a], (s, model.actions[a], c.belief)
+            s = rng.choice(model.num_states, p=T[a, s])
+            c.observe(int(rng.choice(O.shape[1], p=O[s])))
+            played += 1
+    assert played == 300 * 5
