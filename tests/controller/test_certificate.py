@@ -342,3 +342,16 @@ def test_robust_initial_belief_is_refused_with_a_controller(paper_pomdp):
     spec = synthesize(model, 'Pmax=? [ F<=3 "Fail" ]', episodes=200).spec
     with pytest.raises(CheckError, match="'robust' is not supported with a controller"):
         check_controller(model, spec, 'P=? [ F<=3 "Fail" ]', initial="robust", episodes=200)
+
+
+def test_runtime_episodes_start_from_the_stated_initial_belief(monkeypatch):
+    """Beyond the node budget the certificate's Monte Carlo side runs the runtime from the stated b0 too,
+    and counts the world's mass that reached goal before the controller could meet the news."""
+    from pctl_varpomdp.controller import evaluation
+
+    model, spec = _maze_controller()
+    monkeypatch.setattr(evaluation, "MAX_NODES", 1)
+    res = check_controller(model, spec, 'P=? [ F<=5 "goal" ]', initial="0=0.5,14=0.5", episodes=4000)
+    assert not res.details["certificate"]["exact"]
+    exact = 0.5 * 4 / 13 + 0.5
+    assert exact - 0.05 <= res.lower <= exact <= res.upper
