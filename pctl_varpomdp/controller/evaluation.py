@@ -34,7 +34,7 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import belief as bf, blind, checker, mdp, observable, pomdp, propositional, structure
 from pctl_varpomdp.checking.bracket import Bracket, gamma, outward, rounding_error, verdict_and_delta
 from pctl_varpomdp.checking.checker import resolve_options
-from pctl_varpomdp.checking.initial import ROBUST, InitialCondition, resolve as resolve_initial
+from pctl_varpomdp.checking.initial import ROBUST, InitialCondition, extreme, resolve as resolve_initial
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper, DEFAULT_CHUNK
 from pctl_varpomdp.checking.observable import state_error
 from pctl_varpomdp.checking.options import CheckOptions
@@ -398,8 +398,8 @@ def _relaxation(model, part: Partition, horizon: int | None, maximize: bool) -> 
 def _conditions(spec: ControllerSpec, model, stated: bool = False) -> tuple[str, ...]:
     out = []
     if stated:
-        out.append("the world starts from the stated initial belief; the controller's filter from its own b0, "
-                   "as the deployed runtime does (its reset takes no belief)")
+        out.append("the world starts from the initial belief --initial gives; the controller's filter from its "
+                   "own b0, as the deployed runtime does (its reset takes no belief)")
     if model.is_interval:
         out.append(f"the model's transition intervals hold (probability >= 1 - model_delta = "
                    f"{1 - float(model.delta or 0):.6g})")
@@ -548,15 +548,38 @@ class _Truncated:
 
 # ------------------------------------------------------------------ check --controller
 def controller_initial(model, opts: CheckOptions) -> InitialCondition:
-    """The initial condition ``opts.initial`` asks for (:func:`checking.initial.resolve`), refusing
-    'robust': a controller's value is linear in the world's b0, but the certificate's exact and Monte
-    Carlo sides are computed at one b0, not as per-state values a worst point of the set could use."""
-    cond = resolve_initial(model, opts.initial)
-    if cond.kind == ROBUST:
-        raise CheckError("initial 'robust' is not supported with a controller (its certificate is computed at "
-                         "one initial belief): state b0 instead (--initial STATE or STATE=P,...), or leave "
-                         "--initial out for the model's b0")
-    return cond
+    """The initial condition ``opts.initial`` asks for (:func:`checking.initial.resolve`)."""
+    return resolve_initial(model, opts.initial)
+
+
+def _over_the_set(spec: ControllerSpec, model, query: UntilQuery, opts: CheckOptions,
+                  cond: InitialCondition) -> Certificate:
+    """The certificate for every b0 of the confidence set of ``cond``: the value is linear in the world's
+    b0 (the filter starts from its own prior whatever the world does), so it is certified with the world
+    started in each of the K states of the set's support (statistical sides at delta / K each, so all K
+    hold together; independent streams) and each side is its extreme over the set; estimate: the
+    per-state estimates at the model's b0."""
+    support = np.flatnonzero(cond.upper > 0)
+    per_opts = opts.with_(confidence=1.0 - opts.delta / support.size)
+    streams = np.random.SeedSequence(opts.seed).spawn(2)[1].spawn(support.size)
+    eye = np.eye(model.num_states)
+    certs = [certify(spec, model, query, per_opts, rng=np.random.default_rng(stream),
+                     initial=InitialCondition(eye[s], "stated", "")) for s, stream in zip(support, streams)]
+    lo, hi, est = (np.zeros(model.num_states) for _ in range(3))
+    lo[support] = [c.lower for c in certs]
+    hi[support] = [c.upper for c in certs]
+    est[support] = [c.value if c.value is not None else (c.rate if c.rate is not None else c.bound) for c in certs]
+    lower, upper = extreme(cond, lo, best=False), extreme(cond, hi, best=True)
+    first = certs[0]
+    check_delta = float(sum(c.check_delta for c in certs))
+    return dataclasses.replace(
+        first, lower=lower, upper=upper, value=float(np.clip(cond.b0 @ est, lower, upper)),
+        exact=all(c.exact for c in certs), check_delta=check_delta,
+        confidence=1.0 - first.model_delta - check_delta, episodes=sum(c.episodes for c in certs),
+        successes=sum(c.successes for c in certs), runtime_episodes=sum(c.runtime_episodes for c in certs),
+        runtime_successes=sum(c.runtime_successes for c in certs),
+        method=f"{first.method}; per initial state of the set's support ({support.size}), each side at the "
+               "set's worst b0", notes=tuple(dict.fromkeys(n for c in certs for n in c.notes)))
 
 
 def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | None = None, *,
@@ -567,7 +590,8 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
     opts = resolve_options(options, settings)
     cond = controller_initial(model, opts)
     query = until_query(model, prop, require_optimum=False)
-    cert = certify(spec, model, query, opts, initial=cond)
+    cert = _over_the_set(spec, model, query, opts, cond) if cond.kind == ROBUST else \
+        certify(spec, model, query, opts, initial=cond)
     est = cert.value if cert.value is not None else (cert.rate if cert.rate is not None else cert.bound)
     est = min(max(est, cert.lower), cert.upper)
     br = Bracket(cert.lower, cert.upper, est, lower_exact=cert.exact or cert.bound_side == "upper",
@@ -579,7 +603,7 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
                                         f"was synthesised on ({spec.model_sha256[:12]}): re-certified here",))
     notes += () if cond.kind == "estimate" else (cond.text,)
     return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
-                       upper=cert.upper, confidence=1.0 - cert.model_delta - check_delta,
+                       upper=cert.upper, confidence=max(0.0, 1.0 - cert.model_delta - cond.delta - check_delta),
                        horizon=query.horizon, quantity="controller",
                        method=f"controller{' ' + label if label else ''} ({spec.source}, {spec.kind}): {cert.method}",
                        notes=notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,

@@ -144,7 +144,8 @@ def test_bad_input_exits_2_with_one_message(paper_controller, tmp_path, args, me
 
 def test_check_with_a_controller_starts_from_the_stated_initial_belief(tmp_path):
     """maze_2, a horizon-5 controller: `--initial 14` (the goal state) gives 1, not the value at the
-    model's b0; `--initial robust` is refused with exit 2 and one message."""
+    model's b0; `--initial robust` on a model without first-mode counts exits 2 with one message, and on
+    one with counts covers the set, its delta in the confidence."""
     out = _cli("synthesize", MAZE, 'Pmax=? [ F<=5 "goal" ]', "--out", tmp_path / "c4.json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     out = _cli("check", MAZE, 'P=? [ F<=5 "goal" ]', "--controller", tmp_path / "c4.json", "--initial", "14",
@@ -153,13 +154,28 @@ def test_check_with_a_controller_starts_from_the_stated_initial_belief(tmp_path)
     prop = json.loads(out.stdout)["properties"][0]
     assert prop["upper"] == 1.0 and prop["lower"] > 1 - 1e-9
     assert prop["details"]["initial"] == {"kind": "stated", "b0": {"14": 1.0}}
+    out = _cli("check", MAZE, 'P=? [ F<=5 "goal" ]; P=? [ F<=3 "goal" ]', "--controller", tmp_path / "c4.json",
+               "--initial", "robust", cwd=tmp_path)
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    assert out.stderr.count("needs the first-mode counts") == 1 and "Traceback" not in out.stderr
     doc = json.loads(PAPER.read_text())
     doc["metadata"] = {"initial_counts": [4, 1, 0]}
     (tmp_path / "counted.json").write_text(json.dumps(doc))
     out = _cli("synthesize", tmp_path / "counted.json", 'Pmax=? [ F<=3 "Fail" ]', "--out", tmp_path / "v.json",
                "--episodes", 300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    out = _cli("check", tmp_path / "counted.json", 'P=? [ F<=3 "Fail" ]; P=? [ F<=2 "Fail" ]', "--controller",
-               tmp_path / "v.json", "--initial", "robust", cwd=tmp_path)
-    assert out.returncode == 2, (out.stdout, out.stderr)
-    assert out.stderr.count("'robust' is not supported with a controller") == 1 and "Traceback" not in out.stderr
+    runs = {}
+    for initial in ("robust", "s0", "s1"):
+        out = _cli("check", tmp_path / "counted.json", 'P=? [ F<=3 "Fail" ]', "--controller", tmp_path / "v.json",
+                   "--initial", initial, "--json", "--episodes", 300, cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+        runs[initial] = json.loads(out.stdout)["properties"][0]
+    robust = runs["robust"]
+    d = robust["details"]
+    assert d["initial"]["kind"] == "robust" and d["initial_delta"] > 0
+    assert robust["confidence"] == pytest.approx(1 - d["initial_delta"] - d["check_delta"])
+    # the set holds both corners' exact sides
+    for corner in ("s0", "s1"):
+        exact_side = "lower" if runs[corner]["details"]["certificate"]["bound_side"] == "upper" else "upper"
+        assert (robust["lower"] <= runs[corner]["lower"] + 1e-12) if exact_side == "lower" \
+            else (runs[corner]["upper"] <= robust["upper"] + 1e-12)

@@ -9,6 +9,7 @@ models sampled inside the intervals give a rate that must lie in the bracket up 
 from __future__ import annotations
 
 import copy
+import itertools
 from dataclasses import replace
 from pathlib import Path
 
@@ -335,13 +336,42 @@ def test_stated_initial_belief_is_where_the_world_starts():
     assert mixed.details["certificate"]["model_sha256"] == spec.model_sha256
 
 
-def test_robust_initial_belief_is_refused_with_a_controller(paper_pomdp):
-    from pctl_varpomdp.errors import CheckError
+@pytest.mark.parametrize("fixture", ["paper_mdp", "paper_pomdp"])
+def test_robust_initial_belief_covers_every_b0_of_the_set(fixture, request):
+    """`--initial robust`: the bracket holds at every b0 of the confidence set (the value is linear in the
+    world's b0: checked at the set's corners against the controller's bracket there, which is exact for
+    the fully observable scheduler) and the set's delta is added to the confidence."""
+    from pctl_varpomdp.checking import initial
 
-    model = replace(paper_pomdp, metadata={"initial_counts": [3, 1, 0][:paper_pomdp.num_states]})
-    spec = synthesize(model, 'Pmax=? [ F<=3 "Fail" ]', episodes=200).spec
-    with pytest.raises(CheckError, match="'robust' is not supported with a controller"):
-        check_controller(model, spec, 'P=? [ F<=3 "Fail" ]', initial="robust", episodes=200)
+    model = request.getfixturevalue(fixture)
+    model = replace(model, metadata={"initial_counts": [6, 3, 1]})
+    prop = 'P=? [ F<=3 "Fail" ]'
+    spec = synthesize(model, 'Pmax=? [ F<=3 "Fail" ]', episodes=400).spec
+    res = check_controller(model, spec, prop, initial="robust", episodes=400)
+    cond = initial.resolve(model, "robust")
+    assert res.details["initial"]["kind"] == "robust" and res.details["initial_delta"] == cond.delta > 0
+    assert res.confidence == pytest.approx(1.0 - cond.delta - res.details["check_delta"])
+    # vertices of the set: the slack above the lower ends filled up to the upper ends in each order
+    corners = []
+    for order in itertools.permutations(range(3)):
+        b, slack = cond.lower.copy(), 1.0 - cond.lower.sum()
+        for s in order:
+            add = min(slack, cond.upper[s] - b[s])
+            b[s] += add
+            slack -= add
+        corners.append(b / b.sum())
+    for b in corners:
+        at = check_controller(model, spec, prop, initial=dict(zip(model.states, b)), episodes=400)
+        if at.details["certificate"]["exact"]:
+            assert res.lower - 1e-12 <= at.lower and at.upper <= res.upper + 1e-12
+        else:   # statistical sides (other streams, delta / K): only the exact side must be inside
+            assert (res.lower - 1e-12 <= at.lower) if at.details["certificate"]["bound_side"] == "upper" \
+                else (at.upper <= res.upper + 1e-12)
+    if fixture == "paper_mdp":   # exact: the bracket is attained at the set's worst points
+        per = [check_controller(model, spec, prop, initial=s) for s in model.states]
+        lo = initial.extreme(cond, np.array([r.lower for r in per]), best=False)
+        hi = initial.extreme(cond, np.array([r.upper for r in per]), best=True)
+        assert (res.lower, res.upper) == pytest.approx((lo, hi), abs=1e-12)
 
 
 def test_runtime_episodes_start_from_the_stated_initial_belief(monkeypatch):
