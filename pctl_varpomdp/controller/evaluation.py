@@ -16,6 +16,10 @@ value ``P(phi1 U<=k phi2)`` of the controller is bracketed by:
   robust_policy`); the other side is the exact fully observable bound of the model, which no
   observation-based policy can pass.
 
+The world starts from ``check``'s initial condition (``--initial``: the model's b0, a stated one, or
+every b0 of a confidence set, :func:`_over_the_set`); the controller's filter from its own b0, as
+deployed.  Mass entering the until's yes / no is decided there, whatever the controller does next.
+
 A controller of horizon k on an until with a longer (or no) step bound plays k steps and stops:
 the bracket is then [P(yes within k), P(yes within k) + P(undecided at k)], whatever comes after.
 """
