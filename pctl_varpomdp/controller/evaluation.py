@@ -319,10 +319,11 @@ def _split(filt: DiscreteFilter, decided, pred: np.ndarray, world: np.ndarray, O
 
 def _merge(B: np.ndarray, W: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Merge nodes of equal belief and last observation (the controller's future depends on these only:
-    the observation restricts its next action to the ones it enables), summing weights."""
+    the observation restricts its next action to the ones it enables), summing weights.  Only bit-equal
+    beliefs merge: two that agree to 12 decimals can still make the controller act differently."""
     if B.shape[0] <= 1:
         return B, W, z
-    key = np.column_stack([np.round(B, 12), z])
+    key = np.column_stack([B, z])
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
     order = np.argsort(inverse, kind="stable")

@@ -100,3 +100,18 @@ def test_var_controllers_round_trip_and_their_runtime_stays_in_the_certificate(t
                              until_query(model, prop, require_optimum=True), n) / n
     slack = 5 * np.sqrt(0.25 / n)
     assert cert.lower - slack <= rate <= cert.upper + slack
+
+
+def test_product_nodes_merge_only_bit_equal_beliefs():
+    # beliefs equal to 12 decimals may still lead the controller to different actions (a tie broken
+    # by 1e-13), so the exact product must keep them apart; bit-equal ones share a node
+    from pctl_varpomdp.controller.evaluation import _merge
+
+    b = np.array([0.5, 0.5, 0.0])
+    near = np.array([0.5 + 1e-13, 0.5 - 1e-13, 0.0])
+    B = np.stack([b, near, b.copy()])
+    W = np.array([[0.1, 0.0, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, 0.3]])
+    Bm, Wm, zm = _merge(B, W, np.zeros(3, np.int64))
+    assert Bm.shape[0] == 2 and np.isclose(Wm.sum(), 0.6)
+    merged = Wm[np.flatnonzero((Bm == b).all(1))[0]]
+    assert np.array_equal(merged, W[0] + W[2])
