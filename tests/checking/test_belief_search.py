@@ -179,3 +179,43 @@ def test_memory_limit_stops_with_a_wider_sound_bracket_and_a_note():
     assert tight.error is None
     assert tight.lower <= full.lower + 1e-9 and full.upper <= tight.upper + 1e-9
     assert any("memory limit" in n for n in tight.notes)
+
+
+MAZE = Path(__file__).parent / "storm_pomdp" / "maze_concise.drn"
+
+
+def test_ctrl_c_before_the_first_graph_solve_returns_the_trials_bracket(monkeypatch):
+    """The root bracket is offered after every trial, not only by a graph solve (which can come
+    late: after the memoryless ascent and the first grid phase)."""
+    from pctl_varpomdp.checking.interrupt import CheckInterrupted
+
+    def solve(self, *args, **kwargs):
+        raise KeyboardInterrupt              # Ctrl-C before any graph solve has run
+
+    monkeypatch.setattr(search.BeliefSearch, "solve", solve)
+    with pytest.raises(CheckInterrupted) as stop:
+        check(load_model(MAZE), 'Pmax=? [ !"bad" U "goal" ]', time_limit=20)
+    res = stop.value.results[-1]
+    assert res.interrupted
+    assert res.lower <= 0.914883 <= res.upper        # the converged value (Storm: 0.9148837)
+    assert res.upper - res.lower < 0.1
+
+
+def test_sigint_mid_search_prints_the_bracket_so_far():
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MAZE),
+                          'Pmax=? [ !"bad" U<=100 "goal" ]', "--time-limit", "60", "--json", "--quiet"],
+                         stdout=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(4.0)
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 130
+    prop = json.loads(out)["properties"][0]
+    assert prop["interrupted"]
+    assert prop["upper"] - prop["lower"] < 0.5

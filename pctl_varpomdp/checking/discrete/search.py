@@ -612,6 +612,7 @@ class BeliefSearch:
             qU, qL = self._backup(n)
             self._alpha_backup(n, qU, qL)
         self.trials += 1
+        self._offer()
 
     def _expand_best(self, count: int) -> None:
         """Expand up to ``count`` unexplored nodes with the largest (path probability) x (gap):
@@ -642,8 +643,14 @@ class BeliefSearch:
         self.U.data[:N] = np.minimum(self.U.data[:N], up.upper[:N])
         self.L.data[:N] = np.minimum(self.U.data[:N], np.maximum(self.L.data[:N], lo.lower[:N]))
         self.solves += 1
+        self._offer()
+
+    def _offer(self) -> None:
+        """Offer the root bracket for a Ctrl-C (checking/interrupt.py): it is sound after every
+        backup, so it is offered after every trial, grid phase and solve (the first solve can
+        come only after a long memoryless ascent and grid phase)."""
         lo_side, up_side = self.offer_sides
-        if lo_side or up_side:      # the bracket so far, for a Ctrl-C (checking/interrupt.py)
+        if lo_side or up_side:
             low, high = outward(self.L.data[0], self.U.data[0], self.rounding())
             interrupt.offer(low if lo_side else 0.0, high if up_side else 1.0,
                             f"belief search interrupted after {self.trials} trials and {self.solves} graph solves")
@@ -676,6 +683,7 @@ class BeliefSearch:
                 if int(self.nk.data[n]) != 0:
                     self.U.data[n] = min(self.U.data[n], self.grid.bound(self.nidx[n], self.np_[n]))
             self._backup(0)
+            self._offer()
 
     def run(self) -> SearchResult:
         t0 = self.t0
@@ -684,6 +692,7 @@ class BeliefSearch:
         deadline = t0 + (1.0 - SOLVE_SHARE) * b.time_limit
         mem_bytes = b.memory_limit * 2 ** 20
         grid_at = t0 + 0.15 * b.time_limit     # trials alone first: many models need no grid
+        self._offer()        # the memoryless policies' and corners' bracket, before the first grid phase
         stopped = "converged"
         solve_every = 1.0
         next_solve = time.monotonic() + solve_every
