@@ -219,3 +219,18 @@ def test_sigint_mid_search_prints_the_bracket_so_far():
     prop = json.loads(out)["properties"][0]
     assert prop["interrupted"]
     assert prop["upper"] - prop["lower"] < 0.5
+
+
+def test_target_width_only_stops_the_search():
+    """A target width must not change how the search refines (it once made the trials shallow:
+    5 alpha vectors and width 0.016 at the time limit on this model, which converges without it)."""
+    model = load_model(MAZE)
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], None, maximize=True)
+    runs = {w: search.BeliefSearch(model, part, None, search.Budget(time_limit=6.0, target_width=w)).run()
+            for w in (0.0, 0.01)}
+    plain, wide = runs[0.0], runs[0.01]
+    assert plain.upper - plain.lower <= 0.01          # the default run gets there within the budget
+    assert wide.stopped == "target width reached"
+    assert wide.upper - wide.lower <= 0.01
+    assert wide.seconds <= plain.seconds
+    assert wide.lower - 1e-9 <= plain.upper and plain.lower - 1e-9 <= wide.upper

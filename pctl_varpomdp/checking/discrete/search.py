@@ -715,7 +715,7 @@ class BeliefSearch:
                 self._grid_phase(now + 0.25 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
                 continue
             nodes_before, gap_before = len(self.nidx), self.gap()
-            self._trial(max(b.target_width * 0.25, scale * gap, 1e-13), max_depth)
+            self._trial(max(scale * gap, 1e-13), max_depth)
             # no new belief and the root gap no narrower (beyond rounding creep of backups on loops)
             stuck = len(self.nidx) == nodes_before and gap_before - self.gap() <= max(EXACT * 1e-3, 1e-9 * gap_before)
             if stuck:
