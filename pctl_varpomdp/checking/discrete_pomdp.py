@@ -74,7 +74,9 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
     lo, hi = outward(lower, max(upper, lower), sum(r.rounding for r in results))
     for r in results:
         notes.append(_describe(r))
-    bracket = Bracket(lo, hi, 0.5 * (lo + hi))
+    # the estimate is the value the best plan found is certified to achieve (docs/guarantees.md):
+    # the lower side of Pmax, the upper side of Pmin; never the midpoint, which no policy need attain
+    bracket = Bracket(lo, hi, lo if maximize else hi)
     details = {
         "engine": "belief-search", "stopped": [r.stopped for r in results], "nodes": sum(r.nodes for r in results),
         "expanded": sum(r.expanded for r in results), "trials": sum(r.trials for r in results),

@@ -234,3 +234,12 @@ def test_target_width_only_stops_the_search():
     assert wide.upper - wide.lower <= 0.01
     assert wide.seconds <= plain.seconds
     assert wide.lower - 1e-9 <= plain.upper and plain.lower - 1e-9 <= wide.upper
+
+
+@pytest.mark.parametrize("quantity", ["Pmax", "Pmin"])
+def test_estimate_is_the_plan_side_not_the_midpoint(quantity):
+    """docs/guarantees.md: ``estimate`` is the value of the best policy found, here the certified
+    value of the best plan (the lower side of Pmax, the upper side of Pmin)."""
+    res = check(load_model(MAZE), f'{quantity}=? [ !"bad" U<=100 "goal" ]', time_limit=0.05)
+    assert res.upper - res.lower > 1e-6              # not converged: the midpoint would differ
+    assert res.estimate == (res.lower if quantity == "Pmax" else res.upper)
