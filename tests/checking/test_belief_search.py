@@ -243,3 +243,19 @@ def test_estimate_is_the_plan_side_not_the_midpoint(quantity):
     res = check(load_model(MAZE), f'{quantity}=? [ !"bad" U<=100 "goal" ]', time_limit=0.05)
     assert res.upper - res.lower > 1e-6              # not converged: the midpoint would differ
     assert res.estimate == (res.lower if quantity == "Pmax" else res.upper)
+
+
+def test_pmin_seeded_with_a_plan_that_surely_avoids():
+    """Waiting keeps the hidden state in {s0, s1} forever, but the beliefs never repeat, so no
+    explored graph closes: only the sure-avoidance plan (search._sure_avoidance) certifies Pmin = 0."""
+    T = np.zeros((2, 3, 3))
+    T[0, 0, :2], T[0, 1, :2], T[0, 2, 2] = (0.5, 0.5), (0.1, 0.9), 1.0      # wait
+    T[1, :, 2] = 1.0                                                           # go: reach the goal
+    O = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    en = np.ones((3, 2), bool)
+    yes, no = np.array([False, False, True]), np.zeros(3, bool)
+    model = _model(T, O, en, np.array([0.3, 0.7, 0.0]), yes, no)
+    r = _search(model, None, maximize=False, seconds=1.0)
+    assert r.lower <= 0.0 <= r.upper <= 1e-9
+    res = check(model, 'Pmax=? [ G !"goal" ]', time_limit=1.0)
+    assert res.lower >= 1.0 - 1e-9 and res.estimate == res.lower

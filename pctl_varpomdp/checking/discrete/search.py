@@ -277,6 +277,8 @@ class BeliefSearch:
         cap = int(min(4096, max(16, budget.memory_limit * 2 ** 20 * 0.15 / (8 * S))))
         self.alphas = _Alphas(S, cap, maximize)
         self._memoryless()
+        if not maximize:
+            self._sure_avoidance()
         self.dense = np.zeros(S)
         self.grid = None
         self.grid_resolution = 0
@@ -524,6 +526,56 @@ class BeliefSearch:
                 v = np.where(m.yes, 1.0, np.where(m.maybe, chain @ v, 0.0))
                 if j in marks:
                     self.alphas.add(np.where(m.maybe, v, 0.0), -1, j)
+
+    def _sure_avoidance(self) -> None:
+        """Vectors of plans that surely avoid ``yes`` (Pmin only): on the support graph (a node is
+        the set of undecided states a belief can be on, an edge an action and an observation) the
+        greatest set of supports with an action that moves no mass into ``yes`` and leads only to
+        supports of the set.  Playing that plan as if the belief's support were ``B`` reaches ``yes``
+        only from states outside ``B``, so ``1 - 1_B`` (with 1 on ``yes``) is the vector of a real
+        plan.  Needs observations that fix the enabled actions (deterministic observations), as a
+        plan cannot otherwise track its action set; explores supports reachable from the initial
+        ones for up to twice MEMORYLESS_SHARE of the time limit (an unexplored support counts as
+        lost, so a cut-short exploration can lose everything)."""
+        m = self.m
+        allowed = self.model.observation_enabled
+        if not m.deterministic or not np.array_equal(m.enabled, allowed[m.obs_of]):
+            return
+        deadline = time.monotonic() + 2 * MEMORYLESS_SHARE * self.budget.time_limit
+        idx0 = np.flatnonzero(m.b0 > 0)
+        keys: dict[bytes, int] = {}
+        supports: list[np.ndarray] = []
+        todo: list[int] = []
+
+        def node(idx: np.ndarray) -> int:
+            n = keys.setdefault(idx.tobytes(), len(supports))
+            if n == len(supports):
+                supports.append(idx)
+                todo.append(n)
+            return n
+
+        roots = [node(g[1]) for g in m.split(np.zeros(idx0.size, np.int64), idx0, m.b0[idx0], 1)[0]]
+        moves: dict[int, list[tuple[int, list[int]]]] = {}   # support -> [(action, child supports)]
+        while todo and time.monotonic() < deadline and len(supports) < 20_000:
+            n = todo.pop()
+            idx = supports[n]
+            acts, r, _, groups = m.successors(idx, np.full(idx.size, 1.0 / idx.size))
+            moves[n] = [(int(a), [node(g[1]) for g in groups[i]]) for i, a in enumerate(acts) if r[i] == 0.0]
+        win = set(moves)                      # unexplored supports lose
+        changed = True
+        while changed:
+            changed = False
+            for n in list(win):
+                if not any(all(c in win for c in kids) for _, kids in moves[n]):
+                    win.discard(n)
+                    changed = True
+        # one vector per winning support, the initial ones first (the alpha store is bounded)
+        order = [n for n in roots if n in win] + sorted(win.difference(roots))
+        for n in order[:64]:
+            a = next(a for a, kids in moves[n] if all(c in win for c in kids))
+            alpha = np.where(m.no, 0.0, 1.0)
+            alpha[supports[n]] = 0.0
+            self.alphas.add(np.where(m.maybe, alpha, 0.0), a, UNBOUNDED)
 
     def _policy_score(self, choice: np.ndarray) -> float:
         """Value at the initial belief of the memoryless policy ``choice`` (Z,), to be maximised
