@@ -555,24 +555,32 @@ class BeliefSearch:
             return n
 
         roots = [node(g[1]) for g in m.split(np.zeros(idx0.size, np.int64), idx0, m.b0[idx0], 1)[0]]
-        moves: dict[int, list[tuple[int, list[int]]]] = {}   # support -> [(action, child supports)]
+        pair_src, pair_act, edge_pair, edge_dst = [], [], [], []   # (support, action moving nothing into yes)
         while todo and time.monotonic() < deadline and len(supports) < 20_000:
             n = todo.pop()
             idx = supports[n]
             acts, r, _, groups = m.successors(idx, np.full(idx.size, 1.0 / idx.size))
-            moves[n] = [(int(a), [node(g[1]) for g in groups[i]]) for i, a in enumerate(acts) if r[i] == 0.0]
-        win = set(moves)                      # unexplored supports lose
-        changed = True
-        while changed:
-            changed = False
-            for n in list(win):
-                if not any(all(c in win for c in kids) for _, kids in moves[n]):
-                    win.discard(n)
-                    changed = True
+            for i in np.flatnonzero(r == 0.0).tolist():
+                edge_dst += [node(g[1]) for g in groups[i]]
+                edge_pair += [len(pair_src)] * len(groups[i])
+                pair_src.append(n)
+                pair_act.append(int(acts[i]))
+        N = len(supports)
+        pair_src, pair_act = np.array(pair_src, np.int64), np.array(pair_act, np.int64)
+        edge_pair, edge_dst = np.array(edge_pair, np.int64), np.array(edge_dst, np.int64)
+        win = np.zeros(N, bool)
+        win[np.unique(pair_src)] = True          # a support left unexplored (or without a safe action) loses
+        while True:
+            bad = np.bincount(edge_pair, weights=(~win[edge_dst]).astype(float), minlength=pair_src.size) > 0
+            keep = np.zeros(N, bool)
+            keep[pair_src[~bad & win[pair_src]]] = True
+            if np.array_equal(keep, win):
+                break
+            win = keep
         # one vector per winning support, the initial ones first (the alpha store is bounded)
-        order = [n for n in roots if n in win] + sorted(win.difference(roots))
+        order = [n for n in dict.fromkeys(roots) if win[n]] + [n for n in np.flatnonzero(win).tolist() if n not in roots]
         for n in order[:64]:
-            a = next(a for a, kids in moves[n] if all(c in win for c in kids))
+            a = int(pair_act[np.flatnonzero((pair_src == n) & ~bad)[0]])
             alpha = np.where(m.no, 0.0, 1.0)
             alpha[supports[n]] = 0.0
             self.alphas.add(np.where(m.maybe, alpha, 0.0), a, UNBOUNDED)
