@@ -277,6 +277,8 @@ class BeliefSearch:
         cap = int(min(4096, max(16, budget.memory_limit * 2 ** 20 * 0.15 / (8 * S))))
         self.alphas = _Alphas(S, cap, maximize)
         self._memoryless()
+        if not maximize:
+            self._sure_avoidance()
         self.dense = np.zeros(S)
         self.grid = None
         self.grid_resolution = 0
@@ -525,6 +527,64 @@ class BeliefSearch:
                 if j in marks:
                     self.alphas.add(np.where(m.maybe, v, 0.0), -1, j)
 
+    def _sure_avoidance(self) -> None:
+        """Vectors of plans that surely avoid ``yes`` (Pmin only): on the support graph (a node is
+        the set of undecided states a belief can be on, an edge an action and an observation) the
+        greatest set of supports with an action that moves no mass into ``yes`` and leads only to
+        supports of the set.  Playing that plan as if the belief's support were ``B`` reaches ``yes``
+        only from states outside ``B``, so ``1 - 1_B`` (with 1 on ``yes``) is the vector of a real
+        plan.  Needs observations that fix the enabled actions (deterministic observations), as a
+        plan cannot otherwise track its action set; explores supports reachable from the initial
+        ones for up to twice MEMORYLESS_SHARE of the time limit (an unexplored support counts as
+        lost, so a cut-short exploration can lose everything)."""
+        m = self.m
+        allowed = self.model.observation_enabled
+        if not m.deterministic or not np.array_equal(m.enabled, allowed[m.obs_of]):
+            return
+        deadline = time.monotonic() + 2 * MEMORYLESS_SHARE * self.budget.time_limit
+        idx0 = np.flatnonzero(m.b0 > 0)
+        keys: dict[bytes, int] = {}
+        supports: list[np.ndarray] = []
+        todo: list[int] = []
+
+        def node(idx: np.ndarray) -> int:
+            n = keys.setdefault(idx.tobytes(), len(supports))
+            if n == len(supports):
+                supports.append(idx)
+                todo.append(n)
+            return n
+
+        roots = [node(g[1]) for g in m.split(np.zeros(idx0.size, np.int64), idx0, m.b0[idx0], 1)[0]]
+        pair_src, pair_act, edge_pair, edge_dst = [], [], [], []   # (support, action moving nothing into yes)
+        while todo and time.monotonic() < deadline and len(supports) < 20_000:
+            n = todo.pop()
+            idx = supports[n]
+            acts, r, _, groups = m.successors(idx, np.full(idx.size, 1.0 / idx.size))
+            for i in np.flatnonzero(r == 0.0).tolist():
+                edge_dst += [node(g[1]) for g in groups[i]]
+                edge_pair += [len(pair_src)] * len(groups[i])
+                pair_src.append(n)
+                pair_act.append(int(acts[i]))
+        N = len(supports)
+        pair_src, pair_act = np.array(pair_src, np.int64), np.array(pair_act, np.int64)
+        edge_pair, edge_dst = np.array(edge_pair, np.int64), np.array(edge_dst, np.int64)
+        win = np.zeros(N, bool)
+        win[np.unique(pair_src)] = True          # a support left unexplored (or without a safe action) loses
+        while True:
+            bad = np.bincount(edge_pair, weights=(~win[edge_dst]).astype(float), minlength=pair_src.size) > 0
+            keep = np.zeros(N, bool)
+            keep[pair_src[~bad & win[pair_src]]] = True
+            if np.array_equal(keep, win):
+                break
+            win = keep
+        # one vector per winning support, the initial ones first (the alpha store is bounded)
+        order = [n for n in dict.fromkeys(roots) if win[n]] + [n for n in np.flatnonzero(win).tolist() if n not in roots]
+        for n in order[:64]:
+            a = int(pair_act[np.flatnonzero((pair_src == n) & ~bad)[0]])
+            alpha = np.where(m.no, 0.0, 1.0)
+            alpha[supports[n]] = 0.0
+            self.alphas.add(np.where(m.maybe, alpha, 0.0), a, UNBOUNDED)
+
     def _policy_score(self, choice: np.ndarray) -> float:
         """Value at the initial belief of the memoryless policy ``choice`` (Z,), to be maximised
         (``-value`` for Pmin); only a guide for :meth:`_ascend`, the vectors are certified apart."""
@@ -612,6 +672,7 @@ class BeliefSearch:
             qU, qL = self._backup(n)
             self._alpha_backup(n, qU, qL)
         self.trials += 1
+        self._offer()
 
     def _expand_best(self, count: int) -> None:
         """Expand up to ``count`` unexplored nodes with the largest (path probability) x (gap):
@@ -642,8 +703,14 @@ class BeliefSearch:
         self.U.data[:N] = np.minimum(self.U.data[:N], up.upper[:N])
         self.L.data[:N] = np.minimum(self.U.data[:N], np.maximum(self.L.data[:N], lo.lower[:N]))
         self.solves += 1
+        self._offer()
+
+    def _offer(self) -> None:
+        """Offer the root bracket for a Ctrl-C (checking/interrupt.py): it is sound after every
+        backup, so it is offered after every trial, grid phase and solve (the first solve can
+        come only after a long memoryless ascent and grid phase)."""
         lo_side, up_side = self.offer_sides
-        if lo_side or up_side:      # the bracket so far, for a Ctrl-C (checking/interrupt.py)
+        if lo_side or up_side:
             low, high = outward(self.L.data[0], self.U.data[0], self.rounding())
             interrupt.offer(low if lo_side else 0.0, high if up_side else 1.0,
                             f"belief search interrupted after {self.trials} trials and {self.solves} graph solves")
@@ -676,6 +743,7 @@ class BeliefSearch:
                 if int(self.nk.data[n]) != 0:
                     self.U.data[n] = min(self.U.data[n], self.grid.bound(self.nidx[n], self.np_[n]))
             self._backup(0)
+            self._offer()
 
     def run(self) -> SearchResult:
         t0 = self.t0
@@ -684,6 +752,7 @@ class BeliefSearch:
         deadline = t0 + (1.0 - SOLVE_SHARE) * b.time_limit
         mem_bytes = b.memory_limit * 2 ** 20
         grid_at = t0 + 0.15 * b.time_limit     # trials alone first: many models need no grid
+        self._offer()        # the memoryless policies' and corners' bracket, before the first grid phase
         stopped = "converged"
         solve_every = 1.0
         next_solve = time.monotonic() + solve_every
@@ -706,7 +775,7 @@ class BeliefSearch:
                 self._grid_phase(now + 0.25 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
                 continue
             nodes_before, gap_before = len(self.nidx), self.gap()
-            self._trial(max(b.target_width * 0.25, scale * gap, 1e-13), max_depth)
+            self._trial(max(scale * gap, 1e-13), max_depth)
             # no new belief and the root gap no narrower (beyond rounding creep of backups on loops)
             stuck = len(self.nidx) == nodes_before and gap_before - self.gap() <= max(EXACT * 1e-3, 1e-9 * gap_before)
             if stuck:
