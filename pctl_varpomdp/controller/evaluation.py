@@ -481,7 +481,8 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     return Certificate(property=query.text, model_sha256=sha, lower=float(lo), upper=float(hi),
                        bound_side=side, exact=exact, method=method, confidence=1.0 - model_delta - check_delta,
                        check_delta=check_delta, model_delta=model_delta, episodes=episodes, successes=successes,
-                       value=value, conditional_on=_conditions(spec, model, stated), notes=tuple(notes),
+                       value=None if value is None else float(np.clip(value, lo, hi)),   # no 1 + 2e-16
+                       conditional_on=_conditions(spec, model, stated), notes=tuple(notes),
                        runtime_episodes=opts.episodes if spec.kind == "var" else 0, runtime_successes=runtime)
 
 

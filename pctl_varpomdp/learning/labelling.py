@@ -105,13 +105,17 @@ def mode_descriptions(model) -> list[str]:
 
 def parse_assignments(items: Sequence[str], option: str) -> list[tuple[str, str]]:
     """``["m3=jump", ...]`` -> ``[("m3", "jump"), ...]``; DataError naming ``option`` otherwise."""
-    out = []
+    out: dict[str, str] = {}
     for item in items:
         key, sep, value = str(item).partition("=")
         if not sep or not key.strip() or not value.strip():
             raise DataError(f"{option} {item!r}: expected NAME=VALUE (e.g. {option} m3=jump)")
-        out.append((key.strip(), value.strip()))
-    return out
+        key, value = key.strip(), value.strip()
+        if key in out:   # a later one silently winning would hide a typo
+            raise DataError(f"{option} {key}={out[key]} and {option} {key}={value}: {key!r} is given twice; "
+                            f"give it once")
+        out[key] = value
+    return list(out.items())
 
 
 __all__ = ["RESERVED_NAMES", "check_name", "mode_index", "relabel", "parse_assignments", "mode_descriptions"]

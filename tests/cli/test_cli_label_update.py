@@ -169,3 +169,12 @@ def test_check_initial_from_the_command_line(learned):
     assert "initial belief stated as an assumption: m0=1" in stated.stdout, stated.stdout
     bad = _cli("check", "off.json", prop, "--initial", "m0=0.5", cwd=learned)
     assert bad.returncode == 2 and "sum to 0.5" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("option", ["--label", "--mode"])
+def test_an_option_given_twice_for_the_same_name_is_refused(run_cli, tmp_path, option):
+    model = tmp_path / "m.json"
+    model.write_text((Path(__file__).resolve().parents[2] / "specs" / "paper-example.json").read_text())
+    values = ["x=s0", "x=s1"] if option == "--label" else ["s0=a", "s0=b"]
+    proc = run_cli("label", str(model), option, values[0], option, values[1], "--out", str(tmp_path / "l.json"))
+    assert proc.returncode == 2 and "given twice" in proc.stderr and not (tmp_path / "l.json").exists()

@@ -71,6 +71,7 @@ def test_discrete_certificate_contains_the_brute_force_value_and_is_the_checkers
     value = _brute_force(model, Controller(res.spec), part.yes, part.no, q.horizon, "discrete")
     assert cert.lower <= value <= cert.upper
     assert cert.upper - cert.lower < 1e-9
+    assert cert.lower <= cert.value <= cert.upper          # the file's value is inside its own bracket
     printed = check(model, prop)
     assert cert.bound == pytest.approx(printed.lower if q.maximize else printed.upper, abs=1e-9)
 
