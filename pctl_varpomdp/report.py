@@ -42,7 +42,8 @@ def model_summary(model) -> str:
     kind = "fully observable" if model.is_fully_observable else "partially observable"
     if model.is_interval:
         kind += ", interval"
-    return f"{model.num_states} states, {model.num_actions} actions, {kind}"
+    actions = "1 action" if model.num_actions == 1 else f"{model.num_actions} actions"
+    return f"{model.num_states} states, {actions}, {kind}"
 
 
 def model_lines(model, results: Sequence[CheckResult]) -> list[str]:
