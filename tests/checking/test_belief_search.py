@@ -179,3 +179,83 @@ def test_memory_limit_stops_with_a_wider_sound_bracket_and_a_note():
     assert tight.error is None
     assert tight.lower <= full.lower + 1e-9 and full.upper <= tight.upper + 1e-9
     assert any("memory limit" in n for n in tight.notes)
+
+
+MAZE = Path(__file__).parent / "storm_pomdp" / "maze_concise.drn"
+
+
+def test_ctrl_c_before_the_first_graph_solve_returns_the_trials_bracket(monkeypatch):
+    """The root bracket is offered after every trial, not only by a graph solve (which can come
+    late: after the memoryless ascent and the first grid phase)."""
+    from pctl_varpomdp.checking.interrupt import CheckInterrupted
+
+    def solve(self, *args, **kwargs):
+        raise KeyboardInterrupt              # Ctrl-C before any graph solve has run
+
+    monkeypatch.setattr(search.BeliefSearch, "solve", solve)
+    with pytest.raises(CheckInterrupted) as stop:
+        check(load_model(MAZE), 'Pmax=? [ !"bad" U "goal" ]', time_limit=20)
+    res = stop.value.results[-1]
+    assert res.interrupted
+    assert res.lower <= 0.914883 <= res.upper        # the converged value (Storm: 0.9148837)
+    assert res.upper - res.lower < 0.1
+
+
+def test_sigint_mid_search_prints_the_bracket_so_far():
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MAZE),
+                          'Pmax=? [ !"bad" U<=100 "goal" ]', "--time-limit", "60", "--json", "--quiet"],
+                         stdout=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(4.0)
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 130
+    prop = json.loads(out)["properties"][0]
+    assert prop["interrupted"]
+    assert prop["upper"] - prop["lower"] < 0.5
+
+
+def test_target_width_only_stops_the_search():
+    """A target width must not change how the search refines (it once made the trials shallow:
+    5 alpha vectors and width 0.016 at the time limit on this model, which converges without it)."""
+    model = load_model(MAZE)
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], None, maximize=True)
+    runs = {w: search.BeliefSearch(model, part, None, search.Budget(time_limit=6.0, target_width=w)).run()
+            for w in (0.0, 0.01)}
+    plain, wide = runs[0.0], runs[0.01]
+    assert plain.upper - plain.lower <= 0.01          # the default run gets there within the budget
+    assert wide.stopped == "target width reached"
+    assert wide.upper - wide.lower <= 0.01
+    assert wide.seconds <= plain.seconds
+    assert wide.lower - 1e-9 <= plain.upper and plain.lower - 1e-9 <= wide.upper
+
+
+@pytest.mark.parametrize("quantity", ["Pmax", "Pmin"])
+def test_estimate_is_the_plan_side_not_the_midpoint(quantity):
+    """docs/guarantees.md: ``estimate`` is the value of the best policy found, here the certified
+    value of the best plan (the lower side of Pmax, the upper side of Pmin)."""
+    res = check(load_model(MAZE), f'{quantity}=? [ !"bad" U<=100 "goal" ]', time_limit=0.05)
+    assert res.upper - res.lower > 1e-6              # not converged: the midpoint would differ
+    assert res.estimate == (res.lower if quantity == "Pmax" else res.upper)
+
+
+def test_pmin_seeded_with_a_plan_that_surely_avoids():
+    """Waiting keeps the hidden state in {s0, s1} forever, but the beliefs never repeat, so no
+    explored graph closes: only the sure-avoidance plan (search._sure_avoidance) certifies Pmin = 0."""
+    T = np.zeros((2, 3, 3))
+    T[0, 0, :2], T[0, 1, :2], T[0, 2, 2] = (0.5, 0.5), (0.1, 0.9), 1.0      # wait
+    T[1, :, 2] = 1.0                                                           # go: reach the goal
+    O = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    en = np.ones((3, 2), bool)
+    yes, no = np.array([False, False, True]), np.zeros(3, bool)
+    model = _model(T, O, en, np.array([0.3, 0.7, 0.0]), yes, no)
+    r = _search(model, None, maximize=False, seconds=1.0)
+    assert r.lower <= 0.0 <= r.upper <= 1e-9
+    res = check(model, 'Pmax=? [ G !"goal" ]', time_limit=1.0)
+    assert res.lower >= 1.0 - 1e-9 and res.estimate == res.lower
