@@ -194,10 +194,14 @@ def load_for_model(model: VarPomdp, paths: Sequence[str], *, action_column=None,
     actions mapped onto the model's action names; ``set_aside`` columns (by name) are not observations
     (see :func:`load_demonstrations`).  Every mismatch is a DataError naming file and line."""
     obs = _observations(model)
-    demos = load_demonstrations(paths, order=obs.order, action_column=action_column, drop_constant=False,
-                                set_aside=set_aside)
     channels = model.metadata.get("channels")
     named = isinstance(channels, list) and len(channels) == obs.dim and all(isinstance(c, str) for c in channels)
+    observed = [c for c in set_aside if named and c in channels]
+    if observed:   # else the column would be set aside and then reported missing as a channel
+        raise DataError(f"column {observed[0]!r} is one of the channels the model observes ({channels}); "
+                        f"annotations must be another column (or a --truth file)")
+    demos = load_demonstrations(paths, order=obs.order, action_column=action_column, drop_constant=False,
+                                set_aside=set_aside)
     have = list(demos.channels)
     if named and not all(c.startswith("column") for c in have):
         missing = [c for c in channels if c not in have]

@@ -178,3 +178,10 @@ def test_an_option_given_twice_for_the_same_name_is_refused(run_cli, tmp_path, o
     values = ["x=s0", "x=s1"] if option == "--label" else ["s0=a", "s0=b"]
     proc = run_cli("label", str(model), option, values[0], option, values[1], "--out", str(tmp_path / "l.json"))
     assert proc.returncode == 2 and "given twice" in proc.stderr and not (tmp_path / "l.json").exists()
+
+
+def test_segment_truth_naming_an_observed_channel_says_so(learned):
+    proc = _cli("segment", "model.json", DATA[0], "--action-column", "action", "--truth", "lh_x",
+                "--out", "channel-as-truth.json", cwd=learned)
+    assert proc.returncode == 2 and "one of the channels the model observes" in proc.stderr, proc.stderr
+    assert "no channel" not in proc.stderr and not (learned / "channel-as-truth.json").exists()
