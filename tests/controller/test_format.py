@@ -11,6 +11,7 @@ import pytest
 from pctl_varpomdp import load_model
 from pctl_varpomdp.controller import synthesize, write_controller
 from pctl_varpomdp.controller.format import ControllerError, read_controller, spec_from_json
+from tests.documents import broken
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -48,16 +49,6 @@ def test_round_trip_keeps_every_field(documents, kind, tmp_path):
     assert again.certificate == spec.certificate
 
 
-def _broken(doc, path, value):
-    doc = json.loads(json.dumps(doc))
-    node = doc
-    for key in path[:-1]:
-        node = node[key]
-    if value is KeyError:
-        del node[path[-1]]
-    else:
-        node[path[-1]] = value
-    return doc
 
 
 @pytest.mark.parametrize("kind, path, value, message", [
@@ -80,7 +71,7 @@ def _broken(doc, path, value):
     ("observable", ("policy", "table"), [[99] * 5] * 3, "action indices"),
 ])
 def test_each_defect_names_its_field(documents, kind, path, value, message):
-    doc = _broken(documents[kind][1], path, value)
+    doc = broken(documents[kind][1], path, value)
     with pytest.raises(ControllerError, match=message):
         spec_from_json(doc, "c.json")
 

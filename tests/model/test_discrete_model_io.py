@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import json
 
 import numpy as np
@@ -10,6 +9,7 @@ import pytest
 
 from pctl_varpomdp.errors import ModelError
 from pctl_varpomdp.model.io import load_model, model_from_dict, model_to_dict, save_model
+from tests.documents import broken
 
 DOC = {
     "format": "var-pomdp/1",
@@ -54,16 +54,6 @@ def test_round_trip(tmp_path, suffix):
     assert model_to_dict(back) == model_to_dict(m)
 
 
-def _broken(path, value):
-    doc = copy.deepcopy(DOC)
-    node = doc
-    for key in path[:-1]:
-        node = node[key]
-    if value is KeyError:
-        del node[path[-1]]
-    else:
-        node[path[-1]] = value
-    return doc
 
 
 CASES = [
@@ -82,7 +72,7 @@ CASES = [
 
 @pytest.mark.parametrize("path,value,where,what", CASES, ids=[c[2] + ":" + c[3][:20] for c in CASES])
 def test_errors_name_the_json_path(path, value, where, what):
-    doc = _broken(path, value)
+    doc = broken(DOC, path, value)
     if path == ("enabled", "s2"):
         doc["transitions"]["b"][2] = [0.0, 0.0, 1.0]
     with pytest.raises(ModelError) as err:
