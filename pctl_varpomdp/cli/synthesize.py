@@ -22,7 +22,10 @@ def add_arguments(parser) -> None:
     opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M", help="PBVI points per stage")
     opts.add_argument("--samples", type=int, metavar="L", help="observation samples per state for PBVI")
     opts.add_argument("--time-limit", dest="time_limit", type=float, metavar="SEC",
-                      help="budget of the discrete-observation belief search (default 60)")
+                      help="budget of the discrete-observation belief search (default 60); building the "
+                           "controller after it takes at most a quarter of it more, then its exact evaluation")
+    opts.add_argument("--memory-limit", dest="memory_limit", type=float, metavar="MiB",
+                      help="peak memory of the belief search, as for `check` (default 2048)")
 
 
 def run(args) -> int:
@@ -33,7 +36,7 @@ def run(args) -> int:
     from pctl_varpomdp.serialise import check_writable
 
     settings = {k: getattr(args, k) for k in ("seed", "confidence", "episodes", "unbounded_horizon",
-                                               "belief_points", "samples", "time_limit")
+                                               "belief_points", "samples", "time_limit", "memory_limit")
                 if getattr(args, k) is not None}
     options = CheckOptions().with_(**settings)
     check_writable(args.out, "--out")
@@ -43,12 +46,14 @@ def run(args) -> int:
     c = result.spec.certificate
     print(f"checker:     [{result.checker.lower:.6g}, {result.checker.upper:.6g}]  ({result.checker_method})")
     print(f"controller:  {result.spec.kind}, {result.spec.source}, "
-          f"{f'horizon {result.spec.horizon}' if result.spec.horizon else 'memoryless, no horizon'} "
+          f"{f'horizon {result.spec.horizon}' if result.spec.horizon else 'no horizon'} "
           f"(it {'maximises' if result.spec.objective == 'max' else 'minimises'} the until of {c.property})")
     print(f"certificate: [{c.lower:.6g}, {c.upper:.6g}]  {c.bound_side} bound {c.bound:.6g}  confidence "
           f"{c.confidence:g}  ({'exact' if c.exact else 'statistical'}: {c.method})")
     if c.runtime_episodes:
         print(f"runtime:     rate {c.runtime_successes / c.runtime_episodes:.6g} over {c.runtime_episodes} "
               "episodes on the point model")
+    for note in result.notes:
+        print(f"note: {note}")
     print(f"wrote {args.out}")
     return 0

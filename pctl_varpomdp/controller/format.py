@@ -10,7 +10,12 @@ Shapes (S states, A actions, n observation dims, r AR order, Z discrete observat
 ``initial_history`` (r, n); discrete filter: ``observation_matrix`` (S, Z), ``enabled`` (S, A);
 alpha policy: ``alphas[t-1]`` (K_t, S) with ``vector_actions[t-1]`` (K_t,) for t steps to go;
 table policy (fully observable): ``table`` (k, S), row ``k - t`` the action at t steps to go;
-memoryless policy (fully observable, unbounded until): ``memoryless`` (S,) and ``horizon`` 0 (none).
+memoryless policy (fully observable, unbounded until): ``memoryless`` (S,) and ``horizon`` 0 (none);
+finite-state controller (discrete, version 2): ``fsc_actions`` (Q,), ``fsc_edges`` (E, 3) rows
+``(node, z, next node)``, ``fsc_fallback`` (Z,) the next node after z where no edge is given,
+``fsc_initial`` (Z,) the node after the initial observation; ``horizon`` 0 when it has none;
+``fsc_fallback`` is (F, Z) with ``fsc_family`` (Q,) choosing its row, ``fsc_uniform`` (Q,) bool nodes that
+draw their action uniformly among those the last observation enables.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ import numpy as np
 from pctl_varpomdp.errors import PctlVarpomdpError
 
 FORMAT = "pctl-varpomdp-controller"
-VERSION = 1
+VERSION = 2          # 2: finite-state controllers, unknown keys refused; version 1 files are still read
+READS = (1, 2)
 KINDS = ("var", "discrete", "observable")
 ROW_TOLERANCE = 1e-9
 
@@ -119,6 +125,12 @@ class ControllerSpec:
     vector_actions: tuple[np.ndarray, ...] = ()
     table: np.ndarray | None = None
     memoryless: np.ndarray | None = None  # (S,) one action per state, no horizon (``horizon`` 0)
+    fsc_actions: np.ndarray | None = None  # finite-state controller (see the module doc)
+    fsc_edges: np.ndarray | None = None
+    fsc_fallback: np.ndarray | None = None
+    fsc_family: np.ndarray | None = None
+    fsc_uniform: np.ndarray | None = None
+    fsc_initial: np.ndarray | None = None
     source: str = ""                    # which policy of the checker this is (pbvi, blind, plan, scheduler)
     certificate: Certificate | None = None
     extra: dict = field(default_factory=dict)
@@ -138,7 +150,15 @@ class ControllerSpec:
         if self.kind == "discrete":
             filt.update(observations=list(self.observation_names),
                         observation_matrix=_array_json(self.observation_matrix), enabled=self.enabled.tolist())
-        if self.memoryless is not None:
+        if self.fsc_actions is not None:
+            policy = {"type": "fsc", "rule": "play actions[node] (a node listed in uniform: a uniform draw among "
+                                             "the actions the last observation enables); after observation z move "
+                                             "to the node edges give for (node, z), else to "
+                                             "fallback[family[node]][z]; the first node is initial[z0]",
+                      "actions": self.fsc_actions.tolist(), "uniform": np.flatnonzero(self.fsc_uniform).tolist(),
+                      "edges": self.fsc_edges.tolist(), "family": self.fsc_family.tolist(),
+                      "fallback": self.fsc_fallback.tolist(), "initial": self.fsc_initial.tolist()}
+        elif self.memoryless is not None:
             policy = {"type": "memoryless", "rule": "in every step play actions[actions_of[state]]",
                       "actions_of": self.memoryless.tolist()}
         elif self.kind == "observable":
@@ -167,6 +187,13 @@ class _Reader:
 
     def fail(self, key: str, what: str) -> ControllerError:
         return ControllerError(f"controller file {self.where}: {key}: {what}")
+
+    def only(self, obj: dict, allowed, path: str = "") -> None:
+        """Refuse keys this version does not define (a misspelt or foreign field is not ignored)."""
+        extra = sorted(set(obj) - set(allowed))
+        if extra:
+            raise self.fail(f"{path}{extra[0]}", f"unknown field (known here: {', '.join(sorted(allowed))}); "
+                                                 "remove it or rewrite the file with `pctl-varpomdp synthesize`")
 
     def get(self, obj: dict, key: str, types, path: str = ""):
         name = f"{path}{key}"
@@ -228,9 +255,48 @@ def _names(reader: _Reader, obj: dict, key: str) -> tuple[str, ...]:
     return tuple(names)
 
 
-def _policy(reader: _Reader, doc: dict, kind: str, horizon: int, S: int, A: int) -> dict:
+POLICY_KEYS = {"alpha": ("select", "stages"), "table": ("table",), "memoryless": ("actions_of",),
+               "fsc": ("actions", "uniform", "edges", "family", "fallback", "initial")}
+
+
+def _fsc(reader: _Reader, pol: dict, A: int, Z: int) -> dict:
+    p = "policy."
+    acts = reader.array(pol, "actions", (None,), p, dtype=np.int64)
+    Q = acts.shape[0]
+    if Q == 0 or acts.min() < 0 or acts.max() >= A:
+        raise reader.fail(p + "actions", f"need at least one node and action indices in 0..{A - 1}")
+    edges = reader.array(pol, "edges", (None, 3), p, dtype=np.int64)
+    fallback = reader.array(pol, "fallback", (None, Z), p, dtype=np.int64)
+    family = reader.array(pol, "family", (Q,), p, dtype=np.int64)
+    initial = reader.array(pol, "initial", (Z,), p, dtype=np.int64)
+    listed = reader.array(pol, "uniform", (None,), p, dtype=np.int64)
+    if family.min() < 0 or family.max() >= fallback.shape[0]:
+        raise reader.fail(p + "family", f"rows of fallback lie in 0..{fallback.shape[0] - 1}")
+    for name, nodes in (("edges", edges[:, [0, 2]]), ("fallback", fallback), ("initial", initial),
+                        ("uniform", listed)):
+        if nodes.size and (nodes.min() < 0 or nodes.max() >= Q):
+            raise reader.fail(p + name, f"node indices must lie in 0..{Q - 1}")
+    if edges.size and (edges[:, 1].min() < 0 or edges[:, 1].max() >= Z):
+        raise reader.fail(p + "edges", f"observation indices must lie in 0..{Z - 1}")
+    if np.unique(edges[:, 0] * Z + edges[:, 1]).size != edges.shape[0]:
+        raise reader.fail(p + "edges", "two moves for the same (node, observation)")
+    uniform = np.zeros(Q, bool)
+    uniform[listed] = True
+    return {"fsc_actions": acts, "fsc_edges": edges, "fsc_fallback": fallback, "fsc_initial": initial,
+            "fsc_family": family, "fsc_uniform": uniform}
+
+
+def _policy(reader: _Reader, doc: dict, kind: str, horizon: int, S: int, A: int, Z: int, version: int) -> dict:
     pol = reader.get(doc, "policy", dict)
     ptype = reader.get(pol, "type", str, "policy.")
+    types = {"observable": ("table", "memoryless"), "var": ("alpha",),
+             "discrete": ("alpha", "fsc") if version >= 2 else ("alpha",)}[kind]
+    if ptype not in types:
+        raise reader.fail("policy.type", f"{ptype!r}; a {kind} controller of version {version} has type "
+                                         + " or ".join(repr(t) for t in types))
+    reader.only(pol, ("type", "rule") + POLICY_KEYS[ptype], "policy.")
+    if ptype == "fsc":
+        return _fsc(reader, pol, A, Z)
     if kind == "observable" and ptype == "memoryless" and horizon == 0:
         acts = reader.array(pol, "actions_of", (S,), "policy.", dtype=np.int64)
         if acts.min() < 0 or acts.max() >= A:
@@ -247,7 +313,8 @@ def _policy(reader: _Reader, doc: dict, kind: str, horizon: int, S: int, A: int)
             raise reader.fail("policy.table", f"action indices must lie in 0..{A - 1}")
         return {"table": table}
     if ptype != "alpha":
-        raise reader.fail("policy.type", f"{ptype!r}; a partially observable controller has type 'alpha'")
+        raise reader.fail("policy.type", f"{ptype!r}; a partially observable controller has type 'alpha'"
+                                         + (" (discrete ones also 'fsc', from version 2 on)" if kind == "discrete" else ""))
     select = reader.get(pol, "select", str, "policy.")
     if select not in ("max", "min"):
         raise reader.fail("policy.select", f"{select!r}; use 'max' or 'min'")
@@ -257,6 +324,8 @@ def _policy(reader: _Reader, doc: dict, kind: str, horizon: int, S: int, A: int)
     alphas, acts = [], []
     for t, stage in enumerate(stages):
         where = f"policy.stages[{t}]."
+        if isinstance(stage, dict):
+            reader.only(stage, ("steps_to_go", "alpha", "actions"), where)
         a = reader.array(stage, "alpha", (None, S), where)
         v = reader.array(stage, "actions", (a.shape[0],), where, dtype=np.int64)
         if a.shape[0] == 0 or v.min() < 0 or v.max() >= A:
@@ -266,9 +335,21 @@ def _policy(reader: _Reader, doc: dict, kind: str, horizon: int, S: int, A: int)
     return {"select": select, "alphas": tuple(alphas), "vector_actions": tuple(acts)}
 
 
+FILTER_KEYS = {"observable": ("initial_belief",),
+               "var": ("initial_belief", "transitions", "decided", "lags", "offsets", "covs", "initial_history"),
+               "discrete": ("initial_belief", "transitions", "decided", "observations", "observation_matrix",
+                            "enabled")}
+CERTIFICATE_KEYS = ("property", "model_sha256", "lower", "upper", "bound_side", "bound", "exact", "method",
+                    "confidence", "check_delta", "model_delta", "episodes", "successes", "rate", "value",
+                    "conditional_on", "notes", "checker", "runtime_episodes", "runtime_successes", "runtime_rate")
+TOP_KEYS = ("format", "version", "kind", "property", "objective", "horizon", "source", "model", "states", "actions",
+            "filter", "policy", "certificate", "extra")
+
+
 def _filter(reader: _Reader, doc: dict, kind: str, S: int, A: int) -> dict:
     filt = reader.get(doc, "filter", dict)
     p = "filter."
+    reader.only(filt, FILTER_KEYS[kind], p)
     out: dict[str, Any] = {"initial_belief": reader.array(filt, "initial_belief", (S,), p)}
     reader.stochastic(out["initial_belief"][None, :], p + "initial_belief")
     if kind == "observable":
@@ -305,6 +386,9 @@ def _certificate(reader: _Reader, doc: dict) -> Certificate | None:
     cert = doc.get("certificate")
     if cert is None:
         return None
+    if not isinstance(cert, dict):
+        raise reader.fail("certificate", "expected an object (or null)")
+    reader.only(cert, CERTIFICATE_KEYS, "certificate.")
     g = lambda k, t: reader.get(cert, k, t, "certificate.")  # noqa: E731
     num = (int, float)
     side = g("bound_side", str)
@@ -332,8 +416,10 @@ def spec_from_json(doc: Any, where: str = "<dict>") -> ControllerSpec:
         raise ControllerError(f"controller file {where}: not a controller (its \"format\" must be {FORMAT!r}); "
                               "write one with `pctl-varpomdp synthesize MODEL PROPERTY --out FILE`")
     version = doc.get("version")
-    if version != VERSION:
-        raise reader.fail("version", f"{version!r}; this pctl-varpomdp reads version {VERSION}")
+    if version not in READS or isinstance(version, bool):
+        raise reader.fail("version", f"{version!r}; this pctl-varpomdp reads versions "
+                                     f"{', '.join(map(str, READS))} (a newer file needs a newer pctl-varpomdp)")
+    reader.only(doc, TOP_KEYS)
     kind = reader.get(doc, "kind", str)
     if kind not in KINDS:
         raise reader.fail("kind", f"{kind!r}; one of {', '.join(KINDS)}")
@@ -345,8 +431,10 @@ def spec_from_json(doc: Any, where: str = "<dict>") -> ControllerSpec:
         raise reader.fail("horizon", f"{horizon}; a controller acts at least once (null: no horizon)")
     states, actions = _names(reader, doc, "states"), _names(reader, doc, "actions")
     model = reader.get(doc, "model", dict)
-    parts = {**_filter(reader, doc, kind, len(states), len(actions)),
-             **_policy(reader, doc, kind, horizon, len(states), len(actions))}
+    reader.only(model, ("name", "sha256"), "model.")
+    filt = _filter(reader, doc, kind, len(states), len(actions))
+    Z = len(filt.get("observation_names", ()))
+    parts = {**filt, **_policy(reader, doc, kind, horizon, len(states), len(actions), Z, version)}
     return ControllerSpec(kind=kind, property=reader.get(doc, "property", str), objective=objective,
                           horizon=horizon, states=states, actions=actions,
                           model_name=reader.get(model, "name", str, "model."),

@@ -135,13 +135,37 @@ class AlphaPolicy:
         return np.where(ok.any(axis=1), acts[k], available.argmax(axis=1))
 
 
+class FscPolicy:
+    """A finite-state controller: ``actions[node]``; after observation z the node ``edges`` give for
+    (node, z), else ``fallback[z]``; the first node ``initial[z0]``."""
+
+    def __init__(self, spec: ControllerSpec):
+        self.actions = spec.fsc_actions
+        self.Z = spec.fsc_fallback.shape[1]
+        key = spec.fsc_edges[:, 0] * self.Z + spec.fsc_edges[:, 1]
+        order = np.argsort(key)
+        self.keys, self.next = key[order], spec.fsc_edges[order, 2]
+        self.fallback, self.initial = spec.fsc_fallback, spec.fsc_initial
+        self.family, self.uniform = spec.fsc_family, spec.fsc_uniform
+
+    def move(self, nodes: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Next nodes (N,) after observations z (N,)."""
+        default = self.fallback[self.family[nodes], z]
+        if self.keys.size == 0:
+            return default
+        key = nodes * self.Z + z
+        at = np.minimum(np.searchsorted(self.keys, key), self.keys.size - 1)
+        return np.where(self.keys[at] == key, self.next[at], default)
+
+
 # ------------------------------------------------------------------ the runtime
 class Controller:
     """A loaded controller; see the module doc for the protocol."""
 
-    def __init__(self, spec: ControllerSpec):
+    def __init__(self, spec: ControllerSpec, seed=None):
         self.spec = spec
         self.kind = spec.kind
+        self._rng = np.random.default_rng(seed)   # an FSC's uniform nodes draw their action from it
         self.actions = spec.actions
         if spec.kind == "var":
             self._filter = VarFilter(spec)
@@ -150,7 +174,10 @@ class Controller:
             self._obs_index = {name: i for i, name in enumerate(spec.observation_names)}
         else:
             self._state_index = {name: i for i, name in enumerate(spec.states)}
-        self._policy = AlphaPolicy(spec) if spec.kind != "observable" else None
+        self._fsc = FscPolicy(spec) if spec.fsc_actions is not None else None
+        self._policy = AlphaPolicy(spec) if spec.kind != "observable" and self._fsc is None else None
+        self._node = 0                      # FSC: the current node
+        self._open = spec.memoryless is not None or (self._fsc is not None and spec.horizon == 0)
         self._belief: np.ndarray | None = None
         self._history = None
         self._steps_left = 0
@@ -166,8 +193,9 @@ class Controller:
         return bool(mask is not None and self._belief[0, ~mask].sum() <= 1e-12)
 
     @classmethod
-    def load(cls, path) -> "Controller":
-        return cls(read_controller(path))
+    def load(cls, path, seed=None) -> "Controller":
+        """``seed``: of the draws of an FSC's uniform nodes (None: fresh entropy)."""
+        return cls(read_controller(path), seed)
 
     # -- state ----------------------------------------------------------------
     @property
@@ -184,7 +212,7 @@ class Controller:
     @property
     def steps_left(self) -> int | None:
         """Steps the controller may still act (None: a memoryless controller, no horizon)."""
-        return None if self.spec.memoryless is not None else self._steps_left
+        return None if self._open else self._steps_left
 
     def _require_reset(self) -> None:
         if self._belief is None:
@@ -213,7 +241,12 @@ class Controller:
                 raise ControllerError("reset: pass observation= " + (
                     "(the initial observation z0, seen before the first action)" if self.kind == "discrete"
                     else "(the initial state: this controller's model is fully observable)"))
-            b0 = self._conditioned(b0, observation, "reset")
+            if self._fsc is not None:
+                self._seen = self._index(observation, self._obs_index, "observation", "reset")
+                self._node = int(self._fsc.initial[self._seen])
+                b0 = self._fsc_belief(b0, self._seen)
+            else:
+                b0 = self._conditioned(b0, observation, "reset")
             if self.kind == "discrete":
                 self._seen = self._index(observation, self._obs_index, "observation", "reset")
         self._belief = b0
@@ -225,11 +258,15 @@ class Controller:
         self._require_reset()
         if self._pending is not None:
             raise ControllerError("act: the last action's observation is missing; call observe() first")
-        if self._steps_left <= 0 and self.spec.memoryless is None:
+        if self._steps_left <= 0 and not self._open:
             raise ControllerError(f"act: the controller's horizon of {self.spec.horizon} steps is over; its "
                                   "certificate says nothing beyond it (reset() starts a new episode)")
         t = self._steps_left
-        if self.spec.memoryless is not None:
+        if self._fsc is not None and self._fsc.uniform[self._node]:
+            a = int(self._rng.choice(np.flatnonzero(self._filter.seen_enabled[self._seen])))
+        elif self._fsc is not None:
+            a = int(self._fsc.actions[self._node])
+        elif self.spec.memoryless is not None:
             a = int(self.spec.memoryless[int(np.argmax(self._belief[0]))])
         elif self.kind == "observable":
             a = int(self.spec.table[self.spec.horizon - t, int(np.argmax(self._belief[0]))])
@@ -251,7 +288,12 @@ class Controller:
         if self._pending is None:
             raise ControllerError("observe: no action is waiting for its observation; call act() first")
         a = np.array([self._pending])
-        if self.kind == "var" and self.decided:
+        if self._fsc is not None:
+            z = self._index(observation, self._obs_index, "observation", "observe")
+            self._node = int(self._fsc.move(np.array([self._node]), np.array([z]))[0])
+            self._seen = z
+            self._belief = self._fsc_belief(self._belief @ self._filter.T[self._pending], z)
+        elif self.kind == "var" and self.decided:
             self._vector(observation, (self._filter.dim,), "observe")   # refused if malformed, else news-free
         elif self.kind == "discrete" and self.decided:
             self._seen = self._index(observation, self._obs_index, "observation", "observe")
@@ -290,6 +332,17 @@ class Controller:
             return int(value)
         raise ControllerError(f"{where}: {what} must be a name or an index in 0..{len(names) - 1}, got {value!r}")
 
+    def _fsc_belief(self, pred: np.ndarray, z: int) -> np.ndarray:
+        """An FSC's belief (for reading only: its actions depend on the observations alone): the filter's
+        posterior; where its model deems z impossible, the decided states' predicted mass, else the states
+        that can show z (the world is not the model: its certificate is re-computed by check --controller)."""
+        post, prob = self._filter.condition(pred, np.array([z]))
+        if prob[0] > 0:
+            return post
+        out = np.where(self._decided_mask, pred[0], 0.0)
+        out = out if out.sum() > 0 else self._filter.O[:, z].copy()
+        return out[None] / out.sum()
+
     def _conditioned(self, pred: np.ndarray, observation, where: str, decided: np.ndarray | None = None
                      ) -> np.ndarray:
         if self.kind == "observable":
@@ -310,4 +363,4 @@ class Controller:
         return post
 
 
-__all__ = ["Controller", "VarFilter", "DiscreteFilter", "AlphaPolicy", "predict"]
+__all__ = ["Controller", "VarFilter", "DiscreteFilter", "AlphaPolicy", "FscPolicy", "predict"]

@@ -21,6 +21,7 @@ planned for; its certificate then holds whatever is played after that horizon
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -28,18 +29,15 @@ import numpy as np
 from pctl_varpomdp.checking import belief as bf, mdp, observable, pomdp, structure
 from pctl_varpomdp.checking.bracket import Bracket
 from pctl_varpomdp.checking.checker import property_streams, resolve_options
-from pctl_varpomdp.checking.discrete import search
 from pctl_varpomdp.checking.discrete_pomdp import search_until_discrete
 from pctl_varpomdp.checking.options import CheckOptions
-from pctl_varpomdp.controller import evaluation
+from pctl_varpomdp.controller import evaluation, fsc
 from pctl_varpomdp.controller.evaluation import model_sha256
 from pctl_varpomdp.controller.format import ControllerError, ControllerSpec
 from pctl_varpomdp.errors import CheckError
 from pctl_varpomdp.model.io import validate_model
 from pctl_varpomdp.serialise import json_safe, write_text
 
-DISCRETE_LADDER = (10, 20, 40, 80)   # horizons of a discrete plan for an unbounded until
-LADDER_GAIN = 1e-6                   # ... a longer one must add this much to the plan's exact value
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,6 +66,7 @@ class _Found:
     filter_transitions: np.ndarray | None = None
     decided: np.ndarray | None = None   # the filter's absorbing (yes and no) states
     statistics: dict | None = None      # the checker's own simulation of this policy (VAR PBVI)
+    fsc: fsc.Fsc | None = None          # discrete: the finite-state controller
     notes: tuple[str, ...] = ()
 
 
@@ -118,33 +117,17 @@ def _var(model, part, horizon, maximize, options) -> _Found:
 
 
 def _discrete(model, part, horizon, maximize, options) -> _Found:
-    """The checker's bracket (belief search) and the plan behind its inner side
-    (:meth:`~pctl_varpomdp.checking.discrete.search.BeliefSearch.plan`): for ``U<=k`` of k steps (of
-    :data:`~pctl_varpomdp.checking.discrete_pomdp.ANY_HORIZON` beyond it); for an unbounded U the first
-    of ``DISCRETE_LADDER`` (or ``unbounded_horizon``) after which a longer plan gains less than
-    ``LADDER_GAIN`` at the initial belief."""
+    """The checker's bracket (belief search) and the finite-state controller behind its inner side
+    (:mod:`.fsc`: the explored belief graph with the graph policy's actions, the plans of its plan
+    vectors at the frontier, the search's memoryless policy below them).  It acts for the until's k
+    steps, or without a horizon for an unbounded until.  Its extraction gets ``EXTRACT_SHARE`` of the
+    time limit (at least a second) after the search."""
     out, found = search_until_discrete(model, part, horizon, maximize=maximize, options=options)
     if found is None:
         raise CheckError("the property is decided before the first action (horizon 0 or no undecided "
                          "state): there is no controller to synthesise")
-    unbounded = found.horizon == search.UNBOUNDED
-    ladder = ((int(options.unbounded_horizon),) if options.unbounded_horizon else DISCRETE_LADDER) \
-        if unbounded else (found.horizon,)
-    b0 = np.asarray(model.initial_belief, float)
-    sign = 1.0 if maximize else -1.0
-    best = None
-    for k in ladder:
-        alphas, acts = found.plan(k)
-        # the plan's worth at b0: the best last-stage vector on each initial observation's belief
-        value = sign * _at_b0(model, b0, alphas[-1], acts[-1], maximize)
-        if best is not None and value - best[3] < LADDER_GAIN:
-            break
-        best = (k, alphas, acts, value)
-    k, alphas, acts, _ = best
-    notes = out.notes
-    if horizon is None or int(horizon) > k:
-        notes = notes + (f"the controller is the horizon-{k} plan; its certificate counts only what it reaches "
-                         "within those steps",)
+    deadline = time.monotonic() + max(1.0, EXTRACT_SHARE * options.time_limit)
+    machine, _ = fsc.build(found.explored(), model, deadline)
     trans = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
     # disabled pairs: a self-loop, so that every row of the filter is a distribution (the runtime never
     # plays them); Storm's rounded rows (0.07692307692 for 1/13) are normalised
@@ -152,19 +135,8 @@ def _discrete(model, part, horizon, maximize, options) -> _Found:
     trans[a_idx, s_idx, :] = 0.0
     trans[a_idx, s_idx, s_idx] = 1.0
     trans /= trans.sum(axis=2, keepdims=True)
-    return _Found(out.bracket, "discrete-pomdp-bounds", k, "plan", alphas, acts, "max" if maximize else "min",
-                  filter_transitions=trans, decided=part.yes | part.no, notes=notes)
-
-
-def _at_b0(model, b0: np.ndarray, G: np.ndarray, acts: np.ndarray, maximize: bool) -> float:
-    """sum_z Pr(z) best_j G_j . b0^z over the vectors ``G`` (n, S) whose action ``acts`` (n,) is enabled
-    on the support of b0^z: the value at b0 of the runtime's greedy first choice."""
-    joint = b0[:, None] * model.observations.matrix          # (S, Z) Pr(s, z)
-    vals = G @ joint                                          # (n, Z) Pr(z) G_j . b0^z
-    blocked = ((joint > 0).T.astype(float) @ (~np.asarray(model.enabled, bool)[:, acts]).astype(float)) > 0
-    vals = np.where(blocked.T, -np.inf if maximize else np.inf, vals)   # (n, Z)
-    seen = joint.sum(axis=0) > 0
-    return float((vals.max(axis=0) if maximize else vals.min(axis=0))[seen].sum())
+    return _Found(out.bracket, "discrete-pomdp-bounds", 0 if horizon is None else int(horizon), "fsc",
+                  fsc=machine, filter_transitions=trans, decided=part.yes | part.no, notes=out.notes)
 
 
 def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
@@ -194,6 +166,7 @@ def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
     return _Found(bracket, sv.method, k, "scheduler", table=table, notes=notes)
 
 
+EXTRACT_SHARE = 0.25     # of the time limit, for building a discrete controller after the search
 SHORT_TOLERANCE = 1e-9    # a certificate this far inside the checker's bound is the same bound up to rounding
 GREEDY_TOLERANCE = 1e-9   # an action within this of the optimal value counts as optimal
 
@@ -264,6 +237,10 @@ def _spec(model, prop_text: str, maximize: bool, found: _Found) -> ControllerSpe
                   select=found.select,
                   alphas=tuple(np.asarray(a, float) for a in found.alphas),
                   vector_actions=tuple(np.asarray(v, np.int64) for v in found.vector_actions))
+    if found.fsc is not None:
+        m = found.fsc
+        policy.update(fsc_actions=m.actions, fsc_edges=m.edges, fsc_fallback=m.fallback, fsc_initial=m.initial,
+                      fsc_family=m.family, fsc_uniform=m.uniform)
     if model.is_discrete_pomdp:
         return ControllerSpec(kind="discrete", observation_names=obs.names, observation_matrix=obs.matrix,
                               enabled=np.asarray(model.enabled, bool), **policy, **common)
@@ -288,12 +265,17 @@ def synthesize(model, prop, options: CheckOptions | None = None, *, constants=No
     checker = {"lower": printed.lower, "upper": printed.upper, "method": found.method}
     spec = replace(spec, certificate=replace(cert, checker=checker))
     notes = found.notes
+    if query.comparison is not None:
+        worst, safe = ("maximises", "Pmin=?") if query.maximize != query.negated else ("minimises", "Pmax=?")
+        notes = notes + (f"{query.text}: the controller {worst} the probability, the worst case the verdict "
+                         f"needs; for the controller that keeps it {'low' if safe == 'Pmin=?' else 'high'}, "
+                         f"synthesise {safe} [ ... ]",)
     inner = found.bracket.lower if query.maximize else found.bracket.upper
     short = (inner - cert.bound) if query.maximize else (cert.bound - inner)
     if cert.exact and short > SHORT_TOLERANCE:
         notes = notes + (f"the controller's exact value {cert.bound:.6g} falls {short:.3g} short of the checker's "
-                         f"{'lower' if query.maximize else 'upper'} bound {inner:.6g}: its plan was built on fewer "
-                         "beliefs than the checker explored (docs/controllers.md)",)
+                         f"{'lower' if query.maximize else 'upper'} bound {inner:.6g}: the checker's bound rests on "
+                         "plans the controller could not take over (docs/controllers.md#finite-state-controllers)",)
     return SynthesisResult(spec, printed, found.method, notes)
 
 

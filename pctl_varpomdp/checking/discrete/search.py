@@ -227,6 +227,12 @@ class _Alphas:
         self.used = np.zeros(cap, np.int64)
         self.n = 1
         self.clock = 0
+        # how each vector's plan continues (read by controller synthesis through BeliefSearch.explored):
+        # ``ids`` the plan id held in each slot; ``origins[id]`` ("zero",), ("memoryless", (Z,) actions),
+        # ("backup", action, (Z,) plan ids after each observation), ("uniform",) (every enabled action alike)
+        # or None (a plan not recorded)
+        self.ids = np.zeros(cap, np.int64)
+        self.origins: list = [("zero",)]
 
     def best(self, idx: np.ndarray, p: np.ndarray, k: int, avail: np.ndarray) -> tuple[float, int]:
         """(value, index) of the best vector valid at belief (idx, p) with ``k`` steps to go."""
@@ -248,13 +254,15 @@ class _Alphas:
     def better(self, value: float, than: float) -> bool:
         return value > than + 1e-12 if self.maximize else value < than - 1e-12
 
-    def add(self, alpha: np.ndarray, first: int, h: int) -> None:
+    def add(self, alpha: np.ndarray, first: int, h: int, origin: tuple | None = None) -> None:
         if self.n < self.GT.shape[1]:
             i = self.n
             self.n += 1
         else:   # full: replace the vector that was best least recently (never the zero plan)
             i = 1 + int(np.argmin(self.used[1:self.n]))
         self.GT[:, i], self.first[i], self.h[i] = alpha, first, h
+        self.ids[i] = len(self.origins)
+        self.origins.append(origin)
         self.clock += 1
         self.used[i] = self.clock
 
@@ -487,7 +495,8 @@ class BeliefSearch:
         alpha = np.where(m.maybe, np.minimum(alpha, 1.0), 0.0)
         idx, p = self.nidx[n], self.np_[n]
         if self.alphas.better(float(alpha[idx] @ p), self.alphas.best(idx, p, k, self._avail(idx))[0]):
-            self.alphas.add(alpha, a, k)             # a plan of k steps (UNBOUNDED: of any length)
+            # a plan of k steps (UNBOUNDED: of any length)
+            self.alphas.add(alpha, a, k, ("backup", a, self.alphas.ids[choice]))
 
     def _memoryless(self) -> None:
         """Vectors of memoryless observation-based policies (deterministic observations): the
@@ -514,11 +523,12 @@ class BeliefSearch:
         uni = sum(sp.diags_array(en[:, a]) @ m.P[a * S:(a + 1) * S] for a in range(A))
         policies.append(sp.csr_array(uni))
         yes = m.yes.astype(float)
-        for chain in policies:
+        origins = [("memoryless", choice), ("uniform",)]
+        for chain, origin in zip(policies, origins):
             if self.horizon == UNBOUNDED:
                 v = chain_reach(chain, m.yes, m.maybe, upper=not self.maximize)
                 if v is not None:
-                    self.alphas.add(v, -1, UNBOUNDED)
+                    self.alphas.add(v, -1, UNBOUNDED, origin)
                 continue
             # j-step values (exact iterates) at j = 1, 2, 4, ..., k: valid at every node with >= j steps to go
             marks = set(2 ** np.arange(int(np.log2(max(self.horizon, 1))) + 1)) | {self.horizon}
@@ -526,7 +536,7 @@ class BeliefSearch:
             for j in range(1, self.horizon + 1):
                 v = np.where(m.yes, 1.0, np.where(m.maybe, chain @ v, 0.0))
                 if j in marks:
-                    self.alphas.add(np.where(m.maybe, v, 0.0), -1, j)
+                    self.alphas.add(np.where(m.maybe, v, 0.0), -1, j, origin)
 
     def _sure_avoidance(self) -> None:
         """Vectors of plans that surely avoid ``yes`` (Pmin only): on the support graph (a node is
@@ -881,11 +891,56 @@ class BeliefSearch:
             actions.append(G_act)
         return tuple(alphas), tuple(actions)
 
+    def explored(self) -> "ExploredGraph":
+        """The explored belief graph and the plan vectors, for controller synthesis (read-only copies)."""
+        N, n, a = len(self.nidx), self.alphas.n, self.alphas
+        return ExploredGraph(
+            maximize=self.maximize, horizon=self.horizon, support=tuple(self.nidx), belief=tuple(self.np_),
+            obs=self.nz.view().copy(), steps=self.nk.view().copy(), has_succ=self.has_succ.data[:N].copy(),
+            lower=self.L.data[:N].copy(), upper=self.U.data[:N].copy(),
+            pair_src=self.pair_src.view().copy(), pair_act=self.pair_act.view().copy(),
+            pair_gain=self.pair_r.view() + (self.pair_kap_lo.view() if self.maximize else self.pair_kap.view()),
+            edge_pair=self.e_pair.view().copy(), edge_dst=self.e_dst.view().copy(), edge_w=self.e_w.view().copy(),
+            alphas=a.GT[:, :n].T.copy(), alpha_first=a.first[:n].copy(), alpha_h=a.h[:n].copy(),
+            alpha_ids=a.ids[:n].copy(), origins=tuple(a.origins))
+
     def _closed(self) -> bool:
         """Every node expanded or with equal bounds."""
         N = len(self.nidx)
         open_ = ~self.expanded.data[:N] & (self.U.data[:N] > self.L.data[:N])
         return not open_.any()
+
+
+@dataclass(frozen=True, eq=False)
+class ExploredGraph:
+    """What :meth:`BeliefSearch.explored` hands out.  N nodes: ``support`` / ``belief`` (the node's
+    belief on its support), ``obs`` the observation that led there (-1: the root, which only
+    observes), ``steps`` to go (``UNBOUNDED``), ``has_succ`` (expanded), ``lower`` / ``upper``.
+    Pairs (node ``pair_src``, action ``pair_act``) gain ``pair_gain`` (the mass into yes plus, on the
+    plan side, the identification remainders) and move along edges (``edge_pair``, ``edge_dst``,
+    ``edge_w`` = p_z phi).  Plan vectors ``alphas`` (n, S), first action (-1: none), horizon ``h``,
+    plan id ``alpha_ids``; ``origins[id]`` says how a plan continues (see ``_Alphas``)."""
+
+    maximize: bool
+    horizon: int
+    support: tuple
+    belief: tuple
+    obs: np.ndarray
+    steps: np.ndarray
+    has_succ: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    pair_src: np.ndarray
+    pair_act: np.ndarray
+    pair_gain: np.ndarray
+    edge_pair: np.ndarray
+    edge_dst: np.ndarray
+    edge_w: np.ndarray
+    alphas: np.ndarray
+    alpha_first: np.ndarray
+    alpha_h: np.ndarray
+    alpha_ids: np.ndarray
+    origins: tuple
 
 
 def identify(b: np.ndarray, rep: np.ndarray, c: np.ndarray) -> tuple[float, float]:

@@ -1,0 +1,287 @@
+"""A finite-state controller (FSC) from the belief search's explored graph (docs/controllers.md#fsc).
+
+Nodes of the controller:
+
+* explored belief nodes, each with the action of the graph policy below; after observation z it
+  moves to the node of the successor belief (a belief identified to a representative node jumps to
+  the representative's node: the value of a fixed controller is linear in the belief, so
+  ``V(b) >= phi V(rep)`` for ``b = phi rep + (1 - phi) r``);
+* plan nodes: where the graph policy stops (a frontier node, or a node where a plan vector beats
+  every graph path), the plan behind the best plan vector there (its first action, then after each
+  observation the plan it was built on, :class:`~pctl_varpomdp.checking.discrete.search.ExploredGraph`
+  ``origins``), down to
+* leaf nodes, one per observation: the memoryless observation-based policy of the search (or the
+  first action each observation enables).
+
+The graph policy maximises (``Pmin``: minimises) the value of the explored graph as a finite MDP
+whose nodes may also stop with their best plan vector's value: value iteration, then policy
+iteration with exact sparse solves, switching only on strict improvement (so a tie can never keep
+the value in a loop: each policy's exact value is at least the last one's; minimising, the nodes
+that can avoid ``yes`` forever are fixed first).  What the controller is worth is then computed
+exactly on its product with the model (:mod:`.evaluation`); this module only builds it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from pctl_varpomdp.checking.discrete.search import UNBOUNDED, ExploredGraph, reaching
+
+IMPROVE = 1e-13          # a policy switch must improve the exact value by more than this
+MAX_ITERATIONS = 200     # policy iterations at most
+CHUNK = 2048             # nodes per block when scoring the plan vectors
+
+
+@dataclass(frozen=True, eq=False)
+class Fsc:
+    """``actions`` (Q,) per node (``uniform`` (Q,) bool: instead a uniform draw among the actions the
+    last observation enables); explicit moves ``edges`` (E, 3) rows ``(node, z, next)``; every other
+    (node, z) moves to ``fallback[family[node], z]`` (``fallback`` (F, Z)); ``initial`` (Z,) the node
+    after the initial observation z0."""
+
+    actions: np.ndarray
+    uniform: np.ndarray
+    edges: np.ndarray
+    family: np.ndarray
+    fallback: np.ndarray
+    initial: np.ndarray
+
+
+def allowed_actions(model) -> np.ndarray:
+    """(Z, A) actions enabled in every state that can show z (validated models: in any of them)."""
+    O = model.observations.probs
+    shows = sp.csr_array((np.ones(O.nnz), O.indices, O.indptr), shape=O.shape)
+    disabled = (~np.asarray(model.enabled, bool)).astype(float)
+    return (shows.T @ disabled) == 0
+
+
+def _stop_values(g: ExploredGraph, enabled: np.ndarray, usable: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) the best recorded plan vector's value at each node's belief (its index in (N,)): valid
+    for the node's steps to go, first action enabled on its support."""
+    N, (n, S) = len(g.support), g.alphas.shape
+    sign = 1.0 if g.maximize else -1.0
+    value, best = np.zeros(N), np.zeros(N, np.int64)
+    disabled = (~enabled).astype(float)
+    lengths = np.array([s.size for s in g.support])
+    for lo in range(0, N, CHUNK):
+        hi = min(N, lo + CHUNK)
+        rows = np.repeat(np.arange(hi - lo), lengths[lo:hi])
+        cols = np.concatenate(g.support[lo:hi])
+        B = sp.csr_array((np.concatenate(g.belief[lo:hi]), (rows, cols)), shape=(hi - lo, S))
+        V = np.asarray(B @ g.alphas.T)                                           # (chunk, n)
+        k = g.steps[lo:hi, None]
+        fits = g.alpha_h[None, :] <= k if g.maximize else g.alpha_h[None, :] >= k
+        support_ok = (abs(B).astype(bool).astype(float) @ disabled) == 0           # (chunk, A)
+        first = g.alpha_first
+        ok = fits & usable[None, :] & ((first < 0)[None, :] | support_ok[:, np.maximum(first, 0)])
+        ok[:, 0] = True                                                          # the trivial plan
+        score = np.where(ok, sign * V, -np.inf)
+        j = np.argmax(score, axis=1)
+        best[lo:hi] = j
+        value[lo:hi] = V[np.arange(hi - lo), j]
+    value = np.clip(value, 0.0, 1.0)
+    value[g.steps == 0] = 0.0
+    return value, best
+
+
+def _usable(g: ExploredGraph) -> np.ndarray:
+    """(n,) vectors whose whole plan is recorded (backups only build on earlier plans)."""
+    ok_id = np.zeros(len(g.origins), bool)
+    for pid, origin in enumerate(g.origins):
+        if origin is None:
+            continue
+        ok_id[pid] = origin[0] != "backup" or bool(ok_id[origin[2]].all())
+    return ok_id[g.alpha_ids]
+
+
+class _GraphMdp:
+    """The explored graph as an MDP with one extra choice per node: stop with its plan vector's value."""
+
+    def __init__(self, g: ExploredGraph, stop: np.ndarray):
+        self.g, self.stop, self.N = g, stop, len(g.support)
+        P = g.pair_src.size
+        self.W = sp.csr_array((g.edge_w, (g.edge_pair, g.edge_dst)), shape=(P, self.N))
+        self.sign = 1.0 if g.maximize else -1.0
+
+    def q(self, x: np.ndarray) -> np.ndarray:
+        return self.g.pair_gain + self.W @ x
+
+    def greedy(self, x: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
+        """(N,) chosen pair per node (-1: stop); switches from ``current`` only on strict improvement."""
+        q = self.sign * self.q(x)
+        best = np.full(self.N, -np.inf)
+        np.maximum.at(best, self.g.pair_src, q)
+        stop = self.sign * self.stop
+        pick = np.full(self.N, -1, np.int64)
+        order = np.lexsort((q, self.g.pair_src))        # by node, then value: the last of a node is its best
+        last = np.r_[self.g.pair_src[order][1:] != self.g.pair_src[order][:-1], True]
+        pick[self.g.pair_src[order[last]]] = order[last]
+        choose_pair = best > stop + IMPROVE
+        pick = np.where(choose_pair, pick, -1)
+        if current is None:
+            return pick
+        cur = np.where(current >= 0, q[np.maximum(current, 0)], stop)
+        new = np.where(pick >= 0, q[np.maximum(pick, 0)], stop)
+        return np.where(new > cur + IMPROVE, pick, current)
+
+    def evaluate(self, pick: np.ndarray) -> np.ndarray:
+        """Exact value (least fixpoint) of the graph policy ``pick``."""
+        g, N = self.g, self.N
+        play = pick >= 0
+        gain = np.where(play, g.pair_gain[np.maximum(pick, 0)], self.stop)
+        rows = self.W[np.maximum(pick, 0)]
+        M = sp.diags_array(play.astype(float)) @ rows                         # stopped nodes do not move
+        yes = np.zeros(N + 1, bool)
+        yes[N] = True
+        chain = sp.block_array([[M, sp.csr_array(gain[:, None])], [None, sp.csr_array((1, 1))]]).tocsr()
+        maybe = ~yes
+        t = reaching(chain, yes, maybe)
+        x = np.zeros(N)
+        if t.size:
+            Mt = chain[t]
+            lu = splu(sp.csc_array(sp.eye_array(t.size) - Mt[:, t]))
+            x[t] = np.clip(lu.solve(Mt[:, [N]].toarray().ravel()), 0.0, 1.0)
+        return x
+
+
+def _avoiders(g: ExploredGraph, stop: np.ndarray) -> np.ndarray:
+    """(N,) minimising: the greatest set of nodes that can avoid ``yes`` forever (a plan worth 0, or a
+    pair gaining nothing whose edges stay in the set), each with its pair (-1: stop), -2 outside it.
+    They are fixed before policy iteration, which cannot find them from above."""
+    N = len(g.support)
+    safe = g.pair_gain == 0.0
+    inside = np.ones(N, bool)
+    while True:
+        leaks = np.bincount(g.edge_pair, weights=(~inside[g.edge_dst]).astype(float), minlength=safe.size) > 0
+        good = safe & ~leaks & inside[g.pair_src]
+        keep = inside & ((stop == 0.0) | (np.bincount(g.pair_src[good], minlength=N) > 0))
+        if np.array_equal(keep, inside):
+            break
+        inside = keep
+    pick = np.full(N, -2, np.int64)
+    good_idx = np.flatnonzero(good)
+    pick[g.pair_src[good_idx]] = good_idx
+    pick[inside & (stop == 0.0)] = -1
+    return pick
+
+
+def graph_policy(g: ExploredGraph, stop: np.ndarray, deadline: float) -> tuple[np.ndarray, np.ndarray]:
+    """(chosen pair per node (-1: stop), its exact graph value) by value then policy iteration."""
+    mdp = _GraphMdp(g, stop)
+    fixed = np.full(mdp.N, -2, np.int64) if g.maximize else _avoiders(g, stop)
+    x = np.where(fixed > -2, 0.0, stop)
+    for _ in range(1000 if g.horizon == UNBOUNDED else int(g.horizon) + 3):
+        if time.monotonic() > deadline:
+            break
+        q = mdp.q(x)
+        best = np.full(mdp.N, -np.inf)
+        np.maximum.at(best, g.pair_src, mdp.sign * q)
+        xn = np.where(fixed > -2, 0.0, mdp.sign * np.maximum(best, mdp.sign * stop))
+        if np.array_equal(xn, x):
+            break
+        x = xn
+    pick = np.where(fixed > -2, fixed, mdp.greedy(x))
+    value = mdp.evaluate(pick)
+    for _ in range(MAX_ITERATIONS):
+        if time.monotonic() > deadline:
+            break
+        new = np.where(fixed > -2, fixed, mdp.greedy(value, pick))
+        if np.array_equal(new, pick):
+            break
+        pick, value = new, mdp.evaluate(new)
+    return pick, value
+
+
+def build(g: ExploredGraph, model, deadline: float, leaf_actions: np.ndarray | None = None) -> tuple[Fsc, float]:
+    """The controller and the exact value of its graph policy at the root (the root's observations
+    weighted), which its exact product value on the model is at least (Pmin: at most)."""
+    enabled = np.asarray(model.enabled, bool)
+    allowed = allowed_actions(model)
+    Z = allowed.shape[0]
+    usable = _usable(g)
+    stop, best = _stop_values(g, enabled, usable)
+    stop[0] = 0.0 if g.maximize else 1.0          # the root only observes: it never stops
+    pick, value = graph_policy(g, stop, deadline)
+    leaf = _leaf_actions(g, allowed) if leaf_actions is None else leaf_actions
+    nodes: dict = {}                               # ("graph", n) / ("plan", id) / ("leaf", z) -> index
+    actions: list[int] = []
+    edges: list[tuple[int, int, int]] = []
+    for z in range(Z):
+        nodes[("leaf", z)] = z
+        actions.append(int(leaf[z]))
+    todo: list = []
+
+    uniform_base: list[int] = []                   # the uniform policy's leaves, made when first needed
+
+    def plan_node(pid: int, z: int) -> int:
+        origin = g.origins[pid]
+        if origin is not None and origin[0] == "uniform":
+            if not uniform_base:
+                uniform_base.append(len(actions))
+                actions.extend(np.argmax(allowed, axis=1).tolist())
+            return uniform_base[0] + z
+        if origin is None or origin[0] != "backup":
+            return nodes[("leaf", z)]             # zero plan / memoryless / unrecorded: the leaf policy
+        key = ("plan", pid)
+        if key not in nodes:
+            nodes[key] = len(actions)
+            actions.append(int(origin[1]))
+            todo.append(key)
+        return nodes[key]
+
+    def graph_node(n: int) -> int:
+        z = int(g.obs[n])
+        if pick[n] < 0:
+            return plan_node(int(g.alpha_ids[best[n]]), z)
+        key = ("graph", n)
+        if key not in nodes:
+            nodes[key] = len(actions)
+            actions.append(int(g.pair_act[pick[n]]))
+            todo.append(key)
+        return nodes[key]
+
+    edge_of_pair = np.argsort(g.edge_pair, kind="stable")
+    starts = np.searchsorted(g.edge_pair[edge_of_pair], np.arange(g.pair_src.size + 1))
+    root_pair = int(np.flatnonzero(g.pair_src == 0)[0])
+    initial = np.arange(Z)
+    for e in edge_of_pair[starts[root_pair]:starts[root_pair + 1]]:
+        d = int(g.edge_dst[e])
+        initial[int(g.obs[d])] = graph_node(d)
+    while todo:
+        kind, ref = todo.pop()
+        src = nodes[(kind, ref)]
+        if kind == "graph":
+            i = int(pick[ref])
+            for e in edge_of_pair[starts[i]:starts[i + 1]]:
+                d = int(g.edge_dst[e])
+                edges.append((src, int(g.obs[d]), graph_node(d)))
+        else:
+            then = g.origins[ref][2]
+            for z in np.flatnonzero(then != 0).tolist():
+                edges.append((src, z, plan_node(int(then[z]), z)))
+    edge_arr = np.array(edges, np.int64).reshape(-1, 3)
+    Q = len(actions)
+    uniform, family, fallback = np.zeros(Q, bool), np.zeros(Q, np.int64), np.arange(Z)[None, :]
+    if uniform_base:
+        leaves = uniform_base[0] + np.arange(Z)
+        uniform[leaves], family[leaves] = True, 1
+        fallback = np.vstack([fallback, leaves])
+    # the root's value: its one pair's gain plus its weighted successors
+    root = float(g.pair_gain[root_pair] + g.edge_w[g.edge_pair == root_pair] @ value[g.edge_dst[g.edge_pair == root_pair]])
+    return Fsc(np.array(actions, np.int64), uniform, edge_arr, family, fallback, initial), root
+
+
+def _leaf_actions(g: ExploredGraph, allowed: np.ndarray) -> np.ndarray:
+    """(Z,) the search's memoryless policy where it recorded one, else the first action z enables."""
+    for origin in g.origins:
+        if origin is not None and origin[0] == "memoryless":
+            return np.asarray(origin[1], np.int64)
+    return np.argmax(allowed, axis=1).astype(np.int64)
+
+
+__all__ = ["Fsc", "build", "graph_policy", "allowed_actions"]

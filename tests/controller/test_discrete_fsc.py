@@ -1,0 +1,92 @@
+"""The discrete controller is a finite-state controller behind the belief search's bound (docs/controllers.md).
+
+On Storm's mazes its exact certificate (the value of its product with the model) is at least the lower bound
+``check`` prints for ``Pmax`` (at most the upper one for ``Pmin``), equal to it where the search converged,
+unbounded until included; an independent brute force of the runtime lies in the certificate, and so does the
+rate of runtime episodes at the certificate's confidence.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pctl_varpomdp import check, load_model
+from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper
+from pctl_varpomdp.controller import Controller, synthesize
+from pctl_varpomdp.controller.evaluation import policy_partition, until_query
+
+from .test_certificate import _brute_force
+
+ROOT = Path(__file__).resolve().parents[2]
+MAZE = ROOT / "tests" / "model" / "storm" / "maze_2.drn"
+CONCISE = ROOT / "tests" / "checking" / "storm_pomdp" / "maze_concise.drn"
+
+
+@pytest.mark.parametrize("path, prop, brute, converged", [
+    (MAZE, 'Pmax=? [ !"bad" U<=6 "goal" ]', True, True),
+    (MAZE, 'Pmax=? [ !"bad" U "goal" ]', False, True),
+    (MAZE, 'Pmax=? [ F "goal" ]', False, True),
+    (CONCISE, 'Pmax=? [ F<=10 "goal" ]', False, True),
+    (CONCISE, 'Pmin=? [ F<=10 "goal" ]', False, True),
+    (CONCISE, 'Pmax=? [ F<=5 "goal" ]', True, True),
+    (CONCISE, 'Pmin=? [ F<=5 "goal" ]', True, True),
+    (CONCISE, 'Pmax=? [ F "goal" ]', False, True),
+    (CONCISE, 'Pmin=? [ F "goal" ]', False, True),
+    (CONCISE, 'Pmax=? [ !"bad" U "goal" ]', False, True),
+    (CONCISE, 'Pmax=? [ F<=1000 "goal" ]', False, False),
+])
+def test_certificate_of_the_synthesised_fsc_is_the_checkers_printed_bound(path, prop, brute, converged):
+    model = load_model(path)
+    res = synthesize(model, prop, time_limit=8)
+    cert = res.spec.certificate
+    assert res.spec.source == "fsc" and cert.exact
+    printed = check(model, prop, time_limit=8)
+    q = until_query(model, prop, require_optimum=True)
+    inner = printed.lower if q.maximize else printed.upper
+    # never worse than the bound it stands behind (beyond rounding), and inside the checker's bracket
+    assert (cert.bound >= inner - 1e-9) if q.maximize else (cert.bound <= inner + 1e-9)
+    assert printed.lower - 1e-9 <= cert.bound <= printed.upper + 1e-9
+    if converged:
+        assert printed.upper - printed.lower < 1e-7
+        assert cert.bound == pytest.approx(inner, abs=1e-7)
+    assert (res.spec.horizon == 0) == (q.horizon is None)     # no horizon for an unbounded until
+    if brute:
+        part = policy_partition(model, q)
+        value = _brute_force(model, Controller(res.spec), part.yes, part.no, q.horizon, "discrete")
+        assert cert.lower - 1e-12 <= value <= cert.upper + 1e-12
+
+
+def _episodes(model, c: Controller, yes, no, steps: int, n: int, rng) -> int:
+    """Runtime episodes (the world drawn from the model, the controller fed its observations): successes."""
+    T, O = model.transition_tensor, model.observations.matrix
+    b0 = np.asarray(model.initial_belief, float)
+    wins = 0
+    for _ in range(n):
+        s = int(rng.choice(b0.size, p=b0))
+        c.reset(observation=int(rng.choice(O.shape[1], p=O[s])))
+        for _ in range(steps):
+            if yes[s] or no[s]:
+                break
+            a = model.actions.index(c.act())
+            s = int(rng.choice(T.shape[2], p=T[a, s] / T[a, s].sum()))
+            c.observe(int(rng.choice(O.shape[1], p=O[s])))
+        wins += bool(yes[s])
+    return wins
+
+
+@pytest.mark.parametrize("prop, steps", [('Pmax=? [ !"bad" U "goal" ]', 400), ('Pmin=? [ F<=10 "goal" ]', 10)])
+def test_runtime_rate_lies_in_the_certificate(prop, steps):
+    model = load_model(CONCISE)
+    res = synthesize(model, prop, time_limit=5)
+    cert = res.spec.certificate
+    q = until_query(model, prop, require_optimum=True)
+    part = policy_partition(model, q)
+    n, delta = 2000, 1e-3
+    wins = _episodes(model, Controller(res.spec), part.yes, part.no, steps, n, np.random.default_rng(7))
+    # at confidence 1 - 2 delta the rate's two-sided Clopper-Pearson interval meets the certificate (the
+    # unbounded value after 400 steps differs by the mass undecided then, below 1e-6 here)
+    assert clopper_pearson_lower(wins, n, delta) <= cert.upper + 1e-6
+    assert clopper_pearson_upper(wins, n, delta) >= cert.lower - 1e-6
