@@ -244,7 +244,7 @@ def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
     is frozen there, as the until is decided whatever the controller does next.  None when a stage
     needs more than ``MAX_NODES`` nodes or ``PRODUCT_BYTES`` of them."""
     agent = _Agent(spec)
-    T = model.transition_tensor
+    T = tuple(sp.csr_array(m) for m in model.transitions)     # (S, S) per action, sparse
     O = model.observations.matrix
     S, Z = O.shape
     cap = int(min(MAX_NODES, PRODUCT_BYTES // (16 * S)))
@@ -471,6 +471,17 @@ def _merge(B: np.ndarray, W: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.
 
 
 # ------------------------------------------------------------------ Monte Carlo
+def _absorbing_stacked(model, absorbing: np.ndarray) -> sp.csr_array:
+    """The stacked (A*S, S) transitions with the rows of ``absorbing`` (S,) states made self-loops."""
+    S, A = model.num_states, model.num_actions
+    P = structure.stacked(model, "point").tocoo()
+    keep = ~absorbing[P.row % S]
+    loops = np.flatnonzero(np.tile(absorbing, A))
+    return sp.csr_array((np.concatenate([P.data[keep], np.ones(loops.size)]),
+                         (np.concatenate([P.row[keep], loops]), np.concatenate([P.col[keep], loops % S]))),
+                        shape=(A * S, S))
+
+
 class _RowSampler:
     """Draws a column of given rows of a CSR matrix with its row's entries as weights (no dense copy)."""
 
@@ -530,18 +541,20 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
     if spec.fsc_actions is not None:
         return _simulate_fsc(rng, spec, model, part, steps, episodes)
     agent = _Agent(spec)
-    T = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
-    cum = np.cumsum(T, axis=2)
+    S = model.num_states
+    stacked = _absorbing_stacked(model, part.yes | part.no)
+    mover = _RowSampler(stacked)
+    empty = np.diff(stacked.indptr) == 0          # (A*S,) pairs the world does not enable
     b0 = np.asarray(model.initial_belief, float)
     discrete = spec.kind == "discrete"
+    see = _RowSampler(model.observations.probs) if discrete else None
     yes = maybe = lost = 0
     for lo in range(0, episodes, DEFAULT_CHUNK):
         n = min(DEFAULT_CHUNK, episodes - lo)
         states = bf.sample_categorical(rng, np.broadcast_to(np.cumsum(b0), (n, b0.size)))
         stopped = np.zeros(n, dtype=bool)        # the runtime stopped while the until was undecided
         if discrete:
-            O_cum = np.cumsum(model.observations.matrix, axis=1)
-            z = bf.sample_categorical(rng, O_cum[states])
+            z = see(rng, states)
             B, prob = agent.filter.condition(np.broadcast_to(spec.initial_belief, (n, b0.size)), z)
             state, stopped = (np.where(prob[:, None] > 0, B, spec.initial_belief), z), (prob <= 0) & part.maybe[states]
         else:
@@ -552,17 +565,17 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
         for step in range(steps):
             acts = agent.act(state, step)
             if discrete:
-                stopped |= ~T[acts, states].any(axis=1)     # disabled in the world (absorbing rows never are)
-                moved = bf.sample_successors(rng, cum, states, acts)
+                stopped |= empty[acts * S + states]         # disabled in the world (absorbing rows never are)
+                moved = mover(rng, np.where(stopped, 0, acts * S + states))
                 states = np.where(stopped, states, moved)
-                z = bf.sample_categorical(rng, O_cum[states])
+                z = see(rng, states)
                 settled = _settled(spec, state[0])
                 pred = predict(state[0], agent.filter.T, acts)
                 B, ok = _posterior(agent.filter, spec.decided, pred, z, settled)
                 stopped |= ~ok & part.maybe[states]
                 state = (np.where(ok[:, None], B, state[0]), z)
             else:
-                states = bf.sample_successors(rng, cum, states, acts)
+                states = mover(rng, acts * S + states)
                 obs = bf.sample_observations(rng, model.observations, states, history)
                 state = agent.update(state, acts, obs)
                 history = bf.shift_history(history, obs)

@@ -33,7 +33,7 @@ def test_synthesize_prints_the_checkers_bracket_and_the_certificate(paper_contro
     path, stdout = paper_controller
     doc = json.loads(path.read_text())
     cert = doc["certificate"]
-    assert doc["format"] == "pctl-varpomdp-controller" and doc["version"] == 1
+    assert doc["format"] == "pctl-varpomdp-controller" and doc["version"] == 2
     assert cert["checker"]["lower"] <= cert["bound"] + 1e-12 and cert["lower"] <= cert["upper"]
     assert "certificate:" in stdout and "checker:" in stdout
 

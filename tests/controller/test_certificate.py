@@ -201,6 +201,7 @@ def test_discrete_certificate_falls_back_to_runtime_episodes_beyond_the_node_bud
     prop = 'Pmax=? [ !"bad" U<=6 "goal" ]'
     exact = synthesize(model, prop).spec
     monkeypatch.setattr(evaluation, "MAX_NODES", 1)
+    monkeypatch.setattr(evaluation, "FSC_PAIRS", 0)
     res = check_controller(model, exact, 'P=? [ !"bad" U<=6 "goal" ]', episodes=3000)
     cert = res.details["certificate"]
     assert not cert["exact"] and cert["episodes"] == 3000 and res.confidence == pytest.approx(0.99)
@@ -382,6 +383,7 @@ def test_runtime_episodes_start_from_the_stated_initial_belief(monkeypatch):
 
     model, spec = _maze_controller()
     monkeypatch.setattr(evaluation, "MAX_NODES", 1)
+    monkeypatch.setattr(evaluation, "FSC_PAIRS", 0)
     res = check_controller(model, spec, 'P=? [ F<=5 "goal" ]', initial="0=0.5,14=0.5", episodes=4000)
     assert not res.details["certificate"]["exact"]
     exact = 0.5 * 4 / 13 + 0.5

@@ -39,7 +39,8 @@ def test_round_trip_keeps_every_field(documents, kind, tmp_path):
     again = spec_from_json(doc)
     assert again.kind == kind and again.horizon == spec.horizon and again.states == spec.states
     for field in ("initial_belief", "transitions", "lags", "offsets", "covs", "initial_history",
-                  "observation_matrix", "enabled", "table"):
+                  "observation_matrix", "enabled", "table", "fsc_actions", "fsc_edges", "fsc_fallback",
+                  "fsc_family", "fsc_initial", "fsc_uniform"):
         a, b = getattr(spec, field), getattr(again, field)
         assert (a is None) == (b is None), field
         if a is not None:
@@ -68,6 +69,16 @@ def test_round_trip_keeps_every_field(documents, kind, tmp_path):
     ("discrete", ("filter", "transitions", "shape"), [1, 1, 1], "outside the shape"),
     ("discrete", ("filter", "transitions", "value"), [1.0], "as many"),
     ("discrete", ("policy", "type"), "table", "policy.type"),
+    ("discrete", ("policy", "actions"), [], "policy.actions"),
+    ("discrete", ("policy", "initial"), [99] * 4, "policy.initial"),
+    ("discrete", ("policy", "edges"), [[0, 99, 0]], "observation indices"),
+    ("discrete", ("policy", "edges"), [[0, 0, 0], [0, 0, 1]], "two moves"),
+    ("discrete", ("policy", "family"), [5], "policy.family"),
+    ("discrete", ("policy", "noise"), 1, "policy.noise: unknown field"),
+    ("var", ("filter", "noise"), 1, "filter.noise: unknown field"),
+    ("var", ("certificate", "extra_bound"), 0.5, "certificate.extra_bound: unknown field"),
+    ("var", ("colour",), "red", "colour: unknown field"),
+    ("var", ("policy", "stages", 0, "note"), "x", r"policy.stages\[0\].note: unknown field"),
     ("observable", ("policy", "table"), [[99] * 5] * 3, "action indices"),
 ])
 def test_each_defect_names_its_field(documents, kind, path, value, message):
@@ -110,3 +121,17 @@ def test_an_order_zero_var_controller_round_trips(tmp_path):
     assert c.act() == "go"
     c.observe([2.0])
     assert c.belief[1] > 0.8
+
+
+def test_a_version_1_file_is_still_read_and_a_newer_one_refused(documents):
+    """Version 1 (alpha-vector policies only) is read as before; an unknown version names what is read."""
+    doc = json.loads(json.dumps(documents["var"][1]))
+    doc["version"] = 1
+    assert spec_from_json(doc, "c.json").alphas
+    doc["version"] = 3
+    with pytest.raises(ControllerError, match="reads versions 1, 2"):
+        spec_from_json(doc, "c.json")
+    fsc = json.loads(json.dumps(documents["discrete"][1]))
+    fsc["version"] = 1           # finite-state controllers came with version 2
+    with pytest.raises(ControllerError, match="policy.type"):
+        spec_from_json(fsc, "c.json")
