@@ -1,7 +1,7 @@
 """Validation of synthesised controllers (docs/controllers.md#validation): for each model and property,
 the checker's bracket, the certificate of the controller ``synthesize`` writes, whether its certified
 bound is the checker's (``=``) or tighter (``better``: a discrete controller whose exact value beats the
-belief search's lower bound), and the rate of N runtime episodes (default 10^5) against the certificate.
+belief search's bound), and the rate of N runtime episodes (default 10^5) against the certificate.
 
 Run:  python benchmarks/validate_controllers.py [--episodes 100000] [--demo DIR] [--threads 1]
 
@@ -36,8 +36,13 @@ ROOT = Path(__file__).resolve().parents[1]
 CASES = [
     ("tests/model/storm/maze_2.drn", 'Pmax=? [ !"bad" U<=10 "goal" ]'),
     ("tests/model/storm/maze_2.drn", 'Pmax=? [ !"bad" U "goal" ]'),
+    ("tests/model/storm/maze_2.drn", 'Pmax=? [ F "goal" ]'),
     ("tests/checking/storm_pomdp/maze_concise.drn", 'Pmax=? [ !"bad" U<=12 "goal" ]'),
     ("tests/checking/storm_pomdp/maze_concise.drn", 'Pmin=? [ F<=12 "bad" ]'),
+    ("tests/checking/storm_pomdp/maze_concise.drn", 'Pmax=? [ F<=10 "goal" ]'),
+    ("tests/checking/storm_pomdp/maze_concise.drn", 'Pmin=? [ F<=10 "goal" ]'),
+    ("tests/checking/storm_pomdp/maze_concise.drn", 'Pmax=? [ F<=1000 "goal" ]'),
+    ("tests/checking/storm_pomdp/maze_concise.drn", 'Pmax=? [ !"bad" U "goal" ]'),
     ("specs/paper-example.json", 'Pmax=? [ true U<=4 "Fail" ]'),
     ("specs/paper-example.json", 'Pmin=? [ true U<=4 "Fail" ]'),
     ("specs/paper-example-3d.json", 'Pmax=? [ true U<=4 "Fail" ]'),

@@ -588,10 +588,12 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
 def runtime_successes(rng: np.random.Generator, spec: ControllerSpec, model, query: UntilQuery, episodes: int
                       ) -> int:
     """Episodes (of ``episodes``) of the runtime on the point model in which the property holds (an
-    unbounded or longer until counts an episode undecided at the controller's horizon as a success for a
+    unbounded or longer until (for an FSC without a horizon: after ``FSC_EPISODE_STEPS`` steps) counts an episode undecided at the controller's horizon as a success for a
     ``Pmin`` controller, as its certificate does)."""
     part = policy_partition(model, query)
     steps, open_ended = _steps(spec, query.horizon)
+    if steps is None:         # an FSC without a horizon: episodes of FSC_EPISODE_STEPS steps
+        steps, open_ended = FSC_EPISODE_STEPS, True
     yes, undecided, lost = _simulate(rng, spec, _point(model), part, steps, episodes)
     count = yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0)
     return episodes - count if query.negated else count

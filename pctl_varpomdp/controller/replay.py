@@ -52,7 +52,7 @@ def replay(controller: Controller, observations: Sequence) -> tuple[list[Step], 
         controller.reset(observation=observations[0])
         rest = list(observations[1:])
     steps = []
-    for i, obs in enumerate(rest if spec.memoryless is not None else rest[:spec.horizon]):
+    for i, obs in enumerate(rest if controller.steps_left is None else rest[:spec.horizon]):
         belief = controller.belief
         action = controller.act()
         controller.observe(obs)

@@ -179,3 +179,26 @@ def test_check_with_a_controller_starts_from_the_stated_initial_belief(tmp_path)
         exact_side = "lower" if runs[corner]["details"]["certificate"]["bound_side"] == "upper" else "upper"
         assert (robust["lower"] <= runs[corner]["lower"] + 1e-12) if exact_side == "lower" \
             else (runs[corner]["upper"] <= robust["upper"] + 1e-12)
+
+
+def test_a_bound_names_the_safe_optimum_and_an_unbounded_fsc_has_no_horizon(run_cli, tmp_path):
+    """`P<=p` synthesises the maximiser (the worst case its verdict needs) and says how to ask for the safe
+    controller; a discrete unbounded until gets a finite-state controller without a horizon, replayed by run."""
+    out = run_cli("synthesize", MAZE, 'P<=0.9 [ !"bad" U "goal" ]', "--out", tmp_path / "u.json",
+                  "--time-limit", 5, "--memory-limit", 1024, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert "worst case" in out.stdout and "Pmin=?" in out.stdout and "no horizon" in out.stdout
+    doc = json.loads((tmp_path / "u.json").read_text())
+    assert doc["version"] == 2 and doc["horizon"] is None and doc["policy"]["type"] == "fsc"
+    assert doc["certificate"]["exact"] and doc["certificate"]["lower"] >= doc["certificate"]["checker"]["lower"] - 1e-9
+    obs = doc["filter"]["observations"]
+    (tmp_path / "z.csv").write_text("observation\n" + "\n".join([obs[0]] * 6) + "\n")
+    out = run_cli("run", tmp_path / "u.json", tmp_path / "z.csv", "--out", tmp_path / "z.json", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert len(json.loads((tmp_path / "z.json").read_text())["steps"]) == 5
+
+
+def test_synthesize_refuses_a_bad_memory_limit(run_cli, tmp_path):
+    out = run_cli("synthesize", MAZE, 'Pmax=? [ F "goal" ]', "--out", tmp_path / "x.json", "--memory-limit", -5,
+                  cwd=tmp_path)
+    assert out.returncode == 2 and "memory" in out.stderr and "Traceback" not in out.stderr
