@@ -15,7 +15,7 @@ import pytest
 
 from pctl_varpomdp import check, load_model
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper
-from pctl_varpomdp.controller import Controller, synthesize
+from pctl_varpomdp.controller import Controller, check_controller, synthesize
 from pctl_varpomdp.controller.evaluation import policy_partition, until_query
 
 from .test_certificate import _brute_force
@@ -79,14 +79,19 @@ def _episodes(model, c: Controller, yes, no, steps: int, n: int, rng) -> int:
 
 @pytest.mark.parametrize("prop, steps", [('Pmax=? [ !"bad" U "goal" ]', 400), ('Pmin=? [ F<=10 "goal" ]', 10)])
 def test_runtime_rate_lies_in_the_certificate(prop, steps):
+    """Episodes of the runtime for ``steps`` steps against the certificate of the same controller for
+    those steps (``check --controller``; for the unbounded until below the unbounded certificate)."""
     model = load_model(CONCISE)
     res = synthesize(model, prop, time_limit=5)
-    cert = res.spec.certificate
     q = until_query(model, prop, require_optimum=True)
+    bounded = prop.replace("Pmax=?", "P=?").replace("Pmin=?", "P=?").replace(" U ", f" U<={steps} ")
+    cert = check_controller(model, res.spec, bounded)
+    assert cert.details["certificate"]["exact"]
+    if q.horizon is None:
+        assert cert.upper <= res.spec.certificate.upper + 1e-9      # more steps only reach more
     part = policy_partition(model, q)
     n, delta = 2000, 1e-3
-    wins = _episodes(model, Controller(res.spec), part.yes, part.no, steps, n, np.random.default_rng(7))
-    # at confidence 1 - 2 delta the rate's two-sided Clopper-Pearson interval meets the certificate (the
-    # unbounded value after 400 steps differs by the mass undecided then, below 1e-6 here)
-    assert clopper_pearson_lower(wins, n, delta) <= cert.upper + 1e-6
-    assert clopper_pearson_upper(wins, n, delta) >= cert.lower - 1e-6
+    wins = _episodes(model, Controller(res.spec, seed=3), part.yes, part.no, steps, n, np.random.default_rng(7))
+    # at confidence 1 - 2 delta the rate's two-sided Clopper-Pearson interval meets the certificate
+    assert clopper_pearson_lower(wins, n, delta) <= cert.upper
+    assert clopper_pearson_upper(wins, n, delta) >= cert.lower
