@@ -7,8 +7,9 @@ Run:  python benchmarks/validate_controllers.py [--episodes 100000] [--demo DIR]
 
 ``--demo DIR``: also the demo's learned models (after ``pctl-varpomdp demo --out DIR``): the controller
 synthesised on DIR/model.json and re-certified (``check --controller``) on DIR/model-more-data.json.
-Runtime episodes run the controller's own code (controller/runtime.py's batched filter and policy) in a
-world simulated from the point model; "inside" means the rate lies in the certificate's bracket up to
+Runtime episodes run the controller's own code (controller/runtime.py's batched filter and policy, or
+the finite-state controller's moves) in a world simulated from the point model (an FSC without a horizon
+for FSC_EPISODE_STEPS steps: its rate is held to its certificate for that many steps from below); "inside" means the rate lies in the certificate's bracket up to
 4 standard errors (an interval model's bracket is for every model inside its intervals, so its point
 model's rate must lie in it too).
 """
@@ -30,7 +31,7 @@ import numpy as np  # noqa: E402
 
 from pctl_varpomdp import load_model  # noqa: E402
 from pctl_varpomdp.controller import check_controller, synthesize  # noqa: E402
-from pctl_varpomdp.controller.evaluation import runtime_successes, until_query  # noqa: E402
+from pctl_varpomdp.controller.evaluation import FSC_EPISODE_STEPS, runtime_successes, until_query  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [
@@ -54,11 +55,24 @@ def _runtime_rate(spec, model, prop, episodes, seed):
     return runtime_successes(np.random.default_rng(seed), spec, model, q, episodes) / episodes
 
 
-def _line(name, prop, res, rate, episodes):
+def _floor(res, model, prop):
+    """The lower end the runtime rate is held to: the certificate's; for an FSC without a horizon, whose
+    episodes stop after FSC_EPISODE_STEPS steps, its certificate for that many steps (the rate estimates
+    P(yes within them), which lies between that and the unbounded value)."""
+    c = res.spec.certificate
+    if res.spec.fsc_actions is None or res.spec.horizon or until_query(model, prop, require_optimum=False).horizon:
+        return c.lower
+    q = until_query(model, prop, require_optimum=False)
+    bounded = prop.replace(" U ", f" U<={FSC_EPISODE_STEPS} ").replace("[ F ", f"[ F<={FSC_EPISODE_STEPS} ")
+    assert q.negated is False and bounded != prop
+    return check_controller(model, res.spec, bounded.replace("Pmax=?", "P=?").replace("Pmin=?", "P=?")).lower
+
+
+def _line(name, prop, res, rate, episodes, floor):
     c = res.spec.certificate
     printed = res.checker.lower if c.bound_side == "lower" else res.checker.upper
     se = np.sqrt(max(rate * (1 - rate), 1.0 / episodes) / episodes)
-    inside = c.lower - 4 * se <= rate <= c.upper + 4 * se
+    inside = floor - 4 * se <= rate <= c.upper + 4 * se
     gain = (c.bound - printed) if c.bound_side == "lower" else (printed - c.bound)
     versus = "=" if abs(gain) <= 1e-9 else ("better" if gain > 0 else "WORSE")
     print(f"{name:<22} {prop:<34} {res.spec.source:<9} checker [{res.checker.lower:.6f}, {res.checker.upper:.6f}]  "
@@ -83,7 +97,7 @@ def main() -> int:
         t0 = time.perf_counter()
         res = synthesize(model, prop, episodes=args.episodes)
         rate = _runtime_rate(res.spec, model, prop, args.episodes, seed=1000 + i)
-        ok &= _line(path.stem, prop, res, rate, args.episodes)
+        ok &= _line(path.stem, prop, res, rate, args.episodes, _floor(res, model, prop))
         print(f"{'':<22} ({time.perf_counter() - t0:.1f} s)")
         if args.demo and path.name == "model.json" and prop.startswith("Pmin"):
             more = load_model(path.with_name("model-more-data.json"))

@@ -388,3 +388,20 @@ def test_runtime_episodes_start_from_the_stated_initial_belief(monkeypatch):
     assert not res.details["certificate"]["exact"]
     exact = 0.5 * 4 / 13 + 0.5
     assert exact - 0.05 <= res.lower <= exact <= res.upper
+
+
+def test_a_version_1_alpha_controller_of_a_discrete_model_is_still_certified_exactly():
+    """Version 1 discrete files hold alpha vectors (no finite-state controller): their certificate is the
+    exact belief-node product, which contains the brute force of the runtime."""
+    model = load_model(MAZE)
+    spec = synthesize(model, 'Pmax=? [ F<=3 "goal" ]').spec
+    S = model.num_states
+    v1 = replace(spec, fsc_actions=None, fsc_edges=None, fsc_fallback=None, fsc_family=None,
+                             fsc_initial=None, fsc_uniform=None, horizon=3, source="plan",
+                             alphas=tuple(np.eye(S)[[t, t + 1]] for t in range(3)),
+                             vector_actions=tuple(np.array([0, 1]) for _ in range(3)))
+    res = check_controller(model, v1, 'P=? [ F<=3 "goal" ]')
+    part = policy_partition(model, until_query(model, 'P=? [ F<=3 "goal" ]', require_optimum=False))
+    value = _brute_force(model, Controller(v1), part.yes, part.no, 3, "discrete")
+    assert res.details["certificate"]["exact"] and "belief nodes" in res.method
+    assert res.lower - 1e-12 <= value <= res.upper + 1e-12
