@@ -1,4 +1,4 @@
-"""A finite-state controller (FSC) from the belief search's explored graph (docs/controllers.md#fsc).
+"""A finite-state controller (FSC) from the belief search's explored graph (docs/controllers.md#finite-state-controllers).
 
 Nodes of the controller:
 
