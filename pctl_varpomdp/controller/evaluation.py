@@ -278,16 +278,37 @@ FSC_EPISODE_STEPS = 1000    # steps of a runtime episode of an FSC without a hor
 DECIDED_MASS = 1e-15        # ... it stops earlier once this little mass is still undecided
 
 
+class _KeyIndex:
+    """Integer keys numbered in the order they were added; ``find`` maps known keys to their numbers."""
+
+    def __init__(self, keys: np.ndarray):
+        self.keys = np.asarray(keys, np.int64)     # sorted
+        self.index = np.arange(self.keys.size)
+        self.size = self.keys.size
+
+    def find(self, keys: np.ndarray) -> np.ndarray:
+        return self.index[np.searchsorted(self.keys, keys)]
+
+    def add(self, keys: np.ndarray) -> np.ndarray:
+        """Number the unseen ones of the sorted unique ``keys``; returns them."""
+        at = np.minimum(np.searchsorted(self.keys, keys), max(self.keys.size - 1, 0))
+        new = keys[self.keys[at] != keys] if self.keys.size else keys
+        keys_all = np.concatenate([self.keys, new])
+        index_all = np.concatenate([self.index, self.size + np.arange(new.size)])
+        order = np.argsort(keys_all, kind="stable")
+        self.keys, self.index, self.size = keys_all[order], index_all[order], self.size + new.size
+        return new
+
+
 def _fsc_product(spec: ControllerSpec, model, part: Partition):
     """The product of the FSC with the model as a sparse chain: (M (n + 3, n + 3) CSR, initial (n + 3,),
     n), the last three nodes absorbing: yes, no, lost (the controller's action is not enabled in the
     world's state).  A product node is (controller node, undecided world state); built by breadth-first
     search from the initial ones, one layer per step (so only reachable pairs exist).  None beyond
     ``FSC_PAIRS * MAX_NODES`` nodes."""
-    S, A = model.num_states, model.num_actions
+    S = model.num_states
     P = structure.stacked(model, "point")
     O = model.observations.probs
-    Z = O.shape[1]
     enabled = np.asarray(model.enabled, bool)
 
     move = FscPolicy(spec).move
@@ -307,12 +328,11 @@ def _fsc_product(spec: ControllerSpec, model, part: Partition):
     rep = np.repeat(np.arange(s0.size), counts)
     init_keys = spec.fsc_initial[O.indices[j].astype(np.int64)] * S + s0[rep]
     init_w = b0[s0][rep] * O.data[j]
-    keys = np.unique(init_keys)
-    index = {int(k): i for i, k in enumerate(keys.tolist())}
-    frontier = keys
+    known = _KeyIndex(np.unique(init_keys))
+    frontier = known.keys.copy()
     rows, cols, vals = [np.empty(0, np.int64)], [np.empty(0, np.int64)], [np.empty(0)]
     while frontier.size:
-        src = np.array([index[int(k)] for k in frontier.tolist()], np.int64)
+        src = known.find(frontier)
         q, s = frontier // S, frontier % S
         a, share = spec.fsc_actions[q], np.ones(q.size)
         mixed = spec.fsc_uniform[q]
@@ -338,21 +358,18 @@ def _fsc_product(spec: ControllerSpec, model, part: Partition):
             vals.append(w[mask])
         keep = part.maybe[tgt]
         r2, k2, w2 = observe(src[rep[keep]], tgt[keep], w[keep], q[rep[keep]])
-        new = [k for k in np.unique(k2).tolist() if k not in index]
-        for k in new:
-            index[k] = len(index)
-        if len(index) > FSC_PAIRS * MAX_NODES:
+        frontier = known.add(np.unique(k2))
+        if known.size > FSC_PAIRS * MAX_NODES:
             return None
         rows.append(r2)
-        cols.append(np.array([index[k] for k in k2.tolist()], np.int64))
+        cols.append(known.find(k2))
         vals.append(w2)
-        frontier = np.array(new, np.int64)
-    n = len(index)
+    n = known.size
     r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     c = np.where(c < 0, n + (-c - 1), c)
     M = sp.csr_array((v, (r, c)), shape=(n + 3, n + 3))
     start = np.zeros(n + 3)
-    np.add.at(start, [index[int(k)] for k in init_keys.tolist()], init_w)
+    np.add.at(start, known.find(init_keys), init_w)
     start[n] += float(b0 @ part.yes)
     start[n + 1] += float(b0 @ part.no)
     return M, start, n

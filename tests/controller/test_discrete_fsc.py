@@ -40,7 +40,7 @@ CONCISE = ROOT / "tests" / "checking" / "storm_pomdp" / "maze_concise.drn"
 ])
 def test_certificate_of_the_synthesised_fsc_is_the_checkers_printed_bound(path, prop, brute, converged):
     model = load_model(path)
-    res = synthesize(model, prop, time_limit=8)
+    res = synthesize(model, prop, time_limit=3)
     cert = res.spec.certificate
     assert res.spec.source == "fsc" and cert.exact
     q = until_query(model, prop, require_optimum=True)
@@ -48,7 +48,7 @@ def test_certificate_of_the_synthesised_fsc_is_the_checkers_printed_bound(path, 
     inner = res.checker.lower if q.maximize else res.checker.upper
     assert (cert.bound >= inner - 1e-9) if q.maximize else (cert.bound <= inner + 1e-9)
     # ... and inside the bracket of a separate check (a real controller's value lies below the optimum)
-    printed = check(model, prop, time_limit=8)
+    printed = check(model, prop, time_limit=3)
     assert printed.lower - 1e-9 <= cert.bound if not q.maximize else cert.bound <= printed.upper + 1e-9
     if converged and printed.upper - printed.lower < 1e-7:      # the search converged within its time limit
         assert cert.bound == pytest.approx(printed.lower if q.maximize else printed.upper, abs=1e-7)
