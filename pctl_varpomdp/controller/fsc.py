@@ -90,7 +90,8 @@ def _stop_values(g: ExploredGraph, enabled: np.ndarray, usable: np.ndarray) -> t
 
 
 def _usable(g: ExploredGraph) -> np.ndarray:
-    """(n,) vectors whose whole plan is recorded (backups only build on earlier plans)."""
+    """(n,) vectors whose whole plan is recorded: one pass in creation order, as a backup only builds on
+    plans recorded before it."""
     ok_id = np.zeros(len(g.origins), bool)
     for pid, origin in enumerate(g.origins):
         if origin is None:
@@ -197,7 +198,7 @@ def graph_policy(g: ExploredGraph, stop: np.ndarray, deadline: float) -> tuple[n
     return pick, value
 
 
-def build(g: ExploredGraph, model, deadline: float, leaf_actions: np.ndarray | None = None) -> tuple[Fsc, float]:
+def build(g: ExploredGraph, model, deadline: float) -> tuple[Fsc, float]:
     """The controller and the exact value of its graph policy at the root (the root's observations
     weighted), which its exact product value on the model is at least (Pmin: at most)."""
     enabled = np.asarray(model.enabled, bool)
@@ -207,7 +208,7 @@ def build(g: ExploredGraph, model, deadline: float, leaf_actions: np.ndarray | N
     stop, best = _stop_values(g, enabled, usable)
     stop[0] = 0.0 if g.maximize else 1.0          # the root only observes: it never stops
     pick, value = graph_policy(g, stop, deadline)
-    leaf = _leaf_actions(g, allowed) if leaf_actions is None else leaf_actions
+    leaf = _leaf_actions(g, allowed)
     nodes: dict = {}                               # ("graph", n) / ("plan", id) / ("leaf", z) -> index
     actions: list[int] = []
     edges: list[tuple[int, int, int]] = []

@@ -247,8 +247,8 @@ class Controller:
                 b0 = self._fsc_belief(b0, self._seen)
             else:
                 b0 = self._conditioned(b0, observation, "reset")
-            if self.kind == "discrete":
-                self._seen = self._index(observation, self._obs_index, "observation", "reset")
+                if self.kind == "discrete":
+                    self._seen = self._index(observation, self._obs_index, "observation", "reset")
         self._belief = b0
         self._steps_left = spec.horizon
         self._pending = None

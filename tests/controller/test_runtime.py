@@ -145,3 +145,34 @@ def test_discrete_runtime_plays_only_actions_the_world_enables():
             c.observe(int(rng.choice(O.shape[1], p=O[s])))
             played += 1
     assert played == 300 * 5
+
+
+def test_fsc_runtime_draws_its_uniform_nodes_from_its_seed_and_keeps_its_horizon():
+    """maze_2 `F "goal"`: the FSC's leaves are the search's uniform policy (the runtime draws from its seed:
+    the same seed, the same actions; none without a horizon); a `U<=3` FSC refuses a fourth action."""
+    from pctl_varpomdp import load_model
+
+    model = load_model(Path(__file__).resolve().parents[2] / "tests" / "model" / "storm" / "maze_2.drn")
+    spec = synthesize(model, 'Pmax=? [ F "goal" ]').spec
+    assert spec.fsc_uniform.any() and spec.horizon == 0
+
+    z = int(np.flatnonzero(spec.fsc_uniform[spec.fsc_initial])[0])   # an initial observation led to a leaf
+
+    def actions(seed):
+        c = Controller(spec, seed=seed)
+        c.reset(observation=z)
+        assert c.steps_left is None
+        out = []
+        for _ in range(30):
+            out.append(c.act())
+            c.observe(z)
+        return out
+
+    assert actions(5) == actions(5) != actions(6)
+    bounded = Controller(synthesize(model, 'Pmax=? [ F<=3 "goal" ]').spec)
+    bounded.reset(observation=0)
+    for _ in range(3):
+        bounded.act()
+        bounded.observe(0)
+    with pytest.raises(ControllerError, match="horizon of 3 steps is over"):
+        bounded.act()
