@@ -156,11 +156,13 @@ def test_fsc_runtime_draws_its_uniform_nodes_from_its_seed_and_keeps_its_horizon
     spec = synthesize(model, 'Pmax=? [ F "goal" ]').spec
     assert spec.fsc_uniform.any() and spec.horizon == 0
 
-    z = int(np.flatnonzero(spec.fsc_uniform[spec.fsc_initial])[0])   # an initial observation led to a leaf
+    z0 = int(np.flatnonzero(spec.fsc_uniform[spec.fsc_initial])[0])   # an initial observation led to a leaf
+    choices = (spec.observation_matrix > 0).T.astype(int) @ spec.enabled.astype(int)
+    z = int(np.flatnonzero((choices > 0).sum(axis=1) >= 2)[0])          # ... and z leaves a choice
 
     def actions(seed):
         c = Controller(spec, seed=seed)
-        c.reset(observation=z)
+        c.reset(observation=z0)
         assert c.steps_left is None
         out = []
         for _ in range(30):
