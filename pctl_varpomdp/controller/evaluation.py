@@ -39,7 +39,7 @@ from pctl_varpomdp.checking import belief as bf, blind, checker, mdp, observable
 from pctl_varpomdp.checking.bracket import Bracket, bracket_check_delta, gamma, outward, rounding_error, verdict_and_delta
 from pctl_varpomdp.checking.checker import resolve_options
 from pctl_varpomdp.checking.initial import ROBUST, InitialCondition, extreme, resolve as resolve_initial
-from pctl_varpomdp.checking.discrete.search import chain_reach
+from pctl_varpomdp.checking.discrete.search import chain_reach, reaching
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper, DEFAULT_CHUNK
 from pctl_varpomdp.checking.observable import state_error
 from pctl_varpomdp.checking.options import CheckOptions
@@ -375,6 +375,19 @@ def _fsc_product(spec: ControllerSpec, model, part: Partition):
     return M, start, n
 
 
+def _reach(M: sp.csr_array, start: np.ndarray, target: np.ndarray, maybe: np.ndarray, upper: bool) -> float:
+    """``start`` weighted probability of reaching ``target`` in the chain ``M``: a sound lower (``upper``:
+    upper) bound from :func:`chain_reach`; exactly the mass already there when no undecided node reaches
+    it; when the solve fails, 0 (upper: 1) on the undecided nodes."""
+    there = float(start @ target)
+    if reaching(M, target, maybe).size == 0:
+        return there
+    v = chain_reach(M, target, maybe, upper=upper)
+    if v is not None:
+        return float(start @ v)
+    return there + (float(start @ maybe) if upper else 0.0)
+
+
 def _fsc_values(spec: ControllerSpec, model, part: Partition, steps: int | None, open_ended: bool
                 ) -> tuple[float, float, float, str] | None:
     """Exact (lower, upper, value, how) of an FSC's until on its product with the model: ``steps`` None,
@@ -395,12 +408,7 @@ def _fsc_values(spec: ControllerSpec, model, part: Partition, steps: int | None,
         maybe[n:] = False
         both = yes.copy()
         both[lost_node] = True
-        lo_v = chain_reach(M, yes, maybe)
-        hi_v = chain_reach(M, both, maybe, upper=True)
-        lo = float(start @ lo_v) if lo_v is not None else float(start[yes_node])
-        hi = float(start @ hi_v) if hi_v is not None else float(start[yes_node] + start[lost_node])
-        if hi_v is None and start[:n].sum() > 0:   # the solve failed: every undecided path may still reach yes
-            hi = 1.0 - float(start[n + 1])
+        lo, hi = (_reach(M, start, target, maybe, upper) for target, upper in ((yes, False), (both, True)))
         lo, hi = outward(lo, min(1.0, hi), gamma(int(np.diff(M.indptr).max(initial=1)) + 2))
         return lo, hi, lo, "exact reachability on the product of the finite-state controller and the model"
     d = start.copy()

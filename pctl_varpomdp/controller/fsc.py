@@ -11,7 +11,8 @@ Nodes of the controller:
   observation the plan it was built on, :class:`~pctl_varpomdp.checking.discrete.search.ExploredGraph`
   ``origins``), down to
 * leaf nodes, one per observation: the memoryless observation-based policy of the search (or the
-  first action each observation enables).
+  first action each observation enables); and the nodes of the search's sure-avoidance plans (one per
+  support of the belief, ``Pmin``).
 
 The graph policy maximises (``Pmin``: minimises) the value of the explored graph as a finite MDP
 whose nodes may also stop with their best plan vector's value: value iteration, then policy
@@ -218,9 +219,21 @@ def build(g: ExploredGraph, model, deadline: float) -> tuple[Fsc, float]:
     todo: list = []
 
     uniform_base: list[int] = []                   # the uniform policy's leaves, made when first needed
+    machines: dict = {}                            # sure-avoidance plans by id
+
+    def avoid_node(plan: tuple, n: int) -> int:
+        key = ("avoid", (id(plan), n))
+        if key not in nodes:
+            machines[id(plan)] = plan
+            nodes[key] = len(actions)
+            actions.append(int(plan[1][np.searchsorted(plan[0], n)]))
+            todo.append(key)
+        return nodes[key]
 
     def plan_node(pid: int, z: int) -> int:
         origin = g.origins[pid]
+        if origin is not None and origin[0] == "avoid":
+            return avoid_node(origin[2], origin[1])
         if origin is not None and origin[0] == "uniform":
             if not uniform_base:
                 uniform_base.append(len(actions))
@@ -261,6 +274,10 @@ def build(g: ExploredGraph, model, deadline: float) -> tuple[Fsc, float]:
             for e in edge_of_pair[starts[i]:starts[i + 1]]:
                 d = int(g.edge_dst[e])
                 edges.append((src, int(g.obs[d]), graph_node(d)))
+        elif kind == "avoid":
+            plan, n = machines[ref[0]], ref[1]
+            for _, z, d in plan[2][plan[2][:, 0] == n].tolist():
+                edges.append((src, z, avoid_node(plan, d)))
         else:
             then = g.origins[ref][2]
             for z in np.flatnonzero(then != 0).tolist():

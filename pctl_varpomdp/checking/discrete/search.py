@@ -229,8 +229,8 @@ class _Alphas:
         self.clock = 0
         # how each vector's plan continues (read by controller synthesis through BeliefSearch.explored):
         # ``ids`` the plan id held in each slot; ``origins[id]`` ("zero",), ("memoryless", (Z,) actions),
-        # ("backup", action, (Z,) plan ids after each observation), ("uniform",) (every enabled action alike)
-        # or None (a plan not recorded)
+        # ("backup", action, (Z,) plan ids after each observation), ("uniform",) (every enabled action alike),
+        # ("avoid", support, (supports, actions, moves)) (a sure-avoidance plan, see _sure_avoidance)
         self.ids = np.zeros(cap, np.int64)
         self.origins: list = [("zero",)]
 
@@ -567,12 +567,14 @@ class BeliefSearch:
 
         roots = [node(g[1]) for g in m.split(np.zeros(idx0.size, np.int64), idx0, m.b0[idx0], 1)[0]]
         pair_src, pair_act, edge_pair, edge_dst = [], [], [], []   # (support, action moving nothing into yes)
+        edge_z = []
         while todo and time.monotonic() < deadline and len(supports) < 20_000:
             n = todo.pop()
             idx = supports[n]
             acts, r, _, groups = m.successors(idx, np.full(idx.size, 1.0 / idx.size))
             for i in np.flatnonzero(r == 0.0).tolist():
                 edge_dst += [node(g[1]) for g in groups[i]]
+                edge_z += [int(g[0]) for g in groups[i]]
                 edge_pair += [len(pair_src)] * len(groups[i])
                 pair_src.append(n)
                 pair_act.append(int(acts[i]))
@@ -588,13 +590,21 @@ class BeliefSearch:
             if np.array_equal(keep, win):
                 break
             win = keep
+        # the plan itself, for controller synthesis: winning supports, the first safe action of each, and
+        # its moves (support, observation, next support)
+        good = ~bad & win[pair_src]
+        sup, first = np.unique(pair_src[good], return_index=True)
+        chosen = np.flatnonzero(good)[first]
+        on = np.isin(edge_pair, chosen)
+        plan = (sup, pair_act[chosen], np.column_stack([pair_src[edge_pair[on]], np.array(edge_z, np.int64)[on],
+                                                        edge_dst[on]]))
         # one vector per winning support, the initial ones first (the alpha store is bounded)
         order = [n for n in dict.fromkeys(roots) if win[n]] + [n for n in np.flatnonzero(win).tolist() if n not in roots]
         for n in order[:64]:
             a = int(pair_act[np.flatnonzero((pair_src == n) & ~bad)[0]])
             alpha = np.where(m.no, 0.0, 1.0)
             alpha[supports[n]] = 0.0
-            self.alphas.add(np.where(m.maybe, alpha, 0.0), a, UNBOUNDED)
+            self.alphas.add(np.where(m.maybe, alpha, 0.0), a, UNBOUNDED, ("avoid", n, plan))
 
     def _policy_score(self, choice: np.ndarray) -> float:
         """Value at the initial belief of the memoryless policy ``choice`` (Z,), to be maximised
