@@ -11,8 +11,9 @@ Nodes of the controller:
   observation the plan it was built on, :class:`~pctl_varpomdp.checking.discrete.search.ExploredGraph`
   ``origins``), down to
 * leaf nodes, one per observation: the memoryless observation-based policy of the search (or the
-  first action each observation enables); and the nodes of the search's sure-avoidance plans (one per
-  support of the belief, ``Pmin``).
+  first action each observation enables); the uniform random policy's nodes, one per observation; the
+  nodes of a time-dependent memoryless plan, one per (steps of it to go, observation); and the nodes of
+  the search's sure-avoidance plans, one per belief support (``Pmin``).
 
 The graph policy maximises (``Pmin``: minimises) the value of the explored graph as a finite MDP
 whose nodes may also stop with their best plan vector's value: value iteration, then policy
@@ -199,99 +200,112 @@ def graph_policy(g: ExploredGraph, stop: np.ndarray, deadline: float) -> tuple[n
     return pick, value
 
 
+class _Assembly:
+    """The FSC being built: per node its action, fallback family and uniform flag; explicit moves;
+    ``keys`` the nodes made so far (each expanded once, from ``todo``)."""
+
+    def __init__(self, leaf: np.ndarray):
+        self.Z = leaf.size
+        self.actions, self.family, self.uniform = list(leaf.tolist()), [0] * leaf.size, [False] * leaf.size
+        self.fallback = [np.arange(leaf.size)]       # family 0: the leaf of the observation seen
+        self.edges: list[tuple[int, int, int]] = []
+        self.keys: dict = {}
+        self.todo: list = []
+
+    def node(self, key, action: int) -> int:
+        """The node of ``key`` (made, and queued for its moves, the first time)."""
+        if key not in self.keys:
+            self.keys[key] = len(self.actions)
+            self.actions.append(int(action))
+            self.family.append(0)
+            self.uniform.append(False)
+            self.todo.append(key)
+        return self.keys[key]
+
+    def block(self, key, actions: np.ndarray, rows: list, uniform: bool = False) -> int:
+        """Nodes ``base + i`` for ``actions`` (m,) moving by families (one per row of ``rows``, each a
+        (Z,) next node per observation, given as offsets from ``base`` or leaves when negative: -1 - z),
+        made once for ``key``; returns ``base``."""
+        if key not in self.keys:
+            base = self.keys[key] = len(self.actions)
+            first = len(self.fallback)
+            for row in rows:
+                self.fallback.append(np.where(row >= 0, base + row, -1 - row))
+            per = actions.size // len(rows)
+            self.actions += actions.tolist()
+            self.family += np.repeat(first + np.arange(len(rows)), per).tolist()
+            self.uniform += [uniform] * actions.size
+        return self.keys[key]
+
+    def fsc(self, initial: np.ndarray) -> Fsc:
+        return Fsc(np.array(self.actions, np.int64), np.array(self.uniform, bool),
+                   np.array(self.edges, np.int64).reshape(-1, 3), np.array(self.family, np.int64),
+                   np.stack(self.fallback), initial)
+
+
 def build(g: ExploredGraph, model, deadline: float) -> tuple[Fsc, float]:
     """The controller and the exact value of its graph policy at the root (the root's observations
     weighted), which its exact product value on the model is at least (Pmin: at most)."""
     enabled = np.asarray(model.enabled, bool)
     allowed = allowed_actions(model)
     Z = allowed.shape[0]
-    usable = _usable(g)
-    stop, best = _stop_values(g, enabled, usable)
+    stop, best = _stop_values(g, enabled, _usable(g))
     stop[0] = 0.0 if g.maximize else 1.0          # the root only observes: it never stops
     pick, value = graph_policy(g, stop, deadline)
-    leaf = _leaf_actions(g, allowed)
-    nodes: dict = {}                               # ("graph", n) / ("plan", id) / ("leaf", z) -> index
-    actions: list[int] = []
-    edges: list[tuple[int, int, int]] = []
-    for z in range(Z):
-        nodes[("leaf", z)] = z
-        actions.append(int(leaf[z]))
-    todo: list = []
-
-    uniform_base: list[int] = []                   # the uniform policy's leaves, made when first needed
-    machines: dict = {}                            # sure-avoidance plans by id
-
-    def avoid_node(plan: tuple, n: int) -> int:
-        key = ("avoid", (id(plan), n))
-        if key not in nodes:
-            machines[id(plan)] = plan
-            nodes[key] = len(actions)
-            actions.append(int(plan[1][np.searchsorted(plan[0], n)]))
-            todo.append(key)
-        return nodes[key]
+    fsc = _Assembly(_leaf_actions(g, allowed))
+    zs = np.arange(Z)
+    avoid: dict = {}                              # the sure-avoidance plans met, by id
 
     def plan_node(pid: int, z: int) -> int:
+        """The node that plays plan ``pid`` after observation ``z``."""
         origin = g.origins[pid]
-        if origin is not None and origin[0] == "avoid":
-            return avoid_node(origin[2], origin[1])
-        if origin is not None and origin[0] == "uniform":
-            if not uniform_base:
-                uniform_base.append(len(actions))
-                actions.extend(np.argmax(allowed, axis=1).tolist())
-            return uniform_base[0] + z
-        if origin is None or origin[0] != "backup":
-            return nodes[("leaf", z)]             # zero plan / memoryless / unrecorded: the leaf policy
-        key = ("plan", pid)
-        if key not in nodes:
-            nodes[key] = len(actions)
-            actions.append(int(origin[1]))
-            todo.append(key)
-        return nodes[key]
+        kind = None if origin is None else origin[0]
+        if kind == "backup":
+            return fsc.node(("plan", pid), origin[1])
+        if kind == "avoid":                       # one node per support of the sure-avoidance plan
+            supports, acts, _ = avoid.setdefault(id(origin[2]), origin[2])
+            return fsc.node(("avoid", (id(origin[2]), origin[1])), acts[np.searchsorted(supports, origin[1])])
+        if kind == "uniform":                     # Z nodes: a uniform draw, then the uniform node of z'
+            return fsc.block("uniform", np.argmax(allowed, axis=1), [zs], uniform=True) + z
+        if kind == "staged":                      # (t, z) nodes, t steps of the plan to go, then the leaves
+            pi, t = origin[1], int(origin[2])
+            K = pi.shape[0] - 1
+            rows = [-1 - zs] + [(u - 1) * Z + zs for u in range(1, K)]        # stage u + 1 moves to stage u
+            return fsc.block(("staged", id(pi)), np.asarray(pi[1:], np.int64).ravel(), rows) + (t - 1) * Z + z
+        return z                                  # zero plan / memoryless / unrecorded: the leaf policy
 
     def graph_node(n: int) -> int:
-        z = int(g.obs[n])
         if pick[n] < 0:
-            return plan_node(int(g.alpha_ids[best[n]]), z)
-        key = ("graph", n)
-        if key not in nodes:
-            nodes[key] = len(actions)
-            actions.append(int(g.pair_act[pick[n]]))
-            todo.append(key)
-        return nodes[key]
+            return plan_node(int(g.alpha_ids[best[n]]), int(g.obs[n]))
+        return fsc.node(("graph", n), g.pair_act[pick[n]])
 
     edge_of_pair = np.argsort(g.edge_pair, kind="stable")
     starts = np.searchsorted(g.edge_pair[edge_of_pair], np.arange(g.pair_src.size + 1))
     root_pair = int(np.flatnonzero(g.pair_src == 0)[0])
-    initial = np.arange(Z)
+    initial = zs.copy()
     for e in edge_of_pair[starts[root_pair]:starts[root_pair + 1]]:
         d = int(g.edge_dst[e])
         initial[int(g.obs[d])] = graph_node(d)
-    while todo:
-        kind, ref = todo.pop()
-        src = nodes[(kind, ref)]
+    while fsc.todo:
+        key = fsc.todo.pop()
+        (kind, ref), src = key, fsc.keys[key]
         if kind == "graph":
             i = int(pick[ref])
             for e in edge_of_pair[starts[i]:starts[i + 1]]:
                 d = int(g.edge_dst[e])
-                edges.append((src, int(g.obs[d]), graph_node(d)))
+                fsc.edges.append((src, int(g.obs[d]), graph_node(d)))
         elif kind == "avoid":
-            plan, n = machines[ref[0]], ref[1]
-            for _, z, d in plan[2][plan[2][:, 0] == n].tolist():
-                edges.append((src, z, avoid_node(plan, d)))
+            supports, acts, moves = avoid[ref[0]]
+            for _, z, d in moves[moves[:, 0] == ref[1]].tolist():
+                fsc.edges.append((src, z, fsc.node(("avoid", (ref[0], d)), acts[np.searchsorted(supports, d)])))
         else:
             then = g.origins[ref][2]
             for z in np.flatnonzero(then != 0).tolist():
-                edges.append((src, z, plan_node(int(then[z]), z)))
-    edge_arr = np.array(edges, np.int64).reshape(-1, 3)
-    Q = len(actions)
-    uniform, family, fallback = np.zeros(Q, bool), np.zeros(Q, np.int64), np.arange(Z)[None, :]
-    if uniform_base:
-        leaves = uniform_base[0] + np.arange(Z)
-        uniform[leaves], family[leaves] = True, 1
-        fallback = np.vstack([fallback, leaves])
+                fsc.edges.append((src, z, plan_node(int(then[z]), z)))
     # the root's value: its one pair's gain plus its weighted successors
-    root = float(g.pair_gain[root_pair] + g.edge_w[g.edge_pair == root_pair] @ value[g.edge_dst[g.edge_pair == root_pair]])
-    return Fsc(np.array(actions, np.int64), uniform, edge_arr, family, fallback, initial), root
+    out = g.edge_pair == root_pair
+    root = float(g.pair_gain[root_pair] + g.edge_w[out] @ value[g.edge_dst[out]])
+    return fsc.fsc(initial), root
 
 
 def _leaf_actions(g: ExploredGraph, allowed: np.ndarray) -> np.ndarray:
