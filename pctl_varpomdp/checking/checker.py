@@ -41,13 +41,13 @@ from typing import Any, Mapping
 import numpy as np
 
 from pctl_varpomdp.checking import (
-    engine, hidden_chain, initial, interrupt, mdp, observable, propositional, written,
+    discrete_pomdp, hidden_chain, initial, interrupt, observable, pomdp, propositional, written,
 )
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, bracket_check_delta, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.data_needed import project_data_needed
+from pctl_varpomdp.checking.engine import Details, EngineResult, engine_for
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import prob0_max, until_partition
-from pctl_varpomdp.checking.pomdp import complement_details
 from pctl_varpomdp.checking.result import CheckResult
 from pctl_varpomdp.errors import CheckError, DataError, PctlVarpomdpError
 from pctl_varpomdp.logic import ast, constant_values, parse, resolve, step_limit
@@ -60,6 +60,7 @@ MAX_INITIAL_STATES = 16   # per-initial-state results beyond this many initial s
 AMBIGUOUS = "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
 _FLIP = {"max": "min", "min": "max"}
 _VERDICT = {True: "satisfied", False: "violated", None: "unknown"}
+ENGINES = (discrete_pomdp.ENGINE, pomdp.ENGINE)   # partially observable models: the first that accepts one
 
 
 # ----------------------------------------------------------- path reduction
@@ -102,7 +103,8 @@ def _reduce(path) -> _Reduced:
 
 @dataclass(frozen=True)
 class _Outcome:
-    """One P operator's bracket at b0 with what the result reports besides it."""
+    """One P operator's bracket at b0 with what the result reports besides it: ``engine_details``
+    the engine's typed details, ``details`` the checker's own (no probability among them)."""
 
     bracket: Bracket
     quantity: str
@@ -115,12 +117,21 @@ class _Outcome:
     error_bound: float | None = None
     pbvi_value: float | None = None
     policy: Any = None
+    engine_details: Details | None = None
+
+    @staticmethod
+    def of(e: EngineResult, quantity: str, horizon: int | None, partition: dict | None) -> "_Outcome":
+        return _Outcome(e.bracket, quantity, horizon, partition, e.method, notes=e.notes, eps_B=e.eps_B,
+                        error_bound=e.error_bound, pbvi_value=e.pbvi_value, policy=e.policy, engine_details=e.details)
 
     def complement(self, computed_as: str) -> "_Outcome":
         pbvi = None if self.pbvi_value is None else 1.0 - self.pbvi_value
         return dataclasses.replace(self, bracket=self.bracket.complement(), quantity=_FLIP[self.quantity],
-                                   pbvi_value=pbvi,
-                                   details={**complement_details(dict(self.details)), "computed_as": computed_as})
+                                   pbvi_value=pbvi, details={**self.details, "computed_as": computed_as},
+                                   engine_details=None if self.engine_details is None else self.engine_details.complement())
+
+    def details_json(self) -> dict:
+        return {**({} if self.engine_details is None else self.engine_details.to_json()), **self.details}
 
 
 # ----------------------------------------------------------- three-valued state sets
@@ -247,58 +258,20 @@ class _Checker:
                         values.method, notes=notes, details=details)
 
     # -- partially observable ------------------------------------------------
-    def _pomdp_next(self, red: _Reduced, optimum: str) -> _Outcome:
-        """X on a POMDP: the first action is chosen from b0 alone, so the value is max_a b0 · T_a 1_Sat."""
+    def _partially_observable(self, red: _Reduced, optimum: str) -> _Outcome:
+        """X or U on a POMDP (VAR or discrete observations): one engine interface (checking/engine.py)."""
         maximize = optimum == "max"
-        sat = self.sat(red.right)
-        nat_lo, nat_hi = ("min", "max") if self.model.is_interval else ("point", "point")
-        value = {}
-        for n in {nat_lo, nat_hi, "point"}:  # one evaluation per distinct nature
-            q = self.b0 @ mdp.next_values(self.model, sat, maximize=maximize, nature=n).T
-            value[n] = float(q.max() if maximize else q.min())
-        point = int(self.support.sum()) == 1 and float(self.b0[self.support][0]) == 1.0
-        lo, hi = outward(min(value[nat_lo], value[nat_hi]), max(value[nat_lo], value[nat_hi]),
-                         observable.next_error(self.model, sat) + (0.0 if point else gamma(int(self.support.sum()) + 1)))
-        return _Outcome(Bracket(lo, hi, value["point"]), optimum, 1, None, "next-exact",
-                        notes=("X on a partially observable model: the first action is chosen from b0 alone",))
-
-    def _partially_observable_until(self, red: _Reduced, optimum: str) -> _Outcome:
-        """U on a POMDP (VAR or discrete observations): one engine interface (checking/engine.py)."""
-        maximize = optimum == "max"
+        e = engine_for(self.model, ENGINES)
         right = self.sat(red.right)
+        if red.kind == "next":
+            return _Outcome.of(e.next(self.model, self.b0, right, maximize=maximize), optimum, 1, None)
         part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=maximize)
+        names = part.names(self.model)
         self._offer_partition(right, part)
         # every P operator of a property draws its own child of the property's stream
         rng = np.random.default_rng(self.stream.spawn(1)[0])
-        e = engine.until_bracket(self.model, part, red.horizon, maximize=maximize, options=self.options, rng=rng)
-        return _Outcome(e.bracket, optimum, red.horizon, part.names(self.model), e.method, notes=e.notes,
-                        details=dict(e.details), eps_B=e.eps_B, error_bound=e.error_bound,
-                        pbvi_value=e.pbvi_value, policy=e.policy)
-
-    # -- discrete-observation POMDPs ------------------------------------------------------
-    def _discrete_next(self, red: _Reduced, optimum: str) -> _Outcome:
-        """X on a discrete POMDP: the first action is chosen after the initial observation z0, so
-        the value is sum_z P(z0 = z) max_a (b0 conditioned on z) . T_a 1_Sat over the actions
-        enabled under z (exact up to rounding, bounded outward)."""
-        model, maximize = self.model, optimum == "max"
-        if model.is_interval:
-            raise CheckError("interval models with discrete observations are not supported; check the "
-                             "point model (pctl_varpomdp.model.point_model) or drop the intervals")
-        sat = self.sat(red.right)
-        joint = self.b0[:, None] * model.observations.matrix                      # P(s0, z0) (S, Z)
-        q = mdp.next_values(model, sat, maximize=maximize)                        # (A, S)
-        per_z = joint.T @ q.T                                                     # (Z, A)
-        per_z = np.where(model.observation_enabled, per_z, -np.inf if maximize else np.inf)
-        seen = joint.sum(axis=0) > 0
-        best = per_z.max(axis=1) if maximize else per_z.min(axis=1)
-        value = float(best[seen].sum())
-        S, Z = joint.shape
-        lo, hi = outward(value, value, observable.next_error(model, sat) + gamma(S + Z + 2))
-        return _Outcome(Bracket(lo, hi, value), optimum, 1, None, "next-exact",
-                        notes=("X on a discrete-observation POMDP: the first action is chosen after the "
-                               "initial observation",))
-
-    # -- end discrete-observation POMDPs ------------------------------------------------
+        res = e.until(self.model, part, red.horizon, maximize=maximize, options=self.options, rng=rng)
+        return _Outcome.of(res, optimum, red.horizon, names)
 
     # -- one P operator -------------------------------------------------------
     def bracket(self, path, optimum: str) -> _Outcome:
@@ -313,11 +286,8 @@ class _Checker:
                                            until_opt == "max")
                 out = _Outcome(br, until_opt, red.horizon, None, "robust-initial-bounds",
                                notes=(initial.POMDP_NOTE,))
-            elif red.kind == "next":
-                out = self._discrete_next(red, until_opt) if self.model.is_discrete_pomdp else \
-                    self._pomdp_next(red, until_opt)
             else:
-                out = self._partially_observable_until(red, until_opt)
+                out = self._partially_observable(red, until_opt)
         if self.action_free:
             out = dataclasses.replace(out, method=f"hidden-chain-{out.method}", notes=out.notes + (hidden_chain.NOTE,))
         return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
@@ -346,7 +316,7 @@ class _Checker:
             eps_B=out.eps_B, error_bound=out.error_bound,
             horizon=out.horizon, partition=out.partition, quantity=out.quantity, pbvi_value=out.pbvi_value,
             method=out.method, notes=out.notes + self._initial_note(),
-            details=self._deltas(out.details, check_delta, bracket_delta), policy=out.policy)
+            details=self._deltas(out.details_json(), check_delta, bracket_delta), policy=out.policy)
 
     def _as_written(self, path, out: _Outcome) -> _Outcome:
         """``out`` widened to contain the value of the model file as written where its rows were

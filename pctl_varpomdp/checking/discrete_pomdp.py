@@ -12,15 +12,40 @@ from __future__ import annotations
 
 import numpy as np
 
-from pctl_varpomdp.checking.bracket import Bracket, outward
+from dataclasses import dataclass
+from typing import Mapping
+
+from pctl_varpomdp.checking import mdp
+from pctl_varpomdp.checking.bracket import Bracket, gamma, outward
 from pctl_varpomdp.checking.discrete import search
-from pctl_varpomdp.checking.engine import EngineResult
+from pctl_varpomdp.checking.engine import Details, Engine, EngineResult, probability
+from pctl_varpomdp.checking.observable import next_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.errors import CheckError
 
 
 ANY_HORIZON = 256   # beyond this many steps, U<=k is bracketed by the 256-step and the unbounded values
+
+
+@dataclass(frozen=True)
+class SearchDetails(Details):
+    """JSON details of one bracket of the belief search (docs/pomdp-engine.md), summed over its runs."""
+
+    engine: str = "belief-search"
+    stopped: tuple[str, ...] = ()
+    nodes: int = 0
+    expanded: int = 0
+    trials: int = 0
+    graph_solves: int = 0
+    sweeps: int = 0
+    alpha_vectors: int = 0
+    grid_resolution: int = 0
+    mdp_value: float | None = probability()
+    seconds: float = 0.0
+    peak_memory_mib: float = 0.0
+    bounded_horizon: int | None = None
+    engine_partition: Mapping[str, int] | None = None
 
 
 def _budget(opts: CheckOptions, share: float = 1.0) -> search.Budget:
@@ -70,15 +95,14 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
     # the estimate is the value the best plan found is certified to achieve (docs/guarantees.md):
     # the lower side of Pmax, the upper side of Pmin; never the midpoint, which no policy need attain
     bracket = Bracket(lo, hi, lo if maximize else hi)
-    details = {
-        "engine": "belief-search", "stopped": [r.stopped for r in results], "nodes": sum(r.nodes for r in results),
-        "expanded": sum(r.expanded for r in results), "trials": sum(r.trials for r in results),
-        "graph_solves": sum(r.solves for r in results), "sweeps": iterations,
-        "alpha_vectors": max(r.alphas for r in results), "grid_resolution": max(r.grid_resolution for r in results),
-        "mdp_value": main.mdp_value, "seconds": sum(r.seconds for r in results),
-        "peak_memory_mib": search.peak_memory_mib(), "bounded_horizon": ANY_HORIZON if len(results) == 2 else horizon,
-        "engine_partition": {"yes": int(part.yes.sum()), "no": int(part.no.sum()), "maybe": int(part.maybe.sum())},
-    }
+    details = SearchDetails(
+        stopped=tuple(r.stopped for r in results), nodes=sum(r.nodes for r in results),
+        expanded=sum(r.expanded for r in results), trials=sum(r.trials for r in results),
+        graph_solves=sum(r.solves for r in results), sweeps=iterations,
+        alpha_vectors=max(r.alphas for r in results), grid_resolution=max(r.grid_resolution for r in results),
+        mdp_value=main.mdp_value, seconds=sum(r.seconds for r in results), peak_memory_mib=search.peak_memory_mib(),
+        bounded_horizon=ANY_HORIZON if len(results) == 2 else horizon,
+        engine_partition={"yes": int(part.yes.sum()), "no": int(part.no.sum()), "maybe": int(part.maybe.sum())})
     return EngineResult(bracket, "discrete-pomdp-bounds", tuple(notes), details), plan_side
 
 
@@ -100,13 +124,38 @@ def bound_until_discrete(model, part: Partition, horizon: int | None, *, maximiz
     return search_until_discrete(model, part, horizon, maximize=maximize, options=options)[0]
 
 
-def search_until_discrete(model, part: Partition, horizon: int | None, *, maximize: bool,
-                          options: CheckOptions | None = None) -> tuple[EngineResult, search.BeliefSearch | None]:
-    """:func:`bound_until_discrete` and the search behind the side a plan bounds (the lower side of
-    ``Pmax``, the upper of ``Pmin``; None for horizon 0)."""
+def next_discrete(model, b0: np.ndarray, sat: np.ndarray, *, maximize: bool) -> EngineResult:
+    """X on a discrete POMDP: the first action is chosen after the initial observation z0, so
+    the value is sum_z P(z0 = z) max_a (b0 conditioned on z) . T_a 1_Sat over the actions
+    enabled under z (exact up to rounding, bounded outward)."""
+    _supported(model)
+    joint = b0[:, None] * model.observations.matrix                           # P(s0, z0) (S, Z)
+    q = mdp.next_values(model, sat, maximize=maximize)                        # (A, S)
+    per_z = joint.T @ q.T                                                     # (Z, A)
+    per_z = np.where(model.observation_enabled, per_z, -np.inf if maximize else np.inf)
+    seen = joint.sum(axis=0) > 0
+    best = per_z.max(axis=1) if maximize else per_z.min(axis=1)
+    value = float(best[seen].sum())
+    S, Z = joint.shape
+    lo, hi = outward(value, value, next_error(model, sat) + gamma(S + Z + 2))
+    return EngineResult(Bracket(lo, hi, value), "next-exact",
+                        ("X on a discrete-observation POMDP: the first action is chosen after the initial observation",))
+
+
+def _supported(model) -> None:
     if not model.is_discrete_pomdp:
         raise CheckError("bound_until_discrete needs a model with discrete observations")
     if model.is_interval:
         raise CheckError("interval models with discrete observations are not supported; check the point "
                          "model (pctl_varpomdp.model.point_model) or drop the intervals")
+
+
+def search_until_discrete(model, part: Partition, horizon: int | None, *, maximize: bool,
+                          options: CheckOptions | None = None) -> tuple[EngineResult, search.BeliefSearch | None]:
+    """:func:`bound_until_discrete` and the search behind the side a plan bounds (the lower side of
+    ``Pmax``, the upper of ``Pmin``; None for horizon 0)."""
+    _supported(model)
     return _search_outcome(model, part, horizon, maximize, options or CheckOptions())
+
+
+ENGINE = Engine("discrete-pomdp-bounds", lambda model: model.is_discrete_pomdp, bound_until_discrete, next_discrete)

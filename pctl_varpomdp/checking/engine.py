@@ -1,68 +1,106 @@
-"""One interface for the engines of partially observable until formulas (docs/pomdp-engine.md).
+"""One interface for the engines of partially observable models (docs/pomdp-engine.md).
 
-``until_bracket(model, part, horizon, maximize=..., options=..., rng=...)`` returns an
-:class:`EngineResult`. It runs the belief search of :mod:`.discrete_pomdp` on models with
-discrete observations and the VAR engine of :mod:`.pomdp` on models with VAR observations,
-with the same :class:`~.options.CheckOptions` and a child of the check's random stream. The
-checker calls this one function for every such until, with no engine-specific branch.
+An :class:`Engine` brackets an until (``model, partition, horizon, maximize, options, rng``) and
+an X (``model, b0, Sat(phi), maximize``) at the model's initial belief, over observation-based
+policies, and returns an :class:`EngineResult`: one bracket type whose :class:`Details` are a
+frozen dataclass per engine.  Which fields are probabilities of the until is marked on the
+field itself (:func:`probability`, :func:`count_of`), so :meth:`EngineResult.complement` (the
+G / W / R dual) flips every one of them, a new one included.  The VAR engine (``pomdp.ENGINE``)
+and the belief search for discrete observations (``discrete_pomdp.ENGINE``) take the same
+:class:`~.options.CheckOptions`; the checker picks the first engine that accepts the model.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable
 
-import numpy as np
-
-from pctl_varpomdp.checking import pomdp
 from pctl_varpomdp.checking.bracket import Bracket
-from pctl_varpomdp.checking.options import CheckOptions
-from pctl_varpomdp.checking.partition import Partition
+from pctl_varpomdp.errors import CheckError
+
+_COMPLEMENT = "complement"   # field metadata: value, details -> the value for 1 - p
+
+
+def probability(default: float | None = None):
+    """A details field holding a probability of the until: the complement is ``1 - value``."""
+    return field(default=default, metadata={_COMPLEMENT: lambda value, details: 1.0 - float(value)})
+
+
+def count_of(total: str, default: int = 0):
+    """A details field counting successes out of the field ``total``: the complement counts failures."""
+    return field(default=default, metadata={_COMPLEMENT: lambda value, details: int(getattr(details, total)) - int(value)})
+
+
+@dataclass(frozen=True)
+class Details:
+    """Base of an engine's typed details; subclasses are frozen dataclasses whose fields are the
+    JSON keys (docs/results.md), in order."""
+
+    def complement(self) -> "Details":
+        """The details of ``1 - value``: every field marked by :func:`probability` / :func:`count_of`
+        flipped (None stays None), the others unchanged."""
+        flips = {f.name: f.metadata[_COMPLEMENT](getattr(self, f.name), self)
+                 for f in dataclasses.fields(self) if _COMPLEMENT in f.metadata and getattr(self, f.name) is not None}
+        return dataclasses.replace(self, **flips)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON details: one key per field (tuples as lists)."""
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+def _plain(value):
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
 
 
 @dataclass(frozen=True, eq=False)
 class EngineResult:
-    """A bracket of ``Pmax`` / ``Pmin`` of an until at b0, with what the result reports besides it.
+    """A bracket of ``Pmax`` / ``Pmin`` at b0, with what the result reports besides it.
 
-    Fields:
-
-    * ``method``: the result's method name.
-    * ``notes``: lines for the user.
-    * ``details``: the result's JSON details.
-    * ``eps_B``, ``error_bound``, ``pbvi_value``, ``policy``: the VAR engine's statistical side;
-      None when there is none.
+    ``method`` the result's method name, ``notes`` lines for the user, ``details`` the engine's
+    typed details (None: none); ``eps_B``, ``error_bound``, ``pbvi_value``, ``policy``: the VAR
+    engine's statistical side, None when there is none.
     """
 
     bracket: Bracket
     method: str
     notes: tuple[str, ...] = ()
-    details: Mapping[str, Any] = field(default_factory=dict)
+    details: Details | None = None
     eps_B: float | None = None
     error_bound: float | None = None
     pbvi_value: float | None = None
     policy: Any = None
 
-
-def _var(model, part, horizon, maximize, options, rng) -> EngineResult:
-    b = pomdp.bound_until_pomdp(model, part, horizon, maximize=maximize, options=options, rng=rng)
-    stat = b.statistical
-    return EngineResult(b.bracket, "pomdp-bounds", b.notes,
-                        {**pomdp.details(b, model), "bounded_horizon": b.horizon_used},
-                        eps_B=None if stat is None else stat.eps_B,
-                        error_bound=None if stat is None else stat.error_bound,
-                        pbvi_value=None if stat is None else stat.pbvi_value,
-                        policy=None if stat is None else stat.policy)
+    def complement(self) -> "EngineResult":
+        """The result for ``1 - value``: bracket, planner value and details flipped."""
+        return dataclasses.replace(
+            self, bracket=self.bracket.complement(),
+            pbvi_value=None if self.pbvi_value is None else 1.0 - self.pbvi_value,
+            details=None if self.details is None else self.details.complement())
 
 
-def _discrete(model, part, horizon, maximize, options, rng) -> EngineResult:
-    from pctl_varpomdp.checking import discrete_pomdp  # import cycle: it returns this module's EngineResult
+@dataclass(frozen=True)
+class Engine:
+    """An engine for partially observable models: ``accepts(model)``, and
 
-    return discrete_pomdp.bound_until_discrete(model, part, horizon, maximize=maximize, options=options, rng=rng)
+    * ``until(model, part, horizon, *, maximize, options, rng) -> EngineResult``: the until with
+      partition ``part`` (Prob0/Prob1 done) within ``horizon`` steps (None: unbounded);
+    * ``next(model, b0, sat, *, maximize) -> EngineResult``: ``X phi`` with ``sat = Sat(phi)``.
+    """
+
+    name: str
+    accepts: Callable[[Any], bool]
+    until: Callable[..., EngineResult]
+    next: Callable[..., EngineResult]
 
 
-def until_bracket(model, part: Partition, horizon: int | None, *, maximize: bool, options: CheckOptions,
-                  rng: np.random.Generator) -> EngineResult:
-    """The bracket of the until with partition ``part`` (Prob0/Prob1 done), within ``horizon``
-    steps (None: unbounded), at the model's initial belief, over observation-based policies."""
-    engine = _discrete if model.is_discrete_pomdp else _var
-    return engine(model, part, horizon, maximize, options, rng)
+def engine_for(model, engines: tuple[Engine, ...]) -> Engine:
+    """The first of ``engines`` that accepts ``model``."""
+    for e in engines:
+        if e.accepts(model):
+            return e
+    raise CheckError(f"no engine for the model {model.name or ''}: it needs VAR or discrete observations")

@@ -64,7 +64,8 @@ import numpy as np
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
-from pctl_varpomdp.checking.observable import rounded_steps, state_error
+from pctl_varpomdp.checking.engine import Details, Engine, EngineResult, count_of, probability
+from pctl_varpomdp.checking.observable import next_error, rounded_steps, state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.checking.robust_policy import RobustPolicyBound, coupled_policy_bound
@@ -439,40 +440,76 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
     return PomdpBounds(bracket, maximize, relax, blind_, stat, k, opts.pbvi.mode, tuple(notes) + more)
 
 
-def details(bounds: PomdpBounds, model) -> dict:
-    """JSON details of one POMDP bracket, keys independent of the direction (max / min)."""
-    stat = bounds.statistical
-    out = {
-        "mdp_value": bounds.relaxation.mdp, "qmdp_value": bounds.relaxation.qmdp,
-        "blind_value": bounds.blind.value, "blind_actions": [model.actions[a] for a in bounds.blind.actions],
-        "mode": bounds.mode, "episodes": 0, "successes": 0, "policy_rate": None, "policy_bound": None,
-        "eps_B_sampled": None, "eps_obs": None, "error_bound_model": None, "error_bound_vacuous": None,
-        "robust_policy_bound": None, "robust_policy_estimate": None, "robust_policy_scale": None,
-    }
-    if stat is not None:
-        out.update(episodes=stat.episodes, successes=stat.successes, policy_rate=stat.rate,
-                   policy_bound=stat.bound, eps_B_sampled=stat.eps_B_sampled, eps_obs=stat.eps_obs,
-                   error_bound_model=stat.error_bound_model, error_bound_vacuous=stat.error_bound >= 1.0)
+@dataclass(frozen=True)
+class VarDetails(Details):
+    """JSON details of one bracket of the VAR engine; keys independent of the direction (max / min)."""
+
+    mdp_value: float | None = probability()
+    qmdp_value: float | None = probability()
+    blind_value: float | None = probability()
+    blind_actions: tuple[str, ...] = ()
+    mode: str = "history"
+    episodes: int = 0
+    successes: int = count_of("episodes")
+    policy_rate: float | None = probability()
+    policy_bound: float | None = probability()
+    eps_B_sampled: float | None = None
+    eps_obs: float | None = None
+    error_bound_model: str | None = None
+    error_bound_vacuous: bool | None = None
+    robust_policy_bound: float | None = probability()
+    robust_policy_estimate: float | None = probability()
+    robust_policy_scale: float | None = None
+    bounded_horizon: int | None = None
+
+    @staticmethod
+    def of(bounds: PomdpBounds, model) -> "VarDetails":
+        stat = bounds.statistical
+        base = dict(mdp_value=bounds.relaxation.mdp, qmdp_value=bounds.relaxation.qmdp, blind_value=bounds.blind.value,
+                    blind_actions=tuple(model.actions[a] for a in bounds.blind.actions), mode=bounds.mode,
+                    bounded_horizon=bounds.horizon_used)
+        if stat is None:
+            return VarDetails(**base)
+        robust = {}
         if stat.robust is not None:
             # estimate: unbiased for the coupled probability (for max: of success, for min: of failure)
-            est = stat.robust.mean if bounds.maximize else 1.0 - stat.robust.mean
-            out.update(robust_policy_bound=stat.robust.bound, robust_policy_estimate=est,
-                       robust_policy_scale=stat.robust.scale)
-    return out
+            robust = dict(robust_policy_bound=stat.robust.bound, robust_policy_scale=stat.robust.scale,
+                          robust_policy_estimate=stat.robust.mean if bounds.maximize else 1.0 - stat.robust.mean)
+        return VarDetails(**base, **robust, episodes=stat.episodes, successes=stat.successes, policy_rate=stat.rate,
+                          policy_bound=stat.bound, eps_B_sampled=stat.eps_B_sampled, eps_obs=stat.eps_obs,
+                          error_bound_model=stat.error_bound_model, error_bound_vacuous=stat.error_bound >= 1.0)
 
 
-def complement_details(d: dict) -> dict:
-    """Details of ``1 - value`` (the G / W / R dual): every probability flipped, the count too."""
-    out = dict(d)
-    for key in ("mdp_value", "qmdp_value", "blind_value", "policy_rate", "policy_bound", "robust_policy_bound",
-                "robust_policy_estimate",
-                "fib_value", "sawtooth_value", "plan_value"):  # the last three: discrete-POMDP engine
-        if out.get(key) is not None:
-            out[key] = 1.0 - float(out[key])
-    if out.get("episodes"):
-        out["successes"] = int(out["episodes"]) - int(out["successes"])
-    return out
+def until_result(model, part: Partition, horizon: int | None, *, maximize: bool, options: CheckOptions,
+                 rng: np.random.Generator) -> EngineResult:
+    """:func:`bound_until_pomdp` as the engine interface's result (:mod:`.engine`)."""
+    b = bound_until_pomdp(model, part, horizon, maximize=maximize, options=options, rng=rng)
+    stat = b.statistical
+    return EngineResult(b.bracket, "pomdp-bounds", b.notes, VarDetails.of(b, model),
+                        eps_B=None if stat is None else stat.eps_B,
+                        error_bound=None if stat is None else stat.error_bound,
+                        pbvi_value=None if stat is None else stat.pbvi_value,
+                        policy=None if stat is None else stat.policy)
 
+
+def next_result(model, b0: np.ndarray, sat: np.ndarray, *, maximize: bool) -> EngineResult:
+    """X on a VAR POMDP: the first action is chosen from b0 alone, so the value is max_a b0 · T_a 1_Sat
+    (interval models: between the worst and the best model of the set)."""
+    nat_lo, nat_hi = ("min", "max") if model.is_interval else ("point", "point")
+    value = {}
+    for n in {nat_lo, nat_hi, "point"}:  # one evaluation per distinct nature
+        q = b0 @ mdp.next_values(model, sat, maximize=maximize, nature=n).T
+        value[n] = float(q.max() if maximize else q.min())
+    support = b0 > 0
+    point = int(support.sum()) == 1 and float(b0[support][0]) == 1.0
+    lo, hi = outward(min(value[nat_lo], value[nat_hi]), max(value[nat_lo], value[nat_hi]),
+                     next_error(model, sat) + (0.0 if point else gamma(int(support.sum()) + 1)))
+    return EngineResult(Bracket(lo, hi, value["point"]), "next-exact",
+                        ("X on a partially observable model: the first action is chosen from b0 alone",))
+
+
+ENGINE = Engine("pomdp-bounds", lambda model: model.has_var_observations,
+                until_result, next_result)
 
 __all__ = ["bound_until_pomdp", "PomdpBounds", "Relaxation", "BlindSide", "StatisticalSide", "combine",
-           "relaxation_side", "blind_side", "statistical_side", "details", "complement_details"]
+           "relaxation_side", "blind_side", "statistical_side", "VarDetails", "until_result", "next_result", "ENGINE"]

@@ -38,17 +38,24 @@ def _pomdp(S=24, A=3, Z=4, seed=1):
 PROPS = 'Pmax=? [ F<=0 "goal" ]; P<=0.9 [ X "goal" ]; Pmax=? [ F<=60 "goal" ]; Pmin=? [ F "goal" ]'
 
 
+def _discrete_until(monkeypatch, until) -> None:
+    """The checker's engine for discrete observations with ``until`` in place of the belief search."""
+    import dataclasses
+
+    from pctl_varpomdp.checking import checker, discrete_pomdp
+    engines = tuple(dataclasses.replace(e, until=until) if e is discrete_pomdp.ENGINE else e for e in checker.ENGINES)
+    monkeypatch.setattr(checker, "ENGINES", engines)
+
+
 def test_engine_offer_reaches_the_interrupted_result(monkeypatch):
     """An engine that offered [0.2, 0.7] for Pmin of the until and was then interrupted: the G
     property (a negated until) gets the complement [0.3, 0.8]; the first property is kept."""
-    from pctl_varpomdp.checking import discrete_pomdp
-
     def engine(*args, **kwargs):
         interrupt.offer(0.2, 0.7, "engine test offer")
         raise KeyboardInterrupt
 
     model = model_from_dict(_pomdp(S=6))
-    monkeypatch.setattr(discrete_pomdp, "bound_until_discrete", engine)
+    _discrete_until(monkeypatch, engine)
     pf = parse_properties('P<=0.9 [ X "goal" ]; Pmax=? [ G !"goal" ]; Pmax=? [ F "goal" ]')
     with pytest.raises(CheckInterrupted) as info:
         check_properties(model, pf)
@@ -63,13 +70,10 @@ def test_engine_offer_reaches_the_interrupted_result(monkeypatch):
 
 
 def test_interrupt_without_an_engine_offer_gives_the_precomputation_bracket(monkeypatch):
-    from pctl_varpomdp.checking import discrete_pomdp
-
     doc = _pomdp(S=6)
     doc["initial"]["belief"] = {"s0": 0.5, "s5": 0.5}             # half the mass already in goal
     model = model_from_dict(doc)
-    monkeypatch.setattr(discrete_pomdp, "bound_until_discrete",
-                        lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
+    _discrete_until(monkeypatch, lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
     with pytest.raises(CheckInterrupted) as info:
         check(model, 'Pmax=? [ F "goal" ]')
     (r,) = info.value.results

@@ -61,12 +61,29 @@ def test_confidence_is_one_when_the_exact_side_alone_decides():
 
 
 def test_complement_flips_every_probability_in_the_details():
-    from pctl_varpomdp.checking.pomdp import complement_details
-    d = complement_details({"policy_rate": 0.75, "policy_bound": 0.7, "blind_value": 0.6, "mdp_value": 0.8,
-                            "qmdp_value": None, "episodes": 100, "successes": 75})
-    assert d["policy_rate"] == pytest.approx(0.25) and d["policy_bound"] == pytest.approx(0.3)
-    assert d["blind_value"] == pytest.approx(0.4) and d["mdp_value"] == pytest.approx(0.2)
-    assert d["qmdp_value"] is None and d["successes"] == 25
+    from pctl_varpomdp.checking.pomdp import VarDetails
+    d = VarDetails(policy_rate=0.75, policy_bound=0.7, blind_value=0.6, mdp_value=0.8, qmdp_value=None,
+                   episodes=100, successes=75, robust_policy_bound=0.9, eps_obs=0.125, bounded_horizon=4).complement()
+    assert d.policy_rate == pytest.approx(0.25) and d.policy_bound == pytest.approx(0.3)
+    assert d.blind_value == pytest.approx(0.4) and d.mdp_value == pytest.approx(0.2)
+    assert d.robust_policy_bound == pytest.approx(0.1)
+    assert d.qmdp_value is None and d.successes == 25
+    assert d.eps_obs == 0.125 and d.bounded_horizon == 4          # not probabilities of the until: kept
+    assert d.complement() == VarDetails(policy_rate=0.75, policy_bound=0.7, blind_value=0.6, mdp_value=0.8,
+                                        episodes=100, successes=75, robust_policy_bound=0.9, eps_obs=0.125,
+                                        bounded_horizon=4)
+
+
+def test_every_engine_details_field_that_is_a_probability_is_marked():
+    """A details field whose name says it is a value, rate, bound or estimate of the until is marked
+    for the complement (a new field cannot be forgotten)."""
+    import dataclasses
+    from pctl_varpomdp.checking.discrete_pomdp import SearchDetails
+    from pctl_varpomdp.checking.pomdp import VarDetails
+    for cls in (VarDetails, SearchDetails):
+        for f in dataclasses.fields(cls):
+            probability_like = f.name.endswith(("_value", "_rate", "_bound", "_estimate")) or f.name == "successes"
+            assert ("complement" in f.metadata) == probability_like, (cls.__name__, f.name)
 
 
 def _slow_pomdp() -> VarPomdp:
