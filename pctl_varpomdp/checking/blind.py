@@ -32,13 +32,15 @@ propagation with an adversarial nature would not give that worst case.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
 from pctl_varpomdp.checking import structure
-from pctl_varpomdp.checking.mdp import check_nature, validate_inputs, bounded_until_sequence, robust_expectation
+from pctl_varpomdp.checking.mdp import budget, bounded_until_sequence, robust_expectation, validate_inputs
+from pctl_varpomdp.checking.structure import check_nature
 from pctl_varpomdp.errors import CheckError
 
 EXHAUSTIVE_SEQUENCES = 200_000
@@ -48,41 +50,31 @@ DEFAULT_BEAM_WIDTH = 2_000
 
 @dataclass(frozen=True)
 class BlindResult:
-    """Exact value of the open-loop sequence ``actions`` (action indices) from the belief."""
+    """Exact value of the open-loop sequence ``actions`` (action indices) from the belief, computed
+    within ``error`` (the rounding of its backward evaluation, at most the step budget's steps)."""
 
     value: float
     actions: tuple[int, ...]
     exhaustive: bool
     sequences_evaluated: int = 0
-
-
-def _rows(model, states: np.ndarray) -> list[tuple]:
-    """Per action a: CSR pieces (indptr, cols, point, lower, upper) of T_a restricted to ``states`` rows
-    (all actions selected at once, then split)."""
-    S, n = model.num_states, states.size
-    rows = structure.fallback_rows(model)[(np.arange(model.num_actions)[:, None] * S + states[None, :]).ravel()]
-    indptr, take, cols = structure.select_rows(model, rows)
-    data = [structure.stacked(model, w).data[take] for w in (("point", "lower", "upper") if model.is_interval
-                                                              else ("point",))]
-    pieces = []
-    for a in range(model.num_actions):
-        lo, hi = indptr[a * n], indptr[(a + 1) * n]
-        own = [d[lo:hi] for d in data]
-        pieces.append((indptr[a * n:(a + 1) * n + 1] - lo, cols[lo:hi], own[0],
-                       own[1] if len(own) > 1 else None, own[2] if len(own) > 1 else None))
-    return pieces
+    error: float = 0.0
 
 
 class _Backward:
-    """Backward evaluation of many fixed suffixes at once: V (n, S) -> V' (n, S) for action a."""
+    """The maybe states' rows of every action under the fallback rule, fetched from the model in one
+    call; backward evaluation of many fixed suffixes at once: V (n, S) -> V' (n, S) for action a."""
 
     def __init__(self, model, part, nature: str):
-        self.model, self.part, self.nature = model, part, nature
+        S, A = model.num_states, model.num_actions
+        self.part, self.nature, self.S, self.A = part, nature, S, A
         self.states = np.flatnonzero(part.maybe)
-        self.pieces = _rows(model, self.states)
+        n = self.states.size
+        selection = structure.fallback_rows(model)[(np.arange(A)[:, None] * S + self.states[None, :]).ravel()]
+        rows = structure.rows(model, selection, nature)
+        self.stats = rows.stats
+        self.pieces = [rows.piece(a * n, (a + 1) * n) for a in range(A)]
         # point matrices built once: step() runs horizon x actions times per search
-        self.mats = [sp.csr_array((point, cols, indptr), shape=(self.states.size, model.num_states))
-                     for indptr, cols, point, _, _ in self.pieces] if nature == "point" else None
+        self.mats = [rows.csr(a * n, (a + 1) * n, columns=S) for a in range(A)]
 
     def step(self, V: np.ndarray, a: int) -> np.ndarray:
         out = V.copy()
@@ -94,6 +86,16 @@ class _Backward:
             indptr, cols, _, lo, hi = self.pieces[a]
             out[:, self.states] = robust_expectation(indptr, cols, lo, hi, V, best=(self.nature == "max"))
         return out
+
+    def forward(self, a: int) -> sp.csr_array:
+        """(S, S) transpose of action a's step on beliefs: maybe rows move, yes / no stay put."""
+        n = self.states.size
+        place = sp.csr_array((np.ones(n), (self.states, np.arange(n))), shape=(self.S, n))
+        absorbing = sp.diags_array((~self.part.maybe).astype(np.float64))
+        return sp.csr_array((place @ self.mats[a] + absorbing).T)
+
+    def error(self, k: int) -> float:
+        return self.stats.rounding(min(k, budget(self.stats)))
 
 
 def _initial_belief(model, belief) -> np.ndarray:
@@ -111,14 +113,16 @@ def evaluate_sequence(model, part, actions, *, nature: str = "point", belief=Non
 
 def evaluate_sequences(model, part, sequences: np.ndarray, *, nature: str = "point", belief=None) -> np.ndarray:
     """(n,) exact values of n sequences (n, k) of action indices, evaluated as one batch."""
-    check_nature(model, nature)
-    b = _initial_belief(model, belief)
+    check_nature(nature, model.is_interval, model.name)
+    return _evaluate(_Backward(model, part, nature), sequences, _initial_belief(model, belief))
+
+
+def _evaluate(back: _Backward, sequences: np.ndarray, b: np.ndarray) -> np.ndarray:
     seqs = np.asarray(sequences, dtype=np.int64)
     n, k = seqs.shape
-    back = _Backward(model, part, nature)
-    V = np.broadcast_to(part.yes.astype(np.float64), (n, model.num_states)).copy()
+    V = np.broadcast_to(back.part.yes.astype(np.float64), (n, back.S)).copy()
     for t in range(k - 1, -1, -1):
-        for a in range(model.num_actions):
+        for a in range(back.A):
             sel = seqs[:, t] == a
             if sel.any():
                 V[sel] = back.step(V[sel], a)
@@ -129,26 +133,32 @@ def best_blind_sequence(model, part, horizon: int, *, maximize: bool, nature: st
                         beam_width: int | None = None, exhaustive: bool = True) -> BlindResult:
     """Best open-loop sequence of length ``horizon`` for reaching yes through maybe (``exhaustive=False``:
     always the beam search, cheaper; still the exact value of a real sequence)."""
-    check_nature(model, nature)
+    check_nature(nature, model.is_interval, model.name)
     if horizon is None:
         raise CheckError("the blind bound needs a bounded horizon")
-    validate_inputs(model, part, horizon)
+    validate_inputs(part, horizon, model.num_states)
     b = _initial_belief(model, belief)
     A, S, k = model.num_actions, model.num_states, int(horizon)
     if k == 0:
         return BlindResult(float(b @ part.yes), (), True, 1)
+    back = _Backward(model, part, nature)
     count = A ** k
     # robust evaluation sorts every stored entry of every suffix: bound that work as well
-    width = S if nature == "point" else max(S, structure.stacked(model).nnz // A)
+    width = S if nature == "point" else max(S, back.stats.nnz // A)
     if exhaustive and count <= EXHAUSTIVE_SEQUENCES and count * width <= BATCH_ENTRIES:
-        return _exhaustive(model, part, k, b, maximize, nature)
-    return _beam(model, part, k, b, maximize, nature, beam_width or DEFAULT_BEAM_WIDTH)
+        res = _exhaustive(back, k, b, maximize)
+    else:
+        # optimistic completion values: fully observable optimum with j steps left (point model, or
+        # nature's best-for-the-searcher case on interval models so the score stays optimistic)
+        score_nature = "point" if nature == "point" else ("max" if maximize else "min")
+        completion = bounded_until_sequence(model, part, k - 1, maximize=maximize, nature=score_nature)
+        res = _beam(back, k, b, maximize, beam_width or DEFAULT_BEAM_WIDTH, completion)
+    return dataclasses.replace(res, error=back.error(k))
 
 
-def _exhaustive(model, part, k, b, maximize, nature) -> BlindResult:
-    A = model.num_actions
-    back = _Backward(model, part, nature)
-    V = part.yes.astype(np.float64)[None, :]
+def _exhaustive(back: _Backward, k: int, b: np.ndarray, maximize: bool) -> BlindResult:
+    A = back.A
+    V = back.part.yes.astype(np.float64)[None, :]
     for _ in range(k):
         # new index a * n + j: the first action is the most significant digit
         V = np.concatenate([back.step(V, a) for a in range(A)], axis=0)
@@ -158,23 +168,13 @@ def _exhaustive(model, part, k, b, maximize, nature) -> BlindResult:
     return BlindResult(float(values[idx]), digits, True, int(values.size))
 
 
-def _beam(model, part, k, b, maximize, nature, width) -> BlindResult:
-    A, S = model.num_actions, model.num_states
+def _beam(back: _Backward, k: int, b: np.ndarray, maximize: bool, width: int, completion: np.ndarray) -> BlindResult:
+    """Beam search over forward beliefs, scored by ``completion`` (k, S): an optimistic value with j
+    steps left; the final beam is evaluated exactly."""
+    A, S = back.A, back.S
     # the candidates are dense (A * width, S) beliefs: keep them within the batch budget
     width = int(max(1, min(width, BATCH_ENTRIES // (A * S))))
-    # optimistic completion values: fully observable optimum with j steps left (point model, or
-    # nature's best-for-the-searcher case on interval models so the score stays optimistic)
-    score_nature = "point" if nature == "point" else ("max" if maximize else "min")
-    completion = bounded_until_sequence(model, part, k - 1, maximize=maximize, nature=score_nature)
-    absorbing = part.yes | part.no
-    steps = []
-    fallback = structure.fallback_rows(model)
-    for a in range(A):
-        keep = sp.diags_array((~absorbing).astype(np.float64))
-        indptr, take, cols = structure.select_rows(model, fallback[a * S:(a + 1) * S])
-        Ta = sp.csr_array((structure.stacked(model, "point").data[take], cols, indptr), shape=(S, S))
-        T = keep @ Ta + sp.diags_array(absorbing.astype(np.float64))
-        steps.append(sp.csr_array(T).T.tocsr())  # beliefs' = (T^T @ B^T)^T
+    steps = [back.forward(a) for a in range(A)]    # beliefs' = (T^T @ B^T)^T
     beliefs = b[None, :]
     seqs = np.zeros((1, 0), dtype=np.int64)
     for t in range(k):
@@ -186,6 +186,6 @@ def _beam(model, part, k, b, maximize, nature, width) -> BlindResult:
             order = np.argsort(-score if maximize else score, kind="stable")[:width]
             cand, cand_seqs = cand[order], cand_seqs[order]
         beliefs, seqs = cand, cand_seqs
-    values = beliefs @ part.yes if nature == "point" else evaluate_sequences(model, part, seqs, nature=nature, belief=b)
+    values = beliefs @ back.part.yes if back.nature == "point" else _evaluate(back, seqs, b)
     idx = int(np.argmax(values) if maximize else np.argmin(values))
     return BlindResult(float(values[idx]), tuple(int(a) for a in seqs[idx]), False, int(values.size))

@@ -60,7 +60,7 @@ MAX_INITIAL_STATES = 16   # per-initial-state results beyond this many initial s
 AMBIGUOUS = "P=? is ambiguous on a model with several actions; use Pmax=? or Pmin=?"
 _FLIP = {"max": "min", "min": "max"}
 _VERDICT = {True: "satisfied", False: "violated", None: "unknown"}
-ENGINES = (discrete_pomdp.ENGINE, pomdp.ENGINE)   # partially observable models: the first that accepts one
+ENGINES = (discrete_pomdp.ENGINE, pomdp.ENGINE)   # partially observable models, by the class of their observations
 
 
 # ----------------------------------------------------------- path reduction
@@ -185,6 +185,7 @@ class _Checker:
     """Checks one property on one model with one random stream."""
 
     def __init__(self, model, options: CheckOptions, stream: np.random.SeedSequence):
+        self.model_delta = model_delta(model)
         self.initial = initial.resolve(model, options.initial)
         if self.initial.kind == "stated":
             model = dataclasses.replace(model, initial_belief=self.initial.b0)
@@ -197,7 +198,6 @@ class _Checker:
         self.stream = np.random.SeedSequence(stream.entropy, spawn_key=stream.spawn_key, pool_size=stream.pool_size)
         self.b0 = self.initial.b0
         self.support = self.initial.support
-        self.model_delta = model_delta(model)
         self.written_factors = written.factors(model)
 
     # -- Sat sets ------------------------------------------------------------
@@ -254,19 +254,19 @@ class _Checker:
         if self.initial.kind == initial.ROBUST:   # linear in b0: each side at the worst b0 of the set
             bracket = initial.robust_bracket(self.initial, *values.exact_lower_upper(), bracket)
         part = values.partition
-        return _Outcome(bracket, optimum, red.horizon, part.names(self.model) if part is not None else None,
+        return _Outcome(bracket, optimum, red.horizon, part.names(self.model.states) if part is not None else None,
                         values.method, notes=notes, details=details)
 
     # -- partially observable ------------------------------------------------
     def _partially_observable(self, red: _Reduced, optimum: str) -> _Outcome:
         """X or U on a POMDP (VAR or discrete observations): one engine interface (checking/engine.py)."""
         maximize = optimum == "max"
-        e = engine_for(self.model, ENGINES)
+        e = engine_for(self.model.observations, ENGINES)
         right = self.sat(red.right)
         if red.kind == "next":
             return _Outcome.of(e.next(self.model, self.b0, right, maximize=maximize), optimum, 1, None)
         part = until_partition(self.model, self.sat(red.left), right, red.horizon, maximize=maximize)
-        names = part.names(self.model)
+        names = part.names(self.model.states)
         self._offer_partition(right, part)
         # every P operator of a property draws its own child of the property's stream
         rng = np.random.default_rng(self.stream.spawn(1)[0])

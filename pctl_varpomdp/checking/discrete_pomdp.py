@@ -10,10 +10,10 @@ whose :meth:`~.discrete.search.BeliefSearch.plan` the controller synthesis plays
 
 from __future__ import annotations
 
-import numpy as np
-
 from dataclasses import dataclass
 from typing import Mapping
+
+import numpy as np
 
 from pctl_varpomdp.checking import mdp
 from pctl_varpomdp.checking.bracket import Bracket, gamma, outward
@@ -23,6 +23,7 @@ from pctl_varpomdp.checking.observable import next_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.errors import CheckError
+from pctl_varpomdp.model.varpomdp import DiscreteObservations
 
 
 ANY_HORIZON = 256   # beyond this many steps, U<=k is bracketed by the 256-step and the unbounded values
@@ -158,4 +159,4 @@ def search_until_discrete(model, part: Partition, horizon: int | None, *, maximi
     return _search_outcome(model, part, horizon, maximize, options or CheckOptions())
 
 
-ENGINE = Engine("discrete-pomdp-bounds", lambda model: model.is_discrete_pomdp, bound_until_discrete, next_discrete)
+ENGINE = Engine("discrete-pomdp-bounds", DiscreteObservations, bound_until_discrete, next_discrete)

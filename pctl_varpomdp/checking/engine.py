@@ -7,7 +7,7 @@ frozen dataclass per engine.  Which fields are probabilities of the until is mar
 field itself (:func:`probability`, :func:`count_of`), so :meth:`EngineResult.complement` (the
 G / W / R dual) flips every one of them, a new one included.  The VAR engine (``pomdp.ENGINE``)
 and the belief search for discrete observations (``discrete_pomdp.ENGINE``) take the same
-:class:`~.options.CheckOptions`; the checker picks the first engine that accepts the model.
+:class:`~.options.CheckOptions`; the checker picks the engine by the class of the model's observations.
 """
 
 from __future__ import annotations
@@ -85,7 +85,8 @@ class EngineResult:
 
 @dataclass(frozen=True)
 class Engine:
-    """An engine for partially observable models: ``accepts(model)``, and
+    """An engine for the partially observable models whose observations are ``observations``
+    instances (the observation model's class), with
 
     * ``until(model, part, horizon, *, maximize, options, rng) -> EngineResult``: the until with
       partition ``part`` (Prob0/Prob1 done) within ``horizon`` steps (None: unbounded);
@@ -93,14 +94,15 @@ class Engine:
     """
 
     name: str
-    accepts: Callable[[Any], bool]
+    observations: type
     until: Callable[..., EngineResult]
     next: Callable[..., EngineResult]
 
 
-def engine_for(model, engines: tuple[Engine, ...]) -> Engine:
-    """The first of ``engines`` that accepts ``model``."""
+def engine_for(observations, engines: tuple[Engine, ...]) -> Engine:
+    """The first of ``engines`` for a model with this observation model."""
     for e in engines:
-        if e.accepts(model):
+        if isinstance(observations, e.observations):
             return e
-    raise CheckError(f"no engine for the model {model.name or ''}: it needs VAR or discrete observations")
+    raise CheckError(f"no engine for observations of type {type(observations).__name__}; "
+                     f"there are engines for {', '.join(e.observations.__name__ for e in engines)}")

@@ -27,9 +27,8 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from pctl_varpomdp.checking import structure
+from pctl_varpomdp.checking.structure import NATURES, RowStats, check_nature
 from pctl_varpomdp.errors import CheckError
-
-NATURES = ("point", "min", "max")
 MAX_THREADS = 4
 FIXPOINT_CHECK_EVERY = 16  # value-iteration steps between exact-fixpoint checks
 # bounded horizons beyond the step budget give a bracket (bounded_until_bracket)
@@ -46,13 +45,16 @@ except ImportError:  # pragma: no cover - private scipy API moved
 
 @dataclass(frozen=True, eq=False)
 class _Block:
-    """The (m*A, S) rows of the maybe states, state-major (row i*A + a is (maybe[i], a))."""
+    """The (m*A, S) rows of the maybe states, state-major (row i*A + a is (maybe[i], a)), with
+    all the algorithms below read from the model (they never see the model itself)."""
 
     states: np.ndarray       # (m,) indices of maybe states
     point: sp.csr_array      # (A*m, S)
     lower: np.ndarray | None  # (nnz,) interval data aligned with point.indices
     upper: np.ndarray | None
-    pad: np.ndarray | None = None  # (A*m,) 1.0 at disabled pairs (None: all enabled)
+    pad: np.ndarray | None   # (A*m,) 1.0 at disabled pairs (None: all enabled)
+    num_actions: int
+    stats: RowStats          # the model's row statistics: rounding bounds and the step budget
 
     def neutral(self, q: np.ndarray, maximize: bool, lo: int = 0) -> np.ndarray:
         """Pair values ``q`` (rows lo.. of the block) with disabled pairs made neutral for the reduction."""
@@ -61,24 +63,13 @@ class _Block:
         return q
 
 
-def check_nature(model, nature: str) -> None:
-    if nature not in NATURES:
-        raise CheckError(f"nature must be one of {NATURES}, got {nature!r}")
-    if nature != "point" and not model.is_interval:
-        raise CheckError(f"nature={nature!r} needs an interval model; {model.name or 'this model'} has point transitions only")
-
-
 def row_block(model, states: np.ndarray, nature: str) -> _Block:
+    """The block of ``states`` (m,) for ``nature``: one :func:`structure.rows` call."""
     S, A = model.num_states, model.num_actions
-    rows = (np.arange(A)[None, :] * S + states[:, None]).ravel()
-    indptr, take, cols = structure.select_rows(model, rows)
-    point = sp.csr_array((structure.stacked(model, "point").data[take], cols, indptr), shape=(rows.size, S))
+    r = structure.rows(model, (np.arange(A)[None, :] * S + states[:, None]).ravel(), nature)
+    point = sp.csr_array((r.point, r.cols, r.indptr), shape=(r.indptr.size - 1, S))
     pad = None if model.all_enabled else (~model.enabled[states]).ravel().astype(np.float64)
-    if nature == "point":
-        return _Block(states, point, None, None, pad)
-    lo = structure.stacked(model, "lower").data[take]
-    hi = structure.stacked(model, "upper").data[take]
-    return _Block(states, point, lo, hi, pad)
+    return _Block(states, point, r.lower, r.upper, pad, A, r.stats)
 
 
 def robust_expectation(indptr: np.ndarray, cols: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -143,12 +134,21 @@ def reduce_actions(q: np.ndarray, num_actions: int, maximize: bool, out: np.ndar
     return out
 
 
-def validate_inputs(model, part, horizon) -> None:
+def validate_inputs(part, horizon, num_states: int) -> None:
+    """``horizon`` a non-negative integer or None, the partition's masks of shape (num_states,)."""
     if horizon is not None and (int(horizon) != horizon or horizon < 0):
         raise CheckError(f"horizon must be a non-negative integer, got {horizon!r}")
     for name in ("yes", "no", "maybe"):
-        if getattr(part, name).shape != (model.num_states,):
-            raise CheckError(f"partition.{name} has shape {getattr(part, name).shape}, expected ({model.num_states},)")
+        if getattr(part, name).shape != (num_states,):
+            raise CheckError(f"partition.{name} has shape {getattr(part, name).shape}, expected ({num_states},)")
+
+
+def _prepared(model, part, horizon, nature: str) -> _Block | None:
+    """Validated inputs and the block of the maybe states (None: there are none)."""
+    check_nature(nature, model.is_interval, model.name)
+    validate_inputs(part, horizon, model.num_states)
+    states = np.flatnonzero(part.maybe)
+    return row_block(model, states, nature) if states.size else None
 
 
 def _threads() -> int:
@@ -210,20 +210,19 @@ class _PointStepper:
             self.pool.shutdown()
 
 
-def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool, init: np.ndarray | None = None,
-             fixpoint: list | None = None):
-    """Value iteration for ``horizon`` steps: the last iterate, or (keep) all of them stacked.
+def _iterate(block: _Block | None, part, horizon: int, maximize: bool, nature: str, keep: bool,
+             init: np.ndarray | None = None, fixpoint: list | None = None):
+    """Value iteration for ``horizon`` steps on the maybe states' ``block`` (None: no maybe state):
+    the last iterate, or (keep) all of them stacked.
 
     ``init`` (S,) replaces the terminal vector ``1_yes``; ``fixpoint`` (a list) gets True
     appended when the iteration stopped early at a floating-point fixpoint.
     """
     v = (part.yes if init is None else init).astype(np.float64)
-    states = np.flatnonzero(part.maybe)
     history = [v.copy()] if keep else None
-    if horizon == 0 or states.size == 0:
+    if horizon == 0 or block is None:
         return np.stack(history * (int(horizon) + 1)) if keep else v
-    block = row_block(model, states, nature)
-    A = model.num_actions
+    states, A = block.states, block.num_actions
     if nature == "point":
         stepper = _PointStepper(block, A, maximize)
         nxt = v.copy()  # yes/no entries stay fixed in both buffers
@@ -254,46 +253,83 @@ def _iterate(model, part, horizon: int, maximize: bool, nature: str, keep: bool,
 
 def bounded_until_values(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
     """(S,) optimal probability of reaching ``part.yes`` through ``part.maybe`` within ``horizon`` steps."""
-    check_nature(model, nature)
-    validate_inputs(model, part, horizon)
-    return _iterate(model, part, int(horizon), maximize, nature, keep=False)
+    block = _prepared(model, part, horizon, nature)
+    return _iterate(block, part, int(horizon), maximize, nature, keep=False)
 
 
-def step_budget(model) -> int:
-    """Most value-iteration steps spent on one bounded horizon (about MAX_WORK stored-entry updates)."""
-    nnz = structure.row_stats(model).nnz + (ROBUST_STEP_OVERHEAD if model.is_interval else 0)
+def budget(stats: RowStats) -> int:
+    """Most value-iteration steps spent on one bounded horizon of a model with these rows (about
+    MAX_WORK stored-entry updates)."""
+    nnz = stats.nnz + (ROBUST_STEP_OVERHEAD if stats.interval else 0)
     return int(max(MIN_STEPS, min(MAX_STEPS, MAX_WORK // max(1, nnz))))
 
 
-def bounded_until_bracket(model, part, horizon: int, *, maximize: bool, nature: str = "point"
-                          ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``(lower (S,), upper (S,), truncated)`` of the bounded until value in bounded work.
+def step_budget(model) -> int:
+    """:func:`budget` of the model's rows."""
+    return budget(structure.row_stats(model))
 
-    Equal to :func:`bounded_until_values` (lower == upper, truncated False) unless ``horizon``
-    exceeds :func:`step_budget` K and no floating-point fixpoint is met within K steps.  Then
-    ``lower`` is the K-step value (yes is absorbing: more steps only add) and ``upper`` the
-    optimal K-step probability of not being in ``no`` (no is absorbing: whoever is in no at
-    step K never reaches yes), both sound for any horizon >= K and for max and min alike.
+
+@dataclass(frozen=True, eq=False)
+class BoundedValues:
+    """``lower <= value <= upper`` (S,) of a bounded until, each within ``error`` (the rounding of
+    min(horizon, budget) steps) of its exact computation; ``truncated``: the horizon was beyond the step
+    budget (see :func:`bounded_until_bracket`); ``q`` (A, S): the first-action values when asked for."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    truncated: bool
+    error: float
+    budget: int
+    q: np.ndarray | None = None
+
+
+def _first_actions(part, num_actions: int, block: _Block | None = None, pairs: np.ndarray | None = None
+                   ) -> np.ndarray:
+    """(A, S): 1 / 0 on yes / no for every action, the maybe states' ``pairs`` (A*m,) values elsewhere."""
+    q = np.broadcast_to(part.yes.astype(np.float64), (num_actions, part.yes.size)).copy()
+    if block is not None:
+        q[:, block.states] = pairs.reshape(block.states.size, num_actions).T
+    return q
+
+
+def bounded_until_bracket(model, part, horizon: int, *, maximize: bool, nature: str = "point",
+                          with_q: bool = False) -> BoundedValues:
+    """The bounded until value in bounded work, with its rounding bound (and, ``with_q``, the
+    first-action values ``q`` (A, S) of :func:`bounded_until_q`, within the same ``error``).
+
+    Exact iterates (lower == upper, truncated False) unless ``horizon`` exceeds the step budget K
+    and no floating-point fixpoint is met within K steps.  Then ``lower`` is the K-step value (yes
+    is absorbing: more steps only add) and ``upper`` the optimal K-step probability of not being in
+    ``no`` (no is absorbing: whoever is in no at step K never reaches yes), both sound for any
+    horizon >= K and for max and min alike; ``q`` is then None.  ``error`` covers min(horizon, K)
+    steps: the whole horizon up to K, also where the iteration stopped early at a floating-point
+    fixpoint (each skipped step could still move the exact value by one rounding); beyond K the
+    iterates hold as the K-step values they are.
     """
-    check_nature(model, nature)
-    validate_inputs(model, part, horizon)
-    K = step_budget(model)
-    if int(horizon) <= K:
-        v = _iterate(model, part, int(horizon), maximize, nature, keep=False)
-        return v, v, False
+    block = _prepared(model, part, horizon, nature)
+    stats = structure.row_stats(model) if block is None else block.stats
+    K, k, A = budget(stats), int(horizon), model.num_actions
+    if k <= K:
+        if with_q and k > 0 and block is not None:
+            # k - 1 steps, then the last step's pair values give both Q and the k-step value
+            v = _iterate(block, part, k - 1, maximize, nature, keep=False)
+            pairs = _pair_values(block, v, nature, maximize)
+            v[block.states] = reduce_actions(pairs, A, maximize)
+            return BoundedValues(v, v, False, stats.rounding(k), K, _first_actions(part, A, block, pairs))
+        v = _iterate(block, part, k, maximize, nature, keep=False)
+        return BoundedValues(v, v, False, stats.rounding(k), K, _first_actions(part, A) if with_q else None)
     fixed: list = []
-    lo = _iterate(model, part, K, maximize, nature, keep=False, fixpoint=fixed)
-    if fixed:
-        return lo, lo, False
-    hi = _iterate(model, part, K, maximize, nature, keep=False, init=(part.yes | part.maybe))
-    return lo, hi, True
+    lo = _iterate(block, part, K, maximize, nature, keep=False, fixpoint=fixed)
+    if fixed:   # a fixpoint within K steps: an iterate of K steps' rounding (see observable.until_values)
+        return BoundedValues(lo, lo, False, stats.rounding(K), K)
+    hi = _iterate(block, part, K, maximize, nature, keep=False, init=(part.yes | part.maybe))
+    return BoundedValues(lo, hi, True, stats.rounding(K), K)
 
 
 def bounded_until_sequence(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
     """(horizon+1, S): row j is the optimal value with j steps to go (one pass of value iteration)."""
-    check_nature(model, nature)
-    validate_inputs(model, part, horizon)
-    return _iterate(model, part, int(horizon), maximize, nature, keep=True)
+    block = _prepared(model, part, horizon, nature)
+    return _iterate(block, part, int(horizon), maximize, nature, keep=True)
 
 
 def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = "point") -> np.ndarray:
@@ -303,16 +339,11 @@ def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = 
     states' disabled actions get the neutral value (0 when maximising, 1 when minimising), so a
     max / min over axis 0 ranges over enabled actions.
     """
-    check_nature(model, nature)
-    validate_inputs(model, part, horizon)
-    A = model.num_actions
-    q = np.broadcast_to(part.yes.astype(np.float64), (A, model.num_states)).copy()
-    states = np.flatnonzero(part.maybe)
-    if horizon == 0 or states.size == 0:
-        return q
-    v = bounded_until_values(model, part, horizon - 1, maximize=maximize, nature=nature)
-    q[:, states] = _pair_values(row_block(model, states, nature), v, nature, maximize).reshape(states.size, A).T
-    return q
+    block = _prepared(model, part, horizon, nature)
+    if horizon == 0 or block is None:
+        return _first_actions(part, model.num_actions)
+    v = _iterate(block, part, int(horizon) - 1, maximize, nature, keep=False)
+    return _first_actions(part, model.num_actions, block, _pair_values(block, v, nature, maximize))
 
 
 def next_values(model, sat_next: np.ndarray, *, maximize: bool, nature: str = "point") -> np.ndarray:
@@ -321,10 +352,9 @@ def next_values(model, sat_next: np.ndarray, *, maximize: bool, nature: str = "p
     Disabled pairs get the neutral value of the reduction that follows (0 when
     maximising, 1 when minimising); later choices do not matter for one step.
     """
-    check_nature(model, nature)
+    check_nature(nature, model.is_interval, model.name)
     S, A = model.num_states, model.num_actions
-    states = np.arange(S)
-    block = row_block(model, states, nature)
+    block = row_block(model, np.arange(S), nature)
     return _pair_values(block, np.asarray(sat_next, np.float64), nature, maximize).reshape(S, A).T
 
 
@@ -337,9 +367,10 @@ class UnboundedValues:
     upper: np.ndarray
     iterations: int
     converged: bool
+    error: float = 0.0   # rounding bound of the sweeps, per state (0 when none ran)
 
 
-def _maximal_end_components(model, block: _Block, m: int) -> tuple[np.ndarray, np.ndarray]:
+def _maximal_end_components(block: _Block, S: int) -> tuple[np.ndarray, np.ndarray]:
     """MECs inside the maybe states (point models).
 
     Returns ``mec`` (m,) component id per maybe state (-1: in no MEC) and
@@ -347,7 +378,7 @@ def _maximal_end_components(model, block: _Block, m: int) -> tuple[np.ndarray, n
     Classic refinement: SCCs of the graph of the surviving pairs, drop pairs
     leaving their SCC, repeat until stable.
     """
-    S, A = model.num_states, model.num_actions
+    A, m = block.num_actions, block.states.size
     P = block.point
     local = np.full(S, -1, dtype=np.int64)
     local[block.states] = np.arange(m)
@@ -384,18 +415,16 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     so their upper iterate may stop (at a floating-point fixpoint or after
     ``max_iterations`` sweeps) without converging; it is still an upper bound.
     """
-    check_nature(model, nature)
-    validate_inputs(model, part, None)
+    block = _prepared(model, part, None, nature)
     lower = part.yes.astype(np.float64)
     upper = (part.yes | part.maybe).astype(np.float64)
-    states = np.flatnonzero(part.maybe)
-    if states.size == 0:
+    if block is None:
         return UnboundedValues(lower, upper, 0, True)
-    block = row_block(model, states, nature)
-    A, m = model.num_actions, states.size
+    states = block.states
+    A, m = block.num_actions, states.size
     mec = internal = None
     if maximize and nature == "point":
-        mec, internal = _maximal_end_components(model, block, m)
+        mec, internal = _maximal_end_components(block, lower.size)
         if not (mec >= 0).any():
             mec = None
     if mec is not None:  # loop invariants of the deflation below
@@ -431,5 +460,5 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
             break  # both iterates are floating-point fixpoints: more sweeps cannot close the gap
     np.maximum(lower, 0.0, out=lower)
     np.minimum(upper, 1.0, out=upper)
-    return UnboundedValues(lower, upper, it, converged)
+    return UnboundedValues(lower, upper, it, converged, block.stats.rounding(it))
 

@@ -18,7 +18,7 @@ from fractions import Fraction
 import numpy as np
 
 from pctl_varpomdp.checking import mdp, structure
-from pctl_varpomdp.checking.bracket import Bracket, at_belief, rounding_error, sum_error
+from pctl_varpomdp.checking.bracket import Bracket, at_belief, sum_error
 from pctl_varpomdp.checking.partition import Partition
 
 # Gap at which interval iteration for unbounded U stops.  The bracket itself is reported, so
@@ -53,9 +53,7 @@ class StateValues:
 
 def state_error(model, steps: int) -> float:
     """A-priori rounding bound of ``steps`` value-iteration steps on ``model``'s rows."""
-    rows = structure.row_stats(model)
-    excess = 1e-9 if model.is_interval else rows.excess  # robust rows: chosen inside the box
-    return rounding_error(steps, rows.longest, robust=model.is_interval, excess=excess)
+    return structure.row_stats(model).rounding(steps)
 
 
 def _natures(model) -> tuple[str, str]:
@@ -106,25 +104,18 @@ def _next_structure(model, sat: np.ndarray, maximize: bool) -> tuple[np.ndarray,
     return np.all(~enabled | ~outside, axis=0), np.any(enabled & ~inside, axis=0)
 
 
-def rounded_steps(model, horizon: int, truncated: bool) -> int:
-    """Steps whose rounding the bound must cover: the budget when the iteration was truncated (its
-    bracket is sound for the budget's steps), else the whole horizon, also where the iteration stopped
-    early at a floating-point fixpoint (each skipped step could still move the exact value by one rounding)."""
-    return mdp.step_budget(model) if truncated else int(horizon)
-
-
 def until_values(model, part: Partition, horizon: int | None, optimum: str) -> StateValues:
     """Optimal probability of ``left U<=horizon right`` (``None``: unbounded) from every state."""
     maximize = optimum == "max"
     nat_lo, nat_hi = _natures(model)
     if horizon is not None:
-        lo, hi, cut = mdp.bounded_until_bracket(model, part, horizon, maximize=maximize, nature=nat_lo)
-        if nat_hi != nat_lo:
-            _, hi, cut_hi = mdp.bounded_until_bracket(model, part, horizon, maximize=maximize, nature=nat_hi)
-            cut = cut or cut_hi
-        lo, hi = _hull(lo, hi)
+        r_lo = mdp.bounded_until_bracket(model, part, horizon, maximize=maximize, nature=nat_lo)
+        r_hi = r_lo if nat_hi == nat_lo else mdp.bounded_until_bracket(model, part, horizon, maximize=maximize,
+                                                                       nature=nat_hi)
+        cut = r_lo.truncated or r_hi.truncated
+        lo, hi = _hull(r_lo.lower, r_hi.upper)
         method = "robust-value-iteration" if model.is_interval else "value-iteration"
-        budget = mdp.step_budget(model)
+        budget = r_lo.budget
         if int(horizon) > budget and not cut:
             # the iteration met a floating-point fixpoint within the budget, but the exact value may
             # still move in the remaining steps (rounding of `horizon` steps is vacuous for huge
@@ -133,18 +124,18 @@ def until_values(model, part: Partition, horizon: int | None, optimum: str) -> S
             # bound, for every longer horizon alike (docs/semantics.md, "any horizon")
             inf = until_values(model, part, None, optimum)
             return StateValues(lo, np.maximum(inf.upper, lo), part.yes, part.no,
-                               max(state_error(model, budget), inf.error), f"{method}+{inf.method}",
+                               max(r_lo.error, r_hi.error, inf.error), f"{method}+{inf.method}",
                                partition=part, iterations=inf.iterations, converged=inf.converged,
                                past_fixpoint=True)
-        return StateValues(lo, hi, part.yes, part.no, state_error(model, rounded_steps(model, horizon, cut)),
-                           method, partition=part, truncated=cut)
+        return StateValues(lo, hi, part.yes, part.no, max(r_lo.error, r_hi.error), method, partition=part,
+                           truncated=cut)
     # interval iteration; the bracket itself is reported (a midpoint may exclude the value)
     r_lo = mdp.unbounded_until(model, part, maximize=maximize, nature=nat_lo, tol=UNBOUNDED_GAP)
     r_hi = r_lo if nat_hi == nat_lo else mdp.unbounded_until(model, part, maximize=maximize, nature=nat_hi,
                                                              tol=UNBOUNDED_GAP)
     lo, hi = _hull(r_lo.lower, r_hi.upper)
     iterations = max(r_lo.iterations, r_hi.iterations)
-    return StateValues(lo, hi, part.yes, part.no, state_error(model, iterations),
+    return StateValues(lo, hi, part.yes, part.no, max(r_lo.error, r_hi.error),
                        "robust-interval-iteration" if model.is_interval else "interval-iteration",
                        partition=part, iterations=iterations, converged=bool(r_lo.converged and r_hi.converged))
 
@@ -156,8 +147,8 @@ def point_estimate(model, b0: np.ndarray, values: StateValues, horizon: int | No
         q = mdp.next_values(model, values.sat_next, maximize=maximize)
         v = q.max(axis=0) if maximize else q.min(axis=0)
     elif horizon is not None:
-        lo, hi, _ = mdp.bounded_until_bracket(model, values.partition, horizon, maximize=maximize)
-        v = 0.5 * (lo + hi)
+        r = mdp.bounded_until_bracket(model, values.partition, horizon, maximize=maximize)
+        v = 0.5 * (r.lower + r.upper)
     else:
         r = mdp.unbounded_until(model, values.partition, maximize=maximize)
         v = 0.5 * (r.lower + r.upper)

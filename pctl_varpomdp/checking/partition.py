@@ -42,9 +42,9 @@ class Partition:
     no: np.ndarray
     maybe: np.ndarray
 
-    def names(self, model) -> dict[str, list[str]]:
-        """State names per class, in model order."""
-        states = np.asarray(model.states, dtype=object)
+    def names(self, states) -> dict[str, list[str]]:
+        """State names per class, in model order (``states``: the model's state names)."""
+        states = np.asarray(states, dtype=object)
         return {key: [str(s) for s in states[getattr(self, key)]] for key in ("yes", "no", "maybe")}
 
     @staticmethod
@@ -58,11 +58,15 @@ class Partition:
 
 
 class _Edges:
-    """The possible edges of one model, fetched once per search (``structure`` caches them): the
-    (A*S, S) forward pattern, and the (S, A*S) reverse one only when a small frontier needs it."""
+    """The possible edges of one model, fetched once per partition (``structure`` caches them): the
+    (A*S, S) forward pattern, and the (S, A*S) reverse one only when a small frontier needs it;
+    with the model's sizes and enabled actions, all the searches below read from it."""
 
     def __init__(self, model):
         self._model = model
+        self.S, self.A = model.num_states, model.num_actions
+        # enabled actions per state: the universal searches quantify over these only
+        self.need = model.enabled.sum(axis=1) if not model.all_enabled else self.A
         self.forward = structure.possible_edges(model)
         self._reverse = None
 
@@ -84,10 +88,9 @@ class _Edges:
         return hit
 
 
-def _backward_reach(model, seeds: np.ndarray, allowed: np.ndarray, max_depth: int | None) -> np.ndarray:
+def _backward_reach(edges: _Edges, seeds: np.ndarray, allowed: np.ndarray, max_depth: int | None) -> np.ndarray:
     """States reaching ``seeds`` in at most ``max_depth`` steps with all earlier states in ``allowed``."""
-    S, A = model.num_states, model.num_actions
-    edges = _Edges(model)
+    S, A = edges.S, edges.A
     reached = seeds.copy()
     frontier = np.flatnonzero(seeds)
     depth = 0
@@ -99,47 +102,27 @@ def _backward_reach(model, seeds: np.ndarray, allowed: np.ndarray, max_depth: in
     return reached
 
 
-def prob0_max(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) -> np.ndarray:
-    """Prob0A: maybe-states from which no policy reaches yes (within ``horizon`` steps)."""
-    return maybe & ~_backward_reach(model, yes, maybe, horizon)
-
-
-def prob0_min(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) -> np.ndarray:
-    """Prob0E: maybe-states from which some policy avoids yes (within ``horizon`` steps).
-
-    Attractor: a maybe-state is forced towards yes once *every enabled* action
-    has a possible successor already forced; counting good actions per state
-    keeps it a frontier search (a disabled pair has no edges, so it is never
-    counted, and the target count is the number of enabled actions).
-    """
-    S, A = model.num_states, model.num_actions
-    need = model.enabled.sum(axis=1) if not model.all_enabled else A
+def _prob0_min(edges: _Edges, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) -> np.ndarray:
+    S, A = edges.S, edges.A
     forced = yes.copy()
     good = np.zeros(A * S, dtype=bool)
     count = np.zeros(S, dtype=np.int64)
-    edges = _Edges(model)
     frontier = np.flatnonzero(yes)
     depth = 0
     while frontier.size and (horizon is None or depth < horizon):
         pairs = np.flatnonzero(edges.pairs_into(frontier) & ~good)
         good[pairs] = True
         count += np.bincount(pairs % S, minlength=S)
-        frontier = np.flatnonzero((count == need) & maybe & ~forced)
+        frontier = np.flatnonzero((count == edges.need) & maybe & ~forced)
         forced[frontier] = True
         depth += 1
     return maybe & ~forced
 
 
-def prob1_max(model, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
-    """Prob1E (unbounded): states where some policy reaches yes with probability 1.
-
-    Greatest fixpoint over U of the least fixpoint R = yes ∪ {s : some action
-    stays in U and may move into R}; each inner fixpoint is a frontier search.
-    """
-    S, A = model.num_states, model.num_actions
-    edges = _Edges(model)
+def _prob1_max(edges: _Edges, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+    S, A = edges.S, edges.A
     pat = edges.forward
-    U = yes | (maybe & ~prob0_max(model, yes, maybe, None))
+    U = yes | (maybe & _backward_reach(edges, yes, maybe, None))
     while True:
         stay = (pat @ (~U).astype(np.float32)) == 0  # (A*S,) pairs with all successors in U
         R = yes.copy()
@@ -153,15 +136,44 @@ def prob1_max(model, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
         U = R
 
 
+def _prob1_min(edges: _Edges, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+    no = ~(yes | maybe)
+    zero = no | _prob0_min(edges, yes, maybe, None)
+    return ~_backward_reach(edges, zero, maybe, None)
+
+
+def prob0_max(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) -> np.ndarray:
+    """Prob0A: maybe-states from which no policy reaches yes (within ``horizon`` steps)."""
+    return maybe & ~_backward_reach(_Edges(model), yes, maybe, horizon)
+
+
+def prob0_min(model, yes: np.ndarray, maybe: np.ndarray, horizon: int | None) -> np.ndarray:
+    """Prob0E: maybe-states from which some policy avoids yes (within ``horizon`` steps).
+
+    Attractor: a maybe-state is forced towards yes once *every enabled* action
+    has a possible successor already forced; counting good actions per state
+    keeps it a frontier search (a disabled pair has no edges, so it is never
+    counted, and the target count is the number of enabled actions).
+    """
+    return _prob0_min(_Edges(model), yes, maybe, horizon)
+
+
+def prob1_max(model, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+    """Prob1E (unbounded): states where some policy reaches yes with probability 1.
+
+    Greatest fixpoint over U of the least fixpoint R = yes ∪ {s : some action
+    stays in U and may move into R}; each inner fixpoint is a frontier search.
+    """
+    return _prob1_max(_Edges(model), yes, maybe)
+
+
 def prob1_min(model, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
     """Prob1A (unbounded): states where every policy reaches yes with probability 1.
 
     ``p_min(s) < 1`` iff s can reach, through maybe, a state whose minimum is 0
     (an end component avoiding yes is reached with positive probability).
     """
-    no = ~(yes | maybe)
-    zero = no | prob0_min(model, yes, maybe, None)
-    return ~_backward_reach(model, zero, maybe, None)
+    return _prob1_min(_Edges(model), yes, maybe)
 
 
 def until_partition(model, sat_left: np.ndarray, sat_right: np.ndarray, horizon: int | None, *,
@@ -171,23 +183,24 @@ def until_partition(model, sat_left: np.ndarray, sat_right: np.ndarray, horizon:
     ``prob1`` (default: unbounded until on a fully observable point model)
     additionally moves Prob1 states into ``yes``.
     """
+    edges = _Edges(model)   # every search below runs on this one fetch of the model's edges
     sat_right = np.asarray(sat_right, bool)
     yes = sat_right.copy()
     maybe = np.asarray(sat_left, bool) & ~sat_right
     if maximize or not model.is_fully_observable:
-        zero = prob0_max(model, yes, maybe, horizon)
+        zero = maybe & ~_backward_reach(edges, yes, maybe, horizon)
     else:
-        zero = prob0_min(model, yes, maybe, horizon)
+        zero = _prob0_min(edges, yes, maybe, horizon)
     no = ~(yes | maybe) | zero
     maybe = maybe & ~zero
     if prob1 is None:
         prob1 = horizon is None and not model.is_interval
     if prob1:
         if model.is_fully_observable:
-            one = prob1_max(model, yes, maybe) if maximize else prob1_min(model, yes, maybe)
+            one = _prob1_max(edges, yes, maybe) if maximize else _prob1_min(edges, yes, maybe)
         else:
             # Prob1A holds for every policy of the underlying MDP, so for every observation-based
             # one too (for p_max and p_min); Prob1E needs a policy that sees the state.
-            one = prob1_min(model, yes, maybe)
+            one = _prob1_min(edges, yes, maybe)
         yes = yes | one
     return Partition.make(yes, no)

@@ -65,11 +65,12 @@ from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
 from pctl_varpomdp.checking.engine import Details, Engine, EngineResult, count_of, probability
-from pctl_varpomdp.checking.observable import next_error, rounded_steps, state_error
+from pctl_varpomdp.checking.observable import next_error, state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.checking.robust_policy import RobustPolicyBound, coupled_policy_bound
 from pctl_varpomdp.errors import CheckError
+from pctl_varpomdp.model.varpomdp import ObservationModel
 
 MEMORY_LIMIT = 1.5e9  # bytes PBVI may need (dense transitions, per-stage sample whitening)
 UNBOUNDED_LADDER = (10, 20, 40, 80)
@@ -254,19 +255,18 @@ def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bo
     nature = _nature(model, "max" if maximize else "min")
     if horizon is None:
         r = mdp.unbounded_until(model, part, maximize=maximize, nature=nature, max_iterations=max_iterations)
-        err = state_error(model, r.iterations)
-        lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, err)
+        lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, r.error)
         bound = hi if maximize else lo
         return Relaxation(bound, None, bound, other_side=float(b0 @ (r.lower if maximize else r.upper)))
     k = int(horizon)
-    lo_vec, up_vec, cut = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=nature)
-    lo, hi = at_belief(b0, lo_vec, up_vec, part.yes, part.no, state_error(model, rounded_steps(model, k, cut)))
+    # the MDP value and QMDP's first-action values from one value iteration
+    r = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=nature, with_q=True)
+    lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, r.error)
     mdp_bound = hi if maximize else lo
-    if cut:  # k > the step budget (not for k <= MAX_PLANNING_HORIZON): QMDP would need k steps again
+    if r.q is None:  # k > the step budget (not for k <= MAX_PLANNING_HORIZON): QMDP would need k steps again
         return Relaxation(mdp_bound, None, mdp_bound)
-    q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=nature) @ b0
-    err = state_error(model, k) + gamma(model.num_states + 1)
-    qmdp = _sound(float(q.max() if maximize else q.min()), err, upward=maximize)
+    q = r.q @ b0
+    qmdp = _sound(float(q.max() if maximize else q.min()), r.error + gamma(model.num_states + 1), upward=maximize)
     return Relaxation(mdp_bound, qmdp, min(mdp_bound, qmdp) if maximize else max(mdp_bound, qmdp))
 
 
@@ -288,8 +288,7 @@ def blind_side(model, part: Partition, k: int, *, maximize: bool, prefix: bool,
     if part.yes[support].all() or part.no[support].all():
         value = float(part.yes[support].all())  # decided by the graph: exactly 1 / 0, no rounding
     else:
-        err = state_error(model, min(k, mdp.step_budget(model))) + gamma(model.num_states + 1)
-        value = _sound(float(value), err, upward=not maximize)
+        value = _sound(float(value), res.error + gamma(model.num_states + 1), upward=not maximize)
     return BlindSide(value, tuple(int(a) for a in res.actions), bool(res.exhaustive))
 
 
@@ -508,8 +507,7 @@ def next_result(model, b0: np.ndarray, sat: np.ndarray, *, maximize: bool) -> En
                         ("X on a partially observable model: the first action is chosen from b0 alone",))
 
 
-ENGINE = Engine("pomdp-bounds", lambda model: model.has_var_observations,
-                until_result, next_result)
+ENGINE = Engine("pomdp-bounds", ObservationModel, until_result, next_result)
 
 __all__ = ["bound_until_pomdp", "PomdpBounds", "Relaxation", "BlindSide", "StatisticalSide", "combine",
            "relaxation_side", "blind_side", "statistical_side", "VarDetails", "until_result", "next_result", "ENGINE"]

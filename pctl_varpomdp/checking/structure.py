@@ -14,6 +14,9 @@ weak-keyed cache, so repeated checks on one model do not rebuild them.
   "action a" means "a where enabled, else the state's first enabled action".
 * ``row_stats(model)``: the longest point row, how far a row sum may exceed 1, and the
   stored entries -- what every rounding bound and the step budget need, in one call.
+* ``rows(model, rows, nature)``: chosen rows of the stacked matrices as CSR pieces with the row
+  statistics: everything an exact algorithm needs from the model, fetched in one call, so the
+  algorithm itself runs on the pieces (docs/architecture.md, "The check path").
 """
 
 from __future__ import annotations
@@ -24,8 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from pctl_varpomdp.checking.bracket import gamma
+from pctl_varpomdp.checking.bracket import gamma, rounding_error
+from pctl_varpomdp.errors import CheckError
 from pctl_varpomdp.model.sparse import gather_rows
+
+NATURES = ("point", "min", "max")
 
 _CACHE: "weakref.WeakKeyDictionary[object, dict]" = weakref.WeakKeyDictionary()
 
@@ -130,11 +136,18 @@ def fallback_rows(model) -> np.ndarray:
 @dataclass(frozen=True)
 class RowStats:
     """Of the point model's stacked rows: ``longest`` stored entries in one row, ``excess`` how far a
-    row sum may exceed 1 (the float sums' excess plus their own rounding), ``nnz`` stored entries."""
+    row sum may exceed 1 (the float sums' excess plus their own rounding), ``nnz`` stored entries;
+    ``interval``: the model has interval transitions (robust steps)."""
 
     longest: int
     excess: float
     nnz: int
+    interval: bool = False
+
+    def rounding(self, steps: int) -> float:
+        """A-priori rounding bound of ``steps`` value-iteration steps on these rows (per state)."""
+        excess = 1e-9 if self.interval else self.excess  # robust rows: chosen inside the box
+        return rounding_error(steps, self.longest, robust=self.interval, excess=excess)
 
 
 def row_stats(model) -> RowStats:
@@ -144,5 +157,52 @@ def row_stats(model) -> RowStats:
         lengths = np.diff(point.indptr)
         longest = int(lengths.max(initial=1))
         sums = np.add.reduceat(point.data, point.indptr[:-1][lengths > 0]) if point.nnz else [0.0]
-        slot["row_stats"] = RowStats(longest, max(float(np.max(sums)) - 1.0, 0.0) + gamma(longest), int(point.nnz))
+        slot["row_stats"] = RowStats(longest, max(float(np.max(sums)) - 1.0, 0.0) + gamma(longest), int(point.nnz),
+                                     bool(model.is_interval))
     return slot["row_stats"]
+
+
+def check_nature(nature: str, interval: bool, name: str | None = None) -> None:
+    """``nature`` is one of :data:`NATURES` and, unless "point", the model (``name``) has intervals."""
+    if nature not in NATURES:
+        raise CheckError(f"nature must be one of {NATURES}, got {nature!r}")
+    if nature != "point" and not interval:
+        raise CheckError(f"nature={nature!r} needs an interval model; {name or 'this model'} has point transitions only")
+
+
+@dataclass(frozen=True, eq=False)
+class Rows:
+    """Chosen rows of the stacked (A*S, S) matrices: CSR ``indptr`` (n+1,) and ``cols`` (nnz,), the
+    ``point`` data and, for a nature other than "point", the interval ``lower`` / ``upper`` data on the
+    same pattern (else None); ``stats`` the model's :class:`RowStats`."""
+
+    indptr: np.ndarray
+    cols: np.ndarray
+    point: np.ndarray
+    lower: np.ndarray | None
+    upper: np.ndarray | None
+    stats: RowStats
+
+    def csr(self, lo: int = 0, hi: int | None = None, *, columns: int) -> sp.csr_array:
+        """The point data of rows ``lo:hi`` of the selection as a (hi - lo, columns) CSR array."""
+        hi = self.indptr.size - 1 if hi is None else hi
+        a, b = self.indptr[lo], self.indptr[hi]
+        return sp.csr_array((self.point[a:b], self.cols[a:b], self.indptr[lo:hi + 1] - a), shape=(hi - lo, columns))
+
+    def piece(self, lo: int, hi: int) -> tuple:
+        """``(indptr, cols, point, lower, upper)`` of rows ``lo:hi`` of the selection."""
+        a, b = self.indptr[lo], self.indptr[hi]
+        cut = (lambda d: None if d is None else d[a:b])
+        return self.indptr[lo:hi + 1] - a, self.cols[a:b], self.point[a:b], cut(self.lower), cut(self.upper)
+
+
+def rows(model, selection: np.ndarray, nature: str = "point") -> Rows:
+    """Rows ``selection`` of the stacked matrices, with the interval data a robust ``nature`` needs and the
+    row statistics: what the exact algorithms read from the model, in one call."""
+    check_nature(nature, model.is_interval, model.name)
+    indptr, take, cols = select_rows(model, selection)
+    point = stacked(model, "point").data[take]
+    if nature == "point":
+        return Rows(indptr, cols, point, None, None, row_stats(model))
+    return Rows(indptr, cols, point, stacked(model, "lower").data[take], stacked(model, "upper").data[take],
+                row_stats(model))

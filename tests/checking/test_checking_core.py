@@ -40,7 +40,7 @@ def test_paper_example_qmdp_and_beam_agree(paper_mdp):
     part = _fail_part(m, 4)
     q = mdp.bounded_until_q(m, part, 4, maximize=True)
     assert q[:, 0].max() == pytest.approx(0.6839)  # point-mass belief: QMDP = MDP
-    beam = blind._beam(m, part, 4, m.initial_belief, True, "point", 2)
+    beam = blind.best_blind_sequence(m, part, 4, maximize=True, beam_width=2, exhaustive=False)
     assert not beam.exhaustive and beam.value == pytest.approx(0.649)
 
 
@@ -103,7 +103,7 @@ def test_blind_exhaustive_matches_sequence_enumeration(random_mdp, seed, k, maxi
     assert res.value == pytest.approx(best, abs=1e-12)
     assert vals[res.actions] == pytest.approx(res.value, abs=1e-12)
     # the beam's answer is the exact value of the sequence it returns
-    beam = blind._beam(m, part, k, m.initial_belief, maximize, "point", 2)
+    beam = blind.best_blind_sequence(m, part, k, maximize=maximize, beam_width=2, exhaustive=False)
     assert vals[beam.actions] == pytest.approx(beam.value, abs=1e-12)
     assert (beam.value <= best + 1e-12) if maximize else (beam.value >= best - 1e-12)
 
@@ -197,7 +197,7 @@ def test_partition_consistency(random_mdp, seed, S, A, k, maximize):
     total = p.yes.astype(int) + p.no.astype(int) + p.maybe.astype(int)
     assert np.all(total == 1)
     assert np.all(p.yes >= right) and not np.any(p.maybe & ~left)
-    names = p.names(m)
+    names = p.names(m.states)
     assert sorted(names["yes"] + names["no"] + names["maybe"]) == sorted(m.states)
     if k is not None:
         v = mdp.bounded_until_values(m, partition.Partition.make(right, ~(left | right)), k, maximize=maximize)
