@@ -12,7 +12,9 @@ vectorised frontier searches over scipy.sparse structures (O(transitions)):
 * ``prob0_min`` (Prob0E): states from which *some* policy avoids ``yes`` (within
   k steps); used for ``p_min`` on fully observable models only.
 * ``prob1_max`` (Prob1E) / ``prob1_min`` (Prob1A): states with ``p_max = 1`` /
-  ``p_min = 1`` for unbounded until on fully observable point models.  Prob1A
+  ``p_min = 1`` for unbounded until on fully observable point models.
+* ``reaching``: unbounded Prob0 of a Markov chain given as a matrix (the chains of the belief
+  search's memoryless policies): the undecided states that reach ``yes``.  Prob1A
   (every policy reaches yes almost surely) also holds for the observation-based
   policies of a POMDP, so partially observable point models use it for both optima.
 
@@ -29,6 +31,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+import scipy.sparse as sp
+from scipy.sparse import csgraph
 
 from pctl_varpomdp.checking import structure
 from pctl_varpomdp.model.sparse import gather_rows
@@ -204,3 +209,21 @@ def until_partition(model, sat_left: np.ndarray, sat_right: np.ndarray, horizon:
             one = _prob1_min(edges, yes, maybe)
         yes = yes | one
     return Partition.make(yes, no)
+
+
+def reaching(M: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+    """Sorted undecided states of the chain ``M`` (S, S) that reach ``yes`` through undecided
+    states: transient ones, so ``I - M`` restricted to them is non-singular."""
+    S = yes.size
+    rows, cols = M.nonzero()
+    keep = maybe[rows]
+    seeds = np.flatnonzero(yes)
+    if seeds.size == 0:
+        return np.empty(0, np.int64)
+    # reverse edges out of maybe states, plus a super source (node S) into yes
+    rev = sp.csr_array((np.ones(int(keep.sum()) + seeds.size),
+                        (np.concatenate([cols[keep], np.full(seeds.size, S)]),
+                         np.concatenate([rows[keep], seeds]))), shape=(S + 1, S + 1))
+    order = csgraph.breadth_first_order(rev, S, directed=True, return_predecessors=False)
+    t = np.sort(order[order < S])
+    return t[maybe[t]]

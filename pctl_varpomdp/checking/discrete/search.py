@@ -48,7 +48,7 @@ import scipy.sparse as sp
 
 from pctl_varpomdp.checking import interrupt, mdp, structure
 from pctl_varpomdp.checking.bracket import outward, rounding_error
-from pctl_varpomdp.checking.partition import Partition, until_partition
+from pctl_varpomdp.checking.partition import Partition, reaching, until_partition
 from pctl_varpomdp.model.sparse import gather_rows
 
 UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
@@ -941,26 +941,6 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
     right[goal] = True
     part = until_partition(g, left, right, None, maximize=maximize)
     return mdp.unbounded_until(g, part, maximize=maximize, max_iterations=max_sweeps)
-
-
-def reaching(M: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
-    """Sorted undecided states of the chain ``M`` (S, S) that reach ``yes`` through undecided
-    states: transient ones, so ``I - M`` restricted to them is non-singular."""
-    from scipy.sparse import csgraph  # start-up time: only the chain solves need it
-
-    S = yes.size
-    rows, cols = M.nonzero()
-    keep = maybe[rows]
-    seeds = np.flatnonzero(yes)
-    if seeds.size == 0:
-        return np.empty(0, np.int64)
-    # reverse edges out of maybe states, plus a super source (node S) into yes
-    rev = sp.csr_array((np.ones(int(keep.sum()) + seeds.size),
-                        (np.concatenate([cols[keep], np.full(seeds.size, S)]),
-                         np.concatenate([rows[keep], seeds]))), shape=(S + 1, S + 1))
-    order = csgraph.breadth_first_order(rev, S, directed=True, return_predecessors=False)
-    t = np.sort(order[order < S])
-    return t[maybe[t]]
 
 
 def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool = False) -> np.ndarray | None:
