@@ -45,7 +45,7 @@ from pctl_varpomdp.checking import (
 )
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, bracket_check_delta, decide, gamma, outward, verdict_and_delta
 from pctl_varpomdp.checking.data_needed import project_data_needed
-from pctl_varpomdp.checking.engine import Details, EngineResult, engine_for
+from pctl_varpomdp.checking.engine import EngineResult, engine_for
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import prob0_max, until_partition
 from pctl_varpomdp.checking.result import CheckResult
@@ -101,37 +101,30 @@ def _reduce(path) -> _Reduced:
     return _Reduced("until", left, right, k, neg, str(until))
 
 
-@dataclass(frozen=True)
-class _Outcome:
-    """One P operator's bracket at b0 with what the result reports besides it: ``engine_details``
-    the engine's typed details, ``details`` the checker's own (no probability among them)."""
+@dataclass(frozen=True, eq=False)
+class _Outcome(EngineResult):
+    """One P operator's bracket at b0: an engine's result with the optimum (``quantity``), the
+    step bound, the partition's state names and the checker's own details (``extra``: no
+    probability among them, so the complement keeps them)."""
 
-    bracket: Bracket
-    quantity: str
-    horizon: int | None
-    partition: dict | None
-    method: str
-    notes: tuple[str, ...] = ()
-    details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    eps_B: float | None = None
-    error_bound: float | None = None
-    pbvi_value: float | None = None
-    policy: Any = None
-    engine_details: Details | None = None
+    quantity: str = "max"
+    horizon: int | None = None
+    partition: dict | None = None
+    extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     @staticmethod
-    def of(e: EngineResult, quantity: str, horizon: int | None, partition: dict | None) -> "_Outcome":
-        return _Outcome(e.bracket, quantity, horizon, partition, e.method, notes=e.notes, eps_B=e.eps_B,
-                        error_bound=e.error_bound, pbvi_value=e.pbvi_value, policy=e.policy, engine_details=e.details)
+    def of(e: EngineResult, quantity: str, horizon: int | None, partition: dict | None = None) -> "_Outcome":
+        """An engine's result as the outcome of one P operator."""
+        fields = {f.name: getattr(e, f.name) for f in dataclasses.fields(EngineResult)}
+        return _Outcome(**fields, quantity=quantity, horizon=horizon, partition=partition)
 
-    def complement(self, computed_as: str) -> "_Outcome":
-        pbvi = None if self.pbvi_value is None else 1.0 - self.pbvi_value
-        return dataclasses.replace(self, bracket=self.bracket.complement(), quantity=_FLIP[self.quantity],
-                                   pbvi_value=pbvi, details={**self.details, "computed_as": computed_as},
-                                   engine_details=None if self.engine_details is None else self.engine_details.complement())
+    def negated(self, computed_as: str) -> "_Outcome":
+        """The outcome of ``1 - value``: the engine's complement, the other optimum, and how it was computed."""
+        return dataclasses.replace(self.complement(), quantity=_FLIP[self.quantity],
+                                   extra={**self.extra, "computed_as": computed_as})
 
     def details_json(self) -> dict:
-        return {**({} if self.engine_details is None else self.engine_details.to_json()), **self.details}
+        return {**({} if self.details is None else self.details.to_json()), **self.extra}
 
 
 # ----------------------------------------------------------- three-valued state sets
@@ -254,8 +247,8 @@ class _Checker:
         if self.initial.kind == initial.ROBUST:   # linear in b0: each side at the worst b0 of the set
             bracket = initial.robust_bracket(self.initial, *values.exact_lower_upper(), bracket)
         part = values.partition
-        return _Outcome(bracket, optimum, red.horizon, part.names(self.model.states) if part is not None else None,
-                        values.method, notes=notes, details=details)
+        return _Outcome(bracket, values.method, notes, quantity=optimum, horizon=red.horizon,
+                        partition=part.names(self.model.states) if part is not None else None, extra=details)
 
     # -- partially observable ------------------------------------------------
     def _partially_observable(self, red: _Reduced, optimum: str) -> _Outcome:
@@ -284,13 +277,13 @@ class _Checker:
             elif self.initial.kind == initial.ROBUST:   # value convex in b0: linear bounds at the set's worst b0
                 br = initial.pomdp_bracket(self.model, self.initial, lambda m: self._state_values(red, until_opt, m),
                                            until_opt == "max")
-                out = _Outcome(br, until_opt, red.horizon, None, "robust-initial-bounds",
-                               notes=(initial.POMDP_NOTE,))
+                out = _Outcome(br, "robust-initial-bounds", (initial.POMDP_NOTE,), quantity=until_opt,
+                               horizon=red.horizon)
             else:
                 out = self._partially_observable(red, until_opt)
         if self.action_free:
             out = dataclasses.replace(out, method=f"hidden-chain-{out.method}", notes=out.notes + (hidden_chain.NOTE,))
-        return out.complement(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
+        return out.negated(f"1 - P{until_opt}=? [ {red.text} ]") if red.negated else out
 
     def probability(self, node, name) -> CheckResult:
         if isinstance(node, ast.ProbQuery):
@@ -341,9 +334,9 @@ class _Checker:
             # e.g. 1.0000003): that is no probability, and the bracket stays inside [0, 1]
             note += ("; as written, the until's value may exceed 1 (rows summing above 1), which the "
                      "bracket, a probability's, does not show")
-        details = {**out.details, "written_rows": {"choices": s.choices, "max_deviation": s.deviation,
+        extra = {**out.extra, "written_rows": {"choices": s.choices, "max_deviation": s.deviation,
                                                     "widened_below": down, "widened_above": up}}
-        return dataclasses.replace(out, bracket=wide, notes=out.notes + (note,), details=details)
+        return dataclasses.replace(out, bracket=wide, notes=out.notes + (note,), extra=extra)
 
     def _written_shift(self, red: _Reduced) -> written.Shift:
         """Per-state shift of the reduced until / next between the two readings of the rows."""
