@@ -71,3 +71,28 @@ def test_next_is_exact_over_observation_based_first_actions(seed):
         want = brute_next(model, maximize)
         assert res.lower <= want + 1e-12 and want - 1e-12 <= res.upper
         assert res.upper - res.lower < 1e-9
+
+
+def test_the_engine_is_chosen_by_the_class_of_the_observations():
+    from pctl_varpomdp.checking import checker, discrete_pomdp, pomdp
+    from pctl_varpomdp.checking.engine import engine_for
+    from pctl_varpomdp.errors import CheckError
+    from pctl_varpomdp.model import ObservationModel
+
+    discrete = DiscreteObservations(("z0", "z1"), sp.csr_array(np.eye(2)))
+    var = ObservationModel(np.zeros((2, 0, 1, 1)), np.zeros((2, 1)), np.ones((2, 1, 1)))
+    assert engine_for(discrete, checker.ENGINES) is discrete_pomdp.ENGINE
+    assert engine_for(var, checker.ENGINES) is pomdp.ENGINE
+    with pytest.raises(CheckError, match="no engine for observations of type str; there are engines for "
+                                         "DiscreteObservations, ObservationModel"):
+        engine_for("z", checker.ENGINES)
+
+
+def test_a_negated_until_complements_the_discrete_engine_details():
+    """G is computed as 1 - (true U !phi): the search's mdp_value is complemented with the bracket."""
+    model = random_pomdp(np.random.default_rng(7))
+    f = check(model, 'Pmax=? [ F<=3 "goal" ]', time_limit=5.0)
+    g = check(model, 'Pmin=? [ G<=3 !"goal" ]', time_limit=5.0)
+    assert (g.lower, g.upper) == pytest.approx((1.0 - f.upper, 1.0 - f.lower))
+    assert g.details["mdp_value"] == pytest.approx(1.0 - f.details["mdp_value"])
+    assert g.details["nodes"] == f.details["nodes"] and g.details["computed_as"].startswith("1 - Pmax=?")
