@@ -172,12 +172,10 @@ def _error_model_text(model, mode: str) -> str:
 def _converged_horizon(model, part, maximize: bool, nature: str, target: float) -> int | None:
     """First rung of ``UNBOUNDED_LADDER`` whose fully observable bounded value at b0 is within
     ``LADDER_TOLERANCE`` of ``target`` (the unbounded value), None if none is."""
-    b0 = model.initial_belief
-    for k in UNBOUNDED_LADDER:
-        v = float(b0 @ mdp.bounded_until_values(model, part, k, maximize=maximize, nature=nature))
-        if abs(target - v) <= LADDER_TOLERANCE:
-            return k
-    return None
+    # one value iteration to the last rung; row k is the k-step value
+    at_b0 = mdp.bounded_until_sequence(model, part, UNBOUNDED_LADDER[-1], maximize=maximize, nature=nature) \
+        @ model.initial_belief
+    return next((k for k in UNBOUNDED_LADDER if abs(target - float(at_b0[k])) <= LADDER_TOLERANCE), None)
 
 
 def _adaptive_horizon(model, part, maximize: bool, nature: str, target: float) -> int:
