@@ -74,7 +74,7 @@ class _Backward:
         self.stats = rows.stats
         self.pieces = [rows.piece(a * n, (a + 1) * n) for a in range(A)]
         # point matrices built once: step() runs horizon x actions times per search
-        self.mats = [rows.csr(a * n, (a + 1) * n, columns=S) for a in range(A)]
+        self.mats = [rows.csr(a * n, (a + 1) * n, S) for a in range(A)]
 
     def step(self, V: np.ndarray, a: int) -> np.ndarray:
         out = V.copy()

@@ -27,8 +27,9 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from pctl_varpomdp.checking import structure
-from pctl_varpomdp.checking.structure import NATURES, RowStats, check_nature
+from pctl_varpomdp.checking.structure import RowStats, check_nature
 from pctl_varpomdp.errors import CheckError
+
 MAX_THREADS = 4
 FIXPOINT_CHECK_EVERY = 16  # value-iteration steps between exact-fixpoint checks
 # bounded horizons beyond the step budget give a bracket (bounded_until_bracket)
@@ -46,7 +47,7 @@ except ImportError:  # pragma: no cover - private scipy API moved
 @dataclass(frozen=True, eq=False)
 class _Block:
     """The (m*A, S) rows of the maybe states, state-major (row i*A + a is (maybe[i], a)), with
-    all the algorithms below read from the model (they never see the model itself)."""
+    everything else the algorithms below need from the model (they never see the model itself)."""
 
     states: np.ndarray       # (m,) indices of maybe states
     point: sp.csr_array      # (A*m, S)

@@ -14,7 +14,7 @@ weak-keyed cache, so repeated checks on one model do not rebuild them.
   "action a" means "a where enabled, else the state's first enabled action".
 * ``row_stats(model)``: the longest point row, how far a row sum may exceed 1, and the
   stored entries -- what every rounding bound and the step budget need, in one call.
-* ``rows(model, rows, nature)``: chosen rows of the stacked matrices as CSR pieces with the row
+* ``rows(model, selection, nature)``: chosen rows of the stacked matrices as CSR pieces with the row
   statistics: everything an exact algorithm needs from the model, fetched in one call, so the
   algorithm itself runs on the pieces (docs/architecture.md, "The check path").
 """
@@ -142,7 +142,7 @@ class RowStats:
     longest: int
     excess: float
     nnz: int
-    interval: bool = False
+    interval: bool
 
     def rounding(self, steps: int) -> float:
         """A-priori rounding bound of ``steps`` value-iteration steps on these rows (per state)."""
@@ -183,17 +183,17 @@ class Rows:
     upper: np.ndarray | None
     stats: RowStats
 
-    def csr(self, lo: int = 0, hi: int | None = None, *, columns: int) -> sp.csr_array:
+    def csr(self, lo: int, hi: int, columns: int) -> sp.csr_array:
         """The point data of rows ``lo:hi`` of the selection as a (hi - lo, columns) CSR array."""
-        hi = self.indptr.size - 1 if hi is None else hi
         a, b = self.indptr[lo], self.indptr[hi]
         return sp.csr_array((self.point[a:b], self.cols[a:b], self.indptr[lo:hi + 1] - a), shape=(hi - lo, columns))
 
     def piece(self, lo: int, hi: int) -> tuple:
         """``(indptr, cols, point, lower, upper)`` of rows ``lo:hi`` of the selection."""
         a, b = self.indptr[lo], self.indptr[hi]
-        cut = (lambda d: None if d is None else d[a:b])
-        return self.indptr[lo:hi + 1] - a, self.cols[a:b], self.point[a:b], cut(self.lower), cut(self.upper)
+        lower = None if self.lower is None else self.lower[a:b]
+        upper = None if self.upper is None else self.upper[a:b]
+        return self.indptr[lo:hi + 1] - a, self.cols[a:b], self.point[a:b], lower, upper
 
 
 def rows(model, selection: np.ndarray, nature: str = "point") -> Rows:
