@@ -1,11 +1,12 @@
-"""The checker's entry point for models with discrete observations (``model.is_discrete_pomdp``).
+"""The engine for models with discrete observations (``ENGINE``, :mod:`.engine`'s interface).
 
-Runs the belief search of :mod:`pctl_varpomdp.checking.discrete.search` (docs/pomdp-engine.md)
+Until: runs the belief search of :mod:`pctl_varpomdp.checking.discrete.search` (docs/pomdp-engine.md)
 on the model and the until partition within the budget of the :class:`CheckOptions`
 (``time_limit``, ``memory_limit``, ``target_width``) and turns its result into a
 :class:`~pctl_varpomdp.checking.bracket.Bracket` rounded outward by a bound on the
 floating-point error of the backups.  :func:`search_until_discrete` also hands back the search,
-whose :meth:`~.discrete.search.BeliefSearch.plan` the controller synthesis plays.
+whose :meth:`~.discrete.search.BeliefSearch.plan` the controller synthesis plays.  X: exact
+(:func:`next_discrete`).  The details are :class:`SearchDetails`.
 """
 
 from __future__ import annotations
@@ -145,7 +146,7 @@ def next_discrete(model, b0: np.ndarray, sat: np.ndarray, *, maximize: bool) -> 
 
 def _supported(model) -> None:
     if not model.is_discrete_pomdp:
-        raise CheckError("bound_until_discrete needs a model with discrete observations")
+        raise CheckError("the discrete-observation engine needs a model with discrete observations")
     if model.is_interval:
         raise CheckError("interval models with discrete observations are not supported; check the point "
                          "model (pctl_varpomdp.model.point_model) or drop the intervals")
