@@ -29,6 +29,8 @@
 
 Dispatch by model kind is in one place, :meth:`_Checker.bracket`; an action-free partially observable
 model is replaced by its chain before that (``hidden_chain.py``: no policy, so the exact chain value).
+Partially observable models go to the engine of their observations' class (:data:`ENGINES`,
+``engine.py``), with no engine-specific branch here.
 """
 
 from __future__ import annotations

@@ -52,6 +52,9 @@ rests on it: it is reported, flagged vacuous when >= 1, and never used as a guar
 
 Every exact side is widened by the a-priori rounding error of its computation
 (:func:`~.bracket.rounding_error`), so the bracket contains the exact value.
+
+``ENGINE`` is this module in the engines' interface (:mod:`.engine`): :func:`until_result` (details
+:class:`VarDetails`) and :func:`next_result`.
 """
 
 from __future__ import annotations
