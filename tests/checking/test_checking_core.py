@@ -308,3 +308,21 @@ def test_interval_end_component_terminates_with_sound_bracket():
     hi = mdp.unbounded_until(m, part, maximize=True, nature="max")
     assert lo.lower[0] == 0.0 and hi.upper[0] == 1.0  # the true range over the models is [0, 1]
     assert lo.upper[0] == 1.0 and not lo.converged  # nature's trap keeps the upper iterate at 1: flagged
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("maximize", [True, False])
+def test_one_iteration_gives_the_value_and_the_first_action_values(random_mdp, seed, maximize):
+    """``bounded_until_bracket(with_q=True)`` (the MDP value and QMDP from one value iteration) is bit
+    for bit the separate k-step values and first-action values, on point and interval natures."""
+    rng = np.random.default_rng(seed)
+    m = random_mdp(rng, 7, 3, density=0.4, interval=0.05 if seed % 2 else 0.0)
+    part = partition.until_partition(m, ~m.labels["l1"], m.labels["l0"], 5, maximize=maximize)
+    for nature in (("min", "max") if m.is_interval else ("point",)):
+        for k in (0, 1, 5):
+            both = mdp.bounded_until_bracket(m, part, k, maximize=maximize, nature=nature, with_q=True)
+            values = mdp.bounded_until_values(m, part, k, maximize=maximize, nature=nature)
+            q = mdp.bounded_until_q(m, part, k, maximize=maximize, nature=nature)
+            assert np.array_equal(both.lower, values) and np.array_equal(both.upper, values)
+            assert np.array_equal(both.q, q) and not both.truncated
+            assert both.error == mdp.bounded_until_bracket(m, part, k, maximize=maximize, nature=nature).error
