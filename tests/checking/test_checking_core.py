@@ -40,7 +40,7 @@ def test_paper_example_qmdp_and_beam_agree(paper_mdp):
     part = _fail_part(m, 4)
     q = mdp.bounded_until_q(m, part, 4, maximize=True)
     assert q[:, 0].max() == pytest.approx(0.6839)  # point-mass belief: QMDP = MDP
-    beam = blind._beam(m, part, 4, m.initial_belief, True, "point", 2)
+    beam = blind.best_blind_sequence(m, part, 4, maximize=True, beam_width=2, exhaustive=False)
     assert not beam.exhaustive and beam.value == pytest.approx(0.649)
 
 
@@ -103,7 +103,7 @@ def test_blind_exhaustive_matches_sequence_enumeration(random_mdp, seed, k, maxi
     assert res.value == pytest.approx(best, abs=1e-12)
     assert vals[res.actions] == pytest.approx(res.value, abs=1e-12)
     # the beam's answer is the exact value of the sequence it returns
-    beam = blind._beam(m, part, k, m.initial_belief, maximize, "point", 2)
+    beam = blind.best_blind_sequence(m, part, k, maximize=maximize, beam_width=2, exhaustive=False)
     assert vals[beam.actions] == pytest.approx(beam.value, abs=1e-12)
     assert (beam.value <= best + 1e-12) if maximize else (beam.value >= best - 1e-12)
 
@@ -197,7 +197,7 @@ def test_partition_consistency(random_mdp, seed, S, A, k, maximize):
     total = p.yes.astype(int) + p.no.astype(int) + p.maybe.astype(int)
     assert np.all(total == 1)
     assert np.all(p.yes >= right) and not np.any(p.maybe & ~left)
-    names = p.names(m)
+    names = p.names(m.states)
     assert sorted(names["yes"] + names["no"] + names["maybe"]) == sorted(m.states)
     if k is not None:
         v = mdp.bounded_until_values(m, partition.Partition.make(right, ~(left | right)), k, maximize=maximize)
@@ -308,3 +308,21 @@ def test_interval_end_component_terminates_with_sound_bracket():
     hi = mdp.unbounded_until(m, part, maximize=True, nature="max")
     assert lo.lower[0] == 0.0 and hi.upper[0] == 1.0  # the true range over the models is [0, 1]
     assert lo.upper[0] == 1.0 and not lo.converged  # nature's trap keeps the upper iterate at 1: flagged
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("maximize", [True, False])
+def test_one_iteration_gives_the_value_and_the_first_action_values(random_mdp, seed, maximize):
+    """``bounded_until_bracket(with_q=True)`` (the MDP value and QMDP from one value iteration) is bit
+    for bit the separate k-step values and first-action values, on point and interval natures."""
+    rng = np.random.default_rng(seed)
+    m = random_mdp(rng, 7, 3, density=0.4, interval=0.05 if seed % 2 else 0.0)
+    part = partition.until_partition(m, ~m.labels["l1"], m.labels["l0"], 5, maximize=maximize)
+    for nature in (("min", "max") if m.is_interval else ("point",)):
+        for k in (0, 1, 5):
+            both = mdp.bounded_until_bracket(m, part, k, maximize=maximize, nature=nature, with_q=True)
+            values = mdp.bounded_until_values(m, part, k, maximize=maximize, nature=nature)
+            q = mdp.bounded_until_q(m, part, k, maximize=maximize, nature=nature)
+            assert np.array_equal(both.lower, values) and np.array_equal(both.upper, values)
+            assert np.array_equal(both.q, q) and not both.truncated
+            assert both.error == mdp.bounded_until_bracket(m, part, k, maximize=maximize, nature=nature).error
