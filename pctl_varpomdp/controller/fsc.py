@@ -274,9 +274,10 @@ def build(g: ExploredGraph, model, deadline: float) -> tuple[Fsc, float]:
             return fsc.block(("staged", id(pi)), np.asarray(pi[1:], np.int64).ravel(), rows) + (t - 1) * Z + z
         return z                                  # zero plan / memoryless / unrecorded: the leaf policy
 
-    def graph_node(n: int) -> int:
+    def graph_node(n: int, z: int) -> int:
+        """The node that plays graph node ``n`` entered after observation ``z``."""
         if pick[n] < 0:
-            return plan_node(int(g.alpha_ids[best[n]]), int(g.obs[n]))
+            return plan_node(int(g.alpha_ids[best[n]]), z)
         return fsc.node(("graph", n), g.pair_act[pick[n]])
 
     edge_of_pair = np.argsort(g.edge_pair, kind="stable")
@@ -284,16 +285,16 @@ def build(g: ExploredGraph, model, deadline: float) -> tuple[Fsc, float]:
     root_pair = int(np.flatnonzero(g.pair_src == 0)[0])
     initial = zs.copy()
     for e in edge_of_pair[starts[root_pair]:starts[root_pair + 1]]:
-        d = int(g.edge_dst[e])
-        initial[int(g.obs[d])] = graph_node(d)
+        z = int(g.edge_obs[e])
+        initial[z] = graph_node(int(g.edge_dst[e]), z)
     while fsc.todo:
         key = fsc.todo.pop()
         (kind, ref), src = key, fsc.keys[key]
         if kind == "graph":
             i = int(pick[ref])
             for e in edge_of_pair[starts[i]:starts[i + 1]]:
-                d = int(g.edge_dst[e])
-                fsc.edges.append((src, int(g.obs[d]), graph_node(d)))
+                z = int(g.edge_obs[e])
+                fsc.edges.append((src, z, graph_node(int(g.edge_dst[e]), z)))
         elif kind == "avoid":
             supports, acts, moves = avoid[ref[0]]
             for _, z, d in moves[moves[:, 0] == ref[1]].tolist():

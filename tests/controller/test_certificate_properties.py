@@ -115,3 +115,30 @@ def test_product_nodes_merge_only_bit_equal_beliefs():
     assert Bm.shape[0] == 2 and np.isclose(Wm.sum(), 0.6)
     merged = Wm[np.flatnonzero((Bm == b).all(1))[0]]
     assert np.array_equal(merged, W[0] + W[2])
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(discrete_pomdps(), st.sampled_from(["max", "min"]))
+def test_unbounded_fsc_certificate_is_the_checkers_bound_and_brackets_the_runtime(model, optimum):
+    """Unbounded until: the FSC's exact certificate is at least the checker's lower bound (Pmin: at most the
+    upper), inside the checker's bracket, and between the runtime's P(yes within 3 steps) and that plus
+    P(undecided after 3), enumerated branch by branch through the runtime's API."""
+    from tests.controller.test_certificate import _runtime_mass
+
+    prop = f'P{optimum}=? [ "safe" U "goal" ]'
+    try:
+        res = synthesize(model, prop, time_limit=2)
+    except CheckError as err:
+        assert "no controller" in str(err)
+        return
+    spec, cert = res.spec, res.spec.certificate
+    assert cert.exact and cert.upper - cert.lower < 1e-9 and spec.horizon == 0
+    if optimum == "max":
+        assert res.checker.lower - 1e-9 <= cert.lower and cert.upper <= res.checker.upper + 1e-9
+    else:
+        assert cert.upper <= res.checker.upper + 1e-9 and res.checker.lower - 1e-9 <= cert.lower
+    if spec.fsc_uniform.any():         # a random draw per branch: enumeration cannot average it
+        return
+    part = policy_partition(model, until_query(model, prop, require_optimum=True))
+    yes, undecided = _runtime_mass(model, Controller(spec), part.yes, part.no, 3)
+    assert yes - 1e-12 <= cert.lower and cert.upper <= yes + undecided + 1e-12

@@ -911,8 +911,43 @@ class BeliefSearch:
             pair_src=self.pair_src.view().copy(), pair_act=self.pair_act.view().copy(),
             pair_gain=self.pair_r.view() + (self.pair_kap_lo.view() if self.maximize else self.pair_kap.view()),
             edge_pair=self.e_pair.view().copy(), edge_dst=self.e_dst.view().copy(), edge_w=self.e_w.view().copy(),
-            alphas=a.GT[:, :n].T.copy(), alpha_first=a.first[:n].copy(), alpha_h=a.h[:n].copy(),
+            edge_obs=self._edge_observations(), alphas=a.GT[:, :n].T.copy(), alpha_first=a.first[:n].copy(), alpha_h=a.h[:n].copy(),
             alpha_ids=a.ids[:n].copy(), origins=tuple(a.origins))
+
+    def _edge_observations(self) -> np.ndarray:
+        """(E,) the observation behind each edge (a node can be reached under several).  A pair's edges
+        are its successor groups with positive mass in ascending observation order (:meth:`_Model.split`),
+        recomputed here; the root's pair observes its own support.  Where a pair's count disagrees, its
+        edges keep the observation their target node was made under."""
+        m = self.m
+        src, act = self.pair_src.view(), self.pair_act.view()
+        sizes = np.array([self.nidx[n].size for n in src.tolist()], np.int64)
+        pair = np.repeat(np.arange(src.size), sizes)
+        state = np.concatenate([self.nidx[n] for n in src.tolist()]) if src.size else np.empty(0, np.int64)
+        mass = np.concatenate([self.np_[n] for n in src.tolist()]) if src.size else np.empty(0)
+        moves = src[pair] != 0                  # the root does not move before its observation
+        rows = act[pair[moves]] * m.S + state[moves]
+        j = gather_rows(m.P.indptr, np.arange(m.P.nnz), rows)
+        rep = np.repeat(np.arange(rows.size), np.diff(m.P.indptr)[rows])
+        pair = np.concatenate([pair[~moves], pair[moves][rep]])
+        nxt = np.concatenate([state[~moves], m.P.indices[j].astype(np.int64)])
+        w = np.concatenate([mass[~moves], mass[moves][rep] * m.P.data[j]])
+        keep = m.maybe[nxt] & (w > 0)
+        pair, nxt, w = pair[keep], nxt[keep], w[keep]
+        j = gather_rows(m.O.indptr, np.arange(m.O.nnz), nxt)
+        rep = np.repeat(np.arange(nxt.size), np.diff(m.O.indptr)[nxt])
+        key = pair[rep] * m.Z + m.O.indices[j].astype(np.int64)
+        uk, inv = np.unique(key, return_inverse=True)
+        uk = uk[np.bincount(inv.reshape(-1), weights=w[rep] * m.O.data[j], minlength=uk.size) > 0]
+        edge_pair = self.e_pair.view()
+        out = self.nz.data[self.e_dst.view()].copy()
+        same = np.bincount(uk // m.Z, minlength=src.size) == np.bincount(edge_pair, minlength=src.size)
+        if same.all():
+            return uk % m.Z
+        # edges (like groups) are stored pair by pair in ascending observation order
+        ok = same[edge_pair]
+        out[ok] = (uk % m.Z)[same[uk // m.Z]]
+        return out
 
     def _closed(self) -> bool:
         """Every node expanded or with equal bounds."""
@@ -928,7 +963,7 @@ class ExploredGraph:
     observes), ``steps`` to go (``UNBOUNDED``), ``has_succ`` (expanded), ``lower`` / ``upper``.
     Pairs (node ``pair_src``, action ``pair_act``) gain ``pair_gain`` (the mass into yes plus, on the
     plan side, the identification remainders) and move along edges (``edge_pair``, ``edge_dst``,
-    ``edge_w`` = p_z phi).  Plan vectors ``alphas`` (n, S), first action (-1: none), horizon ``h``,
+    ``edge_w`` = p_z phi, ``edge_obs`` = z).  Plan vectors ``alphas`` (n, S), first action (-1: none), horizon ``h``,
     plan id ``alpha_ids``; ``origins[id]`` says how a plan continues (see ``_Alphas``)."""
 
     maximize: bool
@@ -946,6 +981,7 @@ class ExploredGraph:
     edge_pair: np.ndarray
     edge_dst: np.ndarray
     edge_w: np.ndarray
+    edge_obs: np.ndarray
     alphas: np.ndarray
     alpha_first: np.ndarray
     alpha_h: np.ndarray
