@@ -4,11 +4,13 @@
 with an AR(1) observation model; ``random_mdp``, ``sample_inside`` and
 ``permuted`` are model factories (session-scoped, so hypothesis tests can use
 them: every model is a frozen value).  ``run_cli(*args)`` runs
-``python -m pctl_varpomdp.cli ARGS`` as a user would.
+``python -m pctl_varpomdp.cli ARGS`` as a user would, ``run_cli.start(*args)`` starts it to be signalled.
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 
@@ -130,16 +132,50 @@ def permuted():
     return _permuted
 
 
-def _run_cli(*args, cwd=None, timeout: float = 300, input: str | None = None) -> subprocess.CompletedProcess:
-    """``pctl-varpomdp ARGS`` in a fresh interpreter (text output captured, any exit status); a
-    traceback on stderr fails the test, since every error must reach the user as one message."""
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=timeout, input=input)
-    assert "Traceback" not in proc.stderr, proc.stderr
-    return proc
+class _Cli:
+    """The CLI as a user starts it, in a fresh interpreter: ``run_cli(*args)`` runs it to the end,
+    ``run_cli.start(*args)`` starts it for tests that signal it.  ``env`` adds variables to this
+    process's environment; ``without=("stormpy",)`` runs it as if those modules were not installed.
+    The one place tests start the CLI (tests/test_layout.py checks it)."""
+
+    @staticmethod
+    def argv(*args, without: tuple[str, ...] = ()) -> list[str]:
+        if not without:
+            return [sys.executable, "-m", "pctl_varpomdp.cli", *map(str, args)]
+        # a None entry in sys.modules makes `import name` raise ImportError, as a missing extra does
+        code = (f"import sys; sys.modules.update(dict.fromkeys({list(without)!r})); "
+                "from pctl_varpomdp.cli import main; sys.exit(main(sys.argv[1:]))")
+        return [sys.executable, "-c", code, *map(str, args)]
+
+    @staticmethod
+    def _env(env: dict[str, str] | None) -> dict[str, str] | None:
+        return None if env is None else {**os.environ, **env}
+
+    def __call__(self, *args, cwd=None, timeout: float = 300, input: str | None = None,
+                 env: dict[str, str] | None = None, without: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
+        """Text output captured, any exit status; a traceback on stderr fails the test, since every
+        error must reach the user as one message."""
+        proc = subprocess.run(self.argv(*args, without=without), capture_output=True, text=True, cwd=cwd,
+                              timeout=timeout, input=input, env=self._env(env))
+        assert "Traceback" not in proc.stderr, proc.stderr
+        return proc
+
+    def start(self, *args, cwd=None, env: dict[str, str] | None = None) -> subprocess.Popen:
+        """A running CLI (text pipes for stdout and stderr) in its own process group, so
+        ``os.killpg(proc.pid, SIGINT)`` is a Ctrl-C at a terminal.  SIGINT is reset to its default
+        in the child: a shell that starts pytest in the background ignores it, and Python would then
+        install no KeyboardInterrupt handler."""
+        return subprocess.Popen(self.argv(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                cwd=cwd, env=self._env(env), start_new_session=True,
+                                preexec_fn=_default_sigint)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="session")
-def run_cli():
-    """``run_cli(*args, cwd=None, timeout=300, input=None)`` -> ``subprocess.CompletedProcess``."""
-    return _run_cli
+def run_cli() -> _Cli:
+    """``run_cli(*args, cwd=None, timeout=300, input=None, env=None, without=())`` -> ``CompletedProcess``;
+    ``run_cli.start(*args, cwd=None, env=None)`` -> ``subprocess.Popen``."""
+    return _Cli()

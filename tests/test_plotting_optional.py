@@ -28,17 +28,9 @@ def test_missing_matplotlib_says_how_to_install(tmp_path):
     assert "pip install 'pctl_varpomdp[plot]'" in proc.stdout
 
 
-def test_check_plot_without_matplotlib_exits_2(tmp_path):
-    code = textwrap.dedent(
-        f"""
-        import sys
-        sys.modules["matplotlib"] = None  # simulate the extra not being installed
-        from pctl_varpomdp.cli import main
-        sys.exit(main(["check", {str(SPECS / 'operators' / 'dtmc.json')!r}, 'P=? [ F<=2 "goal" ]',
-                       "--plot", {str(tmp_path / 'x.png')!r}]))
-        """
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+def test_check_plot_without_matplotlib_exits_2(run_cli, tmp_path):
+    proc = run_cli("check", SPECS / "operators" / "dtmc.json", 'P=? [ F<=2 "goal" ]', "--plot", tmp_path / "x.png",
+                   without=("matplotlib",), timeout=60)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert "pip install 'pctl_varpomdp[plot]'" in proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "x.png").exists()

@@ -2,6 +2,9 @@
 brute-force oracles on tiny POMDPs, the Freudenthal triangulation, the chain lower bound, budgets,
 and two of Storm's benchmark models (tests/checking/bench_models/README.md)."""
 
+import json
+import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -147,26 +150,16 @@ def test_ctrl_c_returns_the_bracket_reached_so_far(monkeypatch):
     ("--memory-limit", "0", "memory_limit must be a positive finite number"),
     ("--target-width", "2", "target_width must lie strictly between 0 and 1"),
 ])
-def test_cli_budget_flags_refuse_bad_values(flag, value, says):
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODELS / "4x4grid-avoid.drn"),
-                          'Pmax=? [ F "goal" ]', flag, value], capture_output=True, text=True, timeout=120)
+def test_cli_budget_flags_refuse_bad_values(run_cli, flag, value, says):
+    out = run_cli("check", MODELS / "4x4grid-avoid.drn", 'Pmax=? [ F "goal" ]', flag, value, timeout=120)
     assert out.returncode == 2
     assert says in out.stderr and "Traceback" not in out.stderr
 
 
-def test_cli_target_width_stops_early_with_a_note():
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODELS / "crypt3.drn"),
-                          'Pmax=? [ F "goal" ]', "--target-width", "0.9", "--json"],
-                         capture_output=True, text=True, timeout=120)
+def test_cli_target_width_stops_early_with_a_note(run_cli):
+    out = run_cli("check", MODELS / "crypt3.drn", 'Pmax=? [ F "goal" ]', "--target-width", "0.9", "--json",
+                  timeout=120)
     assert out.returncode == 0, out.stderr
-    import json
-
     prop = json.loads(out.stdout)["properties"][0]
     assert prop["lower"] <= 0.5 <= prop["upper"]
     assert prop["details"]["stopped"] == ["target width reached"]
@@ -201,17 +194,8 @@ def test_ctrl_c_before_the_first_graph_solve_returns_the_trials_bracket(monkeypa
     assert res.upper - res.lower < 0.1
 
 
-def test_sigint_mid_search_prints_the_bracket_so_far():
-    import json
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    p = subprocess.Popen([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MAZE),
-                          'Pmax=? [ !"bad" U<=100 "goal" ]', "--time-limit", "60", "--json", "--quiet"],
-                         stdout=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+def test_sigint_mid_search_prints_the_bracket_so_far(run_cli):
+    p = run_cli.start("check", MAZE, 'Pmax=? [ !"bad" U<=100 "goal" ]', "--time-limit", "60", "--json", "--quiet")
     time.sleep(4.0)
     p.send_signal(signal.SIGINT)
     out, _ = p.communicate(timeout=60)

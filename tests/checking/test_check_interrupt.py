@@ -7,8 +7,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -77,11 +75,10 @@ def test_interrupt_without_an_engine_offer_gives_the_precomputation_bracket(monk
 
 
 @pytest.mark.skipif(not HAVE_PROC, reason="needs POSIX signals")
-def test_ctrl_c_prints_finished_results_and_exits_130(tmp_path):
+def test_ctrl_c_prints_finished_results_and_exits_130(run_cli, tmp_path):
     path = tmp_path / "slow.json"
     path.write_text(json.dumps(_pomdp()))
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "check", "--json", str(path), PROPS]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = run_cli.start("check", "--json", path, PROPS)
     time.sleep(6.0)
     assert proc.poll() is None, "the check finished before it could be interrupted"
     os.killpg(proc.pid, signal.SIGINT)
@@ -102,8 +99,7 @@ def test_ctrl_c_prints_finished_results_and_exits_130(tmp_path):
             assert (p["lower"], p["upper"], p["verdict"]) == (alone.lower, alone.upper, alone.verdict)
         else:
             assert 0.0 <= p["lower"] <= p["upper"] <= 1.0 and "interrupted (Ctrl-C)" in p["notes"][-1]
-    table = subprocess.Popen([c for c in cmd if c != "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             start_new_session=True)
+    table = run_cli.start("check", path, PROPS)
     time.sleep(6.0)
     os.killpg(table.pid, signal.SIGINT)
     out, err = table.communicate(timeout=120)

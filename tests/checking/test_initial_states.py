@@ -3,8 +3,6 @@ belief and, as Storm reports them, the value from each initial state; ``info``'s
 ``check``'s output too."""
 
 import json
-import subprocess
-import sys
 
 from pctl_varpomdp import check, load_model
 
@@ -51,13 +49,13 @@ def test_values_per_initial_state(tmp_path):
     assert [row["verdict"] for row in r.details["per_initial_state"]] == ["violated", "satisfied"]
 
 
-def test_check_prints_per_state_values_and_model_notes(tmp_path):
+def test_check_prints_per_state_values_and_model_notes(run_cli, tmp_path):
     path = _file(tmp_path)
-    cmd = [sys.executable, "-m", "pctl_varpomdp.cli", "check", str(path), 'P=? [ F "six" ]']
-    table = subprocess.run(cmd, capture_output=True, text=True).stdout
+    cmd = ["check", path, 'P=? [ F "six" ]']
+    table = run_cli(*cmd).stdout
     assert "per initial state 0: [0, 0], 1: [0.5, 0.5]" in table
     assert "model note: 2 initial states: the initial belief is uniform" in table
-    doc = json.loads(subprocess.run(cmd + ["--json"], capture_output=True, text=True).stdout)
+    doc = json.loads(run_cli(*cmd, "--json").stdout)
     assert [row["state"] for row in doc["properties"][0]["details"]["per_initial_state"]] == ["0", "1"]
     assert any("initial states" in n for n in doc["model_notes"])
     # the table names the model as the JSON does (the file's stem when the model has no name)

@@ -8,8 +8,6 @@ stormpy installed, Storm's exact engine reads the same files too."""
 
 import itertools
 import json
-import subprocess
-import sys
 from fractions import Fraction
 
 import numpy as np
@@ -156,7 +154,7 @@ def _thirds(tmp_path, digits="0.333333"):
     return path
 
 
-def test_issue_example_is_not_decided_against_storm(tmp_path):
+def test_issue_example_is_not_decided_against_storm(run_cli, tmp_path):
     """0 -> 0, goal, 2 with 0.333333 each: as written 333333/666667 < 0.4999995 < 1/2 renormalised,
     so neither verdict is certain; the note is in the result and in check's JSON."""
     path = _thirds(tmp_path)
@@ -164,13 +162,11 @@ def test_issue_example_is_not_decided_against_storm(tmp_path):
     assert _contains(r, Fraction(333333, 666667), Fraction(1, 2))
     assert r.verdict == "unknown"
     assert any("as written" in n for n in r.notes) and r.details["written_rows"]["choices"] == 1
-    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", "--json", str(path),
-                          'P<=0.4999995 [ F "goal" ]'], capture_output=True, text=True)
+    out = run_cli("check", "--json", path, 'P<=0.4999995 [ F "goal" ]')
     doc = json.loads(out.stdout)
     assert any("renormalised" in n for n in doc["model_notes"])
     assert any("as written" in n for n in doc["properties"][0]["notes"])
-    table = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(path),
-                            'P<=0.4999995 [ F "goal" ]'], capture_output=True, text=True).stdout
+    table = run_cli("check", path, 'P<=0.4999995 [ F "goal" ]').stdout
     assert "model note:" in table and "as written" in table
 
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -16,15 +14,10 @@ PAPER = ROOT / "specs" / "paper-example.json"
 MAZE = ROOT / "tests" / "model" / "storm" / "maze_2.drn"
 
 
-def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=600, cwd=cwd)
-
-
 @pytest.fixture(scope="module")
-def paper_controller(tmp_path_factory):
+def paper_controller(run_cli, tmp_path_factory):
     d = tmp_path_factory.mktemp("ctl")
-    out = _cli("synthesize", PAPER, 'Pmax=? [ true U<=4 "Fail" ]', "--out", d / "c.json", "--episodes", 3000, cwd=d)
+    out = run_cli("synthesize", PAPER, 'Pmax=? [ true U<=4 "Fail" ]', "--out", d / "c.json", "--episodes", 3000, cwd=d)
     assert out.returncode == 0, out.stderr
     return d / "c.json", out.stdout
 
@@ -38,9 +31,9 @@ def test_synthesize_prints_the_checkers_bracket_and_the_certificate(paper_contro
     assert "certificate:" in stdout and "checker:" in stdout
 
 
-def test_check_with_the_controller_reports_its_value(paper_controller, tmp_path):
+def test_check_with_the_controller_reports_its_value(run_cli, paper_controller, tmp_path):
     path, _ = paper_controller
-    out = _cli("check", PAPER, 'P=? [ true U<=4 "Fail" ]; P>=0.5 [ F<=4 "Fail" ]', "--controller", path, "--json",
+    out = run_cli("check", PAPER, 'P=? [ true U<=4 "Fail" ]; P>=0.5 [ F<=4 "Fail" ]', "--controller", path, "--json",
                "--episodes", 2000, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     props = json.loads(out.stdout)["properties"]
@@ -49,22 +42,22 @@ def test_check_with_the_controller_reports_its_value(paper_controller, tmp_path)
     assert props[1]["verdict"] == "satisfied" and props[0]["lower"] > 0.5
 
 
-def test_run_replays_a_recording_to_csv_and_json(paper_controller, tmp_path):
+def test_run_replays_a_recording_to_csv_and_json(run_cli, paper_controller, tmp_path):
     path, _ = paper_controller
     data = tmp_path / "obs.csv"
     doc = json.loads(path.read_text())
     n = len(doc["filter"]["offsets"][0])
     data.write_text(",".join(f"c{i}" for i in range(n)) + "\n" + "\n".join(",".join(["0.1"] * n) for _ in range(8)))
-    out = _cli("run", path, data, "--out", tmp_path / "steps.csv", cwd=tmp_path)
+    out = run_cli("run", path, data, "--out", tmp_path / "steps.csv", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     rows = list(csv.DictReader((tmp_path / "steps.csv").open()))
     assert len(rows) == doc["horizon"] + 1 and rows[0]["action"] in doc["actions"]
     assert abs(sum(float(rows[0][s]) for s in doc["states"]) - 1) < 1e-9
-    out = _cli("run", path, data, "--out", tmp_path / "steps.json", cwd=tmp_path)
+    out = run_cli("run", path, data, "--out", tmp_path / "steps.json", cwd=tmp_path)
     assert out.returncode == 0 and len(json.loads((tmp_path / "steps.json").read_text())["steps"]) == doc["horizon"]
 
 
-def test_run_replays_a_shipped_driving_demonstration(tmp_path):
+def test_run_replays_a_shipped_driving_demonstration(run_cli, tmp_path):
     """A controller of the simulator's true driving model, replayed on specs/driving/demo_01.csv."""
     import numpy as np
     import scipy.sparse as sp
@@ -80,24 +73,24 @@ def test_run_replays_a_shipped_driving_demonstration(tmp_path):
                      observations=ObservationModel(sc.lags[:, None], sc.offsets, sc.covs), name="driving-truth")
     truth = tmp_path / "truth.json"
     save_model(model, truth)
-    out = _cli("synthesize", truth, 'Pmin=? [ F<=10 "off_lane" ]', "--out", tmp_path / "d.json", "--episodes", 500,
+    out = run_cli("synthesize", truth, 'Pmin=? [ F<=10 "off_lane" ]', "--out", tmp_path / "d.json", "--episodes", 500,
                cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    out = _cli("run", tmp_path / "d.json", ROOT / "specs" / "driving" / "demo_01.csv", "--action-column", "action",
+    out = run_cli("run", tmp_path / "d.json", ROOT / "specs" / "driving" / "demo_01.csv", "--action-column", "action",
                "--out", tmp_path / "s.json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     steps = json.loads((tmp_path / "s.json").read_text())["steps"]
     assert len(steps) == 10
 
 
-def test_discrete_controller_replays_observation_names(tmp_path):
+def test_discrete_controller_replays_observation_names(run_cli, tmp_path):
     """A run of the maze under the controller's own actions, recorded as observation names, replays exactly."""
     import numpy as np
 
     from pctl_varpomdp.controller import Controller
     from pctl_varpomdp.model.io import load_model
 
-    out = _cli("synthesize", MAZE, 'Pmax=? [ !"bad" U<=5 "goal" ]', "--out", tmp_path / "m.json", cwd=tmp_path)
+    out = run_cli("synthesize", MAZE, 'Pmax=? [ !"bad" U<=5 "goal" ]', "--out", tmp_path / "m.json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     model, c = load_model(MAZE), Controller.load(tmp_path / "m.json")
     assert c.spec.certificate.exact
@@ -114,7 +107,7 @@ def test_discrete_controller_replays_observation_names(tmp_path):
         seen.append(names[rng.choice(O.shape[1], p=O[s])])
         c.observe(seen[-1])
     (tmp_path / "z.csv").write_text("observation\n" + "\n".join(seen) + "\n")
-    out = _cli("run", tmp_path / "m.json", tmp_path / "z.csv", "--out", tmp_path / "z_steps.csv", cwd=tmp_path)
+    out = run_cli("run", tmp_path / "m.json", tmp_path / "z.csv", "--out", tmp_path / "z_steps.csv", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     rows = list(csv.DictReader((tmp_path / "z_steps.csv").open()))
     assert [r["action"] for r in rows[:-1]] == actions and len(actions) >= 1
@@ -130,43 +123,43 @@ def test_discrete_controller_replays_observation_names(tmp_path):
     (("synthesize", str(PAPER), 'P=? [ F<=3 "Fail" ]', "--out", "{tmp}/x.json"), "which optimum"),
     (("synthesize", str(PAPER), 'Pmax=? [ X "Fail" ]', "--out", "{tmp}/x.json"), "X is decided"),
 ])
-def test_bad_input_exits_2_with_one_message(paper_controller, tmp_path, args, message):
+def test_bad_input_exits_2_with_one_message(run_cli, paper_controller, tmp_path, args, message):
     path, _ = paper_controller
     (tmp_path / "bad.json").write_text("{ nope")
     (tmp_path / "data.csv").write_text("a,b,c\n" + "0,0,0\n" * 6)
     (tmp_path / "wide.csv").write_text("a,b,c,d,e,f,g,h,i\n" + "0,0,0,0,0,0,0,0,0\n" * 6)
     fill = {"bad": tmp_path / "bad.json", "data": tmp_path / "data.csv", "tmp": tmp_path, "ctl": path,
             "wide": tmp_path / "wide.csv"}
-    out = _cli(*[a.format(**fill) for a in args], cwd=tmp_path)
+    out = run_cli(*[a.format(**fill) for a in args], cwd=tmp_path)
     assert out.returncode == 2, (out.stdout, out.stderr)
     assert message in out.stderr and "Traceback" not in out.stderr
 
 
-def test_check_with_a_controller_starts_from_the_stated_initial_belief(tmp_path):
+def test_check_with_a_controller_starts_from_the_stated_initial_belief(run_cli, tmp_path):
     """maze_2, a horizon-5 controller: `--initial 14` (the goal state) gives 1, not the value at the
     model's b0; `--initial robust` on a model without first-mode counts exits 2 with one message, and on
     one with counts covers the set, its delta in the confidence."""
-    out = _cli("synthesize", MAZE, 'Pmax=? [ F<=5 "goal" ]', "--out", tmp_path / "c4.json", cwd=tmp_path)
+    out = run_cli("synthesize", MAZE, 'Pmax=? [ F<=5 "goal" ]', "--out", tmp_path / "c4.json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    out = _cli("check", MAZE, 'P=? [ F<=5 "goal" ]', "--controller", tmp_path / "c4.json", "--initial", "14",
+    out = run_cli("check", MAZE, 'P=? [ F<=5 "goal" ]', "--controller", tmp_path / "c4.json", "--initial", "14",
                "--json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     prop = json.loads(out.stdout)["properties"][0]
     assert prop["upper"] == 1.0 and prop["lower"] > 1 - 1e-9
     assert prop["details"]["initial"] == {"kind": "stated", "b0": {"14": 1.0}}
-    out = _cli("check", MAZE, 'P=? [ F<=5 "goal" ]; P=? [ F<=3 "goal" ]', "--controller", tmp_path / "c4.json",
+    out = run_cli("check", MAZE, 'P=? [ F<=5 "goal" ]; P=? [ F<=3 "goal" ]', "--controller", tmp_path / "c4.json",
                "--initial", "robust", cwd=tmp_path)
     assert out.returncode == 2, (out.stdout, out.stderr)
     assert out.stderr.count("needs the first-mode counts") == 1 and "Traceback" not in out.stderr
     doc = json.loads(PAPER.read_text())
     doc["metadata"] = {"initial_counts": [4, 1, 0]}
     (tmp_path / "counted.json").write_text(json.dumps(doc))
-    out = _cli("synthesize", tmp_path / "counted.json", 'Pmax=? [ F<=3 "Fail" ]', "--out", tmp_path / "v.json",
+    out = run_cli("synthesize", tmp_path / "counted.json", 'Pmax=? [ F<=3 "Fail" ]', "--out", tmp_path / "v.json",
                "--episodes", 300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     runs = {}
     for initial in ("robust", "s0", "s1"):
-        out = _cli("check", tmp_path / "counted.json", 'P=? [ F<=3 "Fail" ]', "--controller", tmp_path / "v.json",
+        out = run_cli("check", tmp_path / "counted.json", 'P=? [ F<=3 "Fail" ]', "--controller", tmp_path / "v.json",
                    "--initial", initial, "--json", "--episodes", 300, cwd=tmp_path)
         assert out.returncode == 0, out.stderr
         runs[initial] = json.loads(out.stdout)["properties"][0]

@@ -2,8 +2,7 @@
 
 Most cases run in ONE subprocess that calls the real entry point
 ``pctl_varpomdp.cli.main`` per argument list (starting a Python per case
-would cost seconds); a few run as separate ``python -m pctl_varpomdp.cli``
-processes.
+would cost seconds); a few run as separate processes through ``run_cli``.
 """
 
 from __future__ import annotations
@@ -143,17 +142,14 @@ def test_bad_arguments_exit_2_with_one_message(files):
     (["info", "{d}/deep.json"], "too deep"),
     (["check", "{m}", "P>=1 [ F \"goal\" ]", "--seed", "-5"], "--seed"),
 ])
-def test_real_processes_exit_2_without_traceback(files, argv, words):
-    argv = [a.format(m=MDP, d=files) for a in argv]
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", *argv], capture_output=True, text=True,
-                          timeout=300)
+def test_real_processes_exit_2_without_traceback(run_cli, files, argv, words):
+    proc = run_cli(*[a.format(m=MDP, d=files) for a in argv])
     assert proc.returncode == 2
-    assert words in proc.stderr and "Traceback" not in proc.stderr
+    assert words in proc.stderr
     assert len([line for line in proc.stderr.splitlines() if "error:" in line]) == 1
 
 
-def test_huge_seed_is_accepted(files):
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MDP), PROPS, "--seed",
-                           str(10 ** 30), "--json"], capture_output=True, text=True, timeout=300)
+def test_huge_seed_is_accepted(run_cli):
+    proc = run_cli("check", MDP, PROPS, "--seed", 10 ** 30, "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["properties"][0]["estimate"] is not None

@@ -5,8 +5,6 @@ driving data with its true segmentation, about 1 s)."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,20 +19,15 @@ DRIVING = Path(__file__).resolve().parents[2] / "specs" / "driving"
 DATA = sorted(str(p) for p in DRIVING.glob("demo_*.csv"))
 
 
-def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=300, cwd=cwd)
-
-
 @pytest.fixture(scope="module")
-def learned(tmp_path_factory):
+def learned(run_cli, tmp_path_factory):
     """The driving model learned from the true segmentation (order 1: row 0 conditions)."""
     tmp = tmp_path_factory.mktemp("label")
     truth = json.loads((DRIVING / "truth.json").read_text())
     seg = {"num_modes": 4, "series": [{"source": p, "modes": [-1] + s["modes"][1:]}
                                       for p, s in zip(DATA, truth["series"])]}
     (tmp / "seg.json").write_text(json.dumps(seg))
-    proc = _cli("learn", *DATA, "--order", "1", "--action-column", "action", "--given-segmentation", "seg.json",
+    proc = run_cli("learn", *DATA, "--order", "1", "--action-column", "action", "--given-segmentation", "seg.json",
                 "--out", "model.json", "--quiet", cwd=tmp)
     assert proc.returncode == 0, proc.stderr
     return tmp
@@ -53,8 +46,8 @@ def _raw(path):
     return json.loads(Path(path).read_text(), parse_float=str, parse_int=str)
 
 
-def test_label_renames_and_labels_without_changing_a_number(learned):
-    proc = _cli("label", "model.json", "--mode", "m3=right", "--mode", "2=off", "--label", "danger=off,m1",
+def test_label_renames_and_labels_without_changing_a_number(run_cli, learned):
+    proc = run_cli("label", "model.json", "--mode", "m3=right", "--mode", "2=off", "--label", "danger=off,m1",
                 "--label", "off_lane=off", "--out", "named.json", cwd=learned)
     assert proc.returncode == 0, proc.stderr
     before, after = load_model(learned / "model.json"), load_model(learned / "named.json")
@@ -75,7 +68,7 @@ def test_label_renames_and_labels_without_changing_a_number(learned):
     assert entry["renamed"] == {"m2": "off", "m3": "right"} and entry["labels"]["danger"] == ["m1", "off"]
     # segmentation files keep integer ids: the renamed model segments exactly as the original
     for name in ("model", "named"):
-        assert _cli("segment", f"{name}.json", DATA[0], "--action-column", "action", "--out", f"{name}-seg.json",
+        assert run_cli("segment", f"{name}.json", DATA[0], "--action-column", "action", "--out", f"{name}-seg.json",
                     "--quiet", cwd=learned).returncode == 0
     assert (learned / "model-seg.json").read_text() == (learned / "named-seg.json").read_text()
 
@@ -91,16 +84,16 @@ def test_label_renames_and_labels_without_changing_a_number(learned):
     (["--mode", "m1=two words"], "is not a name"),
     ([], "nothing to do"),
 ])
-def test_label_refuses_bad_names_with_exit_2(learned, args, message):
-    proc = _cli("label", "model.json", *args, "--out", "bad.json", cwd=learned)
+def test_label_refuses_bad_names_with_exit_2(run_cli, learned, args, message):
+    proc = run_cli("label", "model.json", *args, "--out", "bad.json", cwd=learned)
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert not (learned / "bad.json").exists()
 
 
-def test_update_adds_the_counts_of_new_series(learned):
+def test_update_adds_the_counts_of_new_series(run_cli, learned):
     extra = driving.write_demonstrations(driving.extra_demonstrations(3, length=200), learned / "extra",
                                          prefix="extra")
-    proc = _cli("update", "model.json", *extra, "--action-column", "action", "--out", "more.json", cwd=learned)
+    proc = run_cli("update", "model.json", *extra, "--action-column", "action", "--out", "more.json", cwd=learned)
     assert proc.returncode == 0, proc.stderr
     before, after = load_model(learned / "model.json"), load_model(learned / "more.json")
     added = recorded_counts(after) - recorded_counts(before)
@@ -115,13 +108,13 @@ def test_update_adds_the_counts_of_new_series(learned):
     (update,) = after.metadata["updates"]
     assert update["files"] == [str(p) for p in extra] and update["rows"] == 600
     assert after.observations.lags.tobytes() == before.observations.lags.tobytes()
-    proc = _cli("update", "model.json", *extra, "--out", "more2.json", cwd=learned)
+    proc = run_cli("update", "model.json", *extra, "--out", "more2.json", cwd=learned)
     assert proc.returncode == 2 and "--action-column" in proc.stderr
 
 
-def test_segment_truth_from_a_file_and_from_a_column_agree(learned):
+def test_segment_truth_from_a_file_and_from_a_column_agree(run_cli, learned):
     truth = json.loads((DRIVING / "truth.json").read_text())
-    proc = _cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--truth",
+    proc = run_cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--truth",
                 str(DRIVING / "truth.json").replace("truth.json", "two.json"), "--out", "s.json", cwd=learned)
     assert proc.returncode == 2 and "no such file" in proc.stderr
     (learned / "two.json").write_text(json.dumps({**truth, "series": truth["series"][:2]}))
@@ -132,9 +125,9 @@ def test_segment_truth_from_a_file_and_from_a_column_agree(learned):
         rows = [lines[0] + ",behaviour"] + [f"{line},{n}" for line, n in zip(lines[1:], names)]
         (learned / f"annotated{i}.csv").write_text("\n".join(rows) + "\n")
         with_column.append(f"annotated{i}.csv")
-    by_file = _cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--truth", "two.json",
+    by_file = run_cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--truth", "two.json",
                    "--out", "by-file.json", cwd=learned)
-    by_column = _cli("segment", "model.json", *with_column, "--action-column", "action", "--truth", "behaviour",
+    by_column = run_cli("segment", "model.json", *with_column, "--action-column", "action", "--truth", "behaviour",
                      "--out", "by-column.json", cwd=learned)
     assert by_file.returncode == 0 and by_column.returncode == 0, by_file.stderr + by_column.stderr
     a = json.loads((learned / "by-file.json").read_text())["truth"]
@@ -142,32 +135,32 @@ def test_segment_truth_from_a_file_and_from_a_column_agree(learned):
     assert a["hamming"] == b["hamming"] < 0.05 and a["matching"] == b["matching"]
     assert a["matching"]["m3"] == "off_lane"        # the learner's m3 is the simulator's off-lane mode
     assert [s["rows"] for s in a["series"]] == [399, 399] and "Hamming distance" in by_file.stdout
-    bad = _cli("segment", "model.json", *DATA[:1], "--action-column", "action", "--truth", "nope", "--out",
+    bad = run_cli("segment", "model.json", *DATA[:1], "--action-column", "action", "--truth", "nope", "--out",
                "x.json", cwd=learned)
     assert bad.returncode == 2 and "no column named 'nope'" in bad.stderr
 
 
-def test_segment_plot(learned):
+def test_segment_plot(run_cli, learned):
     pytest.importorskip("matplotlib")
-    proc = _cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--plot", "seg.png",
+    proc = run_cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--plot", "seg.png",
                 "--out", "s.json", "--quiet", cwd=learned)
     assert proc.returncode == 0, proc.stderr
     assert (learned / "seg.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_check_initial_from_the_command_line(learned):
-    assert _cli("label", "model.json", "--label", "off_lane=m3", "--out", "off.json", cwd=learned).returncode == 0
+def test_check_initial_from_the_command_line(run_cli, learned):
+    assert run_cli("label", "model.json", "--label", "off_lane=m3", "--out", "off.json", cwd=learned).returncode == 0
     prop = 'P<=0.5 [ F<=5 "off_lane" ]'
-    robust = _cli("check", "off.json", prop, "--initial", "robust", "--json", "--no-data-needed", cwd=learned)
+    robust = run_cli("check", "off.json", prop, "--initial", "robust", "--json", "--no-data-needed", cwd=learned)
     assert robust.returncode in (0, 3), robust.stderr
     doc = json.loads(robust.stdout)
     (r,) = doc["properties"]
     assert r["method"] == "robust-initial-bounds" and r["confidence"] == pytest.approx(0.98)
     assert r["details"]["initial"]["kind"] == "robust" and doc["joint_confidence"] == pytest.approx(0.98)
     assert not any("initial belief b0, an estimate" in c for c in doc.get("conditional_on", []))
-    stated = _cli("check", "off.json", prop, "--initial", "m0", "--exact-only", cwd=learned)
+    stated = run_cli("check", "off.json", prop, "--initial", "m0", "--exact-only", cwd=learned)
     assert "initial belief stated as an assumption: m0=1" in stated.stdout, stated.stdout
-    bad = _cli("check", "off.json", prop, "--initial", "m0=0.5", cwd=learned)
+    bad = run_cli("check", "off.json", prop, "--initial", "m0=0.5", cwd=learned)
     assert bad.returncode == 2 and "sum to 0.5" in bad.stderr and "Traceback" not in bad.stderr
 
 
@@ -180,8 +173,8 @@ def test_an_option_given_twice_for_the_same_name_is_refused(run_cli, tmp_path, o
     assert proc.returncode == 2 and "given twice" in proc.stderr and not (tmp_path / "l.json").exists()
 
 
-def test_segment_truth_naming_an_observed_channel_says_so(learned):
-    proc = _cli("segment", "model.json", DATA[0], "--action-column", "action", "--truth", "lh_x",
+def test_segment_truth_naming_an_observed_channel_says_so(run_cli, learned):
+    proc = run_cli("segment", "model.json", DATA[0], "--action-column", "action", "--truth", "lh_x",
                 "--out", "channel-as-truth.json", cwd=learned)
     assert proc.returncode == 2 and "one of the channels the model observes" in proc.stderr, proc.stderr
     assert "no channel" not in proc.stderr and not (learned / "channel-as-truth.json").exists()

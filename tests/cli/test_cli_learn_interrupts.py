@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -24,12 +22,9 @@ LEARN = ["learn", *DATA, "--order", "1", "--action-column", "action",
 
 @pytest.mark.skipif(not HAVE_PROC, reason="needs POSIX signals and /proc")
 @pytest.mark.parametrize("how, status", [("SIGINT to the group", 130), ("SIGTERM to the process", 143)])
-def test_interrupted_learn_writes_the_best_sample_so_far(tmp_path, how, status):
+def test_interrupted_learn_writes_the_best_sample_so_far(run_cli, tmp_path, how, status):
     (tmp_path / "model.json").write_text("previous\n")
-    proc = subprocess.Popen([sys.executable, "-m", "pctl_varpomdp.cli", *LEARN, "--iterations", "100000",
-                             "--chains", "2", "--max-time", "600"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-                            start_new_session=True)
+    proc = run_cli.start(*LEARN, "--iterations", "100000", "--chains", "2", "--max-time", "600", cwd=tmp_path)
     workers = wait_for_children(proc, 2)
     time.sleep(2.0)
     if how.startswith("SIGINT"):
@@ -51,12 +46,10 @@ def test_interrupted_learn_writes_the_best_sample_so_far(tmp_path, how, status):
 
 
 @pytest.mark.skipif(not HAVE_PROC, reason="needs POSIX signals and /proc")
-def test_quiet_interrupted_learn_names_the_files_it_wrote(tmp_path):
+def test_quiet_interrupted_learn_names_the_files_it_wrote(run_cli, tmp_path):
     """With --quiet nothing lists the files, so the stop message names them."""
-    proc = subprocess.Popen([sys.executable, "-m", "pctl_varpomdp.cli", *LEARN, "--iterations", "100000", "--chains",
-                             "2", "--max-time", "600", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-                            start_new_session=True)
+    proc = run_cli.start(*LEARN, "--iterations", "100000", "--chains", "2", "--max-time", "600", "--quiet",
+                         cwd=tmp_path)
     wait_for_children(proc, 2)
     time.sleep(2.0)
     os.killpg(proc.pid, signal.SIGINT)

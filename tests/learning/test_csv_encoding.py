@@ -2,8 +2,6 @@
 encoding, not part of the first channel's name; other non-UTF-8 bytes are one clear error."""
 
 import codecs
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -36,19 +34,16 @@ def test_non_utf8_bytes_are_a_clear_error(tmp_path):
         load_demonstrations([str(path)], order=1)
 
 
-def test_segment_finds_the_channels_of_an_excel_file(tmp_path):
+def test_segment_finds_the_channels_of_an_excel_file(run_cli, tmp_path):
     text, modes = _text()
     plain = tmp_path / "train.csv"
     plain.write_text(text)
     write_segmentation(make_segmentation([modes], [str(plain)], num_modes=2), tmp_path / "seg.json")
-    cli = [sys.executable, "-m", "pctl_varpomdp.cli"]
-    proc = subprocess.run(cli + ["learn", str(plain), "--order", "1", "--out", str(tmp_path / "m.json"),
-                                 "--given-segmentation", str(tmp_path / "seg.json"), "--quiet"],
-                          capture_output=True, text=True, timeout=120)
+    proc = run_cli("learn", plain, "--order", "1", "--out", tmp_path / "m.json",
+                   "--given-segmentation", tmp_path / "seg.json", "--quiet", timeout=120)
     assert proc.returncode == 0, proc.stderr
     excel = tmp_path / "excel.csv"
     excel.write_bytes(codecs.BOM_UTF8 + _text(1)[0].encode())
-    proc = subprocess.run(cli + ["segment", str(tmp_path / "m.json"), str(excel), "--out", str(tmp_path / "s.json")],
-                          capture_output=True, text=True, timeout=120)
+    proc = run_cli("segment", tmp_path / "m.json", excel, "--out", tmp_path / "s.json", timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "; transitions of the model's single action" in proc.stdout     # (a one-action model)

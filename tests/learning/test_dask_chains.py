@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -22,18 +20,17 @@ from tests.processes import HAVE_PROC, children, still_alive, wait_for_children 
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = sorted(str(p) for p in (ROOT / "specs" / "driving").glob("demo_*.csv"))[:2]
-LEARN = [sys.executable, "-m", "pctl_varpomdp.cli", "learn", *DATA, "--order", "1", "--action-column", "action",
+LEARN = ["learn", *DATA, "--order", "1", "--action-column", "action",
          "--out", "model.json", "--chains", "3", "--seed", "4", "--quiet"]
-ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+ENV = {"PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}     # dask's workers import this checkout
 
 
-def test_dask_and_local_processes_write_the_same_bytes(tmp_path):
+def test_dask_and_local_processes_write_the_same_bytes(run_cli, tmp_path):
     outs = []
     for name, extra in (("local", []), ("dask", ["--workers", "2"])):
         folder = tmp_path / name
         folder.mkdir()
-        proc = subprocess.run(LEARN + ["--iterations", "12", *extra], capture_output=True, text=True, timeout=300,
-                              cwd=folder, env=ENV)
+        proc = run_cli(*LEARN, "--iterations", "12", *extra, cwd=folder, env=ENV)
         assert proc.returncode == 0, proc.stderr
         outs.append((folder / "model.json").read_bytes())
     assert outs[0] == outs[1]
@@ -48,18 +45,17 @@ def test_an_unreachable_scheduler_is_a_clear_error():
         DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout=1.0).map(_never_called, [1])
 
 
-def test_bad_dask_options_exit_2(tmp_path):
+def test_bad_dask_options_exit_2(run_cli, tmp_path):
     for extra, message in ((["--workers", "0"], "at least 1 worker"),
                            (["--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], "give one of them")):
-        proc = subprocess.run(LEARN + extra, capture_output=True, text=True, timeout=120, cwd=tmp_path, env=ENV)
-        assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+        proc = run_cli(*LEARN, *extra, timeout=120, cwd=tmp_path, env=ENV)
+        assert proc.returncode == 2 and message in proc.stderr
 
 
 @pytest.mark.skipif(not HAVE_PROC, reason="needs POSIX signals and /proc")
-def test_ctrl_c_on_dask_writes_the_best_sample_and_leaves_no_worker(tmp_path):
-    proc = subprocess.Popen(LEARN[:-1] + ["--iterations", "100000", "--max-time", "600", "--workers", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=ENV,
-                            start_new_session=True)
+def test_ctrl_c_on_dask_writes_the_best_sample_and_leaves_no_worker(run_cli, tmp_path):
+    proc = run_cli.start(*LEARN[:-1], "--iterations", "100000", "--max-time", "600", "--workers", "2", cwd=tmp_path,
+                         env=ENV)
     wait_for_children(proc, 3, seconds=120)        # two worker processes and multiprocessing's tracker
     time.sleep(8.0)                                 # let the chains sample
     workers = children(proc.pid)

@@ -2,8 +2,6 @@
 file records, not by position; a data file it does not name is an error naming both."""
 
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -52,7 +50,7 @@ def test_same_file_name_from_another_folder_matches(tmp_path):
     assert np.allclose(_offsets(moved, tmp_path / "seg.json")[0], _offsets(paths, tmp_path / "seg.json")[0])
 
 
-def test_unknown_data_file_is_named_with_the_file_series(tmp_path):
+def test_unknown_data_file_is_named_with_the_file_series(run_cli, tmp_path):
     paths = _files(tmp_path)
     third = tmp_path / "seq3.csv"
     shutil.copy(paths[0], third)
@@ -60,18 +58,16 @@ def test_unknown_data_file_is_named_with_the_file_series(tmp_path):
                                         r"whose series are .*seq5.csv, .*seq4.csv"):
         learn_model(load_demonstrations([paths[0], str(third)], order=1), order=1,
                     given_segmentation=tmp_path / "seg.json")
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "learn", paths[0], str(third), "--order", "1",
-                           "--out", str(tmp_path / "m.json"), "--given-segmentation", str(tmp_path / "seg.json"),
-                           "--quiet"], capture_output=True, text=True, timeout=120)
+    proc = run_cli("learn", paths[0], third, "--order", "1", "--out", tmp_path / "m.json",
+                   "--given-segmentation", tmp_path / "seg.json", "--quiet", timeout=120)
     assert proc.returncode == 2 and "seq3.csv" in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_bad_label_with_a_given_segmentation_writes_nothing(tmp_path):
+def test_bad_label_with_a_given_segmentation_writes_nothing(run_cli, tmp_path):
     """No sampler ran, so there is nothing to keep: one error naming the segmentation's modes."""
     paths = _files(tmp_path)
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "learn", *paths, "--order", "1",
-                           "--out", str(tmp_path / "m.json"), "--given-segmentation", str(tmp_path / "seg.json"),
-                           "--label", "high=5", "--quiet"], capture_output=True, text=True, timeout=120)
+    proc = run_cli("learn", *paths, "--order", "1", "--out", tmp_path / "m.json",
+                   "--given-segmentation", tmp_path / "seg.json", "--label", "high=5", "--quiet", timeout=120)
     assert proc.returncode == 2 and "seg.json has 2 modes (0..1)" in proc.stderr, proc.stderr
     assert "sampler" not in proc.stderr and "Traceback" not in proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["seg.json", "seq4.csv", "seq5.csv"]

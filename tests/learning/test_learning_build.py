@@ -169,9 +169,6 @@ def test_merge_small_modes_reassigns_whole_runs_to_the_best_mode():
 
 
 def test_learn_with_given_segmentation(run_cli, tmp_path):
-    import subprocess
-    import sys
-
     from pctl_varpomdp.examples import driving
 
     sc = driving.default_scenario()

@@ -3,6 +3,7 @@ temporary file behind (models as JSON and npz, segmentations, plots, text output
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 
@@ -170,35 +171,27 @@ def test_device_target_is_written_into_not_replaced(monkeypatch):
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
-def test_full_device_is_an_error_not_a_success(tmp_path):
+def test_full_device_is_an_error_not_a_success(run_cli, tmp_path):
     """``segment --out /dev/full``: the write fails, exit 2, and the device stays a device."""
-    import subprocess
-    import sys
-
     csv = tmp_path / "seq.csv"
     rng = np.random.default_rng(0)
     csv.write_text("a,b\n" + "\n".join(f"{x:.3f},{y:.3f}" for x, y in rng.normal(size=(20, 2))) + "\n")
     model = os.path.join(os.path.dirname(__file__), "..", "..", "specs", "paper-example.json")
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "segment", model, str(csv), "--out",
-                           "/dev/full", "--quiet"], capture_output=True, text=True, timeout=120)
+    proc = run_cli("segment", model, csv, "--out", "/dev/full", "--quiet", timeout=120)
     assert proc.returncode == 2 and "No space left" in proc.stderr and "wrote" not in proc.stdout
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/stdout"), reason="needs /dev/stdout")
-def test_dev_stdout_into_a_pipe(tmp_path):
+def test_dev_stdout_into_a_pipe(run_cli, tmp_path):
     """``--out /dev/stdout`` with stdout a pipe: the symlink leads to a pipe with no path of its own,
     so the file is written through the link."""
-    import json
-    import subprocess
-    import sys
 
     csv = tmp_path / "seq.csv"
     rng = np.random.default_rng(0)
     csv.write_text("a,b\n" + "\n".join(f"{x:.3f},{y:.3f}" for x, y in rng.normal(size=(20, 2))) + "\n")
     model = os.path.join(os.path.dirname(__file__), "..", "..", "specs", "paper-example.json")
-    proc = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "segment", model, str(csv), "--out",
-                           "/dev/stdout", "--quiet"], capture_output=True, text=True, timeout=120)
+    proc = run_cli("segment", model, csv, "--out", "/dev/stdout", "--quiet", timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["num_modes"] == 3
 

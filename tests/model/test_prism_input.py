@@ -8,7 +8,6 @@ Tests needing stormpy skip without it; the tests of the missing-stormpy message 
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -22,13 +21,6 @@ from pctl_varpomdp.model.prism import INSTALL_HINT
 HERE = Path(__file__).resolve().parent / "prism"
 CASES = [("walk.prism", {"N": 4}, None), ("walk.prism", {"N": 7}, None), ("coin.prism", None, None),
          ("guess.prism", None, (HERE / "guess.props").read_text())]
-
-
-def cli(*args, without_stormpy: bool = False):
-    prelude = "import sys; sys.modules['stormpy'] = None; " if without_stormpy else "import sys; "
-    code = prelude + "from pctl_varpomdp.cli import main; sys.exit(main(sys.argv[1:]))"
-    return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True,
-                          timeout=120)
 
 
 def _tensor(model):
@@ -87,13 +79,13 @@ def test_values_agree_with_storm_model_checking():
         assert result.lower - 1e-9 <= expected <= result.upper + 1e-9
 
 
-def test_cli_checks_prism_with_constants_and_expression_atoms():
+def test_cli_checks_prism_with_constants_and_expression_atoms(run_cli):
     pytest.importorskip("stormpy")
-    out = cli("check", HERE / "walk.prism", 'Pmax=? [ F<=1 "goal" ]', "--const", "N=2", "--json")
+    out = run_cli("check", HERE / "walk.prism", 'Pmax=? [ F<=1 "goal" ]', "--const", "N=2", "--json")
     assert out.returncode == 0, out.stderr
     (prop,) = json.loads(out.stdout)["properties"]
     assert prop["lower"] == pytest.approx(0.8) and prop["upper"] == pytest.approx(0.8)  # one slippery step
-    out = cli("check", HERE / "guess.prism", HERE / "guess.props")
+    out = run_cli("check", HERE / "guess.prism", HERE / "guess.props")
     assert out.returncode == 0, out.stderr
     assert '"(correct = 1)"' in out.stdout and "win_max" in out.stdout and "[0.6, 0.6]" in out.stdout
 
@@ -104,9 +96,9 @@ def test_cli_checks_prism_with_constants_and_expression_atoms():
     ((HERE / "walk.prism", 'Pmax=? [ F "goal" ]', "--const", "N=x"), ["constant N", "'x'"]),
     ((HERE / "walk.prism", 'Pmax=? [ F y=1 ]', "--const", "N=3"), ["'y'", "Storm cannot parse the properties"]),
 ])
-def test_bad_prism_input_is_one_message_and_exit_2(args, words):
+def test_bad_prism_input_is_one_message_and_exit_2(run_cli, args, words):
     pytest.importorskip("stormpy")
-    out = cli("check", *args)
+    out = run_cli("check", *args)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stdout == "" and "ERROR (" not in out.stderr  # Storm's own log lines are not shown
     for word in words:
@@ -118,12 +110,12 @@ def test_constants_are_for_prism_models_only():
         load_model(Path(__file__).resolve().parents[2] / "specs" / "paper-example.json", constants={"N": 1})
 
 
-def test_without_stormpy_the_message_says_how_to_install(monkeypatch):
+def test_without_stormpy_the_message_says_how_to_install(run_cli, monkeypatch):
     monkeypatch.setitem(sys.modules, "stormpy", None)  # makes `import stormpy` raise ImportError
     with pytest.raises(ModelError) as err:
         load_model(HERE / "coin.prism")
     assert INSTALL_HINT in str(err.value) and "pip install 'pctl_varpomdp[storm]'" in str(err.value)
-    out = cli("check", HERE / "coin.prism", 'P=? [ F "two_heads" ]', without_stormpy=True)
+    out = run_cli("check", HERE / "coin.prism", 'P=? [ F "two_heads" ]', without=("stormpy",), timeout=120)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.count("pip install 'pctl_varpomdp[storm]'") == 1
 
@@ -142,13 +134,13 @@ def test_expression_atoms_become_quoted_labels_of_the_built_model():
     np.testing.assert_array_equal(model.labels["(correct = 1)"], model.labels["won"])
 
 
-def test_info_takes_the_program_constants():
+def test_info_takes_the_program_constants(run_cli):
     pytest.importorskip("stormpy")
-    out = cli("info", HERE / "walk.prism", "--const", "N=6", "--json")
+    out = run_cli("info", HERE / "walk.prism", "--const", "N=6", "--json")
     assert out.returncode == 0, out.stderr
     summary = json.loads(out.stdout)
     assert summary["states"] == 7 and summary["actions"] == ["left", "right", "stay"]
-    missing = cli("info", HERE / "walk.prism")
+    missing = run_cli("info", HERE / "walk.prism")
     assert missing.returncode == 2 and "undefined constants N" in missing.stderr
 
 
