@@ -56,6 +56,7 @@ _EXPORTS = {
     "CheckError": "pctl_varpomdp.errors",
     "OptionalDependencyError": "pctl_varpomdp.errors",
     "LabelError": "pctl_varpomdp.errors",
+    "OptionError": "pctl_varpomdp.errors",
     "ConvergenceWarning": "pctl_varpomdp.errors",
 }
 

@@ -66,6 +66,11 @@ class ModelError(PctlVarpomdpError):
         super().__init__(message)
 
 
+class OptionError(PctlVarpomdpError, ValueError):
+    """A setting with a bad value (a learning option, an estimator parameter); the message starts
+    with the setting's name.  Also a ValueError, as scikit-learn raises for a bad estimator parameter."""
+
+
 class DataError(PctlVarpomdpError):
     """A demonstration data file is unusable; the message names file and row."""
 

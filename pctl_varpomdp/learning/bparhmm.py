@@ -20,29 +20,18 @@ from typing import Sequence
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from pctl_varpomdp.errors import ConvergenceWarning, DataError
+from pctl_varpomdp.errors import ConvergenceWarning, DataError, OptionError
 
 from . import diagnostics, hmm, mniw, refine
 from .chain import ChainConfig, ChainData, run_chain
 from .emission import ar_log_likelihoods, regressors
-from .options import LearnOptions
+from .options import Emission, LearnOptions, SamplerOptions, renamed
 from .workers import Executor, LocalExecutor, run_chains, stop_on_signals
 
-_DEFAULTS = LearnOptions()   # the defaults shared with learn(): one place
-
-
-def _check_positive(name, value, *, integer=False, allow_zero=False, allow_none=False):
-    if value is None and allow_none:
-        return
-    ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool) if integer else \
-        isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if ok:
-        ok = np.isfinite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        kind = "an integer" if integer else "a number"
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name}={value!r} is invalid: expected {kind} {bound}"
-                         + (" or None" if allow_none else ""))
+_DEFAULTS, _SAMPLER = LearnOptions(), SamplerOptions()   # the defaults shared with learn(): one place
+# the LearnOptions fields that are parameters of the estimator, and the two it spells otherwise
+_SHARED = ("order", "emission", "iterations", "burn_in", "chains", "seed", "init_features", "max_time", "anneal")
+_NAMES = {"iterations": "n_iter", "chains": "n_chains"}
 
 
 def _run(args, should_stop):
@@ -98,18 +87,26 @@ class BpArHmm:
     must lie within the burn-in; 0: off.  ``executor`` runs the chains (:class:`.workers.Executor`;
     None: ``LocalExecutor(n_jobs)``, forked processes; :class:`.dask_chains.DaskExecutor` for a
     Dask cluster); every chain has its own seed, so the fit is the same whichever runs them.
+
+    The parameters are validated by ``fit`` (:meth:`options`): those ``learn`` takes too are
+    :class:`.options.LearnOptions` fields (``n_iter`` is its ``iterations``, ``n_chains`` its
+    ``chains``), the others :class:`.options.SamplerOptions` fields, whose defaults these are; a bad
+    one raises :class:`~pctl_varpomdp.errors.OptionError` (a ValueError) naming it.
     """
 
-    def __init__(self, order: int = _DEFAULTS.order, emission: str = _DEFAULTS.emission,
-                 n_iter: int = _DEFAULTS.iterations, burn_in: int | None = None,
-                 n_chains: int = _DEFAULTS.chains, n_jobs: int | None = None, standardize: bool = True,
-                 seed: int = _DEFAULTS.seed,
-                 gamma: float = 5.0, c: float = 1.0, alpha: float = 1.0, kappa: float = 25.0,
-                 sample_hyper: bool = True, split_merge: int = 3, init_features: int | None = None,
-                 k0: float = 0.015, k0_offset: float = 0.5, s0_scale: float = 0.5, nu0: float | None = None,
-                 merge_refine: bool = True, refine_small: int | str | None = "auto", burn_in_refine: bool = True,
+    def __init__(self, order: int = _DEFAULTS.order, emission: Emission = _DEFAULTS.emission,
+                 n_iter: int = _DEFAULTS.iterations, burn_in: int | None = _DEFAULTS.burn_in,
+                 n_chains: int = _DEFAULTS.chains, n_jobs: int | None = _SAMPLER.n_jobs,
+                 standardize: bool = _SAMPLER.standardize, seed: int = _DEFAULTS.seed,
+                 gamma: float = _SAMPLER.gamma, c: float = _SAMPLER.c, alpha: float = _SAMPLER.alpha,
+                 kappa: float = _SAMPLER.kappa, sample_hyper: bool = _SAMPLER.sample_hyper,
+                 split_merge: int = _SAMPLER.split_merge, init_features: int | None = _DEFAULTS.init_features,
+                 k0: float = _SAMPLER.k0, k0_offset: float = _SAMPLER.k0_offset, s0_scale: float = _SAMPLER.s0_scale,
+                 nu0: float | None = _SAMPLER.nu0, merge_refine: bool = _SAMPLER.merge_refine,
+                 refine_small: int | str | None = _SAMPLER.refine_small, burn_in_refine: bool = _SAMPLER.burn_in_refine,
                  progress: bool = False, max_time: float | None = _DEFAULTS.max_time,
                  executor: Executor | None = None, anneal: int = _DEFAULTS.anneal):
+        # stored as given, validated by fit (scikit-learn's convention), through the options objects
         self.order = order
         self.emission = emission
         self.n_iter = n_iter
@@ -138,40 +135,23 @@ class BpArHmm:
         self.anneal = anneal
 
     @classmethod
-    def from_options(cls, options: LearnOptions, *, progress: bool = False,
+    def from_options(cls, options: LearnOptions, sampler: SamplerOptions = _SAMPLER, *, progress: bool = False,
                      executor: Executor | None = None) -> "BpArHmm":
         """The sampler that :func:`~pctl_varpomdp.learning.pipeline.learn` runs for ``options``."""
-        return cls(order=options.order, emission=options.emission, n_iter=options.iterations,
-                   n_chains=options.chains, seed=options.seed, init_features=options.init_features,
-                   max_time=options.max_time, anneal=options.anneal, progress=progress, executor=executor)
+        shared = {_NAMES.get(name, name): getattr(options, name) for name in _SHARED}
+        own = {name: getattr(sampler, name) for name in SamplerOptions.setting_names()}
+        return cls(**shared, **own, progress=progress, executor=executor)
 
     # ------------------------------------------------------------------------------------------
-    def _validate_params(self):
-        if self.emission not in ("ar", "gaussian"):
-            raise ValueError(f"emission={self.emission!r} is invalid: use 'ar' or 'gaussian'")
-        _check_positive("order", self.order, integer=True, allow_zero=self.emission == "gaussian")
-        _check_positive("n_iter", self.n_iter, integer=True)
-        _check_positive("burn_in", self.burn_in, integer=True, allow_zero=True, allow_none=True)
-        if self.burn_in is not None and self.burn_in >= self.n_iter:
-            raise ValueError(f"burn_in={self.burn_in} is invalid: it must be smaller than n_iter={self.n_iter}")
-        _check_positive("n_chains", self.n_chains, integer=True)
-        _check_positive("n_jobs", self.n_jobs, integer=True, allow_none=True)
-        _check_positive("split_merge", self.split_merge, integer=True, allow_zero=True)
-        _check_positive("anneal", self.anneal, integer=True, allow_zero=True)
-        burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
-        if self.anneal > burn:
-            raise ValueError(f"anneal={self.anneal} is invalid: annealing must end within the burn-in ({burn} sweeps)")
-        _check_positive("init_features", self.init_features, integer=True, allow_none=True)
-        for name in ("gamma", "c", "alpha", "kappa", "k0", "k0_offset", "s0_scale"):
-            _check_positive(name, getattr(self, name))
-        _check_positive("max_time", self.max_time, allow_none=True)
-        if self.refine_small != "auto":
-            _check_positive("refine_small", self.refine_small, integer=True, allow_none=True)
-        _check_positive("seed", self.seed, integer=True, allow_zero=True)
-        r = self.order if self.emission == "ar" else 0
-        if self.nu0 is not None:
-            _check_positive("nu0", self.nu0)
-        return r
+    def options(self) -> tuple[LearnOptions, SamplerOptions]:
+        """The parameters as the validated options they stand for: a bad one is an
+        :class:`~pctl_varpomdp.errors.OptionError` (a ValueError) whose message names it as this
+        class does (``n_iter``, not ``iterations``)."""
+        try:
+            return (LearnOptions(**{name: getattr(self, _NAMES.get(name, name)) for name in _SHARED}),
+                    SamplerOptions(**{name: getattr(self, name) for name in SamplerOptions.setting_names()}))
+        except OptionError as err:
+            raise OptionError(renamed(str(err), _NAMES)) from None
 
     @staticmethod
     def _validate_series(series, min_rows: int, n: int | None = None, what: str = "series"):
@@ -211,7 +191,8 @@ class BpArHmm:
     # ------------------------------------------------------------------------------------------
     def fit(self, series: Sequence[np.ndarray]) -> "BpArHmm":
         """Fit to ``series`` (list of (T_i, n) float arrays; the first r rows of each are conditioning only)."""
-        r = self._validate_params()
+        options = self.options()[0]            # every parameter validated (the values read below are its)
+        r = options.order if options.emission == "ar" else 0
         ys = self._validate_series(series, r + 2)
         n = ys[0].shape[1]
         pooled = np.concatenate(ys, axis=0)
@@ -232,7 +213,7 @@ class BpArHmm:
         lengths = np.array([x.shape[0] - r for x in xs])
         prior = mniw.default_prior(xs, r, k0=self.k0, k0_offset=self.k0_offset, s0_scale=self.s0_scale, nu0=self.nu0)
         data = ChainData(X=X, n=n, starts=np.concatenate([[0], np.cumsum(lengths)]), prior=prior)
-        burn = self.n_iter // 2 if self.burn_in is None else self.burn_in
+        burn = options.burn_sweeps
         sh = bool(self.sample_hyper)
         if self.executor is None:
             jobs = min(self.n_chains, os.cpu_count() or 1) if self.n_jobs is None else min(self.n_jobs, self.n_chains)

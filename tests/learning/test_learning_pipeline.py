@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pctl_varpomdp.errors import LabelError, PctlVarpomdpError
+from pctl_varpomdp.errors import LabelError, OptionError, PctlVarpomdpError
 from pctl_varpomdp.learning.metrics import contingency, majority_mapping, map_labels
-from pctl_varpomdp.learning.options import LearnOptions, as_flags
+from pctl_varpomdp.learning.options import LearnOptions, SamplerOptions, as_flags
 from pctl_varpomdp.learning.pipeline import learn, learn_model
 from pctl_varpomdp.learning.segmentation import make_segmentation, write_segmentation
 
@@ -116,11 +116,32 @@ def test_learn_options_defaults_are_the_samplers():
 
     default = LearnOptions()
     sampler = BpArHmm()
-    assert (sampler.n_iter, sampler.n_chains, sampler.order, sampler.max_time) == \
-        (default.iterations, default.chains, default.order, default.max_time)
+    assert (sampler.n_iter, sampler.n_chains, sampler.order, sampler.max_time, sampler.burn_in) == \
+        (default.iterations, default.chains, default.order, default.max_time, default.burn_in)
+    assert sampler.options() == (LearnOptions(), SamplerOptions())       # every default from the options
     opts = LearnOptions(order=2, delta=0.05, interval="binomial", labels={"a": [1, 2]}, min_mode_rows=3)
-    fitted = BpArHmm.from_options(opts.with_(iterations=7, chains=1, seed=3))
-    assert (fitted.n_iter, fitted.n_chains, fitted.seed, fitted.order) == (7, 1, 3, 2)
+    fitted = BpArHmm.from_options(opts.with_(iterations=7, chains=1, seed=3, burn_in=2),
+                                  SamplerOptions(kappa=3.0, split_merge=0))
+    assert (fitted.n_iter, fitted.n_chains, fitted.seed, fitted.order, fitted.burn_in) == (7, 1, 3, 2, 2)
+    assert (fitted.kappa, fitted.split_merge) == (3.0, 0)
+    shared, own = fitted.options()
+    assert own == SamplerOptions(kappa=3.0, split_merge=0)
+    assert shared == LearnOptions(order=2, iterations=7, chains=1, seed=3, burn_in=2)    # sampler fields only
+
+
+@pytest.mark.parametrize("settings", [{"iterations": 0}, {"chains": 1.5}, {"anneal": 60, "iterations": 100},
+                                      {"emission": "poisson"}, {"max_time": -1}])
+def test_the_estimator_validates_through_learn_options(settings):
+    """The same check and message as LearnOptions, the setting spelled as the estimator's parameter."""
+    from pctl_varpomdp.learning.bparhmm import BpArHmm
+
+    with pytest.raises(OptionError) as learn_err:
+        LearnOptions(**settings)
+    params = {{"iterations": "n_iter", "chains": "n_chains"}.get(k, k): v for k, v in settings.items()}
+    with pytest.raises(OptionError) as fit_err:
+        BpArHmm(**params).fit([np.zeros((10, 1))])
+    expected = str(learn_err.value).replace("iterations", "n_iter").replace("chains", "n_chains")
+    assert str(fit_err.value) == expected
 
 
 def test_contingency_majority_and_label_transfer():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pctl_varpomdp.errors import ConvergenceWarning, DataError, PctlVarpomdpError
+from pctl_varpomdp.errors import ConvergenceWarning, DataError, OptionError, PctlVarpomdpError
 from pctl_varpomdp.learning.bparhmm import BpArHmm
 from pctl_varpomdp.learning.synthetic import random_modes, sample_series
 
@@ -57,14 +57,22 @@ def test_max_time_stops_early_with_a_note(small):
     assert m.num_modes_ >= 1
 
 
-@pytest.mark.parametrize("kwargs, word", [
-    ({"order": 0}, "order=0"), ({"order": 1.5}, "order=1.5"), ({"emission": "poisson"}, "emission"),
-    ({"n_iter": 0}, "n_iter=0"), ({"burn_in": 20, "n_iter": 10}, "burn_in=20"), ({"kappa": -1.0}, "kappa=-1.0"),
-    ({"n_chains": 0}, "n_chains=0"), ({"max_time": 0}, "max_time=0"), ({"gamma": float("nan")}, "gamma=nan"),
+@pytest.mark.parametrize("kwargs, words", [
+    ({"order": 0}, "order 0 has no lags"), ({"order": 1.5}, "order must be an integer >= 0, got 1.5"),
+    ({"emission": "poisson"}, "emission must be one of 'ar', 'gaussian', got 'poisson'"),
+    ({"n_iter": 0}, "n_iter must be >= 1, got 0"), ({"burn_in": 20, "n_iter": 10}, "burn_in must be smaller than n_iter"),
+    ({"kappa": -1.0}, "kappa must be a positive number, got -1.0"), ({"n_chains": 0}, "n_chains must be >= 1, got 0"),
+    ({"max_time": 0}, "max_time must be a positive number of seconds, got 0"),
+    ({"gamma": float("nan")}, "gamma must be a positive number, got nan"),
+    ({"standardize": "no"}, "standardize must be True or False, got 'no'"),
+    ({"n_jobs": 0}, "n_jobs must be >= 1, got 0"), ({"split_merge": -1}, "split_merge must be >= 0, got -1"),
+    ({"refine_small": 0}, "refine_small must be >= 1"), ({"nu0": -1}, "nu0 must be a positive number, got -1"),
 ])
-def test_bad_hyperparameters_raise_value_error(small, kwargs, word):
-    with pytest.raises(ValueError, match=word.replace("(", r"\(").replace(".", r"\.")):
+def test_bad_hyperparameters_raise_one_message_naming_the_parameter(small, kwargs, words):
+    """Raised by fit, before any sampling, as an OptionError that is also scikit-learn's ValueError."""
+    with pytest.raises(OptionError) as info:
         BpArHmm(**kwargs).fit(small[0])
+    assert str(info.value).startswith(words) and isinstance(info.value, ValueError)
 
 
 def test_bad_data_raises_data_error():
