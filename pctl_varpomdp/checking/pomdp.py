@@ -78,6 +78,21 @@ ANY_HORIZON_ITERATIONS = 10_000  # interval-iteration sweeps behind a long horiz
 
 
 # ------------------------------------------------------------------ records
+class DualNote(str):
+    """A note about an until's bracket that has a wording of its own for the negated path formula
+    (G, W, R: the checker reports 1 minus the until's bracket and then shows ``negated``)."""
+
+    negated: str
+
+    def __new__(cls, text: str, negated: str) -> "DualNote":
+        note = super().__new__(cls, text)
+        note.negated = negated
+        return note
+
+    def __getnewargs__(self) -> tuple[str, str]:     # pickles (a worker's result) keep both wordings
+        return str(self), self.negated
+
+
 @dataclass(frozen=True)
 class Relaxation:
     """Fully observable bound at b0 (upper for max, lower for min): ``value`` the tighter of MDP and QMDP."""
@@ -217,14 +232,22 @@ def _long_horizon(model, part, k: int, maximize: bool) -> tuple[int, Relaxation,
         relax = dataclasses.replace(unbounded, value=min(unbounded.value, survive))
     else:
         relax = relaxation_side(model, part, rung, maximize=False)
-    sides = ("upper: the smaller of the unbounded fully observable value and the best probability of "
-             f"not having failed after {rung} steps; lower: a policy's / the blind sequence's "
-             f"P(yes within {rung} steps)" if maximize else
-             f"lower: the fully observable value for {rung} steps; upper: a policy's / the blind "
-             f"sequence's P(yes within {rung} steps) + P(still undecided after {rung} steps)")
-    note = (f"horizon {k}: {why}; every side is computed for {rung} steps in a form that bounds every "
-            f"horizon >= {rung} (the value only grows with the horizon), so any such horizon gets this "
-            f"bracket ({sides})")
+    if maximize:
+        sides = ("upper: the smaller of the unbounded fully observable value and the best probability of "
+                 f"not having failed after {rung} steps; lower: a policy's / the blind sequence's "
+                 f"P(yes within {rung} steps)")
+        negated = ("lower: the larger of 1 - the until's unbounded fully observable value and the least "
+                   f"probability over policies of being in the until's no-states after {rung} steps; upper: a "
+                   f"policy's / the blind sequence's P(no yes-state of the until within {rung} steps)")
+    else:
+        sides = (f"lower: the fully observable value for {rung} steps; upper: a policy's / the blind "
+                 f"sequence's P(yes within {rung} steps) + P(still undecided after {rung} steps)")
+        negated = (f"upper: 1 - the until's fully observable value for {rung} steps; lower: a policy's / the "
+                   f"blind sequence's P(in the until's no-states after {rung} steps)")
+    head = f"horizon {k}: {why}; every side is computed for {rung} steps in a form that bounds every horizon >= {rung}"
+    note = DualNote(f"{head} (the value only grows with the horizon), so any such horizon gets this bracket ({sides})",
+                    negated=f"{head} (the value, 1 - the until's, only shrinks with the horizon), so any such "
+                            f"horizon gets this bracket ({negated})")
     return rung, relax, note
 
 
@@ -474,5 +497,5 @@ def complement_details(d: dict) -> dict:
     return out
 
 
-__all__ = ["bound_until_pomdp", "PomdpBounds", "Relaxation", "BlindSide", "StatisticalSide", "combine",
+__all__ = ["bound_until_pomdp", "DualNote", "PomdpBounds", "Relaxation", "BlindSide", "StatisticalSide", "combine",
            "relaxation_side", "blind_side", "statistical_side", "details", "complement_details"]

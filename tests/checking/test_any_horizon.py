@@ -6,15 +6,19 @@ the oracles are the open-loop optimum on uninformative observations (the POMDP v
 short horizon and the fully observable value, which bracket the long-horizon value.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from pctl_varpomdp import check, load_model
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.pomdp import MAX_PLANNING_HORIZON, bound_until_pomdp
 from pctl_varpomdp.model.varpomdp import ObservationModel
 
 from .test_pbvi_bounds import brute_force_open_loop, make_model, mdp_value, random_transitions, reach_part
 
+SPECS = Path(__file__).resolve().parents[2] / "specs"
 LONG = (MAX_PLANNING_HORIZON + 44, 10**6, 10**9, 10**15)
 # what a note may say of the fully observable side: one description per result
 FULLY_OBSERVABLE_CLAIMS = ("truncated iteration", "exact for", "unbounded MDP value", "unbounded fully observable",
@@ -143,3 +147,18 @@ def test_long_horizon_upper_holds_for_every_model_in_the_intervals(seed):
             towards[act, s, 4] += move
     best = max(constant_action_value(towards, b0, goal, act, 2000) for act in range(T.shape[0]))
     assert r.bracket.upper >= best - 1e-9
+
+
+@pytest.mark.parametrize("optimum", ["min", "max"])
+def test_a_long_g_is_described_through_its_negation(optimum):
+    """G<=k is 1 - P(true U<=k !phi): its value shrinks with k, and its note says so and words each
+    side as the complement of the until's (the F of the same until keeps the until's wording)."""
+    model = load_model(SPECS / "paper-example-3d.json")
+    g = check(model, f'P{optimum}=? [ G<=1000000000 !"Fail" ]', exact_only=True)
+    f = check(model, f'P{"max" if optimum == "min" else "min"}=? [ F<=1000000000 "Fail" ]', exact_only=True)
+    (g_note,) = [n for n in g.notes if n.startswith("horizon 1000000000:")]
+    (f_note,) = [n for n in f.notes if n.startswith("horizon 1000000000:")]
+    assert "only shrinks with the horizon" in g_note and "only grows" not in g_note
+    assert "the until's" in g_note and "P(yes within" not in g_note
+    assert "only grows with the horizon" in f_note and "the until's" not in f_note
+    assert (g.lower, g.upper) == pytest.approx((1 - f.upper, 1 - f.lower))
