@@ -176,7 +176,7 @@ class _Checker:
 
     def __init__(self, model, options: CheckOptions, stream: np.random.SeedSequence):
         self.initial = initial.resolve(model, options.initial)
-        if self.initial.kind == "stated":
+        if self.initial.kind == initial.STATED:
             model = dataclasses.replace(model, initial_belief=self.initial.b0)
         # an action-free partially observable model is checked as its chain, exactly (hidden_chain.py)
         self.action_free = not model.is_fully_observable and hidden_chain.is_action_free(model)
@@ -413,7 +413,7 @@ class _Checker:
                 "initial_delta": self.initial.delta, "initial": self.initial.to_json()}
 
     def _initial_note(self) -> tuple[str, ...]:
-        return () if self.initial.kind == "estimate" else (self.initial.text,)
+        return () if self.initial.from_model else (self.initial.text,)
 
     # -- top level ------------------------------------------------------------
     def top(self, formula, name) -> CheckResult:

@@ -1,9 +1,10 @@
-"""The initial belief a check starts from: the model's estimate, a stated assumption, or a confidence set.
+"""The initial belief a check starts from: the model's own, a stated assumption, or a confidence set.
 
 ``CheckOptions.initial`` (``check --initial``):
 
 * ``None`` (default): the model's ``b0``. On a learned model that is the empirical distribution of
-  the first modes of a handful of series, an estimate: results are conditional on it, and say so.
+  the first modes of a handful of series, an *estimate*: results are conditional on it, and say so.
+  On any other model (a hand-written file, Storm's DRN, PRISM) it is *given* by the file.
 * a state name, or a distribution ``"m0=0.25,m2=0.75"`` (or a mapping state -> probability): ``b0``
   is *stated*, an assumption of the user's that every result repeats; nothing is estimated.
 * ``"robust"``: a simultaneous confidence set for ``b0`` from the first-mode counts the learner
@@ -33,13 +34,14 @@ from pctl_varpomdp.model.counts import recorded_initial_counts
 from pctl_varpomdp.model.intervals import simultaneous_intervals
 from pctl_varpomdp.model.transforms import restrict
 
-ROBUST = "robust"
+ESTIMATE, GIVEN, STATED, ROBUST = "estimate", "given", "stated", "robust"     # the kinds
 DEFAULT_DELTA = 0.01   # the confidence set's delta on a model that records none
 
 
 @dataclass(frozen=True, eq=False)
 class InitialCondition:
-    """``b0`` (S,) the belief estimates are taken at; ``kind`` "estimate" | "stated" | "robust";
+    """``b0`` (S,) the belief estimates are taken at; ``kind`` "estimate" (a learned model's b0) |
+    "given" (the b0 of any other model file) | "stated" | "robust";
     for "robust" the confidence set ``lower <= b <= upper`` (S,) with failure probability ``delta``;
     ``text`` what every result says about it."""
 
@@ -52,6 +54,11 @@ class InitialCondition:
     states: tuple[str, ...] = ()
 
     @property
+    def from_model(self) -> bool:
+        """The model's own b0 (an estimate or given by the file), not one the user set."""
+        return self.kind in (ESTIMATE, GIVEN)
+
+    @property
     def support(self) -> np.ndarray:
         """States some admissible initial belief puts mass on."""
         return (self.upper > 0) if self.kind == ROBUST else (self.b0 > 0)
@@ -60,7 +67,7 @@ class InitialCondition:
         """``{"kind"}``, plus the stated b0 on its support or the confidence set per state (the model's
         own b0 is in the model file: not repeated, as it can have millions of entries)."""
         out: dict = {"kind": self.kind}
-        if self.kind == "stated":
+        if self.kind == STATED:
             out["b0"] = {s: float(p) for s, p in zip(self.states, self.b0) if p > 0}
         elif self.kind == ROBUST:
             out.update(delta=self.delta, set={s: [float(lo), float(hi)]
@@ -112,11 +119,11 @@ def resolve(model, spec) -> InitialCondition:
         learned = "initial_belief" in (model.metadata or {})
         text = ("initial belief: the model's estimate b0 (from the first modes of the training series), "
                 "not covered by the confidence" if learned else "initial belief: the model's b0")
-        return InitialCondition(b0, "estimate", text)
+        return InitialCondition(b0, ESTIMATE if learned else GIVEN, text)
     if spec != ROBUST:
         stated = _stated(model, spec)
         shown = ", ".join(f"{s}={p:g}" for s, p in zip(model.states, stated) if p > 0)
-        return InitialCondition(stated, "stated", f"initial belief stated as an assumption: {shown}",
+        return InitialCondition(stated, STATED, f"initial belief stated as an assumption: {shown}",
                                 states=model.states)
     counts = recorded_initial_counts(model)
     if counts is None or counts.sum() == 0:
@@ -182,5 +189,5 @@ def pomdp_bracket(model, cond: InitialCondition, values_of, maximize: bool) -> B
     return Bracket(lo, hi, float(np.clip(est, lo, hi)))
 
 
-__all__ = ["InitialCondition", "resolve", "robust_bracket", "pomdp_bracket", "extreme", "confidence_set", "ROBUST",
-           "POMDP_NOTE"]
+__all__ = ["InitialCondition", "resolve", "robust_bracket", "pomdp_bracket", "extreme", "confidence_set", "ESTIMATE",
+           "GIVEN", "STATED", "ROBUST", "POMDP_NOTE"]

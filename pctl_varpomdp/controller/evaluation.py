@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -592,6 +593,7 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
                      name: str | None = None, label: str = "", **settings):
     """The value of ``spec`` on ``model`` for ``prop``, reported as a CheckResult (``method`` names the
     controller; ``quantity`` is "controller"); ``options`` / ``settings`` as for ``check``."""
+    start = time.perf_counter()
     validate_model(model)
     opts = resolve_options(options, settings)
     cond = controller_initial(model, opts)
@@ -608,7 +610,7 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
     notes = cert.notes + ((f"the model is the one the controller was synthesised on (sha256 {spec.model_sha256[:12]})",)
                           if same else (f"the model (sha256 {cert.model_sha256[:12]}) is not the one the controller "
                                         f"was synthesised on ({spec.model_sha256[:12]}): re-certified here",))
-    notes += () if cond.kind == "estimate" else (cond.text,)
+    notes += () if cond.from_model else (cond.text,)
     return CheckResult(name=name, formula=query.text, verdict=verdict, estimate=est, lower=cert.lower,
                        upper=cert.upper, confidence=max(0.0, 1.0 - cert.model_delta - cond.delta - check_delta),
                        bracket_confidence=max(0.0, 1.0 - cert.model_delta - cond.delta - bracket_delta),
@@ -616,7 +618,8 @@ def check_controller(model, spec: ControllerSpec, prop, options: CheckOptions | 
                        method=f"controller{' ' + label if label else ''} ({spec.source}, {spec.kind}): {cert.method}",
                        notes=notes, details={"certificate": cert.to_json(), "model_delta": cert.model_delta,
                                                   "check_delta": check_delta, "bracket_delta": bracket_delta,
-                                                  "initial_delta": cond.delta, "initial": cond.to_json()})
+                                                  "initial_delta": cond.delta, "initial": cond.to_json()},
+                       seconds=time.perf_counter() - start)
 
 
 def check_controller_properties(model, spec: ControllerSpec, pfile, options: CheckOptions | None = None, *,
@@ -628,11 +631,13 @@ def check_controller_properties(model, spec: ControllerSpec, pfile, options: Che
     controller_initial(model, resolve_options(options, {}))   # a bad --initial: one message, not one per property
     results = []
     for prop in pfile.properties:
+        start = time.perf_counter()
         try:
             res = check_controller(model, spec, resolve(prop.formula, values), options, name=prop.name, label=label)
             res = dataclasses.replace(res, formula=str(prop.formula))
         except PctlVarpomdpError as err:
-            res = CheckResult(name=prop.name, formula=str(prop.formula), error=str(err), method="error")
+            res = CheckResult(name=prop.name, formula=str(prop.formula), error=str(err), method="error",
+                              seconds=time.perf_counter() - start)
         results.append(res)
     return results
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import signal
+import socket
 import time
 import uuid
 from contextlib import ExitStack
@@ -27,6 +28,7 @@ from pctl_varpomdp.errors import OptionalDependencyError, PctlVarpomdpError
 from .workers import stop_on_signals
 
 _POLL = 0.2   # seconds between looks at the stop request and the futures
+_PROBE = 5.0  # seconds a scheduler's TCP port has to accept a connection before it is reported unreachable
 
 
 def _distributed():
@@ -36,6 +38,28 @@ def _distributed():
         raise OptionalDependencyError("running chains on Dask needs the dask extra: "
                                       "pip install 'pctl_varpomdp[dask]'") from None
     return distributed
+
+
+def _unreachable(address: str, err: BaseException) -> PctlVarpomdpError:
+    return PctlVarpomdpError(f"--scheduler {address!r}: cannot reach a Dask scheduler there ({err}); start one "
+                             "(dask scheduler) or check the address")
+
+
+def _check_reachable(distributed, address: str, seconds: float) -> None:
+    """Fail at once when a tcp/tls scheduler address accepts no connection (refused, unknown host, no
+    answer within ``seconds``): the client would retry for its whole connect timeout first.  Other
+    schemes, and addresses without a port, are left to the client."""
+    scheme, location = distributed.comm.addressing.parse_address(address)
+    if scheme not in ("tcp", "tls"):
+        return
+    try:
+        host, port = distributed.comm.addressing.parse_host_port(location)
+    except ValueError:
+        return
+    try:
+        socket.create_connection((host, port), timeout=seconds).close()
+    except OSError as err:
+        raise _unreachable(address, err) from None
 
 
 def _ignore_sigint() -> None:
@@ -80,12 +104,11 @@ class DaskExecutor:
                 client = stack.enter_context(distributed.Client(cluster))
                 client.run(_ignore_sigint)
             else:
+                _check_reachable(distributed, self.scheduler, min(_PROBE, self.connect_timeout))
                 try:
                     client = stack.enter_context(distributed.Client(self.scheduler, timeout=self.connect_timeout))
                 except (OSError, TimeoutError) as err:
-                    raise PctlVarpomdpError(f"--scheduler {self.scheduler!r}: cannot reach a Dask scheduler "
-                                                  f"there ({err}); start one (dask scheduler) or check the "
-                                                  "address") from None
+                    raise _unreachable(self.scheduler, err) from None
             name = f"pctl-varpomdp-stop-{uuid.uuid4().hex}"
             event = distributed.Event(name, client=client)
             futures = [client.submit(_remote, run, task, name, key=f"{name}-task-{i}", pure=False)

@@ -129,3 +129,15 @@ def test_robust_initial_belief_on_a_pomdp_with_actions_is_sound(seed):
         assert r.method == "robust-initial-bounds" and r.confidence == pytest.approx(0.99)
         for b in beliefs:
             assert r.lower <= _open_loop_optimum(Ts, goal, b, k, maximize) <= r.upper
+
+
+def test_the_models_own_b0_is_an_estimate_only_on_a_learned_model(random_mdp):
+    """A b0 a file writes down (hand-written, DRN) is given; a learned model's is an estimate, and
+    results say what they are conditional on only then."""
+    m = random_mdp(np.random.default_rng(3), 4, 2)
+    r = check(m, 'Pmax=? [ F<=3 "l0" ]')
+    assert r.details["initial"] == {"kind": "given"} and not any("initial belief" in n for n in r.notes)
+    learned = VarPomdp(states=m.states, actions=m.actions, transitions=m.transitions, labels=m.labels,
+                       initial_belief=m.initial_belief, metadata={"initial_belief": "from 4 series"})
+    r = check(learned, 'Pmax=? [ F<=3 "l0" ]')
+    assert r.details["initial"] == {"kind": "estimate"} and not any("initial belief" in n for n in r.notes)

@@ -60,3 +60,4 @@ def test_check_prints_per_state_values_and_model_notes(run_cli, tmp_path):
     assert any("initial states" in n for n in doc["model_notes"])
     # the table names the model as the JSON does (the file's stem when the model has no name)
     assert table.splitlines()[0].startswith(f"model: {doc['model']} (")
+    assert "(4 states, 1 action, fully observable)" in table.splitlines()[0]

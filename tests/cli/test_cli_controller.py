@@ -40,6 +40,7 @@ def test_check_with_the_controller_reports_its_value(run_cli, paper_controller, 
     assert [p["quantity"] for p in props] == ["controller", "controller"]
     assert all("controller" in p["method"] for p in props)
     assert props[1]["verdict"] == "satisfied" and props[0]["lower"] > 0.5
+    assert all(p["seconds"] >= 0.0 for p in props)          # the table's seconds column, as check has it
 
 
 def test_run_replays_a_recording_to_csv_and_json(run_cli, paper_controller, tmp_path):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import time
 from pathlib import Path
 
@@ -43,6 +44,29 @@ def _never_called(task, should_stop):
 def test_an_unreachable_scheduler_is_a_clear_error():
     with pytest.raises(PctlVarpomdpError, match="cannot reach a Dask scheduler"):
         DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout=1.0).map(_never_called, [1])
+
+
+def _double(task, should_stop):
+    return 2 * task
+
+
+def test_a_refused_scheduler_address_fails_before_the_client_waits(monkeypatch):
+    """Nothing listens there: the error comes at once, not after the client's connect timeout."""
+    import distributed
+
+    with socket.socket() as free:                   # a port nothing listens on
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    monkeypatch.setattr(distributed, "Client", lambda *a, **k: pytest.fail("the client waited to connect"))
+    with pytest.raises(PctlVarpomdpError, match=f"127.0.0.1:{port}'.*cannot reach a Dask scheduler.*refused"):
+        DaskExecutor(scheduler=f"tcp://127.0.0.1:{port}").map(_never_called, [1])
+
+
+def test_a_running_scheduler_address_runs_the_tasks():
+    import distributed
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as c:
+        assert DaskExecutor(scheduler=c.scheduler_address).map(_double, [1, 2, 3]) == [2, 4, 6]
 
 
 def test_bad_dask_options_exit_2(run_cli, tmp_path):
