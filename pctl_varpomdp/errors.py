@@ -86,8 +86,8 @@ class OptionalDependencyError(PctlVarpomdpError):
 class LabelError(PctlVarpomdpError):
     """A label names a mode that was not learned.  Nothing is lost: ``learned`` holds the whole
     result (a :class:`pctl_varpomdp.learning.pipeline.Learned`) with the model unlabelled, so a
-    caller can save it and relabel from its segmentation (``learn --given-segmentation SEG.json
-    --label ...``) instead of sampling again."""
+    caller can save it and label its modes (``pctl-varpomdp label``,
+    :func:`pctl_varpomdp.learning.labelling.relabel`: every number as learned) instead of sampling again."""
 
     def __init__(self, message: str, learned: object):
         super().__init__(message)
