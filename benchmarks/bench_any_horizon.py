@@ -11,17 +11,14 @@ bracket.  Times are medians over ``--runs`` of one ``check`` call (BLAS threads 
 from __future__ import annotations
 
 import argparse
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-from threadpoolctl import threadpool_limits
+from timing import ROOT, median_time, pin_blas_threads
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+pin_blas_threads()
 
 from pctl_varpomdp.checking import check  # noqa: E402
 from pctl_varpomdp.model.io import load_model  # noqa: E402
@@ -41,7 +38,7 @@ def main() -> None:
     ap.add_argument("--label", default="off_lane")
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp, threadpool_limits(1):
+    with tempfile.TemporaryDirectory() as tmp:
         model = load_model(args.model or demo_model(Path(tmp)))
         print(f"model: {model.name} ({model.num_states} states, {model.num_actions} actions)")
         print("| property | median s | bracket | prefix planned |")
@@ -49,12 +46,9 @@ def main() -> None:
         for optimum in ("max", "min"):
             for k in HORIZONS:
                 prop = f'P{optimum}=? [ F<={k} "{args.label}" ]'
-                times = []
-                for _ in range(args.runs):
-                    t = time.perf_counter()
-                    r = check(model, prop)
-                    times.append(time.perf_counter() - t)
-                print(f"| `{prop}` | {statistics.median(times):.2f} | [{r.lower:.6g}, {r.upper:.6g}] | "
+                timed = median_time(lambda: check(model, prop), args.runs)
+                r = timed.result
+                print(f"| `{prop}` | {timed.wall:.2f} | [{r.lower:.6g}, {r.upper:.6g}] | "
                       f"{r.details.get('bounded_horizon')} |", flush=True)
 
 

@@ -10,12 +10,10 @@ assertion in a unit test fails on a loaded machine rather than on slow code.
 from __future__ import annotations
 
 import argparse
-import os
-import statistics
-import time
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from timing import median_time, pin_blas_threads
+
+pin_blas_threads()
 
 import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
@@ -66,12 +64,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
     for name, run in _cases().items():
-        times = []
-        for _ in range(args.repeat):
-            start = time.perf_counter()
-            run()
-            times.append(time.perf_counter() - start)
-        print(f"{name:58s} median {statistics.median(times):7.3f} s (max {max(times):.3f} s)")
+        timed = median_time(run, args.repeat)
+        print(f"{name:58s} median {timed.wall:7.3f} s (max {timed.max:.3f} s)")
 
 
 if __name__ == "__main__":

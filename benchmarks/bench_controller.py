@@ -13,18 +13,11 @@ observe + act pair (target: under 50 us for 40 modes, 12-dim order-2 observation
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
+from timing import pin_blas_threads
 
-def _pin_threads(argv) -> int:
-    threads = int(argv[argv.index("--threads") + 1]) if "--threads" in argv else 1
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = str(threads)
-    return threads
-
-
-THREADS = _pin_threads(sys.argv)
+THREADS = pin_blas_threads(sys.argv)
 
 import time  # noqa: E402
 

@@ -13,16 +13,13 @@ thread). Before the action-free branch this property ran PBVI (about 42 s at k =
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
-from pathlib import Path
 
-import numpy as np
-from threadpoolctl import threadpool_limits
+from timing import median_time, pin_blas_threads
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+pin_blas_threads()
+
+import numpy as np  # noqa: E402
 
 from pctl_varpomdp.checking import check  # noqa: E402
 from pctl_varpomdp.learning.build import build_model  # noqa: E402
@@ -54,16 +51,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     model = learned_style_model(args.modes)
     formula = f'P=? [ F<={args.horizon} "goal" ]'
-    with threadpool_limits(1):
-        for name, m in (("interval", model), ("point", point_model(model))):
-            times = []
-            for _ in range(args.runs):
-                t = time.perf_counter()
-                r = check(m, formula)
-                times.append(time.perf_counter() - t)
-            print(f"{name:8s} {args.modes} modes k={args.horizon}: [{r.lower:.12f}, {r.upper:.12f}] width "
-                  f"{r.upper - r.lower:.2e} confidence {r.confidence} method {r.method}; median "
-                  f"{statistics.median(times) * 1000:.1f} ms over {args.runs} runs")
+    for name, m in (("interval", model), ("point", point_model(model))):
+        timed = median_time(lambda: check(m, formula), args.runs)
+        r = timed.result
+        print(f"{name:8s} {args.modes} modes k={args.horizon}: [{r.lower:.12f}, {r.upper:.12f}] width "
+              f"{r.upper - r.lower:.2e} confidence {r.confidence} method {r.method}; median "
+              f"{timed.wall * 1000:.1f} ms over {args.runs} runs")
     return 0
 
 

@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
-import numpy as np
-from threadpoolctl import threadpool_limits
+from timing import pin_blas_threads
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+pin_blas_threads()
+
+import numpy as np  # noqa: E402
 
 from pctl_varpomdp.checking import check  # noqa: E402
 from pctl_varpomdp.learning.synthetic import chain_counts, counts_model  # noqa: E402
@@ -49,17 +48,16 @@ def main(argv=None) -> int:
     streams = np.random.SeedSequence(args.seed).spawn(len(args.series.split(",")))
     print(f"true value {truth:.6f}; {args.trials} trials per row, series of {args.length} steps, delta 0.05")
     print("series  robust coverage (stated)  width   estimate coverage (stated)  width")
-    with threadpool_limits(1):
-        for n, stream in zip(map(int, args.series.split(",")), streams):
-            rng = np.random.default_rng(stream)
-            hits, widths = np.zeros(2), [[], []]
-            for _ in range(args.trials):
-                m = counts_model(*chain_counts(rng, P_TRUE, B0_TRUE, n, args.length), 0.05, goal=2)
-                for j, r in enumerate((check(m, formula, initial="robust"), check(m, formula))):
-                    hits[j] += r.lower <= truth <= r.upper
-                    widths[j].append(r.upper - r.lower)
-            print(f"{n:6d}  {hits[0] / args.trials:8.3f} (0.90)           {np.median(widths[0]):.3f}   "
-                  f"{hits[1] / args.trials:8.3f} (0.95)             {np.median(widths[1]):.3f}")
+    for n, stream in zip(map(int, args.series.split(",")), streams):
+        rng = np.random.default_rng(stream)
+        hits, widths = np.zeros(2), [[], []]
+        for _ in range(args.trials):
+            m = counts_model(*chain_counts(rng, P_TRUE, B0_TRUE, n, args.length), 0.05, goal=2)
+            for j, r in enumerate((check(m, formula, initial="robust"), check(m, formula))):
+                hits[j] += r.lower <= truth <= r.upper
+                widths[j].append(r.upper - r.lower)
+        print(f"{n:6d}  {hits[0] / args.trials:8.3f} (0.90)           {np.median(widths[0]):.3f}   "
+              f"{hits[1] / args.trials:8.3f} (0.95)             {np.median(widths[1]):.3f}")
     return 0
 
 

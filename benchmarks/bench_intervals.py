@@ -18,10 +18,9 @@ observable lower values.
 
 from __future__ import annotations
 
-import os
+from timing import pin_blas_threads
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+pin_blas_threads()
 
 import argparse  # noqa: E402
 from dataclasses import replace  # noqa: E402

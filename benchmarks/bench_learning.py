@@ -42,10 +42,9 @@ that the three fits are identical; ``--scheduler ADDRESS`` adds a run on an exis
     python benchmarks/bench_learning.py --executors [--chains 8] [--iterations 150] [--scheduler tcp://...]
 """
 
-import os
+from timing import pin_blas_threads
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+pin_blas_threads()
 
 import argparse  # noqa: E402
 import json  # noqa: E402

@@ -15,13 +15,12 @@ the same file in the same run (benchmarks/storm_check.py).
 
 from __future__ import annotations
 
-import os
+from timing import median_time, pin_blas_threads
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+pin_blas_threads()
 
 import argparse  # noqa: E402
-import statistics  # noqa: E402
+import os  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -62,12 +61,7 @@ def copy_bandwidth(nbytes: int = 1 << 29, runs: int = 5) -> float:
     """Bytes moved per second by np.copyto (read + write) on a large array."""
     src = np.ones(nbytes // 8)
     dst = np.empty_like(src)
-    times = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        np.copyto(dst, src)
-        times.append(time.perf_counter() - t)
-    return 2 * src.nbytes / min(times)
+    return 2 * src.nbytes / min(median_time(lambda: np.copyto(dst, src), runs).times)
 
 
 def main() -> None:
@@ -109,15 +103,9 @@ def main() -> None:
     medians, cpu_medians, values = {}, {}, {}
     for threads in sorted({1, mdp._threads()}):
         mdp.MAX_THREADS = threads
-        times, cpu = [], []
-        for _ in range(args.runs):
-            t, c = time.perf_counter(), time.process_time()
-            v = mdp.bounded_until_values(model, part, args.horizon, maximize=True)
-            times.append(time.perf_counter() - t)
-            cpu.append(time.process_time() - c)
-            values[threads] = float(model.initial_belief @ v)
-        medians[threads] = statistics.median(times)
-        cpu_medians[threads] = statistics.median(cpu)
+        timed = median_time(lambda: mdp.bounded_until_values(model, part, args.horizon, maximize=True), args.runs)
+        values[threads] = float(model.initial_belief @ timed.result)
+        medians[threads], cpu_medians[threads] = timed.wall, timed.cpu
         print(f"value iteration ({args.horizon} steps, incl. row block), {threads} thread(s): median "
               f"{medians[threads]:.3f} s wall, {cpu_medians[threads]:.3f} s CPU (all threads) over {args.runs} runs "
               f"({1e3 * medians[threads] / args.horizon:.2f} ms/step)")

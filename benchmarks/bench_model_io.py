@@ -13,16 +13,13 @@ its load must stay under 8 s (twice the JSON load of the same model).
 
 from __future__ import annotations
 
-import os
+from timing import median_time, pin_blas_threads
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+pin_blas_threads()
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import statistics  # noqa: E402
 import tempfile  # noqa: E402
-import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -62,19 +59,6 @@ def generate(rng: np.random.Generator, num_states: int, num_actions: int, succes
                     name="bench", delta=0.05 if interval else None)
 
 
-def median_time(fn, repeats: int, cpu: list | None = None) -> float:
-    """Median wall time of ``repeats`` calls; the median CPU time is appended to ``cpu``."""
-    times, cpus = [], []
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        times.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    if cpu is not None:
-        cpu.append(statistics.median(cpus))
-    return statistics.median(times)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=200_000)
@@ -89,27 +73,26 @@ def main() -> None:
     model = generate(np.random.default_rng(args.seed), args.states, args.actions, args.successors, args.interval)
     print(f"model: {model.num_states} states, {model.num_actions} actions, {model.num_transitions} transitions"
           f"{', interval' if args.interval else ''}; median of {args.repeats} runs")
-    print(f"validate_model (in memory): {median_time(lambda: validate_model(model), args.repeats):8.3f} s")
+    print(f"validate_model (in memory): {median_time(lambda: validate_model(model), args.repeats).wall:8.3f} s")
     with tempfile.TemporaryDirectory() as tmp:
         for suffix in args.formats.split(","):
             if suffix == ".drn" and args.interval:
                 print(".drn   skipped: DRN holds point transitions only")
                 continue
             path = Path(tmp) / f"model{suffix}"
-            cpu: list = []
-            t_save = median_time(lambda: save_model(model, path), args.repeats, cpu)
-            t_load = median_time(lambda: load_model(path), args.repeats, cpu)
+            save = median_time(lambda: save_model(model, path), args.repeats)
+            load = median_time(lambda: load_model(path), args.repeats)
             loaded = load_model(path)
             assert all(np.array_equal(a.data, b.data) and np.array_equal(a.indices, b.indices)
                        for a, b in zip(model.transitions, loaded.transitions)), "round trip changed the model"
             size = path.stat().st_size / 2**20
-            print(f"{suffix:5}  save {t_save:8.3f} s (CPU {cpu[0]:.3f})   load {t_load:8.3f} s (CPU {cpu[1]:.3f})"
+            print(f"{suffix:5}  save {save.wall:8.3f} s (CPU {save.cpu:.3f})   load {load.wall:8.3f} s (CPU {load.cpu:.3f})"
                   f"   size {size:8.1f} MiB")
             if suffix == ".json":
                 text = path.read_text()
-                t_parse = median_time(lambda: json.loads(text), args.repeats)
-                obj = json.loads(text)
-                t_build = median_time(lambda: model_from_dict(obj), args.repeats)
+                parsed = median_time(lambda: json.loads(text), args.repeats)
+                t_parse = parsed.wall
+                t_build = median_time(lambda: model_from_dict(parsed.result), args.repeats).wall
                 print(f"       load = read + json.loads {t_parse:.3f} s + model_from_dict {t_build:.3f} s")
 
 

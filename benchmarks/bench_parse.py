@@ -13,12 +13,10 @@ Target: >= 5000 formulas/s.
 from __future__ import annotations
 
 import argparse
-import os
-import statistics
-import time
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from timing import median_time, pin_blas_threads
+
+pin_blas_threads()
 
 from pctl_varpomdp.logic import parse, parse_properties  # noqa: E402
 
@@ -39,18 +37,13 @@ CORPUS = [
 
 
 def _median_rate(fn, n_formulas: int, repeat: int) -> tuple[float, float]:
-    """Median formulas/s over ``repeat`` runs: (wall clock, process CPU time).
+    """Formulas/s at the median time of ``repeat`` runs: (wall clock, process CPU time).
 
     The CPU-time figure is the one to compare across runs on a shared,
     loaded machine; the wall-clock one is what a user waits.
     """
-    wall, cpu = [], []
-    for _ in range(repeat):
-        w0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(n_formulas / (time.perf_counter() - w0))
-        cpu.append(n_formulas / max(time.process_time() - c0, 1e-9))
-    return statistics.median(wall), statistics.median(cpu)
+    timed = median_time(fn, repeat)
+    return n_formulas / timed.wall, n_formulas / max(timed.cpu, 1e-9)
 
 
 def main() -> None:

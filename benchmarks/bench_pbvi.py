@@ -15,22 +15,11 @@ points * |A| * K per block) and divides by the wall time of the whole backup
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
+from timing import Timing, median_time, pin_blas_threads
 
-def _pin_threads(argv) -> int:
-    threads = 1
-    if "--threads" in argv:
-        threads = int(argv[argv.index("--threads") + 1])
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = str(threads)
-    return threads
-
-
-THREADS = _pin_threads(sys.argv)
-
-import time  # noqa: E402
+THREADS = pin_blas_threads(sys.argv)
 
 import numpy as np  # noqa: E402
 
@@ -40,24 +29,23 @@ from pctl_varpomdp.checking.pbvi import BeliefPoints  # noqa: E402
 from pctl_varpomdp.model.varpomdp import ObservationModel  # noqa: E402
 
 
-CLOCK = time.perf_counter
+CPU_TIME = False   # --cpu-time: figures in process CPU time instead of wall time
 
 
-def median_time(fn, repeats):
-    """Median seconds of ``fn()`` on CLOCK (wall time, or process CPU time with --cpu-time)."""
-    times = []
-    for _ in range(repeats):
-        t0 = CLOCK()
-        fn()
-        times.append(CLOCK() - t0)
-    return float(np.median(times))
+def seconds(timed: Timing) -> float:
+    return timed.cpu if CPU_TIME else timed.wall
+
+
+def median_seconds(fn, repeats) -> float:
+    """Median seconds of ``fn()`` (wall time, or process CPU time with --cpu-time)."""
+    return seconds(median_time(fn, repeats))
 
 
 def gemm_rate(repeats=5) -> float:
     rng = np.random.default_rng(0)
     a, b = rng.random((2000, 2000)), rng.random((2000, 2000))
     a @ b
-    return 2 * 2000 ** 3 / median_time(lambda: a @ b, repeats) / 1e9
+    return 2 * 2000 ** 3 / median_seconds(lambda: a @ b, repeats) / 1e9
 
 
 def random_model(rng, s, a, n, r, goal_states=2):
@@ -104,7 +92,7 @@ def backup_rate(rng, s, a, l, m, k, mode, n=4, r=1, repeats=3, warmup=True, seed
     if warmup:
         run()
         counter.flops = 0.0
-    sec = median_time(run, repeats)
+    sec = median_seconds(run, repeats)
     flops = counter.flops / repeats
     return sec, flops / sec / 1e9
 
@@ -113,9 +101,9 @@ def full_plan(rng, s, a, l, m, horizon, mode, n=4, r=1):
     trans, obs, yes = random_model(rng, s, a, n, r)
     points = [BeliefPoints(np.vstack([np.eye(s), rng.dirichlet(np.ones(s) * 0.3, size=m - s)]),
                            rng.standard_normal((m, r, n))) for _ in range(horizon)]
-    t0 = CLOCK()
-    res = pbvi.plan(trans, obs, yes.astype(float), points, l, mode=mode, maximize=True, rng=rng)
-    sec = CLOCK() - t0
+    timed = median_time(lambda: pbvi.plan(trans, obs, yes.astype(float), points, l, mode=mode, maximize=True,
+                                          rng=rng), 1)
+    res, sec = timed.result, seconds(timed)
     return sec, res.flops / sec / 1e9, [al.shape[0] for al in res.policy.alphas]
 
 
@@ -132,7 +120,7 @@ def episodes_rate(rng, s=50, a=3, n=12, r=2, horizon=10, episodes=10_000, repeat
         evaluation.evaluate_policy(np.random.default_rng(1), trans, obs, b0, h0, policy, yes, episodes=episodes,
                                    delta=0.01)
     run()
-    sec = median_time(run, repeats)
+    sec = median_seconds(run, repeats)
     return episodes / sec, sec
 
 
@@ -215,10 +203,10 @@ def sweep_defaults():
         for m in (16, 32, 64, 128):
             cells = []
             for l in (50, 100, 200, 400):
-                t0 = time.process_time()
-                r = bound_until_pomdp(model, part, k, maximize=True,
-                                      options=CheckOptions().with_(belief_points=m, samples=l), rng=np.random.default_rng(0))
-                cells.append(f"L={l}: {r.bracket.lower:.4f} ({time.process_time() - t0:.2f}s)")
+                opts = CheckOptions().with_(belief_points=m, samples=l)
+                timed = median_time(lambda: bound_until_pomdp(model, part, k, maximize=True, options=opts,
+                                                              rng=np.random.default_rng(0)), 1)
+                cells.append(f"L={l}: {timed.result.bracket.lower:.4f} ({timed.cpu:.2f}s)")
             print(f"  M={m:3d}  " + "  ".join(cells))
 
 
@@ -232,9 +220,8 @@ def main():
     ap.add_argument("--cpu-time", action="store_true",
                     help="time with process CPU time (fair on a shared machine when threads = 1)")
     args = ap.parse_args()
-    global CLOCK
-    if args.cpu_time:
-        CLOCK = time.process_time
+    global CPU_TIME
+    CPU_TIME = args.cpu_time
     if args.modes:
         compare_modes()
         return

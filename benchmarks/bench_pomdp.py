@@ -29,10 +29,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +41,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import pomdp_suite  # noqa: E402  (benchmarks/ is on sys.path when this script runs)
+from timing import median_time  # noqa: E402
 from pctl_varpomdp.checking import check  # noqa: E402
 from pctl_varpomdp.checking.options import CheckOptions  # noqa: E402
 from pctl_varpomdp.model.io import load_model  # noqa: E402
@@ -68,12 +67,8 @@ TIME_LIMITS = (0.5, 2.0, 8.0, 30.0)   # s: the time limits of check tried in tur
 
 
 def _median_time(fn, runs: int):
-    times, out = [], None
-    for _ in range(runs):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), out
+    timed = median_time(fn, runs)
+    return timed.wall, timed.result
 
 
 def _storm():

@@ -8,10 +8,10 @@ Prints one line ``storm: parse=<s> check=<median wall s> check_cpu=<median CPU s
 """
 
 import argparse
-import statistics
 import time
 
 import stormpy
+from timing import median_time   # benchmarks/, this script's folder
 
 
 def main():
@@ -24,15 +24,9 @@ def main():
     model = stormpy.build_model_from_drn(args.drn)
     parse_s = time.perf_counter() - t
     props = stormpy.parse_properties(args.prop)
-    times, cpu, value = [], [], None
-    for _ in range(args.runs):
-        t, c = time.perf_counter(), time.process_time()
-        result = stormpy.model_checking(model, props[0])
-        times.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-        value = result.get_value(model.initial_states[0])
-    print(f"storm: parse={parse_s:.3f} check={statistics.median(times):.3f} "
-          f"check_cpu={statistics.median(cpu):.3f} value={value!r} "
+    timed = median_time(lambda: stormpy.model_checking(model, props[0]), args.runs)
+    value = timed.result.get_value(model.initial_states[0])
+    print(f"storm: parse={parse_s:.3f} check={timed.wall:.3f} check_cpu={timed.cpu:.3f} value={value!r} "
           f"states={model.nr_states} transitions={model.nr_transitions}")
 
 

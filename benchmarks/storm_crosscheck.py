@@ -20,10 +20,9 @@ value, ours, |diff|, our time).  Not part of the package; stormpy is optional.
 
 from __future__ import annotations
 
-import os
+from timing import pin_blas_threads
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+pin_blas_threads()
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402

@@ -16,12 +16,11 @@ model's rate must lie in it too).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
-_T = sys.argv[sys.argv.index("--threads") + 1] if "--threads" in sys.argv else "1"
-for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_v] = _T
+from timing import pin_blas_threads
+
+pin_blas_threads(sys.argv)
 
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
