@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import stat
+import threading
 
 import numpy as np
 import pytest
@@ -147,15 +148,19 @@ def _never_replace(monkeypatch):
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
-def test_fifo_target_is_written_into_not_replaced(tmp_path, monkeypatch):
-    import threading
+def _fifo_with_a_reader(path):
+    """A FIFO at ``path`` and a started thread reading it whole: (the list it appends to, the thread)."""
+    os.mkfifo(path)
+    got: list[str] = []
+    reader = threading.Thread(target=lambda: got.append(open(path).read()), daemon=True)
+    reader.start()
+    return got, reader
 
+
+def test_fifo_target_is_written_into_not_replaced(tmp_path, monkeypatch):
     _never_replace(monkeypatch)
     fifo = tmp_path / "pipe"
-    os.mkfifo(fifo)
-    got = []
-    reader = threading.Thread(target=lambda: got.append(open(fifo).read()), daemon=True)
-    reader.start()
+    got, reader = _fifo_with_a_reader(fifo)
     atomic_write_text(fifo, '{"new": 1}\n')
     reader.join(10)
     assert got == ['{"new": 1}\n'] and stat.S_ISFIFO(os.stat(fifo).st_mode)
@@ -170,14 +175,19 @@ def test_device_target_is_written_into_not_replaced(monkeypatch):
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
 
 
-@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
-def test_full_device_is_an_error_not_a_success(run_cli, tmp_path):
-    """``segment --out /dev/full``: the write fails, exit 2, and the device stays a device."""
+def _segment_to(run_cli, tmp_path, out: str):
+    """``segment`` of 20 random rows under the paper's example model, written to ``out``."""
     csv = tmp_path / "seq.csv"
     rng = np.random.default_rng(0)
     csv.write_text("a,b\n" + "\n".join(f"{x:.3f},{y:.3f}" for x, y in rng.normal(size=(20, 2))) + "\n")
     model = os.path.join(os.path.dirname(__file__), "..", "..", "specs", "paper-example.json")
-    proc = run_cli("segment", model, csv, "--out", "/dev/full", "--quiet", timeout=120)
+    return run_cli("segment", model, csv, "--out", out, "--quiet", timeout=120)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_full_device_is_an_error_not_a_success(run_cli, tmp_path):
+    """``segment --out /dev/full``: the write fails, exit 2, and the device stays a device."""
+    proc = _segment_to(run_cli, tmp_path, "/dev/full")
     assert proc.returncode == 2 and "No space left" in proc.stderr and "wrote" not in proc.stdout
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
 
@@ -186,28 +196,18 @@ def test_full_device_is_an_error_not_a_success(run_cli, tmp_path):
 def test_dev_stdout_into_a_pipe(run_cli, tmp_path):
     """``--out /dev/stdout`` with stdout a pipe: the symlink leads to a pipe with no path of its own,
     so the file is written through the link."""
-
-    csv = tmp_path / "seq.csv"
-    rng = np.random.default_rng(0)
-    csv.write_text("a,b\n" + "\n".join(f"{x:.3f},{y:.3f}" for x, y in rng.normal(size=(20, 2))) + "\n")
-    model = os.path.join(os.path.dirname(__file__), "..", "..", "specs", "paper-example.json")
-    proc = run_cli("segment", model, csv, "--out", "/dev/stdout", "--quiet", timeout=120)
+    proc = _segment_to(run_cli, tmp_path, "/dev/stdout")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["num_modes"] == 3
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
 def test_symlink_to_a_fifo_is_written_through(tmp_path, monkeypatch):
-    import threading
-
     _never_replace(monkeypatch)
     fifo = tmp_path / "pipe"
-    os.mkfifo(fifo)
+    got, reader = _fifo_with_a_reader(fifo)
     link = tmp_path / "link"
     link.symlink_to(fifo)
-    got = []
-    reader = threading.Thread(target=lambda: got.append(open(fifo).read()), daemon=True)
-    reader.start()
     atomic_write_text(link, "through\n")
     reader.join(10)
     assert got == ["through\n"] and link.is_symlink() and stat.S_ISFIFO(os.stat(fifo).st_mode)
