@@ -47,7 +47,8 @@ from pctl_varpomdp.checking.bracket import Bracket, at_belief, bracket_check_del
 from pctl_varpomdp.checking.data_needed import project_data_needed
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import prob0_max, until_partition
-from pctl_varpomdp.checking.pomdp import DualNote, complement_details
+from pctl_varpomdp.checking.notes import for_negation
+from pctl_varpomdp.checking.pomdp import complement_details
 from pctl_varpomdp.checking.result import CheckResult
 from pctl_varpomdp.errors import CheckError, DataError, PctlVarpomdpError
 from pctl_varpomdp.logic import ast, constant_values, parse, resolve, step_limit
@@ -118,9 +119,8 @@ class _Outcome:
 
     def complement(self, computed_as: str) -> "_Outcome":
         pbvi = None if self.pbvi_value is None else 1.0 - self.pbvi_value
-        notes = tuple(n.negated if isinstance(n, DualNote) else n for n in self.notes)
         return dataclasses.replace(self, bracket=self.bracket.complement(), quantity=_FLIP[self.quantity],
-                                   pbvi_value=pbvi, notes=notes,
+                                   pbvi_value=pbvi, notes=for_negation(self.notes),
                                    details={**complement_details(dict(self.details)), "computed_as": computed_as})
 
 

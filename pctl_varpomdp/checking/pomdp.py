@@ -64,6 +64,7 @@ import numpy as np
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
+from pctl_varpomdp.checking.notes import DualNote
 from pctl_varpomdp.checking.observable import rounded_steps, state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
@@ -78,21 +79,6 @@ ANY_HORIZON_ITERATIONS = 10_000  # interval-iteration sweeps behind a long horiz
 
 
 # ------------------------------------------------------------------ records
-class DualNote(str):
-    """A note about an until's bracket that has a wording of its own for the negated path formula
-    (G, W, R: the checker reports 1 minus the until's bracket and then shows ``negated``)."""
-
-    negated: str
-
-    def __new__(cls, text: str, negated: str) -> "DualNote":
-        note = super().__new__(cls, text)
-        note.negated = negated
-        return note
-
-    def __getnewargs__(self) -> tuple[str, str]:     # pickles (a worker's result) keep both wordings
-        return str(self), self.negated
-
-
 @dataclass(frozen=True)
 class Relaxation:
     """Fully observable bound at b0 (upper for max, lower for min): ``value`` the tighter of MDP and QMDP."""
@@ -497,5 +483,5 @@ def complement_details(d: dict) -> dict:
     return out
 
 
-__all__ = ["bound_until_pomdp", "DualNote", "PomdpBounds", "Relaxation", "BlindSide", "StatisticalSide", "combine",
+__all__ = ["bound_until_pomdp", "PomdpBounds", "Relaxation", "BlindSide", "StatisticalSide", "combine",
            "relaxation_side", "blind_side", "statistical_side", "details", "complement_details"]
