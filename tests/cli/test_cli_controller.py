@@ -34,7 +34,7 @@ def test_synthesize_prints_the_checkers_bracket_and_the_certificate(paper_contro
 def test_check_with_the_controller_reports_its_value(run_cli, paper_controller, tmp_path):
     path, _ = paper_controller
     out = run_cli("check", PAPER, 'P=? [ true U<=4 "Fail" ]; P>=0.5 [ F<=4 "Fail" ]', "--controller", path, "--json",
-               "--episodes", 2000, cwd=tmp_path)
+                  "--episodes", 2000, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     props = json.loads(out.stdout)["properties"]
     assert [p["quantity"] for p in props] == ["controller", "controller"]
@@ -75,10 +75,10 @@ def test_run_replays_a_shipped_driving_demonstration(run_cli, tmp_path):
     truth = tmp_path / "truth.json"
     save_model(model, truth)
     out = run_cli("synthesize", truth, 'Pmin=? [ F<=10 "off_lane" ]', "--out", tmp_path / "d.json", "--episodes", 500,
-               cwd=tmp_path)
+                  cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     out = run_cli("run", tmp_path / "d.json", ROOT / "specs" / "driving" / "demo_01.csv", "--action-column", "action",
-               "--out", tmp_path / "s.json", cwd=tmp_path)
+                  "--out", tmp_path / "s.json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     steps = json.loads((tmp_path / "s.json").read_text())["steps"]
     assert len(steps) == 10
@@ -143,25 +143,25 @@ def test_check_with_a_controller_starts_from_the_stated_initial_belief(run_cli, 
     out = run_cli("synthesize", MAZE, 'Pmax=? [ F<=5 "goal" ]', "--out", tmp_path / "c4.json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     out = run_cli("check", MAZE, 'P=? [ F<=5 "goal" ]', "--controller", tmp_path / "c4.json", "--initial", "14",
-               "--json", cwd=tmp_path)
+                  "--json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     prop = json.loads(out.stdout)["properties"][0]
     assert prop["upper"] == 1.0 and prop["lower"] > 1 - 1e-9
     assert prop["details"]["initial"] == {"kind": "stated", "b0": {"14": 1.0}}
     out = run_cli("check", MAZE, 'P=? [ F<=5 "goal" ]; P=? [ F<=3 "goal" ]', "--controller", tmp_path / "c4.json",
-               "--initial", "robust", cwd=tmp_path)
+                  "--initial", "robust", cwd=tmp_path)
     assert out.returncode == 2, (out.stdout, out.stderr)
     assert out.stderr.count("needs the first-mode counts") == 1 and "Traceback" not in out.stderr
     doc = json.loads(PAPER.read_text())
     doc["metadata"] = {"initial_counts": [4, 1, 0]}
     (tmp_path / "counted.json").write_text(json.dumps(doc))
     out = run_cli("synthesize", tmp_path / "counted.json", 'Pmax=? [ F<=3 "Fail" ]', "--out", tmp_path / "v.json",
-               "--episodes", 300, cwd=tmp_path)
+                  "--episodes", 300, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     runs = {}
     for initial in ("robust", "s0", "s1"):
         out = run_cli("check", tmp_path / "counted.json", 'P=? [ F<=3 "Fail" ]', "--controller", tmp_path / "v.json",
-                   "--initial", initial, "--json", "--episodes", 300, cwd=tmp_path)
+                      "--initial", initial, "--json", "--episodes", 300, cwd=tmp_path)
         assert out.returncode == 0, out.stderr
         runs[initial] = json.loads(out.stdout)["properties"][0]
     robust = runs["robust"]

@@ -28,7 +28,7 @@ def learned(run_cli, tmp_path_factory):
                                       for p, s in zip(DATA, truth["series"])]}
     (tmp / "seg.json").write_text(json.dumps(seg))
     proc = run_cli("learn", *DATA, "--order", "1", "--action-column", "action", "--given-segmentation", "seg.json",
-                "--out", "model.json", "--quiet", cwd=tmp)
+                   "--out", "model.json", "--quiet", cwd=tmp)
     assert proc.returncode == 0, proc.stderr
     return tmp
 
@@ -48,7 +48,7 @@ def _raw(path):
 
 def test_label_renames_and_labels_without_changing_a_number(run_cli, learned):
     proc = run_cli("label", "model.json", "--mode", "m3=right", "--mode", "2=off", "--label", "danger=off,m1",
-                "--label", "off_lane=off", "--out", "named.json", cwd=learned)
+                   "--label", "off_lane=off", "--out", "named.json", cwd=learned)
     assert proc.returncode == 0, proc.stderr
     before, after = load_model(learned / "model.json"), load_model(learned / "named.json")
     assert after.states == ("m0", "m1", "off", "right")
@@ -69,7 +69,7 @@ def test_label_renames_and_labels_without_changing_a_number(run_cli, learned):
     # segmentation files keep integer ids: the renamed model segments exactly as the original
     for name in ("model", "named"):
         assert run_cli("segment", f"{name}.json", DATA[0], "--action-column", "action", "--out", f"{name}-seg.json",
-                    "--quiet", cwd=learned).returncode == 0
+                       "--quiet", cwd=learned).returncode == 0
     assert (learned / "model-seg.json").read_text() == (learned / "named-seg.json").read_text()
 
 
@@ -115,7 +115,7 @@ def test_update_adds_the_counts_of_new_series(run_cli, learned):
 def test_segment_truth_from_a_file_and_from_a_column_agree(run_cli, learned):
     truth = json.loads((DRIVING / "truth.json").read_text())
     proc = run_cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--truth",
-                str(DRIVING / "truth.json").replace("truth.json", "two.json"), "--out", "s.json", cwd=learned)
+                   str(DRIVING / "truth.json").replace("truth.json", "two.json"), "--out", "s.json", cwd=learned)
     assert proc.returncode == 2 and "no such file" in proc.stderr
     (learned / "two.json").write_text(json.dumps({**truth, "series": truth["series"][:2]}))
     with_column = []
@@ -126,9 +126,9 @@ def test_segment_truth_from_a_file_and_from_a_column_agree(run_cli, learned):
         (learned / f"annotated{i}.csv").write_text("\n".join(rows) + "\n")
         with_column.append(f"annotated{i}.csv")
     by_file = run_cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--truth", "two.json",
-                   "--out", "by-file.json", cwd=learned)
+                      "--out", "by-file.json", cwd=learned)
     by_column = run_cli("segment", "model.json", *with_column, "--action-column", "action", "--truth", "behaviour",
-                     "--out", "by-column.json", cwd=learned)
+                        "--out", "by-column.json", cwd=learned)
     assert by_file.returncode == 0 and by_column.returncode == 0, by_file.stderr + by_column.stderr
     a = json.loads((learned / "by-file.json").read_text())["truth"]
     b = json.loads((learned / "by-column.json").read_text())["truth"]
@@ -136,14 +136,14 @@ def test_segment_truth_from_a_file_and_from_a_column_agree(run_cli, learned):
     assert a["matching"]["m3"] == "off_lane"        # the learner's m3 is the simulator's off-lane mode
     assert [s["rows"] for s in a["series"]] == [399, 399] and "Hamming distance" in by_file.stdout
     bad = run_cli("segment", "model.json", *DATA[:1], "--action-column", "action", "--truth", "nope", "--out",
-               "x.json", cwd=learned)
+                  "x.json", cwd=learned)
     assert bad.returncode == 2 and "no column named 'nope'" in bad.stderr
 
 
 def test_segment_plot(run_cli, learned):
     pytest.importorskip("matplotlib")
     proc = run_cli("segment", "model.json", *DATA[:2], "--action-column", "action", "--plot", "seg.png",
-                "--out", "s.json", "--quiet", cwd=learned)
+                   "--out", "s.json", "--quiet", cwd=learned)
     assert proc.returncode == 0, proc.stderr
     assert (learned / "seg.png").read_bytes()[:4] == b"\x89PNG"
 
@@ -175,6 +175,6 @@ def test_an_option_given_twice_for_the_same_name_is_refused(run_cli, tmp_path, o
 
 def test_segment_truth_naming_an_observed_channel_says_so(run_cli, learned):
     proc = run_cli("segment", "model.json", DATA[0], "--action-column", "action", "--truth", "lh_x",
-                "--out", "channel-as-truth.json", cwd=learned)
+                   "--out", "channel-as-truth.json", cwd=learned)
     assert proc.returncode == 2 and "one of the channels the model observes" in proc.stderr, proc.stderr
     assert "no channel" not in proc.stderr and not (learned / "channel-as-truth.json").exists()
