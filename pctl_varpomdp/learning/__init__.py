@@ -13,6 +13,8 @@ from pctl_varpomdp._lazy import lazy_exports
 
 _EXPORTS = {
     "BpArHmm": "pctl_varpomdp.learning.bparhmm",
+    "LearnOptions": "pctl_varpomdp.learning.options",
+    "SamplerOptions": "pctl_varpomdp.learning.options",
     "learn": "pctl_varpomdp.learning.pipeline",
     "learn_model": "pctl_varpomdp.learning.pipeline",
     "hamming_distance": "pctl_varpomdp.learning.metrics",
