@@ -9,6 +9,7 @@ them: every model is a frozen value).  ``run_cli(*args)`` runs
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -134,7 +135,8 @@ def permuted():
 
 class _Cli:
     """The CLI as a user starts it, in a fresh interpreter: ``run_cli(*args)`` runs it to the end,
-    ``run_cli.start(*args)`` starts it for tests that signal it.  ``env`` adds variables to this
+    ``run_cli.start(*args)`` starts it for tests that signal it, ``run_cli.each(argvs)`` runs many
+    argument lists in one interpreter.  ``env`` adds variables to this
     process's environment; ``without=("stormpy",)`` runs it as if those modules were not installed.
     The one place tests start the CLI (tests/test_layout.py checks it)."""
 
@@ -160,6 +162,15 @@ class _Cli:
         assert "Traceback" not in proc.stderr, proc.stderr
         return proc
 
+    def each(self, argvs: list[list[str]], *, timeout: float = 300) -> list[tuple[int | str, str]]:
+        """(exit status, stderr) of every argument list, run in turn by ONE interpreter through the
+        entry point (an interpreter per list would cost seconds each); an escaped exception's status
+        is "traceback" (its traceback is in that stderr, not this process's)."""
+        proc = subprocess.run([sys.executable, "-c", _EACH], input=json.dumps([list(map(str, a)) for a in argvs]),
+                              capture_output=True, text=True, timeout=timeout)
+        assert proc.returncode == 0, proc.stderr
+        return [(code, err) for code, err in json.loads(proc.stdout)]
+
     def start(self, *args, cwd=None, env: dict[str, str] | None = None) -> subprocess.Popen:
         """A running CLI (text pipes for stdout and stderr) in its own process group, so
         ``os.killpg(proc.pid, SIGINT)`` is a Ctrl-C at a terminal.  SIGINT is reset to its default
@@ -170,6 +181,27 @@ class _Cli:
                                 preexec_fn=_default_sigint)
 
 
+# argument lists (JSON on stdin) through the real entry point, one after another in one interpreter:
+# [exit status ("traceback" if one escaped), stderr] per list, as JSON on stdout
+_EACH = r"""
+import contextlib, io, json, sys, traceback
+from pctl_varpomdp.cli import main
+out = []
+for argv in json.loads(sys.stdin.read()):
+    err, std = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 2
+        except BaseException:
+            code = "traceback"
+            traceback.print_exc(file=err)
+    out.append([code, err.getvalue()])
+print(json.dumps(out))
+"""
+
+
 def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
@@ -177,5 +209,6 @@ def _default_sigint() -> None:
 @pytest.fixture(scope="session")
 def run_cli() -> _Cli:
     """``run_cli(*args, cwd=None, timeout=300, input=None, env=None, without=())`` -> ``CompletedProcess``;
-    ``run_cli.start(*args, cwd=None, env=None)`` -> ``subprocess.Popen``."""
+    ``run_cli.start(*args, cwd=None, env=None)`` -> ``subprocess.Popen``; ``run_cli.each([argv, ...])``
+    -> ``[(status, stderr), ...]`` from one interpreter."""
     return _Cli()

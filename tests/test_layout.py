@@ -17,8 +17,6 @@ TESTS = Path(__file__).resolve().parent
 
 # test module -> why it starts a process itself (none of them starts the CLI; run_cli does that)
 STARTS_A_PROCESS = {
-    "cli/test_cli_fuzz.py": "one interpreter calls the entry point for every bad-argument case in turn "
-                            "(an interpreter per case would cost minutes); its few real processes use run_cli",
     "cli/test_cli_startup.py": "counts the modules a fresh interpreter has imported after parse and --help",
     "cli/test_cli_wheel.py": "builds the wheel, installs it into a virtual environment and runs its console script",
     "controller/test_runtime.py": "the modules a fresh interpreter has imported after importing the runtime",

@@ -1,15 +1,13 @@
 """CLI robustness: bad arguments, paths and option values exit 2 with one clear message, never a traceback.
 
-Most cases run in ONE subprocess that calls the real entry point
-``pctl_varpomdp.cli.main`` per argument list (starting a Python per case
-would cost seconds); a few run as separate processes through ``run_cli``.
+Most cases run in ONE interpreter that calls the real entry point
+``pctl_varpomdp.cli.main`` per argument list (``run_cli.each``: starting a
+Python per case would cost seconds); a few run as separate processes.
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,25 +15,6 @@ import pytest
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 MDP = SPECS / "operators" / "mdp.json"
 PROPS = 'Pmax=? [ F<=3 "goal" ]'
-
-DRIVER = r"""
-import contextlib, io, json, sys, traceback
-from pctl_varpomdp.cli import main
-out = []
-for argv in json.loads(sys.stdin.read()):
-    err, std = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
-        try:
-            code = main(argv)
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 2
-        except BaseException:
-            code = "traceback"
-            traceback.print_exc(file=err)
-    out.append([code, err.getvalue()])
-print(json.dumps(out))
-"""
-
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
@@ -124,12 +103,9 @@ def _cases(d):
     ]
 
 
-def test_bad_arguments_exit_2_with_one_message(files):
+def test_bad_arguments_exit_2_with_one_message(run_cli, files):
     cases = _cases(files)
-    proc = subprocess.run([sys.executable, "-c", DRIVER], input=json.dumps([c[0] for c in cases]),
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    results = json.loads(proc.stdout)
+    results = run_cli.each([c[0] for c in cases])
     failures = []
     for (argv, words), (code, err) in zip(cases, results):
         if code != 2 or "Traceback" in err or words not in err or "error" not in err:
