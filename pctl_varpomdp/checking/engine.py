@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from pctl_varpomdp.checking.bracket import Bracket
+from pctl_varpomdp.checking.notes import for_negation
 from pctl_varpomdp.errors import CheckError
 
 _COMPLEMENT = "complement"   # field metadata: value, details -> the value for 1 - p
@@ -76,11 +77,12 @@ class EngineResult:
     policy: Any = None
 
     def complement(self) -> "EngineResult":
-        """The result for ``1 - value``: bracket, planner value and details flipped."""
+        """The result for ``1 - value``: bracket, planner value and details flipped, notes in their
+        wording for the negated formula (:mod:`.notes`)."""
         return dataclasses.replace(
             self, bracket=self.bracket.complement(),
             pbvi_value=None if self.pbvi_value is None else 1.0 - self.pbvi_value,
-            details=None if self.details is None else self.details.complement())
+            details=None if self.details is None else self.details.complement(), notes=for_negation(self.notes))
 
 
 @dataclass(frozen=True)
