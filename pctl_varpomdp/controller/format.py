@@ -38,8 +38,10 @@ ROW_TOLERANCE = 1e-9
 SPARSE_DENSITY = 0.25   # arrays with fewer nonzero entries are written as coordinates
 
 
-def _array_json(arr: np.ndarray):
+def _array_json(arr):
     """Nested lists, or ``{"shape", "index": [[i, j, ...]...], "value": [...]}`` for a sparse array."""
+    if isinstance(arr, SparseRows):
+        return arr.coordinates()
     nz = np.nonzero(arr)
     if arr.ndim < 2 or nz[0].size >= SPARSE_DENSITY * arr.size:
         return arr.tolist()
@@ -48,6 +50,68 @@ def _array_json(arr: np.ndarray):
 
 class ControllerError(PctlVarpomdpError):
     """A controller file that cannot be used, or a runtime call out of protocol."""
+
+
+@dataclass(frozen=True, eq=False)
+class SparseRows:
+    """(A, S, S) transitions held as one stacked CSR of (A*S, S) in numpy arrays (the runtime has no
+    scipy): row ``a*S + s`` is ``T[a, s, :]``.  ``np.asarray`` gives the dense array."""
+
+    shape: tuple
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+
+    @classmethod
+    def from_coordinates(cls, shape: tuple, index: np.ndarray, value: np.ndarray) -> "SparseRows":
+        """From (nnz, 3) coordinates ``(a, s, s')`` (duplicates summed, zeros dropped)."""
+        A, S, _ = shape
+        row, col = index[:, 0] * S + index[:, 1], index[:, 2]
+        key = row * S + col
+        uk, inv = np.unique(key, return_inverse=True)
+        val = np.bincount(inv.reshape(-1), weights=value, minlength=uk.size)
+        uk, val = uk[val != 0], val[val != 0]
+        indptr = np.concatenate(([0], np.cumsum(np.bincount(uk // S, minlength=A * S))))
+        return cls(tuple(shape), indptr, (uk % S).astype(np.int64), val)
+
+    @classmethod
+    def from_dense(cls, arr: np.ndarray) -> "SparseRows":
+        nz = np.nonzero(arr)
+        return cls.from_coordinates(arr.shape, np.stack(nz, axis=1), arr[nz])
+
+    def __array__(self, dtype=None, copy=None):
+        A, S, _ = self.shape
+        out = np.zeros((A * S, S))
+        out[np.repeat(np.arange(A * S), np.diff(self.indptr)), self.indices] = self.data
+        return out.reshape(self.shape) if dtype is None else out.reshape(self.shape).astype(dtype)
+
+    def coordinates(self) -> dict:
+        A, S, _ = self.shape
+        row = np.repeat(np.arange(A * S), np.diff(self.indptr))
+        index = np.stack([row // S, row % S, self.indices], axis=1)
+        return {"shape": list(self.shape), "index": index.tolist(), "value": self.data.tolist()}
+
+    def row_sums(self) -> np.ndarray:
+        """(A*S,) the sum of each stacked row."""
+        return np.bincount(np.repeat(np.arange(self.indptr.size - 1), np.diff(self.indptr)), weights=self.data,
+                           minlength=self.indptr.size - 1)
+
+    def predict(self, beliefs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """``b_n T[a_n]`` for beliefs (N, S) and actions (N,), one pass over each action's entries."""
+        S = self.shape[1]
+        out = np.zeros_like(beliefs)
+        for a in np.unique(actions).tolist():
+            rows = np.flatnonzero(actions == a)
+            lo, hi = self.indptr[a * S], self.indptr[(a + 1) * S]
+            src = np.repeat(np.arange(S), np.diff(self.indptr[a * S:(a + 1) * S + 1]))
+            cols, w = self.indices[lo:hi], self.data[lo:hi]
+            if rows.size == 1:
+                out[rows[0]] = np.bincount(cols, weights=beliefs[rows[0], src] * w, minlength=S)
+            else:
+                acc = np.zeros((rows.size, S))
+                np.add.at(acc, (slice(None), cols), beliefs[rows][:, src] * w)
+                out[rows] = acc
+        return out
 
 
 @dataclass(frozen=True)
@@ -111,7 +175,7 @@ class ControllerSpec:
     model_name: str
     model_sha256: str
     initial_belief: np.ndarray
-    transitions: np.ndarray | None = None
+    transitions: "np.ndarray | SparseRows | None" = None   # discrete: SparseRows
     decided: np.ndarray | None = None   # (S,) bool: the until's yes and no states (absorbing in the filter)
     lags: np.ndarray | None = None
     offsets: np.ndarray | None = None
@@ -226,8 +290,8 @@ class _Reader:
         arr.setflags(write=False)
         return arr
 
-    def _coordinates(self, raw: dict, name: str) -> np.ndarray:
-        """A sparse array ``{"shape", "index", "value"}`` made dense."""
+    def _sparse_parts(self, raw: dict, name: str) -> tuple[tuple, np.ndarray, np.ndarray]:
+        """``(shape, index (nnz, ndim), value (nnz,))`` of a sparse array ``{"shape", "index", "value"}``."""
         shape = tuple(int(d) for d in raw.get("shape", ()))
         index = np.array(raw.get("index", []), dtype=np.int64).reshape(-1, len(shape))
         value = np.array(raw.get("value", []), dtype=float)
@@ -235,9 +299,41 @@ class _Reader:
             raise self.fail(name, "a sparse array needs \"shape\", and as many \"index\" rows as \"value\"s")
         if index.size and (index.min() < 0 or (index >= np.array(shape)).any()):
             raise self.fail(name, f"an index lies outside the shape {shape}")
+        return shape, index, value
+
+    def _coordinates(self, raw: dict, name: str) -> np.ndarray:
+        """A sparse array ``{"shape", "index", "value"}`` made dense."""
+        shape, index, value = self._sparse_parts(raw, name)
         arr = np.zeros(shape)
         arr[tuple(index.T)] = value
         return arr
+
+    def rows(self, obj: dict, key: str, shape: tuple, path: str = "") -> SparseRows:
+        """(A, S, S) transitions as :class:`SparseRows` (from coordinates without a dense copy, or from
+        nested lists), every row a distribution."""
+        name = f"{path}{key}"
+        raw = self.get(obj, key, (list, dict), path)
+        if isinstance(raw, dict):
+            try:
+                got, index, value = self._sparse_parts(raw, name)
+            except (TypeError, ValueError):
+                raise self.fail(name, "not a sparse array of numbers") from None
+            if got != shape:
+                raise self.fail(name, f"shape {got}, expected {shape}")
+            if not np.all(np.isfinite(value)):
+                raise self.fail(name, "holds a non-finite number")
+            if (value < 0).any():
+                raise self.fail(name, "a negative entry")
+            rows = SparseRows.from_coordinates(shape, index, value)
+        else:
+            rows = SparseRows.from_dense(self.array(obj, key, shape, path))
+        sums = rows.row_sums()
+        bad = np.flatnonzero(np.abs(sums - 1.0) > ROW_TOLERANCE)
+        if bad.size or (rows.data < 0).any():
+            row = int(bad[0]) if bad.size else 0
+            raise self.fail(name, f"row {row} is not a probability distribution (negative entries or sum "
+                                  f"{sums[row]:.12g} != 1)")
+        return rows
 
     def stochastic(self, arr: np.ndarray, name: str) -> None:
         sums = arr.reshape(-1, arr.shape[-1]).sum(axis=1)
@@ -354,8 +450,11 @@ def _filter(reader: _Reader, doc: dict, kind: str, S: int, A: int) -> dict:
     reader.stochastic(out["initial_belief"][None, :], p + "initial_belief")
     if kind == "observable":
         return out
-    out["transitions"] = reader.array(filt, "transitions", (A, S, S), p, sparse=True)
-    reader.stochastic(out["transitions"], p + "transitions")
+    if kind == "discrete":      # held sparse: Storm's models have thousands of states
+        out["transitions"] = reader.rows(filt, "transitions", (A, S, S), p)
+    else:
+        out["transitions"] = reader.array(filt, "transitions", (A, S, S), p, sparse=True)
+        reader.stochastic(out["transitions"], p + "transitions")
     out["decided"] = reader.array(filt, "decided", (S,), p, dtype=bool)
     if kind == "var":
         offsets = reader.array(filt, "offsets", (S, None), p)
@@ -455,5 +554,5 @@ def read_controller(path) -> ControllerSpec:
     return spec_from_json(doc, str(path))
 
 
-__all__ = ["FORMAT", "VERSION", "ControllerError", "Certificate", "ControllerSpec", "spec_from_json",
+__all__ = ["FORMAT", "VERSION", "ControllerError", "Certificate", "ControllerSpec", "SparseRows", "spec_from_json",
            "read_controller"]

@@ -25,12 +25,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from pctl_varpomdp.controller.format import ControllerError, ControllerSpec, read_controller
+from pctl_varpomdp.controller.format import ControllerError, ControllerSpec, SparseRows, read_controller
 
 
 # ------------------------------------------------------------------ batched filters
-def predict(beliefs: np.ndarray, T: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """``b_n T[a_n]`` for beliefs (N, S) and actions (N,): one GEMM per action used (never (N, S, S))."""
+def predict(beliefs: np.ndarray, T, actions: np.ndarray) -> np.ndarray:
+    """``b_n T[a_n]`` for beliefs (N, S) and actions (N,): one GEMM per action used (never (N, S, S));
+    ``T`` (A, S, S) dense or :class:`~.format.SparseRows`."""
+    if isinstance(T, SparseRows):
+        return T.predict(beliefs, np.asarray(actions))
     if beliefs.shape[0] == 1:
         return beliefs @ T[int(actions[0])]
     out = np.empty_like(beliefs)
@@ -82,7 +85,8 @@ class DiscreteFilter:
     """Exact belief filter of a discrete observation function ``O[s', z]``; beliefs (N, S)."""
 
     def __init__(self, spec: ControllerSpec):
-        self.T = np.ascontiguousarray(spec.transitions)
+        self.T = spec.transitions if isinstance(spec.transitions, SparseRows) else \
+            SparseRows.from_dense(np.asarray(spec.transitions, float))
         self.O = np.ascontiguousarray(spec.observation_matrix)
         self.disabled = (~spec.enabled).astype(float)               # (S, A)
         # (Z, A) actions enabled in every state that can show z: the world's true state is one of them,
@@ -292,7 +296,7 @@ class Controller:
             z = self._index(observation, self._obs_index, "observation", "observe")
             self._node = int(self._fsc.move(np.array([self._node]), np.array([z]))[0])
             self._seen = z
-            self._belief = self._fsc_belief(self._belief @ self._filter.T[self._pending], z)
+            self._belief = self._fsc_belief(predict(self._belief, self._filter.T, a), z)
         elif self.kind == "var" and self.decided:
             self._vector(observation, (self._filter.dim,), "observe")   # refused if malformed, else news-free
         elif self.kind == "discrete" and self.decided:
@@ -302,7 +306,7 @@ class Controller:
             o = self._vector(observation, (f.dim,), "observe")[None]
             self._belief, self._history = f.update(self._belief, a, o, self._history)
         elif self.kind == "discrete":
-            pred = self._belief @ self._filter.T[self._pending]
+            pred = predict(self._belief, self._filter.T, a)
             self._belief = self._conditioned(pred, observation, "observe", decided=self._decided_mask)
             self._seen = self._index(observation, self._obs_index, "observation", "observe")
         else:

@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from pctl_varpomdp.checking import belief as bf, mdp, observable, pomdp, structure
 from pctl_varpomdp.checking.bracket import Bracket
@@ -33,7 +34,7 @@ from pctl_varpomdp.checking.discrete_pomdp import search_until_discrete
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.controller import evaluation, fsc
 from pctl_varpomdp.controller.evaluation import model_sha256
-from pctl_varpomdp.controller.format import ControllerError, ControllerSpec
+from pctl_varpomdp.controller.format import ControllerError, ControllerSpec, SparseRows
 from pctl_varpomdp.errors import CheckError
 from pctl_varpomdp.model.io import validate_model
 from pctl_varpomdp.serialise import json_safe, write_text
@@ -63,7 +64,7 @@ class _Found:
     vector_actions: tuple[np.ndarray, ...] = ()
     select: str = "max"
     table: np.ndarray | None = None
-    filter_transitions: np.ndarray | None = None
+    filter_transitions: np.ndarray | SparseRows | None = None   # discrete: sparse
     decided: np.ndarray | None = None   # the filter's absorbing (yes and no) states
     statistics: dict | None = None      # the checker's own simulation of this policy (VAR PBVI)
     fsc: fsc.Fsc | None = None          # discrete: the finite-state controller
@@ -128,15 +129,25 @@ def _discrete(model, part, horizon, maximize, options) -> _Found:
                          "state): there is no controller to synthesise")
     deadline = time.monotonic() + max(1.0, EXTRACT_SHARE * options.time_limit)
     machine, _ = fsc.build(found.explored(), model, deadline)
-    trans = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
-    # disabled pairs: a self-loop, so that every row of the filter is a distribution (the runtime never
-    # plays them); Storm's rounded rows (0.07692307692 for 1/13) are normalised
-    a_idx, s_idx = np.nonzero(~np.asarray(model.enabled, bool).T & ~(part.yes | part.no)[None, :])
-    trans[a_idx, s_idx, :] = 0.0
-    trans[a_idx, s_idx, s_idx] = 1.0
-    trans /= trans.sum(axis=2, keepdims=True)
     return _Found(out.bracket, "discrete-pomdp-bounds", 0 if horizon is None else int(horizon), "fsc",
-                  fsc=machine, filter_transitions=trans, decided=part.yes | part.no, notes=out.notes)
+                  fsc=machine, filter_transitions=_filter_rows(model, part.yes | part.no),
+                  decided=part.yes | part.no, notes=out.notes)
+
+
+def _filter_rows(model, decided: np.ndarray) -> SparseRows:
+    """The discrete filter's transitions, sparse: decided states absorbing, a disabled pair a self-loop
+    (so that every row is a distribution; the runtime never plays them), Storm's rounded rows
+    (0.07692307692 for 1/13) normalised."""
+    S, A = model.num_states, model.num_actions
+    P = structure.stacked(model, "point").tocoo()
+    loop = np.tile(decided, A) | ~np.asarray(model.enabled, bool).T.ravel()     # stacked row a*S + s
+    keep = ~loop[P.row] & (P.data > 0)
+    loops = np.flatnonzero(loop)
+    M = sp.csr_array((np.concatenate([P.data[keep], np.ones(loops.size)]),
+                      (np.concatenate([P.row[keep], loops]), np.concatenate([P.col[keep], loops % S]))),
+                     shape=(A * S, S))
+    M = sp.csr_array(sp.diags_array(1.0 / M.sum(axis=1)) @ M)
+    return SparseRows((A, S, S), M.indptr.astype(np.int64), M.indices.astype(np.int64), M.data)
 
 
 def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
@@ -233,7 +244,8 @@ def _spec(model, prop_text: str, maximize: bool, found: _Found) -> ControllerSpe
         memoryless = found.table.ndim == 1
         return ControllerSpec(kind="observable", table=None if memoryless else found.table,
                               memoryless=found.table if memoryless else None, **common)
-    policy = dict(transitions=np.asarray(found.filter_transitions, float), decided=np.asarray(found.decided, bool),
+    trans = found.filter_transitions
+    policy = dict(transitions=trans if isinstance(trans, SparseRows) else np.asarray(trans, float), decided=np.asarray(found.decided, bool),
                   select=found.select,
                   alphas=tuple(np.asarray(a, float) for a in found.alphas),
                   vector_actions=tuple(np.asarray(v, np.int64) for v in found.vector_actions))
