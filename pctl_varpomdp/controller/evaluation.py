@@ -423,7 +423,8 @@ def _fsc_values(spec: ControllerSpec, model, part: Partition, steps: int | None,
     undecided = float(d[:n].sum())
     yes, lost = float(d[yes_node]), float(d[lost_node])
     truncated = done < int(steps) and undecided > DECIDED_MASS
-    hi = yes + lost + (undecided if (open_ended or truncated) else 0.0)
+    # mass still undecided when the recursion stops (before the steps: at most DECIDED_MASS or the cap)
+    hi = yes + lost + (undecided if (open_ended or done < int(steps)) else 0.0)
     err = rounding_error(done + 2, int(np.diff(M.indptr).max(initial=1)) + 2)
     lo, hi = outward(yes, min(1.0, hi), err)
     how = "exact forward recursion on the product of the finite-state controller and the model"
