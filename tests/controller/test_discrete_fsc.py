@@ -95,3 +95,15 @@ def test_runtime_rate_lies_in_the_certificate(prop, steps):
     # at confidence 1 - 2 delta the rate's two-sided Clopper-Pearson interval meets the certificate
     assert clopper_pearson_lower(wins, n, delta) <= cert.upper
     assert clopper_pearson_upper(wins, n, delta) >= cert.lower
+
+
+def test_a_huge_step_bound_is_the_unbounded_value_up_to_the_mass_still_undecided():
+    """`U<=10^9` of an FSC without a horizon: the forward recursion stops once at most 1e-15 is undecided,
+    and that mass counts on the upper side, so the bracket holds the unbounded certificate."""
+    model = load_model(MAZE)
+    spec = synthesize(model, 'Pmax=? [ !"bad" U "goal" ]', time_limit=3).spec
+    res = check_controller(model, spec, 'P=? [ !"bad" U<=1000000000 "goal" ]')
+    cert = spec.certificate
+    assert res.details["certificate"]["exact"] and "forward recursion" in res.method
+    assert res.lower <= cert.upper + 1e-12 and cert.lower - 1e-9 <= res.lower
+    assert res.upper >= cert.lower - 1e-12 and res.upper - res.lower < 1e-9
