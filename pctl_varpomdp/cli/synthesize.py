@@ -18,7 +18,7 @@ def add_arguments(parser) -> None:
     opts.add_argument("--confidence", type=float, metavar="C", help="confidence 1 - delta (default 0.99)")
     opts.add_argument("--episodes", type=int, metavar="N", help="Monte Carlo episodes (default 10000)")
     opts.add_argument("--unbounded-horizon", dest="unbounded_horizon", type=int, metavar="K",
-                      help="horizon of the controller of an unbounded U")
+                      help="horizon of a VAR controller of an unbounded U (discrete ones have none)")
     opts.add_argument("--belief-points", dest="belief_points", type=int, metavar="M", help="PBVI points per stage")
     opts.add_argument("--samples", type=int, metavar="L", help="observation samples per state for PBVI")
     opts.add_argument("--time-limit", dest="time_limit", type=float, metavar="SEC",
