@@ -164,6 +164,9 @@ def require_compatible(spec: ControllerSpec, model) -> None:
                               f"controller's {spec.offsets.shape[1]}")
     if kind == "discrete" and tuple(model.observations.names) != spec.observation_names:
         raise ControllerError("the model's observation names differ from the controller's")
+    if kind == "discrete" and model.is_interval:
+        raise CheckError("interval models with discrete observations are not supported (the checker does not "
+                         "check them either); certify on the point model (pctl_varpomdp.model.point_model)")
 
 
 # ------------------------------------------------------------------ exact values

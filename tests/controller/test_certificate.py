@@ -405,3 +405,16 @@ def test_a_version_1_alpha_controller_of_a_discrete_model_is_still_certified_exa
     value = _brute_force(model, Controller(v1), part.yes, part.no, 3, "discrete")
     assert res.details["certificate"]["exact"] and "belief nodes" in res.method
     assert res.lower - 1e-12 <= value <= res.upper + 1e-12
+
+
+def test_a_discrete_controller_is_not_certified_on_an_interval_model():
+    """Its product would be the point model's only: refused with one message, as the checker refuses."""
+    from pctl_varpomdp.errors import CheckError
+
+    model = load_model(MAZE)
+    spec = synthesize(model, 'Pmax=? [ F<=3 "goal" ]').spec
+    lo = tuple(sp.csr_array(m * 0.9) for m in model.transitions)
+    hi = tuple(sp.csr_array(np.minimum(m.toarray() * 1.1, 1.0)) for m in model.transitions)
+    interval = replace(model, transitions_lower=lo, transitions_upper=hi)
+    with pytest.raises(CheckError, match="interval models with discrete observations"):
+        check_controller(interval, spec, 'P=? [ F<=3 "goal" ]')
