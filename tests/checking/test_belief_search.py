@@ -259,3 +259,43 @@ def test_pmin_seeded_with_a_plan_that_surely_avoids():
     assert r.lower <= 0.0 <= r.upper <= 1e-9
     res = check(model, 'Pmax=? [ G !"goal" ]', time_limit=1.0)
     assert res.lower >= 1.0 - 1e-9 and res.estimate == res.lower
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 10**6), d=st.integers(1, 7), M=st.sampled_from([1, 2, 3, 4, 8, 64]),
+       tiny=st.booleans())
+def test_exact_freudenthal_weights_rebuild_the_float_belief_exactly(seed, d, M, tiny):
+    """The grid MDP's weights: sum_j w_j g_j equals the float belief in exact arithmetic, up to the
+    rounding of each weight alone (the grid's end components are then those of the exact MDP)."""
+    from fractions import Fraction
+
+    rng = np.random.default_rng(seed)
+    p = rng.dirichlet(np.ones(d) * 0.5)
+    if tiny:
+        p[0] *= 1e-13                                    # an entry far below the others' rounding
+    p = p[p > 0]
+    counts, w = grid.freudenthal_exact(p, M)
+    assert (counts >= 0).all() and (counts.sum(1) == M).all() and (w > 0).all()
+    for i in range(p.size):
+        rebuilt = sum(Fraction(float(x)) * int(c) for x, c in zip(w, counts[:, i])) / M
+        assert abs(rebuilt - Fraction(float(p[i]))) <= Fraction(float(p[i])) * Fraction(2, 2**53) * counts.shape[0]
+
+
+@pytest.mark.parametrize("path, left, resolution, storm_grid, storm_lower", [
+    # Storm 2.0's discretisation and unfolding (tests/checking/storm_pomdp/reference.json,
+    # benchmarks/storm_pomdp_suite.json)
+    (Path(__file__).parent / "storm_pomdp" / "maze_concise.drn", "bad", 8, 0.9148833536910352, 0.9148524518154099),
+    (MODELS / "refuel06.drn", "notbad", 2, 0.7843000133720165, 0.67219),
+])
+def test_grid_closes_belief_loops_as_storm_discretisation(path, left, resolution, storm_grid, storm_lower):
+    """Both models have belief loops; the grid falls on Storm's discretisation bound instead of
+    staying at 1 (refuel06 did when rounding leaks of 1e-16 broke the grid's end components)."""
+    model = load_model(path)
+    keep = model.labels[left] if left == "notbad" else ~model.labels[left]
+    part = until_partition(model, keep, model.labels["goal"], None, maximize=True)
+    s = search.BeliefSearch(model, part, None, search.Budget(time_limit=10.0), True)
+    g = grid.GridUpper(s.m, s.corner, resolution)
+    g.build(float("inf"), 10**5)
+    assert g.complete
+    assert g.root == pytest.approx(storm_grid, abs=1e-7)
+    assert g.root >= storm_lower

@@ -9,10 +9,16 @@ vertices with weights ``p_z lambda_j`` -- therefore has a least fixpoint above t
 grid belief (the n-step values satisfy the same inequality, take the limit).  This is the
 "discretisation" half of Storm's belief exploration (Bork, Junges, Katoen, Quatmann, ATVA 2020).
 
-Floating point: the vertices rebuild ``b`` only up to rounding, ``b~``; the weights are scaled
-by ``phi = min_s b(s) / b~(s) <= 1`` and the remainder ``c . b - phi c . b~`` (corner values
-``c``) goes to the goal, as in :mod:`.search`, so no rounding of the triangulation enters the
-bound.  The grid MDP is solved by interval iteration with end-component deflation
+Floating point: the triangulation of a successor belief is computed in exact integer
+arithmetic on the binary values of its floats (:func:`freudenthal_exact`), so the float belief
+``b`` is exactly ``sum_j w_j g_j`` with the exact weights ``w_j`` (which also carry ``sum b``,
+1 only up to rounding; ``V`` is homogeneous of degree one in the unnormalised belief); the float
+weights are their correctly rounded values, positive exactly where the exact ones are.  The grid
+MDP therefore has the end components of the exact one, and the rounding of its weights is the
+rounding of any model row (the outward rounding of the bracket covers it).  An earlier version
+scaled the float rebuild by ``phi = min b / b~`` and sent the remainder to the goal: sound, but
+those leaks of 1e-16 broke every end component, and the grid bound stayed at 1 on refuel's
+belief loops.  The grid MDP is solved by interval iteration with end-component deflation
 (:func:`.search.solve_graph`); grid beliefs left unexpanded when the budget runs out end in
 the goal with their corner value ``c . g``.
 """
@@ -23,6 +29,7 @@ import time
 
 import numpy as np
 
+from pctl_varpomdp.checking.bracket import rounding_error
 from pctl_varpomdp.checking.discrete import search
 
 
@@ -51,6 +58,39 @@ def freudenthal(p: np.ndarray, M: int) -> tuple[np.ndarray, np.ndarray]:
     return counts[keep], weights[keep]
 
 
+def freudenthal_exact(p: np.ndarray, M: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`freudenthal` of the float vector ``p`` (d,) > 0 in exact arithmetic: ``counts``
+    (n, d) as there and ``weights`` (n,) > 0, the correctly rounded values of exact weights ``w``
+    with ``sum_j w_j counts_j / M == p`` exactly (``sum w == sum p``, which is 1 only up to
+    rounding).  Each float is an integer times a power of two, so the suffix sums, their
+    fractional parts at resolution ``M`` and the weights (differences of sorted fractional parts)
+    are integers over one common denominator."""
+    d = p.size
+    mant, expo = np.frexp(p)
+    low = int(expo.min()) - 53
+    n = [int(mi) << int(e - 53 - low) for mi, e in zip(np.ldexp(mant, 53).astype(np.int64).tolist(), expo.tolist())]
+    den = 1 << -low                     # p_i = n_i / den (p <= 1: low <= -52)
+    if d == 1:
+        return np.array([[M]], np.int64), np.array([n[0] / den])
+    suffix = np.cumsum(np.array(n[::-1], dtype=object))[::-1]
+    total = int(suffix[0])
+    X = [M * int(x) for x in suffix]    # M x (suffix sums), over the denominator total
+    v = np.array([x // total for x in X], np.int64)
+    frac = [x - int(vi) * total for x, vi in zip(X, v.tolist())]
+    order = 1 + np.array(sorted(range(d - 1), key=lambda i: -frac[1 + i]), np.int64)
+    df = [frac[i] for i in order.tolist()]
+    nums = [total - df[0]] + [a - b for a, b in zip(df[:-1], df[1:])] + [df[-1]]
+    # w_j = (nums_j / total) (total / den): the belief's sum folded in
+    weights = np.array([x / den for x in nums])
+    steps = np.zeros((d, d), np.int64)
+    steps[:, order] = np.arange(d)[:, None] > np.arange(d - 1)[None, :]
+    U = v[None, :] + steps
+    counts = U - np.concatenate([U[:, 1:], np.zeros((d, 1), np.int64)], axis=1)
+    keep = np.array(nums, dtype=object) > 0
+    # a positive exact weight below the smallest subnormal would round to 0 and drop an edge
+    return counts[keep], np.maximum(weights[keep], np.nextafter(0.0, 1.0))
+
+
 class GridUpper:
     """The grid MDP of resolution ``M`` explored from the initial belief within a deadline."""
 
@@ -60,6 +100,7 @@ class GridUpper:
         self.idx: list[np.ndarray] = []
         self.p: list[np.ndarray] = []
         self.value = np.zeros(0)
+        self.iterations, self.row_length = 0, 2      # of the solve (for the rounding bound)
         self.complete = False
         self.nodes = 0
 
@@ -74,19 +115,11 @@ class GridUpper:
             self.p.append(cnt / self.M)
         return n
 
-    def vertices(self, idx: np.ndarray, p: np.ndarray, create: bool):
-        """(nodes, weights, kappa): the belief (idx, p) as ``phi``-scaled grid vertices plus the
-        remainder for the goal (see the module doc); nodes -1 are vertices not in the grid."""
-        counts, lam = freudenthal(p, self.M)
-        rebuilt = lam @ counts / self.M
-        pos = rebuilt > 0
-        phi, kappa = search.identify(p[pos], rebuilt[pos], self.corner[idx[pos]])
-        if create:
-            nodes = np.array([self._node(idx, row) for row in counts], np.int64)
-        else:
-            nodes = np.array([self.key.get(idx[row > 0].tobytes() + row[row > 0].tobytes(), -1)
-                              for row in counts], np.int64)
-        return nodes, lam * phi, kappa, counts
+    def vertices(self, idx: np.ndarray, p: np.ndarray):
+        """(nodes, weights): the belief (idx, p) as grid vertices (created when new) with their
+        exact weights (:func:`freudenthal_exact`)."""
+        counts, lam = freudenthal_exact(p, self.M)
+        return np.array([self._node(idx, row) for row in counts], np.int64), lam
 
     def build(self, deadline: float, max_nodes: int) -> None:
         """Explore and solve the grid MDP; node 0 is the initial belief before its observation."""
@@ -109,16 +142,14 @@ class GridUpper:
                 acts, r, miss, groups = m.successors(self.idx[n], self.p[n])
             base = len(src)
             for i, g in enumerate(groups):
-                extra = 0.0
                 for _, zidx, pz, b in g:
-                    nodes, w, kappa, _ = self.vertices(zidx, b, create=True)
+                    nodes, w = self.vertices(zidx, b)
                     e_pair.append(np.full(nodes.size, base + i))
                     e_dst.append(nodes)
                     e_w.append(pz * w)
-                    extra += pz * kappa
                 src.append(n)
                 act.append(int(acts[i]) if n else 0)
-                gain.append(float(r[i]) + extra)
+                gain.append(float(r[i]))
                 lost.append(float(miss[i]))
             n += 1
         N = len(self.idx)
@@ -134,14 +165,31 @@ class GridUpper:
         self.complete = complete
         self.nodes = N
         self.iterations = res.iterations
+        self.row_length = int(np.bincount(ep).max()) + 2 if ep.size else 2
+
+    def rounding(self) -> float:
+        """Bound on the floating-point error of the grid values (checking/bracket.py)."""
+        return rounding_error(min(self.iterations, 10 ** 7), self.row_length)
 
     @property
     def root(self) -> float:
         return float(self.value[0])
 
     def bound(self, idx: np.ndarray, p: np.ndarray) -> float:
-        """Upper bound at belief (idx, p) from the solved grid (corner values for missing vertices)."""
-        nodes, w, kappa, counts = self.vertices(idx, p, create=False)
-        vals = np.where(nodes >= 0, self.value[np.maximum(nodes, 0)],
-                        (counts / self.M) @ self.corner[idx])
-        return float(w @ vals + kappa)
+        """Upper bound at belief (idx, p) from the solved grid (corner values for missing vertices).
+        No end component runs through a search node's bound, so the faster float triangulation
+        serves: ``p = phi R + (1 - phi) r`` for the exact rebuild ``R = sum_j lam_j g_j`` with
+        ``phi = min p / R``, the remainder at the corner values ``c``; ``phi`` and ``kappa`` are
+        computed from the float rebuild and moved out by its rounding (``g``, a sum of d terms)."""
+        counts, lam = freudenthal(p, self.M)
+        rebuilt = lam @ counts / self.M
+        g = 2.0 * (idx.size + 4) * 2.0 ** -53
+        c = self.corner[idx]
+        with np.errstate(divide="ignore"):
+            ratio = np.where(rebuilt > 0, p / rebuilt, np.inf)       # R(s) = 0 constrains nothing
+        phi = min(1.0, float(ratio.min())) * (1.0 - g)
+        kappa = max(0.0, float(c @ p) * (1.0 + g) - phi * float(c @ rebuilt) * (1.0 - g))
+        nodes = np.array([self.key.get(idx[row > 0].tobytes() + row[row > 0].tobytes(), -1) for row in counts],
+                         np.int64)
+        vals = np.where(nodes >= 0, self.value[np.maximum(nodes, 0)], (counts / self.M) @ self.corner[idx])
+        return float(phi * (lam @ vals) + kappa)

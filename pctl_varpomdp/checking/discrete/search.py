@@ -52,7 +52,8 @@ from pctl_varpomdp.checking.partition import Partition, until_partition
 from pctl_varpomdp.model.sparse import gather_rows
 
 UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
-DECIMALS = 12                          # beliefs equal to this many decimals (same support) share a node
+DECIMALS = 12                          # unbounded: beliefs equal to this many decimals (same support) share a node
+MERGE_QUANTUM = 1e-12                  # bounded: beliefs rounding to the same multiples of this share a node
 SOLVE_SHARE = 0.08                     # of the time limit, kept for the final graph solve
 MEMORYLESS_SHARE = 0.15               # of the time limit, for improving the memoryless policy
 MAX_RESOLUTION = 64                    # finest grid tried
@@ -283,6 +284,7 @@ class BeliefSearch:
         self.dense = np.zeros(S)
         self.grid = None
         self.grid_resolution = 0
+        self.grid_error = 0.0                # rounding bound of the grid values used (0: none)
         # node storage
         self.key: dict = {}
         self.nidx: list[np.ndarray] = []
@@ -302,6 +304,7 @@ class BeliefSearch:
         self.e_pair, self.e_dst, self.e_w = _Grow(np.int64), _Grow(np.int64), _Grow(np.float64)
         self.buckets: dict[int, _Bucket] = {}
         self.bytes = 0
+        self.merge_gap = 0.0                 # the largest Lipschitz gap of a bounded merge (bounds its cost)
         self.iterations = 0
         self.solves = 0
         self.trials = 0
@@ -356,11 +359,26 @@ class BeliefSearch:
         return base + max(0.0, float((phi[ok] * gap[ok]).max())) if ok.any() else base
 
     # ------------------------------------------------------------------ graph
-    def _node(self, z: int, k: int, idx: np.ndarray, p: np.ndarray) -> tuple[int, float, float]:
-        """(node, phi, kappa) of belief (idx, p) after observation ``z`` with ``k`` steps to go."""
-        key = (k, idx.tobytes(), np.round(p, DECIMALS).tobytes())
-        n = self.key.get(key)
+    def _node(self, z: int, k: int, idx: np.ndarray, p: np.ndarray) -> tuple[int, float, float, float]:
+        """(node, phi, upper gain, lower gain) of belief (idx, p) after observation ``z`` with ``k``
+        steps to go: ``phi L(node) + lower gain <= V(p) <= phi U(node) + upper gain``.
+
+        Bounded (``k`` finite): beliefs whose entries round to the same multiple of
+        :data:`MERGE_QUANTUM` share a node, and the edge carries the Lipschitz gap
+        ``delta = lipschitz_gap(p, rep)`` on both sides (``V(rep) - delta <= V(p) <= V(rep) + delta``);
+        the graph has no loops, so these gains add up to at most ``k`` times the largest one on any
+        path.  Unbounded: beliefs equal to :data:`DECIMALS` decimals share a node through
+        :func:`identify` (no additive gain, which would grow without bound on a belief loop)."""
         c = self._c(k)
+        if k == UNBOUNDED:
+            key = (k, idx.tobytes(), np.round(p, DECIMALS).tobytes())
+        else:
+            key = (k, idx.tobytes(), np.rint(p * (1.0 / MERGE_QUANTUM)).astype(np.int64).tobytes())
+        n = self.key.get(key)
+        if n is not None and k != UNBOUNDED:
+            delta = lipschitz_gap(p, self.np_[n]) if k else 0.0     # V_0 = 0 on undecided beliefs
+            self.merge_gap = max(self.merge_gap, delta)
+            return n, 1.0, delta, -delta
         if n is not None:
             phi, kappa = identify(p, self.np_[n], c[idx])
             # maximising, the remainder counts at the corners on the upper side; minimising, at the
@@ -690,6 +708,9 @@ class BeliefSearch:
     def solve(self, seconds: float) -> None:
         """Both bounds of every node from the explored graph as a finite MDP (:func:`solve_graph`),
         in about ``seconds``; the upper side also sends the remainders ``kappa`` to the goal."""
+        if self.horizon != UNBOUNDED:
+            self._solve_levels()
+            return
         N = len(self.nidx)
         sweeps = sweeps_for(0.5 * seconds, self.e_w.n + 4 * self.pair_src.n + 2 * N)
         args = (N, self.m.A, self.pair_src.view(), self.pair_act.view(), self.e_pair.view(),
@@ -706,6 +727,42 @@ class BeliefSearch:
         self.solves += 1
         self._offer()
 
+    def _solve_levels(self) -> None:
+        """Both bounds of every node of a bounded graph by backward induction, exact in one pass:
+        every edge leads one step closer to horizon 0 (the root's to its own level, solved just
+        before it), so the graph has no loops.  Unlike :func:`solve_graph` it takes the negative
+        lower gains of merged beliefs (:meth:`_node`)."""
+        N = len(self.nidx)
+        src = self.pair_src.view()
+        if src.size == 0:
+            return
+        rank = self.nk.data[:N].copy()
+        rank[0] = self.horizon + 1
+        prank = rank[src]
+        e_pair, e_dst, e_w = self.e_pair.view(), self.e_dst.view(), self.e_w.view()
+        porder = np.argsort(prank, kind="stable")       # a node's pairs stay contiguous, ids increasing
+        eorder = np.argsort(prank[e_pair], kind="stable")
+        levels, pstart = np.unique(prank[porder], return_index=True)
+        estart = np.searchsorted(prank[e_pair][eorder], levels)
+        pend, eend = np.append(pstart[1:], src.size), np.append(estart[1:], e_pair.size)
+        r, kap, kap_lo = self.pair_r.view(), self.pair_kap.view(), self.pair_kap_lo.view()
+        best = np.maximum if self.maximize else np.minimum
+        U, L = self.U.data, self.L.data
+        for i in range(levels.size):
+            pr, ed = porder[pstart[i]:pend[i]], eorder[estart[i]:eend[i]]
+            local = np.searchsorted(pr, e_pair[ed])
+            w, d = e_w[ed], e_dst[ed]
+            qU = r[pr] + kap[pr] + np.bincount(local, weights=w * U[d], minlength=pr.size)
+            qL = r[pr] + kap_lo[pr] + np.bincount(local, weights=w * L[d], minlength=pr.size)
+            owner = src[pr]
+            starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+            nodes = owner[starts]
+            U[nodes] = np.minimum(U[nodes], best.reduceat(qU, starts))
+            L[nodes] = np.minimum(U[nodes], np.maximum(L[nodes], best.reduceat(qL, starts)))
+        self.iterations += int(levels.size)
+        self.solves += 1
+        self._offer()
+
     def _offer(self) -> None:
         """Offer the root bracket for a Ctrl-C (checking/interrupt.py): it is sound after every
         backup, so it is offered after every trial, grid phase and solve (the first solve can
@@ -718,33 +775,49 @@ class BeliefSearch:
 
     def rounding(self) -> float:
         """Bound on the floating-point error of the root bounds (checking/bracket.py): every sweep,
-        trial backup and step of a row of at most Z * A + 2 entries."""
+        trial backup and step of a row of at most Z * A + 2 entries, plus the grid's."""
         steps = self.iterations + 2 * self.trials + 2
-        return rounding_error(min(steps, 10 ** 7), self.m.Z * self.m.A + 2)
+        own = rounding_error(min(steps, 10 ** 7), self.m.Z * self.m.A + 2)
+        # the grid's values enter the upper bounds: its own sweeps over its longer rows
+        return own + self.grid_error
 
     def _grid_phase(self, deadline: float, max_nodes: int) -> None:
         """Grid upper bounds of resolution 2, 4, 8, ... until ``deadline``; the best one bounds
-        every node from then on (the unbounded value bounds every bounded one from above)."""
+        every node (the unbounded value bounds every bounded one from above), and every node
+        created from then on when it narrowed the root gap by at least 1 %."""
         from pctl_varpomdp.checking.discrete.grid import GridUpper  # import cycle: grid builds on this module
 
         M = 2
         while time.monotonic() < deadline and M <= MAX_RESOLUTION:
             g = GridUpper(self.m, self.corner, M)
             g.build(deadline, max_nodes)
-            better = g.root < (self.U.data[0] if self.grid is None else self.grid.root) - EXACT
-            if better:      # a grid that does not beat the search at the root is not worth its lookups
+            # a grid below the corner values can bound the search's nodes even when it does not beat
+            # the search at the root (refuel08: the resolution-2 grid, 0.88 at the root against the
+            # search's 0.46, closes the gap by bounding new nodes); a finer one replaces it when
+            # better at the root, and is tried only while the grid beats the search there
+            better = g.root < (float(self.corner[self.nidx[0]] @ self.np_[0]) if self.grid is None
+                               else self.grid.root) - EXACT
+            if better:
                 self.grid, self.grid_resolution = g, M
-            if not (g.complete and better) or g.root <= self.L.data[0] + max(self.budget.target_width, EXACT):
+            if (not (g.complete and better) or g.root >= self.U.data[0]
+                    or g.root <= self.L.data[0] + max(self.budget.target_width, EXACT)):
                 break
             M *= 2
-        if self.grid is not None:
-            N = len(self.nidx)
-            self.U.data[0] = min(self.U.data[0], self.grid.root)
-            for n in range(1, N):
-                if int(self.nk.data[n]) != 0:
-                    self.U.data[n] = min(self.U.data[n], self.grid.bound(self.nidx[n], self.np_[n]))
-            self._backup(0)
-            self._offer()
+        if self.grid is None:
+            return
+        N = len(self.nidx)
+        before = self.gap()
+        self.grid_error = self.grid.rounding()         # its values now enter the node bounds
+        self.U.data[0] = min(self.U.data[0], self.grid.root)
+        for n in range(1, N):
+            if int(self.nk.data[n]) != 0:
+                self.U.data[n] = min(self.U.data[n], self.grid.bound(self.nidx[n], self.np_[n]))
+        self._backup(0)
+        self.solve(seconds=max(0.5, 0.05 * self.budget.time_limit))
+        if self.gap() > 0.99 * before:
+            # it narrowed the root gap by less than 1 %: not worth a lookup at every new node
+            self.grid = None
+        self._offer()
 
     def run(self) -> SearchResult:
         t0 = self.t0
@@ -896,6 +969,17 @@ def identify(b: np.ndarray, rep: np.ndarray, c: np.ndarray) -> tuple[float, floa
         return 1.0, 0.0
     phi = min(1.0, float((b / rep).min()))
     return phi, max(0.0, float(c @ b) - phi * float(c @ rep))
+
+
+def lipschitz_gap(b: np.ndarray, rep: np.ndarray) -> float:
+    """``delta >= |V(b) - V(rep)|`` for every value ``V`` that is a maximum or minimum of linear
+    functions ``alpha . x`` with ``alpha`` in [0, 1]^S (the k-step and unbounded reachability
+    values of any belief, extended linearly to unnormalised ones): ``alpha . (b - rep)`` lies
+    between ``-sum (rep - b)^+`` and ``sum (b - rep)^+``, which is ``||b - rep||_1 / 2`` for
+    probability vectors.  Inflated by the rounding of the sums."""
+    d = b - rep
+    pos, neg = float(d[d > 0].sum()), float(-d[d < 0].sum())
+    return max(pos, neg) * (1.0 + 4e-16 * b.size)
 
 
 def sweeps_for(seconds: float, entries: int) -> int:
