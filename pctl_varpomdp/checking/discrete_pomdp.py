@@ -10,6 +10,8 @@ whose :meth:`~.discrete.search.BeliefSearch.plan` the controller synthesis plays
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from pctl_varpomdp.checking.bracket import Bracket, outward
@@ -21,6 +23,8 @@ from pctl_varpomdp.errors import CheckError
 
 
 ANY_HORIZON = 256   # beyond this many steps, U<=k is bracketed by the 256-step and the unbounded values
+CONTROLLER_SHARE = 0.45   # of the time limit for the unbounded search there; the rest of its half evaluates
+                          # its controller for the horizon (BeliefSearch.controller_bound)
 
 
 def _budget(opts: CheckOptions, share: float = 1.0) -> search.Budget:
@@ -45,18 +49,25 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
 
     ``U<=k`` with k beyond :data:`ANY_HORIZON`: the value (for either optimum) is non-decreasing
     in k and below the unbounded value, so ``[lower of U<=ANY_HORIZON, upper of U]`` holds for
-    every such k and its cost does not depend on k."""
+    every such k and its cost does not depend on k; for ``Pmax`` the lower side is also the
+    k-step value of the unbounded search's controller (:meth:`.search.BeliefSearch.controller_bound`)."""
     notes = []
     if horizon is not None and horizon > ANY_HORIZON:
         # each run bounds the asked horizon on one side only: it offers that side alone on Ctrl-C
         (lo_res, lo_search), (up_res, up_search) = (
             _run(model, part, ANY_HORIZON, maximize, _budget(opts, 0.5), offer=(True, False)),
-            _run(model, part, None, maximize, _budget(opts, 0.5), offer=(False, True)))
+            _run(model, part, None, maximize, _budget(opts, CONTROLLER_SHARE), offer=(False, True)))
         plan_side = lo_search if maximize else up_search    # Pmin: the plan side (upper bound) is unbounded
         lower, upper = lo_res.lower, min(up_res.upper, 1.0)
-        notes.append(f"U<={horizon}: lower bound from {ANY_HORIZON} steps (the value only grows with the "
-                     "horizon), upper bound from the unbounded value (it only grows towards it): the cost "
-                     "does not depend on the horizon")
+        source = f"{ANY_HORIZON} steps (the value only grows with the horizon)"
+        if maximize and up_search is not None:
+            held = up_search.controller_bound(horizon, time.monotonic() + (0.5 - CONTROLLER_SHARE) * opts.time_limit)
+            if held is not None and held > lower:
+                lower = held
+                source = ("the unbounded search's controller played for the horizon (its unbounded value "
+                          "less the probability of being undecided after that many steps)")
+        notes.append(f"U<={horizon}: lower bound from {source}, upper bound from the unbounded value (it only "
+                     "grows towards it): the cost does not depend on the horizon")
         results = (lo_res, up_res)
     else:
         res, plan_side = _run(model, part, horizon, maximize, _budget(opts))

@@ -299,3 +299,47 @@ def test_grid_closes_belief_loops_as_storm_discretisation(path, left, resolution
     assert g.complete
     assert g.root == pytest.approx(storm_grid, abs=1e-7)
     assert g.root >= storm_lower
+
+
+def _drifting_wait_model() -> VarPomdp:
+    """Waiting keeps the state in {s0, s1} (never reaching the goal), the belief drifting to a fixed
+    point without ever repeating exactly; going reaches the goal.  Pmin = 0."""
+    T = np.zeros((2, 3, 3))
+    T[0, 0, :2], T[0, 1, :2], T[0, 2, 2] = (0.5, 0.5), (0.1, 0.9), 1.0
+    T[1, :, 2] = 1.0
+    O = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    return _model(T, O, np.ones((3, 2), bool), np.array([0.3, 0.7, 0.0]),
+                  np.array([False, False, True]), np.zeros(3, bool))
+
+
+def test_pmin_keeps_a_memoryless_policy_that_never_reaches_the_goal(monkeypatch):
+    """Its vector is 0 on the undecided states: useless for Pmax, the best there is for Pmin."""
+    monkeypatch.setattr(search.BeliefSearch, "_sure_avoidance", lambda self: None)
+    model = _drifting_wait_model()
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], None, maximize=False)
+    s = search.BeliefSearch(model, part, None, search.Budget(time_limit=1.0), maximize=False)
+    assert s.U.data[0] <= 1e-12            # before any trial: the always-wait vector at the root
+
+
+def test_controller_closes_belief_loops_that_merging_leaves_leaky(monkeypatch):
+    """Without plan vectors the graph alone closes the drifting loop only through merges of beliefs
+    equal to 12 decimals, each with a leak, so its solve stays at 1; the graph's controller played on
+    the model never reaches the goal (BeliefSearch.controller_bound), and its value 0 is the bound."""
+    monkeypatch.setattr(search.BeliefSearch, "_sure_avoidance", lambda self: None)
+    monkeypatch.setattr(search.BeliefSearch, "_memoryless", lambda self: setattr(self, "choice", None))
+    monkeypatch.setattr(search.BeliefSearch, "staged", None, raising=False)
+    r = _search(_drifting_wait_model(), None, maximize=False, seconds=1.0)
+    assert r.lower <= 0.0 <= r.upper <= 1e-9
+
+
+def test_controller_bound_for_a_horizon_is_sound_and_past_convergence_tight():
+    """maze-concise, Pmax U<=k: the unbounded search's controller played for k steps lies below the
+    k-step value (k = 5: below the 5-step search's upper bound) and, for k far past convergence,
+    within 1e-3 of the unbounded bracket (review M6: 0.11 wide at 10^9 steps before)."""
+    model = load_model(Path(__file__).parent / "storm_pomdp" / "maze_concise.drn")
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], None, maximize=True)
+    s = search.BeliefSearch(model, part, None, search.Budget(time_limit=3.0), True)
+    r = s.run()
+    far, near = s.controller_bound(10**9, float("inf")), s.controller_bound(5, float("inf"))
+    assert near <= _search(model, 5, seconds=3.0).upper + 1e-9
+    assert r.upper - 1e-3 <= far <= r.upper + 1e-9

@@ -56,6 +56,8 @@ DECIMALS = 12                          # unbounded: beliefs equal to this many d
 MERGE_QUANTUM = 1e-12                  # bounded: beliefs rounding to the same multiples of this share a node
 SOLVE_SHARE = 0.08                     # of the time limit, kept for the final graph solve
 MEMORYLESS_SHARE = 0.15               # of the time limit, for improving the memoryless policy
+STAGED_HORIZON = 256                   # steps of the staged memoryless policy of an unbounded Pmax
+PRODUCT_STATES = 150_000               # about the largest controller-model product :meth:`controller_bound` solves
 MAX_RESOLUTION = 64                    # finest grid tried
 EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
 PLAN_POINTS = 1000                     # most beliefs :meth:`BeliefSearch.plan` backs up at per stage
@@ -514,8 +516,12 @@ class BeliefSearch:
         observation's action changed at a time, kept when the value at the initial belief
         improves) for up to MEMORYLESS_SHARE of the time limit.  Each is evaluated on its induced
         chain: unbounded, a sub-fixpoint (super-fixpoint for Pmin) of the linear solve, hence sound
-        (:func:`chain_reach`); ``U<=k``, the exact j-step values for j = 1, 2, 4, ..., k."""
+        (:func:`chain_reach`); ``U<=k``, the exact j-step values for j = 1, 2, 4, ..., k, and the
+        stage vectors of a time-dependent memoryless policy started from the ascent's choice
+        (:meth:`_staged`)."""
         m = self.m
+        self.choice = None                   # the stationary policy (Z,), for :meth:`controller_bound`
+        self.staged = None                   # the staged one: pi (k + 1, Z) and its vectors (k, S)
         if not m.deterministic:
             return
         S, A = m.S, m.A
@@ -525,7 +531,15 @@ class BeliefSearch:
         np.add.at(Zq, m.obs_of, np.where(m.enabled, sign * q, 0.0))
         allowed = self.model.observation_enabled
         choice = np.argmax(np.where(allowed, Zq, -np.inf), axis=1)
-        choice = self._ascend(choice, allowed, time.monotonic() + MEMORYLESS_SHARE * self.budget.time_limit)
+        share = MEMORYLESS_SHARE * self.budget.time_limit
+        # half the share for the stationary ascent, the rest for the staged policy it starts; an
+        # unbounded Pmax takes the staged policy of STAGED_HORIZON steps (V >= V_k), Pmin cannot
+        # (a k-step plan bounds V_j from above only for j <= k)
+        staged = self.horizon if self.horizon != UNBOUNDED else (STAGED_HORIZON if self.maximize else 0)
+        choice = self._ascend(choice, allowed, time.monotonic() + (share / 2 if staged else share))
+        if staged:
+            self._staged(choice, allowed, staged, time.monotonic() + share / 2)
+        self.choice = choice
         policies = [sp.csr_array(m.P[choice[m.obs_of] * S + np.arange(S)])]
         en = m.enabled.astype(float)
         en /= en.sum(1, keepdims=True)
@@ -535,8 +549,10 @@ class BeliefSearch:
         for chain in policies:
             if self.horizon == UNBOUNDED:
                 v = chain_reach(chain, m.yes, m.maybe, upper=not self.maximize)
-                if v is not None:
-                    self.alphas.add(v, -1, UNBOUNDED)
+                # a chain that never reaches yes has the vector 0 on maybe: useless for Pmax, the
+                # best there is for Pmin
+                if v is not None and (not self.maximize or v[m.maybe].any()):
+                    self.alphas.add(np.where(m.maybe, v, 0.0), -1, UNBOUNDED)
                 continue
             # j-step values (exact iterates) at j = 1, 2, 4, ..., k: valid at every node with >= j steps to go
             marks = set(2 ** np.arange(int(np.log2(max(self.horizon, 1))) + 1)) | {self.horizon}
@@ -545,6 +561,53 @@ class BeliefSearch:
                 v = np.where(m.yes, 1.0, np.where(m.maybe, chain @ v, 0.0))
                 if j in marks:
                     self.alphas.add(np.where(m.maybe, v, 0.0), -1, j)
+
+    def _staged(self, choice: np.ndarray, allowed: np.ndarray, k: int, deadline: float) -> None:
+        """Stage vectors of a time-dependent memoryless policy for ``U<=k``: ``pi[t]`` (Z,) the
+        action per observation with ``t`` steps to go, started from the stationary ``choice``.
+        The value at b0 is the mass moved into yes before ``t`` steps are left plus
+        ``d_t . v_t``, with ``d_t`` the undecided state distribution at that moment (set by
+        ``pi[k], ..., pi[t+1]``) and ``v_t`` the exact value of ``pi[t], ..., pi[1]``.  A sweep
+        over t = 1..k sets ``pi[t](z)`` to the action best for ``sum_{s in z} d_t(s) Q_t(s, a)``
+        (``Q_t`` the action values on ``v_{t-1}``, already of the new later stages; ``d_t`` still of
+        the old earlier ones): each such change is an exact gain, so a sweep never lowers the value.
+        Sweeps repeat until one gains nothing or ``deadline``.  Each ``v_t`` is the vector of a real
+        t-step plan, valid at nodes with at least ``t`` steps to go (Pmax; at most, Pmin), so at
+        every unbounded node of a Pmax."""
+        m = self.m
+        S, A, Z = m.S, m.A, m.Z
+        sign = 1.0 if self.maximize else -1.0
+        onehot = sp.csr_array((np.ones(S), (m.obs_of, np.arange(S))), shape=(Z, S))
+        penalty = np.where(allowed, 0.0, -np.inf)
+        pi = np.tile(choice, (k + 1, 1))
+        start = np.where(m.maybe, m.b0, 0.0)
+        yes = m.yes.astype(float)
+        best, best_vs = -np.inf, None
+        while time.monotonic() < deadline:
+            occupancy = np.zeros((k + 1, S))
+            x = start
+            for t in range(k, 0, -1):
+                occupancy[t] = x
+                x = m.P[pi[t][m.obs_of] * S + np.arange(S)].T @ x
+                x = np.where(m.maybe, x, 0.0)
+            v, vs = yes, []
+            for t in range(1, k + 1):
+                Q = np.where(m.yes[:, None], 1.0, np.where(m.maybe[:, None], (m.P @ v).reshape(A, S).T, 0.0))
+                score = onehot @ (occupancy[t][:, None] * sign * Q) + penalty
+                cur = score[np.arange(Z), pi[t]]
+                pi[t] = np.where(score.max(1) > cur + 1e-15, score.argmax(1), pi[t])
+                v = Q[np.arange(S), pi[t][m.obs_of]]
+                vs.append(v)
+            value = sign * float(m.b0 @ v)
+            if value <= best + 1e-12:
+                break
+            best, best_vs = value, vs
+            self.staged = (pi.copy(), np.array(vs))
+        # unbounded: the vectors at t = 1, 2, 4, ..., k, all valid at every unbounded node
+        marks = range(1, k + 1) if self.horizon != UNBOUNDED else set(2 ** np.arange(int(np.log2(k)) + 1)) | {k}
+        for t, v in enumerate(best_vs or [], start=1):
+            if t in marks:
+                self.alphas.add(np.where(m.maybe, v, 0.0), -1, t)
 
     def _sure_avoidance(self) -> None:
         """Vectors of plans that surely avoid ``yes`` (Pmin only): on the support graph (a node is
@@ -784,7 +847,7 @@ class BeliefSearch:
     def _grid_phase(self, deadline: float, max_nodes: int) -> None:
         """Grid upper bounds of resolution 2, 4, 8, ... until ``deadline``; the best one bounds
         every node (the unbounded value bounds every bounded one from above), and every node
-        created from then on when it narrowed the root gap by at least 1 %."""
+        created from then on when it cut the gap of a fifth of the open nodes by a tenth."""
         from pctl_varpomdp.checking.discrete.grid import GridUpper  # import cycle: grid builds on this module
 
         M = 2
@@ -806,17 +869,21 @@ class BeliefSearch:
         if self.grid is None:
             return
         N = len(self.nidx)
-        before = self.gap()
         self.grid_error = self.grid.rounding()         # its values now enter the node bounds
         self.U.data[0] = min(self.U.data[0], self.grid.root)
+        opened = helped = 0
         for n in range(1, N):
             if int(self.nk.data[n]) != 0:
-                self.U.data[n] = min(self.U.data[n], self.grid.bound(self.nidx[n], self.np_[n]))
-        self._backup(0)
-        self.solve(seconds=max(0.5, 0.05 * self.budget.time_limit))
-        if self.gap() > 0.99 * before:
-            # it narrowed the root gap by less than 1 %: not worth a lookup at every new node
+                up, lo = self.U.data[n], self.L.data[n]
+                self.U.data[n] = min(up, self.grid.bound(self.nidx[n], self.np_[n]))
+                if not self.expanded.data[n] and up > lo:
+                    opened += 1
+                    helped += self.U.data[n] < up - 0.1 * (up - lo)
+        if helped < 0.2 * opened:
+            # it cut the gap of fewer than a fifth of the open nodes by a tenth: not worth a lookup at
+            # every new node
             self.grid = None
+        self._backup(0)
         self._offer()
 
     def run(self) -> SearchResult:
@@ -864,6 +931,14 @@ class BeliefSearch:
                     stopped = "belief graph complete"
                     break
         self.solve(seconds=max(0.5, t0 + b.time_limit - time.monotonic()))
+        if self.horizon == UNBOUNDED and self.gap() > EXACT:
+            # the plan side as a controller evaluated on the model: it counts the belief loops that
+            # merged beliefs close only up to a leak (the graph solve cannot deflate those)
+            held = self.controller_bound(None, t0 + b.time_limit)
+            if held is not None and self.maximize:
+                self.L.data[0] = max(self.L.data[0], min(held, self.U.data[0]))
+            elif held is not None:
+                self.U.data[0] = min(self.U.data[0], max(held, self.L.data[0]))
         return SearchResult(lower=float(self.L.data[0]), upper=float(self.U.data[0]), nodes=len(self.nidx),
                             expanded=int(self.expanded.view().sum()), trials=self.trials, solves=self.solves,
                             iterations=self.iterations, alphas=self.alphas.n, complete=self._closed(),
@@ -953,6 +1028,163 @@ class BeliefSearch:
             alphas.append(G)
             actions.append(G_act)
         return tuple(alphas), tuple(actions)
+
+    def controller_bound(self, k: int | None, deadline: float) -> float | None:
+        """The plan side at b0 of this unbounded search as the value of a finite-state controller:
+        a lower bound of the ``k``-step ``Pmax`` (``k`` None: unbounded), an upper bound of the
+        unbounded ``Pmin`` (and so of every ``k``-step one); None when it cannot be built before
+        ``deadline`` or its product exceeds twice :data:`PRODUCT_STATES`.
+
+        The controller plays, at each expanded node, the action best for the plan side, moves on
+        the observation to the node the search sent it to (whatever the true belief: the
+        controller is evaluated exactly on its product with the model, so belief loops that the
+        merging of nearly equal beliefs closes with a leak count as the loops they are), and at a
+        node never expanded switches to the staged policy of :meth:`_staged` at its best stage
+        (then to the stationary one) or to the stationary memoryless policy of the ascent,
+        whichever is worth more at the node's belief (without one it stops: worth 0 for Pmax,
+        1 for Pmin).  On the product chain (controller state, model state) the unbounded value
+        ``v`` is bounded by :func:`chain_reach`.  To reach ``yes`` after step ``k`` a run must
+        still be in the states ``T`` that reach yes at step ``k`` (a run that leaves ``T`` never
+        comes back), so ``v_k >= v - P(X_k in T)``, and ``P_x(X_k in T)`` is at most
+        ``q_r^floor(k / r)`` with ``q_r = max_{x in T} P_x(X_r in T)`` (r = 1, 2, 4, ..., 4096) and
+        at most ``E_x[time in T] / (k + 1)`` (Markov)."""
+        if self.horizon != UNBOUNDED:
+            raise ValueError("controller_bound needs an unbounded search")
+        m = self.m
+        S, N = m.S, len(self.nidx)
+        live = [n for n in range(1, N) if self.has_succ.data[n] and self.succ[n][0].size]
+        offset = np.full(N, -1, np.int64)
+        sizes = np.array([self.nidx[n].size for n in live], np.int64)
+        offset[live] = np.concatenate(([0], np.cumsum(sizes)[:-1])) if live else []
+        base = int(sizes.sum())                   # the stationary block: base + s
+        pi, staged = self.staged if self.staged is not None else (np.zeros((1, m.Z), np.int64), np.zeros((0, S)))
+        staged = staged[:max(0, PRODUCT_STATES // S - 1)]      # the stage blocks that fit the product cap
+        K = staged.shape[0]                       # stage t (t steps of the staged policy left): base + t S + s
+        if base + (K + 1) * S > 2 * PRODUCT_STATES:
+            return None
+        goal, sink = base + (K + 1) * S, base + (K + 1) * S + 1
+        O = m.O
+        chain_v = chain_reach(m.P[self.choice[m.obs_of] * S + np.arange(S)], m.yes, m.maybe,
+                              upper=not self.maximize) if self.choice is not None else None
+        leaf: dict[int, int] = {}
+
+        def entry(d: int) -> int:
+            """First index of the block a controller entering unexpanded node ``d`` plays: the stage
+            of the staged policy or the stationary policy, whichever is worth more at its belief."""
+            if d not in leaf:
+                idx, p = self.nidx[d], self.np_[d]
+                vals = staged[:, idx] @ p if K else np.zeros(0)
+                stat = float(chain_v[idx] @ p) if chain_v is not None else 0.0
+                t = int(np.argmax(vals)) + 1 if K else 0     # (Pmin has no staged policy: K = 0)
+                leaf[d] = base + t * S if K and vals[t - 1] > stat else base
+            return leaf[d]
+
+        def column(dnode: np.ndarray, tgt: np.ndarray) -> np.ndarray:
+            """Product index of (controller node, model state); unexpanded nodes: a policy block."""
+            out = base + tgt
+            for d in np.unique(dnode[dnode >= 0]).tolist():
+                sel = dnode == d
+                if offset[d] >= 0:
+                    out[sel] = offset[d] + np.searchsorted(self.nidx[d], tgt[sel])
+                else:
+                    out[sel] = entry(d) + tgt[sel]
+            return out
+
+        rows, cols, vals = [], [], []
+
+        def emit(src: np.ndarray, tgt: np.ndarray, mass: np.ndarray, zmap: np.ndarray | int) -> None:
+            """Edges from product states ``src`` to model states ``tgt``; ``zmap`` (Z,) the next node per
+            observation, or the first index of the policy block played next."""
+            hit, miss = m.yes[tgt], m.no[tgt]
+            rows.extend([src[hit], src[miss]])
+            cols.extend([np.full(int(hit.sum()), goal), np.full(int(miss.sum()), sink)])
+            vals.extend([mass[hit], mass[miss]])
+            keep = m.maybe[tgt]
+            src, tgt, mass = src[keep], tgt[keep], mass[keep]
+            j = gather_rows(O.indptr, np.arange(O.nnz), tgt)
+            rep = np.repeat(np.arange(tgt.size), np.diff(O.indptr)[tgt])
+            z = O.indices[j].astype(np.int64)
+            t2 = tgt[rep]
+            rows.append(src[rep])
+            cols.append(zmap + t2 if isinstance(zmap, int) else column(zmap[z], t2))
+            vals.append(mass[rep] * O.data[j])
+
+        for n in live:
+            if time.monotonic() > deadline:
+                return None
+            qU, qL = self._q(n)
+            # the best action for the plan side, ties (an uninformative bound) broken by the other side
+            plan, other = (qL, qU) if self.maximize else (-qU, -qL)
+            top = np.flatnonzero(plan >= plan.max() - 1e-12)
+            i = int(top[np.argmax(other[top])])
+            acts, r, kap, kap_lo, pair, dst, w = self.succ[n]
+            zmap = np.full(m.Z, -1, np.int64)
+            zmap[self.nz.data[dst[pair == i]]] = dst[pair == i]
+            idx = self.nidx[n]
+            sub = m.per_action[int(acts[i])][idx]
+            src = offset[n] + np.repeat(np.arange(idx.size), np.diff(sub.indptr))
+            emit(src, sub.indices.astype(np.int64), sub.data, zmap)
+        # the policy blocks: stationary (base) and stage t (base + t S, then stage t - 1; stage 1, then
+        # the stationary policy); without a stationary policy the block is a stop worth 0
+        for t in range(K + 1):
+            if t == 0 and self.choice is None:
+                if not self.maximize:        # a stop counts as reaching yes
+                    rows.append(base + np.arange(S))
+                    cols.append(np.full(S, goal))
+                    vals.append(np.ones(S))
+                continue
+            act = self.choice if t == 0 else pi[t]
+            chain = m.P[act[m.obs_of] * S + np.arange(S)]
+            src = np.repeat(np.arange(S), np.diff(chain.indptr))
+            keep = m.maybe[src]
+            emit(base + t * S + src[keep], chain.indices.astype(np.int64)[keep], chain.data[keep],
+                 base + max(t - 1, 0) * S)
+        size = goal + 2
+        R, C, V = (np.concatenate(x) if x else np.empty(0) for x in (rows, cols, vals))
+        R = np.concatenate([R, [goal, sink]]).astype(np.int64)
+        C = np.concatenate([C, [goal, sink]]).astype(np.int64)
+        chain = sp.csr_array((np.concatenate([V, [1.0, 1.0]]), (R, C)), shape=(size, size))
+        yes = np.zeros(size, bool)
+        yes[goal] = True
+        maybe = np.ones(size, bool)
+        maybe[[goal, sink]] = False
+        v = chain_reach(chain, yes, maybe, upper=not self.maximize)
+        if v is None:
+            return None
+        tail = np.zeros(size)
+        if self.maximize and k is not None:
+            tail = self._tail(chain, yes, maybe, k)
+        # the initial observation: the root's edges
+        start = np.zeros(size)
+        idx0 = np.flatnonzero(m.b0 > 0)
+        zmap = np.full(m.Z, -1, np.int64)
+        zmap[self.nz.data[self.succ[0][5]]] = self.succ[0][5]
+        j = gather_rows(O.indptr, np.arange(O.nnz), idx0)
+        rep = np.repeat(np.arange(idx0.size), np.diff(O.indptr)[idx0])
+        t0 = idx0[rep]
+        mass = m.b0[t0] * O.data[j]
+        into = m.maybe[t0]
+        np.add.at(start, column(zmap[O.indices[j][into].astype(np.int64)], t0[into]), mass[into])
+        return float(m.b0[m.yes].sum()) + float(start @ np.maximum(v - tail, 0.0))
+
+    @staticmethod
+    def _tail(chain: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, k: int) -> np.ndarray:
+        """(n,) upper bounds of ``P_x(X_k in T)`` on the chain (:meth:`controller_bound`):
+        ``q_r^floor(k/r)`` (rounding of the r steps added) and Markov's inequality on the time to
+        leave T, with an upper bound of its expectation (:func:`expected_time_bound`)."""
+        size = yes.size
+        T = reaching(chain, yes, maybe)
+        CT = chain[T][:, T]
+        y, q_tail, r = np.ones(T.size), 1.0, 0
+        for j in range(13):
+            while r < 2 ** j:
+                y = CT @ y
+                r += 1
+            q = min(1.0, float(y.max(initial=0.0)) + rounding_error(r, int(np.diff(CT.indptr).max(initial=0)) + 2))
+            q_tail = min(q_tail, q ** (k // r))
+        tail = np.zeros(size)
+        tail[T] = np.minimum(q_tail, expected_time_bound(CT) / (k + 1.0))
+        return tail
 
     def _closed(self) -> bool:
         """Every node expanded or with equal bounds."""
@@ -1047,9 +1279,28 @@ def reaching(M: sp.csr_array, yes: np.ndarray, maybe: np.ndarray) -> np.ndarray:
     return t[maybe[t]]
 
 
+def expected_time_bound(M: sp.csr_array) -> np.ndarray:
+    """(n,) an upper bound on the expected number of steps to leave the transient states of the
+    substochastic ``M`` (n, n) (inf where the solve does not certify): ``h`` with
+    ``h >= 1 + M h`` lies above the least solution, whatever the rounding of the solve."""
+    from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
+
+    n = M.shape[0]
+    if n == 0:
+        return np.zeros(0)
+    h = splu(sp.csc_array(sp.eye_array(n) - M)).solve(np.ones(n))
+    if np.all(np.isfinite(h)):
+        for margin in (1e-12, 1e-9, 1e-6):
+            up = h * (1.0 + margin) + margin
+            if np.all(up >= 1.0 + M @ up):
+                return up
+    return np.full(n, np.inf)
+
+
 def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool = False) -> np.ndarray | None:
     """(S,) a sound lower (``upper``: upper) bound on the probability of reaching ``yes`` through
-    ``maybe`` in the Markov chain ``P`` (S, S), or None when no undecided state reaches yes.
+    ``maybe`` in the Markov chain ``P`` (S, S) (exact, 0 on maybe, when no undecided state
+    reaches yes), or None when the solve fails.
 
     On the states that reach yes (all transient; the others have value 0 exactly) the value ``x``
     solves ``(I - P) x = P 1_yes`` and the expected time to leave them ``h`` solves
@@ -1061,7 +1312,7 @@ def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool
     M = sp.csr_array(P)
     t = reaching(M, yes, maybe)
     if t.size == 0:
-        return None
+        return yes.astype(float)
     Mt = M[t]
     lu = splu(sp.csc_array(sp.eye_array(t.size) - Mt[:, t]))
     rhs = Mt @ yes.astype(float)
