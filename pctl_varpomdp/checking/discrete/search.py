@@ -306,7 +306,6 @@ class BeliefSearch:
         self.e_pair, self.e_dst, self.e_w = _Grow(np.int64), _Grow(np.int64), _Grow(np.float64)
         self.buckets: dict[int, _Bucket] = {}
         self.bytes = 0
-        self.merge_gap = 0.0                 # the largest Lipschitz gap of a bounded merge (bounds its cost)
         self.iterations = 0
         self.solves = 0
         self.trials = 0
@@ -379,7 +378,6 @@ class BeliefSearch:
         n = self.key.get(key)
         if n is not None and k != UNBOUNDED:
             delta = lipschitz_gap(p, self.np_[n]) if k else 0.0     # V_0 = 0 on undecided beliefs
-            self.merge_gap = max(self.merge_gap, delta)
             return n, 1.0, delta, -delta
         if n is not None:
             phi, kappa = identify(p, self.np_[n], c[idx])
@@ -536,6 +534,8 @@ class BeliefSearch:
         # unbounded Pmax takes the staged policy of STAGED_HORIZON steps (V >= V_k), Pmin cannot
         # (a k-step plan bounds V_j from above only for j <= k)
         staged = self.horizon if self.horizon != UNBOUNDED else (STAGED_HORIZON if self.maximize else 0)
+        if 3 * (staged + 1) * S * 8 > self.budget.memory_limit * 2 ** 20 / 8:
+            staged = 0          # its occupancies and stage vectors would not fit an eighth of the budget
         choice = self._ascend(choice, allowed, time.monotonic() + (share / 2 if staged else share))
         if staged:
             self._staged(choice, allowed, staged, time.monotonic() + share / 2)
@@ -855,14 +855,15 @@ class BeliefSearch:
             g = GridUpper(self.m, self.corner, M)
             g.build(deadline, max_nodes)
             # a grid below the corner values can bound the search's nodes even when it does not beat
-            # the search at the root (refuel08: the resolution-2 grid, 0.88 at the root against the
+            # the search at the root (refuel08: the resolution-4 grid, 0.88 at the root against the
             # search's 0.46, closes the gap by bounding new nodes); a finer one replaces it when
-            # better at the root, and is tried only while the grid beats the search there
+            # better at the root, and is tried (for U<=k, where the unbounded grid is loose, only
+            # while the grid beats the search there)
             better = g.root < (float(self.corner[self.nidx[0]] @ self.np_[0]) if self.grid is None
                                else self.grid.root) - EXACT
             if better:
                 self.grid, self.grid_resolution = g, M
-            if (not (g.complete and better) or g.root >= self.U.data[0]
+            if (not (g.complete and better) or (g.root >= self.U.data[0] and self.horizon != UNBOUNDED)
                     or g.root <= self.L.data[0] + max(self.budget.target_width, EXACT)):
                 break
             M *= 2
