@@ -5,7 +5,7 @@ on the model and the until partition within the budget of the :class:`CheckOptio
 (``time_limit``, ``memory_limit``, ``target_width``) and turns its result into a
 :class:`~pctl_varpomdp.checking.bracket.Bracket` rounded outward by a bound on the
 floating-point error of the backups.  :func:`search_until_discrete` also hands back the search,
-whose :meth:`~.discrete.search.BeliefSearch.plan` the controller synthesis plays.  X: exact
+whose :meth:`~.discrete.search.BeliefSearch.explored` graph the controller synthesis builds on.  X: exact
 (:func:`next_discrete`).  The details are :class:`SearchDetails`.
 """
 

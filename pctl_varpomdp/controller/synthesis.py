@@ -7,15 +7,15 @@ policy the checker found for the side that bounds the optimum from the inside (t
 
 * VAR models: the PBVI policy when its Clopper–Pearson limit is that bound, else the best blind
   sequence (one alpha vector per stage);
-* discrete-observation POMDPs: the conditional plan behind the belief search's inner bound, as stage
-  vectors (point backups at the beliefs it explored, docs/pomdp-engine.md#the-plan);
+* discrete-observation POMDPs: a finite-state controller from the belief search's explored graph
+  and plans (:mod:`.fsc`, docs/controllers.md#finite-state-controllers);
 * fully observable models: the step-indexed scheduler of value iteration for a bounded until, a
   memoryless optimal scheduler for an unbounded one (robust against nature on interval models).
 
 :func:`_extract` is the one place that reads engine internals, so a new engine changes only it.
-On a partially observable model an unbounded until gets a controller of the horizon its policy side
-planned for; its certificate then holds whatever is played after that horizon
-(docs/controllers.md#unbounded-until).
+On a VAR model an unbounded until gets a controller of the horizon its policy side planned for; its
+certificate then holds whatever is played after that horizon (docs/controllers.md#unbounded-until); a
+discrete one has no horizon.
 """
 
 from __future__ import annotations

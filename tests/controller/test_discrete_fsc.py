@@ -50,8 +50,8 @@ def test_certificate_of_the_synthesised_fsc_is_the_checkers_printed_bound(path, 
     # ... and inside the bracket of a separate check (a real controller's value lies below the optimum)
     printed = check(model, prop, time_limit=3)
     assert printed.lower - 1e-9 <= cert.bound if not q.maximize else cert.bound <= printed.upper + 1e-9
-    if converged and printed.upper - printed.lower < 1e-7:      # the search converged within its time limit
-        assert cert.bound == pytest.approx(printed.lower if q.maximize else printed.upper, abs=1e-7)
+    if converged and res.checker.upper - res.checker.lower < 1e-7:   # the search converged within its limit
+        assert cert.bound == pytest.approx(inner, abs=1e-7)
     assert (res.spec.horizon == 0) == (q.horizon is None)     # no horizon for an unbounded until
     if brute:
         part = policy_partition(model, q)

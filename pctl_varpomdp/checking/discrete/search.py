@@ -60,7 +60,6 @@ STAGED_HORIZON = 256                   # steps of the staged memoryless policy o
 PRODUCT_STATES = 150_000               # about the largest controller-model product :meth:`controller_bound` solves
 MAX_RESOLUTION = 64                    # finest grid tried
 EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
-PLAN_POINTS = 1000                     # most beliefs :meth:`BeliefSearch.plan` backs up at per stage
 NODE_BYTES = 600                       # bookkeeping of one node beyond its arrays (dicts, lists)
 
 
@@ -966,89 +965,6 @@ class BeliefSearch:
                             stopped=stopped, grid_resolution=self.grid_resolution,
                             mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
                             seconds=time.monotonic() - t0, rounding=self.rounding())
-
-    def plan(self, steps: int) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
-        """The conditional plan behind the lower bound (``Pmax``; the upper bound of ``Pmin``) as
-        stage vectors: ``alphas[t - 1]`` (n_t, S) and ``actions[t - 1]`` (n_t,) for ``t`` steps to
-        go, t = 1..``steps``.  Each vector is the exact value of a real plan (its action, then after
-        each observation a vector of the stage before), built by point backups at the beliefs the
-        search explored and at the beliefs reachable from the initial ones (at most
-        :data:`PLAN_POINTS` per stage, the most probable first), so greedy play on them (the
-        runtime's ``AlphaPolicy``) is worth at least the best vector at each belief.  Stage 0 is the
-        empty plan: 0, and 1 on undecided states for an unbounded ``Pmin`` (what is undecided then
-        counts as reached)."""
-        m = self.m
-        cache: dict = {}
-
-        def succ(key):
-            if key not in cache:
-                cache[key] = m.successors(*points[key])
-            return cache[key]
-
-        points: dict = {}
-
-        def add(idx, p):
-            key = (idx.tobytes(), np.round(p, DECIMALS).tobytes())
-            points.setdefault(key, (idx, p))
-            return key
-
-        start = [add(self.nidx[d], self.np_[d]) for d in np.unique(self.succ[0][5]).tolist()]
-        explored: dict = {}         # steps to go -> the search's beliefs, most probable first
-        for n in np.argsort(-self.rho.data[1:len(self.nidx)], kind="stable") + 1:
-            explored.setdefault(int(self.nk.data[n]), []).append(add(self.nidx[n], self.np_[n]))
-        # layers[t]: the beliefs met with t steps to go (the initial ones at t = steps), reached forward
-        layers = {steps: start}
-        weight = {key: 1.0 for key in start}
-        for t in range(steps, 1, -1):
-            nxt: dict = {}
-            for key in layers[t]:
-                for g in succ(key)[3]:
-                    for _, idx, pz, b in g:
-                        k2 = add(idx, b)
-                        nxt[k2] = max(nxt.get(k2, 0.0), weight[key] * pz)
-            weight.update(nxt)
-            layers[t - 1] = sorted(nxt, key=lambda k2: -nxt[k2])[:PLAN_POINTS]
-        pick = np.argmax if self.maximize else np.argmin
-        empty = np.where(m.maybe, 1.0, 0.0) if (self.horizon == UNBOUNDED and not self.maximize) else np.zeros(m.S)
-        G = empty[None, :]                    # (n, S) the vectors of the stage before
-        G_act = np.array([-1])                # their first actions (-1: none, the empty plan)
-        alphas, actions = [], []
-        for t in range(1, steps + 1):
-            own = explored.get(UNBOUNDED if self.horizon == UNBOUNDED else t, [])
-            at = list(dict.fromkeys(layers[t] + own))[:PLAN_POINTS]
-            vecs, acts = [], []
-            for key in at:
-                a_loc, r, _, groups = succ(key)
-                if a_loc.size == 0:
-                    continue
-                q = np.array(r, float)
-                choices = []
-                for i, g in enumerate(groups):
-                    choice = np.zeros(m.Z, np.int64)
-                    for z, idx, pz, b in g:
-                        # only vectors whose first action is enabled all over the belief's support
-                        ok = (G_act < 0) | m.enabled[idx][:, np.maximum(G_act, 0)].all(0)
-                        vals = np.where(ok, G[:, idx] @ b, -np.inf if self.maximize else np.inf)
-                        choice[z] = j = int(pick(vals))
-                        q[i] += pz * vals[j]
-                    choices.append(choice)
-                i = int(pick(q))
-                a = int(a_loc[i])
-                # the plan's values: W(s') = 1 on yes, the vector chosen for its observation on maybe
-                W = np.bincount(m.obs_row, weights=m.O.data * G[choices[i][m.O.indices], m.obs_row], minlength=m.S)
-                W = np.where(m.yes, 1.0, np.where(m.maybe, W, 0.0))
-                vecs.append(np.where(m.maybe, np.clip(m.per_action[a] @ W, 0.0, 1.0), 0.0))
-                acts.append(a)
-            if not vecs:    # no undecided belief with t steps to go: the trivial bound of any plan
-                everywhere = m.enabled.all(0)
-                vecs = [np.zeros(m.S) if self.maximize else np.where(m.maybe, 1.0, 0.0)]
-                acts = [int(np.argmax(everywhere)) if everywhere.any() else 0]
-            _, first = np.unique(np.round(np.array(vecs), 15), axis=0, return_index=True)
-            first = np.sort(first)
-            G, G_act = np.array(vecs)[first], np.array(acts, np.int64)[first]
-            alphas.append(G)
-            actions.append(G_act)
-        return tuple(alphas), tuple(actions)
 
     def explored(self) -> "ExploredGraph":
         """The explored belief graph and the plan vectors, for controller synthesis (read-only copies)."""
