@@ -341,11 +341,14 @@ class ChainState:
         return float(lml + lpz + lpf + lh)
 
     def refine(self):
-        """Burn-in only: greedy merge/dissolve of (z, F) on the collapsed joint, then eta and theta
-        re-drawn from their conditionals (an optimisation step that moves the chain to a better start;
-        never used after burn-in, so the retained samples come from valid MCMC kernels only)."""
-        self.z, self.F, counts = refine.refine(self.data, self.z, self.F, self.hyper_values(), self.series_of,
-                                        self.pair_from)
+        """Burn-in only: short bursts peeled into modes of their own, then greedy merge/dissolve of
+        (z, F), all on the collapsed joint (:mod:`.refine`), then eta and theta re-drawn from their
+        conditionals (an optimisation step that moves the chain to a better start; never used after
+        burn-in, so the retained samples come from valid MCMC kernels only)."""
+        hyp = self.hyper_values()
+        self.z, self.F, peeled = refine.peel(self.data, self.z, self.F, hyp, self.series_of, self.pair_from)
+        self.z, self.F, counts = refine.refine(self.data, self.z, self.F, hyp, self.series_of, self.pair_from)
+        counts["peeled"] = peeled
         self.invalidate()
         self.sample_eta()
         self.sample_theta()

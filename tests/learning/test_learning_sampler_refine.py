@@ -39,3 +39,33 @@ def test_small_restricts_merges_to_small_features():
     assert F2.shape == (1, 2) and counts["merges"] + counts["dissolved"] == 1
     assert np.array_equal(z2[:397], z[:397])          # the two large features are untouched
     assert set(z2[397:].tolist()) <= {0, 1}
+
+
+def _one_mode_with_a_burst(burst: bool):
+    """One series of one AR mode (400 rows), all labelled feature 0; with ``burst`` frames 200..205
+    are shifted by 6 standard deviations (rows 200..206 see them, as y or as the lag)."""
+    rng = np.random.default_rng(7)
+    lags, offsets, covs = random_modes(rng, 1, 2, 1)
+    (y,), _ = sample_series(rng, lags, offsets, covs, np.ones((1, 1), bool), [401])
+    if burst:
+        y[201:207] += 6.0 * y.std(0)
+    x = (y - y.mean(0)) / y.std(0)
+    X = regressors(x, 1)
+    data = ChainData(X=X, n=2, starts=np.array([0, len(X)]), prior=mniw.default_prior([x], 1))
+    return data, np.zeros(len(X), int), np.ones((1, 1), bool), np.zeros(len(X), int), np.arange(len(X) - 1)
+
+
+def test_peel_gives_a_short_burst_its_own_mode_and_raises_the_joint():
+    data, z, F, so, pf = _one_mode_with_a_burst(True)
+    before = refine.collapsed_log_joint(data, z, F, HYP, so, pf)
+    z2, F2, peeled = refine.peel(data, z, F, HYP, so, pf)
+    assert peeled >= 1 and F2.shape[1] == 1 + peeled and F2.all()
+    moved = np.flatnonzero(z2 != 0)
+    assert set(moved.tolist()) <= set(range(200, 207)) and moved.size >= 4
+    assert refine.collapsed_log_joint(data, z2, F2, HYP, so, pf) > before
+
+
+def test_peel_leaves_a_homogeneous_series_alone():
+    data, z, F, so, pf = _one_mode_with_a_burst(False)
+    z2, F2, peeled = refine.peel(data, z, F, HYP, so, pf)
+    assert peeled == 0 and np.array_equal(z2, z) and np.array_equal(F2, F)
