@@ -153,68 +153,75 @@ def refine(data, z, F, hyp, series_of, pair_from, *, max_rounds: int = 20, small
     return z, F, {"merges": total_m, "dissolved": total_d}
 
 
-def peel(data, z, F, hyp, series_of, pair_from, *, max_len: int = 12, max_peels: int = 10, check: int = 20):
+def peel(data, z, F, hyp, series_of, pair_from, *, max_len: int = 12, rounds: int = 3, check: int = 30):
     """Burn-in only: move short windows (2 to ``max_len`` consecutive rows inside one run of one
-    mode) to a new feature of their own series, best first, while the collapsed joint increases.
+    mode) to a new feature of their own series while the collapsed joint increases.
 
-    Motion capture has short bursts (a few frames that no long-lived mode fits) worth hundreds of
-    nats once they have a mode of their own; birth windows and split-merge rarely isolate them, and
-    chains that did and did not differ in log probability by far more than their spread.  The data
-    term of every window is computed at once from cumulative row statistics; the ``check`` best are
-    scored exactly.  Returns ``(z, F, n_peeled)``."""
+    Motion capture has short bursts (a few frames that no long-lived mode fits) worth tens to
+    hundreds of nats once they have a mode of their own; birth windows and split-merge rarely
+    isolate them, and chains that did and did not differ in log probability by far more than their
+    spread (docs/learning.md).  Per round the data term of every window is computed at once from
+    cumulative row statistics; the best window of each of the ``check`` most promising runs is then
+    scored exactly against the current sample and kept if the joint increases.  Returns
+    ``(z, F, n_peeled)``."""
     z, F = z.copy(), F.copy()
     prior, n, X = data.prior, data.n, data.X
     iu, ju = np.triu_indices(X.shape[1])
     cum = np.concatenate([np.zeros((1, iu.size)), np.cumsum(mniw.row_outer(X), axis=0)])
     current = collapsed_log_joint(data, z, F, hyp, series_of, pair_from)
     peeled = 0
-    for _ in range(max_peels):
-        K = F.shape[1]
-        # windows [t, t + w) inside one run: z constant, one series
-        same = np.concatenate([(z[1:] == z[:-1]) & (series_of[1:] == series_of[:-1]), [False]])
-        run_id = np.concatenate([[0], np.cumsum(~same[:-1])])
-        run_end = np.flatnonzero(~same)[run_id]      # last row of each row's run
-        ws = np.arange(2, max_len + 1)
-        t0 = np.repeat(np.arange(z.size), ws.size)
-        w = np.tile(ws, z.size)
-        ok = (t0 + w - 1 <= run_end[t0]) & (z[t0] >= 0)
-        t0, w = t0[ok], w[ok]
-        if t0.size == 0:
-            break
-        k = z[t0]
-        stats = mniw.stats_from_assignment(X, z, K, n)
-        Sk = _packed(stats, iu, ju)
-        lml_k = mniw.log_marginal(prior, mniw.posterior(prior, *stats), stats[0])
-        d_lml = np.empty(t0.size)
-        for a in range(0, t0.size, 2048):   # chunks bound the memory of the batched posteriors
-            sl = slice(a, a + 2048)
-            U = cum[t0[sl] + w[sl]] - cum[t0[sl]]
-            d_lml[sl] = (_lml_packed(prior, U, w[sl], n, iu, ju)
-                         + _lml_packed(prior, Sk[k[sl]] - U, stats[0][k[sl]] - w[sl], n, iu, ju) - lml_k[k[sl]])
-        best, best_gain = None, 0.0
-        for j in np.argsort(-d_lml)[:check]:
+    ws = np.arange(2, max_len + 1)
+    for _ in range(rounds):
+        t0, w, d_lml, run_id = _window_gains(data, z, F, series_of, cum, ws, iu, ju)
+        # the best window of each run, runs in order of that window's data gain
+        order = np.lexsort((-d_lml, run_id))
+        first = np.flatnonzero(np.diff(run_id[order], prepend=-1))
+        cand = order[first]
+        cand = cand[np.argsort(-d_lml[cand])][:check]
+        kept = 0
+        for j in cand[d_lml[cand] > 0]:   # a window whose data term loses cannot gain overall
             rows = np.arange(t0[j], t0[j] + w[j])
+            k = z[rows[0]]
+            if not np.all(z[rows] == k):   # an earlier peel of this round took some of these rows
+                continue
             i = int(series_of[rows[0]])
+            K = F.shape[1]
             Fn = np.concatenate([F, np.zeros((F.shape[0], 1), dtype=bool)], axis=1)
             Fn[i, K] = True
             zn = z.copy()
             zn[rows] = K
-            if not np.any(zn[series_of == i] == z[rows[0]]):
-                Fn[i, z[rows[0]]] = False   # the series no longer uses it: drop its ownership too
-            gain = collapsed_log_joint(data, zn, Fn, hyp, series_of, pair_from) - current
-            if gain > best_gain:
-                best, best_gain = (zn, Fn), gain
-        if best is None:
+            cand_lj = collapsed_log_joint(data, zn, Fn, hyp, series_of, pair_from)
+            if cand_lj > current:
+                z, F, current = zn, Fn, cand_lj
+                kept += 1
+        peeled += kept
+        if not kept:
             break
-        z, F = best
-        keep = F.any(0)
-        if not keep.all():
-            new_index = np.cumsum(keep) - 1
-            z = np.where(z >= 0, new_index[np.maximum(z, 0)], -1)
-            F = F[:, keep]
-        current += best_gain
-        peeled += 1
     return z, F, peeled
+
+
+def _window_gains(data, z, F, series_of, cum, ws, iu, ju):
+    """Every window [t0, t0 + w) of ``ws`` lengths inside one run of one mode: starts, lengths, the
+    gain in the MNIW data term of giving it a mode of its own, and its run's index."""
+    prior, n = data.prior, data.n
+    same = np.concatenate([(z[1:] == z[:-1]) & (series_of[1:] == series_of[:-1]), [False]])
+    run_of = np.concatenate([[0], np.cumsum(~same[:-1])])
+    run_end = np.flatnonzero(~same)[run_of]      # last row of each row's run
+    t0 = np.repeat(np.arange(z.size), ws.size)
+    w = np.tile(ws, z.size)
+    ok = (t0 + w - 1 <= run_end[t0]) & (z[t0] >= 0)
+    t0, w = t0[ok], w[ok]
+    k = z[t0]
+    stats = mniw.stats_from_assignment(data.X, z, F.shape[1], n)
+    Sk = _packed(stats, iu, ju)
+    lml_k = mniw.log_marginal(prior, mniw.posterior(prior, *stats), stats[0])
+    d_lml = np.empty(t0.size)
+    for a in range(0, t0.size, 2048):   # chunks bound the memory of the batched posteriors
+        sl = slice(a, a + 2048)
+        U = cum[t0[sl] + w[sl]] - cum[t0[sl]]
+        d_lml[sl] = (_lml_packed(prior, U, w[sl], n, iu, ju)
+                     + _lml_packed(prior, Sk[k[sl]] - U, stats[0][k[sl]] - w[sl], n, iu, ju) - lml_k[k[sl]])
+    return t0, w, d_lml, run_of[t0]
 
 
 def _packed(stats, iu, ju):
