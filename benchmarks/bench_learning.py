@@ -22,9 +22,10 @@ labelled behaviours), as shipped in the ``bnpy`` 0.1.7 source distribution.  It 
 the system temp directory, reused by later runs) and never committed.  Each sequence becomes a CSV
 file with its first ``Xprev`` row (the frame before it) prepended, so the AR(1) conditioning row
 is real data.  Per seed (``--seeds``, default 0-4) it prints the Hamming distance (optimal
-one-to-one matching), the number of modes, wall and CPU time of the learn command and R-hat, next
-to a Gaussian HMM with the known number of behaviours fitted by EM in the same run (the baseline
-of the papers).  ``--channels 0,3,...`` and ``--sequences 1,2,...`` select subsets (robustness
+one-to-one matching), the number of modes, wall and CPU time of the learn command, R-hat, the
+share of rows the chains disagree on and each chain's post-burn-in mean log probability, next to
+a Gaussian HMM with the known number of behaviours fitted by EM in the same run (the baseline of
+the papers).  ``--channels 0,3,...`` and ``--sequences 1,2,...`` select subsets (robustness
 checks); ``--learn-args "..."`` passes extra options to ``learn``.
 
     python benchmarks/bench_learning.py --mocap [--seeds 0-4] [--channels ...] [--sequences ...]
@@ -282,7 +283,7 @@ def mocap(args) -> None:
               f"{'; sequences ' + args.sequences if sequences else ''}; learn args: "
               f"--order 1 {args.learn_args}".rstrip())
         print(f"{'seed':>4}  {'Hamming':>7}  {'modes':>5}  {'wall s':>6}  {'CPU s':>6}  {'R-hat':>5}  "
-              f"{'chains disagree':>15}  {'Gaussian HMM (EM, K=' + str(K_true) + ')':>24}")
+              f"{'chains disagree':>15}  {'Gaussian HMM (EM, K=' + str(K_true) + ')':>24}  chains' mean log prob")
         rows = []
         for seed in seeds:
             est, diag, _, wall, cpu = _learn(paths, seed, folder, args.learn_args)
@@ -293,8 +294,9 @@ def mocap(args) -> None:
             h_base = hamming_distance([t[1:] for t in truth], base)
             h = hamming_distance(truth, est)
             rows.append((h, num_modes(est), wall, cpu, h_base))
+            means = diag.get("chains_log_prob", {}).get("mean") or []
             print(f"{seed:>4}  {h:7.3f}  {num_modes(est):>5}  {wall:6.0f}  {cpu:6.0f}  {_fmt(rhat):>5}  "
-                  f"{_fmt(disagree, '.0%'):>15}  {h_base:24.3f}", flush=True)
+                  f"{_fmt(disagree, '.0%'):>15}  {h_base:24.3f}  {' / '.join(f'{m:.0f}' for m in means)}", flush=True)
         a = np.array(rows)
         for name, f in (("median", np.median), ("mean", np.mean), ("max", np.max)):
             print(f"{name:>6}{f(a[:, 0]):7.3f}  {f(a[:, 1]):5.0f}  {f(a[:, 2]):6.0f}  {f(a[:, 3]):6.0f}  "

@@ -69,8 +69,8 @@ class BpArHmm:
     the fit, does not depend on the units of the channels (standardising or not changes rounding
     only); ``max_time`` wall-clock seconds for the whole fit (default 240; None: no limit; chains
     stop early with a note in ``notes_`` and a ConvergenceWarning; results then depend on machine
-    speed); ``progress`` to stderr.  ``burn_in_refine`` applies the greedy merge/dissolve
-    refinement to the chain state at iterations 50, 100, 200, 400, 800 of the burn-in, and
+    speed); ``progress`` to stderr.  ``burn_in_refine`` applies the burst peel and the greedy
+    merge/dissolve refinement to the chain state at iterations 50, 100, 200, 400, 800 of the burn-in, and
     ``merge_refine`` to the reported sample (:mod:`.refine`), there only to features of fewer than
     ``refine_small`` rows ("auto": twice the regressors per equation, n r + 1; None: every feature).
     Merging two well-supported features is left to the sampler: on data the AR-HMM does not fit
