@@ -68,6 +68,7 @@ from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
 from pctl_varpomdp.checking.engine import Details, Engine, EngineResult, count_of, probability
+from pctl_varpomdp.checking.notes import DualNote
 from pctl_varpomdp.checking.observable import next_error, state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
@@ -220,14 +221,22 @@ def _long_horizon(model, part, k: int, maximize: bool) -> tuple[int, Relaxation,
         relax = dataclasses.replace(unbounded, value=min(unbounded.value, survive))
     else:
         relax = relaxation_side(model, part, rung, maximize=False)
-    sides = ("upper: the smaller of the unbounded fully observable value and the best probability of "
-             f"not having failed after {rung} steps; lower: a policy's / the blind sequence's "
-             f"P(yes within {rung} steps)" if maximize else
-             f"lower: the fully observable value for {rung} steps; upper: a policy's / the blind "
-             f"sequence's P(yes within {rung} steps) + P(still undecided after {rung} steps)")
-    note = (f"horizon {k}: {why}; every side is computed for {rung} steps in a form that bounds every "
-            f"horizon >= {rung} (the value only grows with the horizon), so any such horizon gets this "
-            f"bracket ({sides})")
+    if maximize:
+        sides = ("upper: the smaller of the unbounded fully observable value and the best probability of "
+                 f"not having failed after {rung} steps; lower: a policy's / the blind sequence's "
+                 f"P(yes within {rung} steps)")
+        negated = ("lower: the larger of 1 - the until's unbounded fully observable value and the least "
+                   f"probability over policies of being in the until's no-states after {rung} steps; upper: a "
+                   f"policy's / the blind sequence's P(no yes-state of the until within {rung} steps)")
+    else:
+        sides = (f"lower: the fully observable value for {rung} steps; upper: a policy's / the blind "
+                 f"sequence's P(yes within {rung} steps) + P(still undecided after {rung} steps)")
+        negated = (f"upper: 1 - the until's fully observable value for {rung} steps; lower: a policy's / the "
+                   f"blind sequence's P(in the until's no-states after {rung} steps)")
+    head = f"horizon {k}: {why}; every side is computed for {rung} steps in a form that bounds every horizon >= {rung}"
+    note = DualNote(f"{head} (the value only grows with the horizon), so any such horizon gets this bracket ({sides})",
+                    negated=f"{head} (the value, 1 - the until's, only shrinks with the horizon), so any such "
+                            f"horizon gets this bracket ({negated})")
     return rung, relax, note
 
 

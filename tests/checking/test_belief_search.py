@@ -2,6 +2,9 @@
 brute-force oracles on tiny POMDPs, the Freudenthal triangulation, the chain lower bound, budgets,
 and two of Storm's benchmark models (tests/checking/bench_models/README.md)."""
 
+import json
+import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -147,26 +150,16 @@ def test_ctrl_c_returns_the_bracket_reached_so_far(monkeypatch):
     ("--memory-limit", "0", "memory_limit must be a positive finite number"),
     ("--target-width", "2", "target_width must lie strictly between 0 and 1"),
 ])
-def test_cli_budget_flags_refuse_bad_values(flag, value, says):
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODELS / "4x4grid-avoid.drn"),
-                          'Pmax=? [ F "goal" ]', flag, value], capture_output=True, text=True, timeout=120)
+def test_cli_budget_flags_refuse_bad_values(run_cli, flag, value, says):
+    out = run_cli("check", MODELS / "4x4grid-avoid.drn", 'Pmax=? [ F "goal" ]', flag, value, timeout=120)
     assert out.returncode == 2
     assert says in out.stderr and "Traceback" not in out.stderr
 
 
-def test_cli_target_width_stops_early_with_a_note():
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MODELS / "crypt3.drn"),
-                          'Pmax=? [ F "goal" ]', "--target-width", "0.9", "--json"],
-                         capture_output=True, text=True, timeout=120)
+def test_cli_target_width_stops_early_with_a_note(run_cli):
+    out = run_cli("check", MODELS / "crypt3.drn", 'Pmax=? [ F "goal" ]', "--target-width", "0.9", "--json",
+                  timeout=120)
     assert out.returncode == 0, out.stderr
-    import json
-
     prop = json.loads(out.stdout)["properties"][0]
     assert prop["lower"] <= 0.5 <= prop["upper"]
     assert prop["details"]["stopped"] == ["target width reached"]
@@ -201,17 +194,8 @@ def test_ctrl_c_before_the_first_graph_solve_returns_the_trials_bracket(monkeypa
     assert res.upper - res.lower < 0.1
 
 
-def test_sigint_mid_search_prints_the_bracket_so_far():
-    import json
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    p = subprocess.Popen([sys.executable, "-m", "pctl_varpomdp.cli", "check", str(MAZE),
-                          'Pmax=? [ !"bad" U<=100 "goal" ]', "--time-limit", "60", "--json", "--quiet"],
-                         stdout=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+def test_sigint_mid_search_prints_the_bracket_so_far(run_cli):
+    p = run_cli.start("check", MAZE, 'Pmax=? [ !"bad" U<=100 "goal" ]', "--time-limit", "60", "--json", "--quiet")
     time.sleep(4.0)
     p.send_signal(signal.SIGINT)
     out, _ = p.communicate(timeout=60)
@@ -259,3 +243,87 @@ def test_pmin_seeded_with_a_plan_that_surely_avoids():
     assert r.lower <= 0.0 <= r.upper <= 1e-9
     res = check(model, 'Pmax=? [ G !"goal" ]', time_limit=1.0)
     assert res.lower >= 1.0 - 1e-9 and res.estimate == res.lower
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 10**6), d=st.integers(1, 7), M=st.sampled_from([1, 2, 3, 4, 8, 64]),
+       tiny=st.booleans())
+def test_exact_freudenthal_weights_rebuild_the_float_belief_exactly(seed, d, M, tiny):
+    """The grid MDP's weights: sum_j w_j g_j equals the float belief in exact arithmetic, up to the
+    rounding of each weight alone (the grid's end components are then those of the exact MDP)."""
+    from fractions import Fraction
+
+    rng = np.random.default_rng(seed)
+    p = rng.dirichlet(np.ones(d) * 0.5)
+    if tiny:
+        p[0] *= 1e-13                                    # an entry far below the others' rounding
+    p = p[p > 0]
+    counts, w = grid.freudenthal_exact(p, M)
+    assert (counts >= 0).all() and (counts.sum(1) == M).all() and (w > 0).all()
+    for i in range(p.size):
+        rebuilt = sum(Fraction(float(x)) * int(c) for x, c in zip(w, counts[:, i])) / M
+        assert abs(rebuilt - Fraction(float(p[i]))) <= Fraction(float(p[i])) * Fraction(2, 2**53) * counts.shape[0]
+
+
+@pytest.mark.parametrize("path, left, resolution, storm_grid, storm_lower", [
+    # Storm 2.0's discretisation and unfolding (tests/checking/storm_pomdp/reference.json,
+    # benchmarks/storm_pomdp_suite.json)
+    (Path(__file__).parent / "storm_pomdp" / "maze_concise.drn", "bad", 8, 0.9148833536910352, 0.9148524518154099),
+    (MODELS / "refuel06.drn", "notbad", 2, 0.7843000133720165, 0.67219),
+])
+def test_grid_closes_belief_loops_as_storm_discretisation(path, left, resolution, storm_grid, storm_lower):
+    """Both models have belief loops; the grid falls on Storm's discretisation bound instead of
+    staying at 1 (refuel06 did when rounding leaks of 1e-16 broke the grid's end components)."""
+    model = load_model(path)
+    keep = model.labels[left] if left == "notbad" else ~model.labels[left]
+    part = until_partition(model, keep, model.labels["goal"], None, maximize=True)
+    s = search.BeliefSearch(model, part, None, search.Budget(time_limit=10.0), True)
+    g = grid.GridUpper(s.m, s.corner, resolution)
+    g.build(float("inf"), 10**5)
+    assert g.complete
+    assert g.root == pytest.approx(storm_grid, abs=1e-7)
+    assert g.root >= storm_lower
+
+
+def _drifting_wait_model() -> VarPomdp:
+    """Waiting keeps the state in {s0, s1} (never reaching the goal), the belief drifting to a fixed
+    point without ever repeating exactly; going reaches the goal.  Pmin = 0."""
+    T = np.zeros((2, 3, 3))
+    T[0, 0, :2], T[0, 1, :2], T[0, 2, 2] = (0.5, 0.5), (0.1, 0.9), 1.0
+    T[1, :, 2] = 1.0
+    O = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    return _model(T, O, np.ones((3, 2), bool), np.array([0.3, 0.7, 0.0]),
+                  np.array([False, False, True]), np.zeros(3, bool))
+
+
+def test_pmin_keeps_a_memoryless_policy_that_never_reaches_the_goal(monkeypatch):
+    """Its vector is 0 on the undecided states: useless for Pmax, the best there is for Pmin."""
+    monkeypatch.setattr(search.BeliefSearch, "_sure_avoidance", lambda self: None)
+    model = _drifting_wait_model()
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], None, maximize=False)
+    s = search.BeliefSearch(model, part, None, search.Budget(time_limit=1.0), maximize=False)
+    assert s.U.data[0] <= 1e-12            # before any trial: the always-wait vector at the root
+
+
+def test_controller_closes_belief_loops_that_merging_leaves_leaky(monkeypatch):
+    """Without plan vectors the graph alone closes the drifting loop only through merges of beliefs
+    equal to 12 decimals, each with a leak, so its solve stays at 1; the graph's controller played on
+    the model never reaches the goal (BeliefSearch.controller_bound), and its value 0 is the bound."""
+    monkeypatch.setattr(search.BeliefSearch, "_sure_avoidance", lambda self: None)
+    monkeypatch.setattr(search.BeliefSearch, "_memoryless", lambda self: setattr(self, "choice", None))
+    monkeypatch.setattr(search.BeliefSearch, "staged", None, raising=False)
+    r = _search(_drifting_wait_model(), None, maximize=False, seconds=1.0)
+    assert r.lower <= 0.0 <= r.upper <= 1e-9
+
+
+def test_controller_bound_for_a_horizon_is_sound_and_past_convergence_tight():
+    """maze-concise, Pmax U<=k: the unbounded search's controller played for k steps lies below the
+    k-step value (k = 5: below the 5-step search's upper bound) and, for k far past convergence,
+    within 1e-3 of the unbounded bracket (review M6: 0.11 wide at 10^9 steps before)."""
+    model = load_model(Path(__file__).parent / "storm_pomdp" / "maze_concise.drn")
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], None, maximize=True)
+    s = search.BeliefSearch(model, part, None, search.Budget(time_limit=3.0), True)
+    r = s.run()
+    far, near = s.controller_bound(10**9, float("inf")), s.controller_bound(5, float("inf"))
+    assert near <= _search(model, 5, seconds=3.0).upper + 1e-9
+    assert r.upper - 1e-3 <= far <= r.upper + 1e-9
