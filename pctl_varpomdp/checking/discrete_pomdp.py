@@ -23,6 +23,9 @@ from pctl_varpomdp.errors import CheckError
 
 
 ANY_HORIZON = 256   # beyond this many steps, U<=k is bracketed by the 256-step and the unbounded values
+BOUNDED_SHARE = 0.75   # of the time limit for a U<=k search (k <= ANY_HORIZON) past the fully observable
+                       # convergence; the rest, when it ends wider than WIDE, for the unbounded cap
+WIDE = 0.02
 CONTROLLER_SHARE = 0.45   # of the time limit for the unbounded search there; the rest of its half evaluates
                           # its controller for the horizon (BeliefSearch.controller_bound)
 
@@ -50,7 +53,10 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
     ``U<=k`` with k beyond :data:`ANY_HORIZON`: the value (for either optimum) is non-decreasing
     in k and below the unbounded value, so ``[lower of U<=ANY_HORIZON, upper of U]`` holds for
     every such k and its cost does not depend on k; for ``Pmax`` the lower side is also the
-    k-step value of the unbounded search's controller (:meth:`.search.BeliefSearch.controller_bound`)."""
+    k-step value of the unbounded search's controller (:meth:`.search.BeliefSearch.controller_bound`).
+    Shorter ``U<=k`` whose fully observable value has converged (within :data:`WIDE` of the
+    unbounded one) get :data:`BOUNDED_SHARE` of the time; when that ends wider than :data:`WIDE`,
+    the rest goes to the unbounded search, whose upper bound caps the k-step one."""
     notes = []
     if horizon is not None and horizon > ANY_HORIZON:
         # each run bounds the asked horizon on one side only: it offers that side alone on Ctrl-C
@@ -69,6 +75,24 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
         notes.append(f"U<={horizon}: lower bound from {source}, upper bound from the unbounded value (it only "
                      "grows towards it): the cost does not depend on the horizon")
         results = (lo_res, up_res)
+    elif horizon:
+        plan_side = search.BeliefSearch(model, part, horizon, _budget(opts), maximize)
+        # a horizon past the fully observable convergence keeps the last quarter for the unbounded cap
+        capped = plan_side.horizon_converged(WIDE)
+        if capped:
+            plan_side.budget = _budget(opts, BOUNDED_SHARE)
+        res = plan_side.run()
+        lower, upper = res.lower, res.upper
+        results = (res,)
+        if capped and upper - lower > WIDE and res.stopped in ("time limit", "memory limit"):
+            # still wide: the unbounded value bounds every horizon from above (refuel08 U<=100: the
+            # k-step search stays at 0.78, the unbounded one is exact at 0.446)
+            up_res, _ = _run(model, part, None, maximize, _budget(opts, 1.0 - BOUNDED_SHARE), offer=(False, True))
+            results = (res, up_res)
+            if up_res.upper < upper:
+                upper = max(up_res.upper, lower)
+                notes.append(f"U<={horizon}: upper bound from the unbounded value (the value only grows "
+                             "with the horizon)")
     else:
         res, plan_side = _run(model, part, horizon, maximize, _budget(opts))
         lower, upper = res.lower, res.upper
@@ -87,7 +111,8 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
         "graph_solves": sum(r.solves for r in results), "sweeps": iterations,
         "alpha_vectors": max(r.alphas for r in results), "grid_resolution": max(r.grid_resolution for r in results),
         "mdp_value": main.mdp_value, "seconds": sum(r.seconds for r in results),
-        "peak_memory_mib": search.peak_memory_mib(), "bounded_horizon": ANY_HORIZON if len(results) == 2 else horizon,
+        "peak_memory_mib": search.peak_memory_mib(),
+        "bounded_horizon": None if horizon is None else min(horizon, ANY_HORIZON),
         "engine_partition": {"yes": int(part.yes.sum()), "no": int(part.no.sum()), "maybe": int(part.maybe.sum())},
     }
     return EngineResult(bracket, "discrete-pomdp-bounds", tuple(notes), details), plan_side

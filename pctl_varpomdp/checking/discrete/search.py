@@ -57,7 +57,7 @@ MERGE_QUANTUM = 1e-12                  # bounded: beliefs rounding to the same m
 SOLVE_SHARE = 0.08                     # of the time limit, kept for the final graph solve
 MEMORYLESS_SHARE = 0.15               # of the time limit, for improving the memoryless policy
 STAGED_HORIZON = 256                   # steps of the staged memoryless policy of an unbounded Pmax
-PRODUCT_STATES = 150_000               # about the largest controller-model product :meth:`controller_bound` solves
+PRODUCT_STATES = 100_000               # largest controller-model product :meth:`controller_bound` solves
 MAX_RESOLUTION = 64                    # finest grid tried
 EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
 PLAN_POINTS = 1000                     # most beliefs :meth:`BeliefSearch.plan` backs up at per stage
@@ -287,6 +287,7 @@ class BeliefSearch:
         self.grid = None
         self.grid_resolution = 0
         self.grid_error = 0.0                # rounding bound of the grid values used (0: none)
+        self.product = None                  # (nodes, chain) of the last controller_bound
         # node storage
         self.key: dict = {}
         self.nidx: list[np.ndarray] = []
@@ -327,6 +328,14 @@ class BeliefSearch:
         if horizon is not None and (int(horizon) + 1) * c.size * 8 <= self.budget.memory_limit * 2 ** 20 / 8:
             seq = mdp.bounded_until_sequence(model, part, int(horizon), maximize=self.maximize)
             self.corner_k = np.minimum(seq, c[None, :]) if self.maximize else seq
+
+    def horizon_converged(self, tol: float) -> bool:
+        """Whether the fully observable value at b0 of this ``U<=k`` is within ``tol`` of the
+        unbounded one: only then can the unbounded value be a useful cap of the k-step one."""
+        if self.horizon == UNBOUNDED or self.corner_k is None:
+            return False
+        b0 = self.m.b0
+        return abs(float(b0 @ self.corner_k[self.horizon]) - float(b0 @ self.corner)) <= tol
 
     def _c(self, k: int) -> np.ndarray:
         if k == UNBOUNDED:
@@ -1034,7 +1043,7 @@ class BeliefSearch:
         """The plan side at b0 of this unbounded search as the value of a finite-state controller:
         a lower bound of the ``k``-step ``Pmax`` (``k`` None: unbounded), an upper bound of the
         unbounded ``Pmin`` (and so of every ``k``-step one); None when it cannot be built before
-        ``deadline`` or its product exceeds twice :data:`PRODUCT_STATES`.
+        ``deadline`` or its product exceeds :data:`PRODUCT_STATES`.
 
         The controller plays, at each expanded node, the action best for the plan side, moves on
         the observation to the node the search sent it to (whatever the true belief: the
@@ -1051,6 +1060,18 @@ class BeliefSearch:
         at most ``E_x[time in T] / (k + 1)`` (Markov)."""
         if self.horizon != UNBOUNDED:
             raise ValueError("controller_bound needs an unbounded search")
+        if self.product is None or self.product[0] != len(self.nidx):
+            built = self._controller_chain(deadline)
+            if built is None:            # too large, out of time or not certified: tried again next time
+                return None
+            self.product = (len(self.nidx), built)
+        built = self.product[1]
+        chain, yes, maybe, v, start = built
+        tail = self._tail(chain, yes, maybe, k) if self.maximize and k is not None else np.zeros(yes.size)
+        return float(self.m.b0[self.m.yes].sum()) + float(start @ np.maximum(v - tail, 0.0))
+
+    def _controller_chain(self, deadline: float):
+        """(chain, goal mask, undecided mask, v, start) of :meth:`controller_bound`'s product, or None."""
         m = self.m
         S, N = m.S, len(self.nidx)
         live = [n for n in range(1, N) if self.has_succ.data[n] and self.succ[n][0].size]
@@ -1059,9 +1080,10 @@ class BeliefSearch:
         offset[live] = np.concatenate(([0], np.cumsum(sizes)[:-1])) if live else []
         base = int(sizes.sum())                   # the stationary block: base + s
         pi, staged = self.staged if self.staged is not None else (np.zeros((1, m.Z), np.int64), np.zeros((0, S)))
-        staged = staged[:max(0, PRODUCT_STATES // S - 1)]      # the stage blocks that fit the product cap
+        # the stage blocks that fit the product cap (its LU solve runs to the end once started)
+        staged = staged[:max(0, (PRODUCT_STATES - base) // S - 1)]
         K = staged.shape[0]                       # stage t (t steps of the staged policy left): base + t S + s
-        if base + (K + 1) * S > 2 * PRODUCT_STATES:
+        if base + (K + 1) * S > PRODUCT_STATES:
             return None
         goal, sink = base + (K + 1) * S, base + (K + 1) * S + 1
         O = m.O
@@ -1152,9 +1174,6 @@ class BeliefSearch:
         v = chain_reach(chain, yes, maybe, upper=not self.maximize)
         if v is None:
             return None
-        tail = np.zeros(size)
-        if self.maximize and k is not None:
-            tail = self._tail(chain, yes, maybe, k)
         # the initial observation: the root's edges
         start = np.zeros(size)
         idx0 = np.flatnonzero(m.b0 > 0)
@@ -1166,7 +1185,7 @@ class BeliefSearch:
         mass = m.b0[t0] * O.data[j]
         into = m.maybe[t0]
         np.add.at(start, column(zmap[O.indices[j][into].astype(np.int64)], t0[into]), mass[into])
-        return float(m.b0[m.yes].sum()) + float(start @ np.maximum(v - tail, 0.0))
+        return chain, yes, maybe, v, start
 
     @staticmethod
     def _tail(chain: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, k: int) -> np.ndarray:
@@ -1178,6 +1197,8 @@ class BeliefSearch:
         CT = chain[T][:, T]
         y, q_tail, r = np.ones(T.size), 1.0, 0
         for j in range(13):
+            if 2 ** j > k:
+                break
             while r < 2 ** j:
                 y = CT @ y
                 r += 1
