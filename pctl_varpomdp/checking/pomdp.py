@@ -52,6 +52,9 @@ rests on it: it is reported, flagged vacuous when >= 1, and never used as a guar
 
 Every exact side is widened by the a-priori rounding error of its computation
 (:func:`~.bracket.rounding_error`), so the bracket contains the exact value.
+
+``ENGINE`` is this module in the engines' interface (:mod:`.engine`): :func:`until_result` (details
+:class:`VarDetails`) and :func:`next_result`.
 """
 
 from __future__ import annotations
@@ -64,11 +67,14 @@ import numpy as np
 from pctl_varpomdp.checking import belief as bf
 from pctl_varpomdp.checking import beliefset, blind, errorbounds, evaluation, mdp, pbvi
 from pctl_varpomdp.checking.bracket import Bracket, at_belief, gamma, outward
-from pctl_varpomdp.checking.observable import rounded_steps, state_error
+from pctl_varpomdp.checking.engine import Details, Engine, EngineResult, count_of, probability
+from pctl_varpomdp.checking.notes import DualNote
+from pctl_varpomdp.checking.observable import next_error, state_error
 from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition
 from pctl_varpomdp.checking.robust_policy import RobustPolicyBound, coupled_policy_bound
 from pctl_varpomdp.errors import CheckError
+from pctl_varpomdp.model.varpomdp import ObservationModel
 
 MEMORY_LIMIT = 1.5e9  # bytes PBVI may need (dense transitions, per-stage sample whitening)
 UNBOUNDED_LADDER = (10, 20, 40, 80)
@@ -170,12 +176,10 @@ def _error_model_text(model, mode: str) -> str:
 def _converged_horizon(model, part, maximize: bool, nature: str, target: float) -> int | None:
     """First rung of ``UNBOUNDED_LADDER`` whose fully observable bounded value at b0 is within
     ``LADDER_TOLERANCE`` of ``target`` (the unbounded value), None if none is."""
-    b0 = model.initial_belief
-    for k in UNBOUNDED_LADDER:
-        v = float(b0 @ mdp.bounded_until_values(model, part, k, maximize=maximize, nature=nature))
-        if abs(target - v) <= LADDER_TOLERANCE:
-            return k
-    return None
+    # one value iteration to the last rung; row k is the k-step value
+    at_b0 = mdp.bounded_until_sequence(model, part, UNBOUNDED_LADDER[-1], maximize=maximize, nature=nature) \
+        @ model.initial_belief
+    return next((k for k in UNBOUNDED_LADDER if abs(target - float(at_b0[k])) <= LADDER_TOLERANCE), None)
 
 
 def _adaptive_horizon(model, part, maximize: bool, nature: str, target: float) -> int:
@@ -217,14 +221,22 @@ def _long_horizon(model, part, k: int, maximize: bool) -> tuple[int, Relaxation,
         relax = dataclasses.replace(unbounded, value=min(unbounded.value, survive))
     else:
         relax = relaxation_side(model, part, rung, maximize=False)
-    sides = ("upper: the smaller of the unbounded fully observable value and the best probability of "
-             f"not having failed after {rung} steps; lower: a policy's / the blind sequence's "
-             f"P(yes within {rung} steps)" if maximize else
-             f"lower: the fully observable value for {rung} steps; upper: a policy's / the blind "
-             f"sequence's P(yes within {rung} steps) + P(still undecided after {rung} steps)")
-    note = (f"horizon {k}: {why}; every side is computed for {rung} steps in a form that bounds every "
-            f"horizon >= {rung} (the value only grows with the horizon), so any such horizon gets this "
-            f"bracket ({sides})")
+    if maximize:
+        sides = ("upper: the smaller of the unbounded fully observable value and the best probability of "
+                 f"not having failed after {rung} steps; lower: a policy's / the blind sequence's "
+                 f"P(yes within {rung} steps)")
+        negated = ("lower: the larger of 1 - the until's unbounded fully observable value and the least "
+                   f"probability over policies of being in the until's no-states after {rung} steps; upper: a "
+                   f"policy's / the blind sequence's P(no yes-state of the until within {rung} steps)")
+    else:
+        sides = (f"lower: the fully observable value for {rung} steps; upper: a policy's / the blind "
+                 f"sequence's P(yes within {rung} steps) + P(still undecided after {rung} steps)")
+        negated = (f"upper: 1 - the until's fully observable value for {rung} steps; lower: a policy's / the "
+                   f"blind sequence's P(in the until's no-states after {rung} steps)")
+    head = f"horizon {k}: {why}; every side is computed for {rung} steps in a form that bounds every horizon >= {rung}"
+    note = DualNote(f"{head} (the value only grows with the horizon), so any such horizon gets this bracket ({sides})",
+                    negated=f"{head} (the value, 1 - the until's, only shrinks with the horizon), so any such "
+                            f"horizon gets this bracket ({negated})")
     return rung, relax, note
 
 
@@ -253,19 +265,18 @@ def relaxation_side(model, part: Partition, horizon: int | None, *, maximize: bo
     nature = _nature(model, "max" if maximize else "min")
     if horizon is None:
         r = mdp.unbounded_until(model, part, maximize=maximize, nature=nature, max_iterations=max_iterations)
-        err = state_error(model, r.iterations)
-        lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, err)
+        lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, r.error)
         bound = hi if maximize else lo
         return Relaxation(bound, None, bound, other_side=float(b0 @ (r.lower if maximize else r.upper)))
     k = int(horizon)
-    lo_vec, up_vec, cut = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=nature)
-    lo, hi = at_belief(b0, lo_vec, up_vec, part.yes, part.no, state_error(model, rounded_steps(model, k, cut)))
+    # the MDP value and QMDP's first-action values from one value iteration
+    r = mdp.bounded_until_bracket(model, part, k, maximize=maximize, nature=nature, with_q=True)
+    lo, hi = at_belief(b0, r.lower, r.upper, part.yes, part.no, r.error)
     mdp_bound = hi if maximize else lo
-    if cut:  # k > the step budget (not for k <= MAX_PLANNING_HORIZON): QMDP would need k steps again
+    if r.q is None:  # k > the step budget (not for k <= MAX_PLANNING_HORIZON): QMDP would need k steps again
         return Relaxation(mdp_bound, None, mdp_bound)
-    q = mdp.bounded_until_q(model, part, k, maximize=maximize, nature=nature) @ b0
-    err = state_error(model, k) + gamma(model.num_states + 1)
-    qmdp = _sound(float(q.max() if maximize else q.min()), err, upward=maximize)
+    q = r.q @ b0
+    qmdp = _sound(float(q.max() if maximize else q.min()), r.error + gamma(model.num_states + 1), upward=maximize)
     return Relaxation(mdp_bound, qmdp, min(mdp_bound, qmdp) if maximize else max(mdp_bound, qmdp))
 
 
@@ -287,8 +298,7 @@ def blind_side(model, part: Partition, k: int, *, maximize: bool, prefix: bool,
     if part.yes[support].all() or part.no[support].all():
         value = float(part.yes[support].all())  # decided by the graph: exactly 1 / 0, no rounding
     else:
-        err = state_error(model, min(k, mdp.step_budget(model))) + gamma(model.num_states + 1)
-        value = _sound(float(value), err, upward=not maximize)
+        value = _sound(float(value), res.error + gamma(model.num_states + 1), upward=not maximize)
     return BlindSide(value, tuple(int(a) for a in res.actions), bool(res.exhaustive))
 
 
@@ -439,40 +449,75 @@ def bound_until_pomdp(model, part: Partition, horizon: int | None, *, maximize: 
     return PomdpBounds(bracket, maximize, relax, blind_, stat, k, opts.pbvi.mode, tuple(notes) + more)
 
 
-def details(bounds: PomdpBounds, model) -> dict:
-    """JSON details of one POMDP bracket, keys independent of the direction (max / min)."""
-    stat = bounds.statistical
-    out = {
-        "mdp_value": bounds.relaxation.mdp, "qmdp_value": bounds.relaxation.qmdp,
-        "blind_value": bounds.blind.value, "blind_actions": [model.actions[a] for a in bounds.blind.actions],
-        "mode": bounds.mode, "episodes": 0, "successes": 0, "policy_rate": None, "policy_bound": None,
-        "eps_B_sampled": None, "eps_obs": None, "error_bound_model": None, "error_bound_vacuous": None,
-        "robust_policy_bound": None, "robust_policy_estimate": None, "robust_policy_scale": None,
-    }
-    if stat is not None:
-        out.update(episodes=stat.episodes, successes=stat.successes, policy_rate=stat.rate,
-                   policy_bound=stat.bound, eps_B_sampled=stat.eps_B_sampled, eps_obs=stat.eps_obs,
-                   error_bound_model=stat.error_bound_model, error_bound_vacuous=stat.error_bound >= 1.0)
+@dataclass(frozen=True)
+class VarDetails(Details):
+    """JSON details of one bracket of the VAR engine; keys independent of the direction (max / min)."""
+
+    mdp_value: float | None = probability()
+    qmdp_value: float | None = probability()
+    blind_value: float | None = probability()
+    blind_actions: tuple[str, ...] = ()
+    mode: str = "history"
+    episodes: int = 0
+    successes: int = count_of("episodes")
+    policy_rate: float | None = probability()
+    policy_bound: float | None = probability()
+    eps_B_sampled: float | None = None
+    eps_obs: float | None = None
+    error_bound_model: str | None = None
+    error_bound_vacuous: bool | None = None
+    robust_policy_bound: float | None = probability()
+    robust_policy_estimate: float | None = probability()
+    robust_policy_scale: float | None = None
+    bounded_horizon: int | None = None
+
+    @staticmethod
+    def of(bounds: PomdpBounds, model) -> "VarDetails":
+        stat = bounds.statistical
+        base = dict(mdp_value=bounds.relaxation.mdp, qmdp_value=bounds.relaxation.qmdp, blind_value=bounds.blind.value,
+                    blind_actions=tuple(model.actions[a] for a in bounds.blind.actions), mode=bounds.mode,
+                    bounded_horizon=bounds.horizon_used)
+        if stat is None:
+            return VarDetails(**base)
+        robust = {}
         if stat.robust is not None:
             # estimate: unbiased for the coupled probability (for max: of success, for min: of failure)
-            est = stat.robust.mean if bounds.maximize else 1.0 - stat.robust.mean
-            out.update(robust_policy_bound=stat.robust.bound, robust_policy_estimate=est,
-                       robust_policy_scale=stat.robust.scale)
-    return out
+            robust = dict(robust_policy_bound=stat.robust.bound, robust_policy_scale=stat.robust.scale,
+                          robust_policy_estimate=stat.robust.mean if bounds.maximize else 1.0 - stat.robust.mean)
+        return VarDetails(**base, **robust, episodes=stat.episodes, successes=stat.successes, policy_rate=stat.rate,
+                          policy_bound=stat.bound, eps_B_sampled=stat.eps_B_sampled, eps_obs=stat.eps_obs,
+                          error_bound_model=stat.error_bound_model, error_bound_vacuous=stat.error_bound >= 1.0)
 
 
-def complement_details(d: dict) -> dict:
-    """Details of ``1 - value`` (the G / W / R dual): every probability flipped, the count too."""
-    out = dict(d)
-    for key in ("mdp_value", "qmdp_value", "blind_value", "policy_rate", "policy_bound", "robust_policy_bound",
-                "robust_policy_estimate",
-                "fib_value", "sawtooth_value", "plan_value"):  # the last three: discrete-POMDP engine
-        if out.get(key) is not None:
-            out[key] = 1.0 - float(out[key])
-    if out.get("episodes"):
-        out["successes"] = int(out["episodes"]) - int(out["successes"])
-    return out
+def until_result(model, part: Partition, horizon: int | None, *, maximize: bool, options: CheckOptions,
+                 rng: np.random.Generator) -> EngineResult:
+    """:func:`bound_until_pomdp` as the engine interface's result (:mod:`.engine`)."""
+    b = bound_until_pomdp(model, part, horizon, maximize=maximize, options=options, rng=rng)
+    stat = b.statistical
+    return EngineResult(b.bracket, "pomdp-bounds", b.notes, VarDetails.of(b, model),
+                        eps_B=None if stat is None else stat.eps_B,
+                        error_bound=None if stat is None else stat.error_bound,
+                        pbvi_value=None if stat is None else stat.pbvi_value,
+                        policy=None if stat is None else stat.policy)
 
+
+def next_result(model, b0: np.ndarray, sat: np.ndarray, *, maximize: bool) -> EngineResult:
+    """X on a VAR POMDP: the first action is chosen from b0 alone, so the value is max_a b0 · T_a 1_Sat
+    (interval models: between the worst and the best model of the set)."""
+    nat_lo, nat_hi = ("min", "max") if model.is_interval else ("point", "point")
+    value = {}
+    for n in {nat_lo, nat_hi, "point"}:  # one evaluation per distinct nature
+        q = b0 @ mdp.next_values(model, sat, maximize=maximize, nature=n).T
+        value[n] = float(q.max() if maximize else q.min())
+    support = b0 > 0
+    point = int(support.sum()) == 1 and float(b0[support][0]) == 1.0
+    lo, hi = outward(min(value[nat_lo], value[nat_hi]), max(value[nat_lo], value[nat_hi]),
+                     next_error(model, sat) + (0.0 if point else gamma(int(support.sum()) + 1)))
+    return EngineResult(Bracket(lo, hi, value["point"]), "next-exact",
+                        ("X on a partially observable model: the first action is chosen from b0 alone",))
+
+
+ENGINE = Engine("pomdp-bounds", ObservationModel, until_result, next_result)
 
 __all__ = ["bound_until_pomdp", "PomdpBounds", "Relaxation", "BlindSide", "StatisticalSide", "combine",
-           "relaxation_side", "blind_side", "statistical_side", "details", "complement_details"]
+           "relaxation_side", "blind_side", "statistical_side", "VarDetails", "until_result", "next_result", "ENGINE"]
