@@ -88,10 +88,15 @@ def _bounded(model, part: Partition, horizon: int, maximize: bool, opts: CheckOp
         return plan_side, lower, upper, (res,)
     # still wide: the unbounded value bounds every horizon from above (refuel08 U<=100: the k-step
     # search stays at 0.78, the unbounded one is exact at 0.446)
-    up_res, _ = _run(model, part, None, maximize, _budget(opts, 1.0 - BOUNDED_SHARE), offer=(False, True))
+    up_res, up_search = _run(model, part, None, maximize, _budget(opts, 1.0 - BOUNDED_SHARE), offer=(False, True))
     if up_res.upper < upper:
         upper = max(up_res.upper, lower)
         notes.append(f"U<={horizon}: upper bound from the unbounded value (the value only grows with the horizon)")
+    # Pmax: its controller played for k steps (the product is the one its run already built, if any)
+    held = up_search.controller_bound(horizon, time.monotonic() + 0.02 * opts.time_limit) if maximize else None
+    if held is not None and held > lower:
+        lower = min(held, upper)
+        notes.append(f"U<={horizon}: lower bound from the unbounded search's controller played for {horizon} steps")
     return plan_side, lower, upper, (res, up_res)
 
 
