@@ -75,3 +75,34 @@ def test_coarse_bounded_merging_keeps_the_brute_force_value_inside(seed, S, A, k
         r = search.BeliefSearch(model, part, k, search.Budget(time_limit=2.0), maximize).run()
     want = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(), k, maximize)
     assert r.lower - 1e-9 <= want <= r.upper + 1e-9
+
+
+def _deterministic(seed: int, S: int, A: int):
+    """A random POMDP whose observation is a function of the state (the staged and controller
+    plans need that), the goal state observed apart."""
+    T, _, en, b0, yes, no = random_pomdp(seed, S, A)
+    obs = np.random.default_rng(seed).integers(0, 2, S)
+    obs[yes] = 2
+    en = np.ones_like(en)                     # states sharing an observation share their actions
+    return T, np.eye(3)[obs], en, b0, yes, no
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), S=st.integers(3, 4), A=st.integers(1, 2), k=st.integers(1, 4),
+       maximize=st.booleans())
+def test_staged_and_controller_plans_are_worth_at_most_the_optimum(seed, S, A, k, maximize):
+    """Every stage vector of the staged policy and the unbounded search's controller played for k
+    steps are values of real plans: at b0 below the brute-force k-step Pmax (above Pmin)."""
+    T, O, en, b0, yes, no = _deterministic(seed, S, A)
+    model = _model(T, O, en, b0, yes, no)
+    args = (T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist())
+    part = until_partition(model, ~no, yes, k, maximize=maximize)
+    s = search.BeliefSearch(model, part, k, search.Budget(time_limit=1.0), maximize)
+    sign = 1.0 if maximize else -1.0
+    for t, v in enumerate(s.staged[1] if s.staged is not None else [], start=1):
+        assert sign * float(b0 @ np.where(yes, 1.0, v)) <= sign * optimal_value(*args, t, maximize) + 1e-9
+    if maximize:     # the unbounded search on the k-step partition (no Prob1 states in yes), as the checker runs it
+        u = search.BeliefSearch(model, part, None, search.Budget(time_limit=0.5), True)
+        u.run()
+        held = u.controller_bound(k, float("inf"))
+        assert held is None or held <= optimal_value(*args, k, True) + 1e-9

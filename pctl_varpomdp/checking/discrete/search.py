@@ -1057,7 +1057,9 @@ class BeliefSearch:
         still be in the states ``T`` that reach yes at step ``k`` (a run that leaves ``T`` never
         comes back), so ``v_k >= v - P(X_k in T)``, and ``P_x(X_k in T)`` is at most
         ``q_r^floor(k / r)`` with ``q_r = max_{x in T} P_x(X_r in T)`` (r = 1, 2, 4, ..., 4096) and
-        at most ``E_x[time in T] / (k + 1)`` (Markov)."""
+        at most ``E_x[time in T] / (k + 1)`` (Markov).  The k-step value is that of the search's
+        partition: pass a search built on the k-step partition (an unbounded one puts the Prob1
+        states into ``yes``, which the k steps need not reach)."""
         if self.horizon != UNBOUNDED:
             raise ValueError("controller_bound needs an unbounded search")
         if self.product is None or self.product[0] != len(self.nidx):
