@@ -91,8 +91,8 @@ def _deterministic(seed: int, S: int, A: int):
 @given(seed=st.integers(0, 10**6), S=st.integers(3, 4), A=st.integers(1, 2), k=st.integers(1, 4),
        maximize=st.booleans())
 def test_staged_and_controller_plans_are_worth_at_most_the_optimum(seed, S, A, k, maximize):
-    """Every stage vector of the staged policy and the unbounded search's controller played for k
-    steps are values of real plans: at b0 below the brute-force k-step Pmax (above Pmin)."""
+    """Every stage vector of the staged policy and the unbounded search's controller (played for k
+    steps for Pmax) are values of real plans: at b0 below the brute-force k-step Pmax, above Pmin."""
     T, O, en, b0, yes, no = _deterministic(seed, S, A)
     model = _model(T, O, en, b0, yes, no)
     args = (T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist())
@@ -101,8 +101,12 @@ def test_staged_and_controller_plans_are_worth_at_most_the_optimum(seed, S, A, k
     sign = 1.0 if maximize else -1.0
     for t, v in enumerate(s.staged[1] if s.staged is not None else [], start=1):
         assert sign * float(b0 @ np.where(yes, 1.0, v)) <= sign * optimal_value(*args, t, maximize) + 1e-9
-    if maximize:     # the unbounded search on the k-step partition (no Prob1 states in yes), as the checker runs it
-        u = search.BeliefSearch(model, part, None, search.Budget(time_limit=0.5), True)
-        u.run()
+    # the unbounded search on the k-step partition (no Prob1 states in yes), as the checker runs it
+    u = search.BeliefSearch(model, part, None, search.Budget(time_limit=0.5), maximize)
+    u.run()
+    if maximize:
         held = u.controller_bound(k, float("inf"))
         assert held is None or held <= optimal_value(*args, k, True) + 1e-9
+    else:            # a controller's unbounded value lies above every k-step Pmin
+        held = u.controller_bound(None, float("inf"))
+        assert held is None or held >= optimal_value(*args, k, False) - 1e-9
