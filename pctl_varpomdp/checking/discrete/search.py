@@ -39,6 +39,7 @@ observation with the largest probability-weighted gap, and back up on the way ba
 from __future__ import annotations
 
 import heapq
+from collections import deque
 import resource
 import time
 from dataclasses import dataclass
@@ -56,6 +57,9 @@ DECIMALS = 12                          # unbounded: beliefs equal to this many d
 MERGE_QUANTUM = 1e-12                  # bounded: beliefs rounding to the same multiples of this share a node
 SOLVE_SHARE = 0.08                     # of the time limit, kept for the final graph solve
 MEMORYLESS_SHARE = 0.15               # of the time limit, for improving the memoryless policy
+UNFOLD_AT = 0.55                       # of the time limit: when a still wide search starts unfolding
+UNFOLD_SHARE = 0.3                     # of the time limit, for the breadth-first unfolding
+UNFOLD_WIDE = 0.1                      # root gap beyond which the search unfolds breadth-first
 STAGED_HORIZON = 256                   # steps of the staged memoryless policy of an unbounded Pmax
 PRODUCT_STATES = 100_000               # largest controller-model product :meth:`controller_bound` solves
 MAX_RESOLUTION = 64                    # finest grid tried
@@ -317,6 +321,7 @@ class BeliefSearch:
         self.iterations = 0
         self.solves = 0
         self.trials = 0
+        self.unfolded = 0                    # nodes expanded breadth-first (:meth:`_unfold`)
         self._root()
 
     # ------------------------------------------------------------------ bounds of single beliefs
@@ -796,6 +801,34 @@ class BeliefSearch:
             self._backup(n)
             done += 1
 
+    def _unfold(self, deadline: float, mem_bytes: float) -> None:
+        """Breadth-first unfolding of the belief MDP with cut-offs (Storm's belief exploration, Bork
+        et al. ATVA 2020; docs/pomdp-engine.md): the explored graph is walked breadth first from the root and
+        every open node met is expanded until ``deadline`` or the memory
+        budget; the graph solve then bounds the root from below by the explored MDP with the plan
+        vectors' values at its frontier.  Trials follow the actions best for the optimistic bound
+        and can miss the plans that need the breadth (refuel10: the plan must count its fuel)."""
+        seen = np.zeros(len(self.nidx), bool)
+        seen[0] = True
+        queue, check = deque([0]), 0
+        while queue and time.monotonic() < deadline:
+            n = queue.popleft()
+            if not self.expanded.data[n] and self.U.data[n] > self.L.data[n]:
+                self._expand(n)
+                self.unfolded += 1
+                check += 1
+                if check % 256 == 0 and (self.bytes * 3 > mem_bytes or peak_memory_mib() > 0.8 * self.budget.memory_limit):
+                    break
+            if self.succ[n] is None:
+                continue
+            dst = self.succ[n][5]
+            if dst.size and dst.max() >= seen.size:
+                seen = np.concatenate((seen, np.zeros(max(seen.size, int(dst.max()) + 1 - seen.size), bool)))
+            new = dst[~seen[dst]]
+            seen[new] = True
+            queue.extend(np.unique(new).tolist())
+        self.solve(seconds=max(0.5, 0.02 * self.budget.time_limit))
+
     def solve(self, seconds: float) -> None:
         """Both bounds of every node from the explored graph as a finite MDP (:func:`solve_graph`),
         in about ``seconds``; the upper side also sends the remainders ``kappa`` to the goal."""
@@ -922,6 +955,7 @@ class BeliefSearch:
         deadline = t0 + (1.0 - SOLVE_SHARE) * b.time_limit
         mem_bytes = b.memory_limit * 2 ** 20
         grid_at = t0 + 0.15 * b.time_limit     # trials alone first: many models need no grid
+        unfold_at = t0 + UNFOLD_AT * b.time_limit   # and with trials still wide, breadth first
         self._offer()        # the memoryless policies' and corners' bracket, before the first grid phase
         stopped = "converged"
         solve_every = 1.0
@@ -944,6 +978,11 @@ class BeliefSearch:
                 grid_at = None
                 self._grid_phase(now + 0.25 * b.time_limit, max_nodes=int(mem_bytes / 3 / (NODE_BYTES * 4)))
                 continue
+            if unfold_at is not None and now >= unfold_at:
+                unfold_at = None
+                if gap > UNFOLD_WIDE:
+                    self._unfold(min(deadline, now + UNFOLD_SHARE * b.time_limit), mem_bytes)
+                    continue
             nodes_before, gap_before = len(self.nidx), self.gap()
             self._trial(max(scale * gap, 1e-13), max_depth)
             # no new belief and the root gap no narrower (beyond rounding creep of backups on loops)
