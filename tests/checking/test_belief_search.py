@@ -346,3 +346,31 @@ def test_a_wide_bounded_search_hands_its_last_quarter_to_the_unbounded_one(monke
     assert len(capped.details["stopped"]) == 2                     # both searches ran
     assert capped.lower <= reference.upper + 1e-12 and reference.lower <= capped.upper + 1e-12
     assert capped.upper <= max(ever.upper, reference.upper) + 1e-3
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), S=st.integers(2, 4), A=st.integers(1, 2), k=st.integers(1, 4),
+       maximize=st.booleans())
+def test_breadth_first_unfolding_alone_brackets_the_brute_force_value(seed, S, A, k, maximize):
+    """The unfolding with cut-offs, without any trial: the explored k-step belief tree is complete, so
+    its solve is exact (and sound whatever part of it was explored)."""
+    T, O, en, b0, yes, no = random_pomdp(seed, S, A, goal_action=True)
+    model = _model(T, O, en, b0, yes, no)
+    part = until_partition(model, ~model.labels["bad"], model.labels["goal"], k, maximize=maximize)
+    s = search.BeliefSearch(model, part, k, search.Budget(time_limit=5.0), maximize)
+    s._unfold(time.monotonic() + 5.0, 2 ** 30)
+    want = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(), k, maximize)
+    assert s.L.data[0] - 1e-9 <= want <= s.U.data[0] + 1e-9
+    assert s.U.data[0] - s.L.data[0] < 1e-6
+
+
+def test_breadth_first_unfolding_lifts_the_lower_side_of_refuel06():
+    """refuel06 (Storm's bracket [0.6722, 0.7130]): the memoryless policies reach 0.472; three seconds
+    of unfolding (measured: 0.487) explore plans beyond them, still below Storm's upper side."""
+    model = load_model(MODELS / "refuel06.drn")
+    part = until_partition(model, model.labels["notbad"], model.labels["goal"], None, maximize=True)
+    s = search.BeliefSearch(model, part, None, search.Budget(time_limit=10.0), True)
+    seeded = s.L.data[0]
+    s._unfold(time.monotonic() + 3.0, 2 ** 30)
+    assert s.unfolded > 0
+    assert seeded + 0.01 < s.L.data[0] <= 0.7130
