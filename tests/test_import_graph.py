@@ -130,6 +130,36 @@ def test_no_private_name_is_imported_from_another_module():
     assert not bad, "private names imported from another module:\n" + "\n".join(bad)
 
 
+def _private_attribute_uses(module: str, path: Path) -> list[str]:
+    """``alias._name`` where ``alias`` is another project module bound by an import in ``module``:
+    the same reach-in as importing ``_name``, only spelled as an attribute."""
+    tree = ast.parse(path.read_text())
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    aliases: dict[str, str] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.asname and alias.name in MODULES:
+                    aliases[alias.asname] = alias.name
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            for alias in node.names:
+                if f"{base}.{alias.name}" in MODULES:
+                    aliases[alias.asname or alias.name] = f"{base}.{alias.name}"
+    return [f"{module} line {node.lineno}: {node.value.id}.{node.attr}" for node in ast.walk(tree)
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+            and aliases.get(node.value.id, module) != module
+            and node.attr.startswith("_") and not node.attr.startswith("__")]
+
+
+def test_no_private_name_of_another_module_is_used_as_an_attribute():
+    bad = [use for module, path in sorted(MODULES.items()) for use in _private_attribute_uses(module, path)]
+    assert not bad, "private names of another module used through its alias:\n" + "\n".join(bad)
+
+
 def test_logic_has_no_import_cycle():
     graph = nx.DiGraph((e.source, e.target) for e in EDGES
                        if _inside(e.source, "pctl_varpomdp.logic") and _inside(e.target, "pctl_varpomdp.logic")

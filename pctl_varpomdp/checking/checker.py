@@ -82,7 +82,8 @@ def _not(f):
     return f.operand if isinstance(f, ast.Not) else ast.Not(f)
 
 
-def _reduce(path) -> _Reduced:
+def reduce_path(path) -> _Reduced:
+    """The X or until that ``path`` (F, G, U, W, R, X, bounded or not) is checked through, with its negation."""
     if isinstance(path, ast.Next):
         return _Reduced("next", None, path.operand, 1, False, str(path))
     k = step_limit(path.bound)
@@ -202,9 +203,9 @@ class _Checker:
 
     def _nested_sat(self, node: ast.ProbBound) -> np.ndarray:
         """Per-state Sat set of a nested ``P`` bound (fully observable models)."""
-        p = _threshold(node)
-        red = _reduce(node.path)
-        optimum = _optimum_of_bound(node.comparison)
+        p = threshold_of(node)
+        red = reduce_path(node.path)
+        optimum = optimum_of_bound(node.comparison)
         with interrupt.operator(red.negated):
             lo, up = self._state_values(red, _FLIP[optimum] if red.negated else optimum).exact_lower_upper()
         if self.written_factors is not None:     # both readings of rounded rows (see _as_written)
@@ -271,7 +272,7 @@ class _Checker:
     # -- one P operator -------------------------------------------------------
     def bracket(self, path, optimum: str) -> _Outcome:
         """The bracket of one path formula at b0: the one place that dispatches on the model kind."""
-        red = _reduce(path)
+        red = reduce_path(path)
         until_opt = _FLIP[optimum] if red.negated else optimum
         with interrupt.operator(red.negated):
             if self.model.is_fully_observable:
@@ -293,8 +294,8 @@ class _Checker:
                 raise CheckError(AMBIGUOUS)
             optimum, comparison, p = node.optimum or "max", None, None
         else:
-            comparison, p = node.comparison, _threshold(node)
-            optimum = _optimum_of_bound(comparison)
+            comparison, p = node.comparison, threshold_of(node)
+            optimum = optimum_of_bound(comparison)
         out = self.bracket(node.path, optimum)
         verdict, check_delta = verdict_and_delta(comparison, p, out.bracket)
         if (verdict == "unknown" and comparison is not None and self.model.is_fully_observable
@@ -318,7 +319,7 @@ class _Checker:
         stored rounded and are normalised for the engines (see :mod:`.written`)."""
         if self.written_factors is None:
             return out
-        red = _reduce(path)
+        red = reduce_path(path)
         s = self._written_shift(red)
         if self.initial.kind == initial.ROBUST:   # any b0 of the set: the largest shift on its support
             sup = self.support
@@ -354,7 +355,7 @@ class _Checker:
     def _rational(self, path, optimum: str, out: _Outcome) -> _Outcome:
         """``out`` with the value recomputed in exact rational arithmetic where that is cheap (see
         :func:`observable.exact_value`): the bracket becomes the two floats around the exact value."""
-        red = _reduce(path)
+        red = reduce_path(path)
         until_opt = _FLIP[optimum] if red.negated else optimum
         exact = observable.exact_value(self.model, self.b0, self._state_values(red, until_opt), red.horizon,
                                        until_opt)
@@ -454,7 +455,8 @@ def model_delta(model) -> float:
     return float(model.delta) if model.is_interval and model.delta is not None else 0.0
 
 
-def _optimum_of_bound(comparison: str) -> str:
+def optimum_of_bound(comparison: str) -> str:
+    """The optimum a ``P<comparison>p`` verdict needs: ``max`` for an upper bound, ``min`` for a lower."""
     if comparison in ("<=", "<"):
         return "max"
     if comparison in (">=", ">"):
@@ -462,7 +464,8 @@ def _optimum_of_bound(comparison: str) -> str:
     raise CheckError(f"unknown comparison {comparison!r} in a P bound; use <=, <, >= or >")
 
 
-def _threshold(node: ast.ProbBound) -> float:
+def threshold_of(node: ast.ProbBound) -> float:
+    """The probability ``p`` of ``P<=p [...]``, checked to be a number in [0, 1]."""
     th = node.threshold
     if not isinstance(th, ast.Number):
         raise CheckError(f"the threshold of {node} is not a number after substituting constants: {th}")
@@ -472,7 +475,8 @@ def _threshold(node: ast.ProbBound) -> float:
     return p
 
 
-def _parse(formula_or_text):
+def formula_and_name(formula_or_text):
+    """``(formula, name)`` of a property given as text, a parsed formula or a named property."""
     if isinstance(formula_or_text, ast.Property):
         return formula_or_text.formula, formula_or_text.name
     if isinstance(formula_or_text, str):
@@ -480,7 +484,7 @@ def _parse(formula_or_text):
     return formula_or_text, None
 
 
-def _constant_dict(constants: Mapping[str, Any] | None) -> dict:
+def constant_values(constants: Mapping[str, Any] | None) -> dict:
     """``--const``-style values (``"4"``, ``0.5``, ``"true"``) of a formula without declarations."""
     return {key: parse_value(key, val) for key, val in (constants or {}).items()}
 
@@ -514,7 +518,7 @@ def _interrupted(formula, name, stop: KeyboardInterrupt) -> CheckResult:
     verdict = None
     if isinstance(formula, ast.ProbBound) and isinstance(formula.threshold, ast.Number):
         verdict = str(decide(formula.comparison, float(formula.threshold.value), lo, hi))
-    quantity = formula.optimum if isinstance(formula, ast.ProbQuery) else _optimum_of_bound(formula.comparison)
+    quantity = formula.optimum if isinstance(formula, ast.ProbQuery) else optimum_of_bound(formula.comparison)
     return CheckResult(name=name, formula=text, verdict=verdict, lower=lo, upper=hi, quantity=quantity or "max",
                        method="interrupted", interrupted=True,
                        notes=(f"interrupted (Ctrl-C): the bracket reached so far ({stop.note})",))
@@ -573,9 +577,9 @@ def check(model, formula_or_text, *, options: CheckOptions | None = None,
     """
     validate_model(model)
     opts = resolve_options(options, settings)
-    formula, name = _parse(formula_or_text)
+    formula, name = formula_and_name(formula_or_text)
     stream = stream if stream is not None else property_streams(opts.seed, 1)[0]
-    return _check_one(model, formula, name, _constant_dict(constants), opts, stream)
+    return _check_one(model, formula, name, constant_values(constants), opts, stream)
 
 
 def check_properties(model, pfile, *, options: CheckOptions | None = None,

@@ -109,7 +109,7 @@ def _robust_rows(block: _Block, v: np.ndarray, best: bool) -> np.ndarray:
     return robust_expectation(P.indptr, P.indices, block.lower, block.upper, v[None, :], best)[0]
 
 
-def _pair_values(block: _Block, v: np.ndarray, nature: str, maximize: bool) -> np.ndarray:
+def pair_values(block: _Block, v: np.ndarray, nature: str, maximize: bool) -> np.ndarray:
     """(A*m,) expected next values of every (maybe state, action) pair; disabled pairs neutral."""
     if nature == "point":
         q = block.point @ v
@@ -242,7 +242,7 @@ def _iterate(block: _Block | None, part, horizon: int, maximize: bool, nature: s
     else:
         for t in range(int(horizon)):
             old = None if keep or t % FIXPOINT_CHECK_EVERY else v[states].copy()
-            v[states] = reduce_actions(_pair_values(block, v, nature, maximize), A, maximize)
+            v[states] = reduce_actions(pair_values(block, v, nature, maximize), A, maximize)
             if keep:
                 history.append(v.copy())
             elif old is not None and np.array_equal(old, v[states]):
@@ -314,7 +314,7 @@ def bounded_until_bracket(model, part, horizon: int, *, maximize: bool, nature: 
         if with_q and k > 0 and block is not None:
             # k - 1 steps, then the last step's pair values give both Q and the k-step value
             v = _iterate(block, part, k - 1, maximize, nature, keep=False)
-            pairs = _pair_values(block, v, nature, maximize)
+            pairs = pair_values(block, v, nature, maximize)
             v[block.states] = reduce_actions(pairs, A, maximize)
             return BoundedValues(v, v, False, stats.rounding(k), K, _first_actions(part, A, block, pairs))
         v = _iterate(block, part, k, maximize, nature, keep=False)
@@ -344,7 +344,7 @@ def bounded_until_q(model, part, horizon: int, *, maximize: bool, nature: str = 
     if horizon == 0 or block is None:
         return _first_actions(part, model.num_actions)
     v = _iterate(block, part, int(horizon) - 1, maximize, nature, keep=False)
-    return _first_actions(part, model.num_actions, block, _pair_values(block, v, nature, maximize))
+    return _first_actions(part, model.num_actions, block, pair_values(block, v, nature, maximize))
 
 
 def next_values(model, sat_next: np.ndarray, *, maximize: bool, nature: str = "point") -> np.ndarray:
@@ -356,7 +356,7 @@ def next_values(model, sat_next: np.ndarray, *, maximize: bool, nature: str = "p
     check_nature(nature, model.is_interval, model.name)
     S, A = model.num_states, model.num_actions
     block = row_block(model, np.arange(S), nature)
-    return _pair_values(block, np.asarray(sat_next, np.float64), nature, maximize).reshape(S, A).T
+    return pair_values(block, np.asarray(sat_next, np.float64), nature, maximize).reshape(S, A).T
 
 
 # ---------------------------------------------------------------- unbounded until
@@ -443,8 +443,8 @@ def unbounded_until(model, part, *, maximize: bool, nature: str = "point", tol: 
     while it < max_iterations:
         before_lo, before_up = lower[states].copy(), upper[states].copy()
         for _ in range(8):
-            lower[states] = reduce_actions(_pair_values(block, lower, nature, maximize), A, maximize)
-            q = _pair_values(block, upper, nature, maximize)
+            lower[states] = reduce_actions(pair_values(block, lower, nature, maximize), A, maximize)
+            q = pair_values(block, upper, nature, maximize)
             new_up = reduce_actions(q, A, maximize)
             if mec is not None:
                 best_exit = np.full(num_mecs, -np.inf)

@@ -85,11 +85,11 @@ class UntilQuery:
 
 def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQuery:
     """Parse ``prop`` (text or AST; ``constants`` as for ``check``) into the until it asks about."""
-    formula = resolve(checker._parse(prop)[0], checker._constant_dict(constants))
+    formula = resolve(checker.formula_and_name(prop)[0], checker.constant_values(constants))
     if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
         raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
                          "'Pmin=? [ F<=10 \"off_lane\" ]'")
-    red = checker._reduce(formula.path)
+    red = checker.reduce_path(formula.path)
     if red.kind != "until":
         raise CheckError(f"{formula}: X is decided by the first action alone; a controller needs an until "
                          "(F, U, G, W or R)")
@@ -99,8 +99,8 @@ def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQ
             raise CheckError(f"{formula}: say which optimum to synthesise for: Pmax=? (e.g. of a goal) or "
                              "Pmin=? (e.g. of a bad event)")
     else:
-        comparison, p = formula.comparison, checker._threshold(formula)
-        optimum = checker._optimum_of_bound(comparison)
+        comparison, p = formula.comparison, checker.threshold_of(formula)
+        optimum = checker.optimum_of_bound(comparison)
     maximize = None if optimum is None else (optimum == "max") != red.negated
     return UntilQuery(str(formula), red.left, red.right, red.horizon, maximize, red.negated, comparison, p)
 
@@ -197,7 +197,7 @@ def _scheduler_values(spec: ControllerSpec, model, part: Partition, steps: int, 
         if states.size:
             block = mdp.row_block(model, states, nature)
             for t in range(1, steps + 1):
-                q = mdp._pair_values(block, v, nature, True).reshape(states.size, model.num_actions)
+                q = mdp.pair_values(block, v, nature, True).reshape(states.size, model.num_actions)
                 v = v.copy()
                 v[states] = q[np.arange(states.size), spec.table[spec.horizon - t, states]]
         return float(b0 @ v)

@@ -171,7 +171,7 @@ def _scheduler(model, part, horizon, maximize, options, policy_part) -> _Found:
     if states.size:
         block = mdp.row_block(model, states, nature)
         for t in range(1, k + 1):
-            q = mdp._pair_values(block, values[t - 1], nature, maximize).reshape(states.size, -1)
+            q = mdp.pair_values(block, values[t - 1], nature, maximize).reshape(states.size, -1)
             q = np.where(model.enabled[states], q, -np.inf if maximize else np.inf)
             table[k - t, states] = q.argmax(axis=1) if maximize else q.argmin(axis=1)
     return _Found(bracket, sv.method, k, "scheduler", table=table, notes=notes)
@@ -195,7 +195,7 @@ def _memoryless(model, part, policy_part, sv, maximize: bool, nature: str) -> np
     if not states.size:
         return out
     v = np.where(part.yes, 1.0, np.where(part.no, 0.0, 0.5 * (sv.lower + sv.upper)))
-    q = mdp._pair_values(mdp.row_block(model, states, nature), v, nature, maximize).reshape(states.size, A)
+    q = mdp.pair_values(mdp.row_block(model, states, nature), v, nature, maximize).reshape(states.size, A)
     q = np.where(model.enabled[states], q, -np.inf if maximize else np.inf)
     best = q.max(axis=1) if maximize else q.min(axis=1)
     optimal = np.abs(q - best[:, None]) <= GREEDY_TOLERANCE
