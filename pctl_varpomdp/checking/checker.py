@@ -484,7 +484,7 @@ def formula_and_name(formula_or_text):
     return formula_or_text, None
 
 
-def constant_values(constants: Mapping[str, Any] | None) -> dict:
+def given_constants(constants: Mapping[str, Any] | None) -> dict:
     """``--const``-style values (``"4"``, ``0.5``, ``"true"``) of a formula without declarations."""
     return {key: parse_value(key, val) for key, val in (constants or {}).items()}
 
@@ -579,7 +579,7 @@ def check(model, formula_or_text, *, options: CheckOptions | None = None,
     opts = resolve_options(options, settings)
     formula, name = formula_and_name(formula_or_text)
     stream = stream if stream is not None else property_streams(opts.seed, 1)[0]
-    return _check_one(model, formula, name, constant_values(constants), opts, stream)
+    return _check_one(model, formula, name, given_constants(constants), opts, stream)
 
 
 def check_properties(model, pfile, *, options: CheckOptions | None = None,

@@ -85,7 +85,7 @@ class UntilQuery:
 
 def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQuery:
     """Parse ``prop`` (text or AST; ``constants`` as for ``check``) into the until it asks about."""
-    formula = resolve(checker.formula_and_name(prop)[0], checker.constant_values(constants))
+    formula = resolve(checker.formula_and_name(prop)[0], checker.given_constants(constants))
     if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
         raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
                          "'Pmin=? [ F<=10 \"off_lane\" ]'")
