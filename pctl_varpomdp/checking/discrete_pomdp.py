@@ -123,7 +123,7 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
         if maximize and up_search is not None:
             held = up_search.controller_bound(horizon, time.monotonic() + (0.5 - CONTROLLER_SHARE) * opts.time_limit)
             if held is not None and held > lower:
-                lower = held
+                lower, plan_side = held, up_search      # the controller behind the lower side
                 source = ("the unbounded search's controller played for the horizon (its unbounded value "
                           "less the probability of being undecided after that many steps)")
         notes.append(f"U<={horizon}: lower bound from {source}, upper bound from the unbounded value (it only "

@@ -8,7 +8,8 @@ value ``P(phi1 U<=k phi2)`` of the controller is bracketed by:
   scheduler induces (robust over the intervals of an interval model: the minimum and the maximum
   over every model inside them), rounded outward;
 * discrete-observation models: a finite-state controller's exact value on its product with the
-  model (:mod:`.product`: reachability for an unbounded until, the forward recursion for ``U<=k``);
+  model (:mod:`pctl_varpomdp.checking.discrete.product`, the evaluation the checker's plan-side bound
+  uses: reachability for an unbounded until, the forward recursion for ``U<=k``);
   a version 1 alpha-vector controller's exact forward recursion on the product of its belief nodes
   with the model's states (beliefs merged when equal); both rounded outward; beyond
   ``FSC_PAIRS * MAX_NODES`` product nodes (alpha: ``MAX_NODES`` per stage) Monte Carlo episodes;
@@ -41,6 +42,8 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import belief as bf, blind, checker, mdp, observable, pomdp, propositional, structure
 from pctl_varpomdp.checking.bracket import Bracket, bracket_check_delta, gamma, outward, rounding_error, verdict_and_delta
 from pctl_varpomdp.checking.checker import resolve_options
+from pctl_varpomdp.checking.discrete.fsc import Fsc
+from pctl_varpomdp.checking.discrete.product import fsc_values
 from pctl_varpomdp.checking.initial import ROBUST, InitialCondition, extreme, resolve as resolve_initial
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper, DEFAULT_CHUNK
 from pctl_varpomdp.checking.observable import state_error
@@ -436,6 +439,12 @@ def _conditions(spec: ControllerSpec, model, stated: bool = False) -> tuple[str,
     return tuple(out)
 
 
+def _fsc(spec: ControllerSpec) -> Fsc:
+    """The file's finite-state controller as the checker's value type."""
+    return Fsc(spec.fsc_actions, spec.fsc_uniform, spec.fsc_edges, spec.fsc_family, spec.fsc_fallback,
+               spec.fsc_initial)
+
+
 def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOptions | None = None, *,
             statistics: dict | None = None, rng: np.random.Generator | None = None,
             initial: InitialCondition | None = None) -> Certificate:
@@ -463,8 +472,8 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     if spec.memoryless is not None:
         lo, hi, method = _memoryless_values(spec, model, part, query.horizon)
         exact = True
-    elif spec.fsc_actions is not None and (fsc := product.fsc_values(spec, model, part, steps, open_ended,
-                                                                     FSC_PAIRS * MAX_NODES)) is not None:
+    elif spec.fsc_actions is not None and (fsc := fsc_values(_fsc(spec), model, part, steps, open_ended,
+                                                             FSC_PAIRS * MAX_NODES)) is not None:
         lo, hi, value, method = fsc
         exact = True
     elif spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):

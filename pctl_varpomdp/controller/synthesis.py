@@ -8,7 +8,8 @@ policy the checker found for the side that bounds the optimum from the inside (t
 * VAR models: the PBVI policy when its Clopper–Pearson limit is that bound, else the best blind
   sequence (one alpha vector per stage);
 * discrete-observation POMDPs: a finite-state controller from the belief search's explored graph
-  and plans (:mod:`.fsc`, docs/controllers.md#finite-state-controllers);
+  and plans, the controller whose value is the checker's plan-side bound where it uses one
+  (:mod:`pctl_varpomdp.checking.discrete.fsc`, docs/controllers.md#finite-state-controllers);
 * fully observable models: the step-indexed scheduler of value iteration for a bounded until, a
   memoryless optimal scheduler for an unbounded one (robust against nature on interval models).
 
@@ -32,7 +33,8 @@ from pctl_varpomdp.checking.bracket import Bracket
 from pctl_varpomdp.checking.checker import property_streams, resolve_options
 from pctl_varpomdp.checking.discrete_pomdp import search_until_discrete
 from pctl_varpomdp.checking.options import CheckOptions
-from pctl_varpomdp.controller import evaluation, fsc
+from pctl_varpomdp.checking.discrete.fsc import Fsc
+from pctl_varpomdp.controller import evaluation
 from pctl_varpomdp.controller.evaluation import model_sha256
 from pctl_varpomdp.controller.format import ControllerError, ControllerSpec, SparseRows
 from pctl_varpomdp.errors import CheckError
@@ -67,7 +69,7 @@ class _Found:
     filter_transitions: np.ndarray | SparseRows | None = None   # discrete: sparse
     decided: np.ndarray | None = None   # the filter's absorbing (yes and no) states
     statistics: dict | None = None      # the checker's own simulation of this policy (VAR PBVI)
-    fsc: fsc.Fsc | None = None          # discrete: the finite-state controller
+    fsc: Fsc | None = None              # discrete: the finite-state controller
     notes: tuple[str, ...] = ()
 
 
@@ -119,7 +121,8 @@ def _var(model, part, horizon, maximize, options) -> _Found:
 
 def _discrete(model, part, horizon, maximize, options) -> _Found:
     """The checker's bracket (belief search) and the finite-state controller behind its inner side
-    (:mod:`.fsc`: the explored belief graph with the graph policy's actions, the plans of its plan
+    (:mod:`pctl_varpomdp.checking.discrete.fsc`, the one the checker evaluated when its bound is that
+    controller's value: the explored belief graph with the graph policy's actions, the plans of its plan
     vectors at the frontier, the search's memoryless policy below them).  It acts for the until's k
     steps, or without a horizon for an unbounded until.  Its extraction gets ``EXTRACT_SHARE`` of the
     time limit (at least a second) after the search."""
@@ -128,7 +131,10 @@ def _discrete(model, part, horizon, maximize, options) -> _Found:
         raise CheckError("the property is decided before the first action (horizon 0 or no undecided "
                          "state): there is no controller to synthesise")
     deadline = time.monotonic() + max(1.0, EXTRACT_SHARE * options.time_limit)
-    machine, _ = fsc.build(found.explored(), model, deadline)
+    machine = found.controller(deadline)
+    if machine is None:
+        raise CheckError(f"no controller could be built within the extraction time ({EXTRACT_SHARE} of the "
+                         "time limit): raise --time-limit")
     return _Found(out.bracket, "discrete-pomdp-bounds", 0 if horizon is None else int(horizon), "fsc",
                   fsc=machine, filter_transitions=_filter_rows(model, part.yes | part.no),
                   decided=part.yes | part.no, notes=out.notes)

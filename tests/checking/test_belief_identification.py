@@ -99,8 +99,11 @@ def test_staged_and_controller_plans_are_worth_at_most_the_optimum(seed, S, A, k
     part = until_partition(model, ~no, yes, k, maximize=maximize)
     s = search.BeliefSearch(model, part, k, search.Budget(time_limit=1.0), maximize)
     sign = 1.0 if maximize else -1.0
-    for t, v in enumerate(s.staged[1] if s.staged is not None else [], start=1):
-        assert sign * float(b0 @ np.where(yes, 1.0, v)) <= sign * optimal_value(*args, t, maximize) + 1e-9
+    g = s.explored()
+    for v, pid in zip(g.alphas, g.alpha_ids):
+        if g.origins[pid][0] == "staged":       # ("staged", pi, t): t steps of the staged policy
+            t = int(g.origins[pid][2])
+            assert sign * float(b0 @ np.where(yes, 1.0, v)) <= sign * optimal_value(*args, t, maximize) + 1e-9
     # the unbounded search on the k-step partition (no Prob1 states in yes), as the checker runs it
     u = search.BeliefSearch(model, part, None, search.Budget(time_limit=0.5), maximize)
     u.run()

@@ -13,7 +13,7 @@ import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from pctl_varpomdp import check
-from pctl_varpomdp.checking.discrete import grid, search
+from pctl_varpomdp.checking.discrete import grid, product, search
 from pctl_varpomdp.checking.partition import until_partition
 from pctl_varpomdp import load_model
 from pctl_varpomdp.model import DiscreteObservations, VarPomdp
@@ -88,7 +88,7 @@ def test_chain_lower_bound_is_below_the_exact_value():
         exact = yes.astype(float)
         for _ in range(20000):
             exact = np.where(yes, 1.0, P @ exact)
-        v = search.chain_reach(sp.csr_array(P), yes, maybe)
+        v = product.chain_reach(sp.csr_array(P), yes, maybe)
         assert v is not None
         assert (v <= exact + 1e-15).all() and np.abs(v - exact).max() < 1e-6
 

@@ -48,6 +48,8 @@ import scipy.sparse as sp
 
 from pctl_varpomdp.checking import interrupt, mdp, structure
 from pctl_varpomdp.checking.bracket import outward, rounding_error
+from pctl_varpomdp.checking.discrete.fsc import ExploredGraph, Fsc, build
+from pctl_varpomdp.checking.discrete.product import chain_reach, fsc_values
 from pctl_varpomdp.checking.partition import Partition, reaching, until_partition
 from pctl_varpomdp.model.sparse import gather_rows
 
@@ -57,7 +59,7 @@ MERGE_QUANTUM = 1e-12                  # bounded: beliefs rounding to the same m
 SOLVE_SHARE = 0.08                     # of the time limit, kept for the final graph solve
 MEMORYLESS_SHARE = 0.15               # of the time limit, for improving the memoryless policy
 STAGED_HORIZON = 256                   # steps of the staged memoryless policy of an unbounded Pmax
-PRODUCT_STATES = 100_000               # largest controller-model product :meth:`controller_bound` solves
+PRODUCT_STATES = 500_000               # largest controller-model product :meth:`controller_bound` solves
 MAX_RESOLUTION = 64                    # finest grid tried
 EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
 NODE_BYTES = 600                       # bookkeeping of one node beyond its arrays (dicts, lists)
@@ -294,7 +296,7 @@ class BeliefSearch:
         self.grid = None
         self.grid_resolution = 0
         self.grid_error = 0.0                # rounding bound of the grid values used (0: none)
-        self.product = None                  # (nodes, chain) of the last controller_bound
+        self.fsc = None                      # (nodes, controller, values by horizon) of :meth:`controller`
         # node storage
         self.key: dict = {}
         self.nidx: list[np.ndarray] = []
@@ -535,8 +537,6 @@ class BeliefSearch:
         stage vectors of a time-dependent memoryless policy started from the ascent's choice
         (:meth:`_staged`)."""
         m = self.m
-        self.choice = None                   # the stationary policy (Z,), for :meth:`controller_bound`
-        self.staged = None                   # the staged one: pi (k + 1, Z) and its vectors (k, S)
         if not m.deterministic:
             return
         S, A = m.S, m.A
@@ -556,7 +556,6 @@ class BeliefSearch:
         choice = self._ascend(choice, allowed, time.monotonic() + (share / 2 if staged else share))
         if staged:
             self._staged(choice, allowed, staged, time.monotonic() + share / 2)
-        self.choice = choice
         policies = [sp.csr_array(m.P[choice[m.obs_of] * S + np.arange(S)])]
         en = m.enabled.astype(float)
         en /= en.sum(1, keepdims=True)
@@ -600,7 +599,7 @@ class BeliefSearch:
         pi = np.tile(choice, (k + 1, 1))
         start = np.where(m.maybe, m.b0, 0.0)
         yes = m.yes.astype(float)
-        best, best_vs = -np.inf, None
+        best, best_vs, best_pi = -np.inf, None, None
         while time.monotonic() < deadline:
             occupancy = np.zeros((k + 1, S))
             x = start
@@ -619,13 +618,12 @@ class BeliefSearch:
             value = sign * float(m.b0 @ v)
             if value <= best + 1e-12:
                 break
-            best, best_vs = value, vs
-            self.staged = (pi.copy(), np.array(vs))
+            best, best_vs, best_pi = value, vs, pi.copy()
         # unbounded: the vectors at t = 1, 2, 4, ..., k, all valid at every unbounded node
         marks = range(1, k + 1) if self.horizon != UNBOUNDED else set(2 ** np.arange(int(np.log2(k)) + 1)) | {k}
         for t, v in enumerate(best_vs or [], start=1):
             if t in marks:
-                self.alphas.add(np.where(m.maybe, v, 0.0), -1, t, ("staged", self.staged[0], t))
+                self.alphas.add(np.where(m.maybe, v, 0.0), -1, t, ("staged", best_pi, t))
 
     def _sure_avoidance(self) -> None:
         """Vectors of plans that surely avoid ``yes`` (Pmin only): on the support graph (a node is
@@ -975,7 +973,7 @@ class BeliefSearch:
                             mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
                             seconds=time.monotonic() - t0, rounding=self.rounding())
 
-    def explored(self) -> "ExploredGraph":
+    def explored(self) -> ExploredGraph:
         """The explored belief graph and the plan vectors, for controller synthesis (read-only copies)."""
         N, n, a = len(self.nidx), self.alphas.n, self.alphas
         return ExploredGraph(
@@ -1023,215 +1021,39 @@ class BeliefSearch:
         out[ok] = (uk % m.Z)[same[uk // m.Z]]
         return out
 
-    def controller_bound(self, k: int | None, deadline: float) -> float | None:
-        """The plan side at b0 of this unbounded search as the value of a finite-state controller:
-        a lower bound of the ``k``-step ``Pmax`` (``k`` None: unbounded), an upper bound of the
-        unbounded ``Pmin`` (and so of every ``k``-step one); None when it cannot be built before
-        ``deadline`` or its product exceeds :data:`PRODUCT_STATES`.
-
-        The controller plays, at each expanded node, the action best for the plan side, moves on
-        the observation to the node the search sent it to (whatever the true belief: the
-        controller is evaluated exactly on its product with the model, so belief loops that the
-        merging of nearly equal beliefs closes with a leak count as the loops they are), and at a
-        node never expanded switches to the staged policy of :meth:`_staged` at its best stage
-        (then to the stationary one) or to the stationary memoryless policy of the ascent,
-        whichever is worth more at the node's belief (without one it stops: worth 0 for Pmax,
-        1 for Pmin).  On the product chain (controller state, model state) the unbounded value
-        ``v`` is bounded by :func:`chain_reach`.  To reach ``yes`` after step ``k`` a run must
-        still be in the states ``T`` that reach yes at step ``k`` (a run that leaves ``T`` never
-        comes back), so ``v_k >= v - P(X_k in T)``, and ``P_x(X_k in T)`` is at most
-        ``q_r^floor(k / r)`` with ``q_r = max_{x in T} P_x(X_r in T)`` (r = 1, 2, 4, ..., 4096) and
-        at most ``E_x[time in T] / (k + 1)`` (Markov).  The k-step value is that of the search's
-        partition: pass a search built on the k-step partition (an unbounded one puts the Prob1
-        states into ``yes``, which the k steps need not reach)."""
-        if self.horizon != UNBOUNDED:
-            raise ValueError("controller_bound needs an unbounded search")
-        if self.product is None or self.product[0] != len(self.nidx):
-            built = self._controller_chain(deadline)
-            if built is None:            # too large, out of time or not certified: tried again next time
-                return None
-            self.product = (len(self.nidx), built)
-        built = self.product[1]
-        chain, yes, maybe, v, start = built
-        tail = self._tail(chain, yes, maybe, k) if self.maximize and k is not None else np.zeros(yes.size)
-        return float(self.m.b0[self.m.yes].sum()) + float(start @ np.maximum(v - tail, 0.0))
-
-    def _controller_chain(self, deadline: float):
-        """(chain, goal mask, undecided mask, v, start) of :meth:`controller_bound`'s product, or None."""
-        m = self.m
-        S, N = m.S, len(self.nidx)
-        live = [n for n in range(1, N) if self.has_succ.data[n] and self.succ[n][0].size]
-        offset = np.full(N, -1, np.int64)
-        sizes = np.array([self.nidx[n].size for n in live], np.int64)
-        offset[live] = np.concatenate(([0], np.cumsum(sizes)[:-1])) if live else []
-        base = int(sizes.sum())                   # the stationary block: base + s
-        pi, staged = self.staged if self.staged is not None else (np.zeros((1, m.Z), np.int64), np.zeros((0, S)))
-        # the stage blocks that fit the product cap (its LU solve runs to the end once started)
-        staged = staged[:max(0, (PRODUCT_STATES - base) // S - 1)]
-        K = staged.shape[0]                       # stage t (t steps of the staged policy left): base + t S + s
-        if base + (K + 1) * S > PRODUCT_STATES:
-            return None
-        goal, sink = base + (K + 1) * S, base + (K + 1) * S + 1
-        O = m.O
-        chain_v = chain_reach(m.P[self.choice[m.obs_of] * S + np.arange(S)], m.yes, m.maybe,
-                              upper=not self.maximize) if self.choice is not None else None
-        leaf: dict[int, int] = {}
-
-        def entry(d: int) -> int:
-            """First index of the block a controller entering unexpanded node ``d`` plays: the stage
-            of the staged policy or the stationary policy, whichever is worth more at its belief."""
-            if d not in leaf:
-                idx, p = self.nidx[d], self.np_[d]
-                vals = staged[:, idx] @ p if K else np.zeros(0)
-                stat = float(chain_v[idx] @ p) if chain_v is not None else 0.0
-                t = int(np.argmax(vals)) + 1 if K else 0     # (Pmin has no staged policy: K = 0)
-                leaf[d] = base + t * S if K and vals[t - 1] > stat else base
-            return leaf[d]
-
-        def column(dnode: np.ndarray, tgt: np.ndarray) -> np.ndarray:
-            """Product index of (controller node, model state); unexpanded nodes: a policy block."""
-            out = base + tgt
-            for d in np.unique(dnode[dnode >= 0]).tolist():
-                sel = dnode == d
-                if offset[d] >= 0:
-                    out[sel] = offset[d] + np.searchsorted(self.nidx[d], tgt[sel])
-                else:
-                    out[sel] = entry(d) + tgt[sel]
-            return out
-
-        rows, cols, vals = [], [], []
-
-        def emit(src: np.ndarray, tgt: np.ndarray, mass: np.ndarray, zmap: np.ndarray | int) -> None:
-            """Edges from product states ``src`` to model states ``tgt``; ``zmap`` (Z,) the next node per
-            observation, or the first index of the policy block played next."""
-            hit, miss = m.yes[tgt], m.no[tgt]
-            rows.extend([src[hit], src[miss]])
-            cols.extend([np.full(int(hit.sum()), goal), np.full(int(miss.sum()), sink)])
-            vals.extend([mass[hit], mass[miss]])
-            keep = m.maybe[tgt]
-            src, tgt, mass = src[keep], tgt[keep], mass[keep]
-            j = gather_rows(O.indptr, np.arange(O.nnz), tgt)
-            rep = np.repeat(np.arange(tgt.size), np.diff(O.indptr)[tgt])
-            z = O.indices[j].astype(np.int64)
-            t2 = tgt[rep]
-            rows.append(src[rep])
-            cols.append(zmap + t2 if isinstance(zmap, int) else column(zmap[z], t2))
-            vals.append(mass[rep] * O.data[j])
-
-        for n in live:
+    def controller(self, deadline: float) -> Fsc | None:
+        """The finite-state controller of the plan side built from the explored graph
+        (:func:`.fsc.build`), rebuilt only when the graph has grown; None past ``deadline``."""
+        if self.fsc is None or self.fsc[0] != len(self.nidx):
             if time.monotonic() > deadline:
                 return None
-            qU, qL = self._q(n)
-            # the best action for the plan side, ties (an uninformative bound) broken by the other side
-            plan, other = (qL, qU) if self.maximize else (-qU, -qL)
-            top = np.flatnonzero(plan >= plan.max() - 1e-12)
-            i = int(top[np.argmax(other[top])])
-            acts, r, kap, kap_lo, pair, dst, w = self.succ[n]
-            zmap = np.full(m.Z, -1, np.int64)
-            zmap[self.nz.data[dst[pair == i]]] = dst[pair == i]
-            idx = self.nidx[n]
-            sub = m.per_action[int(acts[i])][idx]
-            src = offset[n] + np.repeat(np.arange(idx.size), np.diff(sub.indptr))
-            emit(src, sub.indices.astype(np.int64), sub.data, zmap)
-        # the policy blocks: stationary (base) and stage t (base + t S, then stage t - 1; stage 1, then
-        # the stationary policy); without a stationary policy the block is a stop worth 0
-        for t in range(K + 1):
-            if t == 0 and self.choice is None:
-                if not self.maximize:        # a stop counts as reaching yes
-                    rows.append(base + np.arange(S))
-                    cols.append(np.full(S, goal))
-                    vals.append(np.ones(S))
-                continue
-            act = self.choice if t == 0 else pi[t]
-            chain = m.P[act[m.obs_of] * S + np.arange(S)]
-            src = np.repeat(np.arange(S), np.diff(chain.indptr))
-            keep = m.maybe[src]
-            emit(base + t * S + src[keep], chain.indices.astype(np.int64)[keep], chain.data[keep],
-                 base + max(t - 1, 0) * S)
-        size = goal + 2
-        R, C, V = (np.concatenate(x) if x else np.empty(0) for x in (rows, cols, vals))
-        R = np.concatenate([R, [goal, sink]]).astype(np.int64)
-        C = np.concatenate([C, [goal, sink]]).astype(np.int64)
-        chain = sp.csr_array((np.concatenate([V, [1.0, 1.0]]), (R, C)), shape=(size, size))
-        yes = np.zeros(size, bool)
-        yes[goal] = True
-        maybe = np.ones(size, bool)
-        maybe[[goal, sink]] = False
-        v = chain_reach(chain, yes, maybe, upper=not self.maximize)
-        if v is None:
-            return None
-        # the initial observation: the root's edges
-        start = np.zeros(size)
-        idx0 = np.flatnonzero(m.b0 > 0)
-        zmap = np.full(m.Z, -1, np.int64)
-        zmap[self.nz.data[self.succ[0][5]]] = self.succ[0][5]
-        j = gather_rows(O.indptr, np.arange(O.nnz), idx0)
-        rep = np.repeat(np.arange(idx0.size), np.diff(O.indptr)[idx0])
-        t0 = idx0[rep]
-        mass = m.b0[t0] * O.data[j]
-        into = m.maybe[t0]
-        np.add.at(start, column(zmap[O.indices[j][into].astype(np.int64)], t0[into]), mass[into])
-        return chain, yes, maybe, v, start
+            self.fsc = (len(self.nidx), build(self.explored(), self.model, deadline)[0], {})
+        return self.fsc[1]
 
-    @staticmethod
-    def _tail(chain: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, k: int) -> np.ndarray:
-        """(n,) upper bounds of ``P_x(X_k in T)`` on the chain (:meth:`controller_bound`):
-        ``q_r^floor(k/r)`` (rounding of the r steps added) and Markov's inequality on the time to
-        leave T, with an upper bound of its expectation (:func:`expected_time_bound`)."""
-        size = yes.size
-        T = reaching(chain, yes, maybe)
-        CT = chain[T][:, T]
-        y, q_tail, r = np.ones(T.size), 1.0, 0
-        for j in range(13):
-            if 2 ** j > k:
-                break
-            while r < 2 ** j:
-                y = CT @ y
-                r += 1
-            q = min(1.0, float(y.max(initial=0.0)) + rounding_error(r, int(np.diff(CT.indptr).max(initial=0)) + 2))
-            q_tail = min(q_tail, q ** (k // r))
-        tail = np.zeros(size)
-        tail[T] = np.minimum(q_tail, expected_time_bound(CT) / (k + 1.0))
-        return tail
+    def controller_bound(self, k: int | None, deadline: float) -> float | None:
+        """The plan side at b0 as the exact value of :meth:`controller` on its product with the
+        model (:func:`.product.fsc_values`): a lower bound of the ``k``-step ``Pmax`` (``k`` None:
+        unbounded), an upper bound of the unbounded ``Pmin`` (and so of every ``k``-step one);
+        None when it cannot be built before ``deadline`` or its product exceeds
+        :data:`PRODUCT_STATES`.  The k-step value is that of the search's partition: pass a search
+        built on the k-step partition (an unbounded one puts the Prob1 states into ``yes``, which
+        the k steps need not reach)."""
+        machine = self.controller(deadline)
+        if machine is None:
+            return None
+        cache = self.fsc[2]
+        if k not in cache:
+            cache[k] = fsc_values(machine, self.model, self.part, k, False, PRODUCT_STATES, deadline)
+        if cache[k] is None:
+            return None
+        lo, hi, _, _ = cache[k]
+        return lo if self.maximize else hi
 
     def _closed(self) -> bool:
         """Every node expanded or with equal bounds."""
         N = len(self.nidx)
         open_ = ~self.expanded.data[:N] & (self.U.data[:N] > self.L.data[:N])
         return not open_.any()
-
-
-@dataclass(frozen=True, eq=False)
-class ExploredGraph:
-    """What :meth:`BeliefSearch.explored` hands out.  N nodes: ``support`` / ``belief`` (the node's
-    belief on its support), ``obs`` the observation that led there (-1: the root, which only
-    observes), ``steps`` to go (``UNBOUNDED``), ``has_succ`` (expanded), ``lower`` / ``upper``.
-    Pairs (node ``pair_src``, action ``pair_act``) gain ``pair_gain`` (the mass into yes plus, on the
-    plan side, the identification remainders) and move along edges (``edge_pair``, ``edge_dst``,
-    ``edge_w`` = p_z phi, ``edge_obs`` = z).  Plan vectors ``alphas`` (n, S), first action (-1: none), horizon ``h``,
-    plan id ``alpha_ids``; ``origins[id]`` says how a plan continues (see ``_Alphas``)."""
-
-    maximize: bool
-    horizon: int
-    support: tuple
-    belief: tuple
-    obs: np.ndarray
-    steps: np.ndarray
-    has_succ: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    pair_src: np.ndarray
-    pair_act: np.ndarray
-    pair_gain: np.ndarray
-    edge_pair: np.ndarray
-    edge_dst: np.ndarray
-    edge_w: np.ndarray
-    edge_obs: np.ndarray
-    alphas: np.ndarray
-    alpha_first: np.ndarray
-    alpha_h: np.ndarray
-    alpha_ids: np.ndarray
-    origins: tuple
 
 
 def identify(b: np.ndarray, rep: np.ndarray, c: np.ndarray) -> tuple[float, float]:
@@ -1298,51 +1120,3 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
     right[goal] = True
     part = until_partition(g, left, right, None, maximize=maximize)
     return mdp.unbounded_until(g, part, maximize=maximize, max_iterations=max_sweeps)
-
-
-def expected_time_bound(M: sp.csr_array) -> np.ndarray:
-    """(n,) an upper bound on the expected number of steps to leave the transient states of the
-    substochastic ``M`` (n, n) (inf where the solve does not certify): ``h`` with
-    ``h >= 1 + M h`` lies above the least solution, whatever the rounding of the solve."""
-    from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
-
-    n = M.shape[0]
-    if n == 0:
-        return np.zeros(0)
-    h = splu(sp.csc_array(sp.eye_array(n) - M)).solve(np.ones(n))
-    if np.all(np.isfinite(h)):
-        for margin in (1e-12, 1e-9, 1e-6):
-            up = h * (1.0 + margin) + margin
-            if np.all(up >= 1.0 + M @ up):
-                return up
-    return np.full(n, np.inf)
-
-
-def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool = False) -> np.ndarray | None:
-    """(S,) a sound lower (``upper``: upper) bound on the probability of reaching ``yes`` through
-    ``maybe`` in the Markov chain ``P`` (S, S) (exact, 0 on maybe, when no undecided state
-    reaches yes), or None when the solve fails.
-
-    On the states that reach yes (all transient; the others have value 0 exactly) the value ``x``
-    solves ``(I - P) x = P 1_yes`` and the expected time to leave them ``h`` solves
-    ``(I - P) h = 1``.  ``v = x - m h`` satisfies ``v <= P v + P 1_yes`` with slack ``m`` wherever
-    the solve's residual is below ``m``; a sub-fixpoint on transient states lies below the value
-    (a super-fixpoint ``x + m h`` above it), whatever the rounding of the solve."""
-    from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
-
-    M = sp.csr_array(P)
-    t = reaching(M, yes, maybe)
-    if t.size == 0:
-        return yes.astype(float)
-    Mt = M[t]
-    lu = splu(sp.csc_array(sp.eye_array(t.size) - Mt[:, t]))
-    rhs = Mt @ yes.astype(float)
-    x, h = lu.solve(rhs), lu.solve(np.ones(t.size))
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(h))):
-        return None
-    for margin in (1e-12, 1e-10, 1e-8):
-        v = np.where(yes, 1.0, 0.0)
-        v[t] = np.clip(x + margin * h if upper else x - margin * h, 0.0, 1.0)
-        if np.all(v[t] >= Mt @ v) if upper else np.all(v[t] <= Mt @ v):
-            return v
-    return None

@@ -1,5 +1,9 @@
 """A finite-state controller (FSC) from the belief search's explored graph (docs/controllers.md#finite-state-controllers).
 
+The one builder: the checker's plan-side bound of an unbounded search (and of ``U<=k`` beyond the
+search's horizon) is this controller's exact value on the model (:mod:`.product`), and ``synthesize``
+exports the same controller.
+
 Nodes of the controller:
 
 * explored belief nodes, each with the action of the graph policy below; after observation z it
@@ -8,7 +12,7 @@ Nodes of the controller:
   ``V(b) >= phi V(rep)`` for ``b = phi rep + (1 - phi) r``);
 * plan nodes: where the graph policy stops (a frontier node, or a node where a plan vector beats
   every graph path), the plan behind the best plan vector there (its first action, then after each
-  observation the plan it was built on, :class:`~pctl_varpomdp.checking.discrete.search.ExploredGraph`
+  observation the plan it was built on, :class:`ExploredGraph`
   ``origins``), down to
 * leaf nodes, one per observation: the memoryless observation-based policy of the search (or the
   first action each observation enables); the uniform random policy's nodes, one per observation; the
@@ -20,23 +24,57 @@ whose nodes may also stop with their best plan vector's value: value iteration, 
 iteration with exact sparse solves, switching only on strict improvement (so a tie can never keep
 the value in a loop: each policy's exact value is at least the last one's; minimising, the nodes
 that can avoid ``yes`` forever are fixed first).  What the controller is worth is then computed
-exactly on its product with the model (:mod:`.evaluation`); this module only builds it.
+exactly on its product with the model (:mod:`.product`); this module only builds it.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from pctl_varpomdp.checking.discrete.search import UNBOUNDED, ExploredGraph, reaching
+from pctl_varpomdp.checking.partition import reaching
 
 IMPROVE = 1e-13          # a policy switch must improve the exact value by more than this
 MAX_ITERATIONS = 200     # policy iterations at most
 CHUNK = 2048             # nodes per block when scoring the plan vectors
+
+
+@dataclass(frozen=True, eq=False)
+class ExploredGraph:
+    """What :meth:`BeliefSearch.explored` hands out.  N nodes: ``support`` / ``belief`` (the node's
+    belief on its support), ``obs`` the observation that led there (-1: the root, which only
+    observes), ``steps`` to go (``UNBOUNDED``), ``has_succ`` (expanded), ``lower`` / ``upper``.
+    Pairs (node ``pair_src``, action ``pair_act``) gain ``pair_gain`` (the mass into yes plus, on the
+    plan side, the identification remainders) and move along edges (``edge_pair``, ``edge_dst``,
+    ``edge_w`` = p_z phi, ``edge_obs`` = z).  Plan vectors ``alphas`` (n, S), first action (-1: none), horizon ``h``,
+    plan id ``alpha_ids``; ``origins[id]`` says how a plan continues (see ``_Alphas``)."""
+
+    maximize: bool
+    horizon: int
+    support: tuple
+    belief: tuple
+    obs: np.ndarray
+    steps: np.ndarray
+    has_succ: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    pair_src: np.ndarray
+    pair_act: np.ndarray
+    pair_gain: np.ndarray
+    edge_pair: np.ndarray
+    edge_dst: np.ndarray
+    edge_w: np.ndarray
+    edge_obs: np.ndarray
+    alphas: np.ndarray
+    alpha_first: np.ndarray
+    alpha_h: np.ndarray
+    alpha_ids: np.ndarray
+    origins: tuple
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,6 +90,21 @@ class Fsc:
     family: np.ndarray
     fallback: np.ndarray
     initial: np.ndarray
+
+    @cached_property
+    def _explicit(self) -> sp.csr_array:
+        """(Q, Z) the explicit next node plus one (0: take the fallback)."""
+        Q, Z = self.actions.size, self.fallback.shape[1]
+        e = self.edges
+        return sp.csr_array((e[:, 2] + 1, (e[:, 0], e[:, 1])), shape=(Q, Z))
+
+    def move(self, nodes: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """(n,) next nodes after observations ``z`` (n,) at ``nodes`` (n,)."""
+        default = self.fallback[self.family[nodes], z]
+        if not (self.edges.size and nodes.size):      # (scipy's empty fancy index is not an array)
+            return default
+        explicit = np.asarray(self._explicit[nodes, z]).ravel().astype(np.int64)
+        return np.where(explicit > 0, explicit - 1, default)
 
 
 def allowed_actions(model) -> np.ndarray:
@@ -178,7 +231,7 @@ def graph_policy(g: ExploredGraph, stop: np.ndarray, deadline: float) -> tuple[n
     mdp = _GraphMdp(g, stop)
     fixed = np.full(mdp.N, -2, np.int64) if g.maximize else _avoiders(g, stop)
     x = np.where(fixed > -2, 0.0, stop)
-    for _ in range(1000 if g.horizon == UNBOUNDED else int(g.horizon) + 3):
+    for _ in range(min(1000, int(g.horizon) + 3)):      # (a bounded graph: its steps and a few)
         if time.monotonic() > deadline:
             break
         q = mdp.q(x)
@@ -317,4 +370,4 @@ def _leaf_actions(g: ExploredGraph, allowed: np.ndarray) -> np.ndarray:
     return np.argmax(allowed, axis=1).astype(np.int64)
 
 
-__all__ = ["Fsc", "build", "graph_policy", "allowed_actions"]
+__all__ = ["ExploredGraph", "Fsc", "build", "graph_policy", "allowed_actions"]
