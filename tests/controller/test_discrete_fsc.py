@@ -107,3 +107,19 @@ def test_a_huge_step_bound_is_the_unbounded_value_up_to_the_mass_still_undecided
     assert res.details["certificate"]["exact"] and "forward recursion" in res.method
     assert res.lower <= cert.upper + 1e-12 and cert.lower - 1e-9 <= res.lower
     assert res.upper >= cert.lower - 1e-12 and res.upper - res.lower < 1e-9
+
+
+def test_the_checkers_fsc_moves_as_the_runtime_does():
+    """The checker's ``Fsc.move`` (its product's transitions) and the runtime's ``FscPolicy.move`` (what the
+    robot plays) agree on every (node, observation) of a synthesised controller, explicit edges included."""
+    from pctl_varpomdp.controller.evaluation import _fsc
+    from pctl_varpomdp.controller.runtime import FscPolicy
+
+    spec = synthesize(load_model(CONCISE), 'Pmax=? [ !"bad" U "goal" ]', time_limit=4.0).spec
+    machine = _fsc(spec)
+    Q, Z = spec.fsc_actions.size, spec.fsc_fallback.shape[1]
+    nodes, z = np.repeat(np.arange(Q), Z), np.tile(np.arange(Z), Q)
+    assert spec.fsc_edges.shape[0] > 0
+    np.testing.assert_array_equal(machine.move(nodes, z), FscPolicy(spec).move(nodes, z))
+    explicit = spec.fsc_edges
+    np.testing.assert_array_equal(machine.move(explicit[:, 0], explicit[:, 1]), explicit[:, 2])
