@@ -57,6 +57,7 @@ UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
 DECIMALS = 12                          # unbounded: beliefs equal to this many decimals (same support) share a node
 MERGE_QUANTUM = 1e-12                  # bounded: beliefs rounding to the same multiples of this share a node
 SOLVE_SHARE = 0.08                     # of the time limit, kept for the final graph solve
+PLAN_SHARE = 0.1                       # ... and, unbounded, for the plan side's controller after it
 MEMORYLESS_SHARE = 0.15               # of the time limit, for improving the memoryless policy
 STAGED_HORIZON = 256                   # steps of the staged memoryless policy of an unbounded Pmax
 PRODUCT_STATES = 500_000               # largest controller-model product :meth:`controller_bound` solves
@@ -916,8 +917,10 @@ class BeliefSearch:
     def run(self) -> SearchResult:
         t0 = self.t0
         b = self.budget
-        # the last graph solve runs after the loop: leave it SOLVE_SHARE of the time
-        deadline = t0 + (1.0 - SOLVE_SHARE) * b.time_limit
+        # the last graph solve runs after the loop: leave it SOLVE_SHARE of the time, and an unbounded
+        # search's controller (:meth:`controller_bound`) PLAN_SHARE after it
+        plan_share = PLAN_SHARE if self.horizon == UNBOUNDED else 0.0
+        deadline = t0 + (1.0 - SOLVE_SHARE - plan_share) * b.time_limit
         mem_bytes = b.memory_limit * 2 ** 20
         grid_at = t0 + 0.15 * b.time_limit     # trials alone first: many models need no grid
         self._offer()        # the memoryless policies' and corners' bracket, before the first grid phase
@@ -957,7 +960,7 @@ class BeliefSearch:
                 if len(self.nidx) == nodes_before and gap_before - self.gap() <= EXACT * 1e-3 and self._closed():
                     stopped = "belief graph complete"
                     break
-        self.solve(seconds=max(0.5, t0 + b.time_limit - time.monotonic()))
+        self.solve(seconds=max(0.5, t0 + (1.0 - plan_share) * b.time_limit - time.monotonic()))
         if self.horizon == UNBOUNDED and self.gap() > EXACT:
             # the plan side as a controller evaluated on the model: it counts the belief loops that
             # merged beliefs close only up to a leak (the graph solve cannot deflate those)
@@ -1042,7 +1045,7 @@ class BeliefSearch:
         if machine is None:
             return None
         cache = self.fsc[2]
-        if k not in cache:
+        if cache.get(k) is None:           # (None: too large or out of time, tried again next time)
             cache[k] = fsc_values(machine, self.model, self.part, k, False, PRODUCT_STATES, deadline)
         if cache[k] is None:
             return None
