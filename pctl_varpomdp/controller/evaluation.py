@@ -8,7 +8,8 @@ value ``P(phi1 U<=k phi2)`` of the controller is bracketed by:
   scheduler induces (robust over the intervals of an interval model: the minimum and the maximum
   over every model inside them), rounded outward;
 * discrete-observation models: a finite-state controller's exact value on its product with the
-  model (:mod:`.product`: reachability for an unbounded until, the forward recursion for ``U<=k``);
+  model (:mod:`pctl_varpomdp.checking.discrete.product`, the evaluation the checker's plan-side bound
+  uses: reachability for an unbounded until, the forward recursion for ``U<=k``);
   a version 1 alpha-vector controller's exact forward recursion on the product of its belief nodes
   with the model's states (beliefs merged when equal); both rounded outward; beyond
   ``FSC_PAIRS * MAX_NODES`` product nodes (alpha: ``MAX_NODES`` per stage) Monte Carlo episodes;
@@ -41,6 +42,8 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import belief as bf, blind, checker, mdp, observable, pomdp, propositional, structure
 from pctl_varpomdp.checking.bracket import Bracket, bracket_check_delta, gamma, outward, rounding_error, verdict_and_delta
 from pctl_varpomdp.checking.checker import resolve_options
+from pctl_varpomdp.checking.discrete.fsc import Fsc
+from pctl_varpomdp.checking.discrete.product import fsc_values
 from pctl_varpomdp.checking.initial import ROBUST, InitialCondition, extreme, resolve as resolve_initial
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper, DEFAULT_CHUNK
 from pctl_varpomdp.checking.observable import state_error
@@ -85,11 +88,11 @@ class UntilQuery:
 
 def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQuery:
     """Parse ``prop`` (text or AST; ``constants`` as for ``check``) into the until it asks about."""
-    formula = resolve(checker._parse(prop)[0], checker._constant_dict(constants))
+    formula = resolve(checker.formula_and_name(prop)[0], checker.given_constants(constants))
     if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
         raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
                          "'Pmin=? [ F<=10 \"off_lane\" ]'")
-    red = checker._reduce(formula.path)
+    red = checker.reduce_path(formula.path)
     if red.kind != "until":
         raise CheckError(f"{formula}: X is decided by the first action alone; a controller needs an until "
                          "(F, U, G, W or R)")
@@ -99,8 +102,8 @@ def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQ
             raise CheckError(f"{formula}: say which optimum to synthesise for: Pmax=? (e.g. of a goal) or "
                              "Pmin=? (e.g. of a bad event)")
     else:
-        comparison, p = formula.comparison, checker._threshold(formula)
-        optimum = checker._optimum_of_bound(comparison)
+        comparison, p = formula.comparison, checker.threshold_of(formula)
+        optimum = checker.optimum_of_bound(comparison)
     maximize = None if optimum is None else (optimum == "max") != red.negated
     return UntilQuery(str(formula), red.left, red.right, red.horizon, maximize, red.negated, comparison, p)
 
@@ -197,7 +200,7 @@ def _scheduler_values(spec: ControllerSpec, model, part: Partition, steps: int, 
         if states.size:
             block = mdp.row_block(model, states, nature)
             for t in range(1, steps + 1):
-                q = mdp._pair_values(block, v, nature, True).reshape(states.size, model.num_actions)
+                q = mdp.pair_values(block, v, nature, True).reshape(states.size, model.num_actions)
                 v = v.copy()
                 v[states] = q[np.arange(states.size), spec.table[spec.horizon - t, states]]
         return float(b0 @ v)
@@ -436,6 +439,12 @@ def _conditions(spec: ControllerSpec, model, stated: bool = False) -> tuple[str,
     return tuple(out)
 
 
+def _fsc(spec: ControllerSpec) -> Fsc:
+    """The file's finite-state controller as the checker's value type."""
+    return Fsc(spec.fsc_actions, spec.fsc_uniform, spec.fsc_edges, spec.fsc_family, spec.fsc_fallback,
+               spec.fsc_initial)
+
+
 def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOptions | None = None, *,
             statistics: dict | None = None, rng: np.random.Generator | None = None,
             initial: InitialCondition | None = None) -> Certificate:
@@ -463,8 +472,8 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     if spec.memoryless is not None:
         lo, hi, method = _memoryless_values(spec, model, part, query.horizon)
         exact = True
-    elif spec.fsc_actions is not None and (fsc := product.fsc_values(spec, model, part, steps, open_ended,
-                                                                     FSC_PAIRS * MAX_NODES)) is not None:
+    elif spec.fsc_actions is not None and (fsc := fsc_values(_fsc(spec), model, part, steps, open_ended,
+                                                             FSC_PAIRS * MAX_NODES)) is not None:
         lo, hi, value, method = fsc
         exact = True
     elif spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
