@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, example, given, settings, strategies as st
 
 from pctl_varpomdp import check
 from pctl_varpomdp.checking.discrete import grid, product, search
@@ -283,6 +283,36 @@ def test_grid_closes_belief_loops_as_storm_discretisation(path, left, resolution
     assert g.complete
     assert g.root == pytest.approx(storm_grid, abs=1e-7)
     assert g.root >= storm_lower
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10**6), S=st.integers(2, 4), A=st.integers(1, 2), goal_action=st.booleans())
+@example(seed=25, S=4, A=2, goal_action=False)      # resolution 3 the least, below 2 and 4
+def test_least_of_several_grids_bounds_the_value(seed, S, A, goal_action):
+    """The search bounds a node by the least of its grids (resolutions 2, 3 and 4 here): at most
+    each grid's bound, and above the value, itself above the brute-force K-step value (a blind
+    model, so the oracle's first observation tells nothing and its value is the belief's)."""
+    K = 6
+    T, O, en, b0, yes, no = random_pomdp(seed, S, A, Z=1, sparse_obs=False, goal_action=goal_action)
+    model = _model(T, O, en, b0, yes, no)
+    part = until_partition(model, ~no, yes, None, maximize=True)
+    s = search.BeliefSearch(model, part, None, search.Budget(time_limit=2.0), True)
+    s.grids = [grid.GridUpper(s.m, s.corner, M) for M in (2, 3, 4)]
+    for g in s.grids:
+        g.build(float("inf"), 10**5)
+        assert g.complete
+    maybe = np.flatnonzero(part.maybe)
+    rng = np.random.default_rng(seed)
+    for _ in range(6 if maybe.size else 0):
+        idx = maybe
+        p = rng.dirichlet(np.ones(idx.size))
+        both = s._grid_bound(idx, p)
+        each = [g.bound(idx, p) for g in s.grids]
+        assert both == min(each)
+        b = np.zeros(S)
+        b[idx] = p
+        want = optimal_value(T.tolist(), O.tolist(), en.tolist(), b.tolist(), yes.tolist(), no.tolist(), K)
+        assert both >= want - 1e-9
 
 
 def _drifting_wait_model() -> VarPomdp:

@@ -26,6 +26,7 @@ the goal with their corner value ``c . g``.
 from __future__ import annotations
 
 import time
+from itertools import accumulate
 
 import numpy as np
 
@@ -66,29 +67,34 @@ def freudenthal_exact(p: np.ndarray, M: int) -> tuple[np.ndarray, np.ndarray]:
     fractional parts at resolution ``M`` and the weights (differences of sorted fractional parts)
     are integers over one common denominator."""
     d = p.size
-    mant, expo = np.frexp(p)
-    low = int(expo.min()) - 53
-    n = [int(mi) << int(e - 53 - low) for mi, e in zip(np.ldexp(mant, 53).astype(np.int64).tolist(), expo.tolist())]
-    den = 1 << -low                     # p_i = n_i / den (p <= 1: low <= -52)
+    # plain Python integers: the object-array version cost 28 us of a grid node's 40 (refuel10)
+    ratios = [x.as_integer_ratio() for x in p.tolist()]
+    den = max(q for _, q in ratios)      # powers of two: the largest is a common denominator
+    n = [a * (den // q) for a, q in ratios]
     if d == 1:
         return np.array([[M]], np.int64), np.array([n[0] / den])
-    suffix = np.cumsum(np.array(n[::-1], dtype=object))[::-1]
-    total = int(suffix[0])
-    X = [M * int(x) for x in suffix]    # M x (suffix sums), over the denominator total
-    v = np.array([x // total for x in X], np.int64)
-    frac = [x - int(vi) * total for x, vi in zip(X, v.tolist())]
-    order = 1 + np.array(sorted(range(d - 1), key=lambda i: -frac[1 + i]), np.int64)
-    df = [frac[i] for i in order.tolist()]
+    suffix = list(accumulate(reversed(n)))[::-1]
+    total = suffix[0]
+    X = [M * x for x in suffix]          # M x (suffix sums), over the denominator total
+    v = [x // total for x in X]
+    frac = [x - vi * total for x, vi in zip(X, v)]
+    order = sorted(range(1, d), key=lambda i: -frac[i])
+    df = [frac[i] for i in order]
     nums = [total - df[0]] + [a - b for a, b in zip(df[:-1], df[1:])] + [df[-1]]
-    # w_j = (nums_j / total) (total / den): the belief's sum folded in
+    # w_j = (nums_j / total) (total / den): the belief's sum folded in; int / int rounds correctly
     weights = np.array([x / den for x in nums])
-    steps = np.zeros((d, d), np.int64)
-    steps[:, order] = np.arange(d)[:, None] > np.arange(d - 1)[None, :]
-    U = v[None, :] + steps
-    counts = U - np.concatenate([U[:, 1:], np.zeros((d, 1), np.int64)], axis=1)
-    keep = np.array(nums, dtype=object) > 0
+    # vertex 0 has suffix sums v; vertex j adds one unit to the suffix sum at order[j - 1], that is
+    # moves one unit of count from coordinate order[j - 1] - 1 to order[j - 1]
+    cur = [a - b for a, b in zip(v, v[1:] + [0])]
+    rows = [cur[:]]
+    for i in order:
+        cur[i] += 1
+        cur[i - 1] -= 1
+        rows.append(cur[:])
+    keep = [x > 0 for x in nums]
+    counts = np.array([r for r, k in zip(rows, keep) if k], np.int64)
     # a positive exact weight below the smallest subnormal would round to 0 and drop an edge
-    return counts[keep], np.maximum(weights[keep], np.nextafter(0.0, 1.0))
+    return counts, np.maximum(weights[np.array(keep)], np.nextafter(0.0, 1.0))
 
 
 class GridUpper:

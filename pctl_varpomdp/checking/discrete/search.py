@@ -65,7 +65,7 @@ UNFOLD_SHARE = 0.3                     # of the time limit, for the breadth-firs
 UNFOLD_WIDE = 0.1                      # root gap beyond which the search unfolds breadth-first
 STAGED_HORIZON = 256                   # steps of the staged memoryless policy of an unbounded Pmax
 PRODUCT_STATES = 500_000               # largest controller-model product :meth:`controller_bound` solves
-MAX_RESOLUTION = 64                    # finest grid tried
+RESOLUTIONS = (2, 3, 4, 8, 16, 32, 64)  # grids tried, coarsest first
 EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
 NODE_BYTES = 600                       # bookkeeping of one node beyond its arrays (dicts, lists)
 
@@ -177,11 +177,12 @@ class _Model:
         the successors as (z, idx, p_z, belief) (undecided states only)."""
         acts = np.flatnonzero(self.enabled[idx].all(0))
         rows = (acts[:, None] * self.S + idx[None, :]).ravel()
-        sub = self.P[rows]
-        rowid = np.repeat(np.arange(rows.size), np.diff(sub.indptr))
-        mass = sub.data * np.tile(p, acts.size)[rowid]
+        # a direct gather: scipy's row fancy indexing costs 0.1 ms a call, half of a grid node's expansion
+        P = self.P
+        rowid = np.repeat(np.arange(rows.size), P.indptr[rows + 1] - P.indptr[rows])
+        mass = gather_rows(P.indptr, P.data, rows) * np.tile(p, acts.size)[rowid]
         act = rowid // idx.size
-        tgt = sub.indices.astype(np.int64)
+        tgt = gather_rows(P.indptr, P.indices, rows).astype(np.int64)
         hit, miss = self.yes[tgt], self.no[tgt]
         r = np.bincount(act[hit], weights=mass[hit], minlength=acts.size)
         lost = np.bincount(act[miss], weights=mass[miss], minlength=acts.size)
@@ -298,8 +299,8 @@ class BeliefSearch:
         if not maximize:
             self._sure_avoidance()
         self.dense = np.zeros(S)
-        self.grid = None
-        self.grid_resolution = 0
+        self.grids: list = []                # the grid upper bounds kept (grid.GridUpper)
+        self.grid_resolution = 0             # of the one lowest at the root
         self.grid_error = 0.0                # rounding bound of the grid values used (0: none)
         self.fsc = None                      # (nodes, controller, values by horizon) of :meth:`controller`
         # node storage
@@ -418,8 +419,8 @@ class BeliefSearch:
             up = lo = 0.0
         elif self.maximize:
             up = self._sawtooth(z, k, idx, p)
-            if self.grid is not None:
-                up = min(up, self.grid.bound(idx, p))
+            if self.grids:
+                up = min(up, self._grid_bound(idx, p))
             lo = min(self.alphas.best(idx, p, k, self._avail(idx))[0], up)
         else:
             lo = self._sawtooth(z, k, idx, p)
@@ -904,46 +905,60 @@ class BeliefSearch:
         # the grid's values enter the upper bounds: its own sweeps over its longer rows
         return own + self.grid_error
 
+    def _grid_bound(self, idx: np.ndarray, p: np.ndarray) -> float:
+        """The least of the kept grids' upper bounds at belief (idx, p): each bounds the value, so
+        their minimum does too."""
+        return min(g.bound(idx, p) for g in self.grids)
+
     def _grid_phase(self, deadline: float, max_nodes: int) -> None:
-        """Grid upper bounds of resolution 2, 4, 8, ... until ``deadline``; the best one bounds
-        every node (the unbounded value bounds every bounded one from above), and every node
-        created from then on when it cut the gap of a fifth of the open nodes by a tenth."""
+        """Grid upper bounds of resolution 2, 3, 4, 8, ... until ``deadline``; every grid below the
+        corner values at the root is kept, and the least of their bounds bounds every node (the
+        unbounded value bounds every bounded one from above), and every node created from then on
+        when it cut the gap of a fifth of the open nodes by a tenth."""
         from pctl_varpomdp.checking.discrete.grid import GridUpper  # import cycle: grid builds on this module
 
-        M = 2
-        while time.monotonic() < deadline and M <= MAX_RESOLUTION:
+        corner_root = float(self.corner[self.nidx[0]] @ self.np_[0])
+        best = corner_root
+        for M in RESOLUTIONS:
+            if time.monotonic() >= deadline:
+                break
             g = GridUpper(self.m, self.corner, M)
-            g.build(deadline, max_nodes)
-            # a grid below the corner values can bound the search's nodes even when it does not beat
-            # the search at the root (refuel08: the resolution-4 grid, 0.88 at the root against the
-            # search's 0.46, closes the gap by bounding new nodes); a finer one replaces it when
-            # better at the root, and is tried (for U<=k, where the unbounded grid is loose, only
-            # while the grid beats the search there)
-            better = g.root < (float(self.corner[self.nidx[0]] @ self.np_[0]) if self.grid is None
-                               else self.grid.root) - EXACT
+            g.build(deadline, max_nodes - sum(h.nodes for h in self.grids))
+            # a complete grid below the corner values can bound the search's nodes even when it does
+            # not beat the search, or a coarser grid, at the root (refuel08: the resolution-4 grid,
+            # 0.88 at the root against the search's 0.46 and no better there than resolution 3, closes
+            # the gap by bounding new nodes), so it is kept with the others; a complete grid better at
+            # the root replaces the coarser ones, and an incomplete one is kept only when better at the
+            # root (each lookup costs: refuel06 U<=100 keeping 2, 3, ..., 32 and an incomplete 64 took
+            # 36 s, not 31).  A finer one is tried while the last one is complete and better at the
+            # root (for U<=k, where the unbounded grid is loose, only while it beats the search there)
+            better = g.root < best - EXACT
+            if better and g.complete:
+                self.grids = [g]
+            elif better or (g.complete and g.root < corner_root - EXACT):
+                self.grids.append(g)
             if better:
-                self.grid, self.grid_resolution = g, M
+                best, self.grid_resolution = g.root, M
             if (not (g.complete and better) or (g.root >= self.U.data[0] and self.horizon != UNBOUNDED)
                     or g.root <= self.L.data[0] + max(self.budget.target_width, EXACT)):
                 break
-            M *= 2
-        if self.grid is None:
+        if not self.grids:
             return
         N = len(self.nidx)
-        self.grid_error = self.grid.rounding()         # its values now enter the node bounds
-        self.U.data[0] = min(self.U.data[0], self.grid.root)
+        self.grid_error = max(g.rounding() for g in self.grids)   # their values now enter the node bounds
+        self.U.data[0] = min(self.U.data[0], best)
         opened = helped = 0
         for n in range(1, N):
             if int(self.nk.data[n]) != 0:
                 up, lo = self.U.data[n], self.L.data[n]
-                self.U.data[n] = min(up, self.grid.bound(self.nidx[n], self.np_[n]))
+                self.U.data[n] = min(up, self._grid_bound(self.nidx[n], self.np_[n]))
                 if not self.expanded.data[n] and up > lo:
                     opened += 1
                     helped += self.U.data[n] < up - 0.1 * (up - lo)
         if helped < 0.2 * opened:
-            # it cut the gap of fewer than a fifth of the open nodes by a tenth: not worth a lookup at
-            # every new node
-            self.grid = None
+            # they cut the gap of fewer than a fifth of the open nodes by a tenth: not worth a lookup
+            # at every new node
+            self.grids = []
         self._backup(0)
         self._offer()
 
