@@ -88,7 +88,11 @@ def _bounded(model, part: Partition, horizon: int, maximize: bool, opts: CheckOp
         return plan_side, lower, upper, (res,)
     # still wide: the unbounded value bounds every horizon from above (refuel08 U<=100: the k-step
     # search stays at 0.78, the unbounded one is exact at 0.446)
-    up_res, up_search = _run(model, part, None, maximize, _budget(opts, 1.0 - BOUNDED_SHARE), offer=(False, True))
+    # the k-step search's complete grids bound the unbounded value too: the unbounded search need not
+    # rebuild them in its quarter (refuel10 U<=100: its lower side, the controller, 0.4175 -> 0.433)
+    up_search = search.BeliefSearch(model, part, None, _budget(opts, 1.0 - BOUNDED_SHARE), maximize, (False, True))
+    up_search.adopt_grids(plan_side)
+    up_res = up_search.run()
     if up_res.upper < upper:
         upper = max(up_res.upper, lower)
         notes.append(f"U<={horizon}: upper bound from the unbounded value (the value only grows with the horizon)")

@@ -315,6 +315,27 @@ def test_least_of_several_grids_bounds_the_value(seed, S, A, goal_action):
         assert both >= want - 1e-9
 
 
+def test_unbounded_search_adopts_only_the_complete_grids_of_a_bounded_one():
+    """refuel06 ``U<=100``: the k-step search's complete grid bounds the unbounded search of the same
+    partition (the cap of discrete_pomdp's bounded path); an incomplete one is not taken (its frontier
+    holds the k-step corner values, below the unbounded ones).  The capped search stays above the
+    exact ``U<=100`` value (docs/pomdp-engine.md) and at or below the grid's root from the start."""
+    model = load_model(MODELS / "refuel06.drn")
+    part = until_partition(model, model.labels["notbad"], model.labels["goal"], 100, maximize=True)
+    k_step = search.BeliefSearch(model, part, 100, search.Budget(time_limit=5.0), True)
+    full, cut = grid.GridUpper(k_step.m, k_step.corner, 2), grid.GridUpper(k_step.m, k_step.corner, 4)
+    full.build(float("inf"), 10**5)
+    cut.build(float("inf"), 50)
+    assert full.complete and not cut.complete
+    k_step.grids = [full, cut]
+    # a budget too short for any search (its corner value at the root is 0.981): the grid's root, 0.7843
+    up = search.BeliefSearch(model, part, None, search.Budget(time_limit=0.01), True)
+    up.adopt_grids(k_step)
+    assert up.grids == [full] and up.grid_resolution == 2
+    r = up.run()
+    assert 0.61350154 - 1e-6 <= r.upper <= full.root + 1e-12
+
+
 def _drifting_wait_model() -> VarPomdp:
     """Waiting keeps the state in {s0, s1} (never reaching the goal), the belief drifting to a fixed
     point without ever repeating exactly; going reaches the goal.  Pmin = 0."""

@@ -905,6 +905,20 @@ class BeliefSearch:
         # the grid's values enter the upper bounds: its own sweeps over its longer rows
         return own + self.grid_error
 
+    def adopt_grids(self, other: "BeliefSearch") -> None:
+        """Take the complete grids of a search on the same model and partition (before :meth:`run`,
+        which then builds none): a complete grid has no frontier, so its corner values -- the other
+        search's, capped for its horizon -- do not enter, and it bounds every horizon's value.  Only
+        when a grid (nearly) holds the other search's root upper bound (refuel10 U<=100: 0.8685, 1e-6
+        above): else a lookup at every new node costs more than it gives (drone4-1 U<=100, a
+        resolution-2 grid at 0.977 above the k-step search's 0.958: the unbounded search of the last
+        quarter took 24 s, not 16)."""
+        held = other.U.data[0] + 1e-3
+        grids = [g for g in other.grids if g.complete]
+        self.grids = grids if grids and min(g.root for g in grids) <= held else []
+        if self.grids:
+            self.grid_resolution = min(self.grids, key=lambda g: g.root).M
+
     def _grid_bound(self, idx: np.ndarray, p: np.ndarray) -> float:
         """The least of the kept grids' upper bounds at belief (idx, p): each bounds the value, so
         their minimum does too."""
@@ -942,8 +956,12 @@ class BeliefSearch:
             if (not (g.complete and better) or (g.root >= self.U.data[0] and self.horizon != UNBOUNDED)
                     or g.root <= self.L.data[0] + max(self.budget.target_width, EXACT)):
                 break
-        if not self.grids:
-            return
+        if self.grids:
+            self._apply_grids(best)
+
+    def _apply_grids(self, best: float) -> None:
+        """Bound the root by ``best`` and every node by the grids; keep them for new nodes only when
+        they help."""
         N = len(self.nidx)
         self.grid_error = max(g.rounding() for g in self.grids)   # their values now enter the node bounds
         self.U.data[0] = min(self.U.data[0], best)
@@ -971,6 +989,9 @@ class BeliefSearch:
         deadline = t0 + (1.0 - SOLVE_SHARE - plan_share) * b.time_limit
         mem_bytes = b.memory_limit * 2 ** 20
         grid_at = t0 + 0.15 * b.time_limit     # trials alone first: many models need no grid
+        if self.grids:                          # adopted (:meth:`adopt_grids`): bound the nodes now, build none
+            grid_at = None
+            self._apply_grids(min(g.root for g in self.grids))
         unfold_at = t0 + UNFOLD_AT * b.time_limit   # and with trials still wide, breadth first
         self._offer()        # the memoryless policies' and corners' bracket, before the first grid phase
         stopped = "converged"
