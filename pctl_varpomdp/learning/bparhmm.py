@@ -104,6 +104,7 @@ class BpArHmm:
                  k0: float = _SAMPLER.k0, k0_offset: float = _SAMPLER.k0_offset, s0_scale: float = _SAMPLER.s0_scale,
                  nu0: float | None = _SAMPLER.nu0, merge_refine: bool = _SAMPLER.merge_refine,
                  refine_small: int | str | None = _SAMPLER.refine_small, burn_in_refine: bool = _SAMPLER.burn_in_refine,
+                 burn_in_split: bool = _SAMPLER.burn_in_split,
                  progress: bool = False, max_time: float | None = _DEFAULTS.max_time,
                  executor: Executor | None = None, anneal: int = _DEFAULTS.anneal):
         # stored as given, validated by fit (scikit-learn's convention), through the options objects
@@ -129,6 +130,7 @@ class BpArHmm:
         self.merge_refine = merge_refine
         self.refine_small = refine_small
         self.burn_in_refine = burn_in_refine
+        self.burn_in_split = burn_in_split
         self.progress = progress
         self.max_time = max_time
         self.executor = executor
@@ -228,6 +230,7 @@ class BpArHmm:
                             sample_alpha=sh, sample_kappa=sh, split_merge=self.split_merge,
                             init_features=self.init_features_, max_time=per_chain_time,
                             refine_at=(50, 100, 200, 400, 800) if self.burn_in_refine else (),
+                            split_large=bool(self.burn_in_split),
                             anneal=int(self.anneal),
                             progress=self.progress,
                             chain_id=j) for j in range(self.n_chains)]

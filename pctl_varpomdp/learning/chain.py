@@ -53,6 +53,7 @@ class ChainConfig:
     init_features: int = 5
     birth_window: tuple[int, int] = (15, 100)
     refine_at: tuple[int, ...] = (50, 100, 200, 400, 800)
+    split_large: bool = False   # the refinement also splits large mixed modes (refine.split_large)
     anneal: int = 0          # burn-in sweeps over which split-merge's Hastings factor is annealed in
     max_time: float | None = None
     progress: bool = False
@@ -347,8 +348,12 @@ class ChainState:
         burn-in, so the retained samples come from valid MCMC kernels only)."""
         hyp = self.hyper_values()
         self.z, self.F, peeled = refine.peel(self.data, self.z, self.F, hyp, self.series_of, self.pair_from)
+        split = 0
+        if self.cfg.split_large:
+            self.z, self.F, split = refine.split_large(self.data, self.z, self.F, hyp, self.series_of,
+                                                       self.pair_from)
         self.z, self.F, counts = refine.refine(self.data, self.z, self.F, hyp, self.series_of, self.pair_from)
-        counts["peeled"] = peeled
+        counts["peeled"], counts["split"] = peeled, split
         self.invalidate()
         self.sample_eta()
         self.sample_theta()

@@ -164,12 +164,13 @@ class SamplerOptions:
     merge_refine: bool = True
     refine_small: int | Literal["auto"] | None = "auto"
     burn_in_refine: bool = True
+    burn_in_split: bool = True
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
         if self.n_jobs is not None:
             set_("n_jobs", _int("n_jobs", self.n_jobs, minimum=1))
-        for name in ("standardize", "sample_hyper", "merge_refine", "burn_in_refine"):
+        for name in ("standardize", "sample_hyper", "merge_refine", "burn_in_refine", "burn_in_split"):
             set_(name, _flag(name, getattr(self, name)))
         for name in ("gamma", "c", "alpha", "kappa", "k0", "k0_offset", "s0_scale"):
             set_(name, _positive(name, getattr(self, name)))

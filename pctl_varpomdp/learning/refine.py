@@ -239,3 +239,98 @@ def _lml_packed(prior, U, count, n, iu, ju):
     count = np.asarray(count, dtype=float)
     post = mniw.posterior(prior, count, S[:, :n, :n], S[:, :n, n:], S[:, n:, n:])
     return mniw.log_marginal(prior, post, count)
+
+
+def split_large(data, z, F, hyp, series_of, pair_from, *, modes: int = 4, piece: int = 10, iters: int = 10,
+                min_rows: int = 40, rounds: int = 2):
+    """Burn-in only: split each of the ``modes`` largest modes in two while the collapsed joint increases.
+
+    A chain that merged two behaviours early keeps them merged: split-merge proposals of a large mode
+    are seldom accepted and FFBS cannot separate rows that one mode fits.  The rows of the mode are cut
+    into pieces (at most ``piece`` consecutive rows of one run, so that runs move together); the pieces
+    are split in two by the sign of their first principal component of the AR score (the gradient
+    ``Sigma^-1 e psi^T`` of the row log-likelihood in the mode's coefficients, whose mean points to
+    the regime a piece belongs to), refined by ``iters`` rounds of hard EM on the posterior-mean AR fit
+    of the two halves; the smaller half becomes a new mode of the series it occurs in, kept if the
+    exact collapsed joint increases.  A split that only separates series (no series on both sides)
+    is not tried: that is a subject split, which the sampler's own moves already propose.
+    Deterministic (no random draws).  Returns ``(z, F, n_split)``."""
+    z, F = z.copy(), F.copy()
+    current = collapsed_log_joint(data, z, F, hyp, series_of, pair_from)
+    done = 0
+    tried: set = set()
+    for _ in range(rounds):
+        count = np.bincount(z[z >= 0], minlength=F.shape[1])
+        kept = 0
+        for k in np.argsort(-count, kind="stable")[:modes].tolist():
+            rows = np.flatnonzero(z == k)
+            key = (k, rows.size, int(rows.sum()))
+            if rows.size < min_rows or key in tried:
+                continue
+            tried.add(key)
+            moved = _two_way(data, rows, series_of, piece, iters)
+            if moved is None:
+                continue
+            K = F.shape[1]
+            zn = z.copy()
+            zn[moved] = K
+            Fn = np.concatenate([F, np.zeros((F.shape[0], 1), dtype=bool)], axis=1)
+            Fn[np.unique(series_of[moved]), K] = True
+            # series left without a row of k: try keeping k on and switching it off
+            gone = np.setdiff1d(np.unique(series_of[rows]), np.unique(series_of[rows[zn[rows] == k]]))
+            for Fc in (Fn, _without(Fn, gone, k)) if gone.size else (Fn,):
+                lj = collapsed_log_joint(data, zn, Fc, hyp, series_of, pair_from)
+                if lj > current:
+                    z, F, current = zn, Fc, lj
+            if F.shape[1] > K:
+                kept += 1
+        done += kept
+        if not kept:
+            break
+    return z, F, done
+
+
+def _without(F, series, k):
+    Fc = F.copy()
+    Fc[series, k] = False
+    return Fc
+
+
+def _two_way(data, rows, series_of, piece, iters):
+    """Rows (sorted) of one mode -> the rows of the smaller half of a two-way split of its pieces,
+    or None when the split is empty or only separates series."""
+    X, n = data.X, data.n
+    new = np.r_[True, (np.diff(rows) != 1) | (series_of[rows[1:]] != series_of[rows[:-1]])]
+    run = np.cumsum(new) - 1
+    pos = np.arange(rows.size) - np.flatnonzero(new)[run]
+    _, first, unit = np.unique(run * (rows.size + 1) + pos // piece, return_index=True, return_inverse=True)
+    size = np.diff(np.r_[first, rows.size])
+    if first.size < 2:
+        return None
+    Xr = X[rows]
+    post = mniw.posterior(data.prior, *mniw.stats_of_rows(Xr, n))
+    A, Sigma = mniw.posterior_mean(post, n)
+    e = np.linalg.solve(Sigma[0], (Xr[:, :n] - Xr[:, n:] @ A[0].T).T).T       # (rows, n)
+    g = np.add.reduceat((e[:, :, None] * Xr[:, None, n:]).reshape(rows.size, -1), first, axis=0)
+    g = g / np.sqrt(size)[:, None]
+    g -= g.mean(0)
+    _, _, vt = np.linalg.svd(g, full_matrices=False)
+    side = g @ vt[0] > 0
+    for _ in range(iters):
+        if side.all() or not side.any():
+            return None
+        r = side[unit]
+        stats = [mniw.stats_of_rows(Xr[~r], n), mniw.stats_of_rows(Xr[r], n)]
+        post = mniw.posterior(data.prior, *(np.concatenate(s) for s in zip(*stats)))
+        A, Sigma = mniw.posterior_mean(post, n)
+        ll = np.add.reduceat(log_evidence(Xr, A, np.linalg.cholesky(Sigma)), first, axis=0)
+        new_side = ll[:, 1] > ll[:, 0]
+        if np.array_equal(new_side, side):
+            break
+        side = new_side
+    if side.all() or not side.any():
+        return None
+    r = side[unit]
+    if np.intersect1d(series_of[rows[r]], series_of[rows[~r]]).size == 0:
+        return None
+    return rows[r] if r.sum() <= (~r).sum() else rows[~r]

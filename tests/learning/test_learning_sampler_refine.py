@@ -69,3 +69,36 @@ def test_peel_leaves_a_homogeneous_series_alone():
     data, z, F, so, pf = _one_mode_with_a_burst(False)
     z2, F2, peeled = refine.peel(data, z, F, HYP, so, pf)
     assert peeled == 0 and np.array_equal(z2, z) and np.array_equal(F2, F)
+
+
+def _merged_regimes(modes: int, spread: float = 0.5):
+    """Two series drawn from ``modes`` AR regimes (dwell about 50 rows), every row labelled feature 0.
+    Returns the chain inputs and the true regime of every row."""
+    rng = np.random.default_rng(11)
+    lags, offsets, covs = random_modes(rng, modes, 2, 1, spread=spread)
+    ys, labels = sample_series(rng, lags, offsets, covs, np.ones((2, modes), bool), [400, 400])
+    mu, sd = np.concatenate(ys).mean(0), np.concatenate(ys).std(0)
+    xs = [(y - mu) / sd for y in ys]
+    X = np.concatenate([regressors(x, 1) for x in xs])
+    data = ChainData(X=X, n=2, starts=np.array([0, 399, 798]), prior=mniw.default_prior(xs, 1))
+    series_of = np.repeat([0, 1], 399)
+    pair_from = np.r_[np.arange(398), np.arange(399, 797)]
+    truth = np.concatenate([lab[1:] for lab in labels])
+    return data, np.zeros(len(X), int), np.ones((2, 1), bool), series_of, pair_from, truth
+
+
+def test_split_large_separates_two_merged_regimes_and_raises_the_joint():
+    data, z, F, so, pf, truth = _merged_regimes(2)
+    before = refine.collapsed_log_joint(data, z, F, HYP, so, pf)
+    z2, F2, split = refine.split_large(data, z, F, HYP, so, pf)
+    assert split >= 1 and F2.shape[1] == 1 + split
+    assert refine.collapsed_log_joint(data, z2, F2, HYP, so, pf) > before
+    # the new modes follow the true regimes: each mode is >= 90% one regime
+    agree = sum(np.bincount(truth[z2 == k]).max() for k in range(F2.shape[1]))
+    assert agree >= 0.9 * z2.size
+
+
+def test_split_large_leaves_one_regime_alone():
+    data, z, F, so, pf, _ = _merged_regimes(1)
+    z2, F2, split = refine.split_large(data, z, F, HYP, so, pf)
+    assert split == 0 and np.array_equal(z2, z) and np.array_equal(F2, F)
