@@ -241,8 +241,8 @@ def _lml_packed(prior, U, count, n, iu, ju):
     return mniw.log_marginal(prior, post, count)
 
 
-def split_large(data, z, F, hyp, series_of, pair_from, *, modes: int = 4, piece: int = 10, iters: int = 10,
-                min_rows: int = 40, rounds: int = 2):
+def split_large(data, z, F, hyp, series_of, pair_from, *, modes: int = 4, pieces=(10, 20, 40),
+                min_rows: int = 40, rounds: int = 2, max_moves: int = 300):
     """Burn-in only: split each of the ``modes`` largest modes in two while the collapsed joint increases.
 
     A chain that merged two behaviours early keeps them merged: split-merge proposals of a large mode
@@ -250,13 +250,15 @@ def split_large(data, z, F, hyp, series_of, pair_from, *, modes: int = 4, piece:
     into pieces (at most ``piece`` consecutive rows of one run, so that runs move together); the pieces
     are split in two by the sign of their first principal component of the AR score (the gradient
     ``Sigma^-1 e psi^T`` of the row log-likelihood in the mode's coefficients, whose mean points to
-    the regime a piece belongs to), refined by ``iters`` rounds of hard EM on the posterior-mean AR fit
-    of the two halves; the smaller half becomes a new mode of the series it occurs in, kept if the
-    exact collapsed joint increases.  A split that only separates series (no series on both sides)
-    is not tried: that is a subject split, which the sampler's own moves already propose.
-    Deterministic (no random draws).  Returns ``(z, F, n_split)``."""
+    the regime a piece belongs to), then pieces move between the halves while that raises the exact
+    MNIW data term (at most ``max_moves`` moves).  For each piece length of ``pieces`` the smaller half
+    becomes a new mode of the series it occurs in; the best candidate is kept if the exact collapsed
+    joint increases.  A split that only separates series (no series on both sides) is not tried: a
+    subject split, which the sampler's own moves already propose.  Deterministic (no random draws).
+    Returns ``(z, F, n_split)``."""
     z, F = z.copy(), F.copy()
     current = collapsed_log_joint(data, z, F, hyp, series_of, pair_from)
+    iu, ju = np.triu_indices(data.X.shape[1])
     done = 0
     tried: set = set()
     for _ in range(rounds):
@@ -268,21 +270,17 @@ def split_large(data, z, F, hyp, series_of, pair_from, *, modes: int = 4, piece:
             if rows.size < min_rows or key in tried:
                 continue
             tried.add(key)
-            moved = _two_way(data, rows, series_of, piece, iters)
-            if moved is None:
-                continue
-            K = F.shape[1]
-            zn = z.copy()
-            zn[moved] = K
-            Fn = np.concatenate([F, np.zeros((F.shape[0], 1), dtype=bool)], axis=1)
-            Fn[np.unique(series_of[moved]), K] = True
-            # series left without a row of k: try keeping k on and switching it off
-            gone = np.setdiff1d(np.unique(series_of[rows]), np.unique(series_of[rows[zn[rows] == k]]))
-            for Fc in (Fn, _without(Fn, gone, k)) if gone.size else (Fn,):
-                lj = collapsed_log_joint(data, zn, Fc, hyp, series_of, pair_from)
-                if lj > current:
-                    z, F, current = zn, Fc, lj
-            if F.shape[1] > K:
+            best = None
+            for piece in pieces:
+                moved = _two_way(data, rows, series_of, piece, iu, ju, max_moves)
+                if moved is None:
+                    continue
+                for zc, Fc in _with_new_mode(z, F, k, rows, moved, series_of):
+                    lj = collapsed_log_joint(data, zc, Fc, hyp, series_of, pair_from)
+                    if lj > current and (best is None or lj > best[0]):
+                        best = (lj, zc, Fc)
+            if best is not None:
+                current, z, F = best
                 kept += 1
         done += kept
         if not kept:
@@ -290,25 +288,35 @@ def split_large(data, z, F, hyp, series_of, pair_from, *, modes: int = 4, piece:
     return z, F, done
 
 
-def _without(F, series, k):
-    Fc = F.copy()
-    Fc[series, k] = False
-    return Fc
+def _with_new_mode(z, F, k, rows, moved, series_of):
+    """``moved`` rows of mode ``k`` as a new mode of their series; series left without a row of ``k``
+    either keep ``k`` on or not (both candidates)."""
+    K = F.shape[1]
+    zn = z.copy()
+    zn[moved] = K
+    Fn = np.concatenate([F, np.zeros((F.shape[0], 1), dtype=bool)], axis=1)
+    Fn[np.unique(series_of[moved]), K] = True
+    yield zn, Fn
+    gone = np.setdiff1d(np.unique(series_of[rows]), np.unique(series_of[rows[zn[rows] == k]]))
+    if gone.size:
+        Fo = Fn.copy()
+        Fo[gone, k] = False
+        yield zn, Fo
 
 
-def _two_way(data, rows, series_of, piece, iters):
+def _two_way(data, rows, series_of, piece, iu, ju, max_moves):
     """Rows (sorted) of one mode -> the rows of the smaller half of a two-way split of its pieces,
     or None when the split is empty or only separates series."""
-    X, n = data.X, data.n
+    X, n, prior = data.X, data.n, data.prior
     new = np.r_[True, (np.diff(rows) != 1) | (series_of[rows[1:]] != series_of[rows[:-1]])]
     run = np.cumsum(new) - 1
     pos = np.arange(rows.size) - np.flatnonzero(new)[run]
     _, first, unit = np.unique(run * (rows.size + 1) + pos // piece, return_index=True, return_inverse=True)
-    size = np.diff(np.r_[first, rows.size])
     if first.size < 2:
         return None
+    size = np.diff(np.r_[first, rows.size]).astype(float)
     Xr = X[rows]
-    post = mniw.posterior(data.prior, *mniw.stats_of_rows(Xr, n))
+    post = mniw.posterior(prior, *mniw.stats_of_rows(Xr, n))
     A, Sigma = mniw.posterior_mean(post, n)
     e = np.linalg.solve(Sigma[0], (Xr[:, :n] - Xr[:, n:] @ A[0].T).T).T       # (rows, n)
     g = np.add.reduceat((e[:, :, None] * Xr[:, None, n:]).reshape(rows.size, -1), first, axis=0)
@@ -316,18 +324,22 @@ def _two_way(data, rows, series_of, piece, iters):
     g -= g.mean(0)
     _, _, vt = np.linalg.svd(g, full_matrices=False)
     side = g @ vt[0] > 0
-    for _ in range(iters):
+    # coordinate ascent on the exact data term: move the piece whose move gains most
+    U = np.add.reduceat(Xr[:, iu] * Xr[:, ju], first, axis=0)        # packed statistics per piece
+    for _ in range(max_moves):
         if side.all() or not side.any():
             return None
-        r = side[unit]
-        stats = [mniw.stats_of_rows(Xr[~r], n), mniw.stats_of_rows(Xr[r], n)]
-        post = mniw.posterior(data.prior, *(np.concatenate(s) for s in zip(*stats)))
-        A, Sigma = mniw.posterior_mean(post, n)
-        ll = np.add.reduceat(log_evidence(Xr, A, np.linalg.cholesky(Sigma)), first, axis=0)
-        new_side = ll[:, 1] > ll[:, 0]
-        if np.array_equal(new_side, side):
+        S = np.stack([U[~side].sum(0), U[side].sum(0)])
+        c = np.array([size[~side].sum(), size[side].sum()])
+        here = side.astype(int)
+        lml_side = _lml_packed(prior, S, c, n, iu, ju)
+        gain = (_lml_packed(prior, S[1 - here] + U, c[1 - here] + size, n, iu, ju)
+                + _lml_packed(prior, S[here] - U, c[here] - size, n, iu, ju) - lml_side.sum())
+        gain[c[here] - size < 1] = -np.inf      # a half never empties by a move
+        j = int(np.argmax(gain))
+        if gain[j] <= 1e-9:
             break
-        side = new_side
+        side[j] = ~side[j]
     if side.all() or not side.any():
         return None
     r = side[unit]
