@@ -53,7 +53,7 @@ class ChainConfig:
     init_features: int = 5
     birth_window: tuple[int, int] = (15, 100)
     refine_at: tuple[int, ...] = (50, 100, 200, 400, 800)
-    split_large: bool = False   # the refinement also splits large mixed modes (refine.split_large)
+    split_at: tuple[int, ...] = ()   # refinement sweeps that also split large mixed modes (refine.split_large)
     anneal: int = 0          # burn-in sweeps over which split-merge's Hastings factor is annealed in
     max_time: float | None = None
     progress: bool = False
@@ -341,7 +341,7 @@ class ChainState:
                  if s)
         return float(lml + lpz + lpf + lh)
 
-    def refine(self):
+    def refine(self, split: bool = False):
         """Burn-in only: short bursts peeled into modes of their own, then greedy merge/dissolve of
         (z, F), all on the collapsed joint (:mod:`.refine`), then eta and theta re-drawn from their
         conditionals (an optimisation step that moves the chain to a better start; never used after
@@ -349,7 +349,7 @@ class ChainState:
         hyp = self.hyper_values()
         self.z, self.F, peeled = refine.peel(self.data, self.z, self.F, hyp, self.series_of, self.pair_from)
         split = 0
-        if self.cfg.split_large:
+        if split:
             self.z, self.F, split = refine.split_large(self.data, self.z, self.F, hyp, self.series_of,
                                                        self.pair_from)
         self.z, self.F, counts = refine.refine(self.data, self.z, self.F, hyp, self.series_of, self.pair_from)
@@ -424,7 +424,7 @@ def run_chain(data: ChainData, cfg: ChainConfig, seed: np.random.SeedSequence,
         iterate(state, timings)
         if it + 1 < cfg.burn_in and (it + 1) in cfg.refine_at:
             t = time.perf_counter()
-            state.refine()
+            state.refine(split=(it + 1) in cfg.split_at)
             timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
         t = time.perf_counter()
         lp = state.log_joint()
