@@ -164,7 +164,7 @@ class SamplerOptions:
     merge_refine: bool = True
     refine_small: int | Literal["auto"] | None = "auto"
     burn_in_refine: bool = True
-    burn_in_split: bool = True
+    burn_in_split: bool = False   # measured on mocap6, not the default: docs/learning.md
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
