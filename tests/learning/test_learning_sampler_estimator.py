@@ -67,6 +67,7 @@ def test_max_time_stops_early_with_a_note(small):
     ({"standardize": "no"}, "standardize must be True or False, got 'no'"),
     ({"n_jobs": 0}, "n_jobs must be >= 1, got 0"), ({"split_merge": -1}, "split_merge must be >= 0, got -1"),
     ({"refine_small": 0}, "refine_small must be >= 1"), ({"nu0": -1}, "nu0 must be a positive number, got -1"),
+    ({"burn_in_split": 1}, "burn_in_split must be True or False, got 1"),
 ])
 def test_bad_hyperparameters_raise_one_message_naming_the_parameter(small, kwargs, words):
     """Raised by fit, before any sampling, as an OptionError that is also scikit-learn's ValueError."""
@@ -89,3 +90,11 @@ def test_bad_data_raises_data_error():
     assert issubclass(DataError, PctlVarpomdpError)
     with pytest.raises(ValueError, match="not fitted"):
         BpArHmm().predict([good])
+
+
+def test_burn_in_split_runs_in_the_refinement_and_a_seed_reproduces_it(small):
+    """With ``burn_in_split`` the refinement at sweep 50 also tries splits (refine.split_large)."""
+    fit = lambda: BpArHmm(n_iter=60, burn_in=55, n_chains=1, seed=3, burn_in_split=True).fit(small[0])  # noqa: E731
+    a, b = fit(), fit()
+    assert "refine_per_iteration" in a.timings_
+    assert [s.tolist() for s in a.segmentation_] == [s.tolist() for s in b.segmentation_]
