@@ -5,7 +5,7 @@ on the model and the until partition within the budget of the :class:`CheckOptio
 (``time_limit``, ``memory_limit``, ``target_width``) and turns its result into a
 :class:`~pctl_varpomdp.checking.bracket.Bracket` rounded outward by a bound on the
 floating-point error of the backups.  :func:`search_until_discrete` also hands back the search,
-whose :meth:`~.discrete.search.BeliefSearch.plan` the controller synthesis plays.  X: exact
+whose :meth:`~.discrete.search.BeliefSearch.explored` graph the controller synthesis builds on.  X: exact
 (:func:`next_discrete`).  The details are :class:`SearchDetails`.
 """
 
@@ -29,6 +29,9 @@ from pctl_varpomdp.model.varpomdp import DiscreteObservations
 
 
 ANY_HORIZON = 256   # beyond this many steps, U<=k is bracketed by the 256-step and the unbounded values
+BOUNDED_SHARE = 0.75   # of the time limit for a U<=k search (k <= ANY_HORIZON) past the fully observable
+                       # convergence; the rest, when it ends wider than WIDE, for the unbounded cap
+WIDE = 0.02
 CONTROLLER_SHARE = 0.45   # of the time limit for the unbounded search there; the rest of its half evaluates
                           # its controller for the horizon (BeliefSearch.controller_bound)
 
@@ -69,6 +72,34 @@ def _run(model, part: Partition, horizon: int | None, maximize: bool, budget: se
     return s.run(), s
 
 
+def _bounded(model, part: Partition, horizon: int, maximize: bool, opts: CheckOptions, notes: list
+             ) -> tuple[search.BeliefSearch, float, float, tuple[search.SearchResult, ...]]:
+    """``U<=k`` for 0 < k <= :data:`ANY_HORIZON`: the k-step search, capped from above by the
+    unbounded one when the horizon is past the fully observable convergence and the k-step
+    bracket ends wider than :data:`WIDE` (:func:`_search_outcome`)."""
+    plan_side = search.BeliefSearch(model, part, horizon, _budget(opts), maximize)
+    # a horizon past the fully observable convergence keeps the last quarter for the unbounded cap
+    capped = plan_side.horizon_converged(WIDE)
+    if capped:
+        plan_side.budget = _budget(opts, BOUNDED_SHARE)
+    res = plan_side.run()
+    lower, upper = res.lower, res.upper
+    if not (capped and upper - lower > WIDE and res.stopped in ("time limit", "memory limit")):
+        return plan_side, lower, upper, (res,)
+    # still wide: the unbounded value bounds every horizon from above (refuel08 U<=100: the k-step
+    # search stays at 0.78, the unbounded one is exact at 0.446)
+    up_res, up_search = _run(model, part, None, maximize, _budget(opts, 1.0 - BOUNDED_SHARE), offer=(False, True))
+    if up_res.upper < upper:
+        upper = max(up_res.upper, lower)
+        notes.append(f"U<={horizon}: upper bound from the unbounded value (the value only grows with the horizon)")
+    # Pmax: its controller played for k steps (the product is the one its run already built, if any)
+    held = up_search.controller_bound(horizon, time.monotonic() + 0.02 * opts.time_limit) if maximize else None
+    if held is not None and held > lower:
+        lower = min(held, upper)
+        notes.append(f"U<={horizon}: lower bound from the unbounded search's controller played for {horizon} steps")
+    return plan_side, lower, upper, (res, up_res)
+
+
 def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool, opts: CheckOptions
                     ) -> tuple[EngineResult, search.BeliefSearch | None]:
     """``Pmax`` / ``Pmin`` by the belief search of :mod:`.discrete.search` within the options' budget.
@@ -76,7 +107,10 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
     ``U<=k`` with k beyond :data:`ANY_HORIZON`: the value (for either optimum) is non-decreasing
     in k and below the unbounded value, so ``[lower of U<=ANY_HORIZON, upper of U]`` holds for
     every such k and its cost does not depend on k; for ``Pmax`` the lower side is also the
-    k-step value of the unbounded search's controller (:meth:`.search.BeliefSearch.controller_bound`)."""
+    k-step value of the unbounded search's controller (:meth:`.search.BeliefSearch.controller_bound`).
+    Shorter ``U<=k`` whose fully observable value has converged (within :data:`WIDE` of the
+    unbounded one) get :data:`BOUNDED_SHARE` of the time; when that ends wider than :data:`WIDE`,
+    the rest goes to the unbounded search, whose upper bound caps the k-step one."""
     notes = []
     if horizon is not None and horizon > ANY_HORIZON:
         # each run bounds the asked horizon on one side only: it offers that side alone on Ctrl-C
@@ -89,12 +123,14 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
         if maximize and up_search is not None:
             held = up_search.controller_bound(horizon, time.monotonic() + (0.5 - CONTROLLER_SHARE) * opts.time_limit)
             if held is not None and held > lower:
-                lower = held
+                lower, plan_side = held, up_search      # the controller behind the lower side
                 source = ("the unbounded search's controller played for the horizon (its unbounded value "
                           "less the probability of being undecided after that many steps)")
         notes.append(f"U<={horizon}: lower bound from {source}, upper bound from the unbounded value (it only "
                      "grows towards it): the cost does not depend on the horizon")
         results = (lo_res, up_res)
+    elif horizon:
+        plan_side, lower, upper, results = _bounded(model, part, horizon, maximize, opts, notes)
     else:
         res, plan_side = _run(model, part, horizon, maximize, _budget(opts))
         lower, upper = res.lower, res.upper
@@ -113,7 +149,7 @@ def _search_outcome(model, part: Partition, horizon: int | None, maximize: bool,
         graph_solves=sum(r.solves for r in results), sweeps=iterations,
         alpha_vectors=max(r.alphas for r in results), grid_resolution=max(r.grid_resolution for r in results),
         mdp_value=main.mdp_value, seconds=sum(r.seconds for r in results), peak_memory_mib=search.peak_memory_mib(),
-        bounded_horizon=ANY_HORIZON if len(results) == 2 else horizon,
+        bounded_horizon=None if horizon is None else min(horizon, ANY_HORIZON),
         engine_partition={"yes": int(part.yes.sum()), "no": int(part.no.sum()), "maybe": int(part.maybe.sum())})
     return EngineResult(bracket, "discrete-pomdp-bounds", tuple(notes), details), plan_side
 

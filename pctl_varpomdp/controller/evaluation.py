@@ -7,9 +7,12 @@ value ``P(phi1 U<=k phi2)`` of the controller is bracketed by:
 * fully observable models: the exact finite-horizon recursion on the chain the controller's
   scheduler induces (robust over the intervals of an interval model: the minimum and the maximum
   over every model inside them), rounded outward;
-* discrete-observation models: the exact forward recursion on the product of the controller's
-  belief nodes with the model's states (beliefs merged when equal), rounded outward; when a stage
-  has more than ``MAX_NODES`` nodes, Monte Carlo episodes of the runtime instead;
+* discrete-observation models: a finite-state controller's exact value on its product with the
+  model (:mod:`pctl_varpomdp.checking.discrete.product`, the evaluation the checker's plan-side bound
+  uses: reachability for an unbounded until, the forward recursion for ``U<=k``);
+  a version 1 alpha-vector controller's exact forward recursion on the product of its belief nodes
+  with the model's states (beliefs merged when equal); both rounded outward; beyond
+  ``FSC_PAIRS * MAX_NODES`` product nodes (alpha: ``MAX_NODES`` per stage) Monte Carlo episodes;
 * VAR models: N Monte Carlo episodes of the runtime on the model and the one-sided
   Clopper–Pearson limit at ``1 - delta`` on the side the controller was synthesised for (on
   interval models the coupling of every model inside the intervals, :mod:`~pctl_varpomdp.checking.
@@ -39,6 +42,8 @@ import scipy.sparse as sp
 from pctl_varpomdp.checking import belief as bf, blind, checker, mdp, observable, pomdp, propositional, structure
 from pctl_varpomdp.checking.bracket import Bracket, bracket_check_delta, gamma, outward, rounding_error, verdict_and_delta
 from pctl_varpomdp.checking.checker import resolve_options
+from pctl_varpomdp.checking.discrete.fsc import Fsc
+from pctl_varpomdp.checking.discrete.product import fsc_values
 from pctl_varpomdp.checking.initial import ROBUST, InitialCondition, extreme, resolve as resolve_initial
 from pctl_varpomdp.checking.evaluation import clopper_pearson_lower, clopper_pearson_upper, DEFAULT_CHUNK
 from pctl_varpomdp.checking.observable import state_error
@@ -46,6 +51,7 @@ from pctl_varpomdp.checking.options import CheckOptions
 from pctl_varpomdp.checking.partition import Partition, prob1_min, until_partition
 from pctl_varpomdp.checking.result import CheckResult
 from pctl_varpomdp.checking.robust_policy import coupled_policy_bound
+from pctl_varpomdp.controller import product
 from pctl_varpomdp.controller.format import Certificate, ControllerError, ControllerSpec
 from pctl_varpomdp.controller.runtime import AlphaPolicy, DiscreteFilter, predict, VarFilter
 from pctl_varpomdp.errors import CheckError, PctlVarpomdpError
@@ -55,6 +61,8 @@ from pctl_varpomdp.model.transforms import point_model
 
 MAX_NODES = 50_000          # belief nodes of one stage of the exact discrete product
 PRODUCT_BYTES = 400 << 20   # ... and the memory their beliefs and world weights may take
+FSC_PAIRS = 10              # product nodes of an FSC at most, in MAX_NODES (beyond: runtime episodes)
+FSC_EPISODE_STEPS = 1000    # steps of a runtime episode of an FSC without a horizon (beyond the exact product)
 
 
 def model_sha256(model) -> str:
@@ -80,11 +88,11 @@ class UntilQuery:
 
 def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQuery:
     """Parse ``prop`` (text or AST; ``constants`` as for ``check``) into the until it asks about."""
-    formula = resolve(checker._parse(prop)[0], checker._constant_dict(constants))
+    formula = resolve(checker.formula_and_name(prop)[0], checker.given_constants(constants))
     if not isinstance(formula, (ast.ProbQuery, ast.ProbBound)):
         raise CheckError(f"{formula}: a controller needs one P operator at the top level, e.g. "
                          "'Pmin=? [ F<=10 \"off_lane\" ]'")
-    red = checker._reduce(formula.path)
+    red = checker.reduce_path(formula.path)
     if red.kind != "until":
         raise CheckError(f"{formula}: X is decided by the first action alone; a controller needs an until "
                          "(F, U, G, W or R)")
@@ -94,8 +102,8 @@ def until_query(model, prop, *, require_optimum: bool, constants=None) -> UntilQ
             raise CheckError(f"{formula}: say which optimum to synthesise for: Pmax=? (e.g. of a goal) or "
                              "Pmin=? (e.g. of a bad event)")
     else:
-        comparison, p = formula.comparison, checker._threshold(formula)
-        optimum = checker._optimum_of_bound(comparison)
+        comparison, p = formula.comparison, checker.threshold_of(formula)
+        optimum = checker.optimum_of_bound(comparison)
     maximize = None if optimum is None else (optimum == "max") != red.negated
     return UntilQuery(str(formula), red.left, red.right, red.horizon, maximize, red.negated, comparison, p)
 
@@ -162,13 +170,19 @@ def require_compatible(spec: ControllerSpec, model) -> None:
                               f"controller's {spec.offsets.shape[1]}")
     if kind == "discrete" and tuple(model.observations.names) != spec.observation_names:
         raise ControllerError("the model's observation names differ from the controller's")
+    if kind == "discrete" and model.is_interval:
+        raise CheckError("interval models with discrete observations are not supported (the checker does not "
+                         "check them either); certify on the point model (pctl_varpomdp.model.point_model)")
 
 
 # ------------------------------------------------------------------ exact values
-def _steps(spec: ControllerSpec, horizon: int | None) -> tuple[int, bool]:
-    """Steps the controller plays for this until, and whether the until goes on after them."""
+def _steps(spec: ControllerSpec, horizon: int | None) -> tuple[int | None, bool]:
+    """Steps the controller plays for this until (None: an FSC without a horizon on an unbounded one),
+    and whether the until goes on after them."""
     if spec.memoryless is not None:        # no horizon of its own: it plays as long as the until asks
         return (0 if horizon is None else int(horizon)), False
+    if spec.fsc_actions is not None and spec.horizon == 0:
+        return (None if horizon is None else int(horizon)), False
     if horizon is None:
         return spec.horizon, True
     return min(spec.horizon, int(horizon)), int(horizon) > spec.horizon
@@ -186,7 +200,7 @@ def _scheduler_values(spec: ControllerSpec, model, part: Partition, steps: int, 
         if states.size:
             block = mdp.row_block(model, states, nature)
             for t in range(1, steps + 1):
-                q = mdp._pair_values(block, v, nature, True).reshape(states.size, model.num_actions)
+                q = mdp.pair_values(block, v, nature, True).reshape(states.size, model.num_actions)
                 v = v.copy()
                 v[states] = q[np.arange(states.size), spec.table[spec.horizon - t, states]]
         return float(b0 @ v)
@@ -240,7 +254,7 @@ def _product_values(spec: ControllerSpec, model, part: Partition, steps: int
     is frozen there, as the until is decided whatever the controller does next.  None when a stage
     needs more than ``MAX_NODES`` nodes or ``PRODUCT_BYTES`` of them."""
     agent = _Agent(spec)
-    T = model.transition_tensor
+    T = tuple(sp.csr_array(m) for m in model.transitions)     # (S, S) per action, sparse
     O = model.observations.matrix
     S, Z = O.shape
     cap = int(min(MAX_NODES, PRODUCT_BYTES // (16 * S)))
@@ -337,19 +351,23 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
               episodes: int) -> tuple[int, int, int]:
     """Runtime episodes on the (point) model: counts of (ending in yes, ending undecided, stopped while
     undecided by an observation the controller's runtime refuses or an action the world does not enable)."""
+    if spec.fsc_actions is not None:
+        return product.simulate_fsc(rng, spec, model, part, steps, episodes)
     agent = _Agent(spec)
-    T = bf.absorbing_transitions(model.transition_tensor, part.yes | part.no)
-    cum = np.cumsum(T, axis=2)
+    S = model.num_states
+    stacked = product.absorbing_stacked(model, part.yes | part.no)
+    mover = product.RowSampler(stacked)
+    empty = np.diff(stacked.indptr) == 0          # (A*S,) pairs the world does not enable
     b0 = np.asarray(model.initial_belief, float)
     discrete = spec.kind == "discrete"
+    see = product.RowSampler(model.observations.probs) if discrete else None
     yes = maybe = lost = 0
     for lo in range(0, episodes, DEFAULT_CHUNK):
         n = min(DEFAULT_CHUNK, episodes - lo)
         states = bf.sample_categorical(rng, np.broadcast_to(np.cumsum(b0), (n, b0.size)))
         stopped = np.zeros(n, dtype=bool)        # the runtime stopped while the until was undecided
         if discrete:
-            O_cum = np.cumsum(model.observations.matrix, axis=1)
-            z = bf.sample_categorical(rng, O_cum[states])
+            z = see(rng, states)
             B, prob = agent.filter.condition(np.broadcast_to(spec.initial_belief, (n, b0.size)), z)
             state, stopped = (np.where(prob[:, None] > 0, B, spec.initial_belief), z), (prob <= 0) & part.maybe[states]
         else:
@@ -360,17 +378,17 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
         for step in range(steps):
             acts = agent.act(state, step)
             if discrete:
-                stopped |= ~T[acts, states].any(axis=1)     # disabled in the world (absorbing rows never are)
-                moved = bf.sample_successors(rng, cum, states, acts)
+                stopped |= empty[acts * S + states]         # disabled in the world (absorbing rows never are)
+                moved = mover(rng, np.where(stopped, 0, acts * S + states))
                 states = np.where(stopped, states, moved)
-                z = bf.sample_categorical(rng, O_cum[states])
+                z = see(rng, states)
                 settled = _settled(spec, state[0])
                 pred = predict(state[0], agent.filter.T, acts)
                 B, ok = _posterior(agent.filter, spec.decided, pred, z, settled)
                 stopped |= ~ok & part.maybe[states]
                 state = (np.where(ok[:, None], B, state[0]), z)
             else:
-                states = bf.sample_successors(rng, cum, states, acts)
+                states = mover(rng, acts * S + states)
                 obs = bf.sample_observations(rng, model.observations, states, history)
                 state = agent.update(state, acts, obs)
                 history = bf.shift_history(history, obs)
@@ -383,10 +401,12 @@ def _simulate(rng: np.random.Generator, spec: ControllerSpec, model, part: Parti
 def runtime_successes(rng: np.random.Generator, spec: ControllerSpec, model, query: UntilQuery, episodes: int
                       ) -> int:
     """Episodes (of ``episodes``) of the runtime on the point model in which the property holds (an
-    unbounded or longer until counts an episode undecided at the controller's horizon as a success for a
+    unbounded or longer until (for an FSC without a horizon: after ``FSC_EPISODE_STEPS`` steps) counts an episode undecided at the controller's horizon as a success for a
     ``Pmin`` controller, as its certificate does)."""
     part = policy_partition(model, query)
     steps, open_ended = _steps(spec, query.horizon)
+    if steps is None:         # an FSC without a horizon: episodes of FSC_EPISODE_STEPS steps
+        steps, open_ended = FSC_EPISODE_STEPS, True
     yes, undecided, lost = _simulate(rng, spec, _point(model), part, steps, episodes)
     count = yes if spec.objective == "max" else yes + lost + (undecided if open_ended else 0)
     return episodes - count if query.negated else count
@@ -419,6 +439,12 @@ def _conditions(spec: ControllerSpec, model, stated: bool = False) -> tuple[str,
     return tuple(out)
 
 
+def _fsc(spec: ControllerSpec) -> Fsc:
+    """The file's finite-state controller as the checker's value type."""
+    return Fsc(spec.fsc_actions, spec.fsc_uniform, spec.fsc_edges, spec.fsc_family, spec.fsc_fallback,
+               spec.fsc_initial)
+
+
 def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOptions | None = None, *,
             statistics: dict | None = None, rng: np.random.Generator | None = None,
             initial: InitialCondition | None = None) -> Certificate:
@@ -446,6 +472,10 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
     if spec.memoryless is not None:
         lo, hi, method = _memoryless_values(spec, model, part, query.horizon)
         exact = True
+    elif spec.fsc_actions is not None and (fsc := fsc_values(_fsc(spec), model, part, steps, open_ended,
+                                                             FSC_PAIRS * MAX_NODES)) is not None:
+        lo, hi, value, method = fsc
+        exact = True
     elif spec.kind == "var" and all(a.shape[0] == 1 for a in spec.alphas):
         lo, hi = _open_loop_values(spec, model, part, steps, open_ended)
         exact, method = True, "exact value of the controller's open-loop action sequence" + (
@@ -455,9 +485,14 @@ def certify(spec: ControllerSpec, model, query: UntilQuery, options: CheckOption
         exact, method = True, "exact finite-horizon recursion on the controlled chain" + (
             " (robust over the intervals)" if model.is_interval else "")
     else:
-        product = None if spec.kind != "discrete" else _product_values(spec, model, part, steps)
-        if product is not None:
-            p_yes, p_no, p_maybe = product
+        if steps is None:      # an FSC without a horizon, beyond the exact product: episodes of this many steps
+            steps, open_ended = FSC_EPISODE_STEPS, True
+            notes.append(f"the product is too large for the exact value: {steps}-step runtime episodes; the "
+                         "bracket holds whatever is played after them")
+        nodes = None if spec.kind != "discrete" or spec.fsc_actions is not None else \
+            _product_values(spec, model, part, steps)
+        if nodes is not None:
+            p_yes, p_no, p_maybe = nodes
             lost = max(0.0, 1.0 - p_yes - p_no - p_maybe)
             err = rounding_error(steps + 2, model.num_states * model.observations.num_observations + 2)
             # undecided mass may still go either way after the horizon; lost mass counts against the controller

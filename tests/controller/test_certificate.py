@@ -201,6 +201,7 @@ def test_discrete_certificate_falls_back_to_runtime_episodes_beyond_the_node_bud
     prop = 'Pmax=? [ !"bad" U<=6 "goal" ]'
     exact = synthesize(model, prop).spec
     monkeypatch.setattr(evaluation, "MAX_NODES", 1)
+    monkeypatch.setattr(evaluation, "FSC_PAIRS", 0)
     res = check_controller(model, exact, 'P=? [ !"bad" U<=6 "goal" ]', episodes=3000)
     cert = res.details["certificate"]
     assert not cert["exact"] and cert["episodes"] == 3000 and res.confidence == pytest.approx(0.99)
@@ -382,7 +383,38 @@ def test_runtime_episodes_start_from_the_stated_initial_belief(monkeypatch):
 
     model, spec = _maze_controller()
     monkeypatch.setattr(evaluation, "MAX_NODES", 1)
+    monkeypatch.setattr(evaluation, "FSC_PAIRS", 0)
     res = check_controller(model, spec, 'P=? [ F<=5 "goal" ]', initial="0=0.5,14=0.5", episodes=4000)
     assert not res.details["certificate"]["exact"]
     exact = 0.5 * 4 / 13 + 0.5
     assert exact - 0.05 <= res.lower <= exact <= res.upper
+
+
+def test_a_version_1_alpha_controller_of_a_discrete_model_is_still_certified_exactly():
+    """Version 1 discrete files hold alpha vectors (no finite-state controller): their certificate is the
+    exact belief-node product, which contains the brute force of the runtime."""
+    model = load_model(MAZE)
+    spec = synthesize(model, 'Pmax=? [ F<=3 "goal" ]').spec
+    S = model.num_states
+    v1 = replace(spec, fsc_actions=None, fsc_edges=None, fsc_fallback=None, fsc_family=None,
+                             fsc_initial=None, fsc_uniform=None, horizon=3, source="plan",
+                             alphas=tuple(np.eye(S)[[t, t + 1]] for t in range(3)),
+                             vector_actions=tuple(np.array([0, 1]) for _ in range(3)))
+    res = check_controller(model, v1, 'P=? [ F<=3 "goal" ]')
+    part = policy_partition(model, until_query(model, 'P=? [ F<=3 "goal" ]', require_optimum=False))
+    value = _brute_force(model, Controller(v1), part.yes, part.no, 3, "discrete")
+    assert res.details["certificate"]["exact"] and "belief nodes" in res.method
+    assert res.lower - 1e-12 <= value <= res.upper + 1e-12
+
+
+def test_a_discrete_controller_is_not_certified_on_an_interval_model():
+    """Its product would be the point model's only: refused with one message, as the checker refuses."""
+    from pctl_varpomdp.errors import CheckError
+
+    model = load_model(MAZE)
+    spec = synthesize(model, 'Pmax=? [ F<=3 "goal" ]').spec
+    lo = tuple(sp.csr_array(m * 0.9) for m in model.transitions)
+    hi = tuple(sp.csr_array(np.minimum(m.toarray() * 1.1, 1.0)) for m in model.transitions)
+    interval = replace(model, transitions_lower=lo, transitions_upper=hi)
+    with pytest.raises(CheckError, match="interval models with discrete observations"):
+        check_controller(interval, spec, 'P=? [ F<=3 "goal" ]')

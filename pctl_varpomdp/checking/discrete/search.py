@@ -48,6 +48,8 @@ import scipy.sparse as sp
 
 from pctl_varpomdp.checking import interrupt, mdp, structure
 from pctl_varpomdp.checking.bracket import outward, rounding_error
+from pctl_varpomdp.checking.discrete.fsc import ExploredGraph, Fsc, build
+from pctl_varpomdp.checking.discrete.product import chain_reach, fsc_values
 from pctl_varpomdp.checking.partition import Partition, reaching, until_partition
 from pctl_varpomdp.model.sparse import gather_rows
 
@@ -55,12 +57,12 @@ UNBOUNDED = np.iinfo(np.int64).max     # the steps-to-go of an unbounded node
 DECIMALS = 12                          # unbounded: beliefs equal to this many decimals (same support) share a node
 MERGE_QUANTUM = 1e-12                  # bounded: beliefs rounding to the same multiples of this share a node
 SOLVE_SHARE = 0.08                     # of the time limit, kept for the final graph solve
+PLAN_SHARE = 0.1                       # ... and, unbounded, for the plan side's controller after it
 MEMORYLESS_SHARE = 0.15               # of the time limit, for improving the memoryless policy
 STAGED_HORIZON = 256                   # steps of the staged memoryless policy of an unbounded Pmax
-PRODUCT_STATES = 150_000               # about the largest controller-model product :meth:`controller_bound` solves
+PRODUCT_STATES = 500_000               # largest controller-model product :meth:`controller_bound` solves
 MAX_RESOLUTION = 64                    # finest grid tried
 EXACT = 1e-9                           # a gap this small is "exact up to rounding": the search stops
-PLAN_POINTS = 1000                     # most beliefs :meth:`BeliefSearch.plan` backs up at per stage
 NODE_BYTES = 600                       # bookkeeping of one node beyond its arrays (dicts, lists)
 
 
@@ -230,6 +232,12 @@ class _Alphas:
         self.used = np.zeros(cap, np.int64)
         self.n = 1
         self.clock = 0
+        # how each vector's plan continues (read by controller synthesis through BeliefSearch.explored):
+        # ``ids`` the plan id held in each slot; ``origins[id]`` ("zero",), ("memoryless", (Z,) actions),
+        # ("backup", action, (Z,) plan ids after each observation), ("uniform",) (every enabled action alike),
+        # ("avoid", support, (supports, actions, moves)) (a sure-avoidance plan, see _sure_avoidance)
+        self.ids = np.zeros(cap, np.int64)
+        self.origins: list = [("zero",)]
 
     def best(self, idx: np.ndarray, p: np.ndarray, k: int, avail: np.ndarray) -> tuple[float, int]:
         """(value, index) of the best vector valid at belief (idx, p) with ``k`` steps to go."""
@@ -251,13 +259,15 @@ class _Alphas:
     def better(self, value: float, than: float) -> bool:
         return value > than + 1e-12 if self.maximize else value < than - 1e-12
 
-    def add(self, alpha: np.ndarray, first: int, h: int) -> None:
+    def add(self, alpha: np.ndarray, first: int, h: int, origin: tuple | None = None) -> None:
         if self.n < self.GT.shape[1]:
             i = self.n
             self.n += 1
         else:   # full: replace the vector that was best least recently (never the zero plan)
             i = 1 + int(np.argmin(self.used[1:self.n]))
         self.GT[:, i], self.first[i], self.h[i] = alpha, first, h
+        self.ids[i] = len(self.origins)
+        self.origins.append(origin)
         self.clock += 1
         self.used[i] = self.clock
 
@@ -287,6 +297,7 @@ class BeliefSearch:
         self.grid = None
         self.grid_resolution = 0
         self.grid_error = 0.0                # rounding bound of the grid values used (0: none)
+        self.fsc = None                      # (nodes, controller, values by horizon) of :meth:`controller`
         # node storage
         self.key: dict = {}
         self.nidx: list[np.ndarray] = []
@@ -327,6 +338,14 @@ class BeliefSearch:
         if horizon is not None and (int(horizon) + 1) * c.size * 8 <= self.budget.memory_limit * 2 ** 20 / 8:
             seq = mdp.bounded_until_sequence(model, part, int(horizon), maximize=self.maximize)
             self.corner_k = np.minimum(seq, c[None, :]) if self.maximize else seq
+
+    def horizon_converged(self, tol: float) -> bool:
+        """Whether the fully observable value at b0 of this ``U<=k`` is within ``tol`` of the
+        unbounded one: only then can the unbounded value be a useful cap of the k-step one."""
+        if self.horizon == UNBOUNDED or self.corner_k is None:
+            return False
+        b0 = self.m.b0
+        return abs(float(b0 @ self.corner_k[self.horizon]) - float(b0 @ self.corner)) <= tol
 
     def _c(self, k: int) -> np.ndarray:
         if k == UNBOUNDED:
@@ -505,7 +524,8 @@ class BeliefSearch:
         alpha = np.where(m.maybe, np.minimum(alpha, 1.0), 0.0)
         idx, p = self.nidx[n], self.np_[n]
         if self.alphas.better(float(alpha[idx] @ p), self.alphas.best(idx, p, k, self._avail(idx))[0]):
-            self.alphas.add(alpha, a, k)             # a plan of k steps (UNBOUNDED: of any length)
+            # a plan of k steps (UNBOUNDED: of any length)
+            self.alphas.add(alpha, a, k, ("backup", a, self.alphas.ids[choice]))
 
     def _memoryless(self) -> None:
         """Vectors of memoryless observation-based policies (deterministic observations): the
@@ -518,8 +538,6 @@ class BeliefSearch:
         stage vectors of a time-dependent memoryless policy started from the ascent's choice
         (:meth:`_staged`)."""
         m = self.m
-        self.choice = None                   # the stationary policy (Z,), for :meth:`controller_bound`
-        self.staged = None                   # the staged one: pi (k + 1, Z) and its vectors (k, S)
         if not m.deterministic:
             return
         S, A = m.S, m.A
@@ -539,20 +557,20 @@ class BeliefSearch:
         choice = self._ascend(choice, allowed, time.monotonic() + (share / 2 if staged else share))
         if staged:
             self._staged(choice, allowed, staged, time.monotonic() + share / 2)
-        self.choice = choice
         policies = [sp.csr_array(m.P[choice[m.obs_of] * S + np.arange(S)])]
         en = m.enabled.astype(float)
         en /= en.sum(1, keepdims=True)
         uni = sum(sp.diags_array(en[:, a]) @ m.P[a * S:(a + 1) * S] for a in range(A))
         policies.append(sp.csr_array(uni))
         yes = m.yes.astype(float)
-        for chain in policies:
+        origins = [("memoryless", choice), ("uniform",)]
+        for chain, origin in zip(policies, origins):
             if self.horizon == UNBOUNDED:
                 v = chain_reach(chain, m.yes, m.maybe, upper=not self.maximize)
                 # a chain that never reaches yes has the vector 0 on maybe: useless for Pmax, the
                 # best there is for Pmin
                 if v is not None and (not self.maximize or v[m.maybe].any()):
-                    self.alphas.add(np.where(m.maybe, v, 0.0), -1, UNBOUNDED)
+                    self.alphas.add(np.where(m.maybe, v, 0.0), -1, UNBOUNDED, origin)
                 continue
             # j-step values (exact iterates) at j = 1, 2, 4, ..., k: valid at every node with >= j steps to go
             marks = set(2 ** np.arange(int(np.log2(max(self.horizon, 1))) + 1)) | {self.horizon}
@@ -560,7 +578,7 @@ class BeliefSearch:
             for j in range(1, self.horizon + 1):
                 v = np.where(m.yes, 1.0, np.where(m.maybe, chain @ v, 0.0))
                 if j in marks:
-                    self.alphas.add(np.where(m.maybe, v, 0.0), -1, j)
+                    self.alphas.add(np.where(m.maybe, v, 0.0), -1, j, origin)
 
     def _staged(self, choice: np.ndarray, allowed: np.ndarray, k: int, deadline: float) -> None:
         """Stage vectors of a time-dependent memoryless policy for ``U<=k``: ``pi[t]`` (Z,) the
@@ -582,7 +600,7 @@ class BeliefSearch:
         pi = np.tile(choice, (k + 1, 1))
         start = np.where(m.maybe, m.b0, 0.0)
         yes = m.yes.astype(float)
-        best, best_vs = -np.inf, None
+        best, best_vs, best_pi = -np.inf, None, None
         while time.monotonic() < deadline:
             occupancy = np.zeros((k + 1, S))
             x = start
@@ -601,13 +619,12 @@ class BeliefSearch:
             value = sign * float(m.b0 @ v)
             if value <= best + 1e-12:
                 break
-            best, best_vs = value, vs
-            self.staged = (pi.copy(), np.array(vs))
+            best, best_vs, best_pi = value, vs, pi.copy()
         # unbounded: the vectors at t = 1, 2, 4, ..., k, all valid at every unbounded node
         marks = range(1, k + 1) if self.horizon != UNBOUNDED else set(2 ** np.arange(int(np.log2(k)) + 1)) | {k}
         for t, v in enumerate(best_vs or [], start=1):
             if t in marks:
-                self.alphas.add(np.where(m.maybe, v, 0.0), -1, t)
+                self.alphas.add(np.where(m.maybe, v, 0.0), -1, t, ("staged", best_pi, t))
 
     def _sure_avoidance(self) -> None:
         """Vectors of plans that surely avoid ``yes`` (Pmin only): on the support graph (a node is
@@ -638,12 +655,14 @@ class BeliefSearch:
 
         roots = [node(g[1]) for g in m.split(np.zeros(idx0.size, np.int64), idx0, m.b0[idx0], 1)[0]]
         pair_src, pair_act, edge_pair, edge_dst = [], [], [], []   # (support, action moving nothing into yes)
+        edge_z = []
         while todo and time.monotonic() < deadline and len(supports) < 20_000:
             n = todo.pop()
             idx = supports[n]
             acts, r, _, groups = m.successors(idx, np.full(idx.size, 1.0 / idx.size))
             for i in np.flatnonzero(r == 0.0).tolist():
                 edge_dst += [node(g[1]) for g in groups[i]]
+                edge_z += [int(g[0]) for g in groups[i]]
                 edge_pair += [len(pair_src)] * len(groups[i])
                 pair_src.append(n)
                 pair_act.append(int(acts[i]))
@@ -659,13 +678,21 @@ class BeliefSearch:
             if np.array_equal(keep, win):
                 break
             win = keep
+        # the plan itself, for controller synthesis: winning supports, the first safe action of each, and
+        # its moves (support, observation, next support)
+        good = ~bad & win[pair_src]
+        sup, first = np.unique(pair_src[good], return_index=True)
+        chosen = np.flatnonzero(good)[first]
+        on = np.isin(edge_pair, chosen)
+        plan = (sup, pair_act[chosen], np.column_stack([pair_src[edge_pair[on]], np.array(edge_z, np.int64)[on],
+                                                        edge_dst[on]]))
         # one vector per winning support, the initial ones first (the alpha store is bounded)
         order = [n for n in dict.fromkeys(roots) if win[n]] + [n for n in np.flatnonzero(win).tolist() if n not in roots]
         for n in order[:64]:
             a = int(pair_act[np.flatnonzero((pair_src == n) & ~bad)[0]])
             alpha = np.where(m.no, 0.0, 1.0)
             alpha[supports[n]] = 0.0
-            self.alphas.add(np.where(m.maybe, alpha, 0.0), a, UNBOUNDED)
+            self.alphas.add(np.where(m.maybe, alpha, 0.0), a, UNBOUNDED, ("avoid", n, plan))
 
     def _policy_score(self, choice: np.ndarray) -> float:
         """Value at the initial belief of the memoryless policy ``choice`` (Z,), to be maximised
@@ -890,8 +917,10 @@ class BeliefSearch:
     def run(self) -> SearchResult:
         t0 = self.t0
         b = self.budget
-        # the last graph solve runs after the loop: leave it SOLVE_SHARE of the time
-        deadline = t0 + (1.0 - SOLVE_SHARE) * b.time_limit
+        # the last graph solve runs after the loop: leave it SOLVE_SHARE of the time, and an unbounded
+        # search's controller (:meth:`controller_bound`) PLAN_SHARE after it
+        plan_share = PLAN_SHARE if self.horizon == UNBOUNDED else 0.0
+        deadline = t0 + (1.0 - SOLVE_SHARE - plan_share) * b.time_limit
         mem_bytes = b.memory_limit * 2 ** 20
         grid_at = t0 + 0.15 * b.time_limit     # trials alone first: many models need no grid
         self._offer()        # the memoryless policies' and corners' bracket, before the first grid phase
@@ -931,7 +960,7 @@ class BeliefSearch:
                 if len(self.nidx) == nodes_before and gap_before - self.gap() <= EXACT * 1e-3 and self._closed():
                     stopped = "belief graph complete"
                     break
-        self.solve(seconds=max(0.5, t0 + b.time_limit - time.monotonic()))
+        self.solve(seconds=max(0.5, t0 + (1.0 - plan_share) * b.time_limit - time.monotonic()))
         if self.horizon == UNBOUNDED and self.gap() > EXACT:
             # the plan side as a controller evaluated on the model: it counts the belief loops that
             # merged beliefs close only up to a leak (the graph solve cannot deflate those)
@@ -947,245 +976,81 @@ class BeliefSearch:
                             mdp_value=float(self.corner[self.nidx[0]] @ self.np_[0]),
                             seconds=time.monotonic() - t0, rounding=self.rounding())
 
-    def plan(self, steps: int) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
-        """The conditional plan behind the lower bound (``Pmax``; the upper bound of ``Pmin``) as
-        stage vectors: ``alphas[t - 1]`` (n_t, S) and ``actions[t - 1]`` (n_t,) for ``t`` steps to
-        go, t = 1..``steps``.  Each vector is the exact value of a real plan (its action, then after
-        each observation a vector of the stage before), built by point backups at the beliefs the
-        search explored and at the beliefs reachable from the initial ones (at most
-        :data:`PLAN_POINTS` per stage, the most probable first), so greedy play on them (the
-        runtime's ``AlphaPolicy``) is worth at least the best vector at each belief.  Stage 0 is the
-        empty plan: 0, and 1 on undecided states for an unbounded ``Pmin`` (what is undecided then
-        counts as reached)."""
+    def explored(self) -> ExploredGraph:
+        """The explored belief graph and the plan vectors, for controller synthesis (read-only copies)."""
+        N, n, a = len(self.nidx), self.alphas.n, self.alphas
+        return ExploredGraph(
+            maximize=self.maximize, horizon=self.horizon, support=tuple(self.nidx), belief=tuple(self.np_),
+            obs=self.nz.view().copy(), steps=self.nk.view().copy(), has_succ=self.has_succ.data[:N].copy(),
+            lower=self.L.data[:N].copy(), upper=self.U.data[:N].copy(),
+            pair_src=self.pair_src.view().copy(), pair_act=self.pair_act.view().copy(),
+            pair_gain=self.pair_r.view() + (self.pair_kap_lo.view() if self.maximize else self.pair_kap.view()),
+            edge_pair=self.e_pair.view().copy(), edge_dst=self.e_dst.view().copy(), edge_w=self.e_w.view().copy(),
+            edge_obs=self._edge_observations(), alphas=a.GT[:, :n].T.copy(), alpha_first=a.first[:n].copy(), alpha_h=a.h[:n].copy(),
+            alpha_ids=a.ids[:n].copy(), origins=tuple(a.origins))
+
+    def _edge_observations(self) -> np.ndarray:
+        """(E,) the observation behind each edge (a node can be reached under several).  A pair's edges
+        are its successor groups with positive mass in ascending observation order (:meth:`_Model.split`),
+        recomputed here; the root's pair observes its own support.  Where a pair's count disagrees, its
+        edges keep the observation their target node was made under."""
         m = self.m
-        cache: dict = {}
+        src, act = self.pair_src.view(), self.pair_act.view()
+        sizes = np.array([self.nidx[n].size for n in src.tolist()], np.int64)
+        pair = np.repeat(np.arange(src.size), sizes)
+        state = np.concatenate([self.nidx[n] for n in src.tolist()]) if src.size else np.empty(0, np.int64)
+        mass = np.concatenate([self.np_[n] for n in src.tolist()]) if src.size else np.empty(0)
+        moves = src[pair] != 0                  # the root does not move before its observation
+        rows = act[pair[moves]] * m.S + state[moves]
+        j = gather_rows(m.P.indptr, np.arange(m.P.nnz), rows)
+        rep = np.repeat(np.arange(rows.size), np.diff(m.P.indptr)[rows])
+        pair = np.concatenate([pair[~moves], pair[moves][rep]])
+        nxt = np.concatenate([state[~moves], m.P.indices[j].astype(np.int64)])
+        w = np.concatenate([mass[~moves], mass[moves][rep] * m.P.data[j]])
+        keep = m.maybe[nxt] & (w > 0)
+        pair, nxt, w = pair[keep], nxt[keep], w[keep]
+        j = gather_rows(m.O.indptr, np.arange(m.O.nnz), nxt)
+        rep = np.repeat(np.arange(nxt.size), np.diff(m.O.indptr)[nxt])
+        key = pair[rep] * m.Z + m.O.indices[j].astype(np.int64)
+        uk, inv = np.unique(key, return_inverse=True)
+        uk = uk[np.bincount(inv.reshape(-1), weights=w[rep] * m.O.data[j], minlength=uk.size) > 0]
+        edge_pair = self.e_pair.view()
+        out = self.nz.data[self.e_dst.view()].copy()
+        same = np.bincount(uk // m.Z, minlength=src.size) == np.bincount(edge_pair, minlength=src.size)
+        if same.all():
+            return uk % m.Z
+        # edges (like groups) are stored pair by pair in ascending observation order
+        ok = same[edge_pair]
+        out[ok] = (uk % m.Z)[same[uk // m.Z]]
+        return out
 
-        def succ(key):
-            if key not in cache:
-                cache[key] = m.successors(*points[key])
-            return cache[key]
-
-        points: dict = {}
-
-        def add(idx, p):
-            key = (idx.tobytes(), np.round(p, DECIMALS).tobytes())
-            points.setdefault(key, (idx, p))
-            return key
-
-        start = [add(self.nidx[d], self.np_[d]) for d in np.unique(self.succ[0][5]).tolist()]
-        explored: dict = {}         # steps to go -> the search's beliefs, most probable first
-        for n in np.argsort(-self.rho.data[1:len(self.nidx)], kind="stable") + 1:
-            explored.setdefault(int(self.nk.data[n]), []).append(add(self.nidx[n], self.np_[n]))
-        # layers[t]: the beliefs met with t steps to go (the initial ones at t = steps), reached forward
-        layers = {steps: start}
-        weight = {key: 1.0 for key in start}
-        for t in range(steps, 1, -1):
-            nxt: dict = {}
-            for key in layers[t]:
-                for g in succ(key)[3]:
-                    for _, idx, pz, b in g:
-                        k2 = add(idx, b)
-                        nxt[k2] = max(nxt.get(k2, 0.0), weight[key] * pz)
-            weight.update(nxt)
-            layers[t - 1] = sorted(nxt, key=lambda k2: -nxt[k2])[:PLAN_POINTS]
-        pick = np.argmax if self.maximize else np.argmin
-        empty = np.where(m.maybe, 1.0, 0.0) if (self.horizon == UNBOUNDED and not self.maximize) else np.zeros(m.S)
-        G = empty[None, :]                    # (n, S) the vectors of the stage before
-        G_act = np.array([-1])                # their first actions (-1: none, the empty plan)
-        alphas, actions = [], []
-        for t in range(1, steps + 1):
-            own = explored.get(UNBOUNDED if self.horizon == UNBOUNDED else t, [])
-            at = list(dict.fromkeys(layers[t] + own))[:PLAN_POINTS]
-            vecs, acts = [], []
-            for key in at:
-                a_loc, r, _, groups = succ(key)
-                if a_loc.size == 0:
-                    continue
-                q = np.array(r, float)
-                choices = []
-                for i, g in enumerate(groups):
-                    choice = np.zeros(m.Z, np.int64)
-                    for z, idx, pz, b in g:
-                        # only vectors whose first action is enabled all over the belief's support
-                        ok = (G_act < 0) | m.enabled[idx][:, np.maximum(G_act, 0)].all(0)
-                        vals = np.where(ok, G[:, idx] @ b, -np.inf if self.maximize else np.inf)
-                        choice[z] = j = int(pick(vals))
-                        q[i] += pz * vals[j]
-                    choices.append(choice)
-                i = int(pick(q))
-                a = int(a_loc[i])
-                # the plan's values: W(s') = 1 on yes, the vector chosen for its observation on maybe
-                W = np.bincount(m.obs_row, weights=m.O.data * G[choices[i][m.O.indices], m.obs_row], minlength=m.S)
-                W = np.where(m.yes, 1.0, np.where(m.maybe, W, 0.0))
-                vecs.append(np.where(m.maybe, np.clip(m.per_action[a] @ W, 0.0, 1.0), 0.0))
-                acts.append(a)
-            if not vecs:    # no undecided belief with t steps to go: the trivial bound of any plan
-                everywhere = m.enabled.all(0)
-                vecs = [np.zeros(m.S) if self.maximize else np.where(m.maybe, 1.0, 0.0)]
-                acts = [int(np.argmax(everywhere)) if everywhere.any() else 0]
-            _, first = np.unique(np.round(np.array(vecs), 15), axis=0, return_index=True)
-            first = np.sort(first)
-            G, G_act = np.array(vecs)[first], np.array(acts, np.int64)[first]
-            alphas.append(G)
-            actions.append(G_act)
-        return tuple(alphas), tuple(actions)
-
-    def controller_bound(self, k: int | None, deadline: float) -> float | None:
-        """The plan side at b0 of this unbounded search as the value of a finite-state controller:
-        a lower bound of the ``k``-step ``Pmax`` (``k`` None: unbounded), an upper bound of the
-        unbounded ``Pmin`` (and so of every ``k``-step one); None when it cannot be built before
-        ``deadline`` or its product exceeds twice :data:`PRODUCT_STATES`.
-
-        The controller plays, at each expanded node, the action best for the plan side, moves on
-        the observation to the node the search sent it to (whatever the true belief: the
-        controller is evaluated exactly on its product with the model, so belief loops that the
-        merging of nearly equal beliefs closes with a leak count as the loops they are), and at a
-        node never expanded switches to the staged policy of :meth:`_staged` at its best stage
-        (then to the stationary one) or to the stationary memoryless policy of the ascent,
-        whichever is worth more at the node's belief (without one it stops: worth 0 for Pmax,
-        1 for Pmin).  On the product chain (controller state, model state) the unbounded value
-        ``v`` is bounded by :func:`chain_reach`.  To reach ``yes`` after step ``k`` a run must
-        still be in the states ``T`` that reach yes at step ``k`` (a run that leaves ``T`` never
-        comes back), so ``v_k >= v - P(X_k in T)``, and ``P_x(X_k in T)`` is at most
-        ``q_r^floor(k / r)`` with ``q_r = max_{x in T} P_x(X_r in T)`` (r = 1, 2, 4, ..., 4096) and
-        at most ``E_x[time in T] / (k + 1)`` (Markov)."""
-        if self.horizon != UNBOUNDED:
-            raise ValueError("controller_bound needs an unbounded search")
-        m = self.m
-        S, N = m.S, len(self.nidx)
-        live = [n for n in range(1, N) if self.has_succ.data[n] and self.succ[n][0].size]
-        offset = np.full(N, -1, np.int64)
-        sizes = np.array([self.nidx[n].size for n in live], np.int64)
-        offset[live] = np.concatenate(([0], np.cumsum(sizes)[:-1])) if live else []
-        base = int(sizes.sum())                   # the stationary block: base + s
-        pi, staged = self.staged if self.staged is not None else (np.zeros((1, m.Z), np.int64), np.zeros((0, S)))
-        staged = staged[:max(0, PRODUCT_STATES // S - 1)]      # the stage blocks that fit the product cap
-        K = staged.shape[0]                       # stage t (t steps of the staged policy left): base + t S + s
-        if base + (K + 1) * S > 2 * PRODUCT_STATES:
-            return None
-        goal, sink = base + (K + 1) * S, base + (K + 1) * S + 1
-        O = m.O
-        chain_v = chain_reach(m.P[self.choice[m.obs_of] * S + np.arange(S)], m.yes, m.maybe,
-                              upper=not self.maximize) if self.choice is not None else None
-        leaf: dict[int, int] = {}
-
-        def entry(d: int) -> int:
-            """First index of the block a controller entering unexpanded node ``d`` plays: the stage
-            of the staged policy or the stationary policy, whichever is worth more at its belief."""
-            if d not in leaf:
-                idx, p = self.nidx[d], self.np_[d]
-                vals = staged[:, idx] @ p if K else np.zeros(0)
-                stat = float(chain_v[idx] @ p) if chain_v is not None else 0.0
-                t = int(np.argmax(vals)) + 1 if K else 0     # (Pmin has no staged policy: K = 0)
-                leaf[d] = base + t * S if K and vals[t - 1] > stat else base
-            return leaf[d]
-
-        def column(dnode: np.ndarray, tgt: np.ndarray) -> np.ndarray:
-            """Product index of (controller node, model state); unexpanded nodes: a policy block."""
-            out = base + tgt
-            for d in np.unique(dnode[dnode >= 0]).tolist():
-                sel = dnode == d
-                if offset[d] >= 0:
-                    out[sel] = offset[d] + np.searchsorted(self.nidx[d], tgt[sel])
-                else:
-                    out[sel] = entry(d) + tgt[sel]
-            return out
-
-        rows, cols, vals = [], [], []
-
-        def emit(src: np.ndarray, tgt: np.ndarray, mass: np.ndarray, zmap: np.ndarray | int) -> None:
-            """Edges from product states ``src`` to model states ``tgt``; ``zmap`` (Z,) the next node per
-            observation, or the first index of the policy block played next."""
-            hit, miss = m.yes[tgt], m.no[tgt]
-            rows.extend([src[hit], src[miss]])
-            cols.extend([np.full(int(hit.sum()), goal), np.full(int(miss.sum()), sink)])
-            vals.extend([mass[hit], mass[miss]])
-            keep = m.maybe[tgt]
-            src, tgt, mass = src[keep], tgt[keep], mass[keep]
-            j = gather_rows(O.indptr, np.arange(O.nnz), tgt)
-            rep = np.repeat(np.arange(tgt.size), np.diff(O.indptr)[tgt])
-            z = O.indices[j].astype(np.int64)
-            t2 = tgt[rep]
-            rows.append(src[rep])
-            cols.append(zmap + t2 if isinstance(zmap, int) else column(zmap[z], t2))
-            vals.append(mass[rep] * O.data[j])
-
-        for n in live:
+    def controller(self, deadline: float) -> Fsc | None:
+        """The finite-state controller of the plan side built from the explored graph
+        (:func:`.fsc.build`), rebuilt only when the graph has grown; None past ``deadline``."""
+        if self.fsc is None or self.fsc[0] != len(self.nidx):
             if time.monotonic() > deadline:
                 return None
-            qU, qL = self._q(n)
-            # the best action for the plan side, ties (an uninformative bound) broken by the other side
-            plan, other = (qL, qU) if self.maximize else (-qU, -qL)
-            top = np.flatnonzero(plan >= plan.max() - 1e-12)
-            i = int(top[np.argmax(other[top])])
-            acts, r, kap, kap_lo, pair, dst, w = self.succ[n]
-            zmap = np.full(m.Z, -1, np.int64)
-            zmap[self.nz.data[dst[pair == i]]] = dst[pair == i]
-            idx = self.nidx[n]
-            sub = m.per_action[int(acts[i])][idx]
-            src = offset[n] + np.repeat(np.arange(idx.size), np.diff(sub.indptr))
-            emit(src, sub.indices.astype(np.int64), sub.data, zmap)
-        # the policy blocks: stationary (base) and stage t (base + t S, then stage t - 1; stage 1, then
-        # the stationary policy); without a stationary policy the block is a stop worth 0
-        for t in range(K + 1):
-            if t == 0 and self.choice is None:
-                if not self.maximize:        # a stop counts as reaching yes
-                    rows.append(base + np.arange(S))
-                    cols.append(np.full(S, goal))
-                    vals.append(np.ones(S))
-                continue
-            act = self.choice if t == 0 else pi[t]
-            chain = m.P[act[m.obs_of] * S + np.arange(S)]
-            src = np.repeat(np.arange(S), np.diff(chain.indptr))
-            keep = m.maybe[src]
-            emit(base + t * S + src[keep], chain.indices.astype(np.int64)[keep], chain.data[keep],
-                 base + max(t - 1, 0) * S)
-        size = goal + 2
-        R, C, V = (np.concatenate(x) if x else np.empty(0) for x in (rows, cols, vals))
-        R = np.concatenate([R, [goal, sink]]).astype(np.int64)
-        C = np.concatenate([C, [goal, sink]]).astype(np.int64)
-        chain = sp.csr_array((np.concatenate([V, [1.0, 1.0]]), (R, C)), shape=(size, size))
-        yes = np.zeros(size, bool)
-        yes[goal] = True
-        maybe = np.ones(size, bool)
-        maybe[[goal, sink]] = False
-        v = chain_reach(chain, yes, maybe, upper=not self.maximize)
-        if v is None:
-            return None
-        tail = np.zeros(size)
-        if self.maximize and k is not None:
-            tail = self._tail(chain, yes, maybe, k)
-        # the initial observation: the root's edges
-        start = np.zeros(size)
-        idx0 = np.flatnonzero(m.b0 > 0)
-        zmap = np.full(m.Z, -1, np.int64)
-        zmap[self.nz.data[self.succ[0][5]]] = self.succ[0][5]
-        j = gather_rows(O.indptr, np.arange(O.nnz), idx0)
-        rep = np.repeat(np.arange(idx0.size), np.diff(O.indptr)[idx0])
-        t0 = idx0[rep]
-        mass = m.b0[t0] * O.data[j]
-        into = m.maybe[t0]
-        np.add.at(start, column(zmap[O.indices[j][into].astype(np.int64)], t0[into]), mass[into])
-        return float(m.b0[m.yes].sum()) + float(start @ np.maximum(v - tail, 0.0))
+            self.fsc = (len(self.nidx), build(self.explored(), self.model, deadline)[0], {})
+        return self.fsc[1]
 
-    @staticmethod
-    def _tail(chain: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, k: int) -> np.ndarray:
-        """(n,) upper bounds of ``P_x(X_k in T)`` on the chain (:meth:`controller_bound`):
-        ``q_r^floor(k/r)`` (rounding of the r steps added) and Markov's inequality on the time to
-        leave T, with an upper bound of its expectation (:func:`expected_time_bound`)."""
-        size = yes.size
-        T = reaching(chain, yes, maybe)
-        CT = chain[T][:, T]
-        y, q_tail, r = np.ones(T.size), 1.0, 0
-        for j in range(13):
-            while r < 2 ** j:
-                y = CT @ y
-                r += 1
-            q = min(1.0, float(y.max(initial=0.0)) + rounding_error(r, int(np.diff(CT.indptr).max(initial=0)) + 2))
-            q_tail = min(q_tail, q ** (k // r))
-        tail = np.zeros(size)
-        tail[T] = np.minimum(q_tail, expected_time_bound(CT) / (k + 1.0))
-        return tail
+    def controller_bound(self, k: int | None, deadline: float) -> float | None:
+        """The plan side at b0 as the exact value of :meth:`controller` on its product with the
+        model (:func:`.product.fsc_values`): a lower bound of the ``k``-step ``Pmax`` (``k`` None:
+        unbounded), an upper bound of the unbounded ``Pmin`` (and so of every ``k``-step one);
+        None when it cannot be built before ``deadline`` or its product exceeds
+        :data:`PRODUCT_STATES`.  The k-step value is that of the search's partition: pass a search
+        built on the k-step partition (an unbounded one puts the Prob1 states into ``yes``, which
+        the k steps need not reach)."""
+        machine = self.controller(deadline)
+        if machine is None:
+            return None
+        cache = self.fsc[2]
+        if cache.get(k) is None:           # (None: too large or out of time, tried again next time)
+            cache[k] = fsc_values(machine, self.model, self.part, k, False, PRODUCT_STATES, deadline)
+        if cache[k] is None:
+            return None
+        lo, hi, _, _ = cache[k]
+        return lo if self.maximize else hi
 
     def _closed(self) -> bool:
         """Every node expanded or with equal bounds."""
@@ -1258,51 +1123,3 @@ def solve_graph(N: int, A: int, pair_src, pair_act, e_pair, e_dst, e_w, front, m
     right[goal] = True
     part = until_partition(g, left, right, None, maximize=maximize)
     return mdp.unbounded_until(g, part, maximize=maximize, max_iterations=max_sweeps)
-
-
-def expected_time_bound(M: sp.csr_array) -> np.ndarray:
-    """(n,) an upper bound on the expected number of steps to leave the transient states of the
-    substochastic ``M`` (n, n) (inf where the solve does not certify): ``h`` with
-    ``h >= 1 + M h`` lies above the least solution, whatever the rounding of the solve."""
-    from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
-
-    n = M.shape[0]
-    if n == 0:
-        return np.zeros(0)
-    h = splu(sp.csc_array(sp.eye_array(n) - M)).solve(np.ones(n))
-    if np.all(np.isfinite(h)):
-        for margin in (1e-12, 1e-9, 1e-6):
-            up = h * (1.0 + margin) + margin
-            if np.all(up >= 1.0 + M @ up):
-                return up
-    return np.full(n, np.inf)
-
-
-def chain_reach(P: sp.csr_array, yes: np.ndarray, maybe: np.ndarray, upper: bool = False) -> np.ndarray | None:
-    """(S,) a sound lower (``upper``: upper) bound on the probability of reaching ``yes`` through
-    ``maybe`` in the Markov chain ``P`` (S, S) (exact, 0 on maybe, when no undecided state
-    reaches yes), or None when the solve fails.
-
-    On the states that reach yes (all transient; the others have value 0 exactly) the value ``x``
-    solves ``(I - P) x = P 1_yes`` and the expected time to leave them ``h`` solves
-    ``(I - P) h = 1``.  ``v = x - m h`` satisfies ``v <= P v + P 1_yes`` with slack ``m`` wherever
-    the solve's residual is below ``m``; a sub-fixpoint on transient states lies below the value
-    (a super-fixpoint ``x + m h`` above it), whatever the rounding of the solve."""
-    from scipy.sparse.linalg import splu  # start-up time: only the chain solves need it
-
-    M = sp.csr_array(P)
-    t = reaching(M, yes, maybe)
-    if t.size == 0:
-        return yes.astype(float)
-    Mt = M[t]
-    lu = splu(sp.csc_array(sp.eye_array(t.size) - Mt[:, t]))
-    rhs = Mt @ yes.astype(float)
-    x, h = lu.solve(rhs), lu.solve(np.ones(t.size))
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(h))):
-        return None
-    for margin in (1e-12, 1e-10, 1e-8):
-        v = np.where(yes, 1.0, 0.0)
-        v[t] = np.clip(x + margin * h if upper else x - margin * h, 0.0, 1.0)
-        if np.all(v[t] >= Mt @ v) if upper else np.all(v[t] <= Mt @ v):
-            return v
-    return None
