@@ -348,12 +348,12 @@ class ChainState:
         burn-in, so the retained samples come from valid MCMC kernels only)."""
         hyp = self.hyper_values()
         self.z, self.F, peeled = refine.peel(self.data, self.z, self.F, hyp, self.series_of, self.pair_from)
-        split = 0
+        n_split = 0
         if split:
-            self.z, self.F, split = refine.split_large(self.data, self.z, self.F, hyp, self.series_of,
-                                                       self.pair_from)
+            self.z, self.F, n_split = refine.split_large(self.data, self.z, self.F, hyp, self.series_of,
+                                                         self.pair_from)
         self.z, self.F, counts = refine.refine(self.data, self.z, self.F, hyp, self.series_of, self.pair_from)
-        counts["peeled"], counts["split"] = peeled, split
+        counts["peeled"], counts["split"] = peeled, n_split
         self.invalidate()
         self.sample_eta()
         self.sample_theta()

@@ -4,7 +4,7 @@ to small features."""
 import numpy as np
 
 from pctl_varpomdp.learning import mniw, refine
-from pctl_varpomdp.learning.chain import ChainData
+from pctl_varpomdp.learning.chain import ChainConfig, ChainData, ChainState
 from pctl_varpomdp.learning.emission import regressors
 from pctl_varpomdp.learning.synthetic import random_modes, sample_series
 
@@ -102,3 +102,16 @@ def test_split_large_leaves_one_regime_alone():
     data, z, F, so, pf, _ = _merged_regimes(1)
     z2, F2, split = refine.split_large(data, z, F, HYP, so, pf)
     assert split == 0 and np.array_equal(z2, z) and np.array_equal(F2, F)
+
+
+def test_chain_refinement_splits_only_when_asked():
+    """ChainState.refine(split=True) runs split_large on the chain's own state; split=False does not."""
+    data, z, F, _, _, _ = _merged_regimes(2)
+    cfg = ChainConfig(n_iter=1, burn_in=0, gamma=5.0, c=1.0, alpha=1.0, kappa=25.0)
+    counts = {}
+    for split in (False, True):
+        state = ChainState(data, cfg, np.random.default_rng(0))
+        state.z, state.F = z.copy(), F.copy()
+        state.invalidate()
+        counts[split] = state.refine(split=split)["split"]
+    assert counts[False] == 0 and counts[True] >= 1
