@@ -28,9 +28,9 @@ from .emission import ar_log_likelihoods, regressors
 from .options import Emission, LearnOptions, SamplerOptions, renamed
 from .workers import Executor, LocalExecutor, run_chains, stop_on_signals
 
-# Burn-in refinement sweeps (with burn_in_split the split of large modes runs at each of them too; splitting
-# only from sweep 100 on, plus a refinement at 125, was measured worse: docs/learning.md).
-_REFINE_AT = (50, 100, 200, 400, 800)
+# Burn-in refinement sweeps; with burn_in_split also at 125, and the split of large modes from sweep 100 on
+# (at 50 a chain still has dozens of small modes: splitting there too gave a higher R-hat, docs/learning.md).
+_REFINE_AT, _SPLIT_AT = (50, 100, 200, 400, 800), (100, 125, 200, 400, 800)
 _DEFAULTS, _SAMPLER = LearnOptions(), SamplerOptions()   # the defaults shared with learn(): one place
 # the LearnOptions fields that are parameters of the estimator, and the two it spells otherwise
 _SHARED = ("order", "emission", "iterations", "burn_in", "chains", "seed", "init_features", "max_time", "anneal")
@@ -63,7 +63,7 @@ class BpArHmm:
     stop early with a note in ``notes_`` and a ConvergenceWarning; results then depend on machine
     speed); ``progress`` to stderr.  ``burn_in_refine`` applies the burst peel and the greedy
     merge/dissolve refinement to the chain state at iterations 50, 100, 200, 400, 800 of the burn-in
-    (with ``burn_in_split``, off by default, each time first splitting large mixed modes:
+    (with ``burn_in_split`` also at 125, and from 100 on first splitting large mixed modes:
     :func:`.refine.split_large`), and
     ``merge_refine`` to the reported sample (:mod:`.refine`), there only to features of fewer than
     ``refine_small`` rows ("auto": twice the regressors per equation, n r + 1; None: every feature).
@@ -234,8 +234,9 @@ class BpArHmm:
                             alpha=float(self.alpha), kappa=float(self.kappa), sample_gamma=sh, sample_c=sh,
                             sample_alpha=sh, sample_kappa=sh, split_merge=self.split_merge,
                             init_features=self.init_features_, max_time=per_chain_time,
-                            refine_at=_REFINE_AT if self.burn_in_refine else (),
-                            split_at=_REFINE_AT if self.burn_in_split else (),
+                            refine_at=tuple(sorted(set(_REFINE_AT) | set(_SPLIT_AT if self.burn_in_split else ())))
+                            if self.burn_in_refine else (),
+                            split_at=_SPLIT_AT if self.burn_in_split and self.burn_in_refine else (),
                             anneal=int(self.anneal),
                             progress=self.progress,
                             chain_id=j) for j in range(self.n_chains)]
