@@ -8,13 +8,12 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from pctl_varpomdp.checking.discrete import search
 from pctl_varpomdp.checking.discrete.search import identify, lipschitz_gap
 from pctl_varpomdp.checking.partition import until_partition
-from pctl_varpomdp.model import DiscreteObservations, VarPomdp
+from tests.checking.pomdp_models import discrete_pomdp
 from tests.oracles.dpomdp_tree import optimal_value, random_pomdp
 
 F = lambda v: [Fraction(float(x)) for x in v]        # noqa: E731  (exact check of a float claim)
@@ -52,15 +51,6 @@ def test_lipschitz_gap_bounds_every_value_in_exact_arithmetic(seed, size, scale)
         assert abs(_dot(alpha, b) - _dot(alpha, rep)) <= delta
 
 
-def _model(T, O, en, b0, yes, no) -> VarPomdp:
-    S, A = T.shape[1], T.shape[0]
-    mats = [sp.csr_array(T[a] * en[:, a][:, None]) for a in range(A)]
-    return VarPomdp(tuple(f"s{i}" for i in range(S)), tuple(f"a{i}" for i in range(A)), mats,
-                    {"goal": yes, "bad": no}, b0,
-                    observations=DiscreteObservations(tuple(f"z{i}" for i in range(O.shape[1])), sp.csr_array(O)),
-                    enabled=en)
-
-
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10**6), S=st.integers(3, 4), A=st.integers(1, 2), k=st.integers(2, 6),
        maximize=st.booleans(), quantum=st.sampled_from([0.05, 0.2]))
@@ -68,7 +58,7 @@ def test_coarse_bounded_merging_keeps_the_brute_force_value_inside(seed, S, A, k
     """With a coarse merge quantum many different beliefs share a node; the Lipschitz gaps on
     the edges keep the bracket around the exact optimum (without them it misses it)."""
     T, O, en, b0, yes, no = random_pomdp(seed, S, A)
-    model = _model(T, O, en, b0, yes, no)
+    model = discrete_pomdp(T, O, en, b0, yes, no)
     part = until_partition(model, ~no, yes, k, maximize=maximize)
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(search, "MERGE_QUANTUM", quantum)
@@ -94,7 +84,7 @@ def test_staged_and_controller_plans_are_worth_at_most_the_optimum(seed, S, A, k
     """Every stage vector of the staged policy and the unbounded search's controller (played for k
     steps for Pmax) are values of real plans: at b0 below the brute-force k-step Pmax, above Pmin."""
     T, O, en, b0, yes, no = _deterministic(seed, S, A)
-    model = _model(T, O, en, b0, yes, no)
+    model = discrete_pomdp(T, O, en, b0, yes, no)
     args = (T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist())
     part = until_partition(model, ~no, yes, k, maximize=maximize)
     s = search.BeliefSearch(model, part, k, search.Budget(time_limit=1.0), maximize)

@@ -16,19 +16,11 @@ from pctl_varpomdp import check
 from pctl_varpomdp.checking.discrete import grid, product, search
 from pctl_varpomdp.checking.partition import until_partition
 from pctl_varpomdp import load_model
-from pctl_varpomdp.model import DiscreteObservations, VarPomdp
+from pctl_varpomdp.model import VarPomdp
+from tests.checking.pomdp_models import discrete_pomdp
 from tests.oracles.dpomdp_tree import optimal_value, random_pomdp
 
 MODELS = Path(__file__).parent / "bench_models"
-
-
-def _model(T, O, en, b0, yes, no) -> VarPomdp:
-    S, A = T.shape[1], T.shape[0]
-    mats = [sp.csr_array(T[a] * en[:, a][:, None]) for a in range(A)]
-    return VarPomdp(tuple(f"s{i}" for i in range(S)), tuple(f"a{i}" for i in range(A)), mats,
-                    {"goal": yes, "bad": no}, b0,
-                    observations=DiscreteObservations(tuple(f"z{i}" for i in range(O.shape[1])), sp.csr_array(O)),
-                    enabled=en)
 
 
 def _search(model, horizon, maximize=True, seconds=2.0):
@@ -41,7 +33,7 @@ def _search(model, horizon, maximize=True, seconds=2.0):
        goal_action=st.booleans(), maximize=st.booleans())
 def test_bounded_bracket_contains_the_brute_force_value(seed, S, A, k, goal_action, maximize):
     T, O, en, b0, yes, no = random_pomdp(seed, S, A, goal_action=goal_action)
-    r = _search(_model(T, O, en, b0, yes, no), k, maximize)
+    r = _search(discrete_pomdp(T, O, en, b0, yes, no), k, maximize)
     want = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(), k, maximize)
     assert r.lower - 1e-9 <= want <= r.upper + 1e-9
     assert r.upper - r.lower < 1e-6      # tiny belief trees are explored completely
@@ -54,7 +46,7 @@ def test_unbounded_bracket_between_bounded_oracles(seed, S, A, goal_action, maxi
     """P(reach by K) <= P(reach ever) <= P(not caught in no by K), for either optimum."""
     K = 5
     T, O, en, b0, yes, no = random_pomdp(seed, S, A, goal_action=goal_action)
-    r = _search(_model(T, O, en, b0, yes, no), None, maximize)
+    r = _search(discrete_pomdp(T, O, en, b0, yes, no), None, maximize)
     args = (T.tolist(), O.tolist(), en.tolist(), b0.tolist())
     reach_k = optimal_value(*args, yes.tolist(), no.tolist(), K, maximize)
     not_no_k = 1.0 - optimal_value(*args, no.tolist(), yes.tolist(), K, not maximize)
@@ -238,7 +230,7 @@ def test_pmin_seeded_with_a_plan_that_surely_avoids():
     O = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     en = np.ones((3, 2), bool)
     yes, no = np.array([False, False, True]), np.zeros(3, bool)
-    model = _model(T, O, en, np.array([0.3, 0.7, 0.0]), yes, no)
+    model = discrete_pomdp(T, O, en, np.array([0.3, 0.7, 0.0]), yes, no)
     r = _search(model, None, maximize=False, seconds=1.0)
     assert r.lower <= 0.0 <= r.upper <= 1e-9
     res = check(model, 'Pmax=? [ G !"goal" ]', time_limit=1.0)
@@ -294,7 +286,7 @@ def test_least_of_several_grids_bounds_the_value(seed, S, A, goal_action):
     model, so the oracle's first observation tells nothing and its value is the belief's)."""
     K = 6
     T, O, en, b0, yes, no = random_pomdp(seed, S, A, Z=1, sparse_obs=False, goal_action=goal_action)
-    model = _model(T, O, en, b0, yes, no)
+    model = discrete_pomdp(T, O, en, b0, yes, no)
     part = until_partition(model, ~no, yes, None, maximize=True)
     s = search.BeliefSearch(model, part, None, search.Budget(time_limit=2.0), True)
     s.grids = [grid.GridUpper(s.m, s.corner, M) for M in (2, 3, 4)]
@@ -343,7 +335,7 @@ def _drifting_wait_model() -> VarPomdp:
     T[0, 0, :2], T[0, 1, :2], T[0, 2, 2] = (0.5, 0.5), (0.1, 0.9), 1.0
     T[1, :, 2] = 1.0
     O = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    return _model(T, O, np.ones((3, 2), bool), np.array([0.3, 0.7, 0.0]),
+    return discrete_pomdp(T, O, np.ones((3, 2), bool), np.array([0.3, 0.7, 0.0]),
                   np.array([False, False, True]), np.zeros(3, bool))
 
 
@@ -406,7 +398,7 @@ def test_breadth_first_unfolding_alone_brackets_the_brute_force_value(seed, S, A
     """The unfolding with cut-offs, without any trial: the explored k-step belief tree is complete, so
     its solve is exact (and sound whatever part of it was explored)."""
     T, O, en, b0, yes, no = random_pomdp(seed, S, A, goal_action=True)
-    model = _model(T, O, en, b0, yes, no)
+    model = discrete_pomdp(T, O, en, b0, yes, no)
     part = until_partition(model, ~model.labels["bad"], model.labels["goal"], k, maximize=maximize)
     s = search.BeliefSearch(model, part, k, search.Budget(time_limit=5.0), maximize)
     s._unfold(time.monotonic() + 5.0, 2 ** 30)

@@ -4,21 +4,11 @@ end components that need deflation, and models whose observations would not fix 
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from pctl_varpomdp import check
 from pctl_varpomdp.errors import PctlVarpomdpError
-from pctl_varpomdp.model import DiscreteObservations, VarPomdp
+from tests.checking.pomdp_models import discrete_pomdp
 from tests.oracles.dpomdp_tree import optimal_value, random_pomdp
-
-
-def _model(T, O, en, b0, yes, no) -> VarPomdp:
-    S, A = T.shape[1], T.shape[0]
-    mats = [sp.csr_array(T[a] * en[:, a][:, None]) for a in range(A)]
-    return VarPomdp(tuple(f"s{i}" for i in range(S)), tuple(f"a{i}" for i in range(A)), mats,
-                    {"goal": np.asarray(yes, bool), "bad": np.asarray(no, bool)}, np.asarray(b0, float),
-                    observations=DiscreteObservations(tuple(f"z{i}" for i in range(O.shape[1])), sp.csr_array(O)),
-                    enabled=en)
 
 
 def _check(model, optimum, bound="", seconds=5.0):
@@ -32,7 +22,7 @@ def test_three_observation_models_contain_the_oracle_and_are_narrow():
     widths = []
     for seed in range(2):
         T, O, en, b0, yes, no = random_pomdp(200 + seed, 8, 3)
-        model = _model(T, O, en, b0, yes, no)
+        model = discrete_pomdp(T, O, en, b0, yes, no)
         for optimum in ("max", "min"):
             r = _check(model, optimum, "<=5", seconds=20.0)
             exact = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(),
@@ -44,7 +34,7 @@ def test_three_observation_models_contain_the_oracle_and_are_narrow():
 
 def test_min_on_a_small_model_is_exact():
     T, O, en, b0, yes, no = random_pomdp(7, 4, 2)
-    r = _check(_model(T, O, en, b0, yes, no), "min", "<=3")
+    r = _check(discrete_pomdp(T, O, en, b0, yes, no), "min", "<=3")
     exact = optimal_value(T.tolist(), O.tolist(), en.tolist(), b0.tolist(), yes.tolist(), no.tolist(), 3, False)
     assert abs(r.lower - exact) < 1e-9 and abs(r.upper - exact) < 1e-9
 
@@ -55,7 +45,7 @@ def test_end_component_needs_deflation():
     T[0, 0, 0] = 1.0                      # stay
     T[1, 0, 1] = T[1, 0, 2] = 0.5         # exit: half to yes, half to no
     T[:, 1, 1] = T[:, 2, 2] = 1.0
-    r = _check(_model(T, np.ones((3, 1)), np.ones((3, 2), bool), np.array([1.0, 0, 0]),
+    r = _check(discrete_pomdp(T, np.ones((3, 1)), np.ones((3, 2), bool), np.array([1.0, 0, 0]),
                       [False, True, False], [False, False, True]), "max")
     assert r.lower == pytest.approx(0.5, abs=1e-9) and r.upper == pytest.approx(0.5, abs=1e-9)
 
@@ -69,7 +59,7 @@ def test_qualitative_cases_are_exact():
     T[1, 1] = [0.0, 0.5, 0.5]
     T[1, 2] = [0.0, 0.0, 1.0]
     O = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    model = _model(T, O, np.ones((3, 2), bool), np.array([1.0, 0, 0]), [False, False, True], [False] * 3)
+    model = discrete_pomdp(T, O, np.ones((3, 2), bool), np.array([1.0, 0, 0]), [False, False, True], [False] * 3)
     r_max, r_min = _check(model, "max"), _check(model, "min")
     assert r_max.lower >= 1.0 - 1e-9 and r_max.upper <= 1.0
     assert r_min.lower >= 0.0 and r_min.upper <= 1e-9
@@ -82,7 +72,7 @@ def test_almost_sure_needs_the_state_not_only_the_support():
     T[0, 1] = [0.0, 1.0, 0.0]
     T[0, 2] = [0.0, 0.0, 1.0]
     O = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    r = _check(_model(T, O, np.ones((3, 1), bool), np.array([0.5, 0.5, 0.0]), [False, False, True], [False] * 3),
+    r = _check(discrete_pomdp(T, O, np.ones((3, 1), bool), np.array([0.5, 0.5, 0.0]), [False, False, True], [False] * 3),
                "max")
     assert r.lower - 1e-9 <= 0.5 <= r.upper + 1e-9
     assert r.upper - r.lower < 1e-6
@@ -95,4 +85,4 @@ def test_observation_must_fix_actions():
     en[0] = [True, False]
     en[1] = [True, True]
     with pytest.raises((PctlVarpomdpError, ValueError), match="enable"):
-        _check(_model(T, O, en, b0, yes, no), "max", "<=3")
+        _check(discrete_pomdp(T, O, en, b0, yes, no), "max", "<=3")
