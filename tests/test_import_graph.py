@@ -52,6 +52,15 @@ def _is_type_checking(node: ast.If) -> bool:
         (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
 
 
+def _from_module(node: ast.ImportFrom, package: str) -> str:
+    """The absolute module of ``from ... import`` in ``package`` (relative imports resolved)."""
+    base = node.module or ""
+    if not node.level:
+        return base
+    parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+    return ".".join(parts + ([base] if base else []))
+
+
 def _edges(module: str, path: Path) -> list[Edge]:
     source = path.read_text()
     lines = source.splitlines()
@@ -73,10 +82,7 @@ def _edges(module: str, path: Path) -> list[Edge]:
                 for alias in child.names:
                     add(alias.name, None, child, in_function)
             elif isinstance(child, ast.ImportFrom):
-                base = child.module or ""
-                if child.level:
-                    parts = package.split(".")[: len(package.split(".")) - child.level + 1]
-                    base = ".".join(parts + ([base] if base else []))
+                base = _from_module(child, package)
                 for alias in child.names:
                     submodule = f"{base}.{alias.name}"
                     if submodule in MODULES:          # ``from pkg import module``
@@ -142,10 +148,7 @@ def _private_attribute_uses(module: str, path: Path) -> list[str]:
                 if alias.asname and alias.name in MODULES:
                     aliases[alias.asname] = alias.name
         elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
-                base = ".".join(parts + ([base] if base else []))
+            base = _from_module(node, package)
             for alias in node.names:
                 if f"{base}.{alias.name}" in MODULES:
                     aliases[alias.asname or alias.name] = f"{base}.{alias.name}"
